@@ -1,0 +1,209 @@
+"""Unconstrained MPC as a state feedback (thesis eqs. 4.3-4.9).
+
+The receding-horizon solution of
+
+    J = sum_i gamma_i (y_sp(k+i) - y(k+i))^2 + lam sum_j du(k+j-1)^2
+        + gamma_s (y_sp(inf) - y(inf))^2                                (4.9)
+
+is ``du(k) = -K_mpc X(k) + R Y_sp(k) (+ R_s y_sp(inf))`` (eq. 4.3) with
+
+    A* = (A^T Gamma_y A + lam I + gamma_s A_s^T A_s)^-1 A^T Gamma_y
+    K_mpc = C^T (A* Phi_p + A*_s Phi_ss),   R = C^T A*                  (4.4-4.5)
+
+``A*`` is formed from a QR (``solve="exact"``: no rank truncation at all) or a
+singular value decomposition with an explicit relative cut-off (``solve="pinv"``)
+of the stacked, weighted least-squares matrix -- never from the normal
+equations, whose condition number is the square of ``cond(A)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_selector, horizons
+from workbench.dualmodel import DualModel
+from workbench.errors import WorkbenchError
+
+__all__ = ["UnconstrainedMPC", "unconstrained", "weights"]
+
+
+@dataclass(frozen=True, eq=False)
+class UnconstrainedMPC:
+    """An unconstrained dual-model MPC design and its state-feedback gains.
+
+    Attributes
+    ----------
+    model : DualModel
+    P, M : tuple of int
+        Prediction horizon per output, control horizon per input.
+    lam, gamma_y : ndarray
+        Move weights (length ``sum(M)``) and output weights (length ``sum(P)``).
+    gamma_s : float
+        Steady-state output weight of eq. 4.9.
+    A : ndarray
+        Dynamic matrix (``sum(P) x sum(M)``).
+    Phi_p : ndarray
+        Free-response selector (``sum(P) x nx``).
+    A_star : ndarray
+        ``sum(M) x sum(P)`` weighted pseudo-inverse.
+    K : ndarray
+        ``K_mpc`` (``nu x nx``).
+    R : ndarray
+        Setpoint gain (``nu x sum(P)``).
+    R_s : ndarray or None
+        Steady-state setpoint gain (``nu x ny``) when ``gamma_s > 0``.
+    solve : str
+        ``"exact"`` or ``"pinv"``.
+    rcond : float or None
+        Relative singular value cut-off used by ``"pinv"``.
+    rank : int
+        Rank kept by the solve (full for ``"exact"``).
+    """
+
+    model: DualModel
+    P: tuple[int, ...]
+    M: tuple[int, ...]
+    lam: np.ndarray
+    gamma_y: np.ndarray
+    gamma_s: float
+    A: np.ndarray
+    Phi_p: np.ndarray
+    A_star: np.ndarray
+    K: np.ndarray
+    R: np.ndarray
+    R_s: np.ndarray | None
+    solve: str
+    rcond: float | None
+    rank: int
+
+    @property
+    def Acl(self) -> np.ndarray:
+        """Nominal closed-loop matrix ``Phi - theta K_mpc`` (eq. 4.6)."""
+        return self.model.Phi - self.model.theta @ self.K
+
+    def move(self, X: np.ndarray, Ysp: np.ndarray, ysp_ss: np.ndarray | None = None) -> np.ndarray:
+        """``du(k) = -K X + R Y_sp (+ R_s y_sp(inf))`` (eq. 4.3)."""
+        du = -self.K @ X + self.R @ Ysp
+        if self.R_s is not None and ysp_ss is not None:
+            du = du + self.R_s @ ysp_ss
+        return du
+
+
+def weights(value, length: int, groups: Sequence[int], name: str) -> np.ndarray:
+    """Broadcast a weight: scalar, one per channel (repeated over its horizon), or full."""
+    arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+    if arr.size == 1:
+        arr = np.full(length, arr[0])
+    elif arr.size == len(groups) and arr.size != length:
+        arr = np.repeat(arr, groups)
+    if arr.size != length:
+        raise WorkbenchError(
+            f"{name}: expected a scalar, one value per channel ({len(groups)}) or {length} values"
+        )
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise WorkbenchError(f"{name}: weights must be finite and >= 0, got {value!r}")
+    return arr
+
+
+def steady_state_matrix(model: DualModel, M: Sequence[int]) -> np.ndarray:
+    """``A_s`` of eq. 4.9: ``y(inf) = Y_ss(k) + A_s dU`` with ``A_s[j, l-block] = S_ss^{jl}``."""
+    if model.S_ss is None:
+        raise WorkbenchError(
+            "gamma_s: steady-state weighting needs a model with the steady-state state "
+            "(eq. 2.14); build it with steady_state=True"
+        )
+    return np.hstack([np.outer(model.S_ss[:, l], np.ones(Ml)) for l, Ml in enumerate(M)])
+
+
+def unconstrained(
+    model: DualModel,
+    P: int | Sequence[int],
+    M: int | Sequence[int],
+    lam: float | Sequence[float] = 0.0,
+    *,
+    gamma_y: float | Sequence[float] = 1.0,
+    gamma_s: float = 0.0,
+    solve: str = "exact",
+    rcond: float | None = None,
+) -> UnconstrainedMPC:
+    """Design the unconstrained MPC state feedback of eqs. 4.3-4.9.
+
+    Parameters
+    ----------
+    model : DualModel
+        Incremental-form dual model (eq. 2.13).
+    P : int or sequence of int
+        Prediction horizon per output (``P_j > n_j`` allowed).
+    M : int or sequence of int
+        Control horizon per input.
+    lam : float or sequence
+        Move weight ``lam`` (scalar, per input or per move).
+    gamma_y : float or sequence
+        Output weights ``gamma_j`` (scalar, per output or per prediction).
+    gamma_s : float
+        Steady-state weight of eq. 4.9.
+    solve : {"exact", "pinv"}
+        ``"exact"``: QR of the stacked weighted matrix, no truncation (the
+        exact inverse for a square ``A``); ``"pinv"``: SVD, singular values
+        below ``rcond * sigma_max`` are dropped.
+    rcond : float, optional
+        Relative cut-off for ``"pinv"``; default MATLAB's ``max(size) * eps``.
+    """
+    if model.form != "incremental":
+        raise WorkbenchError("model: the MPC law of eq. 4.3 needs the incremental form (eq. 2.13)")
+    Ps = horizons(P, model.ny, "P")
+    Ms = horizons(M, model.nu, "M")
+    if any(Ml > max(Ps) for Ml in Ms):
+        raise WorkbenchError(f"M: each control horizon must be <= P (got M={Ms}, P={Ps})")
+    if solve not in ("exact", "pinv"):
+        raise WorkbenchError(f"solve: expected 'exact' or 'pinv', got {solve!r}")
+    if not np.isfinite(gamma_s) or gamma_s < 0:
+        raise WorkbenchError(f"gamma_s: expected a weight >= 0, got {gamma_s!r}")
+    nP, nM = sum(Ps), sum(Ms)
+    lam_v = weights(lam, nM, Ms, "lam")
+    gy = weights(gamma_y, nP, Ps, "gamma_y")
+    A = dynamic_matrix(model.step(max(Ps)), Ps, Ms)
+    Pp = Phi_p(model, Ps)
+    blocks = [np.sqrt(gy)[:, None] * A]
+    if np.any(lam_v > 0):
+        blocks.append(np.diag(np.sqrt(lam_v)))
+    As = None
+    if gamma_s > 0:
+        As = steady_state_matrix(model, Ms)
+        blocks.append(np.sqrt(gamma_s) * As)
+    W = np.vstack(blocks)
+    # Right-hand-side map: residual rows of W that carry Y_sp - Phi_p X (first nP) and,
+    # with gamma_s, y_sp(inf) - Y_ss (last ny).
+    if solve == "exact":
+        Q, Rr = np.linalg.qr(W, mode="reduced")
+        diag = np.abs(np.diag(Rr))
+        if diag.size < nM or np.min(diag) == 0.0:
+            raise WorkbenchError("M: the weighted dynamic matrix is rank deficient; use solve='pinv'")
+        Winv = scipy.linalg.solve_triangular(Rr, Q.T)
+        rank, rc = nM, None
+    else:
+        U, s, Vt = np.linalg.svd(W, full_matrices=False)
+        rc = float(max(W.shape) * np.finfo(float).eps) if rcond is None else float(rcond)
+        keep = s > rc * s[0]
+        rank = int(np.count_nonzero(keep))
+        Winv = (Vt[keep].T / s[keep]) @ U[:, keep].T
+    A_star = Winv[:, :nP] * np.sqrt(gy)[None, :]
+    C = first_move_selector(Ms, model.nu)
+    K = C @ A_star @ Pp
+    R = C @ A_star
+    R_s = None
+    if As is not None:
+        A_star_s = Winv[:, -model.ny:] * np.sqrt(gamma_s)
+        Phi_ss = np.zeros((model.ny, model.nx))
+        for j in range(model.ny):
+            Phi_ss[j, model.ss_index(j)] = 1.0
+        K = K + C @ A_star_s @ Phi_ss
+        R_s = C @ A_star_s
+    return UnconstrainedMPC(
+        model=model, P=tuple(Ps), M=tuple(Ms), lam=lam_v, gamma_y=gy, gamma_s=float(gamma_s),
+        A=A, Phi_p=Pp, A_star=A_star, K=K, R=R, R_s=R_s, solve=solve, rcond=rc, rank=rank,
+    )
