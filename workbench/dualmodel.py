@@ -437,7 +437,8 @@ class DualModel:
                 A2 = [np.ones(1)] * ny
             else:
                 raise WorkbenchError(
-                    f"slow: expected 'exact', 'dmc', a list of poles or {{'A2': [...]}}, got {slow!r}"
+                    f"slow: expected 'exact', 'dmc', a list of poles or {{'A2': [...]}}, "
+                    f"got {slow!r}"
                 )
         elif isinstance(slow, dict):
             if "A2" not in slow:

@@ -245,7 +245,9 @@ class DiscreteTF(Plant):
         if den[0] == 0:
             raise WorkbenchError("den: the leading coefficient (of q^0) must be non-zero")
         if isinstance(self.delay, bool) or int(self.delay) != self.delay or self.delay < 0:
-            raise WorkbenchError(f"delay: expected a whole number of samples >= 0, got {self.delay!r}")
+            raise WorkbenchError(
+                f"delay: expected a whole number of samples >= 0, got {self.delay!r}"
+            )
         self.num, self.den = num / den[0], den / den[0]
         self.delay = int(self.delay)
 
@@ -398,4 +400,6 @@ def as_plant(obj) -> Plant:
         control = None
     if control is not None and isinstance(obj, (control.TransferFunction, control.StateSpace)):
         return from_control(obj)
-    raise WorkbenchError(f"plant: expected a workbench plant or a python-control system, got {obj!r}")
+    raise WorkbenchError(
+        f"plant: expected a workbench plant or a python-control system, got {obj!r}"
+    )

@@ -56,7 +56,8 @@ def dynamic_matrix(S, P: int | Sequence[int], M: int | Sequence[int]) -> np.ndar
     Ps = horizons(P, ny, "P")
     Ms = horizons(M, nu, "M")
     if max(Ps) > N:
-        raise WorkbenchError(f"S: P = {max(Ps)} needs at least {max(Ps)} step coefficients, got {N}")
+        raise WorkbenchError(f"S: P = {max(Ps)} needs at least {max(Ps)} step coefficients, "
+                             f"got {N}")
     A = np.zeros((sum(Ps), sum(Ms)))
     r0 = 0
     for j, Pj in enumerate(Ps):

@@ -182,7 +182,9 @@ def unconstrained(
         Q, Rr = np.linalg.qr(W, mode="reduced")
         diag = np.abs(np.diag(Rr))
         if diag.size < nM or np.min(diag) == 0.0:
-            raise WorkbenchError("M: the weighted dynamic matrix is rank deficient; use solve='pinv'")
+            raise WorkbenchError(
+                "M: the weighted dynamic matrix is rank deficient; use solve='pinv'"
+            )
         Winv = scipy.linalg.solve_triangular(Rr, Q.T)
         rank, rc = nM, None
     else:
