@@ -1,0 +1,15 @@
+"""Processes the thesis uses in more than one study (the case descriptions only)."""
+
+from workbench import plants
+
+#: Under-damped SISO process of sec. 4.4.1 (Table 4.1, Figs. 4.1, 4.2; later ch. 8).
+TABLE_4_1_PROCESS = plants.dtf(num=[0.0, 0.0014, 0.0054], den=[1.0, -1.94, 0.9527], Ts=1.0)
+
+#: Wood & Berry distillation column, sec. 4.4.3 (Table 4.2, Fig. 4.3), Ts = 2.5 min as printed.
+WOOD_BERRY = plants.mimo(
+    [
+        [plants.tf([12.8], [16.7, 1.0], delay=1.0), plants.tf([-18.9], [21.0, 1.0], delay=3.0)],
+        [plants.tf([6.6], [10.9, 1.0], delay=7.0), plants.tf([-19.4], [14.4, 1.0], delay=3.0)],
+    ],
+    Ts=2.5,
+)

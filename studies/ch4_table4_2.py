@@ -1,0 +1,147 @@
+"""Table 4.2 (p. 64), the printed K_mpc^T (p. 65) and Fig. 4.3: Wood & Berry column.
+
+Case: 2x2 Wood & Berry model, Ts = 2.5 min, P = 20 per output, M moves per input,
+exact dual model per output row (n = 20, A2 = product of the row's first-order
+denominators), output 2's states start after its one-sample dead time (eq. 2.15).
+REPRODUCTION.md: the conventions behind cond, %VE and the poles of Table 4.2 could
+not be identified; the printed gain is approached under these settings.
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from studies.cases import WOOD_BERRY as PLANT
+from workbench import design
+from workbench.analysis import closed_loop_poles
+from workbench.analysis.response import settling_index
+from workbench.dualmodel import DualModel
+
+ID = "ch4.table4_2"
+TITLE = "Selection of control parameters for the Wood & Berry column"
+SOURCE = "Table 4.2 (p. 64), K_mpc^T (p. 65), Fig. 4.3 (p. 64)"
+
+P, n = 20, 20
+#: Table 4.2 as printed: cond(A), % VE, dominant closed-loop pole (lam = 0).
+PUBLISHED = {
+    1: dict(cond="1.0", ve="84.23", pole="0.9719"),
+    2: dict(cond="28.23", ve="88.32", pole="0.9850"),
+    3: dict(cond="127.90", ve="89.45", pole="0.9827"),
+    5: dict(cond="302.52", ve="91.02", pole="0.9819"),
+    8: dict(cond="451.73", ve="92.52", pole="0.9816"),
+}
+PUBLISHED_LAM100 = dict(cond="152.47", pole="0.9846")  # M = 8, lam = 100, gamma_s = 0
+PUBLISHED_SETTLING = 40  # "the maximum number of steps to reach steady state is 40"
+
+#: K_mpc^T printed on p. 65 (M = 8, lam = 0), columns = inputs (R_f, V_b), rows = states.
+#: Block 1 (output X_d): 21 rows.  Block 2 (X_b): the OCR inserts one garbage row after
+#: row 4 ("0 rpsn n / 00196") and drops the last row; the 20 legible rows are kept here.
+K_T_BLOCK1 = [
+    (0, 0), (0.8227, 0.0183), (0.0622, -0.0279), (0.0044, 0.0231), (-0.0794, -0.0042),
+    (0.1273, -0.0209), (-0.1092, 0.0379), (0.0487, -0.0341), (-0.0034, -0.0011),
+    (-0.0102, 0.0075), (-0.0075, 0.0057), (-0.0051, 0.0041), (-0.0031, 0.0028),
+    (-0.0013, 0.0017), (0.0003, 0.0008), (0.0017, -0.0000), (0.0029, -0.0007),
+    (0.0040, -0.0013), (0.0050, -0.0017), (0.0058, -0.0022), (0.0065, -0.0025),
+]
+K_T_BLOCK2 = [
+    (0, 0), (-0.0419, -0.3791), (-0.0015, -0.0155), (0.0515, 0.0031), (-0.0831, 0.0136),
+    (0.0700, -0.0255), (-0.0186, 0.0251), (-0.0586, -0.0096), (0.0993, -0.0152),
+    (-0.0132, 0.0069), (-0.0107, 0.0054), (-0.0085, 0.0041), (-0.0066, 0.0028),
+    (-0.0051, 0.0018), (-0.0037, 0.0008), (-0.0026, -0.0001), (-0.0017, -0.0009),
+    (-0.0009, -0.0016), (-0.0002, -0.0022), (0.0004, -0.0028),
+]
+PUBLISHED_KMPC_RMS = "0.0000"  # reproducing the printed 4-decimal matrix means an RMS of 0
+
+
+def run(study) -> None:
+    model = DualModel.exact(PLANT, n=n, delay="auto")
+    S = model.step(P)
+    A_a = design.dynamic_matrix(S, P, P)
+    unexplained = ("Table 4.2's conventions (which matrix, which %VE, which pole) could not be "
+                   "identified; computed with A columns grouped per input, rows per output, "
+                   f"output 2 shifted by d = {model.d[1]} (eq. 2.15)")
+    study.new(f"{ID}.full.cond", design.cond(A_a), quantity="cond(A_a), P = M = 20",
+              params={"P": P, "M": P},
+              note="thesis prints inf for 'perfect control'; without the eq. 2.15 shift the "
+                   "y2(k+1) row is zero and cond is inf")
+    rows = []
+    for M, pub in PUBLISHED.items():
+        A = design.dynamic_matrix(S, P, M)
+        poles = closed_loop_poles(model, design.unconstrained(model, P, M).K)
+        params = {"P": P, "M": M, "lam": 0.0}
+        c, ve = design.cond(A), 100 * design.variance_explained(A_a, A)
+        study.compare(f"{ID}.M{M}.cond", pub["cond"], c, quantity="cond(A)", params=params,
+                      if_differs="unexplained", note=unexplained)
+        study.compare(f"{ID}.M{M}.ve", pub["ve"], ve, quantity="variance explained (%)",
+                      params=params, if_differs="unexplained", note=unexplained)
+        study.compare(f"{ID}.M{M}.pole", pub["pole"], poles.dominant,
+                      quantity="dominant closed-loop pole (exact)", params=params,
+                      if_differs="unexplained",
+                      note=f"naive eigvals {poles.dominant_naive.real:.4f}; {unexplained}")
+        rows.append([M, 0.0, c, ve, poles.dominant])
+    A8 = design.dynamic_matrix(S, P, 8)
+    ctrl = design.unconstrained(model, P, 8, lam=100.0)
+    pole = closed_loop_poles(model, ctrl.K).dominant
+    params = {"P": P, "M": 8, "lam": 100.0}
+    c410, cw = design.cond_lam(A8, 100.0), design.cond_weighted(A8, 100.0)
+    study.compare(f"{ID}.M8_lam100.cond", PUBLISHED_LAM100["cond"], cw,
+                  quantity="cond(A^T A + lam I)", params=params, if_differs="unexplained",
+                  note=f"eq. 4.10 reading gives {c410:.2f}; {unexplained}")
+    study.new(f"{ID}.M8_lam100.cond_eq4_10", c410, quantity="Cond(A, lam), eq. 4.10",
+              params=params)
+    study.compare(f"{ID}.M8_lam100.pole", PUBLISHED_LAM100["pole"], pole,
+                  quantity="dominant closed-loop pole (exact)", params=params,
+                  if_differs="unexplained", note=unexplained)
+    rows.append([8, 100.0, cw, "", pole])
+    study.table("table4_2", ["M", "lam", "cond", "VE %", "dominant pole"], rows,
+                title="Table 4.2 recomputed (cond is cond(A) for lam = 0, "
+                      "cond(A^T A + lam I) for lam = 100)")
+    _kmpc(study, model)
+    _figure_4_3(study)
+
+
+def _kmpc(study, model) -> None:
+    K_T = design.unconstrained(model, P, 8).K.T
+    blk1, blk2 = model.blocks
+    printed = np.array(K_T_BLOCK1 + K_T_BLOCK2)
+    computed = np.vstack([K_T[blk1], K_T[blk2][: len(K_T_BLOCK2)]])
+    diff = computed - printed
+    rms = float(np.sqrt(np.mean(diff**2)))
+    worst = np.unravel_index(np.argmax(np.abs(diff)), diff.shape)
+    study.compare("ch4.kmpc_woodberry.rms", PUBLISHED_KMPC_RMS, rms,
+                  quantity="RMS(K_mpc^T computed - printed)", params={"P": P, "M": 8, "lam": 0.0},
+                  if_differs="unexplained",
+                  note=f"over {printed.size} legible entries; largest difference "
+                       f"{diff[worst]:+.4f} at state {worst[0]}, input {worst[1] + 1}; "
+                       f"max |K| = {np.max(np.abs(printed)):.4f}")
+    study.table("kmpc_woodberry", ["state", "printed R_f", "printed V_b", "computed R_f",
+                                   "computed V_b"],
+                [[i, *printed[i], *computed[i]] for i in range(printed.shape[0])],
+                title="K_mpc^T, M = 8, lam = 0 (block 2 row 20 is missing in the OCR)")
+
+
+def _figure_4_3(study) -> None:
+    N = 60
+    S = PLANT.step(N)
+    gains = PLANT.dcgain()
+    settle = max(settling_index(S[:, i, j], final=gains[i, j], band=0.01)
+                 for i in range(2) for j in range(2))
+    study.qualitative(f"{ID}.fig4_3.settling", passed=settle <= PUBLISHED_SETTLING + 1,
+                      quantity="samples for the slowest channel to stay within 1 % of its gain",
+                      params={"Ts": 2.5, "band": 0.01},
+                      note=f"thesis: 40 steps; computed {settle}")
+    fig, axes = plt.subplots(2, 2, figsize=(7.5, 5.0), sharex=True)
+    k = np.arange(1, N + 1)
+    names = [["R_f -> X_d", "V_b -> X_d"], ["R_f -> X_b", "V_b -> X_b"]]
+    for i in range(2):
+        for j in range(2):
+            ax = axes[i, j]
+            ax.plot(k, S[:, i, j], "k.-", ms=2, lw=1)
+            ax.axhline(gains[i, j], color="0.6", ls="--", lw=0.8)
+            ax.set_title(names[i][j], fontsize=9)
+    for ax in axes[1]:
+        ax.set_xlabel("sample (Ts = 2.5 min)")
+    fig.suptitle("Fig. 4.3: step responses of the Wood & Berry column")
+    fig.tight_layout()
+    study.figure("fig4_3", fig)
