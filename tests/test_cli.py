@@ -1,0 +1,283 @@
+"""Tests of the ``workbench`` command line (workbench.cli.main), on fake studies."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench.cli import main
+from workbench.errors import SolverError, WorkbenchError
+
+FAKE = "tests.fake_studies"
+HAS_DASK = importlib.util.find_spec("dask") is not None
+
+
+@pytest.fixture(autouse=True)
+def fake_studies(monkeypatch):
+    monkeypatch.setenv("WORKBENCH_STUDIES_PACKAGE", FAKE)
+    monkeypatch.delenv("WORKBENCH_FAKE_BOOM", raising=False)
+    monkeypatch.delenv("WORKBENCH_TRACEBACK", raising=False)
+
+
+def _one_line(text: str) -> str:
+    lines = text.strip().splitlines()
+    assert len(lines) == 1, text
+    return lines[0]
+
+
+# ----------------------------------------------------------------------------------------
+# list / study
+# ----------------------------------------------------------------------------------------
+
+
+def test_list(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in out] == ["fake.alpha", "fake.beta", "fake.boom"]
+    assert "Fake conditioning table" in out[0] and "(Table 0.1, p. 1)" in out[0]
+
+
+def test_list_json(capsys):
+    assert main(["list", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc[1] == {"id": "fake.beta", "title": "Fake stability claims",
+                      "source": "Fig. 0.2, p. 2"}
+
+
+def test_hidden_studies_package_option(capsys, monkeypatch, tmp_path):
+    monkeypatch.delenv("WORKBENCH_STUDIES_PACKAGE")
+    empty = tmp_path / "none"
+    empty.mkdir()
+    assert main(["--studies-package", str(empty), "list"]) == 0
+    assert capsys.readouterr().out == ""
+    assert main(["--studies-package", FAKE, "list"]) == 0
+    assert "fake.alpha" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("sid", ["fake.alpha", "fake.beta", "fake.boom"])
+def test_study_json_is_one_document(capsys, sid):
+    assert main(["study", sid, "--json"]) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)  # exactly one JSON document, nothing else
+    assert doc["id"] == sid
+    assert {"id", "title", "source", "runtime_s", "items", "figures"} <= set(doc)
+    assert "noise" not in captured.out
+
+
+def test_study_json_numbers(capsys):
+    assert main(["study", "fake.beta", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    items = {i["id"]: i for i in doc["items"]}
+    assert items["fake.beta.margin"]["computed"] == "inf"
+    assert items["fake.beta.poles"]["computed"][0] == {"re": 0.5, "im": 0.1}
+    assert items["fake.beta.missing"]["note"].startswith("unspecified-in-thesis: ")
+
+
+def test_study_text(capsys):
+    assert main(["study", "fake.alpha"]) == 0
+    out = capsys.readouterr().out
+    assert "fake.alpha.M2.cond" in out and "match" in out and "Table 0.1 recomputed" in out
+
+
+def test_study_out_saves_files(capsys, tmp_path):
+    assert main(["study", "fake.alpha", "--json", "--out", str(tmp_path)]) == 0
+    json.loads(capsys.readouterr().out)
+    assert (tmp_path / "figures" / "fig0_1.png").is_file()
+    assert (tmp_path / "tables" / "table0_1.csv").is_file()
+
+
+def test_study_unknown_id_exit_2(capsys):
+    assert main(["study", "fake.nope", "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    line = _one_line(captured.err)
+    assert line.startswith("workbench: error: unknown study id") and "fake.alpha" in line
+
+
+def test_study_failure_exit_1(capsys, monkeypatch):
+    monkeypatch.setenv("WORKBENCH_FAKE_BOOM", "1")
+    assert main(["study", "fake.boom", "--json"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "workbench: failed: study fake.boom raised" in captured.err
+
+
+# ----------------------------------------------------------------------------------------
+# report
+# ----------------------------------------------------------------------------------------
+
+
+def test_report_writes_everything(capsys, tmp_path):
+    out = tmp_path / "reports"
+    assert main(["report", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.strip() == str(out.absolute())
+    assert "fake.alpha: 2 match, 1 close, 1 differs, 1 new" in captured.err
+    for rel in ["index.html", "REPORT.md", "results.json", "figures/fig0_1.png",
+                "tables/table0_1.csv"]:
+        assert (out / rel).is_file()
+    doc = json.loads((out / "results.json").read_text())
+    assert [s["id"] for s in doc["studies"]] == ["fake.alpha", "fake.beta", "fake.boom"]
+
+
+def test_report_quiet_only(capsys, tmp_path):
+    out = tmp_path / "reports"
+    assert main(["report", "--out", str(out), "--only", "fake.beta, fake.boom", "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert "fake.beta:" not in captured.err
+    doc = json.loads((out / "results.json").read_text())
+    assert [s["id"] for s in doc["studies"]] == ["fake.beta", "fake.boom"]
+    assert not (out / "figures" / "fig0_1.png").exists()
+
+
+def test_report_process_executor(capsys, tmp_path):
+    out = tmp_path / "reports"
+    assert main(["report", "--out", str(out), "--executor", "process", "--jobs", "2"]) == 0
+    doc = json.loads((out / "results.json").read_text())
+    assert len(doc["studies"]) == 3
+    assert "noise" not in capsys.readouterr().out
+
+
+def test_report_failing_study_keeps_old_report(capsys, tmp_path, monkeypatch):
+    out = tmp_path / "reports"
+    out.mkdir()
+    (out / "index.html").write_text("old")
+    monkeypatch.setenv("WORKBENCH_FAKE_BOOM", "1")
+    assert main(["report", "--out", str(out), "--quiet"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "fake.boom: FAILED" in captured.err
+    assert "workbench: failed: study fake.boom raised" in captured.err
+    assert (out / "index.html").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["reports"]
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["report", "--only", "fake.nope"],
+        ["report", "--only", ","],
+        ["report", "--jobs", "0"],
+        ["report", "--jobs", "x"],
+        ["report", "--executor", "threads"],
+        ["report", "--scheduler", "tcp://127.0.0.1:1"],
+        ["study"],
+        ["frobnicate"],
+        [],
+    ],
+)
+def test_bad_input_exit_2(capsys, tmp_path, argv):
+    if argv[:1] == ["report"]:
+        argv = [*argv, "--out", str(tmp_path / "r")]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "Traceback" not in captured.err
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.skipif(HAS_DASK, reason="dask is installed")
+def test_report_dask_missing_exit_2(capsys, tmp_path):
+    assert main(["report", "--executor", "dask", "--out", str(tmp_path / "r")]) == 2
+    assert "pip install -e '.[dask]'" in _one_line(capsys.readouterr().err)
+
+
+def test_help_and_version(capsys):
+    assert main(["--help"]) == 0
+    assert main(["--version"]) == 0
+    assert "workbench" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------------------------
+# review (workbench.review is someone else's module: replaced by a fake here)
+# ----------------------------------------------------------------------------------------
+
+REVIEW_DOC = {
+    "plant": {"Ts": 0.3, "step": np.array([0.259, 0.451])},
+    "model": {"n": 8, "variant": "incremental", "r": [1.7408, -0.7408]},
+    "controller": {"P": 8, "M": 1, "lam": 0.0, "K": np.array([0.0, 0.93])},
+    "analyses": {
+        "poles": {"exact": [0.1 + 0.2j], "naive": np.array([0.1 + 0j]), "spectral_radius": 0.1,
+                  "verdict": "stable", "margin": float("inf")},
+    },
+    "checks": [{"id": "nominal_stability", "status": "pass", "detail": "rho = 0.1"}],
+}
+
+
+def _fake_review(monkeypatch, behaviour):
+    mod = types.ModuleType("workbench.review")
+
+    def review_file(path: str) -> dict:
+        assert isinstance(path, str)
+        print("solver chatter on stdout")
+        if isinstance(behaviour, BaseException):
+            raise behaviour
+        return behaviour
+
+    mod.review_file = review_file
+    monkeypatch.setitem(sys.modules, "workbench.review", mod)
+
+
+@pytest.fixture
+def plant_file(tmp_path) -> Path:
+    path = tmp_path / "plant.toml"
+    path.write_text('[plant]\nkind = "tf"\n')
+    return path
+
+
+def test_review_json(capsys, monkeypatch, plant_file, tmp_path):
+    _fake_review(monkeypatch, REVIEW_DOC)
+    out_dir = tmp_path / "out"
+    assert main(["review", str(plant_file), "--json", "--out", str(out_dir)]) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert doc["plant"]["step"] == [0.259, 0.451]
+    assert doc["analyses"]["poles"]["exact"] == [{"re": 0.1, "im": 0.2}]
+    assert doc["analyses"]["poles"]["margin"] == "inf"
+    assert json.loads((out_dir / "review.json").read_text()) == doc
+    assert [p.name for p in out_dir.iterdir()] == ["review.json"]
+
+
+def test_review_text(capsys, monkeypatch, plant_file):
+    _fake_review(monkeypatch, REVIEW_DOC)
+    assert main(["review", str(plant_file)]) == 0
+    out = capsys.readouterr().out
+    assert out.index("plant:") < out.index("model:") < out.index("analyses:")
+    assert "[pass] nominal_stability: rho = 0.1" in out
+    assert "verdict: stable" in out and "0.1+0.2j" in out
+
+
+def test_review_bad_input_exit_2(capsys, monkeypatch, plant_file):
+    _fake_review(monkeypatch, WorkbenchError(f"{plant_file}: [plant] den: expected a list"))
+    assert main(["review", str(plant_file), "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    line = _one_line(captured.err.replace("solver chatter on stdout", "").strip())
+    assert line == f"workbench: error: {plant_file}: [plant] den: expected a list"
+
+
+@pytest.mark.parametrize(
+    ("exc", "prefix"),
+    [(SolverError("qp solver stalled", status="max_iter"), "SolverError: qp solver stalled"),
+     (RuntimeError("worker died"), "RuntimeError: worker died"),
+     (ZeroDivisionError("division by zero"), "ZeroDivisionError: division by zero")],
+)
+def test_review_failure_exit_1(capsys, monkeypatch, plant_file, exc, prefix):
+    _fake_review(monkeypatch, exc)
+    assert main(["review", str(plant_file), "--json"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "Traceback" not in captured.err
+    assert f"workbench: failed: {prefix}" in captured.err
+
+
+def test_review_missing_file_exit_2(capsys, monkeypatch, tmp_path):
+    _fake_review(monkeypatch, REVIEW_DOC)
+    assert main(["review", str(tmp_path / "missing.toml")]) == 2
+    assert "no such file" in _one_line(capsys.readouterr().err)

@@ -1,0 +1,409 @@
+"""The ``workbench`` command (DESIGN.md, "CLI").
+
+::
+
+    workbench report  [--out reports] [--only ID[,ID..]] [--executor serial|process|dask]
+                      [--scheduler ADDRESS] [--jobs N] [--quiet]
+    workbench study   ID [--json] [--out DIR]
+    workbench review  PLANT.toml [--out DIR] [--json]
+    workbench list    [--json]
+
+Exit codes: 0 the job was done; 1 the tool could not finish it (a study raised, a
+solver or worker failed; one line ``workbench: failed: <Type>: <message>`` on
+stderr); 2 bad input (``workbench: error: <message>``, no traceback).  With
+``--json`` exactly one JSON document is printed on stdout and nothing else
+(output the studies or solvers print is sent to stderr).
+
+``--only`` accepts ids and shell-style patterns (``--only 'ch4.*'``).  A failed
+``workbench report`` never replaces the existing report directory.
+
+Environment
+-----------
+WORKBENCH_STUDIES_PACKAGE
+    Package (dotted name, e.g. ``tests.fake_studies``) or directory scanned for
+    studies instead of ``studies``.  The hidden option ``--studies-package`` (before
+    the command) does the same.
+WORKBENCH_TRACEBACK
+    When set to ``1``, failures (exit 1) also print the full traceback on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import sys
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from workbench.errors import WorkbenchError
+
+__all__ = ["main", "build_parser"]
+
+PROG = "workbench"
+
+
+class _UsageError(Exception):
+    """argparse found bad command-line input."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise _UsageError(f"{message} (see '{self.prog} --help')")
+
+
+class _Failed(Exception):
+    """The command could not finish; the message is printed as is (exit 1)."""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``workbench`` command."""
+    import workbench
+
+    parser = _Parser(prog=PROG, description="DMPC Workbench: Qi's Dual-Model Predictive "
+                     "Control (1997) as checkable software.")
+    parser.add_argument("--version", action="version", version=f"workbench {workbench.__version__}")
+    parser.add_argument("--studies-package", default=None, help=argparse.SUPPRESS)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser("report", help="run the thesis studies and write the report directory")
+    p.add_argument("--out", default="reports", help="report directory (default: reports)")
+    p.add_argument("--only", default=None, metavar="ID[,ID..]",
+                   help="comma-separated study ids or patterns (default: all studies)")
+    p.add_argument("--executor", default="serial", choices=("serial", "process", "dask"),
+                   help="where studies run (default: serial)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="dask scheduler address (with --executor dask)")
+    p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                   help="number of worker processes (default: CPU count)")
+    p.add_argument("--quiet", action="store_true", help="no per-study lines on stderr")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("study", help="run one study and print its results")
+    p.add_argument("id", metavar="ID", help="study id (see 'workbench list')")
+    p.add_argument("--json", action="store_true", help="print the study's results.json entry")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="also save the study's figures/ and tables/ into DIR")
+    p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("review", help="review a design described by a PLANT.toml file")
+    p.add_argument("path", metavar="PLANT.toml", help="plant / model / controller description")
+    p.add_argument("--out", default=None, metavar="DIR", help="also write DIR/review.json")
+    p.add_argument("--json", action="store_true", help="print the review as JSON")
+    p.set_defaults(func=cmd_review)
+
+    p = sub.add_parser("list", help="list the studies and their ids")
+    p.add_argument("--json", action="store_true", help="print the list as JSON")
+    p.set_defaults(func=cmd_list)
+    return parser
+
+
+# ----------------------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------------------
+
+
+def _err(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr() -> Iterator[None]:
+    """Send everything written to stdout (Python and C level) to stderr meanwhile."""
+    sys.stdout.flush()
+    saved_fd = None
+    try:
+        saved_fd = os.dup(1)
+        os.dup2(2, 1)
+    except OSError:
+        saved_fd = None
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
+        if saved_fd is not None:
+            os.dup2(saved_fd, 1)
+            os.close(saved_fd)
+
+
+def _package(args: argparse.Namespace) -> str:
+    from workbench.report.registry import resolve_package
+
+    return resolve_package(args.studies_package)
+
+
+def _print_json(doc: Any) -> None:
+    from workbench.jsonify import to_json
+
+    text = json.dumps(to_json(doc), indent=2, allow_nan=False, ensure_ascii=False)
+    sys.stdout.write(text + "\n")
+    sys.stdout.flush()
+
+
+def _first_line(text: str) -> str:
+    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    return lines[-1].strip() if lines else "error"
+
+
+# ----------------------------------------------------------------------------------------
+# commands
+# ----------------------------------------------------------------------------------------
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    """``workbench list``: one line per study, ``ID  TITLE  (SOURCE)``."""
+    from workbench.report.registry import discover
+
+    pkg = _package(args)
+    registry = discover(pkg)
+    rows = [(sid, m.TITLE, m.SOURCE) for sid, m in registry.items()]
+    if args.json:
+        _print_json([{"id": i, "title": t, "source": s} for i, t, s in rows])
+        return 0
+    if not rows:
+        _err(f"no studies registered in {pkg!r}")
+        return 0
+    width = max(len(r[0]) for r in rows)
+    for sid, title, source in rows:
+        print(f"{sid.ljust(width)}  {title}  ({source})")
+    return 0
+
+
+def _summary_line(study: Any) -> str:
+    if study.error:
+        return f"{study.id}: FAILED after {study.runtime_s:.2f} s: {_first_line(study.error)}"
+    counts = ", ".join(f"{n} {s}" for s, n in study.counts().items() if n) or "no items"
+    return f"{study.id}: {counts} ({study.runtime_s:.2f} s)"
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``workbench report``: run studies, write the report directory atomically."""
+    from workbench.parallel import check_executor
+    from workbench.report import ReportError, duplicate_item_ids, run_studies, write_report
+
+    ids = None
+    if args.only is not None:
+        ids = [s.strip() for s in args.only.split(",") if s.strip()]
+        if not ids:
+            raise WorkbenchError("--only: expected one or more study ids separated by commas")
+    if args.scheduler is not None and args.executor != "dask":
+        raise WorkbenchError("--scheduler is only used with --executor dask")
+    check_executor(args.executor, args.jobs, args.scheduler)
+    pkg = _package(args)
+    with _stdout_to_stderr():
+        results = run_studies(ids, executor=args.executor, jobs=args.jobs,
+                              scheduler=args.scheduler, package=pkg)
+    failed = [st for st in results if st.error]
+    for st in results:
+        if st.error or not args.quiet:
+            _err(_summary_line(st))
+    out = Path(args.out)
+    if failed:
+        for st in failed:
+            _err(f"--- traceback of study {st.id} ---\n{st.error.rstrip()}")
+        names = ", ".join(st.id for st in failed)
+        raise _Failed(f"study {names} raised; {out} was not replaced")
+    dups = duplicate_item_ids(results)
+    if dups:
+        raise _Failed("duplicate item ids across studies: " + "; ".join(dups)
+                      + f"; {out} was not replaced")
+    if not results:
+        _err(f"no studies registered in {pkg!r}; writing an empty report")
+    try:
+        path = write_report(results, out)
+    except ReportError as exc:
+        raise _Failed(f"{exc}; {out} was not replaced") from exc
+    if not args.quiet:
+        n = sum(len(st.items) for st in results)
+        _err(f"wrote {len(results)} studies, {n} items")
+    print(path)
+    return 0
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """``workbench study ID``: run one study, print a table (or its results.json entry)."""
+    from workbench.report import render_text, run_study
+    from workbench.report.registry import get
+
+    pkg = _package(args)
+    get(args.id, pkg)  # unknown id -> WorkbenchError before anything runs
+    with _stdout_to_stderr():
+        study = run_study(args.id, package=pkg)
+    if study.error:
+        _err(study.error.rstrip())
+        raise _Failed(f"study {study.id} raised: {_first_line(study.error)}")
+    if args.out is not None:
+        out = Path(args.out)
+        for rel, data in study.artifacts.items():
+            dest = out / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            dest.write_bytes(data)
+        if study.artifacts:
+            _err(f"saved {len(study.artifacts)} files under {out}")
+    elif study.artifacts and not args.json:
+        _err(f"({len(study.artifacts)} figure/table files not saved; use --out DIR to keep them)")
+    if args.json:
+        _print_json(study.to_dict())
+    else:
+        sys.stdout.write(render_text(study))
+    return 0
+
+
+def _fmt_leaf(value: Any) -> str:
+    from workbench.jsonify import format_value
+
+    return "none" if value is None else format_value(value)
+
+
+def _review_lines(doc: Any, indent: int = 0) -> list[str]:
+    pad = "  " * indent
+    lines: list[str] = []
+    if isinstance(doc, dict) and not (set(doc) == {"re", "im"}):
+        for key, value in doc.items():
+            if key == "checks" and isinstance(value, list):
+                lines.append(f"{pad}checks:")
+                for chk in value:
+                    if isinstance(chk, dict) and "id" in chk:
+                        detail = chk.get("detail", "")
+                        lines.append(f"{pad}  [{chk.get('status', '?')}] {chk['id']}"
+                                     + (f": {_fmt_leaf(detail)}" if detail != "" else ""))
+                    else:
+                        lines.append(f"{pad}  {_fmt_leaf(chk)}")
+            elif isinstance(value, dict) and not (set(value) == {"re", "im"}):
+                lines.append(f"{pad}{key}:")
+                lines.extend(_review_lines(value, indent + 1))
+            elif isinstance(value, list) and any(isinstance(v, dict) and set(v) != {"re", "im"}
+                                                 for v in value):
+                lines.append(f"{pad}{key}:")
+                for v in value:
+                    sub = _review_lines(v, indent + 2)
+                    if sub:
+                        sub[0] = f"{pad}  - " + sub[0].lstrip()
+                    lines.extend(sub)
+            else:
+                lines.append(f"{pad}{key}: {_fmt_leaf(value)}")
+    else:
+        lines.append(f"{pad}{_fmt_leaf(doc)}")
+    return lines
+
+
+_REVIEW_ORDER = ("plant", "model", "controller", "analyses", "checks")
+
+
+def render_review(doc: dict[str, Any]) -> str:
+    """Readable summary of a review document (plant, model, controller, analyses, checks).
+
+    Parameters
+    ----------
+    doc : dict
+        The review (already passed through ``jsonify.to_json``).
+
+    Returns
+    -------
+    str
+    """
+    if not isinstance(doc, dict):
+        return "\n".join(_review_lines(doc)) + "\n"
+    ordered = {k: doc[k] for k in _REVIEW_ORDER if k in doc}
+    ordered.update({k: v for k, v in doc.items() if k not in ordered})
+    return "\n".join(_review_lines(ordered)) + "\n"
+
+
+def cmd_review(args: argparse.Namespace) -> int:
+    """``workbench review PLANT.toml``: analyse a user's design (``workbench.review``)."""
+    from workbench.jsonify import to_json
+    from workbench.report import write_text_atomic
+
+    path = Path(args.path)
+    if not path.is_file():
+        raise WorkbenchError(f"{args.path}: no such file")
+    from workbench.review import review_file
+
+    with _stdout_to_stderr():
+        result = review_file(str(path))
+    doc = to_json(result)
+    text = json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False)
+    if args.out is not None:
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise WorkbenchError(f"--out: {out} exists and is not a directory")
+        dest = write_text_atomic(out / "review.json", text + "\n")
+        _err(f"wrote {dest}")
+    if args.json:
+        sys.stdout.write(text + "\n")
+    else:
+        sys.stdout.write(render_review(doc))
+    sys.stdout.flush()
+    return 0
+
+
+# ----------------------------------------------------------------------------------------
+# entry point
+# ----------------------------------------------------------------------------------------
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``workbench`` command.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments without the program name (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code: 0 done, 1 could not finish, 2 bad input.
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(list(argv) if argv is not None else None)
+    except _UsageError as exc:
+        _err(f"{PROG}: error: {exc}")
+        return 2
+    except SystemExit as exc:  # --help / --version
+        return exc.code if isinstance(exc.code, int) else 0
+    if getattr(args, "func", None) is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(args.func(args))
+    except WorkbenchError as exc:
+        _err(f"{PROG}: error: {_one_line(exc)}")
+        return 2
+    except _Failed as exc:
+        _err(f"{PROG}: failed: {_one_line(exc)}")
+        return 1
+    except KeyboardInterrupt:
+        _err(f"{PROG}: interrupted")
+        return 130
+    except Exception as exc:
+        if os.environ.get("WORKBENCH_TRACEBACK") == "1":
+            import traceback
+
+            traceback.print_exc(file=sys.stderr)
+        _err(f"{PROG}: failed: {type(exc).__name__}: {_one_line(exc)}")
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

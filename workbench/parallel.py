@@ -1,0 +1,153 @@
+"""Run independent tasks serially, in local processes, or on a dask cluster.
+
+:func:`map_tasks` is the one entry point: ``map_tasks(fn, items, executor=...)``
+returns ``[fn(x) for x in items]`` in the order of ``items`` whatever the executor.
+
+* ``"serial"``: in this process, one after the other.
+* ``"process"``: a :class:`concurrent.futures.ProcessPoolExecutor` with ``jobs``
+  workers (default ``os.cpu_count()``); ``fn`` and the items must be picklable
+  (top-level functions, ``functools.partial`` of them).
+* ``"dask"``: ``dask.distributed`` (optional extra ``pip install -e '.[dask]'``);
+  connects to ``scheduler`` (an address such as ``tcp://host:8786``) when given,
+  else starts a ``LocalCluster`` of ``jobs`` worker processes for the call.
+
+An exception raised by ``fn`` propagates to the caller (the first one, in item
+order, for the pools).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from typing import TypeVar
+
+from workbench.errors import WorkbenchError
+
+__all__ = ["EXECUTORS", "map_tasks", "check_executor"]
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: Executors understood by :func:`map_tasks`.
+EXECUTORS: tuple[str, ...] = ("serial", "process", "dask")
+
+DASK_MISSING = "executor 'dask' needs the optional extra: pip install -e '.[dask]'"
+
+
+def check_executor(
+    executor: str = "serial", jobs: int | None = None, scheduler: str | None = None
+) -> None:
+    """Validate the executor arguments of :func:`map_tasks`.
+
+    Parameters
+    ----------
+    executor : str
+        One of :data:`EXECUTORS`.
+    jobs : int or None
+        Number of workers, at least 1.
+    scheduler : str or None
+        Dask scheduler address; only with ``executor="dask"``.
+
+    Raises
+    ------
+    WorkbenchError
+        Naming the offending argument.
+    """
+    if executor not in EXECUTORS:
+        raise WorkbenchError(f"executor must be one of {', '.join(EXECUTORS)}; got {executor!r}")
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise WorkbenchError(f"jobs must be a positive integer; got {jobs!r}")
+    if scheduler is not None:
+        if executor != "dask":
+            raise WorkbenchError(
+                f"scheduler is only used with executor 'dask' (executor is {executor!r})"
+            )
+        if not isinstance(scheduler, str) or not scheduler.strip():
+            raise WorkbenchError(f"scheduler must be an address like tcp://host:8786; "
+                                 f"got {scheduler!r}")
+
+
+def _default_jobs(jobs: int | None, n_items: int) -> int:
+    n = jobs if jobs is not None else (os.cpu_count() or 1)
+    return max(1, min(n, n_items))
+
+
+def _map_dask(
+    fn: Callable[[T], R], items: list[T], jobs: int | None, scheduler: str | None
+) -> list[R]:
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:
+        raise WorkbenchError(DASK_MISSING) from exc
+    cluster = None
+    if scheduler is not None:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(
+            n_workers=_default_jobs(jobs, len(items)),
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+        )
+        client = Client(cluster)
+    try:
+        futures = client.map(fn, items, pure=False)
+        return list(client.gather(futures))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def map_tasks(
+    fn: Callable[[T], R],
+    items: Iterable[T],
+    executor: str = "serial",
+    jobs: int | None = None,
+    scheduler: str | None = None,
+) -> list[R]:
+    """Apply ``fn`` to every item and return the results in item order.
+
+    Parameters
+    ----------
+    fn : callable
+        Function of one argument.  For ``"process"`` and ``"dask"`` it must be
+        picklable (a module-level function or a ``functools.partial`` of one).
+    items : iterable
+        Arguments, one per task.
+    executor : {"serial", "process", "dask"}
+        Where the tasks run (see the module docstring).
+    jobs : int, optional
+        Number of worker processes (``"process"``, local ``"dask"``); default
+        ``os.cpu_count()``, never more than the number of items.
+    scheduler : str, optional
+        Address of a running dask scheduler (``executor="dask"`` only).
+
+    Returns
+    -------
+    list
+        ``[fn(x) for x in items]``.
+
+    Raises
+    ------
+    WorkbenchError
+        Unknown executor, invalid ``jobs`` / ``scheduler``, or dask requested but
+        not installed.
+    """
+    check_executor(executor, jobs, scheduler)
+    work = list(items)
+    if executor == "serial":
+        return [fn(x) for x in work]
+    if executor == "process":
+        if not work:
+            return []
+        with ProcessPoolExecutor(max_workers=_default_jobs(jobs, len(work))) as pool:
+            return list(pool.map(fn, work))
+    if not work:
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError as exc:
+            raise WorkbenchError(DASK_MISSING) from exc
+        return []
+    return _map_dask(fn, work, jobs, scheduler)

@@ -1,0 +1,81 @@
+"""Result records of the thesis studies and the generated report (DESIGN.md, "reports/").
+
+* :class:`Study` -- what a study's ``run(study)`` records into (``compare``, ``new``,
+  ``qualitative``, ``table``, ``figure``, ``log``); see :mod:`workbench.report.records`.
+* :func:`run_studies` -- run studies serially, in processes or on dask.
+* :func:`write_report` -- write ``reports/`` atomically: index.html, REPORT.md,
+  results.json, figures/*.png, tables/*.csv.
+
+Importing this package selects matplotlib's non-interactive ``Agg`` backend unless
+``MPLBACKEND`` is set or ``matplotlib.pyplot`` is already imported; figures are only
+ever saved, never shown.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+
+def _use_agg() -> None:
+    """Select matplotlib's Agg backend unless the user chose one (MPLBACKEND / pyplot)."""
+    if os.environ.get("MPLBACKEND") or "matplotlib.pyplot" in sys.modules:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+
+_use_agg()
+
+from workbench.report.records import (  # noqa: E402
+    REASONS,
+    STATUSES,
+    Item,
+    Printed,
+    Study,
+    Table,
+    classify,
+    parse_printed,
+    table_csv,
+    validate_id,
+)
+from workbench.report.render import (  # noqa: E402
+    render_html,
+    render_markdown,
+    render_text,
+    results_document,
+    status_counts,
+)
+from workbench.report.runner import (  # noqa: E402
+    duplicate_item_ids,
+    run_studies,
+    run_study,
+    select_ids,
+)
+from workbench.report.writer import ReportError, write_report, write_text_atomic  # noqa: E402
+
+__all__ = [
+    "REASONS",
+    "STATUSES",
+    "Item",
+    "Printed",
+    "Study",
+    "Table",
+    "classify",
+    "parse_printed",
+    "table_csv",
+    "validate_id",
+    "render_html",
+    "render_markdown",
+    "render_text",
+    "results_document",
+    "status_counts",
+    "duplicate_item_ids",
+    "run_studies",
+    "run_study",
+    "select_ids",
+    "ReportError",
+    "write_report",
+    "write_text_atomic",
+]

@@ -1,0 +1,800 @@
+"""Result records of the thesis studies: printed values, items, tables, figures.
+
+A study module (``studies/ch4_*.py``) receives a :class:`Study` and records what it
+computed::
+
+    study.compare("ch4.table4_1.M2.cond", thesis="41.97", computed=41.9712,
+                  quantity="cond(A)", params={"P": 20, "M": 2},
+                  if_differs="numerical-artifact", note="...")
+    study.new("ch4.table4_1.M2.pole_exact", 0.80 + 0.01j, quantity="dominant exact pole")
+    study.qualitative("ch4.fig4_1.shape", passed=True, quantity="...", note="evidence ...")
+    study.table("table4_1", columns=["M", "cond"], rows=[[1, 1.0], [2, 41.97]])
+    study.figure("fig4_1", fig)
+    study.log("free text shown under the study")
+
+Status rule of :meth:`Study.compare` (DESIGN.md, "Item status"): the published
+value is parsed *with its printed precision* (:func:`parse_printed`); the item is
+
+* ``match`` when ``|computed - thesis|`` is at most half a unit of the last printed
+  digit (per component for complex values; plus a ``1e-12`` relative slack),
+* ``close`` when not a match but ``|computed - thesis| / |thesis| <= 1 %``
+  (absolute ``0.01`` when the thesis value is zero),
+* ``differs`` otherwise; its note then starts with the reason
+  (:data:`REASONS`) followed by ``": "`` and the caller's note.
+
+Study objects are picklable (they keep the PNG / CSV bytes, never figure objects),
+so they can be returned from worker processes or dask workers.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import numbers
+import re
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from decimal import Decimal
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.errors import WorkbenchError
+from workbench.jsonify import format_number
+
+__all__ = [
+    "REASONS",
+    "STATUSES",
+    "STATUS_RANK",
+    "ID_PATTERN",
+    "Printed",
+    "Item",
+    "Table",
+    "Study",
+    "parse_printed",
+    "classify",
+    "validate_id",
+]
+
+#: Reasons a ``differs`` item may give (DESIGN.md, "Item status").
+REASONS: tuple[str, ...] = (
+    "numerical-artifact",
+    "ocr",
+    "unspecified-in-thesis",
+    "thesis-error",
+    "unexplained",
+)
+
+#: Every item status, in the order the report lists them.
+STATUSES: tuple[str, ...] = (
+    "match",
+    "close",
+    "differs",
+    "qualitative-pass",
+    "qualitative-fail",
+    "new",
+)
+
+#: Order of the comparison statuses, best first (used for monotonicity checks).
+STATUS_RANK: dict[str, int] = {"match": 0, "close": 1, "differs": 2}
+
+#: Item and study ids: lower-case words separated by dots; parameters may be written
+#: as in the thesis (``ch4.table4_1.M2.cond``), so upper-case letters are allowed
+#: after the first character.
+ID_PATTERN = re.compile(r"^[a-z0-9][A-Za-z0-9_.+\-]*$")
+
+_NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+\-]*$")
+
+#: Relative slack added to the half-unit tolerance (floating-point round-off).
+REL_SLACK = 1e-12
+#: Relative difference below which a non-matching value is ``close``.
+CLOSE_REL = 0.01
+#: Absolute difference for ``close`` when the thesis value is zero.
+CLOSE_ABS = 0.01
+#: Resolution of saved figures.
+FIGURE_DPI = 110
+
+
+def validate_id(value: Any, what: str = "id") -> str:
+    """Check an item / study id against :data:`ID_PATTERN`.
+
+    Parameters
+    ----------
+    value : Any
+        The candidate id.
+    what : str
+        Name of the argument, used in the error message.
+
+    Returns
+    -------
+    str
+        ``value`` unchanged.
+
+    Raises
+    ------
+    WorkbenchError
+        If ``value`` is not a string matching ``^[a-z0-9][A-Za-z0-9_.+-]*$``.
+    """
+    if not isinstance(value, str) or not ID_PATTERN.match(value):
+        raise WorkbenchError(
+            f"{what} must be a string like 'ch4.table4_1.M2.cond' (letters, digits, "
+            f"'_', '.', '+', '-', starting with a lower-case letter or digit); got {value!r}"
+        )
+    return value
+
+
+def _validate_name(value: Any, what: str) -> str:
+    if not isinstance(value, str) or not _NAME_PATTERN.match(value):
+        raise WorkbenchError(
+            f"{what} must be a file-name-safe string (letters, digits, '_', '.', '+', '-'); "
+            f"got {value!r}"
+        )
+    return value
+
+
+# ----------------------------------------------------------------------------------------
+# Printed values
+# ----------------------------------------------------------------------------------------
+
+_NUM = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
+_REAL_RE = re.compile(rf"^[+-]?{_NUM}$")
+_COMPLEX_RE = re.compile(rf"^(?P<re>[+-]?{_NUM})?(?P<im>[+-]?{_NUM})?[jJi]$")
+_TIMES_TEN_RE = re.compile(r"(?P<m>[+-]?(?:\d+(?:\.\d*)?|\.\d+))(?:x|\*|×|·)10\^?(?P<e>[+-]?\d+)")
+_INF_WORDS = {"inf": math.inf, "+inf": math.inf, "-inf": -math.inf, "infinity": math.inf,
+              "+infinity": math.inf, "-infinity": -math.inf, "∞": math.inf, "+∞": math.inf,
+              "-∞": -math.inf}
+
+
+@dataclass(frozen=True)
+class Printed:
+    """A published value as printed in the thesis, with the precision it was printed to.
+
+    Attributes
+    ----------
+    value : int, float or complex
+        The parsed value (an int when printed as an integer).
+    tol : tuple of float
+        Half a unit of the last printed digit: ``(tol,)`` for a real value,
+        ``(tol_re, tol_im)`` for a complex value (each component its own).
+    text : str
+        The text as given (after whitespace removal).
+    """
+
+    value: int | float | complex
+    tol: tuple[float, ...]
+    text: str
+
+    @property
+    def is_complex(self) -> bool:
+        """Whether the printed value has an imaginary part."""
+        return isinstance(self.value, complex)
+
+
+def _parse_real(text: str) -> tuple[float, float]:
+    """Parse a real number in fixed or scientific notation -> (value, half unit)."""
+    mantissa, _, exponent = text.lower().partition("e")
+    exp = int(exponent) if exponent else 0
+    _, _, frac = mantissa.partition(".")
+    decimals = len(frac)
+    return float(text), 0.5 * 10.0 ** (exp - decimals)
+
+
+def parse_printed(thesis: Any) -> Printed:
+    """Parse a published value and its printed precision.
+
+    Parameters
+    ----------
+    thesis : str, int, float, complex, Decimal or numpy scalar
+        The value as printed in the thesis, preferably as a string: ``"41.97"``,
+        ``"7.44e14"`` (also ``"7.44 x 10^14"``), ``"0.928+0.0973j"``,
+        ``"-0.2428+0.0073j"``, ``"inf"``.  For fixed notation the precision is the
+        number of printed decimals; in scientific notation it is the mantissa's last
+        digit (``"7.44e14"`` -> ``0.005e14``).  A Python int / float / complex takes
+        its printed precision from ``repr`` (``41.97`` -> 2 decimals; note that
+        ``7.44e14`` as a float prints as ``744000000000000.0``: pass a string to
+        keep the published precision).
+
+    Returns
+    -------
+    Printed
+        Value and tolerance (half a unit of the last printed digit, per component
+        for complex values; a missing real part of ``"0.5j"`` gets the imaginary
+        part's tolerance).
+
+    Raises
+    ------
+    WorkbenchError
+        If ``thesis`` is not a number or a string that reads as one (percentages
+        are rejected: convert them in the study).
+    """
+    if isinstance(thesis, bool | np.bool_) or thesis is None:
+        raise WorkbenchError(f"thesis must be a number or a numeric string; got {thesis!r}")
+    if isinstance(thesis, np.generic):
+        thesis = thesis.item()
+    if isinstance(thesis, Decimal):
+        text = str(thesis)
+    elif isinstance(thesis, Fraction):
+        raise WorkbenchError("thesis must be given as printed (a string); got a Fraction")
+    elif isinstance(thesis, numbers.Integral):
+        text = str(int(thesis))
+    elif isinstance(thesis, numbers.Real):
+        text = repr(float(thesis))
+    elif isinstance(thesis, numbers.Complex):
+        text = repr(complex(thesis))
+    elif isinstance(thesis, str):
+        text = thesis
+    else:
+        raise WorkbenchError(
+            f"thesis must be a number or a numeric string; got {type(thesis).__name__}"
+        )
+
+    s = "".join(text.split()).replace("−", "-").replace("–", "-")
+    if s.startswith("(") and s.endswith(")"):
+        s = s[1:-1]
+    if s.endswith("%"):
+        raise WorkbenchError(
+            f"thesis {text!r}: a percentage; pass the plain number (e.g. '95.93') and "
+            "compare it with the computed value in the same unit"
+        )
+    s = _TIMES_TEN_RE.sub(lambda m: f"{m['m']}e{m['e']}", s)
+    low = s.lower()
+    if low in _INF_WORDS:
+        return Printed(_INF_WORDS[low], (0.0,), s)
+    if _REAL_RE.match(s):
+        value, tol = _parse_real(s)
+        if s.lstrip("+-").isdigit():  # printed as an integer: keep it an int
+            return Printed(int(s), (tol,), s)
+        return Printed(value, (tol,), s)
+    m = _COMPLEX_RE.match(s)
+    if m and m["im"] is not None and (m["re"] is None or m["im"][0] in "+-"):
+        im_val, im_tol = _parse_real(m["im"])
+        if m["re"] is not None:
+            re_val, re_tol = _parse_real(m["re"])
+        else:
+            re_val, re_tol = 0.0, im_tol
+        return Printed(complex(re_val, im_val), (re_tol, im_tol), s)
+    if m and m["im"] is None and m["re"] is not None:  # "0.5j": the regex put it in "re"
+        im_val, im_tol = _parse_real(m["re"])
+        return Printed(complex(0.0, im_val), (im_tol, im_tol), s)
+    raise WorkbenchError(
+        f"thesis {text!r} does not read as a number (expected e.g. '41.97', '7.44e14', "
+        "'0.928+0.0973j' or 'inf')"
+    )
+
+
+def _as_number(value: Any, what: str) -> int | float | complex:
+    """Convert a computed value to a Python float or complex (None is handled by callers)."""
+    if isinstance(value, np.ndarray) and value.size == 1:
+        value = value.reshape(()).item()
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bool):
+        raise WorkbenchError(f"{what} must be a number; got a bool ({value!r})")
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        return float(value)
+    if isinstance(value, numbers.Complex):
+        return complex(value)
+    raise WorkbenchError(f"{what} must be a number (float, int, complex); got {value!r}")
+
+
+def classify(thesis: Printed, computed: int | float | complex | None) -> str:
+    """Status of a computed value against a printed thesis value.
+
+    Parameters
+    ----------
+    thesis : Printed
+        The published value with its printed precision (:func:`parse_printed`).
+    computed : int, float, complex or None
+        The computed value; ``None`` (could not be computed) and NaN give ``differs``.
+
+    Returns
+    -------
+    str
+        ``"match"``, ``"close"`` or ``"differs"`` (see the module docstring).
+        Infinite values match only an equal infinity; finite vs infinite differs.
+        A real thesis value compared with a complex computed value is treated as
+        having imaginary part 0 with the real part's tolerance.
+    """
+    if computed is None:
+        return "differs"
+    c = complex(computed)
+    t = complex(thesis.value)
+    if any(math.isnan(x) for x in (c.real, c.imag, t.real, t.imag)):
+        return "differs"
+    if not all(math.isfinite(x) for x in (c.real, c.imag, t.real, t.imag)):
+        return "match" if c == t else "differs"
+    tol_re = thesis.tol[0]
+    tol_im = thesis.tol[1] if len(thesis.tol) > 1 else thesis.tol[0]
+    slack = REL_SLACK * abs(t)
+    if abs(c.real - t.real) <= tol_re + slack and abs(c.imag - t.imag) <= tol_im + slack:
+        return "match"
+    diff = abs(c - t)
+    if t == 0:
+        return "close" if diff <= CLOSE_ABS else "differs"
+    return "close" if diff / abs(t) <= CLOSE_REL else "differs"
+
+
+# ----------------------------------------------------------------------------------------
+# Records
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass
+class Item:
+    """One recorded quantity of a study (one row of the report).
+
+    Attributes
+    ----------
+    id : str
+        Result id, ``ch<chapter>.<artifact>.<row>.<quantity>``.
+    quantity : str
+        What is compared, e.g. ``"cond(A)"``.
+    params : dict
+        Parameters of the row, written as in the thesis (``{"P": 20, "M": 2}``).
+    thesis : float, complex or None
+        Parsed published value (``None`` for ``new`` and qualitative items).
+    thesis_text : str or None
+        The published value as printed.
+    computed : Any
+        The computed value (a number for comparisons; anything JSON-able for ``new``;
+        ``None`` when it could not be computed; ``True`` / ``False`` for qualitative).
+    status : str
+        One of :data:`STATUSES`.
+    note : str
+        For ``differs``: ``"<reason>: <note>"``; otherwise the caller's note.
+    """
+
+    id: str
+    quantity: str
+    params: dict[str, Any]
+    thesis: int | float | complex | None
+    thesis_text: str | None
+    computed: Any
+    status: str
+    note: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """The item's ``results.json`` entry (raw values; apply ``jsonify.to_json``)."""
+        return {
+            "id": self.id,
+            "quantity": self.quantity,
+            "params": dict(self.params),
+            "thesis": self.thesis,
+            "computed": self.computed,
+            "status": self.status,
+            "note": self.note,
+        }
+
+
+@dataclass
+class Table:
+    """A table produced by a study: saved as ``tables/<name>.csv``, rendered in the report.
+
+    Attributes
+    ----------
+    name : str
+        File stem (``table4_1``).
+    columns : list of str
+        Column headers.
+    rows : list of list
+        Cell values (numbers, complex, strings, None).
+    title : str or None
+        Caption shown in the report.
+    path : str
+        Path relative to the report root, ``tables/<name>.csv``.
+    """
+
+    name: str
+    columns: list[str]
+    rows: list[list[Any]]
+    title: str | None
+    path: str
+
+
+def _csv_cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        return repr(float(value))
+    if isinstance(value, numbers.Complex):
+        z = complex(value)
+        sign = "-" if math.copysign(1.0, z.imag) < 0 else "+"
+        return f"{z.real!r}{sign}{abs(z.imag)!r}j"
+    return str(value)
+
+
+def table_csv(columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """CSV text of a table: floats with ``repr``, complex as ``a+bj``, None empty.
+
+    Parameters
+    ----------
+    columns : sequence of str
+        Header row.
+    rows : sequence of sequences
+        Cell values.
+
+    Returns
+    -------
+    str
+        The CSV document (``\\n`` line endings).
+    """
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow([str(c) for c in columns])
+    for row in rows:
+        writer.writerow([_csv_cell(v) for v in row])
+    return buf.getvalue()
+
+
+def _check_reason(if_differs: Any) -> str:
+    if if_differs not in REASONS:
+        raise WorkbenchError(
+            f"if_differs must be one of {', '.join(REASONS)}; got {if_differs!r}"
+        )
+    return if_differs
+
+
+def _differs_note(reason: str, note: str, default: str) -> str:
+    if note.startswith(f"{reason}:"):
+        return note
+    return f"{reason}: {note or default}"
+
+
+class Study:
+    """Collector handed to a study's ``run(study)``: items, tables, figures, log.
+
+    Parameters
+    ----------
+    id : str
+        Study id (the module's ``ID``, e.g. ``"ch4.table4_1"``).
+    title : str
+        The module's ``TITLE``.
+    source : str
+        Where the thesis prints it (the module's ``SOURCE``, e.g. ``"Table 4.1, p. 58"``).
+    scratch : str or Path or None
+        Directory where figures (``figures/<name>.png``) and tables
+        (``tables/<name>.csv``) are saved; a temporary directory is created on first
+        use when ``None``.
+
+    Attributes
+    ----------
+    items : list of Item
+    tables : list of Table
+    figures : list of str
+        Saved figures, relative to the report root (``"figures/fig4_1.png"``).
+    paragraphs : list of str
+        Free text recorded with :meth:`log`.
+    artifacts : dict of str to bytes
+        File contents by report-relative path (``figures/*.png``, ``tables/*.csv``);
+        the report writer writes these, so a Study computed on another machine
+        carries its figures with it.
+    runtime_s : float or None
+        Wall time of ``run`` (set by the runner).
+    error : str or None
+        Traceback text when ``run`` raised (set by the runner).
+    """
+
+    def __init__(
+        self, id: str, title: str, source: str, scratch: str | Path | None = None
+    ) -> None:
+        self.id = validate_id(id, "study ID")
+        self.title = str(title)
+        self.source = str(source)
+        self.scratch: Path | None = Path(scratch) if scratch is not None else None
+        self.items: list[Item] = []
+        self.tables: list[Table] = []
+        self.figures: list[str] = []
+        self.paragraphs: list[str] = []
+        self.artifacts: dict[str, bytes] = {}
+        self.runtime_s: float | None = None
+        self.error: str | None = None
+        self._ids: set[str] = set()
+
+    def __repr__(self) -> str:
+        return (
+            f"Study({self.id!r}, items={len(self.items)}, tables={len(self.tables)}, "
+            f"figures={len(self.figures)}, error={'yes' if self.error else 'no'})"
+        )
+
+    # -- items ---------------------------------------------------------------------------
+
+    def _add(self, item: Item) -> Item:
+        if item.id in self._ids:
+            raise WorkbenchError(f"study {self.id}: duplicate item id {item.id!r}")
+        self._ids.add(item.id)
+        self.items.append(item)
+        return item
+
+    @staticmethod
+    def _params(params: Mapping[str, Any] | None) -> dict[str, Any]:
+        if params is None:
+            return {}
+        if not isinstance(params, Mapping):
+            raise WorkbenchError(f"params must be a mapping (dict); got {type(params).__name__}")
+        return {str(k): v for k, v in params.items()}
+
+    def compare(
+        self,
+        id: str,
+        thesis: Any,
+        computed: Any,
+        *,
+        quantity: str = "",
+        params: Mapping[str, Any] | None = None,
+        if_differs: str = "unexplained",
+        note: str = "",
+    ) -> Item:
+        """Record a computed value beside the value the thesis prints.
+
+        Parameters
+        ----------
+        id : str
+            Unique result id (``ch4.table4_1.M2.cond``).
+        thesis : str, int, float, complex or None
+            The published value as printed (see :func:`parse_printed`); ``None``
+            records a ``new`` item.
+        computed : float, int, complex, numpy scalar or None
+            The computed value; ``None`` means it could not be computed (status
+            ``differs``; say why in ``note``).
+        quantity : str
+            What the number is (``"cond(A)"``).
+        params : mapping, optional
+            Parameters of the row as written in the thesis.
+        if_differs : str
+            Reason recorded when the status is ``differs``; one of :data:`REASONS`.
+        note : str
+            Explanation; for ``differs`` it is prefixed with ``"<if_differs>: "``.
+
+        Returns
+        -------
+        Item
+            The recorded item (its ``status`` is ``match``, ``close``, ``differs``
+            or ``new``).
+
+        Raises
+        ------
+        WorkbenchError
+            Invalid id, duplicate id, invalid reason, unreadable thesis value, or a
+            computed value that is not a number.
+        """
+        validate_id(id, "item id")
+        reason = _check_reason(if_differs)
+        params_d = self._params(params)
+        note = str(note or "")
+        if thesis is None:
+            return self.new(id, computed, quantity=quantity, params=params_d, note=note,
+                            if_missing=reason)
+        printed = parse_printed(thesis)
+        value = None if computed is None else _as_number(computed, "computed")
+        status = classify(printed, value)
+        if status == "differs":
+            if value is None:
+                default = "could not be computed"
+            else:
+                default = f"computed {format_number(value)} vs thesis {printed.text}"
+                t = abs(complex(printed.value))
+                if math.isfinite(t) and t > 0 and math.isfinite(abs(complex(value))):
+                    rel = abs(complex(value) - complex(printed.value)) / t
+                    default += f" (relative difference {rel:.3g})"
+            note = _differs_note(reason, note, default)
+        return self._add(
+            Item(id, str(quantity), params_d, printed.value, printed.text, value, status, note)
+        )
+
+    def new(
+        self,
+        id: str,
+        computed: Any,
+        *,
+        quantity: str = "",
+        params: Mapping[str, Any] | None = None,
+        note: str = "",
+        if_missing: str = "unexplained",
+    ) -> Item:
+        """Record a quantity the thesis does not print (status ``new``).
+
+        Parameters
+        ----------
+        id : str
+            Unique result id.
+        computed : Any
+            The computed value (number, vector, anything ``jsonify.to_json`` takes).
+            ``None`` (could not be computed) gives status ``differs`` with reason
+            ``if_missing``.
+        quantity, params, note
+            As in :meth:`compare`.
+        if_missing : str
+            Reason used when ``computed`` is ``None``; one of :data:`REASONS`.
+
+        Returns
+        -------
+        Item
+        """
+        validate_id(id, "item id")
+        reason = _check_reason(if_missing)
+        params_d = self._params(params)
+        note = str(note or "")
+        if isinstance(computed, np.generic):
+            computed = computed.item()
+        status = "new"
+        if computed is None:
+            status = "differs"
+            note = _differs_note(reason, note, "could not be computed")
+        return self._add(Item(id, str(quantity), params_d, None, None, computed, status, note))
+
+    def qualitative(
+        self,
+        id: str,
+        passed: bool,
+        *,
+        quantity: str = "",
+        params: Mapping[str, Any] | None = None,
+        note: str = "",
+    ) -> Item:
+        """Record a claim about a figure's shape (``qualitative-pass`` / ``qualitative-fail``).
+
+        Parameters
+        ----------
+        id : str
+            Unique result id (``ch4.fig4_1.shape``).
+        passed : bool
+            Whether the measured evidence supports the claim.
+        quantity : str
+            The claim.
+        params : mapping, optional
+            Parameters.
+        note : str
+            The measured evidence.
+
+        Returns
+        -------
+        Item
+        """
+        validate_id(id, "item id")
+        if not isinstance(passed, bool | np.bool_):
+            raise WorkbenchError(f"passed must be True or False; got {passed!r}")
+        status = "qualitative-pass" if bool(passed) else "qualitative-fail"
+        return self._add(
+            Item(id, str(quantity), self._params(params), None, None, bool(passed), status,
+                 str(note or ""))
+        )
+
+    def item(self, id: str) -> Item:
+        """The recorded item with this id (``KeyError`` if absent)."""
+        for it in self.items:
+            if it.id == id:
+                return it
+        raise KeyError(id)
+
+    def counts(self) -> dict[str, int]:
+        """Number of items per status (every status in :data:`STATUSES`, zeros included)."""
+        out = dict.fromkeys(STATUSES, 0)
+        for it in self.items:
+            out[it.status] = out.get(it.status, 0) + 1
+        return out
+
+    # -- artifacts -----------------------------------------------------------------------
+
+    def _scratch_dir(self) -> Path:
+        if self.scratch is None:
+            self.scratch = Path(tempfile.mkdtemp(prefix="workbench-study-"))
+        return self.scratch
+
+    def _save(self, rel: str, data: bytes) -> None:
+        if rel in self.artifacts:
+            raise WorkbenchError(f"study {self.id}: {rel} recorded twice")
+        path = self._scratch_dir() / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+        self.artifacts[rel] = data
+
+    def table(
+        self,
+        name: str,
+        columns: Sequence[str],
+        rows: Sequence[Sequence[Any]],
+        title: str | None = None,
+    ) -> Table:
+        """Record a table: written to ``<scratch>/tables/<name>.csv`` and shown in the report.
+
+        Parameters
+        ----------
+        name : str
+            File stem (``table4_1``).
+        columns : sequence of str
+            Column headers.
+        rows : sequence of sequences
+            One sequence per row, each as long as ``columns``.  Floats are written
+            with ``repr``, complex numbers as ``a+bj``.
+        title : str, optional
+            Caption.
+
+        Returns
+        -------
+        Table
+        """
+        _validate_name(name, "table name")
+        cols = [str(c) for c in columns]
+        body = [list(r) for r in rows]
+        for i, r in enumerate(body):
+            if len(r) != len(cols):
+                raise WorkbenchError(
+                    f"table {name}: row {i} has {len(r)} cells, expected {len(cols)} (columns)"
+                )
+        rel = f"tables/{name}.csv"
+        self._save(rel, table_csv(cols, body).encode("utf-8"))
+        tab = Table(name, cols, body, None if title is None else str(title), rel)
+        self.tables.append(tab)
+        return tab
+
+    def figure(self, name: str, fig: Any) -> str:
+        """Save a matplotlib figure as ``<scratch>/figures/<name>.png`` (dpi 110) and close it.
+
+        Parameters
+        ----------
+        name : str
+            File stem, ``fig<chapter>_<number>`` (``fig4_1``); a trailing ``.png`` is
+            dropped.
+        fig : matplotlib.figure.Figure
+            The figure; it is closed after saving.
+
+        Returns
+        -------
+        str
+            The path relative to the report root, ``"figures/<name>.png"``.
+        """
+        if isinstance(name, str) and name.endswith(".png"):
+            name = name[: -len(".png")]
+        _validate_name(name, "figure name")
+        if not hasattr(fig, "savefig"):
+            raise WorkbenchError(f"fig must be a matplotlib Figure; got {type(fig).__name__}")
+        rel = f"figures/{name}.png"
+        buf = io.BytesIO()
+        try:
+            fig.savefig(buf, format="png", dpi=FIGURE_DPI)
+        finally:
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+        self._save(rel, buf.getvalue())
+        self.figures.append(rel)
+        return rel
+
+    def log(self, text: str) -> None:
+        """Add a paragraph of free text shown under the study in the report."""
+        self.paragraphs.append(str(text))
+
+    # -- serialization -------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        """The study's ``results.json`` entry (raw values; apply ``jsonify.to_json``).
+
+        Returns
+        -------
+        dict
+            ``id``, ``title``, ``source``, ``runtime_s``, ``items``, ``figures``,
+            ``tables`` (names) and ``log`` (paragraphs).
+        """
+        return {
+            "id": self.id,
+            "title": self.title,
+            "source": self.source,
+            "runtime_s": self.runtime_s,
+            "items": [it.to_dict() for it in self.items],
+            "figures": list(self.figures),
+            "tables": [t.name for t in self.tables],
+            "log": list(self.paragraphs),
+        }
+

@@ -1,0 +1,368 @@
+"""Render study records as results.json, a self-contained HTML page, Markdown and text."""
+
+from __future__ import annotations
+
+import base64
+import html
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from workbench.jsonify import format_value, to_json
+from workbench.report.records import STATUSES, Item, Study, Table
+
+__all__ = [
+    "results_document",
+    "status_counts",
+    "render_html",
+    "render_markdown",
+    "render_text",
+    "format_params",
+]
+
+_STATUS_COLOURS = {
+    "match": ("#d7f0dc", "#1e6b34"),
+    "close": ("#fff1c2", "#7a5a00"),
+    "differs": ("#f9d3d3", "#8a1c1c"),
+    "qualitative-pass": ("#d5ecf5", "#15566e"),
+    "qualitative-fail": ("#f3c9e0", "#7d1650"),
+    "new": ("#e6e6ec", "#3c3c4a"),
+}
+
+_CSS = """
+body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto;
+       max-width: 1200px; padding: 0 1em; color: #222; line-height: 1.4; }
+h1 { font-size: 1.7em; margin-bottom: 0.2em; }
+h2 { font-size: 1.3em; margin-top: 2.2em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
+h3 { font-size: 1.05em; margin-top: 1.4em; }
+table { border-collapse: collapse; margin: 0.6em 0 1em 0; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.55em; text-align: left; vertical-align: top; }
+th { background: #f2f2f5; }
+td.num { font-family: "SFMono-Regular", Consolas, monospace; text-align: right;
+         white-space: nowrap; }
+td.id { font-family: "SFMono-Regular", Consolas, monospace; white-space: nowrap; }
+.status { font-weight: 600; white-space: nowrap; border-radius: 3px; padding: 0.05em 0.4em; }
+.meta { color: #555; font-size: 0.92em; }
+figure { margin: 1em 0; }
+figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { color: #555; font-size: 0.9em; }
+p.log { white-space: pre-wrap; }
+"""
+
+
+def format_params(params: Mapping[str, Any]) -> str:
+    """``{"P": 20, "M": 2}`` -> ``"P=20, M=2"`` (numbers to ~6 significant digits)."""
+    return ", ".join(f"{k}={format_value(v)}" for k, v in params.items())
+
+
+def status_counts(studies: Sequence[Study]) -> dict[str, int]:
+    """Items per status over all studies (every status of :data:`STATUSES` present)."""
+    out = dict.fromkeys(STATUSES, 0)
+    for st in studies:
+        for status, n in st.counts().items():
+            out[status] = out.get(status, 0) + n
+    return out
+
+
+def results_document(studies: Sequence[Study]) -> dict[str, Any]:
+    """The ``results.json`` document (DESIGN.md schema), already JSON-safe.
+
+    Parameters
+    ----------
+    studies : sequence of Study
+
+    Returns
+    -------
+    dict
+        ``{"workbench_version": ..., "studies": [...], "claims": []}`` passed through
+        :func:`workbench.jsonify.to_json`.
+    """
+    import workbench
+
+    return to_json(
+        {
+            "workbench_version": workbench.__version__,
+            "studies": [st.to_dict() for st in studies],
+            "claims": [],
+        }
+    )
+
+
+def _thesis_cell(item: Item) -> str:
+    return item.thesis_text if item.thesis_text is not None else ""
+
+
+def _computed_cell(item: Item) -> str:
+    if item.status.startswith("qualitative"):
+        return "yes" if item.computed else "no"
+    return format_value(item.computed)
+
+
+# ----------------------------------------------------------------------------------------
+# HTML
+# ----------------------------------------------------------------------------------------
+
+
+def _e(text: Any) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _status_html(status: str) -> str:
+    bg, fg = _STATUS_COLOURS.get(status, ("#eee", "#222"))
+    return f'<span class="status" style="background:{bg};color:{fg}">{_e(status)}</span>'
+
+
+def _is_numeric_text(text: str) -> bool:
+    t = text.replace("e", "").replace("j", "").replace("+", "").replace("-", "").replace(".", "")
+    return bool(t) and t.isdigit()
+
+
+def _table_html(table: Table) -> str:
+    parts = []
+    if table.title:
+        parts.append(f"<h3>{_e(table.title)}</h3>")
+    parts.append(f'<p class="meta">Table <code>{_e(table.name)}</code> '
+                 f'(<code>{_e(table.path)}</code>)</p>')
+    parts.append("<table><thead><tr>")
+    parts.extend(f"<th>{_e(c)}</th>" for c in table.columns)
+    parts.append("</tr></thead><tbody>")
+    for row in table.rows:
+        parts.append("<tr>")
+        for v in row:
+            text = format_value(v)
+            cls = ' class="num"' if _is_numeric_text(text) else ""
+            parts.append(f"<td{cls}>{_e(text)}</td>")
+        parts.append("</tr>")
+    parts.append("</tbody></table>")
+    return "".join(parts)
+
+
+def _summary_html(studies: Sequence[Study]) -> str:
+    counts = status_counts(studies)
+    total = sum(counts.values())
+    parts = ["<h2>Summary</h2>", "<table><thead><tr><th>study</th><th>title</th><th>source</th>"]
+    parts.extend(f"<th>{_status_html(s)}</th>" for s in STATUSES)
+    parts.append("<th>runtime</th></tr></thead><tbody>")
+    for st in studies:
+        c = st.counts()
+        parts.append(
+            f'<tr><td class="id"><a href="#{_e(st.id)}">{_e(st.id)}</a></td>'
+            f"<td>{_e(st.title)}</td><td>{_e(st.source)}</td>"
+        )
+        parts.extend(f'<td class="num">{c[s] or ""}</td>' for s in STATUSES)
+        parts.append(f'<td class="num">{_runtime(st)}</td></tr>')
+    parts.append(f'<tr><th colspan="3">all studies ({total} items)</th>')
+    parts.extend(f'<th class="num">{counts[s]}</th>' for s in STATUSES)
+    parts.append("<th></th></tr></tbody></table>")
+    return "".join(parts)
+
+
+def _runtime(st: Study) -> str:
+    return "" if st.runtime_s is None else f"{st.runtime_s:.2f} s"
+
+
+def _study_html(st: Study, artifacts: Mapping[str, bytes]) -> str:
+    parts = [
+        f'<section id="{_e(st.id)}">',
+        f"<h2>{_e(st.id)} &mdash; {_e(st.title)}</h2>",
+        f'<p class="meta">Source: {_e(st.source)} &middot; runtime {_runtime(st)}</p>',
+    ]
+    if st.items:
+        parts.append(
+            "<table><thead><tr><th>item</th><th>quantity</th><th>params</th><th>thesis</th>"
+            "<th>computed</th><th>status</th><th>note</th></tr></thead><tbody>"
+        )
+        for it in st.items:
+            parts.append(
+                f'<tr><td class="id">{_e(it.id)}</td><td>{_e(it.quantity)}</td>'
+                f"<td>{_e(format_params(it.params))}</td>"
+                f'<td class="num">{_e(_thesis_cell(it))}</td>'
+                f'<td class="num">{_e(_computed_cell(it))}</td>'
+                f"<td>{_status_html(it.status)}</td><td>{_e(it.note)}</td></tr>"
+            )
+        parts.append("</tbody></table>")
+    for table in st.tables:
+        parts.append(_table_html(table))
+    for rel in st.figures:
+        data = artifacts.get(rel)
+        if data is None:
+            data = st.artifacts.get(rel)
+        name = rel.rsplit("/", 1)[-1]
+        if data is None:
+            parts.append(f"<p>(figure {_e(rel)} missing)</p>")
+            continue
+        uri = "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+        parts.append(
+            f'<figure><img alt="{_e(name)}" src="{uri}">'
+            f"<figcaption>{_e(rel)}</figcaption></figure>"
+        )
+    for para in st.paragraphs:
+        parts.append(f'<p class="log">{_e(para)}</p>')
+    parts.append("</section>")
+    return "\n".join(parts)
+
+
+def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None = None) -> str:
+    """A self-contained HTML page: summary, then every study with items, tables, figures.
+
+    Parameters
+    ----------
+    studies : sequence of Study
+    artifacts : mapping of str to bytes, optional
+        Figure bytes by report-relative path; defaults to each study's own
+        ``artifacts``.
+
+    Returns
+    -------
+    str
+        The page (inline CSS, figures embedded as ``data:image/png;base64`` URIs).
+    """
+    import workbench
+
+    artifacts = artifacts or {}
+    head = (
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+        "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
+        "<title>DMPC Workbench report</title>"
+        f"<style>{_CSS}</style></head><body>"
+    )
+    intro = (
+        "<h1>DMPC Workbench report</h1>"
+        f'<p class="meta">Dual-Model Predictive Control (K. Z. Qi, 1997), recomputed. '
+        f"workbench {_e(workbench.__version__)} &middot; {len(studies)} studies. Status: "
+        "<b>match</b> equal to the printed precision; <b>close</b> within 1&nbsp;%; "
+        "<b>differs</b> (the note says why); <b>qualitative-pass/fail</b> a claim about a "
+        "figure's shape; <b>new</b> a quantity the thesis does not print.</p>"
+    )
+    body = [head, intro, _summary_html(studies)]
+    body.extend(_study_html(st, artifacts) for st in studies)
+    body.append("</body></html>\n")
+    return "\n".join(body)
+
+
+# ----------------------------------------------------------------------------------------
+# Markdown
+# ----------------------------------------------------------------------------------------
+
+
+def _md(text: Any) -> str:
+    s = str(text).replace("\\", "\\\\").replace("|", "\\|")
+    return " ".join(s.splitlines())
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    lines = ["| " + " | ".join(_md(h) for h in header) + " |",
+             "|" + "|".join("---" for _ in header) + "|"]
+    lines.extend("| " + " | ".join(_md(c) for c in row) + " |" for row in rows)
+    return lines
+
+
+def render_markdown(studies: Sequence[Study]) -> str:
+    """The report in Markdown (figures linked as ``figures/<name>.png``).
+
+    Parameters
+    ----------
+    studies : sequence of Study
+
+    Returns
+    -------
+    str
+    """
+    import workbench
+
+    counts = status_counts(studies)
+    lines = [
+        "# DMPC Workbench report",
+        "",
+        f"Dual-Model Predictive Control (K. Z. Qi, 1997), recomputed by workbench "
+        f"{workbench.__version__}. {len(studies)} studies, {sum(counts.values())} items: "
+        + ", ".join(f"{counts[s]} {s}" for s in STATUSES)
+        + ".",
+        "",
+        "## Summary",
+        "",
+    ]
+    lines += _md_table(
+        ["study", "title", "source", *STATUSES, "runtime"],
+        [
+            [f"[{st.id}](#{st.id.replace('.', '')})", st.title, st.source,
+             *[str(st.counts()[s] or "") for s in STATUSES], _runtime(st)]
+            for st in studies
+        ],
+    )
+    for st in studies:
+        lines += ["", f"## {st.id}", "", f"**{_md(st.title)}** — source: {_md(st.source)}; "
+                  f"runtime {_runtime(st)}", ""]
+        if st.items:
+            lines += _md_table(
+                ["item", "quantity", "params", "thesis", "computed", "status", "note"],
+                [
+                    [f"`{it.id}`", it.quantity, format_params(it.params), _thesis_cell(it),
+                     _computed_cell(it), f"**{it.status}**", it.note]
+                    for it in st.items
+                ],
+            )
+        for table in st.tables:
+            lines += ["", f"**{_md(table.title or table.name)}** (`{table.path}`)", ""]
+            lines += _md_table(table.columns, [[format_value(v) for v in r] for r in table.rows])
+        for rel in st.figures:
+            name = rel.rsplit("/", 1)[-1].removesuffix(".png")
+            lines += ["", f"![{name}]({rel})"]
+        for para in st.paragraphs:
+            lines += ["", para]
+    lines.append("")
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------
+# Plain text (terminal)
+# ----------------------------------------------------------------------------------------
+
+
+def _text_table(header: Sequence[str], rows: Sequence[Sequence[str]], max_width: int = 60) -> str:
+    cells = [[str(h) for h in header]] + [[str(c) for c in r] for r in rows]
+    cells = [[c if len(c) <= max_width else c[: max_width - 3] + "..." for c in r] for r in cells]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+    out = []
+    for k, r in enumerate(cells):
+        out.append("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+        if k == 0:
+            out.append("  ".join("-" * w for w in widths))
+    return "\n".join(out)
+
+
+def render_text(study: Study) -> str:
+    """A study as a terminal-friendly text block (items, tables, log, counts).
+
+    Parameters
+    ----------
+    study : Study
+
+    Returns
+    -------
+    str
+    """
+    lines = [f"{study.id} — {study.title}", f"source: {study.source}; runtime {_runtime(study)}",
+             ""]
+    if study.items:
+        lines.append(
+            _text_table(
+                ["item", "quantity", "params", "thesis", "computed", "status", "note"],
+                [
+                    [it.id, it.quantity, format_params(it.params), _thesis_cell(it),
+                     _computed_cell(it), it.status, it.note]
+                    for it in study.items
+                ],
+                max_width=200,
+            )
+        )
+    for table in study.tables:
+        lines += ["", table.title or table.name]
+        lines.append(_text_table(table.columns,
+                                 [[format_value(v) for v in r] for r in table.rows]))
+    if study.figures:
+        lines += ["", "figures: " + ", ".join(study.figures)]
+    for para in study.paragraphs:
+        lines += ["", para]
+    counts = ", ".join(f"{n} {s}" for s, n in study.counts().items() if n)
+    lines += ["", f"summary: {counts or 'no items'}"]
+    return "\n".join(lines) + "\n"
