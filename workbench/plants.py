@@ -193,7 +193,9 @@ class ContinuousTF(Plant):
         out = np.zeros(N)
         # first sample i >= 1 with i*Ts >= delay; the step has then acted for `frac` time units
         first = max(1, int(np.ceil(self.delay / Ts - 1e-12)))
-        frac = max(0.0, first * Ts - self.delay)
+        frac = first * Ts - self.delay
+        if frac <= 1e-12 * Ts:  # an exact multiple of Ts up to rounding of first * Ts
+            frac = 0.0
         if first > N:
             return out
         Ef = scipy.linalg.expm(aug * frac)
@@ -248,6 +250,8 @@ class DiscreteTF(Plant):
             raise WorkbenchError(
                 f"delay: expected a whole number of samples >= 0, got {self.delay!r}"
             )
+        if self.Ts is not None and (not np.isfinite(self.Ts) or self.Ts <= 0):
+            raise WorkbenchError(f"Ts: expected a positive sampling interval, got {self.Ts!r}")
         self.num, self.den = num / den[0], den / den[0]
         self.delay = int(self.delay)
 
