@@ -1,0 +1,323 @@
+"""``workbench review PLANT.toml``: schema validation and the review dictionary."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench.errors import WorkbenchError
+from workbench.review import review, review_file
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "PLANT.toml"
+WOODBERRY = ROOT / "examples" / "woodberry.toml"
+
+BASE = """\
+[plant]
+kind = "tf"
+num = [1.0]
+den = [1.0, 1.0]
+Ts = 0.3
+
+[model]
+n = 8
+
+[controller]
+P = 8
+M = 1
+"""
+
+UNSTABLE = """\
+[plant]
+kind = "dtf"
+num = [0, 0.0014, 0.0054]
+den = [1, -1.94, 0.9527]
+
+[model]
+n = 20
+
+[controller]
+P = 20
+M = 20
+lam = 0.0
+solve = "exact"
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "PLANT.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _json_roundtrip(result: dict) -> dict:
+    jsonify = pytest.importorskip("workbench.jsonify")
+    return json.loads(json.dumps(jsonify.to_json(result), allow_nan=False))
+
+
+@pytest.fixture(scope="module")
+def example() -> dict:
+    return review_file(str(EXAMPLE))
+
+
+# --------------------------------------------------------------------------- the examples
+def test_example_model_and_step(example):
+    a = math.exp(-0.3)
+    assert np.allclose(example["model"]["r"], [1 + a, -a])
+    assert np.round(example["model"]["r"], 4).tolist() == [1.7408, -0.7408]
+    assert example["plant"]["Ts"] == 0.3
+    assert example["plant"]["step"][0] == pytest.approx(1 - a)
+    assert round(example["plant"]["step"][0], 4) == 0.2592
+    assert example["model"]["n"] == 8
+    assert example["model"]["variant"] == "incremental"
+    assert example["model"]["d"] == 0
+
+
+def test_example_controller_and_poles(example):
+    K = np.asarray(example["controller"]["K"])
+    assert K.shape == (9,)
+    assert K[0] == 0.0
+    c = example["controller"]
+    assert (c["P"], c["M"], c["lam"]) == (8, 1, 0.0)
+    p = example["analyses"]["poles"]
+    assert p["verdict"] == "stable"
+    assert p["spectral_radius"] < 1
+    assert len(p["exact"]) == len(p["naive"]) == 9
+    cnd = example["analyses"]["conditioning"]
+    assert cnd["cond"] == pytest.approx(1.0)
+    assert 0 < cnd["ve"] <= 1
+    assert isinstance(cnd["recommended_M"], int)
+    checks = {c["id"]: c for c in example["checks"]}
+    assert checks["nominal_stability"]["status"] == "pass"
+    assert checks["conditioning"]["status"] == "pass"
+    assert {"naive_vs_exact", "offset_free"} <= set(checks)
+    for chk in example["checks"]:
+        assert chk["status"] in ("pass", "warn", "fail")
+        assert isinstance(chk["detail"], str) and chk["detail"]
+
+
+def test_example_json_has_the_contract_keys(example):
+    doc = _json_roundtrip(example)
+    assert doc["plant"]["Ts"] == 0.3 and isinstance(doc["plant"]["step"], list)
+    for key in ("n", "variant", "r"):
+        assert key in doc["model"]
+    for key in ("P", "M", "lam", "K"):
+        assert key in doc["controller"]
+    for key in ("cond", "ve", "recommended_M"):
+        assert key in doc["analyses"]["conditioning"]
+    poles = doc["analyses"]["poles"]
+    for key in ("exact", "naive", "spectral_radius", "verdict"):
+        assert key in poles
+    assert set(poles["exact"][0]) == {"re", "im"}
+    assert all(set(c) >= {"id", "status", "detail"} for c in doc["checks"])
+
+
+def test_example_constraints_echoed_not_enforced(example):
+    c = example["analyses"]["constraints"]
+    assert c["du"] == {"form": "pair", "lo": -0.5, "hi": 0.5}
+    assert c["enforced"] is False and "chapter 7" in c["note"]
+
+
+def test_woodberry_mimo():
+    res = review_file(str(WOODBERRY))
+    assert (res["plant"]["ny"], res["plant"]["nu"]) == (2, 2)
+    assert res["model"]["d"] == [0, 1]
+    assert np.asarray(res["plant"]["step"]).shape[1:] == (2, 2)
+    assert len(res["model"]["r"]) == 2
+    K = np.asarray(res["controller"]["K"])
+    assert K.shape == (2, res["model"]["nx"])
+    assert res["analyses"]["poles"]["verdict"] == "stable"
+    sim = res["analyses"]["simulation"]
+    assert np.asarray(sim["y"]).shape == (80, 2)
+    assert np.max(np.abs(sim["final_error"])) < 1e-3
+    _json_roundtrip(res)
+
+
+# --------------------------------------------------------------------------- findings
+def test_unstable_design_is_a_finding(tmp_path):
+    res = review_file(str(_write(tmp_path, UNSTABLE)))
+    assert res["analyses"]["poles"]["verdict"] == "unstable"
+    assert res["analyses"]["poles"]["spectral_radius"] > 1
+    chk = next(c for c in res["checks"] if c["id"] == "nominal_stability")
+    assert chk["status"] == "fail"
+    _json_roundtrip(res)
+
+
+def test_unstable_design_simulation_does_not_raise(tmp_path):
+    text = UNSTABLE + "\n[simulation]\nsteps = 40\n"
+    res = review_file(str(_write(tmp_path, text)))
+    chk = next(c for c in res["checks"] if c["id"] == "offset_free")
+    assert chk["status"] == "fail"
+    _json_roundtrip(res)
+
+
+def test_simulation_lengths_and_offset(tmp_path):
+    text = BASE + "\n[simulation]\nsteps = 40\nsetpoint = 2.0\n"
+    sim = review_file(str(_write(tmp_path, text)))["analyses"]["simulation"]
+    for key in ("t", "y", "u", "du"):
+        assert len(sim[key]) == 40
+    assert sim["steps"] == 40
+    assert abs(sim["final_error"]) < 1e-5
+    assert sim["iae"] > 0
+
+
+def test_mismatch_and_disturbance_simulation(tmp_path):
+    text = (BASE + "\n[mismatch]\ngain = 0.2\ndelay = 1\n"
+            "\n[simulation]\nsteps = 120\nsetpoint = 1.0\ndisturbance = [0.0, 0.0, 0.5]\n")
+    res = review_file(str(_write(tmp_path, text)))
+    assert res["analyses"]["mismatch"]["gain"] == 0.2
+    assert res["analyses"]["simulation"]["mismatch"] == {"gain": 0.2, "delay": 1}
+    chk = next(c for c in res["checks"] if c["id"] == "offset_free")
+    assert chk["status"] == "pass"  # the DMC observer removes offset under gain mismatch
+
+
+def test_slow_poles_complex_and_dmc(tmp_path):
+    text = BASE.replace("n = 8", 'n = 8\nslow = [0.7, [0.5, 0.2], [0.5, -0.2]]')
+    res = review_file(str(_write(tmp_path, text)))
+    assert len(res["model"]["r"]) == 4
+    assert sorted(np.round(np.abs(res["model"]["slow_poles"]), 6)) == sorted(
+        np.round([0.7, abs(0.5 + 0.2j), abs(0.5 + 0.2j)], 6))
+    text = BASE.replace("n = 8", 'n = 8\nslow = "dmc"')
+    res = review_file(str(_write(tmp_path, text)))
+    assert np.allclose(res["model"]["r"], [1.0])
+
+
+def test_dead_time_auto_shift(tmp_path):
+    text = BASE.replace('Ts = 0.3', 'Ts = 0.3\ndelay = 0.75')
+    res = review_file(str(_write(tmp_path, text)))
+    assert res["model"]["d"] == 2  # S_1 = S_2 = 0, S_3 > 0
+    assert res["plant"]["step"][0] == 0.0
+    assert res["analyses"]["poles"]["verdict"] == "stable"
+
+
+def test_review_of_a_dict():
+    import tomllib
+
+    res = review(tomllib.loads(BASE))
+    assert res["controller"]["M"] == 1
+
+
+# --------------------------------------------------------------------------- bad input
+BAD = [
+    ("missing_plant", "[model]\nn = 8\n[controller]\nP = 8\nM = 1\n", "[plant]"),
+    ("kind_foo", BASE.replace('kind = "tf"', 'kind = "foo"'), "[plant].kind"),
+    ("den_string", BASE.replace("den = [1.0, 1.0]", 'den = "abc"'), "[plant].den"),
+    ("Ts_negative", BASE.replace("Ts = 0.3", "Ts = -1"), "[plant].Ts"),
+    ("unknown_key", BASE.replace("M = 1", "M = 1\nPP = 3"), "[controller].PP"),
+    ("M_gt_P", BASE.replace("M = 1", "M = 9"), "[controller].M"),
+    ("n_zero", BASE.replace("n = 8", "n = 0"), "[model].n"),
+    ("observer_kalman", BASE + '\n[observer]\nkind = "kalman"\n', "[observer].kind"),
+    ("du_lo_gt_hi", BASE + "\n[constraints]\ndu = [1, -1]\n", "[constraints].du"),
+    ("unknown_table", BASE + "\n[simulaton]\nsteps = 3\n", "[simulaton]"),
+    ("missing_num", BASE.replace("num = [1.0]\n", ""), "[plant].num"),
+    ("missing_Ts", BASE.replace("Ts = 0.3\n", ""), "[plant].Ts"),
+    ("absolute_form", BASE.replace("n = 8", 'n = 8\nform = "absolute"'), "[model].form"),
+    ("fitted_slow", BASE.replace("n = 8", "n = 8\nslow = {fit = 1}"), "[model].slow"),
+    ("slow_not_conjugate", BASE.replace("n = 8", "n = 8\nslow = [[0.5, 0.2]]"), "[model].slow"),
+    ("n_float", BASE.replace("n = 8", "n = 8.0"), "[model].n"),
+    ("improper_tf", BASE.replace("num = [1.0]", "num = [1.0, 2.0, 3.0]"), "[plant].num"),
+    ("feedthrough", BASE.replace("num = [1.0]", "num = [1.0, 0.0]"), "[plant]"),
+    ("rcond_exact", BASE.replace("M = 1", "M = 1\nrcond = 1e-6"), "[controller].rcond"),
+    ("gamma_s_no_ss", BASE.replace("M = 1", "M = 1\ngamma_s = 1.0"), "[controller].gamma_s"),
+    ("lam_negative", BASE.replace("M = 1", "M = 1\nlam = -1"), "[controller].lam"),
+    ("lam_wrong_length", BASE.replace("M = 1", "M = 1\nlam = [1, 2, 3]"), "[controller].lam"),
+    ("steps_zero", BASE + "\n[simulation]\nsteps = 0\n", "[simulation].steps"),
+    ("setpoint_str", BASE + '\n[simulation]\nsetpoint = "x"\n', "[simulation].setpoint"),
+    ("mismatch_delay", BASE + "\n[mismatch]\ndelay = 0.5\n", "[mismatch].delay"),
+    ("observer_unknown", BASE + '\n[observer]\nkind = "magic"\n', "[observer].kind"),
+    ("plant_not_table", "plant = 3\n[model]\nn = 8\n[controller]\nP = 8\nM = 1\n",
+     "[plant]"),
+    ("u_per_step_bad", BASE + "\n[constraints]\nu = [[0, 1], [2, 1]]\n", "[constraints].u[1]"),
+    ("dtf_delay_float", UNSTABLE.replace("den = [1, -1.94, 0.9527]",
+                                         "den = [1, -1.94, 0.9527]\ndelay = 1.5"),
+     "[plant].delay"),
+]
+
+
+@pytest.mark.parametrize("name,text,field", BAD, ids=[b[0] for b in BAD])
+def test_bad_input_names_file_and_field(tmp_path, name, text, field):
+    path = _write(tmp_path, text, f"{name}.toml")
+    with pytest.raises(WorkbenchError) as info:
+        review_file(str(path))
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: ")
+    assert field in msg
+    assert "\n" not in msg
+
+
+def test_observer_later_kind_says_not_yet(tmp_path):
+    path = _write(tmp_path, BASE + '\n[observer]\nkind = "kalman"\n')
+    with pytest.raises(WorkbenchError, match="not available yet"):
+        review_file(str(path))
+
+
+def test_den_message_shows_the_value(tmp_path):
+    path = _write(tmp_path, BASE.replace("den = [1.0, 1.0]", 'den = "abc"'))
+    with pytest.raises(WorkbenchError) as info:
+        review_file(str(path))
+    expected = '[plant].den: expected a non-empty list of numbers, got "abc"'
+    assert str(info.value) == f"{path}: {expected}"
+
+
+def test_missing_file(tmp_path):
+    path = tmp_path / "nope.toml"
+    with pytest.raises(WorkbenchError, match="nope.toml: no such file"):
+        review_file(str(path))
+
+
+def test_toml_syntax_error_names_line(tmp_path):
+    path = _write(tmp_path, BASE.replace("M = 1", "M = = 1"))
+    with pytest.raises(WorkbenchError) as info:
+        review_file(str(path))
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: TOML syntax error") and "line 12" in msg
+
+
+# --------------------------------------------------------------------------- mimo schema
+MIMO = """\
+[plant]
+kind = "mimo"
+channel_kind = "dtf"
+num = [[[0, 0.5], [0, 0.2]], [[0, 0, 0.3], [0, 0.8]]]
+den = [[[1, -0.5], [1, -0.8]], [[1, -0.6], [1, -0.4]]]
+
+[model]
+n = [6, 7]
+slow = "exact"
+
+[controller]
+P = [8, 8]
+M = [2, 2]
+lam = 0.01
+"""
+
+
+def test_mimo_dtf_channels():
+    import tomllib
+
+    res = review(tomllib.loads(MIMO))
+    assert res["model"]["n"] == [6, 7]
+    assert res["model"]["d"] == [0, 0]
+    assert res["controller"]["P"] == [8, 8]
+    assert np.asarray(res["controller"]["K"]).shape == (2, 15)
+
+
+@pytest.mark.parametrize("edit,field", [
+    (("den = [[[1, -0.5], [1, -0.8]], [[1, -0.6], [1, -0.4]]]", "den = [[[1, -0.5]]]"),
+     "[plant].den"),
+    (("n = [6, 7]", "n = [6, 7, 8]"), "[model].n"),
+    (("num = [[[0, 0.5], [0, 0.2]]", "num = [[[0, 0.5], \"x\"]"), "[plant].num[0][1]"),
+    (('slow = "exact"', "slow = [0.5, 0.6]"), "[model].slow"),
+    (("lam = 0.01", "lam = 0.01\n[simulation]\nsetpoint = [1, 2, 3]"),
+     "[simulation].setpoint"),
+])
+def test_mimo_bad_input(edit, field):
+    import tomllib
+
+    with pytest.raises(WorkbenchError) as info:
+        review(tomllib.loads(MIMO.replace(*edit)), source="m.toml")
+    assert f"m.toml: {field}" in str(info.value)

@@ -1,0 +1,138 @@
+"""``workbench review PLANT.toml``: every available analysis on a user's own design.
+
+:func:`review_file` reads a PLANT.toml, validates it strictly (unknown tables or
+keys, missing keys and wrong values raise :class:`~workbench.errors.WorkbenchError`
+naming the file, the ``[table].field`` and what was expected), builds the plant,
+the dual model (eq. 2.13) and the unconstrained MPC (eqs. 4.3-4.9), and returns
+the review dictionary.  An unstable design is a finding (verdict ``"unstable"``,
+a failing ``nominal_stability`` check), not an error.
+
+PLANT.toml schema
+-----------------
+
+``[plant]`` (required)
+
+* ``kind = "tf"``: continuous ``num(s)/den(s) e^{-delay s}``; ``num``, ``den``
+  (descending powers of s), ``delay`` (time units, real >= 0, default 0),
+  ``Ts`` (required, > 0).
+* ``kind = "dtf"``: discrete in ``q^-1``; ``num = [b0, b1, ..]``,
+  ``den = [1, a1, ..]``, ``Ts`` (default 1), ``delay`` (whole samples >= 0).
+* ``kind = "mimo"``: a matrix of channels, outputs x inputs::
+
+      kind = "mimo"
+      Ts = 2.5
+      channel_kind = "tf"                         # or "dtf" (default "tf")
+      num = [[[12.8], [-18.9]], [[6.6], [-19.4]]]  # num[i][j]: input j -> output i
+      den = [[[16.7, 1], [21.0, 1]], [[10.9, 1], [14.4, 1]]]
+      delay = [[1, 3], [7, 3]]                    # or one number for every channel
+
+  ``Ts`` is required for ``"tf"`` channels; delays follow ``channel_kind``
+  (time units for ``"tf"``, samples for ``"dtf"``).
+
+``[model]`` (required)
+
+* ``n``: integer >= 1 (MIMO: or one per output).
+* ``slow``: ``"exact"`` (default; the plant's discrete denominator, a common
+  one per output row), ``"dmc"`` (``A2 = 1``), a list of slow poles in the
+  z-plane -- a real pole is a number, a complex pole an ``[re, im]`` pair, and
+  complex poles must come in conjugate pairs (``[0.9, [0.5, 0.3], [0.5, -0.3]]``)
+  -- or ``{A2 = [1, a1, ..]}``.  MIMO: one list (or A2) per output.  A fitted
+  slow model (an integer order, ``{fit = ..}``) belongs to a later capability
+  and is rejected.
+* ``form``: only ``"incremental"`` (eq. 2.13); ``"absolute"`` is rejected
+  because the MPC law of eq. 4.3 needs the incremental form.
+* ``delay``: dead-time shift of eq. 2.15 -- ``"auto"`` (default: the number of
+  leading step coefficients that are zero for every input of an output, 0 for
+  a plant without dead time, so the dynamic matrix has no all-zero rows),
+  ``"none"``, or samples (MIMO: one per output).
+* ``steady_state``: add the steady-state state of eq. 2.14 (default false).
+
+``[controller]`` (required): ``P``, ``M`` (integers >= 1, MIMO one per output /
+input; every ``M <= P``), ``lam`` (default 0; scalar, per input or per move),
+``gamma_y`` (default 1), ``gamma_s`` (default 0; needs ``steady_state``),
+``solve = "exact" | "pinv"`` (default ``"exact"``), ``rcond`` (``"pinv"`` only).
+
+``[observer]``: ``kind = "dmc"`` (default) or ``"none"``; ``"deadbeat"``,
+``"beta"``, ``"kalman"``, ``"nfb"`` arrive with the observers capability and are
+rejected with a message saying so.  ``beta`` in [0, 1) is accepted (used by
+``kind = "beta"`` only).
+
+``[constraints]``: any of ``du``, ``u``, ``y``, each ``[lo, hi]``, a list of
+``[lo, hi]`` per step, or per step a list of ``[lo, hi]`` per channel (MIMO);
+``lo <= hi``, ``inf`` / ``-inf`` allowed.  The unconstrained design ignores
+them; they are echoed under ``analyses.constraints`` and, with a simulation,
+the ``[lo, hi]`` ones are checked against the simulated trajectories.
+
+``[mismatch]``: ``gain`` (relative, Delta k, default 0) and ``delay`` (extra
+plant dead time in samples, default 0), used by the simulation (a default run
+of 60 steps with setpoint 1 is made when only ``[mismatch]`` is given).
+
+``[simulation]``: ``steps`` (default 60, at most 10000), ``setpoint`` (default
+1), ``disturbance`` (unmeasured output step, default 0): a number (step at
+``k = 0``), a list per step (SISO), or for MIMO a list of ``ny`` numbers (one per
+output) or a list per step of ``ny`` numbers.  Runs
+:func:`workbench.simulate.simulate` against the exact plant.
+
+The review dictionary
+---------------------
+
+SISO vectors are flat lists and per-output scalars plain numbers; MIMO ones are
+lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
+
+    plant:      kind, Ts, ny, nu, num, den, delay, [channel_kind], step (S_1..S_N,
+                N = max(P, n + d + 1)), dcgain, discrete_poles
+    model:      n, variant ("incremental"), r, d, delay, nx, slow, A2, slow_poles,
+                steady_state
+    controller: P, M, lam, gamma_y, gamma_s, K (K_mpc), R, solve, rcond, rank
+    analyses:
+      conditioning: cond, cond_full, ve, recommended_M, decomposition, cond_lam_eq410,
+                    cond_weighted, lam_for_cond_100, effective_cond, weighted, shape
+      poles:        exact, naive, controllable, uncontrollable, open_loop, dominant,
+                    dominant_naive, spectral_radius, spectral_radius_naive,
+                    controllable_dim, krylov_tol, marginal_tol, verdict, verdict_naive
+      observer:     kind, description
+      constraints:  (with [constraints]) du/u/y: {form, lo, hi}, enforced, note
+      simulation:   (with [simulation] or [mismatch]) steps, t, y, u, du, setpoint,
+                    disturbance, iae, final_error, observer, mismatch
+      mismatch:     (with [mismatch]) gain, delay, note
+    checks: [{id, status (pass|warn|fail), detail}] -- nominal_stability,
+            conditioning, naive_vs_exact, and with a simulation offset_free and
+            constraints_in_simulation
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+from workbench.review.analyses import run
+from workbench.review.schema import Spec, load_toml, parse
+
+__all__ = ["review_file", "review", "Spec", "parse"]
+
+
+def review_file(path: str | os.PathLike) -> dict:
+    """Review the design in a PLANT.toml file (see the module docstring for the schema).
+
+    Raises
+    ------
+    WorkbenchError
+        The file is missing, not valid TOML, or does not follow the schema; the
+        message names the file, the field and what was expected.
+    """
+    name = os.fspath(path)
+    return review(load_toml(name), source=name)
+
+
+def review(spec: dict[str, Any], *, source: str = "PLANT.toml") -> dict:
+    """Review a PLANT.toml document already parsed into a dict (``tomllib`` layout).
+
+    Parameters
+    ----------
+    spec : dict
+        Tables ``plant``, ``model``, ``controller`` (required) and optionally
+        ``observer``, ``constraints``, ``mismatch``, ``simulation``.
+    source : str
+        Name used in error messages.
+    """
+    return run(parse(spec, source))

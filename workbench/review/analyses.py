@@ -1,0 +1,348 @@
+"""The analyses of ``workbench review``: model, controller, conditioning, poles, simulation.
+
+Input is a validated :class:`~workbench.review.schema.Spec`; output is the review
+dictionary described in :mod:`workbench.review` (numpy values and complex numbers
+are left for :func:`workbench.jsonify.to_json`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from workbench.analysis.poles import closed_loop_poles, verdict
+from workbench.design import (
+    cond,
+    cond_lam,
+    cond_weighted,
+    decompose,
+    dynamic_matrix,
+    lam_for_cond,
+    steady_state_matrix,
+    unconstrained,
+    variance_explained,
+)
+from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.dualmodel import DualModel
+from workbench.errors import WorkbenchError
+from workbench.review.schema import Spec, lib_call, relabel
+from workbench.simulate import simulate
+
+__all__ = ["run", "COND_LIMIT", "NAIVE_TOL", "OFFSET_RTOL"]
+
+COND_LIMIT = 100.0
+"""Condition number above which the conditioning check warns (sec. 4.4)."""
+
+NAIVE_TOL = 1e-6
+"""Naive and exact spectral radii differing by more than this raise a warning."""
+
+OFFSET_RTOL = 1e-3
+"""Final error allowed by the offset-free check, relative to the largest setpoint / disturbance."""
+
+CONSTRAINTS_NOTE = (
+    "the unconstrained design (eqs. 4.3-4.9) ignores these constraints; constrained analyses "
+    "arrive with the chapter 7 capability"
+)
+
+
+def _g(x: float) -> str:
+    if isinstance(x, complex):
+        sign = "-" if x.imag < 0 else "+"
+        return f"{x.real:.4g}{sign}{abs(x.imag):.4g}j"
+    if not math.isfinite(x):
+        return str(x)
+    return f"{x:.4g}"
+
+
+# --------------------------------------------------------------------------- building
+def build_model(spec: Spec) -> DualModel:
+    """``DualModel.from_plant`` with the [model] settings (incremental form, eq. 2.13)."""
+    try:
+        return DualModel.from_plant(
+            spec.plant, spec.n, slow=spec.slow, Ts=spec.Ts, form="incremental",
+            delay=spec.model_delay, steady_state=spec.steady_state,
+        )
+    except WorkbenchError as exc:
+        msg = str(exc)
+        table = "plant" if msg.startswith("plant:") else "model"
+        if table == "plant":
+            raise WorkbenchError(f"{spec.source}: [plant]: {msg.partition(':')[2].strip()}") \
+                from exc
+        raise WorkbenchError(relabel(spec.source, "model",
+                                     ("n", "slow", "delay", "form", "steady_state"), msg)) from exc
+
+
+def build_controller(spec: Spec, model: DualModel) -> UnconstrainedMPC:
+    """``design.unconstrained`` with the [controller] settings (eqs. 4.3-4.9)."""
+    return lib_call(
+        spec.source, "controller", ("P", "M", "lam", "gamma_y", "gamma_s", "solve", "rcond"),
+        unconstrained, model, spec.P, spec.M, spec.lam, gamma_y=spec.gamma_y,
+        gamma_s=spec.gamma_s, solve=spec.solve, rcond=spec.rcond,
+    )
+
+
+def _slow_poles(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A2`` and its roots from the last-row coefficients (``A2 Delta = 1 - r_1 q^-1 - ..``)."""
+    a2_delta = np.concatenate([[1.0], -np.asarray(r, dtype=float)])
+    A2, _ = np.polydiv(a2_delta, [1.0, -1.0])
+    A2 = np.atleast_1d(A2)
+    poles = np.roots(A2).astype(complex) if A2.size > 1 else np.zeros(0, dtype=complex)
+    return A2, poles
+
+
+# --------------------------------------------------------------------------- analyses
+def conditioning(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
+    """Sec. 4.4: cond(A), the full matrix A_a, variance explained, decomposition, eqs. 4.10-4.11."""
+    Ps = list(ctrl.P)
+    S = model.step(max(Ps))
+    A = ctrl.A
+    Pmin = min(Ps)
+    A_a = dynamic_matrix(S, Ps, Pmin)
+    out: dict[str, Any] = {"cond": cond(A), "cond_full": cond(A_a)}
+    try:
+        out["ve"] = variance_explained(A_a, A)
+    except WorkbenchError:
+        out["ve"] = None
+    if Pmin >= 2:
+        dec = decompose(S, Ps, cond_max=COND_LIMIT)
+        out["recommended_M"] = dec.M
+        out["decomposition"] = dec.rows
+        out["decomposition_thresholds"] = {"ve_min": dec.ve_min, "cond_max": dec.cond_max}
+    else:
+        out["recommended_M"] = 1
+        out["decomposition"] = []
+    lam_v = np.asarray(ctrl.lam, dtype=float)
+    uniform = bool(np.all(lam_v == lam_v[0]))
+    out["cond_lam_eq410"] = cond_lam(A, float(lam_v[0])) if uniform else None
+    A_s = steady_state_matrix(model, ctrl.M) if ctrl.gamma_s > 0 else None
+    out["cond_weighted"] = cond_weighted(A, lam_v, ctrl.gamma_y, ctrl.gamma_s, A_s)
+    out["lam_for_cond_100"] = lam_for_cond(COND_LIMIT, A=A)
+    out["effective_cond"] = (out["cond_lam_eq410"] if uniform
+                             else math.sqrt(out["cond_weighted"]))
+    out["shape"] = list(A.shape)
+    out["weighted"] = bool(np.any(lam_v > 0) or np.any(ctrl.gamma_y != 1) or ctrl.gamma_s > 0)
+    return out
+
+
+def poles(model: DualModel, ctrl: UnconstrainedMPC) -> dict:
+    """Exact closed-loop poles of ``Phi - theta K_mpc`` (eq. 4.6) beside the naive eigvals."""
+    pr = closed_loop_poles(model, ctrl.K)
+    return {
+        "exact": pr.exact,
+        "naive": pr.naive,
+        "controllable": pr.controllable,
+        "uncontrollable": pr.uncontrollable,
+        "open_loop": model.open_loop_poles(),
+        "dominant": pr.dominant,
+        "dominant_naive": pr.dominant_naive,
+        "spectral_radius": pr.spectral_radius,
+        "spectral_radius_naive": pr.spectral_radius_naive,
+        "controllable_dim": pr.controllable_dim,
+        "krylov_tol": pr.tol,
+        "marginal_tol": pr.marginal_tol,
+        "verdict": pr.verdict,
+        "verdict_naive": verdict(pr.spectral_radius_naive, pr.marginal_tol),
+    }
+
+
+def _observer(spec: Spec) -> dict:
+    kind = spec.observer["kind"]
+    out: dict[str, Any] = {"kind": kind}
+    if kind == "dmc":
+        out["description"] = ("output-bias correction of every prediction (L = [1 .. 1] per "
+                              "output block)")
+    else:
+        out["description"] = "open-loop model, no output feedback"
+    if "beta" in spec.observer:
+        out["beta"] = spec.observer["beta"]
+        out["note"] = 'beta is used only by kind = "beta" (a later capability); ignored here'
+    return out
+
+
+def _simulation(spec: Spec, ctrl: UnconstrainedMPC) -> tuple[dict, Any]:
+    sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
+    mm = spec.mismatch or {"gain": 0.0, "delay": 0}
+    with np.errstate(all="ignore"):
+        res = lib_call(
+            spec.source, "simulation", ("steps", "setpoint", "disturbance"), simulate,
+            ctrl, sim["steps"], plant=spec.plant, setpoint=sim["setpoint"],
+            disturbance=sim["disturbance"], gain=mm["gain"], delay=mm["delay"],
+            observer=spec.observer["kind"],
+        )
+        err = res.ysp - res.y
+    def f(a):
+        return a[:, 0] if spec.siso else a
+
+    def v(a):
+        return a[0] if spec.siso else a
+
+    out = {
+        "steps": sim["steps"],
+        "source": "[simulation]" if spec.simulation else "default run (steps = 60, "
+                                                         "setpoint = 1) for [mismatch]",
+        "plant": "exact plant of [plant]",
+        "observer": spec.observer["kind"],
+        "mismatch": {"gain": mm["gain"], "delay": mm["delay"]},
+        "t": res.t,
+        "y": f(res.y),
+        "u": f(res.u),
+        "du": f(res.du),
+        "setpoint": f(res.ysp),
+        "disturbance": f(res.w),
+        "iae": v(res.iae),
+        "final_error": v(err[-1]),
+    }
+    return out, res
+
+
+def _constraint_violation(bounds: dict, x: np.ndarray) -> float | None:
+    if bounds["form"] != "pair":
+        return None
+    lo, hi = bounds["lo"], bounds["hi"]
+    with np.errstate(all="ignore"):
+        viol = np.maximum(np.maximum(lo - x, x - hi), 0.0)
+    if not np.all(np.isfinite(x)):
+        return float("inf")
+    return float(np.max(viol)) if viol.size else 0.0
+
+
+# --------------------------------------------------------------------------- checks
+def _check_stability(p: dict) -> dict:
+    status = {"stable": "pass", "marginal": "warn", "unstable": "fail"}[p["verdict"]]
+    detail = (f"rho = {_g(p['spectral_radius'])} (exact), {_g(p['spectral_radius_naive'])} "
+              f"(naive eigvals); dominant pole {_g(p['dominant'])}; verdict {p['verdict']}")
+    if p["verdict"] == "unstable":
+        detail += " (the nominal loop Phi - theta K_mpc is unstable)"
+    return {"id": "nominal_stability", "status": status, "detail": detail}
+
+
+def _check_conditioning(c: dict) -> dict:
+    eff = c["effective_cond"]
+    ok = eff is not None and eff <= COND_LIMIT
+    detail = f"cond(A) = {_g(c['cond'])}"
+    if c["weighted"] and eff is not None:
+        detail += f", with the weights {_g(eff)}"
+    detail += f" (limit {_g(COND_LIMIT)})"
+    if not ok:
+        detail += (f"; the decomposition (sec. 4.4.1) recommends M = {c['recommended_M']}, "
+                   f"or lam >= {_g(c['lam_for_cond_100'])} (eq. 4.11) reaches cond 100")
+    return {"id": "conditioning", "status": "pass" if ok else "warn", "detail": detail}
+
+
+def _check_naive(p: dict, model: DualModel) -> dict:
+    rho, naive = p["spectral_radius"], p["spectral_radius_naive"]
+    diff = abs(naive - rho)
+    if diff <= NAIVE_TOL:
+        return {"id": "naive_vs_exact", "status": "pass",
+                "detail": f"naive eigvals and exact poles agree on rho (|diff| = {diff:.2g})"}
+    m = max(model.n) + 1
+    detail = (f"numpy.linalg.eigvals(Phi - theta K) gives rho = {naive:.8g}, the exact poles "
+              f"{rho:.8g} (|diff| = {diff:.2g}): the dual model's nilpotent shift block (size "
+              f"up to n + 1 = {m}) makes eigvals report spurious poles of modulus ~eps^(1/m); "
+              "use 'exact'")
+    if p["verdict_naive"] != p["verdict"]:
+        detail += f" (the naive verdict would wrongly be {p['verdict_naive']})"
+    return {"id": "naive_vs_exact", "status": "warn", "detail": detail}
+
+
+def _check_offset(res, sim: dict) -> dict:
+    err = res.ysp - res.y
+    steps = err.shape[0]
+    if not np.all(np.isfinite(err)):
+        return {"id": "offset_free", "status": "fail",
+                "detail": "the simulated output is not finite (the loop diverges)"}
+    scale = float(max(np.max(np.abs(res.ysp)), np.max(np.abs(res.w))))
+    final = float(np.max(np.abs(err[-1])))
+    if scale == 0.0:
+        return {"id": "offset_free", "status": "pass",
+                "detail": "no setpoint change or disturbance in the simulation"}
+    tol = OFFSET_RTOL * scale
+    mm = sim["mismatch"]
+    ctx = f"after {steps} steps (observer {sim['observer']}"
+    ctx += f", gain mismatch {_g(mm['gain'])}, delay mismatch {mm['delay']})"
+    if final <= tol:
+        return {"id": "offset_free", "status": "pass",
+                "detail": f"final error {final:.3g} <= {tol:.3g} {ctx}"}
+    k = max(1, steps // 4)
+    grows = steps >= 4 and np.max(np.abs(err[-k:])) > np.max(np.abs(err[:k]))
+    if grows:
+        return {"id": "offset_free", "status": "fail",
+                "detail": f"the simulated error grows (final {final:.3g}) {ctx}: the loop "
+                          "looks unstable"}
+    return {"id": "offset_free", "status": "warn",
+            "detail": f"final error {final:.3g} > {tol:.3g} {ctx}: not settled, or not "
+                      "offset-free"}
+
+
+def _check_constraints(constraints: dict, res) -> dict | None:
+    signals = {"du": res.du, "u": res.u, "y": res.y}
+    parts, worst, skipped = [], 0.0, []
+    for key, b in constraints.items():
+        v = _constraint_violation(b, signals[key])
+        if v is None:
+            skipped.append(key)
+            continue
+        worst = max(worst, v)
+        parts.append(f"{key} by {_g(v)}" if v > 1e-12 else f"{key} respected")
+    if not parts:
+        return None
+    status = "pass" if worst <= 1e-12 else "warn"
+    detail = "unconstrained simulation: " + ", ".join(parts)
+    if skipped:
+        detail += f" (per-step bounds of {', '.join(skipped)} not checked)"
+    if status == "warn":
+        detail += f"; {CONSTRAINTS_NOTE}"
+    return {"id": "constraints_in_simulation", "status": status, "detail": detail}
+
+
+# --------------------------------------------------------------------------- the review
+def run(spec: Spec) -> dict:
+    """Build the model and controller of ``spec`` and run every available analysis."""
+    model = build_model(spec)
+    ctrl = build_controller(spec, model)
+
+    def flat(per_output):
+        return per_output[0] if spec.siso else list(per_output)
+
+    N = max(max(ctrl.P), max(model.n[j] + model.d[j] + 1 for j in range(model.ny)))
+    S = np.asarray(spec.plant.step(N, spec.Ts), dtype=float)
+    plant = {"kind": spec.kind, "Ts": spec.Ts, "ny": spec.ny, "nu": spec.nu, **spec.plant_echo,
+             "step": S, "dcgain": spec.plant.dcgain(),
+             "discrete_poles": flat(spec.plant.discrete_poles(spec.Ts))}
+    slow = [_slow_poles(r) for r in model.r]
+    model_out = {
+        "n": flat(model.n), "variant": "incremental", "r": flat(list(model.r)),
+        "d": flat(list(model.d)), "delay": spec.model_delay, "nx": model.nx,
+        "slow": spec.slow_echo, "A2": flat([a for a, _ in slow]),
+        "slow_poles": flat([p for _, p in slow]), "steady_state": model.steady_state,
+    }
+    controller = {
+        "P": flat(ctrl.P), "M": flat(ctrl.M), "lam": spec.lam, "gamma_y": spec.gamma_y,
+        "gamma_s": spec.gamma_s, "K": ctrl.K[0] if spec.siso else ctrl.K,
+        "R": ctrl.R[0] if spec.siso else ctrl.R, "solve": ctrl.solve, "rcond": ctrl.rcond,
+        "rank": ctrl.rank,
+    }
+    cnd = conditioning(spec, model, ctrl)
+    pol = poles(model, ctrl)
+    analyses: dict[str, Any] = {"conditioning": cnd, "poles": pol, "observer": _observer(spec)}
+    checks = [_check_stability(pol), _check_conditioning(cnd), _check_naive(pol, model)]
+    if spec.constraints is not None:
+        analyses["constraints"] = {**spec.constraints, "enforced": False,
+                                   "note": CONSTRAINTS_NOTE}
+    if spec.simulation is not None or spec.mismatch is not None:
+        sim, res = _simulation(spec, ctrl)
+        analyses["simulation"] = sim
+        checks.append(_check_offset(res, sim))
+        if spec.constraints:
+            chk = _check_constraints(spec.constraints, res)
+            if chk is not None:
+                checks.append(chk)
+    if spec.mismatch is not None:
+        analyses["mismatch"] = {
+            **spec.mismatch, "used_by": ["simulation", "offset_free"],
+            "note": "exact gain and delay margins arrive with the robustness capability",
+        }
+    return {"plant": plant, "model": model_out, "controller": controller,
+            "analyses": analyses, "checks": checks}
