@@ -97,8 +97,27 @@ def run(study) -> None:
     study.table("table4_2", ["M", "lam", "cond", "VE %", "dominant pole"], rows,
                 title="Table 4.2 recomputed (cond is cond(A) for lam = 0, "
                       "cond(A^T A + lam I) for lam = 100)")
+    _single_channel_reading(study, S)
     _kmpc(study, model)
     _figure_4_3(study)
+
+
+def _single_channel_reading(study, S) -> None:
+    """Evidence: cond = 1.0 at M = 1 is what one SISO channel gives, not the 2x2 matrix."""
+    names = ["g11", "g12", "g21", "g22"]
+    rows = []
+    for k, (j, l) in enumerate([(0, 0), (0, 1), (1, 0), (1, 1)]):
+        s = S[:, j, l]
+        A_a = design.dynamic_matrix(s, P, P)
+        conds = [design.cond(design.dynamic_matrix(s, P, M)) for M in PUBLISHED]
+        ves = [100 * design.variance_explained(A_a, design.dynamic_matrix(s, P, M))
+               for M in PUBLISHED]
+        rows.append([names[k], *conds, *ves])
+    columns = ["channel", *[f"cond M={M}" for M in PUBLISHED],
+               *[f"VE% M={M}" for M in PUBLISHED]]
+    study.table("table4_2_single_channel", columns, rows,
+                title="Single-channel reading (each SISO channel alone, P = 20): the printed "
+                      "cond 1.0 at M = 1 appears, the other printed rows do not")
 
 
 def _kmpc(study, model) -> None:
