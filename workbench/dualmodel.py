@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.errors import WorkbenchError
-from workbench.plants import Plant, as_plant
+from workbench.plants import DiscreteTF, Plant, as_plant
 
 __all__ = ["DualModel", "r_from_A2", "A2_from_poles"]
 
@@ -480,11 +480,9 @@ class DualModel:
             raise WorkbenchError("plant: the block-companion builder is SISO")
         poles = plant.discrete_poles(kw.get("Ts"))[0]
         na = poles.size
-        num = getattr(plant, "num", None)
-        if num is not None and hasattr(plant, "delay") and isinstance(plant.delay, int):
-            nb = np.trim_zeros(np.asarray(num), "b").size - 1 + plant.delay
+        if isinstance(plant, DiscreteTF):
             # B(q^-1) in A Delta y = B Delta u(k-1): one less than the q^-1 numerator degree
-            nb = max(nb - 1, 0)
+            nb = max(np.trim_zeros(plant.num, "b").size - 2 + plant.delay, 0)
             if nb > na:
                 raise WorkbenchError(f"plant: block-companion form needs n_a >= n_b ({na} < {nb})")
         return cls.from_plant(plant, max(na, 1), slow="exact", **kw)
