@@ -380,3 +380,18 @@ def test_missing_Ts_names_argument():
 def test_workbench_error_is_value_error():
     with pytest.raises(ValueError):
         plants.tf([1], [0])
+
+
+def test_step_data_plant_holds_or_refuses_beyond_the_data():
+    """A measured step response (StepData): DMC hold beyond S_N, or an error naming N."""
+    S = [0.1, 0.5, 0.9, 1.0]
+    held = plants.StepData(S, Ts=0.5)
+    np.testing.assert_array_equal(held.step(6), [0.1, 0.5, 0.9, 1.0, 1.0, 1.0])
+    np.testing.assert_allclose(held.impulse(4), [0.1, 0.4, 0.4, 0.1])
+    assert held.dcgain() == 1.0
+    with pytest.raises(WorkbenchError, match=r"^N"):
+        plants.StepData(S, Ts=0.5, hold=False).step(5)
+    with pytest.raises(WorkbenchError, match=r"^slow"):
+        held.discrete_poles()
+    with pytest.raises(WorkbenchError, match=r"^Ts"):
+        plants.StepData(S, Ts=0.0)

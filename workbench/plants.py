@@ -34,6 +34,7 @@ __all__ = [
     "ContinuousTF",
     "DiscreteTF",
     "MIMOPlant",
+    "StepData",
     "tf",
     "dtf",
     "mimo",
@@ -275,6 +276,54 @@ class DiscreteTF(Plant):
         return [np.roots(self.den) if self.den.size > 1 else np.zeros(0)]
 
 
+@dataclass(eq=False)
+class StepData(Plant):
+    """A SISO plant known only by measured unit-step coefficients ``S_1 .. S_N``.
+
+    Parameters
+    ----------
+    S : sequence of float
+        Step coefficients, ``S[0] = S_1`` (DESIGN.md convention).
+    Ts : float
+        Sampling interval the data were taken at.
+    hold : bool
+        Beyond ``N`` samples, hold ``S_N`` (the DMC assumption of a settled,
+        stable response, sec. 2.2.1).  With ``hold=False`` asking for more
+        samples than measured is an error.
+    """
+
+    S: Sequence[float]
+    Ts: float | None = 1.0
+    hold: bool = True
+
+    def __post_init__(self) -> None:
+        self.S = _coeffs(self.S, "S")
+        if self.Ts is None or not np.isfinite(self.Ts) or self.Ts <= 0:
+            raise WorkbenchError(f"Ts: expected a positive sampling interval, got {self.Ts!r}")
+
+    def step(self, N: int, Ts: float | None = None) -> np.ndarray:
+        N = _check_N(N)
+        if Ts is not None and not np.isclose(Ts, self.Ts):
+            raise WorkbenchError(f"Ts: step data were sampled at Ts = {self.Ts}, not {Ts}")
+        if N <= self.S.size:
+            return self.S[:N].copy()
+        if not self.hold:
+            raise WorkbenchError(f"N: only {self.S.size} step coefficients were measured, not {N}")
+        return np.concatenate([self.S, np.full(N - self.S.size, self.S[-1])])
+
+    def step0(self, Ts: float | None = None) -> np.ndarray:
+        return np.float64(0.0)
+
+    def dcgain(self) -> np.ndarray:
+        return np.float64(self.S[-1])
+
+    def discrete_poles(self, Ts: float | None = None) -> list[np.ndarray]:
+        raise WorkbenchError(
+            "slow: step data carry no denominator; use slow = 'dmc', slow poles, or a fitted "
+            "slow model"
+        )
+
+
 class MIMOPlant(Plant):
     """A matrix of SISO plants, ``G[i][j]`` from input ``j`` to output ``i``.
 
@@ -292,7 +341,7 @@ class MIMOPlant(Plant):
             raise WorkbenchError("channels: expected a non-empty rectangular matrix of plants")
         for i, r in enumerate(rows):
             for j, g in enumerate(r):
-                if not isinstance(g, (ContinuousTF, DiscreteTF)):
+                if not isinstance(g, (ContinuousTF, DiscreteTF, StepData)):
                     raise WorkbenchError(f"channels[{i}][{j}]: expected a SISO plant, got {g!r}")
         self.channels = rows
         self.ny, self.nu = len(rows), len(rows[0])
