@@ -12,7 +12,9 @@ full matrix:
 1. an orthonormal basis ``Q_c`` of the controllable subspace of
    ``(Phi, theta)`` is built by block Arnoldi with re-orthogonalisation; a new
    direction is kept when its component orthogonal to the basis exceeds
-   ``tol * ||Phi||_2`` (an explicit, reported tolerance);
+   ``tol * ||Phi||_2`` (an explicit, reported tolerance).  This Krylov core,
+   :func:`krylov_basis`, is the package's only one: the controllability
+   staircase of sec. 2.5.2 (:mod:`workbench.analysis.controllability`) uses it too;
 2. the controllable closed-loop poles are the eigenvalues of the small,
    well-conditioned ``Q_c^T (Phi - theta K) Q_c``;
 3. state feedback cannot move uncontrollable modes, so the remaining poles are
@@ -32,6 +34,8 @@ from workbench.errors import WorkbenchError
 
 __all__ = [
     "PoleResult",
+    "KrylovBasis",
+    "krylov_basis",
     "controllable_basis",
     "closed_loop_poles",
     "minimal_poles",
@@ -64,6 +68,114 @@ def verdict(rho: float, marginal_tol: float = MARGINAL_TOL) -> str:
     return "unstable"
 
 
+@dataclass(frozen=True)
+class KrylovBasis:
+    """Orthonormal Krylov basis of ``(A, B)`` with its deflation record.
+
+    Attributes
+    ----------
+    Q : ndarray, shape (nx, nc)
+        Orthonormal basis ``[q_1 .. q_nc]`` of ``span[B, A B, A^2 B, ..]``, in the
+        order the block Arnoldi process found it.  Sign convention: every kept
+        direction is its own normalised Gram-Schmidt residual, so ``q_1 = b/||b||``
+        (single input) and the Arnoldi couplings ``q_(j+1)^T A q_j`` are positive.
+    residuals : ndarray, shape (m,)
+        Norm of every candidate direction after orthogonalisation, in the order it
+        was tried (kept and rejected ones; for a single input the last entry is the
+        first rejected residual unless the basis became complete).
+    kept : ndarray of bool, shape (m,)
+        Whether each candidate was kept (``residual > threshold``).
+    threshold : float
+        Absolute deflation threshold used.
+    block_sizes : tuple of int
+        Number of directions kept per Krylov block (MATLAB ``ctrbf``'s ``k``).
+    """
+
+    Q: np.ndarray
+    residuals: np.ndarray
+    kept: np.ndarray
+    threshold: float
+    block_sizes: tuple[int, ...]
+
+    @property
+    def dim(self) -> int:
+        """Dimension ``nc`` of the Krylov (controllable) subspace."""
+        return self.Q.shape[1]
+
+
+def _as_pair(A, B) -> tuple[np.ndarray, np.ndarray]:
+    """Validate ``A`` (square, finite) and ``B`` (``nx`` rows; a flat vector is a column)."""
+    A = np.asarray(A, dtype=float)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] == 0:
+        raise WorkbenchError(f"A: expected a non-empty square matrix, got shape {A.shape}")
+    B = np.atleast_2d(np.asarray(B, dtype=float))
+    if B.ndim != 2:
+        raise WorkbenchError(f"B: expected a matrix with {A.shape[0]} rows, got shape {B.shape}")
+    if B.shape[0] != A.shape[0]:
+        B = B.T
+    if B.shape[0] != A.shape[0]:
+        raise WorkbenchError(f"B: expected {A.shape[0]} rows, got shape {B.T.shape}")
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+        raise WorkbenchError("A, B: entries must be finite")
+    return A, B
+
+
+def krylov_basis(A: np.ndarray, B: np.ndarray, threshold: float) -> KrylovBasis:
+    """Block Arnoldi basis of the controllable subspace ``span[B, A B, ..]`` (the one core).
+
+    Each candidate column (first the columns of ``B``, then ``A`` times the
+    previous block's new directions) is orthogonalised twice by Gram-Schmidt
+    against the basis so far and the block's earlier new directions; it is kept
+    when its norm then exceeds ``threshold`` (absolute).  The process stops when
+    a block adds no direction or the basis spans the whole space.  This is the
+    Krylov core of :func:`controllable_basis` (closed-loop poles, eq. 4.6) and of
+    :func:`workbench.analysis.controllability.staircase` (sec. 2.5.2).
+
+    Parameters
+    ----------
+    A : ndarray, shape (nx, nx)
+    B : ndarray, shape (nx, nu) (a flat ``(nx,)`` vector is one column)
+    threshold : float
+        Absolute deflation threshold, ``> 0``.
+
+    Returns
+    -------
+    KrylovBasis
+    """
+    A, B = _as_pair(A, B)
+    if not (np.isfinite(threshold) and threshold > 0):
+        raise WorkbenchError(f"threshold: expected a positive finite number, got {threshold!r}")
+    nx = A.shape[0]
+    Q = np.zeros((nx, 0))
+    residuals: list[float] = []
+    kept: list[bool] = []
+    sizes: list[int] = []
+    block = B
+    while Q.shape[1] < nx and block.shape[1] > 0:
+        new: list[np.ndarray] = []
+        for v in block.T:
+            w = v.copy()
+            for _ in range(2):
+                if Q.shape[1]:
+                    w -= Q @ (Q.T @ w)
+                for q in new:
+                    w -= q * (q @ w)
+            nrm = float(np.linalg.norm(w))
+            residuals.append(nrm)
+            keep = nrm > threshold and Q.shape[1] + len(new) < nx
+            kept.append(keep)
+            if keep:
+                new.append(w / nrm)
+        if not new:
+            break
+        sizes.append(len(new))
+        Nb = np.array(new).T
+        Q = np.hstack([Q, Nb])
+        block = A @ Nb
+    return KrylovBasis(Q=Q, residuals=np.array(residuals), kept=np.array(kept, dtype=bool),
+                       threshold=float(threshold), block_sizes=tuple(sizes))
+
+
 def controllable_basis(A: np.ndarray, B: np.ndarray, tol: float = DEFAULT_TOL) -> np.ndarray:
     """Orthonormal basis of the controllable subspace of ``(A, B)`` (block Arnoldi).
 
@@ -73,41 +185,17 @@ def controllable_basis(A: np.ndarray, B: np.ndarray, tol: float = DEFAULT_TOL) -
     B : ndarray, shape (nx, nu)
     tol : float
         A direction is kept when its norm after two Gram-Schmidt passes
-        exceeds ``tol * max(||A||_2, ||B||_2)``.
+        exceeds ``tol * max(||A||_2, ||B||_2)`` (see :func:`krylov_basis`).
 
     Returns
     -------
     ndarray, shape (nx, nc)
     """
-    A = np.asarray(A, dtype=float)
-    B = np.atleast_2d(np.asarray(B, dtype=float))
-    if B.shape[0] != A.shape[0]:
-        B = B.T
     if not (tol > 0):
         raise WorkbenchError(f"tol: expected a positive tolerance, got {tol!r}")
-    nx = A.shape[0]
+    A, B = _as_pair(A, B)
     scale = max(np.linalg.norm(A, 2), np.linalg.norm(B, 2), np.finfo(float).tiny)
-    thresh = tol * scale
-    Q = np.zeros((nx, 0))
-    block = B
-    while Q.shape[1] < nx and block.shape[1] > 0:
-        new = []
-        for v in block.T:
-            w = v.copy()
-            for _ in range(2):
-                if Q.shape[1]:
-                    w -= Q @ (Q.T @ w)
-                for q in new:
-                    w -= q * (q @ w)
-            nrm = np.linalg.norm(w)
-            if nrm > thresh:
-                new.append(w / nrm)
-        if not new:
-            break
-        Nb = np.array(new).T
-        Q = np.hstack([Q, Nb])
-        block = A @ Nb
-    return Q
+    return krylov_basis(A, B, tol * scale).Q
 
 
 @dataclass(frozen=True)
