@@ -321,3 +321,14 @@ def test_mimo_bad_input(edit, field):
     with pytest.raises(WorkbenchError) as info:
         review(tomllib.loads(MIMO.replace(*edit)), source="m.toml")
     assert f"m.toml: {field}" in str(info.value)
+
+
+def test_example_controllability(example):
+    """analyses.controllability: the exact first-order model has a 2-dimensional
+    controllable part (the slow pole e^-0.3 and the integrator of Delta), the rest of
+    the 9 prediction states are nilpotent and uncontrollable; observability is eq. 2.17."""
+    c = _json_roundtrip(example)["analyses"]["controllability"]
+    assert c["controllable_dim"] == 2 and c["nx"] == 9
+    poles = sorted(p["re"] for p in c["controllable_poles"])
+    assert poles == pytest.approx([math.exp(-0.3), 1.0], abs=1e-9)
+    assert c["observability_identity"] is True

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.analysis.controllability import controllability_report
 from workbench.analysis.poles import closed_loop_poles, verdict
 from workbench.design import (
     cond,
@@ -326,7 +327,8 @@ def run(spec: Spec) -> dict:
     }
     cnd = conditioning(spec, model, ctrl)
     pol = poles(model, ctrl)
-    analyses: dict[str, Any] = {"conditioning": cnd, "poles": pol, "observer": _observer(spec)}
+    analyses: dict[str, Any] = {"conditioning": cnd, "poles": pol, "observer": _observer(spec),
+                                "controllability": controllability_report(model)}
     checks = [_check_stability(pol), _check_conditioning(cnd), _check_naive(pol, model)]
     if spec.constraints is not None:
         analyses["constraints"] = {**spec.constraints, "enforced": False,
