@@ -216,7 +216,6 @@ BAD = [
     ("missing_num", BASE.replace("num = [1.0]\n", ""), "[plant].num"),
     ("missing_Ts", BASE.replace("Ts = 0.3\n", ""), "[plant].Ts"),
     ("absolute_form", BASE.replace("n = 8", 'n = 8\nform = "absolute"'), "[model].form"),
-    ("fitted_slow", BASE.replace("n = 8", "n = 8\nslow = {fit = 1}"), "[model].slow"),
     ("slow_not_conjugate", BASE.replace("n = 8", "n = 8\nslow = [[0.5, 0.2]]"), "[model].slow"),
     ("n_float", BASE.replace("n = 8", "n = 8.0"), "[model].n"),
     ("improper_tf", BASE.replace("num = [1.0]", "num = [1.0, 2.0, 3.0]"), "[plant].num"),
@@ -332,3 +331,58 @@ def test_example_controllability(example):
     poles = sorted(p["re"] for p in c["controllable_poles"])
     assert poles == pytest.approx([math.exp(-0.3), 1.0], abs=1e-9)
     assert c["observability_identity"] is True
+
+
+FIT = """\
+[plant]
+kind = "tf"
+num = [1.0]
+den = [1.0, 1.2, 1.2, 0.2]
+Ts = 0.2
+
+[model]
+n = 30
+slow = {fit = 1, method = "oe", N = 120}
+
+[controller]
+P = 10
+M = 1
+"""
+
+
+def test_fitted_slow_model_reports_A2_and_residual(tmp_path):
+    """Sec. 2.6: slow = {fit = 1} fits A2 to S_31..S_120 and the model uses it."""
+    result = _json_roundtrip(review_file(str(_write(tmp_path, FIT))))
+    fit = result["model"]["fit"]
+    assert fit["n"] == 30 and fit["N"] == 120 and fit["order"] == 1
+    a = fit["a"][0]
+    assert 0.95 < a < 0.97  # close to the slow mode e^{-0.2*0.2} = 0.9608
+    assert result["model"]["r"] == pytest.approx([1 + a, -a])
+    assert fit["residual_rms"] >= 0
+
+
+def test_step_data_plant_with_fitted_slow_model(tmp_path):
+    """kind = "step": measured data; with slow = 1 the fit uses all of them."""
+    S = [1 - math.exp(-0.3 * k) for k in range(1, 41)]
+    text = (f"[plant]\nkind = \"step\"\nS = {S}\nTs = 0.3\n\n[model]\nn = 8\nslow = 1\n\n"
+            "[controller]\nP = 8\nM = 1\n")
+    result = _json_roundtrip(review_file(str(_write(tmp_path, text))))
+    assert result["model"]["fit"]["N"] == 40
+    assert result["model"]["fit"]["a"][0] == pytest.approx(math.exp(-0.3), abs=1e-9)
+    assert result["analyses"]["poles"]["verdict"] == "stable"
+
+
+@pytest.mark.parametrize("slow,field", [("{fit = 0}", "slow.fit"),
+                                         ('{fit = 1, method = "x"}', "slow.method"),
+                                         ("{fit = 1, M = 3}", "slow")])
+def test_bad_fit_spec_names_the_field(tmp_path, slow, field):
+    path = _write(tmp_path, FIT.replace('{fit = 1, method = "oe", N = 120}', slow))
+    with pytest.raises(WorkbenchError, match=rf"\[model\]\.{field}"):
+        review_file(str(path))
+
+
+def test_step_data_needs_a_slow_choice(tmp_path):
+    text = ('[plant]\nkind = "step"\nS = [0.5, 0.8, 1.0]\n[model]\nn = 1\n'
+            "[controller]\nP = 1\nM = 1\n")
+    with pytest.raises(WorkbenchError, match=r"\[model\]\.slow"):
+        review_file(str(_write(tmp_path, text)))

@@ -28,6 +28,9 @@ PLANT.toml schema
 
   ``Ts`` is required for ``"tf"`` channels; delays follow ``channel_kind``
   (time units for ``"tf"``, samples for ``"dtf"``).
+* ``kind = "step"``: measured unit-step data ``S = [S_1, .., S_N]`` (SISO),
+  ``Ts`` (default 1), ``hold`` (default true: beyond ``N`` the last value is
+  held, the DMC assumption; false makes a longer simulation an error).
 
 ``[model]`` (required)
 
@@ -36,9 +39,12 @@ PLANT.toml schema
   one per output row), ``"dmc"`` (``A2 = 1``), a list of slow poles in the
   z-plane -- a real pole is a number, a complex pole an ``[re, im]`` pair, and
   complex poles must come in conjugate pairs (``[0.9, [0.5, 0.3], [0.5, -0.3]]``)
-  -- or ``{A2 = [1, a1, ..]}``.  MIMO: one list (or A2) per output.  A fitted
-  slow model (an integer order, ``{fit = ..}``) belongs to a later capability
-  and is rejected.
+  -- or ``{A2 = [1, a1, ..]}``.  MIMO: one list (or A2) per output.  SISO
+  plants may ask for a fitted slow model (sec. 2.6): ``slow = 1`` (the order)
+  or ``slow = {fit = 1, method = "oe" | "ee" | "slope", N = 120}``; ``A2`` is
+  fitted to ``S_{n+1} .. S_N`` of the plant's step data (``N`` default: all
+  measured data for ``kind = "step"``, else ``4 n``) and reported under
+  ``model.fit`` with its residual.
 * ``form``: only ``"incremental"`` (eq. 2.13); ``"absolute"`` is rejected
   because the MPC law of eq. 4.3 needs the incremental form.
 * ``delay``: dead-time shift of eq. 2.15 -- ``"auto"`` (default: the number of

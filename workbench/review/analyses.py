@@ -28,6 +28,7 @@ from workbench.design import (
 from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
+from workbench.identification.tail import TailFit, fit_tail
 from workbench.review.schema import Spec, lib_call, relabel
 from workbench.simulate import simulate
 
@@ -58,11 +59,25 @@ def _g(x: float) -> str:
 
 
 # --------------------------------------------------------------------------- building
-def build_model(spec: Spec) -> DualModel:
+def fit_slow(spec: Spec) -> TailFit | None:
+    """Sec. 2.6: fit ``A2`` to the step tail when ``[model].slow`` asks for it."""
+    if not (isinstance(spec.slow, dict) and "fit" in spec.slow):
+        return None
+    n = spec.n
+    N = spec.slow["N"]
+    if N is None:
+        N = spec.plant.S.size if spec.kind == "step" else 4 * n
+    S = spec.plant.step(N, spec.Ts)
+    return lib_call(spec.source, "model", ("n", "slow", "slow.N", "slow.fit", "slow.method"),
+                    fit_tail, S, n, spec.slow["fit"], spec.slow["method"], N)
+
+
+def build_model(spec: Spec, fit: TailFit | None = None) -> DualModel:
     """``DualModel.from_plant`` with the [model] settings (incremental form, eq. 2.13)."""
+    slow = spec.slow if fit is None else {"A2": fit.A2}
     try:
         return DualModel.from_plant(
-            spec.plant, spec.n, slow=spec.slow, Ts=spec.Ts, form="incremental",
+            spec.plant, spec.n, slow=slow, Ts=spec.Ts, form="incremental",
             delay=spec.model_delay, steady_state=spec.steady_state,
         )
     except WorkbenchError as exc:
@@ -301,7 +316,8 @@ def _check_constraints(constraints: dict, res) -> dict | None:
 # --------------------------------------------------------------------------- the review
 def run(spec: Spec) -> dict:
     """Build the model and controller of ``spec`` and run every available analysis."""
-    model = build_model(spec)
+    fit = fit_slow(spec)
+    model = build_model(spec, fit)
     ctrl = build_controller(spec, model)
 
     def flat(per_output):
@@ -311,7 +327,8 @@ def run(spec: Spec) -> dict:
     S = np.asarray(spec.plant.step(N, spec.Ts), dtype=float)
     plant = {"kind": spec.kind, "Ts": spec.Ts, "ny": spec.ny, "nu": spec.nu, **spec.plant_echo,
              "step": S, "dcgain": spec.plant.dcgain(),
-             "discrete_poles": flat(spec.plant.discrete_poles(spec.Ts))}
+             "discrete_poles": None if spec.kind == "step"
+             else flat(spec.plant.discrete_poles(spec.Ts))}
     slow = [_slow_poles(r) for r in model.r]
     model_out = {
         "n": flat(model.n), "variant": "incremental", "r": flat(list(model.r)),
@@ -319,6 +336,8 @@ def run(spec: Spec) -> dict:
         "slow": spec.slow_echo, "A2": flat([a for a, _ in slow]),
         "slow_poles": flat([p for _, p in slow]), "steady_state": model.steady_state,
     }
+    if fit is not None:
+        model_out["fit"] = {**fit.to_dict(), "residual_rms": fit.rms, "poles": fit.poles}
     controller = {
         "P": flat(ctrl.P), "M": flat(ctrl.M), "lam": spec.lam, "gamma_y": spec.gamma_y,
         "gamma_s": spec.gamma_s, "K": ctrl.K[0] if spec.siso else ctrl.K,

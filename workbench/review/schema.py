@@ -282,6 +282,7 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
 
 # --------------------------------------------------------------------------- [plant]
 _PLANT_KEYS = {
+    "step": ("kind", "S", "Ts", "hold"),
     "tf": ("kind", "num", "den", "delay", "Ts"),
     "dtf": ("kind", "num", "den", "delay", "Ts"),
     "mimo": ("kind", "Ts", "channel_kind", "num", "den", "delay"),
@@ -289,10 +290,12 @@ _PLANT_KEYS = {
 
 
 def _parse_plant(rd: _Reader, t: _Table) -> dict:
-    kind = rd.choice(t.where("kind"), t.get("kind"), ("tf", "dtf", "mimo"))
+    kind = rd.choice(t.where("kind"), t.get("kind"), ("tf", "dtf", "mimo", "step"))
     t.allow(_PLANT_KEYS[kind])
     if kind == "mimo":
         return _parse_mimo(rd, t)
+    if kind == "step":
+        return _parse_step(rd, t)
     num = rd.numlist(t.where("num"), t.get("num"))
     den = rd.numlist(t.where("den"), t.get("den"))
     Ts = rd.number(t.where("Ts"), t.get("Ts", _MISSING if kind == "tf" else 1.0), lo=0.0,
@@ -305,6 +308,16 @@ def _parse_plant(rd: _Reader, t: _Table) -> dict:
         plant = lib_call(rd.source, "plant", keys, plants.dtf, num, den, Ts, delay)
     echo = {"num": num, "den": den, "delay": delay}
     return {"kind": kind, "plant": plant, "Ts": Ts, "echo": echo}
+
+
+def _parse_step(rd: _Reader, t: _Table) -> dict:
+    """Measured unit-step data ``S = [S_1, .., S_N]`` (``kind = "step"``, SISO)."""
+    S = rd.numlist(t.where("S"), t.get("S"))
+    Ts = rd.number(t.where("Ts"), t.get("Ts", 1.0), lo=0.0, lo_open=True,
+                   what="a positive sampling interval (time units)")
+    hold = rd.boolean(t.where("hold"), t.get("hold", True))
+    plant = lib_call(rd.source, "plant", ("S", "Ts", "hold"), plants.StepData, S, Ts, hold)
+    return {"kind": "step", "plant": plant, "Ts": Ts, "echo": {"N": len(S), "hold": hold}}
 
 
 def _delay_value(rd: _Reader, where: str, v: Any, kind: str) -> float | int:
@@ -369,10 +382,25 @@ def _parse_mimo(rd: _Reader, t: _Table) -> dict:
 
 
 # --------------------------------------------------------------------------- [model]
-_LATER_SLOW = (
-    "a fitted slow model (tail AR fitting, workbench.identification) arrives with a later "
-    'capability; this version accepts "exact", "dmc", a list of slow poles or {A2 = [...]}'
-)
+_FIT_METHODS = ("oe", "ee", "slope")
+
+
+def _parse_fit(rd: _Reader, where: str, v: Any, siso: bool) -> tuple[dict, dict]:
+    """``slow = 1`` or ``slow = {fit = 1, method = "oe", N = 120}``: fit A2 to the step tail."""
+    if not siso:
+        raise rd.error(where, "a fitted slow model (sec. 2.6) is available for SISO plants only")
+    spec = {"fit": v} if _is_int(v) else dict(v)
+    unknown = set(spec) - {"fit", "method", "N"}
+    if unknown:
+        raise rd.error(where, f"unknown key(s) {sorted(unknown)}; a fitted slow model takes "
+                              "fit (order), method and N")
+    order = rd.integer(f"{where}.fit", spec["fit"], 1, "the fitted order, an integer >= 1")
+    method = rd.choice(f"{where}.method", spec.get("method", "oe"), _FIT_METHODS)
+    N = spec.get("N")
+    if N is not None:
+        N = rd.integer(f"{where}.N", N, 2, "the last step coefficient used, an integer >= 2")
+    out = {"fit": order, "method": method, "N": N}
+    return out, dict(out)
 
 
 def _per_output_ints(rd: _Reader, where: str, v: Any, ny: int, siso: bool, lo: int) -> Any:
@@ -426,8 +454,8 @@ def _parse_slow(rd: _Reader, where: str, v: Any, ny: int, siso: bool) -> tuple[A
             return v, v
         raise rd.error(where, f'expected "exact", "dmc", a list of slow poles or {{A2 = [...]}}, '
                               f"got {show(v)}")
-    if _is_int(v):
-        raise rd.error(where, f"a fitted order ({v}) is not available yet: {_LATER_SLOW}")
+    if _is_int(v) or (isinstance(v, dict) and "fit" in v):
+        return _parse_fit(rd, where, v, siso)
     if isinstance(v, dict):
         if set(v) == {"A2"}:
             if siso:
@@ -439,10 +467,8 @@ def _parse_slow(rd: _Reader, where: str, v: Any, ny: int, siso: bool) -> tuple[A
                                               f"got {show(raw)}")
             a2s = [_a2(rd, f"{where}.A2[{i}]", a) for i, a in enumerate(raw)]
             return {"A2": a2s}, {"A2": a2s}
-        later = {"fit", "order", "orders", "method", "nr", "ar"}
-        if set(v) & later:
-            raise rd.error(where, f"not available yet: {_LATER_SLOW}")
-        raise rd.error(where, f"expected {{A2 = [...]}} as a table, got {show(v)}")
+        raise rd.error(where, f"expected {{A2 = [...]}} or {{fit = order}} as a table, "
+                              f"got {show(v)}")
     if isinstance(v, list):
         if siso:
             poles = _poles(rd, where, v)
