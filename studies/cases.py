@@ -13,3 +13,6 @@ WOOD_BERRY = plants.mimo(
     ],
     Ts=2.5,
 )
+
+#: Third-order process 1/((s+1)(3s+1)(5s+1)), Ts = 1 (secs. 2.5, 3.6, 5.3.2, 7.3.1).
+THIRD_ORDER = plants.tf([1.0], [15.0, 23.0, 9.0, 1.0], Ts=1.0)

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from workbench import plants
+from studies.cases import THIRD_ORDER
 from workbench.analysis.controllability import (
     ctrb_summary,
     ctrbf_default_tol,
@@ -31,7 +31,7 @@ ID = "ch2.controllability"
 TITLE = "Controllability of the dual-model states: conditioning, staircase, steady state"
 SOURCE = "Sec. 2.5 (p. 24), 2.5.1 (pp. 25-26), 2.5.2 (pp. 26-27)"
 
-PROCESS = plants.tf([1.0], np.polymul(np.polymul([1.0, 1.0], [3.0, 1.0]), [5.0, 1.0]), Ts=1.0)
+PROCESS = THIRD_ORDER
 N = 11  # 12 states
 
 #: Sec. 2.5.1 (p. 25): the printed model.

@@ -1,0 +1,72 @@
+"""Chapter 3 studies: registered, run, and the statuses the report shows are pinned.
+
+A library change that moves a reproduced result, or silently turns a documented
+discrepancy into a match, fails here.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+import studies
+from workbench.report import run_studies
+
+CH3 = {"ch3.dmekf", "ch3.order", "ch3.compare", "ch3.observability"}
+
+
+@pytest.fixture(scope="module")
+def ran():
+    out = run_studies(ids=["ch3.*"])
+    assert all(s.error is None for s in out), [s.error for s in out]
+    return out
+
+
+@pytest.fixture(scope="module")
+def items(ran):
+    return {it.id: it for s in ran for it in s.items}
+
+
+def test_chapter3_studies_are_registered():
+    assert CH3 <= set(studies.discover())
+
+
+def test_figures_one_per_thesis_figure(ran):
+    figs = {f for s in ran for f in s.figures}
+    assert figs == {f"figures/fig3_{i}.png" for i in range(1, 7)}
+
+
+def test_observability_ranks(items):
+    assert items["ch3.observability.rank_constant_u"].status == "match"
+    assert items["ch3.observability.rank_constant_u"].computed == 10
+    assert items["ch3.observability.rank_prbs"].computed == 19
+    assert items["ch3.observability.rank_constant_u.all_n"].status == "qualitative-pass"
+    assert items["ch3.observability.rank_prbs.all_n"].status == "qualitative-pass"
+
+
+def test_comparison_dmekf_best(items):
+    for tag in ("", "noisy."):
+        assert items[f"ch3.fig3_6.{tag}dmekf_best"].status == "qualitative-pass"
+    rm = {k: items[f"ch3.fig3_6.rmse.{k}"].computed for k in ("bls", "lrpi", "dmekf")}
+    assert rm["dmekf"] < rm["lrpi"] < rm["bls"]
+
+
+def test_order_selection_is_reported_as_differing(items):
+    for label in ("noisefree", "noisy"):
+        it = items[f"ch3.order.best_n_{label}"]
+        assert it.status == "differs"
+        assert it.note.startswith("unspecified-in-thesis")
+
+
+def test_dmekf_statements(items):
+    assert items["ch3.fig3_4.closer_with_n"].status == "qualitative-pass"
+    assert items["ch3.fig3_2.larger_state_variation"].status == "qualitative-pass"
+    assert items["ch3.dmekf.robustness.stabilised.noisefree.converged"].computed == 20
+    assert items["ch3.dmekf.robustness.stabilised.noisy.converged"].computed >= 19
+    assert items["ch3.dmekf.robustness.thesis.noisy.converged"].computed <= 10
+
+
+def test_tuning_is_stated(ran):
+    dm = next(s for s in ran if s.id == "ch3.dmekf")
+    text = " ".join(dm.paragraphs)
+    assert "Joseph" in text and "P0" in text and "projection" in text
+    assert "tuning" in dm.item("ch3.fig3_4.n8.rmse").params
