@@ -1,0 +1,877 @@
+"""Measured disturbances and predictive feedforward (thesis secs. 5.2-5.3, eqs. 5.1-5.13).
+
+Dual model with disturbances (eq. 5.1)::
+
+    X(k) = Phi X(k-1) + theta du(k-1) + Gamma dd(k-1) + T dw(k-1),    Y(k) = H X(k) + v(k)
+
+``Gamma`` holds the step coefficients ``G_1 .. G_{n+1}`` of the output with
+respect to each measured disturbance ``d`` (laid out like ``theta``), ``T`` a
+step model of an unmeasured / random input ``w``.  The predictions over the
+horizon (eq. 5.2) are ``Y_p = Phi_p X + A dU + B dD + C dW``; ``B`` (the
+*dynamic feedforward matrix*) and ``C`` (the *dynamic feedback matrix*) are
+dynamic matrices of the disturbance channels, ``B[i, j] = G_{i-j+1}``, built
+by the package's one builder :func:`workbench.design.dynamic_matrix` from the
+model's own disturbance Markov parameters ``H Phi^(i-1) Gamma`` (exactly
+``G_1 .. G_P`` for ``P <= n + 1``, the slow-model extrapolation beyond).
+
+Predictive feedforward (sec. 5.3).  The future disturbance moves are a
+profile of the measured one (eq. 5.5): ``dD(k) = K_FF dd(k)``,
+``K_FF = [f_1 .. f_NFF]^T`` (DMC: ``f_1 = 1``, the rest 0).  Solving the
+regulatory objective (eq. 5.6) for the moves and keeping the first (eqs. 5.7,
+5.8) gives::
+
+    du(k) = -K_mpc X(k) + R Y_sp(k) - C^T A* B K_FF dd(k)
+
+(the sign as in eqs. 5.7 and 5.9; eq. 5.8 prints ``+``, a sign typo), so the
+loop is (eq. 5.9) ``X(k) = (Phi - theta K_mpc) X(k-1) + (Gamma - F K_FF)
+dd(k-1)`` with ``F = theta C^T A* B`` (``nx x N_FF``).
+
+* :func:`dynamic_compensator` -- eq. 5.10, ``F K_FF = Gamma`` in the least
+  squares sense with weight ``gamma``: ``K_FF = (F^T F + gamma I)^-1 F^T Gamma``;
+* :func:`steady_state_compensator` -- eqs. 5.11-5.13, the closed-loop steady
+  state output ``H (I - Phi + theta K_mpc)^-1 (Gamma - F K_FF) = 0``.  The
+  printed ``theta K_mpc B`` cannot be formed (``K_mpc`` is ``nu x nx``, ``B`` is
+  ``P x N_FF``); the dimensionally consistent term is ``F = theta (C^T A* B)``,
+  the one eq. 5.9 carries.  One equation per output, ``N_FF`` unknowns:
+  under-determined for ``N_FF >= 2``, so both the *basic* solution
+  (column-pivoted QR, what MATLAB's backslash returns) and the *minimum-norm*
+  solution are reported;
+* :func:`conventional` -- ``f_1 = 1``;
+* :func:`simulate_feedforward` -- the closed loop with a measured disturbance
+  and the feedforward move (Figs. 5.2, 5.3), a thin wrapper around
+  :func:`workbench.simulate.simulate`.
+
+A note on eq. 5.11: ``(I - Phi + theta K_mpc)^-1`` is the DC gain of the loop
+of eq. 5.9 from ``dd`` to the state, so the quantity set to zero by eq. 5.13 is
+``sum_k y(k)`` after a unit measured step (the integrated output error), not
+the final output, which returns to zero for every ``K_FF`` of a stable loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from workbench.design.dynamic_matrix import dynamic_matrix, first_move_selector, horizons
+from workbench.design.unconstrained import UnconstrainedMPC, unconstrained
+from workbench.dualmodel import DualModel
+from workbench.errors import WorkbenchError
+from workbench.plants import Plant, as_plant
+from workbench.simulate import SimulationResult, sequence, simulate
+
+__all__ = [
+    "DisturbanceModel",
+    "with_disturbances",
+    "dynamic_feedforward_matrix",
+    "dynamic_feedback_matrix",
+    "compensator_matrix",
+    "DynamicCompensator",
+    "dynamic_compensator",
+    "SteadyStateCompensator",
+    "steady_state_compensator",
+    "basic_solution",
+    "conventional",
+    "feedforward_row",
+    "feedforward_move_gain",
+    "closed_loop_disturbance_matrix",
+    "steady_output_gain",
+    "FeedforwardResult",
+    "simulate_feedforward",
+    "feedforward_report",
+]
+
+_EPS = float(np.finfo(float).eps)
+
+
+# ----------------------------------------------------------------------------- model
+@dataclass(frozen=True, eq=False)
+class DisturbanceModel:
+    """A dual model with disturbance inputs (eq. 5.1).
+
+    Attributes
+    ----------
+    model : DualModel
+        The process dual model with ``Gamma`` set (``dataclasses.replace``).
+    T : ndarray or None, shape (nx, nw)
+        Step model of the unmeasured / random input ``w``.
+    measured : Plant or ndarray or None
+        Source of ``Gamma``: the disturbance channel (a plant, ``ny x nd``) or its
+        step coefficients ``(N, ny, nd)``; the default "true" disturbance channel
+        of :func:`simulate_feedforward`.
+    unmeasured : Plant, ndarray, str or None
+        Source of ``T`` (``"step"`` for the unit vector).
+    """
+
+    model: DualModel
+    T: np.ndarray | None = None
+    measured: Any = None
+    unmeasured: Any = None
+
+    @property
+    def Gamma(self) -> np.ndarray:
+        """Measured-disturbance input matrix ``Gamma`` (``nx x nd``)."""
+        if self.model.Gamma is None:
+            raise WorkbenchError(
+                "dm: this model has no measured disturbance (Gamma); build it with "
+                "with_disturbances(model, measured=...)"
+            )
+        return self.model.Gamma
+
+    @property
+    def nd(self) -> int:
+        """Number of measured disturbances."""
+        return 0 if self.model.Gamma is None else self.model.Gamma.shape[1]
+
+    def disturbance_step(self, N: int, which: str = "measured") -> np.ndarray:
+        """The model's disturbance step coefficients ``H Phi^(i-1) E``, ``i = 1..N``.
+
+        ``E`` is ``Gamma`` (``which="measured"``) or ``T`` (``"unmeasured"``);
+        shape ``(N, ny, nd)``.  For ``N <= n + 1`` these are the coefficients
+        stored in ``E`` (starting after the model's dead-time shift ``d``).
+        """
+        if which not in ("measured", "unmeasured"):
+            raise WorkbenchError(f"which: expected 'measured' or 'unmeasured', got {which!r}")
+        E = self.Gamma if which == "measured" else self.T
+        if E is None:
+            raise WorkbenchError(
+                "dm: this model has no unmeasured-input matrix T; build it with "
+                "with_disturbances(model, unmeasured=...)"
+            )
+        return dataclasses.replace(self.model, theta=E).markov(int(N))
+
+
+def _channel_step(src, model: DualModel, N: int, name: str) -> np.ndarray:
+    """Step coefficients ``(N, ny, n_in)`` of a disturbance channel (plant or array)."""
+    if isinstance(src, np.ndarray) or isinstance(src, (list, tuple)):
+        S = np.asarray(src, dtype=float)
+        if S.ndim == 1:
+            S = S[:, None, None]
+        if S.ndim != 3 or S.shape[1] != model.ny or S.shape[0] == 0:
+            raise WorkbenchError(
+                f"{name}: expected step coefficients of shape (N,) or (N, {model.ny}, nd), "
+                f"got {np.shape(src)}"
+            )
+        if S.shape[0] < N:
+            raise WorkbenchError(f"{name}: needs at least {N} step coefficients, got {S.shape[0]}")
+        if not np.all(np.isfinite(S)):
+            raise WorkbenchError(f"{name}: step coefficients must be finite")
+        return S[:N]
+    try:
+        plant = as_plant(src)
+    except WorkbenchError:
+        raise WorkbenchError(
+            f"{name}: expected a plant or an array of step coefficients, got {src!r}"
+        ) from None
+    if plant.ny != model.ny:
+        raise WorkbenchError(f"{name}: has {plant.ny} outputs, the model {model.ny}")
+    Ts = model.Ts if model.Ts else None
+    if np.any(np.atleast_1d(plant.step0(Ts)) != 0):
+        raise WorkbenchError(f"{name}: has direct feed-through (G_0 != 0)")
+    S = np.asarray(plant.step(N, Ts), dtype=float)
+    return S.reshape(N, model.ny, -1)
+
+
+def _gain(src, model: DualModel):
+    """Steady-state gain of a channel for the eq. 2.14 state (last coefficient of data)."""
+    if not model.steady_state:
+        return None
+    if isinstance(src, Plant):
+        return np.asarray(src.dcgain(), dtype=float)
+    S = np.asarray(src, dtype=float)
+    return S[-1] if S.ndim > 1 else np.array([[S[-1]]])
+
+
+def _input_matrix(model: DualModel, S: np.ndarray, name: str, ss=None) -> np.ndarray:
+    """Lay step coefficients out like ``theta`` (per output block, after the shift ``d``)."""
+    E = np.zeros((model.nx, S.shape[2]))
+    for j in range(model.ny):
+        rows = model.prediction_rows(j)
+        dj, m = model.d[j], model.n[j] + 1
+        E[rows, :] = S[dj:dj + m, j, :]
+        if model.steady_state:
+            if ss is None or not np.all(np.isfinite(ss)):
+                raise WorkbenchError(
+                    f"{name}: a model with the steady-state state (eq. 2.14) needs a finite "
+                    "disturbance gain"
+                )
+            E[model.ss_index(j), :] = np.asarray(ss, dtype=float).reshape(model.ny, -1)[j]
+    return E
+
+
+def with_disturbances(model: DualModel, measured=None, unmeasured=None) -> DisturbanceModel:
+    """Dual model with measured and unmeasured disturbances, eq. 5.1.
+
+    Parameters
+    ----------
+    model : DualModel
+        Incremental-form process model (eq. 2.13), SISO or MIMO.
+    measured : Plant or array_like, optional
+        Measured-disturbance channel(s) ``d -> y`` (``ny x nd`` plant, sampled at
+        ``model.Ts``) or its step coefficients ``G_1 .. G_N`` (shape ``(N,)`` or
+        ``(N, ny, nd)``, ``N >= d + n + 1``).  ``Gamma`` holds
+        ``G_{d+1} .. G_{d+n+1}`` per output block, like ``theta``.
+    unmeasured : Plant, array_like or "step", optional
+        Model ``T`` of the unmeasured / random input: a plant or step
+        coefficients (as ``measured``), or ``"step"`` for ``T = [1 .. 1]^T``
+        (white ``dw``: a step-type, integrated disturbance; Lee & Morari).
+
+    Returns
+    -------
+    DisturbanceModel
+        ``model`` with ``Gamma`` set (``dataclasses.replace``), and ``T``.
+
+    Raises
+    ------
+    WorkbenchError
+        Not an incremental :class:`DualModel`; a channel with the wrong number of
+        outputs, too few coefficients or direct feed-through.
+    """
+    if not isinstance(model, DualModel):
+        raise WorkbenchError(f"model: expected a DualModel, got {type(model).__name__}")
+    if model.form != "incremental":
+        raise WorkbenchError("model: eq. 5.1 is the incremental form (eq. 2.13)")
+    N = max(model.d[j] + model.n[j] + 1 for j in range(model.ny))
+    Gamma = None
+    if measured is not None:
+        S = _channel_step(measured, model, N, "measured")
+        Gamma = _input_matrix(model, S, "measured", _gain(measured, model))
+    T = None
+    if isinstance(unmeasured, str):
+        if unmeasured != "step":
+            raise WorkbenchError(
+                f"unmeasured: expected 'step', a plant or step coefficients, got {unmeasured!r}"
+            )
+        T = _input_matrix(model, np.ones((N, model.ny, model.ny)) * np.eye(model.ny),
+                          "unmeasured", np.eye(model.ny))
+    elif unmeasured is not None:
+        S = _channel_step(unmeasured, model, N, "unmeasured")
+        T = _input_matrix(model, S, "unmeasured", _gain(unmeasured, model))
+    return DisturbanceModel(model=dataclasses.replace(model, Gamma=Gamma), T=T,
+                            measured=measured, unmeasured=unmeasured)
+
+
+# ----------------------------------------------------------------- dynamic matrices
+def _check_dm(dm) -> DisturbanceModel:
+    if not isinstance(dm, DisturbanceModel):
+        raise WorkbenchError(f"dm: expected a DisturbanceModel, got {type(dm).__name__}")
+    return dm
+
+
+def dynamic_feedforward_matrix(dm: DisturbanceModel, P: int | Sequence[int], N_FF: int
+                               ) -> np.ndarray:
+    """Dynamic feedforward matrix ``B`` of eq. 5.2, ``B[i, j] = G_{i-j+1}``.
+
+    Parameters
+    ----------
+    dm : DisturbanceModel
+        With a measured disturbance (``Gamma``).
+    P : int or sequence of int
+        Prediction horizon per output.
+    N_FF : int
+        Disturbance horizon (eq. 5.4), ``>= 1``.
+
+    Returns
+    -------
+    ndarray, shape (sum(P), nd * N_FF)
+        Rows per output, ``N_FF`` columns per disturbance (lower-triangular
+        Toeplitz blocks of the model's disturbance step coefficients).
+    """
+    dm = _check_dm(dm)
+    Ps = horizons(P, dm.model.ny, "P")
+    N = horizons(N_FF, 1, "N_FF")[0]
+    return dynamic_matrix(dm.disturbance_step(max(Ps), "measured"), Ps, [N] * dm.nd)
+
+
+def dynamic_feedback_matrix(dm: DisturbanceModel, P: int | Sequence[int], N_W: int
+                            ) -> np.ndarray:
+    """Dynamic feedback matrix ``C`` of eq. 5.2 (the ``T`` channel), like ``B``.
+
+    Shape ``(sum(P), nw * N_W)``, ``C[i, j] = t_{i-j+1}``.
+    """
+    dm = _check_dm(dm)
+    Ps = horizons(P, dm.model.ny, "P")
+    N = horizons(N_W, 1, "N_W")[0]
+    T = dm.disturbance_step(max(Ps), "unmeasured")
+    return dynamic_matrix(T, Ps, [N] * T.shape[2])
+
+
+def _check_ctrl(ctrl) -> UnconstrainedMPC:
+    if not isinstance(ctrl, UnconstrainedMPC):
+        raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
+    return ctrl
+
+
+def _check_B(ctrl: UnconstrainedMPC, B) -> np.ndarray:
+    B = np.atleast_2d(np.asarray(B, dtype=float))
+    if B.shape[0] != ctrl.A.shape[0]:
+        raise WorkbenchError(
+            f"B: expected {ctrl.A.shape[0]} rows (the prediction horizon), got shape {B.shape}"
+        )
+    return B
+
+
+def compensator_matrix(ctrl: UnconstrainedMPC, B: np.ndarray) -> np.ndarray:
+    """``F = theta C^T A* B`` of eq. 5.10 (``nx x cols(B)``).
+
+    ``C^T A* B`` (``nu x cols(B)``) maps the disturbance profile to the first
+    move (eq. 5.8); ``theta`` carries it into the state (eq. 5.9).
+    """
+    ctrl = _check_ctrl(ctrl)
+    B = _check_B(ctrl, B)
+    C = first_move_selector(ctrl.M, ctrl.model.nu)
+    return ctrl.model.theta @ (C @ ctrl.A_star @ B)
+
+
+def _blocks(N_FF: int, nd: int) -> list[slice]:
+    return [slice(l * N_FF, (l + 1) * N_FF) for l in range(nd)]
+
+
+def _check_K_FF(K_FF, N_FF: int, nd: int) -> np.ndarray:
+    K = np.asarray(K_FF, dtype=float)
+    if K.ndim == 1 and nd == 1:
+        K = K[:, None]
+    if K.shape != (N_FF, nd) or not np.all(np.isfinite(K)):
+        raise WorkbenchError(
+            f"K_FF: expected finite values of shape ({N_FF},) or ({N_FF}, {nd}), got "
+            f"shape {np.shape(K_FF)}"
+        )
+    return K
+
+
+def _gamma(gamma) -> float:
+    g = float(gamma)
+    if not np.isfinite(g) or g < 0:
+        raise WorkbenchError(f"gamma: expected a weight >= 0, got {gamma!r}")
+    return g
+
+
+# ------------------------------------------------------------------ compensators
+@dataclass(frozen=True, eq=False)
+class DynamicCompensator:
+    """Dynamic state compensator (eq. 5.10) for each measured disturbance.
+
+    Attributes
+    ----------
+    K_FF : ndarray, shape (N_FF, nd)
+        Disturbance profiles (column ``l`` for disturbance ``l``).
+    F : ndarray, shape (nx, nd * N_FF)
+        ``theta C^T A* B``.
+    residual : ndarray, shape (nd,)
+        ``||Gamma_l - F_l K_FF_l||_2``, the disturbance left in the state.
+    rank : tuple of int
+        Numerical rank of each ``F_l`` (singular values above ``rcond * s_max``).
+    singular_values : tuple of ndarray
+        Of each ``F_l``.
+    gamma : float
+        Weight ``gamma``; ``0`` means the minimum-norm least-squares solution.
+    rcond : float
+        Relative cut-off of the rank count (and of the ``gamma = 0`` solve).
+    """
+
+    K_FF: np.ndarray
+    F: np.ndarray
+    residual: np.ndarray
+    rank: tuple[int, ...]
+    singular_values: tuple[np.ndarray, ...]
+    gamma: float
+    rcond: float
+
+
+def dynamic_compensator(
+    ctrl: UnconstrainedMPC,
+    dm: DisturbanceModel,
+    N_FF: int,
+    gamma: float = 0.0,
+    *,
+    rcond: float | None = None,
+) -> DynamicCompensator:
+    """Dynamic state compensator ``K_FF = (F^T F + gamma I)^-1 F^T Gamma`` (eq. 5.10).
+
+    Each disturbance ``l`` gets its own profile, minimising
+    ``||Gamma_l - F_l K||^2 + gamma ||K||^2``.  With ``gamma > 0`` the solution
+    is computed as the least-squares solution of the stacked system
+    ``[F_l; sqrt(gamma) I] K = [Gamma_l; 0]`` (equal to the printed formula,
+    without forming ``F^T F``).  With ``gamma = 0`` it is the minimum-norm
+    least-squares solution ``F^+ Gamma`` with singular values below
+    ``rcond * s_max`` dropped: for a single input ``F = theta (C^T A* B)`` has
+    rank one, so ``F^T F`` is singular for ``N_FF >= 2`` (why the thesis adds
+    ``gamma``).
+
+    Parameters
+    ----------
+    ctrl : UnconstrainedMPC
+        Design on ``dm.model``.
+    dm : DisturbanceModel
+        With a measured disturbance.
+    N_FF : int
+        Disturbance horizon.
+    gamma : float
+        Weight ``gamma >= 0`` (thesis: ``0.001`` for ``N_FF >= 2``).
+    rcond : float, optional
+        Relative cut-off; default ``max(nx, N_FF) * eps``.
+
+    Returns
+    -------
+    DynamicCompensator
+    """
+    ctrl, dm = _check_ctrl(ctrl), _check_dm(dm)
+    N = horizons(N_FF, 1, "N_FF")[0]
+    g = _gamma(gamma)
+    B = dynamic_feedforward_matrix(dm, ctrl.P, N)
+    F = compensator_matrix(ctrl, B)
+    Gam = dm.Gamma
+    rc = float(max(F.shape[0], N) * _EPS) if rcond is None else float(rcond)
+    K = np.zeros((N, dm.nd))
+    res, ranks, svals = [], [], []
+    for l, cols in enumerate(_blocks(N, dm.nd)):
+        Fl = F[:, cols]
+        s = np.linalg.svd(Fl, compute_uv=False)
+        ranks.append(int(np.count_nonzero(s > rc * s[0])) if s.size and s[0] > 0 else 0)
+        svals.append(s)
+        if g > 0:
+            W = np.vstack([Fl, np.sqrt(g) * np.eye(N)])
+            rhs = np.concatenate([Gam[:, l], np.zeros(N)])
+            K[:, l] = np.linalg.lstsq(W, rhs, rcond=None)[0]
+        else:
+            K[:, l] = np.linalg.lstsq(Fl, Gam[:, l], rcond=rc)[0]
+        res.append(float(np.linalg.norm(Gam[:, l] - Fl @ K[:, l])))
+    return DynamicCompensator(K_FF=K, F=F, residual=np.array(res), rank=tuple(ranks),
+                              singular_values=tuple(svals), gamma=g, rcond=rc)
+
+
+@dataclass(frozen=True, eq=False)
+class SteadyStateCompensator:
+    """Steady-state output compensator (eqs. 5.11-5.13) for each measured disturbance.
+
+    The system per disturbance ``l`` is ``lhs_l K = rhs_l`` with
+    ``lhs_l = H (I - Phi + theta K_mpc)^-1 F_l`` (``ny x N_FF``) and
+    ``rhs_l = H (I - Phi + theta K_mpc)^-1 Gamma_l`` (``ny``).
+
+    Attributes
+    ----------
+    lhs : ndarray, shape (nd, ny, N_FF)
+    rhs : ndarray, shape (nd, ny)
+    basic : ndarray, shape (N_FF, nd)
+        Basic solution: column-pivoted QR, at most ``rank`` non-zero entries on
+        the pivot columns (MATLAB's ``lhs \\ rhs``).
+    min_norm : ndarray, shape (N_FF, nd)
+        Minimum-norm least-squares solution (SVD, cut-off ``rcond``).
+    rank : tuple of int
+        Numerical rank of each ``lhs_l``.
+    pivots : tuple of ndarray
+        Column order chosen by the pivoted QR.
+    residual_basic, residual_min_norm : ndarray, shape (nd,)
+        ``||lhs_l K - rhs_l||`` of each solution.
+    rcond : float
+        Relative rank cut-off used by both solutions.
+    """
+
+    lhs: np.ndarray
+    rhs: np.ndarray
+    basic: np.ndarray
+    min_norm: np.ndarray
+    rank: tuple[int, ...]
+    pivots: tuple[np.ndarray, ...]
+    residual_basic: np.ndarray
+    residual_min_norm: np.ndarray
+    rcond: float
+
+    @property
+    def underdetermined(self) -> bool:
+        """Whether every system has fewer independent equations than unknowns."""
+        return all(r < self.lhs.shape[2] for r in self.rank)
+
+
+def basic_solution(A: np.ndarray, b: np.ndarray, rcond: float) -> tuple[np.ndarray, int,
+                                                                            np.ndarray]:
+    """Basic least-squares solution of ``A x = b`` by column-pivoted QR (MATLAB ``A \\ b``).
+
+    ``A P = Q R``; the rank ``k`` counts ``|R_ii| > rcond |R_11|``; the ``k``
+    pivot columns get ``R_11^-1 Q_1^T b``, the others 0.
+
+    Returns ``(x, k, piv)``.
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    b = np.asarray(b, dtype=float).ravel()
+    Q, R, piv = scipy.linalg.qr(A, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    k = int(np.count_nonzero(d > rcond * d[0])) if d.size and d[0] > 0 else 0
+    x = np.zeros(A.shape[1])
+    if k:
+        x[piv[:k]] = scipy.linalg.solve_triangular(R[:k, :k], Q[:, :k].T @ b)
+    return x, k, piv
+
+
+def _dc_rows(ctrl: UnconstrainedMPC) -> np.ndarray:
+    """``H (I - Phi + theta K_mpc)^-1`` (``ny x nx``), the closed-loop DC map of eq. 5.11."""
+    m = ctrl.model
+    Mcl = np.eye(m.nx) - m.Phi + m.theta @ ctrl.K
+    s = np.linalg.svd(Mcl, compute_uv=False)
+    if not np.all(np.isfinite(s)) or s[-1] <= m.nx * _EPS * s[0]:
+        raise WorkbenchError(
+            "ctrl: I - Phi + theta K_mpc is singular (a closed-loop pole at 1); the steady "
+            "state of eq. 5.11 does not exist"
+        )
+    return np.linalg.solve(Mcl.T, m.H.T).T
+
+
+def steady_state_compensator(
+    ctrl: UnconstrainedMPC,
+    dm: DisturbanceModel,
+    N_FF: int,
+    *,
+    rcond: float | None = None,
+) -> SteadyStateCompensator:
+    """Steady-state output compensator, eq. 5.13 with ``theta K_mpc B`` read as ``F``.
+
+    Solves ``H (I - Phi + theta K_mpc)^-1 F K_FF = H (I - Phi + theta K_mpc)^-1 Gamma``
+    with ``F = theta C^T A* B`` (module docstring) per disturbance, giving the
+    basic and the minimum-norm solution.
+
+    Parameters
+    ----------
+    ctrl : UnconstrainedMPC
+        Stabilising design on ``dm.model`` (``I - Phi + theta K_mpc`` invertible).
+    dm : DisturbanceModel
+    N_FF : int
+        Disturbance horizon.
+    rcond : float, optional
+        Relative rank cut-off for both solutions; default ``max(ny, N_FF) * eps``.
+
+    Returns
+    -------
+    SteadyStateCompensator
+    """
+    ctrl, dm = _check_ctrl(ctrl), _check_dm(dm)
+    N = horizons(N_FF, 1, "N_FF")[0]
+    B = dynamic_feedforward_matrix(dm, ctrl.P, N)
+    F = compensator_matrix(ctrl, B)
+    W = _dc_rows(ctrl)
+    ny = ctrl.model.ny
+    rc = float(max(ny, N) * _EPS) if rcond is None else float(rcond)
+    lhs = np.zeros((dm.nd, ny, N))
+    rhs = np.zeros((dm.nd, ny))
+    basic = np.zeros((N, dm.nd))
+    mn = np.zeros((N, dm.nd))
+    ranks, pivs, rb, rm = [], [], [], []
+    for l, cols in enumerate(_blocks(N, dm.nd)):
+        lhs[l] = W @ F[:, cols]
+        rhs[l] = W @ dm.Gamma[:, l]
+        x, k, piv = basic_solution(lhs[l], rhs[l], rc)
+        basic[:, l] = x
+        mn[:, l] = np.linalg.lstsq(lhs[l], rhs[l], rcond=rc)[0]
+        ranks.append(k)
+        pivs.append(piv)
+        rb.append(float(np.linalg.norm(lhs[l] @ x - rhs[l])))
+        rm.append(float(np.linalg.norm(lhs[l] @ mn[:, l] - rhs[l])))
+    return SteadyStateCompensator(lhs=lhs, rhs=rhs, basic=basic, min_norm=mn, rank=tuple(ranks),
+                                  pivots=tuple(pivs), residual_basic=np.array(rb),
+                                  residual_min_norm=np.array(rm), rcond=rc)
+
+
+def conventional(N_FF: int, nd: int = 1) -> np.ndarray:
+    """Conventional (DMC) profile ``f_1 = 1, f_2 = .. = f_NFF = 0`` (eq. 5.5), ``(N_FF, nd)``."""
+    N = horizons(N_FF, 1, "N_FF")[0]
+    nd = horizons(nd, 1, "nd")[0]
+    K = np.zeros((N, nd))
+    K[0, :] = 1.0
+    return K
+
+
+def feedforward_row(ctrl: UnconstrainedMPC, dm: DisturbanceModel, N_FF: int) -> np.ndarray:
+    """``c = C^T A* B`` (``nu x nd N_FF``): first move per unit of each future ``dd`` (eq. 5.8).
+
+    ``F = theta c`` (eq. 5.10); for a single input ``F`` has rank one, so every
+    dynamic-compensator ``K_FF`` is a multiple of ``c^T`` whatever ``gamma``.
+    """
+    ctrl, dm = _check_ctrl(ctrl), _check_dm(dm)
+    B = dynamic_feedforward_matrix(dm, ctrl.P, N_FF)
+    return first_move_selector(ctrl.M, ctrl.model.nu) @ ctrl.A_star @ B
+
+
+def feedforward_move_gain(ctrl: UnconstrainedMPC, dm: DisturbanceModel, K_FF) -> np.ndarray:
+    """``K_d = C^T A* B K_FF`` (``nu x nd``): the move is ``du(k) = .. - K_d dd(k)`` (eq. 5.8).
+
+    ``K_FF`` has shape ``(N_FF, nd)`` (or ``(N_FF,)`` for one disturbance);
+    ``N_FF`` is taken from it.
+    """
+    ctrl, dm = _check_ctrl(ctrl), _check_dm(dm)
+    K = np.asarray(K_FF, dtype=float)
+    N = K.shape[0] if K.ndim else 0
+    if N < 1:
+        raise WorkbenchError(f"K_FF: expected a profile of N_FF >= 1 values, got {K_FF!r}")
+    K = _check_K_FF(K, N, dm.nd)
+    c = feedforward_row(ctrl, dm, N)
+    return np.column_stack([c[:, cols] @ K[:, l] for l, cols in enumerate(_blocks(N, dm.nd))])
+
+
+def closed_loop_disturbance_matrix(ctrl: UnconstrainedMPC, dm: DisturbanceModel, K_FF
+                                   ) -> np.ndarray:
+    """``Gamma - F K_FF`` of eq. 5.9 (``nx x nd``): what the feedforward leaves in the state."""
+    return dm.Gamma - ctrl.model.theta @ feedforward_move_gain(ctrl, dm, K_FF)
+
+
+def steady_output_gain(ctrl: UnconstrainedMPC, dm: DisturbanceModel, K_FF) -> np.ndarray:
+    """``H (I - Phi + theta K_mpc)^-1 (Gamma - F K_FF)`` of eqs. 5.11-5.12 (``ny x nd``).
+
+    Under the loop of eq. 5.9 this is ``sum_k y(k)`` after a unit step of each
+    measured disturbance (module docstring); eq. 5.13 makes it zero.
+    """
+    return _dc_rows(_check_ctrl(ctrl)) @ closed_loop_disturbance_matrix(ctrl, dm, K_FF)
+
+
+# ------------------------------------------------------------------- simulation
+@dataclass(frozen=True)
+class FeedforwardResult(SimulationResult):
+    """:class:`~workbench.simulate.SimulationResult` plus the measured disturbance.
+
+    Attributes
+    ----------
+    d, dd : ndarray, shape (steps, nd)
+        Measured disturbance ``d(k)`` and its move ``dd(k) = d(k) - d(k-1)``.
+    K_d : ndarray, shape (nu, nd)
+        Feedforward move gain ``C^T A* B K_FF`` used.
+    """
+
+    d: np.ndarray = None
+    dd: np.ndarray = None
+    K_d: np.ndarray = None
+
+    @property
+    def max_abs_y(self) -> np.ndarray:
+        """``max_k |y(k) - ysp(k)|`` per output."""
+        return np.max(np.abs(self.y - self.ysp), axis=0)
+
+    @property
+    def integral_error(self) -> np.ndarray:
+        """``sum_k (y(k) - ysp(k))`` per output (the quantity of eq. 5.11)."""
+        return np.sum(self.y - self.ysp, axis=0)
+
+
+class _Stacked(Plant):
+    """Step data of ``[process, disturbance]`` as one plant with ``nu + nd`` inputs."""
+
+    def __init__(self, S: np.ndarray, Ts: float | None) -> None:
+        self._S = S
+        self.ny, self.nu = S.shape[1], S.shape[2]
+        self.Ts = Ts
+
+    def step(self, N: int, Ts: float | None = None) -> np.ndarray:
+        return self._S[:N]
+
+    def step0(self, Ts: float | None = None) -> np.ndarray:
+        return np.zeros((self.ny, self.nu))
+
+
+class _FeedforwardLaw:
+    """``[du(k); dd(k)]`` with ``du(k) = -K X + R Y_sp - K_d dd(k)`` for the augmented model.
+
+    :func:`workbench.simulate.simulate` calls :meth:`move` once per sample, in
+    order (its documented timing); the measured ``dd(k)`` is taken from the
+    sequence by that count, which is checked after the run.
+    """
+
+    def __init__(self, ctrl: UnconstrainedMPC, model: DualModel, K_d: np.ndarray,
+                 dd: np.ndarray) -> None:
+        self._ctrl, self.model, self.P = ctrl, model, ctrl.P
+        self._K_d, self._dd, self.calls = K_d, dd, 0
+
+    def move(self, X, Ysp, ysp_ss=None) -> np.ndarray:
+        ddk = self._dd[self.calls]
+        du = self._ctrl.move(X, Ysp, ysp_ss) - self._K_d @ ddk
+        self.calls += 1
+        return np.concatenate([du, ddk])
+
+
+def simulate_feedforward(
+    ctrl: UnconstrainedMPC,
+    dm: DisturbanceModel,
+    K_FF,
+    steps: int,
+    *,
+    d=1.0,
+    plant=None,
+    disturbance_plant=None,
+    setpoint=0.0,
+    unmeasured=0.0,
+    observer="dmc",
+) -> FeedforwardResult:
+    """Closed loop with a measured disturbance and predictive feedforward (Figs. 5.2, 5.3).
+
+    Per sample ``k``: measure ``y(k)`` and ``d(k)``; update the state estimate of
+    the model of eq. 5.1 (``Gamma dd(k-1)`` enters like ``theta du(k-1)``);
+    ``du(k) = -K_mpc X(k) + R Y_sp(k) - C^T A* B K_FF dd(k)`` (eqs. 5.7-5.9).
+    The true plant is simulated exactly from step data::
+
+        y(k) = sum_j S_j du(k-j) + sum_j G_j dd(k-j) + w(k)
+
+    This is :func:`workbench.simulate.simulate` run on the model augmented with
+    ``d`` as a second, known input (``theta_aug = [theta, Gamma]``) and a
+    control law that returns ``[du(k); dd(k)]``; the observers are simulate's.
+
+    Parameters
+    ----------
+    ctrl : UnconstrainedMPC
+        Design on ``dm.model``.
+    dm : DisturbanceModel
+        With a measured disturbance.
+    K_FF : array_like, shape (N_FF,) or (N_FF, nd)
+        Disturbance profile (eq. 5.5); zeros for no feedforward.
+    steps : int
+        Number of samples.
+    d : scalar, list per step or array (steps, nd)
+        Measured disturbance ``d(k)`` (a scalar is a step at ``k = 0``).
+    plant : Plant, optional
+        True process (default: the model's own step response).
+    disturbance_plant : Plant, array_like or "model", optional
+        True disturbance channel (a plant, or step coefficients with at least
+        ``steps`` entries); ``"model"``: the model's own disturbance response
+        ``H Phi^(i-1) Gamma`` (with ``plant=None`` the loop is then exactly
+        eq. 5.9).  Default ``dm.measured`` when it is a plant, else ``"model"``.
+    setpoint, unmeasured : scalar, list per step or array (steps, ny)
+        Setpoint and unmeasured additive output disturbance ``w``.
+    observer : {"dmc", "none"} or ndarray
+        As in :func:`workbench.simulate.simulate`.
+
+    Returns
+    -------
+    FeedforwardResult
+        ``u`` and ``du`` are the process inputs only.
+    """
+    ctrl, dm = _check_ctrl(ctrl), _check_dm(dm)
+    model = ctrl.model
+    if dm.model.nx != model.nx or not np.array_equal(dm.model.Phi, model.Phi):
+        raise WorkbenchError("dm: the controller was not designed on this disturbance model")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise WorkbenchError(f"steps: expected a positive integer, got {steps!r}")
+    nu, nd = model.nu, dm.nd
+    dseq = sequence(d, steps, nd, "d")
+    dd = np.diff(np.vstack([np.zeros((1, nd)), dseq]), axis=0)
+    K_d = feedforward_move_gain(ctrl, dm, K_FF)
+    aug = dataclasses.replace(model, theta=np.hstack([model.theta, dm.Gamma]), Gamma=None)
+    # true step data of both channels (the aligned, dead-time-prepended convention of simulate)
+    if plant is None:
+        S = _model_step(model, model.theta, steps)
+    else:
+        p = as_plant(plant)
+        if (p.ny, p.nu) != (model.ny, nu):
+            raise WorkbenchError(f"plant: has {p.ny}x{p.nu} channels, the model {model.ny}x{nu}")
+        S = np.asarray(p.step(steps, model.Ts), dtype=float).reshape(steps, model.ny, nu)
+    src = disturbance_plant if disturbance_plant is not None else (
+        dm.measured if isinstance(dm.measured, Plant) else "model")
+    if isinstance(src, str) and src != "model":
+        raise WorkbenchError(
+            f"disturbance_plant: expected a plant, step coefficients or 'model', got {src!r}"
+        )
+    if isinstance(src, str):
+        G = _model_step(model, dm.Gamma, steps)
+    else:
+        G = _channel_step(src, model, steps, "disturbance_plant")
+        if G.shape[2] != nd:
+            raise WorkbenchError(f"disturbance_plant: has {G.shape[2]} inputs, the model {nd}")
+    law = _FeedforwardLaw(ctrl, aug, K_d, dd)
+    res = simulate(law, steps, plant=_Stacked(np.concatenate([S, G], axis=2), model.Ts),
+                   setpoint=setpoint, disturbance=unmeasured, observer=observer)
+    if law.calls != steps:  # pragma: no cover - guards simulate's per-sample timing
+        raise WorkbenchError(f"simulate: expected {steps} control moves, got {law.calls}")
+    return FeedforwardResult(t=res.t, y=res.y, u=res.u[:, :nu], du=res.du[:, :nu],
+                             ysp=res.ysp, w=res.w, X=res.X, d=dseq, dd=dd, K_d=K_d)
+
+
+def _model_step(model: DualModel, E: np.ndarray, steps: int) -> np.ndarray:
+    """The model's own step data of input matrix ``E``, dead time prepended (as simulate)."""
+    Sm = dataclasses.replace(model, theta=E).step(steps)
+    out = np.zeros_like(Sm)
+    for j, dj in enumerate(model.d):
+        out[dj:, j, :] = Sm[: steps - dj, j, :]
+    return out
+
+
+# ------------------------------------------------------------------------ report
+def feedforward_report(
+    model: DualModel,
+    disturbance_plant,
+    P: int | Sequence[int],
+    M: int | Sequence[int],
+    lam: float | Sequence[float] = 0.0,
+    N_FF: int = 1,
+    gamma: float = 0.0,
+) -> dict:
+    """Predictive feedforward of a design as a plain dict (``review``: ``analyses.feedforward``).
+
+    Parameters
+    ----------
+    model : DualModel
+        Incremental process model.
+    disturbance_plant : Plant or array_like
+        Measured-disturbance channel (see :func:`with_disturbances`).
+    P, M, lam
+        Controller settings (:func:`workbench.design.unconstrained`).
+    N_FF : int
+        Disturbance horizon.
+    gamma : float
+        Weight of the dynamic compensator (eq. 5.10).
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``N_FF``, ``gamma``, ``Gamma`` (``G_1 .. G_{n+1}``, per
+        disturbance), ``first_move_row`` (``C^T A* B``), ``dynamic``
+        (``K_FF``, ``residual``, ``rank_F``, ``rcond``, ``steady_output``),
+        ``steady`` (``lhs``, ``rhs``, ``basic``, ``min_norm``, their residuals and
+        norms, ``rank``, ``rcond``, ``underdetermined``), ``conventional``
+        (``K_FF`` and ``steady_output``).  Vectors are per disturbance (lists of
+        lists) when ``nd > 1``, flat lists otherwise; ``steady_output`` is
+        ``H (I - Phi + theta K_mpc)^-1 (Gamma - F K_FF)`` (eq. 5.11).
+    """
+    dm = with_disturbances(model, measured=disturbance_plant)
+    if dm.nd == 0:
+        raise WorkbenchError("disturbance_plant: expected a measured-disturbance channel")
+    N = horizons(N_FF, 1, "N_FF")[0]
+    ctrl = unconstrained(dm.model, P, M, lam)
+    dyn = dynamic_compensator(ctrl, dm, N, gamma)
+    ss = steady_state_compensator(ctrl, dm, N)
+    conv = conventional(N, dm.nd)
+    c = feedforward_row(ctrl, dm, N)
+
+    def per(a: np.ndarray) -> list:
+        a = np.asarray(a, dtype=float)
+        return a[:, 0].tolist() if a.ndim == 2 and a.shape[1] == 1 else a.T.tolist()
+
+    def sout(K) -> list:
+        return steady_output_gain(ctrl, dm, K).ravel().tolist()
+
+    return {
+        "N_FF": N,
+        "gamma": float(gamma),
+        "Gamma": per(dm.Gamma),
+        "first_move_row": c.tolist(),
+        "dynamic": {
+            "K_FF": per(dyn.K_FF),
+            "residual": dyn.residual.tolist(),
+            "rank_F": list(dyn.rank),
+            "rcond": dyn.rcond,
+            "steady_output": sout(dyn.K_FF),
+        },
+        "steady": {
+            "lhs": ss.lhs.tolist(),
+            "rhs": ss.rhs.tolist(),
+            "basic": per(ss.basic),
+            "min_norm": per(ss.min_norm),
+            "norm_basic": np.linalg.norm(ss.basic, axis=0).tolist(),
+            "norm_min_norm": np.linalg.norm(ss.min_norm, axis=0).tolist(),
+            "residual_basic": ss.residual_basic.tolist(),
+            "residual_min_norm": ss.residual_min_norm.tolist(),
+            "rank": list(ss.rank),
+            "rcond": ss.rcond,
+            "underdetermined": ss.underdetermined,
+            "method_basic": "column-pivoted QR (MATLAB backslash)",
+            "method_min_norm": "SVD least squares (lstsq)",
+        },
+        "conventional": {"K_FF": per(conv), "steady_output": sout(conv)},
+    }
