@@ -386,3 +386,41 @@ def test_step_data_needs_a_slow_choice(tmp_path):
             "[controller]\nP = 1\nM = 1\n")
     with pytest.raises(WorkbenchError, match=r"\[model\]\.slow"):
         review_file(str(_write(tmp_path, text)))
+
+
+FEEDFORWARD = """\
+[plant]
+kind = "tf"
+num = [1.0]
+den = [15.0, 23.0, 9.0, 1.0]
+Ts = 1.0
+
+[model]
+n = 10
+
+[controller]
+P = 9
+M = 2
+
+[feedforward]
+num = [1.0]
+den = [10.0, 1.0]
+N_FF = 2
+gamma = 0.001
+"""
+
+
+def test_feedforward_table_reports_the_compensators(tmp_path):
+    """Sec. 5.3.2 through review: K_FF (N_FF = 2, gamma = 0.001) and eq. 5.13's solutions."""
+    result = _json_roundtrip(review_file(str(_write(tmp_path, FEEDFORWARD))))
+    ff = result["analyses"]["feedforward"]
+    assert ff["dynamic"]["K_FF"] == pytest.approx([0.2161, 0.1427], abs=5e-5)
+    assert ff["steady"]["basic"] == pytest.approx([1.8170, 0.0], abs=5e-5)
+    mn = np.asarray(ff["steady"]["min_norm"])
+    assert np.linalg.norm(mn) < np.linalg.norm(ff["steady"]["basic"])
+
+
+def test_feedforward_table_rejects_unknown_keys(tmp_path):
+    path = _write(tmp_path, FEEDFORWARD + "NFF = 3\n")
+    with pytest.raises(WorkbenchError, match=r"\[feedforward\]\.NFF"):
+        review_file(str(path))

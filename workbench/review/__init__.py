@@ -63,6 +63,13 @@ input; every ``M <= P``), ``lam`` (default 0; scalar, per input or per move),
 rejected with a message saying so.  ``beta`` in [0, 1) is accepted (used by
 ``kind = "beta"`` only).
 
+``[feedforward]`` (SISO): a measured disturbance channel (ch. 5) --
+``kind = "tf" | "dtf"`` (default ``"tf"``, sampled at the plant's ``Ts``),
+``num``, ``den``, ``delay``, ``N_FF`` (default 1) and ``gamma`` (default 0,
+eq. 5.10); reported under ``analyses.feedforward`` (dynamic K_FF of eq. 5.5 /
+5.10, the steady-state compensator of eq. 5.13 with its basic and
+minimum-norm solutions, and the conventional f1 = 1).
+
 ``[constraints]``: any of ``du``, ``u``, ``y``, each ``[lo, hi]``, a list of
 ``[lo, hi]`` per step, or per step a list of ``[lo, hi]`` per channel (MIMO);
 ``lo <= hi``, ``inf`` / ``-inf`` allowed.  The unconstrained design ignores

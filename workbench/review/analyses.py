@@ -28,6 +28,7 @@ from workbench.design import (
 from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
+from workbench.estimation.feedforward import feedforward_report
 from workbench.identification.tail import TailFit, fit_tail
 from workbench.review.schema import Spec, lib_call, relabel
 from workbench.simulate import simulate
@@ -360,6 +361,13 @@ def run(spec: Spec) -> dict:
             chk = _check_constraints(spec.constraints, res)
             if chk is not None:
                 checks.append(chk)
+    if spec.feedforward is not None:
+        ff = spec.feedforward
+        analyses["feedforward"] = {
+            "disturbance": ff["echo"],
+            **lib_call(spec.source, "feedforward", ("N_FF", "gamma"), feedforward_report,
+                       model, ff["plant"], spec.P, spec.M, spec.lam, ff["N_FF"], ff["gamma"]),
+        }
     if spec.mismatch is not None:
         analyses["mismatch"] = {
             **spec.mismatch, "used_by": ["simulation", "offset_free"],

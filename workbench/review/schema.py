@@ -31,7 +31,8 @@ __all__ = [
     "lib_call",
 ]
 
-TABLES = ("plant", "model", "controller", "observer", "constraints", "mismatch", "simulation")
+TABLES = ("plant", "model", "controller", "observer", "constraints", "mismatch", "simulation",
+          "feedforward")
 """Tables a PLANT.toml may hold, in the order of DESIGN.md."""
 
 REQUIRED_TABLES = ("plant", "model", "controller")
@@ -209,6 +210,7 @@ class Spec:
     constraints: dict | None
     mismatch: dict | None
     simulation: dict | None
+    feedforward: dict | None = None
 
 
 def load_toml(path: str | os.PathLike) -> dict:
@@ -269,6 +271,12 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
     if "simulation" in data:
         simulation = _parse_simulation(rd, _Table(rd, "simulation", data["simulation"]),
                                        ny, siso)
+    feedforward = None
+    if "feedforward" in data:
+        if not siso:
+            raise rd.error("[feedforward]", "predictive feedforward is reviewed for SISO plants")
+        feedforward = _parse_feedforward(rd, _Table(rd, "feedforward", data["feedforward"]),
+                                         plant_info["Ts"])
     return Spec(
         source=source, kind=plant_info["kind"], plant=plant_info["plant"], Ts=plant_info["Ts"],
         ny=ny, nu=nu, siso=siso, plant_echo=plant_info["echo"],
@@ -277,7 +285,29 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
         P=ctrl["P"], M=ctrl["M"], lam=ctrl["lam"], gamma_y=ctrl["gamma_y"],
         gamma_s=ctrl["gamma_s"], solve=ctrl["solve"], rcond=ctrl["rcond"],
         observer=observer, constraints=constraints, mismatch=mismatch, simulation=simulation,
+        feedforward=feedforward,
     )
+
+
+# --------------------------------------------------------------------------- [feedforward]
+def _parse_feedforward(rd: _Reader, t: _Table, Ts: float) -> dict:
+    """Measured disturbance channel (ch. 5): ``kind = "tf" | "dtf"``, ``N_FF``, ``gamma``."""
+    kind = rd.choice(t.where("kind"), t.get("kind", "tf"), ("tf", "dtf"))
+    t.allow(("kind", "num", "den", "delay", "N_FF", "gamma"))
+    num = rd.numlist(t.where("num"), t.get("num"))
+    den = rd.numlist(t.where("den"), t.get("den"))
+    delay = _delay_value(rd, t.where("delay"), t.get("delay", 0.0 if kind == "tf" else 0), kind)
+    keys = ("num", "den", "delay")
+    if kind == "tf":
+        channel = lib_call(rd.source, "feedforward", keys, plants.tf, num, den, delay, Ts)
+    else:
+        channel = lib_call(rd.source, "feedforward", keys, plants.dtf, num, den, Ts, delay)
+    N_FF = rd.integer(t.where("N_FF"), t.get("N_FF", 1), 1, "the feedforward horizon, >= 1")
+    gamma = rd.number(t.where("gamma"), t.get("gamma", 0.0), lo=0.0,
+                      what="a weight >= 0 (eq. 5.10)")
+    return {"plant": channel, "N_FF": N_FF, "gamma": gamma,
+            "echo": {"kind": kind, "num": num, "den": den, "delay": delay, "N_FF": N_FF,
+                     "gamma": gamma}}
 
 
 # --------------------------------------------------------------------------- [plant]
