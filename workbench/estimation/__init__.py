@@ -1,11 +1,52 @@
-"""State estimation for the dual model: observers (sec. 2.7 now; ch. 5 extends it).
+"""State estimation for the dual model: observers (sec. 2.7, ch. 5 sec. 5.4-5.5).
 
-Currently :func:`deadbeat` and :func:`dmc` gains for the filter-form observer
-``X(k) = X(k|k-1) + L (y(k) - H X(k|k-1))`` used by :func:`workbench.simulate.simulate`.
-Chapter 5 adds the beta, ``N_FB``, Kalman and Lee-Morari observers and the
-feedforward gain ``K_FF`` here.
+Gains ``K`` (``nx x ny``) of the two-stage observer of eq. 5.15,
+``X*(k) = X^(k) + K (y(k) - H X^(k))``, the form :func:`workbench.simulate.simulate`
+runs for a gain matrix: :func:`dmc`, :func:`deadbeat` (eq. 5.21), :func:`beta`,
+:func:`nfb`, :func:`lee_morari`, :func:`kalman` (eq. 5.16), :func:`integrator`,
+by name through :func:`observer_gain`; exact observer poles from eq. 5.20
+(:func:`observer_poles`), the noise vector of eq. 5.18 (:func:`noise_propagation`)
+and :func:`observer_report` for ``workbench review``.
 """
 
-from workbench.estimation.observers import deadbeat, dmc, error_dynamics
+from workbench.estimation.observers import (
+    KINDS,
+    STRUCTURAL_TOL,
+    ObserverPoles,
+    beta,
+    characteristic_polynomial,
+    deadbeat,
+    dmc,
+    error_dynamics,
+    integrator,
+    integrator_model,
+    kalman,
+    lee_morari,
+    nfb,
+    noise_propagation,
+    observer_gain,
+    observer_poles,
+    observer_report,
+    riccati,
+)
 
-__all__ = ["deadbeat", "dmc", "error_dynamics"]
+__all__ = [
+    "KINDS",
+    "STRUCTURAL_TOL",
+    "ObserverPoles",
+    "beta",
+    "characteristic_polynomial",
+    "deadbeat",
+    "dmc",
+    "error_dynamics",
+    "integrator",
+    "integrator_model",
+    "kalman",
+    "lee_morari",
+    "nfb",
+    "noise_propagation",
+    "observer_gain",
+    "observer_poles",
+    "observer_report",
+    "riccati",
+]
