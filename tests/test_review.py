@@ -210,7 +210,9 @@ BAD = [
     ("unknown_key", BASE.replace("M = 1", "M = 1\nPP = 3"), "[controller].PP"),
     ("M_gt_P", BASE.replace("M = 1", "M = 9"), "[controller].M"),
     ("n_zero", BASE.replace("n = 8", "n = 0"), "[model].n"),
-    ("observer_kalman", BASE + '\n[observer]\nkind = "kalman"\n', "[observer].kind"),
+    ("observer_unknown", BASE + '\n[observer]\nkind = "luenberger"\n', "[observer].kind"),
+    ("observer_beta_missing", BASE + '\n[observer]\nkind = "beta"\n', "[observer].beta"),
+    ("observer_wrong_key", BASE + '\n[observer]\nkind = "dmc"\nN_FB = 3\n', "[observer].N_FB"),
     ("du_lo_gt_hi", BASE + "\n[constraints]\ndu = [1, -1]\n", "[constraints].du"),
     ("unknown_table", BASE + "\n[simulaton]\nsteps = 3\n", "[simulaton]"),
     ("missing_num", BASE.replace("num = [1.0]\n", ""), "[plant].num"),
@@ -248,10 +250,23 @@ def test_bad_input_names_file_and_field(tmp_path, name, text, field):
     assert "\n" not in msg
 
 
-def test_observer_later_kind_says_not_yet(tmp_path):
-    path = _write(tmp_path, BASE + '\n[observer]\nkind = "kalman"\n')
-    with pytest.raises(WorkbenchError, match="not available yet"):
-        review_file(str(path))
+@pytest.mark.parametrize("table,radius", [
+    ('kind = "dmc"', math.exp(-0.3)), ('kind = "deadbeat"', 0.0),
+    ('kind = "beta"\nbeta = 0.5', 0.5 * math.exp(-0.3)),
+    ('kind = "kalman"', None), ('kind = "nfb"\nN_FB = 3', None),
+    ('kind = "lee_morari"\nf = 0.5', None), ('kind = "none"', 1.0),
+])
+def test_every_observer_kind_is_reviewed(tmp_path, table, radius):
+    """[observer] -> analyses.observer: the gain and its exact poles (eq. 5.20); the
+    simulation runs with that observer. DMC keeps the open-loop pole (Lemma 5.1),
+    deadbeat has radius 0, the beta observer (1 - beta) times the slow pole."""
+    text = BASE + f"\n[observer]\n{table}\n\n[simulation]\nsteps = 40\n"
+    result = _json_roundtrip(review_file(str(_write(tmp_path, text))))
+    obs = result["analyses"]["observer"]
+    assert len(obs["K"]) == 9
+    if radius is not None:
+        assert obs["spectral_radius"] == pytest.approx(radius, abs=1e-9)
+    assert len(result["analyses"]["simulation"]["y"]) == 40
 
 
 def test_den_message_shows_the_value(tmp_path):

@@ -58,17 +58,14 @@ input; every ``M <= P``), ``lam`` (default 0; scalar, per input or per move),
 ``gamma_y`` (default 1), ``gamma_s`` (default 0; needs ``steady_state``),
 ``solve = "exact" | "pinv"`` (default ``"exact"``), ``rcond`` (``"pinv"`` only).
 
-``[observer]``: ``kind = "dmc"`` (default) or ``"none"``; ``"deadbeat"``,
-``"beta"``, ``"kalman"``, ``"nfb"`` arrive with the observers capability and are
-rejected with a message saying so.  ``beta`` in [0, 1) is accepted (used by
-``kind = "beta"`` only).
-
-``[feedforward]`` (SISO): a measured disturbance channel (ch. 5) --
-``kind = "tf" | "dtf"`` (default ``"tf"``, sampled at the plant's ``Ts``),
-``num``, ``den``, ``delay``, ``N_FF`` (default 1) and ``gamma`` (default 0,
-eq. 5.10); reported under ``analyses.feedforward`` (dynamic K_FF of eq. 5.5 /
-5.10, the steady-state compensator of eq. 5.13 with its basic and
-minimum-norm solutions, and the conventional f1 = 1).
+``[observer]``: ``kind`` = ``"dmc"`` (default, K = [1 .. 1]), ``"none"``,
+``"deadbeat"`` (eq. 5.21), ``"beta"`` (``beta`` in [0, 1]: K = 1 + beta (K_db - 1)),
+``"kalman"`` (``W``, ``V``: eq. 5.16 with the step disturbance T = [1 .. 1]),
+``"nfb"`` (``N_FB``, optional ``beta``), ``"lee_morari"`` (``f``, ``fb``) or
+``"integrator"`` (``D2 = [1, d1, ..]``, sec. 5.5.3).  ``beta`` is accepted
+with any kind (DESIGN.md's example) and reported as ignored where unused.
+Reported under ``analyses.observer`` (gain, exact poles from eq. 5.20, naive
+poles, spectral radius, verdict); the simulation runs with that observer.
 
 ``[constraints]``: any of ``du``, ``u``, ``y``, each ``[lo, hi]``, a list of
 ``[lo, hi]`` per step, or per step a list of ``[lo, hi]`` per channel (MIMO);

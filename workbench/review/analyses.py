@@ -29,6 +29,7 @@ from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
 from workbench.estimation.feedforward import feedforward_report
+from workbench.estimation.observers import observer_gain, observer_report
 from workbench.identification.tail import TailFit, fit_tail
 from workbench.review.schema import Spec, lib_call, relabel
 from workbench.simulate import simulate
@@ -164,18 +165,35 @@ def poles(model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     }
 
 
-def _observer(spec: Spec) -> dict:
-    kind = spec.observer["kind"]
-    out: dict[str, Any] = {"kind": kind}
-    if kind == "dmc":
-        out["description"] = ("output-bias correction of every prediction (L = [1 .. 1] per "
-                              "output block)")
-    else:
-        out["description"] = "open-loop model, no output feedback"
-    if "beta" in spec.observer:
-        out["beta"] = spec.observer["beta"]
-        out["note"] = 'beta is used only by kind = "beta" (a later capability); ignored here'
+def _observer(spec: Spec, model: DualModel) -> dict:
+    """Ch. 5: the observer gain of eq. 5.15 with its exact poles (eq. 5.20)."""
+    ob = spec.observer
+    if any(model.d):
+        if ob["kind"] not in ("dmc", "none"):
+            raise WorkbenchError(f"{spec.source}: [observer].kind: {ob['kind']!r} needs states "
+                                 'that start at Ym(k|k); set [model].delay = "none"')
+        return {"kind": ob["kind"], "params": ob["params"], "status": "skipped",
+                "note": "the eq. 5.15 observer analysis needs states starting at Ym(k|k) "
+                        f"(d = 0; this model has d = {list(model.d)}); the simulation uses the "
+                        "output-bias update with the d-sample-old prediction"}
+    keys = ("kind", *ob["params"])
+    out = lib_call(spec.source, "observer", keys, observer_report, model, ob["kind"],
+                   **ob["params"])
+    if ob.get("ignored"):
+        out["ignored"] = ob["ignored"]
+        out["note"] = f"ignored for kind = {ob['kind']!r}: {', '.join(ob['ignored'])}"
     return out
+
+
+def _observer_for_simulation(spec: Spec, model: DualModel):
+    """What :func:`simulate` takes: "dmc" / "none" by name, any other kind as its gain."""
+    kind = spec.observer["kind"]
+    if kind in ("dmc", "none"):
+        return kind
+    if any(model.d):
+        raise WorkbenchError(f"{spec.source}: [observer].kind: {kind!r} needs a model without "
+                             'dead-time shift in the simulation; set [model].delay = "none"')
+    return observer_gain(model, kind, **spec.observer["params"])
 
 
 def _simulation(spec: Spec, ctrl: UnconstrainedMPC) -> tuple[dict, Any]:
@@ -186,7 +204,7 @@ def _simulation(spec: Spec, ctrl: UnconstrainedMPC) -> tuple[dict, Any]:
             spec.source, "simulation", ("steps", "setpoint", "disturbance"), simulate,
             ctrl, sim["steps"], plant=spec.plant, setpoint=sim["setpoint"],
             disturbance=sim["disturbance"], gain=mm["gain"], delay=mm["delay"],
-            observer=spec.observer["kind"],
+            observer=_observer_for_simulation(spec, ctrl.model),
         )
         err = res.ysp - res.y
     def f(a):
@@ -347,7 +365,8 @@ def run(spec: Spec) -> dict:
     }
     cnd = conditioning(spec, model, ctrl)
     pol = poles(model, ctrl)
-    analyses: dict[str, Any] = {"conditioning": cnd, "poles": pol, "observer": _observer(spec),
+    analyses: dict[str, Any] = {"conditioning": cnd, "poles": pol,
+                                "observer": _observer(spec, model),
                                 "controllability": controllability_report(model)}
     checks = [_check_stability(pol), _check_conditioning(cnd), _check_naive(pol, model)]
     if spec.constraints is not None:

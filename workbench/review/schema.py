@@ -22,8 +22,7 @@ from workbench.plants import Plant
 
 __all__ = [
     "TABLES",
-    "OBSERVERS_AVAILABLE",
-    "OBSERVERS_LATER",
+    "OBSERVERS",
     "Spec",
     "load_toml",
     "parse",
@@ -37,11 +36,11 @@ TABLES = ("plant", "model", "controller", "observer", "constraints", "mismatch",
 
 REQUIRED_TABLES = ("plant", "model", "controller")
 
-OBSERVERS_AVAILABLE = ("dmc", "none")
-"""Observer kinds this version simulates."""
-
-OBSERVERS_LATER = ("deadbeat", "beta", "kalman", "nfb")
-"""Observer kinds of the PLANT.toml contract that arrive with the observers capability."""
+OBSERVERS = {
+    "dmc": (), "none": (), "deadbeat": (), "beta": ("beta",), "kalman": ("W", "V"),
+    "nfb": ("N_FB", "beta"), "lee_morari": ("f", "fb"), "integrator": ("D2",),
+}
+"""Observer kinds of ch. 5 (eq. 5.15) and the [observer] keys each one takes."""
 
 MAX_STEPS = 10_000
 
@@ -570,26 +569,42 @@ def _parse_controller(rd: _Reader, t: _Table, ny: int, nu: int, siso: bool,
 
 # --------------------------------------------------------------------------- [observer]
 def _parse_observer(rd: _Reader, data: Any) -> dict:
+    """``[observer]``: ``kind`` and that kind's parameters (ch. 5, eqs. 5.15-5.22)."""
     if data is None:
-        return {"kind": "dmc", "given": False}
+        return {"kind": "dmc", "given": False, "params": {}}
     t = _Table(rd, "observer", data)
     kind = t.get("kind", "dmc")
-    if isinstance(kind, str) and kind in OBSERVERS_LATER:
-        raise rd.error(t.where("kind"), f"{show(kind)} is not available yet (it arrives with "
-                                        "the observers capability, workbench.estimation); "
-                                        'this version supports "dmc" and "none"')
-    if not isinstance(kind, str) or kind not in OBSERVERS_AVAILABLE:
-        later = ", ".join(f'"{k}"' for k in OBSERVERS_LATER)
-        raise rd.error(t.where("kind"), f'expected "dmc" or "none" ({later} arrive with the '
-                                        f"observers capability), got {show(kind)}")
-    t.allow(("kind", "beta"))
-    out: dict = {"kind": kind, "given": True}
-    if t.has("beta"):
-        beta = rd.number(t.where("beta"), t.get("beta"), lo=0.0, what="a filter factor in [0, 1)")
-        if beta >= 1:
-            raise rd.error(t.where("beta"), f"expected a filter factor in [0, 1), got {show(beta)}")
-        out["beta"] = beta
-    return out
+    if not isinstance(kind, str) or kind not in OBSERVERS:
+        raise rd.error(t.where("kind"), "expected one of "
+                       + ", ".join(f'"{k}"' for k in OBSERVERS) + f", got {show(kind)}")
+    t.allow(("kind", "beta", *OBSERVERS[kind]))  # beta is accepted for any kind (DESIGN.md)
+    params: dict = {}
+    ignored: dict = {}
+    if t.has("beta") and "beta" not in OBSERVERS[kind]:
+        ignored["beta"] = rd.number(t.where("beta"), t.get("beta"), lo=0.0,
+                                    what="a rotating factor in [0, 1]")
+    elif t.has("beta"):
+        params["beta"] = rd.number(t.where("beta"), t.get("beta"), lo=0.0,
+                                   what="a rotating factor in [0, 1]")
+        if params["beta"] > 1:
+            raise rd.error(t.where("beta"), f"expected a rotating factor in [0, 1], "
+                                            f"got {show(params['beta'])}")
+    elif kind == "beta":
+        raise rd.error(t.where("beta"), 'missing required key (kind = "beta")')
+    if kind == "nfb":
+        params["N_FB"] = rd.integer(t.where("N_FB"), t.get("N_FB"), 1,
+                                    "the feedback horizon, an integer >= 1")
+    if kind == "lee_morari":
+        params["f"] = rd.number(t.where("f"), t.get("f"), lo=0.0, what="a filter factor in [0, 1]")
+        params["fb"] = rd.number(t.where("fb"), t.get("fb", 0.0), lo=0.0,
+                                 what="a filter factor in [0, 1]")
+    if kind == "kalman":
+        for key in ("W", "V"):
+            params[key] = rd.number(t.where(key), t.get(key, 1.0), lo=0.0, lo_open=True,
+                                    what="a noise variance > 0")
+    if kind == "integrator":
+        params["D2"] = _a2(rd, t.where("D2"), t.get("D2"))
+    return {"kind": kind, "given": True, "params": params, "ignored": ignored}
 
 
 # --------------------------------------------------------------------------- [constraints]
