@@ -217,7 +217,9 @@ def _perturbed(loop, kind, frac, seed, curves):
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(plant=st.sampled_from([G1, G2]), P=st.integers(3, 6), M=st.integers(1, 2),
        lam=st.floats(0.0, 2.0), obs=st.sampled_from(["dmc", "deadbeat"]),
-       kind=st.sampled_from(STRUCTURED), frac=st.floats(0.0, 0.99), seed=st.integers(0, 2**16))
+       kind=st.sampled_from(STRUCTURED),
+       frac=st.one_of(st.just(0.0), st.floats(1e-6, 0.99)),  # no denormal scalings
+       seed=st.integers(0, 2**16))
 def test_structured_mismatch_below_bound_keeps_loop_stable(plant, P, M, lam, obs, kind, frac,
                                                            seed):
     loop = rb.nominal_loop(_ctrl(plant, P=P, M=M, lam=lam), obs)

@@ -37,6 +37,55 @@ makes ``numpy.linalg.eigvals`` unreliable for the small poles (DESIGN.md,
   ``|mismatch|^(1/(n+1))``: a genuine feature of the loop, not rounding.)
 
 The naive ``eigvals`` of the full matrix are kept beside the result either way.
+``gain=`` and ``delay=`` make the true plant ``(1 + Delta k)`` times the plant with
+``Delta d`` extra samples of dead time (as in :func:`workbench.simulate.simulate`).
+
+Eq. 6.1: the mismatch loop
+--------------------------
+:func:`mismatch_loop` is the augmented loop of thesis eq. 6.1 (sec. 6.2): the
+true plant is a dual model ``(Phi + Delta Phi, theta + Delta theta)`` of the
+controller's model and the state is ``z = [X; Xbar]`` with the estimation error
+``Xbar = X - X_hat`` (filter-form observer of gain ``L``)::
+
+    X(k+1)    = (Phi + dPhi - (theta + dtheta) K) X + (theta + dtheta) K Xbar
+    Xbar(k+1) = (I - L H)(dPhi - dtheta K) X + (I - L H)(Phi + dtheta K) Xbar
+
+so ``A = A_c + Delta A_c`` with ``A_c = [[Phi - theta K, theta K], [0, (I - L H) Phi]]``
+(eq. 4.6 and the observer, separated) and
+``Delta A_c = [I; I - L H] [dPhi - dtheta K, dtheta K]`` (eq. 6.1).  The
+mismatch types of secs. 6.2.1-6.2.4 are parameters: ``dPhi`` (slow dynamics,
+any ``nx x nx`` matrix; the thesis's is the last row only), ``dtheta`` (fast
+dynamics), ``gain`` (``Delta k``: the true step response is ``(1 + Delta k)``
+times the model's) and ``delay`` (``Delta d`` samples: ``theta`` shifted down,
+``Delta theta = Phi_s C_d - theta`` of sec. 6.2.4).  Together the true plant is
+``Phi_t = Phi + dPhi``, ``theta_t = (1 + Delta k) (shift_Delta_d(theta) + dtheta)``.
+A delay is accepted only when the order-``n`` model represents the delayed
+plant exactly (its step response obeys the model's slow tail beyond ``n + 1``;
+for ``1/(s+1)`` that is ``Delta d <= n``); otherwise use :func:`observer_loop`
+with ``delay=``.
+
+Exact poles of eq. 6.1 (method ``"kalman-split"``).  The nominal poles are known
+without eigensolving the loop: ``A_c`` is block triangular, its poles are the
+exact controller poles (:func:`~workbench.analysis.poles.closed_loop_poles`)
+and the observer poles ``eig((I - L H) Phi) = eig(Phi - Phi L H)``, a rank-``ny``
+update of ``Phi`` whose own poles are structural
+(:meth:`DualModel.open_loop_poles`) and which is split the same way.  The
+mismatch enters as a low-rank product ``Delta A_c = U V`` (``U`` spans
+``[I; I - L H] [e_rows, dtheta]``, ``V`` the rows ``[dPhi_rows, 0]`` and
+``[-K, K]``; the non-zero rows of ``dPhi`` are taken as they are, no SVD).
+Let ``T`` be an orthonormal basis of the part of ``A_c`` that is controllable
+from ``U`` and observable from ``V`` (block Arnoldi of
+:func:`~workbench.analysis.poles.krylov_basis` on ``(A_c, U)``, then on the
+transposed compression with ``V``; relative tolerance ``tol``).  In Kalman
+coordinates ``U V`` changes only that block, so the poles of ``A_c + U V`` are
+the nominal poles outside it (*fixed*: exact, matched nearest-first against
+``eig(T^T A_c T)``) and ``eig(T^T (A_c + U V) T)`` (*moving*: a small matrix,
+of dimension ``co_dim``, 1-6 for the thesis cases).  The nilpotent shift blocks
+of the dual model stay among the fixed poles, so ``numpy.linalg.eigvals``
+rounding noise around 0 never enters the spectral radius.  The same split
+makes the loop an affine family in the gain error, :class:`AffineLoop`:
+``poles(Delta k)`` = ``fixed`` and ``eig(B0 + Delta k B1)``, which
+:mod:`workbench.analysis.margins` uses for exact gain margins.
 """
 
 from __future__ import annotations
@@ -53,6 +102,7 @@ from workbench.analysis.poles import (
     MARGINAL_TOL,
     PoleResult,
     closed_loop_poles,
+    krylov_basis,
     sort_poles,
     verdict,
 )
@@ -60,7 +110,18 @@ from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.errors import WorkbenchError
 from workbench.plants import ContinuousTF, DiscreteTF, as_plant
 
-__all__ = ["LoopResult", "observer_loop", "plant_ss"]
+__all__ = [
+    "AffineLoop",
+    "LoopResult",
+    "MismatchLoop",
+    "affine_split",
+    "gain_family",
+    "max_delay",
+    "mismatch_loop",
+    "observer_loop",
+    "plant_gain_family",
+    "plant_ss",
+]
 
 _EPS = float(np.finfo(float).eps)
 
@@ -96,6 +157,8 @@ class LoopResult:
     model_loop : PoleResult or None
         Exact poles of ``Phi - theta K`` (block-triangular case).
     marginal_tol : float
+    B_ss : ndarray, shape (nz, 1), or None
+        Input of the steady-state setpoint ``y_sp(inf)`` (designs with ``gamma_s > 0``).
     """
 
     A: np.ndarray
@@ -111,6 +174,7 @@ class LoopResult:
     error_bound: float
     model_loop: PoleResult | None = field(default=None, repr=False)
     marginal_tol: float = MARGINAL_TOL
+    B_ss: np.ndarray | None = None
 
     @property
     def spectral_radius(self) -> float:
@@ -138,11 +202,14 @@ class LoopResult:
         """Run the linear loop from rest for a constant setpoint: ``(y, u)``, shape ``(steps,)``."""
         z = np.zeros(self.A.shape[0])
         ysp = np.full(self.B_sp.shape[1], float(setpoint))
+        drive = self.B_sp @ ysp
+        if self.B_ss is not None:
+            drive = drive + self.B_ss @ np.full(self.B_ss.shape[1], float(setpoint))
         y = np.zeros(steps)
         u = np.zeros(steps)
         for k in range(steps):
             y[k] = (self.C @ z).item()
-            z = self.A @ z + self.B_sp @ ysp
+            z = self.A @ z + drive
             u[k] = z[-1]
         return y, u
 
@@ -263,12 +330,75 @@ def _gain(model, L) -> np.ndarray:
     return Lm.reshape(model.nx, 1)
 
 
+def _check_ctrl(ctrl) -> UnconstrainedMPC:
+    if not isinstance(ctrl, UnconstrainedMPC):
+        raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
+    return ctrl
+
+
+def _check_gain_error(gain) -> float:
+    if isinstance(gain, bool) or not isinstance(gain, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(gain):
+        raise WorkbenchError(f"gain: expected a finite relative gain error Delta k, got {gain!r}")
+    return float(gain)
+
+
+def _check_delay(delay) -> int:
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+        raise WorkbenchError(f"delay: expected a whole number of samples >= 0, got {delay!r}")
+    return int(delay)
+
+
+def _plant_loop(ctrl: UnconstrainedMPC, plant, Lm: np.ndarray, Ts: float, delay: int):
+    """Loop matrices of :func:`observer_loop` for the unscaled plant and its gain direction.
+
+    Returns ``(A, A1, B_sp, B_sp1, C, (A_p, B_p, C_p), (Bz, M_u))``: the loop with the
+    true plant ``(1 + g) P`` is ``A + g A1`` and ``B_sp + g B_sp1``, ``A1 = Bz M_u``.
+    """
+    model = ctrl.model
+    Ap, Bp, Cp = plant_ss(plant, Ts)
+    if delay:
+        Ap, Bp, Cp = _delay_line(Ap, Bp, np.zeros_like(Bp), Cp, delay)
+    npl, nx = Ap.shape[0], model.nx
+    Phi, theta, H, K, R = model.Phi, model.theta, model.H, ctrl.K, ctrl.R
+    # X(k) = Mx z and du(k) = Mdu z + R Y_sp with z = [x_p; X(k|k-1); u(k-1)]
+    Mx = np.hstack([Lm @ Cp, np.eye(nx) - Lm @ H, np.zeros((nx, 1))])
+    Mdu = -K @ Mx
+    Mu = Mdu + np.hstack([np.zeros((1, npl + nx)), np.ones((1, 1))])
+    A = np.vstack([np.hstack([Ap, np.zeros((npl, nx + 1))]) + Bp @ Mu,
+                   Phi @ Mx + theta @ Mdu,
+                   Mu])
+    Bz = np.vstack([Bp, np.zeros((nx + 1, 1))])
+    A1 = Bz @ Mu
+    B_sp = np.vstack([Bp @ R, theta @ R, R])
+    B_sp1 = Bz @ R
+    if ctrl.R_s is not None:  # y_sp(inf) enters like one more setpoint column
+        Rs = ctrl.R_s
+        B_sp = np.hstack([B_sp, np.vstack([Bp @ Rs, theta @ Rs, Rs])])
+        B_sp1 = np.hstack([B_sp1, Bz @ Rs])
+    C = np.hstack([Cp, np.zeros((1, nx + 1))])
+    return A, A1, B_sp, B_sp1, C, (Ap, Bp, Cp), (Bz, Mu)
+
+
+def _dominant_condition(A: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """``eigvals(A)``, the condition number of its dominant eigenvalue and the error bound."""
+    if A.size == 0:
+        return np.zeros(0, dtype=complex), 1.0, 0.0
+    w, vl, vr = scipy.linalg.eig(A, left=True, right=True)
+    i = int(np.argmax(np.abs(w)))
+    s = abs(np.vdot(vl[:, i], vr[:, i])) / (np.linalg.norm(vl[:, i]) * np.linalg.norm(vr[:, i]))
+    kappa = float("inf") if s == 0 else float(1.0 / s)
+    return w, kappa, kappa * _EPS * float(np.linalg.norm(A, 2))
+
+
 def observer_loop(
     ctrl: UnconstrainedMPC,
     plant,
     L=None,
     Ts: float | None = None,
     *,
+    gain: float = 0.0,
+    delay: int = 0,
     tol: float = DEFAULT_TOL,
     marginal_tol: float = MARGINAL_TOL,
 ) -> LoopResult:
@@ -286,6 +416,10 @@ def observer_loop(
         or a gain matrix (the ``observer=L`` of :func:`workbench.simulate.simulate`).
     Ts : float, optional
         Sampling interval (default: the model's, else the plant's).
+    gain : float
+        Relative gain error ``Delta k`` of the true plant (``(1 + gain)`` times ``plant``).
+    delay : int
+        Extra dead time ``Delta d`` of the true plant, in samples.
     tol : float
         Relative Krylov tolerance of the model-loop poles (no-feedback case).
     marginal_tol : float
@@ -295,44 +429,584 @@ def observer_loop(
     -------
     LoopResult
     """
-    if not isinstance(ctrl, UnconstrainedMPC):
-        raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
+    _check_ctrl(ctrl)
     model = ctrl.model
     if model.ny != 1 or model.nu != 1:
         raise WorkbenchError("ctrl: the loop helper is SISO (got a MIMO design)")
+    gain = _check_gain_error(gain)
+    delay = _check_delay(delay)
     plant = as_plant(plant)
     Ts = plant._resolve_Ts(model.Ts if Ts is None else Ts)
     feedback = L is not None
     Lm = _gain(model, L) if feedback else np.zeros((model.nx, 1))
-    Ap, Bp, Cp = plant_ss(plant, Ts)
-    npl, nx = Ap.shape[0], model.nx
-    Phi, theta, H, K, R = model.Phi, model.theta, model.H, ctrl.K, ctrl.R
-    # X(k) = Mx z and du(k) = Mdu z + R Y_sp with z = [x_p; X(k|k-1); u(k-1)]
-    Mx = np.hstack([Lm @ Cp, np.eye(nx) - Lm @ H, np.zeros((nx, 1))])
-    Mdu = -K @ Mx
-    Mu = Mdu + np.hstack([np.zeros((1, npl + nx)), np.ones((1, 1))])
-    A = np.vstack([np.hstack([Ap, np.zeros((npl, nx + 1))]) + Bp @ Mu,
-                   Phi @ Mx + theta @ Mdu,
-                   Mu])
-    B_sp = np.vstack([Bp @ R, theta @ R, R])
-    C = np.hstack([Cp, np.zeros((1, nx + 1))])
-
-    w, vl, vr = scipy.linalg.eig(A, left=True, right=True)
-    i = int(np.argmax(np.abs(w)))
-    s = abs(np.vdot(vl[:, i], vr[:, i])) / (np.linalg.norm(vl[:, i]) * np.linalg.norm(vr[:, i]))
-    kappa = float("inf") if s == 0 else float(1.0 / s)
-    bound = kappa * _EPS * float(np.linalg.norm(A, 2))
+    A, A1, B_sp, B_sp1, C, (Ap, Bp, Cp), _ = _plant_loop(ctrl, plant, Lm, Ts, delay)
+    if gain:
+        A, B_sp, Bp = A + gain * A1, B_sp + gain * B_sp1, (1.0 + gain) * Bp
+    B_ss = None
+    if ctrl.R_s is not None:
+        B_sp, B_ss = B_sp[:, :-1], B_sp[:, -1:]
+    npl = Ap.shape[0]
+    w, kappa, bound = _dominant_condition(A)
     naive = sort_poles(w)
     model_loop = None
     if feedback:
         poles, method = naive, "eigvals+condition"
     else:
-        model_loop = closed_loop_poles(model, K, tol=tol, marginal_tol=marginal_tol)
+        model_loop = closed_loop_poles(model, ctrl.K, tol=tol, marginal_tol=marginal_tol)
         poles = sort_poles(np.concatenate([
             _plant_poles(plant, Ts, npl), model_loop.exact, np.ones(1, dtype=complex)]))
         method = "block-triangular"
     return LoopResult(
         A=A, B_sp=B_sp, C=C, plant=(Ap, Bp, Cp), L=Lm, feedback=feedback, poles=poles,
         naive=naive, method=method, dominant_condition=kappa, error_bound=bound,
-        model_loop=model_loop, marginal_tol=marginal_tol,
+        model_loop=model_loop, marginal_tol=marginal_tol, B_ss=B_ss,
     )
+
+
+# ----------------------------------------------------------------------------- eq. 6.1
+
+
+def _multiset_minus(full: np.ndarray, part: np.ndarray) -> np.ndarray:
+    """Remove from ``full`` the entry nearest to each entry of ``part`` (largest first)."""
+    rest = list(np.asarray(full, dtype=complex).ravel())
+    for p in sorted(np.asarray(part, dtype=complex).ravel(), key=lambda z: -abs(z)):
+        if not rest:
+            break
+        k = int(np.argmin([abs(p - q) for q in rest]))
+        rest.pop(k)
+    return np.array(rest, dtype=complex)
+
+
+def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float = DEFAULT_TOL):
+    """Kalman split of ``A + U X V`` (any ``X``): basis of the moving part and the fixed poles.
+
+    ``T`` is an orthonormal basis of the part of ``A`` controllable from ``U``
+    and observable from ``V`` (block Arnoldi, directions kept above
+    ``tol * max(||A||_2, ||U||_2, ||V||_2)``); every perturbation ``U X V``
+    leaves the other Kalman blocks, hence the poles
+    ``fixed = exact \\ eig(T^T A T)`` (nearest-first matching), unchanged.
+
+    Parameters
+    ----------
+    A : ndarray, shape (N, N)
+    exact : array_like of complex, length N
+        The poles of ``A`` (exact, from structure).
+    U : ndarray, shape (N, r)
+    V : ndarray, shape (r', N)
+    tol : float
+        Relative Krylov tolerance.
+
+    Returns
+    -------
+    (T, fixed) : ndarray (N, m), ndarray of complex (N - m,)
+    """
+    if not (tol > 0):
+        raise WorkbenchError(f"tol: expected a positive tolerance, got {tol!r}")
+    A = np.asarray(A, dtype=float)
+    N = A.shape[0]
+    exact = np.asarray(exact, dtype=complex).ravel()
+    if exact.size != N:
+        raise WorkbenchError(f"exact: expected {N} poles, got {exact.size}")
+    U = np.asarray(U, dtype=float).reshape(N, -1)
+    V = np.asarray(V, dtype=float).reshape(-1, N)
+    if U.shape[1] == 0 or V.shape[0] == 0 or not (np.any(U) and np.any(V)):
+        return np.zeros((N, 0)), exact
+    scale = max(np.linalg.norm(A, 2), np.linalg.norm(U, 2), np.linalg.norm(V, 2),
+                np.finfo(float).tiny)
+    Qc = krylov_basis(A, U, tol * scale).Q
+    if Qc.shape[1] == 0:
+        return Qc, exact
+    Ac = Qc.T @ A @ Qc
+    Vc = V @ Qc
+    if not np.any(Vc):
+        return np.zeros((N, 0)), exact
+    Qo = krylov_basis(Ac.T, Vc.T, tol * scale).Q
+    T = Qc @ Qo
+    inside = np.linalg.eigvals(T.T @ A @ T) if T.shape[1] else np.zeros(0)
+    return T, _multiset_minus(exact, inside)
+
+
+@dataclass(frozen=True, eq=False)
+class AffineLoop:
+    """A loop matrix affine in one scalar, ``A(g) = A0 + g A1``, with exact poles.
+
+    ``poles(g)`` = ``fixed`` and ``eig(B0 + g B1)``: ``fixed`` are exact poles that no
+    value of ``g`` moves, ``B0 = T^T A0 T`` and ``B1 = T^T A1 T`` the
+    compressions on the moving part (module docstring, "Exact poles of eq. 6.1").
+    ``B1 = U1 V1`` is kept factored (``U1 = T^T u``, ``V1 = v T``) for the root
+    locus: with one input the loop transfer function of the gain is
+    ``G(z) = V1 (zI - B0)^-1 U1`` and ``det(zI - A(g)) = 0  <=>  1 - g G(z) = 0``.
+
+    Attributes
+    ----------
+    A0, A1 : ndarray, shape (N, N)
+    fixed : ndarray of complex
+    T : ndarray, shape (N, m)
+    B0, B1 : ndarray, shape (m, m)
+    U1 : ndarray, shape (m, r)
+    V1 : ndarray, shape (r, m)
+    route : str
+        ``"eq6.1"`` (fixed poles exact from structure) or ``"plant"`` (the
+        :func:`observer_loop` matrix; fixed poles from ``eigvals`` of the nominal loop).
+    Ts : float or None
+    tol, marginal_tol : float
+    """
+
+    A0: np.ndarray
+    A1: np.ndarray
+    fixed: np.ndarray
+    T: np.ndarray
+    B0: np.ndarray
+    B1: np.ndarray
+    U1: np.ndarray
+    V1: np.ndarray
+    route: str
+    Ts: float | None = None
+    tol: float = DEFAULT_TOL
+    marginal_tol: float = MARGINAL_TOL
+
+    @property
+    def co_dim(self) -> int:
+        """Dimension of the moving part."""
+        return self.B0.shape[0]
+
+    def matrix(self, g: float) -> np.ndarray:
+        """Full loop matrix ``A0 + g A1``."""
+        return self.A0 + float(g) * self.A1
+
+    def moving(self, g: float) -> np.ndarray:
+        """``eig(B0 + g B1)``, the poles that depend on ``g``."""
+        if self.co_dim == 0:
+            return np.zeros(0, dtype=complex)
+        return np.linalg.eigvals(self.B0 + float(g) * self.B1).astype(complex)
+
+    def poles(self, g: float) -> np.ndarray:
+        """All ``N`` poles at ``g``, by decreasing modulus."""
+        return sort_poles(np.concatenate([self.fixed, self.moving(g)]))
+
+    def naive(self, g: float) -> np.ndarray:
+        """``numpy.linalg.eigvals`` of the full matrix at ``g``."""
+        return sort_poles(np.linalg.eigvals(self.matrix(g)))
+
+    def spectral_radius(self, g: float) -> float:
+        """``max |z|`` over :meth:`poles`."""
+        p = self.poles(g)
+        return float(np.max(np.abs(p))) if p.size else 0.0
+
+    def fixed_radius(self) -> float:
+        """``max |z|`` over the fixed poles (0 if there are none)."""
+        return float(np.max(np.abs(self.fixed))) if self.fixed.size else 0.0
+
+    def verdict(self, g: float) -> str:
+        """``stable`` / ``marginal`` / ``unstable`` at ``g``."""
+        return verdict(self.spectral_radius(g), self.marginal_tol)
+
+
+@dataclass(frozen=True, eq=False)
+class MismatchLoop:
+    """The eq. 6.1 loop ``z = [X; Xbar]`` at one mismatch, with its exact poles.
+
+    Attributes
+    ----------
+    A : ndarray, shape (2 nx, 2 nx)
+        ``A_c + Delta A_c`` (eq. 6.1).
+    A_nominal : ndarray, shape (2 nx, 2 nx)
+        ``A_c`` (no mismatch): ``[[Phi - theta K, theta K], [0, (I - L H) Phi]]``.
+    U, V : ndarray
+        Low-rank factors with ``A - A_nominal = U V``.
+    B_sp : ndarray, shape (2 nx, sum P)
+        Setpoint input: ``[theta_t R; (I - L H) dtheta R]``.
+    C : ndarray, shape (ny, 2 nx)
+        Plant output ``y = H X``.
+    L, K, R : ndarray
+        Observer gain (filter form), ``K_mpc`` and the setpoint gain ``R``.
+    R_s, B_ss : ndarray or None
+        Steady-state setpoint gain of the design (``gamma_s > 0``) and its loop input.
+    Phi_true, theta_true : ndarray
+        The true plant as a dual model.
+    mismatch : dict
+        ``gain``, ``delay``, ``dPhi`` (bool: given), ``dtheta`` (bool).
+    nominal_poles : ndarray of complex
+        Exact poles of ``A_nominal``: :attr:`controller_poles` and :attr:`observer_poles`.
+    controller_poles, observer_poles : ndarray of complex
+    family : AffineLoop
+        The same loop as a function of the gain error (the other mismatches held):
+        ``A = family.matrix(gain)``.
+    poles, naive : ndarray of complex
+        Exact poles (method ``"kalman-split"``) and ``eigvals(A)``, by decreasing modulus.
+    dominant_condition, error_bound : float
+        Condition number of the dominant pole in the matrix it was computed from
+        (1 for a structural, fixed pole) and ``kappa * eps * ||.||_2``.
+    """
+
+    A: np.ndarray
+    A_nominal: np.ndarray
+    U: np.ndarray
+    V: np.ndarray
+    B_sp: np.ndarray
+    C: np.ndarray
+    L: np.ndarray
+    K: np.ndarray
+    R: np.ndarray
+    R_s: np.ndarray | None
+    B_ss: np.ndarray | None
+    Phi_true: np.ndarray
+    theta_true: np.ndarray
+    mismatch: dict
+    nominal_poles: np.ndarray
+    controller_poles: np.ndarray
+    observer_poles: np.ndarray
+    family: AffineLoop
+    poles: np.ndarray
+    naive: np.ndarray
+    dominant_condition: float
+    error_bound: float
+    method: str = "kalman-split"
+    tol: float = DEFAULT_TOL
+    marginal_tol: float = MARGINAL_TOL
+
+    @property
+    def spectral_radius(self) -> float:
+        """``max |z|`` over :attr:`poles`."""
+        return float(np.max(np.abs(self.poles))) if self.poles.size else 0.0
+
+    @property
+    def spectral_radius_naive(self) -> float:
+        """``max |z|`` over :attr:`naive`."""
+        return float(np.max(np.abs(self.naive))) if self.naive.size else 0.0
+
+    @property
+    def dominant(self) -> complex:
+        """Pole of largest modulus (the one with non-negative imaginary part)."""
+        p = self.poles
+        top = p[np.isclose(np.abs(p), np.abs(p[0]), rtol=1e-9, atol=1e-14)]
+        return complex(top[np.argmax(top.imag)])
+
+    @property
+    def verdict(self) -> str:
+        """``stable`` / ``marginal`` / ``unstable`` from :attr:`spectral_radius`."""
+        return verdict(self.spectral_radius, self.marginal_tol)
+
+    @property
+    def stable_strict(self) -> bool:
+        """Strict rule: every pole inside, ``rho < 1 - marginal_tol``."""
+        return self.verdict == "stable"
+
+    @property
+    def stable_marginal(self) -> bool:
+        """Marginal rule: ``rho <= 1 + marginal_tol``."""
+        return self.verdict != "unstable"
+
+    def simulate(self, steps: int, setpoint: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """Run the loop from rest for a constant setpoint: ``(y, du)``, shape ``(steps, ny)``.
+
+        Same timing as :func:`workbench.simulate.simulate` (``observer=L``):
+        ``y(k) = H X(k)`` is measured, then ``du(k)`` applied.
+        """
+        z = np.zeros(self.A.shape[0])
+        ysp = np.full(self.B_sp.shape[1], float(setpoint))
+        nx = self.K.shape[1]
+        y = np.zeros((steps, self.C.shape[0]))
+        du = np.zeros((steps, self.K.shape[0]))
+        drive, ref = self.B_sp @ ysp, self.R @ ysp
+        if self.R_s is not None:
+            yss = np.full(self.R_s.shape[1], float(setpoint))
+            drive, ref = drive + self.B_ss @ yss, ref + self.R_s @ yss
+        for k in range(steps):
+            y[k] = self.C @ z
+            du[k] = -self.K @ (z[:nx] - z[nx:]) + ref
+            z = self.A @ z + drive
+        return y, du
+
+
+def _observer_matrix(model, L) -> np.ndarray:
+    """Observer gain ``(nx, ny)`` of the filter form: None (zero), "dmc", "deadbeat", a matrix."""
+    if L is None:
+        return np.zeros((model.nx, model.ny))
+    if isinstance(L, str):
+        from workbench.estimation import observers
+
+        if L == "dmc":
+            return observers.dmc(model)
+        if L == "deadbeat":
+            return observers.deadbeat(model)
+        raise WorkbenchError(f"L: expected None, 'dmc', 'deadbeat' or a matrix, got {L!r}")
+    Lm = np.asarray(L, dtype=float)
+    if Lm.size != model.nx * model.ny or not np.all(np.isfinite(Lm)):
+        raise WorkbenchError(
+            f"L: expected {model.nx * model.ny} finite gains (shape nx x ny), got shape {Lm.shape}"
+        )
+    return Lm.reshape(model.nx, model.ny)
+
+
+def _check_matrix(value, shape: tuple[int, int], name: str) -> np.ndarray | None:
+    if value is None:
+        return None
+    M = np.asarray(value, dtype=float)
+    if M.shape != shape and M.size == shape[0] * shape[1] and 1 in shape:
+        M = M.reshape(shape)
+    if M.shape != shape or not np.all(np.isfinite(M)):
+        raise WorkbenchError(f"{name}: expected a finite matrix of shape {shape}, got shape "
+                             f"{np.shape(value)}")
+    return M
+
+
+def max_delay(model, limit: int = 1000) -> int:
+    """Largest ``Delta d`` (samples) the order-``n`` model represents exactly in eq. 6.1.
+
+    The delayed true plant ``(Phi, shift_d(theta))`` is exact when its step
+    response ``H Phi^(i-1) theta_d`` equals the model's shifted by ``d`` (checked
+    over ``n + 1 + nr + d + 2`` samples, relative ``1e-9``).  SISO models without
+    a dead-time shift; 0 otherwise.
+    """
+    if model.ny != 1 or model.nu != 1 or any(model.d):
+        return 0
+    best = 0
+    for d in range(1, min(limit, model.n[0] + 1) + 1):
+        if _delay_error(model, d) > 1e-9:
+            break
+        best = d
+    return best
+
+
+def _shift(model, d: int) -> np.ndarray:
+    rows = model.prediction_rows(0)
+    th = model.theta.copy()
+    pred = th[rows, 0].copy()
+    th[rows, 0] = np.concatenate([np.zeros(d), pred])[: pred.size]
+    return th
+
+
+def _delay_error(model, d: int) -> float:
+    th = _shift(model, d)
+    N = model.nx + model.r[0].size + d + 2
+    got = np.zeros(N)
+    v = th[:, 0].copy()
+    for i in range(N):
+        got[i] = (model.H @ v).item()
+        v = model.Phi @ v
+    ref = np.concatenate([np.zeros(d), model.markov(N)[:, 0, 0]])[:N]
+    return float(np.max(np.abs(got - ref)) / max(1.0, float(np.max(np.abs(ref)))))
+
+
+def _observer_poles(model, Lm: np.ndarray, tol: float) -> np.ndarray:
+    """Exact ``eig((I - L H) Phi)`` as the rank-``ny`` update ``Phi - (Phi L) H`` of ``Phi``."""
+    Phi, H = model.Phi, model.H
+    U = -Phi @ Lm
+    T, fixed = affine_split(Phi, model.open_loop_poles(), U, H, tol)
+    if T.shape[1] == 0:
+        return sort_poles(fixed)
+    moving = np.linalg.eigvals(T.T @ (Phi + U @ H) @ T)
+    return sort_poles(np.concatenate([fixed, moving]))
+
+
+def _nominal(ctrl, L, tol) -> dict:
+    """The nominal eq. 6.1 loop ``A_c`` and its exact poles (no mismatch)."""
+    _check_ctrl(ctrl)
+    model = ctrl.model
+    nx = model.nx
+    if any(model.d):
+        raise WorkbenchError(
+            "ctrl: eq. 6.1 needs a model whose states start at Ym(k|k) (no dead-time "
+            f"shift, d = 0); got d = {list(model.d)}"
+        )
+    Lm = _observer_matrix(model, L)
+    Phi, theta, H, K = model.Phi, model.theta, model.H, ctrl.K
+    ILH = np.eye(nx) - Lm @ H
+    A_nom = np.block([[Phi - theta @ K, theta @ K], [np.zeros((nx, nx)), ILH @ Phi]])
+    ctrl_poles = closed_loop_poles(model, K, tol=tol).exact
+    obs_poles = _observer_poles(model, Lm, tol)
+    return dict(ctrl=ctrl, L=L, tol=tol, model=model, Lm=Lm, ILH=ILH, A_nom=A_nom,
+                exact=np.concatenate([ctrl_poles, obs_poles]), ctrl_poles=ctrl_poles,
+                obs_poles=obs_poles)
+
+
+def _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
+    """Nominal loop, its exact poles, and the factors of the mismatch (gain held apart)."""
+    nom = nominal if nominal is not None else _nominal(ctrl, L, tol)
+    model, ILH = nom["model"], nom["ILH"]
+    nx, nu, ny = model.nx, model.nu, model.ny
+    delay = _check_delay(delay)
+    dPhi = _check_matrix(dPhi, (nx, nx), "dPhi")
+    dtheta = _check_matrix(dtheta, (nx, nu), "dtheta")
+    theta, K = model.theta, nom["ctrl"].K
+    theta_d = theta
+    if delay:
+        if ny != 1 or nu != 1:
+            raise WorkbenchError("delay: a time-delay mismatch is SISO (got a MIMO design)")
+        if delay > model.n[0] + 1 or _delay_error(model, delay) > 1e-9:
+            limit = max_delay(model, delay)
+            raise WorkbenchError(
+                f"delay: Delta d = {delay} samples is more than the order-n = {model.n[0]} "
+                f"model represents exactly in eq. 6.1 (up to {limit}); use a larger n or "
+                "observer_loop(..., delay=) with the plant"
+            )
+        theta_d = _shift(model, delay)
+    theta_b = theta_d + (dtheta if dtheta is not None else 0.0)
+    I = np.eye(nx)
+    stack = np.vstack([I, ILH])
+    KK = np.hstack([-K, K])
+    # base perturbation (gain = 0): [I; I-LH] ([dPhi, 0] + (theta_b - theta) [-K, K])
+    Ucols, Vrows = [], []
+    if dPhi is not None:
+        rows = np.flatnonzero(np.any(dPhi != 0, axis=1))
+        if rows.size:
+            Ucols.append(stack[:, rows])
+            Vrows.append(np.hstack([dPhi[rows], np.zeros((rows.size, nx))]))
+    dth0 = theta_b - theta
+    if np.any(dth0):
+        Ucols.append(stack @ dth0)
+        Vrows.append(KK)
+    U0 = np.hstack(Ucols) if Ucols else np.zeros((2 * nx, 0))
+    V0 = np.vstack(Vrows) if Vrows else np.zeros((0, 2 * nx))
+    U1 = stack @ theta_b  # gain direction: d/dg of (1 + g) theta_b
+    V1 = KK
+    return dict(nom, U0=U0, V0=V0, U1=U1, V1=V1, theta_b=theta_b, dPhi=dPhi, dtheta=dtheta,
+                delay=delay)
+
+
+def _family(A_nom, exact, U0, V0, U1, V1, tol, marginal_tol, route, Ts) -> AffineLoop:
+    U = np.hstack([U0, U1])
+    V = np.vstack([V0, V1])
+    T, fixed = affine_split(A_nom, exact, U, V, tol)
+    A0 = A_nom + U0 @ V0
+    A1 = U1 @ V1
+    return AffineLoop(
+        A0=A0, A1=A1, fixed=sort_poles(fixed), T=T, B0=T.T @ A0 @ T, B1=T.T @ A1 @ T,
+        U1=T.T @ U1, V1=V1 @ T, route=route, Ts=Ts, tol=tol, marginal_tol=marginal_tol,
+    )
+
+
+def gain_family(
+    ctrl: UnconstrainedMPC,
+    L="dmc",
+    *,
+    delay: int = 0,
+    dPhi=None,
+    dtheta=None,
+    tol: float = DEFAULT_TOL,
+    marginal_tol: float = MARGINAL_TOL,
+) -> AffineLoop:
+    """The eq. 6.1 loop as an affine function of the gain error ``Delta k`` (eq. 6.5).
+
+    ``A(Delta k) = A0 + Delta k A1`` with ``A0`` the loop at ``Delta k = 0``
+    (including ``delay``, ``dPhi``, ``dtheta``) and
+    ``A1 = [theta_b; (I - L H) theta_b] [-K, K]`` (rank ``nu``), where
+    ``theta_b = shift_Delta_d(theta) + dtheta``.  Parameters as in
+    :func:`mismatch_loop`.
+
+    Returns
+    -------
+    AffineLoop
+        ``route = "eq6.1"``; fixed poles exact from structure.
+    """
+    parts = _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol)
+    return _family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
+                   parts["V1"], tol, marginal_tol, "eq6.1", parts["model"].Ts)
+
+
+def mismatch_loop(
+    ctrl: UnconstrainedMPC,
+    L="dmc",
+    *,
+    gain: float = 0.0,
+    delay: int = 0,
+    dPhi=None,
+    dtheta=None,
+    tol: float = DEFAULT_TOL,
+    marginal_tol: float = MARGINAL_TOL,
+) -> MismatchLoop:
+    """Augmented loop of eq. 6.1 (state and estimation error) under model-plant mismatch.
+
+    Parameters
+    ----------
+    ctrl : UnconstrainedMPC
+        Design on an incremental dual model without dead-time shift (``d = 0``).
+    L : "dmc", "deadbeat", None or array_like (nx, ny)
+        Observer gain of the filter form ``X = X(k|k-1) + L (y - H X(k|k-1))``;
+        ``"dmc"`` is ``[1 .. 1]`` (the thesis's ch. 6 loop, an IMC structure);
+        ``None`` is no feedback (``L = 0``).
+    gain : float
+        ``Delta k`` (sec. 6.2.3): the true step response is ``(1 + Delta k)`` times nominal.
+    delay : int
+        ``Delta d`` (sec. 6.2.4), extra samples of dead time (SISO; at most
+        :func:`max_delay` of the model).
+    dPhi : array_like (nx, nx), optional
+        ``Delta Phi`` (sec. 6.2.1), slow-dynamics mismatch.
+    dtheta : array_like (nx, nu), optional
+        ``Delta theta`` (sec. 6.2.2), fast-dynamics mismatch (added before the gain scaling).
+    tol : float
+        Relative Krylov tolerance of the exact poles.
+    marginal_tol : float
+        Band around ``|z| = 1`` called marginal.
+
+    Returns
+    -------
+    MismatchLoop
+    """
+    gain = _check_gain_error(gain)
+    parts = _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol)
+    model = parts["model"]
+    fam = _family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
+                  parts["V1"], tol, marginal_tol, "eq6.1", model.Ts)
+    A = fam.matrix(gain)
+    U = np.hstack([parts["U0"], gain * parts["U1"]])
+    V = np.vstack([parts["V0"], parts["V1"]])
+    theta_t = (1.0 + gain) * parts["theta_b"]
+    dth = theta_t - model.theta
+    B_sp = np.vstack([theta_t @ ctrl.R, parts["ILH"] @ dth @ ctrl.R])
+    B_ss = None
+    if ctrl.R_s is not None:
+        B_ss = np.vstack([theta_t @ ctrl.R_s, parts["ILH"] @ dth @ ctrl.R_s])
+    C = np.hstack([model.H, np.zeros_like(model.H)])
+    Bg = fam.B0 + gain * fam.B1
+    moving, kappa, bound = _dominant_condition(Bg)
+    poles = sort_poles(np.concatenate([fam.fixed, moving]))
+    if fam.fixed.size and (not moving.size or
+                           np.max(np.abs(fam.fixed)) >= np.max(np.abs(moving))):
+        kappa, bound = 1.0, 0.0
+    Phi_t = model.Phi + (parts["dPhi"] if parts["dPhi"] is not None else 0.0)
+    return MismatchLoop(
+        A=A, A_nominal=parts["A_nom"], U=U, V=V, B_sp=B_sp, C=C, L=parts["Lm"], K=ctrl.K, R=ctrl.R,
+        R_s=ctrl.R_s, B_ss=B_ss,
+        Phi_true=Phi_t, theta_true=theta_t,
+        mismatch=dict(gain=gain, delay=parts["delay"], dPhi=parts["dPhi"] is not None,
+                      dtheta=parts["dtheta"] is not None),
+        nominal_poles=sort_poles(parts["exact"]), controller_poles=sort_poles(parts["ctrl_poles"]),
+        observer_poles=parts["obs_poles"], family=fam, poles=poles,
+        naive=sort_poles(np.linalg.eigvals(A)), dominant_condition=kappa, error_bound=bound,
+        tol=tol, marginal_tol=marginal_tol,
+    )
+
+
+def plant_gain_family(
+    ctrl: UnconstrainedMPC,
+    plant,
+    L="dmc",
+    Ts: float | None = None,
+    *,
+    delay: int = 0,
+    tol: float = DEFAULT_TOL,
+    marginal_tol: float = MARGINAL_TOL,
+) -> AffineLoop:
+    """:func:`observer_loop` as an affine function of the plant's gain error ``Delta k``.
+
+    The true plant ``(1 + Delta k) P`` enters through its input matrix only, so
+    ``A(Delta k) = A(0) + Delta k [B_p; 0; 0] M_u`` (rank 1).  For a plant the
+    model does not represent exactly the nominal poles have no structure to
+    exploit: ``fixed`` comes from ``eigvals(A(0))`` (``route = "plant"``); the
+    moving part is the same Kalman split as for eq. 6.1.
+    """
+    _check_ctrl(ctrl)
+    model = ctrl.model
+    if model.ny != 1 or model.nu != 1:
+        raise WorkbenchError("ctrl: the loop helper is SISO (got a MIMO design)")
+    delay = _check_delay(delay)
+    plant = as_plant(plant)
+    Ts = plant._resolve_Ts(model.Ts if Ts is None else Ts)
+    Lm = _gain(model, L) if L is not None else np.zeros((model.nx, 1))
+    A, _, _, _, _, _, (u1, v1) = _plant_loop(ctrl, plant, Lm, Ts, delay)
+    N = A.shape[0]
+    exact = np.linalg.eigvals(A)
+    return _family(A, exact, np.zeros((N, 0)), np.zeros((0, N)), u1, v1, tol, marginal_tol,
+                   "plant", Ts)
