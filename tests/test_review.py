@@ -439,3 +439,20 @@ def test_feedforward_table_rejects_unknown_keys(tmp_path):
     path = _write(tmp_path, FEEDFORWARD + "NFF = 3\n")
     with pytest.raises(WorkbenchError, match=r"\[feedforward\]\.NFF"):
         review_file(str(path))
+
+
+def test_example_robustness(example):
+    """analyses.robustness (ch. 6): exact gain margins (the loop of eq. 6.1 with the DMC
+    observer), an integer delay margin, and the minimum perturbation bound per mismatch
+    type; the gain bound of Cor. 6.1 is far above the general one (sec. 6.3)."""
+    r = _json_roundtrip(example)["analyses"]["robustness"]
+    assert r["observer"] == "dmc" and r["nominal"]["verdict"] == "stable"
+    assert r["gain_margin_up"] > 1.0 and r["gain_margin_down"] == pytest.approx(-1.0)
+    assert isinstance(r["delay_margin"], int) and r["delay_margin"] >= 1
+    bounds = r["perturbation"]["bounds"]
+    assert bounds["gain"]["min"] > 10 * bounds["general"]["min"] > 0
+
+
+def test_robustness_skipped_for_mimo():
+    r = review_file(str(WOODBERRY))["analyses"]["robustness"]
+    assert r["status"] == "skipped"

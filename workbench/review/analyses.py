@@ -13,7 +13,9 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis.controllability import controllability_report
+from workbench.analysis.margins import robustness_report
 from workbench.analysis.poles import closed_loop_poles, verdict
+from workbench.analysis.robustness import perturbation_report
 from workbench.design import (
     cond,
     cond_lam,
@@ -182,6 +184,23 @@ def _observer(spec: Spec, model: DualModel) -> dict:
     if ob.get("ignored"):
         out["ignored"] = ob["ignored"]
         out["note"] = f"ignored for kind = {ob['kind']!r}: {', '.join(ob['ignored'])}"
+    return out
+
+
+def _robustness(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
+    """Ch. 6 (SISO): perturbation bounds (Thms 6.1, 6.2) and exact gain / delay margins."""
+    if not spec.siso or any(model.d) or model.steady_state:
+        return {"status": "skipped",
+                "note": "the ch. 6 analyses are SISO, on models whose states start at Ym(k|k) "
+                        "(d = 0) and without the steady-state state (whose pole at 1 no "
+                        "observer moves)"}
+    L = observer_gain(model, spec.observer["kind"], **spec.observer["params"])
+    with np.errstate(all="ignore"):
+        out = lib_call(spec.source, "observer", ("kind",), robustness_report, ctrl,
+                       spec.plant, L)
+        out["perturbation"] = lib_call(spec.source, "observer", ("kind",), perturbation_report,
+                                       ctrl, L)
+    out["observer"] = spec.observer["kind"]
     return out
 
 
@@ -387,10 +406,11 @@ def run(spec: Spec) -> dict:
             **lib_call(spec.source, "feedforward", ("N_FF", "gamma"), feedforward_report,
                        model, ff["plant"], spec.P, spec.M, spec.lam, ff["N_FF"], ff["gamma"]),
         }
+    analyses["robustness"] = _robustness(spec, model, ctrl)
     if spec.mismatch is not None:
         analyses["mismatch"] = {
             **spec.mismatch, "used_by": ["simulation", "offset_free"],
-            "note": "exact gain and delay margins arrive with the robustness capability",
+            "note": "the exact margins are under analyses.robustness",
         }
     return {"plant": plant, "model": model_out, "controller": controller,
             "analyses": analyses, "checks": checks}
