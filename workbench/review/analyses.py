@@ -196,8 +196,13 @@ def _robustness(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
                         "observer moves)"}
     L = observer_gain(model, spec.observer["kind"], **spec.observer["params"])
     with np.errstate(all="ignore"):
-        out = lib_call(spec.source, "observer", ("kind",), robustness_report, ctrl,
-                       spec.plant, L)
+        if spec.kind == "step":
+            out = {"margins": "not-available",
+                   "note": "exact margins need the plant's transfer function; step data give "
+                           "the perturbation bounds only"}
+        else:
+            out = lib_call(spec.source, "observer", ("kind",), robustness_report, ctrl,
+                           spec.plant, L)
         out["perturbation"] = lib_call(spec.source, "observer", ("kind",), perturbation_report,
                                        ctrl, L)
     out["observer"] = spec.observer["kind"]
