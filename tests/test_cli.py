@@ -25,6 +25,14 @@ def fake_studies(monkeypatch):
     monkeypatch.delenv("WORKBENCH_TRACEBACK", raising=False)
 
 
+@pytest.fixture(autouse=True)
+def fast_claims(monkeypatch):
+    """``workbench report`` checks the thesis claims; one random system each keeps it quick."""
+    from workbench.analysis import claims
+
+    monkeypatch.setattr(claims, "REPORT_RANDOM", 1)
+
+
 def _one_line(text: str) -> str:
     lines = text.strip().splitlines()
     assert len(lines) == 1, text
@@ -124,6 +132,39 @@ def test_report_writes_everything(capsys, tmp_path):
         assert (out / rel).is_file()
     doc = json.loads((out / "results.json").read_text())
     assert [s["id"] for s in doc["studies"]] == ["fake.alpha", "fake.beta", "fake.boom"]
+
+
+def test_report_includes_claims(capsys, tmp_path):
+    out = tmp_path / "reports"
+    assert main(["report", "--out", str(out), "--only", "fake.beta"]) == 0
+    err = capsys.readouterr().err
+    assert "claims: eq5.20 holds-with-correction" in err and "lemma5.2 fails" in err
+    doc = json.loads((out / "results.json").read_text())
+    ids = [c["id"] for c in doc["claims"]]
+    assert ids[:4] == ["eq5.20", "lemma5.1", "lemma5.2", "lemma5.2.dmc_deadbeat"]
+    lemma = doc["claims"][2]
+    assert lemma["verdict"] == "fails" and lemma["evidence"]["n_random"] == 1
+    assert lemma["evidence"]["counterexample"]["system"] == "sec5.5.3"
+    assert '<section id="claims">' in (out / "index.html").read_text()
+    assert "## Claims" in (out / "REPORT.md").read_text()
+
+
+def test_report_raising_claim_keeps_old_report(capsys, tmp_path, monkeypatch):
+    from workbench.analysis import claims
+
+    def boom(rng, n):
+        raise RuntimeError("claim exploded")
+
+    monkeypatch.setattr(claims, "_REGISTRY", dict(claims._REGISTRY))
+    claims.claim("lemma0.4", statement="s", source="p")(boom)
+    out = tmp_path / "reports"
+    out.mkdir()
+    (out / "index.html").write_text("old")
+    assert main(["report", "--out", str(out), "--quiet"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "workbench: failed: claim check lemma0.4 raised" in captured.err
+    assert (out / "index.html").read_text() == "old"
 
 
 def test_report_quiet_only(capsys, tmp_path):

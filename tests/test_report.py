@@ -519,3 +519,89 @@ def test_run_studies_keeps_scratch(tmp_path):
     (alpha,) = run_studies(["fake.alpha"], package=FAKE, scratch=tmp_path)
     assert (tmp_path / "fake.alpha" / "figures" / "fig0_1.png").is_file()
     assert alpha.scratch == tmp_path / "fake.alpha"
+
+
+# ----------------------------------------------------------------------------------------
+# claims in the report (workbench.analysis.claims)
+# ----------------------------------------------------------------------------------------
+
+
+def _fake_claims():
+    from workbench.analysis.claims import ClaimResult
+
+    ev = {"seed": 7, "n_random": 2}
+    return [
+        ClaimResult("holds", "fine everywhere", ev, id="lemma0.1", statement="A holds.",
+                    source="sec. 0.1"),
+        ClaimResult("fails", "SR 0.83 > 0.76", {**ev, "counterexample": {"beta": 0.2,
+                    "SR": float("nan")}}, id="lemma0.2", statement="B <= C.", source="sec. 0.2"),
+        ClaimResult("holds-with-correction", "degree off by one",
+                    {**ev, "correction": "use lam^(n+1) | not lam^n"}, id="lemma0.3",
+                    statement="D = E.", source="sec. 0.3"),
+    ]
+
+
+def test_write_report_with_claims(tmp_path):
+    from workbench.report import render_claims_text
+    from workbench.report.render import VERDICT_COLOURS
+
+    out = write_report([], tmp_path / "reports", claims=_fake_claims())
+    doc = json.loads((out / "results.json").read_text())
+    assert [c["id"] for c in doc["claims"]] == ["lemma0.1", "lemma0.2", "lemma0.3"]
+    for c in doc["claims"]:
+        assert set(c) == {"id", "statement", "source", "verdict", "summary", "evidence"}
+    assert doc["claims"][1]["evidence"]["counterexample"]["SR"] == "nan"
+    html_text = (out / "index.html").read_text()
+    assert '<section id="claims">' in html_text and "<h2>Claims</h2>" in html_text
+    assert '<a href="#claims">3 claims</a>' in html_text
+    for verdict in ("holds", "fails", "holds-with-correction"):
+        assert f"background:{VERDICT_COLOURS[verdict][0]}" in html_text
+    assert "SR 0.83 &gt; 0.76" in html_text and "Counterexample (re-runnable)" in html_text
+    assert "workbench verify --seed 7 --random 2 --json" in html_text
+    md = (out / "REPORT.md").read_text()
+    assert "## Claims" in md and "| `lemma0.2` | sec. 0.2 | B <= C. | **fails** |" in md
+    assert "use lam^(n+1) \\| not lam^n" in md and '"beta": 0.2' in md
+    text = render_claims_text(_fake_claims())
+    assert text.splitlines()[2].split()[:2] == ["lemma0.1", "holds"]
+
+
+def test_report_without_claims_has_no_claims_section(tmp_path):
+    out = write_report([], tmp_path / "reports")
+    assert 'id="claims"' not in (out / "index.html").read_text()
+    assert "## Claims" not in (out / "REPORT.md").read_text()
+
+
+def test_raised_claim_refuses_report_and_keeps_old(tmp_path):
+    from workbench.analysis.claims import ClaimResult
+
+    out = tmp_path / "reports"
+    out.mkdir()
+    (out / "index.html").write_text("old report")
+    bad = ClaimResult("inconclusive", "check raised: boom", {}, id="lemma0.9",
+                      statement="s", source="p", error="Traceback ...")
+    with pytest.raises(ReportError, match="lemma0.9"):
+        write_report([], out, claims=[*_fake_claims(), bad])
+    with pytest.raises(ReportError, match="appears twice"):
+        write_report([], out, claims=[*_fake_claims(), _fake_claims()[0]])
+    assert (out / "index.html").read_text() == "old report"
+    assert _leftovers(tmp_path, "reports") == []
+
+
+def test_report_claims_are_deterministic(tmp_path):
+    from workbench.report import run_report_claims
+
+    a = write_report([], tmp_path / "a", claims=run_report_claims(n_random=1))
+    b = write_report([], tmp_path / "b", claims=run_report_claims(n_random=1))
+    for name in ("results.json", "REPORT.md", "index.html"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+def test_compact_json_round_trips_and_keeps_vectors_on_one_line():
+    from workbench.report.render import compact_json
+
+    doc = {"K": list(np.linspace(0, 1, 40)), "poles": [{"re": 0.5, "im": -0.1}] * 30,
+           "nested": {"a": [[1, 2], [3, 4]], "b": "x" * 120}, "empty": {}}
+    text = compact_json(doc)
+    assert json.loads(text) == doc
+    assert any(line.startswith(' "K": [0.0, ') and line.endswith("],")
+               for line in text.splitlines())

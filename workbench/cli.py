@@ -6,9 +6,11 @@
                       [--scheduler ADDRESS] [--jobs N] [--quiet]
     workbench study   ID [--json] [--out DIR]
     workbench review  PLANT.toml [--out DIR] [--json]
+    workbench verify  [--random N] [--seed S] [--only ID[,ID..]] [--json]
     workbench list    [--json]
 
-Exit codes: 0 the job was done; 1 the tool could not finish it (a study raised, a
+Exit codes: 0 the job was done (a thesis claim that ``verify`` finds false is a
+finding); 1 the tool could not finish it (a study or a claim check raised, a
 solver or worker failed; one line ``workbench: failed: <Type>: <message>`` on
 stderr); 2 bad input (``workbench: error: <message>``, no traceback).  With
 ``--json`` exactly one JSON document is printed on stdout and nothing else
@@ -58,6 +60,23 @@ class _Failed(Exception):
     """The command could not finish; the message is printed as is (exit 1)."""
 
 
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return value
+
+
+# defaults of ``workbench verify`` (workbench.analysis.claims.DEFAULT_RANDOM / DEFAULT_SEED;
+# repeated here so that building the parser does not import the numerical code)
+VERIFY_RANDOM = 40
+VERIFY_SEED = 1997
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -103,6 +122,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="DIR", help="also write DIR/review.json")
     p.add_argument("--json", action="store_true", help="print the review as JSON")
     p.set_defaults(func=cmd_review)
+
+    p = sub.add_parser("verify", help="check the thesis's claims (lemmas, equations) "
+                       "numerically")
+    p.add_argument("--random", type=_nonnegative_int, default=VERIFY_RANDOM, metavar="N",
+                   help=f"seeded random systems per claim besides the thesis's own "
+                        f"(default: {VERIFY_RANDOM})")
+    p.add_argument("--seed", type=_nonnegative_int, default=VERIFY_SEED, metavar="S",
+                   help=f"seed of the random systems (default: {VERIFY_SEED})")
+    p.add_argument("--only", default=None, metavar="ID[,ID..]",
+                   help="comma-separated claim ids or patterns (default: all claims)")
+    p.add_argument("--json", action="store_true",
+                   help='print {"claims": [...]} with the full evidence as JSON')
+    p.set_defaults(func=cmd_verify)
 
     p = sub.add_parser("list", help="list the studies and their ids")
     p.add_argument("--json", action="store_true", help="print the list as JSON")
@@ -193,7 +225,13 @@ def _summary_line(study: Any) -> str:
 def cmd_report(args: argparse.Namespace) -> int:
     """``workbench report``: run studies, write the report directory atomically."""
     from workbench.parallel import check_executor
-    from workbench.report import ReportError, duplicate_item_ids, run_studies, write_report
+    from workbench.report import (
+        ReportError,
+        duplicate_item_ids,
+        run_report_claims,
+        run_studies,
+        write_report,
+    )
 
     ids = None
     if args.only is not None:
@@ -223,8 +261,18 @@ def cmd_report(args: argparse.Namespace) -> int:
                       + f"; {out} was not replaced")
     if not results:
         _err(f"no studies registered in {pkg!r}; writing an empty report")
+    with _stdout_to_stderr():
+        claims = run_report_claims()
+    raised = [c for c in claims if c.error]
+    if raised:
+        for c in raised:
+            _err(f"--- traceback of claim {c.id} ---\n{c.error.rstrip()}")
+        names = ", ".join(c.id for c in raised)
+        raise _Failed(f"claim check {names} raised; {out} was not replaced")
+    if not args.quiet:
+        _err("claims: " + ", ".join(f"{c.id} {c.verdict}" for c in claims))
     try:
-        path = write_report(results, out)
+        path = write_report(results, out, claims=claims)
     except ReportError as exc:
         raise _Failed(f"{exc}; {out} was not replaced") from exc
     if not args.quiet:
@@ -260,6 +308,37 @@ def cmd_study(args: argparse.Namespace) -> int:
         _print_json(study.to_dict())
     else:
         sys.stdout.write(render_text(study))
+    return 0
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    """``workbench verify``: check the registered thesis claims, print a table or JSON.
+
+    A claim found false (verdict ``fails``) is a finding: exit 0.  A check that
+    raised makes the exit code 1 (the other claims are still printed, the raised
+    one with its ``error``).
+    """
+    from workbench.analysis.claims import run_claims
+    from workbench.report import claim_dicts, render_claims_text
+
+    ids = None
+    if args.only is not None:
+        ids = [s.strip() for s in args.only.split(",") if s.strip()]
+        if not ids:
+            raise WorkbenchError("--only: expected one or more claim ids separated by commas")
+    with _stdout_to_stderr():
+        results = run_claims(ids, n_random=args.random, seed=args.seed)
+    if args.json:
+        _print_json({"claims": claim_dicts(results)})
+    else:
+        sys.stdout.write(render_claims_text(results))
+        sys.stdout.flush()
+    raised = [c for c in results if c.error]
+    if raised:
+        for c in raised:
+            _err(f"--- traceback of claim {c.id} ---\n{c.error.rstrip()}")
+        raise _Failed("claim check " + ", ".join(c.id for c in raised) + " raised: "
+                      + _first_line(raised[0].error))
     return 0
 
 

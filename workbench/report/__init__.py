@@ -3,8 +3,9 @@
 * :class:`Study` -- what a study's ``run(study)`` records into (``compare``, ``new``,
   ``qualitative``, ``table``, ``figure``, ``log``); see :mod:`workbench.report.records`.
 * :func:`run_studies` -- run studies serially, in processes or on dask.
+* :func:`run_report_claims` -- check the thesis's claims (fixed seed) for the report.
 * :func:`write_report` -- write ``reports/`` atomically: index.html, REPORT.md,
-  results.json, figures/*.png, tables/*.csv.
+  results.json (with the checked ``claims``), figures/*.png, tables/*.csv.
 
 Importing this package selects matplotlib's non-interactive ``Agg`` backend unless
 ``MPLBACKEND`` is set or ``matplotlib.pyplot`` is already imported; figures are only
@@ -41,6 +42,8 @@ from workbench.report.records import (  # noqa: E402
     validate_id,
 )
 from workbench.report.render import (  # noqa: E402
+    claim_dicts,
+    render_claims_text,
     render_html,
     render_markdown,
     render_text,
@@ -49,6 +52,7 @@ from workbench.report.render import (  # noqa: E402
 )
 from workbench.report.runner import (  # noqa: E402
     duplicate_item_ids,
+    run_report_claims,
     run_studies,
     run_study,
     select_ids,
@@ -66,12 +70,15 @@ __all__ = [
     "parse_printed",
     "table_csv",
     "validate_id",
+    "claim_dicts",
+    "render_claims_text",
     "render_html",
     "render_markdown",
     "render_text",
     "results_document",
     "status_counts",
     "duplicate_item_ids",
+    "run_report_claims",
     "run_studies",
     "run_study",
     "select_ids",

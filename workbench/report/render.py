@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import html
+import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -11,6 +12,11 @@ from workbench.jsonify import format_value, to_json
 from workbench.report.records import STATUSES, Item, Study, Table
 
 __all__ = [
+    "VERDICT_COLOURS",
+    "claim_counts",
+    "claim_dicts",
+    "compact_json",
+    "render_claims_text",
     "results_document",
     "status_counts",
     "render_html",
@@ -27,6 +33,14 @@ _STATUS_COLOURS = {
     "qualitative-fail": ("#f3c9e0", "#7d1650"),
     "new": ("#e6e6ec", "#3c3c4a"),
 }
+
+VERDICT_COLOURS = {
+    "holds": ("#d7f0dc", "#1e6b34"),
+    "holds-with-correction": ("#fff1c2", "#7a5a00"),
+    "fails": ("#f9d3d3", "#8a1c1c"),
+    "inconclusive": ("#e6e6ec", "#3c3c4a"),
+}
+"""Background / text colour of each claim verdict in the HTML report."""
 
 _CSS = """
 body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto;
@@ -46,6 +60,9 @@ figure { margin: 1em 0; }
 figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { color: #555; font-size: 0.9em; }
 p.log { white-space: pre-wrap; }
+details { margin: 0.3em 0 0.8em 0; }
+details pre { background: #f7f7f9; border: 1px solid #ddd; padding: 0.5em; font-size: 0.8em;
+              max-height: 30em; overflow: auto; white-space: pre-wrap; }
 """
 
 
@@ -63,17 +80,41 @@ def status_counts(studies: Sequence[Study]) -> dict[str, int]:
     return out
 
 
-def results_document(studies: Sequence[Study]) -> dict[str, Any]:
+def claim_dicts(claims: Sequence[Any] | None) -> list[dict[str, Any]]:
+    """Claim results as ``results.json`` entries (JSON-safe dicts).
+
+    Parameters
+    ----------
+    claims : sequence of ClaimResult or mapping, optional
+        :class:`workbench.analysis.claims.ClaimResult` objects (anything with
+        ``to_dict()``) or their dicts.
+
+    Returns
+    -------
+    list of dict
+        ``{"id", "statement", "source", "verdict", "summary", "evidence"}`` each.
+    """
+    out = []
+    for c in claims or ():
+        d = c.to_dict() if hasattr(c, "to_dict") else dict(c)
+        out.append(to_json(d))
+    return out
+
+
+def results_document(studies: Sequence[Study], claims: Sequence[Any] | None = None
+                     ) -> dict[str, Any]:
     """The ``results.json`` document (DESIGN.md schema), already JSON-safe.
 
     Parameters
     ----------
     studies : sequence of Study
+    claims : sequence of ClaimResult or mapping, optional
+        Checked thesis claims (:func:`workbench.analysis.claims.run_claims`).
 
     Returns
     -------
     dict
-        ``{"workbench_version": ..., "studies": [...], "claims": []}`` passed through
+        ``{"workbench_version": ..., "studies": [...], "claims": [...]}`` passed through
         :func:`workbench.jsonify.to_json`.
     """
     import workbench
@@ -82,7 +123,7 @@ def results_document(studies: Sequence[Study]) -> dict[str, Any]:
         {
             "workbench_version": workbench.__version__,
             "studies": [st.to_dict() for st in studies],
-            "claims": [],
+            "claims": claim_dicts(claims),
         }
     )
 
@@ -201,7 +242,107 @@ def _study_html(st: Study, artifacts: Mapping[str, bytes]) -> str:
     return "\n".join(parts)
 
 
-def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None = None) -> str:
+def _verdict_html(verdict: str) -> str:
+    bg, fg = VERDICT_COLOURS.get(verdict, ("#eee", "#222"))
+    return f'<span class="status" style="background:{bg};color:{fg}">{_e(verdict)}</span>'
+
+
+def _claims_meta(claims: Sequence[Mapping[str, Any]]) -> str:
+    ev = claims[0].get("evidence", {}) if claims else {}
+    seed, n = ev.get("seed"), ev.get("n_random")
+    if seed is None:
+        return ""
+    return (f"seed {seed}, {n} seeded random systems per claim besides the thesis's own; "
+            f"re-run with <code>workbench verify --seed {seed} --random {n} --json</code>")
+
+
+def compact_json(obj: Any, indent: int = 0, width: int = 96) -> str:
+    """Readable JSON: containers that fit on one line (e.g. gain vectors) stay on one line.
+
+    Parameters
+    ----------
+    obj : Any
+        A JSON-safe structure (see :func:`workbench.jsonify.to_json`).
+    indent : int
+        Current indentation (spaces).
+    width : int
+        Longest single-line rendering of a container.
+
+    Returns
+    -------
+    str
+        Valid JSON (``json.loads`` gives ``obj`` back).
+    """
+    flat = json.dumps(obj, allow_nan=False, ensure_ascii=False)
+    if not isinstance(obj, dict | list) or len(flat) + indent <= width or not obj:
+        return flat
+    pad = " " * (indent + 1)
+    if isinstance(obj, list):
+        if all(not isinstance(v, dict | list) or (isinstance(v, dict) and set(v) == {"re", "im"})
+               for v in obj):
+            return flat  # a vector: one (long) line rather than one number per line
+        inner = [pad + compact_json(v, indent + 1, width) for v in obj]
+        return "[\n" + ",\n".join(inner) + "\n" + " " * indent + "]"
+    inner = [f"{pad}{json.dumps(k, ensure_ascii=False)}: {compact_json(v, indent + 1, width)}"
+             for k, v in obj.items()]
+    return "{\n" + ",\n".join(inner) + "\n" + " " * indent + "}"
+
+
+def _claim_details(c: Mapping[str, Any]) -> dict[str, Any]:
+    ev = c.get("evidence", {})
+    keys = ("correction", "counterexample")
+    return {k: ev[k] for k in keys if k in ev}
+
+
+def _claims_html(claims: Sequence[Mapping[str, Any]]) -> str:
+    if not claims:
+        return ""
+    counts = ", ".join(f"{n} {v}" for v, n in claim_counts(claims).items() if n)
+    parts = [
+        '<section id="claims">', "<h2>Claims</h2>",
+        f'<p class="meta">Lemmas and equations of the thesis checked numerically on its own '
+        f"systems and on seeded random ones, with exact spectral radii ({_e(counts)}). "
+        f"{_claims_meta(claims)}. Verdicts: <b>holds</b>; <b>holds-with-correction</b> (the "
+        "correction is given); <b>fails</b> (a counterexample anyone can re-run); "
+        "<b>inconclusive</b>.</p>",
+        "<table><thead><tr><th>claim</th><th>source</th><th>statement</th><th>verdict</th>"
+        "<th>evidence</th></tr></thead><tbody>",
+    ]
+    for c in claims:
+        parts.append(
+            f'<tr><td class="id"><a href="#claim-{_e(c["id"])}">{_e(c["id"])}</a></td>'
+            f'<td>{_e(c.get("source", ""))}</td><td>{_e(c.get("statement", ""))}</td>'
+            f'<td>{_verdict_html(c["verdict"])}</td><td>{_e(c.get("summary", ""))}</td></tr>'
+        )
+    parts.append("</tbody></table>")
+    for c in claims:
+        parts.append(f'<h3 id="claim-{_e(c["id"])}">{_e(c["id"])} '
+                     f'{_verdict_html(c["verdict"])}</h3>')
+        parts.append(f'<p class="meta">{_e(c.get("source", ""))}: {_e(c.get("statement", ""))}'
+                     "</p>")
+        parts.append(f"<p>{_e(c.get('summary', ''))}</p>")
+        details = _claim_details(c)
+        if "correction" in details:
+            parts.append(f"<p><b>Correction.</b> {_e(details['correction'])}</p>")
+        if "counterexample" in details:
+            parts.append("<details open><summary>Counterexample (re-runnable)</summary><pre>"
+                         f"{_e(compact_json(details['counterexample']))}</pre></details>")
+        parts.append("<details><summary>Full evidence (JSON)</summary><pre>"
+                     f"{_e(compact_json(c.get('evidence', {})))}</pre></details>")
+    parts.append("</section>")
+    return "\n".join(parts)
+
+
+def claim_counts(claims: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+    """Claims per verdict (every verdict present, in the order of ``VERDICT_COLOURS``)."""
+    out = dict.fromkeys(VERDICT_COLOURS, 0)
+    for c in claims:
+        out[c["verdict"]] = out.get(c["verdict"], 0) + 1
+    return out
+
+
+def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None = None,
+                claims: Sequence[Any] | None = None) -> str:
     """A self-contained HTML page: summary, then every study with items, tables, figures.
 
     Parameters
@@ -210,6 +351,8 @@ def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None 
     artifacts : mapping of str to bytes, optional
         Figure bytes by report-relative path; defaults to each study's own
         ``artifacts``.
+    claims : sequence of ClaimResult or mapping, optional
+        Checked thesis claims, rendered as a "Claims" section after the summary.
 
     Returns
     -------
@@ -219,6 +362,7 @@ def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None 
     import workbench
 
     artifacts = artifacts or {}
+    cl = claim_dicts(claims)
     head = (
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
@@ -228,12 +372,16 @@ def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None 
     intro = (
         "<h1>DMPC Workbench report</h1>"
         f'<p class="meta">Dual-Model Predictive Control (K. Z. Qi, 1997), recomputed. '
-        f"workbench {_e(workbench.__version__)} &middot; {len(studies)} studies. Status: "
+        f"workbench {_e(workbench.__version__)} &middot; {len(studies)} studies"
+        + (f' &middot; <a href="#claims">{len(cl)} claims</a>' if cl else "")
+        + ". Status: "
         "<b>match</b> equal to the printed precision; <b>close</b> within 1&nbsp;%; "
         "<b>differs</b> (the note says why); <b>qualitative-pass/fail</b> a claim about a "
         "figure's shape; <b>new</b> a quantity the thesis does not print.</p>"
     )
     body = [head, intro, _summary_html(studies)]
+    if cl:
+        body.append(_claims_html(cl))
     body.extend(_study_html(st, artifacts) for st in studies)
     body.append("</body></html>\n")
     return "\n".join(body)
@@ -256,12 +404,40 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]
     return lines
 
 
-def render_markdown(studies: Sequence[Study]) -> str:
+def _claims_markdown(claims: Sequence[Mapping[str, Any]]) -> list[str]:
+    if not claims:
+        return []
+    counts = ", ".join(f"{n} {v}" for v, n in claim_counts(claims).items() if n)
+    meta = _claims_meta(claims).replace("<code>", "`").replace("</code>", "`")
+    lines = ["", "## Claims", "",
+             f"Lemmas and equations of the thesis checked numerically on its own systems and on "
+             f"seeded random ones, with exact spectral radii ({counts}). {meta}.", ""]
+    lines += _md_table(
+        ["claim", "source", "statement", "verdict", "evidence"],
+        [[f"`{c['id']}`", c.get("source", ""), c.get("statement", ""), f"**{c['verdict']}**",
+          c.get("summary", "")] for c in claims],
+    )
+    for c in claims:
+        details = _claim_details(c)
+        if not details:
+            continue
+        lines += ["", f"### {c['id']} — {c['verdict']}", ""]
+        if "correction" in details:
+            lines += [f"**Correction.** {_md(details['correction'])}", ""]
+        if "counterexample" in details:
+            lines += ["Counterexample (re-runnable; full evidence in `results.json`):", "",
+                      "```json", compact_json(details["counterexample"]), "```"]
+    return lines
+
+
+def render_markdown(studies: Sequence[Study], claims: Sequence[Any] | None = None) -> str:
     """The report in Markdown (figures linked as ``figures/<name>.png``).
 
     Parameters
     ----------
     studies : sequence of Study
+    claims : sequence of ClaimResult or mapping, optional
+        Checked thesis claims, rendered as a "Claims" section after the summary.
 
     Returns
     -------
@@ -269,6 +445,7 @@ def render_markdown(studies: Sequence[Study]) -> str:
     """
     import workbench
 
+    cl = claim_dicts(claims)
     counts = status_counts(studies)
     lines = [
         "# DMPC Workbench report",
@@ -289,6 +466,7 @@ def render_markdown(studies: Sequence[Study]) -> str:
             for st in studies
         ],
     )
+    lines += _claims_markdown(cl)
     for st in studies:
         lines += ["", f"## {st.id}", "", f"**{_md(st.title)}** — source: {_md(st.source)}; "
                   f"runtime {_runtime(st)}", ""]
@@ -365,4 +543,27 @@ def render_text(study: Study) -> str:
         lines += ["", para]
     counts = ", ".join(f"{n} {s}" for s, n in study.counts().items() if n)
     lines += ["", f"summary: {counts or 'no items'}"]
+    return "\n".join(lines) + "\n"
+
+
+def render_claims_text(claims: Sequence[Any]) -> str:
+    """Claim results as a terminal table: id, verdict, one-line evidence summary.
+
+    Parameters
+    ----------
+    claims : sequence of ClaimResult or mapping
+
+    Returns
+    -------
+    str
+    """
+    cl = claim_dicts(claims)
+    lines = [_text_table(["claim", "verdict", "evidence"],
+                         [[c["id"], c["verdict"], c.get("summary", "")] for c in cl],
+                         max_width=400)]
+    counts = ", ".join(f"{n} {v}" for v, n in claim_counts(cl).items() if n)
+    lines += ["", f"summary: {counts or 'no claims'}"]
+    meta = _claims_meta(cl).replace("<code>", "'").replace("</code>", "'")
+    if meta:
+        lines.append(meta)
     return "\n".join(lines) + "\n"

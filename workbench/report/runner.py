@@ -16,7 +16,7 @@ from workbench.parallel import check_executor, map_tasks
 from workbench.report.records import Study
 from workbench.report.registry import discover, get, resolve_package
 
-__all__ = ["select_ids", "run_study", "run_studies", "duplicate_item_ids"]
+__all__ = ["select_ids", "run_study", "run_studies", "duplicate_item_ids", "run_report_claims"]
 
 
 def select_ids(
@@ -178,3 +178,28 @@ def duplicate_item_ids(studies_: Iterable[Study]) -> list[str]:
         for it in st.items:
             seen.setdefault(it.id, []).append(st.id)
     return [f"{iid} (in {', '.join(where)})" for iid, where in seen.items() if len(where) > 1]
+
+
+def run_report_claims(n_random: int | None = None, seed: int | None = None) -> list:
+    """Run every registered thesis claim for the report (fixed seed, modest size).
+
+    Parameters
+    ----------
+    n_random : int, optional
+        Random systems per claim; default
+        :data:`workbench.analysis.claims.REPORT_RANDOM`.
+    seed : int, optional
+        Default :data:`workbench.analysis.claims.REPORT_SEED` (the report is
+        deterministic).
+
+    Returns
+    -------
+    list of ClaimResult
+        A result whose check raised has ``error`` set (:func:`write_report` refuses it).
+    """
+    from workbench.analysis import claims
+
+    return claims.run_claims(
+        n_random=claims.REPORT_RANDOM if n_random is None else n_random,
+        seed=claims.REPORT_SEED if seed is None else seed,
+    )

@@ -14,10 +14,16 @@ import shutil
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from workbench.errors import WorkbenchError
 from workbench.report.records import Study
-from workbench.report.render import render_html, render_markdown, results_document
+from workbench.report.render import (
+    claim_dicts,
+    render_html,
+    render_markdown,
+    results_document,
+)
 from workbench.report.runner import duplicate_item_ids
 
 __all__ = ["ReportError", "write_report", "write_text_atomic"]
@@ -70,22 +76,38 @@ def _collect_artifacts(studies: Sequence[Study]) -> dict[str, bytes]:
     return files
 
 
-def _write_tree(root: Path, studies: Sequence[Study], files: dict[str, bytes]) -> None:
+def _write_tree(root: Path, studies: Sequence[Study], files: dict[str, bytes],
+                claims: Sequence[dict[str, Any]]) -> None:
     (root / "figures").mkdir()
     (root / "tables").mkdir()
     for rel, data in files.items():
         dest = root / rel
         dest.parent.mkdir(parents=True, exist_ok=True)
         dest.write_bytes(data)
-    doc = results_document(studies)
+    doc = results_document(studies, claims)
     (root / "results.json").write_text(
         json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False) + "\n", encoding="utf-8"
     )
-    (root / "REPORT.md").write_text(render_markdown(studies), encoding="utf-8")
-    (root / "index.html").write_text(render_html(studies, files), encoding="utf-8")
+    (root / "REPORT.md").write_text(render_markdown(studies, claims), encoding="utf-8")
+    (root / "index.html").write_text(render_html(studies, files, claims), encoding="utf-8")
 
 
-def write_report(studies: Sequence[Study], out: str | os.PathLike[str] = "reports") -> Path:
+def _check_claims(claims: Sequence[Any] | None) -> list[dict[str, Any]]:
+    """Claim entries for the report; a claim whose check raised, or a repeated id, is an error."""
+    entries = claim_dicts(claims)
+    failed = [c.get("id", "?") for c in entries if c.get("error")]
+    if failed:
+        raise ReportError(f"claim checks raised, report not written: {', '.join(failed)}")
+    seen: set[str] = set()
+    for c in entries:
+        if c.get("id") in seen:
+            raise ReportError(f"claim id {c.get('id')!r} appears twice")
+        seen.add(c.get("id"))
+    return entries
+
+
+def write_report(studies: Sequence[Study], out: str | os.PathLike[str] = "reports",
+                 claims: Sequence[Any] | None = None) -> Path:
     """Write index.html, REPORT.md, results.json, figures/ and tables/ into ``out``, atomically.
 
     Parameters
@@ -94,6 +116,9 @@ def write_report(studies: Sequence[Study], out: str | os.PathLike[str] = "report
         Studies that ran without error (see :func:`workbench.report.run_studies`).
     out : str or path-like
         Report directory; replaced as a whole (other files in it are not kept).
+    claims : sequence of ClaimResult or mapping, optional
+        Checked thesis claims (:func:`workbench.report.run_report_claims`): listed in
+        results.json's ``claims`` and rendered as a "Claims" section.
 
     Returns
     -------
@@ -103,8 +128,9 @@ def write_report(studies: Sequence[Study], out: str | os.PathLike[str] = "report
     Raises
     ------
     ReportError
-        If a study has an ``error``, two studies record the same item id or file, or
-        a figure is missing; nothing is written and ``out`` is left untouched.
+        If a study has an ``error``, a claim check raised, two studies record the same
+        item id or file, or a figure is missing; nothing is written and ``out`` is
+        left untouched.
     WorkbenchError
         If ``out`` exists and is not a directory.
     """
@@ -118,12 +144,13 @@ def write_report(studies: Sequence[Study], out: str | os.PathLike[str] = "report
     if out_path.exists() and not out_path.is_dir():
         raise WorkbenchError(f"out: {out_path} exists and is not a directory")
     files = _collect_artifacts(studies)
+    claim_entries = _check_claims(claims)
 
     parent = out_path.parent
     parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_path.name}.new-", dir=parent))
     try:
-        _write_tree(tmp, studies, files)
+        _write_tree(tmp, studies, files, claim_entries)
         os.chmod(tmp, 0o755)
         if out_path.exists():
             backup = Path(tempfile.mkdtemp(prefix=f".{out_path.name}.old-", dir=parent))
