@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 report: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/workbench report --out reports
+	MPLBACKEND=Agg $(BIN)/workbench report --out reports --executor process --jobs 2
 
 test: $(STAMP)
 	$(BIN)/ruff check workbench studies tests benchmarks

@@ -71,6 +71,9 @@ def run(study) -> None:
         else:
             _entries(study, "ch5.kff_steady.N2_basic", printed, ss.basic[:, 0], p,
                      what + ", basic solution (column-pivoted QR, MATLAB backslash)", "")
+            study.new("ch5.kff_steady.N2_minnorm", ss.min_norm[:, 0], params=p,
+                      quantity=what + ", minimum-norm solution (vector)",
+                      note="not printed by the thesis (it prints the basic solution)")
             for i, v in enumerate(ss.min_norm[:, 0], start=1):
                 study.new(f"ch5.kff_steady.N2_minnorm.{i}", v, params=p,
                           quantity=what + f", minimum-norm solution, entry {i}",
@@ -98,9 +101,12 @@ def _entries(study, prefix, printed, computed, params, quantity, note) -> None:
         study.compare(prefix, printed[0], computed[0], params=params, quantity=quantity,
                       note=note)
         return
-    for i, (t, c) in enumerate(zip(printed, computed, strict=True), start=1):
-        study.compare(f"{prefix}.{i}", t, c, params=params, quantity=f"{quantity}, entry {i}",
-                      note=note)
+    items = [study.compare(f"{prefix}.{i}", t, c, params=params,
+                           quantity=f"{quantity}, entry {i}", note=note)
+             for i, (t, c) in enumerate(zip(printed, computed, strict=True), start=1)]
+    study.new(prefix, np.asarray(computed), params=params, quantity=f"{quantity} (vector)",
+              note="entries compared one by one under " + f"{prefix}.1 .. .{len(items)}: "
+                   + ", ".join(it.status for it in items))
 
 
 def _rank_one_note(ctrl, dm, nff, printed) -> str:
