@@ -72,6 +72,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.analysis.loops import mismatch_loop
 from workbench.analysis.poles import MARGINAL_TOL, PoleResult, closed_loop_poles, sort_poles
 from workbench.analysis.poles import verdict as _verdict
 from workbench.design.unconstrained import UnconstrainedMPC
@@ -249,12 +250,13 @@ def nominal_loop(
     nx = model.nx
     eye = np.eye(nx)
     K = np.asarray(ctrl.K, dtype=float)
-    tK = model.theta @ K
+    # the one eq. 6.1 builder (workbench.analysis.loops), with its exact observer poles
+    nominal = mismatch_loop(ctrl, L, marginal_tol=marginal_tol)
+    A = nominal.A_nominal
     ILH = eye - L @ model.H
-    A = np.block([[model.Phi - tK, tK], [np.zeros((nx, nx)), ILH @ model.Phi]])
     B = np.block([[eye, eye], [ILH, ILH]])
     cp = closed_loop_poles(model, K, marginal_tol=marginal_tol)
-    op = sort_poles(np.linalg.eigvals(ILH @ model.Phi))
+    op = sort_poles(nominal.observer_poles)
     return NominalLoop(A=A, B=B, K=K, L=L, model=model, controller_poles=cp,
                        observer_poles=op, marginal_tol=marginal_tol)
 
