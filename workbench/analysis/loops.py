@@ -126,8 +126,38 @@ __all__ = [
 _EPS = float(np.finfo(float).eps)
 
 
+class _LoopPoles:
+    """Summary properties shared by the loop results (``poles`` sorted by modulus)."""
+
+    poles: np.ndarray
+    naive: np.ndarray
+    marginal_tol: float
+
+    @property
+    def spectral_radius(self) -> float:
+        """``max |z|`` over :attr:`poles`."""
+        return float(np.max(np.abs(self.poles))) if self.poles.size else 0.0
+
+    @property
+    def spectral_radius_naive(self) -> float:
+        """``max |z|`` over :attr:`naive`."""
+        return float(np.max(np.abs(self.naive))) if self.naive.size else 0.0
+
+    @property
+    def dominant(self) -> complex:
+        """Pole of largest modulus (the one with non-negative imaginary part)."""
+        p = self.poles
+        top = p[np.isclose(np.abs(p), np.abs(p[0]), rtol=1e-9, atol=1e-14)]
+        return complex(top[np.argmax(top.imag)])
+
+    @property
+    def verdict(self) -> str:
+        """``stable`` / ``marginal`` / ``unstable`` from :attr:`spectral_radius`."""
+        return verdict(self.spectral_radius, self.marginal_tol)
+
+
 @dataclass(frozen=True, eq=False)
-class LoopResult:
+class LoopResult(_LoopPoles):
     """The augmented loop and its poles.
 
     Attributes
@@ -176,27 +206,6 @@ class LoopResult:
     marginal_tol: float = MARGINAL_TOL
     B_ss: np.ndarray | None = None
 
-    @property
-    def spectral_radius(self) -> float:
-        """``max |z|`` over :attr:`poles`."""
-        return float(np.max(np.abs(self.poles))) if self.poles.size else 0.0
-
-    @property
-    def spectral_radius_naive(self) -> float:
-        """``max |z|`` over :attr:`naive`."""
-        return float(np.max(np.abs(self.naive))) if self.naive.size else 0.0
-
-    @property
-    def dominant(self) -> complex:
-        """Pole of largest modulus (the one with non-negative imaginary part)."""
-        p = self.poles
-        top = p[np.isclose(np.abs(p), np.abs(p[0]), rtol=1e-9, atol=1e-14)]
-        return complex(top[np.argmax(top.imag)])
-
-    @property
-    def verdict(self) -> str:
-        """``stable`` / ``marginal`` / ``unstable`` from :attr:`spectral_radius`."""
-        return verdict(self.spectral_radius, self.marginal_tol)
 
     def simulate(self, steps: int, setpoint: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """Run the linear loop from rest for a constant setpoint: ``(y, u)``, shape ``(steps,)``."""
@@ -603,7 +612,7 @@ class AffineLoop:
 
 
 @dataclass(frozen=True, eq=False)
-class MismatchLoop:
+class MismatchLoop(_LoopPoles):
     """The eq. 6.1 loop ``z = [X; Xbar]`` at one mismatch, with its exact poles.
 
     Attributes
@@ -665,27 +674,6 @@ class MismatchLoop:
     tol: float = DEFAULT_TOL
     marginal_tol: float = MARGINAL_TOL
 
-    @property
-    def spectral_radius(self) -> float:
-        """``max |z|`` over :attr:`poles`."""
-        return float(np.max(np.abs(self.poles))) if self.poles.size else 0.0
-
-    @property
-    def spectral_radius_naive(self) -> float:
-        """``max |z|`` over :attr:`naive`."""
-        return float(np.max(np.abs(self.naive))) if self.naive.size else 0.0
-
-    @property
-    def dominant(self) -> complex:
-        """Pole of largest modulus (the one with non-negative imaginary part)."""
-        p = self.poles
-        top = p[np.isclose(np.abs(p), np.abs(p[0]), rtol=1e-9, atol=1e-14)]
-        return complex(top[np.argmax(top.imag)])
-
-    @property
-    def verdict(self) -> str:
-        """``stable`` / ``marginal`` / ``unstable`` from :attr:`spectral_radius`."""
-        return verdict(self.spectral_radius, self.marginal_tol)
 
     @property
     def stable_strict(self) -> bool:

@@ -51,6 +51,7 @@ import scipy.stats
 
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
+from workbench.identification.arx import _signals
 
 __all__ = [
     "Tuning",
@@ -449,21 +450,6 @@ def model_step(Theta, n: int, nr: int, N: int) -> np.ndarray:
     for j in range(n + 1, N):
         imp[j] = sum(r[i] * imp[j - 1 - i] for i in range(nr))
     return np.cumsum(imp[:N])
-
-
-def _signals(u, y) -> tuple[np.ndarray, np.ndarray]:
-    u = np.asarray(u, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if u.ndim != 1 or u.size < 2:
-        raise WorkbenchError(f"u: expected a 1-D input record of >= 2 samples, got shape "
-                             f"{u.shape}")
-    if y.shape != u.shape:
-        raise WorkbenchError(f"y: expected the same shape as u {u.shape}, got {y.shape}")
-    if not np.all(np.isfinite(u)):
-        raise WorkbenchError("u: samples must be finite")
-    if not np.all(np.isfinite(y)):
-        raise WorkbenchError("y: samples must be finite")
-    return u, y
 
 
 def dmekf(
