@@ -1,5 +1,16 @@
-"""Analyses of dual-model loops: exact poles (ch. 4), controllability / observability (sec. 2.5);
-robustness, constrained stability later."""
+"""Analyses of dual-model loops.
+
+Re-exported here: exact poles (:mod:`~workbench.analysis.poles`, ch. 4) and
+controllability / observability (:mod:`~workbench.analysis.controllability`,
+sec. 2.5).  Import the heavier modules directly:
+
+* :mod:`workbench.analysis.loops` -- plant + observer + MPC loops, the eq. 6.1
+  mismatch loop and its affine gain family;
+* :mod:`workbench.analysis.margins` -- exact gain / delay margins, root loci (sec. 6.4);
+* :mod:`workbench.analysis.robustness` -- perturbation bounds (sec. 6.3);
+* :mod:`workbench.analysis.claims` -- the thesis's lemmas checked numerically;
+* :mod:`workbench.analysis.response` -- step-response measures.
+"""
 
 from workbench.analysis.controllability import (
     CtrbSummary,
