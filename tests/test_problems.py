@@ -1,0 +1,201 @@
+"""Tests of workbench.problems: constrained MPC-QP / MPC-LP (thesis ch. 7).
+
+Case of sec. 7.3.1: 1/((s+1)(3s+1)(5s+1)), Ts = 1, n = 8, P = 8, M = 3, lam = 0,
+exact dual model; bounds |du| <= 0.5, |u| <= 2, |y| <= 1.5.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from studies.cases import THIRD_ORDER
+from workbench.design import unconstrained
+from workbench.dualmodel import DualModel
+from workbench.errors import WorkbenchError
+from workbench.problems import (
+    MPCLP,
+    MPCQP,
+    CvxProblem,
+    MPCSpec,
+    closed_loop,
+    map_solver_status,
+)
+
+BOUNDS = dict(du_min=-0.5, du_max=0.5, u_min=-2.0, u_max=2.0, y_min=-1.5, y_max=1.5)
+SETPOINT = [1.0] * 15 + [-1.4] * 15 + [1.45] * 15
+
+
+@pytest.fixture(scope="module")
+def model():
+    return DualModel.exact(THIRD_ORDER, 8)
+
+
+@pytest.fixture(scope="module")
+def qp(model):
+    return MPCQP(model, MPCSpec(P=8, M=3, **BOUNDS))
+
+
+@pytest.fixture(scope="module")
+def lp(model):
+    return MPCLP(model, MPCSpec(P=8, M=3, **BOUNDS))
+
+
+def _points(model, count, seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        yield (0.6 * rng.normal(size=model.nx), rng.uniform(-1.8, 1.8), rng.uniform(-1.5, 1.5))
+
+
+def test_layout_of_eq_7_2(qp):
+    # 3 du + 3 u + 8 y two-sided bounds = 28 one-sided rows of G
+    assert qp.G.shape == (28, 3)
+    assert qp.plugin == "daqp"
+    p = qp.params(np.arange(9.0) / 10, 0.3, 1.0)
+    H, f, G, b = (np.array(v) for v in qp.dense(p))
+    np.testing.assert_allclose(H, qp.H)
+    np.testing.assert_allclose(f.ravel(), qp.f(p))
+    np.testing.assert_allclose(G, qp.G)
+    np.testing.assert_allclose(b.ravel(), qp.b(p))
+    # last block of b is -H_y + Phi_p X (eq. 7.2 misprints the sign)
+    np.testing.assert_allclose(qp.b(p)[-8:], -1.5 + qp.Phi_p @ p[:9])
+
+
+@pytest.mark.parametrize(
+    "kw", [dict(lam=0.0), dict(lam=0.3, gamma_y=[1, 1, 2, 2, 3, 3, 4, 4])]
+)
+def test_unconstrained_first_move_equals_K_mpc(model, kw):
+    ctrl = unconstrained(model, 8, 3, kw["lam"], gamma_y=kw.get("gamma_y", 1.0))
+    loose = dict(du_min=-1e3, du_max=1e3, y_min=-1e3, y_max=1e3)
+    for bounds in ({}, loose):
+        q = MPCQP(model, MPCSpec(P=8, M=3, **kw, **bounds))
+        rng = np.random.default_rng(3)
+        for _ in range(5):
+            X = rng.normal(size=model.nx)
+            Ysp = rng.normal(size=8)
+            sol = q.solve(X, 0.0, Ysp)
+            assert sol.status == "optimal"
+            np.testing.assert_allclose(sol.du, ctrl.move(X, Ysp), rtol=0, atol=1e-8)
+
+
+def test_qpoases_agrees_with_daqp(model, qp):
+    q2 = MPCQP(model, MPCSpec(P=8, M=3, **BOUNDS), plugin="qpoases")
+    assert q2.plugin == "qpoases"
+    for X, up, ysp in _points(model, 5, 7):
+        np.testing.assert_allclose(q2.solve(X, up, ysp).dU, qp.solve(X, up, ysp).dU, atol=1e-8)
+
+
+def test_qp_matches_cvxpy_clarabel(model, qp):
+    cv = CvxProblem(qp)
+    n_active = 0
+    for X, up, ysp in _points(model, 10, 1):
+        a, b = qp.solve(X, up, ysp), cv.solve(X, up, ysp)
+        assert a.status == b.status  # a random X may predict outputs out of reach
+        if a.status != "optimal":
+            continue
+        np.testing.assert_allclose(a.dU, b.dU, atol=1e-6)
+        assert abs(a.objective - b.objective) < 1e-6 * (1 + abs(a.objective))
+        n_active += bool(a.active().size)
+        assert np.all(a.margins >= -1e-7)
+    assert n_active >= 4  # the cases really are constrained
+
+
+def test_lp_matches_cvxpy_clarabel(model, lp):
+    assert lp.plugin == "highs"
+    cv = CvxProblem(lp)
+    n_opt = 0
+    for X, up, ysp in _points(model, 10, 2):
+        a, b = lp.solve(X, up, ysp), cv.solve(X, up, ysp)
+        assert a.status == b.status
+        if a.status != "optimal":
+            continue
+        n_opt += 1
+        assert abs(a.objective - b.objective) < 1e-6 * (1 + abs(a.objective))
+        np.testing.assert_allclose(a.dU, b.dU, atol=1e-6)
+        assert np.all(a.margins >= -1e-7)
+    assert n_opt >= 5
+
+
+@pytest.mark.parametrize("cls", [MPCQP, MPCLP])
+def test_infeasible_bounds_give_a_status(model, cls):
+    spec = MPCSpec(P=8, M=3, du_min=-0.01, du_max=0.01, y_min=0.9, y_max=1.1)
+    prob = cls(model, spec)
+    for sol in (prob.solve(np.zeros(model.nx), 0.0, 1.0),
+                CvxProblem(prob).solve(np.zeros(model.nx), 0.0, 1.0)):
+        assert sol.status == "infeasible"
+        assert np.all(np.isfinite(sol.du)) and np.all(sol.du == 0.0)
+    assert prob.solve(np.zeros(model.nx), 0.0, 1.0).solver_status in ("infeasible", "failed")
+    res = closed_loop(prob, 5, setpoint=1.0)
+    assert list(res.status) == ["infeasible"] * 5
+    assert np.all(np.isfinite(res.y)) and np.all(res.u == 0.0)
+
+
+@pytest.mark.parametrize("cls", [MPCQP, MPCLP])
+def test_soft_output_constraints_give_softened_solution(model, cls):
+    spec = MPCSpec(P=8, M=3, du_min=-0.01, du_max=0.01, y_min=0.9, y_max=1.1, soft_y=100.0)
+    prob = cls(model, spec)
+    a = prob.solve(np.zeros(model.nx), 0.0, 1.0)
+    b = CvxProblem(prob).solve(np.zeros(model.nx), 0.0, 1.0)
+    assert a.status == b.status == "softened"
+    np.testing.assert_allclose(a.du, [0.01], atol=1e-8)
+    np.testing.assert_allclose(a.objective, b.objective, rtol=1e-6)
+
+
+def test_map_solver_status():
+    assert map_solver_status({"success": True, "return_status": "x"}) == "optimal"
+    assert map_solver_status({"success": False, "return_status": "Infeasible"}) == "infeasible"
+    assert map_solver_status({"success": False, "return_status": "-1"}) == "infeasible"
+    assert map_solver_status({"success": False, "return_status": "max iter"}) == "failed"
+
+
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        (dict(y_min=2.0, y_max=1.0), "y_min"),
+        (dict(du_min=[-1, -1, -1], du_max=[1, -2, 1]), "du_min"),
+        (dict(du_max=[1.0, 2.0]), "du_max"),
+        (dict(u_min=float("nan")), "u_min"),
+        (dict(u_max="high"), "u_max"),
+        (dict(y_max=-np.inf), "y_max"),
+        (dict(soft_y=-1.0), "soft_y"),
+        (dict(soft_y_sq=1.0), "soft_y_sq"),
+        (dict(gamma_s=1.0), "gamma_s"),
+        (dict(lam=-1.0), "lam"),
+        (dict(psi=[1.0, 2.0]), "psi"),
+        (dict(M=9), "M"),
+        (dict(P=0), "P"),
+    ],
+)
+def test_bounds_validation_names_the_field(model, kw, field):
+    args = dict(P=8, M=3) | kw
+    with pytest.raises(WorkbenchError, match=rf"^{field}:"):
+        MPCSpec(**args).resolve(model)
+
+
+@pytest.mark.parametrize("which", ["qp", "lp"])
+def test_compiled_loop_equals_python_loop(request, which):
+    prob = request.getfixturevalue(which)
+    a = closed_loop(prob, len(SETPOINT), setpoint=SETPOINT)
+    b = closed_loop(prob, len(SETPOINT), setpoint=SETPOINT, method="python")
+    for name in ("y", "u", "du", "X"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-8)
+    assert np.array_equal(a.status, b.status) and set(a.status) == {"optimal"}
+    assert np.array_equal(np.isinf(a.margins), np.isinf(b.margins))
+    fin = np.isfinite(a.margins)
+    np.testing.assert_allclose(a.margins[fin], b.margins[fin], atol=1e-8)
+    # the constraints hold along the loop (exact plant: y(k) is a past prediction)
+    assert np.all(np.abs(a.du) <= 0.5 + 1e-9) and np.all(np.abs(a.u) <= 2 + 1e-9)
+    assert np.all(np.abs(a.y) <= 1.5 + 1e-7)
+    assert sum(bool(s) for s in a.active_sets()) > 5
+    assert a.active().shape == (len(SETPOINT), 28)
+
+
+def test_gamma_s_first_move_equals_K_mpc():
+    model = DualModel.exact(THIRD_ORDER, 8, steady_state=True)
+    ctrl = unconstrained(model, 8, 3, 0.1, gamma_s=2.0)
+    q = MPCQP(model, MPCSpec(P=8, M=3, lam=0.1, gamma_s=2.0))
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        X, Ysp = rng.normal(size=model.nx), rng.normal(size=8)
+        sol = q.solve(X, 0.0, Ysp)
+        np.testing.assert_allclose(sol.du, ctrl.move(X, Ysp, Ysp[-1:]), atol=1e-8)

@@ -1,0 +1,384 @@
+"""Shared machinery of the parametric MPC-QP / MPC-LP (thesis sec. 7.2).
+
+A problem is generated *symbolically* in CasADi (SX) once per (model, spec):
+
+* parameters ``p = [X(k); u(k-1); Y_sp(k)]`` (``nx + nu + sum(P)``);
+* decision ``x = [dU(k); aux]`` where ``aux`` holds the output-constraint slacks
+  (soft constraints) and, for the LP, the 1-norm error bounds ``e``;
+* objective ``1/2 x^T H x + f(p)^T x + J0(p)`` and solver rows
+  ``lo <= Ag x + c(p) <= hi`` plus simple bounds ``lbx <= x <= ubx``.
+
+``H``, ``Ag`` are constant and ``f``, ``c`` affine in ``p``; the affine maps are
+extracted from the symbolic expressions (jacobians) and kept as numpy arrays.
+Separately, the hard constraint set of eq. 7.2 over ``dU`` alone,
+``G dU >= b(p)``, is kept in the thesis's fixed row layout
+``[I; -I; L; -L; A; -A]`` (``b`` has ``-inf`` entries for absent bounds) for the
+active-set analyses; its margins ``G dU - b`` are reported at every step.
+
+Eq. 7.2 as printed has ``-H_y - Phi_p X(k)`` in the last block of ``b``; the
+correct entry (from ``-A dU >= -H_y + Phi_p X``) is ``-H_y + Phi_p X(k)``.
+
+Status of one solve (never an exception, never NaN in the returned move):
+``"optimal"``; ``"softened"`` (optimal, some output slack > 0); ``"infeasible"``
+(the returned point violates the hard rows: the move falls back to ``dU = 0``,
+i.e. the input is held); ``"failed"`` (non-finite solver output, same fallback).
+The status is decided from the residuals of the returned point, the same way in
+numpy and inside CasADi graphs, so that compiled and Python loops agree; the
+back-end's own return status is kept as ``solver_status``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_selector
+from workbench.dualmodel import DualModel
+from workbench.errors import SolverError, WorkbenchError
+from workbench.problems.spec import MPCSpec, ResolvedSpec
+
+__all__ = ["STATUSES", "StepSolution", "ParametricProblem", "map_solver_status"]
+
+STATUSES = ("optimal", "softened", "infeasible", "failed")
+FEAS_TOL = 1e-6  # absolute residual allowed on hard rows before "infeasible"
+SLACK_TOL = 1e-7  # slack above this counts as "softened"
+_BIG = 1e20
+
+_PLUGIN_OPTS = {
+    "qpoases": {"printLevel": "none", "error_on_fail": False},
+    "daqp": {"error_on_fail": False},
+    "highs": {"highs": {"output_flag": False}, "error_on_fail": False},
+    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10,
+                      "max_iter": 100000, "polish": True}, "error_on_fail": False},
+    "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+}
+
+
+def map_solver_status(stats: dict) -> str:
+    """Map a CasADi conic ``stats()`` dict to ``"optimal" | "infeasible" | "failed"``."""
+    raw = str(stats.get("return_status", ""))
+    if stats.get("success", False):
+        return "optimal"
+    if "infeas" in raw.lower() or raw.strip() in ("-1", "-2"):  # daqp: -1/-2 infeasible
+        return "infeasible"
+    return "failed"
+
+
+@dataclass(frozen=True)
+class StepSolution:
+    """One solve of the parametric problem.
+
+    Attributes
+    ----------
+    x : ndarray
+        Full decision vector as used (after the fallback), ``[dU; aux]``.
+    dU : ndarray, shape (sum(M),)
+    du : ndarray, shape (nu,)
+        First moves ``C^T dU`` (eq. 4.3).
+    slack : ndarray
+        Output-constraint slacks (empty for hard constraints).
+    status : str
+        One of :data:`STATUSES` (residual based).
+    solver_status : str
+        :func:`map_solver_status` of the back-end's stats.
+    raw_status : str
+        The back-end's ``return_status``.
+    margins : ndarray
+        ``G dU - b`` for the hard rows of eq. 7.2 (``inf`` for absent bounds).
+    objective : float
+    """
+
+    x: np.ndarray
+    dU: np.ndarray
+    du: np.ndarray
+    slack: np.ndarray
+    status: str
+    solver_status: str
+    raw_status: str
+    margins: np.ndarray
+    objective: float
+
+    def active(self, tol: float = 1e-7) -> np.ndarray:
+        """Indices of the hard rows of eq. 7.2 that are active (margin <= tol)."""
+        return np.flatnonzero(self.margins <= tol)
+
+
+def _block_lower(Ms) -> np.ndarray:
+    """``L`` of sec. 7.2 (unit lower triangle per input) and ``E`` (u(k-1) spreading)."""
+    nM = sum(Ms)
+    L = np.zeros((nM, nM))
+    E = np.zeros((nM, len(Ms)))
+    c0 = 0
+    for l, Ml in enumerate(Ms):
+        L[c0:c0 + Ml, c0:c0 + Ml] = np.tril(np.ones((Ml, Ml)))
+        E[c0:c0 + Ml, l] = 1.0
+        c0 += Ml
+    return L, E
+
+
+def _const(expr) -> np.ndarray:
+    return np.array(ca.evalf(expr), dtype=float)
+
+
+class ParametricProblem:
+    """Base of :class:`~workbench.problems.qp.MPCQP` and :class:`~workbench.problems.lp.MPCLP`.
+
+    Attributes (after construction)
+    -------------------------------
+    model, spec (:class:`ResolvedSpec`), plugin : str
+    A, Phi_p, C, L, E : ndarray
+        Dynamic matrix (eq. 4.1), free-response selector, first-move selector,
+        unit lower triangle and ``u(k-1)`` spreading (``U = L dU + E u(k-1)``).
+    nx, nu, ny, nM, nP, npar, nz, ns : int
+    H, Fp, f0 : ndarray
+        ``f(p) = Fp p + f0``.
+    Ag, Cp, c0, lo, hi, lbx, ubx : ndarray
+        Solver rows ``lo <= Ag x + Cp p + c0 <= hi``.
+    G, Bp, b0 : ndarray
+        Hard rows of eq. 7.2 over ``dU``: ``G dU >= Bp p + b0``.
+    row_labels : list of str
+        Labels of the rows of ``G``.
+    solver : casadi.Function
+        The conic solver object (built once).
+    dense : casadi.Function
+        ``p -> (H, f, G, b)``.
+    """
+
+    kind = "base"
+    default_plugin = "daqp"
+
+    def __init__(self, model: DualModel, spec: MPCSpec | ResolvedSpec, plugin: str | None = None,
+                 options: dict | None = None) -> None:
+        rs = spec.resolve(model) if isinstance(spec, MPCSpec) else spec
+        self.model = model
+        self.spec = rs
+        self._plugin_arg = plugin
+        Ps, Ms = rs.P, rs.M
+        self.nx, self.nu, self.ny = model.nx, model.nu, model.ny
+        self.nM, self.nP = rs.nM, rs.nP
+        self.npar = self.nx + self.nu + self.nP
+        self.A = dynamic_matrix(model.step(max(Ps)), Ps, Ms)
+        self.Phi_p = Phi_p(model, Ps)
+        self.C = first_move_selector(Ms, self.nu)
+        self.L, self.E = _block_lower(Ms)
+        self._build_symbolic()
+        self._build_thesis_rows()
+        self._build_solver(options)
+
+    # ----------------------------------------------------------- hooks
+    def _aux(self) -> tuple[ca.SX, np.ndarray, np.ndarray]:
+        """Extra decision variables with their simple bounds (besides slacks)."""
+        return ca.SX(0, 1), np.zeros(0), np.zeros(0)
+
+    def _objective(self, dU, aux, Yp, X, Ysp):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _extra_rows(self, dU, aux, Yp, Ysp) -> list:
+        return []
+
+    # ------------------------------------------------------- symbolic
+    def _build_symbolic(self) -> None:
+        rs = self.spec
+        X = ca.SX.sym("X", self.nx)
+        up = ca.SX.sym("u_prev", self.nu)
+        Ysp = ca.SX.sym("Ysp", self.nP)
+        p = ca.vertcat(X, up, Ysp)
+        dU = ca.SX.sym("dU", self.nM)
+        self.ns = self.nP if rs.soft else 0
+        s = ca.SX.sym("s", self.ns)
+        aux, aux_lb, aux_ub = self._aux()
+        x = ca.vertcat(dU, s, aux)
+        self.nz = x.numel()
+        Yp = ca.mtimes(ca.DM(self.Phi_p), X) + ca.mtimes(ca.DM(self.A), dU)
+        U = ca.mtimes(ca.DM(self.L), dU) + ca.mtimes(ca.DM(self.E), up)
+        rows: list = []  # (expr, lo, hi)
+        keep = np.isfinite(rs.u_min) | np.isfinite(rs.u_max)
+        for i in np.flatnonzero(keep):
+            rows.append((U[int(i)], rs.u_min[i], rs.u_max[i]))
+        if self.ns:
+            for i in range(self.nP):
+                if np.isfinite(rs.y_min[i]):
+                    rows.append((Yp[i] + s[i], rs.y_min[i], np.inf))
+                if np.isfinite(rs.y_max[i]):
+                    rows.append((Yp[i] - s[i], -np.inf, rs.y_max[i]))
+        else:
+            keep = np.isfinite(rs.y_min) | np.isfinite(rs.y_max)
+            for i in np.flatnonzero(keep):
+                rows.append((Yp[int(i)], rs.y_min[i], rs.y_max[i]))
+        rows += self._extra_rows(dU, aux, Yp, Ysp)
+        J = self._objective(dU, aux, Yp, X, Ysp)
+        if self.ns:
+            J = J + rs.soft_y * ca.sum1(s) + rs.soft_y_sq * ca.sumsqr(s)
+        c = ca.vertcat(*[r[0] for r in rows]) if rows else ca.SX(0, 1)
+        self.lo = np.array([r[1] for r in rows], dtype=float)
+        self.hi = np.array([r[2] for r in rows], dtype=float)
+        self.lbx = np.concatenate([rs.du_min, np.zeros(self.ns), aux_lb])
+        self.ubx = np.concatenate([rs.du_max, np.full(self.ns, np.inf), aux_ub])
+        zero_x = ca.DM.zeros(self.nz)
+        zero_p = ca.DM.zeros(self.npar)
+        Ag = ca.jacobian(c, x)
+        if ca.depends_on(Ag, ca.vertcat(x, p)):
+            raise WorkbenchError("spec: constraint rows are not affine in the decision variable")
+        self.Ag = _const(Ag).reshape(len(rows), self.nz)
+        c_at0 = ca.substitute(c, x, zero_x)
+        self.Cp = _const(ca.jacobian(c_at0, p)).reshape(len(rows), self.npar)
+        self.c0 = _const(ca.substitute(c_at0, p, zero_p)).ravel()
+        Hs, g = ca.hessian(J, x)
+        if ca.depends_on(Hs, ca.vertcat(x, p)):
+            raise WorkbenchError("spec: the objective is not quadratic in the decision variable")
+        self.H = _const(Hs).reshape(self.nz, self.nz)
+        f_at0 = ca.substitute(g, x, zero_x)
+        self.Fp = _const(ca.jacobian(f_at0, p)).reshape(self.nz, self.npar)
+        self.f0 = _const(ca.substitute(f_at0, p, zero_p)).ravel()
+        self.objective_fun = ca.Function("J", [x, p], [J], ["x", "p"], ["J"])
+        self._x_sym, self._p_sym = x, p
+
+    def _build_thesis_rows(self) -> None:
+        rs = self.spec
+        nM, nx, nu, nP = self.nM, self.nx, self.nu, self.nP
+        I = np.eye(nM)
+        self.G = np.vstack([I, -I, self.L, -self.L, self.A, -self.A])
+        Bp = np.zeros((self.G.shape[0], self.npar))
+        Bp[2 * nM:3 * nM, nx:nx + nu] = -self.E
+        Bp[3 * nM:4 * nM, nx:nx + nu] = self.E
+        Bp[4 * nM:4 * nM + nP, :nx] = -self.Phi_p
+        Bp[4 * nM + nP:, :nx] = self.Phi_p
+        self.Bp = Bp
+        self.b0 = np.concatenate([rs.du_min, -rs.du_max, rs.u_min, -rs.u_max, rs.y_min, -rs.y_max])
+        self.row_labels = (
+            [f"du[{i}]>=min" for i in range(nM)] + [f"du[{i}]<=max" for i in range(nM)]
+            + [f"u[{i}]>=min" for i in range(nM)] + [f"u[{i}]<=max" for i in range(nM)]
+            + [f"y[{i}]>=min" for i in range(nP)] + [f"y[{i}]<=max" for i in range(nP)]
+        )
+        p = ca.MX.sym("p", self.npar)
+        self.dense = ca.Function(
+            "dense", [p],
+            [ca.DM(self.H), self.f_sym(p), ca.DM(self.G), self.b_sym(p)],
+            ["p"], ["H", "f", "G", "b"],
+        )
+
+    def _choose_plugin(self) -> str:
+        return self.default_plugin
+
+    def _build_solver(self, options: dict | None) -> None:
+        self.plugin = self._plugin_arg or self._choose_plugin()
+        nrow = self.Ag.shape[0]
+        struct = {"a": ca.Sparsity.dense(nrow, self.nz)}
+        if self.kind == "qp":
+            struct["h"] = ca.Sparsity.dense(self.nz, self.nz)
+        opts = dict(_PLUGIN_OPTS.get(self.plugin, {"error_on_fail": False}))
+        opts.update(options or {})
+        try:
+            self.solver = ca.conic(f"mpc_{self.kind}", self.plugin, struct, opts)
+        except RuntimeError as exc:
+            raise SolverError(
+                f"plugin: CasADi conic plugin {self.plugin!r} is not available "
+                f"({str(exc).splitlines()[-1][:160]})", status="unavailable",
+            ) from exc
+        self._Hdm, self._Adm = ca.DM(self.H), ca.DM(self.Ag)
+
+    # ------------------------------------------------------ evaluators
+    def params(self, X, u_prev, Ysp) -> np.ndarray:
+        """Stack ``p = [X; u(k-1); Y_sp]`` (``Ysp``: ``sum(P)`` values or one per output)."""
+        X = np.asarray(X, dtype=float).ravel()
+        up = np.asarray(u_prev, dtype=float).ravel()
+        Y = np.asarray(Ysp, dtype=float).ravel()
+        if Y.size == self.ny and Y.size != self.nP:
+            Y = np.repeat(Y, self.spec.P)
+        if X.size != self.nx or up.size != self.nu or Y.size != self.nP:
+            raise WorkbenchError(
+                f"p: expected X ({self.nx}), u_prev ({self.nu}) and Ysp ({self.nP} or "
+                f"{self.ny}), got {X.size}, {up.size}, {Y.size}"
+            )
+        return np.concatenate([X, up, Y])
+
+    def f(self, p) -> np.ndarray:
+        return self.Fp @ p + self.f0
+
+    def b(self, p) -> np.ndarray:
+        """``b(p)`` of eq. 7.2 (``-inf`` for absent bounds)."""
+        with np.errstate(invalid="ignore"):
+            return self.Bp @ p + self.b0
+
+    def f_sym(self, p):
+        return ca.mtimes(ca.DM(self.Fp), p) + ca.DM(self.f0)
+
+    def b_sym(self, p):
+        return ca.mtimes(ca.DM(self.Bp), p) + ca.DM(self.b0)
+
+    def _row_bounds(self, p):
+        cp = self.Cp @ p + self.c0
+        return self.lo - cp, self.hi - cp
+
+    # ----------------------------------------------------------- solve
+    def _classify(self, x, lba, uba) -> str:
+        if not np.all(np.abs(x) < _BIG):
+            return "failed"
+        r = self.Ag @ x
+        viol = max(
+            np.max(lba - r, initial=-np.inf), np.max(r - uba, initial=-np.inf),
+            np.max(self.lbx - x, initial=-np.inf), np.max(x - self.ubx, initial=-np.inf),
+        )
+        if viol > FEAS_TOL:
+            return "infeasible"
+        if self.ns and np.max(x[self.nM:self.nM + self.ns]) > SLACK_TOL:
+            return "softened"
+        return "optimal"
+
+    def solve(self, X, u_prev, Ysp) -> StepSolution:
+        """Solve at one parameter point with the CasADi solver object."""
+        p = self.params(X, u_prev, Ysp)
+        return self.solve_p(p)
+
+    def solve_p(self, p: np.ndarray) -> StepSolution:
+        lba, uba = self._row_bounds(p)
+        kw = dict(g=self.f(p), a=self._Adm, lba=lba, uba=uba, lbx=self.lbx, ubx=self.ubx)
+        if self.kind == "qp":
+            kw["h"] = self._Hdm
+        sol = self.solver(**kw)
+        stats = self.solver.stats()
+        x = np.array(sol["x"], dtype=float).ravel()
+        status = self._classify(x, lba, uba)
+        if status in ("infeasible", "failed"):
+            x = np.zeros(self.nz)
+        dU = x[:self.nM]
+        with np.errstate(invalid="ignore"):
+            margins = self.G @ dU - self.b(p)
+        J = float(self.objective_fun(x, p))
+        return StepSolution(
+            x=x, dU=dU, du=self.C @ dU, slack=x[self.nM:self.nM + self.ns].copy(), status=status,
+            solver_status=map_solver_status(stats), raw_status=str(stats.get("return_status")),
+            margins=margins, objective=J,
+        )
+
+    # ------------------------------------------------------- in graphs
+    def solve_sym(self, p: ca.MX) -> tuple[ca.MX, ca.MX]:
+        """Symbolic solve for CasADi graphs: ``(x, status_code)``.
+
+        ``status_code`` indexes :data:`STATUSES`; for codes 2 and 3 ``x`` is zero.
+        """
+        cp = ca.mtimes(ca.DM(self.Cp), p) + ca.DM(self.c0)
+        lba = ca.DM(self.lo) - cp
+        uba = ca.DM(self.hi) - cp
+        kw = dict(g=self.f_sym(p), a=self._Adm, lba=lba, uba=uba,
+                  lbx=ca.DM(self.lbx), ubx=ca.DM(self.ubx))
+        if self.kind == "qp":
+            kw["h"] = self._Hdm
+        x = self.solver(**kw)["x"]
+        finite = ca.sum1(ca.fabs(x) < _BIG) >= self.nz
+        r = ca.mtimes(self._Adm, x)
+        parts = [ca.DM(self.lbx) - x, x - ca.DM(self.ubx)]
+        if self.Ag.shape[0]:
+            parts += [lba - r, r - uba]
+        viol = ca.mmax(ca.vertcat(*parts))
+        feasible = viol <= FEAS_TOL
+        if self.ns:
+            soft = ca.mmax(x[self.nM:self.nM + self.ns]) > SLACK_TOL
+        else:
+            soft = ca.MX(0)
+        ok = ca.logic_and(finite, feasible)
+        code = ca.if_else(finite, ca.if_else(feasible, ca.if_else(soft, 1, 0), 2), 3)
+        x_used = ca.if_else(ok, x, ca.DM.zeros(self.nz))
+        return x_used, code
