@@ -1,0 +1,264 @@
+"""Sec. 7.3 (OCR lines ~3300-3480): stability of MPC with active hard constraints.
+
+Sec. 7.3.1 example: 1/((s+1)(3s+1)(5s+1)), Ts = 1, exact dual model n = 8 (Phi
+from the full third-order A*Delta), P = 8, M = 3, lam = 0; bounds
+|du| <= 0.5, |u| <= 2, |y| <= 1.5 on the 3 moves, 3 inputs and 8 predictions: 14
+two-sided equations, 28 one-sided rows of G in eq. 7.2.
+
+The worked active set is printed as the rows [0.0435 0.0077 0] (lower bound) and
+[0.1064 0.0435 0.0077] (upper bound) with the states x3, x4 on the right-hand side:
+these are rows 2 and 3 of A and the free responses y(k+2|k), y(k+3|k), although the
+text calls them the "1st" and "2nd" output predictions.  Rows and states agree with
+each other, so the set used here is {y(k+2) low, y(k+3) high}.
+
+Three gains are compared (workbench.analysis.constrained):
+
+* printed: the vector printed after the step-5 formula;
+* literal: the example's step-5 formula taken literally, from the printed 4-decimal
+  rows, K = C^T Q2 (A Q2)^* Phi_p - C^T [I - Q2 (A Q2)^* A] Q1 K^c1 with
+  K^c1 = R1^-1 [e3; e4] as the example computes it (R1^-1, not the R1^-T of eq. 7.6;
+  minus sign on the range term);
+* kkt: the law of the KKT system of the equality-constrained least-squares problem.
+  Eq. 7.9 itself, with R1^-T P^T b_a and b_a substituted, equals it (checked).
+
+Closed loops are analysed on z = [X; u(k-1)] (exact poles of the part reachable
+from rest; the augmented pair's invariant mode at 1 is excluded and reported
+separately), beside the thesis's X-only loop Phi - theta K.
+
+Sec. 7.3.2 / Fig. 7.1: e^(-0.06 s)/(s+1), Ts = 0.1, M = 1, P = 5, lam = 0; seven
+active structures (du, u, y(k+1) .. y(k+5)).  The model order is not stated: the
+exact model with n = 5 is used (exact poles do not depend on n beyond the plant
+order, apart from poles at 0).
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from studies.cases import THIRD_ORDER
+from workbench import design, plants
+from workbench.analysis import constrained as cs
+from workbench.analysis.poles import closed_loop_poles
+from workbench.dualmodel import DualModel
+
+ID = "ch7.constrained"
+TITLE = "Closed-loop stability of MPC with active constraints"
+SOURCE = "Sec. 7.3.1 (example), sec. 7.3.2 and Fig. 7.1"
+
+EXAMPLE = dict(n=8, P=8, M=3, lam=0.0)
+BOUNDS = dict(du=(-0.5, 0.5), u=(-2.0, 2.0), y=(-1.5, 1.5))
+#: Sec. 7.3.1, as printed.
+UNCONSTRAINED_POLE = "-0.0695+0.1398j"
+N_COMBINATIONS = "16383"
+GA_ROWS = [["0.0435", "0.0077", "0"], ["0.1064", "0.0435", "0.0077"]]
+GA_PRED = (2, 3)            # prediction index of each row (rows 2, 3 of A; states x3, x4)
+GA_SIDES = ("lo", "hi")
+Q_PRINTED = [["-0.9847", "0.1662", "0.0527"], ["-0.1743", "-0.9387", "-0.2976"],
+             ["0", "-0.3022", "0.9532"]]
+R1_PRINTED = [["-0.0442", "-0.1124"], ["0", "-0.0255"]]
+R1_INV_PRINTED = [["-22.64", "99.82"], ["0", "-39.25"]]
+RANGE_CONST = ["183.67", "-58.87"]
+KC_PRINTED = ["0", "0.0004", "0", "0", "0.0194", "0.0597", "0.1141", "0.1752", "0.2378"]
+EXAMPLE_POLE = "0.7851+0.2091j"
+
+#: Parameter spaces of the critical-region LPs (workbench.analysis.constrained.SPACES).
+REGION_SPACES = ("free", "controllable", "reachable")
+REGION_SETPOINT = "constant"
+REGION_BOX = 1e3
+
+FIG7_1_PLANT = plants.tf([1.0], [1.0, 1.0], delay=0.06, Ts=0.1)
+FIG7_1 = dict(n=5, P=5, M=1, lam=0.0)
+FIG7_1_UNCONSTRAINED = "0.6430"
+FIG7_1_Y1 = "1.4292"
+
+
+def run(study) -> None:
+    model = DualModel.exact(THIRD_ORDER, EXAMPLE["n"])
+    ctrl = design.unconstrained(model, EXAMPLE["P"], EXAMPLE["M"], EXAMPLE["lam"])
+    params = {k: EXAMPLE[k] for k in ("n", "P", "M", "lam")}
+    pr = closed_loop_poles(model, ctrl.K)
+    study.compare("ch7.unconstrained.pole", UNCONSTRAINED_POLE, pr.dominant,
+                  quantity="largest unconstrained closed-loop pole (exact)", params=params,
+                  note=f"naive eigvals: {pr.dominant_naive:.4f}")
+    cons = cs.constraint_rows(ctrl, **BOUNDS)
+    _example(study, ctrl, cons, params)
+    _enumeration(study, ctrl, cons, params)
+    _fig7_1(study)
+
+
+def _eq(cons, pred: int) -> int:
+    return cons.labels.index(f"y1(k+{pred})")
+
+
+def _example(study, ctrl, cons, params) -> None:
+    eqs = [_eq(cons, i) for i in GA_PRED]
+    act = cons.rows(eqs, GA_SIDES)
+    A = ctrl.A
+    for r, (pred, row) in enumerate(zip(GA_PRED, GA_ROWS, strict=True)):
+        for c, v in enumerate(row):
+            study.compare(f"ch7.example.Ga.r{r + 1}c{c + 1}", v, A[pred - 1, c],
+                          quantity=f"active row {r + 1} = row {pred} of A", params=params)
+    Gp = np.array(GA_ROWS, dtype=float)
+    Q, R = np.linalg.qr(Gp.T, mode="complete")
+    for i, row in enumerate(Q_PRINTED):
+        for j, v in enumerate(row):
+            study.compare(f"ch7.example.Q.r{i + 1}c{j + 1}", v, Q[i, j],
+                          quantity="Q of G_a^T = Q R (printed rows)", params=params)
+    R1 = R[:2, :2]
+    R1i = np.linalg.inv(R1)
+    for name, printed, val in (("R1", R1_PRINTED, R1), ("R1inv", R1_INV_PRINTED, R1i)):
+        for i, row in enumerate(printed):
+            for j, v in enumerate(row):
+                study.compare(f"ch7.example.{name}.r{i + 1}c{j + 1}", v, val[i, j],
+                              quantity=f"{name} (from the printed rows)", params=params)
+    ba_const = np.array([-1.5, 1.5])  # as printed: rows written with + sign
+    const = R1i @ ba_const
+    const_t = np.linalg.solve(R1.T, ba_const)
+    for i, v in enumerate(RANGE_CONST):
+        study.compare(f"ch7.example.range_const.r{i + 1}", v, const[i],
+                      quantity="range constant R1^-1 b (as the example computes it)",
+                      params=params,
+                      note=f"eq. 7.6 (R1^-T) gives {const_t[i]:.4f}")
+    # Eq. 7.6 term by term: which of R1^-T / R1^-1 satisfies G_a dU = b_a.
+    res_t = np.abs(Gp @ Q[:, :2] @ const_t - ba_const).max()
+    res_i = np.abs(Gp @ Q[:, :2] @ const - ba_const).max()
+    study.qualitative(
+        "ch7.check.eq7_6", bool(res_t < 1e-9 < res_i),
+        quantity="eq. 7.6 (dU1 = R1^-T P^T b_a) solves G_a Q1 dU1 = b_a; the example's "
+                 "R1^-1 does not", params=params,
+        note=f"max residual: R1^-T {res_t:.2e}, R1^-1 {res_i:.3g}")
+
+    kkt = cs.kkt_law(ctrl, cons, act)
+    eq79 = cs.range_null_law(ctrl, cons, act)
+    diff = max(np.abs(kkt.Fx - eq79.Fx).max(), np.abs(kkt.f0 - eq79.f0).max(),
+               np.abs(kkt.Fr - eq79.Fr).max())
+    study.qualitative("ch7.check.eq7_9", bool(diff < 1e-8),
+                      quantity="eq. 7.9 (R1^-T, b_a substituted) equals the KKT law",
+                      params=params, note=f"max |difference| {diff:.2e}")
+    sign = np.where(np.array(GA_SIDES) == "lo", -1.0, 1.0)[:, None]
+    literal = cs.range_null_law(ctrl, cons, act, Ga=Gp * sign, r1="inverse", range_sign=-1.0)
+    printed = np.array(KC_PRINTED, dtype=float)
+    null_part = (eq79.C @ eq79.Fr @ ctrl.Phi_p).ravel()
+    nz = np.abs(null_part) > 1e-6
+    ratio = printed[nz] / null_part[nz]
+    study.log(
+        "Sec. 7.3.1 printed gain: its zero pattern (states 1, 3, 4) is that of the null-space "
+        "term C^T Q2 (A Q2)^* Phi_p alone, whose entries are "
+        + ", ".join(f"{v:.4f}" for v in null_part)
+        + f"; printed / null-space term = {ratio.min():.3f} .. {ratio.max():.3f}. The range "
+        "term (entries on x3, x4) is missing from the printed vector.")
+    gains = {"kc_printed": printed, "kc_literal": literal.Kx.ravel(), "kc_kkt": kkt.Kx.ravel()}
+    for name, K in gains.items():
+        if name != "kc_printed":
+            for i, v in enumerate(KC_PRINTED):
+                study.compare(
+                    f"ch7.example.{name}.k{i + 1}", v, K[i], params=params,
+                    quantity=f"K^c entry {i + 1} ({name.removeprefix('kc_')})",
+                    if_differs="thesis-error",
+                    note="the printed vector carries no range term (see log); "
+                         + ("literal step-5 formula (R1^-1, minus sign)" if name == "kc_literal"
+                            else "KKT-correct law"))
+        else:
+            study.new(f"ch7.example.{name}", [float(x) for x in K],
+                      quantity="K^c as printed", params=params)
+        loop = cs.closed_loop(ctrl, K[None, :])
+        study.compare(
+            f"ch7.example.{name}.pole", EXAMPLE_POLE, loop.dominant, params=params,
+            quantity=f"largest closed-loop pole with K^c {name.removeprefix('kc_')} (exact)",
+            if_differs="thesis-error",
+            note=f"X-only loop {loop.dominant_x_only:.4f}; naive {loop.rho_naive:.4f}")
+        study.new(f"ch7.example.{name}.rho", loop.rho, params=params,
+                  quantity="exact spectral radius (reachable part of [X; u(k-1)])",
+                  note=f"{loop.verdict}; X-only loop rho {loop.rho_x_only:.6f}; naive eigvals "
+                       f"of the augmented matrix {loop.rho_naive:.6f} (includes the invariant "
+                       f"mode at 1), naive X-only {loop.rho_x_only_naive:.6f}")
+
+
+def _enumeration(study, ctrl, cons, params) -> None:
+    en = cs.enumerate_active_sets(ctrl, cons)
+    study.compare("ch7.enum.subsets_two_sided", N_COMBINATIONS, en.subsets_two_sided,
+                  quantity="2^14 - 1 subsets of the 14 two-sided equations", params=params)
+    study.new("ch7.enum.subsets_one_sided", en.subsets_one_sided, params=params,
+              quantity="3^14 - 1 sign-consistent subsets (each equation off / low / high)")
+    study.new("ch7.enum.subsets_one_sided_raw", en.subsets_one_sided_raw, params=params,
+              quantity="2^28 - 1 subsets of the 28 one-sided rows")
+    study.new("ch7.enum.full_rank_two_sided", en.full_rank_two_sided, params=params,
+              quantity="two-sided subsets of <= M linearly independent rows",
+              note=f"of {cs.n_subsets_at_most(en.n_equations, en.max_rows)} with <= M rows")
+    study.new("ch7.enum.full_rank_one_sided", en.full_rank_one_sided, params=params,
+              quantity="sign-consistent one-sided subsets of <= M independent rows")
+    c2, c1, cx = en.counts(), en.counts(one_sided=True), en.counts(x_only=True)
+    for what in ("stable", "marginal", "unstable"):
+        study.new(f"ch7.enum.{what}", c2[what], params=params,
+                  quantity=f"{what} full-rank two-sided structures ([X; u(k-1)], reachable)",
+                  note=f"one-sided: {c1[what]}; thesis's X-only loop: {cx[what]}")
+        study.new(f"ch7.enum.{what}_one_sided", c1[what], params=params,
+                  quantity=f"{what} full-rank one-sided structures")
+    _regions(study, ctrl, cons, en, params)
+    rows = [[" + ".join(cons.labels[e] for e in eqs), float(r), v, float(rx), vx]
+            for eqs, r, v, rx, vx in zip(en.equations, en.rho, en.verdicts, en.rho_x_only,
+                                         en.verdicts_x_only, strict=True)]
+    study.table("table7_enum", ["active equations", "rho [X;u]", "verdict", "rho X-only",
+                                "verdict X-only"], rows,
+                title="Sec. 7.3.1: every full-rank active structure (exact spectral radius)")
+
+
+def _regions(study, ctrl, cons, en, params) -> None:
+    sets = cs.one_sided_sets(en)
+    ex = tuple(cons.rows([_eq(cons, i) for i in GA_PRED], GA_SIDES))
+    for space in REGION_SPACES:
+        regs = cs.realizable_sets(ctrl, cons, [a for a, _ in sets], space=space,
+                                  setpoint=REGION_SETPOINT, box=REGION_BOX)
+        p = {**params, "space": space, "setpoint": REGION_SETPOINT, "box": REGION_BOX}
+        ok = [r.realizable for r in regs]
+        study.new(f"ch7.enum.realizable_{space}", int(sum(ok)), params=p,
+                  quantity="one-sided full-rank sets with a non-empty critical region (LP)",
+                  note=f"of {len(regs)}; strict complementarity margin > 1e-7")
+        for what in ("stable", "marginal", "unstable"):
+            n = sum(1 for (_, k), o in zip(sets, ok, strict=True)
+                    if o and en.verdicts[k] == what)
+            study.new(f"ch7.enum.realizable_{space}.{what}", n, params=p,
+                      quantity=f"realizable one-sided sets that are {what} ([X; u(k-1)])")
+        reg = next(r for r in regs if r.active == ex)
+        study.new(f"ch7.example.realizable_{space}", bool(reg.realizable), params=p,
+                  quantity="the worked active set has a non-empty critical region",
+                  note=f"LP margin {reg.margin:.4g}")
+
+
+def _fig7_1(study) -> None:
+    c = FIG7_1
+    model = DualModel.exact(FIG7_1_PLANT, c["n"])
+    ctrl = design.unconstrained(model, c["P"], c["M"], c["lam"])
+    params = dict(c)
+    pr = closed_loop_poles(model, ctrl.K)
+    study.compare("ch7.fig7_1.set0.rho", FIG7_1_UNCONSTRAINED, pr.spectral_radius,
+                  quantity="unconstrained spectral radius (exact)", params=params,
+                  note=f"naive {pr.spectral_radius_naive:.4f}")
+    cons = cs.constraint_rows(ctrl, du=(-1.0, 1.0), u=(-1.0, 1.0), y=(-1.0, 1.0))
+    rho, rho_x = [pr.spectral_radius], [pr.spectral_radius]
+    for e, label in enumerate(cons.labels):
+        loop = cs.closed_loop(ctrl, cs.kkt_law(ctrl, cons, cons.rows([e], "hi")))
+        rho.append(loop.rho)
+        rho_x.append(loop.rho_x_only)
+        id_ = f"ch7.fig7_1.set{e + 1}.rho"
+        note = (f"active {label}; {loop.verdict}; X-only loop rho {loop.rho_x_only:.4f} "
+                f"({loop.verdict_x_only}); naive {loop.rho_naive:.4f}")
+        if label == "y1(k+1)":
+            study.compare(id_, FIG7_1_Y1, loop.rho, quantity="spectral radius, y(k+1) active",
+                          params=params, note=note)
+        else:
+            study.new(id_, loop.rho, quantity=f"spectral radius, {label} active",
+                      params=params, note=note)
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    idx = np.arange(len(rho))
+    ax.bar(idx - 0.2, rho, 0.4, label="[X; u(k-1)], reachable part")
+    ax.bar(idx + 0.2, rho_x, 0.4, label="X only (thesis)")
+    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    ax.set_xticks(idx, ["#0"] + [f"#{i + 1}\n{lab}" for i, lab in enumerate(cons.labels)],
+                  fontsize=7)
+    ax.set_ylabel("spectral radius")
+    ax.set_title("Fig. 7.1: closed-loop spectral radius for active constraints", fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    study.figure("fig7_1", fig)

@@ -1,0 +1,769 @@
+"""Stability of MPC with active hard constraints (thesis sec. 7.3, eqs. 7.1-7.9).
+
+With a set of constraints active, the QP of eq. 7.2 becomes the equality-constrained
+least-squares problem
+
+    min ||sqrt(Gamma_y) (e - A dU)||^2 + dU^T Lam dU   s.t.  G_a dU = b_a,
+    e = Y_sp - Phi_p X(k),   b_a = b0 + B_x X(k) + B_u u(k-1)
+
+whose solution follows from the KKT system
+
+    [ A^T Gamma_y A + Lam   G_a^T ] [ dU ]   [ A^T Gamma_y e ]
+    [ G_a                   0     ] [ mu ] = [ b_a           ]
+
+(:func:`kkt_law`).  The thesis solves it by a range / null-space split of
+``G_a^T = Q R`` (eqs. 7.4-7.9, :func:`range_null_law`): ``dU = Q1 dU1 + Q2 dU2``,
+``dU1 = R1^-T b_a`` (7.6), ``dU2 = (A Q2)^* (e - A Q1 dU1)`` (7.8).  Both are
+affine in ``(X, u(k-1), Y_sp)``: ``dU = -F_x X - F_u u(k-1) + F_r Y_sp + f_0``.
+
+Constraints on the absolute input make ``b`` depend on ``u(k-1)``, so the closed
+loop is analysed on the augmented state ``z = [X; u(k-1)]``:
+
+    z(k+1) = [[Phi, 0], [0, I]] z + [theta; I] C^T dU.
+
+The augmented open-loop pair always has an uncontrollable mode at ``z = 1``: the
+invariant ``w1^T X - g u(k-1)`` (steady-state output minus gain times input) is
+conserved under every feedback.  The verdict is therefore taken on the part
+reachable from rest (the controllable subspace of the augmented pair, an
+invariant subspace of every closed loop); the full augmented spectrum (adding the
+fixed uncontrollable modes) and the naive ``eigvals`` are reported beside it, and
+so is the thesis's own reading, the ``X``-only loop ``Phi - theta K_x`` with
+``u(k-1)`` treated as an exogenous signal.
+
+A sign flip of a row does not change ``G_a dU = b_a`` as a linear feedback, so the
+feedback matrix of a one-sided active set depends only on its two-sided
+"equations": :func:`enumerate_active_sets` analyses each full-row-rank subset of
+equations (at most ``M`` rows) once and weighs it by its ``2^s`` sign choices for
+the one-sided counts.
+
+Whether a one-sided set can actually occur is decided by one LP per set
+(:func:`critical_region`, :func:`realizable_sets`): maximise the smallest
+multiplier of the active rows and slack of the inactive rows over the parameters
+``(X, u(k-1), Y_sp)`` restricted to a stated space (X free; X controllable;
+``[X; u(k-1)]`` reachable from rest) and a box.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+import scipy.linalg
+
+from workbench.analysis.poles import (
+    DEFAULT_TOL,
+    MARGINAL_TOL,
+    controllable_basis,
+    sort_poles,
+    verdict,
+)
+from workbench.design.dynamic_matrix import first_move_selector
+from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.errors import WorkbenchError
+from workbench.parallel import map_tasks
+
+__all__ = [
+    "ConstraintSet",
+    "ConstrainedLaw",
+    "ConstrainedLoop",
+    "Enumeration",
+    "constraint_rows",
+    "kkt_law",
+    "range_null_law",
+    "closed_loop",
+    "enumerate_active_sets",
+    "full_rank_subsets",
+    "n_subsets_at_most",
+    "Region",
+    "critical_region",
+    "realizable_sets",
+    "one_sided_sets",
+    "SPACES",
+]
+
+
+# ----------------------------------------------------------------------------- constraints
+@dataclass(frozen=True, eq=False)
+class ConstraintSet:
+    """One-sided constraint rows ``G dU <= b0 + B_x X + B_u u(k-1)`` (eq. 7.2).
+
+    Rows come in pairs per two-sided "equation" ``e``: row ``2e`` is the lower
+    bound (``-D_e dU <= -l + ...``), row ``2e + 1`` the upper bound.
+
+    Attributes
+    ----------
+    G : ndarray, shape (m, nM)
+    b0 : ndarray, shape (m,)
+    Bx : ndarray, shape (m, nx)
+    Bu : ndarray, shape (m, nu)
+    D : ndarray, shape (m // 2, nM)
+        Direction of each two-sided equation (``G[2e + 1] = D[e] = -G[2e]``).
+    labels : tuple of str
+        One per equation: ``"du1(k+0)"``, ``"u1(k+1)"``, ``"y1(k+3)"`` ...
+    kinds : tuple of str
+        One per equation: ``"du"``, ``"u"`` or ``"y"``.
+    """
+
+    G: np.ndarray
+    b0: np.ndarray
+    Bx: np.ndarray
+    Bu: np.ndarray
+    D: np.ndarray
+    labels: tuple[str, ...]
+    kinds: tuple[str, ...]
+
+    @property
+    def n_equations(self) -> int:
+        return self.D.shape[0]
+
+    @property
+    def n_rows(self) -> int:
+        return self.G.shape[0]
+
+    def rows(self, equations: Sequence[int], sides: Sequence[str] | str = "hi") -> list[int]:
+        """One-sided row indices for equations and sides (``"lo"`` / ``"hi"``)."""
+        if isinstance(sides, str):
+            sides = [sides] * len(equations)
+        out = []
+        for e, s in zip(equations, sides, strict=True):
+            if s not in ("lo", "hi"):
+                raise WorkbenchError(f"sides: expected 'lo' or 'hi', got {s!r}")
+            out.append(2 * int(e) + (1 if s == "hi" else 0))
+        return out
+
+
+def _bounds(value, name: str):
+    if value is None:
+        return None
+    lo, hi = (float(v) for v in value)
+    if not lo < hi:
+        raise WorkbenchError(f"{name}: expected (low, high) with low < high, got {value!r}")
+    return lo, hi
+
+
+def constraint_rows(ctrl: UnconstrainedMPC, du=None, u=None, y=None) -> ConstraintSet:
+    """Constraint rows of eq. 7.2 for bounds on moves, absolute inputs and predictions.
+
+    Parameters
+    ----------
+    ctrl : UnconstrainedMPC
+        Supplies ``A``, ``Phi_p``, ``M``, ``P``.
+    du, u, y : (low, high) or None
+        Bounds on every move ``du(k+j)``, every input ``u(k+j) = u(k-1) + sum du``
+        (``j < M``) and every prediction ``y(k+i|k) = Phi_p X + A dU`` (``i <= P``).
+        Equations are ordered du (per input, per move), u, y (per output, per step).
+    """
+    model = ctrl.model
+    nM = ctrl.A.shape[1]
+    nx, nu = model.nx, model.nu
+    D, rhs_x, rhs_u, lo_hi, labels, kinds = [], [], [], [], [], []
+    bd, bu, by = _bounds(du, "du"), _bounds(u, "u"), _bounds(y, "y")
+    c0 = 0
+    col = []
+    for lidx, Ml in enumerate(ctrl.M):
+        col.append((lidx, c0, Ml))
+        c0 += Ml
+    if bd is not None:
+        for lidx, c0, Ml in col:
+            for j in range(Ml):
+                d = np.zeros(nM)
+                d[c0 + j] = 1.0
+                D.append(d)
+                rhs_x.append(np.zeros(nx))
+                rhs_u.append(np.zeros(nu))
+                lo_hi.append(bd)
+                labels.append(f"du{lidx + 1}(k+{j})")
+                kinds.append("du")
+    if bu is not None:
+        for lidx, c0, Ml in col:
+            for j in range(Ml):
+                d = np.zeros(nM)
+                d[c0:c0 + j + 1] = 1.0
+                D.append(d)
+                rhs_x.append(np.zeros(nx))
+                e = np.zeros(nu)
+                e[lidx] = -1.0  # D dU <= h - u(k-1)
+                rhs_u.append(e)
+                lo_hi.append(bu)
+                labels.append(f"u{lidx + 1}(k+{j})")
+                kinds.append("u")
+    if by is not None:
+        r = 0
+        for jdx, Pj in enumerate(ctrl.P):
+            for i in range(Pj):
+                D.append(ctrl.A[r].copy())
+                rhs_x.append(-ctrl.Phi_p[r])  # A_i dU <= h - Phi_p,i X
+                rhs_u.append(np.zeros(nu))
+                lo_hi.append(by)
+                labels.append(f"y{jdx + 1}(k+{i + 1})")
+                kinds.append("y")
+                r += 1
+    if not D:
+        raise WorkbenchError("constraint_rows: give at least one of du, u, y")
+    D = np.array(D)
+    ne = D.shape[0]
+    G = np.zeros((2 * ne, nM))
+    b0 = np.zeros(2 * ne)
+    Bx = np.zeros((2 * ne, nx))
+    Bu = np.zeros((2 * ne, nu))
+    for e in range(ne):
+        lo, hi = lo_hi[e]
+        G[2 * e], G[2 * e + 1] = -D[e], D[e]
+        b0[2 * e], b0[2 * e + 1] = -lo, hi
+        Bx[2 * e], Bx[2 * e + 1] = -rhs_x[e], rhs_x[e]
+        Bu[2 * e], Bu[2 * e + 1] = -rhs_u[e], rhs_u[e]
+    return ConstraintSet(G, b0, Bx, Bu, D, tuple(labels), tuple(kinds))
+
+
+# ----------------------------------------------------------------------------- laws
+@dataclass(frozen=True, eq=False)
+class ConstrainedLaw:
+    """``dU = -F_x X - F_u u(k-1) + F_r Y_sp + f_0`` for one active set.
+
+    ``K_x = C^T F_x`` is the thesis's ``K^c_MPC``; ``K_u = C^T F_u``.
+    Multipliers (KKT only): ``mu = -L_x X - L_u u(k-1) + L_r Y_sp + l_0``.
+    """
+
+    active: tuple[int, ...]
+    Fx: np.ndarray
+    Fu: np.ndarray
+    Fr: np.ndarray
+    f0: np.ndarray
+    C: np.ndarray
+    Lx: np.ndarray | None = None
+    Lu: np.ndarray | None = None
+    Lr: np.ndarray | None = None
+    l0: np.ndarray | None = None
+
+    @property
+    def Kx(self) -> np.ndarray:
+        return self.C @ self.Fx
+
+    @property
+    def Ku(self) -> np.ndarray:
+        return self.C @ self.Fu
+
+    def moves(self, X, u_prev, Ysp) -> np.ndarray:
+        """The whole move vector ``dU`` for a given state, past input and setpoint."""
+        return (-self.Fx @ np.asarray(X, float) - self.Fu @ np.atleast_1d(u_prev)
+                + self.Fr @ np.asarray(Ysp, float) + self.f0)
+
+
+def _weights(ctrl: UnconstrainedMPC):
+    if ctrl.gamma_s > 0:
+        raise WorkbenchError("ctrl: constrained analysis does not support gamma_s > 0 yet")
+    return np.sqrt(ctrl.gamma_y), ctrl.lam
+
+
+def _active(cons: ConstraintSet, active) -> tuple[int, ...]:
+    act = tuple(int(i) for i in active)
+    if any(i < 0 or i >= cons.n_rows for i in act):
+        raise WorkbenchError(f"active: row indices must be in 0..{cons.n_rows - 1}, got {act}")
+    if len(set(act)) != len(act):
+        raise WorkbenchError(f"active: repeated rows {act}")
+    return act
+
+
+def kkt_law(ctrl: UnconstrainedMPC, cons: ConstraintSet, active: Sequence[int]) -> ConstrainedLaw:
+    """Constrained law of one active set from the KKT system (module docstring).
+
+    Raises :class:`WorkbenchError` when ``G_a`` has no full row rank (then the
+    KKT matrix is singular and the set cannot be active as a set of independent
+    constraints).
+    """
+    act = _active(cons, active)
+    sg, lam = _weights(ctrl)
+    A, Pp = ctrl.A, ctrl.Phi_p
+    nP, nM = A.shape
+    nx, nu = ctrl.model.nx, ctrl.model.nu
+    C = first_move_selector(ctrl.M, nu)
+    Ga = cons.G[list(act)]
+    m = Ga.shape[0]
+    if m and np.linalg.matrix_rank(Ga) < m:
+        raise WorkbenchError(f"active: rows {act} are linearly dependent (rank < {m})")
+    Aw = sg[:, None] * A
+    Hm = Aw.T @ Aw + np.diag(lam)
+    K = np.block([[Hm, Ga.T], [Ga, np.zeros((m, m))]])
+    AtW = A.T * (sg**2)[None, :]
+    # right-hand sides as columns: X (nx), u_prev (nu), Ysp (nP), constant (1)
+    top = np.hstack([-AtW @ Pp, np.zeros((nM, nu)), AtW, np.zeros((nM, 1))])
+    bot = np.hstack([cons.Bx[list(act)], cons.Bu[list(act)], np.zeros((m, nP)),
+                     cons.b0[list(act)][:, None]])
+    sol = np.linalg.solve(K, np.vstack([top, bot]))
+    s_x, s_u, s_r, s_0 = np.split(sol, [nx, nx + nu, nx + nu + nP], axis=1)
+    return ConstrainedLaw(
+        active=act, Fx=-s_x[:nM], Fu=-s_u[:nM], Fr=s_r[:nM], f0=s_0[:nM, 0], C=C,
+        Lx=-s_x[nM:], Lu=-s_u[nM:], Lr=s_r[nM:], l0=s_0[nM:, 0],
+    )
+
+
+def range_null_law(
+    ctrl: UnconstrainedMPC,
+    cons: ConstraintSet,
+    active: Sequence[int],
+    *,
+    Ga: np.ndarray | None = None,
+    r1: str = "inverse_transpose",
+    range_sign: float = 1.0,
+) -> ConstrainedLaw:
+    """Range / null-space construction of eqs. 7.4-7.9.
+
+    ``G_a^T = [Q1 Q2] [R1; 0]`` (numpy QR, no column pivoting, so the permutation
+    ``P`` of eq. 7.5 is the identity), ``dU1 = R1^-T b_a`` (7.6),
+    ``dU2 = (W Q2)^+ (w - W Q1 dU1)`` with ``W`` the weighted stacked matrix
+    (``= A`` for ``lam = 0``, ``Gamma_y = I``: eq. 7.8) and ``dU`` of eq. 7.9.
+
+    Parameters
+    ----------
+    Ga : ndarray, optional
+        Use these rows instead of ``cons.G[active]`` (e.g. rows rounded as
+        printed); ``b_a`` is still taken from ``cons``.
+    r1 : {"inverse_transpose", "inverse"}
+        ``R1^-T`` as eq. 7.6 states, or ``R1^-1`` as the sec. 7.3.1 example uses.
+    range_sign : float
+        ``+1``: the range part enters ``K^c`` as eq. 7.9 implies; ``-1``: with the
+        minus sign of the example's step-5 formula.
+    """
+    act = _active(cons, active)
+    sg, lam = _weights(ctrl)
+    A, Pp = ctrl.A, ctrl.Phi_p
+    nP, nM = A.shape
+    nu = ctrl.model.nu
+    C = first_move_selector(ctrl.M, nu)
+    Ga = cons.G[list(act)] if Ga is None else np.atleast_2d(np.asarray(Ga, float))
+    m = Ga.shape[0]
+    if m == 0:
+        Q1, Q2, R1 = np.zeros((nM, 0)), np.eye(nM), np.zeros((0, 0))
+    else:
+        Q, R = np.linalg.qr(Ga.T, mode="complete")
+        Q1, Q2, R1 = Q[:, :m], Q[:, m:], R[:m, :m]
+    if m and np.min(np.abs(np.diag(R1))) <= 1e-12 * max(1.0, np.abs(R1).max()):
+        raise WorkbenchError(f"active: rows {act} are linearly dependent (R1 singular)")
+    if r1 == "inverse_transpose":
+        R1i = scipy.linalg.solve_triangular(R1, np.eye(m), trans="T") if m else R1
+    elif r1 == "inverse":
+        R1i = scipy.linalg.solve_triangular(R1, np.eye(m)) if m else R1
+    else:
+        raise WorkbenchError(f"r1: expected 'inverse_transpose' or 'inverse', got {r1!r}")
+    # b_a = b0 + Bx X + Bu u  ->  dU1 = R1i b_a
+    ba = [cons.Bx[list(act)], cons.Bu[list(act)], cons.b0[list(act)]]
+    U1x, U1u, U1c = (R1i @ t for t in ba)
+    W = sg[:, None] * A
+    Wfull = np.vstack([W, np.diag(np.sqrt(lam))]) if np.any(lam > 0) else W
+    WQ2p = np.linalg.pinv(Wfull @ Q2) if Q2.shape[1] else np.zeros((0, Wfull.shape[0]))
+    # weighted residual target: w = [sg * (Ysp - Pp X); 0]
+    T = Q2 @ WQ2p[:, :nP] * sg[None, :]          # dU from e = Ysp - Pp X
+    Nmat = np.eye(nM) - Q2 @ WQ2p @ Wfull         # [I - Q2 (A Q2)^* A]
+    Fx = T @ Pp - range_sign * (Nmat @ Q1 @ U1x)
+    Fu = -range_sign * (Nmat @ Q1 @ U1u)
+    f0 = range_sign * (Nmat @ Q1 @ U1c)
+    return ConstrainedLaw(active=act, Fx=Fx, Fu=Fu, Fr=T, f0=f0, C=C)
+
+
+# ----------------------------------------------------------------------------- loops
+@dataclass(frozen=True, eq=False)
+class ConstrainedLoop:
+    """Closed loop of one constrained law on ``z = [X; u(k-1)]``.
+
+    Attributes
+    ----------
+    Acl : ndarray, shape (nx + nu, nx + nu)
+    reachable : ndarray of complex
+        Exact poles of the part reachable from rest (the verdict is taken on these).
+    fixed : ndarray of complex
+        Uncontrollable modes of the augmented pair (include the invariant at 1).
+    naive : ndarray of complex
+        ``eigvals(Acl)``.
+    x_only : ndarray of complex
+        Exact poles of ``Phi - theta K_x`` (``u(k-1)`` exogenous: the thesis's loop).
+    x_only_naive : ndarray of complex
+    """
+
+    Acl: np.ndarray
+    reachable: np.ndarray
+    fixed: np.ndarray
+    naive: np.ndarray
+    x_only: np.ndarray
+    x_only_naive: np.ndarray
+    marginal_tol: float = MARGINAL_TOL
+
+    @property
+    def rho(self) -> float:
+        return _rho(self.reachable)
+
+    @property
+    def rho_full(self) -> float:
+        return max(_rho(self.reachable), _rho(self.fixed))
+
+    @property
+    def rho_naive(self) -> float:
+        return _rho(self.naive)
+
+    @property
+    def rho_x_only(self) -> float:
+        return _rho(self.x_only)
+
+    @property
+    def rho_x_only_naive(self) -> float:
+        return _rho(self.x_only_naive)
+
+    @property
+    def verdict(self) -> str:
+        return verdict(self.rho, self.marginal_tol)
+
+    @property
+    def verdict_x_only(self) -> str:
+        return verdict(self.rho_x_only, self.marginal_tol)
+
+    @property
+    def dominant(self) -> complex:
+        return _dominant(self.reachable)
+
+    @property
+    def dominant_x_only(self) -> complex:
+        return _dominant(self.x_only)
+
+
+def _rho(p) -> float:
+    return float(np.max(np.abs(p))) if np.size(p) else 0.0
+
+
+def _dominant(p) -> complex:
+    p = sort_poles(p)
+    if not p.size:
+        return 0j
+    top = p[np.isclose(np.abs(p), np.abs(p[0]), rtol=1e-9, atol=1e-14)]
+    return complex(top[np.argmax(top.imag)])
+
+
+def _minus(full, part) -> np.ndarray:
+    rest = list(np.asarray(full, dtype=complex))
+    for p in sorted(np.asarray(part, dtype=complex), key=lambda z: -abs(z)):
+        if rest:
+            rest.pop(int(np.argmin([abs(p - q) for q in rest])))
+    return np.array(rest, dtype=complex)
+
+
+@dataclass(frozen=True, eq=False)
+class _Structure:
+    """Augmented open-loop pair and its (feedback-invariant) Kalman split."""
+
+    Phi_a: np.ndarray
+    B_a: np.ndarray
+    Qa: np.ndarray
+    fixed: np.ndarray
+    Qx: np.ndarray
+    fixed_x: np.ndarray
+
+
+def _structure(ctrl: UnconstrainedMPC, tol: float) -> _Structure:
+    model = ctrl.model
+    nx, nu = model.nx, model.nu
+    Phi_a = np.block([[model.Phi, np.zeros((nx, nu))], [np.zeros((nu, nx)), np.eye(nu)]])
+    B_a = np.vstack([model.theta, np.eye(nu)])
+    open_poles = np.concatenate([model.open_loop_poles(), np.ones(nu)])
+    Qa = controllable_basis(Phi_a, B_a, tol)
+    fixed = _minus(open_poles, np.linalg.eigvals(Qa.T @ Phi_a @ Qa)) if Qa.shape[1] else \
+        open_poles
+    Qx = controllable_basis(model.Phi, model.theta, tol)
+    fixed_x = _minus(model.open_loop_poles(), np.linalg.eigvals(Qx.T @ model.Phi @ Qx))
+    return _Structure(Phi_a, B_a, Qa, sort_poles(fixed), Qx, sort_poles(fixed_x))
+
+
+def _augmented(ctrl, st: _Structure, Kx, Ku) -> np.ndarray:
+    return st.Phi_a - st.B_a @ np.hstack([Kx, Ku])
+
+
+def closed_loop(
+    ctrl: UnconstrainedMPC,
+    law: ConstrainedLaw | np.ndarray,
+    *,
+    tol: float = DEFAULT_TOL,
+    marginal_tol: float = MARGINAL_TOL,
+    _st: _Structure | None = None,
+) -> ConstrainedLoop:
+    """Exact closed loop of a constrained law (or of a bare gain ``K_x``, ``K_u = 0``)."""
+    st = _st or _structure(ctrl, tol)
+    model = ctrl.model
+    if isinstance(law, ConstrainedLaw):
+        Kx, Ku = law.Kx, law.Ku
+    else:
+        Kx = np.atleast_2d(np.asarray(law, float))
+        Ku = np.zeros((model.nu, model.nu))
+    if Kx.shape != (model.nu, model.nx):
+        raise WorkbenchError(f"K: expected shape {(model.nu, model.nx)}, got {Kx.shape}")
+    Acl = _augmented(ctrl, st, Kx, Ku)
+    reach = np.linalg.eigvals(st.Qa.T @ Acl @ st.Qa)
+    Ax = model.Phi - model.theta @ Kx
+    xo = np.concatenate([np.linalg.eigvals(st.Qx.T @ Ax @ st.Qx), st.fixed_x])
+    return ConstrainedLoop(
+        Acl=Acl, reachable=sort_poles(reach), fixed=st.fixed,
+        naive=sort_poles(np.linalg.eigvals(Acl)), x_only=sort_poles(xo),
+        x_only_naive=sort_poles(np.linalg.eigvals(Ax)), marginal_tol=marginal_tol,
+    )
+
+
+# ----------------------------------------------------------------------------- enumeration
+@dataclass(frozen=True, eq=False)
+class Enumeration:
+    """Counts of active sets under each reading, and their stability.
+
+    Attributes
+    ----------
+    n_equations, n_rows, max_rows : int
+        Two-sided equations, one-sided rows (``2 n_equations``), ``M`` (``sum(M)``).
+    subsets_two_sided : int
+        ``2^n_equations - 1`` (the thesis's count: each equation active or not).
+    subsets_one_sided : int
+        ``3^n_equations - 1``: each equation inactive, at its low or its high bound.
+    subsets_one_sided_raw : int
+        ``2^n_rows - 1``: every subset of the one-sided rows.
+    full_rank_two_sided, full_rank_one_sided : int
+        Subsets of at most ``max_rows`` linearly independent rows (the empty set
+        excluded); one-sided = sum over two-sided subsets of ``2^size``.
+    equations : list of tuple of int
+        The full-rank two-sided subsets, in enumeration order.
+    rho, rho_x_only : ndarray
+        Exact spectral radius (reachable augmented loop; thesis's X-only loop).
+    verdicts, verdicts_x_only : list of str
+    stable, marginal, unstable : int
+        Counts over two-sided full-rank subsets (augmented, reachable part).
+    stable_one_sided, marginal_one_sided, unstable_one_sided : int
+        The same weighted by ``2^size``.
+    """
+
+    n_equations: int
+    n_rows: int
+    max_rows: int
+    subsets_two_sided: int
+    subsets_one_sided: int
+    subsets_one_sided_raw: int
+    full_rank_two_sided: int
+    full_rank_one_sided: int
+    equations: list
+    rho: np.ndarray
+    rho_x_only: np.ndarray
+    verdicts: list
+    verdicts_x_only: list
+
+    def _count(self, what: str, one_sided: bool = False, x_only: bool = False) -> int:
+        v = self.verdicts_x_only if x_only else self.verdicts
+        return int(sum((2 ** len(e) if one_sided else 1)
+                       for e, s in zip(self.equations, v, strict=True) if s == what))
+
+    @property
+    def stable(self) -> int:
+        return self._count("stable")
+
+    @property
+    def marginal(self) -> int:
+        return self._count("marginal")
+
+    @property
+    def unstable(self) -> int:
+        return self._count("unstable")
+
+    def counts(self, one_sided: bool = False, x_only: bool = False) -> dict[str, int]:
+        return {s: self._count(s, one_sided, x_only) for s in ("stable", "marginal", "unstable")}
+
+
+def full_rank_subsets(D: np.ndarray, max_rows: int, tol: float | None = None) -> list:
+    """All subsets (size 1..max_rows) of the rows of ``D`` with full row rank (vectorised)."""
+    D = np.asarray(D, float)
+    out = []
+    for s in range(1, min(max_rows, D.shape[0], D.shape[1]) + 1):
+        combos = np.array(list(itertools.combinations(range(D.shape[0]), s)), dtype=int)
+        if not combos.size:
+            continue
+        ranks = np.linalg.matrix_rank(D[combos], tol=tol)
+        out.extend(tuple(int(i) for i in c) for c in combos[ranks == s])
+    return out
+
+
+def _chunk_rho(chunk, ctrl, cons, st, marginal_tol):
+    res = []
+    for eqs in chunk:
+        law = kkt_law(ctrl, cons, cons.rows(eqs, "hi"))
+        Acl = _augmented(ctrl, st, law.Kx, law.Ku)
+        Ax = ctrl.model.Phi - ctrl.model.theta @ law.Kx
+        r = _rho(np.linalg.eigvals(st.Qa.T @ Acl @ st.Qa))
+        rx = max(_rho(np.linalg.eigvals(st.Qx.T @ Ax @ st.Qx)), _rho(st.fixed_x))
+        res.append((r, rx))
+    return res
+
+
+def enumerate_active_sets(
+    ctrl: UnconstrainedMPC,
+    cons: ConstraintSet,
+    *,
+    tol: float = DEFAULT_TOL,
+    marginal_tol: float = MARGINAL_TOL,
+    rank_tol: float | None = None,
+    executor: str = "serial",
+    jobs: int | None = None,
+    chunk: int = 256,
+) -> Enumeration:
+    """Enumerate the active sets of ``cons`` and classify every feasible structure."""
+    ne = cons.n_equations
+    max_rows = ctrl.A.shape[1]
+    eqs = full_rank_subsets(cons.D, max_rows, rank_tol)
+    st = _structure(ctrl, tol)
+    chunks = [eqs[i:i + chunk] for i in range(0, len(eqs), chunk)]
+    fn = partial(_chunk_rho, ctrl=ctrl, cons=cons, st=st, marginal_tol=marginal_tol)
+    parts = map_tasks(fn, chunks, executor=executor, jobs=jobs)
+    flat = [x for p in parts for x in p]
+    rho = np.array([x[0] for x in flat])
+    rhox = np.array([x[1] for x in flat])
+    return Enumeration(
+        n_equations=ne, n_rows=cons.n_rows, max_rows=max_rows,
+        subsets_two_sided=2**ne - 1, subsets_one_sided=3**ne - 1,
+        subsets_one_sided_raw=2**cons.n_rows - 1,
+        full_rank_two_sided=len(eqs),
+        full_rank_one_sided=int(sum(2 ** len(e) for e in eqs)),
+        equations=eqs, rho=rho, rho_x_only=rhox,
+        verdicts=[verdict(float(r), marginal_tol) for r in rho],
+        verdicts_x_only=[verdict(float(r), marginal_tol) for r in rhox],
+    )
+
+
+def n_subsets_at_most(n: int, k: int) -> int:
+    """``sum_{s=1..k} C(n, s)`` (subsets of size 1..k)."""
+    return sum(math.comb(n, s) for s in range(1, k + 1))
+
+
+# ----------------------------------------------------------------------------- critical regions
+SPACES = ("free", "controllable", "reachable")
+
+
+@dataclass(frozen=True)
+class Region:
+    """Outcome of the critical-region LP of one one-sided active set.
+
+    ``margin`` is the largest ``t`` (capped at ``t_cap``) with every multiplier of
+    the active rows ``>= t`` and every inactive row's slack ``>= t`` over the
+    parameter box; the set is realizable (non-empty critical region with strict
+    complementarity) when ``margin > tol``.  ``point`` is ``(X, u(k-1), Y_sp)``.
+    """
+
+    active: tuple[int, ...]
+    realizable: bool
+    margin: float
+    point: tuple | None
+
+
+def _parameter_basis(ctrl: UnconstrainedMPC, space: str, setpoint: str, tol: float):
+    """Columns map a free vector ``a`` to ``p = [X; u(k-1); Y_sp]``."""
+    model = ctrl.model
+    nx, nu, nP = model.nx, model.nu, ctrl.A.shape[0]
+    if space == "free":
+        Bz = np.eye(nx + nu)
+    elif space == "controllable":
+        Qx = controllable_basis(model.Phi, model.theta, tol)
+        Bz = scipy.linalg.block_diag(Qx, np.eye(nu))
+    elif space == "reachable":
+        Bz = _structure(ctrl, tol).Qa
+    else:
+        raise WorkbenchError(f"space: expected one of {', '.join(SPACES)}, got {space!r}")
+    if setpoint == "free":
+        Br = np.eye(nP)
+    elif setpoint == "constant":
+        Br = np.zeros((nP, model.ny))
+        r = 0
+        for j, Pj in enumerate(ctrl.P):
+            Br[r:r + Pj, j] = 1.0
+            r += Pj
+    else:
+        raise WorkbenchError(f"setpoint: expected 'constant' or 'free', got {setpoint!r}")
+    return scipy.linalg.block_diag(Bz, Br)
+
+
+def critical_region(
+    ctrl: UnconstrainedMPC,
+    cons: ConstraintSet,
+    active: Sequence[int],
+    *,
+    space: str = "free",
+    setpoint: str = "constant",
+    box: float = 1e3,
+    t_cap: float = 1.0,
+    tol: float = 1e-7,
+    krylov_tol: float = DEFAULT_TOL,
+    _basis: np.ndarray | None = None,
+) -> Region:
+    """Decide by one LP whether an active set is the optimal one somewhere.
+
+    Parameters
+    ----------
+    space : {"free", "controllable", "reachable"}
+        ``X`` and ``u(k-1)`` free; ``X`` in the controllable subspace of
+        ``(Phi, theta)``; ``[X; u(k-1)]`` reachable from rest (controllable
+        subspace of the augmented pair, which obeys the steady-state invariant).
+    setpoint : {"constant", "free"}
+        ``Y_sp`` one constant per output over the horizon, or any trajectory.
+    box : float
+        Bound on every free coordinate (keeps the LP bounded).
+    """
+    from scipy.optimize import linprog
+
+    act = _active(cons, active)
+    law = kkt_law(ctrl, cons, act)
+    Bp = _parameter_basis(ctrl, space, setpoint, krylov_tol) if _basis is None else _basis
+    nx, nu = ctrl.model.nx, ctrl.model.nu
+    # dU = Dp p + d0,  mu = Mp p + m0   (p = [X; u; Ysp])
+    Dp = np.hstack([-law.Fx, -law.Fu, law.Fr])
+    Mp = np.hstack([-law.Lx, -law.Lu, law.Lr])
+    inact = [i for i in range(cons.n_rows) if i not in act]
+    # slack_i = b0 + Bx X + Bu u - G dU
+    Sp = np.hstack([cons.Bx[inact], cons.Bu[inact], np.zeros((len(inact), Dp.shape[1] - nx - nu))])
+    Sp = Sp - cons.G[inact] @ Dp
+    s0 = cons.b0[inact] - cons.G[inact] @ law.f0
+    rowsA = np.vstack([Mp, Sp]) @ Bp
+    rows0 = np.concatenate([law.l0, s0])
+    na = Bp.shape[1]
+    # variables [a, t]: maximise t s.t. rowsA a + rows0 >= t  ->  -rowsA a + t <= rows0
+    A_ub = np.hstack([-rowsA, np.ones((rowsA.shape[0], 1))])
+    res = linprog(np.r_[np.zeros(na), -1.0], A_ub=A_ub, b_ub=rows0,
+                  bounds=[(-box, box)] * na + [(None, t_cap)], method="highs")
+    if res.status != 0:
+        return Region(act, False, -np.inf, None)
+    t = float(-res.fun)
+    p = Bp @ res.x[:na]
+    point = (p[:nx], p[nx:nx + nu], p[nx + nu:])
+    return Region(act, t > tol, t, point)
+
+
+def _chunk_regions(chunk, ctrl, cons, basis, kw):
+    return [critical_region(ctrl, cons, act, _basis=basis, **kw) for act in chunk]
+
+
+def realizable_sets(
+    ctrl: UnconstrainedMPC,
+    cons: ConstraintSet,
+    actives: Sequence[Sequence[int]],
+    *,
+    space: str = "free",
+    setpoint: str = "constant",
+    executor: str = "serial",
+    jobs: int | None = None,
+    chunk: int = 256,
+    **kw,
+) -> list[Region]:
+    """:func:`critical_region` for many one-sided active sets (chunks via ``map_tasks``)."""
+    basis = _parameter_basis(ctrl, space, setpoint, kw.get("krylov_tol", DEFAULT_TOL))
+    acts = [tuple(a) for a in actives]
+    chunks = [acts[i:i + chunk] for i in range(0, len(acts), chunk)]
+    fn = partial(_chunk_regions, ctrl=ctrl, cons=cons, basis=basis, kw=kw)
+    return [r for part in map_tasks(fn, chunks, executor=executor, jobs=jobs) for r in part]
+
+
+def one_sided_sets(en: Enumeration) -> list[tuple[tuple[int, ...], int]]:
+    """Every sign choice of every full-rank equation subset: ``(rows, index into en)``."""
+    out = []
+    for k, eqs in enumerate(en.equations):
+        for sides in itertools.product((0, 1), repeat=len(eqs)):
+            out.append((tuple(2 * e + s for e, s in zip(eqs, sides, strict=True)), k))
+    return out
