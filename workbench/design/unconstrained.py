@@ -93,17 +93,30 @@ class UnconstrainedMPC:
         return du
 
 
-def weights(value, length: int, groups: Sequence[int], name: str) -> np.ndarray:
-    """Broadcast a weight: scalar, one per channel (repeated over its horizon), or full."""
-    arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+def broadcast(value, length: int, groups: Sequence[int], name: str) -> np.ndarray:
+    """A per-step array of ``length`` from a scalar, one value per channel (repeated
+    over that channel's horizon, ``groups``) or one value per step."""
+    try:
+        arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+    except (TypeError, ValueError) as exc:
+        raise WorkbenchError(
+            f"{name}: expected a number or a list of numbers, got {value!r}"
+        ) from exc
     if arr.size == 1:
         arr = np.full(length, arr[0])
     elif arr.size == len(groups) and arr.size != length:
         arr = np.repeat(arr, groups)
     if arr.size != length:
         raise WorkbenchError(
-            f"{name}: expected a scalar, one value per channel ({len(groups)}) or {length} values"
+            f"{name}: expected a scalar, one value per channel ({len(groups)}) or one per "
+            f"step ({length}), got {arr.size} values"
         )
+    return arr
+
+
+def weights(value, length: int, groups: Sequence[int], name: str) -> np.ndarray:
+    """Broadcast a weight (see :func:`broadcast`); weights must be finite and >= 0."""
+    arr = broadcast(value, length, groups, name)
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise WorkbenchError(f"{name}: weights must be finite and >= 0, got {value!r}")
     return arr

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.design.dynamic_matrix import horizons
-from workbench.design.unconstrained import weights
+from workbench.design.unconstrained import broadcast, weights
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
 
@@ -39,21 +39,7 @@ def broadcast_bound(value, length: int, groups: Sequence[int], name: str, sign: 
     """
     if value is None:
         return np.full(length, sign * np.inf)
-    try:
-        arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
-    except (TypeError, ValueError) as exc:
-        raise WorkbenchError(
-            f"{name}: expected a number or a list of numbers, got {value!r}"
-        ) from exc
-    if arr.size == 1:
-        arr = np.full(length, arr[0])
-    elif arr.size == len(groups) and arr.size != length:
-        arr = np.repeat(arr, groups)
-    if arr.size != length:
-        raise WorkbenchError(
-            f"{name}: expected a scalar, one value per channel ({len(groups)}) or one per "
-            f"step ({length}), got {arr.size} values"
-        )
+    arr = broadcast(value, length, groups, name)
     if np.any(np.isnan(arr)):
         raise WorkbenchError(f"{name}: bounds must not be NaN (use None for no bound)")
     return arr
