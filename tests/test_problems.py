@@ -199,3 +199,99 @@ def test_gamma_s_first_move_equals_K_mpc():
         X, Ysp = rng.normal(size=model.nx), rng.normal(size=8)
         sol = q.solve(X, 0.0, Ysp)
         np.testing.assert_allclose(sol.du, ctrl.move(X, Ysp, Ysp[-1:]), atol=1e-8)
+
+
+# ---------------------------------------------------------------- mismatch, observers
+_MISMATCH = [
+    dict(),
+    dict(gain=0.3),
+    dict(delay=2),
+    dict(plant=THIRD_ORDER, gain=-0.2, delay=1),
+    dict(observer="none", gain=0.2),
+]
+
+
+@pytest.mark.parametrize("kw", _MISMATCH, ids=lambda kw: ",".join(kw) or "nominal")
+@pytest.mark.parametrize("method", ["compiled", "python"])
+def test_unbounded_loop_equals_unconstrained_simulation(model, kw, method):
+    """Without bounds the QP is K_mpc: the loop must reproduce simulate() exactly,
+    whatever the plant mismatch and the observer (one timing, two implementations)."""
+    from workbench.simulate import simulate
+
+    ctrl = unconstrained(model, 8, 3, 0.1)
+    q = MPCQP(model, MPCSpec(P=8, M=3, lam=0.1))
+    sp, w = [1.0] * 20 + [0.5] * 20, [0.0] * 10 + [0.2] * 30
+    a = simulate(ctrl, 40, setpoint=sp, disturbance=w, **kw)
+    b = closed_loop(q, 40, setpoint=sp, disturbance=w, method=method, **kw)
+    for name in ("y", "u", "du", "X"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=0, atol=1e-9)
+    assert b.timing == ("amortized" if method == "compiled" else "per-step")
+    assert b.solve_time_s.shape == (40,) and np.all(b.solve_time_s > 0)
+
+
+def test_observer_gain_and_delayed_model_match_simulation():
+    from workbench import plants
+    from workbench.estimation.observers import observer_gain
+    from workbench.simulate import simulate
+
+    m = DualModel.exact(THIRD_ORDER, 8)
+    L = observer_gain(m, "deadbeat")
+    ctrl = unconstrained(m, 8, 3, 0.1)
+    q = MPCQP(m, MPCSpec(P=8, M=3, lam=0.1))
+    a = simulate(ctrl, 30, plant=THIRD_ORDER, gain=0.1, observer=L)
+    b = closed_loop(q, 30, plant=THIRD_ORDER, gain=0.1, observer=L)
+    np.testing.assert_allclose(b.y, a.y, atol=1e-9)
+    # a model with a known dead time (eq. 2.15, d = 2) against the fractional-delay plant
+    P2 = plants.tf([1.0], [5.0, 1.0], delay=2.5, Ts=1.0)
+    m2 = DualModel.from_plant(P2, 10, delay="auto")
+    assert m2.d == (2,)
+    c2 = unconstrained(m2, 10, 2, 0.1)
+    q2 = MPCQP(m2, MPCSpec(P=10, M=2, lam=0.1))
+    for kw in (dict(), dict(plant=P2, gain=0.2)):
+        a = simulate(c2, 30, **kw)
+        for method in ("compiled", "python"):
+            b = closed_loop(q2, 30, method=method, **kw)
+            np.testing.assert_allclose(b.u, a.u, atol=1e-9)
+
+
+def test_mimo_plant_loop_matches_simulation():
+    from studies.cases import WOOD_BERRY
+    from workbench.simulate import simulate
+
+    m = DualModel.from_plant(WOOD_BERRY, 12, delay="auto")
+    ctrl = unconstrained(m, 12, 2, 0.5)
+    q = MPCQP(m, MPCSpec(P=12, M=2, lam=0.5))
+    sp = np.array([[1.0, 0.0]] * 25)
+    a = simulate(ctrl, 25, plant=WOOD_BERRY, setpoint=sp, gain=0.1)
+    b = closed_loop(q, 25, plant=WOOD_BERRY, setpoint=sp, gain=0.1)
+    np.testing.assert_allclose(b.y, a.y, atol=1e-8)
+
+
+def test_mismatch_can_violate_output_bounds_but_predictions_respect_them(model):
+    """Hard bounds hold on the predictions; a +60 % gain error makes the true output overshoot."""
+    q = MPCQP(model, MPCSpec(P=8, M=3, **BOUNDS))
+    nom = closed_loop(q, 40, setpoint=1.45)
+    bad = closed_loop(q, 40, setpoint=1.45, gain=0.6)
+    assert np.max(nom.y) <= 1.5 + 1e-7
+    assert np.max(bad.y) > 1.5
+
+
+def test_preview_uses_future_setpoints(model):
+    q = MPCQP(model, MPCSpec(P=8, M=3, lam=0.1))
+    sp = [0.0] * 10 + [1.0] * 20
+    a = closed_loop(q, 30, setpoint=sp)
+    b = closed_loop(q, 30, setpoint=sp, preview=True)
+    assert np.all(a.u[:10] == 0) and np.any(b.u[:10] != 0)   # preview moves before the step
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(observer="kalman"), "observer"),
+    (dict(observer=np.ones(3)), "observer"),
+    (dict(gain=float("nan")), "gain"),
+    (dict(delay=-1), "delay"),
+    (dict(plant=THIRD_ORDER, x0=np.ones(10)), "x0"),
+    (dict(u0=[1.0, 2.0]), "u0"),
+])
+def test_loop_arguments_are_validated(qp, kw, field):
+    with pytest.raises(WorkbenchError, match=rf"^{field}:"):
+        closed_loop(qp, 5, **kw)

@@ -108,7 +108,7 @@ from workbench.analysis.poles import (
 )
 from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.errors import WorkbenchError
-from workbench.plants import ContinuousTF, DiscreteTF, as_plant
+from workbench.plants import ContinuousTF, DiscreteTF, MIMOPlant, StepData, as_plant
 
 __all__ = [
     "AffineLoop",
@@ -121,6 +121,7 @@ __all__ = [
     "observer_loop",
     "plant_gain_family",
     "plant_ss",
+    "realization",
 ]
 
 _EPS = float(np.finfo(float).eps)
@@ -286,6 +287,55 @@ def plant_ss(plant, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     Ea, G0 = phi_gamma((1.0 - f) * Ts)
     _, Gf = phi_gamma(f * Ts)
     return _delay_line(Ad, G0, Ea @ Gf, Cc, d)
+
+
+def _step_fir(plant: StepData, Ts: float):
+    """FIR realisation of measured step data on the absolute input (``h_i = S_i - S_(i-1)``).
+
+    States are the past inputs ``u(k-1) .. u(k-N)``; beyond ``N`` samples the
+    response is taken as settled (``S_N`` held, :class:`~workbench.plants.StepData`).
+    """
+    S = np.asarray(plant.step(len(plant.S), Ts), dtype=float)
+    h = np.diff(np.concatenate([[0.0], S]))
+    N = h.size
+    A = np.eye(N, k=-1)
+    B = np.zeros((N, 1))
+    B[0, 0] = 1.0
+    return A, B, h.reshape(1, N)
+
+
+def realization(plant, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """State space ``(A_p, B_p, C_p)`` of any plant on the absolute input ``u``.
+
+    SISO continuous / discrete plants use :func:`plant_ss` (minimal ZOH, exact
+    fractional dead time); measured step data a FIR on ``u`` (:func:`_step_fir`);
+    a :class:`~workbench.plants.MIMOPlant` stacks one realisation per channel
+    (block diagonal ``A_p``; ``B_p`` routes input ``j`` to the channels of column
+    ``j``; ``C_p`` sums the channels of row ``i``).  Not minimal for MIMO, which
+    does not matter for simulation.
+
+    Returns
+    -------
+    (A_p, B_p, C_p) : ndarrays of shape (np, np), (np, nu), (ny, np)
+    """
+    plant = as_plant(plant)
+    channels = plant.channels if isinstance(plant, MIMOPlant) else [[plant]]
+    ny, nu = len(channels), len(channels[0])
+    blocks = []
+    for i, row in enumerate(channels):
+        for j, g in enumerate(row):
+            A, B, C = _step_fir(g, Ts) if isinstance(g, StepData) else plant_ss(g, Ts)
+            blocks.append((i, j, A, B, C))
+    n = sum(b[2].shape[0] for b in blocks)
+    Ap, Bp, Cp = np.zeros((n, n)), np.zeros((n, nu)), np.zeros((ny, n))
+    o = 0
+    for i, j, A, B, C in blocks:
+        m = A.shape[0]
+        Ap[o:o + m, o:o + m] = A
+        Bp[o:o + m, j] = B[:, 0]
+        Cp[i, o:o + m] = C[0]
+        o += m
+    return Ap, Bp, Cp
 
 
 def _delay_line(A, G0, G1, C, d: int):

@@ -4,15 +4,18 @@
 * :class:`MPCQP` -- eq. 7.2 (quadratic objective), CasADi ``daqp`` / ``qpoases``;
 * :class:`MPCLP` -- sec. 7.4 (1-norm objective), CasADi ``highs``;
 * :class:`CvxProblem` -- the same data through cvxpy + Clarabel;
-* :func:`closed_loop` / :func:`compile_loop` -- the constrained loop as one
-  CasADi ``mapaccum`` function (exact plant) or a per-step Python loop.
+* :func:`closed_loop` / :func:`compile_loop` -- the constrained loop (true plant
+  with gain / delay mismatch, DMC or gain-matrix observer) as one CasADi
+  ``mapaccum`` function or a per-step Python loop.
 """
 
 from workbench.problems.closedloop import (
     ConstrainedResult,
+    TruePlant,
     closed_loop,
     compile_loop,
     step_function,
+    true_plant,
 )
 from workbench.problems.common import STATUSES, ParametricProblem, StepSolution, map_solver_status
 from workbench.problems.crosscheck import CvxProblem, map_cvxpy_status
@@ -38,4 +41,6 @@ __all__ = [
     "map_cvxpy_status",
     "map_solver_status",
     "step_function",
+    "true_plant",
+    "TruePlant",
 ]

@@ -1,20 +1,46 @@
-"""Constrained closed-loop simulation as one CasADi function (exact plant, first version).
+"""Constrained closed-loop simulation as one CasADi function (thesis sec. 7.2).
 
-The true plant is the controller's own dual model (no mismatch, no disturbance),
-with the timing of :mod:`workbench.simulate`: at sample ``k`` measure
-``y(k) = H X(k)``; solve the MPC problem at ``p = [X(k); u(k-1); Y_sp(k)]`` with
-``Y_sp(k)`` the current setpoint repeated over the horizon (as in
-:func:`workbench.simulate.simulate`); apply ``u(k) = u(k-1) + du(k)``; then
-``X(k+1) = Phi X(k) + theta du(k)``.
+The loop has three parts, all linear except the solver call:
 
-:func:`compile_loop` wraps one step (solver call included) in a CasADi
-``Function`` and unrolls it with ``mapaccum`` over the steps;
-:func:`closed_loop` runs either that function (``method="compiled"``) or a
-per-step Python loop calling the same solver object (``method="python"``).
+* the **true plant**, a state space ``x_p(k+1) = A_p x_p(k) + B_p v(k)``,
+  ``y(k) = C_p x_p(k) + w(k)`` (:class:`TruePlant`, :func:`true_plant`).  By
+  default it is the controller's own dual model (``v = du``, the model's known
+  dead time ``d`` as output delay, i.e. no mismatch); a
+  :class:`~workbench.plants.Plant` is realised on the absolute input ``v = u``
+  (:func:`workbench.analysis.loops.realization`: minimal ZOH, exact fractional
+  dead time, MIMO stacked).  ``gain`` scales ``B_p`` by ``(1 + Delta k)`` and
+  ``delay`` adds ``Delta d`` samples of input delay -- the mismatch of
+  :func:`workbench.simulate.simulate`, whose timing this loop follows;
+* the **state estimate**, as in :mod:`workbench.simulate`: ``"dmc"`` (open-loop
+  model ``X_m`` plus the output bias on every prediction, the model's dead
+  time handled by a buffer of past model outputs), ``"none"`` (open-loop
+  model) or a gain matrix ``L`` (filter form ``X = X^- + L (y - H X^-)``,
+  needs ``d = 0``);
+* the **MPC problem** (:class:`~workbench.problems.qp.MPCQP` or
+  :class:`~workbench.problems.lp.MPCLP`) solved at ``p = [X(k); u(k-1); Y_sp(k)]``
+  (``Y_sp(k)``: the current setpoint repeated over the horizon, or with
+  ``preview=True`` the known future setpoints).
+
+One sample::
+
+    y(k)      = C_p x_p(k) + w(k)
+    X(k)      = estimate from y(k) and the model
+    dU(k)     = argmin of the MPC problem at p(k);   du(k) = C^T dU(k)
+    u(k)      = u(k-1) + du(k)
+    x_p(k+1)  = A_p x_p(k) + B_p v(k)
+
+:func:`step_function` builds this step (solver call included) as a CasADi
+``Function`` of ``z = [x_p; X(k|k-1) or X_m(k); u(k-1); buffers]``;
+:func:`compile_loop` unrolls it with ``mapaccum``; :func:`closed_loop` runs that
+(``method="compiled"``) or the same equations in a per-step Python loop that
+calls a solver object (``method="python"``, e.g. the cvxpy + Clarabel
+cross-check).  The Python loop measures each solver call; the compiled loop
+reports its wall time divided by the steps (``timing="amortized"``).
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -24,7 +50,14 @@ from workbench.errors import WorkbenchError
 from workbench.problems.common import STATUSES, ParametricProblem
 from workbench.simulate import sequence
 
-__all__ = ["ConstrainedResult", "closed_loop", "compile_loop", "step_function"]
+__all__ = [
+    "ConstrainedResult",
+    "TruePlant",
+    "closed_loop",
+    "compile_loop",
+    "step_function",
+    "true_plant",
+]
 
 
 @dataclass(frozen=True)
@@ -34,15 +67,23 @@ class ConstrainedResult:
     Attributes
     ----------
     t : ndarray (steps,)
-    y, ysp : ndarray (steps, ny)
+    y : ndarray (steps, ny)
+        Measured (true plant) output, disturbance included.
+    ysp, w : ndarray (steps, ny)
+        Current setpoint and unmeasured output disturbance.
     u, du : ndarray (steps, nu)
     X : ndarray (steps, nx)
-        State at ``k`` (before the move).
+        State estimate the controller used at ``k``.
     status : ndarray of str (steps,)
         Per-step status (:data:`~workbench.problems.common.STATUSES`).
     margins : ndarray (steps, rows)
-        ``G dU - b`` for the hard rows of eq. 7.2 (``inf``: absent bound).
+        ``G dU - b`` for the hard rows of eq. 7.2 at the estimate (``inf``:
+        absent bound): the *predicted* constraint margins.
     row_labels : list of str
+    solve_time_s : ndarray (steps,)
+        Seconds per step: each solver call (``timing="per-step"``) or the
+        compiled loop's wall time / steps (``timing="amortized"``).
+    timing : str
     """
 
     t: np.ndarray
@@ -54,6 +95,9 @@ class ConstrainedResult:
     status: np.ndarray
     margins: np.ndarray
     row_labels: list
+    w: np.ndarray
+    solve_time_s: np.ndarray
+    timing: str
 
     def active(self, tol: float = 1e-7) -> np.ndarray:
         """Boolean ``(steps, rows)``: row active (margin <= tol) at each step."""
@@ -63,58 +107,262 @@ class ConstrainedResult:
         """Active row indices per step."""
         return [tuple(np.flatnonzero(r).tolist()) for r in self.active(tol)]
 
+    @property
+    def iae(self) -> np.ndarray:
+        """``sum_k |ysp(k) - y(k)|`` per output (samples, as :mod:`workbench.simulate`)."""
+        return np.sum(np.abs(self.ysp - self.y), axis=0)
 
-def _rep(problem: ParametricProblem) -> np.ndarray:
-    """``nP x ny`` map repeating each output's setpoint over its horizon."""
-    return np.repeat(np.eye(problem.ny), problem.spec.P, axis=0)
+
+@dataclass(frozen=True)
+class TruePlant:
+    """True plant ``x(k+1) = A x + B v``, ``y = C x`` with ``v = du`` or ``u``."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    input: str
+    description: str
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
 
 
-def step_function(problem: ParametricProblem) -> ca.Function:
-    """One closed-loop step ``(z, ysp) -> (z_next, out)``, ``z = [X; u(k-1)]``.
+def _input_delay(A, B, C, d: int):
+    """Append ``d`` samples of input delay (``nu * d`` past-input states)."""
+    if d == 0:
+        return A, B, C
+    n, nu = B.shape
+    N = n + nu * d
+    Az, Bz = np.zeros((N, N)), np.zeros((N, nu))
+    Az[:n, :n] = A
+    Az[:n, N - nu:] = B                      # the plant sees v(k - d)
+    Bz[n:n + nu] = np.eye(nu)
+    for i in range(1, d):
+        Az[n + i * nu:n + (i + 1) * nu, n + (i - 1) * nu:n + i * nu] = np.eye(nu)
+    return Az, Bz, np.hstack([C, np.zeros((C.shape[0], nu * d))])
+
+
+def _output_delay(A, B, C, d):
+    """Delay output ``i`` by ``d[i]`` samples (a buffer of past outputs per output)."""
+    if not any(d):
+        return A, B, C
+    n = A.shape[0]
+    ny = C.shape[0]
+    N = n + sum(d)
+    Az, Bz, Cz = np.zeros((N, N)), np.zeros((N, B.shape[1])), np.zeros((ny, N))
+    Az[:n, :n], Bz[:n] = A, B
+    o = n
+    for i, di in enumerate(d):
+        if di == 0:
+            Cz[i, :n] = C[i]
+            continue
+        Az[o, :n] = C[i]                     # w_1(k+1) = C_i x(k)
+        for m in range(1, di):
+            Az[o + m, o + m - 1] = 1.0
+        Cz[i, o + di - 1] = 1.0
+        o += di
+    return Az, Bz, Cz
+
+
+def true_plant(problem: ParametricProblem, plant=None, gain: float = 0.0,
+               delay: int = 0) -> TruePlant:
+    """The true plant of :func:`closed_loop` (module docstring).
+
+    Parameters
+    ----------
+    problem : MPCQP or MPCLP
+    plant : Plant, optional
+        Default: the controller's dual model (no structural mismatch).
+    gain : float
+        Relative gain error ``Delta k`` (``B_p`` times ``1 + gain``).
+    delay : int
+        Extra dead time ``Delta d`` in samples.
+    """
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+        raise WorkbenchError(f"delay: expected a whole number of samples >= 0, got {delay!r}")
+    if isinstance(gain, bool) or not isinstance(gain, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(gain):
+        raise WorkbenchError(f"gain: expected a finite relative gain error, got {gain!r}")
+    m = problem.model
+    if plant is None:
+        A, B, C = _output_delay(m.Phi, m.theta, m.H, list(m.d))
+        kind, what = "du", "the controller's dual model"
+    else:
+        from workbench.analysis.loops import realization
+        from workbench.plants import as_plant
+
+        plant = as_plant(plant)
+        if (plant.ny, plant.nu) != (m.ny, m.nu):
+            raise WorkbenchError(
+                f"plant: has {plant.ny}x{plant.nu} channels, the model {m.ny}x{m.nu}")
+        if not m.Ts:
+            raise WorkbenchError("plant: the model has no sampling interval Ts to realise it at")
+        A, B, C = realization(plant, m.Ts)
+        kind, what = "u", repr(plant)
+    A, B, C = _input_delay(A, B * (1.0 + float(gain)), C, int(delay))
+    desc = what + (f", gain x{1 + gain:g}" if gain else "") + (f", +{delay} samples" if delay
+                                                              else "")
+    return TruePlant(A=A, B=B, C=C, input=kind, description=desc)
+
+
+def _observer(problem: ParametricProblem, observer):
+    """``(mode, L)``: mode ``"dmc" | "none" | "gain"``."""
+    m = problem.model
+    if isinstance(observer, str):
+        if observer not in ("dmc", "none"):
+            raise WorkbenchError(
+                f"observer: expected 'dmc', 'none' or a gain matrix, got {observer!r}")
+        ones = np.zeros((m.nx, m.ny))
+        for j, blk in enumerate(m.blocks):
+            ones[blk, j] = 1.0
+        return observer, ones
+    L = np.asarray(observer, dtype=float)
+    if L.size != m.nx * m.ny or not np.all(np.isfinite(L)):
+        raise WorkbenchError(f"observer: expected a finite {m.nx} x {m.ny} gain matrix")
+    if any(m.d):
+        raise WorkbenchError("observer: a gain matrix needs a model without dead-time shift (d=0)")
+    return "gain", L.reshape(m.nx, m.ny)
+
+
+class _Layout:
+    """Slices of the loop state ``z = [x_p; X(k|k-1) or X_m(k); u(k-1); buffers]``."""
+
+    def __init__(self, problem: ParametricProblem, plant: TruePlant) -> None:
+        m = problem.model
+        sizes = [("xp", plant.n), ("X", m.nx), ("up", m.nu), ("buf", int(sum(m.d)))]
+        self.slices, o = {}, 0
+        for name, s in sizes:
+            self.slices[name] = slice(o, o + s)
+            o += s
+        self.size = o
+        self.d = list(m.d)
+
+    def __getitem__(self, name: str) -> slice:
+        return self.slices[name]
+
+
+def _estimate(problem, mode, L, lay, z, y, mtimes, cat):
+    """``(X(k), base, buffers_next)``; the next prior is ``Phi base + theta du(k)``.
+
+    Works on numpy and CasADi operands alike (``mtimes``, ``cat``).
+    """
+    m = problem.model
+    prior = z[lay["X"]]                        # X(k|k-1), or the open-loop model X_m(k)
+    if mode == "gain":
+        X = prior + mtimes(L, y - mtimes(m.H, prior))
+        return X, X, z[lay["buf"]]
+    ym = mtimes(m.H, prior)                    # model output at k
+    buf = z[lay["buf"]]
+    yhat, new, o = [], [], 0
+    for i, di in enumerate(lay.d):
+        if di == 0:
+            yhat.append(ym[i])
+            continue
+        b = buf[o:o + di]
+        yhat.append(b[di - 1])               # H_i X_m(k - d_i)
+        new += [ym[i]] + [b[j] for j in range(di - 1)]
+        o += di
+    X = prior if mode == "none" else prior + mtimes(L, y - cat(yhat))
+    return X, prior, cat(new) if new else buf
+
+
+def step_function(problem: ParametricProblem, plant: TruePlant | None = None,
+                  observer="dmc") -> ca.Function:
+    """One closed-loop step ``(z, [Y_sp(k); w(k)]) -> (z_next, out)``.
 
     ``out = [X(k); y(k); u(k); du(k); status_code; margins]``.
     """
-    m = problem.model
-    nx, nu = problem.nx, problem.nu
-    z = ca.MX.sym("z", nx + nu)
-    ysp = ca.MX.sym("ysp", problem.ny)
-    X, up = z[:nx], z[nx:]
-    p = ca.vertcat(X, up, ca.mtimes(ca.DM(_rep(problem)), ysp))
+    plant = true_plant(problem) if plant is None else plant
+    mode, L = _observer(problem, observer)
+    lay = _Layout(problem, plant)
+    nP, ny = problem.nP, problem.ny
+
+    def mt(A, x):
+        return ca.mtimes(ca.DM(A), x)
+
+    def cat(parts):
+        return ca.vertcat(*parts)
+
+    z = ca.MX.sym("z", lay.size)
+    ext = ca.MX.sym("ext", nP + ny)
+    Ysp, w = ext[:nP], ext[nP:]
+    xp, up = z[lay["xp"]], z[lay["up"]]
+    y = mt(plant.C, xp) + w
+    X, base, buf = _estimate(problem, mode, L, lay, z, y, mt, cat)
+    p = ca.vertcat(X, up, Ysp)
     x, code = problem.solve_sym(p)
     dU = x[:problem.nM]
-    du = ca.mtimes(ca.DM(problem.C), dU)
+    du = mt(problem.C, dU)
     u = up + du
-    Xn = ca.mtimes(ca.DM(m.Phi), X) + ca.mtimes(ca.DM(m.theta), du)
-    y = ca.mtimes(ca.DM(m.H), X)
-    margins = ca.mtimes(ca.DM(problem.G), dU) - problem.b_sym(p)
+    xp_next = mt(plant.A, xp) + mt(plant.B, du if plant.input == "du" else u)
+    margins = mt(problem.G, dU) - problem.b_sym(p)
+    m = problem.model
+    z_next = ca.vertcat(xp_next, mt(m.Phi, base) + mt(m.theta, du), u, buf)
     out = ca.vertcat(X, y, u, du, code, margins)
-    return ca.Function("mpc_step", [z, ysp], [ca.vertcat(Xn, u), out], ["z", "ysp"],
-                       ["z_next", "out"])
+    return ca.Function("mpc_step", [z, ext], [z_next, out], ["z", "ext"], ["z_next", "out"])
 
 
-def compile_loop(problem: ParametricProblem, steps: int) -> ca.Function:
+def compile_loop(problem: ParametricProblem, steps: int, plant: TruePlant | None = None,
+                 observer="dmc") -> ca.Function:
     """``mapaccum`` of :func:`step_function` over ``steps`` (cached on the problem)."""
+    plant = true_plant(problem) if plant is None else plant
     cache = problem.__dict__.setdefault("_loops", {})
-    if steps not in cache:
-        cache[steps] = step_function(problem).mapaccum("mpc_loop", steps)
-    return cache[steps]
+    okey = observer if isinstance(observer, str) else np.asarray(observer, float).tobytes()
+    key = (steps, plant.A.tobytes(), plant.B.tobytes(), plant.C.tobytes(), plant.input, okey)
+    if key not in cache:
+        cache[key] = step_function(problem, plant, observer).mapaccum("mpc_loop", steps)
+    return cache[key]
 
 
-def _unpack(problem, out: np.ndarray, ysp: np.ndarray, steps: int) -> ConstrainedResult:
+def _setpoints(problem: ParametricProblem, ysp: np.ndarray, preview: bool) -> np.ndarray:
+    """``(steps, nP)``: the horizon setpoint vector used at each step."""
+    steps = ysp.shape[0]
+    cols = []
+    for i, Pi in enumerate(problem.spec.P):
+        if preview:
+            idx = np.minimum(np.arange(steps)[:, None] + np.arange(1, Pi + 1)[None, :], steps - 1)
+            cols.append(ysp[idx, i])
+        else:
+            cols.append(np.repeat(ysp[:, i:i + 1], Pi, axis=1))
+    return np.hstack(cols)
+
+
+def _unpack(problem, out: np.ndarray, ysp, w, steps: int, times, timing) -> ConstrainedResult:
     nx, ny, nu = problem.nx, problem.ny, problem.nu
     i = 0
     parts = []
-    for w in (nx, ny, nu, nu, 1):
-        parts.append(out[i:i + w].T)
-        i += w
+    for width in (nx, ny, nu, nu, 1):
+        parts.append(out[i:i + width].T)
+        i += width
     Xs, y, u, du, code = parts
-    margins = out[i:].T
     Ts = problem.model.Ts if problem.model.Ts else 1.0
     status = np.array([STATUSES[int(c)] for c in np.rint(code[:, 0])])
     return ConstrainedResult(
         t=np.arange(steps) * Ts, y=y, u=u, du=du, ysp=ysp, X=Xs, status=status,
-        margins=margins, row_labels=list(problem.row_labels),
+        margins=out[i:].T, row_labels=list(problem.row_labels), w=w,
+        solve_time_s=np.asarray(times, dtype=float), timing=timing,
     )
+
+
+def _initial(problem, plant: TruePlant, lay: _Layout, x0, u0) -> np.ndarray:
+    z = np.zeros(lay.size)
+    nx, nu = problem.nx, problem.nu
+    if x0 is not None:
+        X0 = np.asarray(x0, dtype=float).ravel()
+        if X0.size != nx or not np.all(np.isfinite(X0)):
+            raise WorkbenchError(f"x0: expected {nx} finite states, got {X0.size}")
+        if plant.input != "du" or any(problem.model.d):
+            raise WorkbenchError("x0: an initial state needs the default plant (the dual "
+                                 "model, d = 0): a real plant starts from rest")
+        z[lay["xp"]] = X0
+        z[lay["X"]] = X0
+    if u0 is not None:
+        U0 = np.asarray(u0, dtype=float).ravel()
+        if U0.size != nu or not np.all(np.isfinite(U0)):
+            raise WorkbenchError(f"u0: expected {nu} finite inputs, got {U0.size}")
+        z[lay["up"]] = U0
+    return z
 
 
 def closed_loop(
@@ -122,24 +370,38 @@ def closed_loop(
     steps: int,
     *,
     setpoint=1.0,
+    disturbance=0.0,
+    plant=None,
+    gain: float = 0.0,
+    delay: int = 0,
+    observer="dmc",
+    preview: bool = False,
     method: str = "compiled",
     x0=None,
     u0=None,
     stepper=None,
 ) -> ConstrainedResult:
-    """Simulate the constrained MPC loop against the exact model.
+    """Simulate the constrained MPC loop (module docstring).
 
     Parameters
     ----------
     problem : MPCQP or MPCLP
     steps : int
-    setpoint : scalar, list per step or array (steps, ny)
-        See :func:`workbench.simulate.sequence`.
+    setpoint, disturbance : scalar, list per step or array (steps, ny)
+        See :func:`workbench.simulate.sequence`; ``disturbance`` is an
+        unmeasured additive output disturbance ``w(k)``.
+    plant : Plant, optional
+        True plant (default: the controller's dual model).
+    gain, delay : float, int
+        Mismatch ``Delta k`` and ``Delta d`` (:func:`true_plant`).
+    observer : {"dmc", "none"} or ndarray (nx, ny)
+    preview : bool
+        Use the future setpoints over the horizon (default: the current one).
     method : {"compiled", "python"}
-        One CasADi ``mapaccum`` function, or a per-step Python loop over the
-        same solver object.
+        One CasADi ``mapaccum`` function, or a per-step Python loop.
     x0, u0 : array_like, optional
-        Initial state ``X(0)`` and past input ``u(-1)`` (default zero: at rest).
+        Initial state (default plant only; the estimate starts there too) and
+        past input ``u(-1)`` (default zero: at rest).
     stepper : object with ``solve_p(p) -> StepSolution``, optional
         Per-step solver for ``method="python"`` (default ``problem`` itself;
         e.g. a :class:`~workbench.problems.crosscheck.CvxProblem`).
@@ -148,28 +410,40 @@ def closed_loop(
         raise WorkbenchError(f"steps: expected a positive integer, got {steps!r}")
     if method not in ("compiled", "python"):
         raise WorkbenchError(f"method: expected 'compiled' or 'python', got {method!r}")
-    nx, nu, ny = problem.nx, problem.nu, problem.ny
+    steps = int(steps)
+    ny = problem.ny
     ysp = sequence(setpoint, steps, ny, "setpoint")
-    X = np.zeros(nx) if x0 is None else np.asarray(x0, dtype=float).ravel()
-    up = np.zeros(nu) if u0 is None else np.asarray(u0, dtype=float).ravel()
-    if X.size != nx:
-        raise WorkbenchError(f"x0: expected {nx} states, got {X.size}")
-    if up.size != nu:
-        raise WorkbenchError(f"u0: expected {nu} inputs, got {up.size}")
+    w = sequence(disturbance, steps, ny, "disturbance")
+    truth = true_plant(problem, plant, gain, delay)
+    mode, L = _observer(problem, observer)
+    lay = _Layout(problem, truth)
+    z = _initial(problem, truth, lay, x0, u0)
+    Ysp = _setpoints(problem, ysp, bool(preview))
+    ext = np.hstack([Ysp, w])
     if method == "compiled":
-        loop = compile_loop(problem, int(steps))
-        _, out = loop(np.concatenate([X, up]), ysp.T)
-        return _unpack(problem, np.array(out, dtype=float), ysp, steps)
-    m = problem.model
-    rep = _rep(problem)
+        loop = compile_loop(problem, steps, truth, observer)
+        t0 = time.perf_counter()
+        _, out = loop(z, ext.T)
+        wall = time.perf_counter() - t0
+        return _unpack(problem, np.array(out, dtype=float), ysp, w, steps,
+                       np.full(steps, wall / steps), "amortized")
     stepper = problem if stepper is None else stepper
-    cols = []
+
+    def cat(parts):
+        return np.array([float(v) for v in parts])
+
+    cols, times = [], []
     for k in range(steps):
-        p = np.concatenate([X, up, rep @ ysp[k]])
+        xp, up = z[lay["xp"]], z[lay["up"]]
+        y = truth.C @ xp + w[k]
+        X, base, buf = _estimate(problem, mode, L, lay, z, y, np.dot, cat)
+        p = np.concatenate([X, up, Ysp[k]])
+        t0 = time.perf_counter()
         sol = stepper.solve_p(p)
+        times.append(time.perf_counter() - t0)
         u = up + sol.du
-        cols.append(np.concatenate([X, m.H @ X, u, sol.du, [STATUSES.index(sol.status)],
-                                    sol.margins]))
-        X = m.Phi @ X + m.theta @ sol.du
-        up = u
-    return _unpack(problem, np.array(cols).T, ysp, steps)
+        cols.append(np.concatenate([X, y, u, sol.du, [STATUSES.index(sol.status)], sol.margins]))
+        xp_next = truth.A @ xp + truth.B @ (sol.du if truth.input == "du" else u)
+        Xn = problem.model.Phi @ base + problem.model.theta @ sol.du
+        z = np.concatenate([xp_next, Xn, u, np.asarray(buf, dtype=float)])
+    return _unpack(problem, np.array(cols).T, ysp, w, steps, times, "per-step")
