@@ -63,7 +63,7 @@ KC_PRINTED = ["0", "0.0004", "0", "0", "0.0194", "0.0597", "0.1141", "0.1752", "
 EXAMPLE_POLE = "0.7851+0.2091j"
 
 #: Parameter spaces of the critical-region LPs (workbench.analysis.constrained.SPACES).
-REGION_SPACES = ("free", "controllable", "reachable")
+REGION_SPACES = {"free": "x_free", "controllable": "controllable", "reachable": "reachable"}
 REGION_SETPOINT = "constant"
 REGION_BOX = 1e3
 
@@ -71,6 +71,8 @@ FIG7_1_PLANT = plants.tf([1.0], [1.0, 1.0], delay=0.06, Ts=0.1)
 FIG7_1 = dict(n=5, P=5, M=1, lam=0.0)
 FIG7_1_UNCONSTRAINED = "0.6430"
 FIG7_1_Y1 = "1.4292"
+#: The printed discrete model G(q^-1) = (0.03921 q^-1 + 0.056 q^-2) / (1 - 0.9048 q^-1).
+FIG7_1_DISCRETE = {"b1": "0.03921", "b2": "0.056", "a1": "-0.9048"}
 
 
 def run(study) -> None:
@@ -183,7 +185,7 @@ def _enumeration(study, ctrl, cons, params) -> None:
               quantity="3^14 - 1 sign-consistent subsets (each equation off / low / high)")
     study.new("ch7.enum.subsets_one_sided_raw", en.subsets_one_sided_raw, params=params,
               quantity="2^28 - 1 subsets of the 28 one-sided rows")
-    study.new("ch7.enum.full_rank_two_sided", en.full_rank_two_sided, params=params,
+    study.new("ch7.enum.full_rank", en.full_rank_two_sided, params=params,
               quantity="two-sided subsets of <= M linearly independent rows",
               note=f"of {cs.n_subsets_at_most(en.n_equations, en.max_rows)} with <= M rows")
     study.new("ch7.enum.full_rank_one_sided", en.full_rank_one_sided, params=params,
@@ -207,21 +209,21 @@ def _enumeration(study, ctrl, cons, params) -> None:
 def _regions(study, ctrl, cons, en, params) -> None:
     sets = cs.one_sided_sets(en)
     ex = tuple(cons.rows([_eq(cons, i) for i in GA_PRED], GA_SIDES))
-    for space in REGION_SPACES:
+    for space, name in REGION_SPACES.items():
         regs = cs.realizable_sets(ctrl, cons, [a for a, _ in sets], space=space,
                                   setpoint=REGION_SETPOINT, box=REGION_BOX)
         p = {**params, "space": space, "setpoint": REGION_SETPOINT, "box": REGION_BOX}
         ok = [r.realizable for r in regs]
-        study.new(f"ch7.enum.realizable_{space}", int(sum(ok)), params=p,
+        study.new(f"ch7.enum.realizable.{name}", int(sum(ok)), params=p,
                   quantity="one-sided full-rank sets with a non-empty critical region (LP)",
                   note=f"of {len(regs)}; strict complementarity margin > 1e-7")
         for what in ("stable", "marginal", "unstable"):
             n = sum(1 for (_, k), o in zip(sets, ok, strict=True)
                     if o and en.verdicts[k] == what)
-            study.new(f"ch7.enum.realizable_{space}.{what}", n, params=p,
+            study.new(f"ch7.enum.realizable.{name}.{what}", n, params=p,
                       quantity=f"realizable one-sided sets that are {what} ([X; u(k-1)])")
         reg = next(r for r in regs if r.active == ex)
-        study.new(f"ch7.example.realizable_{space}", bool(reg.realizable), params=p,
+        study.new(f"ch7.example.realizable.{name}", bool(reg.realizable), params=p,
                   quantity="the worked active set has a non-empty critical region",
                   note=f"LP margin {reg.margin:.4g}")
 
@@ -231,8 +233,9 @@ def _fig7_1(study) -> None:
     model = DualModel.exact(FIG7_1_PLANT, c["n"])
     ctrl = design.unconstrained(model, c["P"], c["M"], c["lam"])
     params = dict(c)
+    _fig7_1_discrete(study, params)
     pr = closed_loop_poles(model, ctrl.K)
-    study.compare("ch7.fig7_1.set0.rho", FIG7_1_UNCONSTRAINED, pr.spectral_radius,
+    study.compare("ch7.siso.unconstrained", FIG7_1_UNCONSTRAINED, pr.spectral_radius,
                   quantity="unconstrained spectral radius (exact)", params=params,
                   note=f"naive {pr.spectral_radius_naive:.4f}")
     cons = cs.constraint_rows(ctrl, du=(-1.0, 1.0), u=(-1.0, 1.0), y=(-1.0, 1.0))
@@ -241,12 +244,16 @@ def _fig7_1(study) -> None:
         loop = cs.closed_loop(ctrl, cs.kkt_law(ctrl, cons, cons.rows([e], "hi")))
         rho.append(loop.rho)
         rho_x.append(loop.rho_x_only)
-        id_ = f"ch7.fig7_1.set{e + 1}.rho"
+        id_ = f"ch7.siso.rho.{_siso_name(label)}"
         note = (f"active {label}; {loop.verdict}; X-only loop rho {loop.rho_x_only:.4f} "
                 f"({loop.verdict_x_only}); naive {loop.rho_naive:.4f}")
         if label == "y1(k+1)":
+            S = FIG7_1_PLANT.step(2, FIG7_1_PLANT.Ts)
+            zero = (S[1] - S[0] - np.exp(-FIG7_1_PLANT.Ts) * S[0]) / S[0]   # b2 / b1
             study.compare(id_, FIG7_1_Y1, loop.rho, quantity="spectral radius, y(k+1) active",
-                          params=params, note=note)
+                          params=params,
+                          note=note + f"; equals |b2/b1| = {zero:.5f}, the sampled zero of "
+                          "the fractional delay: y(k+1) active inverts the plant")
         else:
             study.new(id_, loop.rho, quantity=f"spectral radius, {label} active",
                       params=params, note=note)
@@ -262,3 +269,20 @@ def _fig7_1(study) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     study.figure("fig7_1", fig)
+
+
+def _siso_name(label: str) -> str:
+    """``du1(k+0)`` -> ``du``, ``u1(k+0)`` -> ``u``, ``y1(k+3)`` -> ``y3`` (M = 1, SISO)."""
+    kind = label.split("1(", 1)[0]
+    return kind if kind in ("du", "u") else f"y{label.split('k+', 1)[1].rstrip(')')}"
+
+
+def _fig7_1_discrete(study, params) -> None:
+    """The printed ZOH model of e^(-0.06 s)/(s+1) at Ts = 0.1 (fractional delay)."""
+    S = FIG7_1_PLANT.step(3, FIG7_1_PLANT.Ts)
+    a1 = -float(np.exp(-FIG7_1_PLANT.Ts))                  # the plant pole, exactly
+    b1 = S[0]
+    b2 = S[1] - S[0] + a1 * S[0]                               # S2 = b1 + b2 - a1 S1
+    for key, val in (("b1", b1), ("b2", b2), ("a1", a1)):
+        study.compare(f"ch7.siso.model.{key}", FIG7_1_DISCRETE[key], val, params=params,
+                      quantity=f"{key} of G(q^-1) (exact ZOH step data, fractional delay)")

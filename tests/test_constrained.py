@@ -153,12 +153,12 @@ def test_enumeration_counts_brute_force():
             eqs = {r // 2 for r in rows}
             if len(eqs) == s:
                 consistent += 1
-            if s <= M and np.linalg.matrix_rank(cons.G[list(rows)]) == s:
+            if s <= M and np.linalg.matrix_rank(cons.G[list(rows)], tol=1e-9) == s:
                 full_one += 1
                 counts[cs.closed_loop(ctrl, cs.kkt_law(ctrl, cons, rows)).verdict] += 1
     full_two = sum(
         1 for s in range(1, M + 1) for e in itertools.combinations(range(ne), s)
-        if np.linalg.matrix_rank(cons.D[list(e)]) == s
+        if np.linalg.matrix_rank(cons.D[list(e)], tol=1e-9) == s
     )
     assert en.subsets_one_sided == consistent == 3**ne - 1
     assert en.full_rank_one_sided == full_one
@@ -174,7 +174,7 @@ def test_study_runs(monkeypatch):
     from studies import ch7_constrained as mod
     from workbench.report.records import Study
 
-    monkeypatch.setattr(mod, "REGION_SPACES", ("reachable",))
+    monkeypatch.setattr(mod, "REGION_SPACES", {"reachable": "reachable"})
     st = Study(mod.ID, mod.TITLE, mod.SOURCE)
     mod.run(st)
     assert st.item("ch7.unconstrained.pole").status == "match"
@@ -182,7 +182,11 @@ def test_study_runs(monkeypatch):
     assert st.item("ch7.enum.subsets_two_sided").status == "match"
     assert st.item("ch7.check.eq7_9").status == "qualitative-pass"
     assert "figures/fig7_1.png" in st.figures
-    assert st.item("ch7.example.realizable_reachable").computed is False
+    assert st.item("ch7.example.realizable.reachable").computed is False
+    assert st.item("ch7.siso.rho.y1").status in ("match", "close")
+    assert st.item("ch7.siso.model.b2").status == "match"
+    assert st.item("ch7.siso.rho.y1").computed > 1.0        # y(k+1) active: unstable
+    assert st.item("ch7.siso.rho.u").computed < 1.0         # input active: open loop
 
 
 def test_critical_region_point_is_qp_optimum():
@@ -227,3 +231,33 @@ def test_regions_by_parameter_space(third):
     reg = next(r for r in regs if r.realizable)
     X, u, _ = reg.point
     assert abs(w @ X - g * u[0]) < 1e-8 * max(1.0, np.abs(X).max())
+
+
+def test_batched_regions_equal_one_lp_per_set_with_scipy():
+    """The mapped CasADi/HiGHS LPs give the margins of an independent scipy linprog per set."""
+    from scipy.optimize import linprog
+
+    model = DualModel.exact(plants.tf([1.0], [2.0, 1.0], Ts=1.0), 3)
+    ctrl = design.unconstrained(model, 3, 2, 0.1)
+    cons = cs.constraint_rows(ctrl, **BOUNDS)
+    en = cs.enumerate_active_sets(ctrl, cons)
+    sets = [a for a, _ in cs.one_sided_sets(en)]
+    regs = cs.realizable_sets(ctrl, cons, sets, space="free", box=50.0)
+    basis = cs._parameter_basis(ctrl, "free", "constant", 1e-10)
+    for act, reg in zip(sets, regs, strict=True):
+        R, r0 = cs._region_lps(ctrl, cons, np.array([act]), basis)
+        na = R.shape[2]
+        res = linprog(np.r_[np.zeros(na), -1.0], A_ub=np.hstack([-R[0], np.ones((R.shape[1], 1))]),
+                      b_ub=r0[0], bounds=[(-50.0, 50.0)] * na + [(None, 1.0)], method="highs")
+        assert res.status == 0
+        assert -res.fun == pytest.approx(reg.margin, abs=1e-7)
+
+
+def test_independence_tolerance_is_explicit():
+    model = DualModel.exact(plants.tf([1.0], [2.0, 1.0], Ts=1.0), 3)
+    ctrl = design.unconstrained(model, 3, 2, 0.1)
+    cons = cs.constraint_rows(ctrl, **BOUNDS)
+    assert cs.independence_tol(cons) == pytest.approx(cs.RANK_RTOL * np.linalg.norm(cons.D, 2))
+    # with an absurd tolerance nothing is independent; with a tiny one the count is stable
+    assert cs.full_rank_subsets(cons.D, 2, tol=1e6) == []
+    assert cs.full_rank_subsets(cons.D, 2, tol=1e-14) == cs.full_rank_subsets(cons.D, 2)

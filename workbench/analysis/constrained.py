@@ -51,6 +51,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
 
+import casadi as ca
 import numpy as np
 import scipy.linalg
 
@@ -83,6 +84,8 @@ __all__ = [
     "realizable_sets",
     "one_sided_sets",
     "SPACES",
+    "RANK_RTOL",
+    "independence_tol",
 ]
 
 
@@ -268,36 +271,88 @@ def _active(cons: ConstraintSet, active) -> tuple[int, ...]:
     return act
 
 
+RANK_RTOL = 1e-10
+"""Rows are independent when the smallest singular value of ``G_a`` exceeds
+``RANK_RTOL * ||D||_2`` (``D``: all constraint directions of the set); stated,
+not numpy's default ``max(shape) * eps * sigma_max`` of each subset."""
+
+
+def independence_tol(cons: ConstraintSet, rtol: float = RANK_RTOL) -> float:
+    """Absolute singular-value threshold for row independence (:data:`RANK_RTOL`)."""
+    return float(rtol * np.linalg.norm(cons.D, 2))
+
+
+@dataclass(frozen=True, eq=False)
+class _LawStack:
+    """``N`` KKT laws of equal active-set size ``m`` (arrays with a leading ``N`` axis)."""
+
+    acts: np.ndarray      # (N, m) row indices
+    Fx: np.ndarray        # (N, nM, nx)
+    Fu: np.ndarray        # (N, nM, nu)
+    Fr: np.ndarray        # (N, nM, nP)
+    f0: np.ndarray        # (N, nM)
+    Lx: np.ndarray        # (N, m, nx)
+    Lu: np.ndarray        # (N, m, nu)
+    Lr: np.ndarray        # (N, m, nP)
+    l0: np.ndarray        # (N, m)
+
+
+def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
+               tol: float | None = None) -> _LawStack:
+    """KKT system of the module docstring for ``N`` active sets of one size at once.
+
+    ``acts`` is an ``(N, m)`` integer array.  Raises :class:`WorkbenchError`
+    naming the first set whose rows are dependent (:func:`independence_tol`).
+    """
+    sg, lam = _weights(ctrl)
+    A, Pp = ctrl.A, ctrl.Phi_p
+    nP, nM = A.shape
+    nx, nu = ctrl.model.nx, ctrl.model.nu
+    acts = np.asarray(acts, dtype=int).reshape(len(acts), -1)
+    N, m = acts.shape
+    Ga = cons.G[acts]                                      # (N, m, nM)
+    if m:
+        sv = np.linalg.svd(Ga, compute_uv=False)[:, -1]
+        bad = np.flatnonzero(sv <= (independence_tol(cons) if tol is None else tol))
+        if bad.size:
+            act = tuple(int(i) for i in acts[bad[0]])
+            raise WorkbenchError(f"active: rows {act} are linearly dependent (rank < {m})")
+    Aw = sg[:, None] * A
+    Hm = Aw.T @ Aw + np.diag(lam)
+    K = np.zeros((N, nM + m, nM + m))
+    K[:, :nM, :nM] = Hm
+    K[:, :nM, nM:] = np.swapaxes(Ga, 1, 2)
+    K[:, nM:, :nM] = Ga
+    AtW = A.T * (sg**2)[None, :]
+    # right-hand sides as columns: X (nx), u_prev (nu), Ysp (nP), constant (1)
+    top = np.hstack([-AtW @ Pp, np.zeros((nM, nu)), AtW, np.zeros((nM, 1))])
+    rhs = np.zeros((N, nM + m, nx + nu + nP + 1))
+    rhs[:, :nM] = top
+    rhs[:, nM:, :nx] = cons.Bx[acts]
+    rhs[:, nM:, nx:nx + nu] = cons.Bu[acts]
+    rhs[:, nM:, -1] = cons.b0[acts]
+    sol = np.linalg.solve(K, rhs)
+    i1, i2, i3 = nx, nx + nu, nx + nu + nP
+    return _LawStack(
+        acts=acts, Fx=-sol[:, :nM, :i1], Fu=-sol[:, :nM, i1:i2], Fr=sol[:, :nM, i2:i3],
+        f0=sol[:, :nM, -1], Lx=-sol[:, nM:, :i1], Lu=-sol[:, nM:, i1:i2],
+        Lr=sol[:, nM:, i2:i3], l0=sol[:, nM:, -1],
+    )
+
+
 def kkt_law(ctrl: UnconstrainedMPC, cons: ConstraintSet, active: Sequence[int]) -> ConstrainedLaw:
     """Constrained law of one active set from the KKT system (module docstring).
 
     Raises :class:`WorkbenchError` when ``G_a`` has no full row rank (then the
     KKT matrix is singular and the set cannot be active as a set of independent
-    constraints).
+    constraints; tolerance :func:`independence_tol`).
     """
     act = _active(cons, active)
-    sg, lam = _weights(ctrl)
-    A, Pp = ctrl.A, ctrl.Phi_p
-    nP, nM = A.shape
-    nx, nu = ctrl.model.nx, ctrl.model.nu
-    C = first_move_selector(ctrl.M, nu)
-    Ga = cons.G[list(act)]
-    m = Ga.shape[0]
-    if m and np.linalg.matrix_rank(Ga) < m:
-        raise WorkbenchError(f"active: rows {act} are linearly dependent (rank < {m})")
-    Aw = sg[:, None] * A
-    Hm = Aw.T @ Aw + np.diag(lam)
-    K = np.block([[Hm, Ga.T], [Ga, np.zeros((m, m))]])
-    AtW = A.T * (sg**2)[None, :]
-    # right-hand sides as columns: X (nx), u_prev (nu), Ysp (nP), constant (1)
-    top = np.hstack([-AtW @ Pp, np.zeros((nM, nu)), AtW, np.zeros((nM, 1))])
-    bot = np.hstack([cons.Bx[list(act)], cons.Bu[list(act)], np.zeros((m, nP)),
-                     cons.b0[list(act)][:, None]])
-    sol = np.linalg.solve(K, np.vstack([top, bot]))
-    s_x, s_u, s_r, s_0 = np.split(sol, [nx, nx + nu, nx + nu + nP], axis=1)
+    st = _kkt_stack(ctrl, cons, np.array([act], dtype=int).reshape(1, len(act)))
+    C = first_move_selector(ctrl.M, ctrl.model.nu)
     return ConstrainedLaw(
-        active=act, Fx=-s_x[:nM], Fu=-s_u[:nM], Fr=s_r[:nM], f0=s_0[:nM, 0], C=C,
-        Lx=-s_x[nM:], Lu=-s_u[nM:], Lr=s_r[nM:], l0=s_0[nM:, 0],
+        active=act, Fx=st.Fx[0], Fu=st.Fu[0], Fr=st.Fr[0], f0=st.f0[0], C=C,
+        Lx=st.Lx[0], Lu=st.Lu[0], Lr=st.Lr[0], l0=st.l0[0],
     )
 
 
@@ -572,28 +627,48 @@ class Enumeration:
 
 
 def full_rank_subsets(D: np.ndarray, max_rows: int, tol: float | None = None) -> list:
-    """All subsets (size 1..max_rows) of the rows of ``D`` with full row rank (vectorised)."""
+    """All subsets (size 1..max_rows) of the rows of ``D`` with full row rank (vectorised).
+
+    A subset is full rank when its smallest singular value exceeds ``tol``
+    (default ``RANK_RTOL * ||D||_2``, :data:`RANK_RTOL`).
+    """
     D = np.asarray(D, float)
+    tol = RANK_RTOL * np.linalg.norm(D, 2) if tol is None else float(tol)
     out = []
     for s in range(1, min(max_rows, D.shape[0], D.shape[1]) + 1):
         combos = np.array(list(itertools.combinations(range(D.shape[0]), s)), dtype=int)
         if not combos.size:
             continue
-        ranks = np.linalg.matrix_rank(D[combos], tol=tol)
-        out.extend(tuple(int(i) for i in c) for c in combos[ranks == s])
+        smin = np.linalg.svd(D[combos], compute_uv=False)[:, -1]
+        out.extend(tuple(int(i) for i in c) for c in combos[smin > tol])
     return out
 
 
+def _by_size(sets: Sequence[Sequence[int]]) -> dict[int, list[int]]:
+    """Positions of ``sets`` grouped by set size (for the batched KKT solves)."""
+    groups: dict[int, list[int]] = {}
+    for k, a in enumerate(sets):
+        groups.setdefault(len(a), []).append(k)
+    return groups
+
+
 def _chunk_rho(chunk, ctrl, cons, st, marginal_tol):
-    res = []
-    for eqs in chunk:
-        law = kkt_law(ctrl, cons, cons.rows(eqs, "hi"))
-        Acl = _augmented(ctrl, st, law.Kx, law.Ku)
-        Ax = ctrl.model.Phi - ctrl.model.theta @ law.Kx
-        r = _rho(np.linalg.eigvals(st.Qa.T @ Acl @ st.Qa))
-        rx = max(_rho(np.linalg.eigvals(st.Qx.T @ Ax @ st.Qx)), _rho(st.fixed_x))
-        res.append((r, rx))
-    return res
+    """Exact spectral radii ``(rho, rho_x_only)`` of the "hi" law of every equation subset."""
+    C = first_move_selector(ctrl.M, ctrl.model.nu)
+    model = ctrl.model
+    out = [None] * len(chunk)
+    for m, idx in _by_size(chunk).items():
+        acts = np.array([[2 * e + 1 for e in chunk[k]] for k in idx], dtype=int).reshape(-1, m)
+        laws = _kkt_stack(ctrl, cons, acts)
+        Kx, Ku = C @ laws.Fx, C @ laws.Fu
+        Acl = st.Phi_a - st.B_a @ np.concatenate([Kx, Ku], axis=2)
+        r = np.abs(np.linalg.eigvals(st.Qa.T @ Acl @ st.Qa)).max(axis=1)
+        Ax = model.Phi - model.theta @ Kx
+        rx = np.abs(np.linalg.eigvals(st.Qx.T @ Ax @ st.Qx)).max(axis=1)
+        rx = np.maximum(rx, _rho(st.fixed_x))
+        for j, k in enumerate(idx):
+            out[k] = (float(r[j]), float(rx[j]))
+    return out
 
 
 def enumerate_active_sets(
@@ -605,12 +680,20 @@ def enumerate_active_sets(
     rank_tol: float | None = None,
     executor: str = "serial",
     jobs: int | None = None,
-    chunk: int = 256,
+    chunk: int = 4096,
 ) -> Enumeration:
-    """Enumerate the active sets of ``cons`` and classify every feasible structure."""
+    """Enumerate the active sets of ``cons`` and classify every feasible structure.
+
+    Subsets of more than ``sum(M)`` rows are pruned before any algebra (they
+    cannot be independent); the rest are rank-tested in one batched SVD per
+    size (``rank_tol``, default :func:`independence_tol`), their KKT laws solved and
+    their closed loops' exact spectra computed in batched numpy calls; chunks
+    of ``chunk`` subsets go through :func:`workbench.parallel.map_tasks`.
+    """
     ne = cons.n_equations
+    _rank_tol = rank_tol  # the argument (None: RANK_RTOL * ||D||_2)
     max_rows = ctrl.A.shape[1]
-    eqs = full_rank_subsets(cons.D, max_rows, rank_tol)
+    eqs = full_rank_subsets(cons.D, max_rows, _rank_tol)
     st = _structure(ctrl, tol)
     chunks = [eqs[i:i + chunk] for i in range(0, len(eqs), chunk)]
     fn = partial(_chunk_rho, ctrl=ctrl, cons=cons, st=st, marginal_tol=marginal_tol)
@@ -681,10 +764,99 @@ def _parameter_basis(ctrl: UnconstrainedMPC, space: str, setpoint: str, tol: flo
     return scipy.linalg.block_diag(Bz, Br)
 
 
+def _region_lps(ctrl, cons, acts: np.ndarray, basis: np.ndarray):
+    """LP data ``(R, r0)`` for ``N`` one-sided sets of one size: rows ``R a + r0 >= t``.
+
+    Rows are the active multipliers (``mu = -L_x X - L_u u + L_r Y_sp + l_0``)
+    and the inactive slacks (``b0 + B_x X + B_u u - G dU``), ``n_rows`` in all.
+    """
+    laws = _kkt_stack(ctrl, cons, acts)
+    N, m = acts.shape
+    nx, nu = ctrl.model.nx, ctrl.model.nu
+    Dp = np.concatenate([-laws.Fx, -laws.Fu, laws.Fr], axis=2)        # dU = Dp p + f0
+    Mp = np.concatenate([-laws.Lx, -laws.Lu, laws.Lr], axis=2)
+    mask = np.ones((N, cons.n_rows), dtype=bool)
+    np.put_along_axis(mask, acts, False, axis=1)
+    inact = np.nonzero(mask)[1].reshape(N, cons.n_rows - m)
+    Bfix = np.hstack([cons.Bx, cons.Bu, np.zeros((cons.n_rows, Dp.shape[2] - nx - nu))])
+    Gi = cons.G[inact]                                                 # (N, r, nM)
+    Sp = Bfix[inact] - Gi @ Dp
+    s0 = cons.b0[inact] - np.einsum("nrm,nm->nr", Gi, laws.f0)
+    R = np.concatenate([Mp, Sp], axis=1) @ basis
+    return R, np.concatenate([laws.l0, s0], axis=1)
+
+
+def _lp_solver(rows: int, na: int):
+    """CasADi ``conic`` HiGHS LP object for ``max t  s.t.  R a + r0 >= t`` (cached)."""
+    key = (rows, na)
+    if key not in _LP_CACHE:
+        _LP_CACHE[key] = ca.conic("critical_region", "highs",
+                                  {"a": ca.Sparsity.dense(rows, na + 1)},
+                                  {"highs": {"output_flag": False}, "error_on_fail": False})
+    return _LP_CACHE[key]
+
+
+_LP_CACHE: dict = {}
+
+
+def _solve_regions(R: np.ndarray, r0: np.ndarray, box: float, t_cap: float):
+    """Solve the ``N`` LPs in one mapped CasADi call; ``(t, a)`` (``t = -inf``: failed).
+
+    Variables ``[a; t]`` with ``|a_i| <= box``, ``t <= t_cap``, ``t`` free below:
+    every LP is feasible and bounded, so any non-optimal return is a solver
+    failure, detected from the residuals of the returned point.
+    """
+    N, rows, na = R.shape
+    if N == 0:
+        return np.zeros(0), np.zeros((0, na))
+    A = np.concatenate([-R, np.ones((N, rows, 1))], axis=2)           # -R a + t <= r0
+    g = np.r_[np.zeros(na), -1.0]
+    lbx, ubx = np.r_[np.full(na, -box), -1e20], np.r_[np.full(na, box), t_cap]
+    F = _lp_solver(rows, na).map(N)
+    sol = F(g=np.tile(g[:, None], (1, N)), a=np.hstack(list(A)), lba=-np.inf,
+            uba=r0.T, lbx=np.tile(lbx[:, None], (1, N)), ubx=np.tile(ubx[:, None], (1, N)))
+    x = np.array(sol["x"], dtype=float).T                              # (N, na + 1)
+    a, t = x[:, :na], x[:, na]
+    res = np.einsum("nri,ni->nr", A, x) - r0
+    ok = np.all(np.isfinite(x), axis=1) & (res.max(axis=1) <= 1e-7 * (1 + np.abs(r0).max()))
+    ok &= np.all(np.abs(a) <= box * (1 + 1e-9), axis=1)
+    return np.where(ok, t, -np.inf), a
+
+
 def critical_region(
     ctrl: UnconstrainedMPC,
     cons: ConstraintSet,
     active: Sequence[int],
+    **kw,
+) -> Region:
+    """Decide by one LP whether an active set is the optimal one somewhere.
+
+    See :func:`realizable_sets` (the same LP for one set).
+    """
+    return realizable_sets(ctrl, cons, [active], **kw)[0]
+
+
+def _chunk_regions(chunk, ctrl, cons, basis, box, t_cap, tol):
+    nx, nu = ctrl.model.nx, ctrl.model.nu
+    out = [None] * len(chunk)
+    for m, idx in _by_size(chunk).items():
+        acts = np.array([chunk[k] for k in idx], dtype=int).reshape(-1, m)
+        R, r0 = _region_lps(ctrl, cons, acts, basis)
+        t, a = _solve_regions(R, r0, box, t_cap)
+        for j, k in enumerate(idx):
+            if not np.isfinite(t[j]):
+                out[k] = Region(chunk[k], False, -np.inf, None)
+                continue
+            p = basis @ a[j]
+            out[k] = Region(chunk[k], bool(t[j] > tol), float(t[j]),
+                            (p[:nx], p[nx:nx + nu], p[nx + nu:]))
+    return out
+
+
+def realizable_sets(
+    ctrl: UnconstrainedMPC,
+    cons: ConstraintSet,
+    actives: Sequence[Sequence[int]],
     *,
     space: str = "free",
     setpoint: str = "constant",
@@ -692,9 +864,19 @@ def critical_region(
     t_cap: float = 1.0,
     tol: float = 1e-7,
     krylov_tol: float = DEFAULT_TOL,
-    _basis: np.ndarray | None = None,
-) -> Region:
-    """Decide by one LP whether an active set is the optimal one somewhere.
+    executor: str = "serial",
+    jobs: int | None = None,
+    chunk: int = 4096,
+) -> list[Region]:
+    """Critical-region LP of every one-sided active set (one LP per set).
+
+    For each set the LP maximises ``t`` (capped at ``t_cap``) subject to every
+    active multiplier ``>= t`` and every inactive row's slack ``>= t``, over the
+    parameters ``p = [X; u(k-1); Y_sp]`` restricted to a space and a box.  A
+    set is realizable -- its critical region is non-empty with strict
+    complementarity -- when ``t > tol``.  The KKT laws are solved in batches
+    per set size and the LPs in one mapped CasADi ``conic`` (HiGHS) call per
+    batch; chunks go through :func:`workbench.parallel.map_tasks`.
 
     Parameters
     ----------
@@ -707,56 +889,14 @@ def critical_region(
     box : float
         Bound on every free coordinate (keeps the LP bounded).
     """
-    from scipy.optimize import linprog
-
-    act = _active(cons, active)
-    law = kkt_law(ctrl, cons, act)
-    Bp = _parameter_basis(ctrl, space, setpoint, krylov_tol) if _basis is None else _basis
-    nx, nu = ctrl.model.nx, ctrl.model.nu
-    # dU = Dp p + d0,  mu = Mp p + m0   (p = [X; u; Ysp])
-    Dp = np.hstack([-law.Fx, -law.Fu, law.Fr])
-    Mp = np.hstack([-law.Lx, -law.Lu, law.Lr])
-    inact = [i for i in range(cons.n_rows) if i not in act]
-    # slack_i = b0 + Bx X + Bu u - G dU
-    Sp = np.hstack([cons.Bx[inact], cons.Bu[inact], np.zeros((len(inact), Dp.shape[1] - nx - nu))])
-    Sp = Sp - cons.G[inact] @ Dp
-    s0 = cons.b0[inact] - cons.G[inact] @ law.f0
-    rowsA = np.vstack([Mp, Sp]) @ Bp
-    rows0 = np.concatenate([law.l0, s0])
-    na = Bp.shape[1]
-    # variables [a, t]: maximise t s.t. rowsA a + rows0 >= t  ->  -rowsA a + t <= rows0
-    A_ub = np.hstack([-rowsA, np.ones((rowsA.shape[0], 1))])
-    res = linprog(np.r_[np.zeros(na), -1.0], A_ub=A_ub, b_ub=rows0,
-                  bounds=[(-box, box)] * na + [(None, t_cap)], method="highs")
-    if res.status != 0:
-        return Region(act, False, -np.inf, None)
-    t = float(-res.fun)
-    p = Bp @ res.x[:na]
-    point = (p[:nx], p[nx:nx + nu], p[nx + nu:])
-    return Region(act, t > tol, t, point)
-
-
-def _chunk_regions(chunk, ctrl, cons, basis, kw):
-    return [critical_region(ctrl, cons, act, _basis=basis, **kw) for act in chunk]
-
-
-def realizable_sets(
-    ctrl: UnconstrainedMPC,
-    cons: ConstraintSet,
-    actives: Sequence[Sequence[int]],
-    *,
-    space: str = "free",
-    setpoint: str = "constant",
-    executor: str = "serial",
-    jobs: int | None = None,
-    chunk: int = 256,
-    **kw,
-) -> list[Region]:
-    """:func:`critical_region` for many one-sided active sets (chunks via ``map_tasks``)."""
-    basis = _parameter_basis(ctrl, space, setpoint, kw.get("krylov_tol", DEFAULT_TOL))
-    acts = [tuple(a) for a in actives]
+    for name, v in (("box", box), ("t_cap", t_cap), ("tol", tol)):
+        if not np.isfinite(v) or v <= 0:
+            raise WorkbenchError(f"{name}: expected a finite positive number, got {v!r}")
+    basis = _parameter_basis(ctrl, space, setpoint, krylov_tol)
+    acts = [_active(cons, a) for a in actives]
     chunks = [acts[i:i + chunk] for i in range(0, len(acts), chunk)]
-    fn = partial(_chunk_regions, ctrl=ctrl, cons=cons, basis=basis, kw=kw)
+    fn = partial(_chunk_regions, ctrl=ctrl, cons=cons, basis=basis, box=float(box),
+                 t_cap=float(t_cap), tol=float(tol))
     return [r for part in map_tasks(fn, chunks, executor=executor, jobs=jobs) for r in part]
 
 
