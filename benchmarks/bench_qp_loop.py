@@ -8,6 +8,7 @@ Run by hand: ``.venv/bin/python benchmarks/bench_qp_loop.py``.  Prints times and
 
 from __future__ import annotations
 
+import statistics
 import time
 
 import numpy as np
@@ -29,9 +30,13 @@ def main() -> None:
     t0 = time.perf_counter()
     compile_loop(qp, STEPS)
     t_build = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    a = closed_loop(qp, STEPS, setpoint=sp)
-    t_comp = time.perf_counter() - t0
+    a = closed_loop(qp, STEPS, setpoint=sp)  # first call: CasADi allocates its work memory
+    runs = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        closed_loop(qp, STEPS, setpoint=sp)
+        runs.append(time.perf_counter() - t0)
+    t_comp = statistics.median(runs)
     t0 = time.perf_counter()
     b = closed_loop(qp, STEPS, setpoint=sp, method="python")
     t_py = time.perf_counter() - t0
@@ -45,10 +50,11 @@ def main() -> None:
     active = sum(bool(s) for s in a.active_sets())
     print(f"plugin {qp.plugin}; {STEPS} steps, {active} with an active constraint")
     print(f"build mapaccum loop          {t_build * 1e3:8.1f} ms")
-    print(f"compiled CasADi loop         {t_comp * 1e3:8.1f} ms")
+    print(f"compiled CasADi loop         {t_comp * 1e3:8.1f} ms   (median of 7; target < 10 ms)")
     print(f"Python loop, same solver     {t_py * 1e3:8.1f} ms   (max |dy| {dy_py:.1e})")
     print(f"Python loop, cvxpy+Clarabel  {t_cvx * 1e3:8.1f} ms   (max |dy| {dy_cvx:.1e})")
-    print(f"ratio cvxpy / compiled = {t_cvx / t_comp:.0f}; python / compiled = {t_py / t_comp:.1f}")
+    print(f"ratio cvxpy / compiled = {t_cvx / t_comp:.0f} (target >= 50); "
+          f"python / compiled = {t_py / t_comp:.1f}")
 
 
 if __name__ == "__main__":
