@@ -295,3 +295,39 @@ def test_preview_uses_future_setpoints(model):
 def test_loop_arguments_are_validated(qp, kw, field):
     with pytest.raises(WorkbenchError, match=rf"^{field}:"):
         closed_loop(qp, 5, **kw)
+
+
+def test_measured_disturbance_profile_is_dmc_feedforward():
+    """dD = [dd(k), 0, ..] in the problem is the conventional feedforward of sec. 5.3:
+    the loop equals simulate_feedforward(K_FF = [1, 0, ..]) on the same true plants."""
+    from workbench import plants
+    from workbench.estimation import feedforward as ff
+
+    m = DualModel.exact(THIRD_ORDER, 8)
+    Dp = plants.tf([0.5], [4.0, 1.0], Ts=1.0)
+    dm = ff.with_disturbances(m, measured=Dp)
+    ctrl = unconstrained(dm.model, 8, 3, 0.1)
+    q = MPCQP(dm.model, MPCSpec(P=8, M=3, lam=0.1))
+    assert (q.nd, q.nD, q.npar) == (1, 8, m.nx + 1 + 8 + 8)
+    dseq = [0.0] * 5 + [1.0] * 25
+    a = ff.simulate_feedforward(ctrl, dm, ff.conventional(8), 30, d=dseq, plant=THIRD_ORDER,
+                                disturbance_plant=Dp)
+    for method in ("compiled", "python"):
+        b = closed_loop(q, 30, setpoint=0.0, measured=dseq, plant=THIRD_ORDER,
+                        disturbance_plant=Dp, method=method)
+        np.testing.assert_allclose(b.y, a.y, atol=1e-12)
+    # knowing the disturbance ahead (preview) rejects it better than reacting to it
+    late = closed_loop(q, 30, setpoint=0.0, measured=dseq, preview=True)
+    now = closed_loop(q, 30, setpoint=0.0, measured=dseq)
+    assert np.sum(np.abs(late.y)) < np.sum(np.abs(now.y))
+    # the dense data carry the disturbance columns: b depends on dD through B of eq. 5.2
+    p0 = q.params(np.zeros(m.nx), 0.0, np.zeros(8))
+    p1 = q.params(np.zeros(m.nx), 0.0, np.zeros(8), dD=[1.0])
+    np.testing.assert_allclose((q.f(p1) - q.f(p0))[:3], 2 * (q.A.T @ q.Bd[:, 0]), atol=1e-12)
+
+
+def test_measured_disturbance_errors(qp):
+    with pytest.raises(WorkbenchError, match="^measured:"):
+        closed_loop(qp, 5, measured=1.0)
+    with pytest.raises(WorkbenchError, match="^dD:"):
+        qp.params(np.zeros(qp.nx), 0.0, 1.0, dD=[1.0])

@@ -115,13 +115,19 @@ class ConstrainedResult:
 
 @dataclass(frozen=True)
 class TruePlant:
-    """True plant ``x(k+1) = A x + B v``, ``y = C x`` with ``v = du`` or ``u``."""
+    """True plant ``x(k+1) = A x + B v + B_d v_d``, ``y = C x``.
+
+    ``v = du`` and ``v_d = dd`` (the dual model itself) or ``v = u`` and
+    ``v_d = d`` (a realised plant); ``B_d`` has ``nd`` columns (measured
+    disturbances, possibly none).
+    """
 
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
     input: str
     description: str
+    Bd: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -166,7 +172,7 @@ def _output_delay(A, B, C, d):
 
 
 def true_plant(problem: ParametricProblem, plant=None, gain: float = 0.0,
-               delay: int = 0) -> TruePlant:
+               delay: int = 0, disturbance_plant=None) -> TruePlant:
     """The true plant of :func:`closed_loop` (module docstring).
 
     Parameters
@@ -177,7 +183,11 @@ def true_plant(problem: ParametricProblem, plant=None, gain: float = 0.0,
     gain : float
         Relative gain error ``Delta k`` (``B_p`` times ``1 + gain``).
     delay : int
-        Extra dead time ``Delta d`` in samples.
+        Extra dead time ``Delta d`` in samples (on the manipulated inputs).
+    disturbance_plant : Plant, optional
+        True measured-disturbance channel ``d -> y`` (``ny x nd``), needed with
+        a realised ``plant`` when the model has measured disturbances; with the
+        default plant the model's own ``Gamma`` acts on ``dd``.
     """
     if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
         raise WorkbenchError(f"delay: expected a whole number of samples >= 0, got {delay!r}")
@@ -185,8 +195,13 @@ def true_plant(problem: ParametricProblem, plant=None, gain: float = 0.0,
             or not np.isfinite(gain):
         raise WorkbenchError(f"gain: expected a finite relative gain error, got {gain!r}")
     m = problem.model
+    nd = problem.nd
     if plant is None:
-        A, B, C = _output_delay(m.Phi, m.theta, m.H, list(m.d))
+        if disturbance_plant is not None:
+            raise WorkbenchError("disturbance_plant: only with a realised plant (the default "
+                                 "plant uses the model's Gamma)")
+        Bfull = m.theta if not nd else np.hstack([m.theta, m.Gamma])
+        A, Bfull, C = _output_delay(m.Phi, Bfull, m.H, list(m.d))
         kind, what = "du", "the controller's dual model"
     else:
         from workbench.analysis.loops import realization
@@ -199,11 +214,28 @@ def true_plant(problem: ParametricProblem, plant=None, gain: float = 0.0,
         if not m.Ts:
             raise WorkbenchError("plant: the model has no sampling interval Ts to realise it at")
         A, B, C = realization(plant, m.Ts)
+        Bfull = B
+        if nd:
+            if disturbance_plant is None:
+                raise WorkbenchError("disturbance_plant: the model has measured disturbances; "
+                                     "give the true channel d -> y as a plant")
+            dp = as_plant(disturbance_plant)
+            if (dp.ny, dp.nu) != (m.ny, nd):
+                raise WorkbenchError(f"disturbance_plant: expected {m.ny}x{nd} channels, "
+                                     f"got {dp.ny}x{dp.nu}")
+            Ad, Bd, Cd = realization(dp, m.Ts)
+            n1, n2 = A.shape[0], Ad.shape[0]
+            A = np.block([[A, np.zeros((n1, n2))], [np.zeros((n2, n1)), Ad]])
+            Bfull = np.block([[B, np.zeros((n1, nd))], [np.zeros((n2, m.nu)), Bd]])
+            C = np.hstack([C, Cd])
         kind, what = "u", repr(plant)
-    A, B, C = _input_delay(A, B * (1.0 + float(gain)), C, int(delay))
+    B, Bd = Bfull[:, :m.nu] * (1.0 + float(gain)), Bfull[:, m.nu:]
+    n0 = A.shape[0]
+    A, B, C = _input_delay(A, B, C, int(delay))
+    Bd = np.vstack([Bd, np.zeros((A.shape[0] - n0, nd))])
     desc = what + (f", gain x{1 + gain:g}" if gain else "") + (f", +{delay} samples" if delay
                                                               else "")
-    return TruePlant(A=A, B=B, C=C, input=kind, description=desc)
+    return TruePlant(A=A, B=B, C=C, input=kind, description=desc, Bd=Bd)
 
 
 def _observer(problem: ParametricProblem, observer):
@@ -284,21 +316,28 @@ def step_function(problem: ParametricProblem, plant: TruePlant | None = None,
     def cat(parts):
         return ca.vertcat(*parts)
 
+    nD, nd = problem.nD, problem.nd
     z = ca.MX.sym("z", lay.size)
-    ext = ca.MX.sym("ext", nP + ny)
-    Ysp, w = ext[:nP], ext[nP:]
+    ext = ca.MX.sym("ext", nP + ny + nD + 2 * nd)
+    Ysp, w = ext[:nP], ext[nP:nP + ny]
+    o = nP + ny
+    dD, ddk, dk = ext[o:o + nD], ext[o + nD:o + nD + nd], ext[o + nD + nd:]
     xp, up = z[lay["xp"]], z[lay["up"]]
     y = mt(plant.C, xp) + w
     X, base, buf = _estimate(problem, mode, L, lay, z, y, mt, cat)
-    p = ca.vertcat(X, up, Ysp)
+    p = ca.vertcat(X, up, Ysp, dD)
     x, code = problem.solve_sym(p)
     dU = x[:problem.nM]
     du = mt(problem.C, dU)
     u = up + du
-    xp_next = mt(plant.A, xp) + mt(plant.B, du if plant.input == "du" else u)
-    margins = mt(problem.G, dU) - problem.b_sym(p)
     m = problem.model
-    z_next = ca.vertcat(xp_next, mt(m.Phi, base) + mt(m.theta, du), u, buf)
+    xp_next = mt(plant.A, xp) + mt(plant.B, du if plant.input == "du" else u)
+    Xn = mt(m.Phi, base) + mt(m.theta, du)
+    if nd:
+        xp_next = xp_next + mt(plant.Bd, ddk if plant.input == "du" else dk)
+        Xn = Xn + mt(m.Gamma, ddk)
+    margins = mt(problem.G, dU) - problem.b_sym(p)
+    z_next = ca.vertcat(xp_next, Xn, u, buf)
     out = ca.vertcat(X, y, u, du, code, margins)
     return ca.Function("mpc_step", [z, ext], [z_next, out], ["z", "ext"], ["z_next", "out"])
 
@@ -326,6 +365,30 @@ def _setpoints(problem: ParametricProblem, ysp: np.ndarray, preview: bool) -> np
         else:
             cols.append(np.repeat(ysp[:, i:i + 1], Pi, axis=1))
     return np.hstack(cols)
+
+
+def _measured(problem: ParametricProblem, measured, steps: int, preview: bool):
+    """``(d, dd, dD)`` per step: values, moves and the problem's move profile."""
+    nd, nD = problem.nd, problem.nD
+    if measured is None:
+        z = np.zeros((steps, nd))
+        return z, z, np.zeros((steps, nD))
+    if not nd:
+        raise WorkbenchError("measured: the model has no measured disturbance (build it with "
+                             "workbench.estimation.feedforward.with_disturbances)")
+    d = sequence(measured, steps, nd, "measured")
+    dd = np.diff(d, axis=0, prepend=np.zeros((1, nd)))
+    Pd = max(problem.spec.P)
+    cols = []
+    for i in range(nd):
+        if preview:
+            idx = np.arange(steps)[:, None] + np.arange(Pd)[None, :]
+            prof = np.where(idx < steps, dd[np.minimum(idx, steps - 1), i], 0.0)
+        else:
+            prof = np.zeros((steps, Pd))
+            prof[:, 0] = dd[:, i]
+        cols.append(prof)
+    return d, dd, np.hstack(cols)
 
 
 def _unpack(problem, out: np.ndarray, ysp, w, steps: int, times, timing) -> ConstrainedResult:
@@ -371,7 +434,9 @@ def closed_loop(
     *,
     setpoint=1.0,
     disturbance=0.0,
+    measured=None,
     plant=None,
+    disturbance_plant=None,
     gain: float = 0.0,
     delay: int = 0,
     observer="dmc",
@@ -390,8 +455,15 @@ def closed_loop(
     setpoint, disturbance : scalar, list per step or array (steps, ny)
         See :func:`workbench.simulate.sequence`; ``disturbance`` is an
         unmeasured additive output disturbance ``w(k)``.
+    measured : scalar, list per step or array (steps, nd), optional
+        Measured disturbance ``d(k)`` (needs a model with ``Gamma``, eq. 5.1);
+        its move ``dd(k) = d(k) - d(k-1)`` enters the problem's ``dD``
+        (``[dd(k), 0, ..]``, or the future moves with ``preview=True``: the
+        DMC feedforward of sec. 5.3) and the model update.
     plant : Plant, optional
         True plant (default: the controller's dual model).
+    disturbance_plant : Plant, optional
+        True channel ``d -> y`` for a realised ``plant`` (:func:`true_plant`).
     gain, delay : float, int
         Mismatch ``Delta k`` and ``Delta d`` (:func:`true_plant`).
     observer : {"dmc", "none"} or ndarray (nx, ny)
@@ -414,12 +486,13 @@ def closed_loop(
     ny = problem.ny
     ysp = sequence(setpoint, steps, ny, "setpoint")
     w = sequence(disturbance, steps, ny, "disturbance")
-    truth = true_plant(problem, plant, gain, delay)
+    truth = true_plant(problem, plant, gain, delay, disturbance_plant)
     mode, L = _observer(problem, observer)
     lay = _Layout(problem, truth)
     z = _initial(problem, truth, lay, x0, u0)
     Ysp = _setpoints(problem, ysp, bool(preview))
-    ext = np.hstack([Ysp, w])
+    d, dd, dD = _measured(problem, measured, steps, bool(preview))
+    ext = np.hstack([Ysp, w, dD, dd, d])
     if method == "compiled":
         loop = compile_loop(problem, steps, truth, observer)
         t0 = time.perf_counter()
@@ -437,7 +510,7 @@ def closed_loop(
         xp, up = z[lay["xp"]], z[lay["up"]]
         y = truth.C @ xp + w[k]
         X, base, buf = _estimate(problem, mode, L, lay, z, y, np.dot, cat)
-        p = np.concatenate([X, up, Ysp[k]])
+        p = np.concatenate([X, up, Ysp[k], dD[k]])
         t0 = time.perf_counter()
         sol = stepper.solve_p(p)
         times.append(time.perf_counter() - t0)
@@ -445,5 +518,8 @@ def closed_loop(
         cols.append(np.concatenate([X, y, u, sol.du, [STATUSES.index(sol.status)], sol.margins]))
         xp_next = truth.A @ xp + truth.B @ (sol.du if truth.input == "du" else u)
         Xn = problem.model.Phi @ base + problem.model.theta @ sol.du
+        if problem.nd:
+            xp_next = xp_next + truth.Bd @ (dd[k] if truth.input == "du" else d[k])
+            Xn = Xn + problem.model.Gamma @ dd[k]
         z = np.concatenate([xp_next, Xn, u, np.asarray(buf, dtype=float)])
     return _unpack(problem, np.array(cols).T, ysp, w, steps, times, "per-step")

@@ -2,7 +2,11 @@
 
 A problem is generated *symbolically* in CasADi (SX) once per (model, spec):
 
-* parameters ``p = [X(k); u(k-1); Y_sp(k)]`` (``nx + nu + sum(P)``);
+* parameters ``p = [X(k); u(k-1); Y_sp(k); dD(k)]`` (``nx + nu + sum(P) + nd * max(P)``);
+  ``dD(k) = [dd(k); .. ; dd(k + max(P) - 1)]`` is the measured-disturbance move
+  profile (eq. 5.2, ``Y_p = Phi_p X + A dU + B dD``), present only when the
+  model carries a measured-disturbance input ``Gamma`` (eq. 5.1,
+  :func:`workbench.estimation.feedforward.with_disturbances`);
 * decision ``x = [dU(k); aux]`` where ``aux`` holds the output-constraint slacks
   (soft constraints) and, for the LP, the 1-norm error bounds ``e``;
 * objective ``1/2 x^T H x + f(p)^T x + J0(p)`` and solver rows
@@ -29,6 +33,7 @@ back-end's own return status is kept as ``solver_status``.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import casadi as ca
@@ -118,6 +123,20 @@ def _block_lower(Ms) -> np.ndarray:
     return L, E
 
 
+def _disturbance_matrix(model: DualModel, Ps) -> np.ndarray:
+    """``B`` of eq. 5.2: dynamic matrix of the measured disturbances (``nP x nd max(P)``).
+
+    Built by the one dynamic-matrix builder from the model's disturbance Markov
+    parameters ``H Phi^(i-1) Gamma`` (:meth:`DualModel.markov` with ``theta``
+    replaced by ``Gamma``).
+    """
+    if model.Gamma is None:
+        return np.zeros((sum(Ps), 0))
+    nd = model.Gamma.shape[1]
+    S = dataclasses.replace(model, theta=model.Gamma).markov(max(Ps))
+    return dynamic_matrix(S, Ps, [max(Ps)] * nd)
+
+
 def _const(expr) -> np.ndarray:
     return np.array(ca.evalf(expr), dtype=float)
 
@@ -131,7 +150,10 @@ class ParametricProblem:
     A, Phi_p, C, L, E : ndarray
         Dynamic matrix (eq. 4.1), free-response selector, first-move selector,
         unit lower triangle and ``u(k-1)`` spreading (``U = L dU + E u(k-1)``).
-    nx, nu, ny, nM, nP, npar, nz, ns : int
+    Bd : ndarray, shape (nP, nd * max(P))
+        Dynamic feedforward matrix of the measured disturbances (eq. 5.2; empty
+        without ``Gamma``), from the model's disturbance Markov parameters.
+    nx, nu, ny, nM, nP, nd, nD, npar, nz, ns : int
     H, Fp, f0 : ndarray
         ``f(p) = Fp p + f0``.
     Ag, Cp, c0, lo, hi, lbx, ubx : ndarray
@@ -158,8 +180,11 @@ class ParametricProblem:
         Ps, Ms = rs.P, rs.M
         self.nx, self.nu, self.ny = model.nx, model.nu, model.ny
         self.nM, self.nP = rs.nM, rs.nP
-        self.npar = self.nx + self.nu + self.nP
+        self.nd = 0 if model.Gamma is None else model.Gamma.shape[1]
+        self.nD = self.nd * max(Ps)
+        self.npar = self.nx + self.nu + self.nP + self.nD
         self.A = dynamic_matrix(model.step(max(Ps)), Ps, Ms)
+        self.Bd = _disturbance_matrix(model, Ps)
         self.Phi_p = Phi_p(model, Ps)
         self.C = first_move_selector(Ms, self.nu)
         self.L, self.E = _block_lower(Ms)
@@ -184,7 +209,8 @@ class ParametricProblem:
         X = ca.SX.sym("X", self.nx)
         up = ca.SX.sym("u_prev", self.nu)
         Ysp = ca.SX.sym("Ysp", self.nP)
-        p = ca.vertcat(X, up, Ysp)
+        dD = ca.SX.sym("dD", self.nD)
+        p = ca.vertcat(X, up, Ysp, dD)
         dU = ca.SX.sym("dU", self.nM)
         self.ns = self.nP if rs.soft else 0
         s = ca.SX.sym("s", self.ns)
@@ -192,6 +218,8 @@ class ParametricProblem:
         x = ca.vertcat(dU, s, aux)
         self.nz = x.numel()
         Yp = ca.mtimes(ca.DM(self.Phi_p), X) + ca.mtimes(ca.DM(self.A), dU)
+        if self.nD:
+            Yp = Yp + ca.mtimes(ca.DM(self.Bd), dD)
         U = ca.mtimes(ca.DM(self.L), dU) + ca.mtimes(ca.DM(self.E), up)
         rows: list = []  # (expr, lo, hi)
         keep = np.isfinite(rs.u_min) | np.isfinite(rs.u_max)
@@ -245,6 +273,10 @@ class ParametricProblem:
         Bp[3 * nM:4 * nM, nx:nx + nu] = self.E
         Bp[4 * nM:4 * nM + nP, :nx] = -self.Phi_p
         Bp[4 * nM + nP:, :nx] = self.Phi_p
+        if self.nD:
+            o = nx + nu + nP
+            Bp[4 * nM:4 * nM + nP, o:] = -self.Bd
+            Bp[4 * nM + nP:, o:] = self.Bd
         self.Bp = Bp
         self.b0 = np.concatenate([rs.du_min, -rs.du_max, rs.u_min, -rs.u_max, rs.y_min, -rs.y_max])
         self.row_labels = (
@@ -280,8 +312,13 @@ class ParametricProblem:
         self._Hdm, self._Adm = ca.DM(self.H), ca.DM(self.Ag)
 
     # ------------------------------------------------------ evaluators
-    def params(self, X, u_prev, Ysp) -> np.ndarray:
-        """Stack ``p = [X; u(k-1); Y_sp]`` (``Ysp``: ``sum(P)`` values or one per output)."""
+    def params(self, X, u_prev, Ysp, dD=None) -> np.ndarray:
+        """Stack ``p = [X; u(k-1); Y_sp; dD]``.
+
+        ``Ysp``: ``sum(P)`` values or one per output; ``dD``: the measured
+        disturbance moves, ``nd * max(P)`` values (disturbance-major) or ``nd``
+        values for ``dd(k)`` alone (no preview); default zero.
+        """
         X = np.asarray(X, dtype=float).ravel()
         up = np.asarray(u_prev, dtype=float).ravel()
         Y = np.asarray(Ysp, dtype=float).ravel()
@@ -292,7 +329,15 @@ class ParametricProblem:
                 f"p: expected X ({self.nx}), u_prev ({self.nu}) and Ysp ({self.nP} or "
                 f"{self.ny}), got {X.size}, {up.size}, {Y.size}"
             )
-        return np.concatenate([X, up, Y])
+        D = np.zeros(self.nD) if dD is None else np.asarray(dD, dtype=float).ravel()
+        if self.nd and D.size == self.nd and self.nD != self.nd:
+            D = np.concatenate([np.r_[D[i], np.zeros(max(self.spec.P) - 1)]
+                                for i in range(self.nd)])
+        if D.size != self.nD:
+            raise WorkbenchError(
+                f"dD: expected {self.nD} measured-disturbance moves (the model has "
+                f"{self.nd} measured disturbances), got {D.size}")
+        return np.concatenate([X, up, Y, D])
 
     def f(self, p) -> np.ndarray:
         return self.Fp @ p + self.f0
