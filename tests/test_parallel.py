@@ -76,13 +76,28 @@ def test_executors_listed():
     assert EXECUTORS == ("serial", "process", "dask")
 
 
-@pytest.mark.skipif(HAS_DASK, reason="dask is installed")
 @pytest.mark.parametrize("items", [[1, 2], []])
-def test_dask_missing_raises(items):
+def test_dask_missing_raises(items, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)   # import fails: not installed
     with pytest.raises(WorkbenchError, match=r"pip install -e '\.\[dask\]'"):
         map_tasks(square, items, executor="dask")
 
 
-@pytest.mark.skipif(not HAS_DASK, reason="dask is not installed")
 def test_dask_local_cluster_agrees():
+    """A real distributed.LocalCluster on loopback (installed with the dev extra)."""
+    assert HAS_DASK, "dask[distributed] is part of the dev extra"
     assert map_tasks(square, range(6), executor="dask", jobs=2) == [x * x for x in range(6)]
+    fn = functools.partial(scaled, factor=0.5)
+    assert map_tasks(fn, [1.0, 2.0], executor="dask", jobs=2) == [0.5, 1.0]
+
+
+def test_dask_scheduler_address_is_used():
+    """--scheduler connects to an existing cluster instead of starting one."""
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None, host="127.0.0.1") as cluster:
+        out = map_tasks(square, [1, 2, 3], executor="dask", scheduler=cluster.scheduler_address)
+    assert out == [1, 4, 9]
