@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import TypeVar
 
 from workbench.errors import WorkbenchError
+from workbench.progress import Progress
 
 __all__ = ["EXECUTORS", "map_tasks", "check_executor"]
 
@@ -74,7 +75,8 @@ def _default_jobs(jobs: int | None, n_items: int) -> int:
 
 
 def _map_dask(
-    fn: Callable[[T], R], items: list[T], jobs: int | None, scheduler: str | None
+    fn: Callable[[T], R], items: list[T], jobs: int | None, scheduler: str | None,
+    tick: Callable[..., None],
 ) -> list[R]:
     try:
         from dask.distributed import Client, LocalCluster
@@ -92,7 +94,12 @@ def _map_dask(
         )
         client = Client(cluster)
     try:
+        from dask.distributed import as_completed as dask_completed
+
         futures = client.map(fn, items, pure=False)
+        for f in dask_completed(futures):
+            if f.status == "finished":
+                tick()
         return list(client.gather(futures))
     finally:
         client.close()
@@ -106,6 +113,7 @@ def map_tasks(
     executor: str = "serial",
     jobs: int | None = None,
     scheduler: str | None = None,
+    progress: Progress | None = None,
 ) -> list[R]:
     """Apply ``fn`` to every item and return the results in item order.
 
@@ -123,6 +131,8 @@ def map_tasks(
         ``os.cpu_count()``, never more than the number of items.
     scheduler : str, optional
         Address of a running dask scheduler (``executor="dask"`` only).
+    progress : Progress, optional
+        Advanced by one as each task finishes (in completion order).
 
     Returns
     -------
@@ -137,17 +147,26 @@ def map_tasks(
     """
     check_executor(executor, jobs, scheduler)
     work = list(items)
+    tick = progress.advance if progress is not None else (lambda n=1, note="": None)
     if executor == "serial":
-        return [fn(x) for x in work]
+        out = []
+        for x in work:
+            out.append(fn(x))
+            tick()
+        return out
     if executor == "process":
         if not work:
             return []
         with ProcessPoolExecutor(max_workers=_default_jobs(jobs, len(work))) as pool:
-            return list(pool.map(fn, work))
+            futures = [pool.submit(fn, x) for x in work]
+            for f in as_completed(futures):
+                if f.exception() is None:
+                    tick()
+            return [f.result() for f in futures]   # first exception in item order
     if not work:
         try:
             import dask.distributed  # noqa: F401
         except ImportError as exc:
             raise WorkbenchError(DASK_MISSING) from exc
         return []
-    return _map_dask(fn, work, jobs, scheduler)
+    return _map_dask(fn, work, jobs, scheduler, tick)

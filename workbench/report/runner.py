@@ -13,6 +13,7 @@ from pathlib import Path
 
 from workbench.errors import WorkbenchError
 from workbench.parallel import check_executor, map_tasks
+from workbench.progress import Progress
 from workbench.report.records import Study
 from workbench.report.registry import discover, get, resolve_package
 
@@ -121,6 +122,7 @@ def run_studies(
     scheduler: str | None = None,
     package: str | os.PathLike[str] | None = None,
     scratch: str | os.PathLike[str] | None = None,
+    quiet: bool = True,
 ) -> list[Study]:
     """Run the selected studies through :func:`workbench.parallel.map_tasks`.
 
@@ -140,6 +142,9 @@ def run_studies(
     scratch : str or path-like, optional
         Keep the per-study figure / table files under this directory (see
         :func:`run_study`).
+    quiet : bool
+        ``False`` draws a progress bar on stderr when it is a terminal
+        (:mod:`workbench.progress`).
 
     Returns
     -------
@@ -158,7 +163,9 @@ def run_studies(
     task = functools.partial(
         run_study, package=pkg, scratch=None if scratch is None else os.fspath(scratch)
     )
-    return map_tasks(task, selected, executor=executor, jobs=jobs, scheduler=scheduler)
+    with Progress(len(selected), "studies", quiet=quiet) as bar:
+        return map_tasks(task, selected, executor=executor, jobs=jobs, scheduler=scheduler,
+                         progress=bar)
 
 
 def duplicate_item_ids(studies_: Iterable[Study]) -> list[str]:
