@@ -133,7 +133,7 @@ REPORT_SEED = DEFAULT_SEED
 REPORT_RANDOM = 10
 """Random systems per claim in ``workbench report`` (modest: the report stays fast)."""
 
-CLAIM_MODULES: tuple[str, ...] = ("workbench.analysis.claims",)
+CLAIM_MODULES: tuple[str, ...] = ("workbench.analysis.claims", "workbench.analysis.claims_ch7")
 """Modules whose import registers claims (a later chapter appends its module here)."""
 
 _ID_RE = re.compile(r"^[a-z][a-z0-9_]*[0-9](\.[a-z0-9_]+)*$")
