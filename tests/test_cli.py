@@ -322,3 +322,95 @@ def test_review_missing_file_exit_2(capsys, monkeypatch, tmp_path):
     _fake_review(monkeypatch, REVIEW_DOC)
     assert main(["review", str(tmp_path / "missing.toml")]) == 2
     assert "no such file" in _one_line(capsys.readouterr().err)
+
+
+# ----------------------------------------------------------------------------------------
+# compare (real computation on examples/compare.toml)
+# ----------------------------------------------------------------------------------------
+
+ROOT = Path(__file__).resolve().parents[1]
+COMPARE_EXAMPLE = ROOT / "examples" / "compare.toml"
+
+
+def test_compare_json_is_one_document(capsys):
+    assert main(["compare", str(COMPARE_EXAMPLE), "--json"]) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)  # exactly one JSON document, nothing else on stdout
+    for name in ("qp", "lp"):
+        for key in ("y", "u", "du", "solve_time_s", "status"):
+            assert len(doc[name][key]) == 60
+        assert isinstance(doc[name]["iae"], float) and doc[name]["max_violation"] == 0.0
+    assert "summary" in doc and doc["summary"]["tracking"]["better"] in ("qp", "lp", "tie")
+
+
+def test_compare_out_writes_json_and_self_contained_html(capsys, tmp_path):
+    out = tmp_path / "cmp"
+    assert main(["compare", str(COMPARE_EXAMPLE), "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "MPC-QP" in captured.out and "iae" in captured.out  # the text summary
+    assert sorted(p.name for p in out.iterdir()) == ["compare.html", "compare.json"]
+    doc = json.loads((out / "compare.json").read_text())
+    assert set(doc) >= {"qp", "lp", "summary"}
+    page = (out / "compare.html").read_text()
+    assert page.count("data:image/png;base64,") == 1
+    assert "http://" not in page and "https://" not in page and "<script" not in page
+    assert "realizable one-sided sets" in page and "LP vertex selections" in page
+
+
+@pytest.mark.parametrize(
+    ("edit", "field"),
+    [(("[controller]", "[controller]\nMM = 3"), "[controller].MM"),
+     (("y = [-1.5, 1.5]", "y = [[-1.5, 1.5], [-1, 1]]"), "[constraints].y"),
+     (('plugin = "daqp"', 'plugin = "cplex"'), "[qp].plugin"),
+     (("psi = 1.0", "psi = [1, 2]"), "[lp].psi")],
+)
+def test_compare_bad_field_exit_2(capsys, tmp_path, edit, field):
+    path = tmp_path / "bad.toml"
+    text = COMPARE_EXAMPLE.read_text()
+    assert edit[0] in text
+    path.write_text(text.replace(*edit))
+    out = tmp_path / "out"
+    assert main(["compare", str(path), "--json", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    line = _one_line(captured.err)
+    assert line.startswith(f"workbench: error: {path}: ") and field in line
+    assert "Traceback" not in captured.err
+    assert not out.exists()
+
+
+def test_compare_missing_file_exit_2(capsys, tmp_path):
+    assert main(["compare", str(tmp_path / "missing.toml")]) == 2
+    assert "no such file" in _one_line(capsys.readouterr().err)
+
+
+def test_compare_failed_solver_steps_exit_1(capsys, monkeypatch, tmp_path):
+    """A step whose solver gave no usable point: the document is still printed, exit 1."""
+    import workbench.compare as cmp
+
+    real = cmp.compare_file
+
+    def broken(path):
+        doc = real(path)
+        doc["lp"]["status"][3] = "failed"
+        return doc
+
+    monkeypatch.setattr(cmp, "compare_file", broken)
+    assert main(["compare", str(COMPARE_EXAMPLE), "--json"]) == 1
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["lp"]["status"][3] == "failed"
+    assert "workbench: failed: solver returned no usable point" in captured.err
+    assert "LP steps [3]" in captured.err and "Traceback" not in captured.err
+
+
+def test_compare_unavailable_plugin_exit_1(capsys, monkeypatch):
+    import workbench.compare as cmp
+
+    def boom(*a, **k):
+        raise SolverError("plugin: CasADi conic plugin 'daqp' is not available", "unavailable")
+
+    monkeypatch.setattr(cmp, "build_problems", boom)
+    assert main(["compare", str(COMPARE_EXAMPLE), "--json"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "workbench: failed: SolverError: plugin" in captured.err

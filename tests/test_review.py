@@ -119,7 +119,7 @@ def test_example_json_has_the_contract_keys(example):
 def test_example_constraints_echoed_not_enforced(example):
     c = example["analyses"]["constraints"]
     assert c["du"] == {"form": "pair", "lo": -0.5, "hi": 0.5}
-    assert c["enforced"] is False and "chapter 7" in c["note"]
+    assert c["enforced"] is False and "analyses.constrained" in c["note"]
 
 
 def test_woodberry_mimo():
@@ -456,3 +456,99 @@ def test_example_robustness(example):
 def test_robustness_skipped_for_mimo():
     r = review_file(str(WOODBERRY))["analyses"]["robustness"]
     assert r["status"] == "skipped"
+
+
+# --------------------------------------------------------------------------- chapter 7
+COMPARE = ROOT / "examples" / "compare.toml"
+
+
+def test_example_constrained_and_lp_analyses(example):
+    """examples/PLANT.toml (M = 1, du/u/y bounds): du- or u-active sets remove the feedback."""
+    con = example["analyses"]["constrained"]
+    assert con["status"] == "done"
+    assert con["equations"] == 1 + 1 + 8 and con["max_rows"] == 1
+    assert con["full_rank_two_sided"] == 10 and con["full_rank_one_sided"] == 20
+    # du active (M = 1): the move is fixed, no feedback, u ramps -> a pole at 1 (marginal);
+    # u active: u held, the stable plant pole e^-0.3 remains; y rows: stable laws
+    assert con["counts"] == {"stable": 9, "marginal": 1, "unstable": 0}
+    real = con["realizable"]
+    assert real["status"] == "done" and real["space"] == "controllable"
+    assert real["realizable"] <= real["checked"] == 20
+    lp = example["analyses"]["lp"]
+    for key in ("selections", "stable", "marginal", "unstable", "max_rho", "worst",
+                "unconstrained_rho", "kind"):
+        assert key in lp
+    assert lp["selections"] == 8 and lp["kind"] == "output"
+    checks = {c["id"]: c for c in example["checks"]}
+    assert checks["constrained_stability"]["status"] == "warn"  # the marginal du/u sets
+    assert "marginal" in checks["constrained_stability"]["detail"]
+    assert checks["lp_stability"]["status"] == "pass"
+    _json_roundtrip(example)
+
+
+def test_constrained_stability_passes_when_every_realizable_set_is_stable(tmp_path):
+    res = review_file(str(_write(tmp_path, BASE + "\n[constraints]\ny = [-1.5, 1.5]\n")))
+    con = res["analyses"]["constrained"]
+    assert con["verdict"] == "stable"
+    assert con["realizable"]["counts"]["marginal"] == con["realizable"]["counts"]["unstable"] == 0
+    checks = {c["id"]: c for c in res["checks"]}
+    assert checks["constrained_stability"]["status"] == "pass"
+    assert checks["lp_stability"]["status"] == "pass"
+
+
+def test_constrained_review_uses_the_compare_summary():
+    """analyses.constrained of review and summary.qp.constrained of compare: one implementation."""
+    from workbench.compare import compare_file
+
+    rev = _json_roundtrip(review_file(str(COMPARE)))
+    cmp = _json_roundtrip(compare_file(str(COMPARE)))
+    a, b = rev["analyses"]["constrained"], cmp["summary"]["qp"]["constrained"]
+    for key in ("counts", "counts_one_sided", "full_rank_one_sided", "verdict", "worst"):
+        assert a[key] == b[key], key
+    assert a["realizable"]["counts"] == b["realizable"]["counts"]
+    assert rev["analyses"]["lp"]["worst"] == cmp["summary"]["lp"]["worst"]
+    checks = {c["id"]: c for c in rev["checks"]}
+    # sec. 7.3.1: some realizable structures are unstable (e.g. three y rows active)
+    assert a["realizable"]["counts"]["unstable"] > 0
+    assert checks["constrained_stability"]["status"] == "warn"
+    assert "unstable" in checks["constrained_stability"]["detail"]
+    assert checks["lp_stability"]["status"] == "warn"
+
+
+def test_no_constrained_analysis_without_constraints_or_lp(tmp_path):
+    res = review_file(str(_write(tmp_path, BASE)))
+    assert "constrained" not in res["analyses"] and "lp" not in res["analyses"]
+    ids = {c["id"] for c in res["checks"]}
+    assert not ids & {"constrained_stability", "lp_stability"}
+    res = review_file(str(_write(tmp_path, BASE + "\n[lp]\npsi = 2.0\n", "lp.toml")))
+    assert "constrained" not in res["analyses"] and res["analyses"]["lp"]["status"] == "done"
+
+
+def test_mimo_constrained_review_states_why_it_is_skipped():
+    import tomllib
+
+    data = tomllib.loads(WOODBERRY.read_text())
+    data["constraints"] = {"u": [-0.2, 0.2], "y": [-1.2, 1.2]}
+    res = review(data, source="woodberry.toml")
+    con = res["analyses"]["constrained"]
+    assert con["status"] == "skipped" and "exceeds" in con["reason"]
+    checks = {c["id"]: c for c in res["checks"]}
+    assert checks["constrained_stability"]["status"] == "warn"
+    assert checks["constrained_stability"]["detail"].startswith("not decided")
+
+
+BAD_CH7 = [
+    ("per_step_length", BASE + "\n[constraints]\ny = [[0, 1], [0, 2]]\n", "[constraints].y"),
+    ("qp_unknown", BASE + "\n[qp]\nsolver = \"daqp\"\n", "[qp].solver"),
+    ("lp_psi_negative", BASE + "\n[lp]\npsi = -1\n", "[lp].psi"),
+    ("lp_psi_length", BASE + "\n[lp]\npsi = [1, 2]\n", "[lp].psi"),
+]
+
+
+@pytest.mark.parametrize("name,text,field", BAD_CH7, ids=[b[0] for b in BAD_CH7])
+def test_bad_ch7_input_names_file_and_field(tmp_path, name, text, field):
+    path = _write(tmp_path, text, f"{name}.toml")
+    with pytest.raises(WorkbenchError) as info:
+        review_file(str(path))
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: ") and field in msg and "\n" not in msg

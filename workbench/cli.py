@@ -6,6 +6,7 @@
                       [--scheduler ADDRESS] [--jobs N] [--quiet]
     workbench study   ID [--json] [--out DIR]
     workbench review  PLANT.toml [--out DIR] [--json]
+    workbench compare PLANT.toml [--out DIR] [--json]
     workbench verify  [--random N] [--seed S] [--only ID[,ID..]] [--json]
     workbench list    [--json]
 
@@ -15,6 +16,12 @@ solver or worker failed; one line ``workbench: failed: <Type>: <message>`` on
 stderr); 2 bad input (``workbench: error: <message>``, no traceback).  With
 ``--json`` exactly one JSON document is printed on stdout and nothing else
 (output the studies or solvers print is sent to stderr).
+
+``workbench compare`` runs the MPC-QP and the MPC-LP of one PLANT.toml in closed
+loop (:mod:`workbench.compare`); ``--out DIR`` writes ``DIR/compare.json`` and a
+self-contained ``DIR/compare.html``.  An unstable or infeasible design is a
+finding (exit 0); a step whose solver returned no usable point (status
+``failed``) makes the exit code 1 after the document is printed / written.
 
 ``--only`` accepts ids and shell-style patterns (``--only 'ch4.*'``).  A failed
 ``workbench report`` never replaces the existing report directory.
@@ -122,6 +129,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="DIR", help="also write DIR/review.json")
     p.add_argument("--json", action="store_true", help="print the review as JSON")
     p.set_defaults(func=cmd_review)
+
+    p = sub.add_parser("compare", help="MPC-QP vs MPC-LP in closed loop on a PLANT.toml design")
+    p.add_argument("path", metavar="PLANT.toml", help="plant / model / controller / constraints")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="also write DIR/compare.json and DIR/compare.html")
+    p.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("verify", help="check the thesis's claims (lemmas, equations) "
                        "numerically")
@@ -427,6 +441,48 @@ def cmd_review(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(render_review(doc))
     sys.stdout.flush()
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """``workbench compare PLANT.toml``: MPC-QP vs MPC-LP (:mod:`workbench.compare`).
+
+    Exit 0 when both loops ran (infeasible steps and unstable verdicts are findings);
+    1 when a solver returned no usable point at some step (status ``"failed"``: the
+    document is still printed / written, and stderr names the steps) or could not
+    be built; 2 for bad input.
+    """
+    from workbench.jsonify import to_json
+    from workbench.report import write_text_atomic
+
+    path = Path(args.path)
+    if not path.is_file():
+        raise WorkbenchError(f"{args.path}: no such file")
+    out = Path(args.out) if args.out is not None else None
+    if out is not None and out.exists() and not out.is_dir():
+        raise WorkbenchError(f"--out: {out} exists and is not a directory")
+    from workbench.compare import compare_file, failed_steps
+    from workbench.report.compare_page import render_compare_html, render_compare_text
+
+    with _stdout_to_stderr():
+        result = compare_file(str(path))
+        doc = to_json(result)
+        text = json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False)
+        page = render_compare_html(doc) if out is not None else None
+    if out is not None:
+        dest_html = write_text_atomic(out / "compare.html", page)
+        dest_json = write_text_atomic(out / "compare.json", text + "\n")
+        _err(f"wrote {dest_json} and {dest_html}")
+    if args.json:
+        sys.stdout.write(text + "\n")
+    else:
+        sys.stdout.write(render_compare_text(doc))
+    sys.stdout.flush()
+    failed = {k: v for k, v in failed_steps(doc).items() if v}
+    if failed:
+        raise _Failed("solver returned no usable point (status 'failed', input held) at "
+                      + "; ".join(f"{k.upper()} steps {v[:10]}{' ...' if len(v) > 10 else ''}"
+                                  for k, v in failed.items()))
     return 0
 
 

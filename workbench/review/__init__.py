@@ -68,10 +68,21 @@ Reported under ``analyses.observer`` (gain, exact poles from eq. 5.20, naive
 poles, spectral radius, verdict); the simulation runs with that observer.
 
 ``[constraints]``: any of ``du``, ``u``, ``y``, each ``[lo, hi]``, a list of
-``[lo, hi]`` per step, or per step a list of ``[lo, hi]`` per channel (MIMO);
-``lo <= hi``, ``inf`` / ``-inf`` allowed.  The unconstrained design ignores
-them; they are echoed under ``analyses.constraints`` and, with a simulation,
-the ``[lo, hi]`` ones are checked against the simulated trajectories.
+``[lo, hi]`` per step of the horizon (``max(M)`` entries for ``du`` / ``u``,
+``max(P)`` for ``y``; step ``j`` of a channel is used for ``j`` below its own
+horizon), or per step a list of ``[lo, hi]`` per channel (MIMO); ``lo <= hi``,
+``inf`` / ``-inf`` allowed.  The unconstrained design ignores them; they are
+echoed under ``analyses.constraints`` and, with a simulation, the ``[lo, hi]``
+ones are checked against the simulated trajectories.  They are the hard bounds
+of the constrained MPC-QP (eq. 7.2) whose active-set stability is reported
+under ``analyses.constrained``, and of both controllers of ``workbench compare``.
+
+``[qp]``: ``plugin`` (CasADi conic plugin of the MPC-QP: ``"daqp"``, ``"qpoases"``,
+``"osqp"``, ``"qrqp"``; default ``daqp``, or ``qpoases`` for a semidefinite
+Hessian).
+
+``[lp]``: ``psi`` (1-norm output weights of the MPC-LP, sec. 7.4: a number, one per
+output or one per prediction; default 1) and ``plugin`` (``"highs"``).
 
 ``[mismatch]``: ``gain`` (relative, Delta k, default 0) and ``delay`` (extra
 plant dead time in samples, default 0), used by the simulation (a default run
@@ -105,9 +116,32 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
       simulation:   (with [simulation] or [mismatch]) steps, t, y, u, du, setpoint,
                     disturbance, iae, final_error, observer, mismatch
       mismatch:     (with [mismatch]) gain, delay, note
+      constrained:  (with [constraints]) sec. 7.3 for the MPC-QP on the same model:
+                    status (done | skipped + reason), equations, rows, max_rows,
+                    subsets_two_sided, subsets_one_sided, full_rank_two_sided,
+                    full_rank_one_sided, counts / counts_one_sided / counts_x_only
+                    ({stable, marginal, unstable}), worst, unconstrained_rho,
+                    realizable {status (done | partial | skipped), space, setpoint,
+                    box, checked, realizable, counts, worst}, verdict (worst verdict
+                    of the realizable sets, None when not decided) -- computed by
+                    workbench.compare.constrained_analysis, the summary of `compare`
+      lp:           (with [constraints] or [lp]) MPC-LP vertex selections (eq. 7.13):
+                    selections, stable, marginal, unstable, max_rho, worst,
+                    unconstrained_rho, kind, status, verdict, details
     checks: [{id, status (pass|warn|fail), detail}] -- nominal_stability,
-            conditioning, naive_vs_exact, and with a simulation offset_free and
-            constraints_in_simulation
+            conditioning, naive_vs_exact, with a simulation offset_free and
+            constraints_in_simulation, with [constraints] constrained_stability
+            (pass: every realizable active set is stable; warn: some realizable
+            set is marginal / unstable, or the analysis was skipped / partial)
+            and lp_stability (pass: every vertex selection stable)
+
+Realizability is decided in the parameter space
+:data:`workbench.compare.REGION_SPACE` (X in the controllable subspace of
+``(Phi, theta)``, u(k-1) free), constant setpoint, box
+:data:`workbench.compare.REGION_BOX`, within the time budget
+:data:`workbench.compare.REGION_BUDGET_S`; designs whose enumeration is too large
+(:data:`workbench.compare.ENUM_COST_LIMIT`, typically MIMO) are skipped with the
+reason stated.
 """
 
 from __future__ import annotations
@@ -141,7 +175,8 @@ def review(spec: dict[str, Any], *, source: str = "PLANT.toml") -> dict:
     ----------
     spec : dict
         Tables ``plant``, ``model``, ``controller`` (required) and optionally
-        ``observer``, ``constraints``, ``mismatch``, ``simulation``.
+        ``observer``, ``constraints``, ``mismatch``, ``simulation``,
+        ``feedforward``, ``qp``, ``lp``.
     source : str
         Name used in error messages.
     """

@@ -48,8 +48,9 @@ OFFSET_RTOL = 1e-3
 """Final error allowed by the offset-free check, relative to the largest setpoint / disturbance."""
 
 CONSTRAINTS_NOTE = (
-    "the unconstrained design (eqs. 4.3-4.9) ignores these constraints; constrained analyses "
-    "arrive with the chapter 7 capability"
+    "the unconstrained design (eqs. 4.3-4.9) ignores these constraints; the constrained "
+    "MPC-QP's active-set stability is under analyses.constrained (sec. 7.3) and "
+    "'workbench compare' simulates the constrained MPC-QP and MPC-LP"
 )
 
 
@@ -356,6 +357,91 @@ def _check_constraints(constraints: dict, res) -> dict | None:
     return {"id": "constraints_in_simulation", "status": status, "detail": detail}
 
 
+def _constrained(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> tuple[dict | None,
+                                                                                  dict]:
+    """Ch. 7: ``analyses.constrained`` (with [constraints]) and ``analyses.lp``.
+
+    The same functions as ``workbench compare``'s summary
+    (:func:`workbench.compare.constrained_analysis`, :func:`workbench.compare.lp_analysis`).
+    """
+    from workbench import compare as cmp
+    from workbench.problems import MPCQP
+
+    con = None
+    if spec.constraints:
+        mspec = cmp.build_mpc_spec(spec, ctrl)
+        try:
+            rs = mspec.resolve(model)
+        except WorkbenchError as exc:
+            raise cmp.spec_error(spec, exc) from exc
+        qp = MPCQP(model, rs, plugin=(spec.qp or {}).get("plugin"))
+        con = cmp.strip_private(cmp.constrained_analysis(ctrl, qp))
+    return con, cmp.lp_analysis(ctrl)
+
+
+def _g_rows(rows: list) -> str:
+    return "{" + ", ".join(rows) + "}"
+
+
+def _check_constrained(c: dict) -> dict:
+    """``constrained_stability``: every realizable active set of the MPC-QP stable?"""
+    cid = "constrained_stability"
+    if c["status"] != "done":
+        return {"id": cid, "status": "warn",
+                "detail": f"not decided: the active-set enumeration was skipped ({c['reason']})"}
+    r = c["realizable"]
+    where = f"{r['space']} parameter space, {r['setpoint']} setpoint, box {_g(r['box'])}"
+    if r["status"] == "skipped":
+        return {"id": cid, "status": "warn",
+                "detail": f"not decided: {c['full_rank_one_sided']} one-sided structures "
+                          f"enumerated ({c['counts_one_sided']}), realizability skipped "
+                          f"({r['reason']})"}
+    n = r["counts"]
+    head = (f"{r['realizable']} of {r['checked']} one-sided active sets are realizable "
+            f"({where}): {n['stable']} stable, {n['marginal']} marginal, {n['unstable']} "
+            "unstable")
+    if r["status"] == "partial":
+        head += f"; partial: {r['reason']}"
+    worst = r.get("worst")
+    if worst:
+        head += f"; worst {_g_rows(worst['rows'])} rho = {_g(worst['rho'])}"
+    if n["unstable"]:
+        return {"id": cid, "status": "warn",
+                "detail": head + ". If the loop can dwell in such a set it diverges: check the "
+                                 "visited sets with 'workbench compare', raise lam, shorten P "
+                                 "or relax the output bounds"}
+    if n["marginal"]:
+        return {"id": cid, "status": "warn",
+                "detail": head + ". Marginal sets (a pole on |z| = 1, e.g. a move held at its "
+                                 "bound ramping the input) do not decay while active; the loop "
+                                 "recovers only once it leaves them (see 'workbench compare')"}
+    if r["status"] == "partial":
+        return {"id": cid, "status": "warn", "detail": head + "; not all sets checked"}
+    return {"id": cid, "status": "pass", "detail": head}
+
+
+def _check_lp(s: dict) -> dict:
+    """``lp_stability``: every full-rank MPC-LP vertex selection stable?"""
+    cid = "lp_stability"
+    if s["status"] != "done":
+        return {"id": cid, "status": "warn", "detail": f"not decided: {s['reason']}"}
+    head = (f"{s['selections']} MPC-LP vertex selections ({s['kind']} rows, eq. 7.13): "
+            f"{s['stable']} stable, {s['marginal']} marginal, {s['unstable']} unstable")
+    if s["selections"] and s["max_rho"] is not None:
+        head += f"; worst {_g_rows(s['worst'])} rho = {_g(s['max_rho'])}"
+    if s["unstable"]:
+        return {"id": cid, "status": "warn",
+                "detail": head + ". An MPC-LP that settles on such a vertex diverges: simulate "
+                                 "it with 'workbench compare', or change P, M or [lp].psi"}
+    if s["marginal"]:
+        return {"id": cid, "status": "warn",
+                "detail": head + ". Marginal vertices (|z| = 1) do not decay; check in closed "
+                                 "loop with 'workbench compare'"}
+    if not s["selections"]:
+        return {"id": cid, "status": "warn", "detail": head + "; no full-rank vertex"}
+    return {"id": cid, "status": "pass", "detail": head}
+
+
 # --------------------------------------------------------------------------- the review
 def run(spec: Spec) -> dict:
     """Build the model and controller of ``spec`` and run every available analysis."""
@@ -411,6 +497,13 @@ def run(spec: Spec) -> dict:
             **lib_call(spec.source, "feedforward", ("N_FF", "gamma"), feedforward_report,
                        model, ff["plant"], spec.P, spec.M, spec.lam, ff["N_FF"], ff["gamma"]),
         }
+    if spec.constraints or spec.lp is not None:
+        con, lp = _constrained(spec, model, ctrl)
+        if con is not None:
+            analyses["constrained"] = con
+            checks.append(_check_constrained(con))
+        analyses["lp"] = lp
+        checks.append(_check_lp(lp))
     analyses["robustness"] = _robustness(spec, model, ctrl)
     if spec.mismatch is not None:
         analyses["mismatch"] = {

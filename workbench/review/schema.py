@@ -19,6 +19,8 @@ from typing import Any
 from workbench import plants
 from workbench.errors import WorkbenchError
 from workbench.plants import Plant
+from workbench.problems.lp import LP_PLUGINS
+from workbench.problems.qp import QP_PLUGINS
 
 __all__ = [
     "TABLES",
@@ -31,7 +33,7 @@ __all__ = [
 ]
 
 TABLES = ("plant", "model", "controller", "observer", "constraints", "mismatch", "simulation",
-          "feedforward")
+          "feedforward", "qp", "lp")
 """Tables a PLANT.toml may hold, in the order of DESIGN.md."""
 
 REQUIRED_TABLES = ("plant", "model", "controller")
@@ -210,6 +212,8 @@ class Spec:
     mismatch: dict | None
     simulation: dict | None
     feedforward: dict | None = None
+    qp: dict | None = None
+    lp: dict | None = None
 
 
 def load_toml(path: str | os.PathLike) -> dict:
@@ -270,6 +274,11 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
     if "simulation" in data:
         simulation = _parse_simulation(rd, _Table(rd, "simulation", data["simulation"]),
                                        ny, siso)
+    if constraints:
+        _check_constraint_lengths(rd, constraints, ctrl["P"], ctrl["M"])
+    qp = _parse_qp(rd, _Table(rd, "qp", data["qp"])) if "qp" in data else None
+    lp = (_parse_lp(rd, _Table(rd, "lp", data["lp"]), ctrl["P"], ny)
+          if "lp" in data else None)
     feedforward = None
     if "feedforward" in data:
         if not siso:
@@ -284,7 +293,7 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
         P=ctrl["P"], M=ctrl["M"], lam=ctrl["lam"], gamma_y=ctrl["gamma_y"],
         gamma_s=ctrl["gamma_s"], solve=ctrl["solve"], rcond=ctrl["rcond"],
         observer=observer, constraints=constraints, mismatch=mismatch, simulation=simulation,
-        feedforward=feedforward,
+        feedforward=feedforward, qp=qp, lp=lp,
     )
 
 
@@ -660,6 +669,50 @@ def _parse_constraints(rd: _Reader, t: _Table, ny: int, nu: int) -> dict:
         if t.has(key):
             out[key] = _bounds(rd, t.where(key), t.get(key), width)
     return out
+
+
+def _check_constraint_lengths(rd: _Reader, constraints: dict, P: Any, M: Any) -> None:
+    """Per-step bounds run over the horizon: ``max(M)`` moves (du, u), ``max(P)`` predictions (y).
+
+    Step ``j`` of channel ``l`` is used for ``j < M_l`` (``P_l`` for outputs).
+    """
+    horizon = {"du": max(M) if isinstance(M, list) else M,
+               "u": max(M) if isinstance(M, list) else M,
+               "y": max(P) if isinstance(P, list) else P}
+    for key, b in constraints.items():
+        if b["form"] == "pair":
+            continue
+        n = horizon[key]
+        what = "M" if key in ("du", "u") else "P"
+        if len(b["lo"]) != n:
+            raise rd.error(f"[constraints].{key}", f"expected {n} per-step [lo, hi] entries "
+                                                   f"(one per step of the horizon {what} = {n}),"
+                                                   f" got {len(b['lo'])}")
+
+
+# --------------------------------------------------------------------------- [qp] / [lp]
+def _parse_qp(rd: _Reader, t: _Table) -> dict:
+    """``[qp]``: ``plugin`` (default: daqp, or qpoases for a semidefinite Hessian)."""
+    t.allow(("plugin",))
+    plugin = None
+    if t.has("plugin"):
+        plugin = rd.choice(t.where("plugin"), t.get("plugin"), QP_PLUGINS)
+    return {"plugin": plugin}
+
+
+def _parse_lp(rd: _Reader, t: _Table, P: Any, ny: int) -> dict:
+    """``[lp]``: ``psi`` (1-norm output weights of sec. 7.4) and ``plugin``."""
+    t.allow(("psi", "plugin"))
+    psi = _weight(rd, t.where("psi"), t.get("psi", 1.0))
+    if isinstance(psi, list):
+        Ps = P if isinstance(P, list) else [P] * ny
+        if len(psi) not in (ny, sum(Ps)):
+            raise rd.error(t.where("psi"), f"expected a weight, one per output ({ny}) or one "
+                                           f"per prediction ({sum(Ps)}), got {len(psi)} values")
+    plugin = None
+    if t.has("plugin"):
+        plugin = rd.choice(t.where("plugin"), t.get("plugin"), LP_PLUGINS)
+    return {"psi": psi, "plugin": plugin}
 
 
 # --------------------------------------------------------------------------- [mismatch]

@@ -1,0 +1,243 @@
+"""Render a ``workbench compare`` result: a self-contained HTML page and a text summary.
+
+Input is the JSON-ready document of :func:`workbench.compare.compare` after
+:func:`workbench.jsonify.to_json` (lists, numbers, ``"inf"`` strings).  The page
+embeds one matplotlib figure (y, u, du of both controllers with the bounds, as a
+``data:image/png;base64`` URI), the summary table and the definitions; nothing is
+fetched from elsewhere.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from typing import Any
+
+import numpy as np
+
+from workbench.jsonify import format_value, from_json
+
+__all__ = ["compare_figure", "render_compare_html", "render_compare_text", "summary_rows"]
+
+_CSS = """
+body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto;
+       max-width: 1100px; padding: 0 1em; color: #222; line-height: 1.4; }
+h1 { font-size: 1.6em; margin-bottom: 0.2em; }
+h2 { font-size: 1.25em; margin-top: 1.8em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
+table { border-collapse: collapse; margin: 0.6em 0 1em 0; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.55em; text-align: left; vertical-align: top; }
+th { background: #f2f2f5; }
+td.num { font-family: "SFMono-Regular", Consolas, monospace; text-align: right; }
+.meta { color: #555; font-size: 0.92em; }
+figure { margin: 1em 0; }
+figure img { max-width: 100%; border: 1px solid #ddd; }
+details pre { background: #f7f7f9; border: 1px solid #ddd; padding: 0.5em; font-size: 0.8em;
+              max-height: 30em; overflow: auto; white-space: pre-wrap; }
+"""
+
+_COLOURS = {"qp": "#1f5fa8", "lp": "#c0392b"}
+
+
+def _e(text: Any) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _arr(v: Any) -> np.ndarray:
+    """A per-step signal as ``(steps, channels)`` floats (``"inf"`` strings decoded)."""
+    a = np.asarray(from_json(v), dtype=float)
+    return a[:, None] if a.ndim == 1 else a
+
+
+def _chan(v: Any, width: int) -> np.ndarray:
+    a = np.atleast_1d(np.asarray(from_json(v), dtype=float))
+    return np.full(width, a[0]) if a.size == 1 else a
+
+
+def compare_figure(doc: dict[str, Any]) -> bytes:
+    """PNG of y, u and du of both controllers against time, with setpoint and bounds.
+
+    Parameters
+    ----------
+    doc : dict
+        JSON-ready compare document.
+
+    Returns
+    -------
+    bytes
+        The PNG image.
+    """
+    import matplotlib.pyplot as plt  # workbench.report selected Agg on import
+
+    t = np.asarray(from_json(doc["t"]), dtype=float)
+    fig, axes = plt.subplots(3, 1, figsize=(8.0, 7.6), sharex=True)
+    panels = (("y", "output y (true plant)"), ("u", "input u"), ("du", "move du"))
+    for ax, (key, title) in zip(axes, panels, strict=True):
+        for name in ("qp", "lp"):
+            x = _arr(doc[name][key])
+            for c in range(x.shape[1]):
+                lab = f"{name.upper()}" + (f" {key}{c + 1}" if x.shape[1] > 1 else "")
+                style = dict(color=_COLOURS[name], lw=1.4 if name == "qp" else 1.1,
+                             ls="-" if c == 0 else ":")
+                if key == "y":
+                    ax.plot(t, x[:, c], label=lab, **style)
+                else:
+                    ax.step(t, x[:, c], where="post", label=lab, **style)
+        if key == "y":
+            sp = _arr(doc["setpoint"])
+            for c in range(sp.shape[1]):
+                ax.step(t, sp[:, c], where="post", color="0.35", lw=0.9, ls="--",
+                        label="setpoint" if c == 0 else None)
+        b = doc["bounds"][key]
+        width = _arr(doc["qp"][key]).shape[1]
+        lo, hi = _chan(b["lo"], width), _chan(b["hi"], width)
+        drawn = False
+        for v in np.concatenate([lo, hi]):
+            if np.isfinite(v):
+                ax.axhline(v, color="k", lw=0.8, ls="-.", alpha=0.6,
+                           label=None if drawn else "bound")
+                drawn = True
+        ax.set_ylabel(key)
+        ax.set_title(title, fontsize=9, loc="left")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best", ncol=2)
+    axes[-1].set_xlabel("time")
+    fig.suptitle("MPC-QP vs MPC-LP", fontsize=11)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, dict) and set(v) >= {"stable", "marginal", "unstable"}:
+        return f"{v['stable']} stable, {v['marginal']} marginal, {v['unstable']} unstable"
+    if isinstance(v, list):
+        return ", ".join(_fmt(x) for x in v)
+    return format_value(v)
+
+
+def summary_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """``(quantity, QP, LP)`` rows of the summary table."""
+    q, p, s = doc["qp"], doc["lp"], doc["summary"]
+    rows = [
+        ("solver plugin", q.get("plugin"), p.get("plugin")),
+        ("iae", q["iae"], p["iae"]),
+        ("max_violation", q["max_violation"], p["max_violation"]),
+        ("worst violated signal", q["violation"]["worst"], p["violation"]["worst"]),
+        ("mean solve time per step [s]", q["solve_time"]["mean"], p["solve_time"]["mean"]),
+        ("max solve time per step [s]", q["solve_time"]["max"], p["solve_time"]["max"]),
+        ("steps optimal / softened / infeasible / failed",
+         "/".join(str(q["status_counts"][k]) for k in ("optimal", "softened", "infeasible",
+                                                       "failed")),
+         "/".join(str(p["status_counts"][k]) for k in ("optimal", "softened", "infeasible",
+                                                       "failed"))),
+        ("distinct non-empty active sets visited", q["active"]["distinct_sets"],
+         p["active"]["distinct_sets"]),
+    ]
+    unc = s["qp"]["unconstrained"]
+    lp = s["lp"]
+    rows.append(("unconstrained spectral radius (exact)",
+                 f"{_fmt(unc['spectral_radius'])} ({unc['verdict']})",
+                 _fmt(lp.get("unconstrained_rho"))))
+    con = s["qp"]["constrained"]
+    if con.get("status") == "done":
+        rows.append(("full-rank active structures (two-sided)", _fmt(con["counts"]), "-"))
+        rows.append(("full-rank active sets (one-sided)", _fmt(con["counts_one_sided"]), "-"))
+        real = con["realizable"]
+        if real.get("counts") is not None:
+            rows.append((f"realizable one-sided sets ({real['space']} space, {real['status']})",
+                         f"{real['realizable']} of {real['checked']}: "
+                         f"{_fmt(real['counts'])}", "-"))
+        else:
+            rows.append(("realizable one-sided sets", f"skipped: {real.get('reason')}", "-"))
+        if con.get("visited"):
+            v = con["visited"]
+            rows.append(("active sets the QP loop visited",
+                         f"{v['distinct_nonempty_sets']} ({v['degenerate']} degenerate): "
+                         f"{_fmt(v['verdicts'])}", "-"))
+    else:
+        rows.append(("active-set enumeration", f"skipped: {con.get('reason')}", "-"))
+    if lp.get("status") == "done":
+        counts = {k: lp[k] for k in ("stable", "marginal", "unstable")}
+        rows.append(("LP vertex selections", "-",
+                     f"{lp['selections']}: {_fmt(counts)}; worst {_fmt(lp['worst'])} "
+                     f"rho {_fmt(lp['max_rho'])}"))
+    else:
+        rows.append(("LP vertex selections", "-", f"skipped: {lp.get('reason')}"))
+    rows.append(("stability verdict (realizable sets / selections)",
+                 _fmt(con.get("verdict")), _fmt(lp.get("verdict"))))
+    return [(a, _fmt(b) if not isinstance(b, str) else b,
+             _fmt(c) if not isinstance(c, str) else c) for a, b, c in rows]
+
+
+def render_compare_html(doc: dict[str, Any], title: str | None = None) -> str:
+    """Self-contained HTML page of a compare document (figure embedded as base64 PNG).
+
+    Parameters
+    ----------
+    doc : dict
+        JSON-ready compare document.
+    title : str, optional
+        Page title (default: from ``doc["source"]``).
+
+    Returns
+    -------
+    str
+    """
+    title = title or f"MPC-QP vs MPC-LP: {doc.get('source', 'PLANT.toml')}"
+    png = base64.b64encode(compare_figure(doc)).decode("ascii")
+    tr = doc["summary"]["tracking"]
+    rows = "".join(
+        f"<tr><td>{_e(a)}</td><td class=\"num\">{_e(b)}</td><td class=\"num\">{_e(c)}</td></tr>"
+        for a, b, c in summary_rows(doc))
+    settings = "".join(f"<tr><th>{_e(k)}</th><td>{_e(_fmt(v))}</td></tr>"
+                       for k, v in doc.get("settings", {}).items())
+    defs = "".join(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>"
+                   for k, v in doc.get("definitions", {}).items())
+    summary_json = json.dumps(doc["summary"], indent=2, allow_nan=False, ensure_ascii=False)
+    return (
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+        f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>\n"
+        f"<h1>{_e(title)}</h1>\n"
+        f"<p class=\"meta\">One MPCSpec, the same dual model, the same true plant; "
+        f"runtime {_e(_fmt(doc.get('runtime_s')))} s.</p>\n"
+        f"<p><strong>{_e(tr['detail'])}</strong></p>\n"
+        "<h2>Trajectories</h2>\n"
+        f"<figure><img alt=\"y, u, du of MPC-QP and MPC-LP\" "
+        f"src=\"data:image/png;base64,{png}\"><figcaption>Solid blue: MPC-QP; red: MPC-LP; "
+        "dashed grey: setpoint; dash-dot black: bounds.</figcaption></figure>\n"
+        "<h2>Summary</h2>\n"
+        f"<table><tr><th>quantity</th><th>MPC-QP</th><th>MPC-LP</th></tr>{rows}</table>\n"
+        "<h2>Settings</h2>\n"
+        f"<table>{settings}</table>\n"
+        "<h2>Definitions</h2>\n"
+        f"<table>{defs}</table>\n"
+        "<details><summary>summary as JSON</summary>"
+        f"<pre>{_e(summary_json)}</pre></details>\n"
+        "</body></html>\n"
+    )
+
+
+def render_compare_text(doc: dict[str, Any]) -> str:
+    """Plain-text summary of a compare document (the table of :func:`summary_rows`)."""
+    rows = summary_rows(doc)
+    short = [r for r in rows if len(r[1]) <= 24 and len(r[2]) <= 24]
+    w0 = max(len(r[0]) for r in rows)
+    lines = [f"{'quantity'.ljust(w0)}  {'MPC-QP'.ljust(24)}  MPC-LP"]
+    for a, b, c in rows:
+        if (a, b, c) in short:
+            lines.append(f"{a.ljust(w0)}  {b.ljust(24)}  {c}")
+        else:
+            lines.append(f"{a}:")
+            if b != "-":
+                lines.append(f"    MPC-QP: {b}")
+            if c != "-":
+                lines.append(f"    MPC-LP: {c}")
+    lines.append("")
+    lines.append(doc["summary"]["tracking"]["detail"])
+    return "\n".join(lines) + "\n"
