@@ -223,8 +223,10 @@ def test_bad_input_exit_2(capsys, tmp_path, argv):
     assert not (tmp_path / "r").exists()
 
 
-@pytest.mark.skipif(HAS_DASK, reason="dask is installed")
-def test_report_dask_missing_exit_2(capsys, tmp_path):
+def test_report_dask_missing_exit_2(capsys, tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)   # as if not installed
     assert main(["report", "--executor", "dask", "--out", str(tmp_path / "r")]) == 2
     assert "pip install -e '.[dask]'" in _one_line(capsys.readouterr().err)
 
