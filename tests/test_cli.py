@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 import types
@@ -15,7 +14,6 @@ from workbench.cli import main
 from workbench.errors import SolverError, WorkbenchError
 
 FAKE = "tests.fake_studies"
-HAS_DASK = importlib.util.find_spec("dask") is not None
 
 
 @pytest.fixture(autouse=True)
