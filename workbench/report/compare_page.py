@@ -9,8 +9,6 @@ fetched from elsewhere.
 
 from __future__ import annotations
 
-import base64
-import html
 import io
 import json
 from typing import Any
@@ -18,30 +16,14 @@ from typing import Any
 import numpy as np
 
 from workbench.jsonify import format_value, from_json
+from workbench.report.html import escape as _e
+from workbench.report.html import page, png_figure
 
 __all__ = ["compare_figure", "render_compare_html", "render_compare_text", "summary_rows"]
 
-_CSS = """
-body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto;
-       max-width: 1100px; padding: 0 1em; color: #222; line-height: 1.4; }
-h1 { font-size: 1.6em; margin-bottom: 0.2em; }
-h2 { font-size: 1.25em; margin-top: 1.8em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
-table { border-collapse: collapse; margin: 0.6em 0 1em 0; font-size: 0.9em; }
-th, td { border: 1px solid #ccc; padding: 0.25em 0.55em; text-align: left; vertical-align: top; }
-th { background: #f2f2f5; }
-td.num { font-family: "SFMono-Regular", Consolas, monospace; text-align: right; }
-.meta { color: #555; font-size: 0.92em; }
-figure { margin: 1em 0; }
-figure img { max-width: 100%; border: 1px solid #ddd; }
-details pre { background: #f7f7f9; border: 1px solid #ddd; padding: 0.5em; font-size: 0.8em;
-              max-height: 30em; overflow: auto; white-space: pre-wrap; }
-"""
+
 
 _COLOURS = {"qp": "#1f5fa8", "lp": "#c0392b"}
-
-
-def _e(text: Any) -> str:
-    return html.escape(str(text), quote=True)
 
 
 def _arr(v: Any) -> np.ndarray:
@@ -190,7 +172,6 @@ def render_compare_html(doc: dict[str, Any], title: str | None = None) -> str:
     str
     """
     title = title or f"MPC-QP vs MPC-LP: {doc.get('source', 'PLANT.toml')}"
-    png = base64.b64encode(compare_figure(doc)).decode("ascii")
     tr = doc["summary"]["tracking"]
     rows = "".join(
         f"<tr><td>{_e(a)}</td><td class=\"num\">{_e(b)}</td><td class=\"num\">{_e(c)}</td></tr>"
@@ -200,17 +181,15 @@ def render_compare_html(doc: dict[str, Any], title: str | None = None) -> str:
     defs = "".join(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>"
                    for k, v in doc.get("definitions", {}).items())
     summary_json = json.dumps(doc["summary"], indent=2, allow_nan=False, ensure_ascii=False)
-    return (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-        f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>\n"
+    return page(title, [
         f"<h1>{_e(title)}</h1>\n"
         f"<p class=\"meta\">One MPCSpec, the same dual model, the same true plant; "
         f"runtime {_e(_fmt(doc.get('runtime_s')))} s.</p>\n"
         f"<p><strong>{_e(tr['detail'])}</strong></p>\n"
         "<h2>Trajectories</h2>\n"
-        f"<figure><img alt=\"y, u, du of MPC-QP and MPC-LP\" "
-        f"src=\"data:image/png;base64,{png}\"><figcaption>Solid blue: MPC-QP; red: MPC-LP; "
-        "dashed grey: setpoint; dash-dot black: bounds.</figcaption></figure>\n"
+        + png_figure(compare_figure(doc), "y, u, du of MPC-QP and MPC-LP",
+                     "Solid blue: MPC-QP; red: MPC-LP; dashed grey: setpoint; dash-dot "
+                     "black: bounds.") + "\n"
         "<h2>Summary</h2>\n"
         f"<table><tr><th>quantity</th><th>MPC-QP</th><th>MPC-LP</th></tr>{rows}</table>\n"
         "<h2>Settings</h2>\n"
@@ -218,9 +197,8 @@ def render_compare_html(doc: dict[str, Any], title: str | None = None) -> str:
         "<h2>Definitions</h2>\n"
         f"<table>{defs}</table>\n"
         "<details><summary>summary as JSON</summary>"
-        f"<pre>{_e(summary_json)}</pre></details>\n"
-        "</body></html>\n"
-    )
+        f"<pre>{_e(summary_json)}</pre></details>"
+    ])
 
 
 def render_compare_text(doc: dict[str, Any]) -> str:

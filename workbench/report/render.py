@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 from workbench.jsonify import format_value, to_json
+from workbench.report.html import badge, page, png_figure
+from workbench.report.html import escape as _e
 from workbench.report.records import STATUSES, Item, Study, Table
 
 __all__ = [
@@ -42,28 +42,7 @@ VERDICT_COLOURS = {
 }
 """Background / text colour of each claim verdict in the HTML report."""
 
-_CSS = """
-body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto;
-       max-width: 1200px; padding: 0 1em; color: #222; line-height: 1.4; }
-h1 { font-size: 1.7em; margin-bottom: 0.2em; }
-h2 { font-size: 1.3em; margin-top: 2.2em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
-h3 { font-size: 1.05em; margin-top: 1.4em; }
-table { border-collapse: collapse; margin: 0.6em 0 1em 0; font-size: 0.9em; }
-th, td { border: 1px solid #ccc; padding: 0.25em 0.55em; text-align: left; vertical-align: top; }
-th { background: #f2f2f5; }
-td.num { font-family: "SFMono-Regular", Consolas, monospace; text-align: right;
-         white-space: nowrap; }
-td.id { font-family: "SFMono-Regular", Consolas, monospace; white-space: nowrap; }
-.status { font-weight: 600; white-space: nowrap; border-radius: 3px; padding: 0.05em 0.4em; }
-.meta { color: #555; font-size: 0.92em; }
-figure { margin: 1em 0; }
-figure img { max-width: 100%; border: 1px solid #ddd; }
-figcaption { color: #555; font-size: 0.9em; }
-p.log { white-space: pre-wrap; }
-details { margin: 0.3em 0 0.8em 0; }
-details pre { background: #f7f7f9; border: 1px solid #ddd; padding: 0.5em; font-size: 0.8em;
-              max-height: 30em; overflow: auto; white-space: pre-wrap; }
-"""
+
 
 
 def format_params(params: Mapping[str, Any]) -> str:
@@ -143,13 +122,8 @@ def _computed_cell(item: Item) -> str:
 # ----------------------------------------------------------------------------------------
 
 
-def _e(text: Any) -> str:
-    return html.escape(str(text), quote=True)
-
-
 def _status_html(status: str) -> str:
-    bg, fg = _STATUS_COLOURS.get(status, ("#eee", "#222"))
-    return f'<span class="status" style="background:{bg};color:{fg}">{_e(status)}</span>'
+    return badge(status, _STATUS_COLOURS)
 
 
 def _is_numeric_text(text: str) -> bool:
@@ -231,11 +205,7 @@ def _study_html(st: Study, artifacts: Mapping[str, bytes]) -> str:
         if data is None:
             parts.append(f"<p>(figure {_e(rel)} missing)</p>")
             continue
-        uri = "data:image/png;base64," + base64.b64encode(data).decode("ascii")
-        parts.append(
-            f'<figure><img alt="{_e(name)}" src="{uri}">'
-            f"<figcaption>{_e(rel)}</figcaption></figure>"
-        )
+        parts.append(png_figure(data, name, rel))
     for para in st.paragraphs:
         parts.append(f'<p class="log">{_e(para)}</p>')
     parts.append("</section>")
@@ -243,8 +213,7 @@ def _study_html(st: Study, artifacts: Mapping[str, bytes]) -> str:
 
 
 def _verdict_html(verdict: str) -> str:
-    bg, fg = VERDICT_COLOURS.get(verdict, ("#eee", "#222"))
-    return f'<span class="status" style="background:{bg};color:{fg}">{_e(verdict)}</span>'
+    return badge(verdict, VERDICT_COLOURS)
 
 
 def _claims_meta(claims: Sequence[Mapping[str, Any]]) -> str:
@@ -363,12 +332,6 @@ def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None 
 
     artifacts = artifacts or {}
     cl = claim_dicts(claims)
-    head = (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-        "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
-        "<title>DMPC Workbench report</title>"
-        f"<style>{_CSS}</style></head><body>"
-    )
     intro = (
         "<h1>DMPC Workbench report</h1>"
         f'<p class="meta">Dual-Model Predictive Control (K. Z. Qi, 1997), recomputed. '
@@ -379,12 +342,11 @@ def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None 
         "<b>differs</b> (the note says why); <b>qualitative-pass/fail</b> a claim about a "
         "figure's shape; <b>new</b> a quantity the thesis does not print.</p>"
     )
-    body = [head, intro, _summary_html(studies)]
+    body = [intro, _summary_html(studies)]
     if cl:
         body.append(_claims_html(cl))
     body.extend(_study_html(st, artifacts) for st in studies)
-    body.append("</body></html>\n")
-    return "\n".join(body)
+    return page("DMPC Workbench report", body)
 
 
 # ----------------------------------------------------------------------------------------
