@@ -1,0 +1,526 @@
+"""Fractional-horizon MPC with hard constraints: the USL algorithm (thesis sec. 8.4).
+
+Two unconstrained designs, a slow one (``alpha = 0``) and a fast one
+(``alpha = 1``), give at every sample the unconstrained move vectors ``dU^0``
+and ``dU^1`` (Step 2); the *unconstrained stable line* is
+``dU^alpha = dU^0 + alpha (dU^1 - dU^0)`` (Step 3).  Step 4 takes the largest
+``alpha`` in ``[0, 1]`` for which every predicted hard constraint of sec. 7.2 --
+``du`` over the control horizon, ``u = L dU + u(k-1)`` over the control
+horizon, ``y = Phi_p X + A dU`` over the prediction horizon -- holds along the
+line; Step 5 applies the first move of ``dU^alpha``.
+
+Step 4 is a vectorised ratio test.  With the constraint rows ``G dU >= b(p)``
+of :class:`~workbench.problems.common.ParametricProblem` (finite rows only;
+``p = [X; u(k-1); Y_sp]``), ``g0 = G dU^0 - b`` and ``gd = G (dU^1 - dU^0)``::
+
+    line  = min over rows with gd < -GD_TOL of  g0 / (-gd)      (BIG if none)
+    alpha = clip(safety * line, 0, 1)           when min(g0) >= -tol
+    alpha = 0                                   otherwise (Assumption 2 fails)
+
+``safety`` in ``(0, 1]`` takes "alpha smaller than the value that satisfies the
+constraints" (Step 4's note).  Rows with ``|gd| <= GD_TOL`` cannot move by more
+than ``GD_TOL`` over ``[0, 1]`` and are treated as constant.  Per-step status
+(:data:`USL_STATUSES`):
+
+* ``"fast"`` -- no constraint limits the line on ``[0, 1]``: ``alpha = 1``;
+* ``"limited"`` -- ``alpha < 1`` set by the first constraint the line meets
+  (point P of Fig. 8.3);
+* ``"assumption2-failed"`` -- the slow controller's own prediction already
+  violates a constraint (``min(g0) < -tol``), but some ``alpha`` in ``(0, 1]``
+  would satisfy all of them; fall back to ``alpha = 0`` (REPRODUCTION.md);
+* ``"no-feasible-alpha"`` -- no point of the segment satisfies all the
+  predicted constraints; ``alpha = 0``.
+
+The loop -- true plant, DMC (or gain) state estimate, the two unconstrained
+moves, the ratio test, the plant update -- is one CasADi ``mapaccum`` function
+(SX, no solver call), with the same plant realisation (:func:`true_plant`),
+state layout and estimator as :func:`workbench.problems.closed_loop`, so the
+USL loop and the constrained QP loop run on identical plants.  ``method="python"``
+runs the same equations in numpy, one step at a time.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from workbench.design.fractional import FractionalMPC
+from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.errors import WorkbenchError
+from workbench.problems.closedloop import (
+    TruePlant,
+    _estimate,
+    _initial,
+    _Layout,
+    _observer,
+    _setpoints,
+    true_plant,
+)
+from workbench.problems.common import FEAS_TOL
+from workbench.problems.qp import MPCQP
+from workbench.problems.spec import MPCSpec
+from workbench.simulate import sequence
+
+__all__ = [
+    "GD_TOL",
+    "USL_STATUSES",
+    "USLController",
+    "USLResult",
+    "USLStep",
+    "usl",
+    "usl_loop",
+    "usl_step_function",
+]
+
+USL_STATUSES = ("fast", "limited", "assumption2-failed", "no-feasible-alpha")
+GD_TOL = 1e-12
+"""Rows whose change ``|G (dU^1 - dU^0)|`` is at most this are constant along the line."""
+_BIG = 1e20
+
+
+def _bound(value, name: str):
+    """``None``, a scalar ``c`` (``|.| <= c``) or a pair ``(lo, hi)`` -> ``(lo, hi)``."""
+    if value is None:
+        return None, None
+    try:
+        arr = None if isinstance(value, str) else np.asarray(value, dtype=float).ravel()
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.size not in (1, 2) or np.any(np.isnan(arr)):
+        raise WorkbenchError(f"{name}: expected None, a bound c (|{name}| <= c) or a pair "
+                             f"(lo, hi), got {value!r}")
+    if arr.size == 1:
+        if arr[0] < 0:
+            raise WorkbenchError(f"{name}: a symmetric bound must be >= 0, got {value!r}")
+        return -float(arr[0]), float(arr[0])
+    return float(arr[0]), float(arr[1])
+
+
+@dataclass(frozen=True)
+class USLStep:
+    """One USL decision (numpy), see :meth:`USLController.step`.
+
+    Attributes
+    ----------
+    dU0, dU1 : ndarray (sum(M),)
+        Unconstrained move vectors of the slow and fast designs (padded layout).
+    dU : ndarray (sum(M),)
+        ``dU^alpha``.
+    du : ndarray (nu,)
+        Applied first move.
+    alpha : float
+    line : float
+        Unclipped ratio-test value (``BIG`` = no constraint meets the line).
+    status : str
+        One of :data:`USL_STATUSES`.
+    margins0, margins : ndarray (rows,)
+        ``G dU - b`` at ``alpha = 0`` and at the applied ``alpha`` (finite rows).
+    """
+
+    dU0: np.ndarray
+    dU1: np.ndarray
+    dU: np.ndarray
+    du: np.ndarray
+    alpha: float
+    line: float
+    status: str
+    margins0: np.ndarray
+    margins: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class USLController:
+    """The USL algorithm's data: the two designs and the constraint rows (sec. 8.4).
+
+    Attributes
+    ----------
+    fr : FractionalMPC
+        ``ctrl0`` slow, ``ctrl1`` fast (Step 1).
+    problem : MPCQP
+        The constrained QP in the padded layout (``P``, ``M`` the longer of the
+        two designs, weights of the longer-``M`` design): provides the rows
+        ``G dU >= Bp p + b0`` of sec. 7.2, the plant realisation and the state
+        layout, and is the fixed-structure QP to compare with.
+    rows : ndarray of int
+        Indices of the finite rows of ``problem.G`` used by the ratio test.
+    row_labels : list of str
+    safety : float
+        Factor ``(0, 1]`` on the ratio-test value (Step 4's note).
+    tol : float
+        Feasibility tolerance on ``g0`` (absolute).
+    """
+
+    fr: FractionalMPC
+    problem: MPCQP
+    rows: np.ndarray
+    row_labels: list
+    safety: float
+    tol: float
+
+    @property
+    def G(self) -> np.ndarray:
+        return self.problem.G[self.rows]
+
+    @property
+    def Bp(self) -> np.ndarray:
+        return self.problem.Bp[self.rows]
+
+    @property
+    def b0(self) -> np.ndarray:
+        return self.problem.b0[self.rows]
+
+    def params(self, X, u_prev, Ysp) -> np.ndarray:
+        """``p = [X; u(k-1); Y_sp]`` (see :meth:`ParametricProblem.params`)."""
+        return self.problem.params(X, u_prev, Ysp)
+
+    def _moves(self, p, mtimes):
+        nx = self.problem.nx
+        X = p[:nx]
+        Ysp = p[nx + self.problem.nu:nx + self.problem.nu + self.problem.nP]
+        E = Ysp - mtimes(self.fr.Phi_p, X)
+        return mtimes(self.fr.A_star(0.0), E), mtimes(self.fr.A_star(1.0), E)
+
+    def step(self, X, u_prev, Ysp) -> USLStep:
+        """Steps 2-4 at one state (numpy): the two moves, alpha, the applied move."""
+        p = self.params(X, u_prev, Ysp)
+        dU0, dU1 = self._moves(p, np.dot)
+        b = self.Bp @ p + self.b0
+        g0 = self.G @ dU0 - b
+        gd = self.G @ (dU1 - dU0)
+        alpha, line, code = _ratio(g0, gd, self.safety, self.tol, np)
+        dU = dU0 + alpha * (dU1 - dU0)
+        return USLStep(dU0=dU0, dU1=dU1, dU=dU, du=self.problem.C @ dU, alpha=float(alpha),
+                       line=float(line), status=USL_STATUSES[int(code)], margins0=g0,
+                       margins=self.G @ dU - b)
+
+
+class _NP:
+    """numpy versions of the CasADi primitives used by :func:`_ratio`."""
+
+    @staticmethod
+    def mmin(x):
+        return np.min(x) if np.size(x) else _BIG
+
+    @staticmethod
+    def mmax(x):
+        return np.max(x) if np.size(x) else -_BIG
+
+    fmin = staticmethod(np.minimum)
+    fmax = staticmethod(np.maximum)
+
+    @staticmethod
+    def if_else(c, a, b):
+        return np.where(c, a, b)
+
+
+def _ratio(g0, gd, safety: float, tol: float, lib):
+    """Vectorised ratio test of Step 4 (module docstring): ``(alpha, line, code)``.
+
+    ``lib`` is ``numpy`` (array inputs) or ``casadi`` (SX inputs); the same
+    arithmetic runs in both so the compiled and the Python loops agree.
+    """
+    ops = _NP if lib is np else ca
+    if lib is np:
+        dec = (gd < -GD_TOL).astype(float)
+        inc = (gd > GD_TOL).astype(float)
+        flat = 1.0 - dec - inc
+    else:
+        dec = ca.if_else(gd < -GD_TOL, 1.0, 0.0)
+        inc = ca.if_else(gd > GD_TOL, 1.0, 0.0)
+        flat = 1.0 - dec - inc
+    neg = -gd
+    # upper limits from rows that tighten along the line, lower limits from rows that relax
+    up = dec * (g0 / ops.fmax(neg, GD_TOL)) + (1.0 - dec) * _BIG
+    lo = inc * (-g0 / ops.fmax(gd, GD_TOL)) + (1.0 - inc) * (-_BIG)
+    line = ops.mmin(up) if not _empty(g0) else _BIG
+    ok0 = ops.mmin(g0) >= -tol if not _empty(g0) else True
+    alpha_line = ops.fmin(ops.fmax(safety * line, 0.0), 1.0)
+    lo_all = ops.fmax(ops.mmax(lo), 0.0) if not _empty(g0) else 0.0
+    hi_all = ops.fmin(line, 1.0)
+    flat_ok = ops.mmin(flat * g0 + (1.0 - flat) * _BIG) >= -tol if not _empty(g0) else True
+    if lib is np:
+        exists = bool(lo_all <= hi_all + 1e-15 and flat_ok)
+        if ok0:
+            return alpha_line, line, (0 if line >= 1.0 else 1)
+        return 0.0, line, (2 if exists else 3)
+    exists = ca.logic_and(lo_all <= hi_all + 1e-15, flat_ok)
+    alpha = ca.if_else(ok0, alpha_line, 0.0)
+    code = ca.if_else(ok0, ca.if_else(line >= 1.0, 0, 1), ca.if_else(exists, 2, 3))
+    return alpha, line, code
+
+
+def _empty(x) -> bool:
+    return (x.numel() if hasattr(x, "numel") else np.size(x)) == 0
+
+
+def usl(
+    slow: UnconstrainedMPC | FractionalMPC,
+    fast: UnconstrainedMPC | None = None,
+    *,
+    du=None,
+    u=None,
+    y=None,
+    safety: float = 1.0,
+    tol: float = FEAS_TOL,
+) -> USLController:
+    """Build the USL controller of sec. 8.4 (Step 1 and the constraint rows).
+
+    Parameters
+    ----------
+    slow : UnconstrainedMPC or FractionalMPC
+        The slow design (``alpha = 0``), or a :class:`FractionalMPC` whose
+        ``ctrl0`` / ``ctrl1`` are the slow / fast designs.
+    fast : UnconstrainedMPC, optional
+        The fast design (``alpha = 1``), when ``slow`` is a design.
+    du, u, y : None, float or (lo, hi)
+        Hard bounds on the moves, the inputs and the predicted outputs
+        (``c`` means ``-c <= . <= c``), applied over the control horizon (du, u)
+        and the prediction horizon (y) of the padded layout.
+    safety : float
+        Factor in ``(0, 1]`` on the ratio-test value.
+    tol : float
+        Absolute feasibility tolerance on the predicted constraints.
+    """
+    if isinstance(slow, FractionalMPC):
+        if fast is not None:
+            raise WorkbenchError("fast: give either a FractionalMPC or two designs, not both")
+        fr = slow
+    else:
+        if not isinstance(slow, UnconstrainedMPC):
+            raise WorkbenchError(f"slow: expected an UnconstrainedMPC or a FractionalMPC, got "
+                                 f"{type(slow).__name__}")
+        if not isinstance(fast, UnconstrainedMPC):
+            raise WorkbenchError(f"fast: expected an UnconstrainedMPC, got {type(fast).__name__}")
+        fr = FractionalMPC(slow, fast, label="USL (slow, fast)")
+    for c in (fr.ctrl0, fr.ctrl1):
+        if c.gamma_s > 0:
+            raise WorkbenchError("slow: the USL needs full move vectors (gamma_s = 0)")
+    if fr.model.Gamma is not None:
+        raise WorkbenchError("slow: the USL loop has no measured-disturbance feedforward; use a "
+                             "model without Gamma")
+    if isinstance(safety, bool) or not isinstance(safety, (int, float)) or not 0 < safety <= 1:
+        raise WorkbenchError(f"safety: expected a factor in (0, 1], got {safety!r}")
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not tol >= 0:
+        raise WorkbenchError(f"tol: expected a tolerance >= 0, got {tol!r}")
+    lo_du, hi_du = _bound(du, "du")
+    lo_u, hi_u = _bound(u, "u")
+    lo_y, hi_y = _bound(y, "y")
+    big = fr.ctrl1 if sum(fr.ctrl1.M) >= sum(fr.ctrl0.M) else fr.ctrl0
+    lam = np.zeros(sum(fr.M))
+    lam[fr._rows(big)] = big.lam
+    spec = MPCSpec(P=list(fr.P), M=list(fr.M), lam=lam, du_min=lo_du, du_max=hi_du,
+                   u_min=lo_u, u_max=hi_u, y_min=lo_y, y_max=hi_y)
+    problem = MPCQP(fr.model, spec)
+    rows = np.flatnonzero(np.isfinite(problem.b0))
+    labels = [problem.row_labels[i] for i in rows]
+    return USLController(fr=fr, problem=problem, rows=rows, row_labels=labels,
+                         safety=float(safety), tol=float(tol))
+
+
+# ----------------------------------------------------------------------- the loop
+
+
+@dataclass(frozen=True)
+class USLResult:
+    """USL closed loop, one row per sample ``k = 0 .. steps-1``.
+
+    Attributes
+    ----------
+    t : ndarray (steps,)
+    y, ysp, w : ndarray (steps, ny)
+    u, du : ndarray (steps, nu)
+        Applied input and move.
+    du0, du1 : ndarray (steps, nu)
+        First moves of the slow (0-) and fast (1-) controllers at the same state.
+    alpha : ndarray (steps,)
+    line : ndarray (steps,)
+        Unclipped ratio-test value (``1e20``: no constraint meets the line).
+    status : ndarray of str (steps,)
+        :data:`USL_STATUSES`.
+    margins : ndarray (steps, rows)
+        ``G dU^alpha - b`` of the applied move vector (predicted constraint margins).
+    margins0_min : ndarray (steps,)
+        Smallest margin at ``alpha = 0`` (negative: Assumption 2 fails).
+    row_labels : list of str
+    X : ndarray (steps, nx)
+    solve_time_s : float
+        Wall time of the whole loop.
+    method : str
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    du: np.ndarray
+    du0: np.ndarray
+    du1: np.ndarray
+    ysp: np.ndarray
+    w: np.ndarray
+    alpha: np.ndarray
+    line: np.ndarray
+    status: np.ndarray
+    margins: np.ndarray
+    margins0_min: np.ndarray
+    row_labels: list
+    X: np.ndarray
+    solve_time_s: float
+    method: str
+
+    @property
+    def ise(self) -> np.ndarray:
+        """``sum_k (ysp(k) - y(k))^2`` per output."""
+        return np.sum((self.ysp - self.y) ** 2, axis=0)
+
+    @property
+    def assumption2_failures(self) -> np.ndarray:
+        """Samples at which Assumption 2 failed (alpha fell back to 0)."""
+        return np.flatnonzero(np.isin(self.status, USL_STATUSES[2:]))
+
+
+def usl_step_function(ctrl: USLController, plant: TruePlant | None = None,
+                      observer="dmc") -> ca.Function:
+    """One USL loop step ``(z, [Y_sp(k); w(k)]) -> (z_next, out)`` (CasADi SX).
+
+    ``z = [x_p; X(k|k-1) or X_m(k); u(k-1); buffers]`` as in
+    :func:`workbench.problems.closedloop.step_function`;
+    ``out = [X; y; u; du; du0; du1; alpha; line; code; min g0; margins]``.
+    """
+    problem = ctrl.problem
+    plant = true_plant(problem) if plant is None else plant
+    mode, L = _observer(problem, observer)
+    lay = _Layout(problem, plant)
+    nP, ny = problem.nP, problem.ny
+
+    def mt(A, x):
+        return ca.mtimes(ca.DM(A), x)
+
+    def cat(parts):
+        return ca.vertcat(*parts)
+
+    z = ca.SX.sym("z", lay.size)
+    ext = ca.SX.sym("ext", nP + ny)
+    Ysp, w = ext[:nP], ext[nP:]
+    xp, up = z[lay["xp"]], z[lay["up"]]
+    y = mt(plant.C, xp) + w
+    X, base, buf = _estimate(problem, mode, L, lay, z, y, mt, cat)
+    p = ca.vertcat(X, up, Ysp)
+    dU0, dU1 = ctrl._moves(p, mt)
+    b = mt(ctrl.Bp, p) + ca.DM(ctrl.b0)
+    g0 = mt(ctrl.G, dU0) - b
+    gd = mt(ctrl.G, dU1 - dU0)
+    alpha, line, code = _ratio(g0, gd, ctrl.safety, ctrl.tol, ca)
+    dU = dU0 + alpha * (dU1 - dU0)
+    C = problem.C
+    du = mt(C, dU)
+    u = up + du
+    m = problem.model
+    xp_next = mt(plant.A, xp) + mt(plant.B, du if plant.input == "du" else u)
+    Xn = mt(m.Phi, base) + mt(m.theta, du)
+    margins = mt(ctrl.G, dU) - b
+    g0min = ca.mmin(g0) if g0.numel() else ca.SX(_BIG)
+    z_next = ca.vertcat(xp_next, Xn, u, buf)
+    out = ca.vertcat(X, y, u, du, mt(C, dU0), mt(C, dU1), alpha, line, code, g0min, margins)
+    return ca.Function("usl_step", [z, ext], [z_next, out], ["z", "ext"], ["z_next", "out"])
+
+
+def _unpack(ctrl, out: np.ndarray, ysp, w, steps, wall, method) -> USLResult:
+    pr = ctrl.problem
+    nx, ny, nu = pr.nx, pr.ny, pr.nu
+    parts, i = [], 0
+    for width in (nx, ny, nu, nu, nu, nu, 1, 1, 1, 1):
+        parts.append(out[i:i + width].T)
+        i += width
+    X, y, u, du, du0, du1, alpha, line, code, g0min = parts
+    Ts = pr.model.Ts if pr.model.Ts else 1.0
+    status = np.array([USL_STATUSES[int(c)] for c in np.rint(code[:, 0])])
+    return USLResult(t=np.arange(steps) * Ts, y=y, u=u, du=du, du0=du0, du1=du1, ysp=ysp, w=w,
+                     alpha=alpha[:, 0], line=line[:, 0], status=status, margins=out[i:].T,
+                     margins0_min=g0min[:, 0], row_labels=list(ctrl.row_labels), X=X,
+                     solve_time_s=float(wall), method=method)
+
+
+def usl_loop(
+    ctrl: USLController,
+    steps: int,
+    *,
+    setpoint=1.0,
+    disturbance=0.0,
+    plant=None,
+    gain: float = 0.0,
+    delay: int = 0,
+    observer="dmc",
+    preview: bool = False,
+    method: str = "compiled",
+    u0=None,
+) -> USLResult:
+    """Simulate the USL algorithm (Steps 2-5 every sample) in closed loop.
+
+    Parameters
+    ----------
+    ctrl : USLController
+        From :func:`usl`.
+    steps : int
+    setpoint, disturbance : scalar, list per step or array (steps, ny)
+        As :func:`workbench.problems.closed_loop` (``disturbance``: unmeasured,
+        additive on the output).
+    plant : Plant, optional
+        True plant (default: the controller's dual model).
+    gain, delay : float, int
+        Mismatch ``Delta k``, ``Delta d`` (:func:`workbench.problems.true_plant`).
+    observer : {"dmc", "none"} or ndarray (nx, ny)
+    preview : bool
+        Known future setpoints over the horizon (default: the current one repeated).
+    method : {"compiled", "python"}
+        One CasADi ``mapaccum`` function, or the numpy per-step twin.
+    u0 : array_like, optional
+        Past input ``u(-1)`` (default 0, at rest).
+    """
+    if not isinstance(ctrl, USLController):
+        raise WorkbenchError(f"ctrl: expected a USLController (from usl()), got "
+                             f"{type(ctrl).__name__}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise WorkbenchError(f"steps: expected a positive integer, got {steps!r}")
+    if method not in ("compiled", "python"):
+        raise WorkbenchError(f"method: expected 'compiled' or 'python', got {method!r}")
+    steps = int(steps)
+    problem = ctrl.problem
+    ny = problem.ny
+    ysp = sequence(setpoint, steps, ny, "setpoint")
+    w = sequence(disturbance, steps, ny, "disturbance")
+    truth = true_plant(problem, plant, gain, delay)
+    mode, L = _observer(problem, observer)
+    lay = _Layout(problem, truth)
+    z = _initial(problem, truth, lay, None, u0)
+    Ysp = _setpoints(problem, ysp, bool(preview))
+    ext = np.hstack([Ysp, w])
+    if method == "compiled":
+        loop = usl_step_function(ctrl, truth, observer).mapaccum("usl_loop", steps)
+        t0 = time.perf_counter()
+        _, out = loop(z, ext.T)
+        wall = time.perf_counter() - t0
+        return _unpack(ctrl, np.array(out, dtype=float), ysp, w, steps, wall, method)
+
+    def cat(parts):
+        return np.array([float(v) for v in parts])
+
+    cols = []
+    t0 = time.perf_counter()
+    m = problem.model
+    for k in range(steps):
+        xp, up = z[lay["xp"]], z[lay["up"]]
+        y = truth.C @ xp + w[k]
+        X, base, buf = _estimate(problem, mode, L, lay, z, y, np.dot, cat)
+        st = ctrl.step(X, up, Ysp[k])
+        u = up + st.du
+        g0min = np.min(st.margins0) if st.margins0.size else _BIG
+        cols.append(np.concatenate([X, y, u, st.du, problem.C @ st.dU0, problem.C @ st.dU1,
+                                    [st.alpha, st.line, USL_STATUSES.index(st.status), g0min],
+                                    st.margins]))
+        xp_next = truth.A @ xp + truth.B @ (st.du if truth.input == "du" else u)
+        Xn = m.Phi @ base + m.theta @ st.du
+        z = np.concatenate([xp_next, Xn, u, np.asarray(buf, dtype=float)])
+    wall = time.perf_counter() - t0
+    return _unpack(ctrl, np.array(cols).T, ysp, w, steps, wall, method)
