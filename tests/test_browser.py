@@ -77,3 +77,20 @@ def test_a_broken_image_is_detected(browser, tmp_path):
     assert got["sections"] == ["x"]
     assert got["images"] == [["gone", False]]
     assert any("nope.png" in e for e in got["errors"])
+
+
+@pytest.mark.parametrize("command, page_name", [("review", "review.html"),
+                                                ("compare", "compare.html")])
+def test_review_and_compare_pages(browser, tmp_path, command, page_name):
+    from workbench.cli import main
+
+    out = tmp_path / command
+    assert main([command, str(ROOT / "examples" / "compare.toml"), "--out", str(out)]) == 0
+    got = open_page(browser, out / page_name)
+    if command == "review":
+        assert {"checks", "design", "poles", "figures"} <= set(got["sections"])
+        assert len(got["images"]) >= 2      # pole map + constrained QP/LP runs
+    else:
+        assert len(got["images"]) >= 1
+    assert all(ok for _, ok in got["images"])
+    assert got["errors"] == []

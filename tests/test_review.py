@@ -552,3 +552,70 @@ def test_bad_ch7_input_names_file_and_field(tmp_path, name, text, field):
         review_file(str(path))
     msg = str(info.value)
     assert msg.startswith(f"{path}: ") and field in msg and "\n" not in msg
+
+
+# ------------------------------------------------------------------ checklist additions
+def _checks(result: dict) -> dict:
+    return {c["id"]: c for c in result["checks"]}
+
+
+def test_checklist_covers_hessian_observer_and_margins(tmp_path):
+    res = review_file(str(_write(tmp_path, BASE)))
+    ch = _checks(res)
+    for cid in ("nominal_stability", "qp_hessian", "observer_stability", "robust_gain",
+                "robust_delay"):
+        assert cid in ch, cid
+    assert res["analyses"]["qp_hessian"]["positive_definite"] is True
+    assert ch["qp_hessian"]["status"] == "pass"
+    # every non-pass check says what to do
+    for c in res["checks"]:
+        assert (c["status"] == "pass") != bool(c.get("advice")), c
+
+
+def test_semidefinite_hessian_warns_with_advice(tmp_path):
+    """A dead time the model ignores (delay = "none") leaves all-zero columns in A:
+    with lam = 0 the QP Hessian A^T A is only semidefinite."""
+    text = """\
+[plant]
+kind = "dtf"
+num = [0, 0, 0, 0, 0.5]
+den = [1, -0.5]
+
+[model]
+n = 6
+delay = "none"
+
+[controller]
+P = 4
+M = 3
+lam = 0.0
+solve = "pinv"
+"""
+    res = review_file(str(_write(tmp_path, text)))
+    h = res["analyses"]["qp_hessian"]
+    assert h["positive_definite"] is False and h["plugin"] == "qpoases"
+    c = _checks(res)["qp_hessian"]
+    assert c["status"] == "warn" and "lam" in c["advice"]
+
+
+def test_constraints_run_the_constrained_loops(tmp_path):
+    text = BASE + """
+[constraints]
+du = [-0.3, 0.3]
+u = [-2.0, 2.0]
+y = [-1.5, 1.5]
+
+[simulation]
+steps = 30
+setpoint = 1.0
+
+[mismatch]
+gain = 0.8
+"""
+    res = review_file(str(_write(tmp_path, text)))
+    sim = res["analyses"]["constrained_simulation"]
+    assert set(sim) >= {"qp", "lp", "t", "bounds"}
+    assert len(sim["qp"]["y"]) == 30
+    assert np.max(np.abs(np.diff(np.r_[0.0, sim["qp"]["u"]]))) <= 0.3 + 1e-9   # du bound held
+    ch = _checks(res)
+    assert {"constrained_stability", "constrained_simulation", "lp_stability"} <= set(ch)

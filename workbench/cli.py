@@ -126,7 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("review", help="review a design described by a PLANT.toml file")
     p.add_argument("path", metavar="PLANT.toml", help="plant / model / controller description")
-    p.add_argument("--out", default=None, metavar="DIR", help="also write DIR/review.json")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="also write DIR/review.json and DIR/review.html")
     p.add_argument("--json", action="store_true", help="print the review as JSON")
     p.set_defaults(func=cmd_review)
 
@@ -374,6 +375,8 @@ def _review_lines(doc: Any, indent: int = 0) -> list[str]:
                         detail = chk.get("detail", "")
                         lines.append(f"{pad}  [{chk.get('status', '?')}] {chk['id']}"
                                      + (f": {_fmt_leaf(detail)}" if detail != "" else ""))
+                        if chk.get("advice"):
+                            lines.append(f"{pad}      -> {chk['advice']}")
                     else:
                         lines.append(f"{pad}  {_fmt_leaf(chk)}")
             elif isinstance(value, dict) and not (set(value) == {"re", "im"}):
@@ -434,7 +437,13 @@ def cmd_review(args: argparse.Namespace) -> int:
         out = Path(args.out)
         if out.exists() and not out.is_dir():
             raise WorkbenchError(f"--out: {out} exists and is not a directory")
+        from workbench.report.review_page import render_review_html
+
+        with _stdout_to_stderr():
+            page = render_review_html({"source": str(path), **doc})
         dest = write_text_atomic(out / "review.json", text + "\n")
+        _err(f"wrote {dest}")
+        dest = write_text_atomic(out / "review.html", page)
         _err(f"wrote {dest}")
     if args.json:
         sys.stdout.write(text + "\n")

@@ -33,6 +33,16 @@ class ReportError(RuntimeError):
     """A report could not be written (a study failed, or its records are inconsistent)."""
 
 
+def _umask_mode(mode: int = 0o666) -> int:
+    """``mode`` filtered by the process umask (what ``open()`` would have created)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mode & ~mask
+
+
+_FILE_MODE = _umask_mode()
+
+
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     """Write a text file atomically (temporary file in the same directory + ``os.replace``).
 
@@ -54,6 +64,7 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
+        os.chmod(tmp, _FILE_MODE)        # mkstemp's 0600 would hide the page from others
         os.replace(tmp, dest)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

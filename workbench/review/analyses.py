@@ -36,7 +36,8 @@ from workbench.identification.tail import TailFit, fit_tail
 from workbench.review.schema import Spec, lib_call, relabel
 from workbench.simulate import simulate
 
-__all__ = ["run", "COND_LIMIT", "NAIVE_TOL", "OFFSET_RTOL"]
+__all__ = ["run", "ADVICE", "COND_LIMIT", "GAIN_MARGIN_MIN", "DELAY_MARGIN_MIN", "HESSIAN_RTOL",
+           "NAIVE_TOL", "OFFSET_RTOL"]
 
 COND_LIMIT = 100.0
 """Condition number above which the conditioning check warns (sec. 4.4)."""
@@ -46,6 +47,40 @@ NAIVE_TOL = 1e-6
 
 OFFSET_RTOL = 1e-3
 """Final error allowed by the offset-free check, relative to the largest setpoint / disturbance."""
+
+HESSIAN_RTOL = 1e-12
+"""The QP Hessian is positive definite when ``lambda_min > HESSIAN_RTOL * lambda_max``."""
+
+GAIN_MARGIN_MIN = 0.5
+"""Relative gain error (both directions) the loop should tolerate before the check warns."""
+
+DELAY_MARGIN_MIN = 1
+"""Extra samples of dead time the loop should tolerate before the check warns."""
+
+ADVICE = {
+    "nominal_stability": "detune: lower M, raise lam or lengthen P (Chapter 4), and re-run",
+    "conditioning": "use the recommended M of the decomposition (sec. 4.4.1) or the lam of "
+                    "eq. 4.11",
+    "naive_vs_exact": "trust the exact poles; do not judge this design by eigvals",
+    "qp_hessian": "add a move weight lam > 0 (or shorten M): a semidefinite Hessian has no "
+                  "unique constrained move",
+    "observer_stability": "choose a stable observer (dmc, deadbeat, or beta closer to 0)",
+    "robust_gain": "detune (lower M, raise lam) or use a fractional horizon alpha < 1 "
+                   "(Chapter 8) until both gain margins exceed the expected model error",
+    "robust_delay": "detune, or re-identify the dead time: one sample of error destabilises",
+    "offset_free": "check the observer and the mismatch; an unstable loop shows here first",
+    "constraints_in_simulation": "run 'workbench compare' (constrained MPC-QP / MPC-LP) or "
+                                 "relax the bounds",
+    "constrained_simulation": "relax the bounds the loop hits, soften the output bounds, or "
+                              "detune; see analyses.constrained_simulation",
+    "constrained_stability": "check the visited sets with 'workbench compare', raise lam, "
+                             "shorten P or relax the output bounds",
+    "lp_stability": "avoid output rows whose vertex is unstable (usually y(k+1)): constraint "
+                    "window or softening (sec. 7.5)",
+    "fractional_stability": "keep alpha below the exact alpha_max, or pick bounding controllers "
+                            "that are both stable",
+}
+"""One line per check on what to do when it warns or fails (the checklist's ``advice``)."""
 
 CONSTRAINTS_NOTE = (
     "the unconstrained design (eqs. 4.3-4.9) ignores these constraints; the constrained "
@@ -442,6 +477,155 @@ def _check_lp(s: dict) -> dict:
     return {"id": cid, "status": "pass", "detail": head}
 
 
+def _hessian(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
+    """The MPC-QP Hessian of eq. 7.2 (weights of eq. 4.9) that the solver sees.
+
+    Built by :class:`workbench.problems.MPCQP` (one implementation); positive
+    definite when its smallest eigenvalue exceeds :data:`HESSIAN_RTOL` times the
+    largest (``numpy.linalg.eigvalsh`` of the symmetric matrix).
+    """
+    from workbench import compare as cmp
+    from workbench.problems import MPCQP
+
+    mspec = cmp.build_mpc_spec(spec, ctrl)
+    try:
+        qp = MPCQP(model, mspec.resolve(model), plugin=(spec.qp or {}).get("plugin"))
+    except WorkbenchError as exc:
+        raise cmp.spec_error(spec, exc) from exc
+    H = qp.H[:qp.nM, :qp.nM]
+    ev = np.linalg.eigvalsh(0.5 * (H + H.T))
+    pd = bool(ev[0] > HESSIAN_RTOL * max(ev[-1], 0.0))
+    return {"size": int(H.shape[0]), "eig_min": float(ev[0]), "eig_max": float(ev[-1]),
+            "cond": float(ev[-1] / ev[0]) if ev[0] > 0 else float("inf"),
+            "positive_definite": pd, "rtol": HESSIAN_RTOL, "plugin": qp.plugin,
+            "symmetric_error": float(np.max(np.abs(H - H.T))) if H.size else 0.0}
+
+
+def _check_hessian(h: dict) -> dict:
+    detail = (f"QP Hessian ({h['size']} x {h['size']}): eigenvalues {_g(h['eig_min'])} .. "
+              f"{_g(h['eig_max'])}, cond {_g(h['cond'])}; solver {h['plugin']}")
+    if h["positive_definite"]:
+        return {"id": "qp_hessian", "status": "pass", "detail": "positive definite; " + detail}
+    return {"id": "qp_hessian", "status": "warn",
+            "detail": "only positive semidefinite (lambda_min <= "
+                      f"{_g(h['rtol'])} lambda_max); " + detail}
+
+
+def _check_observer(ob: dict) -> dict | None:
+    if ob.get("status") == "skipped" or "verdict" not in ob:
+        return None
+    status = {"stable": "pass", "marginal": "warn", "unstable": "fail"}[ob["verdict"]]
+    return {"id": "observer_stability", "status": status,
+            "detail": f"observer {ob['kind']}: estimation error poles rho = "
+                      f"{_g(ob['spectral_radius'])} (exact, eq. 5.20), {ob['verdict']}"}
+
+
+def _check_robustness(rb: dict) -> list[dict]:
+    if "gain_margin_up" not in rb:
+        return []
+    up, dn = rb["gain_margin_up"], rb["gain_margin_down"]
+    ok = up >= GAIN_MARGIN_MIN and -dn >= GAIN_MARGIN_MIN
+    out = [{"id": "robust_gain", "status": "pass" if ok else "warn",
+            "detail": f"exact gain margins: stable for Delta k in ({_g(dn)}, {_g(up)}) "
+                      f"(wanted +-{_g(GAIN_MARGIN_MIN)})"}]
+    dm = rb.get("delay_margin")
+    if dm is not None:
+        lower = " (lower bound: checked up to " + str(rb.get("delay_checked")) + ")" \
+            if rb.get("delay_margin_is_lower_bound") else ""
+        out.append({"id": "robust_delay", "status": "pass" if dm >= DELAY_MARGIN_MIN else "warn",
+                    "detail": f"exact delay margin {dm} extra samples{lower} (wanted >= "
+                              f"{DELAY_MARGIN_MIN})"})
+    return out
+
+
+def _constrained_run(spec: Spec) -> dict:
+    """Ch. 7: :func:`workbench.compare.compare` once -- the constrained MPC-QP and MPC-LP loops
+    under the stated mismatch and observer, and the stability summaries of both."""
+    from workbench import compare as cmp
+
+    doc = cmp.compare(spec)
+    keep = ("y", "u", "du", "status", "iae", "max_violation", "violation", "status_counts",
+            "plugin", "solve_time")
+    sim = {name: {k: doc[name][k] for k in keep if k in doc[name]} for name in ("qp", "lp")}
+    sim.update(t=doc["t"], setpoint=doc["setpoint"], disturbance=doc["disturbance"],
+               bounds=doc["bounds"], settings=doc["settings"],
+               tracking=doc["summary"]["tracking"], definitions=doc["definitions"])
+    return {"constrained": doc["summary"]["qp"]["constrained"], "lp": doc["summary"]["lp"],
+            "simulation": sim}
+
+
+def _check_constrained_simulation(sim: dict) -> dict:
+    q = sim["qp"]
+    counts = q["status_counts"]
+    bad = counts.get("infeasible", 0) + counts.get("failed", 0)
+    detail = (f"constrained MPC-QP loop ({q.get('plugin')}): {counts.get('optimal', 0)} optimal, "
+              f"{counts.get('softened', 0)} softened, {counts.get('infeasible', 0)} infeasible, "
+              f"{counts.get('failed', 0)} failed steps; worst bound violation by the applied "
+              f"input / true output {_g(q['max_violation'])}; iae {_g(q['iae'])}")
+    if counts.get("failed", 0):
+        return {"id": "constrained_simulation", "status": "fail", "detail": detail}
+    if bad or q["max_violation"] > 0:
+        return {"id": "constrained_simulation", "status": "warn", "detail": detail}
+    return {"id": "constrained_simulation", "status": "pass", "detail": detail}
+
+
+def _fractional(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
+    """Ch. 8: the alpha-controller between the two controllers of ``[fractional]``.
+
+    Gains ``K0 + alpha (K1 - K0)`` (eq. 8.7, sign corrected) and exact spectral
+    radii on an alpha grid over ``[0, 1]``, Lemma 8.2's ``alpha_max`` and the
+    exact one (unit-circle crossings of the affine family).
+    """
+    from workbench.design import fractional as fx
+
+    f = spec.fractional
+    P0 = ctrl.P[0]
+
+    def design_(M, P, lam):
+        return lib_call(spec.source, "fractional", ("M0", "M1", "P1", "lam0", "lam1"),
+                        unconstrained, model, P, M, lam, gamma_y=spec.gamma_y)
+
+    c0 = design_(f["M0"], P0, f["lam0"])
+    c1 = design_(f["M1"], f["P1"], f["lam1"])
+    fr = fx.between(c0, c1)
+    alphas = np.linspace(0.0, 1.0, f["alphas"])
+    rho = np.asarray(fx.radius_curve(fr, alphas), dtype=float)
+    am = fx.alpha_max_exact(fr)
+    fb = fx.alpha_max_formula(fr)
+    return {
+        "controller0": {"P": P0, "M": f["M0"], "lam": f["lam0"], "K": c0.K[0]},
+        "controller1": {"P": f["P1"], "M": f["M1"], "lam": f["lam1"], "K": c1.K[0]},
+        "alpha": alphas, "spectral_radius": rho,
+        "gains": np.array([fr.gain(a)[0] for a in alphas]),
+        "verdicts": [verdict(float(r)) for r in rho],
+        "alpha_max_exact": am.alpha_max, "alpha_max_limited_by": am.limited_by,
+        "alpha_max_verified": am.verified,
+        "alpha_max_formula": fb.alpha_max, "formula_norm0": fb.norm0,
+        "formula_note": fb.note,
+        "method": "exact poles (closed_loop_poles) per alpha; alpha_max from the unit-circle "
+                  "crossings of Phi - theta (K0 + alpha dK), verified either side",
+    }
+
+
+def _check_fractional(fr: dict) -> dict:
+    rho = np.asarray(fr["spectral_radius"], dtype=float)
+    worst = int(np.argmax(rho))
+    detail = (f"alpha-controller M = {fr['controller0']['M']} -> {fr['controller1']['M']}: "
+              f"max rho {_g(rho[worst])} at alpha = {_g(fr['alpha'][worst])}; exact alpha_max "
+              f"{_g(fr['alpha_max_exact'])} ({fr['alpha_max_limited_by']}), Lemma 8.2 formula "
+              f"{_g(fr['alpha_max_formula'])}")
+    status = "pass" if np.all(rho < 1.0) else "warn"
+    return {"id": "fractional_stability", "status": status, "detail": detail}
+
+
+def _with_advice(checks: list[dict]) -> list[dict]:
+    """Add the one-line ``advice`` (:data:`ADVICE`) to every check that is not a pass."""
+    for c in checks:
+        if c["status"] != "pass" and c["id"] in ADVICE:
+            c["advice"] = ADVICE[c["id"]]
+    return checks
+
+
 # --------------------------------------------------------------------------- the review
 def run(spec: Spec) -> dict:
     """Build the model and controller of ``spec`` and run every available analysis."""
@@ -479,6 +663,11 @@ def run(spec: Spec) -> dict:
                                 "observer": _observer(spec, model),
                                 "controllability": controllability_report(model)}
     checks = [_check_stability(pol), _check_conditioning(cnd), _check_naive(pol, model)]
+    obs = _check_observer(analyses["observer"])
+    if obs is not None:
+        checks.append(obs)
+    analyses["qp_hessian"] = _hessian(spec, model, ctrl)
+    checks.append(_check_hessian(analyses["qp_hessian"]))
     if spec.constraints is not None:
         analyses["constraints"] = {**spec.constraints, "enforced": False,
                                    "note": CONSTRAINTS_NOTE}
@@ -497,18 +686,26 @@ def run(spec: Spec) -> dict:
             **lib_call(spec.source, "feedforward", ("N_FF", "gamma"), feedforward_report,
                        model, ff["plant"], spec.P, spec.M, spec.lam, ff["N_FF"], ff["gamma"]),
         }
-    if spec.constraints or spec.lp is not None:
-        con, lp = _constrained(spec, model, ctrl)
-        if con is not None:
-            analyses["constrained"] = con
-            checks.append(_check_constrained(con))
+    if spec.constraints:
+        run_ = _constrained_run(spec)
+        analyses["constrained"] = run_["constrained"]
+        analyses["constrained_simulation"] = run_["simulation"]
+        analyses["lp"] = run_["lp"]
+        checks += [_check_constrained(run_["constrained"]),
+                   _check_constrained_simulation(run_["simulation"]), _check_lp(run_["lp"])]
+    elif spec.lp is not None:
+        _, lp = _constrained(spec, model, ctrl)
         analyses["lp"] = lp
         checks.append(_check_lp(lp))
     analyses["robustness"] = _robustness(spec, model, ctrl)
+    checks += _check_robustness(analyses["robustness"])
+    if getattr(spec, "fractional", None) is not None:
+        analyses["fractional"] = _fractional(spec, model, ctrl)
+        checks.append(_check_fractional(analyses["fractional"]))
     if spec.mismatch is not None:
         analyses["mismatch"] = {
             **spec.mismatch, "used_by": ["simulation", "offset_free"],
             "note": "the exact margins are under analyses.robustness",
         }
     return {"plant": plant, "model": model_out, "controller": controller,
-            "analyses": analyses, "checks": checks}
+            "analyses": analyses, "checks": _with_advice(checks)}
