@@ -55,6 +55,9 @@ __all__ = [
     "TruePlant",
     "closed_loop",
     "compile_loop",
+    "loop_function",
+    "loop_signals",
+    "python_loop",
     "step_function",
     "true_plant",
 ]
@@ -299,11 +302,22 @@ def _estimate(problem, mode, L, lay, z, y, mtimes, cat):
     return X, prior, cat(new) if new else buf
 
 
-def step_function(problem: ParametricProblem, plant: TruePlant | None = None,
-                  observer="dmc") -> ca.Function:
-    """One closed-loop step ``(z, [Y_sp(k); w(k)]) -> (z_next, out)``.
+def loop_function(problem: ParametricProblem, law, plant: TruePlant | None = None,
+                  observer="dmc", name: str = "loop_step", sym=ca.MX) -> ca.Function:
+    """One closed-loop sample with a pluggable control law, as a CasADi ``Function``.
 
-    ``out = [X(k); y(k); u(k); du(k); status_code; margins]``.
+    ``(z, ext) -> (z_next, out)`` with ``ext = [Y_sp(k); w(k); dD(k); dd(k); d(k)]``
+    and ``out = [X(k); y(k); u(k); du(k); extra]``.  ``law(p)`` receives the
+    symbolic parameter vector ``p = [X(k); u(k-1); Y_sp(k); dD(k)]`` of the
+    problem and returns ``(dU, extra)``: the move vector (first moves applied,
+    ``du = C^T dU``) and any per-step outputs to record.  The plant, the
+    estimate and the model update are the module's (one implementation for the
+    QP / LP loop, the USL loop of :mod:`workbench.problems.usl`, ...).
+
+    Parameters
+    ----------
+    sym : casadi.MX or casadi.SX
+        Symbol type (``MX`` when the law calls a solver object).
     """
     plant = true_plant(problem) if plant is None else plant
     mode, L = _observer(problem, observer)
@@ -317,17 +331,15 @@ def step_function(problem: ParametricProblem, plant: TruePlant | None = None,
         return ca.vertcat(*parts)
 
     nD, nd = problem.nD, problem.nd
-    z = ca.MX.sym("z", lay.size)
-    ext = ca.MX.sym("ext", nP + ny + nD + 2 * nd)
+    z = sym.sym("z", lay.size)
+    ext = sym.sym("ext", nP + ny + nD + 2 * nd)
     Ysp, w = ext[:nP], ext[nP:nP + ny]
     o = nP + ny
     dD, ddk, dk = ext[o:o + nD], ext[o + nD:o + nD + nd], ext[o + nD + nd:]
     xp, up = z[lay["xp"]], z[lay["up"]]
     y = mt(plant.C, xp) + w
     X, base, buf = _estimate(problem, mode, L, lay, z, y, mt, cat)
-    p = ca.vertcat(X, up, Ysp, dD)
-    x, code = problem.solve_sym(p)
-    dU = x[:problem.nM]
+    dU, extra = law(ca.vertcat(X, up, Ysp, dD))
     du = mt(problem.C, dU)
     u = up + du
     m = problem.model
@@ -336,10 +348,74 @@ def step_function(problem: ParametricProblem, plant: TruePlant | None = None,
     if nd:
         xp_next = xp_next + mt(plant.Bd, ddk if plant.input == "du" else dk)
         Xn = Xn + mt(m.Gamma, ddk)
-    margins = mt(problem.G, dU) - problem.b_sym(p)
     z_next = ca.vertcat(xp_next, Xn, u, buf)
-    out = ca.vertcat(X, y, u, du, code, margins)
-    return ca.Function("mpc_step", [z, ext], [z_next, out], ["z", "ext"], ["z_next", "out"])
+    out = ca.vertcat(X, y, u, du, extra)
+    return ca.Function(name, [z, ext], [z_next, out], ["z", "ext"], ["z_next", "out"])
+
+
+def python_loop(problem: ParametricProblem, law, truth: TruePlant, observer, z: np.ndarray,
+                ext: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The equations of :func:`loop_function` as a per-step numpy loop.
+
+    ``law(p) -> (dU, extra)`` on numpy arrays; ``ext`` is ``(steps, width)``.
+    Returns ``out`` (``(width_out, steps)``, as the compiled loop) and the
+    seconds spent in ``law`` per step.
+    """
+    mode, L = _observer(problem, observer)
+    lay = _Layout(problem, truth)
+    nP, ny, nD, nd = problem.nP, problem.ny, problem.nD, problem.nd
+    m = problem.model
+
+    def cat(parts):
+        return np.array([float(v) for v in parts])
+
+    cols, times = [], []
+    for row in ext:
+        Ysp, w = row[:nP], row[nP:nP + ny]
+        o = nP + ny
+        dD, ddk, dk = row[o:o + nD], row[o + nD:o + nD + nd], row[o + nD + nd:]
+        xp, up = z[lay["xp"]], z[lay["up"]]
+        y = truth.C @ xp + w
+        X, base, buf = _estimate(problem, mode, L, lay, z, y, np.dot, cat)
+        t0 = time.perf_counter()
+        dU, extra = law(np.concatenate([X, up, Ysp, dD]))
+        times.append(time.perf_counter() - t0)
+        du = problem.C @ dU
+        u = up + du
+        cols.append(np.concatenate([X, y, u, du, np.asarray(extra, dtype=float).ravel()]))
+        xp_next = truth.A @ xp + truth.B @ (du if truth.input == "du" else u)
+        Xn = m.Phi @ base + m.theta @ du
+        if nd:
+            xp_next = xp_next + truth.Bd @ (ddk if truth.input == "du" else dk)
+            Xn = Xn + m.Gamma @ ddk
+        z = np.concatenate([xp_next, Xn, u, np.asarray(buf, dtype=float)])
+    return np.array(cols).T, np.array(times)
+
+
+def step_function(problem: ParametricProblem, plant: TruePlant | None = None,
+                  observer="dmc") -> ca.Function:
+    """One closed-loop MPC step (:func:`loop_function` with the problem's solver).
+
+    ``out = [X(k); y(k); u(k); du(k); status_code; margins]``.
+    """
+    def law(p):
+        x, code = problem.solve_sym(p)
+        dU = x[:problem.nM]
+        return dU, ca.vertcat(code, ca.mtimes(ca.DM(problem.G), dU) - problem.b_sym(p))
+
+    return loop_function(problem, law, plant, observer, name="mpc_step")
+
+
+def loop_signals(problem: ParametricProblem, steps: int, setpoint, disturbance, measured=None,
+                 preview: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(ysp, w, ext)``: setpoint and disturbance per step, and the ``ext`` rows of
+    :func:`loop_function` (horizon setpoints, disturbance, measured-disturbance moves)."""
+    ny = problem.ny
+    ysp = sequence(setpoint, steps, ny, "setpoint")
+    w = sequence(disturbance, steps, ny, "disturbance")
+    Ysp = _setpoints(problem, ysp, bool(preview))
+    d, dd, dD = _measured(problem, measured, steps, bool(preview))
+    return ysp, w, np.hstack([Ysp, w, dD, dd, d])
 
 
 def compile_loop(problem: ParametricProblem, steps: int, plant: TruePlant | None = None,
@@ -483,16 +559,10 @@ def closed_loop(
     if method not in ("compiled", "python"):
         raise WorkbenchError(f"method: expected 'compiled' or 'python', got {method!r}")
     steps = int(steps)
-    ny = problem.ny
-    ysp = sequence(setpoint, steps, ny, "setpoint")
-    w = sequence(disturbance, steps, ny, "disturbance")
+    ysp, w, ext = loop_signals(problem, steps, setpoint, disturbance, measured, preview)
     truth = true_plant(problem, plant, gain, delay, disturbance_plant)
-    mode, L = _observer(problem, observer)
     lay = _Layout(problem, truth)
     z = _initial(problem, truth, lay, x0, u0)
-    Ysp = _setpoints(problem, ysp, bool(preview))
-    d, dd, dD = _measured(problem, measured, steps, bool(preview))
-    ext = np.hstack([Ysp, w, dD, dd, d])
     if method == "compiled":
         loop = compile_loop(problem, steps, truth, observer)
         t0 = time.perf_counter()
@@ -502,24 +572,9 @@ def closed_loop(
                        np.full(steps, wall / steps), "amortized")
     stepper = problem if stepper is None else stepper
 
-    def cat(parts):
-        return np.array([float(v) for v in parts])
-
-    cols, times = [], []
-    for k in range(steps):
-        xp, up = z[lay["xp"]], z[lay["up"]]
-        y = truth.C @ xp + w[k]
-        X, base, buf = _estimate(problem, mode, L, lay, z, y, np.dot, cat)
-        p = np.concatenate([X, up, Ysp[k], dD[k]])
-        t0 = time.perf_counter()
+    def law(p):
         sol = stepper.solve_p(p)
-        times.append(time.perf_counter() - t0)
-        u = up + sol.du
-        cols.append(np.concatenate([X, y, u, sol.du, [STATUSES.index(sol.status)], sol.margins]))
-        xp_next = truth.A @ xp + truth.B @ (sol.du if truth.input == "du" else u)
-        Xn = problem.model.Phi @ base + problem.model.theta @ sol.du
-        if problem.nd:
-            xp_next = xp_next + truth.Bd @ (dd[k] if truth.input == "du" else d[k])
-            Xn = Xn + problem.model.Gamma @ dd[k]
-        z = np.concatenate([xp_next, Xn, u, np.asarray(buf, dtype=float)])
-    return _unpack(problem, np.array(cols).T, ysp, w, steps, times, "per-step")
+        return sol.dU, np.concatenate([[STATUSES.index(sol.status)], sol.margins])
+
+    out, times = python_loop(problem, law, truth, observer, z, ext)
+    return _unpack(problem, out, ysp, w, steps, times, "per-step")

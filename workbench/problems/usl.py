@@ -52,17 +52,16 @@ from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.errors import WorkbenchError
 from workbench.problems.closedloop import (
     TruePlant,
-    _estimate,
     _initial,
     _Layout,
-    _observer,
-    _setpoints,
+    loop_function,
+    loop_signals,
+    python_loop,
     true_plant,
 )
 from workbench.problems.common import FEAS_TOL
 from workbench.problems.qp import MPCQP
 from workbench.problems.spec import MPCSpec
-from workbench.simulate import sequence
 
 __all__ = [
     "GD_TOL",
@@ -185,7 +184,10 @@ class USLController:
 
     def step(self, X, u_prev, Ysp) -> USLStep:
         """Steps 2-4 at one state (numpy): the two moves, alpha, the applied move."""
-        p = self.params(X, u_prev, Ysp)
+        return self.step_p(self.params(X, u_prev, Ysp))
+
+    def step_p(self, p: np.ndarray) -> USLStep:
+        """:meth:`step` at a stacked parameter vector ``p = [X; u(k-1); Y_sp]``."""
         dU0, dU1 = self._moves(p, np.dot)
         b = self.Bp @ p + self.b0
         g0 = self.G @ dU0 - b
@@ -380,50 +382,32 @@ class USLResult:
         return np.flatnonzero(np.isin(self.status, USL_STATUSES[2:]))
 
 
+def _mt(A, x):
+    return ca.mtimes(ca.DM(A), x)
+
+
 def usl_step_function(ctrl: USLController, plant: TruePlant | None = None,
                       observer="dmc") -> ca.Function:
-    """One USL loop step ``(z, [Y_sp(k); w(k)]) -> (z_next, out)`` (CasADi SX).
+    """One USL loop step: :func:`workbench.problems.closedloop.loop_function` (CasADi SX)
+    with Steps 2-4 as the law.
 
-    ``z = [x_p; X(k|k-1) or X_m(k); u(k-1); buffers]`` as in
-    :func:`workbench.problems.closedloop.step_function`;
     ``out = [X; y; u; du; du0; du1; alpha; line; code; min g0; margins]``.
     """
     problem = ctrl.problem
-    plant = true_plant(problem) if plant is None else plant
-    mode, L = _observer(problem, observer)
-    lay = _Layout(problem, plant)
-    nP, ny = problem.nP, problem.ny
 
-    def mt(A, x):
-        return ca.mtimes(ca.DM(A), x)
+    def law(p):
+        dU0, dU1 = ctrl._moves(p, _mt)
+        b = _mt(ctrl.Bp, p) + ca.DM(ctrl.b0)
+        g0 = _mt(ctrl.G, dU0) - b
+        gd = _mt(ctrl.G, dU1 - dU0)
+        alpha, line, code = _ratio(g0, gd, ctrl.safety, ctrl.tol, ca)
+        dU = dU0 + alpha * (dU1 - dU0)
+        g0min = ca.mmin(g0) if g0.numel() else ca.SX(_BIG)
+        C = problem.C
+        return dU, ca.vertcat(_mt(C, dU0), _mt(C, dU1), alpha, line, code, g0min,
+                              _mt(ctrl.G, dU) - b)
 
-    def cat(parts):
-        return ca.vertcat(*parts)
-
-    z = ca.SX.sym("z", lay.size)
-    ext = ca.SX.sym("ext", nP + ny)
-    Ysp, w = ext[:nP], ext[nP:]
-    xp, up = z[lay["xp"]], z[lay["up"]]
-    y = mt(plant.C, xp) + w
-    X, base, buf = _estimate(problem, mode, L, lay, z, y, mt, cat)
-    p = ca.vertcat(X, up, Ysp)
-    dU0, dU1 = ctrl._moves(p, mt)
-    b = mt(ctrl.Bp, p) + ca.DM(ctrl.b0)
-    g0 = mt(ctrl.G, dU0) - b
-    gd = mt(ctrl.G, dU1 - dU0)
-    alpha, line, code = _ratio(g0, gd, ctrl.safety, ctrl.tol, ca)
-    dU = dU0 + alpha * (dU1 - dU0)
-    C = problem.C
-    du = mt(C, dU)
-    u = up + du
-    m = problem.model
-    xp_next = mt(plant.A, xp) + mt(plant.B, du if plant.input == "du" else u)
-    Xn = mt(m.Phi, base) + mt(m.theta, du)
-    margins = mt(ctrl.G, dU) - b
-    g0min = ca.mmin(g0) if g0.numel() else ca.SX(_BIG)
-    z_next = ca.vertcat(xp_next, Xn, u, buf)
-    out = ca.vertcat(X, y, u, du, mt(C, dU0), mt(C, dU1), alpha, line, code, g0min, margins)
-    return ca.Function("usl_step", [z, ext], [z_next, out], ["z", "ext"], ["z_next", "out"])
+    return loop_function(problem, law, plant, observer, name="usl_step", sym=ca.SX)
 
 
 def _unpack(ctrl, out: np.ndarray, ysp, w, steps, wall, method) -> USLResult:
@@ -487,15 +471,9 @@ def usl_loop(
         raise WorkbenchError(f"method: expected 'compiled' or 'python', got {method!r}")
     steps = int(steps)
     problem = ctrl.problem
-    ny = problem.ny
-    ysp = sequence(setpoint, steps, ny, "setpoint")
-    w = sequence(disturbance, steps, ny, "disturbance")
+    ysp, w, ext = loop_signals(problem, steps, setpoint, disturbance, preview=preview)
     truth = true_plant(problem, plant, gain, delay)
-    mode, L = _observer(problem, observer)
-    lay = _Layout(problem, truth)
-    z = _initial(problem, truth, lay, None, u0)
-    Ysp = _setpoints(problem, ysp, bool(preview))
-    ext = np.hstack([Ysp, w])
+    z = _initial(problem, truth, _Layout(problem, truth), None, u0)
     if method == "compiled":
         loop = usl_step_function(ctrl, truth, observer).mapaccum("usl_loop", steps)
         t0 = time.perf_counter()
@@ -503,24 +481,14 @@ def usl_loop(
         wall = time.perf_counter() - t0
         return _unpack(ctrl, np.array(out, dtype=float), ysp, w, steps, wall, method)
 
-    def cat(parts):
-        return np.array([float(v) for v in parts])
-
-    cols = []
-    t0 = time.perf_counter()
-    m = problem.model
-    for k in range(steps):
-        xp, up = z[lay["xp"]], z[lay["up"]]
-        y = truth.C @ xp + w[k]
-        X, base, buf = _estimate(problem, mode, L, lay, z, y, np.dot, cat)
-        st = ctrl.step(X, up, Ysp[k])
-        u = up + st.du
+    def law(p):
+        st = ctrl.step_p(p)
         g0min = np.min(st.margins0) if st.margins0.size else _BIG
-        cols.append(np.concatenate([X, y, u, st.du, problem.C @ st.dU0, problem.C @ st.dU1,
-                                    [st.alpha, st.line, USL_STATUSES.index(st.status), g0min],
-                                    st.margins]))
-        xp_next = truth.A @ xp + truth.B @ (st.du if truth.input == "du" else u)
-        Xn = m.Phi @ base + m.theta @ st.du
-        z = np.concatenate([xp_next, Xn, u, np.asarray(buf, dtype=float)])
+        return st.dU, np.concatenate([problem.C @ st.dU0, problem.C @ st.dU1,
+                                      [st.alpha, st.line, USL_STATUSES.index(st.status), g0min],
+                                      st.margins])
+
+    t0 = time.perf_counter()
+    out, _ = python_loop(problem, law, truth, observer, z, ext)
     wall = time.perf_counter() - t0
-    return _unpack(ctrl, np.array(cols).T, ysp, w, steps, wall, method)
+    return _unpack(ctrl, out, ysp, w, steps, wall, method)
