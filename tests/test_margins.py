@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from workbench import design, plants
+from workbench.analysis import margins
 from workbench.analysis.loops import (
     AffineLoop,
     affine_split,
@@ -51,7 +52,7 @@ DESIGNS = [(0.0, 8, 1), (2.0, 7, 1), (2.0, 9, 1), (2.0, 9, 2), (0.5, 9, 2), (3.0
 def test_qep_margins_equal_bisection(lam, P, M):
     fam = gain_family(ctrl(lam, P, M))
     gm = gain_margins(fam)
-    assert gm.method == "stein-qep" and gm.route == "eq6.1"
+    assert gm.method == "rank1-pencil" and gm.route == "eq6.1"
     for sign, strict, marginal in ((1, gm.gain_margin_up, gm.gain_margin_up_marginal),
                                    (-1, gm.gain_margin_down, gm.gain_margin_down_marginal)):
         assert strict == pytest.approx(gain_margin_bisect(fam, sign), abs=1e-6)
@@ -79,6 +80,79 @@ def test_qep_margins_on_a_second_order_plant_and_other_observers(L):
     assert 0 < gm.gain_margin_up < math.inf
     assert gm.gain_margin_up == pytest.approx(gain_margin_bisect(fam, 1), abs=1e-6)
     assert gm.gain_margin_down == pytest.approx(gain_margin_bisect(fam, -1), abs=1e-6)
+
+
+def _stein_crossings(fam):
+    """The crossings of the Stein QEP (any rank), verified and polished the same way."""
+    cand, singular = margins._stein_gains(fam.B0, fam.B1)
+    assert not singular
+    return margins._crossings_from(fam, cand, margins.VERIFY_TOL)
+
+
+def _same_crossings(a, b, rel=1e-9):
+    assert [round(c.gain, 6) for c in a] == [round(c.gain, 6) for c in b]
+    for x, y in zip(a, b, strict=True):
+        assert x.gain == pytest.approx(y.gain, rel=rel, abs=rel)
+        assert x.pole == pytest.approx(y.pole, abs=1e-9)
+
+
+@pytest.mark.parametrize("lam,P,M", DESIGNS)
+@pytest.mark.parametrize("delay", [0, 3])
+def test_rank_one_pencil_finds_the_stein_qep_crossings(lam, P, M, delay):
+    """The (2 m + 1) pencil of G(z) - G(1/z) and the 2 m^2 Stein QEP: same crossings."""
+    fam = gain_family(ctrl(lam, P, M), delay=delay)
+    got, method = unit_circle_crossings(fam)
+    assert method == "rank1-pencil"
+    _same_crossings(got, _stein_crossings(fam))
+    for c in got:
+        assert c.residual < 1e-12
+
+
+def test_rank_one_pencil_on_a_large_plant_loop():
+    """A model that is not exact for the plant: plant route, co_dim 14 (QEP of size 392)."""
+    third = plants.tf([1.0], [15.0, 23.0, 9.0, 1.0], Ts=1.0)
+    c = design.unconstrained(DualModel.from_plant(third, 10, slow="dmc"), 10, 2, 0.5)
+    fam = plant_gain_family(c, third)
+    assert fam.route == "plant" and fam.co_dim >= 12
+    gm = gain_margins(fam)
+    assert gm.method == "rank1-pencil"
+    _same_crossings(gm.crossings, _stein_crossings(fam), rel=1e-8)
+    assert gm.gain_margin_up == pytest.approx(gain_margin_bisect(fam, 1), abs=1e-6)
+    assert gm.gain_margin_down == pytest.approx(gain_margin_bisect(fam, -1), abs=1e-6)
+
+
+def test_rank_one_direction_without_rank_one_factors():
+    """U1 V1 not a factorisation of B1 (rank one): the leading singular pair is used."""
+    fam = _family([[0.5, 0.2], [0.1, 0.3]], [[1.0, 2.0], [0.5, 1.0]])
+    gm = gain_margins(fam)
+    assert gm.method == "rank1-pencil"
+    _same_crossings(gm.crossings, _stein_crossings(fam))
+    assert gm.gain_margin_up == pytest.approx(gain_margin_bisect(fam, 1), abs=1e-6)
+    assert gm.gain_margin_down == pytest.approx(gain_margin_bisect(fam, -1), abs=1e-6)
+
+
+def test_multi_input_gain_direction_uses_the_stein_qep():
+    mimo = plants.mimo([[G, G], [G, plants.tf([1.0], [2.0, 1.0])]], Ts=0.3)
+    fam = gain_family(design.unconstrained(DualModel.exact(mimo, 6), 6, 1, 0.5))
+    gm = gain_margins(fam)
+    assert gm.method == "stein-qep"
+    assert gm.gain_margin_up_marginal == pytest.approx(
+        gain_margin_bisect(fam, 1, rule="marginal"), abs=1e-6)
+    assert gm.gain_margin_down_marginal == pytest.approx(
+        gain_margin_bisect(fam, -1, rule="marginal"), abs=1e-6)
+
+
+def test_a_pole_running_along_the_circle_falls_back_to_the_scan():
+    """B(g) = [[g, -1], [1, 0]]: z^2 - g z + 1, both poles on |z| = 1 for |g| <= 2.
+
+    G(z) = G(1/z) for every z, so the pencil is singular; the marginal margins are +-2.
+    """
+    fam = _family([[0.0, -1.0], [1.0, 0.0]], [[1.0, 0.0], [0.0, 0.0]])
+    gm = gain_margins(fam)
+    assert gm.method == "scan+bisection"
+    assert gm.gain_margin_up == gm.gain_margin_down == 0.0
+    assert gm.gain_margin_up_marginal == pytest.approx(2.0, abs=1e-6)
+    assert gm.gain_margin_down_marginal == pytest.approx(-2.0, abs=1e-6)
 
 
 def test_plant_route_gives_the_same_margins_for_an_exact_model():

@@ -4,32 +4,69 @@ Sec. 6.4 finds "the Delta k or Delta d that moves the eigenvalues of the system
 to the unit circle" by stepping the mismatch until the loop goes unstable.  Here
 the gain margin is computed exactly and the stepping is kept as a cross-check.
 
-Gain margins (method ``"stein-qep"``)
--------------------------------------
+Gain margins
+------------
 The eq. 6.1 loop is affine in the gain error, ``A(Delta k) = A0 + Delta k A1``
 (eq. 6.5; :func:`workbench.analysis.loops.gain_family`), and its poles are
 ``fixed`` and ``eig(B0 + Delta k B1)``, with ``fixed`` exact and independent of
 ``Delta k`` and ``B(Delta k) = B0 + Delta k B1`` the small, minimal
-(controllable and observable) part of the loop seen from the gain error
-(:class:`~workbench.analysis.loops.AffineLoop`).  A real matrix ``B`` has an
-eigenvalue on the unit circle exactly when two of its eigenvalues (possibly the
-same one) multiply to 1 -- ``z`` and ``conj(z) = 1/z`` --, i.e. when the Stein
-operator ``B (x) B - I`` is singular (``(x)`` the Kronecker product).  So the
-crossing gains are the real eigenvalues ``Delta k`` of the quadratic
-eigenvalue problem
+(controllable and observable) part of the loop seen from the gain error, of
+dimension ``m = co_dim`` (:class:`~workbench.analysis.loops.AffineLoop`).  The
+crossing gains -- the real ``Delta k`` at which ``B`` has an eigenvalue on
+``|z| = 1`` -- come from one eigenproblem, by the rank of ``B1``:
 
-    [(B0 (x) B0 - I) + Delta k (B0 (x) B1 + B1 (x) B0) + Delta k^2 (B1 (x) B1)] v = 0,
+* ``"rank1-pencil"`` (``B1 = u v^T``: a single-input loop, every SISO design
+  and every :func:`~workbench.analysis.loops.plant_gain_family`).  With
+  ``G(z) = v^T (zI - B0)^-1 u``, ``det(zI - B(g)) = a(z) - g b(z)`` with
+  ``a(z) = det(zI - B0)`` and ``b = a G`` (so ``z`` not a pole of ``B0`` is an
+  eigenvalue of ``B(g)`` iff ``1 = g G(z)``).  For ``|z| = 1`` and real ``g``,
+  ``conj(z) = 1/z`` and ``B`` is real, so ``a(z) = g b(z)`` and
+  ``a(1/z) = g b(1/z)``: every crossing is a zero of
+  ``z^m (a(z) b(1/z) - b(z) a(1/z))`` -- of ``G(z) - G(1/z)`` --, which are the
+  finite eigenvalues of the ``(2 m + 1)``-dimensional pencil
 
-solved with a companion linearisation and the QZ algorithm
-(``scipy.linalg.eig`` of a pencil; the infinite eigenvalues that the low rank
-of ``B1`` produces are dropped).  Every real candidate is *verified*: ``B``
-must have an eigenvalue within ``verify_tol`` of the unit circle there (pairs
-like ``z = 2, 1/2`` also solve the QEP and are rejected); the survivors are
-polished by Newton's method on ``|z(Delta k)|^2 = 1`` (first-order eigenvalue
-derivative ``y^H B1 x / y^H x``).  Between consecutive crossings the spectral
-radius stays on one side of 1, so the stability of each interval is decided at
-its midpoint.  Then, with the thesis's definition "the largest value for
-which every smaller value keeps the loop stable":
+      M(z) = [[zI - B0, 0, -u], [0, I - z B0, -z u], [v^T, -v^T, 0]],
+
+  ``det M(z) = det(zI - B0) det(I - z B0) (G(z) - G(1/z))`` (no minimality needed).
+  It is solved by the QZ algorithm (LAPACK ``dggev``; ``u``, ``v`` balanced to
+  equal norms); eigenvalues with ``|beta| <= 1e-14 |alpha|`` are infinite and
+  dropped; zeros with ``| |z| - 1 | <= 1e-4`` are kept (``z = +-1`` are always
+  zeros, and a pole that touches the circle is a double zero that rounding may
+  split off it by ~``sqrt(eps)``), projected onto the circle, and give the
+  candidate ``g = Re(1 / G(z))`` (``g = 0`` if ``z`` is a pole of ``B0``).  Cost
+  ``O(m^3)``.  ``B1`` is taken as rank one with the family's factors ``U1 V1``
+  when they reproduce ``B1`` to ``1e-12`` (Frobenius, relative), else with its
+  leading singular pair when ``sigma_2 <= 1e-12 sigma_1``.
+* ``"stein-qep"`` (any rank).  A real matrix ``B`` has an eigenvalue on the unit
+  circle exactly when two of its eigenvalues (possibly the same one) multiply
+  to 1 -- ``z`` and ``conj(z) = 1/z`` --, i.e. when the Stein operator
+  ``B (x) B - I`` is singular (``(x)`` the Kronecker product).  So the crossing
+  gains are among the real eigenvalues ``Delta k`` of the quadratic eigenvalue
+  problem
+
+      [(B0 (x) B0 - I) + Delta k (B0 (x) B1 + B1 (x) B0) + Delta k^2 (B1 (x) B1)] v = 0,
+
+  solved with a companion linearisation (dimension ``2 m^2``) and QZ
+  (``scipy.linalg.eig`` of a pencil; the infinite eigenvalues that the low rank
+  of ``B1`` produces are dropped; "real" means ``|Im| <= 1e-6 (1 + |Re|)``).
+  Cost ``O(m^6)`` (measured: 0.3 s at ``m = 18``, 42 s at ``m = 34``), which
+  is why rank one goes through the pencil above.
+
+Both are singular (``alpha``, ``beta`` both below ``1e-12`` times the pencil's
+1-norm) when a pole runs along the circle for a range of gains; then the
+crossings are located by :func:`gain_margin_bisect` (method ``"scan+bisection"``,
+first strict and first marginal failure on each side).  Every candidate is
+*verified*: ``B`` must have an eigenvalue within ``verify_tol`` of the unit
+circle there (pairs like ``z = 2, 1/2`` also solve the QEP and are rejected);
+candidates closer than ``1e-10`` relative are one; the survivors are polished by
+Newton's method on ``|z(Delta k)|^2 = 1``, ``z`` from an eigensolve of
+``B(Delta k)`` at every iterate (first-order eigenvalue derivative
+``y^H B1 x / y^H x`` with eigenvectors from LAPACK ``dgeev``, or, for rank one,
+``-G(z) / (g G'(z))`` from one LU of ``zI - B0``; see :func:`_polish` for the
+stopping rules).  Between consecutive crossings the spectral radius
+stays on one side of 1, so the stability of each interval is decided by the
+exact spectral radius at its midpoint.  Then, with the thesis's definition "the
+largest value for which every smaller value keeps the loop stable":
 
 * ``gain_margin_up`` (strict rule, ``|z| < 1``): the first positive crossing,
   0 if the nominal loop is not strictly stable, ``inf`` if there is none;
@@ -42,6 +79,7 @@ which every smaller value keeps the loop stable":
 :func:`gain_margin_bisect` finds the same numbers by a grid scan of the exact
 spectral radius and bisection (the cross-check: the strict margins agree to ~1e-10;
 the marginal ones differ by about ``marginal_tol`` / slope, ~1e-8, the band edge).
+``benchmarks/bench_margins.py`` times the two.
 
 Delay margin
 ------------
@@ -69,6 +107,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 
 from workbench.analysis import loops
 from workbench.analysis.loops import AffineLoop, gain_family, observer_loop, plant_gain_family
@@ -92,9 +131,25 @@ __all__ = [
 ]
 
 VERIFY_TOL = 1e-7
-"""A QEP candidate is a crossing when an eigenvalue lies within this of ``|z| = 1``."""
+"""A candidate gain is a crossing when an eigenvalue lies within this of ``|z| = 1``."""
 
+_METHOD_TEXT = {
+    "rank1-pencil": "zeros of G(z) - G(1/z) on |z| = 1 from a (2 co_dim + 1) pencil of the "
+                    "moving part (rank-one gain direction)",
+    "stein-qep": "Stein (Kronecker) quadratic eigenvalue problem on the moving part",
+    "scan+bisection": "singular pencil: grid scan and bisection of the exact spectral radius",
+}
+_EPS = float(np.finfo(float).eps)
+_DGEEV = scipy.linalg.lapack.dgeev
+_DGGEV = scipy.linalg.lapack.dggev
+_ZGETRF = scipy.linalg.lapack.zgetrf
+_ZGETRS = scipy.linalg.lapack.zgetrs
 _IMAG_TOL = 1e-6  # relative imaginary part allowed in a "real" QEP eigenvalue (verified after)
+_CIRCLE_TOL = 1e-4  # | |z| - 1 | of a zero of G(z) - G(1/z) kept as a candidate (verified after)
+_FACTOR_TOL = 1e-12  # relative size of what a rank-one factorisation of B1 may leave out
+_SINGULAR_TOL = 1e-12  # alpha, beta both below this times the pencil norm: a singular pencil
+_INF_TOL = 1e-14  # |beta| <= this times |alpha|: an infinite eigenvalue
+_SAME_GAIN = 1e-10  # relative distance under which two candidate gains are one candidate
 
 
 @dataclass(frozen=True)
@@ -139,9 +194,10 @@ class GainMargins:
     fixed_radius : float
         Largest modulus of the poles no ``Delta k`` moves.
     co_dim : int
-        Dimension of the moving part the QEP was solved on.
+        Dimension of the moving part the crossing eigenproblem was built on.
     method : str
-        ``"stein-qep"`` or ``"scan+bisection"`` (singular pencil fallback).
+        ``"rank1-pencil"``, ``"stein-qep"`` or ``"scan+bisection"`` (singular pencil
+        fallback); module docstring.
     route : str
         ``"eq6.1"`` or ``"plant"`` (see :class:`~workbench.analysis.loops.AffineLoop`).
     marginal_tol, verify_tol : float
@@ -209,40 +265,217 @@ def _as_family(target, L, delay, tol, marginal_tol) -> AffineLoop:
 
 
 def _closest_to_circle(B: np.ndarray):
-    w, vl, vr = scipy.linalg.eig(B, left=True, right=True)
+    """Eigenvalue of ``B`` nearest ``|z| = 1`` with its left and right eigenvectors.
+
+    LAPACK ``dgeev`` called directly (what :func:`scipy.linalg.eig` calls, without
+    its per-call overhead; the same eigenvalues and vectors): ``y^H B = z y^H``, ``B x = z x``.
+    """
+    if B.dtype != np.float64:
+        w, vl, vr = scipy.linalg.eig(B, left=True, right=True)
+        i = int(np.argmin(np.abs(np.abs(w) - 1.0)))
+        return w[i], vl[:, i], vr[:, i]
+    wr, wi, vl, vr, info = _DGEEV(B, compute_vl=1, compute_vr=1)
+    if info != 0:
+        raise WorkbenchError(f"eigenvalues of the moving part did not converge (dgeev info {info})")
+    w = wr + 1j * wi
     i = int(np.argmin(np.abs(np.abs(w) - 1.0)))
-    return w[i], vl[:, i], vr[:, i]
+    if wi[i] == 0:
+        return w[i], vl[:, i].astype(complex), vr[:, i].astype(complex)
+    j, sgn = (i, 1.0) if wi[i] > 0 else (i - 1, -1.0)  # packed conjugate pair (j, j + 1)
+    return (w[i], vl[:, j] + sgn * 1j * vl[:, j + 1], vr[:, j] + sgn * 1j * vr[:, j + 1])
 
 
-def _polish(fam: AffineLoop, g: float, iters: int = 8) -> tuple[float, complex, float]:
-    """Newton on ``|z(g)|^2 - 1 = 0`` for the eigenvalue of ``B(g)`` nearest the circle."""
+def _radius(fam: AffineLoop, g: float, fixed_radius: float) -> float:
+    """Exact spectral radius at ``g``: ``max(fixed_radius, rho(B0 + g B1))`` (``dgeev``)."""
+    if fam.co_dim == 0:
+        return fixed_radius
+    B = fam.B0 + float(g) * fam.B1
+    return max(fixed_radius, float(np.max(np.abs(_eigvals(B)))))
+
+
+def _eigvals(B: np.ndarray) -> np.ndarray:
+    """Eigenvalues of ``B`` (LAPACK ``dgeev`` without vectors for a real ``B``)."""
+    if B.dtype == np.float64:
+        wr, wi, _, _, info = _DGEEV(B, compute_vl=0, compute_vr=0)
+        if info == 0:
+            return wr + 1j * wi
+    return np.linalg.eigvals(B).astype(complex)
+
+
+def _nearest_circle(w: np.ndarray) -> complex:
+    return complex(w[int(np.argmin(np.abs(np.abs(w) - 1.0)))])
+
+
+def _rank_one_slope(B0, u, v, g: float, z: complex) -> complex | None:
+    """``dz/dg`` of the eigenvalue ``z`` of ``B0 + g u v^T`` from ``1 = g G(z)``.
+
+    ``dz/dg = -G / (g G')`` with ``G = v^T R^-1 u``, ``G' = -v^T R^-2 u``,
+    ``R = zI - B0`` (one LU, LAPACK ``zgetrf`` / ``zgetrs``); None when it does
+    not apply (``g = 0``, ``z`` a pole of ``B0``, a non-finite value).
+    """
+    if g == 0.0:
+        return None
+    R = z * np.eye(B0.shape[0]) - B0
+    lu, piv, info = _ZGETRF(R)
+    if info != 0:
+        return None
+    x, _ = _ZGETRS(lu, piv, u.astype(complex))
+    y, _ = _ZGETRS(lu, piv, v.astype(complex), trans=1)  # R^T y = v
+    G, dG = complex(v @ x), -complex(y @ x)
+    if dG == 0 or not (np.isfinite(G) and np.isfinite(dG)):
+        return None
+    dz = -G / (g * dG)
+    return dz if np.isfinite(dz) else None
+
+
+def _polish(fam: AffineLoop, g: float, iters: int = 8, start=None,
+            factors=None) -> tuple[float, complex, float]:
+    """Newton on ``|z(g)|^2 - 1 = 0`` for the eigenvalue ``z`` of ``B(g)`` nearest the circle.
+
+    ``z`` is recomputed by an eigensolve of ``B(g)`` at every iterate; its derivative
+    is ``y^H B1 x / y^H x`` (left / right eigenvectors, LAPACK ``dgeev``), or, with
+    ``factors = (u, v)`` (``B1 = u v^T``), :func:`_rank_one_slope` (eigenvalues only,
+    which is cheaper; the eigenvector formula where that does not apply).  At most
+    ``iters`` steps; stops when ``| |z| - 1 | < 1e-15``, when a step no longer lowers
+    that residual (the rounding floor of the eigenvalue), when the step is below
+    ``2 eps (1 + |g|)``, or when it exceeds ``1e-3 (1 + |g|)`` (not in the basin).
+    The iterate of smallest residual is returned.  ``start`` is what the
+    verification computed at ``g``: ``z`` with ``factors``, else ``(z, y, x)``.
+    """
     best = None
     for _ in range(iters + 1):
-        z, y, x = _closest_to_circle(fam.B0 + g * fam.B1)
+        B = fam.B0 + g * fam.B1
+        y = x = None
+        if start is not None:
+            z, start = start, None
+            if factors is None:
+                z, y, x = z
+        elif factors is not None:
+            z = _nearest_circle(_eigvals(B))
+        else:
+            z, y, x = _closest_to_circle(B)
         res = abs(abs(z) - 1.0)
         if best is None or res < best[2]:
             best = (g, z, res)
+        else:
+            break  # no progress: the residual is at its rounding floor
         if res < 1e-15:
             break
-        den = np.vdot(y, x)
-        if den == 0:
-            break
-        dz = np.vdot(y, fam.B1 @ x) / den
+        dz = None if factors is None else _rank_one_slope(fam.B0, *factors, g, z)
+        if dz is None:
+            if y is None:
+                z, y, x = _closest_to_circle(B)
+            den = np.vdot(y, x)
+            if den == 0:
+                break
+            dz = np.vdot(y, fam.B1 @ x) / den
         slope = 2.0 * float(np.real(np.conj(z) * dz))
         if slope == 0 or not np.isfinite(slope):
             break
         step = (abs(z) ** 2 - 1.0) / slope
-        if not np.isfinite(step) or abs(step) > 1e-3 * (1.0 + abs(g)):
+        if not np.isfinite(step) or abs(step) > 1e-3 * (1.0 + abs(g)) \
+                or abs(step) <= 2.0 * _EPS * (1.0 + abs(g)):
             break
         g = g - step
     g, z, res = best
     return float(g), complex(z.real, abs(z.imag)), float(res)
 
 
+def _rank_one(family: AffineLoop):
+    """``(u, v)`` with ``B1 = u v^T`` when ``B1`` has rank one, else None.
+
+    The family's own factors are used when ``U1`` has one column and
+    ``||U1 V1 - B1||_F <= _FACTOR_TOL ||B1||_F``; otherwise the leading singular
+    pair, when the second singular value is at most ``_FACTOR_TOL`` times the first.
+    """
+    B1 = family.B1
+    nb = float(np.linalg.norm(B1))
+    U1, V1 = np.asarray(family.U1, dtype=float), np.asarray(family.V1, dtype=float)
+    if U1.ndim == 2 and V1.ndim == 2 and U1.shape == (B1.shape[0], 1) \
+            and V1.shape == (1, B1.shape[0]) \
+            and float(np.linalg.norm(U1 @ V1 - B1)) <= _FACTOR_TOL * nb:
+        return U1[:, 0], V1[0]
+    W, s, Vt = np.linalg.svd(B1)
+    if s.size > 1 and s[1] > _FACTOR_TOL * s[0]:
+        return None
+    return W[:, 0] * s[0], Vt[0]
+
+
+def _pencil_gains(B: np.ndarray, u: np.ndarray, v: np.ndarray):
+    """Candidate crossing gains of ``B + g u v^T`` from the zeros of ``G(z) - G(1/z)``.
+
+    ``G(z) = v^T (zI - B)^-1 u``; the pencil and the tolerances are those of the
+    module docstring.  Returns ``(gains, singular)``.
+    """
+    m = B.shape[0]
+    s = math.sqrt(float(np.linalg.norm(v)) / float(np.linalg.norm(u)))
+    u, v = u * s, v / s  # balanced: G is unchanged
+    N = 2 * m + 1
+    M0, M1 = np.zeros((N, N)), np.zeros((N, N))
+    idx = np.arange(m)
+    M0[:m, :m] = -B
+    M0[m + idx, m + idx] = 1.0
+    M0[:m, -1] = -u
+    M0[-1, :m] = v
+    M0[-1, m:2 * m] = -v
+    M1[idx, idx] = -1.0  # -M1 of the module docstring: M0 w = z (-M1) w
+    M1[m:2 * m, m:2 * m] = B
+    M1[m:2 * m, -1] = u
+    ar, ai, beta, _, _, _, info = _DGGEV(M0, M1, compute_vl=0, compute_vr=0)
+    if info != 0:
+        raise WorkbenchError(f"the crossing pencil did not converge (dggev info {info})")
+    alpha = ar + 1j * ai
+    scale = max(np.linalg.norm(M0, 1), np.linalg.norm(M1, 1))
+    if np.any((np.abs(alpha) < _SINGULAR_TOL * scale) & (np.abs(beta) < _SINGULAR_TOL * scale)):
+        return np.zeros(0), True
+    finite = np.abs(beta) > _INF_TOL * np.maximum(np.abs(alpha), 1e-300)
+    z = alpha[finite] / beta[finite]
+    z = z[np.isfinite(z) & (np.abs(np.abs(z) - 1.0) <= _CIRCLE_TOL)]
+    if z.size == 0:
+        return np.zeros(0), False
+    zh = (z.real + 1j * np.abs(z.imag)) / np.abs(z)  # on the circle, upper half-plane
+    R = zh[:, None, None] * np.eye(m) - B  # (k, m, m)
+    rhs = np.broadcast_to(u.astype(complex), (zh.size, m))[..., None]
+    try:
+        G = (np.linalg.solve(R, rhs)[..., 0] @ v).astype(complex)
+    except np.linalg.LinAlgError:  # a pole of B exactly on the circle: one at a time
+        G = np.empty(zh.size, dtype=complex)
+        for i, Ri in enumerate(R):
+            try:
+                G[i] = v @ np.linalg.solve(Ri, u)
+            except np.linalg.LinAlgError:
+                G[i] = np.inf  # 1 / G = 0: the nominal loop has that pole
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = (1.0 / G).real
+    return g[np.isfinite(g)], False
+
+
+def _stein_gains(B0: np.ndarray, B1: np.ndarray):
+    """Real eigenvalues of the Stein QEP (module docstring).  Returns ``(gains, singular)``."""
+    m = B0.shape[0]
+    I = np.eye(m * m)
+    K0 = np.kron(B0, B0) - I
+    K1 = np.kron(B0, B1) + np.kron(B1, B0)
+    K2 = np.kron(B1, B1)
+    Z = np.zeros_like(I)
+    Aa = np.block([[Z, I], [-K0, -K1]])
+    Bb = np.block([[I, Z], [Z, K2]])
+    w = scipy.linalg.eig(Aa, Bb, right=False, homogeneous_eigvals=True)
+    alpha, beta = w[0], w[1]
+    scale = max(np.linalg.norm(Aa, 1), np.linalg.norm(Bb, 1))
+    if np.any((np.abs(alpha) < _SINGULAR_TOL * scale) & (np.abs(beta) < _SINGULAR_TOL * scale)):
+        return np.zeros(0), True
+    finite = np.abs(beta) > _INF_TOL * np.maximum(np.abs(alpha), 1e-300)
+    cand = alpha[finite] / beta[finite]
+    cand = cand[np.isfinite(cand)]
+    cand = cand[np.abs(cand.imag) <= _IMAG_TOL * (1.0 + np.abs(cand.real))].real
+    return cand, False
+
+
 def unit_circle_crossings(
     family: AffineLoop, *, verify_tol: float = VERIFY_TOL, gain_max: float = 1e8
 ) -> tuple[tuple[Crossing, ...], str]:
-    """All real ``Delta k`` where a moving pole of ``family`` is on ``|z| = 1`` (Stein QEP).
+    """All real ``Delta k`` where a moving pole of ``family`` is on ``|z| = 1``.
 
     Parameters
     ----------
@@ -255,9 +488,11 @@ def unit_circle_crossings(
     Returns
     -------
     (crossings, method)
-        Crossings by increasing gain; ``method`` is ``"stein-qep"``, or
-        ``"scan+bisection"`` when the pencil is singular (then the crossings are
-        located by :func:`gain_margin_bisect`-style scans in both directions).
+        Crossings by increasing gain; ``method`` is ``"rank1-pencil"`` (``B1`` of
+        rank one), ``"stein-qep"`` (any rank), or ``"scan+bisection"`` when the
+        pencil is singular (then the crossings are located by
+        :func:`gain_margin_bisect`-style scans in both directions).  See the
+        module docstring.
     """
     if not isinstance(family, AffineLoop):
         raise WorkbenchError(f"family: expected an AffineLoop, got {type(family).__name__}")
@@ -267,51 +502,62 @@ def unit_circle_crossings(
     if m == 0 or not np.any(family.B1):
         return (), "stein-qep"
     B0, B1 = family.B0, family.B1
-    I = np.eye(m * m)
-    K0 = np.kron(B0, B0) - I
-    K1 = np.kron(B0, B1) + np.kron(B1, B0)
-    K2 = np.kron(B1, B1)
-    Z = np.zeros_like(I)
-    Aa = np.block([[Z, I], [-K0, -K1]])
-    Bb = np.block([[I, Z], [Z, K2]])
-    w = scipy.linalg.eig(Aa, Bb, right=False, homogeneous_eigvals=True)
-    alpha, beta = w[0], w[1]
-    scale = max(np.linalg.norm(Aa, 1), np.linalg.norm(Bb, 1))
-    if np.any((np.abs(alpha) < 1e-12 * scale) & (np.abs(beta) < 1e-12 * scale)):
+    factors = _rank_one(family)
+    if factors is not None:
+        cand, singular = _pencil_gains(B0, *factors)
+        method = "rank1-pencil"
+    else:
+        cand, singular = _stein_gains(B0, B1)
+        method = "stein-qep"
+    if singular:
         return _scan_crossings(family, verify_tol), "scan+bisection"
-    finite = np.abs(beta) > 1e-14 * np.maximum(np.abs(alpha), 1e-300)
-    cand = alpha[finite] / beta[finite]
-    cand = cand[np.isfinite(cand)]
-    cand = cand[np.abs(cand.imag) <= _IMAG_TOL * (1.0 + np.abs(cand.real))].real
-    cand = cand[np.abs(cand) <= gain_max]
+    return _crossings_from(family, cand[np.abs(cand) <= gain_max], verify_tol, factors), method
+
+
+def _crossings_from(family: AffineLoop, cand, verify_tol: float,
+                    factors=None) -> tuple[Crossing, ...]:
+    """Verify candidate gains (an eigenvalue of ``B(g)`` within ``verify_tol`` of the
+    circle), polish the survivors (:func:`_polish`) and drop duplicates, by gain."""
+    B0, B1 = family.B0, family.B1
     found: list[Crossing] = []
-    for g in np.sort(cand):
-        z, _, _ = _closest_to_circle(B0 + g * B1)
+    prev = None
+    for g in np.sort(np.asarray(cand, dtype=float)):
+        if prev is not None and abs(g - prev) <= _SAME_GAIN * (1.0 + abs(g)):
+            continue  # a conjugate pair, or the same crossing twice
+        prev = g
+        if factors is not None:
+            z = start = _nearest_circle(_eigvals(B0 + g * B1))
+        else:
+            start = _closest_to_circle(B0 + g * B1)
+            z = start[0]
         if abs(abs(z) - 1.0) > verify_tol * (1.0 + abs(z)):
             continue
-        gp, zp, res = _polish(family, float(g))
+        gp, zp, res = _polish(family, float(g), start=start, factors=factors)
         if any(abs(gp - c.gain) <= 1e-9 * (1.0 + abs(gp)) for c in found):
             continue
         found.append(Crossing(gain=gp, pole=zp, residual=res))
     found.sort(key=lambda c: c.gain)
-    return tuple(found), "stein-qep"
+    return tuple(found)
 
 
 def _scan_crossings(family: AffineLoop, verify_tol: float) -> tuple[Crossing, ...]:
-    out = []
+    """Singular pencil: the first strict and marginal failure on each side, by bisection."""
+    out: list[Crossing] = []
     for sign in (1.0, -1.0):
-        for rule in ("strict",):
+        for rule in ("strict", "marginal"):
             g = gain_margin_bisect(family, sign, rule=rule)
-            if math.isfinite(g) and g != 0.0:
+            if math.isfinite(g) and g != 0.0 \
+                    and not any(abs(g - c.gain) <= 1e-9 * (1.0 + abs(g)) for c in out):
                 z, _, _ = _closest_to_circle(family.B0 + g * family.B1)
                 out.append(Crossing(gain=g, pole=complex(z.real, abs(z.imag)),
                                     residual=abs(abs(z) - 1.0)))
     return tuple(sorted(out, key=lambda c: c.gain))
 
 
-def _side_margin(family: AffineLoop, points: list[float], sign: float, tol: float):
+def _side_margin(family: AffineLoop, points: list[float], sign: float, tol: float,
+                 rho0: float):
     """Strict and marginal margin on one side from the crossing gains (module docstring)."""
-    rho0 = family.spectral_radius(0.0)
+    fr = family.fixed_radius()
     dist = sorted({abs(p) for p in points if sign * p > 0})
     if rho0 < 1.0 - tol:
         strict = sign * dist[0] if dist else sign * math.inf
@@ -321,10 +567,10 @@ def _side_margin(family: AffineLoop, points: list[float], sign: float, tol: floa
         return strict, 0.0
     prev = 0.0
     for p in dist:
-        if family.spectral_radius(sign * 0.5 * (prev + p)) > 1.0 + tol:
+        if _radius(family, sign * 0.5 * (prev + p), fr) > 1.0 + tol:
             return strict, sign * prev if prev else 0.0
         prev = p
-    if family.spectral_radius(sign * (prev + max(1.0, prev))) > 1.0 + tol:
+    if _radius(family, sign * (prev + max(1.0, prev)), fr) > 1.0 + tol:
         return strict, sign * prev if prev else 0.0
     return strict, sign * math.inf
 
@@ -355,7 +601,7 @@ def gain_margins(
     marginal_tol : float
         Band around ``|z| = 1`` of the marginal rule.
     verify_tol : float
-        Acceptance band of a QEP candidate.
+        Acceptance band ``| |z| - 1 |`` of a candidate crossing before polishing.
 
     Returns
     -------
@@ -368,12 +614,13 @@ def gain_margins(
     gains = [c.gain for c in crossings]
     # a crossing within rounding of 0 is the nominal loop on the circle
     gains = [0.0 if abs(g) < 1e-12 else g for g in gains]
-    up_s, up_m = _side_margin(fam, gains, 1.0, marginal_tol)
-    dn_s, dn_m = _side_margin(fam, gains, -1.0, marginal_tol)
+    rho0 = fam.spectral_radius(0.0)
+    up_s, up_m = _side_margin(fam, gains, 1.0, marginal_tol, rho0)
+    dn_s, dn_m = _side_margin(fam, gains, -1.0, marginal_tol, rho0)
     return GainMargins(
         gain_margin_up=float(up_s), gain_margin_down=float(dn_s),
         gain_margin_up_marginal=float(up_m), gain_margin_down_marginal=float(dn_m),
-        crossings=crossings, nominal_radius=fam.spectral_radius(0.0),
+        crossings=crossings, nominal_radius=rho0,
         fixed_radius=fam.fixed_radius(), co_dim=fam.co_dim, method=method, route=fam.route,
         marginal_tol=marginal_tol, verify_tol=verify_tol,
     )
@@ -599,7 +846,7 @@ def robustness_report(
     max_delay : int, optional
         Largest extra delay checked (default 4 (n + 1)).
     tol, marginal_tol, verify_tol : float
-        Krylov tolerance, marginal band, QEP acceptance band.
+        Krylov tolerance, marginal band, acceptance band of a candidate crossing.
 
     Returns
     -------
@@ -650,8 +897,8 @@ def robustness_report(
                      if exact else "true plant (minimal ZOH) + observer + MPC, plant mismatch"),
             "poles": ("Kalman split: structural fixed poles + eig of the minimal moving part"
                       if exact else "Kalman split of the moving part; fixed poles from eigvals"),
-            "gain_margin": f"{gm.method}: Stein (Kronecker) quadratic eigenvalue problem on the "
-                           "moving part, verified and Newton-polished crossings",
+            "gain_margin": f"{gm.method}: {_METHOD_TEXT[gm.method]}, verified and "
+                           "Newton-polished crossings",
             "delay_margin": "exact spectral radius per integer delay, "
                             + ", ".join(sorted(set(dm.routes))) + " loop",
             "rule": "strict: |z| < 1 - marginal_tol; marginal: |z| <= 1 + marginal_tol",
