@@ -5,7 +5,7 @@ a = e^-0.3, last row from A2 Delta), n = 9 (theta = S_1..S_10 as in the sec. 6.3
 example, sum S_i^2 = 5.7814; every n >= 1 gives the same loop poles apart from
 extra poles at 0).  The closed loop is eq. 6.1 with the DMC observer L = [1..1]
 (an IMC structure): workbench.analysis.loops.mismatch_loop, exact poles by the
-Kalman split.  Gain margins are exact (Stein QEP, workbench.analysis.margins);
+Kalman split.  Gain margins are exact (unit-circle crossings, workbench.analysis.margins);
 time-delay margins are the largest integer Delta d for which every smaller delay
 keeps the loop stable, under the strict (|z| < 1) and the marginal
 (|z| <= 1 + 1e-8) rule.
@@ -127,7 +127,7 @@ def _gain_bound(study, ctrl) -> None:
     cross = next(x for x in gm.crossings if x.gain > 0)
     study.compare(
         f"ch6.gain_margin.lam{_fmt(c['lam'])}_P{c['P']}_M{c['M']}", c["printed"],
-        gm.gain_margin_up_marginal, quantity="largest gain mismatch Delta k (exact, Stein QEP)",
+        gm.gain_margin_up_marginal, quantity="largest gain mismatch Delta k (exact crossings)",
         params={k: c[k] for k in ("lam", "P", "M")}, if_differs="unexplained",
         note=f"the pole leaves the unit circle at z = {cross.pole.real:+.4f} for Delta k = "
              f"{cross.gain:.6f} (strict and marginal rule agree; bisection cross-check in "

@@ -42,7 +42,7 @@ The loop ``Phi - theta K^alpha = (Phi - theta K^0) - alpha theta (K^1 - K^0)`` i
 affine in ``alpha``; :meth:`FractionalMPC.family` writes it as an
 :class:`~workbench.analysis.loops.AffineLoop` (exact fixed poles from the
 structure, a small moving part).  :func:`alpha_max_exact` takes the exact
-unit-circle crossings of that family (Stein quadratic eigenproblem of
+unit-circle crossings of that family (an eigenproblem in
 :func:`workbench.analysis.margins.unit_circle_crossings`, no grid), and verifies
 the boundary with exact spectral radii on either side.  :func:`alpha_max_formula`
 is Lemma 8.2's sufficient bound ``(1 - ||Phi - theta K^0||_2) / ||theta (K^1 -
@@ -726,8 +726,8 @@ def alpha_max_exact(fr: FractionalMPC, upper: float = 1.0, delta: float = 1e-7) 
     """Exact ``alpha_max`` of Lemma 8.2 ("root locus methods", sec. 8.3.2), no grid.
 
     The loop is the affine family :attr:`FractionalMPC.family`; its unit-circle
-    crossings are the real eigenvalues of a Stein quadratic eigenproblem
-    (:func:`workbench.analysis.margins.unit_circle_crossings`, polished by
+    crossings come from an eigenproblem (rank-one pencil or Stein QEP,
+    :func:`workbench.analysis.margins.unit_circle_crossings`, polished by
     Newton, each verified to have a pole on the circle).  The first crossing
     in ``(0, upper]`` is ``alpha_max``; exact radii at ``alpha_max -/+ delta`` verify it.
 
@@ -808,7 +808,7 @@ def robust_alpha(fr: FractionalMPC, gains, alphas=None, L="dmc") -> RobustAlpha:
     For each alpha the eq. 6.1 loop of :func:`workbench.analysis.loops.gain_family`
     (true plant ``(1 + Delta k)`` times the model, observer ``L``) is evaluated at
     every ``Delta k`` in ``gains`` with exact poles, and its exact gain margins
-    are computed (Stein QEP).
+    are computed (exact crossings).
 
     Parameters
     ----------
