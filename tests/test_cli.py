@@ -282,7 +282,7 @@ def test_review_json(capsys, monkeypatch, plant_file, tmp_path):
     assert doc["analyses"]["poles"]["exact"] == [{"re": 0.1, "im": 0.2}]
     assert doc["analyses"]["poles"]["margin"] == "inf"
     assert json.loads((out_dir / "review.json").read_text()) == doc
-    assert [p.name for p in out_dir.iterdir()] == ["review.json"]
+    assert sorted(p.name for p in out_dir.iterdir()) == ["review.html", "review.json"]
 
 
 def test_review_text(capsys, monkeypatch, plant_file):

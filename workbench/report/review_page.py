@@ -110,8 +110,10 @@ def review_figures(doc: dict[str, Any]) -> list[tuple[str, str, bytes]]:
     from workbench.report.compare_page import compare_figure
 
     an = doc.get("analyses", {})
-    figs = [("pole map", "Exact closed-loop poles (circles) and numpy eigvals (crosses).",
-             _pole_map(an["poles"]))]
+    figs = []
+    if {"exact", "naive"} <= set(an.get("poles", {})):
+        figs.append(("pole map", "Exact closed-loop poles (circles) and numpy eigvals "
+                     "(crosses).", _pole_map(an["poles"])))
     if "simulation" in an:
         figs.append(("unconstrained simulation", "Unconstrained MPC against the true plant.",
                      _simulation(an["simulation"])))
@@ -145,13 +147,15 @@ def render_review_html(doc: dict[str, Any], title: str | None = None) -> str:
     """
     title = title or f"Design review: {doc.get('source', 'PLANT.toml')}"
     checks = doc.get("checks", [])
-    counts = {s: sum(1 for c in checks if c["status"] == s) for s in CHECK_COLOURS}
-    rows = [[escape(c["id"]), badge(c["status"], CHECK_COLOURS), escape(c.get("detail", "")),
-             escape(c.get("advice", ""))] for c in checks]
+    counts = {s: sum(1 for c in checks if isinstance(c, dict) and c.get("status") == s)
+              for s in CHECK_COLOURS}
+    rows = [[escape(c.get("id", "?")), badge(str(c.get("status", "?")), CHECK_COLOURS),
+             escape(c.get("detail", "")), escape(c.get("advice", ""))]
+            for c in checks if isinstance(c, dict)]
     ctrl = doc.get("controller", {})
     model = doc.get("model", {})
-    poles = doc["analyses"]["poles"]
-    pole_rows = [[format_value(p)] for p in from_json(poles["exact"])][:40]
+    poles = doc.get("analyses", {}).get("poles", {})
+    pole_rows = [[format_value(p)] for p in from_json(poles.get("exact", []))][:40]
     body = [
         f"<h1>{escape(title)}</h1>",
         f'<p class="meta">{counts["pass"]} pass, {counts["warn"]} warn, {counts["fail"]} fail. '
@@ -167,9 +171,10 @@ def render_review_html(doc: dict[str, Any], title: str | None = None) -> str:
                                                   "solve", "rank")}),
         "</section>",
         '<section id="poles"><h2>Closed-loop poles</h2>',
-        kv_table({"spectral radius (exact)": _cell(poles["spectral_radius"]),
-                  "spectral radius (naive)": _cell(poles["spectral_radius_naive"]),
-                  "verdict": poles["verdict"], "Krylov tolerance": _cell(poles["krylov_tol"])}),
+        kv_table({label: _cell(poles[key]) for label, key in (
+            ("spectral radius (exact)", "spectral_radius"),
+            ("spectral radius (naive)", "spectral_radius_naive"), ("verdict", "verdict"),
+            ("Krylov tolerance", "krylov_tol")) if key in poles}),
         table(["exact pole"], pole_rows), "</section>",
         '<section id="figures"><h2>Figures</h2>',
     ]
