@@ -13,10 +13,14 @@ PLANT.toml schema
 ``[plant]`` (required)
 
 * ``kind = "tf"``: continuous ``num(s)/den(s) e^{-delay s}``; ``num``, ``den``
-  (descending powers of s), ``delay`` (time units, real >= 0, default 0),
-  ``Ts`` (required, > 0).
+  (descending powers of s), ``delay`` (time units, real >= 0, default 0, at most
+  2000 samples), ``Ts`` (required, > 0).
 * ``kind = "dtf"``: discrete in ``q^-1``; ``num = [b0, b1, ..]``,
-  ``den = [1, a1, ..]``, ``Ts`` (default 1), ``delay`` (whole samples >= 0).
+  ``den = [1, a1, ..]``, ``Ts`` (default 1), ``delay`` (whole samples, 0 .. 2000).
+* For both (and every mimo channel): ``den``'s leading coefficient is non-zero,
+  ``num`` is not all zero, coefficients stay finite once divided by ``den[0]``,
+  ``tf`` channels are proper, and the plant is strictly proper (``S_0 = 0``: no
+  direct feed-through without a dead time), as the dual model needs.
 * ``kind = "mimo"``: a matrix of channels, outputs x inputs::
 
       kind = "mimo"
@@ -27,14 +31,25 @@ PLANT.toml schema
       delay = [[1, 3], [7, 3]]                    # or one number for every channel
 
   ``Ts`` is required for ``"tf"`` channels; delays follow ``channel_kind``
-  (time units for ``"tf"``, samples for ``"dtf"``).
+  (time units for ``"tf"``, samples for ``"dtf"``).  At most 50 outputs and 50
+  inputs.
 * ``kind = "step"``: measured unit-step data ``S = [S_1, .., S_N]`` (SISO),
   ``Ts`` (default 1), ``hold`` (default true: beyond ``N`` the last value is
-  held, the DMC assumption; false makes a longer simulation an error).
+  held, the DMC assumption; false: the review may read no coefficient beyond
+  ``N``, so ``N`` must cover ``max(P, n + delay + 1)`` (``n + 202`` with
+  ``[model].delay = "auto"``, which searches that far), the fit's ``N`` and every
+  simulated step (``[simulation].steps``, or the default run of 60 steps made with
+  ``[constraints]``, ``[mismatch]`` or ``[lp]``)).  ``S`` must not be all zero.
+  The data's ``Ts`` is the only sampling interval of the document, so a Ts
+  mismatch cannot arise.
 
 ``[model]`` (required)
 
-* ``n``: integer >= 1 (MIMO: or one per output).
+* ``n``: integer >= 1 (MIMO: or one per output).  With an explicit ``delay``
+  (``"none"`` or samples) the ``n`` step coefficients after the shift must not
+  all be zero (the model would see no response), nor, for every output, the
+  first ``min(n, P)`` of them (the dynamic matrix would be zero); with
+  ``"auto"`` the response must start within ``max(n) + 202`` samples.
 * ``slow``: ``"exact"`` (default; the plant's discrete denominator, a common
   one per output row), ``"dmc"`` (``A2 = 1``), a list of slow poles in the
   z-plane -- a real pole is a number, a complex pole an ``[re, im]`` pair, and
@@ -54,14 +69,15 @@ PLANT.toml schema
 * ``steady_state``: add the steady-state state of eq. 2.14 (default false).
 
 ``[controller]`` (required): ``P``, ``M`` (integers >= 1, MIMO one per output /
-input; every ``M <= P``), ``lam`` (default 0; scalar, per input or per move),
-``gamma_y`` (default 1), ``gamma_s`` (default 0; needs ``steady_state``),
+input; every ``M_l <= max P``, checked per input), ``lam`` (default 0; scalar,
+per input or per move), ``gamma_y`` (default 1; scalar, per output or per
+prediction), ``gamma_s`` (default 0; needs ``steady_state``),
 ``solve = "exact" | "pinv"`` (default ``"exact"``), ``rcond`` (``"pinv"`` only).
 
 ``[observer]``: ``kind`` = ``"dmc"`` (default, K = [1 .. 1]), ``"none"``,
 ``"deadbeat"`` (eq. 5.21), ``"beta"`` (``beta`` in [0, 1]: K = 1 + beta (K_db - 1)),
-``"kalman"`` (``W``, ``V``: eq. 5.16 with the step disturbance T = [1 .. 1]),
-``"nfb"`` (``N_FB``, optional ``beta``), ``"lee_morari"`` (``f``, ``fb``) or
+``"kalman"`` (``W``, ``V`` > 0: eq. 5.16 with the step disturbance T = [1 .. 1]),
+``"nfb"`` (``N_FB``, optional ``beta``), ``"lee_morari"`` (``f``, ``fb`` in [0, 1]) or
 ``"integrator"`` (``D2 = [1, d1, ..]``, sec. 5.5.3).  ``beta`` is accepted
 with any kind (DESIGN.md's example) and reported as ignored where unused.
 Reported under ``analyses.observer`` (gain, exact poles from eq. 5.20, naive
@@ -71,11 +87,19 @@ poles, spectral radius, verdict); the simulation runs with that observer.
 ``[lo, hi]`` per step of the horizon (``max(M)`` entries for ``du`` / ``u``,
 ``max(P)`` for ``y``; step ``j`` of a channel is used for ``j`` below its own
 horizon), or per step a list of ``[lo, hi]`` per channel (MIMO); ``lo <= hi``,
-``inf`` / ``-inf`` allowed.  The unconstrained design ignores them; they are
-echoed under ``analyses.constraints`` and, with a simulation, the ``[lo, hi]``
-ones are checked against the simulated trajectories.  They are the hard bounds
-of the constrained MPC-QP (eq. 7.2) whose active-set stability is reported
-under ``analyses.constrained``, and of both controllers of ``workbench compare``.
+``inf`` / ``-inf`` allowed (``[inf, inf]`` and ``[-inf, -inf]`` are not: no value
+meets them), ``nan`` not.  The steady state must be admissible: ``du`` bounds
+contain 0; a channel's per-step bounds share a common value; and with a
+``[simulation]`` table, the setpoint ``r`` held at the end of the run lies in
+the ``y`` bounds and the steady input ``u = G(1)^-1 (r - w)`` (``w`` the held
+disturbance, ``G(1)`` the nominal plant's DC gain; checked when ``G(1)`` is
+finite, non-zero and square, and well-conditioned for MIMO, so not for
+integrating plants, and without ``[mismatch]``) lies in the ``u`` bounds.
+The unconstrained design ignores them; they are echoed under
+``analyses.constraints`` and, with a simulation, the ``[lo, hi]`` ones are
+checked against the simulated trajectories.  They are the hard bounds of the
+constrained MPC-QP (eq. 7.2) whose active-set stability is reported under
+``analyses.constrained``, and of both controllers of ``workbench compare``.
 
 ``[qp]``: ``plugin`` (CasADi conic plugin of the MPC-QP: ``"daqp"``, ``"qpoases"``,
 ``"osqp"``, ``"qrqp"``; default ``daqp``, or ``qpoases`` for a semidefinite
@@ -85,14 +109,41 @@ Hessian).
 output or one per prediction; default 1) and ``plugin`` (``"highs"``).
 
 ``[mismatch]``: ``gain`` (relative, Delta k, default 0) and ``delay`` (extra
-plant dead time in samples, default 0), used by the simulation (a default run
+plant dead time in samples, 0 .. 2000, default 0), used by the simulation (a default run
 of 60 steps with setpoint 1 is made when only ``[mismatch]`` is given).
 
 ``[simulation]``: ``steps`` (default 60, at most 10000), ``setpoint`` (default
 1), ``disturbance`` (unmeasured output step, default 0): a number (step at
 ``k = 0``), a list per step (SISO), or for MIMO a list of ``ny`` numbers (one per
-output) or a list per step of ``ny`` numbers.  Runs
+output) or a list per step of ``ny`` numbers; a per-step list has at most
+``steps`` entries and holds its last one.  Runs
 :func:`workbench.simulate.simulate` against the exact plant.
+
+``[fractional]`` (SISO only): the two bounding controllers of the
+fractional-horizon alpha-controller of ch. 8 (eqs. 8.6-8.7,
+``K = K0 + alpha (K1 - K0)``).  Controller 0 is ``([controller].P, M0, lam0)``,
+controller 1 ``(P1, M1, lam1)``, both on the model of ``[model]`` with
+``[controller].gamma_y``.  ``M0`` (default ``[controller].M``, ``1 <= M0 <= P``),
+``M1`` (default ``M0 + 1`` when that is ``<= P1``, else required;
+``1 <= M1 <= P1``, ``M1 != M0``), ``lam0`` / ``lam1`` (weights >= 0, a number or
+one per move; default ``[controller].lam``), ``P1`` (default ``[controller].P``;
+a per-prediction ``gamma_y`` list needs ``P1 = P``), ``alphas`` (grid points on
+``[0, 1]``, an integer 2 .. 1001, default 21).  Parsed into ``Spec.fractional``
+(a dict with ``M0``, ``M1``, ``P0``, ``P1``, ``lam0``, ``lam1``, ``alphas``) and
+reported under ``analyses.fractional``.
+
+Validation: every number must be finite (TOML's ``nan`` / ``inf`` only as
+constraint bounds), booleans are never numbers, integers are accepted where a
+real is expected (not the reverse: ``n = 8.0`` is an error), lists must not be
+empty (but ``slow = []``, no slow poles, is ``A2 = 1``), and sizes that
+allocate memory are capped at :data:`workbench.review.schema.MAX_SIZE` = 2000
+(``n``, ``P``, ``M`` each and for MIMO their sums over the channels, dead times
+in samples, ``N_FB``, ``N_FF``, the fitted order and ``N``, ``P1``) and
+magnitudes that overflow the analyses at
+:data:`workbench.review.schema.MAX_MAGNITUDE` = 1e12 (setpoint, disturbance,
+step data, slow poles, ``A2`` / ``D2``, ``[mismatch].gain``, every weight and
+the Kalman variances); the message names the cap.  Unknown keys are errors at
+every level, nested tables included.
 
 The review dictionary
 ---------------------
@@ -176,7 +227,7 @@ def review(spec: dict[str, Any], *, source: str = "PLANT.toml") -> dict:
     spec : dict
         Tables ``plant``, ``model``, ``controller`` (required) and optionally
         ``observer``, ``constraints``, ``mismatch``, ``simulation``,
-        ``feedforward``, ``qp``, ``lp``.
+        ``feedforward``, ``qp``, ``lp``, ``fractional``.
     source : str
         Name used in error messages.
     """

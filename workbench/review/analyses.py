@@ -89,7 +89,9 @@ CONSTRAINTS_NOTE = (
 )
 
 
-def _g(x: float) -> str:
+def _g(x: float | None) -> str:
+    if x is None:
+        return "none"
     if isinstance(x, complex):
         sign = "-" if x.imag < 0 else "+"
         return f"{x.real:.4g}{sign}{abs(x.imag):.4g}j"
@@ -613,7 +615,8 @@ def _check_fractional(fr: dict) -> dict:
     detail = (f"alpha-controller M = {fr['controller0']['M']} -> {fr['controller1']['M']}: "
               f"max rho {_g(rho[worst])} at alpha = {_g(fr['alpha'][worst])}; exact alpha_max "
               f"{_g(fr['alpha_max_exact'])} ({fr['alpha_max_limited_by']}), Lemma 8.2 formula "
-              f"{_g(fr['alpha_max_formula'])}")
+              + (_g(fr["alpha_max_formula"]) if fr["alpha_max_formula"] is not None else
+                 f"gives no bound (||Phi - theta K0||_2 = {_g(fr['formula_norm0'])} >= 1)"))
     status = "pass" if np.all(rho < 1.0) else "warn"
     return {"id": "fractional_stability", "status": status, "detail": detail}
 

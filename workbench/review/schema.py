@@ -3,7 +3,13 @@
 Every problem raises a :class:`~workbench.errors.WorkbenchError` whose one-line
 message names the file, the ``[table].field`` and what was expected, e.g.
 ``PLANT.toml: [plant].den: expected a non-empty list of numbers, got "abc"``.
-Unknown tables and keys are errors (a typo must not pass silently).
+Unknown tables and keys are errors (a typo must not pass silently), at every level
+(nested tables such as ``[model].slow = {A2 = [...]}`` included).  Numbers must be
+finite (TOML's ``nan`` / ``inf`` are accepted only as constraint bounds, ``inf``
+there meaning "no bound"); booleans are never numbers; integers are accepted where a
+real number is expected.  Sizes that allocate memory are capped at
+:data:`MAX_SIZE`; the steady state a ``[simulation]`` asks for must be admissible
+under ``[constraints]`` (:func:`_check_steady_state` states what is checked).
 """
 
 from __future__ import annotations
@@ -11,10 +17,13 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from workbench import plants
 from workbench.errors import WorkbenchError
@@ -33,7 +42,7 @@ __all__ = [
 ]
 
 TABLES = ("plant", "model", "controller", "observer", "constraints", "mismatch", "simulation",
-          "feedforward", "qp", "lp")
+          "feedforward", "qp", "lp", "fractional")
 """Tables a PLANT.toml may hold, in the order of DESIGN.md."""
 
 REQUIRED_TABLES = ("plant", "model", "controller")
@@ -45,6 +54,31 @@ OBSERVERS = {
 """Observer kinds of ch. 5 (eq. 5.15) and the [observer] keys each one takes."""
 
 MAX_STEPS = 10_000
+"""Most simulation steps of ``[simulation].steps``."""
+
+MAX_SIZE = 2000
+"""Size cap against a memory blow-up: ``n``, ``P``, ``M`` (each, and for MIMO their
+sum over the channels), dead times in samples (``[plant].delay``, ``/ Ts`` for
+continuous plants; ``[model].delay``; ``[mismatch].delay``), ``N_FB``, ``N_FF``, the
+fitted order and ``N`` of ``[model].slow``, and ``P1``, ``M0``, ``M1`` of ``[fractional]``."""
+
+MAX_CHANNELS = 50
+"""Most outputs and most inputs of a ``kind = "mimo"`` plant."""
+
+MAX_MAGNITUDE = 1e12
+"""Largest ``|x|`` of a signal, a weight or a monic polynomial's coefficient:
+``[simulation]`` setpoint and disturbance, ``kind = "step"`` data ``S``, slow poles,
+``A2``, ``D2``, ``[mismatch].gain``, the weights ``lam``, ``gamma_y``, ``gamma_s``,
+``psi``, ``gamma``, ``lam0`` / ``lam1`` and the Kalman variances ``W``, ``V`` (larger
+finite values overflow in the analyses)."""
+
+AUTO_DELAY_PROBE = 202
+"""``[model].delay = "auto"`` looks for the first non-zero step coefficient within
+``max(n) + AUTO_DELAY_PROBE`` samples (as :meth:`workbench.dualmodel.DualModel.from_plant`)."""
+ALPHAS = (2, 1001)
+"""Allowed range of ``[fractional].alphas`` (grid points on ``[0, 1]``)."""
+
+SIZE_CAP = f"at most {MAX_SIZE} (the size cap)"
 
 _MISSING = object()
 
@@ -53,7 +87,9 @@ _MISSING = object()
 def show(value: Any, limit: int = 80) -> str:
     """Render a TOML value as the user wrote it (strings quoted, lists bracketed)."""
 
-    def rec(v: Any) -> str:
+    def rec(v: Any, depth: int = 0) -> str:
+        if depth > 20:
+            return "..."
         if isinstance(v, bool):
             return "true" if v else "false"
         if isinstance(v, str):
@@ -65,13 +101,23 @@ def show(value: Any, limit: int = 80) -> str:
                 return "inf" if v > 0 else "-inf"
             return repr(v)
         if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(rec(x) for x in v) + "]"
+            return "[" + ", ".join(rec(x, depth + 1) for x in v[:50]) + "]"
         if isinstance(v, dict):
-            return "{" + ", ".join(f"{k} = {rec(x)}" for k, x in v.items()) + "}"
-        return str(v)
+            return "{" + ", ".join(f"{key_name(k)} = {rec(x, depth + 1)}"
+                                   for k, x in list(v.items())[:50]) + "}"
+        return " ".join(str(v).split())
 
     text = rec(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def key_name(key: Any) -> str:
+    """A TOML key as it can be written back: bare if possible, else quoted (one line)."""
+    key = str(key)
+    return key if _BARE_KEY.fullmatch(key) else json.dumps(key, ensure_ascii=False)
 
 
 def _is_number(v: Any) -> bool:
@@ -102,18 +148,42 @@ class _Reader:
             raise self.error(where, f"expected {what}, got {show(v)}")
         return float(v)
 
-    def integer(self, where: str, v: Any, lo: int, what: str | None = None) -> int:
+    def integer(self, where: str, v: Any, lo: int, what: str | None = None,
+                hi: int | None = None) -> int:
+        """An integer (not a boolean, not ``8.0``) ``>= lo`` and, with ``hi``, ``<= hi``
+        (``what`` then states the range)."""
         what = what or f"an integer >= {lo}"
         if not _is_int(v) or v < lo:
             raise self.error(where, f"expected {what}, got {show(v)}")
+        if hi is not None and v > hi:
+            raise self.error(where, f"expected {what}, got {show(v)}")
         return int(v)
 
-    def numlist(self, where: str, v: Any) -> list[float]:
-        """A non-empty list of finite numbers."""
+    def size(self, where: str, v: Any, lo: int, what: str | None = None) -> int:
+        """An integer ``>= lo`` and at most :data:`MAX_SIZE` (the cap is named)."""
+        what = what or f"an integer >= {lo}"
+        if not _is_int(v) or v < lo:
+            raise self.error(where, f"expected {what}, got {show(v)}")
+        if v > MAX_SIZE:
+            raise self.error(where, f"expected {what}, {SIZE_CAP}, got {show(v)}")
+        return int(v)
+
+    def numlist(self, where: str, v: Any, capped: bool = False) -> list[float]:
+        """A non-empty list of finite numbers (``capped``: each ``|x| <= MAX_MAGNITUDE``)."""
         if (not isinstance(v, list) or not v
                 or not all(_is_number(x) and math.isfinite(x) for x in v)):
             raise self.error(where, f"expected a non-empty list of numbers, got {show(v)}")
+        if capped:
+            for i, x in enumerate(v):
+                self.magnitude(f"{where}[{i}]", x)
         return [float(x) for x in v]
+
+    def magnitude(self, where: str, x: float) -> float:
+        """``|x| <= MAX_MAGNITUDE`` (the cap is named)."""
+        if abs(x) > MAX_MAGNITUDE:
+            raise self.error(where, f"expected |value| <= {MAX_MAGNITUDE:g} (the magnitude cap "
+                                    f"against overflow), got {show(x)}")
+        return x
 
     def choice(self, where: str, v: Any, options: Sequence[str]) -> str:
         if not isinstance(v, str) or v not in options:
@@ -136,12 +206,13 @@ class _Table:
         self.rd, self.name, self.data = rd, name, data
 
     def where(self, key: str) -> str:
-        return f"[{self.name}].{key}"
+        return f"[{self.name}].{key_name(key)}"
 
     def allow(self, allowed: Sequence[str]) -> None:
         unknown = [k for k in self.data if k not in allowed]
         if unknown:
-            also = f"; also unknown: {', '.join(unknown[1:])}" if len(unknown) > 1 else ""
+            rest = [key_name(k) for k in unknown[1:]]
+            also = f"; also unknown: {', '.join(rest)}" if rest else ""
             raise self.rd.error(
                 self.where(unknown[0]),
                 f"unknown key (expected one of: {', '.join(allowed)}){also}",
@@ -184,7 +255,10 @@ class Spec:
     """A validated PLANT.toml.
 
     Attributes hold plain Python values ready for the library calls; ``siso``
-    is true for ``kind = "tf"`` / ``"dtf"`` (vectors are then reported flat).
+    is true for ``kind = "tf"`` / ``"dtf"`` / ``"step"`` (vectors are then reported
+    flat).  ``fractional`` is the ``[fractional]`` table with every default
+    filled in (keys ``M0``, ``M1``, ``P0``, ``P1``, ``lam0``, ``lam1``, ``alphas``),
+    None when the table is absent.
     """
 
     source: str
@@ -214,6 +288,7 @@ class Spec:
     feedforward: dict | None = None
     qp: dict | None = None
     lp: dict | None = None
+    fractional: dict | None = None
 
 
 def load_toml(path: str | os.PathLike) -> dict:
@@ -230,6 +305,9 @@ def load_toml(path: str | os.PathLike) -> dict:
         raise WorkbenchError(f"{name}: TOML syntax error: {exc}") from None
     except UnicodeDecodeError as exc:
         raise WorkbenchError(f"{name}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except RecursionError:
+        raise WorkbenchError(f"{name}: TOML nesting too deep to read (expected the "
+                             "PLANT.toml tables)") from None
     except OSError as exc:
         raise WorkbenchError(f"{name}: cannot read the file ({exc.strerror})") from None
 
@@ -243,6 +321,12 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
         The document as returned by :func:`tomllib.load`.
     source : str
         File name used in error messages.
+
+    Raises
+    ------
+    WorkbenchError
+        One line ``"<source>: [table].field: expected ..., got ..."`` for the first
+        problem found.
     """
     rd = _Reader(source)
     if not isinstance(data, dict):
@@ -250,7 +334,7 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
     for key, value in data.items():
         if key not in TABLES:
             kind = "table" if isinstance(value, dict) else "top-level key"
-            raise rd.error(f"[{key}]" if kind == "table" else key,
+            raise rd.error(f"[{key_name(key)}]" if kind == "table" else key_name(key),
                            f"unknown {kind} (expected tables: "
                            + ", ".join(f"[{t}]" for t in TABLES) + ")")
     for t in REQUIRED_TABLES:
@@ -262,6 +346,7 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
     model = _parse_model(rd, _Table(rd, "model", data["model"]), ny, siso)
     ctrl = _parse_controller(rd, _Table(rd, "controller", data["controller"]), ny, nu, siso,
                              model["steady_state"])
+    _check_model_sees_response(rd, plant_info, model, ctrl["P"])
     observer = _parse_observer(rd, data.get("observer"))
     constraints = None
     if "constraints" in data:
@@ -274,17 +359,28 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
     if "simulation" in data:
         simulation = _parse_simulation(rd, _Table(rd, "simulation", data["simulation"]),
                                        ny, siso)
+    _check_step_data_length(rd, plant_info, model, ctrl["P"], simulation,
+                            any(k in data for k in ("constraints", "mismatch", "lp")))
     if constraints:
         _check_constraint_lengths(rd, constraints, ctrl["P"], ctrl["M"])
+        _check_steady_state(rd, constraints, simulation, plant_info)
     qp = _parse_qp(rd, _Table(rd, "qp", data["qp"])) if "qp" in data else None
     lp = (_parse_lp(rd, _Table(rd, "lp", data["lp"]), ctrl["P"], ny)
           if "lp" in data else None)
     feedforward = None
     if "feedforward" in data:
         if not siso:
-            raise rd.error("[feedforward]", "predictive feedforward is reviewed for SISO plants")
+            raise rd.error("[feedforward]", "predictive feedforward is reviewed for SISO plants; "
+                                            "expected no [feedforward] for a mimo plant")
         feedforward = _parse_feedforward(rd, _Table(rd, "feedforward", data["feedforward"]),
                                          plant_info["Ts"])
+    fractional = None
+    if "fractional" in data:
+        if not siso:
+            raise rd.error("[fractional]", "the fractional-horizon alpha-controller (ch. 8) is "
+                                           f"reviewed for SISO plants only; expected no "
+                                           f"[fractional] for this {ny} x {nu} plant")
+        fractional = _parse_fractional(rd, _Table(rd, "fractional", data["fractional"]), ctrl)
     return Spec(
         source=source, kind=plant_info["kind"], plant=plant_info["plant"], Ts=plant_info["Ts"],
         ny=ny, nu=nu, siso=siso, plant_echo=plant_info["echo"],
@@ -293,7 +389,7 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
         P=ctrl["P"], M=ctrl["M"], lam=ctrl["lam"], gamma_y=ctrl["gamma_y"],
         gamma_s=ctrl["gamma_s"], solve=ctrl["solve"], rcond=ctrl["rcond"],
         observer=observer, constraints=constraints, mismatch=mismatch, simulation=simulation,
-        feedforward=feedforward, qp=qp, lp=lp,
+        feedforward=feedforward, qp=qp, lp=lp, fractional=fractional,
     )
 
 
@@ -304,15 +400,17 @@ def _parse_feedforward(rd: _Reader, t: _Table, Ts: float) -> dict:
     t.allow(("kind", "num", "den", "delay", "N_FF", "gamma"))
     num = rd.numlist(t.where("num"), t.get("num"))
     den = rd.numlist(t.where("den"), t.get("den"))
-    delay = _delay_value(rd, t.where("delay"), t.get("delay", 0.0 if kind == "tf" else 0), kind)
+    _check_coefficients(rd, t.where("num"), t.where("den"), num, den, kind)
+    delay = _delay_value(rd, t.where("delay"), t.get("delay", 0.0 if kind == "tf" else 0), kind,
+                         Ts)
     keys = ("num", "den", "delay")
     if kind == "tf":
         channel = lib_call(rd.source, "feedforward", keys, plants.tf, num, den, delay, Ts)
     else:
         channel = lib_call(rd.source, "feedforward", keys, plants.dtf, num, den, Ts, delay)
-    N_FF = rd.integer(t.where("N_FF"), t.get("N_FF", 1), 1, "the feedforward horizon, >= 1")
-    gamma = rd.number(t.where("gamma"), t.get("gamma", 0.0), lo=0.0,
-                      what="a weight >= 0 (eq. 5.10)")
+    N_FF = rd.size(t.where("N_FF"), t.get("N_FF", 1), 1, "the feedforward horizon, >= 1")
+    gamma = rd.magnitude(t.where("gamma"), rd.number(t.where("gamma"), t.get("gamma", 0.0),
+                                                     lo=0.0, what="a weight >= 0 (eq. 5.10)"))
     return {"plant": channel, "N_FF": N_FF, "gamma": gamma,
             "echo": {"kind": kind, "num": num, "den": den, "delay": delay, "N_FF": N_FF,
                      "gamma": gamma}}
@@ -326,6 +424,45 @@ _PLANT_KEYS = {
     "mimo": ("kind", "Ts", "channel_kind", "num", "den", "delay"),
 }
 
+_TS_WHAT = "a positive sampling interval (time units)"
+
+
+def _check_coefficients(rd: _Reader, where_num: str, where_den: str, num: list[float],
+                        den: list[float], kind: str) -> None:
+    """A transfer function's coefficients before the library sees them.
+
+    ``den``'s leading coefficient is non-zero (``tf``: of the highest power of s;
+    ``dtf``: of ``q^0``), ``num`` is not all zero, and every coefficient stays finite
+    once divided by that leading coefficient.  Properness (``tf``: ``num`` of no
+    higher degree than ``den``) is checked by :func:`workbench.plants.tf`.
+    """
+    if den[0] == 0:
+        what = ("descending powers of s" if kind == "tf"
+                else "powers of q^-1, den = [1, a1, ..]")
+        raise rd.error(where_den, f"expected a non-zero leading coefficient ({what}), "
+                                  f"got {show(den)}")
+    if all(x == 0 for x in num):
+        raise rd.error(where_num, f"expected a numerator that is not all zero (a zero channel "
+                                  f"has no response to the input), got {show(num)}")
+    with np.errstate(all="ignore"):
+        scaled = np.asarray(num + den, dtype=float) / den[0]
+    if not np.all(np.isfinite(scaled)):
+        raise rd.error(where_num, f"coefficients overflow when divided by the leading den "
+                                  f"coefficient {den[0]!r}; expected a better-scaled transfer "
+                                  f"function, got num = {show(num, 40)}")
+
+
+def _check_strictly_proper(rd: _Reader, where: str, plant: Plant, Ts: float) -> None:
+    """The dual model needs ``S_0 = 0`` (no direct feed-through, eq. 2.13)."""
+    S0 = np.atleast_2d(np.asarray(plant.step0(Ts), dtype=float))
+    if np.any(S0 != 0):
+        i, j = (int(x) for x in np.argwhere(S0 != 0)[0])
+        at = f"[{i}][{j}]" if S0.size > 1 else ""
+        raise rd.error(f"{where}{at}", "expected a strictly proper plant (the dual model of "
+                                       "eq. 2.13 needs y(k) to depend on inputs up to k-1), got "
+                                       f"direct feed-through S_0 = {S0[i, j]:.6g}; add a dead "
+                                       "time or lower the degree of num")
+
 
 def _parse_plant(rd: _Reader, t: _Table) -> dict:
     kind = rd.choice(t.where("kind"), t.get("kind"), ("tf", "dtf", "mimo", "step"))
@@ -336,32 +473,75 @@ def _parse_plant(rd: _Reader, t: _Table) -> dict:
         return _parse_step(rd, t)
     num = rd.numlist(t.where("num"), t.get("num"))
     den = rd.numlist(t.where("den"), t.get("den"))
+    _check_coefficients(rd, t.where("num"), t.where("den"), num, den, kind)
     Ts = rd.number(t.where("Ts"), t.get("Ts", _MISSING if kind == "tf" else 1.0), lo=0.0,
-                   lo_open=True, what="a positive sampling interval (time units)")
-    delay = _delay_value(rd, t.where("delay"), t.get("delay", 0.0 if kind == "tf" else 0), kind)
+                   lo_open=True, what=_TS_WHAT)
+    delay = _delay_value(rd, t.where("delay"), t.get("delay", 0.0 if kind == "tf" else 0), kind,
+                         Ts)
     keys = ("num", "den", "delay", "Ts")
     if kind == "tf":
         plant = lib_call(rd.source, "plant", keys, plants.tf, num, den, delay, Ts)
     else:
         plant = lib_call(rd.source, "plant", keys, plants.dtf, num, den, Ts, delay)
+    _check_strictly_proper(rd, t.where("num"), plant, Ts)
     echo = {"num": num, "den": den, "delay": delay}
     return {"kind": kind, "plant": plant, "Ts": Ts, "echo": echo}
 
 
 def _parse_step(rd: _Reader, t: _Table) -> dict:
     """Measured unit-step data ``S = [S_1, .., S_N]`` (``kind = "step"``, SISO)."""
-    S = rd.numlist(t.where("S"), t.get("S"))
-    Ts = rd.number(t.where("Ts"), t.get("Ts", 1.0), lo=0.0, lo_open=True,
-                   what="a positive sampling interval (time units)")
+    S = rd.numlist(t.where("S"), t.get("S"), capped=True)
+    if all(x == 0 for x in S):
+        raise rd.error(t.where("S"), f"expected step data with a response (not all zero), "
+                                     f"got {show(S)}")
+    Ts = rd.number(t.where("Ts"), t.get("Ts", 1.0), lo=0.0, lo_open=True, what=_TS_WHAT)
     hold = rd.boolean(t.where("hold"), t.get("hold", True))
     plant = lib_call(rd.source, "plant", ("S", "Ts", "hold"), plants.StepData, S, Ts, hold)
     return {"kind": "step", "plant": plant, "Ts": Ts, "echo": {"N": len(S), "hold": hold}}
 
 
-def _delay_value(rd: _Reader, where: str, v: Any, kind: str) -> float | int:
+def _check_step_data_length(rd: _Reader, plant_info: dict, model: dict, P: int,
+                            simulation: dict | None, default_run: bool) -> None:
+    """``hold = false`` step data: the review reads no coefficient beyond the measured ``N``.
+
+    It reads ``max(P, n + d + 1)`` of them for the model and the reported step (``d``:
+    ``[model].delay``; ``"auto"`` searches ``n + AUTO_DELAY_PROBE``), the fit's ``N``, and
+    one per simulated step (``[simulation].steps``, or the default run of 60 steps made
+    with ``[constraints]``, ``[mismatch]`` or ``[lp]``).
+    """
+    if plant_info["kind"] != "step" or plant_info["echo"]["hold"]:
+        return
+    N = plant_info["echo"]["N"]
+    if simulation is not None and simulation["steps"] > N:
+        raise rd.error("[simulation].steps", f"expected at most {N} steps: [plant].hold = false "
+                                             f"and only {N} step coefficients were measured, "
+                                             f"got {simulation['steps']}")
+    n, d = model["n"], model["delay"]
+    if d == "auto":
+        need, why = n + AUTO_DELAY_PROBE, f'n + {AUTO_DELAY_PROBE} for [model].delay = "auto"'
+    else:
+        k = 0 if d == "none" else d
+        need, why = max(P, n + k + 1), f"max(P, n + delay + 1) = max({P}, {n} + {k} + 1)"
+    fit_N = model["slow"].get("N") if isinstance(model["slow"], dict) else None
+    if fit_N is not None and fit_N > need:
+        need, why = fit_N, "N of [model].slow"
+    if simulation is None and default_run and 60 > need:
+        need, why = 60, "the default run of 60 steps ([constraints], [mismatch] or [lp])"
+    if N < need:
+        raise rd.error("[plant].S", f"expected at least {need} step coefficients with hold = "
+                                    f"false ({why}), got {N}; measure more or set hold = true")
+
+
+def _delay_value(rd: _Reader, where: str, v: Any, kind: str, Ts: float) -> float | int:
+    """``tf``: a dead time >= 0 in time units (at most MAX_SIZE samples); ``dtf``: samples."""
     if kind == "tf":
-        return rd.number(where, v, lo=0.0, what="a dead time >= 0 (time units)")
-    return rd.integer(where, v, 0, "a whole number of samples >= 0")
+        d = rd.number(where, v, lo=0.0, what="a dead time >= 0 (time units)")
+        if d / Ts > MAX_SIZE:
+            raise rd.error(where, f"expected a dead time of at most {MAX_SIZE} samples (the size "
+                                  f"cap; {MAX_SIZE} * Ts = {MAX_SIZE * Ts:.6g} time units), "
+                                  f"got {show(v)}")
+        return d
+    return rd.size(where, v, 0, "a whole number of samples >= 0")
 
 
 def _channel_matrix(rd: _Reader, where: str, v: Any) -> list[list[list[float]]]:
@@ -373,6 +553,9 @@ def _channel_matrix(rd: _Reader, where: str, v: Any) -> list[list[list[float]]]:
     if any(len(r) != len(v[0]) for r in v):
         raise rd.error(where, "expected every output row to list the same number of inputs, "
                               f"got row lengths {[len(r) for r in v]}")
+    if len(v) > MAX_CHANNELS or len(v[0]) > MAX_CHANNELS:
+        raise rd.error(where, f"expected at most {MAX_CHANNELS} outputs and {MAX_CHANNELS} "
+                              f"inputs (the size cap), got {len(v)} x {len(v[0])}")
     return [[rd.numlist(f"{where}[{i}][{j}]", c) for j, c in enumerate(r)]
             for i, r in enumerate(v)]
 
@@ -385,17 +568,21 @@ def _parse_mimo(rd: _Reader, t: _Table) -> dict:
     if (len(den), len(den[0])) != (ny, nu):
         raise rd.error(t.where("den"), f"expected the same shape as num ({ny} x {nu}), "
                                        f"got {len(den)} x {len(den[0])}")
+    for i in range(ny):
+        for j in range(nu):
+            _check_coefficients(rd, f"[plant].num[{i}][{j}]", f"[plant].den[{i}][{j}]",
+                                num[i][j], den[i][j], ck)
     Ts = rd.number(t.where("Ts"), t.get("Ts", _MISSING if ck == "tf" else 1.0), lo=0.0,
-                   lo_open=True, what="a positive sampling interval (time units)")
+                   lo_open=True, what=_TS_WHAT)
     draw = t.get("delay", 0)
     if isinstance(draw, list):
         if (len(draw) != ny or not all(isinstance(r, list) and len(r) == nu for r in draw)):
             raise rd.error(t.where("delay"), f"expected a number or a {ny} x {nu} matrix "
                                              f"(outputs x inputs), got {show(draw)}")
-        delay = [[_delay_value(rd, f"[plant].delay[{i}][{j}]", d, ck)
+        delay = [[_delay_value(rd, f"[plant].delay[{i}][{j}]", d, ck, Ts)
                   for j, d in enumerate(r)] for i, r in enumerate(draw)]
     else:
-        d = _delay_value(rd, t.where("delay"), draw, ck)
+        d = _delay_value(rd, t.where("delay"), draw, ck, Ts)
         delay = [[d] * nu for _ in range(ny)]
     channels = []
     for i in range(ny):
@@ -415,52 +602,69 @@ def _parse_mimo(rd: _Reader, t: _Table) -> dict:
         channels.append(row)
     plant = lib_call(rd.source, "plant", ("num", "den", "delay", "Ts"), plants.mimo, channels,
                      Ts)
+    _check_strictly_proper(rd, t.where("num"), plant, Ts)
     echo = {"channel_kind": ck, "num": num, "den": den, "delay": delay}
     return {"kind": "mimo", "plant": plant, "Ts": Ts, "echo": echo}
 
 
 # --------------------------------------------------------------------------- [model]
 _FIT_METHODS = ("oe", "ee", "slope")
+_FIT_KEYS = ("fit", "method", "N")
 
 
 def _parse_fit(rd: _Reader, where: str, v: Any, siso: bool) -> tuple[dict, dict]:
     """``slow = 1`` or ``slow = {fit = 1, method = "oe", N = 120}``: fit A2 to the step tail."""
     if not siso:
-        raise rd.error(where, "a fitted slow model (sec. 2.6) is available for SISO plants only")
+        raise rd.error(where, "a fitted slow model (sec. 2.6) is available for SISO plants "
+                              'only; expected "exact", "dmc", slow poles or {A2 = [...]} per '
+                              "output")
     spec = {"fit": v} if _is_int(v) else dict(v)
-    unknown = set(spec) - {"fit", "method", "N"}
+    unknown = [k for k in spec if k not in _FIT_KEYS]
     if unknown:
-        raise rd.error(where, f"unknown key(s) {sorted(unknown)}; a fitted slow model takes "
-                              "fit (order), method and N")
-    order = rd.integer(f"{where}.fit", spec["fit"], 1, "the fitted order, an integer >= 1")
+        raise rd.error(f"{where}.{key_name(unknown[0])}",
+                       "unknown key (a fitted slow model takes fit (order), method and N)")
+    order = rd.size(f"{where}.fit", spec["fit"], 1, "the fitted order, an integer >= 1")
     method = rd.choice(f"{where}.method", spec.get("method", "oe"), _FIT_METHODS)
     N = spec.get("N")
     if N is not None:
-        N = rd.integer(f"{where}.N", N, 2, "the last step coefficient used, an integer >= 2")
+        N = rd.size(f"{where}.N", N, 2, "the last step coefficient used, an integer >= 2")
     out = {"fit": order, "method": method, "N": N}
     return out, dict(out)
 
 
-def _per_output_ints(rd: _Reader, where: str, v: Any, ny: int, siso: bool, lo: int) -> Any:
+def _per_output_ints(rd: _Reader, where: str, v: Any, ny: int, siso: bool, lo: int,
+                     channels: str = "output") -> Any:
+    """One integer ``>= lo`` (``<= MAX_SIZE``), or for MIMO one per channel (total capped)."""
     if siso or not isinstance(v, list):
         what = f"an integer >= {lo}" if siso else f"an integer >= {lo} or a list of {ny}"
-        return rd.integer(where, v, lo, what)
+        x = rd.size(where, v, lo, what)
+        if not siso and x * ny > MAX_SIZE:
+            raise rd.error(where, f"expected a total over the {ny} {channels}s {SIZE_CAP}, got "
+                                  f"{ny} x {x} = {x * ny}")
+        return x
     if len(v) != ny:
-        raise rd.error(where, f"expected one value per output ({ny}), got {show(v)}")
-    return [rd.integer(f"{where}[{i}]", x, lo) for i, x in enumerate(v)]
+        raise rd.error(where, f"expected one value per {channels} ({ny}), got {show(v)}")
+    out = [rd.size(f"{where}[{i}]", x, lo) for i, x in enumerate(v)]
+    if sum(out) > MAX_SIZE:
+        raise rd.error(where, f"expected a total over the {ny} {channels}s {SIZE_CAP}, got "
+                              f"{sum(out)}")
+    return out
 
 
 def _poles(rd: _Reader, where: str, v: Any) -> list[complex]:
     """Slow poles: real numbers or ``[re, im]`` pairs; complex ones in conjugate pairs."""
     if not isinstance(v, list):
         raise rd.error(where, f"expected a list of slow poles, got {show(v)}")
+    if len(v) > MAX_SIZE:
+        raise rd.error(where, f"expected {SIZE_CAP} slow poles, got {len(v)}")
     out: list[complex] = []
     for i, p in enumerate(v):
         if _is_number(p) and math.isfinite(p):
-            out.append(complex(float(p), 0.0))
+            out.append(complex(rd.magnitude(f"{where}[{i}]", float(p)), 0.0))
         elif (isinstance(p, list) and len(p) == 2
               and all(_is_number(x) and math.isfinite(x) for x in p)):
-            out.append(complex(float(p[0]), float(p[1])))
+            out.append(complex(rd.magnitude(f"{where}[{i}][0]", float(p[0])),
+                               rd.magnitude(f"{where}[{i}][1]", float(p[1]))))
         else:
             raise rd.error(f"{where}[{i}]", "expected a real pole or an [re, im] pair, "
                                             f"got {show(p)}")
@@ -471,17 +675,19 @@ def _poles(rd: _Reader, where: str, v: Any) -> list[complex]:
         tol = 1e-12 * max(1.0, abs(z))
         k = next((m for m, w in enumerate(rest) if abs(w - z.conjugate()) <= tol), None)
         if k is None:
-            raise rd.error(where, f"complex pole [{z.real!r}, {z.imag!r}] needs its conjugate "
-                                  f"[{z.real!r}, {-z.imag!r}] in the list")
+            raise rd.error(where, f"complex pole [{z.real!r}, {z.imag!r}]: expected its "
+                                  f"conjugate [{z.real!r}, {-z.imag!r}] in the list too")
         rest.pop(k)
     return out
 
 
 def _a2(rd: _Reader, where: str, v: Any) -> list[float]:
-    a = rd.numlist(where, v)
+    a = rd.numlist(where, v, capped=True)
     if a[0] == 0:
         raise rd.error(where, f"expected A2 = [1, a1, ..] with a non-zero leading coefficient, "
                               f"got {show(v)}")
+    if len(a) > MAX_SIZE + 1:
+        raise rd.error(where, f"expected a polynomial of degree {SIZE_CAP}, got {len(a) - 1}")
     return a
 
 
@@ -495,7 +701,11 @@ def _parse_slow(rd: _Reader, where: str, v: Any, ny: int, siso: bool) -> tuple[A
     if _is_int(v) or (isinstance(v, dict) and "fit" in v):
         return _parse_fit(rd, where, v, siso)
     if isinstance(v, dict):
-        if set(v) == {"A2"}:
+        if "A2" in v:
+            extra = [k for k in v if k != "A2"]
+            if extra:
+                raise rd.error(f"{where}.{key_name(extra[0])}",
+                               "unknown key (expected {A2 = [...]} alone)")
             if siso:
                 a2 = _a2(rd, f"{where}.A2", v["A2"])
                 return {"A2": a2}, {"A2": a2}
@@ -527,49 +737,157 @@ def _parse_model(rd: _Reader, t: _Table, ny: int, siso: bool) -> dict:
     form = t.get("form", "incremental")
     if form == "absolute":
         raise rd.error(t.where("form"), 'the absolute-input model (eq. 2.16) cannot be reviewed: '
-                                        'the MPC law of eq. 4.3 needs form = "incremental"')
+                                        'the MPC law of eq. 4.3 needs it; expected '
+                                        'form = "incremental"')
     rd.choice(t.where("form"), form, ("incremental", "absolute"))
     d = t.get("delay", "auto")
     if isinstance(d, str):
         delay = rd.choice(t.where("delay"), d, ("auto", "none"))
+    elif siso or not isinstance(d, list):
+        what = "samples, an integer >= 0" + ("" if siso else f" or a list of {ny}")
+        delay = rd.size(t.where("delay"), d, 0, what)
     else:
-        delay = _per_output_ints(rd, t.where("delay"), d, ny, siso, 0)
+        if len(d) != ny:
+            raise rd.error(t.where("delay"), f"expected one value per output ({ny}), "
+                                             f"got {show(d)}")
+        delay = [rd.size(f"{t.where('delay')}[{i}]", x, 0) for i, x in enumerate(d)]
     ss = rd.boolean(t.where("steady_state"), t.get("steady_state", False))
     return {"n": n, "slow": slow, "slow_echo": slow_echo, "delay": delay, "steady_state": ss}
+
+
+def _first_response(plant_info: dict) -> list[int]:
+    """Per output, the index ``k`` of the first step coefficient ``S_k`` that can be non-zero.
+
+    ``tf``: the first sample after the dead time (one later when the dead time is a whole
+    number of samples: ``S`` is zero at that instant for a strictly proper plant);
+    ``dtf``: ``delay`` plus the index of ``num``'s first non-zero coefficient; ``step``:
+    the first non-zero datum; MIMO: the earliest channel of the output row.
+    """
+    def channel(kind: str, num: list[float], delay: float, Ts: float) -> int:
+        if kind == "tf":
+            first = max(1, math.ceil(delay / Ts - 1e-12))
+            return first + 1 if first * Ts - delay <= 1e-12 * Ts else first
+        lead = next(i for i, b in enumerate(num) if b != 0)
+        return max(1, int(delay) + lead)
+
+    kind, echo, Ts = plant_info["kind"], plant_info["echo"], plant_info["Ts"]
+    if kind == "step":
+        S = plant_info["plant"].S
+        return [int(np.flatnonzero(S)[0]) + 1]
+    if kind in ("tf", "dtf"):
+        return [channel(kind, echo["num"], echo["delay"], Ts)]
+    return [min(channel(echo["channel_kind"], num, dl, Ts) for num, dl in zip(nums, dls,
+                                                                            strict=True))
+            for nums, dls in zip(echo["num"], echo["delay"], strict=True)]
+
+
+def _check_model_sees_response(rd: _Reader, plant_info: dict, model: dict, P: Any) -> None:
+    """The ``n_i`` step coefficients ``S_{d_i+1} .. S_{d_i+n_i}`` the model of output ``i``
+    is built from must not all be zero (for every input): else that output's model has no
+    response at all; and some output must respond within its prediction horizon
+    (``S_{d_i+1} .. S_{d_i+min(n_i, P_i)}`` not all zero for some ``i``), else the dynamic
+    matrix of eq. 4.1 is zero.  With an explicit ``[model].delay`` (``"none"`` or samples)
+    these are computed and checked; with ``"auto"`` (which skips the leading zeros, so
+    ``S_{d_i+1}`` is the first non-zero one) the response must start
+    (:func:`_first_response`) within the ``max(n) + AUTO_DELAY_PROBE`` samples searched.
+    """
+    plant, ny = plant_info["plant"], plant_info["plant"].ny
+    ns = model["n"] if isinstance(model["n"], list) else [model["n"]] * ny
+    d = model["delay"]
+    if d == "auto":
+        N = max(ns) + AUTO_DELAY_PROBE
+        for i, first in enumerate(_first_response(plant_info)):
+            if first > N:
+                out = f" of output {i}" if ny > 1 else ""
+                raise rd.error("[model].delay", f'"auto" finds no response{out} within the first '
+                                                f"{N} step coefficients (max(n) + "
+                                                f"{AUTO_DELAY_PROBE}; the response starts at "
+                                                f"S_{first}); expected an explicit delay in "
+                                                f"samples, or a larger n")
+        return
+    ds = [0] * ny if d == "none" else (d if isinstance(d, list) else [d] * ny)
+    N = max(n + k for n, k in zip(ns, ds, strict=True))
+    if plant_info["kind"] == "step" and not plant_info["echo"]["hold"] and N > plant.S.size:
+        return  # the model cannot be built from these data at all (reported by the library)
+    with np.errstate(all="ignore"):
+        S = np.asarray(lib_call(rd.source, "model", ("n", "delay"), plant.step, N,
+                                plant_info["Ts"]), dtype=float).reshape(N, ny, -1)
+    for i, (n, k) in enumerate(zip(ns, ds, strict=True)):
+        if not np.any(S[k:k + n, i, :]):
+            out = f" of output {i}" if ny > 1 else ""
+            raise rd.error("[model].n", f"the model{out} sees no response: its step "
+                                        f"coefficients S_{k + 1} .. S_{k + n} (n = {n} after the "
+                                        f"shift [model].delay = {k}) are all zero; expected n "
+                                        f"and delay that reach past the plant's dead time (or "
+                                        f'delay = "auto")')
+    Ps = P if isinstance(P, list) else [P] * ny
+    windows = [S[k:k + min(n, p), i, :] for i, (n, k, p) in enumerate(zip(ns, ds, Ps,
+                                                                           strict=True))]
+    if not any(np.any(w) for w in windows):
+        raise rd.error("[controller].P", f"no prediction responds: S_{ds[0] + 1} .. "
+                                         f"S_{ds[0] + min(ns[0], Ps[0])} (P = {show(P)} after "
+                                         f"the shift [model].delay = {show(d)}) are all zero, so "
+                                         f"the dynamic matrix (eq. 4.1) is zero; expected P "
+                                         f"beyond the plant's dead time (or delay = \"auto\")")
 
 
 # --------------------------------------------------------------------------- [controller]
 def _weight(rd: _Reader, where: str, v: Any) -> float | list[float]:
     if isinstance(v, list):
         if not v:
-            raise rd.error(where, "expected a weight >= 0 or a non-empty list of weights")
-        return [rd.number(f"{where}[{i}]", x, lo=0.0, what="a weight >= 0")
+            raise rd.error(where, "expected a weight >= 0 or a non-empty list of weights, got []")
+        return [rd.magnitude(f"{where}[{i}]", rd.number(f"{where}[{i}]", x, lo=0.0,
+                                                         what="a weight >= 0"))
                 for i, x in enumerate(v)]
-    return rd.number(where, v, lo=0.0, what="a weight >= 0 or a list of weights")
+    return rd.magnitude(where, rd.number(where, v, lo=0.0,
+                                         what="a weight >= 0 or a list of weights"))
+
+
+def _weight_length(rd: _Reader, where: str, w: Any, channels: int, horizons: list[int],
+                   channel: str, step: str) -> None:
+    """A list of weights: one, one per channel or one per step of the horizons."""
+    if not isinstance(w, list):
+        return
+    total = sum(horizons)
+    if len(w) not in (1, channels, total):
+        raise rd.error(where, f"expected a weight, one per {channel} ({channels}) or one per "
+                              f"{step} ({total}), got {len(w)} values")
 
 
 def _parse_controller(rd: _Reader, t: _Table, ny: int, nu: int, siso: bool,
                       steady_state: bool) -> dict:
     t.allow(("P", "M", "lam", "gamma_y", "gamma_s", "solve", "rcond"))
     P = _per_output_ints(rd, t.where("P"), t.get("P"), ny, siso, 1)
-    M = _per_output_ints(rd, t.where("M"), t.get("M"), nu, siso, 1)
-    Pmax = max(P) if isinstance(P, list) else P
-    Ms = M if isinstance(M, list) else [M]
-    if max(Ms) > Pmax:
+    M = _per_output_ints(rd, t.where("M"), t.get("M"), nu, siso, 1, channels="input")
+    Ps = P if isinstance(P, list) else [P] * ny
+    Ms = M if isinstance(M, list) else [M] * nu
+    Pmax = max(Ps)
+    if isinstance(M, list):
+        for j, Mj in enumerate(M):
+            if Mj > Pmax:
+                raise rd.error(f"{t.where('M')}[{j}]", f"expected M <= P (every control horizon "
+                                                      f"at most the prediction horizon), got "
+                                                      f"M[{j}] = {Mj} > P = {show(P)}")
+    elif M > Pmax:
         raise rd.error(t.where("M"), f"expected M <= P, got M = {show(M)} > P = {show(P)}")
     lam = _weight(rd, t.where("lam"), t.get("lam", 0.0))
+    _weight_length(rd, t.where("lam"), lam, nu, Ms, "input", "move")
     gamma_y = _weight(rd, t.where("gamma_y"), t.get("gamma_y", 1.0))
-    gamma_s = rd.number(t.where("gamma_s"), t.get("gamma_s", 0.0), lo=0.0,
-                        what="a weight >= 0")
+    _weight_length(rd, t.where("gamma_y"), gamma_y, ny, Ps, "output", "prediction")
+    gamma_s = rd.magnitude(t.where("gamma_s"), rd.number(t.where("gamma_s"),
+                                                         t.get("gamma_s", 0.0), lo=0.0,
+                                                         what="a weight >= 0"))
     if gamma_s > 0 and not steady_state:
         raise rd.error(t.where("gamma_s"), "a steady-state weight (eq. 4.9) needs the "
-                                           "steady-state state: set [model].steady_state = true")
+                                           "steady-state state: expected "
+                                           "[model].steady_state = true")
     solve = rd.choice(t.where("solve"), t.get("solve", "exact"), ("exact", "pinv"))
     rcond = None
     if t.has("rcond"):
         if solve != "pinv":
             raise rd.error(t.where("rcond"), 'only used with solve = "pinv" (the exact solve '
-                                             "never truncates)")
+                                             'never truncates); expected solve = "pinv" or no '
+                                             "rcond")
         rcond = rd.number(t.where("rcond"), t.get("rcond"), lo=0.0, lo_open=True,
                           what="a positive relative singular-value cut-off")
     return {"P": P, "M": M, "lam": lam, "gamma_y": gamma_y, "gamma_s": gamma_s,
@@ -577,6 +895,14 @@ def _parse_controller(rd: _Reader, t: _Table, ny: int, nu: int, siso: bool,
 
 
 # --------------------------------------------------------------------------- [observer]
+def _unit(rd: _Reader, where: str, v: Any, what: str) -> float:
+    """A number in ``[0, 1]``."""
+    x = rd.number(where, v, lo=0.0, what=what)
+    if x > 1:
+        raise rd.error(where, f"expected {what}, got {show(v)}")
+    return x
+
+
 def _parse_observer(rd: _Reader, data: Any) -> dict:
     """``[observer]``: ``kind`` and that kind's parameters (ch. 5, eqs. 5.15-5.22)."""
     if data is None:
@@ -589,28 +915,23 @@ def _parse_observer(rd: _Reader, data: Any) -> dict:
     t.allow(("kind", "beta", *OBSERVERS[kind]))  # beta is accepted for any kind (DESIGN.md)
     params: dict = {}
     ignored: dict = {}
+    beta_what = "a rotating factor in [0, 1]"
     if t.has("beta") and "beta" not in OBSERVERS[kind]:
-        ignored["beta"] = rd.number(t.where("beta"), t.get("beta"), lo=0.0,
-                                    what="a rotating factor in [0, 1]")
+        ignored["beta"] = _unit(rd, t.where("beta"), t.get("beta"), beta_what)
     elif t.has("beta"):
-        params["beta"] = rd.number(t.where("beta"), t.get("beta"), lo=0.0,
-                                   what="a rotating factor in [0, 1]")
-        if params["beta"] > 1:
-            raise rd.error(t.where("beta"), f"expected a rotating factor in [0, 1], "
-                                            f"got {show(params['beta'])}")
+        params["beta"] = _unit(rd, t.where("beta"), t.get("beta"), beta_what)
     elif kind == "beta":
         raise rd.error(t.where("beta"), 'missing required key (kind = "beta")')
     if kind == "nfb":
-        params["N_FB"] = rd.integer(t.where("N_FB"), t.get("N_FB"), 1,
-                                    "the feedback horizon, an integer >= 1")
+        params["N_FB"] = rd.size(t.where("N_FB"), t.get("N_FB"), 1,
+                                 "the feedback horizon, an integer >= 1")
     if kind == "lee_morari":
-        params["f"] = rd.number(t.where("f"), t.get("f"), lo=0.0, what="a filter factor in [0, 1]")
-        params["fb"] = rd.number(t.where("fb"), t.get("fb", 0.0), lo=0.0,
-                                 what="a filter factor in [0, 1]")
+        params["f"] = _unit(rd, t.where("f"), t.get("f"), "a filter factor in [0, 1]")
+        params["fb"] = _unit(rd, t.where("fb"), t.get("fb", 0.0), "a filter factor in [0, 1]")
     if kind == "kalman":
         for key in ("W", "V"):
-            params[key] = rd.number(t.where(key), t.get(key, 1.0), lo=0.0, lo_open=True,
-                                    what="a noise variance > 0")
+            params[key] = rd.magnitude(t.where(key), rd.number(
+                t.where(key), t.get(key, 1.0), lo=0.0, lo_open=True, what="a noise variance > 0"))
     if kind == "integrator":
         params["D2"] = _a2(rd, t.where("D2"), t.get("D2"))
     return {"kind": kind, "given": True, "params": params, "ignored": ignored}
@@ -626,6 +947,9 @@ def _pair(rd: _Reader, where: str, v: Any) -> tuple[float, float] | None:
         raise rd.error(where, f"expected [lo, hi] without nan, got {show(v)}")
     if lo > hi:
         raise rd.error(where, f"expected lo <= hi, got {show(v)}")
+    if lo == math.inf or hi == -math.inf:
+        raise rd.error(where, f"expected lo < inf and hi > -inf (no value meets this bound), "
+                              f"got {show(v)}")
     return lo, hi
 
 
@@ -637,6 +961,8 @@ def _bounds(rd: _Reader, where: str, v: Any, width: int) -> dict:
         return {"form": "pair", "lo": p[0], "hi": p[1]}
     if not isinstance(v, list) or not v:
         raise rd.error(where, f"{shape}, got {show(v)}")
+    if len(v) > MAX_SIZE:
+        raise rd.error(where, f"expected {SIZE_CAP} per-step entries, got {len(v)}")
     if all(isinstance(x, list) and x and all(isinstance(y, list) for y in x) for x in v):
         lo, hi = [], []
         for k, step in enumerate(v):
@@ -690,6 +1016,107 @@ def _check_constraint_lengths(rd: _Reader, constraints: dict, P: Any, M: Any) ->
                                                    f" got {len(b['lo'])}")
 
 
+def _steady_bounds(b: dict, width: int) -> list[tuple[float, float]]:
+    """Per channel, the bounds of the first step of the horizon (the applied move ``j = 0``
+    for ``du`` / ``u``, the first prediction for ``y``): ``[(lo, hi), ..]``."""
+    if b["form"] == "pair":
+        return [(b["lo"], b["hi"])] * width
+    if b["form"] == "per_step":
+        return [(b["lo"][0], b["hi"][0])] * width
+    return [(b["lo"][0][c], b["hi"][0][c]) for c in range(width)]
+
+
+def _inside(x: float, lo: float, hi: float) -> bool:
+    tol = 1e-9 * max(1.0, *(abs(v) for v in (x, lo, hi) if math.isfinite(v)))
+    return lo - tol <= x <= hi + tol
+
+
+def _held(value: Any, ny: int, siso: bool) -> list[float]:
+    """A [simulation] signal's value at the end of the run (lists hold their last entry)."""
+    if isinstance(value, float):
+        return [value] * ny
+    if siso:
+        return [value[-1]]
+    if isinstance(value[0], list):
+        return list(value[-1])
+    return list(value)
+
+
+def _fmt(v: list[float]) -> str:
+    return f"{v[0]:.6g}" if len(v) == 1 else "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+
+
+def _check_steady_state(rd: _Reader, constraints: dict, simulation: dict | None,
+                        plant_info: dict) -> None:
+    """Reject ``[constraints]`` that the closed-loop steady state violates.
+
+    At a steady state the applied move is ``du = 0``, the applied input the steady input
+    and the first prediction the setpoint; these meet the bounds of the first step of the
+    horizon (``j = 0``: per-step bounds of later steps only shape the plan, which may
+    leave the steady state, so they are not checked).  Checked, per channel:
+
+    * ``du``: ``0`` lies in the first step's ``du`` bounds.
+    * With a ``[simulation]`` table (the setpoint ``r`` and disturbance ``w`` held at the
+      end of the run: a number, or a per-step list's last entry): ``r_i`` lies in the
+      first ``y`` bounds of output ``i``; and when the plant's DC gain ``G(1)`` is finite
+      and square (MIMO: well-conditioned, ``cond < 1e12``; SISO: non-zero; step data:
+      ``hold = true``), the steady input ``u = G(1)^-1 (r - w)`` lies in the first ``u``
+      bounds.  Integrating, zero-gain and non-square plants are not checked for ``u``;
+      neither is ``[mismatch]`` (the nominal plant's gain is used).
+    """
+    ny, nu = plant_info["plant"].ny, plant_info["plant"].nu
+    siso = plant_info["kind"] != "mimo"
+    steady = {key: _steady_bounds(constraints[key], ny if key == "y" else nu)
+              for key in ("du", "u", "y") if key in constraints}
+    for c, (lo, hi) in enumerate(steady.get("du", [])):
+        if not _inside(0.0, lo, hi):
+            chan = f" for input {c}" if nu > 1 else ""
+            raise rd.error("[constraints].du", f"expected first-step bounds with lo <= 0 <= "
+                                               f"hi{chan} (every steady state has du = 0), got "
+                                               f"[{lo:.6g}, {hi:.6g}]")
+    if simulation is None:
+        return
+    r = _held(simulation["setpoint"], ny, siso)
+    w = _held(simulation["disturbance"], ny, siso)
+    for i, (lo, hi) in enumerate(steady.get("y", [])):
+        if not _inside(r[i], lo, hi):
+            out = f" of output {i}" if ny > 1 else ""
+            raise rd.error("[simulation].setpoint", f"the steady setpoint{out} {r[i]:.6g} (held "
+                                                    f"at the end of the run) is outside "
+                                                    f"[constraints].y = [{lo:.6g}, {hi:.6g}] "
+                                                    f"(first step); expected a setpoint the output "
+                                                    f"bounds admit")
+    if "u" not in steady or ny != nu:
+        return
+    plant = plant_info["plant"]
+    if plant_info["kind"] == "step" and not plant_info["echo"]["hold"]:
+        return
+    G = np.asarray(plant.dcgain(), dtype=float).reshape(ny, nu)
+    if not np.all(np.isfinite(G)):
+        return
+    e = np.asarray(r) - np.asarray(w)
+    with np.errstate(all="ignore"):
+        if ny == 1:
+            if G[0, 0] == 0:
+                return
+            u = e / G[0, 0]
+        else:
+            if not np.isfinite(np.linalg.cond(G)) or np.linalg.cond(G) > 1e12:
+                return
+            u = np.linalg.solve(G, e)
+    if not np.all(np.isfinite(u)):
+        return
+    for j, (lo, hi) in enumerate(steady["u"]):
+        if not _inside(float(u[j]), lo, hi):
+            inp = f" (input {j})" if nu > 1 else ""
+            raise rd.error("[simulation].setpoint",
+                           f"the steady state needs u = G(1)^-1 (r - w) = {_fmt(list(u))}{inp} "
+                           f"(setpoint r = {_fmt(r)}, disturbance w = {_fmt(w)}, DC gain "
+                           f"G(1) = {_fmt(list(G.ravel()))}), outside [constraints].u = [{lo:.6g}, "
+                           f"{hi:.6g}] (first step); expected a setpoint the input bounds can "
+                           f"hold")
+
+
 # --------------------------------------------------------------------------- [qp] / [lp]
 def _parse_qp(rd: _Reader, t: _Table) -> dict:
     """``[qp]``: ``plugin`` (default: daqp, or qpoases for a semidefinite Hessian)."""
@@ -718,29 +1145,40 @@ def _parse_lp(rd: _Reader, t: _Table, P: Any, ny: int) -> dict:
 # --------------------------------------------------------------------------- [mismatch]
 def _parse_mismatch(rd: _Reader, t: _Table) -> dict:
     t.allow(("gain", "delay"))
-    gain = rd.number(t.where("gain"), t.get("gain", 0.0),
-                     what="a finite relative gain error (Delta k)")
-    delay = rd.integer(t.where("delay"), t.get("delay", 0), 0, "a whole number of samples >= 0")
+    gain = rd.magnitude(t.where("gain"), rd.number(t.where("gain"), t.get("gain", 0.0),
+                                                   what="a finite relative gain error (Delta k)"))
+    delay = rd.size(t.where("delay"), t.get("delay", 0), 0, "a whole number of samples >= 0")
     return {"gain": gain, "delay": delay}
 
 
 # --------------------------------------------------------------------------- [simulation]
-def _signal(rd: _Reader, where: str, v: Any, ny: int, siso: bool) -> Any:
+def _per_step_length(rd: _Reader, where: str, v: list, steps: int) -> None:
+    if len(v) > steps:
+        raise rd.error(where, f"expected at most steps = {steps} per-step values (a shorter list "
+                              f"holds its last value), got {len(v)}")
+
+
+def _signal(rd: _Reader, where: str, v: Any, ny: int, siso: bool, steps: int) -> Any:
+    def num(at: str, x: Any) -> float:
+        return rd.magnitude(at, rd.number(at, x))
+
     if _is_number(v):
-        return rd.number(where, v)
+        return num(where, v)
     if siso:
         if isinstance(v, list) and v and all(_is_number(x) for x in v):
-            return [rd.number(f"{where}[{k}]", x) for k, x in enumerate(v)]
+            _per_step_length(rd, where, v, steps)
+            return [num(f"{where}[{k}]", x) for k, x in enumerate(v)]
         raise rd.error(where, f"expected a number or a non-empty list per step, got {show(v)}")
     if isinstance(v, list) and len(v) == ny and all(_is_number(x) for x in v):
-        return [rd.number(f"{where}[{i}]", x) for i, x in enumerate(v)]
+        return [num(f"{where}[{i}]", x) for i, x in enumerate(v)]
     if isinstance(v, list) and v and all(isinstance(r, list) for r in v):
+        _per_step_length(rd, where, v, steps)
         rows = []
         for k, r in enumerate(v):
             if len(r) != ny or not all(_is_number(x) for x in r):
                 raise rd.error(f"{where}[{k}]", f"expected {ny} numbers (one per output), "
                                                 f"got {show(r)}")
-            rows.append([rd.number(f"{where}[{k}][{i}]", x) for i, x in enumerate(r)])
+            rows.append([num(f"{where}[{k}][{i}]", x) for i, x in enumerate(r)])
         return rows
     raise rd.error(where, f"expected a number, a list of {ny} (one per output) or a list per "
                           f"step of {ny} numbers, got {show(v)}")
@@ -749,12 +1187,63 @@ def _signal(rd: _Reader, where: str, v: Any, ny: int, siso: bool) -> Any:
 def _parse_simulation(rd: _Reader, t: _Table, ny: int, siso: bool) -> dict:
     t.allow(("steps", "setpoint", "disturbance"))
     steps = rd.integer(t.where("steps"), t.get("steps", 60), 1,
-                       f"an integer between 1 and {MAX_STEPS}")
-    if steps > MAX_STEPS:
-        raise rd.error(t.where("steps"), f"expected an integer between 1 and {MAX_STEPS}, "
-                                         f"got {steps}")
+                       f"an integer between 1 and {MAX_STEPS}", hi=MAX_STEPS)
     return {
         "steps": steps,
-        "setpoint": _signal(rd, t.where("setpoint"), t.get("setpoint", 1.0), ny, siso),
-        "disturbance": _signal(rd, t.where("disturbance"), t.get("disturbance", 0.0), ny, siso),
+        "setpoint": _signal(rd, t.where("setpoint"), t.get("setpoint", 1.0), ny, siso, steps),
+        "disturbance": _signal(rd, t.where("disturbance"), t.get("disturbance", 0.0), ny, siso,
+                               steps),
     }
+
+
+# --------------------------------------------------------------------------- [fractional]
+def _default_lam(rd: _Reader, where: str, lam: Any, M: int, name: str) -> Any:
+    """``[controller].lam`` as the default of ``lam0`` / ``lam1`` for control horizon ``M``."""
+    if not isinstance(lam, list) or len(lam) == 1 or len(lam) == M:
+        return lam
+    raise rd.error(where, f"missing required key: [controller].lam is a list of {len(lam)} "
+                          f"per-move weights, which does not fit {name} = {M}")
+
+
+def _parse_fractional(rd: _Reader, t: _Table, ctrl: dict) -> dict:
+    """``[fractional]``: the two bounding controllers of the alpha-controller (ch. 8, eq. 8.6).
+
+    Controller 0 has ``([controller].P, M0, lam0)``, controller 1 ``(P1, M1, lam1)``;
+    ``alphas`` grid points on ``[0, 1]``.  SISO only (checked by :func:`parse`).
+    """
+    t.allow(("M0", "M1", "lam0", "lam1", "P1", "alphas"))
+    P0, M, lam = ctrl["P"], ctrl["M"], ctrl["lam"]
+    P1 = rd.size(t.where("P1"), t.get("P1", P0), 1,
+                 "the prediction horizon of the second controller, an integer >= 1")
+    M0 = rd.integer(t.where("M0"), t.get("M0", M), 1,
+                    f"a control horizon between 1 and P = {P0}", hi=P0)
+    if t.has("M1"):
+        M1 = rd.integer(t.where("M1"), t.get("M1"), 1,
+                        f"a control horizon between 1 and P1 = {P1}", hi=P1)
+    elif M0 + 1 <= P1:
+        M1 = M0 + 1
+    else:
+        raise rd.error(t.where("M1"), f"missing required key: the default M1 = M0 + 1 = "
+                                      f"{M0 + 1} exceeds P1 = {P1} (give M1, 1 <= M1 <= P1, "
+                                      f"M1 != M0)")
+    if M1 == M0:
+        raise rd.error(t.where("M1"), f"expected M1 != M0 (two different control horizons), "
+                                      f"got M0 = M1 = {M0}")
+    out = {"M0": M0, "M1": M1, "P0": P0, "P1": P1}
+    for key, Mk in (("lam0", M0), ("lam1", M1)):
+        if t.has(key):
+            w = _weight(rd, t.where(key), t.get(key))
+            if isinstance(w, list) and len(w) not in (1, Mk):
+                raise rd.error(t.where(key), f"expected a weight or one per move ({Mk}), got "
+                                             f"{len(w)} values")
+            out[key] = w
+        else:
+            out[key] = _default_lam(rd, t.where(key), lam, Mk, "M0" if key == "lam0" else "M1")
+    gy = ctrl["gamma_y"]
+    if P1 != P0 and isinstance(gy, list) and len(gy) > 1:
+        raise rd.error(t.where("P1"), f"expected P1 = P = {P0}: [controller].gamma_y is a list "
+                                      f"of {len(gy)} per-prediction weights, got P1 = {P1}")
+    lo, hi = ALPHAS
+    out["alphas"] = rd.integer(t.where("alphas"), t.get("alphas", 21), lo,
+                               f"a number of grid points between {lo} and {hi}", hi=hi)
+    return out
