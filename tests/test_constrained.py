@@ -261,3 +261,20 @@ def test_independence_tolerance_is_explicit():
     # with an absurd tolerance nothing is independent; with a tiny one the count is stable
     assert cs.full_rank_subsets(cons.D, 2, tol=1e6) == []
     assert cs.full_rank_subsets(cons.D, 2, tol=1e-14) == cs.full_rank_subsets(cons.D, 2)
+
+
+def test_singular_kkt_is_flagged_not_a_crash():
+    """lam = 0 and two inputs with proportional channels: A has dependent columns, so some
+    KKT matrices are exactly singular; the enumeration counts them, kkt_law says why."""
+    from workbench import plants as pl
+
+    g = pl.mimo([[pl.tf([1.42], [0.409, 1.0]), pl.tf([0.9], [0.409, 1.0])]], Ts=0.5)
+    model = DualModel.exact(g, 1)
+    ctrl = design.unconstrained(model, 5, 2, 0.0, solve="pinv")
+    cons = cs.constraint_rows(ctrl, y=(-10.0, 10.0))
+    en = cs.enumerate_active_sets(ctrl, cons)
+    assert en.n_singular > 0
+    bad = next(eqs for eqs in en.equations
+               if cs._kkt_stack(ctrl, cons, np.array([cons.rows(eqs, "hi")])).singular[0])
+    with pytest.raises(WorkbenchError, match="^active: the KKT system"):
+        cs.kkt_law(ctrl, cons, cons.rows(bad, "hi"))

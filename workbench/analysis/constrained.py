@@ -85,6 +85,7 @@ __all__ = [
     "one_sided_sets",
     "SPACES",
     "RANK_RTOL",
+    "KKT_RCOND",
     "independence_tol",
 ]
 
@@ -277,6 +278,10 @@ RANK_RTOL = 1e-10
 not numpy's default ``max(shape) * eps * sigma_max`` of each subset."""
 
 
+KKT_RCOND = 1e-12
+"""A KKT matrix with ``sigma_min <= KKT_RCOND * sigma_max`` is treated as singular."""
+
+
 def independence_tol(cons: ConstraintSet, rtol: float = RANK_RTOL) -> float:
     """Absolute singular-value threshold for row independence (:data:`RANK_RTOL`)."""
     return float(rtol * np.linalg.norm(cons.D, 2))
@@ -295,6 +300,7 @@ class _LawStack:
     Lu: np.ndarray        # (N, m, nu)
     Lr: np.ndarray        # (N, m, nP)
     l0: np.ndarray        # (N, m)
+    singular: np.ndarray  # (N,) KKT matrix exactly singular (min-norm solution used)
 
 
 def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
@@ -331,12 +337,21 @@ def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
     rhs[:, nM:, :nx] = cons.Bx[acts]
     rhs[:, nM:, nx:nx + nu] = cons.Bu[acts]
     rhs[:, nM:, -1] = cons.b0[acts]
-    sol = np.linalg.solve(K, rhs)
+    # the KKT matrix is singular when the Hessian is singular on the null space of G_a
+    # (lam = 0 with a rank-deficient A): the move is then not unique -- flag the set and
+    # use the minimum-norm solution (pinv at the same relative cut-off)
+    sv = np.linalg.svd(K, compute_uv=False)
+    singular = sv[:, -1] <= KKT_RCOND * sv[:, 0]
+    sol = np.empty_like(rhs)
+    if np.any(~singular):
+        sol[~singular] = np.linalg.solve(K[~singular], rhs[~singular])
+    for i in np.flatnonzero(singular):
+        sol[i] = np.linalg.pinv(K[i], rcond=KKT_RCOND) @ rhs[i]
     i1, i2, i3 = nx, nx + nu, nx + nu + nP
     return _LawStack(
         acts=acts, Fx=-sol[:, :nM, :i1], Fu=-sol[:, :nM, i1:i2], Fr=sol[:, :nM, i2:i3],
         f0=sol[:, :nM, -1], Lx=-sol[:, nM:, :i1], Lu=-sol[:, nM:, i1:i2],
-        Lr=sol[:, nM:, i2:i3], l0=sol[:, nM:, -1],
+        Lr=sol[:, nM:, i2:i3], l0=sol[:, nM:, -1], singular=singular,
     )
 
 
@@ -349,6 +364,10 @@ def kkt_law(ctrl: UnconstrainedMPC, cons: ConstraintSet, active: Sequence[int]) 
     """
     act = _active(cons, active)
     st = _kkt_stack(ctrl, cons, np.array([act], dtype=int).reshape(1, len(act)))
+    if st.singular[0]:
+        raise WorkbenchError(f"active: the KKT system of rows {act} is singular (the Hessian "
+                             "is singular on the null space of G_a, e.g. lam = 0 with a "
+                             "rank-deficient A): the constrained move is not unique")
     C = first_move_selector(ctrl.M, ctrl.model.nu)
     return ConstrainedLaw(
         active=act, Fx=st.Fx[0], Fu=st.Fu[0], Fr=st.Fr[0], f0=st.f0[0], C=C,
@@ -604,6 +623,9 @@ class Enumeration:
     rho_x_only: np.ndarray
     verdicts: list
     verdicts_x_only: list
+    n_singular: int = 0
+    """Structures whose KKT matrix is exactly singular (non-unique move; analysed with
+    the minimum-norm law)."""
 
     def _count(self, what: str, one_sided: bool = False, x_only: bool = False) -> int:
         v = self.verdicts_x_only if x_only else self.verdicts
@@ -667,7 +689,7 @@ def _chunk_rho(chunk, ctrl, cons, st, marginal_tol):
         rx = np.abs(np.linalg.eigvals(st.Qx.T @ Ax @ st.Qx)).max(axis=1)
         rx = np.maximum(rx, _rho(st.fixed_x))
         for j, k in enumerate(idx):
-            out[k] = (float(r[j]), float(rx[j]))
+            out[k] = (float(r[j]), float(rx[j]), bool(laws.singular[j]))
     return out
 
 
@@ -710,6 +732,7 @@ def enumerate_active_sets(
         equations=eqs, rho=rho, rho_x_only=rhox,
         verdicts=[verdict(float(r), marginal_tol) for r in rho],
         verdicts_x_only=[verdict(float(r), marginal_tol) for r in rhox],
+        n_singular=int(sum(x[2] for x in flat)),
     )
 
 

@@ -563,13 +563,20 @@ def closed_loop(
     truth = true_plant(problem, plant, gain, delay, disturbance_plant)
     lay = _Layout(problem, truth)
     z = _initial(problem, truth, lay, x0, u0)
+    timing = "per-step"
     if method == "compiled":
         loop = compile_loop(problem, steps, truth, observer)
         t0 = time.perf_counter()
-        _, out = loop(z, ext.T)
-        wall = time.perf_counter() - t0
-        return _unpack(problem, np.array(out, dtype=float), ysp, w, steps,
-                       np.full(steps, wall / steps), "amortized")
+        try:
+            _, out = loop(z, ext.T)
+        except RuntimeError as exc:
+            # a conic plugin threw inside the graph: rerun per step, where each throw is a
+            # "failed" status of that step (never a traceback), and say so
+            timing = f"per-step (the compiled loop raised: {str(exc).splitlines()[-1][-100:]})"
+        else:
+            wall = time.perf_counter() - t0
+            return _unpack(problem, np.array(out, dtype=float), ysp, w, steps,
+                           np.full(steps, wall / steps), "amortized")
     stepper = problem if stepper is None else stepper
 
     def law(p):
@@ -577,4 +584,4 @@ def closed_loop(
         return sol.dU, np.concatenate([[STATUSES.index(sol.status)], sol.margins])
 
     out, times = python_loop(problem, law, truth, observer, z, ext)
-    return _unpack(problem, out, ysp, w, steps, times, "per-step")
+    return _unpack(problem, out, ysp, w, steps, times, timing)

@@ -382,9 +382,13 @@ class ParametricProblem:
         kw = dict(g=self.f(p), a=self._Adm, lba=lba, uba=uba, lbx=self.lbx, ubx=self.ubx)
         if self.kind == "qp":
             kw["h"] = self._Hdm
-        sol = self.solver(**kw)
-        stats = self.solver.stats()
-        x = np.array(sol["x"], dtype=float).ravel()
+        try:
+            sol = self.solver(**kw)
+            stats = self.solver.stats()
+            x = np.array(sol["x"], dtype=float).ravel()
+        except RuntimeError as exc:       # a plugin that throws despite error_on_fail=False
+            stats = {"success": False, "return_status": f"exception: {str(exc)[-120:]}"}
+            x = np.full(self.nz, np.nan)
         status = self._classify(x, lba, uba)
         if status in ("infeasible", "failed"):
             x = np.zeros(self.nz)
