@@ -34,6 +34,25 @@ systems another claim draws, and a seed reproduces every verdict.  The
 evidence records ``seed`` and ``n_random``: ``workbench verify --seed S
 --random N`` re-runs it.
 
+Parallel runs and split claims
+------------------------------
+:func:`run_claims` fans the work out through :func:`workbench.parallel.map_tasks`
+(``executor="serial" | "process" | "dask"``).  A plain claim is one task.  A claim
+registered with :func:`split_claim` declares its work as independent *units* --
+``thesis`` units (the thesis's own cases) and one unit per random system -- and
+a ``combine`` step that turns the unit records into the :class:`ClaimResult`;
+its random units are sent in chunks of ``chunk`` systems.  Unit ``(kind,
+index)`` gets its own generator, ``default_rng(SeedSequence([seed, crc32(id)],
+spawn_key=(k, index)))`` with ``k = 0`` for thesis units and ``1`` for random
+ones (:func:`unit_rng`; the children of :func:`claim_rng`'s seed sequence), so
+a unit's record depends only on ``(seed, id, kind, index)``: not on the chunking,
+the executor or the number of workers.  :func:`run_claim` runs the same units
+serially through the same task function, so ``run_claim``, ``run_claims(...,
+executor="serial")`` and ``executor="process"`` return identical results
+(tracebacks of a raising unit included).  Every task runs with single-threaded
+OpenBLAS (restored afterwards): the claims work on many small matrices, where BLAS
+threads only add contention.
+
 Chapter 5 claims (observer of the dual model, sec. 5.4.3-5.5.2)
 -----------------------------------------------------------------
 ``eq5.20``, ``lemma5.1``, ``lemma5.2`` and ``lemma5.2.dmc_deadbeat``.  They are
@@ -91,6 +110,8 @@ from workbench.errors import WorkbenchError
 from workbench.estimation import observers
 from workbench.estimation.observers import deadbeat, dmc, error_dynamics
 from workbench.jsonify import format_value, to_json
+from workbench.parallel import check_executor, map_tasks
+from workbench.progress import Progress
 
 __all__ = [
     "VERDICTS",
@@ -102,10 +123,14 @@ __all__ = [
     "Claim",
     "ClaimResult",
     "claim",
+    "split_claim",
+    "Split",
     "register",
     "registered",
     "select_claims",
     "claim_rng",
+    "unit_rng",
+    "count_tasks",
     "run_claim",
     "run_claims",
     "ObserverSpectrum",
@@ -133,7 +158,12 @@ REPORT_SEED = DEFAULT_SEED
 REPORT_RANDOM = 10
 """Random systems per claim in ``workbench report`` (modest: the report stays fast)."""
 
-CLAIM_MODULES: tuple[str, ...] = ("workbench.analysis.claims", "workbench.analysis.claims_ch7")
+CLAIM_MODULES: tuple[str, ...] = (
+    "workbench.analysis.claims",
+    "workbench.analysis.claims_ch6",
+    "workbench.analysis.claims_ch7",
+    "workbench.analysis.claims_ch8",
+)
 """Modules whose import registers claims (a later chapter appends its module here)."""
 
 _ID_RE = re.compile(r"^[a-z][a-z0-9_]*[0-9](\.[a-z0-9_]+)*$")
@@ -205,12 +235,48 @@ class Claim:
         Where it is printed (section / page / equation).
     check : callable
         ``check(rng: numpy.random.Generator, n_random: int) -> ClaimResult``.
+    split : Split or None
+        How the check splits into independent units (:func:`split_claim`); ``None``
+        for a claim that runs as one task.
     """
 
     id: str
     statement: str
     source: str
     check: Callable[[np.random.Generator, int], ClaimResult]
+    split: Split | None = None
+
+
+@dataclass(frozen=True)
+class Split:
+    """A claim's work as independent units plus a combining step (:func:`split_claim`).
+
+    Attributes
+    ----------
+    thesis : int or callable
+        Number of thesis units (or a function returning it, evaluated when the
+        claim runs, so that importing the module stays cheap).
+    unit : callable
+        ``unit(kind, index, rng) -> record``: ``kind`` is ``"thesis"`` or
+        ``"random"``, ``rng`` the unit's own generator (:func:`unit_rng`).  The
+        record must be picklable (plain data: it may come back from a worker
+        process) and deterministic given its arguments.
+    combine : callable
+        ``combine(thesis_records, random_records, n_random) -> ClaimResult``,
+        records in index order.
+    chunk : int
+        Random units per task of :func:`run_claims`.
+    """
+
+    thesis: int | Callable[[], int]
+    unit: Callable[[str, int, np.random.Generator], Any]
+    combine: Callable[[Sequence[Any], Sequence[Any], int], ClaimResult]
+    chunk: int = 10
+
+    def thesis_units(self) -> int:
+        """Number of thesis units."""
+        n = self.thesis() if callable(self.thesis) else self.thesis
+        return _check_int(n, "thesis units", 0)
 
 
 _REGISTRY: dict[str, Claim] = {}
@@ -247,6 +313,49 @@ def claim(id: str, *, statement: str, source: str):
     def deco(fn):
         register(Claim(id=id, statement=" ".join(statement.split()), source=source, check=fn))
         return fn
+
+    return deco
+
+
+_UNIT_KINDS = {"thesis": 0, "random": 1}
+
+
+def split_claim(id: str, *, statement: str, source: str, thesis: int | Callable[[], int],
+                unit: Callable[[str, int, np.random.Generator], Any], chunk: int = 10):
+    """Decorator registering a claim whose work splits into units (module docstring).
+
+    Decorates ``combine(thesis_records, random_records, n_random) -> ClaimResult``
+    and returns it unchanged.  The registered ``check(rng, n_random)`` evaluates
+    every unit serially (unit generators from ``rng``'s seed sequence, see
+    :func:`unit_rng`) and combines; :func:`run_claim` / :func:`run_claims` run the
+    units as tasks.
+
+    Parameters
+    ----------
+    id, statement, source : str
+        As for :func:`claim`.
+    thesis : int or callable
+        Number of thesis units (see :class:`Split`).
+    unit : callable
+        ``unit(kind, index, rng) -> record`` (see :class:`Split`).
+    chunk : int
+        Random units per task, ``>= 1``.
+    """
+    chunk = _check_int(chunk, "chunk", 1)
+
+    def deco(combine):
+        sp = Split(thesis=thesis, unit=unit, combine=combine, chunk=chunk)
+
+        def check(rng: np.random.Generator, n_random: int) -> ClaimResult:
+            ss = rng.bit_generator.seed_seq
+            th = [unit("thesis", j, _child_rng(ss, "thesis", j)) for j in range(sp.thesis_units())]
+            rd = [unit("random", i, _child_rng(ss, "random", i)) for i in range(n_random)]
+            return combine(th, rd, n_random)
+
+        check.__doc__ = combine.__doc__
+        register(Claim(id=id, statement=" ".join(statement.split()), source=source,
+                       check=check, split=sp))
+        return combine
 
     return deco
 
@@ -296,6 +405,24 @@ def claim_rng(seed: int, claim_id: str) -> np.random.Generator:
     return np.random.default_rng([int(seed), zlib.crc32(claim_id.encode("utf-8"))])
 
 
+def _child_rng(ss: np.random.SeedSequence, kind: str, index: int) -> np.random.Generator:
+    key = (*tuple(ss.spawn_key), _UNIT_KINDS[kind], int(index))
+    return np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=key,
+                                                        pool_size=ss.pool_size))
+
+
+def unit_rng(seed: int, claim_id: str, kind: str, index: int) -> np.random.Generator:
+    """The generator of unit ``(kind, index)`` of a split claim (module docstring).
+
+    ``default_rng(SeedSequence([seed, crc32(id)], spawn_key=(k, index)))`` with
+    ``k = 0`` for ``kind="thesis"`` and ``1`` for ``"random"``: a child of the
+    seed sequence of :func:`claim_rng`, independent of every other unit.
+    """
+    if kind not in _UNIT_KINDS:
+        raise WorkbenchError(f"kind: expected 'thesis' or 'random', got {kind!r}")
+    return _child_rng(claim_rng(seed, claim_id).bit_generator.seed_seq, kind, index)
+
+
 def _check_int(value, name: str, lo: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
         raise WorkbenchError(f"{name}: expected an integer >= {lo}, got {value!r}")
@@ -320,36 +447,217 @@ def _validate(res: Any) -> ClaimResult:
     return dataclasses.replace(res, evidence=evidence)
 
 
+def _exc_line(exc: BaseException) -> str:
+    return " ".join(f"{type(exc).__name__}: {exc}".split())
+
+
+def _raised(c: Claim, line: str, tb: str, seed: int, n_random: int,
+            unit: tuple[str, int] | None = None) -> ClaimResult:
+    """The ``inconclusive`` result of a check (or unit) that raised."""
+    evidence: dict[str, Any] = {"seed": seed, "n_random": n_random, "error": line}
+    if unit is not None:
+        evidence["unit"] = {"kind": unit[0], "index": unit[1]}
+    return ClaimResult(verdict="inconclusive", summary=f"check raised: {line}",
+                       evidence=evidence, error=tb, id=c.id, statement=c.statement,
+                       source=c.source)
+
+
+def _finish(c: Claim, res: Any, seed: int, n_random: int) -> ClaimResult:
+    """Validate a check's result and stamp id, statement, source, seed and n_random."""
+    try:
+        res = _validate(res)
+    except Exception as exc:
+        return _raised(c, _exc_line(exc), traceback.format_exc(), seed, n_random)
+    evidence = dict(res.evidence)
+    evidence["seed"] = seed
+    evidence["n_random"] = n_random
+    return dataclasses.replace(res, evidence=evidence, id=c.id, statement=c.statement,
+                               source=c.source)
+
+
+# a task of run_claims: ("claim", id, n_random, seed) or ("units", id, seed, ((kind, i), ..))
+_Task = tuple
+
+
+def _plan(c: Claim, n_random: int, seed: int) -> list[_Task] | ClaimResult:
+    """Tasks of one claim: one ``"claim"`` task, or the unit tasks of a split claim.
+
+    A split claim whose unit count cannot be had gives its ``inconclusive`` result.
+    """
+    if c.split is None:
+        return [("claim", c.id, n_random, seed)]
+    try:
+        n_th = c.split.thesis_units()
+    except Exception as exc:
+        return _raised(c, _exc_line(exc), traceback.format_exc(), seed, n_random)
+    tasks: list[_Task] = [("units", c.id, seed, (("thesis", j),)) for j in range(n_th)]
+    step = c.split.chunk
+    for lo in range(0, n_random, step):
+        keys = tuple(("random", i) for i in range(lo, min(lo + step, n_random)))
+        tasks.append(("units", c.id, seed, keys))
+    return tasks
+
+
+@functools.lru_cache(maxsize=1)
+def _openblas_controls() -> tuple[tuple[Callable[[], int], Callable[[int], None]], ...]:
+    """``(get, set)`` thread-count functions of every OpenBLAS loaded in this process.
+
+    Found through ``/proc/self/maps`` (numpy and scipy wheels each bundle one);
+    empty where that is not available (no Linux, another BLAS).
+    """
+    import ctypes
+
+    import scipy.linalg  # noqa: F401  (load scipy's own OpenBLAS before looking)
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as fh:
+            paths = sorted({line.split()[-1] for line in fh
+                            if "openblas" in line.lower() and ".so" in line})
+    except OSError:
+        return ()
+    out = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for prefix in ("scipy_openblas", "openblas"):
+            for suffix in ("64_", ""):
+                try:
+                    get = getattr(lib, f"{prefix}_get_num_threads{suffix}")
+                    put = getattr(lib, f"{prefix}_set_num_threads{suffix}")
+                except AttributeError:
+                    continue
+                get.restype, put.restype = ctypes.c_int, None
+                put.argtypes = [ctypes.c_int]
+                out.append((get, put))
+                break
+            else:
+                continue
+            break
+    return tuple(out)
+
+
+class _SingleThreadBLAS:
+    """Run a task with single-threaded OpenBLAS (restored afterwards).
+
+    The claims work on many small matrices, where BLAS threads only add contention
+    (several times slower on a loaded two-core machine); one thread everywhere also
+    keeps the floating-point results independent of the executor.
+    """
+
+    def __enter__(self) -> _SingleThreadBLAS:
+        self._saved = []
+        for get, put in _openblas_controls():
+            try:
+                self._saved.append((put, int(get())))
+                put(1)
+            except Exception:   # a foreign BLAS build: leave it alone
+                continue
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for put, n in self._saved:
+            try:
+                put(n)
+            except Exception:
+                continue
+
+
+def _lookup(cid: str) -> Claim:
+    if cid not in _REGISTRY:
+        registered()
+    return _REGISTRY[cid]
+
+
+def _run_task(task: _Task) -> Any:
+    """Run one task of :func:`run_claims` (module level: picklable for the pools).
+
+    A ``"claim"`` task returns its :class:`ClaimResult`; a ``"units"`` task a list
+    of ``(True, record)`` per unit, ending at the first unit that raised with
+    ``(False, message, traceback)``.
+    """
+    with _SingleThreadBLAS():
+        if task[0] == "claim":
+            _, cid, n_random, seed = task
+            return _run_whole(_lookup(cid), n_random, seed)
+        _, cid, seed, keys = task
+        unit = _lookup(cid).split.unit
+        out: list[tuple] = []
+        for kind, index in keys:
+            try:
+                out.append((True, unit(kind, index, unit_rng(seed, cid, kind, index))))
+            except Exception as exc:
+                out.append((False, _exc_line(exc), traceback.format_exc()))
+                break
+        return out
+
+
+def _assemble(c: Claim, tasks: Sequence[_Task], outs: Sequence[Any], n_random: int,
+              seed: int) -> ClaimResult:
+    """Combine the unit records of a split claim (in key order) into its result."""
+    thesis: list[Any] = []
+    rand: list[Any] = []
+    for task, out in zip(tasks, outs, strict=True):
+        for (kind, index), rec in zip(task[3], out, strict=False):
+            if not rec[0]:
+                return _raised(c, rec[1], rec[2], seed, n_random, unit=(kind, index))
+            (thesis if kind == "thesis" else rand).append(rec[1])
+    try:
+        res = c.split.combine(thesis, rand, n_random)
+    except Exception as exc:
+        return _raised(c, _exc_line(exc), traceback.format_exc(), seed, n_random)
+    return _finish(c, res, seed, n_random)
+
+
 def run_claim(c: Claim, n_random: int = DEFAULT_RANDOM, seed: int = DEFAULT_SEED) -> ClaimResult:
     """Run one claim's check with its own generator (:func:`claim_rng`).
 
     An exception in the check (or a result that breaks the rules of the module
     docstring) is caught: the result then has ``verdict="inconclusive"`` and
-    ``error`` set to the traceback.
+    ``error`` set to the traceback.  A split claim runs its units serially through
+    the task function of :func:`run_claims` (identical results).
     """
     n_random = _check_int(n_random, "n_random", 0)
     seed = _check_int(seed, "seed", 0)
-    stamp = dict(id=c.id, statement=c.statement, source=c.source)
+    if c.split is not None:
+        plan = _plan(c, n_random, seed)
+        if isinstance(plan, ClaimResult):
+            return plan
+        return _assemble(c, plan, [_run_task(t) for t in plan], n_random, seed)
+    with _SingleThreadBLAS():
+        return _run_whole(c, n_random, seed)
+
+
+def _run_whole(c: Claim, n_random: int, seed: int) -> ClaimResult:
     try:
-        res = _validate(c.check(claim_rng(seed, c.id), n_random))
+        res = c.check(claim_rng(seed, c.id), n_random)
     except Exception as exc:
-        tb = traceback.format_exc()
-        line = " ".join(f"{type(exc).__name__}: {exc}".split())
-        return ClaimResult(verdict="inconclusive", summary=f"check raised: {line}",
-                           evidence={"seed": seed, "n_random": n_random, "error": line},
-                           error=tb, **stamp)
-    evidence = dict(res.evidence)
-    evidence["seed"] = seed
-    evidence["n_random"] = n_random
-    return dataclasses.replace(res, evidence=evidence, **stamp)
+        return _raised(c, _exc_line(exc), traceback.format_exc(), seed, n_random)
+    return _finish(c, res, seed, n_random)
+
+
+def count_tasks(ids: Iterable[str] | None = None, n_random: int = DEFAULT_RANDOM) -> int:
+    """Number of tasks :func:`run_claims` hands to the executor (e.g. a progress total)."""
+    n_random = _check_int(n_random, "n_random", 0)
+    return sum(len(p) if isinstance(p, list) else 0
+               for p in (_plan(c, n_random, 0) for c in select_claims(ids)))
 
 
 def run_claims(
     ids: Iterable[str] | None = None,
     n_random: int = DEFAULT_RANDOM,
     seed: int = DEFAULT_SEED,
+    executor: str = "serial",
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: Progress | None = None,
 ) -> list[ClaimResult]:
     """Run the selected claims (all by default) and return their results.
+
+    The claims -- and the units of split claims, random systems in chunks -- are
+    tasks of :func:`workbench.parallel.map_tasks`; the results do not depend on
+    ``executor`` or ``jobs`` (module docstring, "Parallel runs and split claims").
 
     Parameters
     ----------
@@ -359,6 +667,14 @@ def run_claims(
         Seeded random systems per claim, ``>= 0`` (0: the thesis's systems only).
     seed : int
         Seed, ``>= 0``.
+    executor : {"serial", "process", "dask"}
+        Where the tasks run (:func:`workbench.parallel.map_tasks`).
+    jobs : int, optional
+        Worker processes (default ``os.cpu_count()``).
+    scheduler : str, optional
+        Dask scheduler address (``executor="dask"`` only).
+    progress : Progress, optional
+        Advanced once per task; :func:`count_tasks` gives the total.
 
     Returns
     -------
@@ -368,11 +684,36 @@ def run_claims(
     Raises
     ------
     WorkbenchError
-        Unknown claim id, or bad ``n_random`` / ``seed``.
+        Unknown claim id, bad ``n_random`` / ``seed``, or bad executor arguments.
     """
     n_random = _check_int(n_random, "n_random", 0)
     seed = _check_int(seed, "seed", 0)
-    return [run_claim(c, n_random, seed) for c in select_claims(ids)]
+    check_executor(executor, jobs, scheduler)
+    selected = select_claims(ids)
+    plans = [_plan(c, n_random, seed) for c in selected]
+    # whole claims first (indivisible, often the longest), then thesis units, then chunks
+    order: list[tuple[int, int, int]] = []   # (rank, claim position, task position)
+    for ci, plan in enumerate(plans):
+        if isinstance(plan, list):
+            for ti, t in enumerate(plan):
+                rank = 0 if t[0] == "claim" else (1 if t[3][0][0] == "thesis" else 2)
+                order.append((rank, ci, ti))
+    order.sort()
+    flat = [plans[ci][ti] for _, ci, ti in order]
+    outs = map_tasks(_run_task, flat, executor=executor, jobs=jobs, scheduler=scheduler,
+                     progress=progress)
+    got: dict[tuple[int, int], Any] = {(ci, ti): o for (_, ci, ti), o in zip(order, outs,
+                                                                              strict=True)}
+    results: list[ClaimResult] = []
+    for ci, (c, plan) in enumerate(zip(selected, plans, strict=True)):
+        if isinstance(plan, ClaimResult):
+            results.append(plan)
+        elif c.split is None:
+            results.append(got[(ci, 0)])
+        else:
+            results.append(_assemble(c, plan, [got[(ci, ti)] for ti in range(len(plan))],
+                                     n_random, seed))
+    return results
 
 
 # ========================================================================================

@@ -1,0 +1,325 @@
+"""Tests of the chapter 6 / 8 claims and of the parallel claim runner."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from workbench.analysis import claims, claims_ch6, claims_ch8
+from workbench.analysis.claims import (
+    ClaimResult,
+    Split,
+    claim_rng,
+    count_tasks,
+    run_claim,
+    run_claims,
+    select_claims,
+    split_claim,
+    unit_rng,
+)
+from workbench.design import fractional as fx
+from workbench.errors import WorkbenchError
+
+CH6 = ["cor6.1", "cor6.2", "thm6.1", "thm6.2"]
+CH8 = ["lemma8.1", "lemma8.1_ext", "lemma8.2", "lemma8.3", "lemma8.4"]
+EXPECTED = {
+    "thm6.1": "holds-with-correction", "thm6.2": "holds", "cor6.1": "holds-with-correction",
+    "cor6.2": "holds-with-correction", "lemma8.1": "fails", "lemma8.1_ext": "fails",
+    "lemma8.2": "holds", "lemma8.3": "fails", "lemma8.4": "fails",
+}
+
+
+@pytest.fixture(scope="module")
+def results():
+    """The chapter 6 and 8 claims with two random systems (one run, through JSON)."""
+    out = run_claims(CH6 + CH8, n_random=2, seed=3)
+    return {r.id: json.loads(json.dumps(r.to_dict(), allow_nan=False)) for r in out}
+
+
+@pytest.fixture
+def scratch_registry(monkeypatch):
+    monkeypatch.setattr(claims, "_REGISTRY", dict(claims._REGISTRY))
+    return claims._REGISTRY
+
+
+def _cx(results, cid, key="counterexample"):
+    return results[cid]["evidence"][key]
+
+
+# ----------------------------------------------------------------------------------------
+# registry and the split / parallel framework
+# ----------------------------------------------------------------------------------------
+
+
+def test_registry_keeps_old_ids_and_adds_chapter6_8():
+    ids = [c.id for c in claims.registered()]
+    for cid in ["eq5.20", "lemma5.1", "lemma5.2", "lemma5.2.dmc_deadbeat", "thm7.1", *CH6, *CH8]:
+        assert cid in ids
+    assert ids.index("thm6.2") < ids.index("thm7.1") < ids.index("lemma8.1")
+    for c in select_claims(CH6 + CH8):
+        assert isinstance(c.split, Split) and c.split.thesis_units() > 0
+
+
+def test_unit_rng_is_a_child_of_the_claim_rng():
+    ss = claim_rng(7, "thm6.2").bit_generator.seed_seq
+    child = np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(1, 4)))
+    x = unit_rng(7, "thm6.2", "random", 4).random()
+    assert x == child.random()
+    assert x != unit_rng(7, "thm6.2", "thesis", 4).random()
+    assert x != unit_rng(8, "thm6.2", "random", 4).random()
+    with pytest.raises(WorkbenchError, match="kind"):
+        unit_rng(7, "thm6.2", "other", 0)
+
+
+def test_split_check_equals_run_claim():
+    c = select_claims("lemma8.4")[0]
+    direct = claims._finish(c, c.check(claim_rng(5, c.id), 3), 5, 3)
+    assert direct.to_dict() == run_claim(c, 3, 5).to_dict()
+
+
+def test_serial_and_process_results_are_identical():
+    ids = ["eq5.20", "lemma8.1", "lemma8.4", "thm6.1"]
+    a = [r.to_dict() for r in run_claims(ids, n_random=3, seed=9)]
+    b = [r.to_dict() for r in run_claims(ids, n_random=3, seed=9, executor="process", jobs=2)]
+    assert json.dumps(a, allow_nan=False) == json.dumps(b, allow_nan=False)
+    assert [d["id"] for d in a] == ["eq5.20", "thm6.1", "lemma8.1", "lemma8.4"]
+
+
+def test_results_do_not_depend_on_the_chunking(scratch_registry):
+    c = scratch_registry["lemma8.2"]
+    a = run_claim(c, 5, 2).to_dict()
+    scratch_registry["lemma8.2"] = dataclasses.replace(
+        c, split=dataclasses.replace(c.split, chunk=2))
+    b = run_claims(["lemma8.2"], n_random=5, seed=2)[0].to_dict()
+    assert a == b
+    assert count_tasks(["lemma8.2"], 5) == c.split.thesis_units() + 3
+
+
+def test_unit_records_depend_only_on_seed_id_kind_and_index():
+    unit = select_claims("lemma8.2")[0].split.unit
+    t1, t2 = (unit("thesis", 0, unit_rng(s, "lemma8.2", "thesis", 0)) for s in (1, 2))
+    assert json.dumps(t1, default=str) == json.dumps(t2, default=str)   # no randomness used
+    r1, r1b, r2 = (unit("random", 0, unit_rng(s, "lemma8.2", "random", 0)) for s in (1, 1, 2))
+    assert json.dumps(r1, default=str) == json.dumps(r1b, default=str)
+    assert json.dumps(r1, default=str) != json.dumps(r2, default=str)
+
+
+def test_a_raising_unit_is_inconclusive_identically_in_every_executor(scratch_registry):
+    def unit(kind, index, rng):
+        if kind == "random" and index == 1:
+            raise ValueError("planted failure")
+        return float(rng.random())
+
+    @split_claim("lemma0.9", statement="a planted claim", source="test", thesis=1, unit=unit,
+                 chunk=1)
+    def _combine(th, rd, n):
+        return ClaimResult("holds", "fine", {"x": [*th, *rd]})
+
+    a = run_claims(["lemma0.9"], n_random=3, seed=1)[0]
+    b = run_claims(["lemma0.9"], n_random=3, seed=1, executor="process", jobs=2)[0]
+    assert a.verdict == "inconclusive" and "planted failure" in a.summary
+    assert a.evidence["unit"] == {"kind": "random", "index": 1}
+    assert a.to_dict() == b.to_dict() and a.error == b.error
+    ok = run_claims(["lemma0.9"], n_random=1, seed=1)[0]
+    assert ok.verdict == "holds" and len(ok.evidence["x"]) == 2
+
+
+def test_run_claims_rejects_bad_executor_arguments():
+    with pytest.raises(WorkbenchError, match="executor"):
+        run_claims(["lemma8.2"], n_random=0, executor="threads")
+    with pytest.raises(WorkbenchError, match="jobs"):
+        run_claims(["lemma8.2"], n_random=0, executor="process", jobs=0)
+
+
+# ----------------------------------------------------------------------------------------
+# chapter 6 numerics
+# ----------------------------------------------------------------------------------------
+
+
+def test_hessenberg_resolvent_matches_lapack():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(23, 23)) * 0.15
+    res = claims_ch6._Resolvent(A)
+    w = np.linspace(0.0, np.pi, 257)
+    X = rng.normal(size=(23, 2))
+    for tr in (False, True):
+        ref = np.linalg.solve(claims_ch6._shifted(A, w, tr),
+                              np.broadcast_to(X.astype(complex), (w.size, 23, 2)))
+        assert np.max(np.abs(res.solve(w, X, tr) - ref)) <= 1e-12 * np.max(np.abs(ref))
+
+
+def _sec634(P=8, M=1, lam=0.0):
+    case = claims_ch6._thesis_cases()[0]
+    return claims_ch6._make_loop(case.model, P, M, lam, "dmc")
+
+
+def test_determinant_sweep_gives_the_exact_gain_margins():
+    lp = _sec634()
+    up, dn, doc = claims_ch6._gain_margins(lp, True)
+    assert doc["max_deviation"] < 1e-8
+    fam = claims_ch6._family(lp, *claims_ch6._dtheta_factors(lp, lp.loop.model.theta[:, 0]))
+    assert fam.spectral_radius(up * (1 - 1e-6)) < 1 < fam.spectral_radius(up * (1 + 1e-6))
+
+
+def test_worst_case_direction_is_tight_and_an_inflated_bound_fails():
+    lp = _sec634()
+    bound, _ = claims_ch6._rb_unstructured(lp.A)
+    s0, u, v = claims_ch6._worst_real(lp.A, 0.0)
+    U, V = -u.real[:, None], v.real[None]
+    p = claims_ch6._probe(lp, "worst", U, V, bound)
+    assert p["stable_below"]
+    assert p["crossing"] == pytest.approx(s0, rel=1e-9)
+    fam = claims_ch6._family(lp, U, V)
+    assert fam.spectral_radius(s0 * (1 + 1e-6)) > 1 > fam.spectral_radius(s0 * (1 - 1e-6))
+    # a deliberately false bound (1.5 x RB) is caught when the minimum is at w = 0
+    if abs(s0 - bound) <= 1e-9 * bound:
+        assert not claims_ch6._probe(lp, "worst", U, V, 1.5 * bound)["stable_below"]
+
+
+def test_table61_factors_are_B_E_not_E_B():
+    lp = _sec634()
+    rng = np.random.default_rng(1)
+    from workbench.analysis import robustness as rb
+    dphi = claims_ch6._slow_dphi(lp, rng) * 1e-3
+    dth = claims_ch6._rel_dtheta(lp, rng) * 1e-3
+    em = rb.error_matrices(lp.loop, "general", delta_phi=dphi, delta_theta=dth)
+    dA = rb.perturbed_loop(lp.loop, delta_phi=dphi, delta_theta=dth) - lp.A
+    n = np.linalg.norm(dA, 2)
+    assert np.linalg.norm(em.B @ em.E - dA, 2) <= 1e-12 * max(n, 1)
+    assert np.linalg.norm(em.E @ em.B - dA, 2) > 0.1 * n
+
+
+def test_false_thm6_2_bound_gives_fails_with_a_recheckable_counterexample(monkeypatch):
+    """A deliberately false variant (RB x 3) must be caught and its counterexample re-run."""
+    real_rb, real_cases = claims_ch6._rb_unstructured, claims_ch6._thesis_cases
+
+    def inflated(A, points=claims_ch6.GRID):
+        v, w = real_rb(A, points)
+        return 3.0 * v, w
+
+    monkeypatch.setattr(claims_ch6, "_rb_unstructured", inflated)
+    monkeypatch.setattr(claims_ch6, "_thesis_cases", lambda: real_cases()[:1])
+    r = run_claim(select_claims("thm6.2")[0], 0, 1)
+    assert r.verdict == "fails"
+    cx = json.loads(json.dumps(r.to_dict()["evidence"]["counterexample"]))
+    assert cx["system"] == "sec6.3.4"
+    out = claims_ch6._recheck_generic(cx)
+    assert out["violated"] and out["rho"] >= 1 and out["size_below_bound"]
+    monkeypatch.undo()
+    assert claims_ch6.recheck_thm6_2(cx)["bound_recomputed"] < cx["size"]
+
+
+# ----------------------------------------------------------------------------------------
+# chapter 6 verdicts and counterexamples
+# ----------------------------------------------------------------------------------------
+
+
+def test_verdicts(results):
+    for cid, verdict in EXPECTED.items():
+        assert results[cid]["verdict"] == verdict, (cid, results[cid]["summary"])
+        assert "\n" not in results[cid]["summary"]
+        ev = results[cid]["evidence"]
+        assert ev["seed"] == 3 and ev["n_random"] == 2
+        if verdict == "fails":
+            assert "counterexample" in ev
+        if verdict == "holds-with-correction":
+            assert ev["correction"]
+
+
+def test_thm6_1_printed_form_counterexample_reruns(results):
+    cx = _cx(results, "thm6.1", "printed_form_counterexample")
+    assert cx["nominal_verdict"] == "unstable"
+    out = claims_ch6.recheck_thm6_1(cx, points=claims_ch6.FINE_SWEEP)
+    assert out["condition"] and out["rho_end"] >= 1 and out["nominal_rho"] > 1
+    assert out["rho_end"] == pytest.approx(cx["rho_end"], rel=1e-9)
+    ev = results["thm6.1"]["evidence"]["nominally_stable"]
+    assert ev["condition_true"] > 0 and ev["condition_true_but_unstable"] == 0
+
+
+def test_thm6_2_no_violation_and_tight_worst_cases(results):
+    ev = results["thm6.2"]["evidence"]
+    assert ev["violations"] == 0
+    tight, total = (int(x) for x in ev["tight_worst_case_probes"].split("/"))
+    assert 0 < tight <= total
+
+
+def test_cor6_1_factor_order_and_printed_counterexample(results):
+    ev = results["cor6.1"]["evidence"]
+    assert ev["factorisation_check"]["max ||B E - dA_c|| / ||dA_c||"] < 1e-8
+    assert ev["factorisation_check"]["min ||E B - dA_c|| / ||dA_c||"] > 0.1
+    assert ev["library_bound_max_relative_deviation"] < 1e-3
+    if "printed_form_counterexample" in ev:
+        out = claims_ch6.recheck_cor6_1(ev["printed_form_counterexample"])
+        assert out["violated"]
+        assert out["printed_bound_recomputed"] <= out["bound"] * (1 + 1e-6)
+
+
+def test_cor6_2_corrected_bound_holds(results):
+    ev = results["cor6.2"]["evidence"]
+    assert ev["violations"] == 0
+    assert ev["stats"]["gain"]["actual_over_corrected"]["min"] >= 1 - 1e-9
+
+
+# ----------------------------------------------------------------------------------------
+# chapter 8
+# ----------------------------------------------------------------------------------------
+
+
+def test_lemma8_1_fixed_counterexample_reruns(results):
+    cx = _cx(results, "lemma8.1")
+    assert cx["system"].startswith("search.adjacent")
+    out = claims_ch8.recheck_lemma8_1(cx)
+    assert out["violated"]
+    assert out["rho_alpha"] == pytest.approx(cx["rho_alpha"], rel=1e-9)
+    assert out["rho0"] < 1 and out["rho1"] < 1 and len(out["crossings"]) >= 2
+    assert cx["M1"] == cx["M0"] + 1 and cx["P0"] == cx["P1"] and cx["lam0"] == cx["lam1"]
+
+
+def test_lemma8_1_ext_counterexample_reruns(results):
+    out = claims_ch8.recheck_lemma8_1_ext(_cx(results, "lemma8.1_ext"))
+    assert out["violated"]
+
+
+def test_lemma8_1_holds_where_the_thesis_uses_it():
+    case = claims_ch8._thesis_cases()[0]
+    fr = fx.fractional(case.model, 20, 1, lam=0.0)
+    am = fx.alpha_max_exact(fr)
+    assert am.limited_by == "range" and am.verified
+
+
+def test_lemma8_2_formula_is_vacuous_but_never_wrong(results):
+    ev = results["lemma8.2"]["evidence"]
+    assert ev["violations"] == 0
+    assert ev["moving_basis"]["violations"] == 0
+    assert ev["norm0_=_||Phi_-_theta_K0||_2"]["min"] >= 1
+    own = ev["sec8_pair_M19_M20"]
+    assert own["premise_unstable_at_m+1"] and own["exact"]["alpha_max"] > 0
+
+
+def test_lemma8_3_counterexample_reruns(results):
+    cx = _cx(results, "lemma8.3")
+    out = claims_ch8.recheck_lemma8_3(cx)
+    assert out["ends_robust_on_range"] and out["violated"]
+
+
+def test_lemma8_4_both_readings_fail_and_rerun(results):
+    ev = results["lemma8.4"]["evidence"]
+    cx = ev["counterexample"]
+    assert cx["reading"] == "convex" and 0 < cx["alpha"] < 1
+    assert claims_ch8.recheck_lemma8_4(cx)["violated"]
+    cp = ev["printed_reading_counterexample"]
+    out = claims_ch8.recheck_lemma8_4(cp)
+    assert out["violated"] and out["SR_alpha"] > out["rhs_printed"]
+    assert ev["norm_reading"]["violations_at_alpha_0.5"] == 0
+
+
+def test_rechecks_reject_malformed_input():
+    with pytest.raises(WorkbenchError, match="counterexample"):
+        claims_ch8.recheck_lemma8_1([1, 2])
+    with pytest.raises(WorkbenchError, match="missing key"):
+        claims_ch8.recheck_lemma8_4({"model": {}})
+    with pytest.raises(WorkbenchError, match="missing key"):
+        claims_ch6.recheck_thm6_2({"model": {}, "P": 8})
