@@ -380,3 +380,14 @@ def test_verify_raising_check_is_exit_1(capsys, scratch_registry):
     assert "noise on stdout" in captured.err
     assert captured.err.strip().splitlines()[-1].startswith(
         "workbench: failed: claim check lemma0.4 raised: RuntimeError: worker died")
+
+
+def test_verify_executors_give_the_same_document(capsys):
+    """`workbench verify` fans out through workbench.parallel; the JSON does not depend on it."""
+    docs = []
+    for extra in (["--executor", "serial"], ["--executor", "process", "--jobs", "2"]):
+        assert main(["verify", "--only", "thm7.1,lemma8.2", "--random", "2", "--seed", "3",
+                     "--json", *extra]) == 0
+        docs.append(json.loads(capsys.readouterr().out))
+    assert docs[0] == docs[1]
+    assert [c["id"] for c in docs[0]["claims"]] == ["thm7.1", "lemma8.2"]

@@ -108,13 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="reports", help="report directory (default: reports)")
     p.add_argument("--only", default=None, metavar="ID[,ID..]",
                    help="comma-separated study ids or patterns (default: all studies)")
-    p.add_argument("--executor", default="serial", choices=("serial", "process", "dask"),
-                   help="where studies run (default: serial)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="dask scheduler address (with --executor dask)")
-    p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
-                   help="number of worker processes (default: CPU count)")
-    p.add_argument("--quiet", action="store_true", help="no per-study lines on stderr")
+    _executor_options(p, "studies and claims", "serial")
+    p.add_argument("--quiet", action="store_true",
+                   help="no per-study lines and no progress bar on stderr")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("study", help="run one study and print its results")
@@ -149,6 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated claim ids or patterns (default: all claims)")
     p.add_argument("--json", action="store_true",
                    help='print {"claims": [...]} with the full evidence as JSON')
+    _executor_options(p, "claims and chunks of their random systems", "process")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_verify)
 
     p = sub.add_parser("list", help="list the studies and their ids")
@@ -259,7 +257,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     pkg = _package(args)
     with _stdout_to_stderr():
         results = run_studies(ids, executor=args.executor, jobs=args.jobs,
-                              scheduler=args.scheduler, package=pkg)
+                              scheduler=args.scheduler, package=pkg, quiet=args.quiet)
     failed = [st for st in results if st.error]
     for st in results:
         if st.error or not args.quiet:
@@ -277,7 +275,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not results:
         _err(f"no studies registered in {pkg!r}; writing an empty report")
     with _stdout_to_stderr():
-        claims = run_report_claims()
+        claims = run_report_claims(executor=args.executor, jobs=args.jobs,
+                                   scheduler=args.scheduler)
     raised = [c for c in claims if c.error]
     if raised:
         for c in raised:
@@ -326,6 +325,16 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _executor_options(p: argparse.ArgumentParser, what: str, default: str) -> None:
+    """``--executor``, ``--scheduler``, ``--jobs`` (workbench.parallel)."""
+    p.add_argument("--executor", default=default, choices=("serial", "process", "dask"),
+                   help=f"where the {what} run (default: {default}; results are identical)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="dask scheduler address (with --executor dask)")
+    p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                   help="number of worker processes (default: CPU count)")
+
+
 def cmd_verify(args: argparse.Namespace) -> int:
     """``workbench verify``: check the registered thesis claims, print a table or JSON.
 
@@ -341,8 +350,19 @@ def cmd_verify(args: argparse.Namespace) -> int:
         ids = [s.strip() for s in args.only.split(",") if s.strip()]
         if not ids:
             raise WorkbenchError("--only: expected one or more claim ids separated by commas")
+    from workbench.analysis.claims import count_tasks
+    from workbench.parallel import check_executor
+    from workbench.progress import Progress
+
+    if args.scheduler is not None and args.executor != "dask":
+        raise WorkbenchError("--scheduler is only used with --executor dask")
+    check_executor(args.executor, args.jobs, args.scheduler)
     with _stdout_to_stderr():
-        results = run_claims(ids, n_random=args.random, seed=args.seed)
+        total = count_tasks(ids, args.random)
+        with Progress(total, "claims", quiet=args.quiet or args.json) as bar:
+            results = run_claims(ids, n_random=args.random, seed=args.seed,
+                                 executor=args.executor, jobs=args.jobs,
+                                 scheduler=args.scheduler, progress=bar)
     if args.json:
         _print_json({"claims": claim_dicts(results)})
     else:

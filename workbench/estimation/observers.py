@@ -753,8 +753,9 @@ def observer_poles(
     for j in range(model.ny):
         c, mag = _coefficients(model.r[j], _block_gain(model, Km, j))
         small = np.abs(c) <= tol * np.maximum(mag, np.finfo(float).tiny)
-        if np.any(small & (c != 0)):
-            zeroed = max(zeroed, float(np.max(np.abs(c[small]) / mag[small])))
+        hit = small & (c != 0)
+        if np.any(hit):
+            zeroed = max(zeroed, float(np.max(np.abs(c[hit]) / mag[hit])))
         c = np.where(small, 0.0, c)
         poly = np.concatenate([[1.0], c])
         nz = np.flatnonzero(poly)

@@ -187,7 +187,9 @@ def duplicate_item_ids(studies_: Iterable[Study]) -> list[str]:
     return [f"{iid} (in {', '.join(where)})" for iid, where in seen.items() if len(where) > 1]
 
 
-def run_report_claims(n_random: int | None = None, seed: int | None = None) -> list:
+def run_report_claims(n_random: int | None = None, seed: int | None = None,
+                      executor: str = "serial", jobs: int | None = None,
+                      scheduler: str | None = None) -> list:
     """Run every registered thesis claim for the report (fixed seed, modest size).
 
     Parameters
@@ -198,6 +200,8 @@ def run_report_claims(n_random: int | None = None, seed: int | None = None) -> l
     seed : int, optional
         Default :data:`workbench.analysis.claims.REPORT_SEED` (the report is
         deterministic).
+    executor, jobs, scheduler
+        As :func:`run_studies` (the results do not depend on them).
 
     Returns
     -------
@@ -209,4 +213,5 @@ def run_report_claims(n_random: int | None = None, seed: int | None = None) -> l
     return claims.run_claims(
         n_random=claims.REPORT_RANDOM if n_random is None else n_random,
         seed=claims.REPORT_SEED if seed is None else seed,
+        executor=executor, jobs=jobs, scheduler=scheduler,
     )
