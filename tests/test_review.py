@@ -619,3 +619,34 @@ gain = 0.8
     assert np.max(np.abs(np.diff(np.r_[0.0, sim["qp"]["u"]]))) <= 0.3 + 1e-9   # du bound held
     ch = _checks(res)
     assert {"constrained_stability", "constrained_simulation", "lp_stability"} <= set(ch)
+
+
+def test_fractional_table_gives_radius_curve_and_alpha_max(tmp_path):
+    """[fractional] (ch. 8): exact radius along alpha, exact alpha_max and Lemma 8.2's."""
+    text = """\
+[plant]
+kind = "dtf"
+num = [0, 0.0014, 0.0054]
+den = [1, -1.94, 0.9527]
+
+[model]
+n = 20
+
+[controller]
+P = 20
+M = 1
+
+[fractional]
+M0 = 1
+M1 = 2
+alphas = 11
+"""
+    res = review_file(str(_write(tmp_path, text)))
+    fr = res["analyses"]["fractional"]
+    rho = np.asarray(fr["spectral_radius"], dtype=float)
+    assert rho.shape == (11,) and np.all(rho < 1)
+    # the ends are the two integer-horizon designs (Table 4.1: M = 1 pole 0.928+0.0973j)
+    assert rho[0] == pytest.approx(abs(0.928 + 0.0973j), abs=1e-3)
+    assert fr["alpha_max_exact"] >= 1.0 and fr["alpha_max_formula"] is None
+    c = _checks(res)["fractional_stability"]
+    assert c["status"] == "pass" and "no bound" in c["detail"]
