@@ -366,14 +366,15 @@ def test_verify_failing_claim_is_exit_0(capsys, scratch_registry):
     assert doc["claims"][0]["verdict"] == "fails"
 
 
-def test_verify_raising_check_is_exit_1(capsys, scratch_registry):
+def test_verify_raising_check_is_exit_1(capfd, scratch_registry):
+    """capfd: with the process executor the claim prints from a worker (fd level)."""
     def boom(rng, n):
         print("noise on stdout")
         raise RuntimeError("worker died")
 
     claim("lemma0.4", statement="s", source="p")(boom)
     assert main(["verify", "--only", "lemma0.4,lemma5.1", "--random", "0", "--json"]) == 1
-    captured = capsys.readouterr()
+    captured = capfd.readouterr()
     doc = json.loads(captured.out)  # still exactly one document, the raised claim marked
     assert [c["id"] for c in doc["claims"]] == ["lemma0.4", "lemma5.1"]
     assert "error" in doc["claims"][0] and "error" not in doc["claims"][1]
