@@ -562,7 +562,8 @@ def _checks(result: dict) -> dict:
 def test_checklist_covers_hessian_observer_and_margins(tmp_path):
     res = review_file(str(_write(tmp_path, BASE)))
     ch = _checks(res)
-    for cid in ("nominal_stability", "qp_hessian", "observer_stability", "robust_gain",
+    for cid in ("nominal_stability", "internal_stability", "qp_hessian", "observer_stability",
+                "robust_gain",
                 "robust_delay"):
         assert cid in ch, cid
     assert res["analyses"]["qp_hessian"]["positive_definite"] is True

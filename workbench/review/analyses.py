@@ -62,6 +62,9 @@ ADVICE = {
     "conditioning": "use the recommended M of the decomposition (sec. 4.4.1) or the lam of "
                     "eq. 4.11",
     "naive_vs_exact": "trust the exact poles; do not judge this design by eigvals",
+    "internal_stability": "the observer or the true plant destabilises the loop: check "
+                          "analyses.observer and the plant's poles (an unstable plant needs "
+                          "an observer other than dmc)",
     "qp_hessian": "add a move weight lam > 0 (or shorten M): a semidefinite Hessian has no "
                   "unique constrained move",
     "observer_stability": "choose a stable observer (dmc, deadbeat, or beta closer to 0)",
@@ -525,11 +528,19 @@ def _check_observer(ob: dict) -> dict | None:
 def _check_robustness(rb: dict) -> list[dict]:
     if "gain_margin_up" not in rb:
         return []
+    out = []
+    nom = rb.get("nominal")
+    if nom:
+        status = {"stable": "pass", "marginal": "warn", "unstable": "fail"}[nom["verdict"]]
+        out.append({"id": "internal_stability", "status": status,
+                    "detail": f"whole loop (true plant + observer + MPC, {rb.get('route')} "
+                              f"route): rho = {_g(nom['spectral_radius'])} (exact), "
+                              f"{nom['verdict']}"})
     up, dn = rb["gain_margin_up"], rb["gain_margin_down"]
     ok = up >= GAIN_MARGIN_MIN and -dn >= GAIN_MARGIN_MIN
-    out = [{"id": "robust_gain", "status": "pass" if ok else "warn",
-            "detail": f"exact gain margins: stable for Delta k in ({_g(dn)}, {_g(up)}) "
-                      f"(wanted +-{_g(GAIN_MARGIN_MIN)})"}]
+    out.append({"id": "robust_gain", "status": "pass" if ok else "warn",
+                "detail": f"exact gain margins: stable for Delta k in ({_g(dn)}, {_g(up)}) "
+                          f"(wanted +-{_g(GAIN_MARGIN_MIN)})"})
     dm = rb.get("delay_margin")
     if dm is not None:
         lower = " (lower bound: checked up to " + str(rb.get("delay_checked")) + ")" \
