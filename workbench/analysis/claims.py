@@ -131,6 +131,8 @@ __all__ = [
     "claim_rng",
     "unit_rng",
     "count_tasks",
+    "model_doc",
+    "rebuild_model",
     "run_claim",
     "run_claims",
     "ObserverSpectrum",
@@ -398,6 +400,21 @@ def select_claims(ids: Iterable[str] | None = None) -> list[Claim]:
             )
         wanted.update(hits)
     return [c for c in claims if c.id in wanted]
+
+
+def model_doc(model: DualModel) -> dict[str, Any]:
+    """A SISO dual model as plain data for a counterexample (:func:`rebuild_model`)."""
+    return {"n": model.n[0], "nx": model.nx, "r": model.r[0], "theta": model.theta.ravel(),
+            "Ts": model.Ts, "note": "rebuild: DualModel.from_step(theta, n, r)"}
+
+
+def rebuild_model(doc: Mapping[str, Any]) -> DualModel:
+    """The dual model of :func:`model_doc` (e.g. read back from ``results.json``)."""
+    try:
+        return DualModel.from_step(np.asarray(doc["theta"], dtype=float), int(doc["n"]),
+                                   np.asarray(doc["r"], dtype=float), Ts=doc.get("Ts"))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise WorkbenchError("counterexample.model: expected 'n', 'r' and 'theta'") from exc
 
 
 def claim_rng(seed: int, claim_id: str) -> np.random.Generator:

@@ -85,7 +85,14 @@ import scipy.optimize
 
 from workbench import design, plants
 from workbench.analysis import robustness as rb
-from workbench.analysis.claims import ClaimResult, random_system, split_claim, thesis_systems
+from workbench.analysis.claims import (
+    ClaimResult,
+    model_doc,
+    random_system,
+    rebuild_model,
+    split_claim,
+    thesis_systems,
+)
 from workbench.analysis.loops import AffineLoop, affine_split, max_delay, mismatch_loop
 from workbench.analysis.margins import gain_margins, unit_circle_crossings
 from workbench.analysis.poles import DEFAULT_TOL, MARGINAL_TOL, sort_poles
@@ -220,19 +227,6 @@ def _random_case(rng: np.random.Generator, index: int) -> _Case:
 
 def _case(kind: str, index: int, rng: np.random.Generator) -> _Case:
     return _thesis_cases()[index] if kind == "thesis" else _random_case(rng, index)
-
-
-def _model_doc(model: DualModel) -> dict[str, Any]:
-    return {"n": model.n[0], "nx": model.nx, "r": model.r[0], "theta": model.theta.ravel(),
-            "Ts": model.Ts, "note": "rebuild: DualModel.from_step(theta, n, r)"}
-
-
-def _rebuild(doc: Mapping[str, Any]) -> DualModel:
-    try:
-        return DualModel.from_step(np.asarray(doc["theta"], dtype=float), int(doc["n"]),
-                                   np.asarray(doc["r"], dtype=float), Ts=doc.get("Ts"))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise WorkbenchError("counterexample.model: expected 'n', 'r' and 'theta'") from exc
 
 
 # =======================================================================================
@@ -517,7 +511,7 @@ def _probe(lp: _Loop, name: str, U: np.ndarray, V: np.ndarray, bound: float,
 
 def _design_doc(case: _Case, P: int, M: int, lam: float, observer: str) -> dict[str, Any]:
     return {"system": case.name, "source": case.source, "category": case.category,
-            "plant": case.plant, "model": _model_doc(case.model), "P": P, "M": M, "lam": lam,
+            "plant": case.plant, "model": model_doc(case.model), "P": P, "M": M, "lam": lam,
             "observer": observer}
 
 
@@ -965,7 +959,7 @@ def _recheck_setup(cx: Mapping[str, Any]) -> tuple[_Loop, np.ndarray, np.ndarray
     for key in ("model", "P", "M", "lam", "observer", "U", "V", "size"):
         if key not in cx:
             raise WorkbenchError(f"counterexample: missing key {key!r}")
-    model = _rebuild(cx["model"])
+    model = rebuild_model(cx["model"])
     lp = _make_loop(model, int(cx["P"]), int(cx["M"]), float(cx["lam"]), str(cx["observer"]))
     U = np.atleast_2d(np.asarray(cx["U"], dtype=float))
     V = np.atleast_2d(np.asarray(cx["V"], dtype=float))

@@ -59,7 +59,14 @@ from typing import Any
 import numpy as np
 
 from workbench import design, plants
-from workbench.analysis.claims import ClaimResult, random_system, split_claim, thesis_systems
+from workbench.analysis.claims import (
+    ClaimResult,
+    model_doc,
+    random_system,
+    rebuild_model,
+    split_claim,
+    thesis_systems,
+)
 from workbench.analysis.loops import gain_family
 from workbench.design import fractional as fx
 from workbench.dualmodel import DualModel
@@ -203,19 +210,6 @@ def _case(kind: str, index: int, rng: np.random.Generator) -> _Case:
     return _thesis_cases()[index] if kind == "thesis" else _random_case(rng, index)
 
 
-def _model_doc(model: DualModel) -> dict[str, Any]:
-    return {"n": model.n[0], "nx": model.nx, "r": model.r[0], "theta": model.theta.ravel(),
-            "Ts": model.Ts, "note": "rebuild: DualModel.from_step(theta, n, r)"}
-
-
-def _rebuild(doc: Mapping[str, Any]) -> DualModel:
-    try:
-        return DualModel.from_step(np.asarray(doc["theta"], dtype=float), int(doc["n"]),
-                                   np.asarray(doc["r"], dtype=float), Ts=doc.get("Ts"))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise WorkbenchError("counterexample.model: expected 'n', 'r' and 'theta'") from exc
-
-
 def _fr(model: DualModel, d0, d1) -> fx.FractionalMPC:
     """The alpha-controller of a pair: eq. 8.6 for adjacent horizons, else between()."""
     (P0, M0, l0), (P1, M1, l1) = d0, d1
@@ -278,7 +272,7 @@ def _public(d: Mapping[str, Any]) -> dict[str, Any]:
 def _pair_doc(case: _Case, doc: Mapping[str, Any]) -> dict[str, Any]:
     """Everything needed to rebuild a pair (for counterexamples)."""
     return {"system": case.name, "source": case.source, "category": case.category,
-            "plant": case.plant, "model": _model_doc(case.model),
+            "plant": case.plant, "model": model_doc(case.model),
             **{k: doc[k] for k in ("kind", "P0", "M0", "lam0", "P1", "M1", "lam1")}}
 
 
@@ -288,7 +282,7 @@ def _rebuild_pair(cx: Mapping[str, Any]) -> fx.FractionalMPC:
     for key in ("model", "P0", "M0", "lam0", "P1", "M1", "lam1"):
         if key not in cx:
             raise WorkbenchError(f"counterexample: missing key {key!r}")
-    model = _rebuild(cx["model"])
+    model = rebuild_model(cx["model"])
     return _fr(model, (int(cx["P0"]), int(cx["M0"]), float(cx["lam0"])),
                (int(cx["P1"]), int(cx["M1"]), float(cx["lam1"])))
 
