@@ -619,7 +619,10 @@ gain = 0.8
     assert len(sim["qp"]["y"]) == 30
     assert np.max(np.abs(np.diff(np.r_[0.0, sim["qp"]["u"]]))) <= 0.3 + 1e-9   # du bound held
     ch = _checks(res)
-    assert {"constrained_stability", "constrained_simulation", "lp_stability"} <= set(ch)
+    assert {"constrained_stability", "constrained_simulation", "lp_stability",
+            "softening_sufficient"} <= set(ch)
+    sf = res["analyses"]["softening"]
+    assert sf["status"] == "done" and sum(sf["combinations"].values()) == 2**8 - 1
 
 
 def test_fractional_table_gives_radius_curve_and_alpha_max(tmp_path):

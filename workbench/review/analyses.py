@@ -80,6 +80,8 @@ ADVICE = {
                              "shorten P or relax the output bounds",
     "lp_stability": "avoid output rows whose vertex is unstable (usually y(k+1)): constraint "
                     "window or softening (sec. 7.5)",
+    "softening_sufficient": "do not soften (weight) the output bounds of these predictions; "
+                            "use a constraint window that skips them (sec. 7.5.1)",
     "fractional_stability": "keep alpha below the exact alpha_max, or pick bounding controllers "
                             "that are both stable",
 }
@@ -632,6 +634,51 @@ def _check_fractional(fr: dict) -> dict:
     return {"id": "fractional_stability", "status": status, "detail": detail}
 
 
+SOFTENING_MAX_SETS = 4095
+"""Combinations of predictions the softening analysis enumerates (``P <= 12``); singles above."""
+
+
+def _softening(spec: Spec, ctrl: UnconstrainedMPC) -> dict:
+    """Sec. 7.5.4: the sufficient condition for output-constraint softening by weights.
+
+    Exact spectral radius of ``Phi - theta K_mpc(psi_J = inf)`` for every single
+    prediction ``j`` and, for ``P <= 12``, every combination ``J`` (eq. 7.19).
+    """
+    from workbench.analysis import softening as sf
+
+    if not spec.siso or ctrl.gamma_s > 0:
+        return {"status": "skipped", "reason": "SISO designs without gamma_s only"}
+    nP = ctrl.A.shape[0]
+    combos = 2**nP - 1 <= SOFTENING_MAX_SETS
+    sc = lib_call(spec.source, "constraints", ("y",), sf.sufficient_condition, ctrl,
+                  combinations=combos, psi_grid=None)
+    worst = max(sc.sets if combos else sc.single, key=lambda r: r.rho)
+    return {"status": "done", "single": sc.counts_single,
+            "combinations": sc.counts_all if combos else None,
+            "combinations_note": None if combos else
+            f"2^{nP} - 1 combinations exceed {SOFTENING_MAX_SETS}: singles only",
+            "satisfied": bool(sc.satisfied if combos else sc.satisfied_single),
+            "worst": {"predictions": list(worst.predictions), "rho": worst.rho},
+            "unstable_single": [r.predictions[0] for r in sc.single if r.verdict != "stable"],
+            "unconstrained_rho": sc.unconstrained_rho,
+            "method": "exact psi -> inf limits (two-level QR least squares), exact poles"}
+
+
+def _check_softening(sf_: dict) -> dict | None:
+    if sf_.get("status") != "done":
+        return None
+    what = "every combination" if sf_["combinations"] is not None else "every single prediction"
+    detail = (f"psi -> inf limits (sec. 7.5.4) over {what}: single {sf_['single']}"
+              + (f", all {sf_['combinations']}" if sf_["combinations"] is not None else "")
+              + "; worst {" + ", ".join(f"y(k+{j})" for j in sf_["worst"]["predictions"])
+              + f"}} rho = {_g(sf_['worst']['rho'])}")
+    if sf_["satisfied"]:
+        return {"id": "softening_sufficient", "status": "pass", "detail": detail}
+    return {"id": "softening_sufficient", "status": "warn",
+            "detail": detail + f"; unstable when softening y(k+j), j in "
+                               f"{sf_['unstable_single']}"}
+
+
 def _with_advice(checks: list[dict]) -> list[dict]:
     """Add the one-line ``advice`` (:data:`ADVICE`) to every check that is not a pass."""
     for c in checks:
@@ -707,6 +754,11 @@ def run(spec: Spec) -> dict:
         analyses["lp"] = run_["lp"]
         checks += [_check_constrained(run_["constrained"]),
                    _check_constrained_simulation(run_["simulation"]), _check_lp(run_["lp"])]
+        if spec.constraints.get("y") is not None:
+            analyses["softening"] = _softening(spec, ctrl)
+            chk = _check_softening(analyses["softening"])
+            if chk is not None:
+                checks.append(chk)
     elif spec.lp is not None:
         _, lp = _constrained(spec, model, ctrl)
         analyses["lp"] = lp
