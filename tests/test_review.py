@@ -654,3 +654,38 @@ alphas = 11
     assert fr["alpha_max_exact"] >= 1.0 and fr["alpha_max_formula"] is None
     c = _checks(res)["fractional_stability"]
     assert c["status"] == "pass" and "no bound" in c["detail"]
+
+
+def test_fractional_with_constraints_runs_the_usl_algorithm(tmp_path):
+    """[fractional] + [constraints]: the USL algorithm of sec. 8.4 in closed loop."""
+    text = """\
+[plant]
+kind = "dtf"
+num = [0, 0.0014, 0.0054]
+den = [1, -1.94, 0.9527]
+
+[model]
+n = 20
+
+[controller]
+P = 20
+M = 1
+
+[fractional]
+M0 = 1
+M1 = 3
+
+[constraints]
+u = [-5.0, 5.0]
+y = [-3.0, 3.0]
+
+[simulation]
+steps = 120
+setpoint = 2.0
+"""
+    res = review_file(str(_write(tmp_path, text)))
+    u = res["analyses"]["usl"]
+    assert u["status"] == "done" and len(u["alpha"]) == 120
+    assert np.max(np.abs(u["u"])) <= 5.0 + 1e-6          # the USL keeps |u| <= 5
+    assert 0.0 <= u["alpha_min"] < 1.0                   # the fast controller was limited
+    assert _checks(res)["usl_feasible"]["status"] == "pass"

@@ -82,6 +82,8 @@ ADVICE = {
                     "window or softening (sec. 7.5)",
     "softening_sufficient": "do not soften (weight) the output bounds of these predictions; "
                             "use a constraint window that skips them (sec. 7.5.1)",
+    "usl_feasible": "Assumption 2 fails on those steps (even the slow controller violates a "
+                    "bound): relax the bounds or choose a slower bounding controller",
     "fractional_stability": "keep alpha below the exact alpha_max, or pick bounding controllers "
                             "that are both stable",
 }
@@ -584,13 +586,8 @@ def _check_constrained_simulation(sim: dict) -> dict:
     return {"id": "constrained_simulation", "status": "pass", "detail": detail}
 
 
-def _fractional(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
-    """Ch. 8: the alpha-controller between the two controllers of ``[fractional]``.
-
-    Gains ``K0 + alpha (K1 - K0)`` (eq. 8.7, sign corrected) and exact spectral
-    radii on an alpha grid over ``[0, 1]``, Lemma 8.2's ``alpha_max`` and the
-    exact one (unit-circle crossings of the affine family).
-    """
+def _fractional_pair(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
+    """The two bounding controllers of ``[fractional]`` as a FractionalMPC (eq. 8.7)."""
     from workbench.design import fractional as fx
 
     f = spec.fractional
@@ -600,15 +597,26 @@ def _fractional(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
         return lib_call(spec.source, "fractional", ("M0", "M1", "P1", "lam0", "lam1"),
                         unconstrained, model, P, M, lam, gamma_y=spec.gamma_y)
 
-    c0 = design_(f["M0"], P0, f["lam0"])
-    c1 = design_(f["M1"], f["P1"], f["lam1"])
-    fr = fx.between(c0, c1)
+    return fx.between(design_(f["M0"], P0, f["lam0"]), design_(f["M1"], f["P1"], f["lam1"]))
+
+
+def _fractional(spec: Spec, fr) -> dict:
+    """Ch. 8: the alpha-controller between the two controllers of ``[fractional]``.
+
+    Gains ``K0 + alpha (K1 - K0)`` (eq. 8.7, sign corrected) and exact spectral
+    radii on an alpha grid over ``[0, 1]``, Lemma 8.2's ``alpha_max`` and the
+    exact one (unit-circle crossings of the affine family).
+    """
+    from workbench.design import fractional as fx
+
+    f = spec.fractional
+    c0, c1 = fr.ctrl0, fr.ctrl1
     alphas = np.linspace(0.0, 1.0, f["alphas"])
     rho = np.asarray(fx.radius_curve(fr, alphas), dtype=float)
     am = fx.alpha_max_exact(fr)
     fb = fx.alpha_max_formula(fr)
     return {
-        "controller0": {"P": P0, "M": f["M0"], "lam": f["lam0"], "K": c0.K[0]},
+        "controller0": {"P": c0.P[0], "M": f["M0"], "lam": f["lam0"], "K": c0.K[0]},
         "controller1": {"P": f["P1"], "M": f["M1"], "lam": f["lam1"], "K": c1.K[0]},
         "alpha": alphas, "spectral_radius": rho,
         "gains": np.array([fr.gain(a)[0] for a in alphas]),
@@ -620,6 +628,46 @@ def _fractional(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
         "method": "exact poles (closed_loop_poles) per alpha; alpha_max from the unit-circle "
                   "crossings of Phi - theta (K0 + alpha dK), verified either side",
     }
+
+
+def _usl(spec: Spec, model: DualModel, fr) -> dict:
+    """Sec. 8.4: the USL algorithm between the ``[fractional]`` controllers with the hard
+    bounds of ``[constraints]``, in closed loop under ``[mismatch]`` (one CasADi loop)."""
+    from workbench.problems.usl import USL_STATUSES, usl, usl_loop
+
+    kw = {}
+    for key in ("du", "u", "y"):
+        b = spec.constraints.get(key)
+        if b is None:
+            continue
+        if b["form"] != "pair":
+            return {"status": "skipped", "reason": f"[constraints].{key}: the USL algorithm "
+                    "takes one [lo, hi] pair per signal (per-step bounds are not supported)"}
+        kw[key] = (float(b["lo"]), float(b["hi"]))
+    sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
+    mm = spec.mismatch or {"gain": 0.0, "delay": 0}
+    ctl = lib_call(spec.source, "constraints", tuple(kw), usl, fr, **kw)
+    with np.errstate(all="ignore"):
+        res = lib_call(spec.source, "simulation", ("steps", "setpoint", "disturbance"),
+                       usl_loop, ctl, sim["steps"], setpoint=sim["setpoint"],
+                       disturbance=sim["disturbance"], plant=spec.plant, gain=mm["gain"],
+                       delay=mm["delay"], observer=_observer_for_simulation(spec, model))
+    return {"status": "done", "alpha": res.alpha, "y": res.y[:, 0], "u": res.u[:, 0],
+            "du": res.du[:, 0], "step_status": list(res.status),
+            "status_counts": {k: int(np.sum(res.status == k)) for k in USL_STATUSES},
+            "alpha_min": float(np.min(res.alpha)), "ise": float(res.ise[0]),
+            "bounds": kw, "method": "sec. 8.4 Steps 1-5 every sample, one CasADi mapaccum"}
+
+
+def _check_usl(u: dict) -> dict | None:
+    if u.get("status") != "done":
+        return None
+    c = u["status_counts"]
+    bad = c["assumption2-failed"] + c["no-feasible-alpha"]
+    detail = (f"USL (sec. 8.4): {c['fast']} steps at alpha = 1, {c['limited']} limited, {bad} "
+              f"with no feasible alpha (fell back to alpha = 0); alpha_min "
+              f"{_g(u['alpha_min'])}, ISE {_g(u['ise'])}")
+    return {"id": "usl_feasible", "status": "pass" if bad == 0 else "warn", "detail": detail}
 
 
 def _check_fractional(fr: dict) -> dict:
@@ -766,8 +814,14 @@ def run(spec: Spec) -> dict:
     analyses["robustness"] = _robustness(spec, model, ctrl)
     checks += _check_robustness(analyses["robustness"])
     if getattr(spec, "fractional", None) is not None:
-        analyses["fractional"] = _fractional(spec, model, ctrl)
+        pair = _fractional_pair(spec, model, ctrl)
+        analyses["fractional"] = _fractional(spec, pair)
         checks.append(_check_fractional(analyses["fractional"]))
+        if spec.constraints:
+            analyses["usl"] = _usl(spec, model, pair)
+            chk = _check_usl(analyses["usl"])
+            if chk is not None:
+                checks.append(chk)
     if spec.mismatch is not None:
         analyses["mismatch"] = {
             **spec.mismatch, "used_by": ["simulation", "offset_free"],
