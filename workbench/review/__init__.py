@@ -179,12 +179,29 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
       lp:           (with [constraints] or [lp]) MPC-LP vertex selections (eq. 7.13):
                     selections, stable, marginal, unstable, max_rho, worst,
                     unconstrained_rho, kind, status, verdict, details
-    checks: [{id, status (pass|warn|fail), detail}] -- nominal_stability,
-            conditioning, naive_vs_exact, with a simulation offset_free and
-            constraints_in_simulation, with [constraints] constrained_stability
-            (pass: every realizable active set is stable; warn: some realizable
-            set is marginal / unstable, or the analysis was skipped / partial)
-            and lp_stability (pass: every vertex selection stable)
+      qp_hessian:   the MPC-QP Hessian the solver sees: size, eig_min, eig_max, cond,
+                    positive_definite (lambda_min > 1e-12 lambda_max), plugin
+      constrained_simulation: (with [constraints]) the constrained MPC-QP and MPC-LP
+                    loops of `workbench compare` (qp / lp: y, u, du, status, iae,
+                    max_violation, ...; t, setpoint, bounds, settings, tracking)
+      softening:    (with [constraints].y, SISO) sec. 7.5.4: single / combinations
+                    verdict counts of the psi -> inf limits, satisfied, worst
+      fractional:   (with [fractional]) controller0 / controller1, alpha grid, exact
+                    spectral_radius per alpha, gains, alpha_max_exact (+ limited_by,
+                    verified), alpha_max_formula (Lemma 8.2; None: no bound)
+      usl:          (with [fractional] and [constraints]) sec. 8.4 loop: alpha, y, u, du
+                    per step, status_counts, alpha_min, ise
+    checks: [{id, status (pass|warn|fail), detail, advice (non-pass only: what to do)}]
+            -- nominal_stability, conditioning, naive_vs_exact, observer_stability,
+            qp_hessian, internal_stability / robust_gain / robust_delay (SISO, exact
+            margins), with a simulation offset_free and constraints_in_simulation,
+            with [constraints] constrained_stability (pass: every realizable active set
+            is stable; warn: some realizable set is marginal / unstable, or the analysis
+            was skipped / partial), constrained_simulation, lp_stability (pass: every
+            vertex selection stable) and softening_sufficient, with [fractional]
+            fractional_stability and (with [constraints]) usl_feasible.
+            ``workbench review --out DIR`` writes DIR/review.json and a self-contained
+            DIR/review.html (workbench.report.review_page).
 
 Realizability is decided in the parameter space
 :data:`workbench.compare.REGION_SPACE` (X in the controllable subspace of
