@@ -343,3 +343,17 @@ def test_tuned_loop_bad_inputs_name_the_argument(pair12, model):
         tuning.tuned_loop(pair12, TABLE41, 10, d_floor=-1.0)
     with pytest.raises(WorkbenchError, match=r"^at\b"):
         tuning.gain_step(10, -1)
+
+
+def test_radius_curve_is_the_same_for_every_executor():
+    """The alpha sweep fans out through workbench.parallel; the curve does not depend on it."""
+    from studies.cases import TABLE_4_1_PROCESS
+    from workbench.design import fractional as fxm
+    from workbench.dualmodel import DualModel as DM
+
+    fr = fxm.fractional(DM.exact(TABLE_4_1_PROCESS, 20), 20, 1)
+    alphas = np.linspace(0.0, 1.0, 6)
+    serial = fxm.radius_curve(fr, alphas)
+    proc = fxm.radius_curve(fr, alphas, executor="process", jobs=2)
+    np.testing.assert_array_equal(serial, proc)
+    assert serial[0] == pytest.approx(abs(0.928 + 0.0973j), abs=1e-3)

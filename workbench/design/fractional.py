@@ -594,11 +594,23 @@ def spectral_radius(fr: FractionalMPC, alpha: float) -> float:
     return closed_loop_poles(fr.model, fr.gain(alpha)).spectral_radius
 
 
-def radius_curve(fr: FractionalMPC, alphas) -> np.ndarray:
-    """Exact spectral radius for each alpha in ``alphas`` (shape of ``alphas``, raveled)."""
+def radius_curve(fr: FractionalMPC, alphas, *, executor: str = "serial", jobs: int | None = None,
+                 scheduler: str | None = None, progress=None) -> np.ndarray:
+    """Exact spectral radius for each alpha in ``alphas`` (shape of ``alphas``, raveled).
+
+    The points are tasks of :func:`workbench.parallel.map_tasks` (``executor``,
+    ``jobs``, ``scheduler``, ``progress`` as there); the result does not depend on
+    the executor.
+    """
+    from functools import partial
+
+    from workbench.parallel import map_tasks
+
     fr = _check_fr(fr)
     a = _matrix(alphas, "alphas", ndim_max=1).ravel()
-    return np.array([spectral_radius(fr, float(v)) for v in a])
+    return np.array(map_tasks(partial(spectral_radius, fr), [float(v) for v in a],
+                              executor=executor, jobs=jobs, scheduler=scheduler,
+                              progress=progress))
 
 
 @dataclass(frozen=True)
