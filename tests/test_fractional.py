@@ -348,12 +348,10 @@ def test_tuned_loop_bad_inputs_name_the_argument(pair12, model):
 def test_radius_curve_is_the_same_for_every_executor():
     """The alpha sweep fans out through workbench.parallel; the curve does not depend on it."""
     from studies.cases import TABLE_4_1_PROCESS
-    from workbench.design import fractional as fxm
-    from workbench.dualmodel import DualModel as DM
 
-    fr = fxm.fractional(DM.exact(TABLE_4_1_PROCESS, 20), 20, 1)
+    fr = fx.fractional(DualModel.exact(TABLE_4_1_PROCESS, 20), 20, 1)
     alphas = np.linspace(0.0, 1.0, 6)
-    serial = fxm.radius_curve(fr, alphas)
-    proc = fxm.radius_curve(fr, alphas, executor="process", jobs=2)
+    serial = fx.radius_curve(fr, alphas)
+    proc = fx.radius_curve(fr, alphas, executor="process", jobs=2)
     np.testing.assert_array_equal(serial, proc)
     assert serial[0] == pytest.approx(abs(0.928 + 0.0973j), abs=1e-3)
