@@ -664,23 +664,41 @@ def _violation_cx(claim_id: str, doc: Mapping[str, Any], p: Mapping[str, Any],
     }
 
 
-def _unit_thm6_2(kind: str, index: int, rng: np.random.Generator) -> dict[str, Any]:
+def _sweep_designs(kind: str, index: int, rng: np.random.Generator, design, inspect
+                   ) -> dict[str, Any]:
+    """The unit skeleton of thm6.2 / cor6.1 / cor6.2: every design of one system.
+
+    ``design(case, P, M, lam, obs, rng)`` builds a design record; for a design with
+    probes, ``inspect(d, found)`` looks at them and fills ``found`` (``violation``,
+    ``printed``: the first counterexample of each kind).  DMC observers are skipped
+    on plants that are not stable, and a random system stops at its first design
+    with probes (one stable design per random system).
+    """
     case = _case(kind, index, rng)
-    rows, cx = [], None
+    rows, found = [], {"violation": None, "printed": None}
     for P, M, lam, obs in case.designs:
         if obs == "dmc" and case.category != "stable":
             continue
-        d = _thm6_2_design(case, P, M, lam, obs, rng)
+        d = design(case, P, M, lam, obs, rng)
         if "probes" in d:
-            _recheck_bound(d, lambda lp: _rb_unstructured(lp.A, FINE_GRID)[0])
-            for p in d["probes"]:
-                if not p["stable_below"] and cx is None:
-                    cx = _violation_cx("thm6.2", d, p, "||Delta A_c||_2")
+            inspect(d, found)
             d["probes"] = [_public(p) for p in d["probes"]]
         rows.append(_public(d))
         if kind == "random" and "probes" in d:
-            break   # one stable design per random system
-    return {"system": case.name, "category": case.category, "designs": rows, "violation": cx}
+            break
+    return {"system": case.name, "category": case.category, "designs": rows, **found}
+
+
+def _unit_thm6_2(kind: str, index: int, rng: np.random.Generator) -> dict[str, Any]:
+    def inspect(d, found):
+        _recheck_bound(d, lambda lp: _rb_unstructured(lp.A, FINE_GRID)[0])
+        for p in d["probes"]:
+            if not p["stable_below"] and found["violation"] is None:
+                found["violation"] = _violation_cx("thm6.2", d, p, "||Delta A_c||_2")
+
+    out = _sweep_designs(kind, index, rng, _thm6_2_design, inspect)
+    del out["printed"]
+    return out
 
 
 def _designs(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
@@ -1173,39 +1191,29 @@ def _printed_cx_61(doc: Mapping[str, Any], p: Mapping[str, Any]) -> dict[str, An
 
 
 def _unit_cor6_1(kind: str, index: int, rng: np.random.Generator) -> dict[str, Any]:
-    case = _case(kind, index, rng)
-    rows, viol, printed = [], None, None
-    for P, M, lam, obs in case.designs:
-        if obs == "dmc" and case.category != "stable":
-            continue
-        d = _cor6_1_design(case, P, M, lam, obs, rng)
-        if "probes" in d:
-            for p in d["probes"]:
-                if not p["stable_below"]:
-                    fam = _family(d["_lp"], p["_U"], p["_V"])
-                    lp = d["_lp"]
-                    fine = _cor6_1_bounds(lp, FINE_GRID)[p["kind"]][0]
-                    p["bound_fine_grid"] = fine
-                    base = {"general": d["bound"]}.get(p["kind"], d["bounds"][p["kind"]]["min"])
-                    if fine < base and max(_rho(fam, f * fine) for f in BELOW) < _STRICT:
-                        p["stable_below"] = True
-                        p["grid_artefact"] = True
-                    elif viol is None:
-                        cxd = dict(d, bound=base)
-                        viol = _violation_cx("cor6.1", cxd, p, p["kind"])
-                if p["printed_violated"] and printed is None:
-                    printed = _printed_cx_61(d, p)
-            for dl in d["delay"]:
-                if dl["in_scope"] and not dl["stable"] and viol is None:
-                    viol = {"claim": "cor6.1", "kind": "delay", **{k: d[k] for k in (
-                        "system", "model", "P", "M", "lam", "observer")}, **dl,
-                        "bound": d["bounds"]["delay"]["min"]}
-            d["probes"] = [_public(p) for p in d["probes"]]
-        rows.append(_public(d))
-        if kind == "random" and "probes" in d:
-            break
-    return {"system": case.name, "category": case.category, "designs": rows, "violation": viol,
-            "printed": printed}
+    def inspect(d, found):
+        lp = d["_lp"]
+        for p in d["probes"]:
+            if not p["stable_below"]:
+                fam = _family(lp, p["_U"], p["_V"])
+                fine = _cor6_1_bounds(lp, FINE_GRID)[p["kind"]][0]
+                p["bound_fine_grid"] = fine
+                base = {"general": d["bound"]}.get(p["kind"], d["bounds"][p["kind"]]["min"])
+                if fine < base and max(_rho(fam, f * fine) for f in BELOW) < _STRICT:
+                    p["stable_below"] = True
+                    p["grid_artefact"] = True
+                elif found["violation"] is None:
+                    found["violation"] = _violation_cx("cor6.1", dict(d, bound=base), p,
+                                                       p["kind"])
+            if p["printed_violated"] and found["printed"] is None:
+                found["printed"] = _printed_cx_61(d, p)
+        for dl in d["delay"]:
+            if dl["in_scope"] and not dl["stable"] and found["violation"] is None:
+                found["violation"] = {"claim": "cor6.1", "kind": "delay", **{k: d[k] for k in (
+                    "system", "model", "P", "M", "lam", "observer")}, **dl,
+                    "bound": d["bounds"]["delay"]["min"]}
+
+    return _sweep_designs(kind, index, rng, _cor6_1_design, inspect)
 
 
 @split_claim(
@@ -1453,50 +1461,41 @@ def _cor6_2_design(case: _Case, P: int, M: int, lam: float, observer: str,
 
 
 def _unit_cor6_2(kind: str, index: int, rng: np.random.Generator) -> dict[str, Any]:
-    case = _case(kind, index, rng)
-    rows, viol, printed = [], None, None
-    for P, M, lam, obs in case.designs:
-        if obs == "dmc" and case.category != "stable":
-            continue
-        d = _cor6_2_design(case, P, M, lam, obs, rng)
-        if "probes" in d:
-            lp = d["_lp"]
-            for p in d["probes"]:
-                st = d["structures"][p["structure"]]
-                if not p["stable_below"]:
-                    fine = _cor6_2_bounds(lp, _structures(lp)[p["structure"]],
-                                          FINE_GRID)["corrected"][0]
-                    p["bound_fine_grid"] = fine
-                    fam = _family(lp, p["_U"], p["_V"])
-                    if fine < st["corrected"]["min"] and max(
-                            _rho(fam, f * fine) for f in BELOW) < _STRICT:
-                        p["stable_below"] = True
-                        p["grid_artefact"] = True
-                    elif viol is None:
-                        viol = _violation_cx("cor6.2", dict(d, bound=st["corrected"]["min"]),
-                                             p, f"mu ({p['structure']})")
-                if p["printed_violated"] and printed is None:
-                    size, rho_p = _past_crossing(_family(lp, p["_U"], p["_V"]), p["crossing"],
-                                                 p["printed_bound"])
-                    printed = {
-                        "claim": "cor6.2", "kind": "printed form mu < 1/||Pi B M||",
-                        **{k: d[k] for k in ("system", "source", "category", "plant", "model",
-                                             "P", "M", "lam", "observer", "nominal_rho")},
-                        "structure": p["structure"], "direction": p["direction"],
-                        "U": p["_U"], "V": p["_V"], "size": size, "bound": p["printed_bound"],
-                        "bound_corrected": st["corrected"]["min"],
-                        "rho": rho_p,
-                        "note": "Delta A_c = size * U V = B E with |E| = size * Pi and size < "
-                                "1 / max_w ||Pi B M(w)||",
-                        "rerun": "from workbench.analysis.claims_ch6 import recheck_cor6_2; "
-                                 "recheck_cor6_2(counterexample)",
-                    }
-            d["probes"] = [_public(p) for p in d["probes"]]
-        rows.append(_public(d))
-        if kind == "random" and "probes" in d:
-            break
-    return {"system": case.name, "category": case.category, "designs": rows, "violation": viol,
-            "printed": printed}
+    def inspect(d, found):
+        lp = d["_lp"]
+        for p in d["probes"]:
+            st = d["structures"][p["structure"]]
+            if not p["stable_below"]:
+                fine = _cor6_2_bounds(lp, _structures(lp)[p["structure"]],
+                                      FINE_GRID)["corrected"][0]
+                p["bound_fine_grid"] = fine
+                fam = _family(lp, p["_U"], p["_V"])
+                if fine < st["corrected"]["min"] and max(
+                        _rho(fam, f * fine) for f in BELOW) < _STRICT:
+                    p["stable_below"] = True
+                    p["grid_artefact"] = True
+                elif found["violation"] is None:
+                    found["violation"] = _violation_cx(
+                        "cor6.2", dict(d, bound=st["corrected"]["min"]), p,
+                        f"mu ({p['structure']})")
+            if p["printed_violated"] and found["printed"] is None:
+                size, rho_p = _past_crossing(_family(lp, p["_U"], p["_V"]), p["crossing"],
+                                             p["printed_bound"])
+                found["printed"] = {
+                    "claim": "cor6.2", "kind": "printed form mu < 1/||Pi B M||",
+                    **{k: d[k] for k in ("system", "source", "category", "plant", "model",
+                                         "P", "M", "lam", "observer", "nominal_rho")},
+                    "structure": p["structure"], "direction": p["direction"],
+                    "U": p["_U"], "V": p["_V"], "size": size, "bound": p["printed_bound"],
+                    "bound_corrected": st["corrected"]["min"],
+                    "rho": rho_p,
+                    "note": "Delta A_c = size * U V = B E with |E| = size * Pi and size < "
+                            "1 / max_w ||Pi B M(w)||",
+                    "rerun": "from workbench.analysis.claims_ch6 import recheck_cor6_2; "
+                             "recheck_cor6_2(counterexample)",
+                }
+
+    return _sweep_designs(kind, index, rng, _cor6_2_design, inspect)
 
 
 @split_claim(
