@@ -625,9 +625,7 @@ gain = 0.8
     assert sf["status"] == "done" and sum(sf["combinations"].values()) == 2**8 - 1
 
 
-def test_fractional_table_gives_radius_curve_and_alpha_max(tmp_path):
-    """[fractional] (ch. 8): exact radius along alpha, exact alpha_max and Lemma 8.2's."""
-    text = """\
+TABLE41 = """\
 [plant]
 kind = "dtf"
 num = [0, 0.0014, 0.0054]
@@ -639,7 +637,13 @@ n = 20
 [controller]
 P = 20
 M = 1
+"""
+"""The Table 4.1 process with the slow controller of sec. 8.4 (P = 20, M = 1)."""
 
+
+def test_fractional_table_gives_radius_curve_and_alpha_max(tmp_path):
+    """[fractional] (ch. 8): exact radius along alpha, exact alpha_max and Lemma 8.2's."""
+    text = TABLE41 + """
 [fractional]
 M0 = 1
 M1 = 2
@@ -658,19 +662,7 @@ alphas = 11
 
 def test_fractional_with_constraints_runs_the_usl_algorithm(tmp_path):
     """[fractional] + [constraints]: the USL algorithm of sec. 8.4 in closed loop."""
-    text = """\
-[plant]
-kind = "dtf"
-num = [0, 0.0014, 0.0054]
-den = [1, -1.94, 0.9527]
-
-[model]
-n = 20
-
-[controller]
-P = 20
-M = 1
-
+    text = TABLE41 + """
 [fractional]
 M0 = 1
 M1 = 3
