@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.documents import BASE, table41
 from workbench.errors import WorkbenchError
 from workbench.review import review, review_file
 
@@ -16,20 +17,6 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "PLANT.toml"
 WOODBERRY = ROOT / "examples" / "woodberry.toml"
 
-BASE = """\
-[plant]
-kind = "tf"
-num = [1.0]
-den = [1.0, 1.0]
-Ts = 0.3
-
-[model]
-n = 8
-
-[controller]
-P = 8
-M = 1
-"""
 
 UNSTABLE = """\
 [plant]
@@ -625,19 +612,7 @@ gain = 0.8
     assert sf["status"] == "done" and sum(sf["combinations"].values()) == 2**8 - 1
 
 
-TABLE41 = """\
-[plant]
-kind = "dtf"
-num = [0, 0.0014, 0.0054]
-den = [1, -1.94, 0.9527]
-
-[model]
-n = 20
-
-[controller]
-P = 20
-M = 1
-"""
+TABLE41 = table41(1)
 """The Table 4.1 process with the slow controller of sec. 8.4 (P = 20, M = 1)."""
 
 

@@ -19,6 +19,7 @@ import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
+from tests.documents import BASE, table41
 from workbench.cli import main
 from workbench.errors import WorkbenchError
 from workbench.review.schema import (
@@ -37,34 +38,7 @@ from workbench.review.schema import (
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
 
-BASE = """\
-[plant]
-kind = "tf"
-num = [1.0]
-den = [1.0, 1.0]
-Ts = 0.3
-
-[model]
-n = 8
-
-[controller]
-P = 8
-M = 1
-"""
-
-DTF = """\
-[plant]
-kind = "dtf"
-num = [0, 0.0014, 0.0054]
-den = [1, -1.94, 0.9527]
-
-[model]
-n = 20
-
-[controller]
-P = 20
-M = 2
-"""
+DTF = table41(2)
 
 STEP = """\
 [plant]
