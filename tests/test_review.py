@@ -656,3 +656,29 @@ setpoint = 2.0
     assert np.max(np.abs(u["u"])) <= 5.0 + 1e-6          # the USL keeps |u| <= 5
     assert 0.0 <= u["alpha_min"] < 1.0                   # the fast controller was limited
     assert _checks(res)["usl_feasible"]["status"] == "pass"
+
+
+def test_fractional_eta_runs_dynamic_tuning(tmp_path):
+    """[fractional].eta (sec. 8.5.1): eq. 8.8 on line, the gain change half-way."""
+    text = TABLE41 + """
+[fractional]
+M0 = 1
+M1 = 2
+eta = 0.2
+
+[mismatch]
+gain = 2.0
+
+[simulation]
+steps = 200
+setpoint = 1.0
+"""
+    res = review_file(str(_write(tmp_path, text)))
+    dt = res["analyses"]["dynamic_tuning"]
+    a = np.asarray(dt["alpha"], dtype=float)
+    assert dt["status"] == "done" and a.shape == (200,) and dt["gain_change_at"] == 100
+    assert np.all((a >= 0) & (a <= 1))
+    assert np.mean(a[:100]) > dt["alpha_mean_after_change"]   # the residual lowers alpha
+    assert "dynamic_tuning" in _checks(res)
+    with pytest.raises(WorkbenchError, match=r"\[fractional\]\.window"):
+        review_file(str(_write(tmp_path, TABLE41 + "\n[fractional]\nwindow = 3\n", "w.toml")))

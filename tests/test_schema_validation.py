@@ -621,7 +621,7 @@ def test_step_data_ts_is_consistent():
 def test_fractional_defaults():
     spec = parse(tomllib.loads(add(BASE, "[fractional]")), "f.toml")
     assert spec.fractional == {"M0": 1, "M1": 2, "P0": 8, "P1": 8, "lam0": 0.0, "lam1": 0.0,
-                               "alphas": 21}
+                               "alphas": 21, "eta": None, "window": 1}
 
 
 def test_fractional_defaults_follow_the_controller():
@@ -637,7 +637,18 @@ def test_fractional_defaults_follow_the_controller():
 def test_fractional_explicit_values():
     text = add(BASE, "[fractional]\nM0 = 3\nM1 = 1\nlam0 = 0.1\nlam1 = [0]\nP1 = 6\nalphas = 2")
     f = parse(tomllib.loads(text), "f.toml").fractional
-    assert f == {"M0": 3, "M1": 1, "P0": 8, "P1": 6, "lam0": 0.1, "lam1": [0.0], "alphas": 2}
+    assert f == {"M0": 3, "M1": 1, "P0": 8, "P1": 6, "lam0": 0.1, "lam1": [0.0], "alphas": 2,
+                 "eta": None, "window": 1}
+
+
+@pytest.mark.parametrize("body, field", [
+    ("eta = -0.1", "[fractional].eta"), ("eta = nan", "[fractional].eta"),
+    ("eta = true", "[fractional].eta"), ("eta = 0.2\nwindow = 0", "[fractional].window"),
+    ("window = 2", "[fractional].window"),
+])
+def test_fractional_eta_and_window_are_validated(body, field):
+    with pytest.raises(WorkbenchError, match=re.escape(field)):
+        parse(tomllib.loads(add(BASE, "[fractional]\n" + body)), "f.toml")
 
 
 # --------------------------------------------------------------------------- fuzz: grammar

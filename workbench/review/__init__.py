@@ -128,9 +128,11 @@ controller 1 ``(P1, M1, lam1)``, both on the model of ``[model]`` with
 ``1 <= M1 <= P1``, ``M1 != M0``), ``lam0`` / ``lam1`` (weights >= 0, a number or
 one per move; default ``[controller].lam``), ``P1`` (default ``[controller].P``;
 a per-prediction ``gamma_y`` list needs ``P1 = P``), ``alphas`` (grid points on
-``[0, 1]``, an integer 2 .. 1001, default 21).  Parsed into ``Spec.fractional``
-(a dict with ``M0``, ``M1``, ``P0``, ``P1``, ``lam0``, ``lam1``, ``alphas``) and
-reported under ``analyses.fractional``.
+``[0, 1]``, an integer 2 .. 1001, default 21), ``eta`` (optional, >= 0: dynamic
+tuning by eq. 8.8, reported under ``analyses.dynamic_tuning``) and ``window``
+(samples of the residual mean, default 1; only with ``eta``).  Parsed into
+``Spec.fractional`` (a dict with ``M0``, ``M1``, ``P0``, ``P1``, ``lam0``, ``lam1``,
+``alphas``, ``eta``, ``window``) and reported under ``analyses.fractional``.
 
 Validation: every number must be finite (TOML's ``nan`` / ``inf`` only as
 constraint bounds), booleans are never numbers, integers are accepted where a
@@ -191,6 +193,9 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
                     verified), alpha_max_formula (Lemma 8.2; None: no bound)
       usl:          (with [fractional] and [constraints]) sec. 8.4 loop: alpha, y, u, du
                     per step, status_counts, alpha_min, ise
+      dynamic_tuning: (with [fractional].eta) sec. 8.5.1: the eq. 8.8 loop with the
+                    plant gain x (1 + [mismatch].gain) from half-way: alpha, y per
+                    step, alpha_mean_after_change, ise (tuned, alpha = 0, alpha = 1)
     checks: [{id, status (pass|warn|fail), detail, advice (non-pass only: what to do)}]
             -- nominal_stability, conditioning, naive_vs_exact, observer_stability,
             qp_hessian, internal_stability / robust_gain / robust_delay (SISO, exact
@@ -199,7 +204,8 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
             is stable; warn: some realizable set is marginal / unstable, or the analysis
             was skipped / partial), constrained_simulation, lp_stability (pass: every
             vertex selection stable) and softening_sufficient, with [fractional]
-            fractional_stability and (with [constraints]) usl_feasible.
+            fractional_stability, (with eta) dynamic_tuning and (with [constraints])
+            usl_feasible.
             ``workbench review --out DIR`` writes DIR/review.json and a self-contained
             DIR/review.html (workbench.report.review_page).
 

@@ -84,6 +84,10 @@ ADVICE = {
                             "use a constraint window that skips them (sec. 7.5.1)",
     "usl_feasible": "Assumption 2 fails on those steps (even the slow controller violates a "
                     "bound): relax the bounds or choose a slower bounding controller",
+    "dynamic_tuning": "the tuned loop has not settled by the end of the run: lengthen "
+                      "[simulation].steps to tell slow from unstable; if it diverges, choose "
+                      "bounding controllers that are both stable under the mismatch "
+                      "(see analyses.fractional)",
     "fractional_stability": "keep alpha below the exact alpha_max, or pick bounding controllers "
                             "that are both stable",
 }
@@ -670,6 +674,54 @@ def _check_usl(u: dict) -> dict | None:
     return {"id": "usl_feasible", "status": "pass" if bad == 0 else "warn", "detail": detail}
 
 
+def _dynamic_tuning(spec: Spec, model: DualModel, fr) -> dict:
+    """Sec. 8.5.1: the alpha-controller tuned on line by eq. 8.8 (``[fractional].eta``).
+
+    The true plant of ``[plant]`` has its nominal gain for the first half of the run
+    and ``1 + [mismatch].gain`` times it from then on (the thesis's experiment: a gain
+    change part-way); the tuned loop is run beside the two fixed bounding controllers
+    (alpha = 0, 1), each as one CasADi loop (:func:`workbench.design.tuning.tuned_loop`).
+    """
+    from workbench.design import tuning
+
+    if spec.kind == "step" or any(model.d):
+        return {"status": "skipped", "reason": "dynamic tuning needs a transfer-function plant "
+                "and a model whose states start at Ym(k|k) (d = 0)"}
+    f = spec.fractional
+    sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
+    mm = spec.mismatch or {"gain": 0.0, "delay": 0}
+    steps, at = sim["steps"], sim["steps"] // 2
+    gain = tuning.gain_step(steps, at, 1.0, 1.0 + mm["gain"])
+
+    def run_(alpha):
+        return lib_call(spec.source, "fractional", ("eta", "window"), tuning.tuned_loop, fr,
+                        spec.plant, steps, eta=f["eta"], setpoint=sim["setpoint"], gain=gain,
+                        window=f["window"], alpha=alpha, disturbance=sim["disturbance"])
+
+    with np.errstate(all="ignore"):
+        tuned, slow, fast = run_(None), run_(0.0), run_(1.0)
+    err = tuned.ysp - tuned.y
+    return {"status": "done", "eta": f["eta"], "window": f["window"], "gain_change_at": at,
+            "gain_after": 1.0 + mm["gain"], "alpha": tuned.alpha, "y": tuned.y,
+            "alpha_mean_after_change": float(np.mean(tuned.alpha[at:])),
+            "ise": {"tuned": tuned.ise, "alpha0": slow.ise, "alpha1": fast.ise},
+            "final_error": float(np.abs(err[-1])) if np.all(np.isfinite(err)) else float("inf"),
+            "method": "eq. 8.8 on the model residual, DMC bias feedback, one CasADi loop"}
+
+
+def _check_dynamic_tuning(dt: dict, spec: Spec) -> dict | None:
+    if dt.get("status") != "done":
+        return None
+    sim = spec.simulation or {"setpoint": 1.0}
+    scale = max(float(np.max(np.abs(np.atleast_1d(sim["setpoint"])))), 1.0)
+    detail = (f"eq. 8.8 (eta = {_g(dt['eta'])}): mean alpha {_g(dt['alpha_mean_after_change'])} "
+              f"after the gain change to x{_g(dt['gain_after'])} at k = {dt['gain_change_at']}; "
+              f"ISE tuned {_g(dt['ise']['tuned'])}, alpha = 0 {_g(dt['ise']['alpha0'])}, "
+              f"alpha = 1 {_g(dt['ise']['alpha1'])}; final error {_g(dt['final_error'])}")
+    ok = dt["final_error"] <= OFFSET_RTOL * scale
+    return {"id": "dynamic_tuning", "status": "pass" if ok else "warn", "detail": detail}
+
+
 def _check_fractional(fr: dict) -> dict:
     rho = np.asarray(fr["spectral_radius"], dtype=float)
     worst = int(np.argmax(rho))
@@ -817,6 +869,11 @@ def run(spec: Spec) -> dict:
         pair = _fractional_pair(spec, model, ctrl)
         analyses["fractional"] = _fractional(spec, pair)
         checks.append(_check_fractional(analyses["fractional"]))
+        if spec.fractional.get("eta") is not None:
+            analyses["dynamic_tuning"] = _dynamic_tuning(spec, model, pair)
+            chk = _check_dynamic_tuning(analyses["dynamic_tuning"], spec)
+            if chk is not None:
+                checks.append(chk)
         if spec.constraints:
             analyses["usl"] = _usl(spec, model, pair)
             chk = _check_usl(analyses["usl"])

@@ -1211,7 +1211,7 @@ def _parse_fractional(rd: _Reader, t: _Table, ctrl: dict) -> dict:
     Controller 0 has ``([controller].P, M0, lam0)``, controller 1 ``(P1, M1, lam1)``;
     ``alphas`` grid points on ``[0, 1]``.  SISO only (checked by :func:`parse`).
     """
-    t.allow(("M0", "M1", "lam0", "lam1", "P1", "alphas"))
+    t.allow(("M0", "M1", "lam0", "lam1", "P1", "alphas", "eta", "window"))
     P0, M, lam = ctrl["P"], ctrl["M"], ctrl["lam"]
     P1 = rd.size(t.where("P1"), t.get("P1", P0), 1,
                  "the prediction horizon of the second controller, an integer >= 1")
@@ -1246,4 +1246,16 @@ def _parse_fractional(rd: _Reader, t: _Table, ctrl: dict) -> dict:
     lo, hi = ALPHAS
     out["alphas"] = rd.integer(t.where("alphas"), t.get("alphas", 21), lo,
                                f"a number of grid points between {lo} and {hi}", hi=hi)
+    out["eta"] = None
+    if t.has("eta"):
+        out["eta"] = rd.number(t.where("eta"), t.get("eta"), lo=0.0,
+                               what="the sensitivity eta of eq. 8.8, a finite number >= 0")
+        if out["eta"] > MAX_MAGNITUDE:
+            raise rd.error(t.where("eta"), f"expected eta <= {MAX_MAGNITUDE:g}, got "
+                                           f"{show(out['eta'])}")
+    out["window"] = rd.integer(t.where("window"), t.get("window", 1), 1,
+                               f"a residual window between 1 and {MAX_SIZE} samples",
+                               hi=MAX_SIZE)
+    if t.has("window") and out["eta"] is None:
+        raise rd.error(t.where("window"), "only used with eta (dynamic tuning, eq. 8.8)")
     return out
