@@ -31,8 +31,9 @@ import numpy as np
 
 from workbench.errors import WorkbenchError
 from workbench.plants import DiscreteTF, Plant, as_plant
+from workbench.roots import KNOWN_ROOT_RTOL, polynomial_roots
 
-__all__ = ["DualModel", "r_from_A2", "A2_from_poles"]
+__all__ = ["DualModel", "r_from_A2", "A2_from_poles", "last_row_roots", "SLOW_ROOTS_RTOL"]
 
 Form = str  # "incremental" (eq. 2.13) | "absolute" (eq. 2.16)
 
@@ -122,6 +123,10 @@ class DualModel:
         Sampling interval (time units).
     Gamma : ndarray or None, shape (nx, nd)
         Measured-disturbance input matrix (ch. 5), when present.
+    slow_roots : tuple of (ndarray or None)
+        Per output: the exact roots of ``A2`` when the builder knew them (the
+        plant's ``e^(p Ts)``, the ``1`` of an integrator, ...), or ``None``.
+        :meth:`open_loop_poles` uses them while they still reproduce ``r``.
     """
 
     Phi: np.ndarray
@@ -135,6 +140,7 @@ class DualModel:
     S_ss: np.ndarray | None = None
     Ts: float | None = None
     Gamma: np.ndarray | None = None
+    slow_roots: tuple = field(default=(), repr=False)
     _blocks: tuple[slice, ...] = field(default=(), repr=False)
 
     # ------------------------------------------------------------------ shape
@@ -212,8 +218,12 @@ class DualModel:
     def open_loop_poles(self) -> np.ndarray:
         """Eigenvalues of Phi from its structure, without numerical eigensolving.
 
-        Per output block: ``0`` with multiplicity ``n + 1 - nr`` and the roots
-        of ``z^nr - r_1 z^(nr-1) - .. - r_nr``; ``1`` for a steady-state state.
+        Per output block: ``0`` with multiplicity ``n + 1 - nr`` (the shift block),
+        the roots of ``z^nr - r_1 z^(nr-1) - .. - r_nr`` and ``1`` for a
+        steady-state state.  The roots of the last row are taken exactly where the
+        structure is known (:func:`last_row_roots`): the ``1`` of the increment
+        ``Delta`` (eq. 2.13) and the builder's exact slow poles; anything else is
+        computed with repeated roots as cluster means.
         """
         poles: list[np.ndarray] = []
         for j in range(self.ny):
@@ -221,7 +231,8 @@ class DualModel:
             nr = r.size
             poles.append(np.zeros(self.n[j] + 1 - nr, dtype=complex))
             if nr:
-                poles.append(np.roots(np.concatenate([[1.0], -r])).astype(complex))
+                known = self.slow_roots[j] if j < len(self.slow_roots) else None
+                poles.append(last_row_roots(r, self.form, known))
             if self.steady_state:
                 poles.append(np.ones(1, dtype=complex))
         return np.concatenate(poles)
@@ -239,6 +250,7 @@ class DualModel:
         steady_state: bool = False,
         S_ss=None,
         Ts: float | None = None,
+        slow_poles=None,
     ) -> DualModel:
         """General builder from step coefficients (eqs. 2.13-2.16).
 
@@ -263,6 +275,10 @@ class DualModel:
             Steady-state gains for ``steady_state``; default ``S[-1]``.
         Ts : float, optional
             Sampling interval, kept for time axes.
+        slow_poles : sequence, optional
+            The exact roots of ``A2`` behind ``r`` (per output for MIMO; ``None``
+            entries where unknown), kept so that :meth:`open_loop_poles` takes them
+            exactly.  They must reproduce ``r`` (else a WorkbenchError).
         """
         S = _as_step_array(S)
         N, ny, nu = S.shape
@@ -316,23 +332,26 @@ class DualModel:
                 theta[start + m, :] = S_ss[j]
             H[j, start] = 1.0
             start += sizes[j]
+        roots = _slow_roots_arg(slow_poles, ny, rs, form)
         return cls(
             Phi=Phi, theta=theta, H=H, form=form, n=tuple(ns), r=tuple(rs), d=tuple(ds),
             steady_state=steady_state,
             S_ss=None if not steady_state else np.array(S_ss, dtype=float),
-            Ts=Ts, _blocks=tuple(blocks),
+            Ts=Ts, slow_roots=roots, _blocks=tuple(blocks),
         )
 
     @classmethod
     def dmc(cls, S, n, **kw) -> DualModel:
         """Full step-response (DMC) model, sec. 2.4.1: ``A2 = 1``, ``r_1 = 1``."""
         form = kw.get("form", "incremental")
+        kw.setdefault("slow_poles", [])
         return cls.from_step(S, n, r_from_A2([1.0], form), **kw)
 
     @classmethod
     def integrating(cls, S, n, **kw) -> DualModel:
         """Integrating process, sec. 2.4.5: ``A2 = 1 - q^-1`` (``r = [2, -1]``)."""
         form = kw.get("form", "incremental")
+        kw.setdefault("slow_poles", [1.0])
         return cls.from_step(S, n, r_from_A2([1.0, -1.0], form), **kw)
 
     @classmethod
@@ -344,6 +363,7 @@ class DualModel:
         if not np.isfinite(p) or abs(p) <= 1:
             raise WorkbenchError(f"p: expected an unstable real pole |p| > 1, got {p!r}")
         form = kw.get("form", "incremental")
+        kw.setdefault("slow_poles", [float(p)])
         return cls.from_step(S, n, r_from_A2([1.0, -p], form), **kw)
 
     @classmethod
@@ -354,6 +374,7 @@ class DualModel:
         """
         form = kw.get("form", "incremental")
         A2 = [1.0, -2.0 * sigma, sigma**2 + omega**2]
+        kw.setdefault("slow_poles", [complex(sigma, omega), complex(sigma, -omega)])
         return cls.from_step(S, n, r_from_A2(A2, form), **kw)
 
     @classmethod
@@ -430,11 +451,14 @@ class DualModel:
             ds = [_int(v, "delay", 0) for v in _per_output(delay, ny, "delay")]
         N = max(ns[j] + ds[j] + 1 for j in range(ny))
         S = _as_step_array(plant.step(N, Ts))
+        slow_poles = None
         if isinstance(slow, str):
             if slow == "exact":
-                A2 = [A2_from_poles(p) for p in plant.discrete_poles(Ts)]
+                slow_poles = plant.discrete_poles(Ts)
+                A2 = [A2_from_poles(p) for p in slow_poles]
             elif slow == "dmc":
                 A2 = [np.ones(1)] * ny
+                slow_poles = [np.zeros(0)] * ny
             else:
                 raise WorkbenchError(
                     f"slow: expected 'exact', 'dmc', a list of poles or {{'A2': [...]}}, "
@@ -450,8 +474,10 @@ class DualModel:
             poles = list(slow)
             if ny > 1 and poles and not np.isscalar(poles[0]):
                 A2 = [A2_from_poles(p) for p in poles]
+                slow_poles = [np.asarray(p, dtype=complex) for p in poles]
             else:
                 A2 = [A2_from_poles(poles)] * ny
+                slow_poles = [np.asarray(poles, dtype=complex)] * ny
         r = [r_from_A2(a, form) for a in A2]
         S_ss = None
         if steady_state:
@@ -460,7 +486,8 @@ class DualModel:
                 raise WorkbenchError("steady_state: the plant has no finite steady-state gain")
         return cls.from_step(
             S, ns, r if ny > 1 else r[0], d=ds, form=form, steady_state=steady_state,
-            S_ss=S_ss, Ts=Ts,
+            S_ss=S_ss, Ts=Ts, slow_poles=slow_poles if ny > 1 or slow_poles is None
+            else slow_poles[0],
         )
 
     @classmethod
@@ -486,6 +513,69 @@ class DualModel:
             if nb > na:
                 raise WorkbenchError(f"plant: block-companion form needs n_a >= n_b ({na} < {nb})")
         return cls.from_plant(plant, max(na, 1), slow="exact", **kw)
+
+
+SLOW_ROOTS_RTOL = 1e-12
+"""Relative inf-norm coefficient error up to which stored exact slow poles are taken
+as the roots of a model's last row (a larger one: ``r`` was changed after building)."""
+
+
+def _last_row_poly(r: np.ndarray) -> np.ndarray:
+    return np.concatenate([[1.0], -np.asarray(r, dtype=float)])
+
+
+def last_row_roots(r, form: Form = "incremental", slow_poles=None) -> np.ndarray:
+    """Roots of ``z^nr - r_1 z^(nr-1) - .. - r_nr`` with the known structure taken exactly.
+
+    ``slow_poles`` (the exact roots of ``A2``) are used when ``prod(z - p)`` (times
+    ``z - 1`` for the incremental form's ``Delta``) reproduces the coefficients to
+    :data:`SLOW_ROOTS_RTOL`.  Otherwise the roots are computed by
+    :func:`workbench.roots.polynomial_roots`, with ``z = 1`` deflated exactly when the
+    form is incremental and the coefficients sum to zero (``Delta`` divides
+    ``A2 Delta``; residual test :data:`workbench.roots.KNOWN_ROOT_RTOL`), and repeated
+    roots as cluster means.
+    """
+    c = _last_row_poly(r)
+    if c.size == 1:
+        return np.zeros(0, dtype=complex)
+    if slow_poles is not None:
+        p = np.asarray(slow_poles, dtype=complex).ravel()
+        full = np.concatenate([p, [1.0]]) if form == "incremental" else p
+        if full.size == c.size - 1:
+            rebuilt = np.poly(full) if full.size else np.ones(1)
+            err = np.max(np.abs(rebuilt - c)) / np.max(np.abs(c))
+            if err <= SLOW_ROOTS_RTOL:
+                return full.astype(complex)
+    known = [1.0] if form == "incremental" and \
+        abs(np.sum(c)) <= KNOWN_ROOT_RTOL * np.sum(np.abs(c)) else []
+    return polynomial_roots(c, known).expanded()
+
+
+def _slow_roots_arg(slow_poles, ny: int, rs: list, form: Form) -> tuple:
+    """Validate ``slow_poles`` of :meth:`DualModel.from_step` against ``r`` (per output)."""
+    if slow_poles is None:
+        return ()
+    if ny > 1 and isinstance(slow_poles, (list, tuple)) and len(slow_poles) == ny and \
+            all(p is None or not np.isscalar(p) for p in slow_poles):
+        per = list(slow_poles)
+    else:
+        per = [slow_poles] * ny
+    out = []
+    for j, p in enumerate(per):
+        if p is None:
+            out.append(None)
+            continue
+        arr = np.asarray(p, dtype=complex).ravel()
+        if not np.all(np.isfinite(arr)):
+            raise WorkbenchError(f"slow_poles[{j}]: poles must be finite")
+        got = last_row_roots(rs[j], form, arr)
+        full = np.concatenate([arr, [1.0]]) if form == "incremental" else arr
+        if got.size != full.size or not np.array_equal(got, full.astype(complex)):
+            raise WorkbenchError(
+                f"slow_poles[{j}]: the poles do not reproduce r[{j}] (A2 = prod(1 - p q^-1) "
+                f"must give the last-row coefficients to {SLOW_ROOTS_RTOL:g})")
+        out.append(arr)
+    return tuple(out)
 
 
 def _int(v, name: str, lo: int) -> int:

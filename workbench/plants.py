@@ -28,6 +28,7 @@ import scipy.linalg
 import scipy.signal
 
 from workbench.errors import WorkbenchError
+from workbench.roots import polynomial_roots
 
 __all__ = [
     "Plant",
@@ -215,8 +216,10 @@ class ContinuousTF(Plant):
         return np.float64(self.num[-1] / self.den[-1])
 
     def discrete_poles(self, Ts: float | None = None) -> list[np.ndarray]:
+        """``e^(p Ts)`` of the roots ``p`` of ``den``: ``s = 0`` exact, repeated poles as
+        cluster means (:func:`workbench.roots.polynomial_roots`)."""
         Ts = self._resolve_Ts(Ts)
-        return [np.exp(np.roots(self.den) * Ts)]
+        return [np.exp(polynomial_roots(self.den).expanded() * Ts)]
 
 
 @dataclass(eq=False)
@@ -273,7 +276,10 @@ class DiscreteTF(Plant):
         return np.float64(self.num.sum() / s)
 
     def discrete_poles(self, Ts: float | None = None) -> list[np.ndarray]:
-        return [np.roots(self.den) if self.den.size > 1 else np.zeros(0)]
+        """Roots of ``z^na + a1 z^(na-1) + ..``; repeated poles as cluster means."""
+        if self.den.size <= 1:
+            return [np.zeros(0)]
+        return [polynomial_roots(self.den).expanded()]
 
 
 @dataclass(eq=False)
@@ -372,18 +378,40 @@ class MIMOPlant(Plant):
         Ts = self._resolve_Ts(Ts)
         out = []
         for r in self.channels:
-            poles = np.concatenate([g.discrete_poles(Ts)[0] for g in r])
-            out.append(_merge_repeated(poles))
+            out.append(_merge_repeated([g.discrete_poles(Ts)[0] for g in r]))
         return out
 
 
-def _merge_repeated(poles: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
-    """Drop poles repeated across channels of one output row (a common denominator)."""
+def _merge_repeated(channels: Sequence[np.ndarray], rtol: float = 1e-12) -> np.ndarray:
+    """Poles of a common denominator of one output row (the least common multiple).
+
+    A pole shared by several channels (within relative ``rtol``) is kept with its
+    largest multiplicity in any one channel, so a repeated pole of one channel
+    stays repeated.
+    """
     kept: list[complex] = []
-    for p in poles:
-        if not any(abs(p - q) <= rtol * max(1.0, abs(q)) for q in kept):
-            kept.append(p)
-    return np.array(kept)
+    mult: list[int] = []
+    for poles in channels:
+        here: list[complex] = []
+        count: list[int] = []
+        for p in np.asarray(poles, dtype=complex).ravel():
+            for k, q in enumerate(here):
+                if abs(p - q) <= rtol * max(1.0, abs(q)):
+                    count[k] += 1
+                    break
+            else:
+                here.append(p)
+                count.append(1)
+        for p, m in zip(here, count, strict=True):
+            for k, q in enumerate(kept):
+                if abs(p - q) <= rtol * max(1.0, abs(q)):
+                    mult[k] = max(mult[k], m)
+                    break
+            else:
+                kept.append(p)
+                mult.append(m)
+    out = np.repeat(np.array(kept, dtype=complex), mult) if kept else np.zeros(0, dtype=complex)
+    return out if np.any(out.imag) else out.real
 
 
 def tf(num: Sequence[float], den: Sequence[float], delay: float = 0.0,

@@ -1,0 +1,245 @@
+"""Polynomial roots with known factors kept exact and repeated roots taken as clusters.
+
+``numpy.roots`` solves the companion eigenproblem: backward stable, but an
+``m``-fold root is perturbed by about ``eps^(1/m)`` (a double root at 1 comes out
+``1 +- 1.5e-8``, a triple one ``6e-6`` off).  Two facts give the exact answer
+back wherever the structure is known (issue 12, item 1):
+
+* **Known factors stay factors.**  The increment ``Delta = 1 - q^-1`` of the
+  incremental dual model (eq. 2.13) contributes the root ``z = 1``; a plant
+  pole ``s = 0`` contributes ``e^(0 Ts) = 1``; trailing zero coefficients are
+  roots at 0 (shift blocks).  These are deflated by synthetic division and
+  returned as they are.
+* **The mean of a cluster is far more accurate than its members.**  The sum of
+  the ``m`` roots of a cluster is a smooth function of the coefficients (a
+  trace of the invariant subspace), so its mean is accurate to ``~eps``.  A
+  group of computed roots is merged into its mean with multiplicity ``m`` when
+  the polynomial rebuilt from the merged roots still reproduces the
+  coefficients to :data:`ROOT_BACKWARD_RTOL` (relative, infinity norm): the
+  merged roots are then as valid a backward-stable answer as the scattered
+  ones, and no double-precision computation can tell them apart.  Genuinely
+  distinct close roots fail that test (``-1`` and ``-1.0001`` change the
+  coefficients by ``2.5e-9``) and stay distinct.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.errors import WorkbenchError
+
+__all__ = ["Roots", "polynomial_roots", "ROOT_BACKWARD_RTOL", "CLUSTER_MAX_RTOL",
+           "KNOWN_ROOT_RTOL"]
+
+_EPS = float(np.finfo(float).eps)
+
+ROOT_BACKWARD_RTOL = 1e-13
+"""Relative (inf-norm) coefficient error up to which merged roots are accepted.
+
+About ``450 eps``: far above the rounding of ``numpy.poly`` on the low degrees
+of dual models, far below the coefficient change of merging two roots that
+differ in the 5th digit."""
+
+CLUSTER_MAX_RTOL = 1e-2
+"""Largest relative distance ``|z_i - z_j| / max(1, |z|)`` at which two computed
+roots are *candidates* for one cluster (``eps^(1/8)``: an 8-fold root).  A
+candidate merge is accepted only by :data:`ROOT_BACKWARD_RTOL`."""
+
+KNOWN_ROOT_RTOL = 1e-9
+"""Relative residual ``|p(z0)| / sum|c_i||z0|^i`` up to which a root declared known
+is accepted; a larger residual is an error (the declared structure is false)."""
+
+
+@dataclass(frozen=True)
+class Roots:
+    """Distinct roots of a polynomial with their multiplicities.
+
+    Attributes
+    ----------
+    values : ndarray of complex
+        Distinct roots (cluster means for computed repeated roots).
+    multiplicity : ndarray of int
+        Algebraic multiplicity of each value.
+    known : ndarray of bool
+        ``True`` where the value was declared known (deflated exactly, not computed).
+    backward_error : float
+        Relative inf-norm error of the coefficients rebuilt from :meth:`expanded`.
+    tol : float
+        :data:`ROOT_BACKWARD_RTOL` used for the merges.
+    """
+
+    values: np.ndarray
+    multiplicity: np.ndarray
+    known: np.ndarray
+    backward_error: float
+    tol: float = ROOT_BACKWARD_RTOL
+
+    def expanded(self) -> np.ndarray:
+        """All roots, each repeated by its multiplicity."""
+        if not self.values.size:
+            return np.zeros(0, dtype=complex)
+        return np.repeat(self.values, self.multiplicity).astype(complex)
+
+
+def _backward(roots: np.ndarray, c: np.ndarray) -> float:
+    """Relative inf-norm coefficient error of ``c[0] * poly(roots)`` against ``c``."""
+    rebuilt = c[0] * (np.poly(roots) if roots.size else np.ones(1))
+    if np.all(np.abs(rebuilt.imag) <= 1e-300) or np.iscomplexobj(c):
+        diff = rebuilt - c
+    else:
+        diff = rebuilt.real - c
+    return float(np.max(np.abs(diff)) / max(np.max(np.abs(c)), np.finfo(float).tiny))
+
+
+def _deflate(c: np.ndarray, z0: complex) -> np.ndarray:
+    """Synthetic division of ``c`` (descending powers) by ``(z - z0)``; checks the remainder."""
+    q = np.zeros(c.size - 1, dtype=complex)
+    acc = 0j
+    for i, ci in enumerate(c[:-1]):
+        acc = acc * z0 + ci
+        q[i] = acc
+    rem = acc * z0 + c[-1]
+    scale = float(np.sum(np.abs(c) * np.abs(z0) ** np.arange(c.size - 1, -1, -1)))
+    if abs(rem) > KNOWN_ROOT_RTOL * max(scale, np.finfo(float).tiny):
+        raise WorkbenchError(
+            f"known: z = {z0} is not a root of the polynomial (relative residual "
+            f"{abs(rem) / scale:.3g} > {KNOWN_ROOT_RTOL:g})")
+    if not np.iscomplexobj(c) and np.isreal(z0):
+        return q.real.copy()
+    return q
+
+
+def _components(r: np.ndarray, t: float) -> list[tuple[int, ...]]:
+    """Single-linkage groups of ``r`` at relative distance ``t``."""
+    n = r.size
+    label = list(range(n))
+
+    def find(i: int) -> int:
+        while label[i] != i:
+            label[i] = label[label[i]]
+            i = label[i]
+        return i
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            if abs(r[i] - r[j]) / max(1.0, abs(r[i])) <= t:
+                label[find(i)] = find(j)
+    out: dict[int, list[int]] = {}
+    for i in range(n):
+        out.setdefault(find(i), []).append(i)
+    return [tuple(g) for g in out.values()]
+
+
+def _merge_clusters(r: np.ndarray, c: np.ndarray, rtol: float) -> list[list[complex]]:
+    """Merge computed roots into clusters, each merge checked backward.
+
+    For every candidate radius ``t`` (the pairwise relative distances up to
+    :data:`CLUSTER_MAX_RTOL`, smallest first) each single-linkage group at ``t``
+    is tried whole: it replaces the accepted groups it contains when the roots
+    rebuilt with every group replaced by its mean reproduce ``c`` to ``rtol``.
+    """
+    n = r.size
+    accepted: list[tuple[int, ...]] = [(i,) for i in range(n)]
+    dists = sorted({abs(r[i] - r[j]) / max(1.0, abs(r[i]))
+                    for i in range(n) for j in range(i + 1, n)})
+
+    def values(groups):
+        return np.concatenate([np.full(len(g), np.mean(r[list(g)])) for g in groups])
+
+    for t in dists:
+        if t > CLUSTER_MAX_RTOL:
+            break
+        for comp in _components(r, t):
+            if len(comp) < 2 or comp in accepted:
+                continue
+            inside = set(comp)
+            trial = [g for g in accepted if not set(g) <= inside] + [comp]
+            if sum(len(g) for g in trial) != n:  # comp cuts through an accepted group
+                continue
+            if _backward(_conjugate_clean(values(trial)), c) <= rtol:
+                accepted = trial
+    return [[complex(z) for z in r[list(g)]] for g in accepted]
+
+
+def _conjugate_clean(v: np.ndarray) -> np.ndarray:
+    """Tiny imaginary parts of cluster means of real polynomials set to 0 (a real cluster)."""
+    v = np.asarray(v, dtype=complex).copy()
+    small = np.abs(v.imag) <= 4 * _EPS * np.maximum(1.0, np.abs(v.real))
+    v[small] = v[small].real
+    return v
+
+
+def polynomial_roots(
+    coeffs: Sequence[complex],
+    known: Sequence[complex] = (),
+    *,
+    rtol: float = ROOT_BACKWARD_RTOL,
+) -> Roots:
+    """Roots of ``c_0 z^n + c_1 z^(n-1) + .. + c_n`` with known roots exact and clusters merged.
+
+    Parameters
+    ----------
+    coeffs : sequence of float or complex
+        Coefficients in descending powers (``numpy.roots`` convention), leading one
+        non-zero after trimming leading zeros.
+    known : sequence of complex
+        Roots known from the structure (``1`` of the increment ``Delta``, ``e^(p Ts)``
+        of a known pole, ...), one entry per occurrence; deflated exactly.
+    rtol : float
+        Backward tolerance of a cluster merge (:data:`ROOT_BACKWARD_RTOL`).
+
+    Returns
+    -------
+    Roots
+
+    Raises
+    ------
+    WorkbenchError
+        Non-finite or empty coefficients, or a ``known`` root that is not a root.
+    """
+    c = np.trim_zeros(np.atleast_1d(np.asarray(coeffs)).ravel(), "f")
+    if c.size == 0 or not np.all(np.isfinite(c)):
+        raise WorkbenchError(f"coeffs: expected finite coefficients, not all zero, got {coeffs!r}")
+    if not np.iscomplexobj(c):
+        c = c.astype(float)
+    full = c.copy()
+    # trailing zeros: roots at 0 exactly
+    nz = c.size - np.trim_zeros(c, "b").size
+    c = c[: c.size - nz] if nz else c
+    exact: list[complex] = [0j] * nz
+    for z0 in np.atleast_1d(np.asarray(known, dtype=complex)).ravel():
+        if c.size <= 1:
+            raise WorkbenchError(f"known: more known roots than the degree {full.size - 1}")
+        c = _deflate(c, complex(z0))
+        exact.append(complex(z0))
+    computed = np.roots(c).astype(complex) if c.size > 1 else np.zeros(0, dtype=complex)
+    groups = _merge_clusters(computed, c, rtol) if computed.size > 1 else \
+        [[complex(z)] for z in computed]
+    vals: list[complex] = []
+    mult: list[int] = []
+    kn: list[bool] = []
+
+    def add(z: complex, m: int, is_known: bool) -> None:
+        for k, v in enumerate(vals):
+            if v == z and kn[k] == is_known:
+                mult[k] += m
+                return
+        vals.append(z)
+        mult.append(m)
+        kn.append(is_known)
+
+    for z in exact:
+        add(z, 1, True)
+    for g in groups:
+        add(complex(_conjugate_clean(np.array([np.mean(g)]))[0]), len(g), False)
+    # a computed cluster that coincides with a known root (to the rounding of the mean) stays
+    # a separate entry: only declared structure is called known.
+    values = np.array(vals, dtype=complex)
+    res = Roots(values=values, multiplicity=np.array(mult, dtype=int),
+                known=np.array(kn, dtype=bool), backward_error=0.0, tol=rtol)
+    be = _backward(res.expanded(), full)
+    return Roots(values=res.values, multiplicity=res.multiplicity, known=res.known,
+                 backward_error=be, tol=rtol)
