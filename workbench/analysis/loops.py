@@ -92,6 +92,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg
@@ -101,10 +102,11 @@ from workbench.analysis.poles import (
     DEFAULT_TOL,
     MARGINAL_TOL,
     PoleResult,
+    Stability,
+    classify,
     closed_loop_poles,
     krylov_basis,
     sort_poles,
-    verdict,
 )
 from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.errors import WorkbenchError
@@ -133,11 +135,19 @@ class _LoopPoles:
     poles: np.ndarray
     naive: np.ndarray
     marginal_tol: float
+    A: np.ndarray
+
+    @cached_property
+    def stability(self) -> Stability:
+        """Verdict with its reason: a cluster of poles on the unit circle is one pole at
+        its mean, simple or defective by the rank of ``(A - z I)^k``
+        (:func:`workbench.analysis.poles.classify`)."""
+        return classify(self.poles, self.A, marginal_tol=self.marginal_tol)
 
     @property
     def spectral_radius(self) -> float:
-        """``max |z|`` over :attr:`poles`."""
-        return float(np.max(np.abs(self.poles))) if self.poles.size else 0.0
+        """``max |z|`` over :attr:`poles` (a cluster on the unit circle at its mean)."""
+        return self.stability.spectral_radius if self.poles.size else 0.0
 
     @property
     def spectral_radius_naive(self) -> float:
@@ -153,8 +163,9 @@ class _LoopPoles:
 
     @property
     def verdict(self) -> str:
-        """``stable`` / ``marginal`` / ``unstable`` from :attr:`spectral_radius`."""
-        return verdict(self.spectral_radius, self.marginal_tol)
+        """``stable`` / ``marginal`` / ``unstable`` (:attr:`stability`; a defective pole on
+        the unit circle is ``unstable``)."""
+        return self.stability.verdict
 
 
 @dataclass(frozen=True, eq=False)
@@ -657,8 +668,13 @@ class AffineLoop:
         return float(np.max(np.abs(self.fixed))) if self.fixed.size else 0.0
 
     def verdict(self, g: float) -> str:
-        """``stable`` / ``marginal`` / ``unstable`` at ``g``."""
-        return verdict(self.spectral_radius(g), self.marginal_tol)
+        """``stable`` / ``marginal`` / ``unstable`` at ``g`` (:meth:`stability`)."""
+        return self.stability(g).verdict
+
+    def stability(self, g: float) -> Stability:
+        """Verdict with its reason at ``g``: simple vs defective poles on the unit circle
+        (:func:`workbench.analysis.poles.classify` on :meth:`poles` and :meth:`matrix`)."""
+        return classify(self.poles(g), self.matrix(g), marginal_tol=self.marginal_tol)
 
 
 @dataclass(frozen=True, eq=False)

@@ -25,9 +25,11 @@ full matrix:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
+import scipy.linalg
 
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
@@ -43,13 +45,225 @@ __all__ = [
     "sort_poles",
     "DEFAULT_TOL",
     "MARGINAL_TOL",
+    "JORDAN_RTOL",
+    "CIRCLE_CLUSTER_RTOL",
+    "CirclePole",
+    "Stability",
+    "classify",
+    "eig_condition",
 ]
+
+_EPS = float(np.finfo(float).eps)
 
 DEFAULT_TOL = 1e-10
 """Default relative Krylov tolerance (times ``||A||_2``)."""
 
 MARGINAL_TOL = 1e-8
 """Default half-width of the band around ``|z| = 1`` called marginal."""
+
+
+JORDAN_RTOL = 1e-8
+"""Relative rank tolerance of the Jordan-structure test on the unit circle.
+
+A singular value of ``(A - z0 I)^k`` counts as zero when it is at most
+``JORDAN_RTOL * max(1, ||A - z0 I||_2)^k``.  Rounding leaves ``~eps ||A||^k`` on an
+exact null direction; a genuine gap (two distinct poles or a cluster that is not
+an eigenvalue) leaves far more."""
+
+CIRCLE_CLUSTER_RTOL = 1e-6
+"""Computed poles within this distance of each other and of ``|z| = 1`` form one
+candidate multiple pole (a defective double pole is scattered by
+``~sqrt(eps ||A||)``); a candidate is accepted only by the rank test
+(:data:`JORDAN_RTOL`)."""
+
+_NAMES = {1: "simple", 2: "double", 3: "triple", 4: "quadruple"}
+
+
+@dataclass(frozen=True)
+class CirclePole:
+    """A pole on the unit circle with its multiplicities (a cluster taken at its mean).
+
+    Attributes
+    ----------
+    z : complex
+    algebraic : int
+        Number of poles in the cluster.
+    geometric : int or None
+        ``nx - rank(A - z I)`` (``None``: no matrix, or ``algebraic == 1``).
+    jordan : int or None
+        Size of the largest Jordan block: smallest ``k`` with
+        ``nullity((A - z I)^k) = algebraic``.
+    """
+
+    z: complex
+    algebraic: int
+    geometric: int | None = None
+    jordan: int | None = None
+
+    @property
+    def defective(self) -> bool:
+        """``True`` when the pole has a Jordan block larger than 1 (unbounded modes ``k z^k``)."""
+        return self.jordan is not None and self.jordan > 1
+
+    def describe(self) -> str:
+        """E.g. ``simple pole at z = 1`` or ``defective double pole at z = 1, Jordan block of
+        size 2``."""
+        name = _NAMES.get(self.algebraic, f"{self.algebraic}-fold")
+        where = f"z = {_fmt(self.z)}"
+        if self.algebraic == 1:
+            return f"simple pole at {where}"
+        if self.jordan is None:
+            return f"{name} pole at {where} (Jordan structure not decided: no matrix)"
+        if self.defective:
+            return f"defective {name} pole at {where}, Jordan block of size {self.jordan}"
+        return f"semisimple {name} pole at {where} ({self.geometric} independent eigenvectors)"
+
+    def to_dict(self) -> dict:
+        """JSON-ready fields."""
+        return {"z": self.z, "algebraic": self.algebraic, "geometric": self.geometric,
+                "jordan": self.jordan, "defective": self.defective, "text": self.describe()}
+
+
+@dataclass(frozen=True)
+class Stability:
+    """Verdict of a pole set with its reason (issue 12, item 1).
+
+    ``stable``: every pole strictly inside (``rho < 1 - marginal_tol``);
+    ``marginal``: no pole outside the band and every pole on the circle simple (or
+    semisimple); ``unstable``: a pole outside the band, or a defective pole on the
+    circle (a Jordan block: modes grow like ``k``).
+    """
+
+    verdict: str
+    reason: str
+    spectral_radius: float
+    circle: tuple[CirclePole, ...]
+    marginal_tol: float
+    jordan_rtol: float
+
+    def to_dict(self) -> dict:
+        """JSON-ready fields."""
+        return {"verdict": self.verdict, "reason": self.reason,
+                "spectral_radius": self.spectral_radius,
+                "circle": [c.to_dict() for c in self.circle],
+                "marginal_tol": self.marginal_tol, "jordan_rtol": self.jordan_rtol}
+
+
+def _fmt(z: complex) -> str:
+    z = complex(z)
+    if z.imag == 0:
+        return f"{z.real:.10g}"
+    return f"{z.real:.10g}{z.imag:+.10g}j"
+
+
+def _nullities(A: np.ndarray, z0: complex, kmax: int, rtol: float) -> list[int]:
+    """``nx - rank((A - z0 I)^k)`` for ``k = 1..kmax`` (relative singular-value test)."""
+    N = A.shape[0]
+    B = A.astype(complex) - z0 * np.eye(N)
+    nb = max(1.0, float(np.linalg.norm(B, 2)))
+    P = np.eye(N, dtype=complex)
+    out = []
+    for k in range(1, kmax + 1):
+        P = P @ B
+        sv = np.linalg.svd(P, compute_uv=False)
+        out.append(int(np.sum(sv <= rtol * nb**k)))
+    return out
+
+
+def _circle_clusters(p: np.ndarray, band: float) -> list[list[int]]:
+    """Indices of poles near the circle, grouped by single linkage at CIRCLE_CLUSTER_RTOL."""
+    idx = [i for i in range(p.size) if abs(abs(p[i]) - 1.0) <= band]
+    groups: list[list[int]] = []
+    for i in idx:
+        hit = [g for g in groups if any(abs(p[i] - p[j]) <= CIRCLE_CLUSTER_RTOL for j in g)]
+        merged = [i] + [j for g in hit for j in g]
+        groups = [g for g in groups if g not in hit] + [merged]
+    return groups
+
+
+def classify(
+    poles,
+    A: np.ndarray | None = None,
+    *,
+    marginal_tol: float = MARGINAL_TOL,
+    jordan_rtol: float = JORDAN_RTOL,
+) -> Stability:
+    """Stability verdict of ``poles`` (the eigenvalues of ``A``) with simple vs defective.
+
+    Poles within :data:`CIRCLE_CLUSTER_RTOL` of each other near ``|z| = 1`` are one
+    candidate pole at their mean ``z0`` with algebraic multiplicity ``m``; with the
+    matrix ``A`` the nullities of ``(A - z0 I)^k`` (:data:`JORDAN_RTOL`) decide it:
+    ``nullity((A - z0 I)^m) < m`` means the cluster is not an ``m``-fold eigenvalue
+    (its members are judged one by one), else the geometric multiplicity is
+    ``nullity(A - z0 I)`` and the largest Jordan block the smallest ``k`` with
+    ``nullity((A - z0 I)^k) = m``.  Without ``A`` a multiple pole on the circle is
+    judged ``marginal`` and its reason says that the Jordan structure was not
+    decided (no matrix).
+
+    Parameters
+    ----------
+    poles : array_like of complex
+    A : ndarray, optional
+        The matrix whose eigenvalues the poles are (for the Jordan test).
+    marginal_tol : float
+        Half-width of the band around ``|z| = 1`` called marginal.
+    jordan_rtol : float
+        Relative rank tolerance (:data:`JORDAN_RTOL`).
+    """
+    p = np.asarray(poles, dtype=complex).ravel()
+    if not (marginal_tol >= 0 and jordan_rtol > 0):
+        raise WorkbenchError(f"marginal_tol, jordan_rtol: expected >= 0 and > 0, got "
+                             f"{marginal_tol!r}, {jordan_rtol!r}")
+    if A is not None:
+        A = np.asarray(A)
+        if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] != p.size:
+            raise WorkbenchError(f"A: expected a square matrix of size {p.size}, got shape "
+                                 f"{A.shape}")
+    circle: list[CirclePole] = []
+    values = p.copy()
+    band = max(marginal_tol, CIRCLE_CLUSTER_RTOL)
+    for g in _circle_clusters(p, band):
+        z0 = complex(np.mean(p[g]))
+        if abs(z0.imag) <= 4 * np.finfo(float).eps:
+            z0 = complex(z0.real)
+        m = len(g)
+        if abs(abs(z0) - 1.0) > marginal_tol:
+            continue
+        if m == 1:
+            circle.append(CirclePole(z0, 1))
+            continue
+        if A is None:
+            values[g] = z0
+            circle.append(CirclePole(z0, m))
+            continue
+        nul = _nullities(A, z0, m, jordan_rtol)
+        if nul[-1] < m:  # not an m-fold eigenvalue at z0: the members stand alone
+            for i in g:
+                if abs(abs(p[i]) - 1.0) <= marginal_tol:
+                    circle.append(CirclePole(complex(p[i]), 1))
+            continue
+        values[g] = z0
+        jordan = next(k + 1 for k, v in enumerate(nul) if v >= m)
+        circle.append(CirclePole(z0, m, geometric=nul[0], jordan=jordan))
+    rho = float(np.max(np.abs(values))) if values.size else 0.0
+    tol_txt = f"marginal_tol {marginal_tol:g}"
+    if rho < 1.0 - marginal_tol:
+        return Stability("stable", f"every pole inside the unit circle (rho = {rho:.10g}; "
+                         f"{tol_txt})", rho, (), marginal_tol, jordan_rtol)
+    if rho > 1.0 + marginal_tol:
+        top = values[int(np.argmax(np.abs(values)))]
+        return Stability("unstable", f"pole {_fmt(top)} outside the unit circle (|z| = "
+                         f"{abs(top):.10g} > 1 + {marginal_tol:g})", rho, tuple(circle),
+                         marginal_tol, jordan_rtol)
+    bad = [c for c in circle if c.defective]
+    if bad:
+        return Stability("unstable", "; ".join(c.describe() for c in bad)
+                         + f" (rank test rtol {jordan_rtol:g})", rho, tuple(circle),
+                         marginal_tol, jordan_rtol)
+    text = "; ".join(c.describe() for c in circle)
+    return Stability("marginal", f"{text} ({tol_txt}"
+                     + (f", rank test rtol {jordan_rtol:g})" if A is not None else ")"),
+                     rho, tuple(circle), marginal_tol, jordan_rtol)
 
 
 def sort_poles(p: np.ndarray) -> np.ndarray:
@@ -216,6 +430,15 @@ class PoleResult:
     tol : float
         Krylov tolerance used.
     marginal_tol : float
+    matrix : ndarray or None
+        The matrix the poles belong to (for the Jordan test of :attr:`stability`).
+    error_bound : float
+        Bound on the absolute error of every value in :attr:`exact` (first-order
+        ``kappa * u * ||.||`` of the small controllable eigenproblem in the working
+        precision ``u``, plus the error of the gain it was formed from; 0 for
+        structural poles).  ``inf`` when it could not be bounded.
+    precision : str
+        ``"double"`` or ``"mpmath-<digits>"`` (extended precision, issue 12 item 3).
     """
 
     exact: np.ndarray
@@ -225,6 +448,9 @@ class PoleResult:
     controllable_dim: int
     tol: float
     marginal_tol: float = MARGINAL_TOL
+    matrix: np.ndarray | None = field(default=None, repr=False)
+    error_bound: float = 0.0
+    precision: str = "double"
 
     @property
     def spectral_radius(self) -> float:
@@ -246,10 +472,16 @@ class PoleResult:
         """Naive pole of largest modulus."""
         return _dominant(self.naive)
 
+    @cached_property
+    def stability(self) -> Stability:
+        """Verdict with its reason, simple vs defective poles on the circle (:func:`classify`)."""
+        return classify(self.exact, self.matrix, marginal_tol=self.marginal_tol)
+
     @property
     def verdict(self) -> str:
-        """Stability verdict of the exact poles (see :func:`verdict`)."""
-        return verdict(self.spectral_radius, self.marginal_tol)
+        """Stability verdict of the exact poles (:attr:`stability`; a defective pole on the
+        unit circle is ``unstable``)."""
+        return self.stability.verdict
 
 
 def _dominant(p: np.ndarray) -> complex:
@@ -289,6 +521,7 @@ def closed_loop_poles(
     *,
     tol: float = DEFAULT_TOL,
     marginal_tol: float = MARGINAL_TOL,
+    gain_error: float = 0.0,
 ) -> PoleResult:
     """Exact poles of the state-feedback loop ``Phi - theta K`` (eq. 4.6).
 
@@ -301,16 +534,28 @@ def closed_loop_poles(
         Relative Krylov tolerance of :func:`controllable_basis`.
     marginal_tol : float
         Band around the unit circle called marginal.
+    gain_error : float
+        Bound on ``||K_computed - K_true||_2`` (e.g. ``cond * eps * ||K||`` of the
+        least-squares solve that formed ``K``); enters :attr:`PoleResult.error_bound`
+        as ``kappa_i ||Q^T theta||_2 gain_error`` beside the rounding
+        ``kappa_i eps ||Q^T (Phi - theta K) Q||_2`` of the small eigenproblem
+        (``kappa_i`` its eigenvalue condition numbers).
     """
+    if not (np.isfinite(gain_error) and gain_error >= 0):
+        raise WorkbenchError(f"gain_error: expected a finite bound >= 0, got {gain_error!r}")
     K = np.atleast_2d(np.asarray(K, dtype=float))
     if K.shape != (model.nu, model.nx):
         raise WorkbenchError(f"K: expected shape {(model.nu, model.nx)}, got {K.shape}")
     Acl = model.Phi - model.theta @ K
     Q = controllable_basis(model.Phi, model.theta, tol)
     nc = Q.shape[1]
+    bound = 0.0
     if nc:
-        ctrl = np.linalg.eigvals(Q.T @ Acl @ Q).astype(complex)
+        F = Q.T @ Acl @ Q
+        ctrl, kappa = eig_condition(F)
         open_c = np.linalg.eigvals(Q.T @ model.Phi @ Q).astype(complex)
+        bound = float(np.max(kappa) * (_EPS * np.linalg.norm(F, 2)
+                                       + np.linalg.norm(Q.T @ model.theta, 2) * gain_error))
     else:
         ctrl = open_c = np.zeros(0, dtype=complex)
     unctrl = _multiset_minus(model.open_loop_poles(), open_c)
@@ -323,4 +568,20 @@ def closed_loop_poles(
         controllable_dim=nc,
         tol=tol,
         marginal_tol=marginal_tol,
+        matrix=Acl,
+        error_bound=bound,
     )
+
+
+def eig_condition(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues of ``F`` and their condition numbers ``1 / |y^H x|`` (unit ``x``, ``y``).
+
+    A defective (or numerically defective) eigenvalue has ``y^H x = 0``: its
+    condition number is ``inf``.
+    """
+    w, vl, vr = scipy.linalg.eig(F, left=True, right=True)
+    s = np.abs(np.sum(np.conj(vl) * vr, axis=0)) / (
+        np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0))
+    with np.errstate(divide="ignore"):
+        kappa = np.where(s > 0, 1.0 / np.maximum(s, np.finfo(float).tiny), np.inf)
+    return w.astype(complex), kappa
