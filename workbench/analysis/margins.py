@@ -880,8 +880,7 @@ def robustness_report(
         "route": route,
         "observer": observer if isinstance(observer, str) or observer is None
         else np.asarray(observer, dtype=float).ravel().tolist(),
-        "nominal": {"spectral_radius": gm.nominal_radius,
-                    "verdict": verdict(gm.nominal_radius, marginal_tol)},
+        "nominal": fam.stability(0.0).to_dict(),
         "gain_margin_up": gm.gain_margin_up,
         "gain_margin_down": gm.gain_margin_down,
         "gain_margin_up_marginal": gm.gain_margin_up_marginal,

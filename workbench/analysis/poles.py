@@ -258,11 +258,11 @@ def classify(
     bad = [c for c in circle if c.defective]
     if bad:
         return Stability("unstable", "; ".join(c.describe() for c in bad)
-                         + f" (rank test rtol {jordan_rtol:g})", rho, tuple(circle),
+                         + f"; rank test rtol {jordan_rtol:g}", rho, tuple(circle),
                          marginal_tol, jordan_rtol)
     text = "; ".join(c.describe() for c in circle)
-    return Stability("marginal", f"{text} ({tol_txt}"
-                     + (f", rank test rtol {jordan_rtol:g})" if A is not None else ")"),
+    return Stability("marginal", f"{text}; {tol_txt}"
+                     + (f", rank test rtol {jordan_rtol:g}" if A is not None else ""),
                      rho, tuple(circle), marginal_tol, jordan_rtol)
 
 

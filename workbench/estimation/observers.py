@@ -66,6 +66,7 @@ import scipy.linalg
 from workbench.analysis.poles import MARGINAL_TOL, PoleResult, sort_poles, verdict
 from workbench.dualmodel import DualModel
 from workbench.errors import SolverError, WorkbenchError
+from workbench.roots import polynomial_roots
 
 __all__ = [
     "KINDS",
@@ -761,7 +762,8 @@ def observer_poles(
         nz = np.flatnonzero(poly)
         trailing = poly.size - 1 - int(nz[-1])
         reduced = poly[: poly.size - trailing]
-        roots = np.roots(reduced).astype(complex) if reduced.size > 1 else np.zeros(0, complex)
+        roots = polynomial_roots(reduced).expanded() if reduced.size > 1 \
+            else np.zeros(0, complex)
         moved.append(roots)
         structural.append(np.zeros(trailing, dtype=complex))
         if model.steady_state:
@@ -770,7 +772,8 @@ def observer_poles(
         polys.append(poly)
     ctrl = np.concatenate(moved) if moved else np.zeros(0, complex)
     unctrl = np.concatenate(structural) if structural else np.zeros(0, complex)
-    naive = np.linalg.eigvals(error_dynamics(model, Km))
+    E = error_dynamics(model, Km)
+    naive = np.linalg.eigvals(E)
     return ObserverPoles(
         exact=sort_poles(np.concatenate([ctrl, unctrl])),
         controllable=sort_poles(ctrl),
@@ -779,6 +782,7 @@ def observer_poles(
         controllable_dim=int(ctrl.size),
         tol=float(tol),
         marginal_tol=marginal_tol,
+        matrix=E,
         polynomials=tuple(polys),
         structural_zeros=nzero,
         largest_zeroed=zeroed,
@@ -875,5 +879,6 @@ def observer_report(model: DualModel, kind: str, **params) -> dict[str, Any]:
         },
         "spectral_radius": pr.spectral_radius,
         "verdict": pr.verdict,
+        "stability": pr.stability.to_dict(),
         "noise": noise[:, 0] if siso else noise,
     }

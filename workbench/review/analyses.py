@@ -28,7 +28,7 @@ from workbench.design import (
     variance_explained,
 )
 from workbench.design.unconstrained import UnconstrainedMPC
-from workbench.dualmodel import DualModel
+from workbench.dualmodel import DualModel, last_row_roots
 from workbench.errors import WorkbenchError
 from workbench.estimation.feedforward import feedforward_report
 from workbench.estimation.observers import observer_gain, observer_report
@@ -152,13 +152,20 @@ def build_controller(spec: Spec, model: DualModel) -> UnconstrainedMPC:
     )
 
 
-def _slow_poles(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``A2`` and its roots from the last-row coefficients (``A2 Delta = 1 - r_1 q^-1 - ..``)."""
+def _slow_poles(r: np.ndarray, known=None) -> tuple[np.ndarray, np.ndarray]:
+    """``A2`` and its roots from the last-row coefficients (``A2 Delta = 1 - r_1 q^-1 - ..``).
+
+    The roots are the model's structural ones (:func:`workbench.dualmodel.last_row_roots`:
+    the builder's exact slow poles, else repeated roots as cluster means) less the
+    ``1`` of ``Delta``."""
     a2_delta = np.concatenate([[1.0], -np.asarray(r, dtype=float)])
     A2, _ = np.polydiv(a2_delta, [1.0, -1.0])
     A2 = np.atleast_1d(A2)
-    poles = np.roots(A2).astype(complex) if A2.size > 1 else np.zeros(0, dtype=complex)
-    return A2, poles
+    if A2.size <= 1:
+        return A2, np.zeros(0, dtype=complex)
+    roots = list(last_row_roots(r, "incremental", known))
+    roots.pop(int(np.argmin([abs(z - 1.0) for z in roots])))  # the Delta factor
+    return A2, np.array(roots, dtype=complex)
 
 
 # --------------------------------------------------------------------------- analyses
@@ -213,6 +220,9 @@ def poles(model: DualModel, ctrl: UnconstrainedMPC) -> dict:
         "marginal_tol": pr.marginal_tol,
         "verdict": pr.verdict,
         "verdict_naive": verdict(pr.spectral_radius_naive, pr.marginal_tol),
+        "stability": pr.stability.to_dict(),
+        "error_bound": pr.error_bound,
+        "precision": pr.precision,
     }
 
 
@@ -321,6 +331,10 @@ def _check_stability(p: dict) -> dict:
     status = {"stable": "pass", "marginal": "warn", "unstable": "fail"}[p["verdict"]]
     detail = (f"rho = {_g(p['spectral_radius'])} (exact), {_g(p['spectral_radius_naive'])} "
               f"(naive eigvals); dominant pole {_g(p['dominant'])}; verdict {p['verdict']}")
+    if "stability" in p and p["verdict"] != "stable":
+        detail += f" ({p['stability']['reason']})"
+    if p.get("error_bound"):
+        detail += f"; exact values to +-{_g(p['error_bound'])} ({p['precision']})"
     if p["verdict"] == "unstable":
         detail += " (the nominal loop Phi - theta K_mpc is unstable)"
     return {"id": "nominal_stability", "status": status, "detail": detail}
@@ -530,7 +544,9 @@ def _check_observer(ob: dict) -> dict | None:
     status = {"stable": "pass", "marginal": "warn", "unstable": "fail"}[ob["verdict"]]
     return {"id": "observer_stability", "status": status,
             "detail": f"observer {ob['kind']}: estimation error poles rho = "
-                      f"{_g(ob['spectral_radius'])} (exact, eq. 5.20), {ob['verdict']}"}
+                      f"{_g(ob['spectral_radius'])} (exact, eq. 5.20), {ob['verdict']}"
+                      + (f" ({ob['stability']['reason']})"
+                         if "stability" in ob and ob["verdict"] != "stable" else "")}
 
 
 def _check_robustness(rb: dict) -> list[dict]:
@@ -543,7 +559,9 @@ def _check_robustness(rb: dict) -> list[dict]:
         out.append({"id": "internal_stability", "status": status,
                     "detail": f"whole loop (true plant + observer + MPC, {rb.get('route')} "
                               f"route): rho = {_g(nom['spectral_radius'])} (exact), "
-                              f"{nom['verdict']}"})
+                              f"{nom['verdict']}"
+                              + (f" ({nom['reason']})"
+                                 if "reason" in nom and nom["verdict"] != "stable" else "")})
     up, dn = rb["gain_margin_up"], rb["gain_margin_down"]
     ok = up >= GAIN_MARGIN_MIN and -dn >= GAIN_MARGIN_MIN
     out.append({"id": "robust_gain", "status": "pass" if ok else "warn",
@@ -803,7 +821,8 @@ def run(spec: Spec) -> dict:
              "step": S, "dcgain": spec.plant.dcgain(),
              "discrete_poles": None if spec.kind == "step"
              else flat(spec.plant.discrete_poles(spec.Ts))}
-    slow = [_slow_poles(r) for r in model.r]
+    slow = [_slow_poles(r, model.slow_roots[j] if j < len(model.slow_roots) else None)
+            for j, r in enumerate(model.r)]
     model_out = {
         "n": flat(model.n), "variant": "incremental", "r": flat(list(model.r)),
         "d": flat(list(model.d)), "delay": spec.model_delay, "nx": model.nx,
