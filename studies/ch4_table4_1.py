@@ -12,6 +12,7 @@ import numpy as np
 from studies.cases import TABLE_4_1_PROCESS as PROCESS
 from workbench import design
 from workbench.analysis import closed_loop_poles
+from workbench.analysis.extended import design_poles
 from workbench.analysis.response import settling_index
 from workbench.dualmodel import DualModel
 
@@ -44,7 +45,7 @@ def run(study) -> None:
     for M, pub in PUBLISHED.items():
         A = design.dynamic_matrix(S, P, M)
         ctrl = design.unconstrained(model, P, M)
-        poles = closed_loop_poles(model, ctrl.K)
+        poles = design_poles(ctrl)  # extended precision where double is not enough (M = 20)
         params = {"P": P, "M": M, "n": P, "lam": 0.0}
         study.compare(f"{ID}.M{M}.cond", pub["cond"], design.cond(A), quantity="cond(A)",
                       params=params, if_differs="unexplained")
@@ -65,7 +66,9 @@ def run(study) -> None:
         why = _pole_note(M, poles, truncated)
         study.compare(f"{ID}.M{M}.pole", pub["pole"], exact,
                       quantity="dominant closed-loop pole (exact, Krylov)",
-                      params={**params, "krylov_tol": poles.tol},
+                      params={**params, "krylov_tol": poles.tol, "precision": poles.precision,
+                              "error_bound": "< 1e-12" if poles.error_bound < 1e-12
+                              else f"{poles.error_bound:.0e}"},
                       if_differs="numerical-artifact", note=why)
         study.compare(f"{ID}.M{M}.pole_naive", pub["pole"], naive,
                       quantity="dominant pole, numpy eigvals of Phi - theta K",

@@ -13,8 +13,9 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis.controllability import controllability_report
+from workbench.analysis.extended import design_poles
 from workbench.analysis.margins import robustness_report
-from workbench.analysis.poles import closed_loop_poles, verdict
+from workbench.analysis.poles import verdict
 from workbench.analysis.robustness import perturbation_report
 from workbench.design import (
     cond,
@@ -203,8 +204,11 @@ def conditioning(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
 
 
 def poles(model: DualModel, ctrl: UnconstrainedMPC) -> dict:
-    """Exact closed-loop poles of ``Phi - theta K_mpc`` (eq. 4.6) beside the naive eigvals."""
-    pr = closed_loop_poles(model, ctrl.K)
+    """Exact closed-loop poles of ``Phi - theta K_mpc`` (eq. 4.6) beside the naive eigvals.
+
+    Exact to the digits shown: :func:`workbench.analysis.extended.design_poles` recomputes
+    them in extended precision when the double-precision error bound is too large."""
+    pr = design_poles(ctrl)
     return {
         "exact": pr.exact,
         "naive": pr.naive,
