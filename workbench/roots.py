@@ -12,7 +12,9 @@ back wherever the structure is known (issue 12, item 1):
   returned as they are.
 * **The mean of a cluster is far more accurate than its members.**  The sum of
   the ``m`` roots of a cluster is a smooth function of the coefficients (a
-  trace of the invariant subspace), so its mean is accurate to ``~eps``.  A
+  trace of the invariant subspace), so its mean is accurate to ``~eps`` times
+  its condition number; a few Newton steps on ``p^(m-1)`` (of which an
+  ``m``-fold root is a simple root) polish it further.  A
   group of computed roots is merged into its mean with multiplicity ``m`` when
   the polynomial rebuilt from the merged roots still reproduces the
   coefficients to :data:`ROOT_BACKWARD_RTOL` (relative, infinity norm): the
@@ -36,12 +38,15 @@ __all__ = ["Roots", "polynomial_roots", "ROOT_BACKWARD_RTOL", "CLUSTER_MAX_RTOL"
 
 _EPS = float(np.finfo(float).eps)
 
-ROOT_BACKWARD_RTOL = 1e-13
+ROOT_BACKWARD_RTOL = 1e-11
 """Relative (inf-norm) coefficient error up to which merged roots are accepted.
 
-About ``450 eps``: far above the rounding of ``numpy.poly`` on the low degrees
-of dual models, far below the coefficient change of merging two roots that
-differ in the 5th digit."""
+The mean of a cluster is accurate to about ``eps`` times its condition number, which
+for neighbouring clusters (double roots ``1/4`` apart, ``|z| = 2``) reaches ``1e3``-``1e4``:
+the rebuilt coefficients then differ by ``~1e-13``.  ``1e-11`` accepts those and still
+rejects merging two simple roots more than ``~sqrt(1e-11) = 3e-6`` apart (relative),
+e.g. ``-1`` and ``-1.0001`` change the coefficients by ``2.5e-9``.  Closer simple roots
+are reported as one double root at their mean (within ``1.5e-6`` of both)."""
 
 CLUSTER_MAX_RTOL = 1e-2
 """Largest relative distance ``|z_i - z_j| / max(1, |z|)`` at which two computed
@@ -137,9 +142,10 @@ def _merge_clusters(r: np.ndarray, c: np.ndarray, rtol: float) -> list[list[comp
     """Merge computed roots into clusters, each merge checked backward.
 
     For every candidate radius ``t`` (the pairwise relative distances up to
-    :data:`CLUSTER_MAX_RTOL`, smallest first) each single-linkage group at ``t``
-    is tried whole: it replaces the accepted groups it contains when the roots
-    rebuilt with every group replaced by its mean reproduce ``c`` to ``rtol``.
+    :data:`CLUSTER_MAX_RTOL`, smallest first) the new single-linkage groups at ``t``
+    are tried whole, all together first and then one by one: a group replaces the
+    accepted groups it contains when the roots rebuilt with every group replaced by
+    its (polished) mean reproduce ``c`` to ``rtol``.
     """
     n = r.size
     accepted: list[tuple[int, ...]] = [(i,) for i in range(n)]
@@ -147,21 +153,53 @@ def _merge_clusters(r: np.ndarray, c: np.ndarray, rtol: float) -> list[list[comp
                     for i in range(n) for j in range(i + 1, n)})
 
     def values(groups):
-        return np.concatenate([np.full(len(g), np.mean(r[list(g)])) for g in groups])
+        return np.concatenate([np.full(len(g), _refine(c, r[list(g)])) for g in groups])
+
+    def with_(groups, comps):
+        inside = set().union(*(set(g) for g in comps))
+        trial = [g for g in groups if not set(g) <= inside] + list(comps)
+        return trial if sum(len(g) for g in trial) == n else None  # no group cut through
 
     for t in dists:
         if t > CLUSTER_MAX_RTOL:
             break
-        for comp in _components(r, t):
-            if len(comp) < 2 or comp in accepted:
-                continue
-            inside = set(comp)
-            trial = [g for g in accepted if not set(g) <= inside] + [comp]
-            if sum(len(g) for g in trial) != n:  # comp cuts through an accepted group
-                continue
-            if _backward(_conjugate_clean(values(trial)), c) <= rtol:
+        comps = [g for g in _components(r, t) if len(g) >= 2 and g not in accepted]
+        if not comps:
+            continue
+        # all new groups at once first (neighbouring clusters are only consistent together),
+        # then one by one
+        for batch in [comps] + ([[g] for g in comps] if len(comps) > 1 else []):
+            trial = with_(accepted, batch)
+            if trial is not None and _backward(_conjugate_clean(values(trial)), c) <= rtol:
                 accepted = trial
+                if batch is comps:
+                    break
     return [[complex(z) for z in r[list(g)]] for g in accepted]
+
+
+def _refine(c: np.ndarray, members: np.ndarray) -> complex:
+    """The cluster's mean, polished by Newton steps on ``p^(m-1)`` (a simple root there).
+
+    A step is kept only while it shrinks ``|p^(m-1)|`` and stays within the cluster's
+    spread of the mean; a single root is returned as computed."""
+    m = members.size
+    z = complex(np.mean(members))
+    if m == 1:
+        return complex(members[0])
+    spread = float(np.max(np.abs(members - z)))
+    d0 = np.polyder(c, m - 1)
+    d1 = np.polyder(c, m)
+    f = abs(np.polyval(d0, z))
+    for _ in range(4):
+        der = np.polyval(d1, z)
+        if der == 0:
+            break
+        zn = z - np.polyval(d0, z) / der
+        fn = abs(np.polyval(d0, zn))
+        if not (fn < f and abs(zn - np.mean(members)) <= spread):
+            break
+        z, f = complex(zn), fn
+    return z
 
 
 def _conjugate_clean(v: np.ndarray) -> np.ndarray:
@@ -234,7 +272,7 @@ def polynomial_roots(
     for z in exact:
         add(z, 1, True)
     for g in groups:
-        add(complex(_conjugate_clean(np.array([np.mean(g)]))[0]), len(g), False)
+        add(complex(_conjugate_clean(np.array([_refine(c, np.array(g))]))[0]), len(g), False)
     # a computed cluster that coincides with a known root (to the rounding of the mean) stays
     # a separate entry: only declared structure is called known.
     values = np.array(vals, dtype=complex)
