@@ -260,3 +260,15 @@ def test_well_conditioned_design_stays_in_double():
     pr = design_poles(ctrl)
     assert pr.precision == "double"
     assert pr.error_bound <= EXACT_RTOL * max(1.0, float(np.max(np.abs(pr.exact))))
+
+
+def test_controllable_poles_of_the_report_are_structural():
+    """controllability_report: eig(Phi_c) of 1/(s(s+1)) is {1, 1, e^-0.5} exactly (closed form),
+    not 1 +- 3e-8 j."""
+    from workbench.analysis.controllability import controllability_report
+
+    plant, ctrl = _design([1.0, 1.0, 0.0])
+    got = np.array([complex(p["re"], p["im"])
+                    for p in controllability_report(ctrl.model)["controllable_poles"]])
+    assert np.sum(got == 1.0) == 2
+    assert np.sum(np.abs(got - math.exp(-0.5)) <= 1e-15) == 1

@@ -37,6 +37,7 @@ from workbench.analysis.poles import DEFAULT_TOL, _as_pair, krylov_basis, sort_p
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
 from workbench.jsonify import to_json
+from workbench.roots import CLUSTER_MAX_RTOL
 
 __all__ = [
     "ctrb",
@@ -660,6 +661,27 @@ def steady_state_controllable(
 # ----------------------------------------------------------------------------- report
 
 
+def _structural_match(computed: np.ndarray, structural: np.ndarray) -> np.ndarray:
+    """Each computed eigenvalue of ``Phi_c`` replaced by its nearest unused structural pole.
+
+    ``eig(Phi_c)`` is a sub-multiset of ``eig(Phi)``, which the dual model knows exactly
+    (:meth:`DualModel.open_loop_poles`); ``eigvals`` scatters a repeated one (a double
+    pole at 1 comes out ``1 +- 3e-8 j``).  Greedy matching, largest modulus first, within
+    :data:`workbench.roots.CLUSTER_MAX_RTOL` (relative); an unmatched value is kept."""
+    rest = list(np.asarray(structural, dtype=complex))
+    out = []
+    for z in sorted(np.asarray(computed, dtype=complex), key=lambda v: -abs(v)):
+        if not rest:
+            out.append(z)
+            continue
+        k = int(np.argmin([abs(z - q) for q in rest]))
+        if abs(z - rest[k]) <= CLUSTER_MAX_RTOL * max(1.0, abs(rest[k])):
+            out.append(rest.pop(k))
+        else:  # no structural pole near: keep the computed value
+            out.append(z)
+    return np.array(out, dtype=complex)
+
+
 def controllability_report(
     model: DualModel,
     tol: float | None = None,
@@ -722,7 +744,8 @@ def controllability_report(
         "staircase_tol": tol_used,
         "staircase_tol_rule": rule,
         "krylov_residuals": st.residuals,
-        "controllable_poles": sort_poles(st.controllable_poles),
+        "controllable_poles": sort_poles(_structural_match(st.controllable_poles,
+                                                           model.open_loop_poles())),
         "observability_rank": orank.rank,
         "observability_identity": bool(identity),
     }

@@ -244,8 +244,6 @@ def design_poles(
         raise WorkbenchError(f"rtol: expected a positive tolerance, got {rtol!r}")
     model = ctrl.model
     dK, cw = gain_error_bound(ctrl)
-    if not np.isfinite(dK):
-        dK = float(np.finfo(float).max)
     pr = closed_loop_poles(model, ctrl.K, tol=tol, marginal_tol=marginal_tol, gain_error=dK)
     scale = max(1.0, float(np.max(np.abs(pr.exact)))) if pr.exact.size else 1.0
     if pr.error_bound <= rtol * scale or pr.controllable_dim == 0:
@@ -257,13 +255,16 @@ def design_poles(
     ratio = pr.error_bound / (_EPS * scale)
     # digits: 20 beyond the double-precision loss, rounded up to a multiple of DPS_STEP so that
     # rounding differences between BLAS builds do not change the precision used
-    need = 20 + math.log10(max(ratio, 1.0))
+    need = 20 + math.log10(max(ratio, 1.0)) if math.isfinite(ratio) else float(MAX_DPS)
     dps = int(min(MAX_DPS, max(MIN_DPS, DPS_STEP * math.ceil(need / DPS_STEP))))
     Q = controllable_basis(model.Phi, model.theta, tol)
     nc = Q.shape[1]
-    with mpmath.workdps(dps):
-        K, Phi, theta = _mp_design(ctrl)
-        ctrl_poles, F, Qt = _mp_controllable(Phi, theta, K, nc, dps)
+    try:
+        with mpmath.workdps(dps):
+            K, Phi, theta = _mp_design(ctrl)
+            ctrl_poles, F, Qt = _mp_controllable(Phi, theta, K, nc, dps)
+    except WorkbenchError as exc:  # reported, never silent: the double result with its bound
+        return _replace(pr, precision=f"double (extended precision failed: {exc})")
     _, kappa = eig_condition(F)
     u = 10.0 ** (-dps)
     kmax = float(np.max(kappa)) if np.all(np.isfinite(kappa)) else float("inf")

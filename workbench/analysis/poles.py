@@ -541,8 +541,8 @@ def closed_loop_poles(
         ``kappa_i eps ||Q^T (Phi - theta K) Q||_2`` of the small eigenproblem
         (``kappa_i`` its eigenvalue condition numbers).
     """
-    if not (np.isfinite(gain_error) and gain_error >= 0):
-        raise WorkbenchError(f"gain_error: expected a finite bound >= 0, got {gain_error!r}")
+    if not (gain_error >= 0):  # inf allowed: an unbounded gain error (singular solve)
+        raise WorkbenchError(f"gain_error: expected a bound >= 0, got {gain_error!r}")
     K = np.atleast_2d(np.asarray(K, dtype=float))
     if K.shape != (model.nu, model.nx):
         raise WorkbenchError(f"K: expected shape {(model.nu, model.nx)}, got {K.shape}")
@@ -554,8 +554,11 @@ def closed_loop_poles(
         F = Q.T @ Acl @ Q
         ctrl, kappa = eig_condition(F)
         open_c = np.linalg.eigvals(Q.T @ model.Phi @ Q).astype(complex)
-        bound = float(np.max(kappa) * (_EPS * np.linalg.norm(F, 2)
-                                       + np.linalg.norm(Q.T @ model.theta, 2) * gain_error))
+        with np.errstate(over="ignore", invalid="ignore"):
+            bound = float(np.max(kappa) * (_EPS * np.linalg.norm(F, 2)
+                                           + np.linalg.norm(Q.T @ model.theta, 2) * gain_error))
+        if not bound >= 0:  # inf * 0
+            bound = float("inf")
     else:
         ctrl = open_c = np.zeros(0, dtype=complex)
     unctrl = _multiset_minus(model.open_loop_poles(), open_c)
