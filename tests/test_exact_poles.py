@@ -102,6 +102,11 @@ def test_triple_pole_exact():
     fixed = mismatch_loop(ctrl, "dmc").family.fixed
     assert np.sum(np.abs(fixed - ref) <= 1e-12) >= 1
     assert not np.any((np.abs(fixed - ref) > 1e-12) & (np.abs(fixed - ref) < 1e-3))
+    # plant route (eigvals of the loop with a minimal ZOH plant): the scattered triple
+    # cluster comes back at e^-0.5 (naive eigvals are ~1e-5 off)
+    ol = observer_loop(ctrl, plant, "dmc")
+    assert np.sum(np.abs(ol.poles - ref) <= 1e-12) == 3
+    assert np.max(np.abs(ol.naive[np.abs(ol.naive - ref) < 1e-3] - ref)) > 1e-8
 
 
 def test_from_A2_without_exact_poles_clusters_and_deflates():
@@ -272,3 +277,13 @@ def test_controllable_poles_of_the_report_are_structural():
                     for p in controllability_report(ctrl.model)["controllable_poles"]])
     assert np.sum(got == 1.0) == 2
     assert np.sum(np.abs(got - math.exp(-0.5)) <= 1e-15) == 1
+
+
+def test_no_feedback_integrator_loop_is_defective():
+    """No observer feedback on 1/(s(s+1)): the input level (pole 1) drives the plant's
+    integrator (pole 1): a Jordan block, an input offset ramps the output."""
+    plant, ctrl = _design([1.0, 1.0, 0.0])
+    ol = observer_loop(ctrl, plant, None)
+    near, nul = _mp_near(ol.A, 1.0, 1e-6)
+    assert len(near) == 2 and nul == [1, 2]
+    assert ol.verdict == "unstable" and "Jordan block of size 2" in ol.stability.reason

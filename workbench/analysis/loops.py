@@ -106,6 +106,7 @@ from workbench.analysis.poles import (
     classify,
     closed_loop_poles,
     krylov_basis,
+    refine_eigenvalues,
     sort_poles,
 )
 from workbench.design.unconstrained import UnconstrainedMPC
@@ -520,7 +521,11 @@ def observer_loop(
     naive = sort_poles(w)
     model_loop = None
     if feedback:
-        poles, method = naive, "eigvals+condition"
+        # rounding clusters at their means, structural poles (the plant's, the model's,
+        # the input level 1) exact where the rank test confirms them
+        structural = np.concatenate([_plant_poles(plant, Ts, npl), model.open_loop_poles(),
+                                     np.ones(1, dtype=complex)])
+        poles, method = refine_eigenvalues(w, A, structural), "eigvals+condition"
     else:
         model_loop = closed_loop_poles(model, ctrl.K, tol=tol, marginal_tol=marginal_tol)
         poles = sort_poles(np.concatenate([

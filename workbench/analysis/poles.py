@@ -51,6 +51,8 @@ __all__ = [
     "Stability",
     "classify",
     "eig_condition",
+    "refine_eigenvalues",
+    "EIG_CLUSTER_FACTOR",
 ]
 
 _EPS = float(np.finfo(float).eps)
@@ -75,6 +77,12 @@ CIRCLE_CLUSTER_RTOL = 1e-6
 candidate multiple pole (a defective double pole is scattered by
 ``~sqrt(eps ||A||)``); a candidate is accepted only by the rank test
 (:data:`JORDAN_RTOL`)."""
+
+EIG_CLUSTER_FACTOR = 100.0
+"""A cluster of ``m`` computed eigenvalues of ``A`` is one ``m``-fold eigenvalue at its
+mean when its spread (largest distance from the mean) is at most
+``EIG_CLUSTER_FACTOR * (eps ||A||_2)^(1/m) * max(1, |z|)`` -- the scatter rounding gives
+a Jordan block of size ``m`` -- and ``nullity((A - z I)^m) >= m`` (:data:`JORDAN_RTOL`)."""
 
 _NAMES = {1: "simple", 2: "double", 3: "triple", 4: "quadruple"}
 
@@ -264,6 +272,70 @@ def classify(
     return Stability("marginal", f"{text}; {tol_txt}"
                      + (f", rank test rtol {jordan_rtol:g}" if A is not None else ""),
                      rho, tuple(circle), marginal_tol, jordan_rtol)
+
+
+def refine_eigenvalues(w, A: np.ndarray, structural=()) -> np.ndarray:
+    """Computed eigenvalues ``w`` of ``A`` with rounding clusters and structural values exact.
+
+    * A group of eigenvalues within :data:`workbench.roots.CLUSTER_MAX_RTOL` of each
+      other (single linkage) is replaced by its mean when it passes the
+      :data:`EIG_CLUSTER_FACTOR` spread test and the rank test (the mean of a
+      cluster is accurate where its members are not).
+    * A simple eigenvalue within ``N kappa eps ||A||_2`` (its first-order error bound
+      times the size) of a ``structural`` value ``c`` (a pole known to be there: the
+      plant's ``e^(p Ts)``, the ``1`` of an integrator) with
+      ``nullity(A - c I) >= 1`` is replaced by ``c``; a merged cluster likewise
+      within its spread.
+
+    Returns the refined eigenvalues, by decreasing modulus.
+    """
+    from workbench.roots import CLUSTER_MAX_RTOL
+
+    A = np.asarray(A)
+    w = np.asarray(w, dtype=complex).ravel().copy()
+    N = w.size
+    if N == 0:
+        return w
+    nA = float(np.linalg.norm(A, 2))
+    _, kappa = eig_condition(A) if A.shape[0] == N else (None, np.full(N, np.inf))
+    # clusters (single linkage)
+    label = list(range(N))
+
+    def find(i: int) -> int:
+        while label[i] != i:
+            label[i] = label[label[i]]
+            i = label[i]
+        return i
+
+    for i in range(N):
+        for j in range(i + 1, N):
+            if abs(w[i] - w[j]) <= CLUSTER_MAX_RTOL * max(1.0, abs(w[i])):
+                label[find(i)] = find(j)
+    groups: dict[int, list[int]] = {}
+    for i in range(N):
+        groups.setdefault(find(i), []).append(i)
+    struct = np.asarray(structural, dtype=complex).ravel()
+    for g in groups.values():
+        z0 = complex(np.mean(w[g]))
+        m = len(g)
+        if m > 1:
+            spread = float(np.max(np.abs(w[g] - z0)))
+            if spread > EIG_CLUSTER_FACTOR * (_EPS * nA) ** (1.0 / m) * max(1.0, abs(z0)):
+                continue
+            if _nullities(A, z0, m, JORDAN_RTOL)[-1] < m:
+                continue
+            radius = max(spread, N * _EPS * nA)
+        else:
+            radius = N * float(kappa[g[0]]) * _EPS * nA
+        if abs(z0.imag) <= 4 * _EPS * max(1.0, abs(z0.real)):
+            z0 = complex(z0.real)
+        if struct.size:
+            k = int(np.argmin(np.abs(struct - z0)))
+            c = complex(struct[k])
+            if abs(c - z0) <= radius and _nullities(A, c, 1, JORDAN_RTOL)[0] >= 1:
+                z0 = c
+        w[g] = z0
+    return sort_poles(w)
 
 
 def sort_poles(p: np.ndarray) -> np.ndarray:
