@@ -32,7 +32,12 @@ makes ``numpy.linalg.eigvals`` unreliable for the small poles (DESIGN.md,
   the dominant pole (unit left / right eigenvectors) and the first-order bound
   ``kappa * eps * ||A_loop||_2`` on its error.  The dominant pole is simple and
   far from the cluster that rounding scatters around 0, so this bound is what
-  limits the reported spectral radius.  (Under plant-model mismatch the
+  limits the reported spectral radius.  The eigenvalues are then refined
+  (:func:`~workbench.analysis.poles.refine_eigenvalues`): a rounding cluster
+  (a repeated plant pole scattered by ``eps^(1/m)``) is taken at its mean, and a
+  pole within its error bound of a structural value (the plant's ``e^(p Ts)``,
+  the model's open-loop poles, the input level ``1``) that the rank test
+  confirms is taken exactly.  (Under plant-model mismatch the
   observer's deadbeat poles at 0 move to a ring of radius about
   ``|mismatch|^(1/(n+1))``: a genuine feature of the loop, not rounding.)
 
