@@ -536,11 +536,30 @@ def _multiset_minus(full: np.ndarray, part: np.ndarray) -> np.ndarray:
     return np.array(rest, dtype=complex)
 
 
+SPLIT_ZERO = 0.0
+"""A column of ``U`` (row of ``V``) with 2-norm ``<= SPLIT_ZERO`` is dropped before the split.
+
+The Kalman split depends only on ``span(U)`` and the row span of ``V``, so
+:func:`affine_split` scales every non-zero column of ``U`` and row of ``V`` to unit
+2-norm before the Krylov steps: the deflation threshold ``tol * max(||A||_2, ||U||_2,
+||V||_2)`` is then relative to ``A`` alone and the split does not change when the plant
+gain (hence ``theta`` ~ gain, ``K`` ~ 1 / gain) is written in other units (issue 19).
+Only exact zeros are dropped (a zero column spans nothing)."""
+
+
+def _unit_columns(M: np.ndarray) -> np.ndarray:
+    """``M`` with its non-zero columns scaled to unit 2-norm and its zero columns dropped."""
+    nrm = np.linalg.norm(M, axis=0)
+    keep = nrm > SPLIT_ZERO
+    return M[:, keep] / nrm[keep]
+
+
 def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float = DEFAULT_TOL):
     """Kalman split of ``A + U X V`` (any ``X``): basis of the moving part and the fixed poles.
 
     ``T`` is an orthonormal basis of the part of ``A`` controllable from ``U``
-    and observable from ``V`` (block Arnoldi, directions kept above
+    and observable from ``V`` (block Arnoldi on the unit-normalised columns of ``U`` and
+    rows of ``V`` (:data:`SPLIT_ZERO`), directions kept above
     ``tol * max(||A||_2, ||U||_2, ||V||_2)``); every perturbation ``U X V``
     leaves the other Kalman blocks, hence the poles
     ``fixed = exact \\ eig(T^T A T)`` (nearest-first matching), unchanged.
@@ -570,6 +589,7 @@ def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float 
     V = np.asarray(V, dtype=float).reshape(-1, N)
     if U.shape[1] == 0 or V.shape[0] == 0 or not (np.any(U) and np.any(V)):
         return np.zeros((N, 0)), exact
+    U, V = _unit_columns(U), _unit_columns(V.T).T  # only the spans matter: units drop out
     scale = max(np.linalg.norm(A, 2), np.linalg.norm(U, 2), np.linalg.norm(V, 2),
                 np.finfo(float).tiny)
     Qc = krylov_basis(A, U, tol * scale).Q
