@@ -299,12 +299,43 @@ def test_marginal_rule_passes_a_touching_pole_strict_rule_stops():
     assert fam.verdict(1.0) == "marginal" and fam.verdict(1.5) == "stable"
 
 
-def test_a_fixed_pole_on_the_circle_is_strictly_zero_margin():
-    fam = _family([[0.5]], [[1.0]], fixed=[1.0])  # moving pole 0.5 + g
+def _with_fixed(A0, moving: int):
+    """Family on ``A0 + g e_m e_m^T`` (last state moves) with the other poles fixed."""
+    A0 = np.asarray(A0, dtype=float)
+    m = A0.shape[0]
+    A1 = np.zeros((m, m))
+    A1[-1, -1] = 1.0
+    T = np.eye(m)[:, m - moving:]
+    return AffineLoop(A0=A0, A1=A1, fixed=np.linalg.eigvals(A0[:m - moving, :m - moving])
+                      .astype(complex), T=T, B0=T.T @ A0 @ T, B1=T.T @ A1 @ T,
+                      U1=T.T @ A1[:, -1:], V1=np.eye(m)[-1:] @ T, route="eq6.1")
+
+
+def test_a_simple_fixed_pole_on_the_circle_is_excluded_and_named():
+    """diag(1, 0.5 + g): the fixed z = 1 cannot end a margin; the rest |0.5 + g| < 1 does."""
+    fam = _with_fixed(np.diag([1.0, 0.5]), 1)
     gm = gain_margins(fam)
-    assert gm.gain_margin_up == 0.0 and gm.gain_margin_down == 0.0
-    assert gm.gain_margin_up_marginal == pytest.approx(0.5)
-    assert gm.gain_margin_down_marginal == pytest.approx(-1.5)
+    assert gm.excluded == (1 + 0j,) and gm.defective == ()
+    assert gm.nominal_radius == 1.0 and gm.rest_radius == pytest.approx(0.5)
+    assert gm.gain_margin_up == pytest.approx(0.5, rel=1e-12)
+    assert gm.gain_margin_down == pytest.approx(-1.5, rel=1e-12)
+    assert gm.gain_margin_up_marginal == pytest.approx(0.5, rel=1e-12)
+
+
+def test_a_defective_fixed_pole_on_the_circle_gives_zero_margins():
+    """[[1, 1], [0, 1]] (a Jordan block at z = 1, rank(A - I) = 1) is unstable: not excluded."""
+    fam = _with_fixed([[1.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.5]], 1)
+    gm = gain_margins(fam)
+    assert gm.excluded == () and gm.defective == (1 + 0j,)
+    assert gm.gain_margin_up == gm.gain_margin_down == 0.0
+    assert gm.gain_margin_up_marginal == gm.gain_margin_down_marginal == 0.0
+
+
+def test_a_semisimple_double_fixed_pole_on_the_circle_is_excluded():
+    fam = _with_fixed(np.diag([1.0, 1.0, 0.5]), 1)
+    gm = gain_margins(fam)
+    assert gm.excluded == (1 + 0j,) and gm.defective == ()
+    assert gm.gain_margin_up == pytest.approx(0.5, rel=1e-12)
 
 
 def test_unstable_fixed_poles_give_zero_margins():

@@ -92,6 +92,16 @@ of the model exactly; with a ``plant`` given, larger delays use
 bound).  When stability holds up to the last delay checked the result is a
 lower bound (``lower_bound = True``).
 
+Fixed modes on the circle, dead time
+------------------------------------
+A fixed pole on ``|z| = 1`` (:data:`CIRCLE_TOL`; semisimple by :data:`JORDAN_TOL`) is
+the same for every ``Delta k``; the margins are those of the rest of the loop and
+:attr:`GainMargins.excluded` / :attr:`DelayMargin.excluded` name it (:func:`circle_modes`;
+a defective cluster is unstable and is not excluded).  A design on a model with a
+dead-time shift ``d > 0`` (eq. 2.15) is analysed as the same loop on ``d`` more shift
+states (:func:`workbench.analysis.deadtime.undelayed_design`): nothing in the
+eigenvalue method needs ``d = 0``.
+
 Root locus
 ----------
 With one input, ``det(zI - A(Delta k)) = 0`` is ``1 - Delta k G(z) = 0`` with the
@@ -110,6 +120,7 @@ import scipy.linalg
 import scipy.linalg.lapack
 
 from workbench.analysis import loops
+from workbench.analysis.deadtime import undelayed_design
 from workbench.analysis.loops import AffineLoop, gain_family, observer_loop, plant_gain_family
 from workbench.analysis.poles import DEFAULT_TOL, MARGINAL_TOL, verdict
 from workbench.design.unconstrained import UnconstrainedMPC
@@ -128,10 +139,32 @@ __all__ = [
     "root_locus_control",
     "robustness_report",
     "VERIFY_TOL",
+    "CIRCLE_TOL",
+    "JORDAN_TOL",
+    "circle_modes",
 ]
 
 VERIFY_TOL = 1e-7
 """A candidate gain is a crossing when an eigenvalue lies within this of ``|z| = 1``."""
+
+CIRCLE_TOL = 1e-6
+"""A *fixed* pole (one no gain error moves) with ``| |z| - 1 | <= CIRCLE_TOL`` is on the circle.
+
+Relative to the circle's radius 1.  Such a pole -- the integrator at ``z = 1`` of an
+integrating plant's DMC observer, say -- is the same for every ``Delta k`` (and every
+extra delay that leaves it fixed), so it cannot end a margin: the margins are computed on
+the rest of the loop and the excluded pole is named (issue 12 item 1).  The band is wider
+than the rounding of poles found by root finding (``np.roots`` of a repeated root:
+``~sqrt(eps) = 1.5e-8``) and far narrower than any genuinely stable or unstable fixed pole
+a design produces; exact structural poles (``z = 1`` exactly) are inside it either way."""
+
+JORDAN_TOL = 1e-6
+"""Relative rank tolerance of the defectiveness test of an excluded pole cluster.
+
+A cluster of ``k`` poles on the circle at ``z0`` (``k`` = the poles of the whole loop at
+``Delta k = 0`` within :data:`CIRCLE_TOL` of ``z0``) is *semisimple* -- marginal, excluded
+-- when ``A0 - z0 I`` has ``k`` singular values ``<= JORDAN_TOL * ||A0 - z0 I||_2``, else
+*defective* (a Jordan block: the loop is unstable, nothing is excluded)."""
 
 _METHOD_TEXT = {
     "rank1-pencil": "zeros of G(z) - G(1/z) on |z| = 1 from a (2 co_dim + 1) pencil of the "
@@ -201,6 +234,14 @@ class GainMargins:
     route : str
         ``"eq6.1"`` or ``"plant"`` (see :class:`~workbench.analysis.loops.AffineLoop`).
     marginal_tol, verify_tol : float
+    excluded : tuple of complex
+        Fixed semisimple poles on the unit circle (:data:`CIRCLE_TOL`, :data:`JORDAN_TOL`,
+        non-negative imaginary part): the margins are those of the rest of the loop.
+    defective : tuple of complex
+        Fixed poles on the circle in a Jordan block (not excluded: the loop is unstable).
+    rest_radius : float or None
+        Spectral radius at ``Delta k = 0`` without the excluded poles.
+    circle_tol : float
     """
 
     gain_margin_up: float
@@ -215,6 +256,10 @@ class GainMargins:
     route: str
     marginal_tol: float = MARGINAL_TOL
     verify_tol: float = VERIFY_TOL
+    excluded: tuple[complex, ...] = ()
+    defective: tuple[complex, ...] = ()
+    rest_radius: float | None = None
+    circle_tol: float = CIRCLE_TOL
 
 
 @dataclass(frozen=True)
@@ -238,6 +283,13 @@ class DelayMargin:
     gain : float
         Gain error held during the search.
     marginal_tol : float
+    error_bounds : tuple of float
+        First-order rounding bound of each radius (0 for exact structural poles).
+    excluded : tuple of complex
+        Fixed semisimple poles on the unit circle of the nominal loop (:func:`circle_modes`)
+        left out of the decision; ``strict`` / ``marginal`` are decided on ``rho_rest``.
+    rho_rest : tuple of float
+        Spectral radius per delay without the poles in ``excluded`` (what is decided).
     """
 
     strict: int | None
@@ -249,16 +301,84 @@ class DelayMargin:
     gain: float = 0.0
     marginal_tol: float = MARGINAL_TOL
     error_bounds: tuple[float, ...] = field(default=())
+    excluded: tuple[complex, ...] = ()
+    rho_rest: tuple[float, ...] = field(default=())
+
+
+# ------------------------------------------------------------------------------ circle modes
+
+
+def circle_modes(family: AffineLoop, circle_tol: float = CIRCLE_TOL,
+                 jordan_tol: float = JORDAN_TOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split the fixed poles of ``family`` into ``(excluded, defective, rest)``.
+
+    ``excluded``: fixed poles within ``circle_tol`` of ``|z| = 1`` whose cluster is
+    semisimple in the whole loop ``A0`` (:data:`JORDAN_TOL`); ``defective``: fixed poles
+    on the circle in a Jordan block; ``rest``: the other fixed poles.  See
+    :data:`CIRCLE_TOL`.
+    """
+    fixed = np.asarray(family.fixed, dtype=complex)
+    on = np.abs(np.abs(fixed) - 1.0) <= circle_tol
+    if not np.any(on):
+        return np.zeros(0, dtype=complex), np.zeros(0, dtype=complex), fixed
+    everything = np.concatenate([fixed, family.moving(0.0)])
+    A0 = np.asarray(family.A0)
+    N = A0.shape[0]
+    if A0.shape != (everything.size, everything.size):
+        raise WorkbenchError(f"family: A0 is {A0.shape} but the family has {everything.size} "
+                             "poles; the defectiveness of its circle poles cannot be decided")
+    excluded, defective = [], []
+    todo = list(fixed[on])
+    while todo:
+        z0 = todo[0]
+        cluster = [z for z in todo if abs(z - z0) <= circle_tol]
+        todo = [z for z in todo if abs(z - z0) > circle_tol]
+        zc = complex(np.mean(cluster))
+        zc = zc / abs(zc)  # on the circle
+        if abs(zc.imag) <= circle_tol:
+            zc = complex(np.sign(zc.real), 0.0)
+        k = int(np.sum(np.abs(everything - zc) <= circle_tol))
+        s = np.linalg.svd(A0 - zc * np.eye(N), compute_uv=False)
+        geometric = int(np.sum(s <= jordan_tol * max(float(s[0]), np.finfo(float).tiny)))
+        (excluded if geometric >= k else defective).extend([zc] * len(cluster))
+    rest = fixed[~on]
+    return (np.asarray(excluded, dtype=complex), np.asarray(defective, dtype=complex), rest)
+
+
+def _upper(z) -> tuple[complex, ...]:
+    """Poles with non-negative imaginary part, one per conjugate pair, sorted."""
+    out = sorted({(round(float(w.real), 12), round(abs(float(w.imag)), 12)) for w in z})
+    return tuple(complex(a, b) for a, b in out)
+
+
+def _rest_radius(family: AffineLoop, g: float, rest: np.ndarray) -> float:
+    """Spectral radius at ``g`` over the moving poles and the ``rest`` of the fixed ones."""
+    fr = float(np.max(np.abs(rest))) if rest.size else 0.0
+    return _radius(family, g, fr)
 
 
 # ------------------------------------------------------------------------------ crossings
+
+
+def _no_shift(ctrl: UnconstrainedMPC, L) -> UnconstrainedMPC:
+    """``ctrl`` on states that start at ``Ym(k|k)`` (:func:`~workbench.analysis.deadtime.
+    undelayed_design`); an observer gain matrix must then be sized for those states."""
+    if any(ctrl.model.d) and not (isinstance(L, str) or L is None):
+        Lm = np.asarray(L, dtype=float)
+        if Lm.size != ctrl.model.nx + sum(ctrl.model.d):
+            raise WorkbenchError(
+                f"L: with the dead-time shift d = {list(ctrl.model.d)} an observer gain acts on "
+                f"the {ctrl.model.nx + sum(ctrl.model.d)} states of deadtime.undelayed(model) "
+                f"(got {Lm.size} gains)")
+    return undelayed_design(ctrl)
 
 
 def _as_family(target, L, delay, tol, marginal_tol) -> AffineLoop:
     if isinstance(target, AffineLoop):
         return target
     if isinstance(target, UnconstrainedMPC):
-        return gain_family(target, L, delay=delay, tol=tol, marginal_tol=marginal_tol)
+        return gain_family(_no_shift(target, L), L, delay=delay, tol=tol,
+                           marginal_tol=marginal_tol)
     raise WorkbenchError(
         f"target: expected an AffineLoop or an UnconstrainedMPC, got {type(target).__name__}"
     )
@@ -555,9 +675,12 @@ def _scan_crossings(family: AffineLoop, verify_tol: float) -> tuple[Crossing, ..
 
 
 def _side_margin(family: AffineLoop, points: list[float], sign: float, tol: float,
-                 rho0: float):
-    """Strict and marginal margin on one side from the crossing gains (module docstring)."""
-    fr = family.fixed_radius()
+                 rho0: float, fr: float | None = None):
+    """Strict and marginal margin on one side from the crossing gains (module docstring).
+
+    ``fr``: the fixed radius the intervals are judged with (default all fixed poles;
+    :func:`gain_margins` passes the radius without the excluded circle poles)."""
+    fr = family.fixed_radius() if fr is None else fr
     dist = sorted({abs(p) for p in points if sign * p > 0})
     if rho0 < 1.0 - tol:
         strict = sign * dist[0] if dist else sign * math.inf
@@ -615,14 +738,22 @@ def gain_margins(
     # a crossing within rounding of 0 is the nominal loop on the circle
     gains = [0.0 if abs(g) < 1e-12 else g for g in gains]
     rho0 = fam.spectral_radius(0.0)
-    up_s, up_m = _side_margin(fam, gains, 1.0, marginal_tol, rho0)
-    dn_s, dn_m = _side_margin(fam, gains, -1.0, marginal_tol, rho0)
+    excluded, defective, rest = circle_modes(fam)
+    if defective.size:  # a Jordan block on the circle: the loop itself is unstable
+        rest = np.concatenate([rest, defective])
+    fr = float(np.max(np.abs(rest))) if rest.size else 0.0
+    rho_rest = _rest_radius(fam, 0.0, rest)
+    up_s, up_m = _side_margin(fam, gains, 1.0, marginal_tol, rho_rest, fr)
+    dn_s, dn_m = _side_margin(fam, gains, -1.0, marginal_tol, rho_rest, fr)
+    if defective.size:
+        up_s = dn_s = up_m = dn_m = 0.0
     return GainMargins(
         gain_margin_up=float(up_s), gain_margin_down=float(dn_s),
         gain_margin_up_marginal=float(up_m), gain_margin_down_marginal=float(dn_m),
         crossings=crossings, nominal_radius=rho0,
         fixed_radius=fam.fixed_radius(), co_dim=fam.co_dim, method=method, route=fam.route,
-        marginal_tol=marginal_tol, verify_tol=verify_tol,
+        marginal_tol=marginal_tol, verify_tol=verify_tol, excluded=_upper(excluded),
+        defective=_upper(defective), rest_radius=rho_rest,
     )
 
 
@@ -768,6 +899,7 @@ def delay_margin(
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
     gain = loops._check_gain_error(gain)
+    ctrl = _no_shift(ctrl, L)  # a dead-time shift d > 0 as shift states
     model = ctrl.model
     limit = loops.max_delay(model)
     exact = True
@@ -787,7 +919,8 @@ def delay_margin(
             "in eq. 6.1; pass plant= to check larger delays on the plant loop"
         )
     nominal = loops._nominal(ctrl, L, tol) if exact else None
-    rhos, routes, bounds = [], [], []
+    rhos, routes, bounds, rests = [], [], [], []
+    excluded: np.ndarray | None = None
     strict = marginal = None
     strict_done = False
     for d in range(int(max_delay) + 1):
@@ -804,8 +937,28 @@ def delay_margin(
             rho = lp.spectral_radius
             routes.append("plant")
             bounds.append(lp.error_bound)
+            fam = None
+            if excluded is None or excluded.size:
+                fam = plant_gain_family(ctrl, plant, L, Ts, delay=d, tol=tol,
+                                        marginal_tol=marginal_tol)
+        rest_rho = rho
+        if fam is not None:
+            ex, defective, rest = circle_modes(fam)
+            if excluded is None:
+                excluded = ex  # the nominal loop's circle modes (d = 0)
+            if excluded.size:  # leave out the same modes while they stay fixed (a mode
+                keep = list(ex)  # that moved is among the moving poles and counts)
+                for z in excluded:
+                    k = int(np.argmin(np.abs(np.asarray(keep) - z))) if keep else -1
+                    if k >= 0 and abs(keep[k] - z) <= CIRCLE_TOL:
+                        keep.pop(k)
+                rest = np.concatenate([rest, np.asarray(keep, dtype=complex), defective])
+                rest_rho = _rest_radius(fam, gain, rest)
+        elif excluded is None:
+            excluded = np.zeros(0, dtype=complex)
         rhos.append(rho)
-        v = verdict(rho, marginal_tol)
+        rests.append(rest_rho)
+        v = verdict(rest_rho, marginal_tol)
         if not strict_done and v == "stable":
             strict = d
         else:
@@ -814,10 +967,12 @@ def delay_margin(
             break
         marginal = d
     checked = len(rhos) - 1
-    lower = verdict(rhos[-1], marginal_tol) != "unstable"
+    lower = verdict(rests[-1], marginal_tol) != "unstable"
     return DelayMargin(strict=strict, marginal=marginal, rho=tuple(float(r) for r in rhos),
                        routes=tuple(routes), checked=checked, lower_bound=lower, gain=gain,
-                       marginal_tol=marginal_tol, error_bounds=tuple(bounds))
+                       marginal_tol=marginal_tol, error_bounds=tuple(bounds),
+                       excluded=_upper(excluded if excluded is not None else ()),
+                       rho_rest=tuple(float(r) for r in rests))
 
 
 # ------------------------------------------------------------------------------ review
@@ -862,9 +1017,12 @@ def robustness_report(
     """
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
+    if ctrl.model.ny != 1 or ctrl.model.nu != 1:
+        raise WorkbenchError("ctrl: the robustness report is SISO (got a MIMO design; see "
+                             "workbench.analysis.mimo_margins)")
+    shift = int(ctrl.model.d[0])
+    ctrl = _no_shift(ctrl, observer)  # the dead time as shift states (d = 0, same loop)
     model = ctrl.model
-    if model.ny != 1 or model.nu != 1:
-        raise WorkbenchError("ctrl: the robustness report is SISO (got a MIMO design)")
     plant = as_plant(plant)
     Ts = plant._resolve_Ts(model.Ts)
     exact = _model_is_exact(model, plant, Ts)
@@ -887,6 +1045,12 @@ def robustness_report(
         "gain_margin_up_marginal": gm.gain_margin_up_marginal,
         "gain_margin_down_marginal": gm.gain_margin_down_marginal,
         "crossings": [{"gain": c.gain, "pole": c.pole} for c in gm.crossings],
+        "excluded": list(gm.excluded),
+        "defective": list(gm.defective),
+        "rest_radius": gm.rest_radius,
+        "delay_excluded": list(dm.excluded),
+        "delay_rho_rest": list(dm.rho_rest),
+        "dead_time_shift": shift,
         "delay_margin": dm.strict,
         "delay_margin_marginal": dm.marginal,
         "delay_margin_is_lower_bound": dm.lower_bound,
@@ -902,7 +1066,13 @@ def robustness_report(
             "delay_margin": "exact spectral radius per integer delay, "
                             + ", ".join(sorted(set(dm.routes))) + " loop",
             "rule": "strict: |z| < 1 - marginal_tol; marginal: |z| <= 1 + marginal_tol",
+            "excluded": "fixed poles within circle_tol of |z| = 1 (semisimple by the rank of "
+                        "A0 - z I, jordan_tol) are left out; the margins are those of the "
+                        "rest of the loop",
+            "dead_time": (f"the d = {shift} shift of eq. 2.15 as {shift} shift states "
+                          "(workbench.analysis.deadtime.undelayed)") if shift else "d = 0",
         },
         "tolerances": {"krylov_tol": tol, "marginal_tol": marginal_tol,
-                       "verify_tol": verify_tol, "co_dim": gm.co_dim},
+                       "verify_tol": verify_tol, "co_dim": gm.co_dim,
+                       "circle_tol": CIRCLE_TOL, "jordan_tol": JORDAN_TOL},
     }
