@@ -240,11 +240,8 @@ def test_max_delay_is_what_the_model_represents():
 def test_mismatch_bad_input():
     ctrl = design.unconstrained(MODEL6, 9, 2, 0.5)
     nx = MODEL6.nx
-    shifted = DualModel.from_plant(plants.tf([1.0], [1.0, 1.0], delay=0.6, Ts=0.3), 9,
-                                   delay="auto")
     cases = [
         (lambda: mismatch_loop(MODEL6), r"^ctrl:"),
-        (lambda: mismatch_loop(design.unconstrained(shifted, 9, 1)), r"^ctrl:"),
         (lambda: mismatch_loop(ctrl, "kalman"), r"^L:"),
         (lambda: mismatch_loop(ctrl, np.ones(3)), r"^L:"),
         (lambda: mismatch_loop(ctrl, gain=np.nan), r"^gain:"),

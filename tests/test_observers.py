@@ -116,12 +116,6 @@ def test_deadbeat_observer_in_the_simulation():
 def test_errors_name_the_argument():
     with pytest.raises(WorkbenchError, match=r"^model:"):
         deadbeat(np.eye(3))
-    shifted = DualModel.from_plant(plants.tf([1.0], [1.0, 1.0], delay=2.0, Ts=1.0), 6,
-                                   delay="auto")
-    with pytest.raises(WorkbenchError, match=r"^model:.*d = 0"):
-        deadbeat(shifted)
-    with pytest.raises(WorkbenchError, match=r"^model:.*d = 0"):
-        dmc(shifted)
     integ = DualModel.from_step(THIRD.step(12), 10, [2.0, -1.0], steady_state=True)
     with pytest.raises(WorkbenchError, match=r"^model:.*steady-state"):
         deadbeat(integ)

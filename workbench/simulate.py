@@ -161,11 +161,19 @@ def simulate(
             )
         L = None
     else:
-        L = np.asarray(observer, dtype=float).reshape(nx, ny)
-        if any(model.d):
-            raise WorkbenchError(
-                "observer: a gain matrix needs a model without dead-time shift (d=0)"
-            )
+        L = np.asarray(observer, dtype=float)
+        if any(model.d):  # a gain on the shift states of deadtime.undelayed(model)
+            from workbench.analysis.deadtime import undelayed_design
+
+            nx0 = nx + sum(model.d)
+            if L.size != nx0 * ny:
+                raise WorkbenchError(
+                    f"observer: with the dead-time shift d = {list(model.d)} a gain matrix acts "
+                    f"on the {nx0} states of deadtime.undelayed(model) (the estimation.observers "
+                    f"gains are sized so); got {L.size} gains")
+            ctrl = undelayed_design(ctrl)
+            model, nx = ctrl.model, nx0
+        L = L.reshape(nx, ny)
     ones = np.zeros((nx, ny))
     for j, blk in enumerate(model.blocks):
         ones[blk, j] = 1.0

@@ -81,7 +81,7 @@ def undelayed(model: DualModel) -> DualModel:
         start += size
     return DualModel(
         Phi=Phi0, theta=theta0, H=H0, form=model.form,
-        n=tuple(n + d for n, d in zip(model.n, model.d)), r=model.r,
+        n=tuple(n + d for n, d in zip(model.n, model.d, strict=True)), r=model.r,
         d=tuple(0 for _ in model.d), steady_state=model.steady_state, S_ss=model.S_ss,
         Ts=model.Ts, Gamma=None, _blocks=tuple(blocks),
     )

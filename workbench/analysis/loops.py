@@ -384,15 +384,17 @@ def _gain(model, L) -> np.ndarray:
         raise WorkbenchError(
             f"L: expected {model.nx} finite gains (shape nx x 1), got shape {Lm.shape}"
         )
-    if any(model.d):
-        raise WorkbenchError("L: a gain matrix needs a model without dead-time shift (d = 0)")
     return Lm.reshape(model.nx, 1)
 
 
 def _check_ctrl(ctrl) -> UnconstrainedMPC:
+    """``ctrl``, on states that start at ``Ym(k|k)``: a dead-time shift ``d > 0`` becomes
+    ``d`` shift states (:func:`workbench.analysis.deadtime.undelayed_design`, the same loop)."""
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
-    return ctrl
+    from workbench.analysis.deadtime import undelayed_design
+
+    return undelayed_design(ctrl)
 
 
 def _check_gain_error(gain) -> float:
@@ -488,7 +490,7 @@ def observer_loop(
     -------
     LoopResult
     """
-    _check_ctrl(ctrl)
+    ctrl = _check_ctrl(ctrl)
     model = ctrl.model
     if model.ny != 1 or model.nu != 1:
         raise WorkbenchError("ctrl: the loop helper is SISO (got a MIMO design)")
@@ -860,14 +862,9 @@ def _observer_poles(model, Lm: np.ndarray, tol: float) -> np.ndarray:
 
 def _nominal(ctrl, L, tol) -> dict:
     """The nominal eq. 6.1 loop ``A_c`` and its exact poles (no mismatch)."""
-    _check_ctrl(ctrl)
+    ctrl = _check_ctrl(ctrl)
     model = ctrl.model
     nx = model.nx
-    if any(model.d):
-        raise WorkbenchError(
-            "ctrl: eq. 6.1 needs a model whose states start at Ym(k|k) (no dead-time "
-            f"shift, d = 0); got d = {list(model.d)}"
-        )
     Lm = _observer_matrix(model, L)
     Phi, theta, H, K = model.Phi, model.theta, model.H, ctrl.K
     ILH = np.eye(nx) - Lm @ H
@@ -1025,7 +1022,8 @@ def mismatch_loop(
         kappa, bound = 1.0, 0.0
     Phi_t = model.Phi + (parts["dPhi"] if parts["dPhi"] is not None else 0.0)
     return MismatchLoop(
-        A=A, A_nominal=parts["A_nom"], U=U, V=V, B_sp=B_sp, C=C, L=parts["Lm"], K=ctrl.K, R=ctrl.R,
+        A=A, A_nominal=parts["A_nom"], U=U, V=V, B_sp=B_sp, C=C, L=parts["Lm"],
+        K=parts["ctrl"].K, R=ctrl.R,
         R_s=ctrl.R_s, B_ss=B_ss,
         Phi_true=Phi_t, theta_true=theta_t,
         mismatch=dict(gain=gain, delay=parts["delay"], dPhi=parts["dPhi"] is not None,
@@ -1055,7 +1053,7 @@ def plant_gain_family(
     exploit: ``fixed`` comes from ``eigvals(A(0))`` (``route = "plant"``); the
     moving part is the same Kalman split as for eq. 6.1.
     """
-    _check_ctrl(ctrl)
+    ctrl = _check_ctrl(ctrl)
     model = ctrl.model
     if model.ny != 1 or model.nu != 1:
         raise WorkbenchError("ctrl: the loop helper is SISO (got a MIMO design)")

@@ -111,13 +111,20 @@ def _ar_impulse(r: np.ndarray, m: int) -> np.ndarray:
 
 
 def _check_model(model) -> DualModel:
+    """``model`` on states that start at ``Ym(k|k)``.
+
+    A dead-time shift ``d > 0`` (eq. 2.15) becomes ``d`` shift states in front of each
+    block (:func:`workbench.analysis.deadtime.undelayed`, the same plant model), so every
+    observer here is designed -- and its gain sized ``(nx + sum d) x ny`` -- on those states;
+    :func:`workbench.simulate.simulate` and the loop analyses accept such a gain with the
+    ``d > 0`` design.
+    """
     if not isinstance(model, DualModel):
         raise WorkbenchError(f"model: expected a DualModel, got {type(model).__name__}")
     if any(model.d):
-        raise WorkbenchError(
-            "model: the observer needs states that start at Ym(k|k) (no dead-time shift, "
-            f"d = 0); got d = {list(model.d)}"
-        )
+        from workbench.analysis.deadtime import undelayed
+
+        return undelayed(model)
     return model
 
 
