@@ -2,9 +2,9 @@
 
 Input is the JSON-ready review document (:func:`workbench.review.review_file`
 after :func:`workbench.jsonify.to_json`).  The page has the checklist first
-(pass / warn / fail, the detail and, for every non-pass, one line on what to
-do), then the design, the closed-loop pole map (exact beside naive), the
-simulations and, when present, the constrained MPC-QP / MPC-LP runs and the
+(pass / warn / fail / skipped -- not decided, with the reason --, the detail and, for
+every non-pass, one line on what to do), then the design, the closed-loop pole map (exact
+beside naive), the simulations and, when present, the constrained MPC-QP / MPC-LP runs and the
 fractional-horizon radius curve; the whole document is in a collapsible JSON
 block at the end.  Figures are embedded PNGs; nothing is fetched.
 """
@@ -26,6 +26,7 @@ CHECK_COLOURS = {
     "pass": ("#d7f0dc", "#1e6b34"),
     "warn": ("#fff1c2", "#7a5a00"),
     "fail": ("#f9d3d3", "#8a1c1c"),
+    "skipped": ("#e4e7eb", "#3d4752"),
 }
 """Background / text colour of each check status."""
 
@@ -158,7 +159,8 @@ def render_review_html(doc: dict[str, Any], title: str | None = None) -> str:
     pole_rows = [[format_value(p)] for p in from_json(poles.get("exact", []))][:40]
     body = [
         f"<h1>{escape(title)}</h1>",
-        f'<p class="meta">{counts["pass"]} pass, {counts["warn"]} warn, {counts["fail"]} fail. '
+        f'<p class="meta">{counts["pass"]} pass, {counts["warn"]} warn, {counts["fail"]} fail, '
+        f'{counts["skipped"]} skipped (not decided). '
         "Poles are exact (orthonormal Krylov split, explicit tolerance); numpy eigvals are "
         "shown beside them.</p>",
         '<section id="checks"><h2>Checklist</h2>',

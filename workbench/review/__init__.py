@@ -196,7 +196,8 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
       dynamic_tuning: (with [fractional].eta) sec. 8.5.1: the eq. 8.8 loop with the
                     plant gain x (1 + [mismatch].gain) from half-way: alpha, y per
                     step, alpha_mean_after_change, ise (tuned, alpha = 0, alpha = 1)
-    checks: [{id, status (pass|warn|fail), detail, advice (non-pass only: what to do)}]
+    checks: [{id, status (pass|warn|fail|skipped), detail, advice (non-pass only: what to do)}]
+            ("skipped": the check could not be decided; its detail says why)
             -- nominal_stability, conditioning, naive_vs_exact, observer_stability,
             qp_hessian, internal_stability / robust_gain / robust_delay (SISO, exact
             margins), with a simulation offset_free and constraints_in_simulation,

@@ -13,7 +13,9 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis.controllability import controllability_report
-from workbench.analysis.margins import robustness_report
+from workbench.analysis.deadtime import undelayed_design
+from workbench.analysis.margins import CIRCLE_TOL, robustness_report
+from workbench.analysis.mimo_margins import mimo_robustness_report
 from workbench.analysis.poles import closed_loop_poles, verdict
 from workbench.analysis.robustness import perturbation_report
 from workbench.design import (
@@ -219,17 +221,14 @@ def poles(model: DualModel, ctrl: UnconstrainedMPC) -> dict:
 def _observer(spec: Spec, model: DualModel) -> dict:
     """Ch. 5: the observer gain of eq. 5.15 with its exact poles (eq. 5.20)."""
     ob = spec.observer
-    if any(model.d):
-        if ob["kind"] not in ("dmc", "none"):
-            raise WorkbenchError(f"{spec.source}: [observer].kind: {ob['kind']!r} needs states "
-                                 'that start at Ym(k|k); set [model].delay = "none"')
-        return {"kind": ob["kind"], "params": ob["params"], "status": "skipped",
-                "note": "the eq. 5.15 observer analysis needs states starting at Ym(k|k) "
-                        f"(d = 0; this model has d = {list(model.d)}); the simulation uses the "
-                        "output-bias update with the d-sample-old prediction"}
     keys = ("kind", *ob["params"])
     out = lib_call(spec.source, "observer", keys, observer_report, model, ob["kind"],
                    **ob["params"])
+    if any(model.d):  # observers.* design on the d shift states of deadtime.undelayed
+        out["dead_time_shift"] = list(model.d)
+        out["states"] = ("the d = " + str(list(model.d)) + " dead-time shift as shift states "
+                         "in front of each block (workbench.analysis.deadtime.undelayed): the "
+                         "gain acts on Ym(k|k) .. Ym(k+d+n|k)")
     if ob.get("ignored"):
         out["ignored"] = ob["ignored"]
         out["note"] = f"ignored for kind = {ob['kind']!r}: {', '.join(ob['ignored'])}"
@@ -237,13 +236,27 @@ def _observer(spec: Spec, model: DualModel) -> dict:
 
 
 def _robustness(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
-    """Ch. 6 (SISO): perturbation bounds (Thms 6.1, 6.2) and exact gain / delay margins."""
-    if not spec.siso or any(model.d) or model.steady_state:
+    """Ch. 6: perturbation bounds (Thms 6.1, 6.2) and exact gain / delay margins.
+
+    SISO: :func:`~workbench.analysis.margins.robustness_report`; MIMO: per input channel,
+    simultaneous and common-delay margins
+    (:func:`~workbench.analysis.mimo_margins.mimo_robustness_report`).  A dead-time shift
+    ``d > 0`` is analysed as shift states (:mod:`workbench.analysis.deadtime`).
+    """
+    if model.steady_state:
         return {"status": "skipped",
-                "note": "the ch. 6 analyses are SISO, on models whose states start at Ym(k|k) "
-                        "(d = 0) and without the steady-state state (whose pole at 1 no "
-                        "observer moves)"}
+                "reason": "the ch. 6 margins are computed on models without the steady-state "
+                          "state of eq. 2.14 (whose pole at 1 no observer moves)"}
     L = observer_gain(model, spec.observer["kind"], **spec.observer["params"])
+    if not spec.siso:
+        if spec.kind == "step":
+            return {"status": "skipped", "observer": spec.observer["kind"],
+                    "reason": "exact margins need the plant's transfer functions"}
+        with np.errstate(all="ignore"):
+            out = lib_call(spec.source, "observer", ("kind",), mimo_robustness_report, ctrl,
+                           spec.plant, L)
+        out["observer"] = spec.observer["kind"]
+        return out
     with np.errstate(all="ignore"):
         if spec.kind == "step":
             out = {"margins": "not-available",
@@ -253,7 +266,7 @@ def _robustness(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
             out = lib_call(spec.source, "observer", ("kind",), robustness_report, ctrl,
                            spec.plant, L)
         out["perturbation"] = lib_call(spec.source, "observer", ("kind",), perturbation_report,
-                                       ctrl, L)
+                                       undelayed_design(ctrl), L)
     out["observer"] = spec.observer["kind"]
     return out
 
@@ -263,10 +276,7 @@ def _observer_for_simulation(spec: Spec, model: DualModel):
     kind = spec.observer["kind"]
     if kind in ("dmc", "none"):
         return kind
-    if any(model.d):
-        raise WorkbenchError(f"{spec.source}: [observer].kind: {kind!r} needs a model without "
-                             'dead-time shift in the simulation; set [model].delay = "none"')
-    return observer_gain(model, kind, **spec.observer["params"])
+    return observer_gain(model, kind, **spec.observer["params"])  # d > 0: on shift states
 
 
 def _simulation(spec: Spec, ctrl: UnconstrainedMPC) -> tuple[dict, Any]:
@@ -533,29 +543,115 @@ def _check_observer(ob: dict) -> dict | None:
                       f"{_g(ob['spectral_radius'])} (exact, eq. 5.20), {ob['verdict']}"}
 
 
+def _mode_name(z) -> str:
+    """Words for a fixed pole on the unit circle (as named by the margin lines)."""
+    z = complex(z)
+    if abs(z - 1.0) <= CIRCLE_TOL:
+        return "the integrator at z = 1"
+    if abs(z + 1.0) <= CIRCLE_TOL:
+        return "the mode at z = -1"
+    return f"the undamped mode at z = {_g(z.real)}+-{_g(abs(z.imag))}j"
+
+
+def _apart(excluded) -> str:
+    if not excluded:
+        return ""
+    return (", apart from " + " and ".join(_mode_name(z) for z in excluded)
+            + f" (fixed on |z| = 1 within {_g(CIRCLE_TOL)}, simple: left out)")
+
+
+def _interval(m: dict) -> str:
+    return f"({_g(m['gain_margin_down'])}, {_g(m['gain_margin_up'])})"
+
+
+def _skipped_robustness(reason: str) -> list[dict]:
+    return [{"id": cid, "status": "skipped", "detail": f"not decided: {reason}"}
+            for cid in ("robust_gain", "robust_delay")]
+
+
+def _internal(rb: dict, excluded) -> dict:
+    nom = rb["nominal"]
+    rho = nom["spectral_radius"]
+    rest = rb.get("rest_radius", rb.get("simultaneous", {}).get("rest_radius"))
+    v = nom["verdict"]
+    extra = ""
+    if excluded and rest is not None and rest < 1.0 - rb["tolerances"]["marginal_tol"]:
+        v = "marginal"  # decided by structure, not by how close rounding puts the pole to 1
+        extra = (f"; {' and '.join(_mode_name(z) for z in excluded)} is a simple fixed pole "
+                 f"on the circle, the rest has rho = {_g(rest)}")
+    status = {"stable": "pass", "marginal": "warn", "unstable": "fail"}[v]
+    out = {"id": "internal_stability", "status": status,
+           "detail": f"whole loop (true plant + observer + MPC, {rb.get('route')} route): "
+                     f"rho = {_g(rho)} (exact), {v}{extra}"}
+    if extra:
+        out["advice"] = ("an error along that mode never decays (no gain error moves it); if "
+                         "it must, choose an observer that places it inside the circle (see "
+                         "analyses.observer)")
+    return out
+
+
 def _check_robustness(rb: dict) -> list[dict]:
+    """internal_stability, robust_gain, robust_delay (``skipped`` with the reason when the
+    margins cannot be decided)."""
+    if rb.get("status") == "skipped":
+        return _skipped_robustness(rb.get("reason") or rb.get("note", "no reason given"))
+    if rb.get("margins") == "not-available":
+        return _skipped_robustness(rb.get("note", "no transfer function"))
+    if "channels" in rb:
+        return _check_robustness_mimo(rb)
     if "gain_margin_up" not in rb:
-        return []
-    out = []
-    nom = rb.get("nominal")
-    if nom:
-        status = {"stable": "pass", "marginal": "warn", "unstable": "fail"}[nom["verdict"]]
-        out.append({"id": "internal_stability", "status": status,
-                    "detail": f"whole loop (true plant + observer + MPC, {rb.get('route')} "
-                              f"route): rho = {_g(nom['spectral_radius'])} (exact), "
-                              f"{nom['verdict']}"})
+        return _skipped_robustness("the robustness analysis returned no margins")
+    excluded = rb.get("excluded", [])
+    out = [_internal(rb, excluded)]
     up, dn = rb["gain_margin_up"], rb["gain_margin_down"]
     ok = up >= GAIN_MARGIN_MIN and -dn >= GAIN_MARGIN_MIN
-    out.append({"id": "robust_gain", "status": "pass" if ok else "warn",
-                "detail": f"exact gain margins: stable for Delta k in ({_g(dn)}, {_g(up)}) "
-                          f"(wanted +-{_g(GAIN_MARGIN_MIN)})"})
+    detail = (f"exact gain margins: stable for Delta k in ({_g(dn)}, {_g(up)}){_apart(excluded)}"
+              f" (wanted +-{_g(GAIN_MARGIN_MIN)})")
+    if rb.get("defective"):
+        detail += ("; a defective (Jordan block) fixed pole on the circle at "
+                   + ", ".join(_g(z) for z in rb["defective"]) + ": unstable for every Delta k")
+    out.append({"id": "robust_gain", "status": "pass" if ok else "warn", "detail": detail})
     dm = rb.get("delay_margin")
-    if dm is not None:
+    apart = _apart(rb.get("delay_excluded", []))
+    if dm is None:
+        rest = rb.get("delay_rho_rest") or rb.get("delay_rho") or [float("nan")]
+        out.append({"id": "robust_delay", "status": "warn",
+                    "detail": f"no delay margin: the loop{apart} is not stable at Delta d = 0 "
+                              f"(rho = {_g(rest[0])})"})
+    else:
         lower = " (lower bound: checked up to " + str(rb.get("delay_checked")) + ")" \
             if rb.get("delay_margin_is_lower_bound") else ""
         out.append({"id": "robust_delay", "status": "pass" if dm >= DELAY_MARGIN_MIN else "warn",
-                    "detail": f"exact delay margin {dm} extra samples{lower} (wanted >= "
+                    "detail": f"exact delay margin {dm} extra samples{lower}{apart} (wanted >= "
                               f"{DELAY_MARGIN_MIN})"})
+    return out
+
+
+def _check_robustness_mimo(rb: dict) -> list[dict]:
+    """MIMO lines: per input channel, all inputs together, a common extra delay."""
+    ch, sim, dl = rb["channels"], rb["simultaneous"], rb["delay"]
+    excluded = sim.get("excluded", [])
+    out = [_internal(rb, excluded)]
+    every = [*ch, sim]
+    ok = all(m["gain_margin_up"] >= GAIN_MARGIN_MIN and -m["gain_margin_down"] >= GAIN_MARGIN_MIN
+             for m in every)
+    per = ", ".join(f"u{j + 1} {_interval(m)}" for j, m in enumerate(ch))
+    out.append({"id": "robust_gain", "status": "pass" if ok else "warn",
+                "detail": f"exact gain margins per input channel (input j x (1 + Delta k_j), "
+                          f"the others nominal): {per}; all inputs together {_interval(sim)}"
+                          f"{_apart(excluded)} (wanted +-{_g(GAIN_MARGIN_MIN)})"})
+    dm = dl["strict"]
+    apart = _apart(dl.get("excluded", []))
+    if dm is None:
+        out.append({"id": "robust_delay", "status": "warn",
+                    "detail": f"no delay margin: the loop{apart} is not stable at Delta d = 0 "
+                              f"(rho = {_g(dl['rho_rest'][0])})"})
+    else:
+        lower = (f" (lower bound: eq. 6.1 represents a common delay up to {dl['representable']}"
+                 " samples)") if dl["lower_bound"] else ""
+        out.append({"id": "robust_delay", "status": "pass" if dm >= DELAY_MARGIN_MIN else "warn",
+                    "detail": f"exact margin of a common extra delay on every input: {dm} extra "
+                              f"samples{lower}{apart} (wanted >= {DELAY_MARGIN_MIN})"})
     return out
 
 
@@ -782,7 +878,7 @@ def _check_softening(sf_: dict) -> dict | None:
 def _with_advice(checks: list[dict]) -> list[dict]:
     """Add the one-line ``advice`` (:data:`ADVICE`) to every check that is not a pass."""
     for c in checks:
-        if c["status"] != "pass" and c["id"] in ADVICE:
+        if c["status"] not in ("pass", "skipped") and c["id"] in ADVICE and "advice" not in c:
             c["advice"] = ADVICE[c["id"]]
     return checks
 

@@ -1,0 +1,216 @@
+"""Exact gain and delay margins of a MIMO design (thesis sec. 6.4 per input channel).
+
+The eq. 6.1 loop (:func:`workbench.analysis.loops.gain_family`) with the true plant
+``theta_t = theta (I + diag(Delta k))`` -- plant input ``j`` scaled by
+``1 + Delta k_j`` -- is affine in each ``Delta k_j``:
+
+    A = A0 + sum_j Delta k_j [theta_j; (I - L H) theta_j] [-K_j, K_j]
+
+(``theta_j`` the ``j``-th column of ``theta``, ``K_j`` the ``j``-th row of ``K``).
+
+* **Per channel** (input ``j`` scaled, the others nominal): a rank-one family, whose
+  crossings come from the rank-one pencil of :func:`workbench.analysis.margins.gain_margins`.
+* **Simultaneous** (every input by the same ``1 + Delta k``): the rank-``nu`` family
+  ``A0 + Delta k U1 V1`` (the Stein quadratic eigenvalue problem of
+  :mod:`workbench.analysis.margins`).
+* **Common extra delay** ``Delta d`` on every input: the true plant is ``(Phi,
+  theta_Delta_d)`` with each output block's prediction rows shifted down by ``Delta d``
+  (sec. 6.2.4), exact while the shifted step data obey the model's slow tail (checked,
+  relative :data:`EXACT_TOL`); the margin is the largest ``Delta d`` such that the loop
+  is stable for every ``0 .. Delta d`` (strict and marginal rules), a lower bound when
+  the representable range ends first.
+
+The true plant is the model (the eq. 6.1 route): the report first checks that the
+model's step response reproduces the plant's (every channel, relative
+:data:`EXACT_TOL`) and otherwise says the margins cannot be decided on this route.
+Fixed poles on the unit circle are excluded and named as in the SISO margins
+(:func:`workbench.analysis.margins.circle_modes`).  A dead-time shift ``d > 0`` is
+handled as shift states (:mod:`workbench.analysis.deadtime`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.analysis import loops
+from workbench.analysis.deadtime import undelayed_design
+from workbench.analysis.margins import (
+    CIRCLE_TOL,
+    JORDAN_TOL,
+    VERIFY_TOL,
+    _rest_radius,
+    _upper,
+    circle_modes,
+    gain_margins,
+)
+from workbench.analysis.poles import DEFAULT_TOL, MARGINAL_TOL, verdict
+from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.errors import WorkbenchError
+from workbench.plants import as_plant
+
+__all__ = ["EXACT_TOL", "mimo_robustness_report", "common_delay_margin", "model_is_exact"]
+
+EXACT_TOL = 1e-9
+"""Relative (to the largest step coefficient) mismatch of step data called exact."""
+
+
+def model_is_exact(model, plant, Ts: float, extra: int = 100) -> bool:
+    """Whether the ``d = 0`` model's step response equals the plant's on every channel."""
+    N = model.nx + extra
+    S_m = model.step(N)
+    S_p = np.asarray(plant.step(N, Ts), dtype=float).reshape(N, model.ny, model.nu)
+    return bool(np.max(np.abs(S_m - S_p)) <= EXACT_TOL * max(1.0, float(np.max(np.abs(S_p)))))
+
+
+def _shifted_theta(model, dd: int) -> np.ndarray | None:
+    """``theta`` with every block's prediction rows shifted down by ``dd``; None if inexact."""
+    th = model.theta.copy()
+    for j in range(model.ny):
+        rows = model.prediction_rows(j)
+        pred = th[rows].copy()
+        th[rows] = np.vstack([np.zeros((dd, model.nu)), pred])[: pred.shape[0]]
+    N = model.nx + dd + 2
+    got = np.zeros((N, model.ny, model.nu))
+    v = th.copy()
+    for i in range(N):
+        got[i] = model.H @ v
+        v = model.Phi @ v
+    ref = np.concatenate([np.zeros((dd, model.ny, model.nu)), model.markov(N)])[:N]
+    if np.max(np.abs(got - ref)) > EXACT_TOL * max(1.0, float(np.max(np.abs(ref)))):
+        return None
+    return th
+
+
+def common_delay_margin(ctrl: UnconstrainedMPC, L="dmc", *, max_delay: int | None = None,
+                        tol: float = DEFAULT_TOL, marginal_tol: float = MARGINAL_TOL) -> dict:
+    """Integer margin of a common extra delay on every input (module docstring).
+
+    Returns
+    -------
+    dict
+        ``strict`` / ``marginal`` (``None``: the nominal loop fails the rule), ``rho``
+        and ``rho_rest`` per delay, ``excluded`` (fixed circle poles left out),
+        ``checked`` (largest delay evaluated), ``lower_bound`` (stable up to the last
+        representable delay), ``representable`` (largest delay eq. 6.1 represents).
+    """
+    ctrl = undelayed_design(ctrl)
+    model = ctrl.model
+    if max_delay is None:
+        max_delay = max(model.n) + 1
+    nom = loops._nominal(ctrl, L, tol)
+    base = loops._eq61_parts(ctrl, L, 0, None, None, tol, nom)
+    stack = np.vstack([np.eye(model.nx), nom["ILH"]])
+    KK = base["V1"]
+    rhos, rests = [], []
+    excluded = None
+    strict = marginal = None
+    strict_done = False
+    representable = 0
+    for dd in range(int(max_delay) + 1):
+        th = _shifted_theta(model, dd)
+        if th is None:
+            break
+        representable = dd
+        U0 = stack @ (th - model.theta)
+        if np.any(U0):
+            fam = loops._family(nom["A_nom"], nom["exact"], U0, KK, U0[:, :0], KK[:0], tol,
+                                marginal_tol, "eq6.1", model.Ts)
+        else:
+            fam = loops._family(nom["A_nom"], nom["exact"], base["U1"], KK, base["U1"][:, :0],
+                                KK[:0], tol, marginal_tol, "eq6.1", model.Ts)
+        ex, defective, rest = circle_modes(fam)
+        if excluded is None:
+            excluded = ex
+        keep = list(ex)
+        for z in excluded:
+            k = int(np.argmin(np.abs(np.asarray(keep) - z))) if keep else -1
+            if k >= 0 and abs(keep[k] - z) <= CIRCLE_TOL:
+                keep.pop(k)
+        rest = np.concatenate([rest, np.asarray(keep, dtype=complex), defective])
+        rho, rho_rest = fam.spectral_radius(0.0), _rest_radius(fam, 0.0, rest)
+        rhos.append(rho)
+        rests.append(rho_rest)
+        v = verdict(rho_rest, marginal_tol)
+        if not strict_done and v == "stable":
+            strict = dd
+        else:
+            strict_done = True
+        if v == "unstable":
+            break
+        marginal = dd
+    lower = verdict(rests[-1], marginal_tol) != "unstable"
+    return {"strict": strict, "marginal": marginal, "rho": rhos, "rho_rest": rests,
+            "excluded": list(_upper(excluded if excluded is not None else ())),
+            "checked": len(rhos) - 1, "lower_bound": lower, "representable": representable}
+
+
+def mimo_robustness_report(
+    ctrl: UnconstrainedMPC,
+    plant,
+    observer="dmc",
+    *,
+    tol: float = DEFAULT_TOL,
+    marginal_tol: float = MARGINAL_TOL,
+    verify_tol: float = VERIFY_TOL,
+) -> dict:
+    """Per-channel and simultaneous gain margins and the common-delay margin (module docstring).
+
+    Returns
+    -------
+    dict
+        ``status`` (``"done"`` or ``"skipped"`` with ``reason``), ``route``, ``nominal``,
+        ``channels`` (per input: ``gain_margin_up`` / ``_down`` (strict) and their
+        ``_marginal`` variants, ``excluded``, ``method``, ``co_dim``), ``simultaneous``
+        (the same keys), ``delay`` (:func:`common_delay_margin`) and ``tolerances``.
+    """
+    if not isinstance(ctrl, UnconstrainedMPC):
+        raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
+    shift = list(ctrl.model.d)
+    ctrl = undelayed_design(ctrl)
+    model = ctrl.model
+    plant = as_plant(plant)
+    Ts = plant._resolve_Ts(model.Ts)
+    tols = {"krylov_tol": tol, "marginal_tol": marginal_tol, "verify_tol": verify_tol,
+            "circle_tol": CIRCLE_TOL, "jordan_tol": JORDAN_TOL, "exact_tol": EXACT_TOL}
+    if plant.ny != model.ny or plant.nu != model.nu or not model_is_exact(model, plant, Ts):
+        return {"status": "skipped", "tolerances": tols,
+                "reason": "the MIMO margins are computed on the eq. 6.1 loop (true plant = "
+                          "model); this model does not reproduce the plant's step response "
+                          f"(relative {EXACT_TOL:g}): raise n or use slow = \"exact\""}
+    nom = loops._nominal(ctrl, observer, tol)
+    parts = loops._eq61_parts(ctrl, observer, 0, None, None, tol, nom)
+
+    def margins_of(U1, V1) -> dict:
+        fam = loops._family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], U1, V1,
+                            tol, marginal_tol, "eq6.1", model.Ts)
+        gm = gain_margins(fam, marginal_tol=marginal_tol, verify_tol=verify_tol)
+        return {"gain_margin_up": gm.gain_margin_up, "gain_margin_down": gm.gain_margin_down,
+                "gain_margin_up_marginal": gm.gain_margin_up_marginal,
+                "gain_margin_down_marginal": gm.gain_margin_down_marginal,
+                "crossings": [{"gain": c.gain, "pole": c.pole} for c in gm.crossings],
+                "excluded": list(gm.excluded), "defective": list(gm.defective),
+                "nominal_radius": gm.nominal_radius, "rest_radius": gm.rest_radius,
+                "method": gm.method, "co_dim": gm.co_dim}
+
+    U1, V1 = parts["U1"], parts["V1"]
+    channels = [margins_of(U1[:, [j]], V1[[j]]) for j in range(model.nu)]
+    simultaneous = margins_of(U1, V1)
+    delay = common_delay_margin(ctrl, observer, tol=tol, marginal_tol=marginal_tol)
+    rho0 = simultaneous["nominal_radius"]
+    return {
+        "status": "done", "route": "eq6.1", "dead_time_shift": shift,
+        "nominal": {"spectral_radius": rho0, "verdict": verdict(rho0, marginal_tol)},
+        "channels": channels, "simultaneous": simultaneous, "delay": delay,
+        "method": {
+            "loop": "eq. 6.1 augmented loop, true plant = model with input j scaled by "
+                    "(1 + Delta k_j)",
+            "channel": "rank-one family per input (zeros of G(z) - G(1/z) pencil)",
+            "simultaneous": "rank-nu family (Stein quadratic eigenvalue problem, or the "
+                            "pencil when nu = 1)",
+            "delay": "exact spectral radius per common extra delay (prediction rows shifted, "
+                     "sec. 6.2.4)",
+        },
+        "tolerances": tols,
+    }
+
+
