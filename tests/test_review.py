@@ -440,9 +440,16 @@ def test_example_robustness(example):
     assert bounds["gain"]["min"] > 10 * bounds["general"]["min"] > 0
 
 
-def test_robustness_skipped_for_mimo():
-    r = review_file(str(WOODBERRY))["analyses"]["robustness"]
-    assert r["status"] == "skipped"
+def test_robustness_for_mimo_gives_every_channel_a_margin_line():
+    """Per-input, simultaneous and common-delay margins (values: test_margins_deadtime_mimo)."""
+    doc = review_file(str(WOODBERRY))
+    r = doc["analyses"]["robustness"]
+    assert r["status"] == "done" and len(r["channels"]) == 2
+    checks = {c["id"]: c for c in doc["checks"]}
+    gain = checks["robust_gain"]["detail"]
+    assert "u1 (" in gain and "u2 (" in gain and "all inputs together (" in gain
+    assert checks["robust_delay"]["status"] in ("pass", "warn")
+    assert "common extra delay" in checks["robust_delay"]["detail"]
 
 
 # --------------------------------------------------------------------------- chapter 7
