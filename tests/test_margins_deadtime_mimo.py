@@ -391,3 +391,19 @@ def test_undecidable_margins_say_skipped_with_the_reason():
         assert checks[cid]["status"] == "skipped"
         assert checks[cid]["detail"].startswith("not decided: ")
         assert "advice" not in checks[cid]
+
+
+def test_skipped_is_rendered_and_counted_on_its_own():
+    from workbench.cli import render_review
+    from workbench.report.review_page import CHECK_COLOURS, render_review_html
+
+    doc = {"source": "x.toml", "checks": [
+        {"id": "robust_gain", "status": "skipped", "detail": "not decided: no plant"},
+        {"id": "robust_delay", "status": "skipped", "detail": "not decided: no plant"},
+        {"id": "conditioning", "status": "pass", "detail": "ok"},
+        {"id": "offset_free", "status": "warn", "detail": "offset", "advice": "look"}]}
+    text = render_review(doc)
+    assert "[skipped] robust_gain: not decided: no plant" in text
+    assert "skipped" in CHECK_COLOURS
+    html = render_review_html(doc)
+    assert "1 pass, 1 warn, 0 fail, 2 skipped (not decided)" in html
