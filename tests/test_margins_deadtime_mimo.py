@@ -407,3 +407,23 @@ def test_skipped_is_rendered_and_counted_on_its_own():
     assert "skipped" in CHECK_COLOURS
     html = render_review_html(doc)
     assert "1 pass, 1 warn, 0 fail, 2 skipped (not decided)" in html
+
+
+def _truncated(k: float):
+    """A second-order plant behind a DMC-tail model (A2 = 1, n = 6): the plant route."""
+    G = plants.tf([k], [5.0, 6.0, 1.0], Ts=1.0)
+    return G, design.unconstrained(DualModel.from_plant(G, n=6, slow="dmc"), 10, 2, 0.01 * k * k)
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(min_value=-6, max_value=6))
+def test_plant_route_margins_do_not_depend_on_the_gain_units(k):
+    G0, c0 = _truncated(1.0)
+    G1, c1 = _truncated(10.0 ** k)
+    r0, r1 = robustness_report(c0, G0, "dmc"), robustness_report(c1, G1, "dmc")
+    assert r0["route"] == r1["route"] == "plant"
+    for key in ("gain_margin_up", "gain_margin_down"):
+        assert math.isfinite(r0[key])
+        assert r1[key] == pytest.approx(r0[key], rel=1e-9), key
+    assert r1["delay_margin"] == r0["delay_margin"]
+    assert r1["tolerances"]["co_dim"] == r0["tolerances"]["co_dim"]

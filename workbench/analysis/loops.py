@@ -1051,7 +1051,10 @@ def plant_gain_family(
     ``A(Delta k) = A(0) + Delta k [B_p; 0; 0] M_u`` (rank 1).  For a plant the
     model does not represent exactly the nominal poles have no structure to
     exploit: ``fixed`` comes from ``eigvals(A(0))`` (``route = "plant"``); the
-    moving part is the same Kalman split as for eq. 6.1.
+    moving part is the same Kalman split as for eq. 6.1.  The family is in balanced
+    coordinates ``D^-1 A D`` (``scipy.linalg.matrix_balance``, diagonal ``D`` of powers of
+    2): the same poles for every ``Delta k``, and a split that does not depend on the units
+    of the plant gain.
     """
     ctrl = _check_ctrl(ctrl)
     model = ctrl.model
@@ -1063,6 +1066,12 @@ def plant_gain_family(
     Lm = _gain(model, L) if L is not None else np.zeros((model.nx, 1))
     A, _, _, _, _, _, (u1, v1) = _plant_loop(ctrl, plant, Lm, Ts, delay)
     N = A.shape[0]
+    # units: the plant's states, the predictions and the input carry different units, so the
+    # loop matrix is scaled by the plant gain; a diagonal similarity (LAPACK balancing, powers
+    # of 2) removes that before the split -- same poles, same family in Delta k (issue 19)
+    _, (dscale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    A = (A * dscale[None, :]) / dscale[:, None]  # D^-1 A D
+    u1, v1 = u1 / dscale[:, None], v1 * dscale[None, :]
     exact = np.linalg.eigvals(A)
     return _family(A, exact, np.zeros((N, 0)), np.zeros((0, N)), u1, v1, tol, marginal_tol,
                    "plant", Ts)
