@@ -202,7 +202,8 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
             qp_hessian, internal_stability / robust_gain / robust_delay (exact
             margins; d > 0 as shift states; MIMO: per input channel, all inputs
             together, a common extra delay; a fixed pole on |z| = 1 is left out and
-            named; "skipped" with the reason when undecidable), with a simulation offset_free and constraints_in_simulation,
+            named; "skipped" with the reason when undecidable), with a simulation
+            offset_free and constraints_in_simulation,
             with [constraints] constrained_stability (pass: every realizable active set
             is stable; warn: some realizable set is marginal / unstable, or the analysis
             was skipped / partial), constrained_simulation, lp_stability (pass: every
