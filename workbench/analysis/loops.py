@@ -401,15 +401,17 @@ def _gain(model, L) -> np.ndarray:
         raise WorkbenchError(
             f"L: expected {model.nx} finite gains (shape nx x 1), got shape {Lm.shape}"
         )
-    if any(model.d):
-        raise WorkbenchError("L: a gain matrix needs a model without dead-time shift (d = 0)")
     return Lm.reshape(model.nx, 1)
 
 
 def _check_ctrl(ctrl) -> UnconstrainedMPC:
+    """``ctrl``, on states that start at ``Ym(k|k)``: a dead-time shift ``d > 0`` becomes
+    ``d`` shift states (:func:`workbench.analysis.deadtime.undelayed_design`, the same loop)."""
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
-    return ctrl
+    from workbench.analysis.deadtime import undelayed_design
+
+    return undelayed_design(ctrl)
 
 
 def _check_gain_error(gain) -> float:
@@ -505,7 +507,7 @@ def observer_loop(
     -------
     LoopResult
     """
-    _check_ctrl(ctrl)
+    ctrl = _check_ctrl(ctrl)
     model = ctrl.model
     if model.ny != 1 or model.nu != 1:
         raise WorkbenchError("ctrl: the loop helper is SISO (got a MIMO design)")
@@ -557,11 +559,30 @@ def _multiset_minus(full: np.ndarray, part: np.ndarray) -> np.ndarray:
     return np.array(rest, dtype=complex)
 
 
+SPLIT_ZERO = 0.0
+"""A column of ``U`` (row of ``V``) with 2-norm ``<= SPLIT_ZERO`` is dropped before the split.
+
+The Kalman split depends only on ``span(U)`` and the row span of ``V``, so
+:func:`affine_split` scales every non-zero column of ``U`` and row of ``V`` to unit
+2-norm before the Krylov steps: the deflation threshold ``tol * max(||A||_2, ||U||_2,
+||V||_2)`` is then relative to ``A`` alone and the split does not change when the plant
+gain (hence ``theta`` ~ gain, ``K`` ~ 1 / gain) is written in other units (issue 19).
+Only exact zeros are dropped (a zero column spans nothing)."""
+
+
+def _unit_columns(M: np.ndarray) -> np.ndarray:
+    """``M`` with its non-zero columns scaled to unit 2-norm and its zero columns dropped."""
+    nrm = np.linalg.norm(M, axis=0)
+    keep = nrm > SPLIT_ZERO
+    return M[:, keep] / nrm[keep]
+
+
 def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float = DEFAULT_TOL):
     """Kalman split of ``A + U X V`` (any ``X``): basis of the moving part and the fixed poles.
 
     ``T`` is an orthonormal basis of the part of ``A`` controllable from ``U``
-    and observable from ``V`` (block Arnoldi, directions kept above
+    and observable from ``V`` (block Arnoldi on the unit-normalised columns of ``U`` and
+    rows of ``V`` (:data:`SPLIT_ZERO`), directions kept above
     ``tol * max(||A||_2, ||U||_2, ||V||_2)``); every perturbation ``U X V``
     leaves the other Kalman blocks, hence the poles
     ``fixed = exact \\ eig(T^T A T)`` (nearest-first matching), unchanged.
@@ -591,6 +612,7 @@ def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float 
     V = np.asarray(V, dtype=float).reshape(-1, N)
     if U.shape[1] == 0 or V.shape[0] == 0 or not (np.any(U) and np.any(V)):
         return np.zeros((N, 0)), exact
+    U, V = _unit_columns(U), _unit_columns(V.T).T  # only the spans matter: units drop out
     scale = max(np.linalg.norm(A, 2), np.linalg.norm(U, 2), np.linalg.norm(V, 2),
                 np.finfo(float).tiny)
     Qc = krylov_basis(A, U, tol * scale).Q
@@ -866,14 +888,9 @@ def _observer_poles(model, Lm: np.ndarray, tol: float) -> np.ndarray:
 
 def _nominal(ctrl, L, tol) -> dict:
     """The nominal eq. 6.1 loop ``A_c`` and its exact poles (no mismatch)."""
-    _check_ctrl(ctrl)
+    ctrl = _check_ctrl(ctrl)
     model = ctrl.model
     nx = model.nx
-    if any(model.d):
-        raise WorkbenchError(
-            "ctrl: eq. 6.1 needs a model whose states start at Ym(k|k) (no dead-time "
-            f"shift, d = 0); got d = {list(model.d)}"
-        )
     Lm = _observer_matrix(model, L)
     Phi, theta, H, K = model.Phi, model.theta, model.H, ctrl.K
     ILH = np.eye(nx) - Lm @ H
@@ -1031,7 +1048,8 @@ def mismatch_loop(
         kappa, bound = 1.0, 0.0
     Phi_t = model.Phi + (parts["dPhi"] if parts["dPhi"] is not None else 0.0)
     return MismatchLoop(
-        A=A, A_nominal=parts["A_nom"], U=U, V=V, B_sp=B_sp, C=C, L=parts["Lm"], K=ctrl.K, R=ctrl.R,
+        A=A, A_nominal=parts["A_nom"], U=U, V=V, B_sp=B_sp, C=C, L=parts["Lm"],
+        K=parts["ctrl"].K, R=ctrl.R,
         R_s=ctrl.R_s, B_ss=B_ss,
         Phi_true=Phi_t, theta_true=theta_t,
         mismatch=dict(gain=gain, delay=parts["delay"], dPhi=parts["dPhi"] is not None,
@@ -1059,9 +1077,12 @@ def plant_gain_family(
     ``A(Delta k) = A(0) + Delta k [B_p; 0; 0] M_u`` (rank 1).  For a plant the
     model does not represent exactly the nominal poles have no structure to
     exploit: ``fixed`` comes from ``eigvals(A(0))`` (``route = "plant"``); the
-    moving part is the same Kalman split as for eq. 6.1.
+    moving part is the same Kalman split as for eq. 6.1.  The family is in balanced
+    coordinates ``D^-1 A D`` (``scipy.linalg.matrix_balance``, diagonal ``D`` of powers of
+    2): the same poles for every ``Delta k``, and a split that does not depend on the units
+    of the plant gain.
     """
-    _check_ctrl(ctrl)
+    ctrl = _check_ctrl(ctrl)
     model = ctrl.model
     if model.ny != 1 or model.nu != 1:
         raise WorkbenchError("ctrl: the loop helper is SISO (got a MIMO design)")
@@ -1071,6 +1092,12 @@ def plant_gain_family(
     Lm = _gain(model, L) if L is not None else np.zeros((model.nx, 1))
     A, _, _, _, _, _, (u1, v1) = _plant_loop(ctrl, plant, Lm, Ts, delay)
     N = A.shape[0]
+    # units: the plant's states, the predictions and the input carry different units, so the
+    # loop matrix is scaled by the plant gain; a diagonal similarity (LAPACK balancing, powers
+    # of 2) removes that before the split -- same poles, same family in Delta k (issue 19)
+    _, (dscale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    A = (A * dscale[None, :]) / dscale[:, None]  # D^-1 A D
+    u1, v1 = u1 / dscale[:, None], v1 * dscale[None, :]
     exact = np.linalg.eigvals(A)
     return _family(A, exact, np.zeros((N, 0)), np.zeros((0, N)), u1, v1, tol, marginal_tol,
                    "plant", Ts)
