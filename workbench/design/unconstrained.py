@@ -28,7 +28,20 @@ from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_se
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
 
-__all__ = ["UnconstrainedMPC", "unconstrained", "weights"]
+__all__ = ["RANK_RULE", "UnconstrainedMPC", "rank_rtol", "unconstrained", "weights"]
+
+RANK_RULE = "max(size) * eps"
+"""Relative tolerance of every rank decision on the stacked weighted matrix ``W``
+(``[Gamma_y^1/2 A; lam^1/2 I; gamma_s^1/2 A_s]``, eq. 4.9): ``W`` has full column
+rank when ``sigma_min(W) > max(W.shape) * eps * sigma_max(W)`` (MATLAB's ``rank`` /
+``pinv`` default, so ``solve="pinv"`` with its default ``rcond`` truncates exactly
+the designs this rule calls rank deficient).  Below it the gains of eq. 4.4 are
+rounding noise amplified by ``1 / sigma_min``: not a design."""
+
+
+def rank_rtol(shape: Sequence[int]) -> float:
+    """The relative singular-value tolerance of :data:`RANK_RULE` for a matrix of ``shape``."""
+    return float(max(shape) * np.finfo(float).eps)
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,6 +75,13 @@ class UnconstrainedMPC:
         Relative singular value cut-off used by ``"pinv"``.
     rank : int
         Rank kept by the solve (full for ``"exact"``).
+    numerical_rank : int or None
+        Numerical rank of the stacked weighted matrix at :data:`RANK_RULE`
+        (``< sum(M)``: rank deficient -- an ``"exact"`` design is then not meaningful).
+    rank_rtol : float or None
+        The relative tolerance that decided :attr:`numerical_rank`.
+    sigma_ratio : float or None
+        ``sigma_min / sigma_max`` of the stacked weighted matrix.
     """
 
     model: DualModel
@@ -79,6 +99,15 @@ class UnconstrainedMPC:
     solve: str
     rcond: float | None
     rank: int
+    numerical_rank: int | None = None
+    rank_rtol: float | None = None
+    sigma_ratio: float | None = None
+
+    @property
+    def rank_deficient(self) -> bool:
+        """True when the stacked weighted matrix is numerically rank deficient
+        (:attr:`numerical_rank` ``< sum(M)`` at :data:`RANK_RULE`)."""
+        return self.numerical_rank is not None and self.numerical_rank < sum(self.M)
 
     @property
     def Acl(self) -> np.ndarray:
@@ -191,14 +220,24 @@ def unconstrained(
     W = np.vstack(blocks)
     # Right-hand-side map: residual rows of W that carry Y_sp - Phi_p X (first nP) and,
     # with gamma_s, y_sp(inf) - Y_ss (last ny).
+    sv = np.linalg.svd(W, compute_uv=False)
+    rtol = rank_rtol(W.shape)
+    num_rank = int(np.count_nonzero(sv > rtol * sv[0])) if sv[0] > 0 else 0
+    sigma_ratio = float(sv[-1] / sv[0]) if sv.size == nM and sv[0] > 0 else 0.0
     if solve == "exact":
         Q, Rr = np.linalg.qr(W, mode="reduced")
-        diag = np.abs(np.diag(Rr))
-        if diag.size < nM or np.min(diag) == 0.0:
+        # No truncation: a numerically rank-deficient W is reported (numerical_rank),
+        # not refused; only a W the triangular solve cannot invert at all is an error.
+        try:
+            with np.errstate(all="ignore"):
+                Winv = scipy.linalg.solve_triangular(Rr, Q.T)
+        except (np.linalg.LinAlgError, ValueError):
+            Winv = None
+        if Winv is None or Rr.shape[0] < nM or not np.all(np.isfinite(Winv)):
             raise WorkbenchError(
-                "M: the weighted dynamic matrix is rank deficient; use solve='pinv'"
+                f"M: the weighted dynamic matrix is rank deficient (numerical rank {num_rank} "
+                f"< {nM} at rtol {rtol:.2g} = {RANK_RULE}); give lam > 0 or use solve='pinv'"
             )
-        Winv = scipy.linalg.solve_triangular(Rr, Q.T)
         rank, rc = nM, None
     else:
         U, s, Vt = np.linalg.svd(W, full_matrices=False)
@@ -221,4 +260,5 @@ def unconstrained(
     return UnconstrainedMPC(
         model=model, P=tuple(Ps), M=tuple(Ms), lam=lam_v, gamma_y=gy, gamma_s=float(gamma_s),
         A=A, Phi_p=Pp, A_star=A_star, K=K, R=R, R_s=R_s, solve=solve, rcond=rc, rank=rank,
+        numerical_rank=num_rank, rank_rtol=rtol, sigma_ratio=sigma_ratio,
     )

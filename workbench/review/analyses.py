@@ -33,6 +33,7 @@ from workbench.errors import WorkbenchError
 from workbench.estimation.feedforward import feedforward_report
 from workbench.estimation.observers import observer_gain, observer_report
 from workbench.identification.tail import TailFit, fit_tail
+from workbench.review import verdicts as vd
 from workbench.review.schema import Spec, lib_call, relabel
 from workbench.simulate import simulate
 
@@ -71,7 +72,9 @@ ADVICE = {
     "robust_gain": "detune (lower M, raise lam) or use a fractional horizon alpha < 1 "
                    "(Chapter 8) until both gain margins exceed the expected model error",
     "robust_delay": "detune, or re-identify the dead time: one sample of error destabilises",
-    "offset_free": "check the observer and the mismatch; an unstable loop shows here first",
+    "offset_free": "check the observer and the mismatch, or lengthen [simulation].steps if "
+                   "the loop is slow (internal instability is decided by the exact poles: "
+                   "internal_stability, analyses.whole_loop)",
     "constraints_in_simulation": "run 'workbench compare' (constrained MPC-QP / MPC-LP) or "
                                  "relax the bounds",
     "constrained_simulation": "relax the bounds the loop hits, soften the output bounds, or "
@@ -269,13 +272,17 @@ def _observer_for_simulation(spec: Spec, model: DualModel):
     return observer_gain(model, kind, **spec.observer["params"])
 
 
-def _simulation(spec: Spec, ctrl: UnconstrainedMPC) -> tuple[dict, Any]:
+def _simulation(spec: Spec, ctrl: UnconstrainedMPC, on_model: bool = False
+                ) -> tuple[dict, Any]:
+    """The unconstrained loop against ``[plant]`` (``on_model``: against the dual model
+    itself, for noisy step data that must not be replayed as plant dynamics)."""
     sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
     mm = spec.mismatch or {"gain": 0.0, "delay": 0}
     with np.errstate(all="ignore"):
         res = lib_call(
             spec.source, "simulation", ("steps", "setpoint", "disturbance"), simulate,
-            ctrl, sim["steps"], plant=spec.plant, setpoint=sim["setpoint"],
+            ctrl, sim["steps"], plant=None if on_model else spec.plant,
+            setpoint=sim["setpoint"],
             disturbance=sim["disturbance"], gain=mm["gain"], delay=mm["delay"],
             observer=_observer_for_simulation(spec, ctrl.model),
         )
@@ -290,7 +297,9 @@ def _simulation(spec: Spec, ctrl: UnconstrainedMPC) -> tuple[dict, Any]:
         "steps": sim["steps"],
         "source": "[simulation]" if spec.simulation else "default run (steps = 60, "
                                                          "setpoint = 1) for [mismatch]",
-        "plant": "exact plant of [plant]",
+        "plant": ("the dual model of [model] (its fitted slow tail): the step data are noisy "
+                  "(analyses.step_noise), a replay would feed the noise back as dynamics"
+                  if on_model else "exact plant of [plant]"),
         "observer": spec.observer["kind"],
         "mismatch": {"gain": mm["gain"], "delay": mm["delay"]},
         "t": res.t,
@@ -782,8 +791,8 @@ def _check_softening(sf_: dict) -> dict | None:
 def _with_advice(checks: list[dict]) -> list[dict]:
     """Add the one-line ``advice`` (:data:`ADVICE`) to every check that is not a pass."""
     for c in checks:
-        if c["status"] != "pass" and c["id"] in ADVICE:
-            c["advice"] = ADVICE[c["id"]]
+        if c["status"] in ("warn", "fail") and c["id"] in ADVICE:
+            c.setdefault("advice", ADVICE[c["id"]])
     return checks
 
 
@@ -816,14 +825,21 @@ def run(spec: Spec) -> dict:
         "P": flat(ctrl.P), "M": flat(ctrl.M), "lam": spec.lam, "gamma_y": spec.gamma_y,
         "gamma_s": spec.gamma_s, "K": ctrl.K[0] if spec.siso else ctrl.K,
         "R": ctrl.R[0] if spec.siso else ctrl.R, "solve": ctrl.solve, "rcond": ctrl.rcond,
-        "rank": ctrl.rank,
+        "rank": ctrl.rank, "numerical_rank": ctrl.numerical_rank, "rank_rtol": ctrl.rank_rtol,
+        "rank_rule": vd.RANK_RULE, "sigma_ratio": ctrl.sigma_ratio,
     }
     cnd = conditioning(spec, model, ctrl)
     pol = poles(model, ctrl)
     analyses: dict[str, Any] = {"conditioning": cnd, "poles": pol,
                                 "observer": _observer(spec, model),
                                 "controllability": controllability_report(model)}
-    checks = [_check_stability(pol), _check_conditioning(cnd), _check_naive(pol, model)]
+    checks = [vd.check_design_rank(ctrl), _check_stability(pol), _check_conditioning(cnd),
+              _check_naive(pol, model)]
+    noisy = False
+    if spec.kind == "step":
+        analyses["step_noise"] = vd.step_noise(spec.plant.S, model.n[0], fit)
+        checks.append(vd.check_step_noise(analyses["step_noise"]))
+        noisy = bool(analyses["step_noise"].get("noisy"))
     obs = _check_observer(analyses["observer"])
     if obs is not None:
         checks.append(obs)
@@ -832,9 +848,16 @@ def run(spec: Spec) -> dict:
     if spec.constraints is not None:
         analyses["constraints"] = {**spec.constraints, "enforced": False,
                                    "note": CONSTRAINTS_NOTE}
-    if spec.simulation is not None or spec.mismatch is not None:
-        sim, res = _simulation(spec, ctrl)
+    sim_steps = None
+    if (spec.simulation is not None or spec.mismatch is not None) and (
+            ctrl.rank_deficient and ctrl.solve == "exact"):
+        analyses["simulation"] = {"status": "skipped", "reason": vd.rank_skip_reason(ctrl)}
+        checks.append({"id": "offset_free", "status": "skipped",
+                       "detail": "simulation " + vd.rank_skip_reason(ctrl)})
+    elif spec.simulation is not None or spec.mismatch is not None:
+        sim, res = _simulation(spec, ctrl, on_model=noisy)
         analyses["simulation"] = sim
+        sim_steps = sim["steps"]
         checks.append(_check_offset(res, sim))
         if spec.constraints:
             chk = _check_constraints(spec.constraints, res)
@@ -884,5 +907,10 @@ def run(spec: Spec) -> dict:
             **spec.mismatch, "used_by": ["simulation", "offset_free"],
             "note": "the exact margins are under analyses.robustness",
         }
+    analyses["whole_loop"] = vd.whole_loop(spec, ctrl, analyses["observer"], noisy)
+    rb = analyses["robustness"]
+    checks, overall = vd.dominate(checks, analyses["whole_loop"],
+                                  rb.get("nominal") if isinstance(rb, dict) else None,
+                                  sim_steps, OFFSET_RTOL)
     return {"plant": plant, "model": model_out, "controller": controller,
-            "analyses": analyses, "checks": _with_advice(checks)}
+            "analyses": analyses, "checks": _with_advice(checks), "verdict": overall}
