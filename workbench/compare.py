@@ -37,7 +37,12 @@ radius of the unconstrained loop and the active-set analysis of sec. 7.3
 (:func:`constrained_analysis`, the same function ``workbench review`` uses for
 ``analyses.constrained``); for the LP, the selection analysis of
 :func:`workbench.analysis.lp.selections` (:func:`lp_analysis`); and which
-controller tracked better (lower ``iae``).
+controller tracked better (lower ``iae``).  Those verdicts are of the controller on
+its model; ``summary.whole_loop`` is the loop both controllers actually run (true plant
++ observer + MPC under ``[mismatch]``, :func:`workbench.review.verdicts.whole_loop`).
+When it is internally unstable, every ``verdict`` of the summary is ``"unstable"``
+(the model-loop one is kept as ``model_verdict``, the reason as ``verdict_reason``):
+no summary calls a loop stable that is not.
 """
 
 from __future__ import annotations
@@ -65,6 +70,7 @@ from workbench.review.analyses import (
     fit_slow,
 )
 from workbench.review.schema import Spec, load_toml, parse
+from workbench.review.verdicts import whole_loop
 
 __all__ = [
     "ACTIVE_TOL",
@@ -741,6 +747,48 @@ def strip_private(d: Any) -> Any:
     return d
 
 
+def _observer_radius(spec: Spec, model: DualModel) -> float | None:
+    """Spectral radius of the observer's estimation error (eq. 5.20), if it is defined."""
+    from workbench.estimation.observers import observer_report
+
+    if any(model.d) or spec.observer["kind"] == "none":
+        return None
+    try:
+        with np.errstate(all="ignore"):
+            rep = observer_report(model, spec.observer["kind"], **spec.observer["params"])
+    except WorkbenchError:
+        return None
+    rho = rep.get("spectral_radius")
+    return float(rho) if rho is not None else None
+
+
+def _dominate_summary(summary: dict, observer_rho: float | None) -> None:
+    """An internally unstable whole loop makes the summary verdicts ``"unstable"``.
+
+    The whole loop is built with the QP's unconstrained gain, so it decides the QP's
+    verdicts; the LP's (another control law) only when the observer's estimation
+    error is itself unstable, which no control law repairs.
+    """
+    wl = summary["whole_loop"]
+    if wl.get("status") != "done" or wl["verdict"] != "unstable":
+        return
+    reason = (f"the whole loop (true plant + observer + MPC) is internally unstable: rho = "
+              f"{wl['spectral_radius']:.4g} ({wl['method']})")
+    parts = [summary["qp"]["unconstrained"], summary["qp"]["constrained"]]
+    if observer_rho is not None and observer_rho > 1.0:
+        parts.append(summary["lp"])
+        lp_reason = (reason + f"; the observer's estimation error is unstable (rho = "
+                     f"{observer_rho:.4g}, eq. 5.20) whatever the control law")
+    else:
+        summary["lp"]["verdict_note"] = ("the whole loop with the QP's unconstrained gain is "
+                                         "unstable; the LP's own whole loop is not analysed")
+        lp_reason = reason
+    for part in parts:
+        part["model_verdict"] = part.get("verdict")
+        part["verdict"] = "unstable"
+        part["verdict_reason"] = lp_reason if part is summary["lp"] else reason
+
+
 def compare(spec: Spec) -> dict:
     """MPC-QP vs MPC-LP on the design of ``spec`` (module docstring).
 
@@ -817,7 +865,9 @@ def compare(spec: Spec) -> dict:
                               "lp": results["lp"]["solve_time"]["mean"]},
         "max_violation": {"qp": results["qp"]["max_violation"],
                           "lp": results["lp"]["max_violation"]},
+        "whole_loop": whole_loop(spec, ctrl, None, model_is_plant=False),
     }
+    _dominate_summary(summary, _observer_radius(spec, model))
     doc = {
         "source": spec.source,
         "t": first.t,

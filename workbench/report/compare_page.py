@@ -123,8 +123,16 @@ def summary_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
     ]
     unc = s["qp"]["unconstrained"]
     lp = s["lp"]
-    rows.append(("unconstrained spectral radius (exact)",
-                 f"{_fmt(unc['spectral_radius'])} ({unc['verdict']})",
+    wl = s.get("whole_loop") or {}
+    if wl.get("status") == "done":
+        rows.append(("whole loop (true plant + observer + MPC), spectral radius",
+                     f"{_fmt(wl['spectral_radius'])} ({wl['verdict']})",
+                     f"{_fmt(wl['spectral_radius'])} ({wl['verdict']})"))
+    elif wl:
+        rows.append(("whole loop (true plant + observer + MPC)",
+                     f"not decided: {wl.get('reason')}", f"not decided: {wl.get('reason')}"))
+    rows.append(("unconstrained spectral radius (exact, controller on its model)",
+                 f"{_fmt(unc['spectral_radius'])} ({unc.get('model_verdict', unc['verdict'])})",
                  _fmt(lp.get("unconstrained_rho"))))
     con = s["qp"]["constrained"]
     if con.get("status") == "done":
@@ -151,8 +159,12 @@ def summary_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
                      f"rho {_fmt(lp['max_rho'])}"))
     else:
         rows.append(("LP vertex selections", "-", f"skipped: {lp.get('reason')}"))
-    rows.append(("stability verdict (realizable sets / selections)",
-                 _fmt(con.get("verdict")), _fmt(lp.get("verdict"))))
+    label = "stability verdict (realizable sets / selections)"
+    if "verdict_reason" in con:
+        label = ("stability verdict, whole loop first (on the model alone: "
+                 f"{_fmt(con.get('model_verdict'))} / "
+                 f"{_fmt(lp.get('model_verdict', lp.get('verdict')))})")
+    rows.append((label, _fmt(con.get("verdict")), _fmt(lp.get("verdict"))))
     return [(a, _fmt(b) if not isinstance(b, str) else b,
              _fmt(c) if not isinstance(c, str) else c) for a, b, c in rows]
 

@@ -911,6 +911,7 @@ def run(spec: Spec) -> dict:
     rb = analyses["robustness"]
     checks, overall = vd.dominate(checks, analyses["whole_loop"],
                                   rb.get("nominal") if isinstance(rb, dict) else None,
-                                  sim_steps, OFFSET_RTOL)
+                                  sim_steps, OFFSET_RTOL,
+                                  analyses["observer"].get("verdict") == "unstable")
     return {"plant": plant, "model": model_out, "controller": controller,
             "analyses": analyses, "checks": _with_advice(checks), "verdict": overall}

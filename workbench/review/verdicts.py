@@ -172,13 +172,16 @@ def _unstable_source(loop: dict | None, internal: dict | None) -> tuple[float, s
 
 
 def dominate(checks: list[dict], loop: dict | None, internal: dict | None, steps: int | None,
-             rtol: float) -> tuple[list[dict], dict]:
+             rtol: float, observer_unstable: bool = False) -> tuple[list[dict], dict]:
     """Internal instability overrides: no simulation passes, no model-loop analysis is
     called stable, when the whole loop is internally unstable.
 
     ``loop`` is :func:`whole_loop` (the simulated loop, under ``[mismatch]``),
     ``internal`` the ``nominal`` entry of the robustness analysis (``spectral_radius``,
-    ``verdict``; the loop at nominal conditions), ``steps`` the simulated run length.
+    ``verdict``; the loop at nominal conditions), ``steps`` the simulated run length,
+    ``observer_unstable`` whether the estimation error itself diverges (eq. 5.20): only
+    then does the instability of the loop built with ``K_mpc`` decide the MPC-LP's
+    (another control law) ``lp_stability`` too.
     Returns the amended checks and the overall ``verdict`` of the review
     (``status`` fail / warn / pass and its ``reason``).
     """
@@ -211,6 +214,9 @@ def dominate(checks: list[dict], loop: dict | None, internal: dict | None, steps
                                    "or detune")
                 else:
                     c["detail"] += f" ({head})"
+            elif c["id"] == "lp_stability" and not observer_unstable:
+                c["detail"] += (f" ({head} with the QP's unconstrained gain; the LP's own "
+                                "whole loop is not analysed)")
             elif c["id"] in MODEL_LOOP_CHECKS and c["status"] != "fail":
                 c["status"] = "fail"
                 c["detail"] = (f"{head}, so the constrained loop is too; the analysis below "
