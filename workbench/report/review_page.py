@@ -114,12 +114,19 @@ def review_figures(doc: dict[str, Any]) -> list[tuple[str, str, bytes]]:
     if {"exact", "naive"} <= set(an.get("poles", {})):
         figs.append(("pole map", "Exact closed-loop poles (circles) and numpy eigvals "
                      "(crosses).", _pole_map(an["poles"])))
-    if "simulation" in an:
-        figs.append(("unconstrained simulation", "Unconstrained MPC against the true plant.",
-                     _simulation(an["simulation"])))
+    wl = an.get("whole_loop") or {}
+    warning = (f" Not a verdict: the whole loop is internally unstable (rho = "
+               f"{wl['spectral_radius']:.4g}); a run this short need not show the divergence."
+               if wl.get("verdict") == "unstable" else "")
+    sim = an.get("simulation")
+    if sim and sim.get("status") != "skipped":
+        against = ("the dual model (noisy step data are not replayed)"
+                   if "noisy" in str(sim.get("plant", "")) else "the true plant")
+        figs.append(("unconstrained simulation",
+                     f"Unconstrained MPC against {against}.{warning}", _simulation(sim)))
     if "constrained_simulation" in an:
         figs.append(("constrained MPC-QP and MPC-LP", "Constrained MPC-QP (blue) and MPC-LP "
-                     "(red) against the true plant; bounds dash-dot.",
+                     f"(red) against the true plant; bounds dash-dot.{warning}",
                      compare_figure(an["constrained_simulation"])))
     if "fractional" in an:
         figs.append(("fractional horizon", "Exact spectral radius along alpha.",
@@ -148,7 +155,8 @@ def render_review_html(doc: dict[str, Any], title: str | None = None) -> str:
     title = title or f"Design review: {doc.get('source', 'PLANT.toml')}"
     checks = doc.get("checks", [])
     counts = {s: sum(1 for c in checks if isinstance(c, dict) and c.get("status") == s)
-              for s in CHECK_COLOURS}
+              for s in (*CHECK_COLOURS, "skipped")}
+    overall = doc.get("verdict") or {}
     rows = [[escape(c.get("id", "?")), badge(str(c.get("status", "?")), CHECK_COLOURS),
              escape(c.get("detail", "")), escape(c.get("advice", ""))]
             for c in checks if isinstance(c, dict)]
@@ -158,7 +166,11 @@ def render_review_html(doc: dict[str, Any], title: str | None = None) -> str:
     pole_rows = [[format_value(p)] for p in from_json(poles.get("exact", []))][:40]
     body = [
         f"<h1>{escape(title)}</h1>",
-        f'<p class="meta">{counts["pass"]} pass, {counts["warn"]} warn, {counts["fail"]} fail. '
+        (f'<p class="verdict">Overall verdict: '
+         f'{badge(str(overall["status"]), CHECK_COLOURS)} {escape(str(overall["reason"]))}'
+         "</p>" if overall.get("status") else ""),
+        f'<p class="meta">{counts["pass"]} pass, {counts["warn"]} warn, {counts["fail"]} fail'
+        + (f', {counts["skipped"]} skipped' if counts["skipped"] else "") + ". "
         "Poles are exact (orthonormal Krylov split, explicit tolerance); numpy eigvals are "
         "shown beside them.</p>",
         '<section id="checks"><h2>Checklist</h2>',
@@ -168,7 +180,8 @@ def render_review_html(doc: dict[str, Any], title: str | None = None) -> str:
                                     if k in ("n", "variant", "d", "nx", "slow", "slow_poles")}),
         "<h3>Controller</h3>", kv_table({k: _cell(v) for k, v in ctrl.items()
                                          if k in ("P", "M", "lam", "gamma_y", "gamma_s", "K",
-                                                  "solve", "rank")}),
+                                                  "solve", "rank", "numerical_rank",
+                                                  "rank_rtol")}),
         "</section>",
         '<section id="poles"><h2>Closed-loop poles</h2>',
         kv_table({label: _cell(poles[key]) for label, key in (
