@@ -837,7 +837,7 @@ def run(spec: Spec) -> dict:
               _check_naive(pol, model)]
     noisy = False
     if spec.kind == "step":
-        analyses["step_noise"] = vd.step_noise(spec.plant.S, model.n[0], fit)
+        analyses["step_noise"] = vd.step_noise(spec.plant.S, model.n[0])
         checks.append(vd.check_step_noise(analyses["step_noise"]))
         noisy = bool(analyses["step_noise"].get("noisy"))
     obs = _check_observer(analyses["observer"])

@@ -23,7 +23,8 @@ import numpy as np
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.errors import WorkbenchError
 
-__all__ = ["NOISE_RTOL", "NOISE_MIN_POINTS", "EPS", "check_design_rank", "check_step_noise",
+__all__ = ["NOISE_RTOL", "NOISE_MIN_POINTS", "NOISE_MAX_ORDER", "EPS",
+           "check_design_rank", "check_step_noise",
            "dominate", "rank_skip_reason", "step_noise", "steps_to_show", "whole_loop"]
 
 EPS = float(np.finfo(float).eps)
@@ -37,6 +38,9 @@ below the offset check's :data:`workbench.review.analyses.OFFSET_RTOL` (``1e-3``
 
 NOISE_MIN_POINTS = 8
 """Fewest tail points (``S_{n+1} .. S_N``) the noise estimate uses; below it: skipped."""
+
+NOISE_MAX_ORDER = 3
+"""Highest slow-mode order fitted to the tail by the noise estimate (:func:`step_noise`)."""
 
 #: Checks whose verdict comes from a closed-loop simulation.
 SIMULATION_CHECKS = ("offset_free", "constraints_in_simulation", "constrained_simulation",
@@ -238,40 +242,51 @@ def dominate(checks: list[dict], loop: dict | None, internal: dict | None, steps
 
 
 # --------------------------------------------------------------------------- step data
-def step_noise(S: np.ndarray, n: int, fit=None) -> dict:
+def step_noise(S: np.ndarray, n: int) -> dict:
     """Noise level of measured step data, from the tail ``S_{n+1} .. S_N`` (sec. 2.6).
 
-    Rule: ``e`` is the output error of a smooth slow-mode fit of the tail (the
-    ``[model].slow`` fit when there is one, else a first-order equation-error fit,
-    :func:`workbench.identification.tail.fit_tail`); its second differences remove
-    what smooth model error remains, and white noise of standard deviation ``sigma``
-    has ``var(Delta^2 e) = 6 sigma^2``, so ``sigma = rms(Delta^2 e) / sqrt(6)``.  The
-    data are noisy when ``sigma > NOISE_RTOL * max |S|``.
+    Rule: for each slow-mode order ``q = 1 .. NOISE_MAX_ORDER`` the tail supports,
+    ``e_q`` is the output error of the order-``q`` equation-error fit
+    (:func:`workbench.identification.tail.fit_tail`); its second differences remove
+    the smooth model error that remains, and white noise of standard deviation
+    ``sigma`` has ``var(Delta^2 e) = 6 sigma^2``.  The estimate is
+    ``sigma = min_q rms(Delta^2 e_q) / sqrt(6)`` (the order that explains the clean
+    tail leaves only the noise), and the data are noisy when
+    ``sigma > NOISE_RTOL * max |S|``.
     """
     from workbench.identification.tail import fit_tail
 
     S = np.asarray(S, dtype=float).ravel()
-    base = {"rule": "sigma = rms(Delta^2 e) / sqrt(6), e the residual of the tail fit; "
-                    f"noisy when sigma > {NOISE_RTOL:g} max|S|", "rtol": NOISE_RTOL}
+    base = {"rule": f"sigma = min over orders q = 1..{NOISE_MAX_ORDER} of rms(Delta^2 e_q) / "
+                    "sqrt(6), e_q the output error of the order-q tail fit; noisy when "
+                    f"sigma > {NOISE_RTOL:g} max|S|", "rtol": NOISE_RTOL}
     tail = S.size - n
     if tail < NOISE_MIN_POINTS:
         return {**base, "status": "skipped",
                 "reason": f"only {max(tail, 0)} tail points S_(n+1) .. S_N (need "
                           f">= {NOISE_MIN_POINTS})"}
-    source = "[model].slow fit"
-    if fit is None or fit.N != S.size:
+    per_order: dict[int, float] = {}
+    errors = []
+    for q in range(1, NOISE_MAX_ORDER + 1):
         try:
-            fit = fit_tail(S, n, 1, "ee", S.size)
+            with np.errstate(all="ignore"):
+                fit = fit_tail(S, n, q, "ee", S.size)
+            d2 = np.diff(np.asarray(fit.residuals(), dtype=float), 2)
         except WorkbenchError as exc:
-            return {**base, "status": "skipped", "reason": f"tail fit failed: {exc}"}
-        source = "first-order equation-error fit of the whole tail"
-    e = np.asarray(fit.residuals(), dtype=float)
-    d2 = np.diff(e, 2)
-    sigma = float(np.sqrt(np.mean(d2 ** 2)) / math.sqrt(6.0)) if d2.size else 0.0
+            errors.append(f"order {q}: {exc}")
+            continue
+        if d2.size and np.all(np.isfinite(d2)):
+            per_order[q] = float(np.sqrt(np.mean(d2 ** 2)) / math.sqrt(6.0))
+    if not per_order:
+        return {**base, "status": "skipped",
+                "reason": "no tail fit: " + "; ".join(errors)}
+    q_best = min(per_order, key=per_order.__getitem__)
+    sigma = per_order[q_best]
     scale = float(np.max(np.abs(S)))
     rel = sigma / scale if scale > 0 else 0.0
     return {**base, "status": "done", "sigma": sigma, "relative": rel, "scale": scale,
-            "points": int(tail), "fit": source, "noisy": bool(rel > NOISE_RTOL)}
+            "points": int(tail), "order": q_best, "per_order": per_order,
+            "noisy": bool(rel > NOISE_RTOL)}
 
 
 def check_step_noise(noise: dict) -> dict:
@@ -280,7 +295,8 @@ def check_step_noise(noise: dict) -> dict:
         return {"id": "step_data_noise", "status": "skipped",
                 "detail": f"noise level not estimated: {noise['reason']}"}
     head = (f"tail noise sigma = {noise['sigma']:.3g} ({100 * noise['relative']:.3g} % of "
-            f"max|S|, {noise['points']} points, {noise['fit']}; {noise['rule']})")
+            f"max|S|, {noise['points']} tail points, order-{noise['order']} fit; "
+            f"{noise['rule']})")
     if not noise["noisy"]:
         return {"id": "step_data_noise", "status": "pass", "detail": head}
     return {"id": "step_data_noise", "status": "warn",
