@@ -157,7 +157,9 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
                 N = max(P, n + d + 1)), dcgain, discrete_poles
     model:      n, variant ("incremental"), r, d, delay, nx, slow, A2, slow_poles,
                 steady_state
-    controller: P, M, lam, gamma_y, gamma_s, K (K_mpc), R, solve, rcond, rank
+    controller: P, M, lam, gamma_y, gamma_s, K (K_mpc), R, solve, rcond, rank,
+                numerical_rank, rank_rtol, rank_rule, sigma_ratio (the rank of the
+                stacked weighted matrix of eq. 4.9 at max(size) * eps)
     analyses:
       conditioning: cond, cond_full, ve, recommended_M, decomposition, cond_lam_eq410,
                     cond_weighted, lam_for_cond_100, effective_cond, weighted, shape
@@ -167,7 +169,13 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
       observer:     kind, description
       constraints:  (with [constraints]) du/u/y: {form, lo, hi}, enforced, note
       simulation:   (with [simulation] or [mismatch]) steps, t, y, u, du, setpoint,
-                    disturbance, iae, final_error, observer, mismatch
+                    disturbance, iae, final_error, observer, mismatch, plant (what it
+                    ran against: the exact plant, or the dual model for noisy step
+                    data); {status "skipped", reason} for a rank-deficient design
+      whole_loop:   the loop the simulation runs (true plant + observer + MPC under
+                    [mismatch]): status, spectral_radius, verdict, method (or reason)
+      step_noise:   (kind = "step") noise estimate of the tail: status, sigma,
+                    relative, order, per_order, noisy, rule, rtol
       mismatch:     (with [mismatch]) gain, delay, note
       constrained:  (with [constraints]) sec. 7.3 for the MPC-QP on the same model:
                     status (done | skipped + reason), equations, rows, max_rows,
@@ -196,8 +204,10 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
       dynamic_tuning: (with [fractional].eta) sec. 8.5.1: the eq. 8.8 loop with the
                     plant gain x (1 + [mismatch].gain) from half-way: alpha, y per
                     step, alpha_mean_after_change, ise (tuned, alpha = 0, alpha = 1)
-    checks: [{id, status (pass|warn|fail), detail, advice (non-pass only: what to do)}]
-            -- nominal_stability, conditioning, naive_vs_exact, observer_stability,
+    checks: [{id, status (pass|warn|fail|skipped), detail, advice (warn / fail: what
+            to do)}] -- design_rank (fail: rank deficient with solve = "exact"),
+            step_data_noise (kind = "step"), nominal_stability, conditioning,
+            naive_vs_exact, observer_stability,
             qp_hessian, internal_stability / robust_gain / robust_delay (SISO, exact
             margins), with a simulation offset_free and constraints_in_simulation,
             with [constraints] constrained_stability (pass: every realizable active set
@@ -205,7 +215,10 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
             was skipped / partial), constrained_simulation, lp_stability (pass: every
             vertex selection stable) and softening_sufficient, with [fractional]
             fractional_stability, (with eta) dynamic_tuning and (with [constraints])
-            usl_feasible.
+            usl_feasible.  An internally unstable whole loop (analyses.whole_loop or
+            internal_stability) fails every simulation check and every model-loop
+            stability check (workbench.review.verdicts.dominate).
+    verdict: {status (pass|warn|fail), reason} -- the overall verdict, whole loop first.
             ``workbench review --out DIR`` writes DIR/review.json and a self-contained
             DIR/review.html (workbench.report.review_page).
 
