@@ -166,9 +166,15 @@ def whole_loop(spec, ctrl: UnconstrainedMPC, observer_report: dict | None,
 
 
 def _unstable_source(loop: dict | None, internal: dict | None) -> tuple[float, str] | None:
-    """``(rho, where)`` of an internally unstable whole loop, or None."""
-    if loop and loop.get("status") == "done" and loop["verdict"] == "unstable":
-        return float(loop["spectral_radius"]), "analyses.whole_loop: " + loop["method"]
+    """``(rho, where)`` of an internally unstable whole loop, or None.
+
+    The simulated loop (``loop``, under ``[mismatch]``) decides when it was computed;
+    the nominal ``internal_stability`` loop only when it was not.
+    """
+    if loop and loop.get("status") == "done":
+        if loop["verdict"] == "unstable":
+            return float(loop["spectral_radius"]), "analyses.whole_loop: " + loop["method"]
+        return None
     if internal and internal.get("verdict") == "unstable":
         return (float(internal["spectral_radius"]),
                 "internal_stability: true plant + observer + MPC at nominal conditions")
@@ -230,6 +236,16 @@ def dominate(checks: list[dict], loop: dict | None, internal: dict | None, steps
                 c["detail"] += (" (the controller on its model only; the whole loop is "
                                 "internally unstable: see internal_stability)")
         return checks, {"status": "fail", "reason": head}
+    if loop and loop.get("status") == "done" and loop["verdict"] == "stable":
+        for c in checks:
+            if c["id"] == "offset_free" and c["status"] == "fail" and "looks unstable" in \
+                    c["detail"]:
+                c["status"] = "warn"
+                c["detail"] = c["detail"].replace(
+                    "the loop looks unstable",
+                    f"yet the whole loop is stable (rho = {_g(loop['spectral_radius'])}, "
+                    "analyses.whole_loop): a slow transient or a late setpoint / disturbance "
+                    "change, not instability")
     worst = "pass"
     for c in checks:
         if c["status"] == "fail":
