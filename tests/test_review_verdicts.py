@@ -287,3 +287,16 @@ def test_clean_first_and_second_order_tails_are_not_noisy(tau, zeta, wn):
         out = step_noise(S, 10)
         if out["status"] == "done":
             assert not out["noisy"], out
+
+
+def test_a_late_setpoint_change_in_a_stable_loop_is_not_called_unstable():
+    """Error larger at the end than at the start (a setpoint step at k = 75 of 80) in a
+    loop whose whole-loop poles are stable: a warn that says so, not 'looks unstable'."""
+    sp = "[" + ", ".join(["0.0"] * 75 + ["1.0"]) + "]"
+    text = UNSTABLE_PLANT.format(sign="+", steps=80).replace("setpoint = 1.0",
+                                                             f"setpoint = {sp}")
+    doc = _doc(text)
+    assert doc["analyses"]["whole_loop"]["verdict"] == "stable"
+    off = _checks(doc)["offset_free"]
+    assert off["status"] == "warn"
+    assert "looks unstable" not in off["detail"] and "not instability" in off["detail"]
