@@ -300,3 +300,15 @@ def test_a_late_setpoint_change_in_a_stable_loop_is_not_called_unstable():
     off = _checks(doc)["offset_free"]
     assert off["status"] == "warn"
     assert "looks unstable" not in off["detail"] and "not instability" in off["detail"]
+
+
+def test_compare_runs_noisy_step_data_against_the_dual_model():
+    from workbench.compare import compare
+    from workbench.review import parse
+
+    S = _clean_step() + np.random.default_rng(3).normal(0.0, SIGMA, 120)
+    text = _step_doc(S).replace("steps = 100", "steps = 40") + "\n[constraints]\ndu = [-1.0, 1.0]\n"
+    doc = compare(parse(tomllib.loads(text), "test.toml"))
+    assert doc["summary"]["step_noise"]["noisy"]
+    assert doc["settings"]["plant"].startswith("the dual model")
+    assert doc["summary"]["whole_loop"]["verdict"] == "stable"

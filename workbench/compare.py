@@ -70,7 +70,7 @@ from workbench.review.analyses import (
     fit_slow,
 )
 from workbench.review.schema import Spec, load_toml, parse
-from workbench.review.verdicts import whole_loop
+from workbench.review.verdicts import step_noise, whole_loop
 
 __all__ = [
     "ACTIVE_TOL",
@@ -747,18 +747,23 @@ def strip_private(d: Any) -> Any:
     return d
 
 
-def _observer_radius(spec: Spec, model: DualModel) -> float | None:
-    """Spectral radius of the observer's estimation error (eq. 5.20), if it is defined."""
+def _observer_summary(spec: Spec, model: DualModel) -> dict | None:
+    """The observer report (eq. 5.20 error poles) when it is defined, else None."""
     from workbench.estimation.observers import observer_report
 
     if any(model.d) or spec.observer["kind"] == "none":
         return None
     try:
         with np.errstate(all="ignore"):
-            rep = observer_report(model, spec.observer["kind"], **spec.observer["params"])
+            return observer_report(model, spec.observer["kind"], **spec.observer["params"])
     except WorkbenchError:
         return None
-    rho = rep.get("spectral_radius")
+
+
+def _observer_radius(spec: Spec, model: DualModel) -> float | None:
+    """Spectral radius of the observer's estimation error (eq. 5.20), if it is defined."""
+    rep = _observer_summary(spec, model)
+    rho = rep.get("spectral_radius") if rep else None
     return float(rho) if rho is not None else None
 
 
@@ -815,7 +820,10 @@ def compare(spec: Spec) -> dict:
     sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
     mm = spec.mismatch or {"gain": 0.0, "delay": 0}
     observer = _observer_for_simulation(spec, model)
-    kw = dict(setpoint=sim["setpoint"], disturbance=sim["disturbance"], plant=spec.plant,
+    noise = step_noise(spec.plant.S, model.n[0]) if spec.kind == "step" else None
+    noisy = bool(noise and noise.get("noisy"))
+    kw = dict(setpoint=sim["setpoint"], disturbance=sim["disturbance"],
+              plant=None if noisy else spec.plant,
               gain=mm["gain"], delay=mm["delay"], observer=observer)
     Ts = float(model.Ts) if model.Ts else 1.0
     rows = constraint_set(qp_pb)
@@ -865,8 +873,11 @@ def compare(spec: Spec) -> dict:
                               "lp": results["lp"]["solve_time"]["mean"]},
         "max_violation": {"qp": results["qp"]["max_violation"],
                           "lp": results["lp"]["max_violation"]},
-        "whole_loop": whole_loop(spec, ctrl, None, model_is_plant=False),
+        "whole_loop": whole_loop(spec, ctrl, _observer_summary(spec, model),
+                                 model_is_plant=noisy),
     }
+    if noise is not None:
+        summary["step_noise"] = noise
     _dominate_summary(summary, _observer_radius(spec, model))
     doc = {
         "source": spec.source,
@@ -875,8 +886,9 @@ def compare(spec: Spec) -> dict:
         "disturbance": flat(first.w),
         "bounds": bounds,
         "settings": {
-            "plant": "true plant of [plant]" + (f" with gain mismatch {mm['gain']:g}"
-                                                 if mm["gain"] else "")
+            "plant": ("the dual model of [model] (noisy step data are not replayed as "
+                      "plant dynamics: summary.step_noise)" if noisy else "true plant of [plant]")
+                     + (f" with gain mismatch {mm['gain']:g}" if mm["gain"] else "")
                      + (f", +{mm['delay']} samples dead time" if mm["delay"] else ""),
             "mismatch": mm, "observer": spec.observer["kind"], "steps": sim["steps"],
             "Ts": Ts, "P": list(rs.P) if not spec.siso else rs.P[0],
