@@ -58,7 +58,7 @@ import numpy as np
 
 from workbench.analysis import constrained as cs
 from workbench.analysis.poles import closed_loop_poles
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
 from workbench.problems import MPCLP, MPCQP, MPCSpec, ParametricProblem, closed_loop
@@ -878,6 +878,16 @@ def compare(spec: Spec) -> dict:
     }
     if noise is not None:
         summary["step_noise"] = noise
+    summary["design_rank"] = {"numerical_rank": ctrl.numerical_rank, "columns": int(sum(ctrl.M)),
+                              "rank_rtol": ctrl.rank_rtol, "rule": RANK_RULE,
+                              "solve": ctrl.solve, "rank_deficient": ctrl.rank_deficient}
+    if ctrl.rank_deficient and ctrl.solve == "exact":
+        unc = summary["qp"]["unconstrained"]
+        unc["model_verdict"], unc["verdict"] = unc["verdict"], None
+        unc["verdict_reason"] = ("not meaningful: the unconstrained design is rank deficient "
+                                 f"(numerical rank {ctrl.numerical_rank} < {sum(ctrl.M)} at "
+                                 f"rtol {ctrl.rank_rtol:.3g}, {RANK_RULE}): give lam > 0 or "
+                                 "solve = 'pinv'")
     _dominate_summary(summary, _observer_radius(spec, model))
     doc = {
         "source": spec.source,

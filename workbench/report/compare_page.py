@@ -134,6 +134,8 @@ def summary_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
     rows.append(("unconstrained spectral radius (exact, controller on its model)",
                  f"{_fmt(unc['spectral_radius'])} ({unc.get('model_verdict', unc['verdict'])})",
                  _fmt(lp.get("unconstrained_rho"))))
+    if unc.get("verdict") is None and unc.get("verdict_reason"):
+        rows.append(("unconstrained design", unc["verdict_reason"], "-"))
     con = s["qp"]["constrained"]
     if con.get("status") == "done":
         rows.append(("full-rank active structures (two-sided)", _fmt(con["counts"]), "-"))
