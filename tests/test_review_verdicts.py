@@ -106,6 +106,21 @@ def test_the_advice_works_lam_or_pinv(lam, solve):
     assert np.all(np.isfinite(u)) and np.max(np.abs(u)) < 1e3
 
 
+def test_compare_does_not_judge_a_rank_deficient_unconstrained_design():
+    from workbench.compare import compare
+    from workbench.review import parse
+
+    A = _rank_one_dynamic_matrix()
+    s = np.linalg.svd(A, compute_uv=False)
+    ref_rank = int(np.sum(s > max(A.shape) * np.finfo(float).eps * s[0]))
+    text = RANK_ONE.format(lam=0.0, solve="exact").replace("steps = 40", "steps = 10")
+    doc = compare(parse(tomllib.loads(text + "\n[constraints]\ndu = [-1.0, 1.0]\n"), "t.toml"))
+    dr = doc["summary"]["design_rank"]
+    assert dr["rank_deficient"] and dr["numerical_rank"] == ref_rank
+    unc = doc["summary"]["qp"]["unconstrained"]
+    assert unc["verdict"] is None and "rank deficient" in unc["verdict_reason"]
+
+
 # --------------------------------------------------------------------------- item 5
 UNSTABLE_PLANT = """\
 [plant]
