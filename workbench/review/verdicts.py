@@ -82,11 +82,13 @@ def check_design_rank(ctrl: UnconstrainedMPC) -> dict:
                 "detail": head + f"; solve = 'pinv' keeps {ctrl.rank} singular values "
                                  f"(rcond {ctrl.rcond:.3g}): the minimum-norm moves"}
     kmax = float(np.max(np.abs(ctrl.K))) if ctrl.K.size else 0.0
+    cond = 1.0 / ratio if ratio else float("inf")
     return {"id": "design_rank", "status": "fail",
-            "detail": head + f": rank deficient, and solve = 'exact' inverts it without "
-                             f"truncation, so K_mpc (max |K| = {kmax:.3g}) is rounding "
-                             "amplified by 1 / sigma_min: the gains, their poles and any "
-                             "simulation with them are not meaningful",
+            "detail": head + f": numerically rank deficient, and solve = 'exact' inverts "
+                             "it without truncation, so K_mpc (max |K| = "
+                             f"{kmax:.3g}) carries rounding amplified by up to "
+                             f"sigma_max / sigma_min = {cond:.3g}: the double-precision gains, "
+                             "their poles and any simulation with them are not meaningful",
             "advice": "give a move weight lam > 0 (the stacked matrix then has full rank), "
                       "or set [controller].solve = \"pinv\" (minimum-norm moves); for a "
                       "MIMO plant whose inputs act alike, also consider fewer inputs"}
@@ -199,7 +201,9 @@ def dominate(checks: list[dict], loop: dict | None, internal: dict | None, steps
     if rank_fail:
         for c in checks:
             if c["id"] in GAIN_CHECKS:
-                c["detail"] += " (not meaningful: the design is rank deficient, see design_rank)"
+                c["detail"] += (" (not meaningful: computed from gains double precision "
+                                "cannot resolve; the design is numerically rank deficient, "
+                                "see design_rank)")
     src = _unstable_source(loop, internal)
     if src is not None:
         rho, where = src
