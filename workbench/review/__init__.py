@@ -157,9 +157,10 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
                 N = max(P, n + d + 1)), dcgain, discrete_poles
     model:      n, variant ("incremental"), r, d, delay, nx, slow, A2, slow_poles,
                 steady_state
-    controller: P, M, lam, gamma_y, gamma_s, K (K_mpc), R, solve, rcond, rank,
-                numerical_rank, rank_rtol, rank_rule, sigma_ratio (the rank of the
-                stacked weighted matrix of eq. 4.9 at max(size) * eps)
+    controller: P, M, lam, gamma_y, gamma_s, K (K_mpc), R, solve, rcond, rank (=
+                numerical_rank: of the stacked weighted matrix of eq. 4.9 at
+                rank_rtol = max(size) * eps, rank_rule), rank_kept (singular values the
+                solve used: all for "exact"), sigma_ratio
     analyses:
       conditioning: cond, cond_full, ve, recommended_M, decomposition, cond_lam_eq410,
                     cond_weighted, lam_for_cond_100, effective_cond, weighted, shape

@@ -825,7 +825,8 @@ def run(spec: Spec) -> dict:
         "P": flat(ctrl.P), "M": flat(ctrl.M), "lam": spec.lam, "gamma_y": spec.gamma_y,
         "gamma_s": spec.gamma_s, "K": ctrl.K[0] if spec.siso else ctrl.K,
         "R": ctrl.R[0] if spec.siso else ctrl.R, "solve": ctrl.solve, "rcond": ctrl.rcond,
-        "rank": ctrl.rank, "numerical_rank": ctrl.numerical_rank, "rank_rtol": ctrl.rank_rtol,
+        "rank": ctrl.numerical_rank, "rank_kept": ctrl.rank,
+        "numerical_rank": ctrl.numerical_rank, "rank_rtol": ctrl.rank_rtol,
         "rank_rule": vd.RANK_RULE, "sigma_ratio": ctrl.sigma_ratio,
     }
     cnd = conditioning(spec, model, ctrl)
