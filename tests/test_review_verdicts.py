@@ -73,7 +73,7 @@ def test_rank_one_plant_fails_design_rank_with_advice_and_is_not_simulated():
 
     doc = _doc(RANK_ONE.format(lam=0.0, solve="exact"))
     ctrl = doc["controller"]
-    assert ctrl["numerical_rank"] == ref_rank
+    assert ctrl["numerical_rank"] == ctrl["rank"] == ref_rank
     assert ctrl["rank_rtol"] == pytest.approx(rtol, rel=1e-12)
     chk = _checks(doc)
     rank = chk["design_rank"]
