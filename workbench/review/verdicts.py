@@ -48,6 +48,9 @@ SIMULATION_CHECKS = ("offset_free", "constraints_in_simulation", "constrained_si
 #: Checks that call a loop of the controller on its model stable (poles / active sets).
 MODEL_LOOP_CHECKS = ("constrained_stability", "lp_stability", "fractional_stability",
                      "softening_sufficient")
+#: Checks of control laws other than K_mpc (MPC-LP, alpha-controllers of ch. 8): the
+#: loop built with K_mpc decides them only when the observer error itself diverges.
+OTHER_LAW_CHECKS = ("lp_stability", "fractional_stability", "dynamic_tuning", "usl_feasible")
 
 #: Checks computed from the gains K_mpc (meaningless when design_rank fails).
 GAIN_CHECKS = ("nominal_stability", "naive_vs_exact", "internal_stability", "robust_gain",
@@ -192,8 +195,8 @@ def dominate(checks: list[dict], loop: dict | None, internal: dict | None, steps
     ``internal`` the ``nominal`` entry of the robustness analysis (``spectral_radius``,
     ``verdict``; the loop at nominal conditions), ``steps`` the simulated run length,
     ``observer_unstable`` whether the estimation error itself diverges (eq. 5.20): only
-    then does the instability of the loop built with ``K_mpc`` decide the MPC-LP's
-    (another control law) ``lp_stability`` too.
+    then does the instability of the loop built with ``K_mpc`` decide the checks of
+    other control laws (:data:`OTHER_LAW_CHECKS`: MPC-LP, alpha-controllers) too.
     Returns the amended checks and the overall ``verdict`` of the review
     (``status`` fail / warn / pass and its ``reason``).
     """
@@ -210,7 +213,10 @@ def dominate(checks: list[dict], loop: dict | None, internal: dict | None, steps
         need = steps_to_show(rho, rtol) if math.isfinite(rho) else None
         head = (f"the whole loop is internally unstable (rho = {_g(rho)}, {where})")
         for c in checks:
-            if c["id"] in SIMULATION_CHECKS:
+            if c["id"] in OTHER_LAW_CHECKS and not observer_unstable:
+                c["detail"] += (f" ({head} with K_mpc; this check's control law is "
+                                "another, whose own whole loop is not analysed)")
+            elif c["id"] in SIMULATION_CHECKS:
                 if steps is not None and need is not None and steps < need:
                     why = (f"; this {steps}-step run is shorter than the ~{need} steps the "
                            f"unstable mode needs to grow from rounding (eps) to {rtol:g} "
@@ -228,9 +234,6 @@ def dominate(checks: list[dict], loop: dict | None, internal: dict | None, steps
                                    "or detune")
                 else:
                     c["detail"] += f" ({head})"
-            elif c["id"] == "lp_stability" and not observer_unstable:
-                c["detail"] += (f" ({head} with the QP's unconstrained gain; the LP's own "
-                                "whole loop is not analysed)")
             elif c["id"] in MODEL_LOOP_CHECKS and c["status"] != "fail":
                 c["status"] = "fail"
                 c["detail"] = (f"{head}, so the constrained loop is too; the analysis below "
