@@ -327,3 +327,15 @@ def test_compare_runs_noisy_step_data_against_the_dual_model():
     assert doc["summary"]["step_noise"]["noisy"]
     assert doc["settings"]["plant"].startswith("the dual model")
     assert doc["summary"]["whole_loop"]["verdict"] == "stable"
+
+
+def test_constrained_review_of_an_internally_unstable_loop_passes_nothing():
+    text = UNSTABLE_PLANT.format(sign="-", steps=40) + "\n[constraints]\ndu = [-1.0, 1.0]\n"
+    doc = _doc(text)
+    chk = _checks(doc)
+    assert chk["observer_stability"]["status"] == "fail"  # e^{Ts/5} > 1 kept by dmc
+    for cid in ("offset_free", "constrained_simulation", "constrained_stability",
+                "lp_stability"):
+        assert chk[cid]["status"] == "fail", cid
+        assert "internally unstable" in chk[cid]["detail"], cid
+    assert doc["verdict"]["status"] == "fail"
