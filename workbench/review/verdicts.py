@@ -308,7 +308,8 @@ def step_noise(S: np.ndarray, n: int) -> dict:
     scale = float(np.max(np.abs(S)))
     rel = sigma / scale if scale > 0 else 0.0
     return {**base, "status": "done", "sigma": sigma, "relative": rel, "scale": scale,
-            "points": int(tail), "order": q_best, "per_order": per_order,
+            "points": int(tail), "order": q_best,
+            "per_order": [{"order": q, "sigma": v} for q, v in per_order.items()],
             "noisy": bool(rel > NOISE_RTOL)}
 
 
