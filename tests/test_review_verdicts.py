@@ -339,3 +339,25 @@ def test_constrained_review_of_an_internally_unstable_loop_passes_nothing():
         assert chk[cid]["status"] == "fail", cid
         assert "internally unstable" in chk[cid]["detail"], cid
     assert doc["verdict"]["status"] == "fail"
+
+
+def test_design_reports_rank_and_refuses_only_what_it_cannot_invert():
+    from workbench import plants
+    from workbench.design import unconstrained
+    from workbench.dualmodel import DualModel
+    from workbench.errors import WorkbenchError
+
+    g = plants.tf([1.0], [5.0, 1.0])
+    two = DualModel.from_plant(plants.mimo([[g, g], [g, g]], Ts=1.0), 30, Ts=1.0,
+                               form="incremental")
+    ctrl = unconstrained(two, P, M, 0.0)
+    A = _rank_one_dynamic_matrix()
+    s = np.linalg.svd(A, compute_uv=False)
+    assert ctrl.rank_rtol == max(A.shape) * np.finfo(float).eps
+    assert ctrl.numerical_rank == int(np.sum(s > ctrl.rank_rtol * s[0])) == 2
+    assert ctrl.rank_deficient and ctrl.sigma_ratio == pytest.approx(s[-1] / s[0], abs=1e-15)
+    assert not unconstrained(two, P, M, 0.1).rank_deficient
+    # one output, two inputs, P = M = 1: W is 1 x 2, no triangular solve exists
+    wide = DualModel.from_plant(plants.mimo([[g, g]], Ts=1.0), 10, Ts=1.0, form="incremental")
+    with pytest.raises(WorkbenchError, match=r"M: .*numerical rank 1 < 2 at rtol"):
+        unconstrained(wide, 1, 1, 0.0)
