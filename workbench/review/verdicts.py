@@ -253,6 +253,11 @@ def dominate(checks: list[dict], loop: dict | None, internal: dict | None, steps
                     f"yet the whole loop is stable (rho = {_g(loop['spectral_radius'])}, "
                     "analyses.whole_loop): a slow transient or a late setpoint / disturbance "
                     "change, not instability")
+    elif loop and loop.get("status") == "skipped":
+        for c in checks:
+            if c["id"] == "offset_free" and "looks unstable" in c["detail"]:
+                c["detail"] += (f" (a simulation finding only: the whole loop's poles were not "
+                                f"computed -- {loop['reason']})")
     worst = "pass"
     for c in checks:
         if c["status"] == "fail":
