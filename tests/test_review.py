@@ -137,8 +137,13 @@ def test_unstable_design_is_a_finding(tmp_path):
 def test_unstable_design_simulation_does_not_raise(tmp_path):
     text = UNSTABLE + "\n[simulation]\nsteps = 40\n"
     res = review_file(str(_write(tmp_path, text)))
-    chk = next(c for c in res["checks"] if c["id"] == "offset_free")
-    assert chk["status"] == "fail"
+    checks = {c["id"]: c for c in res["checks"]}
+    # Table 4.1's M = P = 20 at lam = 0: sigma_min / sigma_max = 1.3e-15 is below the
+    # stated rank rule max(size) * eps = 4.4e-15, so the exact design is rank deficient
+    # in double precision: design_rank fails and the run (|z| = 3.86 per step) is not shown
+    assert checks["design_rank"]["status"] == "fail"
+    assert checks["offset_free"]["status"] == "skipped"
+    assert res["verdict"]["status"] == "fail"
     _json_roundtrip(res)
 
 

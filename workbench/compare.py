@@ -37,7 +37,12 @@ radius of the unconstrained loop and the active-set analysis of sec. 7.3
 (:func:`constrained_analysis`, the same function ``workbench review`` uses for
 ``analyses.constrained``); for the LP, the selection analysis of
 :func:`workbench.analysis.lp.selections` (:func:`lp_analysis`); and which
-controller tracked better (lower ``iae``).
+controller tracked better (lower ``iae``).  Those verdicts are of the controller on
+its model; ``summary.whole_loop`` is the loop both controllers actually run (true plant
++ observer + MPC under ``[mismatch]``, :func:`workbench.review.verdicts.whole_loop`).
+When it is internally unstable, every ``verdict`` of the summary is ``"unstable"``
+(the model-loop one is kept as ``model_verdict``, the reason as ``verdict_reason``):
+no summary calls a loop stable that is not.
 """
 
 from __future__ import annotations
@@ -53,7 +58,7 @@ import numpy as np
 
 from workbench.analysis import constrained as cs
 from workbench.analysis.poles import closed_loop_poles
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
 from workbench.problems import MPCLP, MPCQP, MPCSpec, ParametricProblem, closed_loop
@@ -65,6 +70,7 @@ from workbench.review.analyses import (
     fit_slow,
 )
 from workbench.review.schema import Spec, load_toml, parse
+from workbench.review.verdicts import step_noise, whole_loop
 
 __all__ = [
     "ACTIVE_TOL",
@@ -741,6 +747,53 @@ def strip_private(d: Any) -> Any:
     return d
 
 
+def _observer_summary(spec: Spec, model: DualModel) -> dict | None:
+    """The observer report (eq. 5.20 error poles) when it is defined, else None."""
+    from workbench.estimation.observers import observer_report
+
+    if any(model.d) or spec.observer["kind"] == "none":
+        return None
+    try:
+        with np.errstate(all="ignore"):
+            return observer_report(model, spec.observer["kind"], **spec.observer["params"])
+    except WorkbenchError:
+        return None
+
+
+def _observer_radius(spec: Spec, model: DualModel) -> float | None:
+    """Spectral radius of the observer's estimation error (eq. 5.20), if it is defined."""
+    rep = _observer_summary(spec, model)
+    rho = rep.get("spectral_radius") if rep else None
+    return float(rho) if rho is not None else None
+
+
+def _dominate_summary(summary: dict, observer_rho: float | None) -> None:
+    """An internally unstable whole loop makes the summary verdicts ``"unstable"``.
+
+    The whole loop is built with the QP's unconstrained gain, so it decides the QP's
+    verdicts; the LP's (another control law) only when the observer's estimation
+    error is itself unstable, which no control law repairs.
+    """
+    wl = summary["whole_loop"]
+    if wl.get("status") != "done" or wl["verdict"] != "unstable":
+        return
+    reason = (f"the whole loop (true plant + observer + MPC) is internally unstable: rho = "
+              f"{wl['spectral_radius']:.4g} ({wl['method']})")
+    parts = [summary["qp"]["unconstrained"], summary["qp"]["constrained"]]
+    if observer_rho is not None and observer_rho > 1.0:
+        parts.append(summary["lp"])
+        lp_reason = (reason + f"; the observer's estimation error is unstable (rho = "
+                     f"{observer_rho:.4g}, eq. 5.20) whatever the control law")
+    else:
+        summary["lp"]["verdict_note"] = ("the whole loop with the QP's unconstrained gain is "
+                                         "unstable; the LP's own whole loop is not analysed")
+        lp_reason = reason
+    for part in parts:
+        part["model_verdict"] = part.get("verdict")
+        part["verdict"] = "unstable"
+        part["verdict_reason"] = lp_reason if part is summary["lp"] else reason
+
+
 def compare(spec: Spec) -> dict:
     """MPC-QP vs MPC-LP on the design of ``spec`` (module docstring).
 
@@ -767,7 +820,10 @@ def compare(spec: Spec) -> dict:
     sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
     mm = spec.mismatch or {"gain": 0.0, "delay": 0}
     observer = _observer_for_simulation(spec, model)
-    kw = dict(setpoint=sim["setpoint"], disturbance=sim["disturbance"], plant=spec.plant,
+    noise = step_noise(spec.plant.S, model.n[0]) if spec.kind == "step" else None
+    noisy = bool(noise and noise.get("noisy"))
+    kw = dict(setpoint=sim["setpoint"], disturbance=sim["disturbance"],
+              plant=None if noisy else spec.plant,
               gain=mm["gain"], delay=mm["delay"], observer=observer)
     Ts = float(model.Ts) if model.Ts else 1.0
     rows = constraint_set(qp_pb)
@@ -817,7 +873,22 @@ def compare(spec: Spec) -> dict:
                               "lp": results["lp"]["solve_time"]["mean"]},
         "max_violation": {"qp": results["qp"]["max_violation"],
                           "lp": results["lp"]["max_violation"]},
+        "whole_loop": whole_loop(spec, ctrl, _observer_summary(spec, model),
+                                 model_is_plant=noisy),
     }
+    if noise is not None:
+        summary["step_noise"] = noise
+    summary["design_rank"] = {"numerical_rank": ctrl.numerical_rank, "columns": int(sum(ctrl.M)),
+                              "rank_rtol": ctrl.rank_rtol, "rule": RANK_RULE,
+                              "solve": ctrl.solve, "rank_deficient": ctrl.rank_deficient}
+    if ctrl.rank_deficient and ctrl.solve == "exact":
+        unc = summary["qp"]["unconstrained"]
+        unc["model_verdict"], unc["verdict"] = unc["verdict"], None
+        unc["verdict_reason"] = ("not meaningful: the unconstrained design is rank deficient "
+                                 f"(numerical rank {ctrl.numerical_rank} < {sum(ctrl.M)} at "
+                                 f"rtol {ctrl.rank_rtol:.3g}, {RANK_RULE}): give lam > 0 or "
+                                 "solve = 'pinv'")
+    _dominate_summary(summary, _observer_radius(spec, model))
     doc = {
         "source": spec.source,
         "t": first.t,
@@ -825,8 +896,9 @@ def compare(spec: Spec) -> dict:
         "disturbance": flat(first.w),
         "bounds": bounds,
         "settings": {
-            "plant": "true plant of [plant]" + (f" with gain mismatch {mm['gain']:g}"
-                                                 if mm["gain"] else "")
+            "plant": ("the dual model of [model] (noisy step data are not replayed as "
+                      "plant dynamics: summary.step_noise)" if noisy else "true plant of [plant]")
+                     + (f" with gain mismatch {mm['gain']:g}" if mm["gain"] else "")
                      + (f", +{mm['delay']} samples dead time" if mm["delay"] else ""),
             "mismatch": mm, "observer": spec.observer["kind"], "steps": sim["steps"],
             "Ts": Ts, "P": list(rs.P) if not spec.siso else rs.P[0],
