@@ -65,7 +65,7 @@ EXAMPLE_POLE = "0.7851+0.2091j"
 #: Parameter spaces of the critical-region LPs (workbench.analysis.constrained.SPACES).
 REGION_SPACES = {"free": "x_free", "controllable": "controllable", "reachable": "reachable"}
 REGION_SETPOINT = "constant"
-REGION_BOX = 1e3
+REGION_BOX = cs.REGION_BOX  # in units of the bounds (workbench.analysis.constrained)
 
 FIG7_1_PLANT = plants.tf([1.0], [1.0, 1.0], delay=0.06, Ts=0.1)
 FIG7_1 = dict(n=5, P=5, M=1, lam=0.0)
@@ -215,8 +215,20 @@ def _regions(study, ctrl, cons, en, params) -> None:
         p = {**params, "space": space, "setpoint": REGION_SETPOINT, "box": REGION_BOX}
         ok = [r.realizable for r in regs]
         study.new(f"ch7.enum.realizable.{name}", int(sum(ok)), params=p,
-                  quantity="one-sided full-rank sets with a non-empty critical region (LP)",
-                  note=f"of {len(regs)}; strict complementarity margin > 1e-7")
+                  quantity="one-sided full-rank sets with a full-dimensional critical region",
+                  note=f"of {len(regs)}; Chebyshev radius > {cs.REGION_RTOL:g} in parameters "
+                       "normalised by the bounds (box in those units); degenerate regions "
+                       "count once per LICQ basis")
+        deg = cs.degenerate_regions(cons, regs)
+        where = {a: k for a, k in sets}
+        study.new(f"ch7.enum.degenerate.{name}", len(deg), params=p,
+                  quantity="full-dimensional regions whose tight rows are dependent (LICQ "
+                           "fails), each tiled by its realizable LICQ bases",
+                  note="; ".join(f"{{{', '.join(_row_label(cons, r) for r in d.rows)}}} rank "
+                                 f"{d.rank}, {len(d.pieces)} pieces, radius {d.radius:.3g}, "
+                                 f"rho {en.rho[where[d.pieces[0]]]:.4f} "
+                                 f"({en.verdicts[where[d.pieces[0]]]})"
+                                 for d in deg))
         for what in ("stable", "marginal", "unstable"):
             n = sum(1 for (_, k), o in zip(sets, ok, strict=True)
                     if o and en.verdicts[k] == what)
@@ -225,7 +237,11 @@ def _regions(study, ctrl, cons, en, params) -> None:
         reg = next(r for r in regs if r.active == ex)
         study.new(f"ch7.example.realizable.{name}", bool(reg.realizable), params=p,
                   quantity="the worked active set has a non-empty critical region",
-                  note=f"LP margin {reg.margin:.4g}")
+                  note=f"Chebyshev radius {reg.radius:.4g}")
+
+
+def _row_label(cons, r: int) -> str:
+    return f"{cons.labels[r // 2]} {'high' if r % 2 else 'low'}"
 
 
 def _fig7_1(study) -> None:

@@ -209,7 +209,10 @@ def test_critical_region_point_is_qp_optimum():
             cp.multiply(ctrl.lam, cp.square(dU)))
         b = cons.b0 + cons.Bx @ X + cons.Bu @ u
         cp.Problem(cp.Minimize(cost), [cons.G @ dU <= b]).solve(solver="CLARABEL")
-        np.testing.assert_allclose(dU.value, law.moves(X, u, Ysp), atol=1e-5)
+        # the ball's centre can lie deep in the box (|p| up to 1e3 units): Clarabel's
+        # relative accuracy (~1e-8) times the data's magnitude bounds the difference
+        mag = 1.0 + max(np.abs(X).max(), np.abs(u).max(), np.abs(Ysp).max())
+        np.testing.assert_allclose(dU.value, law.moves(X, u, Ysp), atol=1e-7 * mag)
     with pytest.raises(WorkbenchError):
         cs.critical_region(ctrl, cons, sets[0], space="nowhere")
 
@@ -233,8 +236,10 @@ def test_regions_by_parameter_space(third):
     assert abs(w @ X - g * u[0]) < 1e-8 * max(1.0, np.abs(X).max())
 
 
-def test_batched_regions_equal_one_lp_per_set_with_scipy():
-    """The mapped CasADi/HiGHS LPs give the margins of an independent scipy linprog per set."""
+def test_chebyshev_radius_equals_an_independent_scipy_lp():
+    """Each set's Chebyshev radius from the mapped CasADi/HiGHS LPs equals a scipy linprog
+    built here from scratch: the KKT system solved in the test, the region's rows (active
+    multipliers, inactive slacks) normalised, the box in normalised parameters."""
     from scipy.optimize import linprog
 
     model = DualModel.exact(plants.tf([1.0], [2.0, 1.0], Ts=1.0), 3)
@@ -242,22 +247,60 @@ def test_batched_regions_equal_one_lp_per_set_with_scipy():
     cons = cs.constraint_rows(ctrl, **BOUNDS)
     en = cs.enumerate_active_sets(ctrl, cons)
     sets = [a for a, _ in cs.one_sided_sets(en)]
-    regs = cs.realizable_sets(ctrl, cons, sets, space="free", box=50.0)
-    basis = cs._parameter_basis(ctrl, "free", "constant", 1e-10)
+    box = 50.0
+    regs = cs.realizable_sets(ctrl, cons, sets, space="free", box=box)
+    P, units = cs.normalised_basis(ctrl, cons, "free")
+    # orthonormal coordinates of the normalised space (X, u free; one setpoint constant)
+    assert P.shape[1] == model.nx + model.nu + model.ny
+    np.testing.assert_allclose((P / units[:, None]).T @ (P / units[:, None]),
+                               np.eye(P.shape[1]), atol=1e-12)
+    nu, nP, nM = model.nu, ctrl.A.shape[0], ctrl.A.shape[1]
+    A, Pp, W = ctrl.A, ctrl.Phi_p, ctrl.gamma_y
+    H = A.T @ (W[:, None] * A) + np.diag(ctrl.lam)
+    Ex = np.hstack([-Pp, np.zeros((nP, nu)), np.eye(nP)]) @ P     # e = Ysp - Pp X
+    Bp = np.hstack([cons.Bx, cons.Bu, np.zeros((cons.n_rows, nP))]) @ P
+    Qn = P / units[:, None]
+    na = P.shape[1]
+    decided = 0
     for act, reg in zip(sets, regs, strict=True):
-        R, r0 = cs._region_lps(ctrl, cons, np.array([act]), basis)
-        na = R.shape[2]
-        res = linprog(np.r_[np.zeros(na), -1.0], A_ub=np.hstack([-R[0], np.ones((R.shape[1], 1))]),
-                      b_ub=r0[0], bounds=[(-50.0, 50.0)] * na + [(None, 1.0)], method="highs")
+        act = list(act)
+        m = len(act)
+        K = np.block([[H, cons.G[act].T], [cons.G[act], np.zeros((m, m))]])
+        rhs = np.vstack([np.column_stack([A.T @ (W[:, None] * Ex), np.zeros(nM)]),
+                         np.column_stack([Bp[act], cons.b0[act]])])
+        sol = np.linalg.solve(K, rhs)                    # [dU; mu] = sol @ [a; 1]
+        inact = [i for i in range(cons.n_rows) if i not in act]
+        slack = np.column_stack([Bp[inact], cons.b0[inact]]) - cons.G[inact] @ sol[:nM]
+        rows = np.vstack([sol[nM:], slack])              # every row must be >= 0
+        c, d = rows[:, :-1], rows[:, -1]
+        cn = np.linalg.norm(c, axis=1)
+        live = cn > 1e-9 * np.abs(rows).max()
+        if np.any(d[~live] < -1e-9):                     # a constant row is violated
+            assert reg.status == "empty" and not reg.realizable
+            continue
+        qn = np.linalg.norm(Qn, axis=1)
+        A_ub = np.vstack([np.column_stack([-c[live] / cn[live, None], np.ones(live.sum())]),
+                          np.column_stack([Qn / qn[:, None], np.ones(len(qn))]),
+                          np.column_stack([-Qn / qn[:, None], np.ones(len(qn))])])
+        b_ub = np.concatenate([d[live] / cn[live], box / qn, box / qn])
+        res = linprog(np.r_[np.zeros(na), -1.0], A_ub=A_ub, b_ub=b_ub,
+                      bounds=[(None, None)] * na + [(None, box)], method="highs")
         assert res.status == 0
-        assert -res.fun == pytest.approx(reg.margin, abs=1e-7)
+        assert reg.status == "solved"
+        assert -res.fun == pytest.approx(reg.radius, abs=1e-9)
+        if abs(res.fun) > 1e-6:
+            decided += 1
+            assert reg.realizable == (-res.fun > cs.REGION_RTOL)
+    assert decided > len(sets) // 2
+    assert 0 < sum(r.realizable for r in regs) < len(regs)
 
 
 def test_independence_tolerance_is_explicit():
     model = DualModel.exact(plants.tf([1.0], [2.0, 1.0], Ts=1.0), 3)
     ctrl = design.unconstrained(model, 3, 2, 0.1)
     cons = cs.constraint_rows(ctrl, **BOUNDS)
-    assert cs.independence_tol(cons) == pytest.approx(cs.RANK_RTOL * np.linalg.norm(cons.D, 2))
+    # rows are scaled to unit norm before the rank test: the threshold is RANK_RTOL itself
+    assert cs.independence_tol(cons) == cs.RANK_RTOL
     # with an absurd tolerance nothing is independent; with a tiny one the count is stable
     assert cs.full_rank_subsets(cons.D, 2, tol=1e6) == []
     assert cs.full_rank_subsets(cons.D, 2, tol=1e-14) == cs.full_rank_subsets(cons.D, 2)

@@ -72,9 +72,8 @@ __all__ = [
     "DEFINITIONS",
     "ENUM_COST_LIMIT",
     "LP_COST_LIMIT",
-    "MAX_REGION_LPS",
     "REGION_BOX",
-    "REGION_BUDGET_S",
+    "REGION_LP_BUDGET",
     "REGION_SETPOINT",
     "REGION_SPACE",
     "ConstraintRows",
@@ -108,13 +107,12 @@ LP_COST_LIMIT = 1e9
 Measured here: Wood & Berry (P = 20 per output, M = 2 per input, nx = 62) is 2.2e10
 and took 53 s; 1e9 is a few seconds at that rate."""
 
-MAX_REGION_LPS = 20000
-"""One-sided active sets above which the critical-region LPs are skipped (at about
-0.4-0.9 ms per LP they cannot fit the budget)."""
-
-REGION_BUDGET_S = 5.0
-"""Wall-time budget of the critical-region LPs (checked between chunks of 200); beyond it
-the result is ``"partial"``."""
+REGION_LP_BUDGET = 6000
+"""Critical-region LPs solved per analysis (one per one-sided active set, in enumeration
+order); beyond it the result is ``"partial"``.  A budget in work, not in time, so the
+result is the same on every machine and under any load (issue 13).  Measured here: about
+1.3 ms of CPU per LP (sec. 7.3.1: 2932 LPs in 3.9 s), so a full budget is a few
+seconds."""
 
 REGION_SPACE = "controllable"
 """Parameter space of the realizability LPs: ``X`` in the controllable subspace of
@@ -124,12 +122,9 @@ or mismatched loop; "reachable from rest" is the stricter nominal reading)."""
 REGION_SETPOINT = "constant"
 """Setpoint over the horizon in the realizability LPs: one constant per output."""
 
-REGION_BOX = 1e3
-"""Bound on every free parameter coordinate of the realizability LPs."""
-
-_ABSENT = 1e9
-"""Stand-in right-hand side for an absent (infinite) one-sided bound in the LPs: with
-parameters in ``[-REGION_BOX, REGION_BOX]`` such a row never binds."""
+REGION_BOX = cs.REGION_BOX
+"""Half-width of the parameter box of the realizability LPs, in parameter units (the
+largest ``|bound|`` of each output and input, :func:`~.constrained.parameter_units`)."""
 
 DEFINITIONS = {
     "iae": "sum over steps k = 0..steps-1 and outputs i of |y_i(k) - ysp_i(k)| * Ts, y the "
@@ -334,9 +329,8 @@ def constrained_analysis(
     space: str = REGION_SPACE,
     setpoint: str = REGION_SETPOINT,
     box: float = REGION_BOX,
-    budget_s: float = REGION_BUDGET_S,
+    lp_budget: int = REGION_LP_BUDGET,
     enum_cost_limit: float = ENUM_COST_LIMIT,
-    max_region_lps: int = MAX_REGION_LPS,
     rows: ConstraintRows | None = None,
 ) -> dict:
     """Active-set stability of the MPC-QP (sec. 7.3): enumeration and realizability.
@@ -358,12 +352,11 @@ def constrained_analysis(
         and the weights; must equal the problem's ``A`` and ``Phi_p``).
     problem : MPCQP
         Supplies the hard rows (:func:`constraint_set`).
-    budget_s : float
-        Wall-time budget of the LPs (checked between chunks): ``"partial"`` beyond.
+    lp_budget : int
+        Number of critical-region LPs solved (:data:`REGION_LP_BUDGET`): ``"partial"``
+        beyond.
     enum_cost_limit : float
         Estimated enumeration cost beyond which it is skipped (:data:`ENUM_COST_LIMIT`).
-    max_region_lps : int
-        Number of one-sided sets beyond which the LPs are skipped.
 
     Returns
     -------
@@ -427,7 +420,7 @@ def constrained_analysis(
         out["max_rho"] = float(en.rho[k])
     out["enumeration_runtime_s"] = time.perf_counter() - t0
     out["realizable"] = _realizability(ctrl, rows, en, space=space, setpoint=setpoint, box=box,
-                                       budget_s=budget_s, max_region_lps=max_region_lps)
+                                       lp_budget=lp_budget)
     real = out["realizable"]
     if real["status"] == "done":
         out["verdict"] = _worst_verdict(real["counts"])
@@ -449,37 +442,37 @@ def _worst_verdict(counts: dict) -> str:
 
 
 def _realizability(ctrl, rows: ConstraintRows, en: cs.Enumeration, *, space: str,
-                   setpoint: str, box: float, budget_s: float, max_region_lps: int) -> dict:
+                   setpoint: str, box: float, lp_budget: int) -> dict:
     cons = rows.cons
+    if not (isinstance(lp_budget, int | np.integer) and lp_budget >= 0):
+        raise WorkbenchError(f"lp_budget: expected a non-negative integer, got {lp_budget!r}")
     sets = cs.one_sided_sets(en)
     possible = [(a, k) for a, k in sets if not any(rows.absent[r] for r in a)]
-    out: dict[str, Any] = {"space": space, "setpoint": setpoint, "box": box,
-                           "one_sided_sets": len(sets),
-                           "with_absent_bound": len(sets) - len(possible),
-                           "budget_s": budget_s}
-    if len(possible) > max_region_lps:
-        out.update(status="skipped", reason=f"{len(possible)} one-sided active sets exceed the "
-                                            f"limit of {max_region_lps} critical-region LPs",
-                   counts=None)
-        return out
-    b0 = np.where(rows.absent, _ABSENT, cons.b0)
-    cons_f = dataclasses.replace(cons, b0=b0)
+    units = cs.parameter_units(ctrl, cons, rows.absent)
+    nx, nu = ctrl.model.nx, ctrl.model.nu
+    out: dict[str, Any] = {
+        "space": space, "setpoint": setpoint, "box": box,
+        "units": {"y": [float(units[blk.start]) for blk in ctrl.model.blocks],
+                  "u": [float(v) for v in units[nx:nx + nu]]},
+        "parameter_box": f"|X_i|, |Y_sp,i| <= {box:g} x (unit of its output), |u_l(k-1)| <= "
+                         f"{box:g} x (unit of its input); unit = largest |bound| of the "
+                         "channel (through the plant's gain where a channel has none)",
+        "one_sided_sets": len(sets), "with_absent_bound": len(sets) - len(possible),
+        "lp_budget": int(lp_budget),
+    }
     t0 = time.perf_counter()
-    regions: list[cs.Region] = []
-    chunk = 200
-    status = "done"
-    for i in range(0, len(possible), chunk):
-        part = [a for a, _ in possible[i:i + chunk]]
-        with np.errstate(all="ignore"):
-            regions += cs.realizable_sets(ctrl, cons_f, part, space=space, setpoint=setpoint,
-                                          box=box)
-        if time.perf_counter() - t0 > budget_s and i + chunk < len(possible):
-            status = "partial"
-            break
+    todo = possible[:lp_budget]
+    with np.errstate(all="ignore"):
+        regions = cs.realizable_sets(ctrl, cons, [a for a, _ in todo], space=space,
+                                     setpoint=setpoint, box=box, absent=rows.absent)
+    status = "done" if len(todo) == len(possible) else "partial"
+    n_failed = sum(r.status == "failed" for r in regions)
+    if n_failed:
+        status = "partial"
     counts = {"stable": 0, "marginal": 0, "unstable": 0}
     realizable = []
     worst = None
-    for reg, (a, k) in zip(regions, possible, strict=False):
+    for reg, (a, k) in zip(regions, todo, strict=True):
         if not reg.realizable:
             continue
         realizable.append(a)
@@ -487,14 +480,31 @@ def _realizability(ctrl, rows: ConstraintRows, en: cs.Enumeration, *, space: str
         counts[v] += 1
         if worst is None or en.rho[k] > worst[1]:
             worst = (a, float(en.rho[k]), v)
+    index = {a: k for a, k in todo}
+    degenerate = []
+    for d in cs.degenerate_regions(cons, regions):
+        rho = [float(en.rho[index[p]]) for p in d.pieces]
+        degenerate.append({
+            "rows": _labels(cons, d.rows), "rank": d.rank, "pieces": len(d.pieces),
+            "rho": max(rho), "rho_spread": max(rho) - min(rho),
+            "verdict": en.verdicts[index[d.pieces[int(np.argmax(rho))]]],
+            "radius": d.radius,
+        })
+    n_deg_pieces = sum(d["pieces"] for d in degenerate)
     out.update(
         status=status, checked=len(regions), realizable=len(realizable), counts=counts,
+        regions=len(realizable) - n_deg_pieces + len(degenerate), degenerate=degenerate,
+        failed=n_failed,
         runtime_s=time.perf_counter() - t0,
-        criterion="non-empty critical region with strict complementarity: LP margin > 1e-7",
+        criterion=f"full-dimensional critical region: Chebyshev radius > {cs.REGION_RTOL:g} "
+                  "in normalised parameters (weak inequalities; a region whose tight rows "
+                  "are dependent counts once per LICQ basis, grouped under 'degenerate')",
     )
-    if status == "partial":
-        out["reason"] = (f"time budget of {budget_s:g} s reached after {len(regions)} of "
-                         f"{len(possible)} LPs")
+    if len(todo) < len(possible):
+        out["reason"] = (f"LP budget of {lp_budget} critical-region LPs reached: "
+                         f"{len(regions)} of {len(possible)} one-sided sets checked")
+    elif n_failed:
+        out["reason"] = f"{n_failed} critical-region LPs failed (no valid point returned)"
     if worst is not None:
         out["worst"] = {"rows": _labels(cons, worst[0]), "rho": worst[1], "verdict": worst[2]}
     out["_sets"] = set(realizable)

@@ -80,7 +80,15 @@ __all__ = [
     "full_rank_subsets",
     "n_subsets_at_most",
     "Region",
+    "DegenerateRegion",
+    "REGION_BOX",
+    "REGION_RTOL",
+    "ROW_RTOL",
+    "LP_FEAS_TOL",
     "critical_region",
+    "degenerate_regions",
+    "normalised_basis",
+    "parameter_units",
     "realizable_sets",
     "one_sided_sets",
     "SPACES",
@@ -273,9 +281,11 @@ def _active(cons: ConstraintSet, active) -> tuple[int, ...]:
 
 
 RANK_RTOL = 1e-10
-"""Rows are independent when the smallest singular value of ``G_a`` exceeds
-``RANK_RTOL * ||D||_2`` (``D``: all constraint directions of the set); stated,
-not numpy's default ``max(shape) * eps * sigma_max`` of each subset."""
+"""Rows are independent when the smallest singular value of ``G_a`` with every row
+scaled to unit 2-norm exceeds ``RANK_RTOL``; stated, not numpy's default
+``max(shape) * eps * sigma_max`` of each subset.  Row scaling keeps the decision
+independent of the units of each bound (a y row carries the plant's gain, a du row
+does not: issue 19)."""
 
 
 KKT_RCOND = 1e-12
@@ -283,8 +293,14 @@ KKT_RCOND = 1e-12
 
 
 def independence_tol(cons: ConstraintSet, rtol: float = RANK_RTOL) -> float:
-    """Absolute singular-value threshold for row independence (:data:`RANK_RTOL`)."""
-    return float(rtol * np.linalg.norm(cons.D, 2))
+    """Singular-value threshold for the independence of unit-norm rows (:data:`RANK_RTOL`)."""
+    return float(rtol)
+
+
+def _unit_rows(M: np.ndarray) -> np.ndarray:
+    """Rows (last axis) scaled to unit 2-norm; zero rows stay zero."""
+    n = np.linalg.norm(M, axis=-1, keepdims=True)
+    return M / np.where(n > 0, n, 1.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -318,7 +334,7 @@ def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
     N, m = acts.shape
     Ga = cons.G[acts]                                      # (N, m, nM)
     if m:
-        sv = np.linalg.svd(Ga, compute_uv=False)[:, -1]
+        sv = np.linalg.svd(_unit_rows(Ga), compute_uv=False)[:, -1]
         bad = np.flatnonzero(sv <= (independence_tol(cons) if tol is None else tol))
         if bad.size:
             act = tuple(int(i) for i in acts[bad[0]])
@@ -524,7 +540,15 @@ def _minus(full, part) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class _Structure:
-    """Augmented open-loop pair and its (feedback-invariant) Kalman split."""
+    """Augmented open-loop pair and its (feedback-invariant) Kalman split.
+
+    The split is computed on the pair in balanced coordinates ``z' = t * z`` (``t = 1``
+    on ``X``, ``t = ||theta_l||_2`` on ``u_l(k-1)``) with input ``du_l / ||theta_l||``:
+    there ``B_a' = [theta diag(1/||theta_l||); I]`` does not change when the plant's gain
+    (its output or input units) is rescaled, so neither does the Krylov rank decision
+    (issue 19).  ``Qa`` is orthonormal in ``z'``; closed loops are taken to ``z'`` by
+    :func:`_balance` before their restriction's eigenvalues are computed.
+    """
 
     Phi_a: np.ndarray
     B_a: np.ndarray
@@ -532,6 +556,18 @@ class _Structure:
     fixed: np.ndarray
     Qx: np.ndarray
     fixed_x: np.ndarray
+    t: np.ndarray
+
+
+def _input_gains(theta: np.ndarray) -> np.ndarray:
+    """``||theta_l||_2`` per input (1 for an input that moves no state)."""
+    g = np.linalg.norm(theta, axis=0)
+    return np.where(g > 0, g, 1.0)
+
+
+def _balance(Acl: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``diag(t) Acl diag(t)^-1`` (works on a stack of matrices)."""
+    return Acl * t[:, None] / t[None, :]
 
 
 def _structure(ctrl: UnconstrainedMPC, tol: float) -> _Structure:
@@ -539,13 +575,15 @@ def _structure(ctrl: UnconstrainedMPC, tol: float) -> _Structure:
     nx, nu = model.nx, model.nu
     Phi_a = np.block([[model.Phi, np.zeros((nx, nu))], [np.zeros((nu, nx)), np.eye(nu)]])
     B_a = np.vstack([model.theta, np.eye(nu)])
+    g = _input_gains(model.theta)
+    t = np.concatenate([np.ones(nx), g])
     open_poles = np.concatenate([model.open_loop_poles(), np.ones(nu)])
-    Qa = controllable_basis(Phi_a, B_a, tol)
+    Qa = controllable_basis(Phi_a, np.vstack([model.theta / g, np.eye(nu)]), tol)
     fixed = _minus(open_poles, np.linalg.eigvals(Qa.T @ Phi_a @ Qa)) if Qa.shape[1] else \
         open_poles
-    Qx = controllable_basis(model.Phi, model.theta, tol)
+    Qx = controllable_basis(model.Phi, model.theta / g, tol)
     fixed_x = _minus(model.open_loop_poles(), np.linalg.eigvals(Qx.T @ model.Phi @ Qx))
-    return _Structure(Phi_a, B_a, Qa, sort_poles(fixed), Qx, sort_poles(fixed_x))
+    return _Structure(Phi_a, B_a, Qa, sort_poles(fixed), Qx, sort_poles(fixed_x), t)
 
 
 def _augmented(ctrl, st: _Structure, Kx, Ku) -> np.ndarray:
@@ -571,7 +609,7 @@ def closed_loop(
     if Kx.shape != (model.nu, model.nx):
         raise WorkbenchError(f"K: expected shape {(model.nu, model.nx)}, got {Kx.shape}")
     Acl = _augmented(ctrl, st, Kx, Ku)
-    reach = np.linalg.eigvals(st.Qa.T @ Acl @ st.Qa)
+    reach = np.linalg.eigvals(st.Qa.T @ _balance(Acl, st.t) @ st.Qa)
     Ax = model.Phi - model.theta @ Kx
     xo = np.concatenate([np.linalg.eigvals(st.Qx.T @ Ax @ st.Qx), st.fixed_x])
     return ConstrainedLoop(
@@ -651,11 +689,11 @@ class Enumeration:
 def full_rank_subsets(D: np.ndarray, max_rows: int, tol: float | None = None) -> list:
     """All subsets (size 1..max_rows) of the rows of ``D`` with full row rank (vectorised).
 
-    A subset is full rank when its smallest singular value exceeds ``tol``
-    (default ``RANK_RTOL * ||D||_2``, :data:`RANK_RTOL`).
+    A subset is full rank when the smallest singular value of its rows, each scaled to
+    unit 2-norm, exceeds ``tol`` (default :data:`RANK_RTOL`).
     """
-    D = np.asarray(D, float)
-    tol = RANK_RTOL * np.linalg.norm(D, 2) if tol is None else float(tol)
+    D = _unit_rows(np.asarray(D, float))
+    tol = RANK_RTOL if tol is None else float(tol)
     out = []
     for s in range(1, min(max_rows, D.shape[0], D.shape[1]) + 1):
         combos = np.array(list(itertools.combinations(range(D.shape[0]), s)), dtype=int)
@@ -684,7 +722,7 @@ def _chunk_rho(chunk, ctrl, cons, st, marginal_tol):
         laws = _kkt_stack(ctrl, cons, acts)
         Kx, Ku = C @ laws.Fx, C @ laws.Fu
         Acl = st.Phi_a - st.B_a @ np.concatenate([Kx, Ku], axis=2)
-        r = np.abs(np.linalg.eigvals(st.Qa.T @ Acl @ st.Qa)).max(axis=1)
+        r = np.abs(np.linalg.eigvals(st.Qa.T @ _balance(Acl, st.t) @ st.Qa)).max(axis=1)
         Ax = model.Phi - model.theta @ Kx
         rx = np.abs(np.linalg.eigvals(st.Qx.T @ Ax @ st.Qx)).max(axis=1)
         rx = np.maximum(rx, _rho(st.fixed_x))
@@ -713,7 +751,7 @@ def enumerate_active_sets(
     of ``chunk`` subsets go through :func:`workbench.parallel.map_tasks`.
     """
     ne = cons.n_equations
-    _rank_tol = rank_tol  # the argument (None: RANK_RTOL * ||D||_2)
+    _rank_tol = rank_tol  # the argument (None: RANK_RTOL on unit-norm rows)
     max_rows = ctrl.A.shape[1]
     eqs = full_rank_subsets(cons.D, max_rows, _rank_tol)
     st = _structure(ctrl, tol)
@@ -744,34 +782,141 @@ def n_subsets_at_most(n: int, k: int) -> int:
 # ----------------------------------------------------------------------------- critical regions
 SPACES = ("free", "controllable", "reachable")
 
+REGION_BOX = 1e3
+"""Default half-width of the parameter box, in parameter units (:func:`parameter_units`):
+``|X_i|, |Y_sp,i| <= REGION_BOX * (unit of that output)``, ``|u_l(k-1)| <= REGION_BOX *
+(unit of that input)``.  It scales with the user's units (issue 19)."""
+
+REGION_RTOL = 1e-10
+"""A critical region is full-dimensional (the set is realizable) when its Chebyshev ball
+has radius ``> REGION_RTOL`` in normalised parameters (every coordinate of
+``p = [X; u(k-1); Y_sp]`` divided by its unit, :func:`parameter_units`), i.e. relative to
+the size of the bounds.  Each row's ball constraint uses the row's own norm, so the
+decision does not depend on how a row or a multiplier is scaled.  On sec. 7.3.1 the
+radii of lower-dimensional regions are rounding (``|r| <= 4e-13``) and the smallest
+genuine region has ``r = 2.5e-9``: the threshold sits between, three decades above the
+noise."""
+
+ROW_RTOL = 1e-9
+"""A row of a region polytope (a multiplier or an inactive slack, affine in the parameters)
+is *constant* when the 2-norm of its parameter coefficients is at most ``ROW_RTOL`` times
+the magnitude of the terms it is formed from (:func:`_region_rows`); a constant row is
+*identically zero* when its constant is within the same bound.  An identically zero slack
+is a row that is tight wherever the set is active (the set's face implies it: LICQ fails
+on the closure, e.g. ``u(k+2) - u(k) = du(k+1) + du(k+2)``); it is no constraint on the
+region and is reported as ``Region.tight``.  A constant row below ``-ROW_RTOL`` times its
+magnitude makes the region empty."""
+
+LP_FEAS_TOL = 1e-7
+"""Largest residual (normalised rows, relative to ``1 + max |rhs|``) of a returned LP
+point that is accepted as solved; above it the LP counts as failed (status ``"failed"``)."""
+
 
 @dataclass(frozen=True)
 class Region:
     """Outcome of the critical-region LP of one one-sided active set.
 
-    ``margin`` is the largest ``t`` (capped at ``t_cap``) with every multiplier of
-    the active rows ``>= t`` and every inactive row's slack ``>= t`` over the
-    parameter box; the set is realizable (non-empty critical region with strict
-    complementarity) when ``margin > tol``.  ``point`` is ``(X, u(k-1), Y_sp)``.
+    The region is ``{p in the space and the box: every active multiplier >= 0, every
+    inactive slack >= 0}``; ``radius`` is its Chebyshev radius in normalised parameters
+    (:data:`REGION_RTOL`), negative when the region is empty (then ``-radius`` is the
+    largest violation forced on some row at the best point), ``-inf`` when the LP failed
+    or a constant row is negative.  The set is realizable -- its critical region is
+    full-dimensional -- when ``radius > REGION_RTOL``.  ``point`` is the ball's centre
+    ``(X, u(k-1), Y_sp)`` in the user's units.
+
+    ``tight`` lists inactive rows whose slack is identically zero on the set's face
+    (:data:`ROW_RTOL`): the optimal active set there is ``closure = active + tight``,
+    whose rows are dependent (LICQ fails), and the set is one LICQ basis ("piece") of that
+    degenerate region (:func:`degenerate_regions`).  ``status`` is ``"solved"``,
+    ``"empty"`` (a constant row is negative) or ``"failed"`` (the LP returned no valid
+    point).
     """
 
     active: tuple[int, ...]
     realizable: bool
-    margin: float
+    radius: float
     point: tuple | None
+    tight: tuple[int, ...] = ()
+    status: str = "solved"
+
+    @property
+    def degenerate(self) -> bool:
+        return bool(self.tight)
+
+    @property
+    def closure(self) -> tuple[int, ...]:
+        return tuple(sorted(self.active + self.tight))
+
+
+_LABEL_KIND = {"du": "du", "u": "u", "y": "y"}
+
+
+def _channel(label: str) -> tuple[str, int]:
+    """``("du", 0)`` from ``"du1(k+0)"`` (kind and zero-based channel)."""
+    head = label.split("(", 1)[0]
+    kind = head.rstrip("0123456789")
+    num = head[len(kind):]
+    if kind not in _LABEL_KIND or not num:
+        raise WorkbenchError(f"cons.labels: cannot read the channel of {label!r}")
+    return kind, int(num) - 1
+
+
+def parameter_units(ctrl: UnconstrainedMPC, cons: ConstraintSet,
+                    absent: np.ndarray | None = None) -> np.ndarray:
+    """Unit of every coordinate of ``p = [X; u(k-1); Y_sp]``, in the user's units.
+
+    The unit of output ``j`` is the largest finite ``|bound|`` of its y rows, the unit of
+    input ``l`` the largest finite ``|bound|`` of its u rows (else of its du rows).  A
+    channel without such a bound takes its unit through the plant's gain: ``y_j = max_l
+    u_l * max |S_jl|`` or ``u_l = max_j y_j / max |S_jl|`` (``S_jl``: that channel's block
+    of the dynamic matrix ``A``); 1 if neither exists.  ``X`` of output ``j``'s block and
+    ``Y_sp`` of output ``j`` take output ``j``'s unit.  Rescaling an output (its bounds,
+    setpoints and the plant's gain) or an input by any factor rescales its unit by the
+    same factor, so the normalised parameter space is the same.
+    """
+    model = ctrl.model
+    ny, nu = model.ny, model.nu
+    fin = np.isfinite(cons.b0) if absent is None else ~np.asarray(absent, bool)
+    yu, uu, du = np.zeros(ny), np.zeros(nu), np.zeros(nu)
+    for e, lab in enumerate(cons.labels):
+        kind, ch = _channel(lab)
+        vals = [abs(float(cons.b0[r])) for r in (2 * e, 2 * e + 1) if fin[r]]
+        mag = max(vals, default=0.0)
+        tgt = {"y": yu, "u": uu, "du": du}[kind]
+        tgt[ch] = max(tgt[ch], mag)
+    uu = np.where(uu > 0, uu, du)
+    rows = np.cumsum([0, *ctrl.P])
+    cols = np.cumsum([0, *ctrl.M])
+    S = np.array([[np.abs(ctrl.A[rows[j]:rows[j + 1], cols[lx]:cols[lx + 1]]).max(initial=0.0)
+                   for lx in range(nu)] for j in range(ny)])
+    for j in range(ny):
+        if yu[j] <= 0:
+            yu[j] = max((uu[lx] * S[j, lx] for lx in range(nu) if uu[lx] > 0), default=0.0)
+    for lx in range(nu):
+        if uu[lx] <= 0:
+            uu[lx] = max((yu[j] / S[j, lx] for j in range(ny) if yu[j] > 0 and S[j, lx] > 0),
+                         default=0.0)
+    yu = np.where(yu > 0, yu, 1.0)
+    uu = np.where(uu > 0, uu, 1.0)
+    ux = np.ones(model.nx)
+    for j, blk in enumerate(model.blocks):
+        ux[blk] = yu[j]
+    ur = np.concatenate([np.full(Pj, yu[j]) for j, Pj in enumerate(ctrl.P)])
+    return np.concatenate([ux, uu, ur])
 
 
 def _parameter_basis(ctrl: UnconstrainedMPC, space: str, setpoint: str, tol: float):
-    """Columns map a free vector ``a`` to ``p = [X; u(k-1); Y_sp]``."""
+    """Columns map a free vector ``a`` to ``p = [X; u(k-1); Y_sp]`` (span of the space)."""
     model = ctrl.model
     nx, nu, nP = model.nx, model.nu, ctrl.A.shape[0]
     if space == "free":
         Bz = np.eye(nx + nu)
     elif space == "controllable":
-        Qx = controllable_basis(model.Phi, model.theta, tol)
+        Qx = controllable_basis(model.Phi, model.theta / _input_gains(model.theta), tol)
         Bz = scipy.linalg.block_diag(Qx, np.eye(nu))
     elif space == "reachable":
-        Bz = _structure(ctrl, tol).Qa
+        st = _structure(ctrl, tol)
+        Bz = st.Qa / st.t[:, None]        # back from the balanced coordinates z' = t * z
     else:
         raise WorkbenchError(f"space: expected one of {', '.join(SPACES)}, got {space!r}")
     if setpoint == "free":
@@ -787,30 +932,59 @@ def _parameter_basis(ctrl: UnconstrainedMPC, space: str, setpoint: str, tol: flo
     return scipy.linalg.block_diag(Bz, Br)
 
 
-def _region_lps(ctrl, cons, acts: np.ndarray, basis: np.ndarray):
-    """LP data ``(R, r0)`` for ``N`` one-sided sets of one size: rows ``R a + r0 >= t``.
+def normalised_basis(ctrl: UnconstrainedMPC, cons: ConstraintSet, space: str = "free",
+                     setpoint: str = "constant", *, absent: np.ndarray | None = None,
+                     krylov_tol: float = DEFAULT_TOL) -> tuple[np.ndarray, np.ndarray]:
+    """``(P, units)``: ``p = P a`` with ``a`` orthonormal coordinates of the normalised space.
 
-    Rows are the active multipliers (``mu = -L_x X - L_u u + L_r Y_sp + l_0``)
-    and the inactive slacks (``b0 + B_x X + B_u u - G dU``), ``n_rows`` in all.
+    ``units`` is :func:`parameter_units`; ``P = diag(units) Q`` with ``Q`` an orthonormal
+    basis of the space in normalised parameters ``p / units``, so a ball in ``a`` is a
+    ball in normalised parameters.
+    """
+    units = parameter_units(ctrl, cons, absent)
+    B = _parameter_basis(ctrl, space, setpoint, krylov_tol)
+    Q = np.linalg.qr(B / units[:, None])[0]
+    return units[:, None] * Q, units
+
+
+def _region_rows(ctrl, cons, acts: np.ndarray, P: np.ndarray, keep: np.ndarray):
+    """Region rows ``R a + r0 >= 0`` of ``N`` one-sided sets of one size, with magnitudes.
+
+    Rows are the active multipliers (``mu = -L_x X - L_u u + L_r Y_sp + l_0``) then the
+    inactive slacks (``b0 + B_x X + B_u u - G dU``) of the rows in ``keep`` (absent bounds
+    are not rows).  ``ref`` is, per row, the magnitude of the terms it is formed from
+    (:data:`ROW_RTOL`): for a slack ``||B_i P|| + |b0_i| + ||G_i|| (||D_p P||_F +
+    ||f_0||)``; for a multiplier the largest ``||G_k|| ||[M_k P, l_k]||`` of the set
+    divided by ``||G_j||`` (every multiplier balances the same cost gradient).
+    Returns ``(R, r0, ref, inact)``.
     """
     laws = _kkt_stack(ctrl, cons, acts)
     N, m = acts.shape
     nx, nu = ctrl.model.nx, ctrl.model.nu
-    Dp = np.concatenate([-laws.Fx, -laws.Fu, laws.Fr], axis=2)        # dU = Dp p + f0
-    Mp = np.concatenate([-laws.Lx, -laws.Lu, laws.Lr], axis=2)
-    mask = np.ones((N, cons.n_rows), dtype=bool)
+    Dp = np.concatenate([-laws.Fx, -laws.Fu, laws.Fr], axis=2) @ P        # dU = Dp a + f0
+    Mp = np.concatenate([-laws.Lx, -laws.Lu, laws.Lr], axis=2) @ P
+    mask = np.broadcast_to(np.asarray(keep, bool), (N, cons.n_rows)).copy()
     np.put_along_axis(mask, acts, False, axis=1)
-    inact = np.nonzero(mask)[1].reshape(N, cons.n_rows - m)
-    Bfix = np.hstack([cons.Bx, cons.Bu, np.zeros((cons.n_rows, Dp.shape[2] - nx - nu))])
+    inact = np.nonzero(mask)[1].reshape(N, -1)
+    b0 = np.where(np.asarray(keep, bool), cons.b0, 0.0)
+    Bfix = np.hstack([cons.Bx, cons.Bu, np.zeros((cons.n_rows, P.shape[0] - nx - nu))]) @ P
     Gi = cons.G[inact]                                                 # (N, r, nM)
     Sp = Bfix[inact] - Gi @ Dp
-    s0 = cons.b0[inact] - np.einsum("nrm,nm->nr", Gi, laws.f0)
-    R = np.concatenate([Mp, Sp], axis=1) @ basis
-    return R, np.concatenate([laws.l0, s0], axis=1)
+    s0 = b0[inact] - np.einsum("nrm,nm->nr", Gi, laws.f0)
+    gn = np.linalg.norm(cons.G, axis=1)
+    dmag = np.sqrt(np.sum(Dp**2, axis=(1, 2)) + np.sum(laws.f0**2, axis=1))  # (N,)
+    ref_s = (np.linalg.norm(Bfix[inact], axis=2) + np.abs(b0[inact])
+             + gn[inact] * dmag[:, None])
+    ga = gn[acts]                                                      # (N, m)
+    force = ga * np.sqrt(np.sum(Mp**2, axis=2) + laws.l0**2)
+    ref_m = force.max(axis=1, initial=0.0)[:, None] / np.where(ga > 0, ga, 1.0)
+    R = np.concatenate([Mp, Sp], axis=1)
+    return R, np.concatenate([laws.l0, s0], axis=1), np.concatenate([ref_m, ref_s], axis=1), \
+        inact
 
 
 def _lp_solver(rows: int, na: int):
-    """CasADi ``conic`` HiGHS LP object for ``max t  s.t.  R a + r0 >= t`` (cached)."""
+    """CasADi ``conic`` HiGHS LP object for ``max r  s.t.  -R a + r <= r0`` (cached)."""
     key = (rows, na)
     if key not in _LP_CACHE:
         _LP_CACHE[key] = ca.conic("critical_region", "highs",
@@ -822,28 +996,58 @@ def _lp_solver(rows: int, na: int):
 _LP_CACHE: dict = {}
 
 
-def _solve_regions(R: np.ndarray, r0: np.ndarray, box: float, t_cap: float):
-    """Solve the ``N`` LPs in one mapped CasADi call; ``(t, a)`` (``t = -inf``: failed).
+def _chebyshev_rows(R, r0, ref, Qn, box):
+    """Chebyshev LP data from region rows: ``(A, rhs, empty, tight_mask)``.
 
-    Variables ``[a; t]`` with ``|a_i| <= box``, ``t <= t_cap``, ``t`` free below:
-    every LP is feasible and bounded, so any non-optimal return is a solver
-    failure, detected from the residuals of the returned point.
+    Each kept row ``R_i a + r0_i >= 0`` becomes ``-R_i a / ||R_i|| + r <= r0_i / ||R_i||``;
+    a constant row (:data:`ROW_RTOL`) becomes the void ``r <= box`` and is flagged tight
+    when identically zero, or makes the set empty when negative.  The box rows
+    ``|Qn_j a| <= box`` (``Qn = P / units``: normalised parameters) close the polytope.
     """
     N, rows, na = R.shape
+    rn = np.linalg.norm(R, axis=2)
+    const = rn <= ROW_RTOL * ref
+    zero = const & (np.abs(r0) <= ROW_RTOL * ref)
+    empty = np.any(const & (r0 < -ROW_RTOL * ref), axis=1)
+    scale = np.where(const, 1.0, rn)
+    Rh = np.where(const[:, :, None], 0.0, R / scale[:, :, None])
+    rh = np.where(const, box, r0 / scale)
+    qn = np.linalg.norm(Qn, axis=1)
+    nz = qn > 0
+    Q = np.unique(np.column_stack([Qn[nz] / qn[nz, None], box / qn[nz]]), axis=0)
+    Bx = np.vstack([Q[:, :-1], -Q[:, :-1]])
+    A = np.concatenate([-Rh, np.broadcast_to(Bx, (N, *Bx.shape))], axis=1)
+    A = np.concatenate([A, np.ones((N, A.shape[1], 1))], axis=2)
+    rhs = np.concatenate([rh, np.broadcast_to(np.r_[Q[:, -1], Q[:, -1]], (N, Bx.shape[0]))],
+                         axis=1)
+    return A, rhs, empty, zero
+
+
+def _solve_chebyshev(A: np.ndarray, rhs: np.ndarray, box: float):
+    """Solve ``N`` Chebyshev LPs (``max r  s.t. A [a; r] <= rhs``) in one mapped call.
+
+    ``|a_i| <= box * sqrt(na)`` (implied by the box rows) and ``r <= box`` keep every LP
+    bounded; ``r`` is free below, so every LP is feasible and any non-optimal return is a
+    solver failure, detected from the residuals of the returned point
+    (:data:`LP_FEAS_TOL`).  Returns ``(r, a)`` with ``r = -inf`` on failure.
+    """
+    N, rows, nv = A.shape
+    na = nv - 1
     if N == 0:
         return np.zeros(0), np.zeros((0, na))
-    A = np.concatenate([-R, np.ones((N, rows, 1))], axis=2)           # -R a + t <= r0
     g = np.r_[np.zeros(na), -1.0]
-    lbx, ubx = np.r_[np.full(na, -box), -1e20], np.r_[np.full(na, box), t_cap]
+    cap = box * math.sqrt(max(na, 1))
+    lbx, ubx = np.r_[np.full(na, -cap), -1e20], np.r_[np.full(na, cap), box]
     F = _lp_solver(rows, na).map(N)
     sol = F(g=np.tile(g[:, None], (1, N)), a=np.hstack(list(A)), lba=-np.inf,
-            uba=r0.T, lbx=np.tile(lbx[:, None], (1, N)), ubx=np.tile(ubx[:, None], (1, N)))
+            uba=rhs.T, lbx=np.tile(lbx[:, None], (1, N)), ubx=np.tile(ubx[:, None], (1, N)))
     x = np.array(sol["x"], dtype=float).T                              # (N, na + 1)
-    a, t = x[:, :na], x[:, na]
-    res = np.einsum("nri,ni->nr", A, x) - r0
-    ok = np.all(np.isfinite(x), axis=1) & (res.max(axis=1) <= 1e-7 * (1 + np.abs(r0).max()))
-    ok &= np.all(np.abs(a) <= box * (1 + 1e-9), axis=1)
-    return np.where(ok, t, -np.inf), a
+    a, r = x[:, :na], x[:, na]
+    ok = np.all(np.isfinite(x), axis=1)
+    res = np.einsum("nri,ni->nr", A, np.where(np.isfinite(x), x, 0.0)) - rhs
+    ok &= res.max(axis=1) <= LP_FEAS_TOL * (1 + np.abs(rhs).max(axis=1))
+    ok &= np.all(np.abs(a) <= cap * (1 + 1e-9), axis=1)
+    return np.where(ok, r, -np.inf), a
 
 
 def critical_region(
@@ -852,27 +1056,30 @@ def critical_region(
     active: Sequence[int],
     **kw,
 ) -> Region:
-    """Decide by one LP whether an active set is the optimal one somewhere.
+    """Decide by one LP whether an active set is the optimal one on a full-dimensional region.
 
     See :func:`realizable_sets` (the same LP for one set).
     """
     return realizable_sets(ctrl, cons, [active], **kw)[0]
 
 
-def _chunk_regions(chunk, ctrl, cons, basis, box, t_cap, tol):
+def _chunk_regions(chunk, ctrl, cons, P, units, keep, box, rtol):
     nx, nu = ctrl.model.nx, ctrl.model.nu
     out = [None] * len(chunk)
     for m, idx in _by_size(chunk).items():
         acts = np.array([chunk[k] for k in idx], dtype=int).reshape(-1, m)
-        R, r0 = _region_lps(ctrl, cons, acts, basis)
-        t, a = _solve_regions(R, r0, box, t_cap)
+        R, r0, ref, inact = _region_rows(ctrl, cons, acts, P, keep)
+        A, rhs, empty, zero = _chebyshev_rows(R, r0, ref, P / units[:, None], box)
+        r, a = _solve_chebyshev(A, rhs, box)
         for j, k in enumerate(idx):
-            if not np.isfinite(t[j]):
-                out[k] = Region(chunk[k], False, -np.inf, None)
+            tight = tuple(int(i) for i in inact[j][zero[j, m:]])
+            if empty[j] or not np.isfinite(r[j]):
+                out[k] = Region(chunk[k], False, -np.inf, None, tight,
+                                "empty" if empty[j] else "failed")
                 continue
-            p = basis @ a[j]
-            out[k] = Region(chunk[k], bool(t[j] > tol), float(t[j]),
-                            (p[:nx], p[nx:nx + nu], p[nx + nu:]))
+            p = P @ a[j]
+            out[k] = Region(chunk[k], bool(r[j] > rtol), float(r[j]),
+                            (p[:nx], p[nx:nx + nu], p[nx + nu:]), tight)
     return out
 
 
@@ -883,23 +1090,27 @@ def realizable_sets(
     *,
     space: str = "free",
     setpoint: str = "constant",
-    box: float = 1e3,
-    t_cap: float = 1.0,
-    tol: float = 1e-7,
+    box: float = REGION_BOX,
+    rtol: float = REGION_RTOL,
+    absent: Sequence[bool] | None = None,
     krylov_tol: float = DEFAULT_TOL,
     executor: str = "serial",
     jobs: int | None = None,
     chunk: int = 4096,
 ) -> list[Region]:
-    """Critical-region LP of every one-sided active set (one LP per set).
+    """Critical region of every one-sided active set: one Chebyshev-ball LP per set.
 
-    For each set the LP maximises ``t`` (capped at ``t_cap``) subject to every
-    active multiplier ``>= t`` and every inactive row's slack ``>= t``, over the
-    parameters ``p = [X; u(k-1); Y_sp]`` restricted to a space and a box.  A
-    set is realizable -- its critical region is non-empty with strict
-    complementarity -- when ``t > tol``.  The KKT laws are solved in batches
-    per set size and the LPs in one mapped CasADi ``conic`` (HiGHS) call per
-    batch; chunks go through :func:`workbench.parallel.map_tasks`.
+    For each set the LP maximises the radius ``r`` of a ball, in normalised parameters
+    (:func:`normalised_basis`), inside ``{every active multiplier >= 0, every inactive
+    slack >= 0, p in the box}`` over ``p = [X; u(k-1); Y_sp]`` restricted to a space.  A
+    set is realizable -- its critical region is full-dimensional -- when ``r > rtol``
+    (:data:`REGION_RTOL`).  Weak inequalities and row-normalised ball constraints make
+    degenerate regions count: a region on which dependent rows are all tight (LICQ fails)
+    is found as one region per LICQ basis of its rows (each with its own, consistent
+    multipliers), flagged by ``Region.tight`` (:func:`degenerate_regions` groups them).
+    The KKT laws are solved in batches per set size and the LPs in one mapped CasADi
+    ``conic`` (HiGHS) call per batch; chunks go through
+    :func:`workbench.parallel.map_tasks`.
 
     Parameters
     ----------
@@ -910,17 +1121,60 @@ def realizable_sets(
     setpoint : {"constant", "free"}
         ``Y_sp`` one constant per output over the horizon, or any trajectory.
     box : float
-        Bound on every free coordinate (keeps the LP bounded).
+        Half-width of the box on every parameter in its unit (:data:`REGION_BOX`).
+    absent : sequence of bool, optional
+        One-sided rows whose bound is infinite: never active, no constraint on a region.
     """
-    for name, v in (("box", box), ("t_cap", t_cap), ("tol", tol)):
+    for name, v in (("box", box), ("rtol", rtol)):
         if not np.isfinite(v) or v <= 0:
             raise WorkbenchError(f"{name}: expected a finite positive number, got {v!r}")
-    basis = _parameter_basis(ctrl, space, setpoint, krylov_tol)
+    keep = np.ones(cons.n_rows, bool) if absent is None else ~np.asarray(absent, bool)
+    if keep.shape != (cons.n_rows,):
+        raise WorkbenchError(f"absent: expected {cons.n_rows} flags, got {keep.shape}")
+    P, units = normalised_basis(ctrl, cons, space, setpoint, absent=~keep,
+                                krylov_tol=krylov_tol)
     acts = [_active(cons, a) for a in actives]
+    for a in acts:
+        if not all(keep[r] for r in a):
+            raise WorkbenchError(f"actives: set {a} holds a row whose bound is absent")
     chunks = [acts[i:i + chunk] for i in range(0, len(acts), chunk)]
-    fn = partial(_chunk_regions, ctrl=ctrl, cons=cons, basis=basis, box=float(box),
-                 t_cap=float(t_cap), tol=float(tol))
+    fn = partial(_chunk_regions, ctrl=ctrl, cons=cons, P=P, units=units, keep=keep,
+                 box=float(box), rtol=float(rtol))
     return [r for part in map_tasks(fn, chunks, executor=executor, jobs=jobs) for r in part]
+
+
+@dataclass(frozen=True)
+class DegenerateRegion:
+    """A full-dimensional critical region whose tight rows are linearly dependent.
+
+    ``rows`` (the closure) are tight everywhere on it; ``rank`` is their rank (below
+    ``len(rows)``: LICQ fails).  ``pieces`` are the realizable LICQ bases -- full-rank
+    subsets of ``rows`` -- whose regions (one consistent multiplier choice each) tile it;
+    they share one face ``{rows tight}`` and so one law (the minimum-norm KKT solution of
+    the closure), whose verdict the caller takes from any piece.  ``radius`` is the largest
+    piece's Chebyshev radius (a lower bound of the region's).
+    """
+
+    rows: tuple[int, ...]
+    rank: int
+    pieces: tuple[tuple[int, ...], ...]
+    radius: float
+
+
+def degenerate_regions(cons: ConstraintSet, regions: Sequence[Region]) -> list[DegenerateRegion]:
+    """Group the realizable degenerate pieces of :func:`realizable_sets` by their closure."""
+    groups: dict[tuple[int, ...], list[Region]] = {}
+    for reg in regions:
+        if reg.realizable and reg.degenerate:
+            groups.setdefault(reg.closure, []).append(reg)
+    out = []
+    for rows, regs in groups.items():
+        Gr = _unit_rows(cons.G[list(rows)])
+        sv = np.linalg.svd(Gr, compute_uv=False)
+        out.append(DegenerateRegion(rows, int(np.sum(sv > RANK_RTOL)),
+                                    tuple(r.active for r in regs),
+                                    max(r.radius for r in regs)))
+    return out
 
 
 def one_sided_sets(en: Enumeration) -> list[tuple[tuple[int, ...], int]]:

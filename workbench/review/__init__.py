@@ -212,8 +212,9 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
 Realizability is decided in the parameter space
 :data:`workbench.compare.REGION_SPACE` (X in the controllable subspace of
 ``(Phi, theta)``, u(k-1) free), constant setpoint, box
-:data:`workbench.compare.REGION_BOX`, within the time budget
-:data:`workbench.compare.REGION_BUDGET_S`; designs whose enumeration is too large
+:data:`workbench.compare.REGION_BOX` (in units of each channel's bounds), within the
+work budget :data:`workbench.compare.REGION_LP_BUDGET` (LPs, not seconds); designs whose
+enumeration is too large
 (:data:`workbench.compare.ENUM_COST_LIMIT`, typically MIMO) are skipped with the
 reason stated.
 """
