@@ -54,15 +54,17 @@ def main() -> None:
     for space in cs.SPACES:
         t_reg = _median(lambda s=space: cs.realizable_sets(ctrl, cons, sets, space=s), 3)
         print(f"realizability ({space:12s}) {t_reg:8.2f} s   (target < 2 s, {len(sets)} LPs)")
-    basis = cs._parameter_basis(ctrl, "free", "constant", 1e-10)
+    P, units = cs.normalised_basis(ctrl, cons, "free")
+    keep = np.ones(cons.n_rows, bool)
     sub = sets[::10]
 
     def scipy_loop():
         for act in sub:
-            R, r0 = cs._region_lps(ctrl, cons, np.array([act]), basis)
-            na = R.shape[2]
-            linprog(np.r_[np.zeros(na), -1.0], A_ub=np.hstack([-R[0], np.ones((R.shape[1], 1))]),
-                    b_ub=r0[0], bounds=[(-1e3, 1e3)] * na + [(None, 1.0)], method="highs")
+            R, r0, ref, _ = cs._region_rows(ctrl, cons, np.array([act]), P, keep)
+            A, rhs, _, _ = cs._chebyshev_rows(R, r0, ref, P / units[:, None], cs.REGION_BOX)
+            linprog(np.r_[np.zeros(P.shape[1]), -1.0], A_ub=A[0], b_ub=rhs[0],
+                    bounds=[(None, None)] * P.shape[1] + [(None, cs.REGION_BOX)],
+                    method="highs")
 
     t_lib = _median(lambda: cs.realizable_sets(ctrl, cons, sub, space="free"), 3)
     t_sc = _median(scipy_loop, 3)

@@ -261,10 +261,28 @@ def test_budget_and_size_limits_are_stated():
     _, ctrl, qp = _example_problem()
     out = constrained_analysis(ctrl, qp, enum_cost_limit=1.0)
     assert out["status"] == "skipped" and "exceeds" in out["reason"] and out["verdict"] is None
-    out = strip_private(constrained_analysis(ctrl, qp, budget_s=0.0))
+    out = strip_private(constrained_analysis(ctrl, qp, lp_budget=100))
     assert out["realizable"]["status"] == "partial"
+    assert out["realizable"]["checked"] == out["realizable"]["lp_budget"] == 100
     assert out["realizable"]["checked"] < out["full_rank_one_sided"]
-    assert "budget" in out["realizable"]["reason"]
+    assert "budget of 100 critical-region LPs" in out["realizable"]["reason"]
+    with pytest.raises(WorkbenchError, match="^lp_budget"):
+        constrained_analysis(ctrl, qp, lp_budget=2.5)
+
+
+def test_lp_budget_is_work_not_time(monkeypatch):
+    """The budget counts LPs: a clock that runs 1000x faster changes no count (issue 13)."""
+    import time as _time
+
+    import workbench.compare as wc
+
+    _, ctrl, qp = _example_problem()
+    a = strip_private(constrained_analysis(ctrl, qp, lp_budget=300))
+    real = _time.perf_counter
+    monkeypatch.setattr(wc.time, "perf_counter", lambda: 1000.0 * real())
+    b = strip_private(constrained_analysis(ctrl, qp, lp_budget=300))
+    for key in ("status", "checked", "realizable", "counts", "regions", "degenerate"):
+        assert a["realizable"][key] == b["realizable"][key], key
 
 
 # --------------------------------------------------------------------------- MIMO

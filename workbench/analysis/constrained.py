@@ -341,10 +341,17 @@ def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
             raise WorkbenchError(f"active: rows {act} are linearly dependent (rank < {m})")
     Aw = sg[:, None] * A
     Hm = Aw.T @ Aw + np.diag(lam)
+    # equilibrated KKT matrix [[H / s^2, Gn^T], [Gn, 0]] (s^2 = ||H||_2, Gn: unit-norm rows
+    # of G_a): the singularity test and the solve do not depend on the plant's gain (H ~
+    # gain^2) or on each bound's units (issue 19); x = y / s, mu = s * nu / ||G_i||
+    s2 = float(np.linalg.norm(Hm, 2)) or 1.0
+    sc = math.sqrt(s2)
+    gn = np.linalg.norm(Ga, axis=2) if m else np.zeros((N, 0))
+    gn = np.where(gn > 0, gn, 1.0)
     K = np.zeros((N, nM + m, nM + m))
-    K[:, :nM, :nM] = Hm
-    K[:, :nM, nM:] = np.swapaxes(Ga, 1, 2)
-    K[:, nM:, :nM] = Ga
+    K[:, :nM, :nM] = Hm / s2
+    K[:, :nM, nM:] = np.swapaxes(Ga / gn[:, :, None], 1, 2)
+    K[:, nM:, :nM] = Ga / gn[:, :, None]
     AtW = A.T * (sg**2)[None, :]
     # right-hand sides as columns: X (nx), u_prev (nu), Ysp (nP), constant (1)
     top = np.hstack([-AtW @ Pp, np.zeros((nM, nu)), AtW, np.zeros((nM, 1))])
@@ -353,6 +360,8 @@ def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
     rhs[:, nM:, :nx] = cons.Bx[acts]
     rhs[:, nM:, nx:nx + nu] = cons.Bu[acts]
     rhs[:, nM:, -1] = cons.b0[acts]
+    rhs[:, :nM] /= sc
+    rhs[:, nM:] *= sc / gn[:, :, None]
     # the KKT matrix is singular when the Hessian is singular on the null space of G_a
     # (lam = 0 with a rank-deficient A): the move is then not unique -- flag the set and
     # use the minimum-norm solution (pinv at the same relative cut-off)
@@ -363,6 +372,8 @@ def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
         sol[~singular] = np.linalg.solve(K[~singular], rhs[~singular])
     for i in np.flatnonzero(singular):
         sol[i] = np.linalg.pinv(K[i], rcond=KKT_RCOND) @ rhs[i]
+    sol[:, :nM] /= sc
+    sol[:, nM:] *= sc / gn[:, :, None]
     i1, i2, i3 = nx, nx + nu, nx + nu + nP
     return _LawStack(
         acts=acts, Fx=-sol[:, :nM, :i1], Fu=-sol[:, :nM, i1:i2], Fr=sol[:, :nM, i2:i3],
