@@ -448,6 +448,9 @@ def _check_constrained(c: dict) -> dict:
     head = (f"{r['realizable']} of {r['checked']} one-sided active sets are realizable "
             f"({where}): {n['stable']} stable, {n['marginal']} marginal, {n['unstable']} "
             "unstable")
+    if r.get("degenerate"):
+        head += (f"; {len(r['degenerate'])} of them degenerate regions (dependent tight rows, "
+                 "one set per LICQ basis)")
     if r["status"] == "partial":
         head += f"; partial: {r['reason']}"
     worst = r.get("worst")
