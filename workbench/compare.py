@@ -508,6 +508,9 @@ def _realizability(ctrl, rows: ConstraintRows, en: cs.Enumeration, *, space: str
     if worst is not None:
         out["worst"] = {"rows": _labels(cons, worst[0]), "rho": worst[1], "verdict": worst[2]}
     out["_sets"] = set(realizable)
+    out["_degenerate"] = {tuple(sorted(d.rows)): deg["verdict"]
+                          for d, deg in zip(cs.degenerate_regions(cons, regions), degenerate,
+                                            strict=True)}
     return out
 
 
@@ -719,12 +722,16 @@ def _visited(qp: dict, analysis: dict, rows: ConstraintRows | None) -> dict | No
     for k, eqs in enumerate(en.equations):
         index[tuple(eqs)] = k
     visited, unknown, in_real, verdicts = 0, 0, 0, {"stable": 0, "marginal": 0, "unstable": 0}
+    deg_regions = real.get("_degenerate", {})
+    in_deg = 0
     for act in qp["_sets"]:
         if not act:
             continue
         visited += 1
         mapped = rows.from_problem_rows(act)
         eqs = tuple(sorted({r // 2 for r in mapped})) if mapped is not None else None
+        if mapped is not None and mapped in deg_regions:
+            in_deg += 1              # dependent rows, all tight: a degenerate region's closure
         if mapped is None or eqs not in index or len(eqs) != len(mapped):
             unknown += 1
             continue
@@ -735,10 +742,13 @@ def _visited(qp: dict, analysis: dict, rows: ConstraintRows | None) -> dict | No
         "distinct_nonempty_sets": visited,
         "in_enumeration": visited - unknown,
         "degenerate": unknown,
+        "in_degenerate_region": in_deg,
         "realizable": in_real if real["status"] == "done" else None,
         "verdicts": verdicts,
         "note": "active sets the QP loop visited (rows with predicted margin <= "
-                f"{ACTIVE_TOL:g}); degenerate: linearly dependent or more than M rows",
+                f"{ACTIVE_TOL:g}); degenerate: linearly dependent or more than M rows; "
+                "in_degenerate_region: of those, the tight rows of a realizable degenerate "
+                "region (realizable.degenerate)",
     }
 
 
