@@ -37,10 +37,16 @@ equations (at most ``M`` rows) once and weighs it by its ``2^s`` sign choices fo
 the one-sided counts.
 
 Whether a one-sided set can actually occur is decided by one LP per set
-(:func:`critical_region`, :func:`realizable_sets`): maximise the smallest
-multiplier of the active rows and slack of the inactive rows over the parameters
+(:func:`critical_region`, :func:`realizable_sets`): the largest ball (Chebyshev
+radius, in parameters normalised by the bounds: :func:`parameter_units`) inside
+``{active multipliers >= 0, inactive slacks >= 0}`` over the parameters
 ``(X, u(k-1), Y_sp)`` restricted to a stated space (X free; X controllable;
-``[X; u(k-1)]`` reachable from rest) and a box.
+``[X; u(k-1)]`` reachable from rest) and a box stated in the user's units.  A
+region on which dependent rows are all tight (LICQ fails) is found once per LICQ
+basis of its rows and grouped by :func:`degenerate_regions`.  Every rank, singularity
+and realizability decision is relative (unit-norm rows, an equilibrated KKT matrix,
+balanced inputs, normalised parameters), so none depends on the units of the plant
+or of the bounds (issue 19).
 """
 
 from __future__ import annotations
