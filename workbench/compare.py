@@ -111,8 +111,8 @@ REGION_LP_BUDGET = 6000
 """Critical-region LPs solved per analysis (one per one-sided active set, in enumeration
 order); beyond it the result is ``"partial"``.  A budget in work, not in time, so the
 result is the same on every machine and under any load (issue 13).  Measured here: about
-1.3 ms of CPU per LP (sec. 7.3.1: 2932 LPs in 3.9 s), so a full budget is a few
-seconds."""
+0.5-0.7 ms of CPU per LP (sec. 7.3.1: 2932 LPs in 1.5-2.2 s CPU), so a full budget is a
+few seconds."""
 
 REGION_SPACE = "controllable"
 """Parameter space of the realizability LPs: ``X`` in the controllable subspace of

@@ -1001,12 +1001,16 @@ def _region_rows(ctrl, cons, acts: np.ndarray, P: np.ndarray, keep: np.ndarray):
 
 
 def _lp_solver(rows: int, na: int):
-    """CasADi ``conic`` HiGHS LP object for ``max r  s.t.  -R a + r <= r0`` (cached)."""
+    """CasADi ``conic`` HiGHS LP object for ``max r  s.t.  -R a + r <= r0`` (cached).
+
+    HiGHS's presolve is off: on these small dense LPs it costs more than it saves (sec.
+    7.3.1: 2932 LPs in 1.5 s of CPU instead of 3.7 s, the same radii)."""
     key = (rows, na)
     if key not in _LP_CACHE:
         _LP_CACHE[key] = ca.conic("critical_region", "highs",
                                   {"a": ca.Sparsity.dense(rows, na + 1)},
-                                  {"highs": {"output_flag": False}, "error_on_fail": False})
+                                  {"highs": {"output_flag": False, "presolve": "off"},
+                                   "error_on_fail": False})
     return _LP_CACHE[key]
 
 
