@@ -5,8 +5,9 @@ The reference is PPOPT's combinatorial mpQP algorithm (Gupta et al. 2011) run on
 same QP, the same constraint rows and the same parameter space and box (orthonormal
 coordinates of the normalised space of :func:`~workbench.analysis.constrained.
 normalised_basis`): a set is a region there when PPOPT builds a full-dimensional
-critical region for it.  Its LP sub-solver is its default (``gurobipy``, a dependency of
-``ppopt`` whose bundled size-limited licence covers these few-variable LPs).
+critical region for it.  Its sub-solvers are free software that install from PyPI: GLPK
+(through ``cvxopt``) for the LPs, DAQP for QPs -- not its default, the commercial
+``gurobipy``.
 """
 
 from __future__ import annotations
@@ -21,12 +22,16 @@ from workbench.dualmodel import DualModel
 
 ppopt = pytest.importorskip(
     "ppopt", reason="ppopt is not importable: install the dev extra (pip install -e .[dev])")
+pytest.importorskip(
+    "cvxopt", reason="cvxopt (GLPK, PPOPT's LP solver here) is not importable: install the "
+                     "dev extra (pip install -e .[dev])")
 
 
 def _ppopt_regions(ctrl, cons, space: str, box: float):
     """PPOPT's critical regions: ``{active set (sorted rows): (E, f)}`` with ``E a <= f``."""
     from ppopt.mp_solvers.solve_mpqp import mpqp_algorithm, solve_mpqp
     from ppopt.mpqp_program import MPQP_Program
+    from ppopt.solver import Solver
 
     P, units = cs.normalised_basis(ctrl, cons, space, "constant")
     Qn = P / units[:, None]
@@ -44,7 +49,9 @@ def _ppopt_regions(ctrl, cons, space: str, box: float):
     A_t = np.vstack([Qu[:, :-1], -Qu[:, :-1]])
     b_t = np.r_[Qu[:, -1], Qu[:, -1]].reshape(-1, 1)
     prog = MPQP_Program(cons.G, cons.b0.reshape(-1, 1), np.zeros((nM, 1)), lin, 2.0 * H,
-                        A_t, b_t, F, post_process=False)   # keep the row numbering
+                        A_t, b_t, F, post_process=False,   # keep the row numbering
+                        solver=Solver({"lp": "glpk", "qp": "daqp", "milp": "glpk",
+                                       "miqp": "daqp"}))
     sol = solve_mpqp(prog, mpqp_algorithm.combinatorial)
     return {tuple(sorted(int(i) for i in r.active_set)): (r.E, r.f)
             for r in sol.critical_regions}
@@ -62,8 +69,8 @@ def _chebyshev(E, f) -> float:
 
 
 def test_regions_equal_ppopt_including_degenerate_ones():
-    """Sec. 7.3.1 plant, M = 3, du and u bounds, P = 3 (PPOPT needs about 15 s here; the
-    full example with y bounds and P = 8 gives 630 = 622 + 8 in both, in about 3 min).
+    """Sec. 7.3.1 plant, M = 3, du and u bounds, P = 3 (PPOPT needs about 10 s here; the
+    full example with y bounds and P = 8 gives 630 = 622 + 8 in both, in several minutes).
 
     u(k+2) - u(k) = du(k+1) + du(k+2): with u(k), u(k+2) at one bound and du(k+1),
     du(k+2) at opposite bounds four rows of rank 3 are tight on a full-dimensional
