@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from studies.cases import THIRD_ORDER
 from workbench.design import unconstrained
@@ -331,3 +333,71 @@ def test_measured_disturbance_errors(qp):
         closed_loop(qp, 5, measured=1.0)
     with pytest.raises(WorkbenchError, match="^dD:"):
         qp.params(np.zeros(qp.nx), 0.0, 1.0, dD=[1.0])
+
+
+# --------------------------------------------------------------- units (issue 19, item 3)
+def _scaled_loop(kin: int, kout: int):
+    """The sec. 7.3.1 loop with the input in units 10^kin and the output in units 10^kout.
+
+    Plant gain times 10^(kout - kin); du / u bounds times 10^kin, y bounds and the
+    setpoints times 10^kout; lam = 0.2 times gain^2 (the same loop, other units).
+    """
+    from workbench import plants
+
+    gi, go = 10.0 ** kin, 10.0 ** kout
+    plant = plants.tf([go / gi], [15.0, 23.0, 9.0, 1.0], Ts=1.0)
+    m = DualModel.exact(plant, 8)
+    spec = MPCSpec(P=8, M=3, lam=0.2 * (go / gi) ** 2,
+                   du_min=-0.5 * gi, du_max=0.5 * gi, u_min=-2.0 * gi, u_max=2.0 * gi,
+                   y_min=-1.5 * go, y_max=1.5 * go)
+    out = {}
+    for cls in (MPCQP, MPCLP):
+        pb = cls(m, spec)
+        res = closed_loop(pb, len(SETPOINT), setpoint=[go * s for s in SETPOINT])
+        out[pb.kind] = (pb, res)
+    return out
+
+
+def _relative_violation(x, lo, hi):
+    """Worst excess of ``x`` over ``[lo, hi]`` divided by the bound's magnitude (reference)."""
+    return float(np.max(np.maximum(np.maximum(lo - x, x - hi), 0.0)) / max(abs(lo), abs(hi)))
+
+
+@pytest.fixture(scope="module")
+def base_loop():
+    return _scaled_loop(0, 0)
+
+
+@settings(max_examples=8, deadline=None)
+@given(kin=st.integers(-6, 6), kout=st.integers(-6, 6))
+def test_units_do_not_change_the_constrained_loop(base_loop, kin, kout):
+    """Issue 19 item 3: the same loop in other units has the same statuses, plugin, IAE
+    (relative 1e-6 in scaled units) and relative bound violations, for QP and LP."""
+    gi, go = 10.0 ** kin, 10.0 ** kout
+    loop = _scaled_loop(kin, kout)
+    for kind in ("qp", "lp"):
+        pb0, r0 = base_loop[kind]
+        pb, r = loop[kind]
+        assert pb.plugin == pb0.plugin, pb.plugin_reason
+        assert list(r.status) == list(r0.status)
+        assert set(r.status) <= {"optimal"}
+        np.testing.assert_allclose(r.iae / go, r0.iae, rtol=1e-6)
+        np.testing.assert_allclose(r.du / gi, r0.du, rtol=0, atol=1e-7)
+        for x, x0, b in ((r.du / gi, r0.du, 0.5), (r.u / gi, r0.u, 2.0), (r.y / go, r0.y, 1.5)):
+            v, v0 = _relative_violation(x, -b, b), _relative_violation(x0, -b, b)
+            assert v <= 1e-9 and v0 <= 1e-9
+        # the normalised problem the back-end sees is the same (to rounding)
+        np.testing.assert_allclose(pb.Hs, pb0.Hs, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(pb.As, pb0.As, rtol=1e-9, atol=1e-12)
+
+
+def test_tiny_rate_bound_is_respected_and_qp_plugin_reported():
+    """The reported cases of issue 19: gain 1e6 with du in 1e-6 units (daqp used to apply
+    twice the rate bound) and gain 1e-6 (used to switch silently to qpOASES)."""
+    for kin, kout in ((-6, 0), (6, 0), (0, -3)):
+        loop = _scaled_loop(kin, kout)
+        pb, r = loop["qp"]
+        assert pb.plugin == "daqp" and "positive definite" in pb.plugin_reason
+        gi = 10.0 ** kin
+        assert np.max(np.abs(r.du)) <= 0.5 * gi * (1 + 1e-9)
+        assert set(r.status) == {"optimal"}

@@ -94,8 +94,11 @@ ACTIVE_TOL = 1e-7
 """A row of eq. 7.2 is active at a step when its predicted margin ``G dU - b`` is <= this."""
 
 VIOLATION_TOL = 1e-9
-"""Excess over a bound (absolute) below which it counts as rounding, not a violation
-(``max_violation`` is 0); the raw largest excess is kept as ``violation.raw``."""
+"""Excess over a bound, *relative to the bound's magnitude* (the largest finite nonzero
+``|lo|, |hi|`` of that channel; for a channel bounded at 0 only, the largest ``|value|``
+the signal took), below which it counts as rounding, not a violation (``max_violation``
+is 0).  Relative, so the verdict does not depend on units (issue 19); the raw largest
+relative excess is kept as ``violation.raw``."""
 
 ENUM_COST_LIMIT = 3e9
 """Limit on the estimated cost of the enumeration of sec. 7.3, ``candidates * (nx + nu)^3``
@@ -134,10 +137,11 @@ parameters in ``[-REGION_BOX, REGION_BOX]`` such a row never binds."""
 DEFINITIONS = {
     "iae": "sum over steps k = 0..steps-1 and outputs i of |y_i(k) - ysp_i(k)| * Ts, y the "
            "true plant output (disturbance included)",
-    "max_violation": "max over steps of the excess of the applied du(k), u(k) over the bounds "
-                     "of the first horizon step and of the true plant y(k) over the bound of "
-                     "the first prediction y(k|k-1); 0 when every bound holds (excess <= "
-                     f"{VIOLATION_TOL:g} counts as rounding)",
+    "max_violation": "excess, in its signal's units, of the worst of the applied du(k), u(k) "
+                     "over the bounds of the first horizon step and of the true plant y(k) "
+                     "over the bound of the first prediction y(k|k-1), worst = largest excess "
+                     "relative to the bound's magnitude (violation.relative); 0 when every "
+                     f"bound holds (relative excess <= {VIOLATION_TOL:g} counts as rounding)",
     "active": f"row of eq. 7.2 with predicted margin G dU - b <= {ACTIVE_TOL:g} at a step whose "
               "status is optimal or softened",
     "solve_time_s": "per step: time.perf_counter() around the CasADi conic solver call of "
@@ -561,18 +565,36 @@ def _first_step(arr: np.ndarray, groups: Sequence[int]) -> np.ndarray:
     return np.asarray(arr, dtype=float)[starts]
 
 
-def _violation(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[float, int | None]:
-    """Worst excess over ``[lo, hi]`` (per channel) and the step where it occurs."""
+def _bound_scale(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Per channel: the largest finite nonzero ``|lo|, |hi|``, else the largest ``|x|``, else 1."""
+    b = np.stack([np.where(np.isfinite(lo), np.abs(lo), 0.0),
+                  np.where(np.isfinite(hi), np.abs(hi), 0.0)]).max(axis=0)
+    with np.errstate(invalid="ignore"):
+        xm = np.nanmax(np.where(np.isfinite(x), np.abs(x), 0.0), axis=0) if x.size \
+            else np.zeros(b.shape)
+    return np.where(b > 0, b, np.where(xm > 0, xm, 1.0))
+
+
+def _violation(x: np.ndarray, lo: np.ndarray, hi: np.ndarray
+               ) -> tuple[float, float, int | None]:
+    """Worst excess over ``[lo, hi]`` (per channel): ``(absolute, relative, step)``.
+
+    The worst is the largest excess relative to its channel's bound
+    (:func:`_bound_scale`, :data:`VIOLATION_TOL`); ``absolute`` is that excess in the
+    channel's units.
+    """
     if not np.all(np.isfinite(x)):
         bad = np.flatnonzero(~np.all(np.isfinite(x), axis=1))
-        return math.inf, int(bad[0])
+        return math.inf, math.inf, int(bad[0])
     with np.errstate(invalid="ignore"):
         exc = np.maximum(np.maximum(lo[None, :] - x, x - hi[None, :]), 0.0)
     exc = np.where(np.isnan(exc), 0.0, exc)
-    per_step = exc.max(axis=1) if exc.size else np.zeros(x.shape[0])
-    k = int(np.argmax(per_step)) if per_step.size else 0
-    v = float(per_step[k]) if per_step.size else 0.0
-    return v, (k if v > 0 else None)
+    if not exc.size:
+        return 0.0, 0.0, None
+    rel = exc / _bound_scale(x, lo, hi)[None, :]
+    k, j = np.unravel_index(int(np.argmax(rel)), rel.shape)
+    r = float(rel[k, j])
+    return float(exc[k, j]), r, (int(k) if r > 0 else None)
 
 
 class _SolverTimer:
@@ -609,17 +631,17 @@ def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: Const
         err = np.abs(res.y - res.ysp)
         iae_out = np.sum(err, axis=0) * Ts
     iae_out = np.where(np.isfinite(iae_out), iae_out, math.inf)
-    viol = {}
-    where = {}
+    viol, rel, where = {}, {}, {}
     for key, x, lo, hi in (
         ("du", res.du, _first_step(rs.du_min, rs.M), _first_step(rs.du_max, rs.M)),
         ("u", res.u, _first_step(rs.u_min, rs.M), _first_step(rs.u_max, rs.M)),
         ("y", res.y, _first_step(rs.y_min, rs.P), _first_step(rs.y_max, rs.P)),
     ):
-        viol[key], where[key] = _violation(x, lo, hi)
-    raw = max(viol.values())
-    viol = {k: (v if v > VIOLATION_TOL else 0.0) for k, v in viol.items()}
-    worst_key = max(viol, key=lambda k: viol[k])
+        viol[key], rel[key], where[key] = _violation(x, lo, hi)
+    raw = max(rel.values())
+    viol = {k: (v if rel[k] > VIOLATION_TOL else 0.0) for k, v in viol.items()}
+    rel = {k: (v if v > VIOLATION_TOL else 0.0) for k, v in rel.items()}
+    worst_key = max(rel, key=lambda k: rel[k])
     status = [str(s) for s in res.status]
     counts = {s: status.count(s) for s in ("optimal", "softened", "infeasible", "failed")}
     ok = np.isin(res.status, ("optimal", "softened"))
@@ -640,6 +662,9 @@ def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: Const
     out: dict[str, Any] = {
         "kind": problem.kind,
         "plugin": problem.plugin,
+        "plugin_reason": getattr(problem, "plugin_reason", ""),
+        "scales": {"u": getattr(problem, "scale_u", None), "y": getattr(problem, "scale_y", None),
+                   "sources": getattr(problem, "scale_sources", None)},
         "y": flat(res.y),
         "u": flat(res.u),
         "du": flat(res.du),
@@ -650,9 +675,11 @@ def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: Const
         "max_violation": float(viol[worst_key]),
         "violation": {
             "du": viol["du"], "u": viol["u"], "y": viol["y"],
-            "worst": worst_key if viol[worst_key] > 0 else None,
-            "step": where[worst_key] if viol[worst_key] > 0 else None,
+            "relative": rel, "max_relative": float(rel[worst_key]),
+            "worst": worst_key if rel[worst_key] > 0 else None,
+            "step": where[worst_key] if rel[worst_key] > 0 else None,
             "raw": raw, "tol": VIOLATION_TOL,
+            "rule": "relative to the bound's magnitude (VIOLATION_TOL)",
         },
         "status_counts": counts,
         "solve_time": {
@@ -692,7 +719,8 @@ def _tracking(qp: dict, lp: dict) -> dict:
             notes.append(f"{name} had {bad} infeasible/failed steps (input held)")
         if c["max_violation"] > 0:
             notes.append(f"{name} violated {c['violation']['worst']} by "
-                         f"{c['max_violation']:.4g}")
+                         f"{c['max_violation']:.4g} ({c['violation']['max_relative']:.3g} "
+                         "of the bound)")
     if notes:
         detail += "; " + "; ".join(notes)
     return {"better": better, "iae_qp": a, "iae_lp": b, "rule": DEFINITIONS["better"],

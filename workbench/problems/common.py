@@ -29,6 +29,17 @@ i.e. the input is held); ``"failed"`` (non-finite solver output, same fallback).
 The status is decided from the residuals of the returned point, the same way in
 numpy and inside CasADi graphs, so that compiled and Python loops agree; the
 back-end's own return status is kept as ``solver_status``.
+
+Scale (issue 19): the back-end never sees the user's units.  Every decision
+variable is divided by the scale of its channel (a move ``du_j`` by the input
+scale ``s_u[j]``, a slack or LP error bound of output ``i`` by ``s_y[i]``,
+:func:`channel_scales`), every solver row by its largest coefficient after that
+(row equilibration), and the objective by its largest curvature / weight.  The
+normalised problem is the same for the same loop written in any units (to
+rounding), so the back-end's own absolute tolerances, the plugin choice and
+the residual-based status are unit-free; the solution is mapped back before it
+is returned.  The status tests residuals *relative* to ``|a_i| |z| + |b_i| + 1``
+in the normalised space (:data:`FEAS_RTOL`; the ``1`` is the row's own scale).
 """
 
 from __future__ import annotations
@@ -44,11 +55,23 @@ from workbench.dualmodel import DualModel
 from workbench.errors import SolverError, WorkbenchError
 from workbench.problems.spec import MPCSpec, ResolvedSpec
 
-__all__ = ["STATUSES", "StepSolution", "ParametricProblem", "map_solver_status"]
+__all__ = ["STATUSES", "StepSolution", "ParametricProblem", "channel_scales",
+           "map_solver_status"]
 
 STATUSES = ("optimal", "softened", "infeasible", "failed")
-FEAS_TOL = 1e-6  # absolute residual allowed on hard rows before "infeasible"
-SLACK_TOL = 1e-7  # slack above this counts as "softened"
+FEAS_TOL = 1e-6
+"""Absolute residual tolerance kept for :mod:`workbench.problems.usl` (its own
+normalised tests); the solve status uses :data:`FEAS_RTOL`."""
+
+FEAS_RTOL = 1e-6
+"""A returned point is ``"infeasible"`` when a hard row (or simple bound) of the
+*normalised* problem is violated by more than ``FEAS_RTOL * (|a_i| |z| + |b_i| + 1)``:
+relative to the row's terms and its bound, with ``1`` the row's own scale after
+equilibration (so a bound at 0 is judged against the channel's scale, not against 0)."""
+
+SLACK_TOL = FEAS_RTOL / 10
+"""An output slack above ``SLACK_TOL * s_y[i]`` (relative to its output's scale,
+:func:`channel_scales`) makes the step ``"softened"``."""
 _BIG = 1e20
 
 _PLUGIN_OPTS = {
@@ -137,6 +160,71 @@ def _disturbance_matrix(model: DualModel, Ps) -> np.ndarray:
     return dynamic_matrix(S, Ps, [max(Ps)] * nd)
 
 
+def _finite_max(*arrays) -> float:
+    """Largest finite nonzero ``|value|`` of the arrays, ``nan`` when there is none."""
+    vals = np.abs(np.concatenate([np.ravel(a) for a in arrays]))
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    return float(vals.max()) if vals.size else float("nan")
+
+
+def channel_scales(rs: ResolvedSpec, A: np.ndarray, nu: int, ny: int
+                   ) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Per-input and per-output scales ``(s_u, s_y, sources)`` of the normalised problem.
+
+    * ``s_u[j]``: the largest finite ``|du|`` bound of input ``j`` (the decision
+      variable of eq. 7.2 is ``dU``), else its largest ``|u|`` bound;
+    * ``s_y[i]``: the largest finite ``|y|`` bound of output ``i``;
+    * a channel without bounds is scaled through the dynamic matrix ``A`` (eq. 4.1,
+      ``a_ij`` = largest ``|A|`` entry of the block output ``i`` / input ``j``):
+      ``s_u[j] = min_i s_y[i] / a_ij``, then ``s_y[i] = max_j a_ij s_u[j]``;
+    * with no bound at all on a channel and none to reach it through ``A``: 1 (stated
+      in ``sources``; then that channel is in the user's units).
+
+    Every scale is covariant with the user's units when the channel (or one it
+    drives) has a bound, which is the case the scale matters for.
+    """
+    Ms, Ps = rs.M, rs.P
+    mo = np.concatenate([[0], np.cumsum(Ms)]).astype(int)
+    po = np.concatenate([[0], np.cumsum(Ps)]).astype(int)
+    a = np.zeros((ny, nu))
+    for i in range(ny):
+        for j in range(nu):
+            blk = A[po[i]:po[i + 1], mo[j]:mo[j + 1]]
+            a[i, j] = float(np.max(np.abs(blk))) if blk.size else 0.0
+    s_u = np.array([
+        _finite_max(rs.du_min[mo[j]:mo[j + 1]], rs.du_max[mo[j]:mo[j + 1]])
+        for j in range(nu)])
+    src = ["du bound" if np.isfinite(v) else "" for v in s_u]
+    for j in range(nu):
+        if not np.isfinite(s_u[j]):
+            s_u[j] = _finite_max(rs.u_min[mo[j]:mo[j + 1]], rs.u_max[mo[j]:mo[j + 1]])
+            src[j] = "u bound" if np.isfinite(s_u[j]) else ""
+    s_y = np.array([
+        _finite_max(rs.y_min[po[i]:po[i + 1]], rs.y_max[po[i]:po[i + 1]]) for i in range(ny)])
+    srcy = ["y bound" if np.isfinite(v) else "" for v in s_y]
+    for j in range(nu):
+        if not np.isfinite(s_u[j]):
+            cand = [s_y[i] / a[i, j] for i in range(ny) if np.isfinite(s_y[i]) and a[i, j] > 0]
+            if cand:
+                s_u[j], src[j] = min(cand), "y bound through A"
+    for i in range(ny):
+        if not np.isfinite(s_y[i]):
+            cand = [a[i, j] * s_u[j] for j in range(nu) if np.isfinite(s_u[j]) and a[i, j] > 0]
+            if cand:
+                s_y[i], srcy[i] = max(cand), "input scale through A"
+    for j in range(nu):
+        if not np.isfinite(s_u[j]):
+            s_u[j], src[j] = 1.0, "none (user units)"
+    for i in range(ny):
+        if not np.isfinite(s_y[i]):
+            cand = [a[i, j] * s_u[j] for j in range(nu) if a[i, j] > 0]
+            s_y[i], srcy[i] = (max(cand), "input scale through A") if cand else \
+                (1.0, "none (user units)")
+    sources = [f"u[{j}]: {s}" for j, s in enumerate(src)] + \
+        [f"y[{i}]: {s}" for i, s in enumerate(srcy)]
+    return s_u, s_y, sources
+
+
 def _const(expr) -> np.ndarray:
     return np.array(ca.evalf(expr), dtype=float)
 
@@ -190,6 +278,7 @@ class ParametricProblem:
         self.L, self.E = _block_lower(Ms)
         self._build_symbolic()
         self._build_thesis_rows()
+        self._build_scaling()
         self._build_solver(options)
 
     # ----------------------------------------------------------- hooks
@@ -202,6 +291,10 @@ class ParametricProblem:
 
     def _extra_rows(self, dU, aux, Yp, Ysp) -> list:
         return []
+
+    def _aux_scale(self, y_pred_scale: np.ndarray) -> np.ndarray:
+        """Scales of the extra decision variables (given the scale of each prediction)."""
+        return np.zeros(0)
 
     # ------------------------------------------------------- symbolic
     def _build_symbolic(self) -> None:
@@ -291,11 +384,41 @@ class ParametricProblem:
             ["p"], ["H", "f", "G", "b"],
         )
 
-    def _choose_plugin(self) -> str:
-        return self.default_plugin
+    def _build_scaling(self) -> None:
+        """The normalised problem the back-end solves (module docstring, issue 19).
+
+        ``x = D z``; rows ``R (lo - c(p)) <= (R Ag D) z <= R (hi - c(p))``; objective
+        ``(1/2 z^T D H D z + (D f)^T z) / cJ``.  ``D``: channel scales
+        (:func:`channel_scales`); ``R``: one over the largest ``|coefficient|`` of each
+        row of ``Ag D``; ``cJ``: the largest of ``diag(D H D)`` and ``|D f0|``.
+        """
+        s_u, s_y, sources = channel_scales(self.spec, self.A, self.nu, self.ny)
+        du_scale = np.repeat(s_u, self.spec.M)
+        y_pred = np.repeat(s_y, self.spec.P)
+        aux = self._aux_scale(y_pred)
+        self.scale_u, self.scale_y, self.scale_sources = s_u, s_y, sources
+        self.D = np.concatenate([du_scale, y_pred[:self.ns], aux])
+        AD = self.Ag * self.D[None, :]
+        rmax = np.max(np.abs(AD), axis=1) if AD.size else np.zeros(AD.shape[0])
+        self.R = np.where(rmax > 0, 1.0 / np.where(rmax > 0, rmax, 1.0), 1.0)
+        self.As = self.R[:, None] * AD
+        HD = self.D[:, None] * self.H * self.D[None, :]
+        cand = np.concatenate([np.abs(np.diag(HD)), np.abs(self.D * self.f0)])
+        cand = cand[np.isfinite(cand) & (cand > 0)]
+        self.cJ = float(cand.max()) if cand.size else 1.0
+        self.Hs = HD / self.cJ
+        self.lbx_s, self.ubx_s = self.lbx / self.D, self.ubx / self.D
+        self._lo_fin = np.isfinite(self.lo)
+        self._hi_fin = np.isfinite(self.hi)
+
+    def _choose_plugin(self) -> tuple[str, str]:
+        return self.default_plugin, "default"
 
     def _build_solver(self, options: dict | None) -> None:
-        self.plugin = self._plugin_arg or self._choose_plugin()
+        if self._plugin_arg:
+            self.plugin, self.plugin_reason = self._plugin_arg, "chosen in the input"
+        else:
+            self.plugin, self.plugin_reason = self._choose_plugin()
         nrow = self.Ag.shape[0]
         struct = {"a": ca.Sparsity.dense(nrow, self.nz)}
         if self.kind == "qp":
@@ -309,7 +432,7 @@ class ParametricProblem:
                 f"plugin: CasADi conic plugin {self.plugin!r} is not available "
                 f"({str(exc).splitlines()[-1][:160]})", status="unavailable",
             ) from exc
-        self._Hdm, self._Adm = ca.DM(self.H), ca.DM(self.Ag)
+        self._Hdm, self._Adm = ca.DM(self.Hs), ca.DM(self.As)
 
     # ------------------------------------------------------ evaluators
     def params(self, X, u_prev, Ysp, dD=None) -> np.ndarray:
@@ -359,16 +482,33 @@ class ParametricProblem:
 
     # ----------------------------------------------------------- solve
     def _classify(self, x, lba, uba) -> str:
+        """Status of the point ``x`` (user units) for row bounds ``lba, uba`` (user units)."""
         if not np.all(np.abs(x) < _BIG):
             return "failed"
-        r = self.Ag @ x
-        viol = max(
-            np.max(lba - r, initial=-np.inf), np.max(r - uba, initial=-np.inf),
-            np.max(self.lbx - x, initial=-np.inf), np.max(x - self.ubx, initial=-np.inf),
-        )
-        if viol > FEAS_TOL:
+        return self._classify_scaled(np.asarray(x, dtype=float) / self.D,
+                                     self.R * lba, self.R * uba)
+
+    def _classify_scaled(self, z, lba, uba) -> str:
+        """:meth:`_classify` in the normalised space (:data:`FEAS_RTOL`, :data:`SLACK_TOL`)."""
+        if not np.all(np.isfinite(z)):
+            return "failed"
+        r = self.As @ z
+        rs = np.abs(self.As) @ np.abs(z) + 1.0
+        bl = np.where(self._lo_fin, np.abs(np.where(self._lo_fin, lba, 0.0)), 0.0)
+        bu = np.where(self._hi_fin, np.abs(np.where(self._hi_fin, uba, 0.0)), 0.0)
+        with np.errstate(invalid="ignore"):
+            v_rows = np.maximum(np.maximum(lba - r, r - uba), 0.0) / (rs + np.maximum(bl, bu))
+        xs = np.abs(z) + 1.0
+        fl = np.where(np.isfinite(self.lbx_s), np.abs(np.where(np.isfinite(self.lbx_s),
+                                                                self.lbx_s, 0.0)), 0.0)
+        fu = np.where(np.isfinite(self.ubx_s), np.abs(np.where(np.isfinite(self.ubx_s),
+                                                                self.ubx_s, 0.0)), 0.0)
+        v_x = (np.maximum(np.maximum(self.lbx_s - z, z - self.ubx_s), 0.0)
+               / (xs + np.maximum(fl, fu)))
+        viol = max(np.max(v_rows, initial=0.0), np.max(v_x, initial=0.0))
+        if viol > FEAS_RTOL:
             return "infeasible"
-        if self.ns and np.max(x[self.nM:self.nM + self.ns]) > SLACK_TOL:
+        if self.ns and np.max(z[self.nM:self.nM + self.ns]) > SLACK_TOL:
             return "softened"
         return "optimal"
 
@@ -379,17 +519,21 @@ class ParametricProblem:
 
     def solve_p(self, p: np.ndarray) -> StepSolution:
         lba, uba = self._row_bounds(p)
-        kw = dict(g=self.f(p), a=self._Adm, lba=lba, uba=uba, lbx=self.lbx, ubx=self.ubx)
+        lba_s, uba_s = self.R * lba, self.R * uba
+        kw = dict(g=self.D * self.f(p) / self.cJ, a=self._Adm, lba=lba_s, uba=uba_s,
+                  lbx=self.lbx_s, ubx=self.ubx_s)
         if self.kind == "qp":
             kw["h"] = self._Hdm
         try:
             sol = self.solver(**kw)
             stats = self.solver.stats()
-            x = np.array(sol["x"], dtype=float).ravel()
+            z = np.array(sol["x"], dtype=float).ravel()
         except RuntimeError as exc:       # a plugin that throws despite error_on_fail=False
             stats = {"success": False, "return_status": f"exception: {str(exc)[-120:]}"}
-            x = np.full(self.nz, np.nan)
-        status = self._classify(x, lba, uba)
+            z = np.full(self.nz, np.nan)
+        status = "failed" if not np.all(np.abs(z) < _BIG) else \
+            self._classify_scaled(z, lba_s, uba_s)
+        x = self.D * z
         if status in ("infeasible", "failed"):
             x = np.zeros(self.nz)
         dU = x[:self.nM]
@@ -409,25 +553,36 @@ class ParametricProblem:
         ``status_code`` indexes :data:`STATUSES`; for codes 2 and 3 ``x`` is zero.
         """
         cp = ca.mtimes(ca.DM(self.Cp), p) + ca.DM(self.c0)
-        lba = ca.DM(self.lo) - cp
-        uba = ca.DM(self.hi) - cp
-        kw = dict(g=self.f_sym(p), a=self._Adm, lba=lba, uba=uba,
-                  lbx=ca.DM(self.lbx), ubx=ca.DM(self.ubx))
+        R = ca.DM(self.R)
+        lba = R * (ca.DM(self.lo) - cp)
+        uba = R * (ca.DM(self.hi) - cp)
+        kw = dict(g=ca.DM(self.D) * self.f_sym(p) / self.cJ, a=self._Adm, lba=lba, uba=uba,
+                  lbx=ca.DM(self.lbx_s), ubx=ca.DM(self.ubx_s))
         if self.kind == "qp":
             kw["h"] = self._Hdm
-        x = self.solver(**kw)["x"]
-        finite = ca.sum1(ca.fabs(x) < _BIG) >= self.nz
-        r = ca.mtimes(self._Adm, x)
-        parts = [ca.DM(self.lbx) - x, x - ca.DM(self.ubx)]
+        z = self.solver(**kw)["x"]
+        finite = ca.sum1(ca.fabs(z) < _BIG) >= self.nz
+        xs = ca.fabs(z) + 1.0
+        bx = np.maximum(np.where(np.isfinite(self.lbx_s), np.abs(self.lbx_s), 0.0),
+                        np.where(np.isfinite(self.ubx_s), np.abs(self.ubx_s), 0.0))
+        sx = xs + ca.DM(bx)
+        parts = [ca.fmax(ca.DM(self.lbx_s) - z, 0) / sx, ca.fmax(z - ca.DM(self.ubx_s), 0) / sx]
         if self.Ag.shape[0]:
-            parts += [lba - r, r - uba]
+            r = ca.mtimes(self._Adm, z)
+            rs = ca.mtimes(ca.DM(np.abs(self.As)), ca.fabs(z)) + 1.0
+            lo_f = ca.DM(np.where(self._lo_fin, self.lo, 0.0))
+            hi_f = ca.DM(np.where(self._hi_fin, self.hi, 0.0))
+            bl = ca.fabs(R * (lo_f - cp)) * ca.DM(self._lo_fin.astype(float))
+            bu = ca.fabs(R * (hi_f - cp)) * ca.DM(self._hi_fin.astype(float))
+            scale = rs + ca.fmax(bl, bu)
+            parts += [ca.fmax(lba - r, 0) / scale, ca.fmax(r - uba, 0) / scale]
         viol = ca.mmax(ca.vertcat(*parts))
-        feasible = viol <= FEAS_TOL
+        feasible = viol <= FEAS_RTOL
         if self.ns:
-            soft = ca.mmax(x[self.nM:self.nM + self.ns]) > SLACK_TOL
+            soft = ca.mmax(z[self.nM:self.nM + self.ns]) > SLACK_TOL
         else:
             soft = ca.MX(0)
         ok = ca.logic_and(finite, feasible)
         code = ca.if_else(finite, ca.if_else(feasible, ca.if_else(soft, 1, 0), 2), 3)
-        x_used = ca.if_else(ok, x, ca.DM.zeros(self.nz))
+        x_used = ca.if_else(ok, ca.DM(self.D) * z, ca.DM.zeros(self.nz))
         return x_used, code

@@ -34,6 +34,10 @@ class MPCLP(ParametricProblem):
         e = ca.SX.sym("e", self.nP)
         return e, np.zeros(self.nP), np.full(self.nP, np.inf)
 
+    def _aux_scale(self, y_pred_scale):
+        """The error bound ``e_i`` is in the units of its prediction."""
+        return np.asarray(y_pred_scale, dtype=float)
+
     def _objective(self, dU, aux, Yp, X, Ysp):
         return ca.dot(ca.DM(self.spec.psi), aux)
 

@@ -24,6 +24,10 @@ __all__ = ["MPCQP", "QP_PLUGINS"]
 
 QP_PLUGINS = ("daqp", "qpoases", "osqp", "qrqp")
 
+PD_RTOL = 1e-10
+"""The normalised Hessian counts as positive definite (``daqp``) when
+``lambda_min / lambda_max`` exceeds this; else the ``qpoases`` fallback is used and reported."""
+
 
 class MPCQP(ParametricProblem):
     """The MPC-QP of eq. 7.2 as a CasADi conic problem built once.
@@ -42,10 +46,20 @@ class MPCQP(ParametricProblem):
     kind = "qp"
     default_plugin = "daqp"
 
-    def _choose_plugin(self) -> str:
-        """``daqp`` for a positive definite Hessian, else ``qpoases`` (handles semidefinite)."""
-        ev = np.linalg.eigvalsh(self.H) if self.nz else np.ones(1)
-        return "daqp" if ev[0] > 1e-10 * max(ev[-1], 1.0) else "qpoases"
+    def _choose_plugin(self) -> tuple[str, str]:
+        """``daqp`` for a positive definite Hessian, else ``qpoases`` (handles semidefinite).
+
+        Decided on the *normalised* Hessian (:meth:`_build_scaling`), so the choice does
+        not depend on units: ``lambda_min / lambda_max > PD_RTOL``.  The reason is kept
+        as ``plugin_reason`` and reported (a fallback is never silent).
+        """
+        ev = np.linalg.eigvalsh(self.Hs) if self.nz else np.ones(1)
+        ratio = float(ev[0] / ev[-1]) if ev[-1] > 0 else 0.0
+        if ratio > PD_RTOL:
+            return "daqp", (f"default: the normalised Hessian is positive definite "
+                            f"(lambda_min / lambda_max = {ratio:.3g} > {PD_RTOL:g})")
+        return "qpoases", (f"fallback from daqp: the normalised Hessian is semidefinite "
+                           f"(lambda_min / lambda_max = {ratio:.3g} <= {PD_RTOL:g})")
 
     def _objective(self, dU, aux, Yp, X, Ysp):
         rs = self.spec

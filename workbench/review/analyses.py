@@ -566,7 +566,7 @@ def _constrained_run(spec: Spec) -> dict:
 
     doc = cmp.compare(spec)
     keep = ("y", "u", "du", "status", "iae", "max_violation", "violation", "status_counts",
-            "plugin", "solve_time")
+            "plugin", "plugin_reason", "solve_time")
     sim = {name: {k: doc[name][k] for k in keep if k in doc[name]} for name in ("qp", "lp")}
     sim.update(t=doc["t"], setpoint=doc["setpoint"], disturbance=doc["disturbance"],
                bounds=doc["bounds"], settings=doc["settings"],
@@ -582,7 +582,14 @@ def _check_constrained_simulation(sim: dict) -> dict:
     detail = (f"constrained MPC-QP loop ({q.get('plugin')}): {counts.get('optimal', 0)} optimal, "
               f"{counts.get('softened', 0)} softened, {counts.get('infeasible', 0)} infeasible, "
               f"{counts.get('failed', 0)} failed steps; worst bound violation by the applied "
-              f"input / true output {_g(q['max_violation'])}; iae {_g(q['iae'])}")
+              f"input / true output {_g(q['max_violation'])}")
+    rel = q.get("violation", {}).get("max_relative")
+    if rel:
+        detail += (f" on {q['violation']['worst']} ({_g(rel)} of the bound, tolerance "
+                   f"{_g(q['violation']['tol'])} relative)")
+    detail += f"; iae {_g(q['iae'])}"
+    if str(q.get("plugin_reason", "")).startswith("fallback"):
+        detail += f"; solver: {q['plugin_reason']}"
     if counts.get("failed", 0):
         return {"id": "constrained_simulation", "status": "fail", "detail": detail}
     if bad or q["max_violation"] > 0:
