@@ -16,6 +16,7 @@ from workbench.analysis.controllability import controllability_report
 from workbench.analysis.margins import robustness_report
 from workbench.analysis.poles import closed_loop_poles, verdict
 from workbench.analysis.robustness import perturbation_report
+from workbench.analysis.steady_state import steady_state_report
 from workbench.design import (
     cond,
     cond_lam,
@@ -597,6 +598,164 @@ def _check_constrained_simulation(sim: dict) -> dict:
     return {"id": "constrained_simulation", "status": "pass", "detail": detail}
 
 
+# ------------------------------------------------------------- steady state (issue 19)
+NO_TUNING = ("no tuning can help: the limit is the plant's steady-state gain G(1), not the "
+             "design (see analyses.steady_state)")
+
+
+def _steady_state(spec: Spec, ctrl: UnconstrainedMPC, res=None) -> dict:
+    """:func:`~workbench.analysis.steady_state.steady_state_report` on the plant's ``G(1)``
+    and the distinct setpoints of the simulation (the last one held to the end)."""
+    G1 = np.atleast_2d(np.asarray(spec.plant.dcgain(), dtype=float)).reshape(spec.ny, spec.nu)
+    if not np.all(np.isfinite(G1)):
+        return {"status": "skipped", "G1": G1,
+                "reason": "an integrating channel (G(1) infinite): the steady state is not a "
+                          "constant output"}
+    sps: list[np.ndarray] = []
+    if res is not None and np.all(np.isfinite(res.ysp)):
+        for row in res.ysp:
+            if not any(np.array_equal(row, q) for q in sps) and np.any(row != 0):
+                sps.append(np.array(row, dtype=float))
+    out = steady_state_report(ctrl, G1, sps)
+    out["status"] = "done"
+    return out
+
+
+def _vec(v) -> str:
+    return "[" + ", ".join(_g(float(x)) for x in np.ravel(v)) + "]"
+
+
+def _check_steady_state(ss: dict) -> dict:
+    """``steady_state_gain``: can the setpoints be reached at all (before any tuning)?"""
+    if ss["status"] != "done":
+        return {"id": "steady_state_gain", "status": "skipped",
+                "detail": f"not decided: {ss['reason']}"}
+    r, ny, nu = ss["rank"], ss["ny"], ss["nu"]
+    detail = (f"G(1) ({ny} x {nu}) has rank {r} (normalised singular values "
+              f"{_vec(ss['normalised_singular_values'])}, zero below {_g(ss['rank_rtol'])})")
+    if ss["cond"] is not None:
+        detail += f", cond {_g(ss['cond'])}"
+    status, advice = "pass", None
+    if 0 < r < nu:
+        dirs = "; ".join(_vec(v) for v in ss["free_input_directions"])
+        detail += (f"; the steady input is not unique: moving the inputs along {dirs} leaves "
+                   "every steady output unchanged (the loop's steady u depends on lam, M and "
+                   "the path)")
+    if r < ny:
+        dirs = "; ".join(_vec(w) for w in ss["unreachable_output_directions"])
+        detail += (f"; structural: no constant input moves the outputs along {dirs} "
+                   f"({ny - r} steady-state direction(s), a pole at 1 of the dual model that "
+                   "no input controls)")
+        if r == 0:
+            status = "fail"
+            detail += "; the DC gain is 0: no nonzero setpoint can be held"
+        else:
+            status = "warn"
+        advice = NO_TUNING + "; choose setpoints in range(G(1)) or add an input"
+    bad = []
+    for c in ss["setpoints"]:
+        lp = c["loop"]
+        if c.get("ramp"):
+            status = "fail"
+            bad.append(f"setpoint {_vec(c['setpoint'])}: the input ramps without bound (steady "
+                       f"move du = {_vec(lp['du'])} per sample, relative to the first move "
+                       f"{_vec(lp['first_move'])} above {_g(ss['ramp_rtol'])})")
+        elif not c["reachable"]:
+            status = "fail" if status == "fail" else "warn"
+            off = lp.get("offset")
+            bad.append(f"setpoint {_vec(c['setpoint'])} is unreachable "
+                       f"({_g(c['outside_fraction'])} of it outside range(G(1)), tolerance "
+                       f"{_g(ss['reach_rtol'])}); the loop settles at y = {_vec(lp['y'])}, "
+                       f"offset {_vec(off)}; weighted least-squares offset "
+                       f"{_vec(c['least_squares']['offset'])}")
+        else:
+            bad.append(f"setpoint {_vec(c['setpoint'])} reachable")
+    if bad:
+        detail += "; " + "; ".join(bad)
+    if status != "pass" and advice is None:
+        advice = NO_TUNING
+    out = {"id": "steady_state_gain", "status": status, "detail": detail}
+    if advice and status != "pass":
+        out["advice"] = advice
+    return out
+
+
+def _structural(checks: list[dict], pol: dict, ss: dict, res=None) -> list[dict]:
+    """Name the structural steady-state direction(s) in the checks it explains (issue 19).
+
+    * ``nominal_stability``: poles at 1 (``|p - 1| <= marginal_tol``) that are uncontrollable
+      and no more than ``ny - rank G(1)`` are the steady-state directions no input moves, not
+      a marginal pole of the design; the verdict is then that of the controllable poles;
+    * ``offset_free``: judged against the loop's own steady state (the reachable one) when a
+      setpoint is unreachable, and a ramping input is reported as such;
+    * no "detune" advice on a check the structure explains.
+    """
+    if ss.get("status") != "done" or ss["rank"] == ss["ny"]:
+        return checks
+    k_struct = ss["ny"] - ss["rank"]
+    tol = pol.get("marginal_tol", 1e-8)
+    unc = np.asarray(pol.get("uncontrollable", []), dtype=complex)
+    ctl = np.asarray(pol.get("controllable", []), dtype=complex)
+    at1 = int(np.sum(np.abs(unc - 1.0) <= tol))
+    rho_c = float(np.max(np.abs(ctl))) if ctl.size else 0.0
+    others = np.concatenate([ctl, unc[np.abs(unc - 1.0) > tol]])
+    rho_o = float(np.max(np.abs(others))) if others.size else 0.0
+    ramp = any(c.get("ramp") for c in ss["setpoints"])
+    for i, c in enumerate(checks):
+        if c["id"] == "nominal_stability" and c["status"] == "warn" and 0 < at1 <= k_struct \
+                and rho_o < 1.0 - tol:
+            d = (f"rho = 1 only from {at1} structural pole(s) at 1: the steady-state "
+                 f"direction(s) no input moves (G(1) rank {ss['rank']} < {ss['ny']} outputs), "
+                 f"uncontrollable from du, see steady_state_gain; the design's controllable "
+                 f"poles: rho = {_g(rho_c)}, stable")
+            if ramp:
+                checks[i] = {"id": c["id"], "status": "warn", "advice": NO_TUNING,
+                             "detail": d + "; but the input ramps (steady_state_gain)"}
+            else:
+                checks[i] = {"id": c["id"], "status": "pass", "detail": d}
+        elif c["id"] == "offset_free" and res is not None and ss["setpoints"]:
+            checks[i] = _offset_structural(c, ss, res)
+        elif c["status"] != "pass" and at1 and (
+                c["id"] in _STRUCTURAL_IDS or "detune" in str(ADVICE.get(c["id"], ""))):
+            checks[i] = {**c, "advice": NO_TUNING,
+                         "detail": c["detail"] + f"; includes the {at1} structural pole(s) at 1 "
+                                                 "of steady_state_gain, which no tuning moves"}
+    return checks
+
+
+_STRUCTURAL_IDS = ("internal_stability", "robust_gain", "robust_delay")
+"""Checks of the whole loop whose marginal verdict a structural pole at 1 explains."""
+
+
+def _offset_structural(c: dict, ss: dict, res) -> dict:
+    """``offset_free`` against the reachable steady state of the last setpoint."""
+    last = np.asarray(res.ysp[-1], dtype=float)
+    case = next((q for q in ss["setpoints"] if np.array_equal(q["setpoint"], last)), None)
+    if case is None or case["reachable"] or case["loop"]["status"] != "done":
+        return c
+    err = np.asarray(res.ysp[-1] - res.y[-1], dtype=float)
+    scale = float(max(np.max(np.abs(res.ysp)), np.max(np.abs(res.w))))
+    tol = OFFSET_RTOL * scale
+    if case.get("ramp"):
+        du = np.asarray(res.du[-1], dtype=float)
+        u = np.asarray(res.u[-1], dtype=float)
+        return {"id": "offset_free", "status": "fail", "advice": NO_TUNING,
+                "detail": f"the input ramps: du = {_vec(du)} per sample at the end (the loop's "
+                          f"steady move {_vec(case['loop']['du'])}), u = {_vec(u)} after "
+                          f"{len(res.du)} steps; the setpoint {_vec(last)} cannot be held by a "
+                          "constant input (steady_state_gain)"}
+    dev = float(np.max(np.abs(err - case["loop"]["offset"])))
+    if dev <= tol:
+        return {"id": "offset_free", "status": "pass",
+                "detail": f"settled at the reachable steady state: final error {_vec(err)} = "
+                          f"the structural offset {_vec(case['loop']['offset'])} within "
+                          f"{_g(tol)} (|diff| {_g(dev)}); the setpoint is outside range(G(1)), "
+                          "see steady_state_gain"}
+    return {**c, "detail": c["detail"] + f"; the reachable steady state has offset "
+                                          f"{_vec(case['loop']['offset'])} (|diff| {_g(dev)})",
+            "advice": "not at the reachable steady state: check the observer and the mismatch"}
+
+
 def _fractional_pair(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
     """The two bounding controllers of ``[fractional]`` as a FractionalMPC (eq. 8.7)."""
     from workbench.design import fractional as fx
@@ -790,7 +949,7 @@ def _with_advice(checks: list[dict]) -> list[dict]:
     """Add the one-line ``advice`` (:data:`ADVICE`) to every check that is not a pass."""
     for c in checks:
         if c["status"] != "pass" and c["id"] in ADVICE:
-            c["advice"] = ADVICE[c["id"]]
+            c.setdefault("advice", ADVICE[c["id"]])
     return checks
 
 
@@ -839,6 +998,7 @@ def run(spec: Spec) -> dict:
     if spec.constraints is not None:
         analyses["constraints"] = {**spec.constraints, "enforced": False,
                                    "note": CONSTRAINTS_NOTE}
+    res = None
     if spec.simulation is not None or spec.mismatch is not None:
         sim, res = _simulation(spec, ctrl)
         analyses["simulation"] = sim
@@ -891,5 +1051,8 @@ def run(spec: Spec) -> dict:
             **spec.mismatch, "used_by": ["simulation", "offset_free"],
             "note": "the exact margins are under analyses.robustness",
         }
+    analyses["steady_state"] = _steady_state(spec, ctrl, res)
+    checks = [_check_steady_state(analyses["steady_state"])] + \
+        _structural(checks, pol, analyses["steady_state"], res)
     return {"plant": plant, "model": model_out, "controller": controller,
             "analyses": analyses, "checks": _with_advice(checks)}

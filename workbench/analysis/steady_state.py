@@ -1,0 +1,159 @@
+"""The steady state a plant can reach and the one the MPC loop settles at (issue 19).
+
+Two facts decide whether a setpoint can be met, before any tuning:
+
+* the plant's steady-state gain ``G(1)`` (``ny x nu``; ``K_0`` of the step
+  response, sec. 2.2).  A setpoint with a component outside ``range(G(1))`` can
+  not be held by any constant input (more outputs than inputs, or a zero at
+  ``s = 0`` / ``q = 1``: "no steady-state gain"); with ``rank G(1) < nu`` the
+  steady input is not unique (more inputs than outputs).  The rank is decided on
+  ``G(1)`` normalised per output row and input column by the largest step
+  coefficient of that row / column, so it does not depend on units
+  (:data:`RANK_RTOL`);
+* the nominal loop of eq. 4.6, ``X(k+1) = (Phi - theta K_mpc) X(k) + theta R Y_sp``
+  (incremental dual model, eq. 2.13, with the unconstrained law of eq. 4.3).  Its
+  steady state is the limit of ``X`` from rest, computed on the controllable
+  subspace of ``(Phi, theta)`` (the structural poles at 1 of the steady-state
+  directions no input moves are uncontrollable and not excited):
+  ``X_ss = Q (I - Q^T A_cl Q)^{-1} Q^T theta R Y_sp``.  It gives the output the
+  loop settles at, ``y_ss = H X_ss``, and the move it keeps making,
+  ``du_ss = -K X_ss + R Y_sp``; ``du_ss != 0`` is an input ramp (:data:`RAMP_RTOL`).
+
+Also reported: the best any constant input can do, the weighted least-squares
+steady state ``min_u ||Gamma_y^(1/2) (y_sp - G(1) u)||`` (``Gamma_y`` of eq. 4.9,
+averaged over each output's horizon).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from workbench.analysis.poles import DEFAULT_TOL, controllable_basis
+from workbench.design.unconstrained import UnconstrainedMPC
+
+__all__ = ["RANK_RTOL", "REACH_RTOL", "RAMP_RTOL", "steady_state_report", "loop_steady_state"]
+
+RANK_RTOL = 1e-8
+"""A singular value of the normalised ``G(1)`` (entries at most 1: each row / column is
+divided by its largest step coefficient) counts as zero below ``RANK_RTOL`` times the
+largest normalised step coefficient (1)."""
+
+REACH_RTOL = 1e-6
+"""A setpoint is unreachable when its component outside ``range(G(1))`` (normalised output
+coordinates) exceeds ``REACH_RTOL`` times its norm."""
+
+RAMP_RTOL = 1e-6
+"""The loop ramps its input when the steady move ``|du_ss|`` exceeds ``RAMP_RTOL`` times the
+first move from rest ``|R Y_sp|`` (both in the input's units, per input)."""
+
+
+def _normalisers(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column scales: largest ``|S|`` per output, then per input after the rows."""
+    a = np.max(np.abs(S), axis=0)                        # (ny, nu) peak per channel
+    ry = np.max(a, axis=1)
+    ry = np.where(ry > 0, ry, 1.0)
+    cu = np.max(a / ry[:, None], axis=0)
+    cu = np.where(cu > 0, cu, 1.0)
+    return ry, cu
+
+
+def loop_steady_state(ctrl: UnconstrainedMPC, ysp: np.ndarray) -> dict[str, Any]:
+    """Steady state of the nominal loop of eq. 4.6 for the constant setpoint ``ysp``.
+
+    Returns ``{"status", "y", "du", "X"}``; ``status`` is ``"done"`` or
+    ``"no steady state"`` (a controllable closed-loop pole at 1: then ``y``/``du``
+    are ``None``).
+    """
+    m = ctrl.model
+    ysp = np.asarray(ysp, dtype=float).ravel()
+    Ysp = np.repeat(ysp, ctrl.P)
+    Acl = m.Phi - m.theta @ ctrl.K
+    b = m.theta @ (ctrl.R @ Ysp)
+    Q = controllable_basis(m.Phi, m.theta, DEFAULT_TOL)
+    Ar = Q.T @ Acl @ Q
+    Ir = np.eye(Ar.shape[0])
+    sv = np.linalg.svd(Ir - Ar, compute_uv=False) if Ar.size else np.ones(1)
+    if sv[-1] <= DEFAULT_TOL * max(sv[0], 1.0):
+        return {"status": "no steady state", "y": None, "du": None, "X": None,
+                "reason": "the loop has a controllable pole at 1"}
+    X = Q @ np.linalg.solve(Ir - Ar, Q.T @ b)
+    return {"status": "done", "y": m.H @ X, "du": -ctrl.K @ X + ctrl.R @ Ysp, "X": X,
+            "first_move": ctrl.R @ Ysp}
+
+
+def steady_state_report(ctrl: UnconstrainedMPC, G1: np.ndarray, setpoints: list[np.ndarray],
+                        N: int | None = None) -> dict[str, Any]:
+    """Rank / conditioning of ``G(1)`` against the setpoint directions, and the loop's steady
+    state for each distinct setpoint (module docstring).
+
+    Parameters
+    ----------
+    ctrl : UnconstrainedMPC
+    G1 : ndarray (ny, nu)
+        The plant's steady-state gain (finite).
+    setpoints : list of ndarray (ny,)
+        The distinct constant setpoints to judge (may be empty).
+    N : int, optional
+        Step coefficients used for the normalisation (default ``max(P)`` and at least
+        ``n + 1``).
+    """
+    m = ctrl.model
+    G1 = np.atleast_2d(np.asarray(G1, dtype=float)).reshape(m.ny, m.nu)
+    N = N or max(max(ctrl.P), max(m.n) + 1)
+    S = np.concatenate([m.step(N), G1[None]], axis=0)
+    ry, cu = _normalisers(S)
+    Gn = G1 / ry[:, None] / cu[None, :]
+    U, sv, Vt = np.linalg.svd(Gn)
+    rank = int(np.sum(sv > RANK_RTOL))
+    ny, nu = G1.shape
+    left = U[:, rank:]                                    # normalised output directions
+    right = Vt[rank:].T
+    out_dirs = [_unit(d / ry) for d in left.T]            # w^T G(1) = 0 in user units
+    in_dirs = [_unit(cu * v) for v in right.T]            # G(1) v = 0 in user units
+    gw = np.array([np.mean(g) for g in np.split(np.asarray(ctrl.gamma_y, dtype=float),
+                                                 np.cumsum(ctrl.P)[:-1])])
+    cases = []
+    for ysp in setpoints:
+        ysp = np.asarray(ysp, dtype=float).ravel()
+        yn = ysp / ry
+        nrm = float(np.linalg.norm(yn))
+        outside = float(np.linalg.norm(left.T @ yn)) / nrm if nrm > 0 else 0.0
+        W = np.sqrt(gw)
+        u_ls = np.linalg.lstsq(W[:, None] * G1, W * ysp, rcond=None)[0]
+        loop = loop_steady_state(ctrl, ysp)
+        case = {
+            "setpoint": ysp, "reachable": bool(outside <= REACH_RTOL),
+            "outside_fraction": outside,
+            "least_squares": {"u": u_ls, "y": G1 @ u_ls, "offset": ysp - G1 @ u_ls,
+                              "weights": gw},
+            "loop": {k: v for k, v in loop.items() if k != "X"},
+        }
+        if loop["status"] == "done":
+            fm = np.abs(loop["first_move"])
+            ramp = np.abs(loop["du"]) > RAMP_RTOL * np.where(fm > 0, fm, np.inf)
+            case["loop"]["offset"] = ysp - loop["y"]
+            case["ramp"] = bool(np.any(ramp))
+            case["ramp_inputs"] = np.flatnonzero(ramp).tolist()
+        cases.append(case)
+    nz = sv[:rank]
+    return {
+        "G1": G1, "normalised_singular_values": sv, "rank": rank, "ny": ny, "nu": nu,
+        "rank_rtol": RANK_RTOL, "reach_rtol": REACH_RTOL, "ramp_rtol": RAMP_RTOL,
+        "cond": float(nz[0] / nz[-1]) if rank else None,
+        "unreachable_output_directions": out_dirs,
+        "free_input_directions": in_dirs,
+        "structural_poles_at_1": ny - rank,
+        "normalisation": {"outputs": ry, "inputs": cu,
+                          "rule": "G(1) / (largest step coefficient per output row, then "
+                                  "per input column)"},
+        "setpoints": cases,
+    }
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v)
+    v = v / n if n > 0 else v
+    k = int(np.argmax(np.abs(v)))
+    return v if v[k] >= 0 else -v
