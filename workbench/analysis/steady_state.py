@@ -111,7 +111,7 @@ def steady_state_report(ctrl: UnconstrainedMPC, G1: np.ndarray, setpoints: list[
     left = U[:, rank:]                                    # normalised output directions
     right = Vt[rank:].T
     out_dirs = [_unit(d / ry) for d in left.T]            # w^T G(1) = 0 in user units
-    in_dirs = [_unit(cu * v) for v in right.T]            # G(1) v = 0 in user units
+    in_dirs = [_unit(v / cu) for v in right.T]            # G(1) v = 0 in user units
     gw = np.array([np.mean(g) for g in np.split(np.asarray(ctrl.gamma_y, dtype=float),
                                                  np.cumsum(ctrl.P)[:-1])])
     cases = []

@@ -490,7 +490,13 @@ def _parse_plant(rd: _Reader, t: _Table) -> dict:
 
 def _parse_step(rd: _Reader, t: _Table) -> dict:
     """Measured unit-step data ``S = [S_1, .., S_N]`` (``kind = "step"``, SISO)."""
-    S = rd.numlist(t.where("S"), t.get("S"), capped=True)
+    raw = t.get("S")
+    if isinstance(raw, list) and any(isinstance(x, list) for x in raw):
+        raise rd.error(t.where("S"), "only SISO step data are read: expected one list of "
+                                     "numbers S = [S_1, .., S_N] (one input, one output); for a "
+                                     "MIMO plant use kind = \"mimo\" with tf / dtf channels, got "
+                                     f"{show(raw)}")
+    S = rd.numlist(t.where("S"), raw, capped=True)
     if all(x == 0 for x in S):
         raise rd.error(t.where("S"), f"expected step data with a response (not all zero), "
                                      f"got {show(S)}")
