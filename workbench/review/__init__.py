@@ -33,7 +33,8 @@ PLANT.toml schema
   ``Ts`` is required for ``"tf"`` channels; delays follow ``channel_kind``
   (time units for ``"tf"``, samples for ``"dtf"``).  At most 50 outputs and 50
   inputs.
-* ``kind = "step"``: measured unit-step data ``S = [S_1, .., S_N]`` (SISO),
+* ``kind = "step"``: measured unit-step data ``S = [S_1, .., S_N]`` (SISO only: nested
+  lists, i.e. MIMO step data, are refused with that message),
   ``Ts`` (default 1), ``hold`` (default true: beyond ``N`` the last value is
   held, the DMC assumption; false: the review may read no coefficient beyond
   ``N``, so ``N`` must cover ``max(P, n + delay + 1)`` (``n + 202`` with
@@ -197,7 +198,14 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
                     plant gain x (1 + [mismatch].gain) from half-way: alpha, y per
                     step, alpha_mean_after_change, ise (tuned, alpha = 0, alpha = 1)
     checks: [{id, status (pass|warn|fail), detail, advice (non-pass only: what to do)}]
-            -- nominal_stability, conditioning, naive_vs_exact, observer_stability,
+            -- steady_state_gain first (rank / cond of G(1) against the setpoints,
+            workbench.analysis.steady_state: warn when a setpoint is outside range(G(1)),
+            fail when the DC gain is 0 or the loop's input ramps; names the structural
+            output direction(s) and a non-unique steady input; analyses.steady_state
+            holds the loop's reachable steady state and the weighted least-squares one),
+            nominal_stability (a pole at 1 that is the structural, uncontrollable
+            steady-state direction is named as such, not as a marginal design),
+            conditioning, naive_vs_exact, observer_stability,
             qp_hessian, internal_stability / robust_gain / robust_delay (SISO, exact
             margins), with a simulation offset_free and constraints_in_simulation,
             with [constraints] constrained_stability (pass: every realizable active set
