@@ -304,3 +304,23 @@ def test_bad_input_names_the_field(name, edit, field):
         compare(parse(_doc(edit), f"{name}.toml"))
     msg = str(info.value)
     assert msg.startswith(f"{name}.toml: ") and field in msg and "\n" not in msg
+
+
+@pytest.mark.parametrize("scale", [1e-6, 1e-3, 1.0, 1e3, 1e6])
+def test_violation_is_relative_to_the_bound(scale):
+    """Issue 19 item 3: du = -2.0196 x the rate bound is a violation of 1.0196 of the bound in
+    any units (it used to pass under an absolute 1e-9 at 1e-6 units); rounding is not."""
+    from workbench.compare import VIOLATION_TOL, _violation
+
+    lo, hi = np.array([-0.5 * scale]), np.array([0.5 * scale])
+    x = np.array([[0.1], [-1.0098], [0.3]]) * scale
+    exc, rel, k = _violation(x, lo, hi)
+    assert k == 1
+    assert rel == pytest.approx(0.5098 / 0.5, rel=1e-12)
+    assert exc == pytest.approx(0.5098 * scale, rel=1e-12)
+    x = np.array([[0.5 * (1 + VIOLATION_TOL / 2)]]) * scale       # rounding: below the tol
+    assert _violation(x, lo, hi)[1] <= VIOLATION_TOL
+    # a channel bounded at 0 only is judged against the signal's own magnitude
+    exc, rel, _ = _violation(np.array([[2.0], [-1e-3]]) * scale, np.array([0.0]),
+                             np.array([np.inf]))
+    assert rel == pytest.approx(1e-3 / 2.0, rel=1e-12)

@@ -13,6 +13,8 @@ import tomllib
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.signal import cont2discrete, tf2ss
 
 from workbench.errors import WorkbenchError
@@ -197,3 +199,27 @@ def test_mimo_step_data_is_refused_with_what_is_supported():
         'kind = "step"\nS = [[[0.1, 0.2]], [[0.3, 0.4]]]\n')
     with pytest.raises(WorkbenchError, match=r"\[plant\]\.S.*SISO"):
         review(tomllib.loads(text))
+
+
+@settings(max_examples=6, deadline=None)
+@given(a=st.lists(st.integers(-6, 6), min_size=3, max_size=3), b=st.integers(-6, 6))
+def test_3x2_verdicts_do_not_depend_on_units(r32, a, b):
+    """Output i in units 10^a[i], the inputs in units 10^b (gamma_y_i by 10^(-2 a_i), lam by
+    10^(-2 b)): the same loop, so the same steady-state, nominal-stability and offset
+    verdicts, rank and scaled offsets.  (The conditioning check's cond(A) is not weighted
+    by gamma_y and does change with per-output units: not judged here.)"""
+    ga, gb = 10.0 ** np.array(a, float), 10.0 ** b
+    num = [[[float(NUM32[i][j][0] * ga[i] / gb)] for j in range(2)] for i in range(3)]
+    sp = [float(v) for v in np.array([1.0, 0.5, -0.5]) * ga]
+    weights = f"lam = {float(LAM / gb ** 2)!r}\ngamma_y = {[float(1 / g ** 2) for g in ga]}"
+    text = _doc(num, DEN32, sp).replace(f"lam = {LAM}", weights)
+    res = review(tomllib.loads(text))
+    mine = ("steady_state_gain", "nominal_stability", "offset_free")
+    assert [(c["id"], c["status"]) for c in res["checks"] if c["id"] in mine] == \
+        [(c["id"], c["status"]) for c in r32["checks"] if c["id"] in mine]
+    ss, ss0 = res["analyses"]["steady_state"], r32["analyses"]["steady_state"]
+    assert ss["rank"] == ss0["rank"] == 2
+    np.testing.assert_allclose(np.asarray(ss["setpoints"][0]["loop"]["offset"]) / ga,
+                               ss0["setpoints"][0]["loop"]["offset"], rtol=1e-7, atol=1e-12)
+    np.testing.assert_allclose(ss["normalised_singular_values"],
+                               ss0["normalised_singular_values"], rtol=1e-9)

@@ -12,10 +12,12 @@ Two facts decide whether a setpoint can be met, before any tuning:
   (:data:`RANK_RTOL`);
 * the nominal loop of eq. 4.6, ``X(k+1) = (Phi - theta K_mpc) X(k) + theta R Y_sp``
   (incremental dual model, eq. 2.13, with the unconstrained law of eq. 4.3).  Its
-  steady state is the limit of ``X`` from rest, computed on the controllable
-  subspace of ``(Phi, theta)`` (the structural poles at 1 of the steady-state
-  directions no input moves are uncontrollable and not excited):
-  ``X_ss = Q (I - Q^T A_cl Q)^{-1} Q^T theta R Y_sp``.  It gives the output the
+  steady state is the final value of ``X`` from rest,
+  ``X_ss = lim_{z -> 1} (zI - A_cl)^{-1} theta R Y_sp``: the structural poles at 1
+  of the steady-state directions no input moves are uncontrollable and not
+  excited, so the limit exists; it is computed as the mean over a circle around
+  1 that holds only the poles at 1 (mean-value property: exact regular part, no
+  Krylov rank decision, no dependence on the state's units).  It gives the output the
   loop settles at, ``y_ss = H X_ss``, and the move it keeps making,
   ``du_ss = -K X_ss + R Y_sp``; ``du_ss != 0`` is an input ramp (:data:`RAMP_RTOL`).
 
@@ -30,10 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from workbench.analysis.poles import DEFAULT_TOL, controllable_basis
 from workbench.design.unconstrained import UnconstrainedMPC
 
-__all__ = ["RANK_RTOL", "REACH_RTOL", "RAMP_RTOL", "steady_state_report", "loop_steady_state"]
+__all__ = ["RANK_RTOL", "REACH_RTOL", "RAMP_RTOL", "RESIDUE_RTOL", "loop_poles_at_one",
+           "loop_steady_state", "steady_state_report"]
 
 RANK_RTOL = 1e-8
 """A singular value of the normalised ``G(1)`` (entries at most 1: each row / column is
@@ -43,6 +45,17 @@ largest normalised step coefficient (1)."""
 REACH_RTOL = 1e-6
 """A setpoint is unreachable when its component outside ``range(G(1))`` (normalised output
 coordinates) exceeds ``REACH_RTOL`` times its norm."""
+
+RESIDUE_RTOL = 1e-8
+"""A pole at 1 counts as excited (by the inputs, or by a setpoint) when the residue at
+``z = 1`` exceeds ``RESIDUE_RTOL`` times the regular part there (same units)."""
+
+AT_ONE_RTOL = 1e-6
+"""Eigenvalues of ``A_cl`` within this of 1 are the cluster at 1 (a defective pole at 1 of
+multiplicity m spreads by about eps^(1/m)); the circle of :func:`_circle` avoids the rest."""
+
+CIRCLE_NODES = 64
+"""Nodes of the trapezoidal mean over the circle around 1 (error about (1/2)^64)."""
 
 RAMP_RTOL = 1e-6
 """The loop ramps its input when the steady move ``|du_ss|`` exceeds ``RAMP_RTOL`` times the
@@ -59,28 +72,84 @@ def _normalisers(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ry, cu
 
 
+def _circle(ctrl: UnconstrainedMPC) -> tuple[np.ndarray, float, np.ndarray]:
+    """``A_cl``, the radius ``r`` and the nodes ``z_k = 1 + r e^{i 2 pi k / N}``.
+
+    ``r`` is half the distance from 1 to the nearest eigenvalue of ``A_cl`` not at 1
+    (``|lambda - 1| > AT_ONE_RTOL``), at most 0.5: the disc holds the poles at 1 only.
+    """
+    m = ctrl.model
+    Acl = m.Phi - m.theta @ ctrl.K
+    lam = np.linalg.eigvals(Acl)
+    far = np.abs(lam - 1.0)
+    far = far[far > AT_ONE_RTOL]
+    r = min(0.5, 0.5 * float(far.min())) if far.size else 0.5
+    z = 1.0 + r * np.exp(2j * np.pi * np.arange(CIRCLE_NODES) / CIRCLE_NODES)
+    return Acl, r, z
+
+
+def _means(Acl: np.ndarray, rhs: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean over the nodes of ``F(z) = (zI - A_cl)^{-1} rhs`` and of ``(z - 1) F(z)``.
+
+    By the mean-value property the first is the regular part of ``F`` at ``z = 1`` (its
+    value when the poles at 1 are not excited), the second its residue at 1; both exact
+    up to ``(r / d)^N`` (trapezoidal rule on a circle, ``d`` the next pole's distance).
+    """
+    n = Acl.shape[0]
+    I = np.eye(n)
+    F = np.array([np.linalg.solve(zk * I - Acl, rhs) for zk in z])
+    w = (z - 1.0).reshape((-1,) + (1,) * (F.ndim - 1))
+    return np.mean(F, axis=0).real, np.mean(w * F, axis=0).real
+
+
+def loop_poles_at_one(ctrl: UnconstrainedMPC) -> dict[str, Any]:
+    """Whether the loop's poles at 1 are excited by the inputs (eq. 4.6).
+
+    The residue at ``z = 1`` of ``(zI - A_cl)^{-1} theta`` is compared with the regular
+    part (both per input column, in the same units): below :data:`RESIDUE_RTOL` times it,
+    no input excites a pole at 1 -- the pole is the uncontrollable (structural) one.
+    ``count``: eigenvalues of ``A_cl`` in the circle; ``rho_others``: the largest modulus of
+    the rest (plain eigvals: the nilpotent shift blocks' spurious moduli, about 0.1-0.3,
+    only show when every true pole is smaller).
+    """
+    m = ctrl.model
+    Acl, r, z = _circle(ctrl)
+    reg, res = _means(Acl, m.theta, z)
+    num = np.linalg.norm(res, axis=0)
+    den = np.linalg.norm(reg, axis=0) + num
+    rel = float(np.max(num / np.where(den > 0, den, 1.0)))
+    lam = np.linalg.eigvals(Acl)
+    inside = np.abs(lam - 1.0) <= r
+    n_at1 = int(np.sum(inside))
+    rho_o = float(np.max(np.abs(lam[~inside]))) if np.any(~inside) else 0.0
+    return {"count": n_at1, "radius": r, "residue_rel": rel, "rho_others": rho_o,
+            "excited": bool(rel > RESIDUE_RTOL), "residue_rtol": RESIDUE_RTOL}
+
+
 def loop_steady_state(ctrl: UnconstrainedMPC, ysp: np.ndarray) -> dict[str, Any]:
     """Steady state of the nominal loop of eq. 4.6 for the constant setpoint ``ysp``.
 
-    Returns ``{"status", "y", "du", "X"}``; ``status`` is ``"done"`` or
-    ``"no steady state"`` (a controllable closed-loop pole at 1: then ``y``/``du``
-    are ``None``).
+    ``X_ss = lim_{z -> 1} (zI - A_cl)^{-1} theta R Y_sp`` (the final value of the loop
+    from rest): the regular part at ``z = 1`` by the mean over a circle around 1 that
+    holds the poles at 1 only (:func:`_means`).  When the setpoint excites a pole at 1
+    (residue above :data:`RESIDUE_RTOL` of the regular part) the state itself drifts:
+    ``status = "no steady state"``.  Returns ``y = H X_ss``, ``du = -K X_ss + R Y_sp``
+    and the first move from rest ``R Y_sp``.
     """
     m = ctrl.model
     ysp = np.asarray(ysp, dtype=float).ravel()
     Ysp = np.repeat(ysp, ctrl.P)
-    Acl = m.Phi - m.theta @ ctrl.K
     b = m.theta @ (ctrl.R @ Ysp)
-    Q = controllable_basis(m.Phi, m.theta, DEFAULT_TOL)
-    Ar = Q.T @ Acl @ Q
-    Ir = np.eye(Ar.shape[0])
-    sv = np.linalg.svd(Ir - Ar, compute_uv=False) if Ar.size else np.ones(1)
-    if sv[-1] <= DEFAULT_TOL * max(sv[0], 1.0):
+    Acl, r, z = _circle(ctrl)
+    X, res = _means(Acl, b, z)
+    rel = float(np.linalg.norm(m.H @ res) / max(np.linalg.norm(m.H @ X) + np.linalg.norm(ysp),
+                                                 np.finfo(float).tiny))
+    if rel > RESIDUE_RTOL:
         return {"status": "no steady state", "y": None, "du": None, "X": None,
-                "reason": "the loop has a controllable pole at 1"}
-    X = Q @ np.linalg.solve(Ir - Ar, Q.T @ b)
+                "reason": f"the setpoint excites a pole at 1 (residue {rel:.3g} of the "
+                          f"output, above {RESIDUE_RTOL:g})", "residue_rel": rel}
     return {"status": "done", "y": m.H @ X, "du": -ctrl.K @ X + ctrl.R @ Ysp, "X": X,
-            "first_move": ctrl.R @ Ysp}
+            "first_move": ctrl.R @ Ysp, "residue_rel": rel}
 
 
 def steady_state_report(ctrl: UnconstrainedMPC, G1: np.ndarray, setpoints: list[np.ndarray],
@@ -114,6 +183,7 @@ def steady_state_report(ctrl: UnconstrainedMPC, G1: np.ndarray, setpoints: list[
     in_dirs = [_unit(v / cu) for v in right.T]            # G(1) v = 0 in user units
     gw = np.array([np.mean(g) for g in np.split(np.asarray(ctrl.gamma_y, dtype=float),
                                                  np.cumsum(ctrl.P)[:-1])])
+    at1 = loop_poles_at_one(ctrl)
     cases = []
     for ysp in setpoints:
         ysp = np.asarray(ysp, dtype=float).ravel()
@@ -145,6 +215,7 @@ def steady_state_report(ctrl: UnconstrainedMPC, G1: np.ndarray, setpoints: list[
         "unreachable_output_directions": out_dirs,
         "free_input_directions": in_dirs,
         "structural_poles_at_1": ny - rank,
+        "poles_at_1": at1,
         "normalisation": {"outputs": ry, "inputs": cu,
                           "rule": "G(1) / (largest step coefficient per output row, then "
                                   "per input column)"},

@@ -655,6 +655,10 @@ def _check_steady_state(ss: dict) -> dict:
     bad = []
     for c in ss["setpoints"]:
         lp = c["loop"]
+        if lp["status"] != "done":
+            bad.append(f"setpoint {_vec(c['setpoint'])}: the loop's steady state is not "
+                       f"computed ({lp.get('reason')})")
+            continue
         if c.get("ramp"):
             status = "fail"
             bad.append(f"setpoint {_vec(c['setpoint'])}: the input ramps without bound (steady "
@@ -683,9 +687,11 @@ def _check_steady_state(ss: dict) -> dict:
 def _structural(checks: list[dict], pol: dict, ss: dict, res=None) -> list[dict]:
     """Name the structural steady-state direction(s) in the checks it explains (issue 19).
 
-    * ``nominal_stability``: poles at 1 (``|p - 1| <= marginal_tol``) that are uncontrollable
-      and no more than ``ny - rank G(1)`` are the steady-state directions no input moves, not
-      a marginal pole of the design; the verdict is then that of the controllable poles;
+    * ``nominal_stability``: exact poles at 1 (``|p - 1| <= marginal_tol``) that no input
+      excites (:func:`~workbench.analysis.steady_state.loop_poles_at_one`: residue at 1,
+      relative, so the decision does not depend on units) and no more than
+      ``ny - rank G(1)`` are the steady-state directions no input moves, not a marginal
+      pole of the design; the verdict is then that of the other poles;
     * ``offset_free``: judged against the loop's own steady state (the reachable one) when a
       setpoint is unreachable, and a ramping input is reported as such;
     * no "detune" advice on a check the structure explains.
@@ -693,26 +699,24 @@ def _structural(checks: list[dict], pol: dict, ss: dict, res=None) -> list[dict]
     if ss.get("status") != "done" or ss["rank"] == ss["ny"]:
         return checks
     k_struct = ss["ny"] - ss["rank"]
+    p1 = ss["poles_at_1"]
+    at1 = 0 if p1["excited"] else int(p1["count"])  # an input excites it: not structural
+    rho_o = rho_c = float(p1["rho_others"])
     tol = pol.get("marginal_tol", 1e-8)
-    unc = np.asarray(pol.get("uncontrollable", []), dtype=complex)
-    ctl = np.asarray(pol.get("controllable", []), dtype=complex)
-    at1 = int(np.sum(np.abs(unc - 1.0) <= tol))
-    rho_c = float(np.max(np.abs(ctl))) if ctl.size else 0.0
-    others = np.concatenate([ctl, unc[np.abs(unc - 1.0) > tol]])
-    rho_o = float(np.max(np.abs(others))) if others.size else 0.0
     ramp = any(c.get("ramp") for c in ss["setpoints"])
     for i, c in enumerate(checks):
-        if c["id"] == "nominal_stability" and c["status"] == "warn" and 0 < at1 <= k_struct \
-                and rho_o < 1.0 - tol:
-            d = (f"rho = 1 only from {at1} structural pole(s) at 1: the steady-state "
-                 f"direction(s) no input moves (G(1) rank {ss['rank']} < {ss['ny']} outputs), "
-                 f"uncontrollable from du, see steady_state_gain; the design's controllable "
-                 f"poles: rho = {_g(rho_c)}, stable")
-            if ramp:
-                checks[i] = {"id": c["id"], "status": "warn", "advice": NO_TUNING,
-                             "detail": d + "; but the input ramps (steady_state_gain)"}
-            else:
-                checks[i] = {"id": c["id"], "status": "pass", "detail": d}
+        if c["id"] == "nominal_stability":
+            if c["status"] == "warn" and 0 < at1 <= k_struct and rho_o < 1.0 - tol:
+                d = (f"rho = 1 only from {at1} structural pole(s) at 1: the steady-state "
+                     f"direction(s) no input moves (G(1) rank {ss['rank']} < {ss['ny']} "
+                     f"outputs), excited by no input (residue {_g(p1['residue_rel'])} "
+                     f"relative), see steady_state_gain; the other poles: rho = {_g(rho_c)} "
+                     "(eigvals outside the circle around 1), stable")
+                if ramp:
+                    checks[i] = {"id": c["id"], "status": "warn", "advice": NO_TUNING,
+                                 "detail": d + "; but the input ramps (steady_state_gain)"}
+                else:
+                    checks[i] = {"id": c["id"], "status": "pass", "detail": d}
         elif c["id"] == "offset_free" and res is not None and ss["setpoints"]:
             checks[i] = _offset_structural(c, ss, res)
         elif c["status"] != "pass" and at1 and (
