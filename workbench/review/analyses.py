@@ -495,8 +495,10 @@ def _hessian(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     """The MPC-QP Hessian of eq. 7.2 (weights of eq. 4.9) that the solver sees.
 
     Built by :class:`workbench.problems.MPCQP` (one implementation); positive
-    definite when its smallest eigenvalue exceeds :data:`HESSIAN_RTOL` times the
-    largest (``numpy.linalg.eigvalsh`` of the symmetric matrix).
+    definite when the smallest eigenvalue of the *normalised* Hessian (moves divided
+    by their input's scale, :func:`workbench.problems.common.channel_scales`, so the
+    decision does not depend on units) exceeds :data:`HESSIAN_RTOL` times the largest
+    (``numpy.linalg.eigvalsh`` of the symmetric matrix).
     """
     from workbench import compare as cmp
     from workbench.problems import MPCQP
@@ -508,16 +510,25 @@ def _hessian(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
         raise cmp.spec_error(spec, exc) from exc
     H = qp.H[:qp.nM, :qp.nM]
     ev = np.linalg.eigvalsh(0.5 * (H + H.T))
-    pd = bool(ev[0] > HESSIAN_RTOL * max(ev[-1], 0.0))
+    Hn = qp.Hs[:qp.nM, :qp.nM]              # the normalised Hessian the solver sees
+    evn = np.linalg.eigvalsh(0.5 * (Hn + Hn.T))
+    pd = bool(evn[0] > HESSIAN_RTOL * max(evn[-1], 0.0))
     return {"size": int(H.shape[0]), "eig_min": float(ev[0]), "eig_max": float(ev[-1]),
             "cond": float(ev[-1] / ev[0]) if ev[0] > 0 else float("inf"),
+            "normalised_cond": float(evn[-1] / evn[0]) if evn[0] > 0 else float("inf"),
             "positive_definite": pd, "rtol": HESSIAN_RTOL, "plugin": qp.plugin,
+            "plugin_reason": qp.plugin_reason,
             "symmetric_error": float(np.max(np.abs(H - H.T))) if H.size else 0.0}
 
 
 def _check_hessian(h: dict) -> dict:
     detail = (f"QP Hessian ({h['size']} x {h['size']}): eigenvalues {_g(h['eig_min'])} .. "
-              f"{_g(h['eig_max'])}, cond {_g(h['cond'])}; solver {h['plugin']}")
+              f"{_g(h['eig_max'])}, cond {_g(h['cond'])}")
+    if "normalised_cond" in h:
+        detail += f" (normalised by the input scales: cond {_g(h['normalised_cond'])})"
+    detail += f"; solver {h['plugin']}"
+    if str(h.get("plugin_reason", "")).startswith("fallback"):
+        detail += f" ({h['plugin_reason']})"
     if h["positive_definite"]:
         return {"id": "qp_hessian", "status": "pass", "detail": "positive definite; " + detail}
     return {"id": "qp_hessian", "status": "warn",
