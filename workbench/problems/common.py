@@ -390,7 +390,8 @@ class ParametricProblem:
         ``x = D z``; rows ``R (lo - c(p)) <= (R Ag D) z <= R (hi - c(p))``; objective
         ``(1/2 z^T D H D z + (D f)^T z) / cJ``.  ``D``: channel scales
         (:func:`channel_scales`); ``R``: one over the largest ``|coefficient|`` of each
-        row of ``Ag D``; ``cJ``: the largest of ``diag(D H D)`` and ``|D f0|``.
+        row of ``Ag D``; ``cJ``: the largest of ``diag(D H D)`` (an LP, ``H = 0``: of
+        ``|D f0|``, its weights).
         """
         s_u, s_y, sources = channel_scales(self.spec, self.A, self.nu, self.ny)
         du_scale = np.repeat(s_u, self.spec.M)
@@ -403,7 +404,9 @@ class ParametricProblem:
         self.R = np.where(rmax > 0, 1.0 / np.where(rmax > 0, rmax, 1.0), 1.0)
         self.As = self.R[:, None] * AD
         HD = self.D[:, None] * self.H * self.D[None, :]
-        cand = np.concatenate([np.abs(np.diag(HD)), np.abs(self.D * self.f0)])
+        cand = np.abs(np.diag(HD))
+        if not np.any(cand > 0):                 # an LP: scale by its largest weight
+            cand = np.abs(self.D * self.f0)
         cand = cand[np.isfinite(cand) & (cand > 0)]
         self.cJ = float(cand.max()) if cand.size else 1.0
         self.Hs = HD / self.cJ
