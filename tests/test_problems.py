@@ -401,3 +401,17 @@ def test_tiny_rate_bound_is_respected_and_qp_plugin_reported():
         gi = 10.0 ** kin
         assert np.max(np.abs(r.du)) <= 0.5 * gi * (1 + 1e-9)
         assert set(r.status) == {"optimal"}
+
+
+def test_active_rows_relative_to_the_row_scale():
+    """The rows active along the loop (margin <= 1e-7 of the row's channel scale) are the same
+    in any units (on examples/compare.toml's loop an absolute 1e-7 counted 30 active
+    row-steps instead of 27 with the input in 1e-6 and the output in 1e3 units)."""
+    base = _scaled_loop(0, 0)["qp"]
+    pb0, r0 = base
+    act0 = r0.margins <= 1e-7 * pb0.row_scale[None, :]
+    for kin, kout in ((-6, 3), (6, 0)):
+        pb, r = _scaled_loop(kin, kout)["qp"]
+        np.testing.assert_allclose(pb.row_scale / pb0.row_scale,
+                                   np.r_[[10.0 ** kin] * (4 * pb.nM), [10.0 ** kout] * (2 * pb.nP)])
+        assert np.array_equal(r.margins <= 1e-7 * pb.row_scale[None, :], act0)

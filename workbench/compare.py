@@ -91,7 +91,9 @@ __all__ = [
 ]
 
 ACTIVE_TOL = 1e-7
-"""A row of eq. 7.2 is active at a step when its predicted margin ``G dU - b`` is <= this."""
+"""A row of eq. 7.2 is active at a step when its predicted margin ``G dU - b`` is <= this
+times the row's channel scale (``problem.row_scale``: the input's or output's scale of
+:func:`workbench.problems.common.channel_scales`), so active sets do not depend on units."""
 
 VIOLATION_TOL = 1e-9
 """Excess over a bound, *relative to the bound's magnitude* (the largest finite nonzero
@@ -142,7 +144,8 @@ DEFINITIONS = {
                      "over the bound of the first prediction y(k|k-1), worst = largest excess "
                      "relative to the bound's magnitude (violation.relative); 0 when every "
                      f"bound holds (relative excess <= {VIOLATION_TOL:g} counts as rounding)",
-    "active": f"row of eq. 7.2 with predicted margin G dU - b <= {ACTIVE_TOL:g} at a step whose "
+    "active": f"row of eq. 7.2 with predicted margin G dU - b <= {ACTIVE_TOL:g} times the row's "
+              "channel scale at a step whose "
               "status is optimal or softened",
     "solve_time_s": "per step: time.perf_counter() around the CasADi conic solver call of "
                     "each step, in a per-step Python loop (method='python') through the same "
@@ -645,7 +648,8 @@ def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: Const
     status = [str(s) for s in res.status]
     counts = {s: status.count(s) for s in ("optimal", "softened", "infeasible", "failed")}
     ok = np.isin(res.status, ("optimal", "softened"))
-    act = (res.margins <= ACTIVE_TOL) & ok[:, None]
+    rscale = getattr(problem, "row_scale", np.ones(res.margins.shape[1]))
+    act = (res.margins <= ACTIVE_TOL * rscale[None, :]) & ok[:, None]
     labels = list(res.row_labels)
     per_step = [[labels[i] for i in np.flatnonzero(r)] for r in act]
     active_counts = {labels[i]: int(n) for i, n in enumerate(act.sum(axis=0)) if n}

@@ -411,6 +411,9 @@ class ParametricProblem:
         self.cJ = float(cand.max()) if cand.size else 1.0
         self.Hs = HD / self.cJ
         self.lbx_s, self.ubx_s = self.lbx / self.D, self.ubx / self.D
+        # scale of each hard row of eq. 7.2 ([I; -I; L; -L; A; -A] over dU): its channel's
+        self.row_scale = np.concatenate([du_scale, du_scale, du_scale, du_scale,
+                                         y_pred, y_pred])
         self._lo_fin = np.isfinite(self.lo)
         self._hi_fin = np.isfinite(self.hi)
 
