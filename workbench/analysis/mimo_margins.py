@@ -144,6 +144,13 @@ def common_delay_margin(ctrl: UnconstrainedMPC, L="dmc", *, max_delay: int | Non
             "checked": len(rhos) - 1, "lower_bound": lower, "representable": representable}
 
 
+STEIN_MAX_DIM = 24
+"""Work cap of the simultaneous (all inputs) gain margin: its gain direction has rank
+``nu``, so the crossings come from the Stein QEP of size ``2 m^2`` on the moving part of
+dimension ``m`` (dense QZ, ``O(m^6)`` work).  Beyond ``m = 24`` (a pencil of 1152) the
+margin is ``skipped`` with this reason, identically on every machine."""
+
+
 def mimo_robustness_report(
     ctrl: UnconstrainedMPC,
     plant,
@@ -194,12 +201,22 @@ def mimo_robustness_report(
 
     U1, V1 = parts["U1"], parts["V1"]
     channels = [margins_of(U1[:, [j]], V1[[j]]) for j in range(model.nu)]
-    simultaneous = margins_of(U1, V1)
+    fam = loops._family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], U1, V1,
+                        tol, marginal_tol, "eq6.1", model.Ts)
+    if model.nu > 1 and fam.co_dim > STEIN_MAX_DIM:
+        simultaneous = {"status": "skipped", "co_dim": fam.co_dim,
+                        "nominal_radius": fam.spectral_radius(0.0),
+                        "reason": f"the all-inputs gain direction has rank {model.nu}, so its "
+                                  "crossings need the Stein QEP of size 2 m^2 on the moving "
+                                  f"part (m = {fam.co_dim} > STEIN_MAX_DIM = {STEIN_MAX_DIM}: "
+                                  f"{2 * fam.co_dim ** 2} > {2 * STEIN_MAX_DIM ** 2}, a work "
+                                  "cap); the per-channel margins are exact"}
+    else:
+        simultaneous = margins_of(U1, V1)
     delay = common_delay_margin(ctrl, observer, tol=tol, marginal_tol=marginal_tol)
-    rho0 = simultaneous["nominal_radius"]
     return {
         "status": "done", "route": "eq6.1", "dead_time_shift": shift,
-        "nominal": {"spectral_radius": rho0, "verdict": verdict(rho0, marginal_tol)},
+        "nominal": fam.stability(0.0).to_dict(),
         "channels": channels, "simultaneous": simultaneous, "delay": delay,
         "method": {
             "loop": "eq. 6.1 augmented loop, true plant = model with input j scaled by "

@@ -19,6 +19,7 @@ from workbench.analysis.margins import CIRCLE_TOL, robustness_report
 from workbench.analysis.mimo_margins import mimo_robustness_report
 from workbench.analysis.poles import verdict
 from workbench.analysis.robustness import perturbation_report
+from workbench.analysis.steady_state import steady_state_report
 from workbench.design import (
     cond,
     cond_lam,
@@ -534,8 +535,10 @@ def _hessian(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     """The MPC-QP Hessian of eq. 7.2 (weights of eq. 4.9) that the solver sees.
 
     Built by :class:`workbench.problems.MPCQP` (one implementation); positive
-    definite when its smallest eigenvalue exceeds :data:`HESSIAN_RTOL` times the
-    largest (``numpy.linalg.eigvalsh`` of the symmetric matrix).
+    definite when the smallest eigenvalue of the *normalised* Hessian (moves divided
+    by their input's scale, :func:`workbench.problems.common.channel_scales`, so the
+    decision does not depend on units) exceeds :data:`HESSIAN_RTOL` times the largest
+    (``numpy.linalg.eigvalsh`` of the symmetric matrix).
     """
     from workbench import compare as cmp
     from workbench.problems import MPCQP
@@ -547,16 +550,25 @@ def _hessian(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
         raise cmp.spec_error(spec, exc) from exc
     H = qp.H[:qp.nM, :qp.nM]
     ev = np.linalg.eigvalsh(0.5 * (H + H.T))
-    pd = bool(ev[0] > HESSIAN_RTOL * max(ev[-1], 0.0))
+    Hn = qp.Hs[:qp.nM, :qp.nM]              # the normalised Hessian the solver sees
+    evn = np.linalg.eigvalsh(0.5 * (Hn + Hn.T))
+    pd = bool(evn[0] > HESSIAN_RTOL * max(evn[-1], 0.0))
     return {"size": int(H.shape[0]), "eig_min": float(ev[0]), "eig_max": float(ev[-1]),
             "cond": float(ev[-1] / ev[0]) if ev[0] > 0 else float("inf"),
+            "normalised_cond": float(evn[-1] / evn[0]) if evn[0] > 0 else float("inf"),
             "positive_definite": pd, "rtol": HESSIAN_RTOL, "plugin": qp.plugin,
+            "plugin_reason": qp.plugin_reason,
             "symmetric_error": float(np.max(np.abs(H - H.T))) if H.size else 0.0}
 
 
 def _check_hessian(h: dict) -> dict:
     detail = (f"QP Hessian ({h['size']} x {h['size']}): eigenvalues {_g(h['eig_min'])} .. "
-              f"{_g(h['eig_max'])}, cond {_g(h['cond'])}; solver {h['plugin']}")
+              f"{_g(h['eig_max'])}, cond {_g(h['cond'])}")
+    if "normalised_cond" in h:
+        detail += f" (normalised by the input scales: cond {_g(h['normalised_cond'])})"
+    detail += f"; solver {h['plugin']}"
+    if str(h.get("plugin_reason", "")).startswith("fallback"):
+        detail += f" ({h['plugin_reason']})"
     if h["positive_definite"]:
         return {"id": "qp_hessian", "status": "pass", "detail": "positive definite; " + detail}
     return {"id": "qp_hessian", "status": "warn",
@@ -666,13 +678,15 @@ def _check_robustness_mimo(rb: dict) -> list[dict]:
     ch, sim, dl = rb["channels"], rb["simultaneous"], rb["delay"]
     excluded = sim.get("excluded", [])
     out = [_internal(rb, excluded)]
-    every = [*ch, sim]
+    sim_done = sim.get("status") != "skipped"
+    every = [*ch, sim] if sim_done else list(ch)
     ok = all(m["gain_margin_up"] >= GAIN_MARGIN_MIN and -m["gain_margin_down"] >= GAIN_MARGIN_MIN
              for m in every)
     per = ", ".join(f"u{j + 1} {_interval(m)}" for j, m in enumerate(ch))
+    together = _interval(sim) if sim_done else f"not decided ({sim['reason']})"
     out.append({"id": "robust_gain", "status": "pass" if ok else "warn",
                 "detail": f"exact gain margins per input channel (input j x (1 + Delta k_j), "
-                          f"the others nominal): {per}; all inputs together {_interval(sim)}"
+                          f"the others nominal): {per}; all inputs together {together}"
                           f"{_apart(excluded)} (wanted +-{_g(GAIN_MARGIN_MIN)})"})
     dm = dl["strict"]
     apart = _apart(dl.get("excluded", []))
@@ -696,7 +710,7 @@ def _constrained_run(spec: Spec) -> dict:
 
     doc = cmp.compare(spec)
     keep = ("y", "u", "du", "status", "iae", "max_violation", "violation", "status_counts",
-            "plugin", "solve_time")
+            "plugin", "plugin_reason", "solve_time")
     sim = {name: {k: doc[name][k] for k in keep if k in doc[name]} for name in ("qp", "lp")}
     sim.update(t=doc["t"], setpoint=doc["setpoint"], disturbance=doc["disturbance"],
                bounds=doc["bounds"], settings=doc["settings"],
@@ -712,12 +726,181 @@ def _check_constrained_simulation(sim: dict) -> dict:
     detail = (f"constrained MPC-QP loop ({q.get('plugin')}): {counts.get('optimal', 0)} optimal, "
               f"{counts.get('softened', 0)} softened, {counts.get('infeasible', 0)} infeasible, "
               f"{counts.get('failed', 0)} failed steps; worst bound violation by the applied "
-              f"input / true output {_g(q['max_violation'])}; iae {_g(q['iae'])}")
+              f"input / true output {_g(q['max_violation'])}")
+    rel = q.get("violation", {}).get("max_relative")
+    if rel:
+        detail += (f" on {q['violation']['worst']} ({_g(rel)} of the bound, tolerance "
+                   f"{_g(q['violation']['tol'])} relative)")
+    detail += f"; iae {_g(q['iae'])}"
+    if str(q.get("plugin_reason", "")).startswith("fallback"):
+        detail += f"; solver: {q['plugin_reason']}"
     if counts.get("failed", 0):
         return {"id": "constrained_simulation", "status": "fail", "detail": detail}
     if bad or q["max_violation"] > 0:
         return {"id": "constrained_simulation", "status": "warn", "detail": detail}
     return {"id": "constrained_simulation", "status": "pass", "detail": detail}
+
+
+# ------------------------------------------------------------- steady state (issue 19)
+NO_TUNING = ("no tuning can help: the limit is the plant's steady-state gain G(1), not the "
+             "design (see analyses.steady_state)")
+
+
+def _steady_state(spec: Spec, ctrl: UnconstrainedMPC, res=None) -> dict:
+    """:func:`~workbench.analysis.steady_state.steady_state_report` on the plant's ``G(1)``
+    and the distinct setpoints of the simulation (the last one held to the end)."""
+    G1 = np.atleast_2d(np.asarray(spec.plant.dcgain(), dtype=float)).reshape(spec.ny, spec.nu)
+    if not np.all(np.isfinite(G1)):
+        return {"status": "skipped", "G1": G1,
+                "reason": "an integrating channel (G(1) infinite): the steady state is not a "
+                          "constant output"}
+    sps: list[np.ndarray] = []
+    if res is not None and np.all(np.isfinite(res.ysp)):
+        for row in res.ysp:
+            if not any(np.array_equal(row, q) for q in sps) and np.any(row != 0):
+                sps.append(np.array(row, dtype=float))
+    out = steady_state_report(ctrl, G1, sps)
+    out["status"] = "done"
+    return out
+
+
+def _vec(v) -> str:
+    return "[" + ", ".join(_g(float(x)) for x in np.ravel(v)) + "]"
+
+
+def _check_steady_state(ss: dict) -> dict:
+    """``steady_state_gain``: can the setpoints be reached at all (before any tuning)?"""
+    if ss["status"] != "done":
+        return {"id": "steady_state_gain", "status": "skipped",
+                "detail": f"not decided: {ss['reason']}"}
+    r, ny, nu = ss["rank"], ss["ny"], ss["nu"]
+    detail = (f"G(1) ({ny} x {nu}) has rank {r} (normalised singular values "
+              f"{_vec(ss['normalised_singular_values'])}, zero below {_g(ss['rank_rtol'])})")
+    if ss["cond"] is not None:
+        detail += f", cond {_g(ss['cond'])}"
+    status, advice = "pass", None
+    if 0 < r < nu:
+        dirs = "; ".join(_vec(v) for v in ss["free_input_directions"])
+        detail += (f"; the steady input is not unique: moving the inputs along {dirs} leaves "
+                   "every steady output unchanged (the loop's steady u depends on lam, M and "
+                   "the path)")
+    if r < ny:
+        dirs = "; ".join(_vec(w) for w in ss["unreachable_output_directions"])
+        detail += (f"; structural: no constant input moves the outputs along {dirs} "
+                   f"({ny - r} steady-state direction(s), a pole at 1 of the dual model that "
+                   "no input controls)")
+        if r == 0:
+            status = "fail"
+            detail += "; the DC gain is 0: no nonzero setpoint can be held"
+        else:
+            status = "warn"
+        advice = NO_TUNING + "; choose setpoints in range(G(1)) or add an input"
+    bad = []
+    for c in ss["setpoints"]:
+        lp = c["loop"]
+        if lp["status"] != "done":
+            bad.append(f"setpoint {_vec(c['setpoint'])}: the loop's steady state is not "
+                       f"computed ({lp.get('reason')})")
+            continue
+        if c.get("ramp"):
+            status = "fail"
+            bad.append(f"setpoint {_vec(c['setpoint'])}: the input ramps without bound (steady "
+                       f"move du = {_vec(lp['du'])} per sample, relative to the first move "
+                       f"{_vec(lp['first_move'])} above {_g(ss['ramp_rtol'])})")
+        elif not c["reachable"]:
+            status = "fail" if status == "fail" else "warn"
+            off = lp.get("offset")
+            bad.append(f"setpoint {_vec(c['setpoint'])} is unreachable "
+                       f"({_g(c['outside_fraction'])} of it outside range(G(1)), tolerance "
+                       f"{_g(ss['reach_rtol'])}); the loop settles at y = {_vec(lp['y'])}, "
+                       f"offset {_vec(off)}; weighted least-squares offset "
+                       f"{_vec(c['least_squares']['offset'])}")
+        else:
+            bad.append(f"setpoint {_vec(c['setpoint'])} reachable")
+    if bad:
+        detail += "; " + "; ".join(bad)
+    if status != "pass" and advice is None:
+        advice = NO_TUNING
+    out = {"id": "steady_state_gain", "status": status, "detail": detail}
+    if advice and status != "pass":
+        out["advice"] = advice
+    return out
+
+
+def _structural(checks: list[dict], pol: dict, ss: dict, res=None) -> list[dict]:
+    """Name the structural steady-state direction(s) in the checks it explains (issue 19).
+
+    * ``nominal_stability``: exact poles at 1 (``|p - 1| <= marginal_tol``) that no input
+      excites (:func:`~workbench.analysis.steady_state.loop_poles_at_one`: residue at 1,
+      relative, so the decision does not depend on units) and no more than
+      ``ny - rank G(1)`` are the steady-state directions no input moves, not a marginal
+      pole of the design; the verdict is then that of the other poles;
+    * ``offset_free``: judged against the loop's own steady state (the reachable one) when a
+      setpoint is unreachable, and a ramping input is reported as such;
+    * no "detune" advice on a check the structure explains.
+    """
+    if ss.get("status") != "done" or ss["rank"] == ss["ny"]:
+        return checks
+    k_struct = ss["ny"] - ss["rank"]
+    p1 = ss["poles_at_1"]
+    at1 = 0 if p1["excited"] else int(p1["count"])  # an input excites it: not structural
+    rho_o = rho_c = float(p1["rho_others"])
+    tol = pol.get("marginal_tol", 1e-8)
+    ramp = any(c.get("ramp") for c in ss["setpoints"])
+    for i, c in enumerate(checks):
+        if c["id"] == "nominal_stability":
+            if c["status"] == "warn" and 0 < at1 <= k_struct and rho_o < 1.0 - tol:
+                d = (f"rho = 1 only from {at1} structural pole(s) at 1: the steady-state "
+                     f"direction(s) no input moves (G(1) rank {ss['rank']} < {ss['ny']} "
+                     f"outputs), excited by no input (residue {_g(p1['residue_rel'])} "
+                     f"relative), see steady_state_gain; the other poles: rho = {_g(rho_c)} "
+                     "(eigvals outside the circle around 1), stable")
+                if ramp:
+                    checks[i] = {"id": c["id"], "status": "warn", "advice": NO_TUNING,
+                                 "detail": d + "; but the input ramps (steady_state_gain)"}
+                else:
+                    checks[i] = {"id": c["id"], "status": "pass", "detail": d}
+        elif c["id"] == "offset_free" and res is not None and ss["setpoints"]:
+            checks[i] = _offset_structural(c, ss, res)
+        elif c["status"] != "pass" and at1 and (
+                c["id"] in _STRUCTURAL_IDS or "detune" in str(ADVICE.get(c["id"], ""))):
+            checks[i] = {**c, "advice": NO_TUNING,
+                         "detail": c["detail"] + f"; includes the {at1} structural pole(s) at 1 "
+                                                 "of steady_state_gain, which no tuning moves"}
+    return checks
+
+
+_STRUCTURAL_IDS = ("internal_stability", "robust_gain", "robust_delay")
+"""Checks of the whole loop whose marginal verdict a structural pole at 1 explains."""
+
+
+def _offset_structural(c: dict, ss: dict, res) -> dict:
+    """``offset_free`` against the reachable steady state of the last setpoint."""
+    last = np.asarray(res.ysp[-1], dtype=float)
+    case = next((q for q in ss["setpoints"] if np.array_equal(q["setpoint"], last)), None)
+    if case is None or case["reachable"] or case["loop"]["status"] != "done":
+        return c
+    err = np.asarray(res.ysp[-1] - res.y[-1], dtype=float)
+    scale = float(max(np.max(np.abs(res.ysp)), np.max(np.abs(res.w))))
+    tol = OFFSET_RTOL * scale
+    if case.get("ramp"):
+        du = np.asarray(res.du[-1], dtype=float)
+        u = np.asarray(res.u[-1], dtype=float)
+        return {"id": "offset_free", "status": "fail", "advice": NO_TUNING,
+                "detail": f"the input ramps: du = {_vec(du)} per sample at the end (the loop's "
+                          f"steady move {_vec(case['loop']['du'])}), u = {_vec(u)} after "
+                          f"{len(res.du)} steps; the setpoint {_vec(last)} cannot be held by a "
+                          "constant input (steady_state_gain)"}
+    dev = float(np.max(np.abs(err - case["loop"]["offset"])))
+    if dev <= tol:
+        return {"id": "offset_free", "status": "pass",
+                "detail": f"settled at the reachable steady state: final error {_vec(err)} = "
+                          f"the structural offset {_vec(case['loop']['offset'])} within "
+                          f"{_g(tol)} (|diff| {_g(dev)}); the setpoint is outside range(G(1)), "
+                          "see steady_state_gain"}
+    return {**c, "detail": c["detail"] + f"; the reachable steady state has offset "
+                                          f"{_vec(case['loop']['offset'])} (|diff| {_g(dev)})",
+            "advice": "not at the reachable steady state: check the observer and the mismatch"}
 
 
 def _fractional_pair(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
@@ -971,6 +1154,7 @@ def run(spec: Spec) -> dict:
     if spec.constraints is not None:
         analyses["constraints"] = {**spec.constraints, "enforced": False,
                                    "note": CONSTRAINTS_NOTE}
+    res = None
     sim_steps = None
     if (spec.simulation is not None or spec.mismatch is not None) and (
             ctrl.rank_deficient and ctrl.solve == "exact"):
@@ -1030,6 +1214,9 @@ def run(spec: Spec) -> dict:
             **spec.mismatch, "used_by": ["simulation", "offset_free"],
             "note": "the exact margins are under analyses.robustness",
         }
+    analyses["steady_state"] = _steady_state(spec, ctrl, res)
+    checks = [_check_steady_state(analyses["steady_state"])] + \
+        _structural(checks, pol, analyses["steady_state"], res)
     analyses["whole_loop"] = vd.whole_loop(spec, ctrl, analyses["observer"], noisy)
     rb = analyses["robustness"]
     checks, overall = vd.dominate(checks, analyses["whole_loop"],
