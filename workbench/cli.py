@@ -13,7 +13,9 @@
 Exit codes: 0 the job was done (a thesis claim that ``verify`` finds false is a
 finding); 1 the tool could not finish it (a study or a claim check raised, a
 solver or worker failed; one line ``workbench: failed: <Type>: <message>`` on
-stderr); 2 bad input (``workbench: error: <message>``, no traceback).  With
+stderr); 2 bad input (``workbench: error: <message>``, no traceback); 130 on
+SIGINT, 143 on SIGTERM (129 on SIGHUP) after every worker process has ended; 141
+when stdout's reader went away (``workbench list | head -1``), silently.  With
 ``--json`` exactly one JSON document is printed on stdout and nothing else
 (output the studies or solvers print is sent to stderr).
 
@@ -42,7 +44,10 @@ import argparse
 import contextlib
 import json
 import os
+import signal
 import sys
+import tempfile
+import threading
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -199,6 +204,38 @@ def _print_json(doc: Any) -> None:
     sys.stdout.flush()
 
 
+def _plant_file(arg: str) -> Path:
+    """The PLANT.toml argument as a path; a missing path or a directory is bad input."""
+    path = Path(arg)
+    if path.is_dir():
+        raise WorkbenchError(f"{arg}: is a directory, expected a PLANT.toml file")
+    if not path.exists():
+        raise WorkbenchError(f"{arg}: no such file")
+    if not path.is_file():
+        raise WorkbenchError(f"{arg}: not a regular file, expected a PLANT.toml file")
+    return path
+
+
+def _check_out_dir(arg: str, beside: bool = False) -> Path:
+    """Check before any work that ``--out`` can be written (exit 2 naming it if not).
+
+    The directory (for ``beside``: its parent, where the report's temporary copy is
+    built) is created if missing, and a scratch directory is made and removed in it.
+    """
+    out = Path(arg)
+    if out.exists() and not out.is_dir():
+        raise WorkbenchError(f"--out: {arg} exists and is not a directory")
+    where = out.absolute().parent if beside else out
+    try:
+        where.mkdir(parents=True, exist_ok=True)
+        os.rmdir(tempfile.mkdtemp(prefix=".workbench-probe-", dir=where))
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise WorkbenchError(f"--out: cannot write {arg} ({reason}: "
+                             f"{exc.filename or where})") from None
+    return out
+
+
 def _first_line(text: str) -> str:
     lines = [ln for ln in text.strip().splitlines() if ln.strip()]
     return lines[-1].strip() if lines else "error"
@@ -254,6 +291,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     if args.scheduler is not None and args.executor != "dask":
         raise WorkbenchError("--scheduler is only used with --executor dask")
     check_executor(args.executor, args.jobs, args.scheduler)
+    _check_out_dir(args.out, beside=True)
     pkg = _package(args)
     with _stdout_to_stderr():
         results = run_studies(ids, executor=args.executor, jobs=args.jobs,
@@ -303,6 +341,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     pkg = _package(args)
     get(args.id, pkg)  # unknown id -> WorkbenchError before anything runs
+    if args.out is not None:
+        _check_out_dir(args.out)
     with _stdout_to_stderr():
         study = run_study(args.id, package=pkg)
     if study.error:
@@ -444,9 +484,9 @@ def cmd_review(args: argparse.Namespace) -> int:
     from workbench.jsonify import to_json
     from workbench.report import write_text_atomic
 
-    path = Path(args.path)
-    if not path.is_file():
-        raise WorkbenchError(f"{args.path}: no such file")
+    path = _plant_file(args.path)
+    if args.out is not None:
+        _check_out_dir(args.out)
     from workbench.review import review_file
 
     with _stdout_to_stderr():
@@ -484,12 +524,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from workbench.jsonify import to_json
     from workbench.report import write_text_atomic
 
-    path = Path(args.path)
-    if not path.is_file():
-        raise WorkbenchError(f"{args.path}: no such file")
-    out = Path(args.out) if args.out is not None else None
-    if out is not None and out.exists() and not out.is_dir():
-        raise WorkbenchError(f"--out: {out} exists and is not a directory")
+    path = _plant_file(args.path)
+    out = _check_out_dir(args.out) if args.out is not None else None
     from workbench.compare import compare_file, failed_steps
     from workbench.report.compare_page import render_compare_html, render_compare_text
 
@@ -520,6 +556,48 @@ def cmd_compare(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------------------
 
 
+class Terminated(BaseException):
+    """SIGTERM (or SIGHUP) arrived: unwinds like ``KeyboardInterrupt`` so that every
+    ``finally`` runs (worker pools are ended, a dask ``LocalCluster`` is closed)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"signal {signum}")
+        self.signum = signum
+
+
+_UNWIND_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    # one graceful attempt: a second signal ends the process at once (the pool
+    # workers still end with it, see workbench.parallel)
+    signal.signal(signum, signal.SIG_DFL)
+    raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def _signals_unwind() -> Iterator[None]:
+    """Turn SIGTERM / SIGHUP into :class:`Terminated` meanwhile (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {sig: signal.signal(sig, _raise_terminated) for sig in _UNWIND_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+def _stdout_gone() -> int:
+    """stdout's reader went away (``workbench list | head -1``): exit quietly."""
+    with contextlib.suppress(OSError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())   # the interpreter's final flush is harmless
+        os.close(devnull)
+    return 128 + signal.SIGPIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``workbench`` command.
 
@@ -545,7 +623,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args.func(args))
+        with _signals_unwind():
+            return int(args.func(args))
+    except BrokenPipeError:
+        return _stdout_gone()
+    except Terminated as exc:
+        _err(f"{PROG}: terminated (signal {exc.signum})")
+        return 128 + exc.signum
     except WorkbenchError as exc:
         _err(f"{PROG}: error: {_one_line(exc)}")
         return 2

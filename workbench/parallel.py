@@ -13,11 +13,23 @@ returns ``[fn(x) for x in items]`` in the order of ``items`` whatever the execut
 
 An exception raised by ``fn`` propagates to the caller (the first one, in item
 order, for the pools).
+
+No worker outlives the call.  Process-pool workers ignore SIGINT (the caller
+handles Ctrl-C), reset SIGTERM to its default and, on Linux, are asked by the
+kernel (``PR_SET_PDEATHSIG``) to end when the calling process dies, even by
+SIGKILL.  When the call is left by any exception (a task's, ``KeyboardInterrupt``,
+or the one :mod:`workbench.cli` raises on SIGTERM) the workers still running are
+terminated (then killed after :data:`KILL_AFTER_S`) before it propagates; a
+``LocalCluster`` is closed on every exit path.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import os
+import signal
+import sys
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import TypeVar
@@ -34,6 +46,11 @@ R = TypeVar("R")
 EXECUTORS: tuple[str, ...] = ("serial", "process", "dask")
 
 DASK_MISSING = "executor 'dask' needs the optional extra: pip install -e '.[dask]'"
+
+#: Seconds a terminated pool worker gets to exit before it is killed.
+KILL_AFTER_S = 2.0
+
+_PR_SET_PDEATHSIG = 1
 
 
 def check_executor(
@@ -74,6 +91,55 @@ def _default_jobs(jobs: int | None, n_items: int) -> int:
     return max(1, min(n, n_items))
 
 
+def _worker_init(parent_pid: int) -> None:
+    """Initializer of every pool worker: die with the parent, leave Ctrl-C to it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)   # not a handler inherited by fork
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
+    if os.getppid() != parent_pid:   # the parent died before the request took effect
+        os._exit(1)
+
+
+def _end_pool(pool: ProcessPoolExecutor) -> None:
+    """Terminate (then kill) the pool's workers; the pool marks what is left broken.
+
+    The futures are not cancelled here: the pool's manager thread fails every
+    pending one with ``BrokenProcessPool`` when it sees the workers gone (cancelling
+    them first makes it raise ``InvalidStateError`` in that thread on Python 3.11).
+    """
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(KILL_AFTER_S)
+            if p.is_alive():
+                p.kill()
+                p.join(KILL_AFTER_S)
+    with contextlib.suppress(Exception):
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _map_process(fn: Callable[[T], R], work: list[T], jobs: int | None,
+                 tick: Callable[..., None]) -> list[R]:
+    pool = ProcessPoolExecutor(max_workers=_default_jobs(jobs, len(work)),
+                               initializer=_worker_init, initargs=(os.getpid(),))
+    try:
+        futures = [pool.submit(fn, x) for x in work]
+        for f in as_completed(futures):
+            if f.exception() is None:
+                tick()
+        out = [f.result() for f in futures]   # first exception in item order
+    except BaseException:
+        _end_pool(pool)
+        raise
+    pool.shutdown(wait=True)
+    return out
+
+
 def _map_dask(
     fn: Callable[[T], R], items: list[T], jobs: int | None, scheduler: str | None,
     tick: Callable[..., None],
@@ -82,18 +148,18 @@ def _map_dask(
         from dask.distributed import Client, LocalCluster
     except ImportError as exc:
         raise WorkbenchError(DASK_MISSING) from exc
-    cluster = None
-    if scheduler is not None:
-        client = Client(scheduler)
-    else:
-        cluster = LocalCluster(
-            n_workers=_default_jobs(jobs, len(items)),
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-        )
-        client = Client(cluster)
+    cluster = client = None
     try:
+        if scheduler is not None:
+            client = Client(scheduler)
+        else:
+            cluster = LocalCluster(
+                n_workers=_default_jobs(jobs, len(items)),
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+            )
+            client = Client(cluster)
         from dask.distributed import as_completed as dask_completed
 
         futures = client.map(fn, items, pure=False)
@@ -101,10 +167,13 @@ def _map_dask(
             if f.status == "finished":
                 tick()
         return list(client.gather(futures))
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    finally:   # every exit path, SIGTERM (as raised by workbench.cli) included
+        try:
+            if client is not None:
+                client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
 
 
 def map_tasks(
@@ -157,12 +226,7 @@ def map_tasks(
     if executor == "process":
         if not work:
             return []
-        with ProcessPoolExecutor(max_workers=_default_jobs(jobs, len(work))) as pool:
-            futures = [pool.submit(fn, x) for x in work]
-            for f in as_completed(futures):
-                if f.exception() is None:
-                    tick()
-            return [f.result() for f in futures]   # first exception in item order
+        return _map_process(fn, work, jobs, tick)
     if not work:
         try:
             import dask.distributed  # noqa: F401

@@ -43,6 +43,7 @@ from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_se
 from workbench.dualmodel import DualModel
 from workbench.errors import SolverError, WorkbenchError
 from workbench.problems.spec import MPCSpec, ResolvedSpec
+from workbench.quiet import c_stdout_silenced
 
 __all__ = ["STATUSES", "StepSolution", "ParametricProblem", "map_solver_status"]
 
@@ -303,7 +304,8 @@ class ParametricProblem:
         opts = dict(_PLUGIN_OPTS.get(self.plugin, {"error_on_fail": False}))
         opts.update(options or {})
         try:
-            self.solver = ca.conic(f"mpc_{self.kind}", self.plugin, struct, opts)
+            with c_stdout_silenced():   # qpOASES prints its licence banner when built
+                self.solver = ca.conic(f"mpc_{self.kind}", self.plugin, struct, opts)
         except RuntimeError as exc:
             raise SolverError(
                 f"plugin: CasADi conic plugin {self.plugin!r} is not available "
