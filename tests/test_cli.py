@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 import types
 from pathlib import Path
@@ -414,3 +415,95 @@ def test_compare_unavailable_plugin_exit_1(capsys, monkeypatch):
     captured = capsys.readouterr()
     assert captured.out == ""
     assert "workbench: failed: SolverError: plugin" in captured.err
+
+
+# ----------------------------------------------------------------------------------------
+# command-line edges: unwritable --out, a directory as PLANT.toml, a closed stdout, banners
+# ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("command", [
+    ["report", "--only", "fake.alpha"],
+    ["study", "fake.alpha"],
+    ["review", str(COMPARE_EXAMPLE)],
+    ["compare", str(COMPARE_EXAMPLE)],
+])
+def test_unwritable_out_is_bad_input_before_any_work(capsys, tmp_path, monkeypatch, command):
+    """--out below a regular file: exit 2, one line naming the path, nothing was run."""
+    import workbench.report.runner as runner
+
+    def never(*a, **k):
+        raise AssertionError("work started before --out was checked")
+
+    monkeypatch.setattr(runner, "run_study", never)
+    (tmp_path / "afile").write_text("x")
+    out = tmp_path / "afile" / "reports"
+    assert main([*command, "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    line = _one_line(captured.err)
+    assert line.startswith("workbench: error: --out: cannot write ") and str(out) in line
+    assert "Traceback" not in captured.err and captured.out == ""
+
+
+@pytest.mark.parametrize("command", ["review", "compare"])
+def test_directory_as_plant_toml(capsys, tmp_path, command):
+    assert main([command, str(tmp_path)]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert line == f"workbench: error: {tmp_path}: is a directory, expected a PLANT.toml file"
+    assert main([command, str(tmp_path / "missing.toml")]) == 2
+    assert _one_line(capsys.readouterr().err).endswith("missing.toml: no such file")
+
+
+@pytest.mark.parametrize("args", [["list"], ["list", "--json"]])
+def test_closed_stdout_is_not_an_error(args):
+    """``workbench list | head -1``: the reader is gone before we write; no BrokenPipeError."""
+    import subprocess
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "WORKBENCH_STUDIES_PACKAGE": FAKE}
+    r, w = os.pipe()
+    os.close(r)                       # nobody will ever read stdout
+    proc = subprocess.run([sys.executable, "-m", "workbench.cli", *args], stdout=w,
+                          stderr=subprocess.PIPE, env=env, cwd=ROOT, timeout=120)
+    os.close(w)
+    assert proc.stderr.decode() == ""
+    assert proc.returncode == 141
+
+
+def test_head_of_list_in_a_shell_pipeline():
+    import subprocess
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "WORKBENCH_STUDIES_PACKAGE": FAKE}
+    cmd = f"{sys.executable} -m workbench.cli list | head -1"
+    proc = subprocess.run(["sh", "-c", cmd], capture_output=True, env=env, cwd=ROOT,
+                          timeout=120)
+    assert proc.stdout.decode().startswith("fake.alpha") and proc.stderr.decode() == ""
+
+
+def test_qpoases_banner_never_printed(capfd):
+    """qpOASES prints its licence on every construction; the workbench silences it."""
+    from studies.cases import THIRD_ORDER
+    from workbench.dualmodel import DualModel
+    from workbench.problems import MPCQP, MPCSpec
+
+    q = MPCQP(DualModel.exact(THIRD_ORDER, 8), MPCSpec(P=8, M=3, du_min=-0.5, du_max=0.5),
+              plugin="qpoases")
+    print("after")
+    captured = capfd.readouterr()
+    assert q.plugin == "qpoases"
+    assert "qpOASES" not in captured.out + captured.err and captured.out == "after\n"
+
+
+def test_c_stdout_silenced_keeps_what_came_before_and_after(capfd):
+    import ctypes
+
+    from workbench.quiet import c_stdout_silenced
+
+    libc = ctypes.CDLL(None)
+    print("before")
+    with c_stdout_silenced():
+        libc.printf(b"from C\n")
+        print("from Python")
+    libc.printf(b"C after\n")
+    libc.fflush(None)
+    print("after")
+    assert capfd.readouterr().out == "before\nC after\nafter\n"

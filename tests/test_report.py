@@ -605,3 +605,116 @@ def test_compact_json_round_trips_and_keeps_vectors_on_one_line():
     assert json.loads(text) == doc
     assert any(line.startswith(' "K": [0.0, ') and line.endswith("],")
                for line in text.splitlines())
+
+
+# ----------------------------------------------------------------------------------------
+# machine-independent report files; --only merges into the existing report
+# ----------------------------------------------------------------------------------------
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file()}
+
+
+def test_two_runs_differ_only_in_the_ignored_runtimes(tmp_path):
+    """Real studies (a table, three figures): the committed files are byte-identical."""
+    ids = ["ch4.table4_1", "ch2.cases"]
+    a = _files(write_report(run_studies(ids), tmp_path / "a"))
+    b = _files(write_report(run_studies(ids), tmp_path / "b"))
+    assert set(a) == set(b) and "figures/fig2_4.png" in a
+    assert [k for k in a if a[k] != b[k]] in ([], ["runtimes.json"])
+    assert a[".gitignore"].decode().splitlines()[-1] == "runtimes.json"
+    doc = json.loads(a["results.json"])
+    assert [s["runtime_s"] for s in doc["studies"]] == [None, None]
+    times = json.loads(a["runtimes.json"])["studies"]
+    assert set(times) == set(ids) and all(t >= 0 for t in times.values())
+    for page in ("index.html", "REPORT.md"):
+        assert b"runtime" not in a[page]
+    assert b"Software" not in a["figures/fig2_4.png"]      # no matplotlib version inside
+
+
+def test_only_merges_into_the_existing_report(tmp_path):
+    full = _files(write_report(run_studies(package=FAKE), tmp_path / "full"))
+    out = tmp_path / "reports"
+    write_report(run_studies(package=FAKE), out)
+    write_report(run_studies(["fake.beta"], package=FAKE), out, merge=True)
+    merged = _files(out)
+    assert set(merged) == set(full)
+    assert [k for k in full if full[k] != merged[k]] in ([], ["runtimes.json"])
+    assert set(json.loads(merged["runtimes.json"])["studies"]) == {
+        "fake.alpha", "fake.beta", "fake.boom"}
+    assert _leftovers(tmp_path, "reports") == []
+    # without merge, the studies given are the whole report (the old behaviour)
+    write_report(run_studies(["fake.beta"], package=FAKE), out)
+    assert [s["id"] for s in json.loads((out / "results.json").read_text())["studies"]] == [
+        "fake.beta"]
+
+
+def test_merge_replaces_by_id_and_keeps_the_rest(tmp_path):
+    out = tmp_path / "reports"
+    a, b = Study("s.a", "A", "p"), Study("s.b", "B", "p")
+    a.new("s.a.v", 1.0)
+    b.new("s.b.v", 2.0)
+    write_report([a, b], out)
+    b2 = Study("s.b", "B", "p")
+    b2.new("s.b.v", 3.0)
+    c = Study("s.c", "C", "p")
+    c.new("s.c.v", 4.0)
+    write_report([c, b2], out, merge=True)
+    doc = json.loads((out / "results.json").read_text())
+    assert [(s["id"], s["items"][0]["computed"]) for s in doc["studies"]] == [
+        ("s.a", 1.0), ("s.b", 3.0), ("s.c", 4.0)]
+    clash = Study("s.d", "D", "p")
+    clash.new("s.a.v", 5.0)                  # an item id the kept study s.a already has
+    with pytest.raises(ReportError, match="s.a.v"):
+        write_report([clash], out, merge=True)
+    assert len(json.loads((out / "results.json").read_text())["studies"]) == 3
+
+
+def test_merge_refuses_a_report_it_cannot_read_back(tmp_path):
+    out = tmp_path / "reports"
+    write_report(run_studies(["fake.beta"], package=FAKE), out)
+    (out / "records.json").unlink()          # a report of an older workbench
+    with pytest.raises(WorkbenchError, match="without records.json"):
+        write_report(run_studies(["fake.alpha"], package=FAKE), out, merge=True)
+    assert (out / "results.json").is_file()
+    (out / "records.json").write_text("{not json")
+    with pytest.raises(WorkbenchError, match="records.json cannot be read back"):
+        write_report(run_studies(["fake.alpha"], package=FAKE), out, merge=True)
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()                            # an empty directory is simply a new report
+    write_report(run_studies(["fake.alpha"], package=FAKE), fresh, merge=True)
+    assert (fresh / "records.json").is_file()
+
+
+def test_records_round_trip_values_with_their_types():
+    from workbench.report.stored import decode, encode
+
+    values = [None, True, 3, -0.0, 1.5, math.inf, -math.inf, 2 + 3j, complex(math.inf, 1),
+              np.float64(0.1), np.int64(7), np.complex128(1 - 2j), np.bool_(True),
+              np.array([[1.0, 2.0], [3.0, math.inf]]), np.array([1 + 1j]), (1, "a"),
+              {"$np": "looks like a tag", "k": [1, (2,)]}, "text"]
+    for v in values:
+        text = json.dumps(encode(v), allow_nan=False)
+        back = decode(json.loads(text))
+        assert type(back) is type(v), v
+        if isinstance(v, np.ndarray):
+            assert back.dtype == v.dtype and np.array_equal(back, v)
+        else:
+            assert back == v and repr(back) == repr(v)
+    nan = decode(json.loads(json.dumps(encode(math.nan))))
+    assert isinstance(nan, float) and math.isnan(nan)
+    with pytest.raises(WorkbenchError, match="cannot store a value of type object"):
+        encode(object())
+
+
+def test_report_lock_is_released_and_removed(tmp_path):
+    from workbench.report.dirlock import lock_path, locked
+
+    out = tmp_path / "reports"
+    with locked(out) as path:
+        assert path == lock_path(out) == tmp_path / ".reports.lock" and path.exists()
+    assert not path.exists()
+    with locked(out):                        # taken again at once: nothing was left held
+        pass

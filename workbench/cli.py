@@ -25,8 +25,13 @@ self-contained ``DIR/compare.html``.  An unstable or infeasible design is a
 finding (exit 0); a step whose solver returned no usable point (status
 ``failed``) makes the exit code 1 after the document is printed / written.
 
-``--only`` accepts ids and shell-style patterns (``--only 'ch4.*'``).  A failed
-``workbench report`` never replaces the existing report directory.
+``--only`` accepts ids and shell-style patterns (``--only 'ch4.*'``); with it,
+``workbench report`` updates the studies it names inside the existing report (the
+others are kept, index and summary rebuilt over all).  A failed ``workbench report``
+never replaces the existing report directory; two at once on the same ``--out``
+take turns (a lock beside it) and the second merges into what the first wrote.
+Runtimes go to ``runtimes.json`` in the report, which its ``.gitignore`` leaves out
+of git.
 
 Environment
 -----------
@@ -292,6 +297,10 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise WorkbenchError("--scheduler is only used with --executor dask")
     check_executor(args.executor, args.jobs, args.scheduler)
     _check_out_dir(args.out, beside=True)
+    if ids is not None and Path(args.out).is_dir():
+        from workbench.report.stored import load_studies
+
+        load_studies(args.out)   # --only merges into it: refuse now if it cannot be read
     pkg = _package(args)
     with _stdout_to_stderr():
         results = run_studies(ids, executor=args.executor, jobs=args.jobs,
@@ -324,12 +333,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not args.quiet:
         _err("claims: " + ", ".join(f"{c.id} {c.verdict}" for c in claims))
     try:
-        path = write_report(results, out, claims=claims)
+        path = write_report(results, out, claims=claims, merge=ids is not None)
     except ReportError as exc:
         raise _Failed(f"{exc}; {out} was not replaced") from exc
     if not args.quiet:
         n = sum(len(st.items) for st in results)
-        _err(f"wrote {len(results)} studies, {n} items")
+        kept = " (the report's other studies kept)" if ids is not None else ""
+        _err(f"wrote {len(results)} studies, {n} items{kept}")
     print(path)
     return 0
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import multiprocessing
 import os
 import signal
 import sys
@@ -91,15 +92,19 @@ def _default_jobs(jobs: int | None, n_items: int) -> int:
     return max(1, min(n, n_items))
 
 
-def _worker_init(parent_pid: int) -> None:
-    """Initializer of every pool worker: die with the parent, leave Ctrl-C to it."""
+def _worker_init(parent_pid: int | None) -> None:
+    """Initializer of every pool worker: die with the parent, leave Ctrl-C to it.
+
+    ``parent_pid`` is the caller's pid when the workers are forked from it (else
+    ``None``: under forkserver / spawn the kernel parent is another process).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)   # not a handler inherited by fork
     if sys.platform.startswith("linux"):
         with contextlib.suppress(Exception):
             ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
-    if os.getppid() != parent_pid:   # the parent died before the request took effect
-        os._exit(1)
+    if parent_pid is not None and os.getppid() != parent_pid:
+        os._exit(1)   # the parent died before the request took effect
 
 
 def _end_pool(pool: ProcessPoolExecutor) -> None:
@@ -125,8 +130,12 @@ def _end_pool(pool: ProcessPoolExecutor) -> None:
 
 def _map_process(fn: Callable[[T], R], work: list[T], jobs: int | None,
                  tick: Callable[..., None]) -> list[R]:
+    method = (multiprocessing.get_start_method(allow_none=True)
+              or multiprocessing.get_all_start_methods()[0])   # the default, not fixed here
+    forked = method == "fork"
     pool = ProcessPoolExecutor(max_workers=_default_jobs(jobs, len(work)),
-                               initializer=_worker_init, initargs=(os.getpid(),))
+                               initializer=_worker_init,
+                               initargs=(os.getpid() if forked else None,))
     try:
         futures = [pool.submit(fn, x) for x in work]
         for f in as_completed(futures):

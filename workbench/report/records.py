@@ -763,7 +763,8 @@ class Study:
         rel = f"figures/{name}.png"
         buf = io.BytesIO()
         try:
-            fig.savefig(buf, format="png", dpi=FIGURE_DPI)
+            # no "Software: Matplotlib x.y" chunk: the bytes do not depend on the version
+            fig.savefig(buf, format="png", dpi=FIGURE_DPI, metadata={"Software": None})
         finally:
             import matplotlib.pyplot as plt
 

@@ -94,14 +94,15 @@ def results_document(studies: Sequence[Study], claims: Sequence[Any] | None = No
     -------
     dict
         ``{"workbench_version": ..., "studies": [...], "claims": [...]}`` passed through
-        :func:`workbench.jsonify.to_json`.
+        :func:`workbench.jsonify.to_json`.  Every study's ``runtime_s`` is ``null``:
+        wall times depend on the machine and go to the report's ``runtimes.json``.
     """
     import workbench
 
     return to_json(
         {
             "workbench_version": workbench.__version__,
-            "studies": [st.to_dict() for st in studies],
+            "studies": [{**st.to_dict(), "runtime_s": None} for st in studies],
             "claims": claim_dicts(claims),
         }
     )
@@ -156,7 +157,7 @@ def _summary_html(studies: Sequence[Study]) -> str:
     total = sum(counts.values())
     parts = ["<h2>Summary</h2>", "<table><thead><tr><th>study</th><th>title</th><th>source</th>"]
     parts.extend(f"<th>{_status_html(s)}</th>" for s in STATUSES)
-    parts.append("<th>runtime</th></tr></thead><tbody>")
+    parts.append("</tr></thead><tbody>")
     for st in studies:
         c = st.counts()
         parts.append(
@@ -164,10 +165,10 @@ def _summary_html(studies: Sequence[Study]) -> str:
             f"<td>{_e(st.title)}</td><td>{_e(st.source)}</td>"
         )
         parts.extend(f'<td class="num">{c[s] or ""}</td>' for s in STATUSES)
-        parts.append(f'<td class="num">{_runtime(st)}</td></tr>')
+        parts.append("</tr>")
     parts.append(f'<tr><th colspan="3">all studies ({total} items)</th>')
     parts.extend(f'<th class="num">{counts[s]}</th>' for s in STATUSES)
-    parts.append("<th></th></tr></tbody></table>")
+    parts.append("</tr></tbody></table>")
     return "".join(parts)
 
 
@@ -179,7 +180,7 @@ def _study_html(st: Study, artifacts: Mapping[str, bytes]) -> str:
     parts = [
         f'<section id="{_e(st.id)}">',
         f"<h2>{_e(st.id)} &mdash; {_e(st.title)}</h2>",
-        f'<p class="meta">Source: {_e(st.source)} &middot; runtime {_runtime(st)}</p>',
+        f'<p class="meta">Source: {_e(st.source)}</p>',
     ]
     if st.items:
         parts.append(
@@ -314,6 +315,9 @@ def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None 
                 claims: Sequence[Any] | None = None) -> str:
     """A self-contained HTML page: summary, then every study with items, tables, figures.
 
+    Nothing on the page depends on the machine (no runtimes, no dates), so an
+    unchanged tree regenerates it byte for byte.
+
     Parameters
     ----------
     studies : sequence of Study
@@ -421,17 +425,17 @@ def render_markdown(studies: Sequence[Study], claims: Sequence[Any] | None = Non
         "",
     ]
     lines += _md_table(
-        ["study", "title", "source", *STATUSES, "runtime"],
+        ["study", "title", "source", *STATUSES],
         [
             [f"[{st.id}](#{st.id.replace('.', '')})", st.title, st.source,
-             *[str(st.counts()[s] or "") for s in STATUSES], _runtime(st)]
+             *[str(st.counts()[s] or "") for s in STATUSES]]
             for st in studies
         ],
     )
     lines += _claims_markdown(cl)
     for st in studies:
-        lines += ["", f"## {st.id}", "", f"**{_md(st.title)}** — source: {_md(st.source)}; "
-                  f"runtime {_runtime(st)}", ""]
+        lines += ["", f"## {st.id}", "", f"**{_md(st.title)}** — source: {_md(st.source)}",
+                  ""]
         if st.items:
             lines += _md_table(
                 ["item", "quantity", "params", "thesis", "computed", "status", "note"],
