@@ -591,12 +591,13 @@ def _signals_unwind() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    saved = {sig: signal.signal(sig, _raise_terminated) for sig in _UNWIND_SIGNALS}
+    saved = {sig: signal.signal(sig, _raise_terminated) for sig in _UNWIND_SIGNALS
+             if signal.getsignal(sig) is not signal.SIG_IGN}   # nohup stays nohup
     try:
         yield
     finally:
         for sig, handler in saved.items():
-            signal.signal(sig, handler)
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
 
 
 def _stdout_gone() -> int:

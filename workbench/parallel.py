@@ -136,17 +136,19 @@ def _map_process(fn: Callable[[T], R], work: list[T], jobs: int | None,
     pool = ProcessPoolExecutor(max_workers=_default_jobs(jobs, len(work)),
                                initializer=_worker_init,
                                initargs=(os.getpid() if forked else None,))
+    futures = []
     try:
         futures = [pool.submit(fn, x) for x in work]
         for f in as_completed(futures):
             if f.exception() is None:
                 tick()
-        out = [f.result() for f in futures]   # first exception in item order
+        return [f.result() for f in futures]   # first exception in item order
     except BaseException:
-        _end_pool(pool)
+        if not (futures and all(f.done() for f in futures)):
+            _end_pool(pool)   # interrupted (signal, Ctrl-C) while workers still run
         raise
-    pool.shutdown(wait=True)
-    return out
+    finally:
+        pool.shutdown(wait=True)
 
 
 def _map_dask(
