@@ -507,3 +507,30 @@ def test_c_stdout_silenced_keeps_what_came_before_and_after(capfd):
     libc.fflush(None)
     print("after")
     assert capfd.readouterr().out == "before\nC after\nafter\n"
+
+
+def test_only_refuses_a_report_it_cannot_merge_into(capsys, tmp_path, monkeypatch):
+    """A report without records.json (an older workbench's): exit 2 before any work."""
+    import workbench.report.runner as runner
+
+    def never(*a, **k):
+        raise AssertionError("studies ran although the report cannot be merged into")
+
+    monkeypatch.setattr(runner, "run_study", never)
+    out = tmp_path / "reports"
+    out.mkdir()
+    (out / "results.json").write_text('{"studies": []}')
+    assert main(["report", "--only", "fake.alpha", "--out", str(out)]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert line.startswith(f"workbench: error: --out: {out} holds a report without records.json")
+    assert (out / "results.json").read_text() == '{"studies": []}'
+
+
+def test_compare_with_qpoases_keeps_its_banner_off_stderr(capfd, tmp_path):
+    doc = COMPARE_EXAMPLE.read_text().replace('plugin = "daqp"', 'plugin = "qpoases"')
+    assert 'plugin = "qpoases"' in doc
+    (tmp_path / "qp.toml").write_text(doc)
+    assert main(["compare", str(tmp_path / "qp.toml"), "--json"]) == 0
+    captured = capfd.readouterr()
+    assert json.loads(captured.out)["qp"]["plugin"] == "qpoases"
+    assert "qpOASES" not in captured.err and "Lesser General Public" not in captured.err

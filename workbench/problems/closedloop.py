@@ -48,6 +48,7 @@ import numpy as np
 
 from workbench.errors import WorkbenchError
 from workbench.problems.common import STATUSES, ParametricProblem
+from workbench.quiet import c_stdout_silenced
 from workbench.simulate import sequence
 
 __all__ = [
@@ -568,7 +569,8 @@ def closed_loop(
         loop = compile_loop(problem, steps, truth, observer)
         t0 = time.perf_counter()
         try:
-            _, out = loop(z, ext.T)
+            with c_stdout_silenced():   # qpOASES prints its banner per solver memory
+                _, out = loop(z, ext.T)
         except RuntimeError as exc:
             # a conic plugin threw inside the graph: rerun per step, where each throw is a
             # "failed" status of that step (never a traceback), and say so
