@@ -224,15 +224,19 @@ def _plant_file(arg: str) -> Path:
 def _check_out_dir(arg: str, beside: bool = False) -> Path:
     """Check before any work that ``--out`` can be written (exit 2 naming it if not).
 
-    The directory (for ``beside``: its parent, where the report's temporary copy is
-    built) is created if missing, and a scratch directory is made and removed in it.
+    Nothing is created: a scratch directory is made and removed in the nearest
+    existing ancestor of the directory (for ``beside``: of its parent, where the
+    report's temporary copy is built), which must be a writable directory.
     """
     out = Path(arg)
     if out.exists() and not out.is_dir():
         raise WorkbenchError(f"--out: {arg} exists and is not a directory")
-    where = out.absolute().parent if beside else out
+    where = out.absolute().parent if beside else out.absolute()
+    while not where.exists() and where != where.parent:
+        where = where.parent
     try:
-        where.mkdir(parents=True, exist_ok=True)
+        if not where.is_dir():
+            raise NotADirectoryError(20, "Not a directory", str(where))
         os.rmdir(tempfile.mkdtemp(prefix=".workbench-probe-", dir=where))
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
