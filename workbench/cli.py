@@ -13,7 +13,9 @@
 Exit codes: 0 the job was done (a thesis claim that ``verify`` finds false is a
 finding); 1 the tool could not finish it (a study or a claim check raised, a
 solver or worker failed; one line ``workbench: failed: <Type>: <message>`` on
-stderr); 2 bad input (``workbench: error: <message>``, no traceback).  With
+stderr); 2 bad input (``workbench: error: <message>``, no traceback); 130 on
+SIGINT, 143 on SIGTERM (129 on SIGHUP) after every worker process has ended; 141
+when stdout's reader went away (``workbench list | head -1``), silently.  With
 ``--json`` exactly one JSON document is printed on stdout and nothing else
 (output the studies or solvers print is sent to stderr).
 
@@ -23,8 +25,13 @@ self-contained ``DIR/compare.html``.  An unstable or infeasible design is a
 finding (exit 0); a step whose solver returned no usable point (status
 ``failed``) makes the exit code 1 after the document is printed / written.
 
-``--only`` accepts ids and shell-style patterns (``--only 'ch4.*'``).  A failed
-``workbench report`` never replaces the existing report directory.
+``--only`` accepts ids and shell-style patterns (``--only 'ch4.*'``); with it,
+``workbench report`` updates the studies it names inside the existing report (the
+others are kept, index and summary rebuilt over all).  A failed ``workbench report``
+never replaces the existing report directory; two at once on the same ``--out``
+take turns (a lock beside it) and the second merges into what the first wrote.
+Runtimes go to ``runtimes.json`` in the report, which its ``.gitignore`` leaves out
+of git.
 
 Environment
 -----------
@@ -42,7 +49,10 @@ import argparse
 import contextlib
 import json
 import os
+import signal
 import sys
+import tempfile
+import threading
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -199,6 +209,42 @@ def _print_json(doc: Any) -> None:
     sys.stdout.flush()
 
 
+def _plant_file(arg: str) -> Path:
+    """The PLANT.toml argument as a path; a missing path or a directory is bad input."""
+    path = Path(arg)
+    if path.is_dir():
+        raise WorkbenchError(f"{arg}: is a directory, expected a PLANT.toml file")
+    if not path.exists():
+        raise WorkbenchError(f"{arg}: no such file")
+    if not path.is_file():
+        raise WorkbenchError(f"{arg}: not a regular file, expected a PLANT.toml file")
+    return path
+
+
+def _check_out_dir(arg: str, beside: bool = False) -> Path:
+    """Check before any work that ``--out`` can be written (exit 2 naming it if not).
+
+    Nothing is created: a scratch directory is made and removed in the nearest
+    existing ancestor of the directory (for ``beside``: of its parent, where the
+    report's temporary copy is built), which must be a writable directory.
+    """
+    out = Path(arg)
+    if out.exists() and not out.is_dir():
+        raise WorkbenchError(f"--out: {arg} exists and is not a directory")
+    where = out.absolute().parent if beside else out.absolute()
+    while not where.exists() and where != where.parent:
+        where = where.parent
+    try:
+        if not where.is_dir():
+            raise NotADirectoryError(20, "Not a directory", str(where))
+        os.rmdir(tempfile.mkdtemp(prefix=".workbench-probe-", dir=where))
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise WorkbenchError(f"--out: cannot write {arg} ({reason}: "
+                             f"{exc.filename or where})") from None
+    return out
+
+
 def _first_line(text: str) -> str:
     lines = [ln for ln in text.strip().splitlines() if ln.strip()]
     return lines[-1].strip() if lines else "error"
@@ -254,6 +300,11 @@ def cmd_report(args: argparse.Namespace) -> int:
     if args.scheduler is not None and args.executor != "dask":
         raise WorkbenchError("--scheduler is only used with --executor dask")
     check_executor(args.executor, args.jobs, args.scheduler)
+    _check_out_dir(args.out, beside=True)
+    if ids is not None and Path(args.out).is_dir():
+        from workbench.report.stored import load_studies
+
+        load_studies(args.out)   # --only merges into it: refuse now if it cannot be read
     pkg = _package(args)
     with _stdout_to_stderr():
         results = run_studies(ids, executor=args.executor, jobs=args.jobs,
@@ -286,12 +337,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not args.quiet:
         _err("claims: " + ", ".join(f"{c.id} {c.verdict}" for c in claims))
     try:
-        path = write_report(results, out, claims=claims)
+        path = write_report(results, out, claims=claims, merge=ids is not None)
     except ReportError as exc:
         raise _Failed(f"{exc}; {out} was not replaced") from exc
     if not args.quiet:
         n = sum(len(st.items) for st in results)
-        _err(f"wrote {len(results)} studies, {n} items")
+        kept = " (the report's other studies kept)" if ids is not None else ""
+        _err(f"wrote {len(results)} studies, {n} items{kept}")
     print(path)
     return 0
 
@@ -303,6 +355,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     pkg = _package(args)
     get(args.id, pkg)  # unknown id -> WorkbenchError before anything runs
+    if args.out is not None:
+        _check_out_dir(args.out)
     with _stdout_to_stderr():
         study = run_study(args.id, package=pkg)
     if study.error:
@@ -444,9 +498,9 @@ def cmd_review(args: argparse.Namespace) -> int:
     from workbench.jsonify import to_json
     from workbench.report import write_text_atomic
 
-    path = Path(args.path)
-    if not path.is_file():
-        raise WorkbenchError(f"{args.path}: no such file")
+    path = _plant_file(args.path)
+    if args.out is not None:
+        _check_out_dir(args.out)
     from workbench.review import review_file
 
     with _stdout_to_stderr():
@@ -484,12 +538,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from workbench.jsonify import to_json
     from workbench.report import write_text_atomic
 
-    path = Path(args.path)
-    if not path.is_file():
-        raise WorkbenchError(f"{args.path}: no such file")
-    out = Path(args.out) if args.out is not None else None
-    if out is not None and out.exists() and not out.is_dir():
-        raise WorkbenchError(f"--out: {out} exists and is not a directory")
+    path = _plant_file(args.path)
+    out = _check_out_dir(args.out) if args.out is not None else None
     from workbench.compare import compare_file, failed_steps
     from workbench.report.compare_page import render_compare_html, render_compare_text
 
@@ -520,6 +570,49 @@ def cmd_compare(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------------------
 
 
+class Terminated(BaseException):
+    """SIGTERM (or SIGHUP) arrived: unwinds like ``KeyboardInterrupt`` so that every
+    ``finally`` runs (worker pools are ended, a dask ``LocalCluster`` is closed)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"signal {signum}")
+        self.signum = signum
+
+
+_UNWIND_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    # one graceful attempt: a second signal ends the process at once (the pool
+    # workers still end with it, see workbench.parallel)
+    signal.signal(signum, signal.SIG_DFL)
+    raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def _signals_unwind() -> Iterator[None]:
+    """Turn SIGTERM / SIGHUP into :class:`Terminated` meanwhile (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {sig: signal.signal(sig, _raise_terminated) for sig in _UNWIND_SIGNALS
+             if signal.getsignal(sig) is not signal.SIG_IGN}   # nohup stays nohup
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+
+
+def _stdout_gone() -> int:
+    """stdout's reader went away (``workbench list | head -1``): exit quietly."""
+    with contextlib.suppress(OSError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())   # the interpreter's final flush is harmless
+        os.close(devnull)
+    return 128 + signal.SIGPIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``workbench`` command.
 
@@ -545,7 +638,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args.func(args))
+        with _signals_unwind():
+            return int(args.func(args))
+    except BrokenPipeError:
+        return _stdout_gone()
+    except Terminated as exc:
+        _err(f"{PROG}: terminated (signal {exc.signum})")
+        return 128 + exc.signum
     except WorkbenchError as exc:
         _err(f"{PROG}: error: {_one_line(exc)}")
         return 2
