@@ -20,6 +20,7 @@ import numpy as np
 from studies import ch3_case as case
 from workbench.analysis.response import settling_index
 from workbench.identification import dmekf, free_response_states
+from workbench.report.records import strictly_decreasing
 
 ID = "ch3.dmekf"
 TITLE = "Dual-model EKF: effect of P0, estimated step responses, robustness, uncertainty"
@@ -221,7 +222,7 @@ def _fig3_4(study) -> None:
                       note=f"slowest process pole {case.SLOW_POLE:.4f}")
     errs = [case.rmse(curves[n]) for n in FIG34_N]
     study.qualitative(
-        "ch3.fig3_4.closer_with_n", passed=bool(np.all(np.diff(errs) < 0)),
+        "ch3.fig3_4.closer_with_n", passed=bool(strictly_decreasing(errs)),
         quantity="Fig. 3.4: without noise the estimated step response moves closer to the "
                  "true one as the model order increases",
         params={"n": list(FIG34_N)},

@@ -67,11 +67,12 @@ def run(study) -> None:
                       quantity="dominant closed-loop pole (exact, Krylov)",
                       params={**params, "krylov_tol": poles.tol},
                       if_differs="numerical-artifact", note=why)
-        study.compare(f"{ID}.M{M}.pole_naive", pub["pole"], naive,
-                      quantity="dominant pole, numpy eigvals of Phi - theta K",
-                      params=params, if_differs="numerical-artifact",
-                      note="eigvals of the full 21x21 loop; its small poles are rounding noise "
-                           "of a nilpotent block, so their digits depend on the LAPACK build")
+        study.compare_artifact(
+            f"{ID}.M{M}.pole_naive", pub["pole"], naive, exact,
+            quantity="dominant pole, numpy eigvals of Phi - theta K",
+            params=params, if_differs="numerical-artifact",
+            note="eigvals of the full 21x21 loop; its small poles are rounding noise "
+                 "of a nilpotent block, so their digits depend on the LAPACK build")
         rows.append(row + [truncated if truncated is not None else ""])
     study.table("table4_1", ["M", "cond(A)", "VE %", "pole exact", "pole naive eigvals",
                              "pole truncated pinv"], rows,

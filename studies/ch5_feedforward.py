@@ -20,6 +20,7 @@ from workbench import design, plants
 from workbench.analysis import closed_loop_poles
 from workbench.dualmodel import DualModel
 from workbench.estimation import feedforward as ff
+from workbench.report.records import strictly_decreasing, strictly_increasing
 
 ID = "ch5.feedforward"
 TITLE = "Predictive feedforward: dynamic and steady-state compensators"
@@ -138,8 +139,8 @@ def _figures(study, ctrl, dm) -> None:
                   quantity="first move du(0) (the feedforward reaction)")
     iae = [runs[k].iae[0] for k in choices]
     du0 = [abs(runs[k].du[0, 0]) for k in choices]
-    study.qualitative("ch5.fig5_2.trend", bool(np.all(np.diff(iae) < 0) and
-                                              np.all(np.diff(du0) > 0)),
+    study.qualitative("ch5.fig5_2.trend", bool(strictly_decreasing(iae) and
+                                              strictly_increasing(du0)),
                       quantity="as K_FF increases the disturbance is rejected faster with "
                                "larger control inputs", params=params,
                       note=f"K_FF {[round(float(v), 4) for v in choices.values()]}: IAE "

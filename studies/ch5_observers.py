@@ -30,6 +30,7 @@ import numpy as np
 from workbench import design, plants
 from workbench.dualmodel import DualModel, r_from_A2
 from workbench.estimation import observers as obs
+from workbench.report.records import strictly_increasing
 from workbench.simulate import simulate
 
 ID = "ch5.observers"
@@ -239,7 +240,7 @@ def _figs_5_4_to_5_8(study, first) -> None:
     dk = np.diff(k_fo)
     study.qualitative("ch5.fig5_4.shapes", bool(
         np.max(np.abs(k_step - 1)) < 1e-12 and np.max(np.abs(k_ramp - idx)) < 1e-12
-        and np.all(dk > 0) and np.allclose(dk[1:] / dk[:-1], 0.8)),
+        and strictly_increasing(k_fo) and np.allclose(dk[1:] / dk[:-1], 0.8)),
         quantity="step D2: flat; ramp D2: straight line; 1 - 0.8 q^-1: first-order damped",
         params={"n": N1},
         note=f"max |k - 1| {np.max(np.abs(k_step - 1)):.1e}; max |k_i - i| "

@@ -26,6 +26,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator
 from workbench import design, plants
 from workbench.analysis import robustness as rb
 from workbench.dualmodel import DualModel
+from workbench.report.records import strictly_decreasing, strictly_increasing
 
 ID = "ch6.perturbation"
 TITLE = "Robust stability of unconstrained DMPC: matrix perturbation bounds"
@@ -333,7 +334,7 @@ def _figures(study, fam_lam, fam_P, fam_M) -> None:
                       params=pl, note="; ".join(f"{k}: {r_lo[k] - 1:+.3f} at f = 0 vs "
                                                 f"{r_hi[k] - 1:+.3f} at f = 1" for k in limited))
     kl = [fam_lam[v][0].norm_K for v in LAMS]
-    study.qualitative("ch6.fig6_2.K_decreases", passed=bool(np.all(np.diff(knorm) < 0)),
+    study.qualitative("ch6.fig6_2.K_decreases", passed=bool(strictly_decreasing(knorm)),
                       quantity="raising lam lowers ||K_mpc||", params=pl,
                       note="||K_mpc|| at lam = " + ", ".join(f"{v:g}: {k:.4f}"
                                                             for v, k in zip(LAMS, kl, strict=True)))
@@ -375,8 +376,8 @@ def _p_claims(study, fam_lam, fam_P) -> None:
     def low(fam, k):
         return [fam[P][1][k].rb[0] for P in PS]
 
-    ok = all(np.all(np.diff(low(fam_P, k)) > 0) for k in KINDS)
-    ok_fixed = {k: bool(np.all(np.diff(low(fixed, k)) > 0)) for k in KINDS}
+    ok = all(strictly_increasing(low(fam_P, k)) for k in KINDS)
+    ok_fixed = {k: bool(strictly_increasing(low(fixed, k))) for k in KINDS}
     study.qualitative("ch6.fig6_3.low_freq", passed=bool(ok),
                       quantity="raising P raises the low-frequency (f = 0) robustness bound",
                       params=p, note="RB(f = 0) for P = 4 .. 12: " + "; ".join(
@@ -387,7 +388,7 @@ def _p_claims(study, fam_lam, fam_P) -> None:
                                   for k in KINDS)
                       + ". The bounds shrink as the (non-minimal) loop grows with n")
     kp = [fam_P[P][0].norm_K for P in PS]
-    study.qualitative("ch6.fig6_4.K_decreases", passed=bool(np.all(np.diff(kp) < 0)),
+    study.qualitative("ch6.fig6_4.K_decreases", passed=bool(strictly_decreasing(kp)),
                       quantity="raising P lowers ||K_mpc|| (like lam)", params=p,
                       note=", ".join(f"P = {P}: {k:.4f}" for P, k in zip(PS, kp, strict=True)))
     rP = _ratio(fam_P, 12, 8, "gain", -1)

@@ -38,6 +38,7 @@ from workbench import design, plants
 from workbench.analysis.loops import mismatch_loop
 from workbench.analysis.margins import delay_margin, gain_margins
 from workbench.dualmodel import DualModel
+from workbench.report.records import TIE_RTOL, strictly_increasing, trend
 from workbench.simulate import simulate
 
 ID = "ch6.rootlocus"
@@ -282,20 +283,24 @@ def _gain_plot(study, name, lam, km, key, fixed) -> None:
 def _claims(study, name, lam, km, key, better, reverse=False) -> None:
     """The sec. 6.4.1 conclusions about Figs. 6.7 / 6.8, checked on the computed curves."""
     keys = sorted(km)
-    grows = all(np.all(np.diff(km[v]) > 0) for v in keys)
+    grows = all(strictly_increasing(km[v]) for v in keys)
     study.qualitative(f"ch6.{name}.lam", passed=grows,
                       quantity="robustness increases as lam increases",
-                      note="gain bound strictly increasing in lam for every curve: "
+                      note=f"gain bound strictly increasing in lam for every curve (steps "
+                           f"within rtol {TIE_RTOL:g} are ties, not increases): "
                            + "; ".join(f"{key} = {v}: {km[v][0]:.3f} -> {km[v][-1]:.3f}"
                                        for v in keys))
     for end, label, sign in ((0, "small", 1), (-1, "large", -1)):
         vals = np.array([km[v][end] for v in keys])
-        order = -np.diff(vals) if reverse else np.diff(vals)
-        ok = bool(np.all(sign * order > 0))
+        steps = trend(vals[::-1] if reverse else vals)  # in the order of "better"
+        ok = all(s == sign for s in steps)
+        ties = sum(s == 0 for s in steps)
         verb = "increases" if sign > 0 else "decreases"
         study.qualitative(
             f"ch6.{name}.{key}_{label}_lam", passed=ok,
             quantity=f"for {label} lam, {better} {verb} robustness",
-            params={"lam": float(lam[end])},
+            params={"lam": float(lam[end]), "tie_rtol": TIE_RTOL},
             note=f"gain bounds at lam = {lam[end]:g}: "
-                 + ", ".join(f"{key} = {v}: {x:.3f}" for v, x in zip(keys, vals, strict=True)))
+                 + ", ".join(f"{key} = {v}: {x:.3f}" for v, x in zip(keys, vals, strict=True))
+                 + (f"; {ties} of {len(steps)} steps tie within rtol {TIE_RTOL:g} (a tie is "
+                    f"neither an increase nor a decrease)" if ties else ""))

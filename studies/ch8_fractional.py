@@ -22,6 +22,7 @@ from workbench.analysis.margins import delay_margin
 from workbench.analysis.poles import closed_loop_poles
 from workbench.design import fractional as fx
 from workbench.dualmodel import DualModel
+from workbench.report.records import strictly_decreasing
 from workbench.simulate import simulate
 
 ID = "ch8.fractional"
@@ -66,14 +67,16 @@ def _controllers(study, model) -> None:
                            + ("; Table 4.1 prints 0.928+0.0973j for the same design"
                               if M == 1 else ""))
         if M == 3:
-            study.compare(
-                f"ch8.{name}.pole_naive", printed, pr.spectral_radius_naive, params=params,
+            study.compare_artifact(
+                f"ch8.{name}.pole_naive", printed, pr.spectral_radius_naive,
+                abs(complex(pr.dominant)), params=params,
                 quantity="largest |pole| of numpy eigvals(Phi - theta K) (naive)",
                 if_differs="numerical-artifact",
                 note=f"naive dominant {pr.dominant_naive:.4f}: rounding noise of the "
                      f"{sum(abs(z) < 1e-5 for z in pr.exact)} poles at 0 (nilpotent part of the "
-                     f"shift, exact value 0); the printed value matches "
-                     f"this artefact's modulus, not the exact dominant pole "
+                     f"shift, exact value 0); the printed value is near "
+                     f"this artefact's modulus on some LAPACK builds, not the exact dominant "
+                     f"pole "
                      f"{pr.dominant.real:.4f}")
 
 
@@ -224,7 +227,7 @@ def _fig8_2(study, fr) -> None:
     ax.legend(fontsize=7)
     fig.tight_layout()
     study.figure("fig8_2", fig)
-    dec = bool(np.all(np.diff(iae) < 0))
+    dec = bool(strictly_decreasing(iae))
     study.qualitative(
         "ch8.fig8_2.faster", dec, params={"P": P, "M": "1 -> 2", "alphas": list(FIG8_2_ALPHAS)},
         quantity="as alpha goes 0 -> 1 the response moves from M = 1 to M = 2, i.e. faster",

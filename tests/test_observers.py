@@ -29,14 +29,34 @@ MODELS = {
 }
 
 
-def nilpotency_residual(E: np.ndarray) -> float:
-    """max |E^nx| relative to the largest transient max_k |E^k| (>= 1)."""
-    P = np.eye(E.shape[0])
-    scale = 1.0
-    for _ in range(E.shape[0]):
+EPS = float(np.finfo(float).eps)
+
+
+def power_residual(E: np.ndarray, G: np.ndarray, m: int) -> tuple[float, float]:
+    """``max |E^m|`` computed in floating point, and the rounding bound it must stay under.
+
+    For a nilpotent ``E`` (index <= m) the exact ``E^m`` is 0.  Rounding in forming ``E``
+    and in each of the ``m`` products is a perturbation ``dE`` with
+    ``||dE||_inf <= eps * ||G||_inf``, ``G = |I - L H| |Phi|`` (the absolute values the
+    entries of ``E`` are summed from).  To first order
+    ``(E + dE)^m - E^m = sum_k E^k dE E^(m-1-k)``, so
+    ``max |E^m| <= m * eps * s^2 * ||G||_inf`` with the transient growth
+    ``s = max_(k <= m) ||E^k||_inf`` (>= 1): the tolerance is ``eps x cond x n`` with
+    ``cond = s^2 ||G||`` -- independent of the BLAS kernel, unlike a fixed ``1e-12``
+    (which a fresh AMD machine exceeded: 1.12e-12 for case2_exact_n30).
+    """
+    n = E.shape[0]
+    P = np.eye(n)
+    s = 1.0
+    for _ in range(m):
         P = E @ P
-        scale = max(scale, float(np.max(np.abs(P))))
-    return float(np.max(np.abs(P))) / scale
+        s = max(s, float(np.linalg.norm(P, np.inf)))
+    return float(np.max(np.abs(P))), m * EPS * s * s * float(np.linalg.norm(G, np.inf))
+
+
+def rounding_scale(model, L: np.ndarray) -> np.ndarray:
+    """``G = |I - L H| |Phi|``: entrywise the sums whose rounding perturbs ``E``."""
+    return np.abs(np.eye(model.nx) - L @ model.H) @ np.abs(model.Phi)
 
 
 @pytest.mark.parametrize("name", list(MODELS))
@@ -46,19 +66,32 @@ def test_deadbeat_error_dynamics_are_nilpotent(name):
     assert L.shape == (model.nx, model.ny)
     E = error_dynamics(model, L)
     np.testing.assert_allclose(E, (np.eye(model.nx) - L @ model.H) @ model.Phi)
-    assert nilpotency_residual(E) <= 1e-12
-    # every block's error vanishes after n_j + 1 steps
+    G = rounding_scale(model, L)
+    res, tol = power_residual(E, G, model.nx)
+    assert res <= tol
+    # every block's error vanishes after n_j + 1 steps (same bound on the block)
     for j in range(model.ny):
         rows = model.prediction_rows(j)
-        blk = np.linalg.matrix_power(E[rows, rows], model.n[j] + 1)
-        assert np.max(np.abs(blk)) <= 1e-12 * max(1.0, np.max(np.abs(L[rows, j])) ** 2)
+        res, tol = power_residual(E[rows, rows], G[rows, rows], model.n[j] + 1)
+        assert res <= tol
         assert L[rows.start, j] == 1.0  # the measurement replaces Ym(k|k)
+
+
+def test_nilpotency_bound_rejects_a_non_deadbeat_gain():
+    """The bound discriminates: the DMC gain on the exact model is not deadbeat, and a
+    deadbeat gain perturbed by 1e-5 (relative) already leaves E^nx above the bound (by
+    about 100x; 1e-6 gives about 10x)."""
+    model = MODELS["case2_exact_n30"]()
+    for L in (dmc(model), deadbeat(model) * (1 + 1e-5)):
+        res, tol = power_residual(error_dynamics(model, L), rounding_scale(model, L), model.nx)
+        assert res > tol
 
 
 def test_small_model_is_nilpotent_to_rounding():
     model = DualModel.from_plant(CASE2, 6, slow=[0.9])
-    E = error_dynamics(model, deadbeat(model))
-    assert np.max(np.abs(np.linalg.matrix_power(E, model.nx))) <= 1e-12
+    L = deadbeat(model)
+    res, tol = power_residual(error_dynamics(model, L), rounding_scale(model, L), model.nx)
+    assert res <= tol
 
 
 @pytest.mark.parametrize("name", ["case2_exact_n30", "third_exact_n10", "full_row_n3"])
@@ -94,14 +127,19 @@ def test_steady_state_model():
     ss = model.ss_index(0)
     a = np.exp(-0.3)
     assert L[ss, 0] == pytest.approx(1.0 / (1.0 - a))  # lim L_i = 1 / A2(1)
-    assert np.max(np.abs(np.linalg.matrix_power(E[rows, rows], 9))) <= 1e-12
+    G = rounding_scale(model, L)
+    res, tol = power_residual(E[rows, rows], G[rows, rows], 9)
+    assert res <= tol
     assert np.max(np.abs(np.linalg.eigvals(E))) == pytest.approx(1.0, abs=1e-6)
     # a consistent error: e_ss equals the limit of the predictions' continuation
     rng = np.random.default_rng(0)
     e_pred = rng.normal(size=9)
     limit = e_pred[-1] + (e_pred[-1] - e_pred[-2]) * a / (1.0 - a)
     e = np.concatenate([e_pred, [limit]])
-    np.testing.assert_allclose(np.linalg.matrix_power(E, model.nx) @ e, 0.0, atol=1e-12)
+    # same first-order rounding bound as power_residual, times ||e||_inf
+    _, tol = power_residual(E, G, model.nx)
+    np.testing.assert_allclose(np.linalg.matrix_power(E, model.nx) @ e, 0.0,
+                               atol=tol * float(np.max(np.abs(e))))
 
 
 def test_deadbeat_observer_in_the_simulation():

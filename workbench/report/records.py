@@ -22,6 +22,13 @@ value is parsed *with its printed precision* (:func:`parse_printed`); the item i
 * ``differs`` otherwise; its note then starts with the reason
   (:data:`REASONS`) followed by ``": "`` and the caller's note.
 
+Quantities that are rounding noise by construction (the naive eigenvalues of a
+nilpotent block: their digits depend on the LAPACK build, kernel and thread count)
+are recorded with :meth:`Study.compare_artifact`: the computed value is shown, but
+the status is that of the *exact* value against the printed one, so it cannot flip
+between machines.  Qualitative comparisons of computed values use :func:`trend`
+(explicit tolerance; a tie is a tie, never an increase or a decrease).
+
 Study objects are picklable (they keep the PNG / CSV bytes, never figure objects),
 so they can be returned from worker processes or dask workers.
 """
@@ -58,6 +65,10 @@ __all__ = [
     "parse_printed",
     "classify",
     "validate_id",
+    "TIE_RTOL",
+    "trend",
+    "strictly_increasing",
+    "strictly_decreasing",
 ]
 
 #: Reasons a ``differs`` item may give (DESIGN.md, "Item status").
@@ -95,6 +106,10 @@ REL_SLACK = 1e-12
 CLOSE_REL = 0.01
 #: Absolute difference for ``close`` when the thesis value is zero.
 CLOSE_ABS = 0.01
+#: Relative tolerance under which two computed values of a qualitative comparison tie
+#: (:func:`trend`): far above the round-off of the studies' quantities (1e-13 .. 1e-11)
+#: and far below any difference a thesis claim is about (1e-4 and more).
+TIE_RTOL = 1e-9
 #: Resolution of saved figures.
 FIGURE_DPI = 110
 
@@ -318,6 +333,51 @@ def classify(thesis: Printed, computed: int | float | complex | None) -> str:
     if t == 0:
         return "close" if diff <= CLOSE_ABS else "differs"
     return "close" if diff / abs(t) <= CLOSE_REL else "differs"
+
+
+# ----------------------------------------------------------------------------------------
+# Qualitative comparisons with an explicit tolerance
+# ----------------------------------------------------------------------------------------
+
+
+def trend(values: Sequence[float] | np.ndarray, *, rtol: float = TIE_RTOL,
+          atol: float = 0.0) -> list[int]:
+    """Direction of each step of a sequence of computed values, with ties.
+
+    Parameters
+    ----------
+    values : sequence of float
+        The computed values, in the order of the claim (e.g. increasing lam).
+    rtol, atol : float
+        Two successive values ``a``, ``b`` tie when
+        ``|b - a| <= atol + rtol * max(|a|, |b|)``.
+
+    Returns
+    -------
+    list of int
+        ``+1`` (increase), ``-1`` (decrease) or ``0`` (tie) per step; a NaN step is
+        a tie (it supports no direction).
+    """
+    x = [float(v) for v in np.asarray(values, dtype=float).ravel()]
+    out = []
+    for a, b in zip(x[:-1], x[1:], strict=True):
+        if math.isnan(a) or math.isnan(b) or abs(b - a) <= atol + rtol * max(abs(a), abs(b)):
+            out.append(0)
+        else:
+            out.append(1 if b > a else -1)
+    return out
+
+
+def strictly_increasing(values: Sequence[float] | np.ndarray, *, rtol: float = TIE_RTOL,
+                        atol: float = 0.0) -> bool:
+    """Whether every step of ``values`` increases beyond the tie tolerance (:func:`trend`)."""
+    return all(s > 0 for s in trend(values, rtol=rtol, atol=atol))
+
+
+def strictly_decreasing(values: Sequence[float] | np.ndarray, *, rtol: float = TIE_RTOL,
+                        atol: float = 0.0) -> bool:
+    """Whether every step of ``values`` decreases beyond the tie tolerance (:func:`trend`)."""
+    return all(s < 0 for s in trend(values, rtol=rtol, atol=atol))
 
 
 # ----------------------------------------------------------------------------------------
@@ -591,6 +651,56 @@ class Study:
             note = _differs_note(reason, note, default)
         return self._add(
             Item(id, str(quantity), params_d, printed.value, printed.text, value, status, note)
+        )
+
+    def compare_artifact(
+        self,
+        id: str,
+        thesis: Any,
+        computed: Any,
+        exact: Any,
+        *,
+        quantity: str = "",
+        params: Mapping[str, Any] | None = None,
+        if_differs: str = "numerical-artifact",
+        note: str = "",
+    ) -> Item:
+        """Record a computed value that is rounding noise by construction.
+
+        The item shows ``computed`` (e.g. the naive numpy eigenvalue of a loop with a
+        nilpotent block, whose digits depend on the LAPACK build, kernel and thread
+        count), but its status is :func:`classify` of the printed value against
+        ``exact`` (the value the noisy one approximates), so the status cannot flip
+        from one machine to the next.  The note says so.
+
+        Parameters
+        ----------
+        id, thesis, quantity, params, if_differs, note
+            As in :meth:`compare`.
+        computed : float, complex or None
+            The noisy value (shown, never judged).
+        exact : float, complex or None
+            The exact value the status is judged on.
+
+        Returns
+        -------
+        Item
+        """
+        validate_id(id, "item id")
+        reason = _check_reason(if_differs)
+        params_d = self._params(params)
+        printed = parse_printed(thesis)
+        value = None if computed is None else _as_number(computed, "computed")
+        ref = None if exact is None else _as_number(exact, "exact")
+        status = classify(printed, ref)
+        rule = (f"artifact (rounding noise, machine dependent); status judged on the exact "
+                f"value {format_number(ref) if ref is not None else 'n/a'} vs thesis "
+                f"{printed.text}")
+        text = f"{rule}; {note}" if note else rule
+        if status == "differs":
+            text = _differs_note(reason, text, text)
+        return self._add(
+            Item(id, str(quantity), params_d, printed.value, printed.text, value, status, text)
         )
 
     def new(
