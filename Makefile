@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: report test lint clean
+.PHONY: report test test-serial repro lint clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,9 +15,22 @@ $(STAMP): pyproject.toml
 report: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/workbench report --out reports --executor process --jobs 2
 
+# The whole suite in parallel (pytest-xdist, one worker per core); tests that share an
+# expensive module fixture carry an xdist_group mark and run on one worker (loadgroup).
+# `make test-serial` (or `make test XDIST=0`) runs it in this process instead.
+XDIST ?= auto
 test: $(STAMP)
 	$(BIN)/ruff check workbench studies tests benchmarks
-	MPLBACKEND=Agg $(BIN)/python -m pytest
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(XDIST) --dist loadgroup
+
+test-serial: $(STAMP)
+	$(BIN)/ruff check workbench studies tests benchmarks
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n 0
+
+# The committed report's claim verdicts re-run at its own n_random / seed (about a
+# minute of CPU; .ci/run calls it after `make test`).
+repro: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python -m pytest -m repro tests/test_reproducibility.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check workbench studies tests benchmarks
