@@ -15,13 +15,14 @@ $(STAMP): pyproject.toml
 report: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/workbench report --out reports --executor process --jobs 2
 
-# The whole suite in parallel (pytest-xdist, one worker per core); tests that share an
-# expensive module fixture carry an xdist_group mark and run on one worker (loadgroup).
+# The whole suite in parallel (pytest-xdist, one worker per core). --dist loadfile keeps
+# a test file on one worker, so each module-scope fixture (an expensive build shared by
+# the file's tests) is computed once, not once per worker.
 # `make test-serial` (or `make test XDIST=0`) runs it in this process instead.
 XDIST ?= auto
 test: $(STAMP)
 	$(BIN)/ruff check workbench studies tests benchmarks
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(XDIST) --dist loadgroup
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(XDIST) --dist loadfile
 
 test-serial: $(STAMP)
 	$(BIN)/ruff check workbench studies tests benchmarks

@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = []
     if args.only in (None, "suite"):
         runs += [("suite, serial (-n 0)", [*pytest, "-n", "0"]),
-                 ("suite, xdist -n 2", [*pytest, "-n", "2", "--dist", "loadgroup"])]
+                 ("suite, xdist -n 2", [*pytest, "-n", "2", "--dist", "loadfile"])]
     if args.only in (None, "verify"):
         runs += [("verify --random 200 --seed 1, serial", [*verify, "--executor", "serial"]),
                  ("verify --random 200 --seed 1, process 2",

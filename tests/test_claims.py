@@ -31,7 +31,7 @@ CH5 = ["eq5.20", "lemma5.1", "lemma5.2", "lemma5.2.dmc_deadbeat"]
 @pytest.fixture(scope="module")
 def results():
     """The chapter 5 claims on the thesis systems plus a few random ones (one run)."""
-    return {r.id: r for r in run_claims(n_random=4, seed=11)}
+    return {r.id: r for r in run_claims(CH5, n_random=4, seed=11)}
 
 
 @pytest.fixture
@@ -180,11 +180,16 @@ def test_results_are_json_and_have_the_schema(results):
         json.dumps(doc, allow_nan=False)
 
 
-def test_same_seed_same_results():
-    a = [r.to_dict() for r in run_claims(n_random=2, seed=5)]
-    b = [r.to_dict() for r in run_claims(n_random=2, seed=5)]
+def test_same_seed_same_results(results):
+    """A second run of the chapter 5 claims equals the module's run (same seed).
+
+    The chapters 6 - 8 claims get the same check against their own module run in
+    ``tests/test_claims_ch6_ch8.py`` (each claim is run twice in all, not three times).
+    """
+    a = [results[cid].to_dict() for cid in CH5]
+    b = [r.to_dict() for r in run_claims(CH5, n_random=4, seed=11)]
     assert json.dumps(a, allow_nan=False) == json.dumps(b, allow_nan=False)
-    c = {r.id: r.to_dict() for r in run_claims(["lemma5.1"], n_random=2, seed=6)}
+    c = {r.id: r.to_dict() for r in run_claims(["lemma5.1"], n_random=4, seed=6)}
     a1 = next(d for d in a if d["id"] == "lemma5.1")
     assert c["lemma5.1"]["evidence"]["random_worst"] != a1["evidence"]["random_worst"]
     assert c["lemma5.1"]["evidence"]["thesis_systems"] == a1["evidence"]["thesis_systems"]
@@ -317,7 +322,9 @@ def test_verify_defaults_agree_with_the_library():
 
 
 def test_verify_table(capsys):
-    assert main(["verify", "--random", "1", "--seed", "3"]) == 0
+    # the chapter 5 claims: every assertion below is about them (the whole registry took
+    # 236 s here on a loaded 2-core machine and adds no assertion)
+    assert main(["verify", "--random", "1", "--seed", "3", "--only", ",".join(CH5)]) == 0
     out = capsys.readouterr().out
     lines = out.splitlines()
     assert lines[0].split()[:3] == ["claim", "verdict", "evidence"]

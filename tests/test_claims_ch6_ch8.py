@@ -80,12 +80,33 @@ def test_split_check_equals_run_claim():
     assert direct.to_dict() == run_claim(c, 3, 5).to_dict()
 
 
-def test_serial_and_process_results_are_identical():
-    ids = ["eq5.20", "lemma8.1", "lemma8.4", "thm6.1"]
-    a = [r.to_dict() for r in run_claims(ids, n_random=3, seed=9)]
-    b = [r.to_dict() for r in run_claims(ids, n_random=3, seed=9, executor="process", jobs=2)]
+def test_same_seed_same_results(results):
+    """A second run of every chapter 6 - 8 claim equals the module's run (same seed)."""
+    again = run_claims(CH6 + CH8, n_random=2, seed=3)
+    for r in again:
+        assert json.loads(json.dumps(r.to_dict(), allow_nan=False)) == results[r.id], r.id
+    assert {r.id for r in again} == set(results)
+
+
+def test_thm7_1_same_seed_same_results():
+    """thm7.1 twice; with the chapter 5 module's and the test above, every registered
+    claim is checked for same seed -> same result."""
+    ch5 = ["eq5.20", "lemma5.1", "lemma5.2", "lemma5.2.dmc_deadbeat"]
+    assert {c.id for c in claims.registered()} == set(ch5 + CH6 + CH8) | {"thm7.1"}
+    a, b = (run_claims(["thm7.1"], n_random=2, seed=5)[0].to_dict() for _ in range(2))
     assert json.dumps(a, allow_nan=False) == json.dumps(b, allow_nan=False)
-    assert [d["id"] for d in a] == ["eq5.20", "thm6.1", "lemma8.1", "lemma8.4"]
+
+
+def test_serial_and_process_results_are_identical(results):
+    """The process executor's results equal the serial ones: the module's serial run
+    (n_random = 2, seed = 3) for the chapter 6 / 8 claims, a serial eq5.20 beside it."""
+    ids = ["eq5.20", "lemma8.1", "lemma8.4", "thm6.1"]
+    serial = {r.id: json.loads(json.dumps(r.to_dict(), allow_nan=False))
+              for r in run_claims(["eq5.20"], n_random=2, seed=3)}
+    b = [json.loads(json.dumps(r.to_dict(), allow_nan=False))
+         for r in run_claims(ids, n_random=2, seed=3, executor="process", jobs=2)]
+    assert [d["id"] for d in b] == ["eq5.20", "thm6.1", "lemma8.1", "lemma8.4"]
+    assert b == [serial[d["id"]] if d["id"] in serial else results[d["id"]] for d in b]
 
 
 def test_results_do_not_depend_on_the_chunking(scratch_registry):

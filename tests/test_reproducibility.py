@@ -135,7 +135,6 @@ def variants() -> dict[str, dict]:
         return {name: f.result() for name, f in futs.items()}
 
 
-@pytest.mark.xdist_group("repro-variants")  # one worker runs the shared probe fixture
 def test_noisy_statuses_do_not_depend_on_kernel_or_threads(variants):
     cores = {name: doc["openblas"]["numpy"] for name, doc in variants.items()}
     assert len(set(cores.values())) == 2, cores  # two different kernels really ran
@@ -157,7 +156,6 @@ def _committed() -> dict:
     return json.loads(COMMITTED.read_text(encoding="utf-8"))
 
 
-@pytest.mark.xdist_group("repro-variants")
 def test_fresh_studies_reproduce_the_committed_statuses(variants):
     committed = {it["id"]: it["status"] for s in _committed()["studies"] for it in s["items"]}
     fresh = variants["default/1"]
