@@ -126,6 +126,17 @@ def _end_pool(pool: ProcessPoolExecutor) -> None:
                 p.join(KILL_AFTER_S)
     with contextlib.suppress(Exception):
         pool.shutdown(wait=False, cancel_futures=True)
+    # let the manager thread see the broken pool and close its wakeup pipe now, then
+    # forget it: concurrent.futures' atexit hook would otherwise write to that closed
+    # pipe during interpreter shutdown ("OSError: Bad file descriptor" in _python_exit)
+    manager = getattr(pool, "_executor_manager_thread", None)
+    with contextlib.suppress(Exception):
+        if manager is not None:
+            manager.join(KILL_AFTER_S)
+            if not manager.is_alive():
+                import concurrent.futures.process as _cfp
+
+                _cfp._threads_wakeups.pop(manager, None)
 
 
 def _map_process(fn: Callable[[T], R], work: list[T], jobs: int | None,
