@@ -149,6 +149,7 @@ __all__ = [
     "CIRCLE_TOL",
     "JORDAN_TOL",
     "circle_modes",
+    "radius_apart",
 ]
 
 VERIFY_TOL = 1e-7
@@ -357,6 +358,26 @@ def _rest_radius(family: AffineLoop, g: float, rest: np.ndarray) -> float:
     """Spectral radius at ``g`` over the moving poles and the ``rest`` of the fixed ones."""
     fr = float(np.max(np.abs(rest))) if rest.size else 0.0
     return _radius(family, g, fr)
+
+
+def radius_apart(family: AffineLoop, excluded, g: float = 0.0) -> tuple[np.ndarray, float]:
+    """Spectral radius at ``g`` leaving out the circle modes ``excluded`` while they stay fixed.
+
+    ``excluded`` (``None``: the circle modes of ``family`` itself, :func:`circle_modes`)
+    are the nominal loop's semisimple circle modes; a delay or gain change that keeps
+    such a mode fixed leaves it out again, one that moved it puts it among the moving
+    poles, where it counts.  Returns ``(excluded, radius)``.
+    """
+    ex, defective, rest = circle_modes(family)
+    if excluded is None:
+        excluded = ex
+    keep = list(ex)
+    for z in excluded:
+        k = int(np.argmin(np.abs(np.asarray(keep) - z))) if keep else -1
+        if k >= 0 and abs(keep[k] - z) <= CIRCLE_TOL:
+            keep.pop(k)
+    rest = np.concatenate([rest, np.asarray(keep, dtype=complex), defective])
+    return np.asarray(excluded, dtype=complex), _rest_radius(family, g, rest)
 
 
 # ------------------------------------------------------------------------------ crossings
@@ -944,18 +965,10 @@ def delay_margin(
                 fam = plant_gain_family(ctrl, plant, L, Ts, delay=d, tol=tol,
                                         marginal_tol=marginal_tol)
         rest_rho = rho
-        if fam is not None:
-            ex, defective, rest = circle_modes(fam)
-            if excluded is None:
-                excluded = ex  # the nominal loop's circle modes (d = 0)
-            if excluded.size:  # leave out the same modes while they stay fixed (a mode
-                keep = list(ex)  # that moved is among the moving poles and counts)
-                for z in excluded:
-                    k = int(np.argmin(np.abs(np.asarray(keep) - z))) if keep else -1
-                    if k >= 0 and abs(keep[k] - z) <= CIRCLE_TOL:
-                        keep.pop(k)
-                rest = np.concatenate([rest, np.asarray(keep, dtype=complex), defective])
-                rest_rho = _rest_radius(fam, gain, rest)
+        if fam is not None and (excluded is None or excluded.size):
+            excluded, apart = radius_apart(fam, excluded, gain)
+            if excluded.size:  # the nominal loop's circle modes (d = 0), while still fixed
+                rest_rho = apart
         elif excluded is None:
             excluded = np.zeros(0, dtype=complex)
         rhos.append(rho)

@@ -38,10 +38,9 @@ from workbench.analysis.margins import (
     CIRCLE_TOL,
     JORDAN_TOL,
     VERIFY_TOL,
-    _rest_radius,
     _upper,
-    circle_modes,
     gain_margins,
+    radius_apart,
 )
 from workbench.analysis.poles import DEFAULT_TOL, MARGINAL_TOL, verdict
 from workbench.design.unconstrained import UnconstrainedMPC
@@ -118,16 +117,8 @@ def common_delay_margin(ctrl: UnconstrainedMPC, L="dmc", *, max_delay: int | Non
         else:
             fam = loops._family(nom["A_nom"], nom["exact"], base["U1"], KK, base["U1"][:, :0],
                                 KK[:0], tol, marginal_tol, "eq6.1", model.Ts)
-        ex, defective, rest = circle_modes(fam)
-        if excluded is None:
-            excluded = ex
-        keep = list(ex)
-        for z in excluded:
-            k = int(np.argmin(np.abs(np.asarray(keep) - z))) if keep else -1
-            if k >= 0 and abs(keep[k] - z) <= CIRCLE_TOL:
-                keep.pop(k)
-        rest = np.concatenate([rest, np.asarray(keep, dtype=complex), defective])
-        rho, rho_rest = fam.spectral_radius(0.0), _rest_radius(fam, 0.0, rest)
+        excluded, rho_rest = radius_apart(fam, excluded, 0.0)
+        rho = fam.spectral_radius(0.0)
         rhos.append(rho)
         rests.append(rho_rest)
         v = verdict(rho_rest, marginal_tol)
