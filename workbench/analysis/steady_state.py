@@ -28,9 +28,11 @@ averaged over each output's horizon).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from workbench.design.unconstrained import UnconstrainedMPC
 
@@ -72,8 +74,20 @@ def _normalisers(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ry, cu
 
 
-def _circle(ctrl: UnconstrainedMPC) -> tuple[np.ndarray, float, np.ndarray]:
-    """``A_cl``, the radius ``r`` and the nodes ``z_k = 1 + r e^{i 2 pi k / N}``.
+@dataclass(frozen=True)
+class _Circle:
+    """``A_cl``, its eigenvalues, the radius ``r``, the nodes ``z_k = 1 + r e^{i 2 pi k / N}``
+    and the LU factors of ``z_k I - A_cl`` (built once, shared by every right-hand side)."""
+
+    Acl: np.ndarray
+    lam: np.ndarray
+    r: float
+    z: np.ndarray
+    lu: tuple
+
+
+def _circle(ctrl: UnconstrainedMPC) -> _Circle:
+    """The nodes around ``z = 1`` of the nominal loop ``A_cl = Phi - theta K`` (eq. 4.6).
 
     ``r`` is half the distance from 1 to the nearest eigenvalue of ``A_cl`` not at 1
     (``|lambda - 1| > AT_ONE_RTOL``), at most 0.5: the disc holds the poles at 1 only.
@@ -85,24 +99,25 @@ def _circle(ctrl: UnconstrainedMPC) -> tuple[np.ndarray, float, np.ndarray]:
     far = far[far > AT_ONE_RTOL]
     r = min(0.5, 0.5 * float(far.min())) if far.size else 0.5
     z = 1.0 + r * np.exp(2j * np.pi * np.arange(CIRCLE_NODES) / CIRCLE_NODES)
-    return Acl, r, z
+    I = np.eye(Acl.shape[0])
+    lu = tuple(scipy.linalg.lu_factor(zk * I - Acl, check_finite=False) for zk in z)
+    return _Circle(Acl=Acl, lam=lam, r=r, z=z, lu=lu)
 
 
-def _means(Acl: np.ndarray, rhs: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _means(c: _Circle, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean over the nodes of ``F(z) = (zI - A_cl)^{-1} rhs`` and of ``(z - 1) F(z)``.
 
     By the mean-value property the first is the regular part of ``F`` at ``z = 1`` (its
     value when the poles at 1 are not excited), the second its residue at 1; both exact
     up to ``(r / d)^N`` (trapezoidal rule on a circle, ``d`` the next pole's distance).
     """
-    n = Acl.shape[0]
-    I = np.eye(n)
-    F = np.array([np.linalg.solve(zk * I - Acl, rhs) for zk in z])
-    w = (z - 1.0).reshape((-1,) + (1,) * (F.ndim - 1))
+    rhs = np.asarray(rhs, dtype=complex)
+    F = np.array([scipy.linalg.lu_solve(f, rhs, check_finite=False) for f in c.lu])
+    w = (c.z - 1.0).reshape((-1,) + (1,) * (F.ndim - 1))
     return np.mean(F, axis=0).real, np.mean(w * F, axis=0).real
 
 
-def loop_poles_at_one(ctrl: UnconstrainedMPC) -> dict[str, Any]:
+def loop_poles_at_one(ctrl: UnconstrainedMPC, circle: _Circle | None = None) -> dict[str, Any]:
     """Whether the loop's poles at 1 are excited by the inputs (eq. 4.6).
 
     The residue at ``z = 1`` of ``(zI - A_cl)^{-1} theta`` is compared with the regular
@@ -110,23 +125,24 @@ def loop_poles_at_one(ctrl: UnconstrainedMPC) -> dict[str, Any]:
     no input excites a pole at 1 -- the pole is the uncontrollable (structural) one.
     ``count``: eigenvalues of ``A_cl`` in the circle; ``rho_others``: the largest modulus of
     the rest (plain eigvals: the nilpotent shift blocks' spurious moduli, about 0.1-0.3,
-    only show when every true pole is smaller).
+    only show when every true pole is smaller).  ``circle``: the nodes of :func:`_circle`
+    when the caller already built them.
     """
     m = ctrl.model
-    Acl, r, z = _circle(ctrl)
-    reg, res = _means(Acl, m.theta, z)
+    c = circle or _circle(ctrl)
+    reg, res = _means(c, m.theta)
     num = np.linalg.norm(res, axis=0)
     den = np.linalg.norm(reg, axis=0) + num
     rel = float(np.max(num / np.where(den > 0, den, 1.0)))
-    lam = np.linalg.eigvals(Acl)
-    inside = np.abs(lam - 1.0) <= r
+    inside = np.abs(c.lam - 1.0) <= c.r
     n_at1 = int(np.sum(inside))
-    rho_o = float(np.max(np.abs(lam[~inside]))) if np.any(~inside) else 0.0
-    return {"count": n_at1, "radius": r, "residue_rel": rel, "rho_others": rho_o,
+    rho_o = float(np.max(np.abs(c.lam[~inside]))) if np.any(~inside) else 0.0
+    return {"count": n_at1, "radius": c.r, "residue_rel": rel, "rho_others": rho_o,
             "excited": bool(rel > RESIDUE_RTOL), "residue_rtol": RESIDUE_RTOL}
 
 
-def loop_steady_state(ctrl: UnconstrainedMPC, ysp: np.ndarray) -> dict[str, Any]:
+def loop_steady_state(ctrl: UnconstrainedMPC, ysp: np.ndarray,
+                      circle: _Circle | None = None) -> dict[str, Any]:
     """Steady state of the nominal loop of eq. 4.6 for the constant setpoint ``ysp``.
 
     ``X_ss = lim_{z -> 1} (zI - A_cl)^{-1} theta R Y_sp`` (the final value of the loop
@@ -140,8 +156,7 @@ def loop_steady_state(ctrl: UnconstrainedMPC, ysp: np.ndarray) -> dict[str, Any]
     ysp = np.asarray(ysp, dtype=float).ravel()
     Ysp = np.repeat(ysp, ctrl.P)
     b = m.theta @ (ctrl.R @ Ysp)
-    Acl, r, z = _circle(ctrl)
-    X, res = _means(Acl, b, z)
+    X, res = _means(circle or _circle(ctrl), b)
     rel = float(np.linalg.norm(m.H @ res) / max(np.linalg.norm(m.H @ X) + np.linalg.norm(ysp),
                                                  np.finfo(float).tiny))
     if rel > RESIDUE_RTOL:
@@ -183,7 +198,8 @@ def steady_state_report(ctrl: UnconstrainedMPC, G1: np.ndarray, setpoints: list[
     in_dirs = [_unit(v / cu) for v in right.T]            # G(1) v = 0 in user units
     gw = np.array([np.mean(g) for g in np.split(np.asarray(ctrl.gamma_y, dtype=float),
                                                  np.cumsum(ctrl.P)[:-1])])
-    at1 = loop_poles_at_one(ctrl)
+    circle = _circle(ctrl)
+    at1 = loop_poles_at_one(ctrl, circle)
     cases = []
     for ysp in setpoints:
         ysp = np.asarray(ysp, dtype=float).ravel()
@@ -192,7 +208,7 @@ def steady_state_report(ctrl: UnconstrainedMPC, G1: np.ndarray, setpoints: list[
         outside = float(np.linalg.norm(left.T @ yn)) / nrm if nrm > 0 else 0.0
         W = np.sqrt(gw)
         u_ls = np.linalg.lstsq(W[:, None] * G1, W * ysp, rcond=None)[0]
-        loop = loop_steady_state(ctrl, ysp)
+        loop = loop_steady_state(ctrl, ysp, circle)
         case = {
             "setpoint": ysp, "reachable": bool(outside <= REACH_RTOL),
             "outside_fraction": outside,
