@@ -33,7 +33,7 @@ import numpy as np
 
 from workbench.errors import WorkbenchError
 
-__all__ = ["Roots", "polynomial_roots", "ROOT_BACKWARD_RTOL", "CLUSTER_MAX_RTOL",
+__all__ = ["Roots", "polynomial_roots", "single_linkage", "ROOT_BACKWARD_RTOL", "CLUSTER_MAX_RTOL",
            "KNOWN_ROOT_RTOL"]
 
 _EPS = float(np.finfo(float).eps)
@@ -117,8 +117,9 @@ def _deflate(c: np.ndarray, z0: complex) -> np.ndarray:
     return q
 
 
-def _components(r: np.ndarray, t: float) -> list[tuple[int, ...]]:
-    """Single-linkage groups of ``r`` at relative distance ``t``."""
+def single_linkage(r: np.ndarray, t: float) -> list[tuple[int, ...]]:
+    """Single-linkage groups of ``r`` at relative distance ``t`` (``|r_i - r_j| / max(1,
+    |r_i|) <= t``), as index tuples in order of first member."""
     n = r.size
     label = list(range(n))
 
@@ -163,7 +164,7 @@ def _merge_clusters(r: np.ndarray, c: np.ndarray, rtol: float) -> list[list[comp
     for t in dists:
         if t > CLUSTER_MAX_RTOL:
             break
-        comps = [g for g in _components(r, t) if len(g) >= 2 and g not in accepted]
+        comps = [g for g in single_linkage(r, t) if len(g) >= 2 and g not in accepted]
         if not comps:
             continue
         # all new groups at once first (neighbouring clusters are only consistent together),

@@ -289,7 +289,7 @@ def refine_eigenvalues(w, A: np.ndarray, structural=()) -> np.ndarray:
 
     Returns the refined eigenvalues, by decreasing modulus.
     """
-    from workbench.roots import CLUSTER_MAX_RTOL
+    from workbench.roots import CLUSTER_MAX_RTOL, single_linkage
 
     A = np.asarray(A)
     w = np.asarray(w, dtype=complex).ravel().copy()
@@ -298,24 +298,8 @@ def refine_eigenvalues(w, A: np.ndarray, structural=()) -> np.ndarray:
         return w
     nA = float(np.linalg.norm(A, 2))
     _, kappa = eig_condition(A) if A.shape[0] == N else (None, np.full(N, np.inf))
-    # clusters (single linkage)
-    label = list(range(N))
-
-    def find(i: int) -> int:
-        while label[i] != i:
-            label[i] = label[label[i]]
-            i = label[i]
-        return i
-
-    for i in range(N):
-        for j in range(i + 1, N):
-            if abs(w[i] - w[j]) <= CLUSTER_MAX_RTOL * max(1.0, abs(w[i])):
-                label[find(i)] = find(j)
-    groups: dict[int, list[int]] = {}
-    for i in range(N):
-        groups.setdefault(find(i), []).append(i)
     struct = np.asarray(structural, dtype=complex).ravel()
-    for g in groups.values():
+    for g in map(list, single_linkage(w, CLUSTER_MAX_RTOL)):
         z0 = complex(np.mean(w[g]))
         m = len(g)
         if m > 1:
