@@ -38,9 +38,7 @@ from workbench.analysis.poles import (
     DEFAULT_TOL,
     MARGINAL_TOL,
     PoleResult,
-    _multiset_minus,
     closed_loop_poles,
-    controllable_basis,
     eig_condition,
     sort_poles,
 )
@@ -243,7 +241,7 @@ def design_poles(
     if not (np.isfinite(rtol) and rtol > 0):
         raise WorkbenchError(f"rtol: expected a positive tolerance, got {rtol!r}")
     model = ctrl.model
-    dK, cw = gain_error_bound(ctrl)
+    dK, _ = gain_error_bound(ctrl)
     pr = closed_loop_poles(model, ctrl.K, tol=tol, marginal_tol=marginal_tol, gain_error=dK)
     scale = max(1.0, float(np.max(np.abs(pr.exact)))) if pr.exact.size else 1.0
     if pr.error_bound <= rtol * scale or pr.controllable_dim == 0:
@@ -257,8 +255,7 @@ def design_poles(
     # rounding differences between BLAS builds do not change the precision used
     need = 20 + math.log10(max(ratio, 1.0)) if math.isfinite(ratio) else float(MAX_DPS)
     dps = int(min(MAX_DPS, max(MIN_DPS, DPS_STEP * math.ceil(need / DPS_STEP))))
-    Q = controllable_basis(model.Phi, model.theta, tol)
-    nc = Q.shape[1]
+    nc = pr.controllable_dim
     try:
         with mpmath.workdps(dps):
             K, Phi, theta = _mp_design(ctrl)
@@ -268,13 +265,12 @@ def design_poles(
     _, kappa = eig_condition(F)
     u = 10.0 ** (-dps)
     kmax = float(np.max(kappa)) if np.all(np.isfinite(kappa)) else float("inf")
+    # the same bound as in double precision, with the unit roundoff u in place of eps
     bound_mp = kmax * (u * float(np.linalg.norm(F, 2))
-                       + float(np.linalg.norm(Qt, 2)) * cw * u
-                       * float(np.linalg.norm(ctrl.A_star, 2) * np.linalg.norm(ctrl.Phi_p, 2)))
+                       + float(np.linalg.norm(Qt, 2)) * dK * (u / _EPS))
     ctrl_arr = np.array(ctrl_poles, dtype=complex)
     ctrl_arr.imag[np.abs(ctrl_arr.imag) <= bound_mp] = 0.0  # real poles of a real matrix
-    open_c = np.linalg.eigvals(Q.T @ model.Phi @ Q).astype(complex)
-    unctrl = _multiset_minus(model.open_loop_poles(), open_c)
+    unctrl = pr.uncontrollable  # structural: the same as in double precision
     exact = sort_poles(np.concatenate([ctrl_arr, unctrl]))
     rounding = _EPS * float(np.max(np.abs(exact))) if exact.size else 0.0
     return PoleResult(
