@@ -619,17 +619,19 @@ def _internal(rb: dict, excluded) -> dict:
     rest = rb.get("rest_radius", rb.get("simultaneous", {}).get("rest_radius"))
     v = nom["verdict"]
     extra = ""
-    if excluded and rest is not None and rest < 1.0 - rb["tolerances"]["marginal_tol"]:
+    circle = bool(excluded) and rest is not None and \
+        rest < 1.0 - rb["tolerances"]["marginal_tol"]
+    if circle:
         v = "marginal"  # decided by structure, not by how close rounding puts the pole to 1
         extra = (f"; {' and '.join(_mode_name(z) for z in excluded)} is a simple fixed pole "
                  f"on the circle, the rest has rho = {_g(rest)}")
-    if not extra and nom.get("reason") and v != "stable":
+    elif nom.get("reason") and v != "stable":
         extra = f" ({nom['reason']})"
     status = {"stable": "pass", "marginal": "warn", "unstable": "fail"}[v]
     out = {"id": "internal_stability", "status": status,
            "detail": f"whole loop (true plant + observer + MPC, {rb.get('route')} route): "
                      f"rho = {_g(rho)} (exact), {v}{extra}"}
-    if extra:
+    if circle:
         out["advice"] = ("an error along that mode never decays (no gain error moves it); if "
                          "it must, choose an observer that places it inside the circle (see "
                          "analyses.observer)")
