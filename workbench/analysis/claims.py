@@ -26,7 +26,13 @@ a check that raised):
   document ``json.dumps(..., allow_nan=False)`` accepts;
 * ``fails`` carries ``evidence["counterexample"]`` (enough to re-run it) and
   ``holds-with-correction`` carries ``evidence["correction"]`` (the corrected
-  statement).
+  statement);
+* ``vacuous`` (true, but the bound or condition is never informative on the cases
+  the claim is about) carries ``evidence["vacuity"] = {"cases": n, "informative": 0,
+  "what": ...}``; a ``holds`` whose vacuity record shows no informative case is
+  rejected (it must say ``vacuous``), and so is a ``holds`` or ``vacuous`` that
+  carries a counterexample.  The meaning of each verdict is
+  :data:`~workbench.report.records.VERDICT_MEANINGS`.
 
 Each claim gets its own generator, ``numpy.random.default_rng([seed,
 crc32(id)])`` (:func:`claim_rng`), so adding a claim never changes the random
@@ -112,6 +118,7 @@ from workbench.estimation.observers import deadbeat, dmc, error_dynamics
 from workbench.jsonify import format_value, to_json
 from workbench.parallel import check_executor, map_tasks
 from workbench.progress import Progress
+from workbench.report.records import VERDICTS
 
 __all__ = [
     "VERDICTS",
@@ -145,8 +152,7 @@ __all__ = [
     "COMPARE_TOL",
 ]
 
-VERDICTS = ("holds", "holds-with-correction", "fails", "inconclusive")
-"""Claim verdicts (DESIGN.md, ``results.json``)."""
+# VERDICTS (re-exported): workbench.report.records.VERDICTS, meanings in VERDICT_MEANINGS
 
 DEFAULT_SEED = 1997
 """Default seed of ``workbench verify`` and of the report."""
@@ -459,6 +465,20 @@ def _validate(res: Any) -> ClaimResult:
         raise ValueError("a 'fails' verdict needs evidence['counterexample']")
     if res.verdict == "holds-with-correction" and "correction" not in res.evidence:
         raise ValueError("a 'holds-with-correction' verdict needs evidence['correction']")
+    if res.verdict in ("holds", "vacuous") and "counterexample" in res.evidence:
+        raise ValueError(f"a '{res.verdict}' verdict cannot carry evidence['counterexample']")
+    vac = res.evidence.get("vacuity")
+    if res.verdict == "vacuous" or vac is not None:
+        if (not isinstance(vac, Mapping) or not isinstance(vac.get("cases"), int)
+                or not isinstance(vac.get("informative"), int)):
+            raise ValueError("evidence['vacuity'] must be a mapping with integer 'cases' and "
+                             "'informative'")
+        if res.verdict == "vacuous" and (vac["informative"] != 0 or vac["cases"] < 1):
+            raise ValueError(f"a 'vacuous' verdict needs informative == 0 on >= 1 case; got "
+                             f"{vac['informative']} of {vac['cases']}")
+        if res.verdict == "holds" and vac["informative"] == 0:
+            raise ValueError("a 'holds' verdict whose evidence['vacuity'] shows no informative "
+                             "case must be 'vacuous'")
     evidence = to_json(dict(res.evidence))
     json.dumps(evidence, allow_nan=False)
     return dataclasses.replace(res, evidence=evidence)

@@ -87,6 +87,7 @@ from workbench import design, plants
 from workbench.analysis import robustness as rb
 from workbench.analysis.claims import (
     ClaimResult,
+    claim,
     model_doc,
     random_system,
     rebuild_model,
@@ -1279,23 +1280,94 @@ def _combine_cor6_1(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
         evidence["counterexample"] = viol[0]
         return ClaimResult("fails", f"{viol[0]['system']}: a perturbation below the corrected "
                            f"bound destabilises ({viol[0].get('direction', 'delay')})", evidence)
-    evidence["correction"] = (
-        "With Table 6.1's factors the loop error is Delta A_c = B E (B on the left; E B is not "
-        "the loop error), so the condition is ||E(w)|| ||M(w) B(w)|| < 1 (det(I + M B E) != 0), "
-        "as Table 6.2's column ||M(w) B(w)|| has it. The printed Delta A_c = E B with "
-        "||B M|| is only consistent for errors of the form E B.")
-    if printed:
-        evidence["printed_form_counterexample"] = printed[0]
+    evidence["printed_corollary"] = (
+        "True as printed: for Delta A_c = E B, det(A_c + s E B - e^{jw} I) = det(A_c - e^{jw} I) "
+        "det(I + s M E B) and det(I + s M E B) = det(I + s B M E) (Sylvester), with "
+        "||s B M E|| <= ||E|| ||B M|| < 1 for s in [0, 1]: no pole reaches the circle on the "
+        "way from the stable nominal loop. Its mirror for the loop error of Table 6.1 "
+        "(Delta A_c = B E, condition ||E|| ||M B|| < 1, det(I + M B E) = det(I + E M B)) is "
+        "the statement checked numerically here (checked_form)")
+    evidence["checked_form"] = (
+        "Delta A_c = B E with Table 6.1's B on the left (factorisation_check: E B is not the "
+        "loop error) and ||E|| ||M(w) B(w)|| < 1, as Table 6.2's column ||M(w) B(w)|| has it: "
+        f"no perturbation below the bound destabilised ({len(ps)} directions x {len(BELOW)} "
+        "sizes)")
+    evidence["sec6_3_3_use"] = {
+        "claim": "cor6.1.sec6_3_3",
+        "what": "sec. 6.3.3 uses RB = 1 / ||B(w) M(w)|| (the printed corollary's factor order) "
+                "for the loop error Delta A_c = B E of Table 6.1; that needs ||M(w) B(w)||",
+        "probes_destabilised_below_1/||B M||": evidence["printed_form_violations"],
+        "example": printed[0] if printed else None,
+    }
     fin = [p["ratio"] for p in ps if math.isfinite(p["ratio"])]
     g = [p["ratio"] for p in ps if p["kind"] == "gain" and math.isfinite(p["ratio"])]
     return ClaimResult(
+        "holds",
+        f"as printed (Delta A_c = E B, ||E|| ||B M|| < 1) true by det(I + M E B) = det(I + B M "
+        f"E); its mirror for Table 6.1's loop error B E with ||M B||: no perturbation below the "
+        f"bound destabilised ({len(ps)} directions x {len(BELOW)} sizes; E B misses dA_c by >= "
+        f"{_fmt(res_eb)}, relative); actual/bound {_fmt(min(fin))}..{_fmt(max(fin))} (gain: "
+        f"{_fmt(min(g))}..{_fmt(max(g))}); sec. 6.3.3 applies ||B M|| to B E: "
+        f"{evidence['printed_form_violations']} destabilising probes below it (claim "
+        "cor6.1.sec6_3_3)", evidence)
+
+
+@claim(
+    "cor6.1.sec6_3_3",
+    source="sec. 6.3.3 (OCR lines ~2846-2856: RB = 1 / ||B(w) (A_c - e^{jw} I)||), "
+           "Table 6.1 (B, E), Table 6.2",
+    statement="Sec. 6.3.3 applies Corollary 6.1 to the loop error of eq. 6.1 with Table "
+              "6.1's factors (Delta A_c = B E, the known B on the left): the loop stays "
+              "stable while ||E(w)|| < RB = 1 / ||B(w) M(w)||.",
+)
+def _cor6_1_sec6_3_3(rng: np.random.Generator, n_random: int) -> ClaimResult:
+    """The sec. 6.3.4 designs (exact model, DMC observer): probes below 1/||B M||."""
+    case = _thesis_cases()[0]
+    rows, cx, viol = [], None, None
+    for P, M, lam, obs in case.designs:
+        d = _cor6_1_design(case, P, M, lam, obs, rng)
+        if "probes" not in d:
+            rows.append({"P": P, "M": M, "lam": lam, "skipped": d.get("skipped")})
+            continue
+        gen = [p for p in d["probes"] if p["kind"] == "general"]
+        for p in gen:
+            if p["printed_violated"] and cx is None:
+                cx = _printed_cx_61(d, p)
+            if not p["stable_below"] and viol is None:
+                viol = _violation_cx("cor6.1", d, p, "general")
+        rows.append({"P": P, "M": M, "lam": lam, "nominal_rho": d["nominal_rho"],
+                     "1/||B M|| (printed use)": d["bounds"]["general_printed"]["min"],
+                     "1/||M B|| (corrected)": d["bounds"]["general"]["min"],
+                     "directions": len(gen),
+                     "destabilised_below_printed": sum(p["printed_violated"] for p in gen),
+                     "stable_below_corrected": sum(p["stable_below"] for p in gen)})
+    evidence: dict[str, Any] = {
+        "method": _method(), "designs": rows, "system": case.name,
+        "note": "worst-case directions E = -v u^T from the singular vectors of M(w) B at "
+                "w = 0, pi and the minimising w*, and Table 6.1's general (dphi, dtheta) "
+                "error; Delta A_c = B E; the printed-use bound 1/max_w ||B M(w)|| and the "
+                "corrected 1/max_w ||M(w) B|| (all designs and random systems: claim cor6.1)",
+    }
+    if viol is not None:
+        evidence["counterexample"] = viol
+        return ClaimResult("fails", f"{viol['system']}: a B E below 1/||M B|| destabilises",
+                           evidence)
+    if cx is None:
+        return ClaimResult("holds", f"no B E below 1/||B M|| destabilised on the "
+                           f"{len(rows)} sec. 6.3.4 designs", evidence)
+    evidence["printed_use_counterexample"] = cx
+    evidence["correction"] = (
+        "For Delta A_c = B E (Table 6.1) the bound is RB = 1 / ||M(w) B(w)|| (det(I + M B E) "
+        "!= 0), as Table 6.2's column ||M(w) B(w)|| has it; the printed 1 / ||B(w) M(w)|| "
+        "belongs to errors of the form E B (Corollary 6.1 as printed).")
+    bad = sum(r.get("destabilised_below_printed", 0) for r in rows)
+    return ClaimResult(
         "holds-with-correction",
-        f"with Delta A_c = B E and ||M B||: no perturbation below the bound destabilised "
-        f"({len(ps)} directions x {len(BELOW)} sizes); E B misses dA_c by >= "
-        f"{_fmt(res_eb)} (relative); printed ||B M|| bound / corrected "
-        f"{_fmt(min(pr_ratio))}..{_fmt(max(pr_ratio))}, admits a destabilising B E in "
-        f"{evidence['printed_form_violations']} probes; actual/bound {_fmt(min(fin))}.."
-        f"{_fmt(max(fin))} (gain: {_fmt(min(g))}..{_fmt(max(g))})", evidence)
+        f"as used (B E with 1/||B M||) false: {cx['system']} P/M/lam {cx['P']}/{cx['M']}/"
+        f"{_fmt(cx['lam'])}: ||E|| = {_fmt(cx['size'])} < 1/||B M|| = {_fmt(cx['bound'])} "
+        f"gives rho {_fmt(cx['rho'])} ({bad} such directions on {len(rows)} designs); with "
+        f"1/||M B|| (= {_fmt(cx['bound_corrected'])} there) every direction stays stable below "
+        "the bound", evidence)
 
 
 def recheck_cor6_1(counterexample: Mapping[str, Any]) -> dict[str, Any]:

@@ -20,7 +20,9 @@ Claims
     (different P, M, lam; :func:`~workbench.design.fractional.between`).
 ``lemma8.2``  ``alpha_max = (1 - ||Phi - theta K^0||_2) / ||theta (K^1 - K^0)||_2`` is
     a valid (sufficient) bound: stable on ``[0, alpha_max]``; compared with the
-    exact limit; vacuous when ``||Phi - theta K^0||_2 >= 1`` although ``rho < 1``.
+    exact limit; the bound is empty when ``||Phi - theta K^0||_2 >= 1`` although
+    ``rho < 1``, and the verdict is ``vacuous`` when that is so in every premise case
+    (stable at m, unstable at m + 1): true, but never informative where it is meant.
 ``lemma8.3``  robust stability: with the eq. 6.1 loop (DMC observer for stable
     plants, deadbeat otherwise) under a relative gain error ``Delta k``, robust at
     both ends over the common gain range ``[0.99 max(dn0, dn1), 0.99 min(up0,
@@ -600,16 +602,35 @@ def _combine_lemma8_2(thesis, rand, n_random) -> ClaimResult:
     if mv_bad:
         evidence["moving_basis_counterexample"] = {k: v for k, v in mv_bad[0].items()}
     pv = sum(1 for p in prem if not p["formula"]["applies"])
-    applied = (f"valid in the {len(applies)} pairs where it gives a bound (alpha_max/exact "
-               f"{_fmt(ratios[0])}..{_fmt(ratios[-1])})" if ratios else
-               "never gives a positive bound")
+    informative = len(prem) - pv
+    # the lemma is about its premise cases (stable at m, unstable at m + 1): the bound is
+    # informative there only where ||Phi - theta K0||_2 < 1 gives a positive alpha_max
+    evidence["vacuity"] = {
+        "cases": len(prem), "informative": informative,
+        "what": "premise cases (stable at M = m, unstable at m + 1) where the printed "
+                "alpha_max = (1 - ||Phi - theta K0||_2) / ||theta (K1 - K0)||_2 is positive",
+        "outside_the_premise": f"positive in {len(applies)}/{len(allp)} pairs stable at m",
+        "own_case_M19_M20": None if own is None else {
+            "printed_formula": own["formula"].get("printed_value"),
+            "exact_alpha_max": (own.get("exact") or {}).get("alpha_max")},
+    }
+    applied = (f"positive in {len(applies)}/{len(allp)} pairs stable at m, none of them a "
+               f"premise case (alpha_max/exact {_fmt(ratios[0])}..{_fmt(ratios[-1])})"
+               if ratios and not informative else
+               f"informative in {informative}/{len(prem)} premise cases" if informative else
+               "never positive")
+    own_ex = None if own is None else (own.get("exact") or {}).get("alpha_max")
+    own_txt = ("" if own_ex is None or own["formula"].get("printed_value") is None else
+               f"; on the thesis's M = 19 -> 20 the formula is "
+               f"{_fmt(own['formula']['printed_value'])}, the exact alpha_max {_fmt(own_ex)}")
     return ClaimResult(
-        "holds",
-        f"sufficient (rho <= ||.||_2, the proof is right) but {applied}: ||Phi - theta K0||_2 "
-        f">= 1 although rho < 1 in {len(vac)}/{len(allp)} pairs stable at m (min "
-        f"{_fmt(min(n0))}), {pv}/{len(prem)} of the premise cases (stable at m, unstable at "
-        f"m + 1); the same bound on the moving part applies in {len(mov)}/{len(allp)} with "
-        f"{len(mv_bad) or 'no'} violation{'s' if len(mv_bad) != 1 else ''}"
+        "holds" if informative else "vacuous",
+        f"true (rho <= ||.||_2, the proof is right) but the bound is positive in "
+        f"{informative}/{len(prem)} premise cases (stable at m, unstable at m + 1): "
+        f"||Phi - theta K0||_2 >= 1 although rho < 1 in {len(vac)}/{len(allp)} pairs stable "
+        f"at m (min {_fmt(min(n0))}); {applied}{own_txt}; the same bound on the moving part "
+        f"applies in {len(mov)}/{len(allp)} with {len(mv_bad) or 'no'} "
+        f"violation{'s' if len(mv_bad) != 1 else ''}"
         + (f" (alpha/exact {_fmt(mv[0])}..{_fmt(mv[-1])}, tight in {mv_tight})" if mv else ""),
         evidence)
 

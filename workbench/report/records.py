@@ -12,15 +12,28 @@ computed::
     study.figure("fig4_1", fig)
     study.log("free text shown under the study")
 
-Status rule of :meth:`Study.compare` (DESIGN.md, "Item status"): the published
-value is parsed *with its printed precision* (:func:`parse_printed`); the item is
+Status rule (the one rule every study uses; :meth:`Study.compare`, :func:`classify`;
+the README and the report header state it): the published value is recorded *as
+printed*, a string (``"0.6430"``, ``"7.44e14"``); :func:`parse_printed` reads its
+printed precision from it.  A value the thesis does not print is never compared: it is
+recorded with :meth:`Study.new`.  The item is
 
 * ``match`` when ``|computed - thesis|`` is at most half a unit of the last printed
-  digit (per component for complex values; plus a ``1e-12`` relative slack),
-* ``close`` when not a match but ``|computed - thesis| / |thesis| <= 1 %``
-  (absolute ``0.01`` when the thesis value is zero),
+  digit (per component for complex values; plus a ``1e-12`` relative slack): the
+  computed value agrees with the print to the printed digits;
+* ``close`` when not a match but within :data:`CLOSE_REL` (1 %) of the quantity that
+  matters: ``|computed - thesis| <= 1 % * |thesis|`` (absolute ``0.01`` when the
+  thesis value is zero); for a *pole* (``pole=True``: a root, a spectral radius, a
+  first-order coefficient ``a``) the quantity that matters is also its distance to the
+  unit circle, which sets the time constant (``tau ~ Ts / (1 - |z|)``), so the bound is
+  ``1 % * min(|thesis|, |1 - |thesis||)``;
 * ``differs`` otherwise; its note then starts with the reason
   (:data:`REASONS`) followed by ``": "`` and the caller's note.
+
+An item has a *role* (:data:`ROLES`): ``printed`` (one printed number; the headline
+counts only these), ``reading`` (a second reading of a printed number already counted,
+e.g. the strict rule beside the marginal one) or ``expanded`` (a printed range expanded
+to a grid: new evidence, not a printed number).
 
 Quantities that are rounding noise by construction (the naive eigenvalues of a
 nilpotent block: their digits depend on the LAPACK build, kernel and thread count)
@@ -55,8 +68,13 @@ from workbench.jsonify import format_number
 
 __all__ = [
     "REASONS",
+    "REASON_MEANINGS",
+    "ROLES",
     "STATUSES",
     "STATUS_RANK",
+    "STATUS_RULE",
+    "VERDICTS",
+    "VERDICT_MEANINGS",
     "ID_PATTERN",
     "Printed",
     "Item",
@@ -77,8 +95,26 @@ REASONS: tuple[str, ...] = (
     "ocr",
     "unspecified-in-thesis",
     "thesis-error",
+    "read-off-figure",
     "unexplained",
 )
+
+#: One line per reason: what it asserts (the report's legend).
+REASON_MEANINGS: dict[str, str] = {
+    "numerical-artifact": "the printed digits are rounding noise of an ill-conditioned or "
+                          "defective computation; the exact value is recorded",
+    "ocr": "the OCR text garbles the printed number (a digit or sign misread)",
+    "unspecified-in-thesis": "the thesis does not state a choice the number depends on "
+                             "(a window, a rule, a convention); the reading used is recorded",
+    "thesis-error": "the thesis is inconsistent or wrong here (its own statements or "
+                    "printed numbers contradict it)",
+    "read-off-figure": "the printed number is read off a figure or stated approximately "
+                       "('about', 'up to'); its printed digits are not a precision",
+    "unexplained": "no explanation was found",
+}
+
+#: Item roles: what an item counts as in the headline (module docstring).
+ROLES: tuple[str, ...] = ("printed", "reading", "expanded")
 
 #: Every item status, in the order the report lists them.
 STATUSES: tuple[str, ...] = (
@@ -88,6 +124,32 @@ STATUSES: tuple[str, ...] = (
     "qualitative-pass",
     "qualitative-fail",
     "new",
+)
+
+#: Claim verdicts (:mod:`workbench.analysis.claims`), in the order the report counts them.
+VERDICTS: tuple[str, ...] = ("holds", "holds-with-correction", "vacuous", "fails",
+                             "inconclusive")
+
+#: One line per verdict: exactly what it asserts (the verify table and the report lead
+#: with it).  A verdict may not say more than this; :mod:`workbench.analysis.claims`
+#: rejects a result whose evidence contradicts its verdict.
+VERDICT_MEANINGS: dict[str, str] = {
+    "holds": "true as printed on every case checked, and informative on some of them",
+    "holds-with-correction": "not true as printed; the corrected statement "
+                             "(evidence.correction) holds on every case checked",
+    "vacuous": "true as printed, but never informative on the cases it is about: the bound "
+               "or condition gives nothing there (evidence.vacuity)",
+    "fails": "false as printed: a counterexample anyone can re-run (evidence.counterexample)",
+    "inconclusive": "the check could not decide (it raised, or a budget ran out)",
+}
+
+#: The status rule in one sentence (README, report header).
+STATUS_RULE = (
+    "match: the computed value agrees with the printed value to the printed digits "
+    "(within half a unit of the last printed digit); close: within 1 % of the printed "
+    "value and, for a pole, within 1 % of its distance to the unit circle (the time "
+    "constant); differs: otherwise, with a reason. Only printed values are compared; each "
+    "printed number counts once (second readings and expanded grids are shown beside it)."
 )
 
 #: Order of the comparison statuses, best first (used for monotonicity checks).
@@ -298,7 +360,8 @@ def _as_number(value: Any, what: str) -> int | float | complex:
     raise WorkbenchError(f"{what} must be a number (float, int, complex); got {value!r}")
 
 
-def classify(thesis: Printed, computed: int | float | complex | None) -> str:
+def classify(thesis: Printed, computed: int | float | complex | None, *,
+             pole: bool = False) -> str:
     """Status of a computed value against a printed thesis value.
 
     Parameters
@@ -315,6 +378,9 @@ def classify(thesis: Printed, computed: int | float | complex | None) -> str:
         Infinite values match only an equal infinity; finite vs infinite differs.
         A real thesis value compared with a complex computed value is treated as
         having imaginary part 0 with the real part's tolerance.
+    pole : bool
+        The value is a pole (root, spectral radius, first-order coefficient): ``close``
+        also needs the distance to the unit circle within :data:`CLOSE_REL`.
     """
     if computed is None:
         return "differs"
@@ -332,7 +398,10 @@ def classify(thesis: Printed, computed: int | float | complex | None) -> str:
     diff = abs(c - t)
     if t == 0:
         return "close" if diff <= CLOSE_ABS else "differs"
-    return "close" if diff / abs(t) <= CLOSE_REL else "differs"
+    scale = abs(t)
+    if pole:
+        scale = min(scale, abs(1.0 - abs(t)))
+    return "close" if diff <= CLOSE_REL * scale else "differs"
 
 
 # ----------------------------------------------------------------------------------------
@@ -408,6 +477,10 @@ class Item:
         One of :data:`STATUSES`.
     note : str
         For ``differs``: ``"<reason>: <note>"``; otherwise the caller's note.
+    role : str
+        One of :data:`ROLES`: ``printed`` (counted in the headline), ``reading`` (a
+        second view of a printed number counted elsewhere) or ``expanded`` (a printed
+        range expanded to a grid).
     """
 
     id: str
@@ -418,6 +491,7 @@ class Item:
     computed: Any
     status: str
     note: str
+    role: str = "printed"
 
     def to_dict(self) -> dict[str, Any]:
         """The item's ``results.json`` entry (raw values; apply ``jsonify.to_json``)."""
@@ -429,6 +503,7 @@ class Item:
             "computed": self.computed,
             "status": self.status,
             "note": self.note,
+            **({} if self.role == "printed" else {"role": self.role}),
         }
 
 
@@ -496,6 +571,27 @@ def table_csv(columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     for row in rows:
         writer.writerow([_csv_cell(v) for v in row])
     return buf.getvalue()
+
+
+def _check_role(role: Any) -> str:
+    if role not in ROLES:
+        raise WorkbenchError(f"role must be one of {', '.join(ROLES)}; got {role!r}")
+    return role
+
+
+def _check_printed(thesis: Any) -> Any:
+    """The thesis value must be given as printed (a string or Decimal), never a number.
+
+    A number carries no printed precision, and a number made up in the study (a
+    placeholder such as 0.0 for "reproduces exactly") is not a printed value.
+    """
+    if not isinstance(thesis, str | Decimal):
+        raise WorkbenchError(
+            f"thesis must be the value as printed in the thesis, a string such as '0.6430' "
+            f"(or a Decimal); got {type(thesis).__name__} {thesis!r}. A quantity the thesis "
+            "does not print is recorded with Study.new, not compared"
+        )
+    return thesis
 
 
 def _check_reason(if_differs: Any) -> str:
@@ -595,6 +691,8 @@ class Study:
         params: Mapping[str, Any] | None = None,
         if_differs: str = "unexplained",
         note: str = "",
+        pole: bool = False,
+        role: str = "printed",
     ) -> Item:
         """Record a computed value beside the value the thesis prints.
 
@@ -602,9 +700,10 @@ class Study:
         ----------
         id : str
             Unique result id (``ch4.table4_1.M2.cond``).
-        thesis : str, int, float, complex or None
-            The published value as printed (see :func:`parse_printed`); ``None``
-            records a ``new`` item.
+        thesis : str, Decimal or None
+            The published value as printed, a string (see :func:`parse_printed`);
+            ``None`` records a ``new`` item.  A number is rejected: it carries no
+            printed precision and may be a placeholder the thesis does not print.
         computed : float, int, complex, numpy scalar or None
             The computed value; ``None`` means it could not be computed (status
             ``differs``; say why in ``note``).
@@ -616,6 +715,11 @@ class Study:
             Reason recorded when the status is ``differs``; one of :data:`REASONS`.
         note : str
             Explanation; for ``differs`` it is prefixed with ``"<if_differs>: "``.
+        pole : bool
+            The value is a pole: ``close`` is judged on its distance to the unit
+            circle too (module docstring, :func:`classify`).
+        role : str
+            One of :data:`ROLES` (what the item counts as in the headline).
 
         Returns
         -------
@@ -631,14 +735,15 @@ class Study:
         """
         validate_id(id, "item id")
         reason = _check_reason(if_differs)
+        role = _check_role(role)
         params_d = self._params(params)
         note = str(note or "")
         if thesis is None:
             return self.new(id, computed, quantity=quantity, params=params_d, note=note,
                             if_missing=reason)
-        printed = parse_printed(thesis)
+        printed = parse_printed(_check_printed(thesis))
         value = None if computed is None else _as_number(computed, "computed")
-        status = classify(printed, value)
+        status = classify(printed, value, pole=pole)
         if status == "differs":
             if value is None:
                 default = "could not be computed"
@@ -650,7 +755,8 @@ class Study:
                     default += f" (relative difference {rel:.3g})"
             note = _differs_note(reason, note, default)
         return self._add(
-            Item(id, str(quantity), params_d, printed.value, printed.text, value, status, note)
+            Item(id, str(quantity), params_d, printed.value, printed.text, value, status, note,
+                 role)
         )
 
     def compare_artifact(
@@ -664,6 +770,8 @@ class Study:
         params: Mapping[str, Any] | None = None,
         if_differs: str = "numerical-artifact",
         note: str = "",
+        pole: bool = False,
+        role: str = "printed",
     ) -> Item:
         """Record a computed value that is rounding noise by construction.
 
@@ -675,7 +783,7 @@ class Study:
 
         Parameters
         ----------
-        id, thesis, quantity, params, if_differs, note
+        id, thesis, quantity, params, if_differs, note, pole, role
             As in :meth:`compare`.
         computed : float, complex or None
             The noisy value (shown, never judged).
@@ -688,11 +796,12 @@ class Study:
         """
         validate_id(id, "item id")
         reason = _check_reason(if_differs)
+        role = _check_role(role)
         params_d = self._params(params)
-        printed = parse_printed(thesis)
+        printed = parse_printed(_check_printed(thesis))
         value = None if computed is None else _as_number(computed, "computed")
         ref = None if exact is None else _as_number(exact, "exact")
-        status = classify(printed, ref)
+        status = classify(printed, ref, pole=pole)
         rule = (f"artifact (rounding noise, machine dependent); status judged on the exact "
                 f"value {format_number(ref) if ref is not None else 'n/a'} vs thesis "
                 f"{printed.text}")
@@ -700,7 +809,8 @@ class Study:
         if status == "differs":
             text = _differs_note(reason, text, text)
         return self._add(
-            Item(id, str(quantity), params_d, printed.value, printed.text, value, status, text)
+            Item(id, str(quantity), params_d, printed.value, printed.text, value, status, text,
+                 role)
         )
 
     def new(
@@ -788,11 +898,19 @@ class Study:
                 return it
         raise KeyError(id)
 
-    def counts(self) -> dict[str, int]:
-        """Number of items per status (every status in :data:`STATUSES`, zeros included)."""
+    def counts(self, role: str = "printed") -> dict[str, int]:
+        """Number of items per status (every status in :data:`STATUSES`, zeros included).
+
+        Only items of ``role`` are counted (default ``printed``: each printed number
+        once; ``"reading"`` and ``"expanded"`` give the other views, ``"all"`` every
+        item).
+        """
+        if role != "all":
+            _check_role(role)
         out = dict.fromkeys(STATUSES, 0)
         for it in self.items:
-            out[it.status] = out.get(it.status, 0) + 1
+            if role == "all" or it.role == role:
+                out[it.status] = out.get(it.status, 0) + 1
         return out
 
     # -- artifacts -----------------------------------------------------------------------

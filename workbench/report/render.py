@@ -9,7 +9,15 @@ from typing import Any
 from workbench.jsonify import format_value, to_json
 from workbench.report.html import badge, page, png_figure
 from workbench.report.html import escape as _e
-from workbench.report.records import STATUSES, Item, Study, Table
+from workbench.report.records import (
+    REASON_MEANINGS,
+    STATUS_RULE,
+    STATUSES,
+    VERDICT_MEANINGS,
+    Item,
+    Study,
+    Table,
+)
 
 __all__ = [
     "VERDICT_COLOURS",
@@ -37,6 +45,7 @@ _STATUS_COLOURS = {
 VERDICT_COLOURS = {
     "holds": ("#d7f0dc", "#1e6b34"),
     "holds-with-correction": ("#fff1c2", "#7a5a00"),
+    "vacuous": ("#ece3f5", "#4b2a6b"),
     "fails": ("#f9d3d3", "#8a1c1c"),
     "inconclusive": ("#e6e6ec", "#3c3c4a"),
 }
@@ -50,13 +59,43 @@ def format_params(params: Mapping[str, Any]) -> str:
     return ", ".join(f"{k}={format_value(v)}" for k, v in params.items())
 
 
-def status_counts(studies: Sequence[Study]) -> dict[str, int]:
-    """Items per status over all studies (every status of :data:`STATUSES` present)."""
+def status_counts(studies: Sequence[Study], role: str = "printed") -> dict[str, int]:
+    """Items per status over all studies (every status of :data:`STATUSES` present).
+
+    ``role`` as in :meth:`Study.counts`: by default each printed number once.
+    """
     out = dict.fromkeys(STATUSES, 0)
     for st in studies:
-        for status, n in st.counts().items():
+        for status, n in st.counts(role).items():
             out[status] = out.get(status, 0) + n
     return out
+
+
+def _views_line(studies: Sequence[Study]) -> str:
+    """The items the headline does not count (second readings, expanded grids)."""
+    parts = []
+    for role, what in (("reading", "second readings of printed numbers counted above"),
+                       ("expanded", "expanded-grid items (printed ranges evaluated on a grid: "
+                                    "new evidence, not printed numbers)")):
+        c = status_counts(studies, role)
+        n = sum(c.values())
+        if n:
+            parts.append(f"{n} {what}: " + ", ".join(f"{v} {s}" for s, v in c.items() if v))
+    return "; ".join(parts)
+
+
+def _role_text(it: Item) -> str:
+    role = getattr(it, "role", "printed")
+    return "" if role == "printed" else f" ({role})"
+
+
+def _role_html(it: Item) -> str:
+    t = _role_text(it)
+    return f"<br><small>{_e(t.strip())}</small>" if t else ""
+
+
+def _reasons_line() -> str:
+    return "; ".join(f"{r}: {m}" for r, m in REASON_MEANINGS.items())
 
 
 def claim_dicts(claims: Sequence[Any] | None) -> list[dict[str, Any]]:
@@ -166,9 +205,13 @@ def _summary_html(studies: Sequence[Study]) -> str:
         )
         parts.extend(f'<td class="num">{c[s] or ""}</td>' for s in STATUSES)
         parts.append("</tr>")
-    parts.append(f'<tr><th colspan="3">all studies ({total} items)</th>')
+    parts.append(f'<tr><th colspan="3">all studies ({total} items, each printed number '
+                 'once)</th>')
     parts.extend(f'<th class="num">{counts[s]}</th>' for s in STATUSES)
     parts.append("</tr></tbody></table>")
+    views = _views_line(studies)
+    if views:
+        parts.append(f'<p class="meta">Not counted above: {_e(views)}.</p>')
     return "".join(parts)
 
 
@@ -193,7 +236,7 @@ def _study_html(st: Study, artifacts: Mapping[str, bytes]) -> str:
                 f"<td>{_e(format_params(it.params))}</td>"
                 f'<td class="num">{_e(_thesis_cell(it))}</td>'
                 f'<td class="num">{_e(_computed_cell(it))}</td>'
-                f"<td>{_status_html(it.status)}</td><td>{_e(it.note)}</td></tr>"
+                f"<td>{_status_html(it.status)}{_role_html(it)}</td><td>{_e(it.note)}</td></tr>"
             )
         parts.append("</tbody></table>")
     for table in st.tables:
@@ -260,7 +303,7 @@ def compact_json(obj: Any, indent: int = 0, width: int = 96) -> str:
 
 def _claim_details(c: Mapping[str, Any]) -> dict[str, Any]:
     ev = c.get("evidence", {})
-    keys = ("correction", "counterexample")
+    keys = ("correction", "vacuity", "counterexample")
     return {k: ev[k] for k in keys if k in ev}
 
 
@@ -272,9 +315,9 @@ def _claims_html(claims: Sequence[Mapping[str, Any]]) -> str:
         '<section id="claims">', "<h2>Claims</h2>",
         f'<p class="meta">Lemmas and equations of the thesis checked numerically on its own '
         f"systems and on seeded random ones, with exact spectral radii ({_e(counts)}). "
-        f"{_claims_meta(claims)}. Verdicts: <b>holds</b>; <b>holds-with-correction</b> (the "
-        "correction is given); <b>fails</b> (a counterexample anyone can re-run); "
-        "<b>inconclusive</b>.</p>",
+        f"{_claims_meta(claims)}.</p><ul>"
+        + "".join(f"<li>{_verdict_html(v)} {_e(m)}</li>" for v, m in VERDICT_MEANINGS.items())
+        + "</ul>",
         "<table><thead><tr><th>claim</th><th>source</th><th>statement</th><th>verdict</th>"
         "<th>evidence</th></tr></thead><tbody>",
     ]
@@ -282,7 +325,9 @@ def _claims_html(claims: Sequence[Mapping[str, Any]]) -> str:
         parts.append(
             f'<tr><td class="id"><a href="#claim-{_e(c["id"])}">{_e(c["id"])}</a></td>'
             f'<td>{_e(c.get("source", ""))}</td><td>{_e(c.get("statement", ""))}</td>'
-            f'<td>{_verdict_html(c["verdict"])}</td><td>{_e(c.get("summary", ""))}</td></tr>'
+            f'<td>{_verdict_html(c["verdict"])}<br><small>'
+            f'{_e(VERDICT_MEANINGS.get(c["verdict"], ""))}</small></td>'
+            f'<td>{_e(c.get("summary", ""))}</td></tr>'
         )
     parts.append("</tbody></table>")
     for c in claims:
@@ -290,10 +335,14 @@ def _claims_html(claims: Sequence[Mapping[str, Any]]) -> str:
                      f'{_verdict_html(c["verdict"])}</h3>')
         parts.append(f'<p class="meta">{_e(c.get("source", ""))}: {_e(c.get("statement", ""))}'
                      "</p>")
-        parts.append(f"<p>{_e(c.get('summary', ''))}</p>")
+        parts.append(f"<p><b>{_e(c['verdict'])}</b>: "
+                     f"{_e(VERDICT_MEANINGS.get(c['verdict'], ''))}. {_e(c.get('summary', ''))}"
+                     "</p>")
         details = _claim_details(c)
         if "correction" in details:
             parts.append(f"<p><b>Correction.</b> {_e(details['correction'])}</p>")
+        if "vacuity" in details:
+            parts.append(f"<p><b>Vacuity.</b> {_e(compact_json(details['vacuity']))}</p>")
         if "counterexample" in details:
             parts.append("<details open><summary>Counterexample (re-runnable)</summary><pre>"
                          f"{_e(compact_json(details['counterexample']))}</pre></details>")
@@ -341,10 +390,9 @@ def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None 
         f'<p class="meta">Dual-Model Predictive Control (K. Z. Qi, 1997), recomputed. '
         f"workbench {_e(workbench.__version__)} &middot; {len(studies)} studies"
         + (f' &middot; <a href="#claims">{len(cl)} claims</a>' if cl else "")
-        + ". Status: "
-        "<b>match</b> equal to the printed precision; <b>close</b> within 1&nbsp;%; "
-        "<b>differs</b> (the note says why); <b>qualitative-pass/fail</b> a claim about a "
-        "figure's shape; <b>new</b> a quantity the thesis does not print.</p>"
+        + f". Status rule: {_e(STATUS_RULE)} <b>qualitative-pass/fail</b> a claim about "
+        "a figure's shape, judged with a stated tolerance; <b>new</b> a quantity the thesis "
+        f"does not print. Reasons of a differs: {_e(_reasons_line())}.</p>"
     )
     body = [intro, _summary_html(studies)]
     if cl:
@@ -377,19 +425,25 @@ def _claims_markdown(claims: Sequence[Mapping[str, Any]]) -> list[str]:
     meta = _claims_meta(claims).replace("<code>", "`").replace("</code>", "`")
     lines = ["", "## Claims", "",
              f"Lemmas and equations of the thesis checked numerically on its own systems and on "
-             f"seeded random ones, with exact spectral radii ({counts}). {meta}.", ""]
+             f"seeded random ones, with exact spectral radii ({counts}). {meta}.", "",
+             "Verdicts:", ""]
+    lines += [f"- **{v}**: {m}" for v, m in VERDICT_MEANINGS.items()] + [""]
     lines += _md_table(
         ["claim", "source", "statement", "verdict", "evidence"],
-        [[f"`{c['id']}`", c.get("source", ""), c.get("statement", ""), f"**{c['verdict']}**",
+        [[f"`{c['id']}`", c.get("source", ""), c.get("statement", ""),
+          f"**{c['verdict']}** ({VERDICT_MEANINGS.get(c['verdict'], '')})",
           c.get("summary", "")] for c in claims],
     )
     for c in claims:
         details = _claim_details(c)
         if not details:
             continue
-        lines += ["", f"### {c['id']} — {c['verdict']}", ""]
+        lines += ["", f"### {c['id']} — {c['verdict']}", "",
+                  f"{c['verdict']}: {VERDICT_MEANINGS.get(c['verdict'], '')}.", ""]
         if "correction" in details:
             lines += [f"**Correction.** {_md(details['correction'])}", ""]
+        if "vacuity" in details:
+            lines += [f"**Vacuity.** {_md(json.dumps(details['vacuity']))}", ""]
         if "counterexample" in details:
             lines += ["Counterexample (re-runnable; full evidence in `results.json`):", "",
                       "```json", compact_json(details["counterexample"]), "```"]
@@ -417,9 +471,12 @@ def render_markdown(studies: Sequence[Study], claims: Sequence[Any] | None = Non
         "# DMPC Workbench report",
         "",
         f"Dual-Model Predictive Control (K. Z. Qi, 1997), recomputed by workbench "
-        f"{workbench.__version__}. {len(studies)} studies, {sum(counts.values())} items: "
+        f"{workbench.__version__}. {len(studies)} studies, {sum(counts.values())} items "
+        "(each printed number once): "
         + ", ".join(f"{counts[s]} {s}" for s in STATUSES)
-        + ".",
+        + "." + (f" Not counted: {_views_line(studies)}." if _views_line(studies) else ""),
+        "",
+        f"Status rule: {STATUS_RULE} Reasons of a differs: {_reasons_line()}.",
         "",
         "## Summary",
         "",
@@ -441,7 +498,7 @@ def render_markdown(studies: Sequence[Study], claims: Sequence[Any] | None = Non
                 ["item", "quantity", "params", "thesis", "computed", "status", "note"],
                 [
                     [f"`{it.id}`", it.quantity, format_params(it.params), _thesis_cell(it),
-                     _computed_cell(it), f"**{it.status}**", it.note]
+                     _computed_cell(it), f"**{it.status}**{_role_text(it)}", it.note]
                     for it in st.items
                 ],
             )
@@ -493,7 +550,7 @@ def render_text(study: Study) -> str:
                 ["item", "quantity", "params", "thesis", "computed", "status", "note"],
                 [
                     [it.id, it.quantity, format_params(it.params), _thesis_cell(it),
-                     _computed_cell(it), it.status, it.note]
+                     _computed_cell(it), it.status + _role_text(it), it.note]
                     for it in study.items
                 ],
                 max_width=200,
@@ -524,9 +581,13 @@ def render_claims_text(claims: Sequence[Any]) -> str:
     str
     """
     cl = claim_dicts(claims)
-    lines = [_text_table(["claim", "verdict", "evidence"],
-                         [[c["id"], c["verdict"], c.get("summary", "")] for c in cl],
-                         max_width=400)]
+    lines = ["verdicts: " + "; ".join(f"{v} = {VERDICT_MEANINGS[v]}" for v in
+                                      dict.fromkeys(c["verdict"] for c in cl)
+                                      if v in VERDICT_MEANINGS), ""]
+    lines += [_text_table(["claim", "verdict", "meaning", "evidence"],
+                          [[c["id"], c["verdict"], VERDICT_MEANINGS.get(c["verdict"], ""),
+                            c.get("summary", "")] for c in cl],
+                          max_width=400)]
     counts = ", ".join(f"{n} {v}" for v, n in claim_counts(cl).items() if n)
     lines += ["", f"summary: {counts or 'no claims'}"]
     meta = _claims_meta(cl).replace("<code>", "'").replace("</code>", "'")
