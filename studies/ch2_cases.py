@@ -30,6 +30,10 @@ TITLE = "Dual-model tail fits and DMPC of a stable and an unstable process"
 SOURCE = "Sec. 2.7.1 (p. 30), 2.7.2 (p. 31), Figs. 2.4-2.6 (pp. 31-33)"
 
 TS, N_DIV, N_DATA = 0.2, 30, 120
+#: The window end that reproduces the print: equation-error LS, n = 30, k = 31..88 gives
+#: all eight printed digits of both cases; over n = 20..44, N <= 200 it is the only
+#: (n, N) that does for the equation-error estimator (the text suggests N = 120).
+N_REPRO, METHOD_REPRO = 88, "ee"
 P, M, LAM = 10, 1, 0.0
 STEPS, SETPOINT = 300, 1.0
 DEFAULT_METHOD = "oe"
@@ -55,19 +59,40 @@ def run(study) -> None:
             fit = fit_tail(S, N_DIV, order=1, method=method, N=N_DATA)
             fits[c, method] = fit
             ids = [f"ch2.case{c}.{method}"] + ([f"ch2.case{c}"] if method == DEFAULT_METHOD else [])
-            note = _fit_note(c, fit, S)
+            note = (_fit_note(c, fit, S) + f"; the window end is not stated: {METHOD_REPRO} "
+                    f"with N = {N_REPRO} (k = {N_DIV + 1}..{N_REPRO}) reproduces the print "
+                    f"(ch2.case{c}.{METHOD_REPRO}_N{N_REPRO})")
             for prefix in ids:
                 for q in ("a", "b"):
+                    # the default reading counts the printed number; the others are readings
                     study.compare(
                         f"{prefix}.{q}", PUBLISHED_FIT[c][q], getattr(fit, q),
                         quantity=f"fitted {'A = 1 - a q^-1' if q == 'a' else 'B = b q^-1'}",
                         params={"n": N_DIV, "N": N_DATA, "order": 1, "method": method},
-                        if_differs="unexplained", note=note)
+                        if_differs="unspecified-in-thesis", note=note, pole=q == "a",
+                        role="printed" if prefix == f"ch2.case{c}" else "reading")
             rows.append([c, method, fit.a[0], fit.b, PUBLISHED_FIT[c]["a"], PUBLISHED_FIT[c]["b"],
                          fit.rms, fit.gain, fit.solver])
+        fit = fit_tail(S, N_DIV, order=1, method=METHOD_REPRO, N=N_REPRO)
+        for q in ("a", "b"):
+            study.compare(
+                f"ch2.case{c}.{METHOD_REPRO}_N{N_REPRO}.{q}", PUBLISHED_FIT[c][q],
+                getattr(fit, q), role="reading", pole=q == "a",
+                quantity=f"fitted {'A = 1 - a q^-1' if q == 'a' else 'B = b q^-1'}, window "
+                         f"k = {N_DIV + 1}..{N_REPRO}",
+                params={"n": N_DIV, "N": N_REPRO, "order": 1, "method": METHOD_REPRO},
+                if_differs="unexplained",
+                note=f"the reading that reproduces the print: plain equation-error least "
+                     f"squares, n = {N_DIV} as printed, window k = {N_DIV + 1}..{N_REPRO} "
+                     f"(a = {fit.a[0]:.5f}, b = {fit.b:.5f}); found by a search over n = "
+                     "20..44, N <= 200 (the only (n, N) matching both cases); the N = 120 "
+                     "items beside it do not reproduce the print")
+        rows.append([c, f"{METHOD_REPRO} N={N_REPRO}", fit.a[0], fit.b, PUBLISHED_FIT[c]["a"],
+                     PUBLISHED_FIT[c]["b"], fit.rms, fit.gain, fit.solver])
     study.table("ch2_cases_fits", ["case", "method", "a", "b", "thesis a", "thesis b",
                                    "output-error RMS", "DARMA gain b/(1-a)", "solver"], rows,
-                title="First-order tail fits, n = 30, N = 120 (sec. 2.7)")
+                title=f"First-order tail fits, n = 30, N = 120 (sec. 2.7), and the reading "
+                      f"that reproduces the print ({METHOD_REPRO}, N = {N_REPRO})")
     _case1_nofeedback(study, fits[1, DEFAULT_METHOD])
     _case2_loops(study, fits[2, DEFAULT_METHOD])
 

@@ -190,7 +190,7 @@ def _staircase(study, Phi, theta, rounded) -> None:
                   note=f"max |imag| = {imag:.1g}")
     for i, printed_i in enumerate(PRINTED_EIG):
         study.compare(f"ch2.ctrbf.eig.{i + 1}", printed_i, eig[i],
-                      quantity=f"eigenvalue {i + 1} of Phi_c (ascending)", params=params)
+                      quantity=f"eigenvalue {i + 1} of Phi_c (ascending)", params=params, pole=True)
     plant_poles = np.sort(PROCESS.discrete_poles()[0].real)
     gap = float(np.max(np.abs(eig - plant_poles)))
     study.qualitative("ch2.ctrbf.dominant_poles", passed=gap < 1e-10 and imag < 1e-10,

@@ -62,6 +62,7 @@ def run(study) -> None:
                 quantity="dominant pole, rank-truncated pinv (rcond = 20 eps)",
                 params={**params, "rank": pinv.rank}, if_differs="unexplained",
                 note=f"pinv keeps rank {pinv.rank} of {M} (sigma_min below 20 eps sigma_max)",
+                pole=True, role="reading",
             )
         why = _pole_note(M, poles, truncated)
         study.compare(f"{ID}.M{M}.pole", pub["pole"], exact,
@@ -69,13 +70,14 @@ def run(study) -> None:
                       params={**params, "krylov_tol": poles.tol, "precision": poles.precision,
                               "error_bound": "< 1e-12" if poles.error_bound < 1e-12
                               else f"{poles.error_bound:.0e}"},
-                      if_differs="numerical-artifact", note=why)
+                      if_differs="numerical-artifact", note=why, pole=True)
         study.compare_artifact(
             f"{ID}.M{M}.pole_naive", pub["pole"], naive, exact,
             quantity="dominant pole, numpy eigvals of Phi - theta K",
             params=params, if_differs="numerical-artifact",
             note="eigvals of the full 21x21 loop; its small poles are rounding noise "
-                 "of a nilpotent block, so their digits depend on the LAPACK build")
+                 "of a nilpotent block, so their digits depend on the LAPACK build", pole=True,
+            role="reading")
         rows.append(row + [truncated if truncated is not None else ""])
     study.table("table4_1", ["M", "cond(A)", "VE %", "pole exact", "pole naive eigvals",
                              "pole truncated pinv"], rows,

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
+from scipy.optimize import brentq
 
 from studies.cases import WOOD_BERRY as PLANT
 from workbench import design
@@ -51,7 +52,7 @@ K_T_BLOCK2 = [
     (-0.0051, 0.0018), (-0.0037, 0.0008), (-0.0026, -0.0001), (-0.0017, -0.0009),
     (-0.0009, -0.0016), (-0.0002, -0.0022), (0.0004, -0.0028),
 ]
-PUBLISHED_KMPC_RMS = "0.0000"  # reproducing the printed 4-decimal matrix means an RMS of 0
+PUBLISHED_FULL_COND = "inf"  # P = M = 20, "perfect control" row of Table 4.2
 
 
 def run(study) -> None:
@@ -61,42 +62,80 @@ def run(study) -> None:
     unexplained = ("Table 4.2's conventions (which matrix, which %VE, which pole) could not be "
                    "identified; computed with A columns grouped per input, rows per output, "
                    f"output 2 shifted by d = {model.d[1]} (eq. 2.15)")
-    study.new(f"{ID}.full.cond", design.cond(A_a), quantity="cond(A_a), P = M = 20",
-              params={"P": P, "M": P},
-              note="thesis prints inf for 'perfect control'; without the eq. 2.15 shift the "
-                   "y2(k+1) row is zero and cond is inf")
+    unshifted = DualModel.exact(PLANT, n=n, delay=0)
+    A_0 = design.dynamic_matrix(unshifted.step(P), P, P)
+    study.compare(f"{ID}.full.cond", PUBLISHED_FULL_COND, design.cond(A_a),
+                  quantity="cond(A_a), P = M = 20", params={"P": P, "M": P},
+                  if_differs="unspecified-in-thesis",
+                  note=f"with output 2 shifted by its d = {model.d[1]} sample dead time (eq. "
+                       "2.15) A_a is regular; the thesis's inf is the reading without the shift "
+                       f"(ch4.table4_2.full.cond_unshifted: rank {np.linalg.matrix_rank(A_0)} of "
+                       f"{A_0.shape[0]}, the y2(k+1) row is zero); the thesis does not say "
+                       "which it used")
+    study.compare(f"{ID}.full.cond_unshifted", PUBLISHED_FULL_COND, design.cond(A_0),
+                  quantity="cond(A_a), P = M = 20, output 2 not shifted", params={"P": P, "M": P},
+                  role="reading",
+                  note=f"rank {np.linalg.matrix_rank(A_0)} of {A_0.shape[0]}: the row of "
+                       "y2(k+1) is zero (7.5 min dead time > Ts)")
+    z = _slow_zero()
+    open_loop = max(float(np.exp(-PLANT.Ts * ch.den[1] / ch.den[0]))   # exp(-Ts / tau)
+                    for row in PLANT.channels for ch in row)
+    pole_note = (f"the computed dominant pole (0.902-0.905) sits at exp(Ts z) = "
+                 f"{np.exp(PLANT.Ts * z):.4f}, z = {z:.5f} the slow transmission zero of det "
+                 f"G(s), which the law (nearly) cancels; the printed 0.97-0.985 are slower than "
+                 f"every open-loop pole (at most {open_loop:.4f}). ")
     rows = []
     for M, pub in PUBLISHED.items():
         A = design.dynamic_matrix(S, P, M)
         poles = closed_loop_poles(model, design.unconstrained(model, P, M).K)
         params = {"P": P, "M": M, "lam": 0.0}
         c, ve = design.cond(A), 100 * design.variance_explained(A_a, A)
-        study.compare(f"{ID}.M{M}.cond", pub["cond"], c, quantity="cond(A)", params=params,
-                      if_differs="unexplained", note=unexplained)
+        if M == 1:
+            norms = np.linalg.norm(A, axis=0)
+            cosine = float(A[:, 0] @ A[:, 1] / (norms[0] * norms[1]))
+            study.compare(
+                f"{ID}.M{M}.cond", pub["cond"], c, quantity="cond(A)", params=params,
+                if_differs="thesis-error",
+                note="the printed 1.0 is the SISO statement 'M = 1 gives cond(A) = 1' (one "
+                     "column) carried into a two-input table: with M = 1 A has two columns, "
+                     f"of norm {norms[0]:.1f} and {norms[1]:.1f} with cosine {cosine:.3f}, so "
+                     f"cond(A) = {c:.2f} (single channels: table4_2_single_channel)")
+        else:
+            study.compare(f"{ID}.M{M}.cond", pub["cond"], c, quantity="cond(A)",
+                          params=params, if_differs="unexplained", note=unexplained)
         study.compare(f"{ID}.M{M}.ve", pub["ve"], ve, quantity="variance explained (%)",
                       params=params, if_differs="unexplained", note=unexplained)
         study.compare(f"{ID}.M{M}.pole", pub["pole"], poles.dominant,
                       quantity="dominant closed-loop pole (exact)", params=params,
                       if_differs="unexplained",
-                      note=f"naive eigvals {poles.dominant_naive.real:.4f}; {unexplained}")
+                      note=f"{pole_note}naive eigvals {poles.dominant_naive.real:.4f}; "
+                           f"{unexplained}",
+                      pole=True)
         rows.append([M, 0.0, c, ve, poles.dominant])
     A8 = design.dynamic_matrix(S, P, 8)
     ctrl = design.unconstrained(model, P, 8, lam=100.0)
     pole = closed_loop_poles(model, ctrl.K).dominant
     params = {"P": P, "M": 8, "lam": 100.0}
     c410, cw = design.cond_lam(A8, 100.0), design.cond_weighted(A8, 100.0)
-    study.compare(f"{ID}.M8_lam100.cond", PUBLISHED_LAM100["cond"], cw,
-                  quantity="cond(A^T A + lam I)", params=params, if_differs="unexplained",
-                  note=f"eq. 4.10 reading gives {c410:.2f}; {unexplained}")
-    study.new(f"{ID}.M8_lam100.cond_eq4_10", c410, quantity="Cond(A, lam), eq. 4.10",
-              params=params)
+    study.compare(f"{ID}.M8_lam100.cond", PUBLISHED_LAM100["cond"], c410,
+                  quantity="Cond(A, lam) = ((S_max^2 + lam) / (S_min^2 + lam))^(1/2), eq. 4.10",
+                  params=params, if_differs="unexplained",
+                  note="eq. 4.10, the measure of the same kind as the cond(A) of the lam = 0 "
+                       f"rows; the squared measure cond(A^T A + lam I) is {cw:.2f} "
+                       f"(ch4.table4_2.M8_lam100.cond_squared); {unexplained}")
+    study.compare(f"{ID}.M8_lam100.cond_squared", PUBLISHED_LAM100["cond"], cw,
+                  quantity="cond(A^T A + lam I) (a squared measure)", params=params,
+                  if_differs="unexplained", role="reading",
+                  note="second reading: the normal-equation matrix, whose condition is the "
+                       "square of eq. 4.10's at lam = 0, so it is not comparable with the "
+                       "cond(A) rows")
     study.compare(f"{ID}.M8_lam100.pole", PUBLISHED_LAM100["pole"], pole,
                   quantity="dominant closed-loop pole (exact)", params=params,
-                  if_differs="unexplained", note=unexplained)
-    rows.append([8, 100.0, cw, "", pole])
+                  if_differs="unexplained", note=pole_note + unexplained, pole=True)
+    rows.append([8, 100.0, c410, "", pole])
     study.table("table4_2", ["M", "lam", "cond", "VE %", "dominant pole"], rows,
                 title="Table 4.2 recomputed (cond is cond(A) for lam = 0, "
-                      "cond(A^T A + lam I) for lam = 100)")
+                      "Cond(A, lam) of eq. 4.10 for lam = 100)")
     _single_channel_reading(study, S)
     _kmpc(study, model)
     _figure_4_3(study)
@@ -128,16 +167,38 @@ def _kmpc(study, model) -> None:
     diff = computed - printed
     rms = float(np.sqrt(np.mean(diff**2)))
     worst = np.unravel_index(np.argmax(np.abs(diff)), diff.shape)
-    study.compare("ch4.kmpc_woodberry.rms", PUBLISHED_KMPC_RMS, rms,
+    study.new("ch4.kmpc_woodberry.rms", rms,
                   quantity="RMS(K_mpc^T computed - printed)", params={"P": P, "M": 8, "lam": 0.0},
-                  if_differs="unexplained",
-                  note=f"over {printed.size} legible entries; largest difference "
+                  note="not a printed number (the thesis prints the matrix, compared entry by "
+                       f"entry in the table kmpc_woodberry); over {printed.size} legible "
+                       "entries; largest difference "
                        f"{diff[worst]:+.4f} at state {worst[0]}, input {worst[1] + 1}; "
                        f"max |K| = {np.max(np.abs(printed)):.4f}")
     study.table("kmpc_woodberry", ["state", "printed R_f", "printed V_b", "computed R_f",
                                    "computed V_b"],
                 [[i, *printed[i], *computed[i]] for i in range(printed.shape[0])],
                 title="K_mpc^T, M = 8, lam = 0 (block 2 row 20 is missing in the OCR)")
+
+
+def _slow_zero() -> float:
+    """The real transmission zero of det G(s) between the slowest pole and 0 (Wood & Berry).
+
+    ``det G(s) = g11 g22 - g12 g21`` with ``g = k e^(-d s) / (tau s + 1)`` per channel,
+    evaluated from the channels' printed gains, time constants and dead times.
+    """
+    def g(ch, x):
+        return ch.num[0] / (ch.den[0] * x + ch.den[1]) * np.exp(-ch.delay * x)
+
+    (g11, g12), (g21, g22) = PLANT.channels
+
+    def det(x):
+        return g(g11, x) * g(g22, x) - g(g12, x) * g(g21, x)
+
+    slowest = -min(ch.den[1] / ch.den[0] for row in PLANT.channels for ch in row)
+    xs = np.linspace(slowest * 0.999, -1e-6, 400)
+    vals = det(xs)
+    k = int(np.flatnonzero(np.sign(vals[:-1]) != np.sign(vals[1:]))[-1])
+    return float(brentq(det, xs[k], xs[k + 1], xtol=1e-14))
 
 
 def _figure_4_3(study) -> None:

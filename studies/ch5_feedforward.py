@@ -48,9 +48,10 @@ def run(study) -> None:
     params = {"P": P, "M": M, "lam": LAM, "n": N}
     poles = closed_loop_poles(dm.model, ctrl.K)
     study.compare("ch5.poles_p9m2", PUBLISHED_POLE, poles.dominant, params=params,
-                  quantity="dominant closed-loop pole (exact, Krylov)")
+                  quantity="dominant closed-loop pole (exact, Krylov)", pole=True)
     study.compare("ch5.poles_p9m2.naive", PUBLISHED_POLE, poles.dominant_naive, params=params,
-                  quantity="dominant pole, numpy eigvals of Phi - theta K")
+                  quantity="dominant pole, numpy eigvals of Phi - theta K", pole=True,
+                  role="reading")
     rows = []
     for nff, printed in PUBLISHED_DYNAMIC.items():
         dyn = ff.dynamic_compensator(ctrl, dm, nff, GAMMA[nff])
@@ -98,12 +99,14 @@ def run(study) -> None:
 
 
 def _entries(study, prefix, printed, computed, params, quantity, note) -> None:
+    # the rank-one note proves the printed vector unreachable: a thesis inconsistency
+    reason = "thesis-error" if note.startswith("F = theta") else "unexplained"
     if len(printed) == 1:
         study.compare(prefix, printed[0], computed[0], params=params, quantity=quantity,
-                      note=note)
+                      note=note, if_differs=reason)
         return
     items = [study.compare(f"{prefix}.{i}", t, c, params=params,
-                           quantity=f"{quantity}, entry {i}", note=note)
+                           quantity=f"{quantity}, entry {i}", note=note, if_differs=reason)
              for i, (t, c) in enumerate(zip(printed, computed, strict=True), start=1)]
     study.new(prefix, np.asarray(computed), params=params, quantity=f"{quantity} (vector)",
               note="entries compared one by one under " + f"{prefix}.1 .. .{len(items)}: "

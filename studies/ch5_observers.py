@@ -199,7 +199,7 @@ def _table_5_1(study, first) -> None:
             study.compare(f"ch5.table5_1.{method}{tag}.pole", printed, pr.dominant,
                           quantity="dominant exact observer pole", params=params,
                           note=f"naive eigvals radius {pr.spectral_radius_naive:.4f}; set poles "
-                               f"{_fmt_list(pr.controllable)}")
+                               f"{_fmt_list(pr.controllable)}", pole=True)
             extra = ""
             if method == "lee_morari":
                 pr8 = obs.observer_poles(first, obs.lee_morari(first, t))
@@ -268,7 +268,7 @@ def _figs_5_4_to_5_8(study, first) -> None:
                   note=f"{pr_n.controllable_dim} poles on |z| = {pr_n.spectral_radius:.6f}, "
                        f"{pr_n.structural_zeros} at 0; eq. 5.22 radius "
                        f"|r2 (k_8 - k_7)|^(1/8) = {formula:.6f}; naive eigvals radius "
-                       f"{pr_n.spectral_radius_naive:.6f}")
+                       f"{pr_n.spectral_radius_naive:.6f}", pole=True)
     study.new("ch5.nfb8_radius.naive", pr_n.spectral_radius_naive,
               quantity="naive eigvals spectral radius, N_FB = 8", params={"N_FB": N_FB})
     ring = np.abs(pr_n.controllable)
@@ -315,7 +315,7 @@ def _figs_5_4_to_5_8(study, first) -> None:
                   quantity="dominant exact pole of the beta-observer",
                   params={"beta": BETA, "r2": R2, "n": N1},
                   note=f"naive eigvals dominant {pr_b.dominant_naive:.6f}; "
-                       f"{pr_b.structural_zeros} structural zeros")
+                       f"{pr_b.structural_zeros} structural zeros", pole=True)
     _eig_figure(study, "fig5_8", "Fig. 5.8: observer eigenvalues with beta factor",
                 [(f"beta = {b:g}", obs.observer_poles(first, obs.beta(first, b)))
                  for b in (0.2, 0.5, 0.8)])

@@ -87,7 +87,8 @@ def run(study) -> None:
     model = _model(P0)
     a = -float(model.r[0][1])  # A2 Delta = 1 - (1 + a) q^-1 + a q^-2
     p = {"process": "1/(s+1)", "Ts": TS}
-    study.compare("ch6.a", PUBLISHED["a"], a, quantity="slow-mode parameter a = e^-Ts", params=p)
+    study.compare("ch6.a", PUBLISHED["a"], a, quantity="slow-mode parameter a = e^-Ts", params=p,
+                  pole=True)
     study.compare("ch6.sumS2", PUBLISHED["sumS2"], float(np.sum(S**2)),
                   quantity="sum_{i=1}^{10} S_i^2", params=p)
     study.compare("ch6.S10sq", PUBLISHED["S10sq"], float(S[9] ** 2), quantity="S_10^2", params=p)

@@ -19,7 +19,12 @@ Table 6.5 has single rows 0.0 .. 1.25, 2.75, 3.0, 3.25 and one range row
 "1.5 <= lam <= 2.5".  A range row is read as holding for every lam of the grid
 the tables use (step 0.25, the spacing of Table 6.5's single rows) inside the
 range, bounds included: Table 6.4 becomes 13 rows (lam = 0, 0.25, .., 3) x 5 = 65
-cells and Table 6.5 14 rows (lam = 0, .., 3.25) x 5 = 70 cells.  The row
+cells and Table 6.5 14 rows (lam = 0, .., 3.25) x 5 = 70 cells.  Those grid
+points are evidence, not printed numbers: the report counts each printed cell once
+(20 + 50; a range row is one cell, ``ch6.table6_4.lam0.25-1.P5``, whose value is
+the grid's when it is the same on the whole range), the marginal rule as the cell and
+the strict rule as a second reading (role ``reading``), and the grid points of range
+rows as role ``expanded``.  The row
 lam = 2.75 of Table 6.5 (4 4 5 4 4) is not monotone in M; it is compared as
 printed.
 
@@ -129,11 +134,12 @@ def _gain_bound(study, ctrl) -> None:
     study.compare(
         f"ch6.gain_margin.lam{_fmt(c['lam'])}_P{c['P']}_M{c['M']}", c["printed"],
         gm.gain_margin_up_marginal, quantity="largest gain mismatch Delta k (exact crossings)",
-        params={k: c[k] for k in ("lam", "P", "M")}, if_differs="unexplained",
-        note=f"the pole leaves the unit circle at z = {cross.pole.real:+.4f} for Delta k = "
-             f"{cross.gain:.6f} (strict and marginal rule agree; bisection cross-check in "
-             "tests); the thesis's value reads like the figure or a coarse search (on a step "
-             "of 0.5 the first unstable value is 5.0), which the text does not state")
+        params={k: c[k] for k in ("lam", "P", "M")}, if_differs="read-off-figure",
+        note=f"the thesis's 'can be up to 5.0' is read off Fig. 6.7 (the comparison with Fig. "
+             f"6.1(d) in sec. 6.3.4), an approximate value; the pole leaves the unit circle at "
+             f"z = {cross.pole.real:+.4f} for Delta k = {cross.gain:.6f} (strict and marginal "
+             "rule agree; bisection cross-check in tests); on a step of 0.5 the first "
+             "unstable value is 5.0")
 
 
 def _dk10(study, ctrl) -> None:
@@ -200,6 +206,8 @@ def _delay_table(study, name, table, columns, col, make, fixed) -> None:
     closest = (np.inf, "")
     misses = {"marginal": [], "strict": []}
     out = []
+    single = {lo for lo, hi in table if lo == hi}
+    grid: dict[tuple[float, int], dict[str, int | None]] = {}
     for lam, printed in rows.items():
         row_m, row_s = [], []
         for value, pub in zip(columns, printed, strict=True):
@@ -211,6 +219,10 @@ def _delay_table(study, name, table, columns, col, make, fixed) -> None:
                 if 1e-9 < abs(r - 1.0) < closest[0]:
                     closest = (abs(r - 1.0), f"lam {lam:g} {col} {value}, Delta d = {d}: "
                                              f"rho = {r:.7f}")
+            grid[(lam, value)] = {"marginal": dm.marginal, "strict": dm.strict}
+            # a single-lam row is the printed cell (marginal rule counted, strict a second
+            # reading); a range row's grid points are expanded evidence (its cell below)
+            printed_row = lam in single
             for rule, got, suffix in (("marginal", dm.marginal, ""), ("strict", dm.strict,
                                                                      ".strict")):
                 reason, why = "unexplained", ""
@@ -220,10 +232,12 @@ def _delay_table(study, name, table, columns, col, make, fixed) -> None:
                     why = (f"the loop with Delta d = {first} has its dominant pole on |z| = 1 "
                            f"(rho - 1 = {dm.rho[first] - 1:.1e}); the thesis counts it as "
                            "tolerated, its stability rule is not stated; ")
+                role = ("expanded" if not printed_row else
+                        "printed" if rule == "marginal" else "reading")
                 item = study.compare(
                     base + suffix, str(pub), got,
                     quantity=f"largest tolerated delay mismatch Delta d (samples, {rule} rule)",
-                    params=params, if_differs=reason,
+                    params=params, if_differs=reason, role=role,
                     note=f"{why}exact rho for Delta d = 0..{dm.checked}: {rho}")
                 if item.status == "match":
                     hits[rule] += 1
@@ -232,6 +246,26 @@ def _delay_table(study, name, table, columns, col, make, fixed) -> None:
             row_m.append(dm.marginal)
             row_s.append(dm.strict)
         out.append([lam, *printed, *row_m, *row_s])
+    for (lo, hi), printed in table.items():
+        if lo == hi:
+            continue
+        lams = [x for x in rows if lo - 1e-9 <= x <= hi + 1e-9]
+        for value, pub in zip(columns, printed, strict=True):
+            for rule, suffix in (("marginal", ""), ("strict", ".strict")):
+                got = [grid[(x, value)][rule] for x in lams]
+                off = [g for g in got if g != pub]
+                val = off[0] if off else got[0]
+                study.compare(
+                    f"ch6.{name}.lam{_fmt(lo)}-{_fmt(hi)}.{col}{value}{suffix}", str(pub), val,
+                    quantity=f"largest tolerated delay mismatch Delta d (samples, {rule} rule), "
+                             f"printed cell {lo:g} <= lam <= {hi:g}",
+                    params={"lam": f"{lo:g}..{hi:g}", col: value, **fixed},
+                    role="printed" if rule == "marginal" else "reading",
+                    note="the printed range row as one cell: the value on the 0.25 lam grid "
+                         "inside the range is " + ", ".join(
+                             f"{x:g}: {g}" for x, g in zip(lams, got, strict=True))
+                         + ("" if not off else f"; {len(off)} of {len(lams)} grid points "
+                            "differ from the printed value"))
     n = len(rows) * len(columns)
     for rule in ("marginal", "strict"):
         miss = misses[rule]

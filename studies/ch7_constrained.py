@@ -82,7 +82,7 @@ def run(study) -> None:
     pr = closed_loop_poles(model, ctrl.K)
     study.compare("ch7.unconstrained.pole", UNCONSTRAINED_POLE, pr.dominant,
                   quantity="largest unconstrained closed-loop pole (exact)", params=params,
-                  note=f"naive eigvals: {pr.dominant_naive:.4f}")
+                  note=f"naive eigvals: {pr.dominant_naive:.4f}", pole=True)
     cons = cs.constraint_rows(ctrl, **BOUNDS)
     _example(study, ctrl, cons, params)
     _enumeration(study, ctrl, cons, params)
@@ -169,7 +169,8 @@ def _example(study, ctrl, cons, params) -> None:
             f"ch7.example.{name}.pole", EXAMPLE_POLE, loop.dominant, params=params,
             quantity=f"largest closed-loop pole with K^c {name.removeprefix('kc_')} (exact)",
             if_differs="thesis-error",
-            note=f"X-only loop {loop.dominant_x_only:.4f}; naive {loop.rho_naive:.4f}")
+            note=f"X-only loop {loop.dominant_x_only:.4f}; naive {loop.rho_naive:.4f}",
+            pole=True)
         study.new(f"ch7.example.{name}.rho", loop.rho, params=params,
                   quantity="exact spectral radius (reachable part of [X; u(k-1)])",
                   note=f"{loop.verdict}; X-only loop rho {loop.rho_x_only:.6f}; naive eigvals "
@@ -253,7 +254,7 @@ def _fig7_1(study) -> None:
     pr = closed_loop_poles(model, ctrl.K)
     study.compare("ch7.siso.unconstrained", FIG7_1_UNCONSTRAINED, pr.spectral_radius,
                   quantity="unconstrained spectral radius (exact)", params=params,
-                  note=f"naive {pr.spectral_radius_naive:.4f}")
+                  note=f"naive {pr.spectral_radius_naive:.4f}", pole=True)
     cons = cs.constraint_rows(ctrl, du=(-1.0, 1.0), u=(-1.0, 1.0), y=(-1.0, 1.0))
     rho, rho_x = [pr.spectral_radius], [pr.spectral_radius]
     for e, label in enumerate(cons.labels):
@@ -269,7 +270,7 @@ def _fig7_1(study) -> None:
             study.compare(id_, FIG7_1_Y1, loop.rho, quantity="spectral radius, y(k+1) active",
                           params=params,
                           note=note + f"; equals |b2/b1| = {zero:.5f}, the sampled zero of "
-                          "the fractional delay: y(k+1) active inverts the plant")
+                          "the fractional delay: y(k+1) active inverts the plant", pole=True)
         else:
             study.new(id_, loop.rho, quantity=f"spectral radius, {label} active",
                       params=params, note=note)

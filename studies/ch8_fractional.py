@@ -60,12 +60,13 @@ def _controllers(study, model) -> None:
         params = {"P": P, "M": M, "lam": LAM, "n": N}
         study.compare(f"ch8.{name}.pole", printed, pr.dominant, params=params,
                       quantity="dominant closed-loop pole (exact, Krylov)",
-                      if_differs="numerical-artifact",
-                      note=f"exact poles {', '.join(f'{z:.4f}' for z in pr.exact[:3])} ..., "
+                      if_differs="numerical-artifact" if M != 1 else "thesis-error",
+                      note=("the thesis prints this design's pole twice, 0.9288+0.0973j here "
+                            "and 0.928+0.0973j in Table 4.1, which the computed value matches "
+                            "(ch4.table4_1.M1.pole); " if M == 1 else "")
+                      + f"exact poles {', '.join(f'{z:.4f}' for z in pr.exact[:3])} ..., "
                            f"controllable part dim {pr.controllable_dim}; naive eigvals "
-                           f"dominant {pr.dominant_naive:.4f}"
-                           + ("; Table 4.1 prints 0.928+0.0973j for the same design"
-                              if M == 1 else ""))
+                           f"dominant {pr.dominant_naive:.4f}", pole=True)
         if M == 3:
             study.compare_artifact(
                 f"ch8.{name}.pole_naive", printed, pr.spectral_radius_naive,
@@ -77,7 +78,7 @@ def _controllers(study, model) -> None:
                      f"shift, exact value 0); the printed value is near "
                      f"this artefact's modulus on some LAPACK builds, not the exact dominant "
                      f"pole "
-                     f"{pr.dominant.real:.4f}")
+                     f"{pr.dominant.real:.4f}", pole=True, role="reading")
 
 
 def _recursive(study, model) -> None:
