@@ -6,7 +6,10 @@ Var(y) and diag(I9, 500 I9, 500) Var(y), X(0) = y(0) 1, Theta(0) = 0, r(0) = 0.6
 thesis plots the last parameter (9th, h_9) and the last state (x_9).  Figs. 3.4/3.5:
 step responses estimated without and with measurement noise (n = 7, 8, 11 named for
 Fig. 3.5).  The figures carry no numbers; the text's statements about them are checked
-as qualitative items with the measured evidence.  Experiment and tunings:
+as qualitative items with the measured evidence.  Figs. 3.1/3.2 are judged on the EKF
+in the two-step predictor form the thesis prints (eqs. 3.5-3.8; ``dmekf(...,
+form="predictor")``, estimates X^(k), Theta^(k)); the filter form is recorded beside
+it as a second reading (``ch3.fig3_*.filter_form.*``, role ``reading``).  Experiment and tunings:
 studies/ch3_case.py.
 """
 
@@ -20,7 +23,8 @@ import numpy as np
 from studies import ch3_case as case
 from workbench.analysis.response import settling_index
 from workbench.identification import dmekf, free_response_states
-from workbench.report.records import strictly_decreasing
+from workbench.identification.dmekf import FORMS
+from workbench.report.records import TIE_RTOL, strictly_decreasing, trend
 
 ID = "ch3.dmekf"
 TITLE = "Dual-model EKF: effect of P0, estimated step responses, robustness, uncertainty"
@@ -61,66 +65,89 @@ def run(study) -> None:
 
 
 # ------------------------------------------------------------------- Figs. 3.1 / 3.2
+def _paths(res, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(h_9, r, x_9) at each sample k: the estimate available at k.
+
+    Predictor form: ``X^(k), Theta^(k)`` of eqs. 3.5-3.6 (``Z(k|k-1)``, ``Z_prior``);
+    filter form: ``Z(k|k)``.
+    """
+    Z = res.Z_prior if res.form == "predictor" else res.Z
+    m = n + 1
+    return Z[:, m + n], Z[:, -1], Z[:, n]
+
+
 def _fig3_1_3_2(study) -> None:
+    """Figs. 3.1 / 3.2 judged on the printed predictor form; the filter form beside it."""
     n = N_FIG31
     data = case.experiment(noisy=False)
     X_true = free_response_states(case.PROCESS, data.u, n)[:, n]
     h_true = float(case.PROCESS.impulse(n + 1)[n])
-    runs = {}
-    for fig, w in (("fig3_1", 100.0), ("fig3_2", 500.0)):
-        tun = replace(case.THESIS, P0=(1.0, w, w))
-        res = dmekf(data.u, data.y, n, nr=case.NR, tuning=tun)
-        h9, r, x9 = res.Theta_path[:, n], res.Theta_path[:, -1], res.X[:, n]
-        xerr = x9 - X_true
-        k = {"h9": _settle(h9), "r": _settle(r),
-             "x9": _settle_err(xerr, float(np.max(np.abs(X_true))))}
-        runs[fig] = dict(res=res, h9=h9, r=r, x9=x9, k=k, w=w,
-                         xvar=float(np.max(np.abs(xerr[:100]))))
-        p = case.params(False, tun, n=n, band=BAND)
-        for name, val in k.items():
-            study.new(f"ch3.{fig}.{name}.settling", val, params=p,
-                      quantity=f"samples until the {name} estimate stays within {BAND:.0%} "
-                               + ("of its final value" if name != "x9" else
-                                  "(of max|x9|) of the true free-response state"))
-        study.new(f"ch3.{fig}.h9.final", float(h9[-1]), params=p,
-                  quantity="final h_9 estimate", note=f"true h_9 = {h_true:.4f}; the first-order "
-                  "slow model biases it")
-        study.new(f"ch3.{fig}.r.final", float(r[-1]), params=p, quantity="final r estimate",
-                  note=f"slowest pole exp(-1/5) = {case.SLOW_POLE:.4f}; max r over the run "
-                       f"{float(np.max(r)):.3f}")
-    a, b = runs["fig3_1"], runs["fig3_2"]
-    lim = PUBLISHED_PARAM_STEPS["fig3_1"]
-    study.qualitative(
-        "ch3.fig3_1.params_converge_100", passed=bool(max(a["k"]["h9"], a["k"]["r"]) <= lim),
-        quantity="Fig. 3.1: 'the parameter estimates converge within 100 steps'",
-        params={"P0": "diag(I, 100 I, 100) Var(y)", "band": BAND},
-        note=f"h_9 settles at k = {a['k']['h9']}, r at k = {a['k']['r']} (within {BAND:.0%} "
-             f"of their final values)")
-    study.qualitative(
-        "ch3.fig3_1.state_converges_40",
-        passed=bool(a["k"]["x9"] < PUBLISHED_STATE_STEPS and a["k"]["x9"] < a["k"]["h9"]),
-        quantity="Fig. 3.1: 'the state estimate converges much faster (< 40 steps)'",
-        params={"P0": "diag(I, 100 I, 100) Var(y)", "band": BAND},
-        note=f"x_9 error stays within {BAND:.0%} of max|x_9| from k = {a['k']['x9']} on "
-             f"(h_9 from k = {a['k']['h9']})")
-    lim2 = PUBLISHED_PARAM_STEPS["fig3_2"]
-    study.qualitative(
-        "ch3.fig3_2.params_converge_50",
-        passed=bool(max(b["k"]["h9"], b["k"]["r"]) <= lim2),
-        quantity="Fig. 3.2 (P0 weights 500): 'the parameter estimate converges faster "
-                 "(< 50 steps)'",
-        params={"P0": "diag(I, 500 I, 500) Var(y)", "band": BAND},
-        note=f"h_9 settles at k = {b['k']['h9']} (P0 100: {a['k']['h9']}), r at k = "
-             f"{b['k']['r']} (P0 100: {a['k']['r']})")
-    study.qualitative(
-        "ch3.fig3_2.larger_state_variation", passed=bool(b["xvar"] > a["xvar"]),
-        quantity="Fig. 3.2: faster parameter convergence 'at the expense of larger variations "
-                 "in the state estimates'",
-        params={"window": "k < 100"},
-        note=f"max |x9_hat - x9| over k < 100: {b['xvar']:.3f} (P0 500) vs {a['xvar']:.3f} "
-             f"(P0 100)")
-    for fig, run_ in runs.items():
-        _plot_p0(study, fig, run_, X_true, h_true)
+    for form in FORMS:
+        printed = form == "predictor"
+        tag = "" if printed else ".filter_form"
+        role = "printed" if printed else "reading"
+        what = ("the printed two-step predictor form (eqs. 3.5-3.8)" if printed else
+                "second reading: the filter (measurement / time update) form")
+        runs = {}
+        for fig, w in (("fig3_1", 100.0), ("fig3_2", 500.0)):
+            tun = replace(case.THESIS, P0=(1.0, w, w))
+            res = dmekf(data.u, data.y, n, nr=case.NR, tuning=tun, form=form)
+            h9, r, x9 = _paths(res, n)
+            xerr = x9 - X_true
+            k = {"h9": _settle(h9), "r": _settle(r),
+                 "x9": _settle_err(xerr, float(np.max(np.abs(X_true))))}
+            runs[fig] = dict(res=res, h9=h9, r=r, x9=x9, k=k, w=w,
+                             xvar=float(np.max(np.abs(xerr[:100]))))
+            p = {**case.params(False, tun, n=n, band=BAND), "form": form}
+            for name, val in k.items():
+                study.new(f"ch3.{fig}{tag}.{name}.settling", val, params=p, role=role,
+                          quantity=f"samples until the {name} estimate stays within {BAND:.0%} "
+                                   + ("of its final value" if name != "x9" else
+                                      "(of max|x9|) of the true free-response state"),
+                          note=what)
+            study.new(f"ch3.{fig}{tag}.h9.final", float(h9[-1]), params=p, role=role,
+                      quantity="final h_9 estimate", note=f"{what}; true h_9 = {h_true:.4f}; "
+                      "the first-order slow model biases it")
+            study.new(f"ch3.{fig}{tag}.r.final", float(r[-1]), params=p, role=role,
+                      quantity="final r estimate",
+                      note=f"{what}; slowest pole exp(-1/5) = {case.SLOW_POLE:.4f}; max r "
+                           f"over the run {float(np.max(r)):.3f}")
+        a, b = runs["fig3_1"], runs["fig3_2"]
+        lim = PUBLISHED_PARAM_STEPS["fig3_1"]
+        study.qualitative(
+            f"ch3.fig3_1{tag}.params_converge_100",
+            passed=bool(max(a["k"]["h9"], a["k"]["r"]) <= lim), role=role,
+            quantity="Fig. 3.1: 'the parameter estimates converge within 100 steps'",
+            params={"P0": "diag(I, 100 I, 100) Var(y)", "band": BAND, "form": form},
+            note=f"{what}: h_9 settles at k = {a['k']['h9']}, r at k = {a['k']['r']} (within "
+                 f"{BAND:.0%} of their final values)")
+        study.qualitative(
+            f"ch3.fig3_1{tag}.state_converges_40", role=role,
+            passed=bool(a["k"]["x9"] < PUBLISHED_STATE_STEPS and a["k"]["x9"] < a["k"]["h9"]),
+            quantity="Fig. 3.1: 'the state estimate converges much faster (< 40 steps)'",
+            params={"P0": "diag(I, 100 I, 100) Var(y)", "band": BAND, "form": form},
+            note=f"{what}: x_9 error stays within {BAND:.0%} of max|x_9| from k = "
+                 f"{a['k']['x9']} on (h_9 from k = {a['k']['h9']})")
+        lim2 = PUBLISHED_PARAM_STEPS["fig3_2"]
+        study.qualitative(
+            f"ch3.fig3_2{tag}.params_converge_50", role=role,
+            passed=bool(max(b["k"]["h9"], b["k"]["r"]) <= lim2),
+            quantity="Fig. 3.2 (P0 weights 500): 'the parameter estimate converges faster "
+                     "(< 50 steps)'",
+            params={"P0": "diag(I, 500 I, 500) Var(y)", "band": BAND, "form": form},
+            note=f"{what}: h_9 settles at k = {b['k']['h9']} (P0 100: {a['k']['h9']}), r at "
+                 f"k = {b['k']['r']} (P0 100: {a['k']['r']})")
+        larger = trend([a["xvar"], b["xvar"]], rtol=TIE_RTOL)[0] > 0
+        study.qualitative(
+            f"ch3.fig3_2{tag}.larger_state_variation", passed=bool(larger), role=role,
+            quantity="Fig. 3.2: faster parameter convergence 'at the expense of larger "
+                     "variations in the state estimates'",
+            params={"window": "k < 100", "form": form, "tie_rtol": TIE_RTOL},
+            note=f"{what}: max |x9_hat - x9| over k < 100: {b['xvar']:.3f} (P0 500) vs "
+                 f"{a['xvar']:.3f} (P0 100) (records.trend, ties within {TIE_RTOL:g} relative)")
+        if printed:
+            for fig, run_ in runs.items():
+                _plot_p0(study, fig, run_, X_true, h_true)
 
 
 def _plot_p0(study, fig: str, run_: dict, X_true: np.ndarray, h_true: float) -> None:

@@ -20,20 +20,42 @@ a whole record is filtered by one call of a ``Function.mapaccum`` of the
 per-sample step (cached per record length), or, with ``engine="loop"``, by one
 call of the same step function per sample.
 
-Filter (the EKF of sec. 3.5.1 in filter / time-update form, equivalent to Ljung's
-two-step predictor form eqs. 3.5-3.8 up to where the Jacobian is evaluated).  For
-``k = 0 .. N-1``, with ``C = [H, 0]``::
+Two forms of the EKF are implemented (``form=``):
+
+``"predictor"`` -- the form the thesis prints (sec. 3.5.1, eqs. 3.5-3.8, Ljung 1979's
+two-step predictor, with ``Q^c = 0``, ``gamma = I``).  For ``k = 0 .. N-1``, with
+``C = [H, 0]`` and ``F_k = df/dZ = [[Phi_k, M_k], [0, I]]`` evaluated at the
+*prediction* ``Z(k|k-1) = [X^(k); Theta^(k)]``::
+
+    e(k) = y(k) - H X^(k),                 S_k = H P_1,k H^T + R
+    [K_k; L_k] = F_k P_k C^T / S_k         (K_k = [Phi_k P_1 H^T + M_k P_2^T H^T] / S_k,
+                                            L_k = P_2^T H^T / S_k)
+    X^(k+1) = Phi_k X^(k) + theta_k u(k) + K_k e(k)                          (3.5)
+    Theta^(k+1) = Theta^(k) + L_k e(k)                                       (3.6)
+    P_(k+1) = F_k P_k F_k^T - [K; L] S_k [K; L]^T + Q
+
+  i.e. the printed P_1, P_2, P_3 recursions (the OCR's ``P_3,k+1 = Phi_k P_3,k - L S L^T``
+  reads ``P_3,k - L S L^T``: the parameter block of ``F`` is ``I``; eq. 3.6's
+  ``H Theta^(k)`` is ``H X^(k)``, the same innovation as eq. 3.5).  The estimate after
+  sample ``k`` is the prediction ``Z(k+1|k)``.
+
+``"filter"`` -- the measurement-update / time-update form (the default of the library,
+kept as a second reading; the Jacobian is evaluated at the *filtered* ``Z(k|k)``)::
 
     e(k) = y(k) - C Z(k|k-1),      S(k) = C P(k|k-1) C^T + R
     K = P(k|k-1) C^T / S,          Z(k|k) = Z(k|k-1) + K e(k)
     P(k|k) = (I - K C) P (I - K C)^T + K R K^T          (Joseph form; or (I - K C) P)
     Z(k+1|k) = f(Z(k|k), u(k)),    P(k+1|k) = F P(k|k) F^T + Q,   F = df/dZ at Z(k|k)
 
+For a model linear in ``Z`` the two coincide; the dual model is bilinear (``theta(h) u``,
+``r x``), so they differ by where ``F`` and ``f`` are evaluated.
+
 Optional stability projection (Ljung & Soederstroem's standard safeguard for
 recursive prediction-error / EKF parameter estimators): when the measurement
 update would move the slow model ``A2`` outside ``|z| < r_max``, the parameter
-part of the update is discarded (``Theta(k|k) = Theta(k|k-1)``); the state part
-and the covariance are updated as usual.  :attr:`DMEKFResult.projected` records
+part of the update is discarded (``Theta(k|k) = Theta(k|k-1)``; in the predictor
+form ``Theta^(k+1) = Theta^(k)``); the state part and the covariance are updated as
+usual.  :attr:`DMEKFResult.projected` records
 the samples where this happened.
 
 Initialisation (sec. 3.5.1, Fig. 3.1): ``X(0) = y(0) 1``, ``h(0) = 0``,
@@ -54,6 +76,7 @@ from workbench.errors import WorkbenchError
 from workbench.identification.arx import _signals
 
 __all__ = [
+    "FORMS",
     "Tuning",
     "THESIS_TUNING",
     "DMEKFFunctions",
@@ -62,6 +85,11 @@ __all__ = [
     "dmekf",
     "model_step",
 ]
+
+
+#: The EKF forms of :func:`dmekf` (module docstring): the thesis's printed predictor form
+#: (eqs. 3.5-3.8) and the filter form.
+FORMS = ("filter", "predictor")
 
 
 def _order(n, name: str = "n", minimum: int = 0) -> int:
@@ -146,7 +174,8 @@ class DMEKFFunctions:
         )
         self.F = ca.Function("F", [Z, u], [Fz], ["Z", "u"], ["F"])
         self._steps: dict[bool, tuple[ca.Function, ca.Function]] = {}
-        self._accum: dict[tuple[int, bool], ca.Function] = {}
+        self._pred: tuple[ca.Function, ca.Function] | None = None
+        self._accum: dict[tuple[int, bool, str], ca.Function] = {}
         self._stepresp: dict[int, ca.Function] = {}
 
     def step(self, joseph: bool = True, full: bool = False) -> ca.Function:
@@ -192,7 +221,44 @@ class DMEKFFunctions:
             )
         return self._steps[joseph][1 if full else 0]
 
-    def accum(self, N: int, joseph: bool = True) -> ca.Function:
+    def predictor_step(self, full: bool = False) -> ca.Function:
+        """One step of the printed two-step predictor form (eqs. 3.5-3.8; module docstring).
+
+        Same signature as :meth:`step`: ``(Z, P, u, y, q, R, project, r_max) -> (Z+, P+,
+        e, S, Z+, diag P+, projected[, P+])`` with ``Z, P = Z(k|k-1), P(k|k-1)`` and
+        ``Z+ = Z(k+1|k)``, the estimate after sample ``k``.
+        """
+        if self._pred is None:
+            dim, m = self.dim, self.m
+            Z = ca.SX.sym("Z", dim)
+            P = ca.SX.sym("P", dim, dim)
+            u, y, R = ca.SX.sym("u"), ca.SX.sym("y"), ca.SX.sym("R")
+            q = ca.SX.sym("q", dim)
+            proj, rmax = ca.SX.sym("project"), ca.SX.sym("r_max")
+            e = y - Z[0]
+            S = P[0, 0] + R
+            Fk = self.F(Z, u)                       # Phi_k, M_k at the prediction
+            G = ca.mtimes(Fk, P[:, 0]) / S          # [K_k; L_k]
+            Zu = self.f(Z, u) + G * e               # eqs. 3.5, 3.6
+            keep = proj * (1 - _stable_region(Zu[2 * m:], rmax))
+            Zn = ca.vertcat(Zu[:m], keep * Z[m:] + (1 - keep) * Zu[m:])
+            Pn = ca.mtimes([Fk, P, Fk.T]) - S * ca.mtimes(G, G.T) + ca.diag(q)
+            Pn = 0.5 * (Pn + Pn.T)
+            ins = [Z, P, u, y, q, R, proj, rmax]
+            names = ["Z", "P", "u", "y", "q", "R", "project", "r_max"]
+            outs = [Zn, Pn, e, S, Zn, ca.diag(Pn), keep]
+            onames = ["Znext", "Pnext", "e", "S", "Zpost", "Pdiag", "projected"]
+            self._pred = (
+                ca.Function("dmekf_predictor_step", ins, outs, names, onames),
+                ca.Function("dmekf_predictor_step_full", ins, outs + [Pn], names,
+                            onames + ["Ppost"]),
+            )
+        return self._pred[1 if full else 0]
+
+    def _form_step(self, form: str, joseph: bool, full: bool = False) -> ca.Function:
+        return self.predictor_step(full) if form == "predictor" else self.step(joseph, full)
+
+    def accum(self, N: int, joseph: bool = True, form: str = "filter") -> ca.Function:
         """The whole record in one call: ``step(joseph).mapaccum`` over ``N`` samples (cached).
 
         Inputs ``(Z0, P0, u, y, q, R, project, r_max)`` with the per-sample ones as
@@ -202,15 +268,17 @@ class DMEKFFunctions:
         Only the last prediction covariance leaves CasADi, not all ``N`` of them.
         """
         N = int(N)
-        key = (N, bool(joseph))
+        key = (N, bool(joseph), form)
         if key not in self._accum:
             dim = self.dim
-            base = self.step(joseph).mapaccum(f"dmekf_{N}", N, [0, 1], [0, 1])
+            base = self._form_step(form, joseph).mapaccum(f"dmekf_{form}_{N}", N, [0, 1],
+                                                          [0, 1])
             shapes = [(dim, 1), (dim, dim), (1, N), (1, N), (dim, N), (1, N), (1, N), (1, N)]
             ins = [ca.MX.sym(f"in{i}", *s) for i, s in enumerate(shapes)]
             Zn, Pn, *rest = base(*ins)
             P_last = ins[1] if N == 1 else Pn[:, (N - 2) * dim:(N - 1) * dim]
-            self._accum[key] = ca.Function(f"dmekf_record_{N}", ins, [Zn, P_last, *rest])
+            self._accum[key] = ca.Function(f"dmekf_record_{form}_{N}", ins,
+                                           [Zn, P_last, *rest])
         return self._accum[key]
 
     def step_response(self, N: int) -> ca.Function:
@@ -317,13 +385,15 @@ class DMEKFResult:
     Theta : ndarray, shape (n + 1 + nr,)
         Final estimate ``[h_1 .. h_{n+1}, r_1 .. r_nr]`` (after the last sample).
     P : ndarray, shape (dim, dim)
-        Final posterior covariance ``P(N-1|N-1)`` of ``Z``.
+        Final covariance of ``Z``: ``P(N-1|N-1)`` (filter form) or ``P(N|N-1)``
+        (predictor form).
     Z : ndarray, shape (N, dim)
-        Filtered estimates ``Z(k|k)``.
+        The estimate after sample ``k``: ``Z(k|k)`` (filter form) or ``Z(k+1|k)``
+        (predictor form, eqs. 3.5-3.6).
     Z_prior : ndarray, shape (N, dim)
         Predictions ``Z(k|k-1)`` (``Z_prior[0]`` is the initial guess).
     P_diag : ndarray, shape (N, dim)
-        Diagonal of ``P(k|k)``.
+        Diagonal of the covariance of ``Z[k]``.
     e, S : ndarray, shape (N,)
         Innovations ``y(k) - H X(k|k-1)`` and their predicted variances.
     var_y : float
@@ -333,6 +403,8 @@ class DMEKFResult:
     tuning : Tuning
     projected : ndarray of bool, shape (N,)
         Samples whose parameter update the stability projection discarded.
+    form : str
+        ``"filter"`` or ``"predictor"`` (:data:`FORMS`).
     """
 
     n: int
@@ -349,6 +421,7 @@ class DMEKFResult:
     tuning: Tuning
     projected: np.ndarray
     _fun: DMEKFFunctions = field(repr=False)
+    form: str = "filter"
 
     @property
     def h(self) -> np.ndarray:
@@ -460,6 +533,7 @@ def dmekf(
     nr: int = 1,
     tuning: Tuning | None = None,
     engine: str = "mapaccum",
+    form: str = "filter",
 ) -> DMEKFResult:
     """Estimate the absolute-input dual model of order ``n`` from ``(u, y)`` (DMEKF, sec. 3.5).
 
@@ -478,6 +552,10 @@ def dmekf(
     engine : {"mapaccum", "loop"}
         One CasADi ``mapaccum`` call for the whole record, or one CasADi call per
         sample (the same step function; kept as a reference).
+    form : {"filter", "predictor"}
+        The filter (measurement / time update) form, or the two-step predictor form
+        the thesis prints (eqs. 3.5-3.8); module docstring.  ``tuning.joseph`` applies
+        to the filter form only.
 
     Returns
     -------
@@ -493,6 +571,8 @@ def dmekf(
         raise WorkbenchError(f"tuning: expected a dmekf.Tuning, got {type(tuning).__name__}")
     if engine not in ("mapaccum", "loop"):
         raise WorkbenchError(f"engine: expected 'mapaccum' or 'loop', got {engine!r}")
+    if form not in FORMS:
+        raise WorkbenchError(f"form: expected one of {', '.join(FORMS)}, got {form!r}")
     if tuning.project and nr > 2:
         raise WorkbenchError("tuning.project: the stability projection is implemented for nr <= 2")
     fun = functions(n, nr)
@@ -514,12 +594,12 @@ def dmekf(
     R = float(tuning.R) if tuning.R is not None else tuning.R_rel * var_y
     q = np.concatenate([np.full(m, tuning.Q_X), np.full(m, tuning.Q_h), np.full(nr, tuning.Q_r)])
     proj, rmax = (1.0 if tuning.project else 0.0), tuning.r_max
-    step = fun.step(tuning.joseph)
+    step = fun._form_step(form, tuning.joseph)
 
     with np.errstate(all="ignore"):
         if engine == "mapaccum":
             ones = np.ones((1, N))
-            Zn, P_last, e, S, Zp, Pd, kept = fun.accum(N, tuning.joseph)(
+            Zn, P_last, e, S, Zp, Pd, kept = fun.accum(N, tuning.joseph, form)(
                 Z0, P0, u[None, :], y[None, :], np.tile(q[:, None], N), R * ones, proj * ones,
                 rmax * ones)
             Zn, P_last = np.array(Zn), np.array(P_last)
@@ -543,12 +623,12 @@ def dmekf(
                 Zpost[k], Ppost[k] = np.array(out[4]).ravel(), np.array(out[5]).ravel()
                 projected[k] = float(out[6]) > 0.5
         # full posterior covariance after the last sample
-        last = fun.step(tuning.joseph, full=True)(Z_prior[-1], P_last, u[-1], y[-1], q, R,
-                                                    proj, rmax)
+        last = fun._form_step(form, tuning.joseph, full=True)(Z_prior[-1], P_last, u[-1],
+                                                               y[-1], q, R, proj, rmax)
         P_final = np.array(last[7])
         P_final = 0.5 * (P_final + P_final.T)
     return DMEKFResult(
         n=n, nr=nr, Theta=Zpost[-1, m:].copy(), P=P_final, Z=Zpost, Z_prior=Z_prior,
         P_diag=Ppost, e=e, S=S, var_y=var_y, R=R, tuning=tuning, projected=projected,
-        _fun=fun,
+        _fun=fun, form=form,
     )

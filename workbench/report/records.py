@@ -822,6 +822,7 @@ class Study:
         params: Mapping[str, Any] | None = None,
         note: str = "",
         if_missing: str = "unexplained",
+        role: str = "printed",
     ) -> Item:
         """Record a quantity the thesis does not print (status ``new``).
 
@@ -837,6 +838,8 @@ class Study:
             As in :meth:`compare`.
         if_missing : str
             Reason used when ``computed`` is ``None``; one of :data:`REASONS`.
+        role : str
+            One of :data:`ROLES` (``reading`` for a second reading's evidence).
 
         Returns
         -------
@@ -844,6 +847,7 @@ class Study:
         """
         validate_id(id, "item id")
         reason = _check_reason(if_missing)
+        role = _check_role(role)
         params_d = self._params(params)
         note = str(note or "")
         if isinstance(computed, np.generic):
@@ -852,7 +856,8 @@ class Study:
         if computed is None:
             status = "differs"
             note = _differs_note(reason, note, "could not be computed")
-        return self._add(Item(id, str(quantity), params_d, None, None, computed, status, note))
+        return self._add(Item(id, str(quantity), params_d, None, None, computed, status, note,
+                              role))
 
     def qualitative(
         self,
@@ -862,6 +867,7 @@ class Study:
         quantity: str = "",
         params: Mapping[str, Any] | None = None,
         note: str = "",
+        role: str = "printed",
     ) -> Item:
         """Record a claim about a figure's shape (``qualitative-pass`` / ``qualitative-fail``).
 
@@ -877,18 +883,22 @@ class Study:
             Parameters.
         note : str
             The measured evidence.
+        role : str
+            One of :data:`ROLES`: ``reading`` for the same claim judged on a second
+            reading (e.g. another form of the algorithm), counted apart.
 
         Returns
         -------
         Item
         """
         validate_id(id, "item id")
+        role = _check_role(role)
         if not isinstance(passed, bool | np.bool_):
             raise WorkbenchError(f"passed must be True or False; got {passed!r}")
         status = "qualitative-pass" if bool(passed) else "qualitative-fail"
         return self._add(
             Item(id, str(quantity), self._params(params), None, None, bool(passed), status,
-                 str(note or ""))
+                 str(note or ""), role)
         )
 
     def item(self, id: str) -> Item:
