@@ -17,6 +17,7 @@ import numpy as np
 
 from studies import ch3_case as case
 from workbench.identification import bls, dmekf, lrpi
+from workbench.report.records import exceeds
 
 ID = "ch3.compare"
 TITLE = "DMEKF, LRPI and BLS step responses compared (n = 1)"
@@ -58,7 +59,7 @@ def run(study) -> None:
                   note=f"h1, h2, r = {_fmt(est.Theta)}")
         study.qualitative(
             f"ch3.fig3_6.{tag}dmekf_best",
-            passed=bool(err["dmekf"] < err["lrpi"] and err["dmekf"] < err["bls"]),
+            passed=bool(exceeds(err["lrpi"], err["dmekf"]) and exceeds(err["bls"], err["dmekf"])),
             quantity="'DMEKF gives much better estimation' than LRPI (N2 = 2) and BLS, "
                      "n = 1" + (" (noisy data)" if noisy else ""),
             params={**base, "n": N_DMEKF, "N2": N2},

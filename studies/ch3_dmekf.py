@@ -24,7 +24,7 @@ from studies import ch3_case as case
 from workbench.analysis.response import settling_index
 from workbench.identification import dmekf, free_response_states
 from workbench.identification.dmekf import FORMS
-from workbench.report.records import TIE_RTOL, strictly_decreasing, trend
+from workbench.report.records import TIE_RTOL, exceeds, strictly_decreasing, trend
 
 ID = "ch3.dmekf"
 TITLE = "Dual-model EKF: effect of P0, estimated step responses, robustness, uncertainty"
@@ -291,7 +291,7 @@ def _fig3_5(study) -> None:
                                     f"noise std {case.NOISE_STD}")
     errs = {n: case.rmse(c) for n, c in curves.items()}
     study.qualitative(
-        "ch3.fig3_5.n7_best", passed=bool(errs[7] < errs[8] and errs[7] < errs[11]),
+        "ch3.fig3_5.n7_best", passed=bool(exceeds(errs[8], errs[7]) and exceeds(errs[11], errs[7])),
         quantity="Fig. 3.5: with noise n = 7 is best; n = 8 and n = 11 move away from the "
                  "true step response",
         params=case.params(True, tun, horizon=case.HORIZON),

@@ -26,7 +26,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator
 from workbench import design, plants
 from workbench.analysis import robustness as rb
 from workbench.dualmodel import DualModel
-from workbench.report.records import strictly_decreasing, strictly_increasing
+from workbench.report.records import exceeds, strictly_decreasing, strictly_increasing
 
 ID = "ch6.perturbation"
 TITLE = "Robust stability of unconstrained DMPC: matrix perturbation bounds"
@@ -325,7 +325,8 @@ def _figures(study, fam_lam, fam_P, fam_M) -> None:
     r_hi = {k: _ratio(fam_lam, hi, lo, k, -1) for k in KINDS}
     r_lo = {k: _ratio(fam_lam, hi, lo, k, 0) for k in KINDS}
     ev = "; ".join(f"{k}: x{r_lo[k]:.3f} at f = 0, x{r_hi[k]:.3f} at f = 1" for k in KINDS)
-    study.qualitative("ch6.fig6_1.lam_high_freq", passed=all(r_hi[k] > r_lo[k] for k in KINDS),
+    study.qualitative("ch6.fig6_1.lam_high_freq",
+                      passed=all(exceeds(r_hi[k], r_lo[k]) for k in KINDS),
                       quantity="raising lam improves RB more at high than at low frequency",
                       params=pl, note=f"RB(lam = {hi:g}) / RB(lam = 0): {ev}")
     limited = {k: (r_lo[k] - 1) <= 0.5 * (r_hi[k] - 1) for k in ("gain", "phi")}
@@ -507,7 +508,8 @@ def _table6_3(study) -> None:
                       "using the same controller gain')")
     k0 = rb.nominal_loop(_ctrl(), OBSERVER).norm_K
     k9 = rb.nominal_loop(_ctrl(P=9), OBSERVER).norm_K
-    study.qualitative("ch6.table6_3.K_band", passed=bool(K_BAND[0] <= k9 < k0 <= K_BAND[1]),
+    study.qualitative("ch6.table6_3.K_band", passed=bool(K_BAND[0] <= k9 and exceeds(k0, k9)
+                                                         and k0 <= K_BAND[1]),
                       quantity="the nominal design sits in the ||K_mpc|| band 0.45-0.50 the "
                                "text names",
                       params={"P": [8, 9], "M": M0, "lam": 0.0},

@@ -22,7 +22,7 @@ from workbench.analysis.margins import delay_margin
 from workbench.analysis.poles import closed_loop_poles
 from workbench.design import fractional as fx
 from workbench.dualmodel import DualModel
-from workbench.report.records import strictly_decreasing
+from workbench.report.records import exceeds, strictly_decreasing
 from workbench.simulate import simulate
 
 ID = "ch8.fractional"
@@ -161,7 +161,8 @@ def _robustness(study, fr) -> None:
                   quantity="exact gain margin Delta k (eq. 6.1 loop, DMC observer)")
     share_gm = (gm[1] - gm[2]) / (gm[0] - gm[2])
     share_iae = (iae[1] - iae[2]) / (iae[0] - iae[2])
-    passed = bool(gm[1] > gm[2] and dm[1] >= dm[2] and share_gm > share_iae)
+    # dm are integer delay margins (exact); gm and the shares are computed floats
+    passed = bool(exceeds(gm[1], gm[2]) and dm[1] >= dm[2] and exceeds(share_gm, share_iae))
     study.qualitative(
         "ch8.robust.remark", passed, params=params,
         quantity="alpha = 0.2 gives much better robustness than M = 2 without excessive loss "

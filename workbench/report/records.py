@@ -85,6 +85,7 @@ __all__ = [
     "validate_id",
     "TIE_RTOL",
     "trend",
+    "exceeds",
     "strictly_increasing",
     "strictly_decreasing",
 ]
@@ -435,6 +436,15 @@ def trend(values: Sequence[float] | np.ndarray, *, rtol: float = TIE_RTOL,
         else:
             out.append(1 if b > a else -1)
     return out
+
+
+def exceeds(a: float, b: float, *, rtol: float = TIE_RTOL, atol: float = 0.0) -> bool:
+    """Whether computed ``a`` is larger than computed ``b`` beyond the tie tolerance.
+
+    The one way a study compares two computed values (:func:`trend` of ``[b, a]``): a
+    tie is not an increase, so the verdict cannot depend on round-off.
+    """
+    return trend([b, a], rtol=rtol, atol=atol)[0] > 0
 
 
 def strictly_increasing(values: Sequence[float] | np.ndarray, *, rtol: float = TIE_RTOL,
