@@ -327,10 +327,12 @@ def test_verify_table(capsys):
     assert main(["verify", "--random", "1", "--seed", "3", "--only", ",".join(CH5)]) == 0
     out = capsys.readouterr().out
     lines = out.splitlines()
-    assert lines[0].split()[:3] == ["claim", "verdict", "evidence"]
+    assert lines[0].startswith("verdicts: ")      # the table leads with the meanings
+    assert "holds-with-correction = not true as printed" in lines[0]
+    assert lines[2].split()[:4] == ["claim", "verdict", "meaning", "evidence"]
     for cid in CH5:
         assert any(line.startswith(cid + " ") for line in lines), cid
-    verdicts = {line.split()[0]: line.split()[1] for line in lines[2:] if line.strip()
+    verdicts = {line.split()[0]: line.split()[1] for line in lines[4:] if line.strip()
                 and not line.startswith(("summary:", "seed "))}
     assert verdicts["lemma5.2"] == "fails"
     assert verdicts["lemma5.1"] == "holds-with-correction"

@@ -23,12 +23,13 @@ from workbench.analysis.claims import (
 from workbench.design import fractional as fx
 from workbench.errors import WorkbenchError
 
-CH6 = ["cor6.1", "cor6.2", "thm6.1", "thm6.2"]
+CH6 = ["cor6.1", "cor6.1.sec6_3_3", "cor6.2", "thm6.1", "thm6.2"]
 CH8 = ["lemma8.1", "lemma8.1_ext", "lemma8.2", "lemma8.3", "lemma8.4"]
 EXPECTED = {
-    "thm6.1": "holds-with-correction", "thm6.2": "holds", "cor6.1": "holds-with-correction",
+    "thm6.1": "holds-with-correction", "thm6.2": "holds", "cor6.1": "holds",
+    "cor6.1.sec6_3_3": "holds-with-correction",
     "cor6.2": "holds-with-correction", "lemma8.1": "fails", "lemma8.1_ext": "fails",
-    "lemma8.2": "holds", "lemma8.3": "fails", "lemma8.4": "fails",
+    "lemma8.2": "vacuous", "lemma8.3": "fails", "lemma8.4": "fails",
 }
 
 
@@ -248,6 +249,10 @@ def test_verdicts(results):
             assert "counterexample" in ev
         if verdict == "holds-with-correction":
             assert ev["correction"]
+        if verdict in ("holds", "vacuous"):
+            assert "counterexample" not in ev
+        if verdict == "vacuous":
+            assert ev["vacuity"]["informative"] == 0 < ev["vacuity"]["cases"]
 
 
 def test_thm6_1_printed_form_counterexample_reruns(results):
@@ -272,10 +277,26 @@ def test_cor6_1_factor_order_and_printed_counterexample(results):
     assert ev["factorisation_check"]["max ||B E - dA_c|| / ||dA_c||"] < 1e-8
     assert ev["factorisation_check"]["min ||E B - dA_c|| / ||dA_c||"] > 0.1
     assert ev["library_bound_max_relative_deviation"] < 1e-3
-    if "printed_form_counterexample" in ev:
-        out = claims_ch6.recheck_cor6_1(ev["printed_form_counterexample"])
+    assert "printed_form_counterexample" not in ev and "correction" not in ev
+    assert "Sylvester" in ev["printed_corollary"]
+    use = ev["sec6_3_3_use"]
+    assert use["claim"] == "cor6.1.sec6_3_3"
+    if use["example"] is not None:
+        out = claims_ch6.recheck_cor6_1(use["example"])
         assert out["violated"]
         assert out["printed_bound_recomputed"] <= out["bound"] * (1 + 1e-6)
+
+
+def test_cor6_1_sec6_3_3_misapplication_reruns(results):
+    ev = results["cor6.1.sec6_3_3"]["evidence"]
+    cx = ev["printed_use_counterexample"]
+    assert cx["system"] == "sec6.3.4" and cx["size"] < cx["bound"]
+    assert cx["bound_corrected"] < cx["size"]        # the corrected bound excludes it
+    out = claims_ch6.recheck_cor6_1(cx)
+    assert out["violated"] and out["rho"] > 1
+    for row in ev["designs"]:
+        if "directions" in row:
+            assert row["stable_below_corrected"] == row["directions"]
 
 
 def test_cor6_2_corrected_bound_holds(results):
@@ -318,6 +339,10 @@ def test_lemma8_2_formula_is_vacuous_but_never_wrong(results):
     assert ev["norm0_=_||Phi_-_theta_K0||_2"]["min"] >= 1
     own = ev["sec8_pair_M19_M20"]
     assert own["premise_unstable_at_m+1"] and own["exact"]["alpha_max"] > 0
+    vac = ev["vacuity"]
+    assert vac["informative"] == 0 and vac["cases"] == ev["premise_stable_m_unstable_m+1"]
+    assert vac["own_case_M19_M20"]["printed_formula"] < 0   # -0.2676: no bound
+    assert vac["own_case_M19_M20"]["exact_alpha_max"] == pytest.approx(7 / 34, abs=1e-3)
 
 
 def test_lemma8_3_counterexample_reruns(results):

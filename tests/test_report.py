@@ -559,10 +559,12 @@ def test_write_report_with_claims(tmp_path):
     assert "SR 0.83 &gt; 0.76" in html_text and "Counterexample (re-runnable)" in html_text
     assert "workbench verify --seed 7 --random 2 --json" in html_text
     md = (out / "REPORT.md").read_text()
-    assert "## Claims" in md and "| `lemma0.2` | sec. 0.2 | B <= C. | **fails** |" in md
+    assert "## Claims" in md and "| `lemma0.2` | sec. 0.2 | B <= C. | **fails** (false as" in md
+    assert "- **vacuous**: true as printed, but never informative" in md
     assert "use lam^(n+1) \\| not lam^n" in md and '"beta": 0.2' in md
     text = render_claims_text(_fake_claims())
-    assert text.splitlines()[2].split()[:2] == ["lemma0.1", "holds"]
+    assert text.splitlines()[0].startswith("verdicts: holds = true as printed")
+    assert text.splitlines()[4].split()[:2] == ["lemma0.1", "holds"]
 
 
 def test_report_without_claims_has_no_claims_section(tmp_path):
