@@ -59,7 +59,20 @@ def test_order_selection_is_reported_as_differing(items):
 
 def test_dmekf_statements(items):
     assert items["ch3.fig3_4.closer_with_n"].status == "qualitative-pass"
-    assert items["ch3.fig3_2.larger_state_variation"].status == "qualitative-pass"
+    # Figs. 3.1 / 3.2 judged on the printed predictor form (eqs. 3.5-3.8) ...
+    pinned = {"ch3.fig3_1.params_converge_100": "qualitative-pass",
+              "ch3.fig3_1.state_converges_40": "qualitative-fail",
+              "ch3.fig3_2.params_converge_50": "qualitative-fail",
+              "ch3.fig3_2.larger_state_variation": "qualitative-fail"}
+    assert {k: items[k].status for k in pinned} == pinned
+    assert all(items[k].role == "printed" for k in pinned)
+    # ... and the filter form beside it, a second reading
+    second = {"ch3.fig3_1.filter_form.params_converge_100": "qualitative-fail",
+              "ch3.fig3_1.filter_form.state_converges_40": "qualitative-fail",
+              "ch3.fig3_2.filter_form.params_converge_50": "qualitative-fail",
+              "ch3.fig3_2.filter_form.larger_state_variation": "qualitative-pass"}
+    assert {k: items[k].status for k in second} == second
+    assert all(items[k].role == "reading" for k in second)
     assert items["ch3.dmekf.robustness.stabilised.noisefree.converged"].computed == 20
     assert items["ch3.dmekf.robustness.stabilised.noisy.converged"].computed >= 19
     assert items["ch3.dmekf.robustness.thesis.noisy.converged"].computed <= 10

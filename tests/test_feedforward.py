@@ -299,6 +299,8 @@ def test_study_statuses_are_pinned():
     assert items["ch5.kff_dynamic.N5.1"].status == "close"
     assert items["ch5.kff_dynamic.N5.3"].status == "close"
     assert items["ch5.kff_dynamic.N5.5"].status == "differs"
+    assert items["ch5.kff_dynamic.N5.5"].note.startswith("thesis-error: F = theta")
+    assert items["ch5.poles_p9m2.naive"].role == "reading"
     assert items["ch5.kff_steady.N2_minnorm.1"].status == "new"
     assert items["ch5.fig5_2.trend"].status == "qualitative-pass"
     assert set(study.figures) == {"figures/fig5_2.png", "figures/fig5_3.png"}

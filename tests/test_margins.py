@@ -473,3 +473,22 @@ def test_study_verdicts_and_gain_bound(study_items):
         assert study_items[f"ch6.dd5.M{M}.verdict"].status == "qualitative-pass"
     item = study_items["ch6.gain_margin.lam0_P8_M1"]
     assert item.status == "differs" and item.computed == pytest.approx(4.7268832, abs=1e-6)
+    assert item.note.startswith("read-off-figure:")
+
+
+def test_delay_tables_count_each_printed_cell_once(study_items):
+    cells = {t: [it for k, it in study_items.items() if k.startswith(f"ch6.{t}.lam")
+                 and it.role == "printed"] for t in ("table6_4", "table6_5")}
+    assert len(cells["table6_4"]) == 20 and len(cells["table6_5"]) == 50
+    assert all(it.status == "match" for c in cells.values() for it in c)
+    # the strict rule: the same cells, a second reading
+    strict = [it for it in study_items.values() if it.id.startswith("ch6.table6_")
+              and it.id.endswith(".strict") and it.role == "reading"]
+    assert len(strict) == 70 and sum(it.status == "differs" for it in strict) == 4
+    # the range rows' grid points are expanded evidence
+    grid = [it for it in study_items.values() if it.role == "expanded"]
+    # Table 6.4: 3 range rows of 4 lam each, Table 6.5: 1 of 5; x 5 columns x 2 rules
+    assert len(grid) == (3 * 4 + 5) * 5 * 2
+    assert study_items["ch6.table6_4.lam0.25-1.P5"].status == "match"
+    assert study_items["ch6.table6_4.lam0.25.P5"].role == "expanded"
+    assert study_items["ch6.table6_5.lam0.M1"].role == "printed"

@@ -64,6 +64,25 @@ def test_table4_2_ids_exist_and_kmpc_is_approached(results):
             assert f"ch4.table4_2.M{M}.{q}" in results
     assert {"ch4.table4_2.M8_lam100.cond", "ch4.table4_2.M8_lam100.pole"} <= set(results)
     assert results["ch4.kmpc_woodberry.rms"].computed < 0.005
+    # the thesis prints no RMS: recorded, not compared
+    assert results["ch4.kmpc_woodberry.rms"].status == "new"
+
+
+def test_table4_2_labels(results):
+    m1 = results["ch4.table4_2.M1.cond"]
+    assert m1.status == "differs" and m1.note.startswith("thesis-error:")
+    assert m1.computed == pytest.approx(5.986, abs=1e-3)
+    full = results["ch4.table4_2.full.cond"]
+    assert full.thesis_text == "inf" and full.status == "differs"
+    assert full.note.startswith("unspecified-in-thesis:")
+    unshifted = results["ch4.table4_2.full.cond_unshifted"]
+    assert unshifted.status == "match" and unshifted.role == "reading"
+    lam = results["ch4.table4_2.M8_lam100.cond"]            # eq. 4.10, like cond(A)
+    assert lam.computed == pytest.approx(23.09, abs=0.01) and lam.status == "differs"
+    assert results["ch4.table4_2.M8_lam100.cond_squared"].role == "reading"
+    for M in (1, 2, 3, 5, 8):
+        pole = results[f"ch4.table4_2.M{M}.pole"]
+        assert "transmission zero" in pole.note and pole.status == "differs"
 
 
 def test_figures_and_claims_recorded(results):
