@@ -34,6 +34,11 @@ def _fmt_counts(c: dict[str, int]) -> str:
     return f"{sum(c.values())} items: " + ", ".join(f"{v} {s}" for s, v in c.items())
 
 
+def _why(item: dict) -> str:
+    """The reason prefix of a ``differs`` note."""
+    return str(item.get("note", "")).split(":", 1)[0]
+
+
 def _reason(note: str) -> str:
     return " ".join(str(note).split())[:160]
 
@@ -45,13 +50,23 @@ def diff(old: dict, new: dict) -> list[str]:
            f"  new: {_fmt_counts(_counts(b, False))}",
            "headline (each printed number once: role 'printed')",
            f"  old: {_fmt_counts(_counts(a, True))}", f"  new: {_fmt_counts(_counts(b, True))}",
-           "", "status / role changes"]
-    for k in sorted(set(a) & set(b)):
+           "", "status changes"]
+    both = sorted(set(a) & set(b))
+    roles: collections.Counter = collections.Counter()
+    reasons = []
+    for k in both:
         sa, sb = a[k]["status"], b[k]["status"]
         ra, rb = a[k].get("role", "printed"), b[k].get("role", "printed")
-        if sa != sb or ra != rb:
-            role = f" [role {ra} -> {rb}]" if ra != rb else ""
+        role = f" [role {ra} -> {rb}]" if ra != rb else ""
+        if sa != sb:
             out.append(f"  {k}: {sa} -> {sb}{role} | {_reason(b[k]['note'])}")
+        elif ra != rb:
+            roles[(k.split(".")[0] + "." + k.split(".")[1], ra, rb, sb)] += 1
+        if sa == sb == "differs" and _why(a[k]) != _why(b[k]):
+            reasons.append(f"  {k}: {_why(a[k])} -> {_why(b[k])} | {_reason(b[k]['note'])}")
+    out += ["", "reason changes (differs both times)", *reasons]
+    out += ["", "role changes without a status change (count: artifact, role, status)"]
+    out += [f"  {n} x {g}: {ra} -> {rb} ({st})" for (g, ra, rb, st), n in sorted(roles.items())]
     gone = sorted(set(a) - set(b))
     added = sorted(set(b) - set(a))
     out += ["", f"removed items ({len(gone)})"] + [f"  {k} ({a[k]['status']})" for k in gone]

@@ -61,6 +61,9 @@ def test_registry_keeps_old_ids_and_adds_chapter6_8():
         assert cid in ids
     assert ids.index("thm6.2") < ids.index("thm7.1") < ids.index("lemma8.1")
     for c in select_claims(CH6 + CH8):
+        if c.id == "cor6.1.sec6_3_3":   # the sec. 6.3.4 designs only: one plain task
+            assert c.split is None
+            continue
         assert isinstance(c.split, Split) and c.split.thesis_units() > 0
 
 
