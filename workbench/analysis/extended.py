@@ -38,6 +38,7 @@ from workbench.analysis.poles import (
     DEFAULT_TOL,
     MARGINAL_TOL,
     PoleResult,
+    channel_balance,
     closed_loop_poles,
     eig_condition,
     sort_poles,
@@ -174,6 +175,25 @@ def _mp_design(ctrl: UnconstrainedMPC):
     return K, Phi, theta
 
 
+def _mp_balanced(K, Phi, theta, d: np.ndarray, e: np.ndarray):
+    """``(E^-1 K D, D^-1 Phi D, D^-1 theta E)``: the channel balance of
+    :func:`~workbench.analysis.poles.channel_balance` (the one the double-precision split
+    used), so the basis below spans the same, unit-free directions."""
+    nx, nu = Phi.rows, theta.cols
+    dm = [mpmath.mpf(float(x)) for x in d]
+    em = [mpmath.mpf(float(x)) for x in e]
+    Kb, Pb, tb = K.copy(), Phi.copy(), theta.copy()
+    for r in range(nx):
+        for c in range(nx):
+            Pb[r, c] = Phi[r, c] * dm[c] / dm[r]
+        for j in range(nu):
+            tb[r, j] = theta[r, j] * em[j] / dm[r]
+    for j in range(nu):
+        for c in range(nx):
+            Kb[j, c] = K[j, c] * dm[c] / em[j]
+    return Kb, Pb, tb
+
+
 def _mp_controllable(Phi, theta, K, nc: int, dps: int):
     """Eigenvalues of the closed loop on an orthonormal basis of ``span[theta, Phi theta, ..]``."""
     nx = Phi.rows
@@ -258,7 +278,8 @@ def design_poles(
     nc = pr.controllable_dim
     try:
         with mpmath.workdps(dps):
-            K, Phi, theta = _mp_design(ctrl)
+            d_b, e_b = channel_balance(model, ctrl.K)
+            K, Phi, theta = _mp_balanced(*_mp_design(ctrl), d_b, e_b)
             ctrl_poles, F, Qt = _mp_controllable(Phi, theta, K, nc, dps)
     except WorkbenchError as exc:  # reported, never silent: the double result with its bound
         return _replace(pr, precision=f"double (extended precision failed: {exc})")
@@ -267,7 +288,8 @@ def design_poles(
     kmax = float(np.max(kappa)) if np.all(np.isfinite(kappa)) else float("inf")
     # the same bound as in double precision, with the unit roundoff u in place of eps
     bound_mp = kmax * (u * float(np.linalg.norm(F, 2))
-                       + float(np.linalg.norm(Qt, 2)) * dK * (u / _EPS))
+                       + float(np.linalg.norm(Qt, 2)) * dK * (u / _EPS)
+                       * float(np.max(d_b)) / float(np.min(e_b)))
     ctrl_arr = np.array(ctrl_poles, dtype=complex)
     ctrl_arr.imag[np.abs(ctrl_arr.imag) <= bound_mp] = 0.0  # real poles of a real matrix
     unctrl = pr.uncontrollable  # structural: the same as in double precision

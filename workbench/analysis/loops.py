@@ -108,6 +108,7 @@ from workbench.analysis.poles import (
     MARGINAL_TOL,
     PoleResult,
     Stability,
+    channel_balance,
     classify,
     closed_loop_poles,
     krylov_basis,
@@ -737,8 +738,9 @@ class MismatchLoop(_LoopPoles):
         Exact poles of ``A_nominal``: :attr:`controller_poles` and :attr:`observer_poles`.
     controller_poles, observer_poles : ndarray of complex
     family : AffineLoop
-        The same loop as a function of the gain error (the other mismatches held):
-        ``A = family.matrix(gain)``.
+        The same loop as a function of the gain error (the other mismatches held),
+        channel-balanced: ``family.matrix(gain) = D^-1 A D`` (``D`` of
+        :func:`~workbench.analysis.poles.channel_balance` on ``X`` and ``Xbar``).
     poles, naive : ndarray of complex
         Exact poles (method ``"kalman-split"``) and ``eigvals(A)``, by decreasing modulus.
     dominant_condition, error_bound : float
@@ -875,10 +877,18 @@ def _delay_error(model, d: int) -> float:
     return float(np.max(np.abs(got - ref)) / max(1.0, float(np.max(np.abs(ref)))))
 
 
+def _balanced(d: np.ndarray, A: np.ndarray, U: np.ndarray, V: np.ndarray):
+    """``(D^-1 A D, D^-1 U, V D)`` for ``D = diag(d)``: a similarity, the same poles."""
+    return A * (d[None, :] / d[:, None]), U / d[:, None], V * d[None, :]
+
+
 def _observer_poles(model, Lm: np.ndarray, tol: float) -> np.ndarray:
-    """Exact ``eig((I - L H) Phi)`` as the rank-``ny`` update ``Phi - (Phi L) H`` of ``Phi``."""
-    Phi, H = model.Phi, model.H
-    U = -Phi @ Lm
+    """Exact ``eig((I - L H) Phi)`` as the rank-``ny`` update ``Phi - (Phi L) H`` of ``Phi``.
+
+    Split on the channel-balanced model (:func:`~workbench.analysis.poles.channel_balance`,
+    a diagonal similarity), so the split does not depend on the output units."""
+    d, _ = channel_balance(model)
+    Phi, U, H = _balanced(d, model.Phi, -model.Phi @ Lm, model.H)
     T, fixed = affine_split(Phi, model.open_loop_poles(), U, H, tol)
     if T.shape[1] == 0:
         return sort_poles(fixed)
@@ -897,9 +907,10 @@ def _nominal(ctrl, L, tol) -> dict:
     A_nom = np.block([[Phi - theta @ K, theta @ K], [np.zeros((nx, nx)), ILH @ Phi]])
     ctrl_poles = closed_loop_poles(model, K, tol=tol).exact
     obs_poles = _observer_poles(model, Lm, tol)
+    d, _ = channel_balance(model, K)
     return dict(ctrl=ctrl, L=L, tol=tol, model=model, Lm=Lm, ILH=ILH, A_nom=A_nom,
                 exact=np.concatenate([ctrl_poles, obs_poles]), ctrl_poles=ctrl_poles,
-                obs_poles=obs_poles)
+                obs_poles=obs_poles, scale=np.concatenate([d, d]))
 
 
 def _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
@@ -946,7 +957,19 @@ def _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
                 delay=delay)
 
 
-def _family(A_nom, exact, U0, V0, U1, V1, tol, marginal_tol, route, Ts) -> AffineLoop:
+def _family(A_nom, exact, U0, V0, U1, V1, tol, marginal_tol, route, Ts,
+            scale: np.ndarray | None = None) -> AffineLoop:
+    """The affine loop ``A_nom + U0 V0 + g U1 V1`` split once (:func:`affine_split`).
+
+    ``scale`` (the eq. 6.1 routes: the channel balance of
+    :func:`~workbench.analysis.poles.channel_balance` for ``X`` and ``Xbar``) makes the
+    family the balanced one ``D^-1 A(g) D`` -- the same poles, and a split, a Jordan test
+    (:meth:`AffineLoop.stability`) and margins that do not depend on the output and
+    input units (issue 19)."""
+    if scale is not None:
+        d = np.asarray(scale, dtype=float)
+        A_nom, U0, V0 = _balanced(d, A_nom, U0, V0)
+        U1, V1 = U1 / d[:, None], V1 * d[None, :]
     U = np.hstack([U0, U1])
     V = np.vstack([V0, V1])
     T, fixed = affine_split(A_nom, exact, U, V, tol)
@@ -983,7 +1006,8 @@ def gain_family(
     """
     parts = _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol)
     return _family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
-                   parts["V1"], tol, marginal_tol, "eq6.1", parts["model"].Ts)
+                   parts["V1"], tol, marginal_tol, "eq6.1", parts["model"].Ts,
+                   scale=parts["scale"])
 
 
 def mismatch_loop(
@@ -1029,8 +1053,8 @@ def mismatch_loop(
     parts = _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol)
     model = parts["model"]
     fam = _family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
-                  parts["V1"], tol, marginal_tol, "eq6.1", model.Ts)
-    A = fam.matrix(gain)
+                  parts["V1"], tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"])
+    A = parts["A_nom"] + parts["U0"] @ parts["V0"] + gain * (parts["U1"] @ parts["V1"])
     U = np.hstack([parts["U0"], gain * parts["U1"]])
     V = np.vstack([parts["V0"], parts["V1"]])
     theta_t = (1.0 + gain) * parts["theta_b"]

@@ -25,6 +25,7 @@ full matrix:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -35,6 +36,7 @@ from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
 
 __all__ = [
+    "channel_balance",
     "PoleResult",
     "KrylovBasis",
     "krylov_basis",
@@ -481,13 +483,16 @@ class PoleResult:
     uncontrollable : ndarray of complex
         Structural open-loop poles the controller cannot move.
     naive : ndarray of complex
-        ``numpy.linalg.eigvals`` of the full closed-loop matrix.
+        ``numpy.linalg.eigvals`` of the full closed-loop matrix (:func:`closed_loop_poles`:
+        of the channel-balanced one, so that units do not change it).
     controllable_dim : int
     tol : float
         Krylov tolerance used.
     marginal_tol : float
     matrix : ndarray or None
-        The matrix the poles belong to (for the Jordan test of :attr:`stability`).
+        The matrix the poles belong to (for the Jordan test of :attr:`stability`);
+        :func:`closed_loop_poles` stores the channel-balanced loop (a diagonal
+        similarity of ``Phi - theta K``, the same poles).
     error_bound : float
         Bound on the absolute error of every value in :attr:`exact` (first-order
         ``kappa * u * ||.||`` of the small controllable eigenproblem in the working
@@ -571,6 +576,74 @@ def minimal_poles(A: np.ndarray, B: np.ndarray, tol: float = DEFAULT_TOL):
     return np.linalg.eigvals(Q.T @ A @ Q).astype(complex), Q
 
 
+def _log_fit(n_nodes: int, edges: list[tuple[int, int, float]]) -> np.ndarray:
+    """Least-squares ``x`` with ``x_p - x_q ~= w`` over ``edges`` (minimum norm)."""
+    x = np.zeros(n_nodes)
+    if not edges:
+        return x
+    G = np.zeros((len(edges), n_nodes))
+    w = np.zeros(len(edges))
+    for k, (p, q, v) in enumerate(edges):
+        G[k, p], G[k, q], w[k] = 1.0, -1.0, v
+    return np.linalg.lstsq(G, w, rcond=None)[0]
+
+
+def channel_balance(model: DualModel, K: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-output state scale ``d`` (length ``nx``) and per-input scale ``e`` (length ``nu``).
+
+    Writing output ``i`` in units ``c_i`` and input ``j`` in units ``c'_j`` multiplies the
+    rows of output ``i``'s state block by ``c_i`` and column ``j`` of ``theta`` by
+    ``1 / c'_j`` (``K_mpc`` the inverse way); the balanced system
+    ``(D^-1 Phi D, D^-1 theta E, E^-1 K D)`` (``D = diag(d)``, ``E = diag(e)``) does not
+    change (issue 19).  ``log d_i - log e_j`` is the least-squares fit of
+    ``log ||theta_ij||_2`` over the channel blocks with ``theta_ij != 0`` (so every such
+    block of the balanced ``theta`` has a norm near 1, exactly 1 for one input and one
+    output); the shift left free on each connected set of channels is fitted to
+    ``-log ||K_ji||`` over the gain blocks between sets (when ``K`` is given).  A model
+    without output blocks (built by hand) gets ``d = 1``, ``e = 1``.  The scales are the
+    exponentials of a linear least-squares fit (``numpy.linalg.lstsq``), covariant with
+    the units up to rounding.
+    """
+    blocks = tuple(model.blocks)
+    ny, nu, nx = len(blocks), model.nu, model.nx
+    if not blocks or sum(b.stop - b.start for b in blocks) != nx:
+        return np.ones(nx), np.ones(nu)
+    th = np.asarray(model.theta, dtype=float)
+    edges, parent = [], list(range(ny + nu))
+
+    def root(p: int) -> int:
+        while parent[p] != p:
+            parent[p] = parent[parent[p]]
+            p = parent[p]
+        return p
+
+    for i, b in enumerate(blocks):
+        for j in range(nu):
+            nrm = float(np.linalg.norm(th[b, j]))
+            if nrm > 0 and np.isfinite(nrm):
+                edges.append((i, ny + j, math.log(nrm)))
+                parent[root(i)] = root(ny + j)
+    x = _log_fit(ny + nu, edges)
+    comps = sorted({root(p) for p in range(ny + nu)})
+    if K is not None and len(comps) > 1:
+        Km = np.atleast_2d(np.asarray(K, dtype=float))
+        cid = {c: k for k, c in enumerate(comps)}
+        cross = []
+        for i, b in enumerate(blocks):
+            for j in range(nu):
+                ci, cj = cid[root(i)], cid[root(ny + j)]
+                nrm = float(np.linalg.norm(Km[j, b]))
+                if ci != cj and nrm > 0 and np.isfinite(nrm):
+                    cross.append((ci, cj, -math.log(nrm) - (x[i] - x[ny + j])))
+        g = _log_fit(len(comps), cross)
+        x = x + np.array([g[cid[root(p)]] for p in range(ny + nu)])
+    d = np.ones(nx)
+    for i, b in enumerate(blocks):
+        d[b] = math.exp(x[i])
+    return d, np.exp(x[ny:])
+
+
 def closed_loop_poles(
     model: DualModel,
     K: np.ndarray,
@@ -580,6 +653,13 @@ def closed_loop_poles(
     gain_error: float = 0.0,
 ) -> PoleResult:
     """Exact poles of the state-feedback loop ``Phi - theta K`` (eq. 4.6).
+
+    The split is made on the channel-balanced system of :func:`channel_balance`
+    (a diagonal similarity, so the same poles): the controllable dimension, the
+    controllable poles and the Jordan test of :attr:`PoleResult.stability` (on
+    ``matrix``, the balanced ``D^-1 (Phi - theta K) D``) do not depend on the units of
+    any output or input (issue 19); the Krylov tolerance is relative,
+    ``tol * max(||Phi_b||_2, ||theta_b||_2)``.
 
     Parameters
     ----------
@@ -593,26 +673,30 @@ def closed_loop_poles(
     gain_error : float
         Bound on ``||K_computed - K_true||_2`` (e.g. ``cond * eps * ||K||`` of the
         least-squares solve that formed ``K``); enters :attr:`PoleResult.error_bound`
-        as ``kappa_i ||Q^T theta||_2 gain_error`` beside the rounding
-        ``kappa_i eps ||Q^T (Phi - theta K) Q||_2`` of the small eigenproblem
-        (``kappa_i`` its eigenvalue condition numbers).
+        as ``kappa_i ||Q^T theta_b||_2 ||E^-1||_2 ||D||_2 gain_error`` beside the rounding
+        ``kappa_i eps ||Q^T A_b Q||_2`` of the small eigenproblem
+        (``kappa_i`` its eigenvalue condition numbers, ``A_b`` the balanced loop).
     """
     if not (gain_error >= 0):  # inf allowed: an unbounded gain error (singular solve)
         raise WorkbenchError(f"gain_error: expected a bound >= 0, got {gain_error!r}")
     K = np.atleast_2d(np.asarray(K, dtype=float))
     if K.shape != (model.nu, model.nx):
         raise WorkbenchError(f"K: expected shape {(model.nu, model.nx)}, got {K.shape}")
-    Acl = model.Phi - model.theta @ K
-    Q = controllable_basis(model.Phi, model.theta, tol)
+    d, e = channel_balance(model, K)
+    Phi_b = model.Phi * (d[None, :] / d[:, None])
+    theta_b = model.theta * (e[None, :] / d[:, None])
+    Acl_b = Phi_b - theta_b @ (K * (d[None, :] / e[:, None]))
+    Q = controllable_basis(Phi_b, theta_b, tol)
     nc = Q.shape[1]
     bound = 0.0
     if nc:
-        F = Q.T @ Acl @ Q
+        F = Q.T @ Acl_b @ Q
         ctrl, kappa = eig_condition(F)
-        open_c = np.linalg.eigvals(Q.T @ model.Phi @ Q).astype(complex)
+        open_c = np.linalg.eigvals(Q.T @ Phi_b @ Q).astype(complex)
+        dK_b = gain_error * float(np.max(d)) / float(np.min(e))
         with np.errstate(over="ignore", invalid="ignore"):
             bound = float(np.max(kappa) * (_EPS * np.linalg.norm(F, 2)
-                                           + np.linalg.norm(Q.T @ model.theta, 2) * gain_error))
+                                           + np.linalg.norm(Q.T @ theta_b, 2) * dK_b))
         if not bound >= 0:  # inf * 0
             bound = float("inf")
     else:
@@ -623,11 +707,11 @@ def closed_loop_poles(
         exact=exact,
         controllable=sort_poles(ctrl),
         uncontrollable=sort_poles(unctrl),
-        naive=sort_poles(np.linalg.eigvals(Acl)),
+        naive=sort_poles(np.linalg.eigvals(Acl_b)),
         controllable_dim=nc,
         tol=tol,
         marginal_tol=marginal_tol,
-        matrix=Acl,
+        matrix=Acl_b,
         error_bound=bound,
     )
 

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from workbench.analysis.poles import channel_balance
 from workbench.design.unconstrained import UnconstrainedMPC
 
 __all__ = ["RANK_RTOL", "REACH_RTOL", "RAMP_RTOL", "RESIDUE_RTOL", "loop_poles_at_one",
@@ -121,7 +122,9 @@ def loop_poles_at_one(ctrl: UnconstrainedMPC, circle: _Circle | None = None) -> 
     """Whether the loop's poles at 1 are excited by the inputs (eq. 4.6).
 
     The residue at ``z = 1`` of ``(zI - A_cl)^{-1} theta`` is compared with the regular
-    part (both per input column, in the same units): below :data:`RESIDUE_RTOL` times it,
+    part (both per input column, each state row divided by its output's scale of
+    :func:`~workbench.analysis.poles.channel_balance`, so units do not matter): below
+    :data:`RESIDUE_RTOL` times it,
     no input excites a pole at 1 -- the pole is the uncontrollable (structural) one.
     ``count``: eigenvalues of ``A_cl`` in the circle; ``rho_others``: the largest modulus of
     the rest (plain eigvals: the nilpotent shift blocks' spurious moduli, about 0.1-0.3,
@@ -131,6 +134,8 @@ def loop_poles_at_one(ctrl: UnconstrainedMPC, circle: _Circle | None = None) -> 
     m = ctrl.model
     c = circle or _circle(ctrl)
     reg, res = _means(c, m.theta)
+    d, _ = channel_balance(m, ctrl.K)        # rows in each output's units: unit-free norms
+    reg, res = reg / d[:, None], res / d[:, None]
     num = np.linalg.norm(res, axis=0)
     den = np.linalg.norm(reg, axis=0) + num
     rel = float(np.max(num / np.where(den > 0, den, 1.0)))
@@ -148,7 +153,8 @@ def loop_steady_state(ctrl: UnconstrainedMPC, ysp: np.ndarray,
     ``X_ss = lim_{z -> 1} (zI - A_cl)^{-1} theta R Y_sp`` (the final value of the loop
     from rest): the regular part at ``z = 1`` by the mean over a circle around 1 that
     holds the poles at 1 only (:func:`_means`).  When the setpoint excites a pole at 1
-    (residue above :data:`RESIDUE_RTOL` of the regular part) the state itself drifts:
+    (residue above :data:`RESIDUE_RTOL` of the regular part, each output divided by its
+    scale of :func:`~workbench.analysis.poles.channel_balance`) the state itself drifts:
     ``status = "no steady state"``.  Returns ``y = H X_ss``, ``du = -K X_ss + R Y_sp``
     and the first move from rest ``R Y_sp``.
     """
@@ -157,8 +163,10 @@ def loop_steady_state(ctrl: UnconstrainedMPC, ysp: np.ndarray,
     Ysp = np.repeat(ysp, ctrl.P)
     b = m.theta @ (ctrl.R @ Ysp)
     X, res = _means(circle or _circle(ctrl), b)
-    rel = float(np.linalg.norm(m.H @ res) / max(np.linalg.norm(m.H @ X) + np.linalg.norm(ysp),
-                                                 np.finfo(float).tiny))
+    d, _ = channel_balance(m, ctrl.K)
+    dy = np.array([d[blk.start] for blk in m.blocks]) if len(m.blocks) == m.ny else np.ones(m.ny)
+    rel = float(np.linalg.norm(m.H @ res / dy) / max(
+        np.linalg.norm(m.H @ X / dy) + np.linalg.norm(ysp / dy), np.finfo(float).tiny))
     if rel > RESIDUE_RTOL:
         return {"status": "no steady state", "y": None, "du": None, "X": None,
                 "reason": f"the setpoint excites a pole at 1 (residue {rel:.3g} of the "

@@ -14,6 +14,14 @@ is ``du(k) = -K_mpc X(k) + R Y_sp(k) (+ R_s y_sp(inf))`` (eq. 4.3) with
 singular value decomposition with an explicit relative cut-off (``solve="pinv"``)
 of the stacked, weighted least-squares matrix -- never from the normal
 equations, whose condition number is the square of ``cond(A)``.
+
+Units (issue 19).  The columns of the stacked matrix are first divided by their
+input's scale (:func:`input_scales`: the RMS column 2-norm of that input's block), so
+the rank decision, the ``"pinv"`` cut-off and the QR see the same matrix whatever units
+each input is written in (with ``lam`` scaled to the same loop); the moves are mapped
+back (``dU = E^-1 dU_n``).  The output side needs no scaling: ``Gamma_y^1/2 A`` is the
+problem solved, and output units enter it only through ``gamma_y``.  For one input the
+scale is a single number and every decision is unchanged.
 """
 
 from __future__ import annotations
@@ -28,7 +36,8 @@ from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_se
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
 
-__all__ = ["RANK_RULE", "UnconstrainedMPC", "rank_rtol", "unconstrained", "weights"]
+__all__ = ["RANK_RULE", "UnconstrainedMPC", "input_scales", "rank_rtol", "unconstrained",
+           "weights"]
 
 RANK_RULE = "max(size) * eps"
 """Relative tolerance of every rank decision on the stacked weighted matrix ``W``
@@ -37,6 +46,26 @@ rank when ``sigma_min(W) > max(W.shape) * eps * sigma_max(W)`` (MATLAB's ``rank`
 ``pinv`` default, so ``solve="pinv"`` with its default ``rcond`` truncates exactly
 the designs this rule calls rank deficient).  Below it the gains of eq. 4.4 are
 rounding noise amplified by ``1 / sigma_min``: not a design."""
+
+
+def input_scales(W: np.ndarray, M: Sequence[int]) -> np.ndarray:
+    """Per-column scale of a stacked matrix whose columns are ``M[j]`` moves per input.
+
+    Input ``j``'s scale is the RMS 2-norm of its ``M[j]`` columns (``||W_j||_F /
+    sqrt(M[j])``), repeated over them; an all-zero block gets 1.  Writing input ``j``
+    in units ``c_j`` (``lam_j`` by ``c_j^-2``) divides its columns, hence its scale, by
+    ``c_j``: ``W / scale`` does not depend on the input units (issue 19).
+    """
+    W = np.asarray(W, dtype=float)
+    out = np.ones(W.shape[1])
+    o = 0
+    for Ml in M:
+        blk = W[:, o:o + Ml]
+        e = float(np.linalg.norm(blk)) / np.sqrt(Ml) if Ml else 0.0
+        if e > 0 and np.isfinite(e):
+            out[o:o + Ml] = e
+        o += Ml
+    return out
 
 
 def rank_rtol(shape: Sequence[int]) -> float:
@@ -81,7 +110,11 @@ class UnconstrainedMPC:
     rank_rtol : float or None
         The relative tolerance that decided :attr:`numerical_rank`.
     sigma_ratio : float or None
-        ``sigma_min / sigma_max`` of the stacked weighted matrix.
+        ``sigma_min / sigma_max`` of the stacked weighted matrix (columns divided by
+        :attr:`col_scale`).
+    col_scale : ndarray or None
+        Per-move column scale of :func:`input_scales` (length ``sum(M)``) that the
+        rank decision and the solve divided the columns by.
     """
 
     model: DualModel
@@ -102,6 +135,7 @@ class UnconstrainedMPC:
     numerical_rank: int | None = None
     rank_rtol: float | None = None
     sigma_ratio: float | None = None
+    col_scale: np.ndarray | None = None
 
     @property
     def rank_deficient(self) -> bool:
@@ -191,7 +225,8 @@ def unconstrained(
     solve : {"exact", "pinv"}
         ``"exact"``: QR of the stacked weighted matrix, no truncation (the
         exact inverse for a square ``A``); ``"pinv"``: SVD, singular values
-        below ``rcond * sigma_max`` are dropped.
+        below ``rcond * sigma_max`` are dropped (both of the matrix with its columns
+        divided by :func:`input_scales`).
     rcond : float, optional
         Relative cut-off for ``"pinv"``; default MATLAB's ``max(size) * eps``.
     """
@@ -218,6 +253,8 @@ def unconstrained(
         As = steady_state_matrix(model, Ms)
         blocks.append(np.sqrt(gamma_s) * As)
     W = np.vstack(blocks)
+    col = input_scales(W, Ms)
+    W = W / col[None, :]          # unit-free columns; the moves are mapped back below
     # Right-hand-side map: residual rows of W that carry Y_sp - Phi_p X (first nP) and,
     # with gamma_s, y_sp(inf) - Y_ss (last ny).
     sv = np.linalg.svd(W, compute_uv=False)
@@ -245,6 +282,7 @@ def unconstrained(
         keep = s > rc * s[0]
         rank = int(np.count_nonzero(keep))
         Winv = (Vt[keep].T / s[keep]) @ U[:, keep].T
+    Winv = Winv / col[:, None]    # dU = dU_n / scale
     A_star = Winv[:, :nP] * np.sqrt(gy)[None, :]
     C = first_move_selector(Ms, model.nu)
     K = C @ A_star @ Pp
@@ -260,5 +298,5 @@ def unconstrained(
     return UnconstrainedMPC(
         model=model, P=tuple(Ps), M=tuple(Ms), lam=lam_v, gamma_y=gy, gamma_s=float(gamma_s),
         A=A, Phi_p=Pp, A_star=A_star, K=K, R=R, R_s=R_s, solve=solve, rcond=rc, rank=rank,
-        numerical_rank=num_rank, rank_rtol=rtol, sigma_ratio=sigma_ratio,
+        numerical_rank=num_rank, rank_rtol=rtol, sigma_ratio=sigma_ratio, col_scale=col,
     )

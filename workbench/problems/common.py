@@ -178,8 +178,11 @@ def channel_scales(rs: ResolvedSpec, A: np.ndarray, nu: int, ny: int
     * a channel without bounds is scaled through the dynamic matrix ``A`` (eq. 4.1,
       ``a_ij`` = largest ``|A|`` entry of the block output ``i`` / input ``j``):
       ``s_u[j] = min_i s_y[i] / a_ij``, then ``s_y[i] = max_j a_ij s_u[j]``;
-    * with no bound at all on a channel and none to reach it through ``A``: 1 (stated
-      in ``sources``; then that channel is in the user's units).
+    * an input no bound reaches: one over the largest entry of its columns of
+      ``Gamma_y^1/2 A`` (covariant with its units for the same loop, issue 19); an
+      output: ``max_j a_ij s_u[j]``;
+    * only an input whose columns of ``A`` are all zero keeps 1 (stated in ``sources``;
+      then that channel is in the user's units).
 
     Every scale is covariant with the user's units when the channel (or one it
     drives) has a bound, which is the case the scale matters for.
@@ -213,9 +216,16 @@ def channel_scales(rs: ResolvedSpec, A: np.ndarray, nu: int, ny: int
             cand = [a[i, j] * s_u[j] for j in range(nu) if np.isfinite(s_u[j]) and a[i, j] > 0]
             if cand:
                 s_y[i], srcy[i] = max(cand), "input scale through A"
+    gy = np.sqrt(np.broadcast_to(np.asarray(rs.gamma_y, dtype=float), (int(po[-1]),)))
     for j in range(nu):
         if not np.isfinite(s_u[j]):
-            s_u[j], src[j] = 1.0, "none (user units)"
+            # no bound reaches input j: one over its largest weighted step coefficient
+            # (Gamma_y^1/2 A; covariant with the input's units when gamma_y carries the
+            # output units, i.e. for the same loop)
+            wa = np.abs(gy[:, None] * A[:, mo[j]:mo[j + 1]])
+            amax = float(np.max(wa)) if wa.size else 0.0
+            s_u[j], src[j] = ((1.0 / amax, "weighted A") if amax > 0 and np.isfinite(amax)
+                              else (1.0, "none (user units)"))
     for i in range(ny):
         if not np.isfinite(s_y[i]):
             cand = [a[i, j] * s_u[j] for j in range(nu) if a[i, j] > 0]

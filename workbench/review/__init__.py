@@ -164,7 +164,10 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
                 solve used: all for "exact"), sigma_ratio
     analyses:
       conditioning: cond, cond_full, ve, recommended_M, decomposition, cond_lam_eq410,
-                    cond_weighted, lam_for_cond_100, effective_cond, weighted, shape
+                    cond_weighted, lam_for_cond_100, effective_cond, weighted, shape,
+                    cond_normalised, input_scale, rule (the check judges effective_cond:
+                    the solved problem Gamma_y^1/2 A with each input's columns divided by
+                    their RMS norm, so units do not change it)
       poles:        exact, naive, controllable, uncontrollable, open_loop, dominant,
                     dominant_naive, spectral_radius, spectral_radius_naive,
                     controllable_dim, krylov_tol, marginal_tol, verdict, verdict_naive

@@ -31,7 +31,7 @@ from workbench.design import (
     unconstrained,
     variance_explained,
 )
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.unconstrained import UnconstrainedMPC, input_scales
 from workbench.dualmodel import DualModel, last_row_roots
 from workbench.errors import WorkbenchError
 from workbench.estimation.feedforward import feedforward_report
@@ -177,19 +177,50 @@ def _slow_poles(r: np.ndarray, known=None) -> tuple[np.ndarray, np.ndarray]:
 
 # --------------------------------------------------------------------------- analyses
 def conditioning(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
-    """Sec. 4.4: cond(A), the full matrix A_a, variance explained, decomposition, eqs. 4.10-4.11."""
+    """Sec. 4.4: cond(A), the full matrix A_a, variance explained, decomposition, eqs. 4.10-4.11.
+
+    ``cond`` and ``cond_full`` are the thesis's numbers in the units given.  The check
+    judges the problem actually solved, made unit-free (issue 19): the rows of ``A``
+    weighted by ``Gamma_y^1/2`` (output units enter the solved problem only through
+    ``gamma_y``) and each input's columns divided by their RMS 2-norm
+    (:func:`workbench.design.unconstrained.input_scales`; the move weights ``lam_j`` by
+    the square of that scale).  ``cond_normalised`` is that matrix's condition number,
+    ``effective_cond`` the square root of the condition number of the normalised
+    ``A^T Gamma_y A + Lambda + gamma_s A_s^T A_s`` (eq. 4.9), which for one input and
+    ``gamma_y = 1`` is eq. 4.10, ``cond_lam_eq410``.  Variance explained and the
+    decomposition (sec. 4.4.1) use the same normalised step coefficients;
+    ``lam_for_cond_100`` is eq. 4.11 on the normalised matrix, mapped back per input
+    (``lam_j = lam_n scale_j^2``; one number for SISO).
+    """
     Ps = list(ctrl.P)
+    Ms = list(ctrl.M)
     S = model.step(max(Ps))
     A = ctrl.A
     Pmin = min(Ps)
     A_a = dynamic_matrix(S, Ps, Pmin)
     out: dict[str, Any] = {"cond": cond(A), "cond_full": cond(A_a)}
+    # the unit-free problem: rows by Gamma_y^1/2, each input's columns by its scale
+    gy = np.asarray(ctrl.gamma_y, dtype=float)
+    Wy = np.sqrt(gy)[:, None] * A
+    col = input_scales(Wy, Ms)
+    e = col[np.concatenate([[0], np.cumsum(Ms)[:-1]]).astype(int)]   # one per input
+    A_n = Wy / col[None, :]
+    po = np.concatenate([[0], np.cumsum(Ps)]).astype(int)
+    w_out = np.array([math.sqrt(float(np.mean(gy[po[i]:po[i + 1]]))) for i in range(len(Ps))])
+    S_arr = np.asarray(S, dtype=float)
+    if S_arr.ndim == 1:
+        S_n = S_arr * (w_out[0] / e[0])
+    else:
+        S_n = S_arr * w_out[None, :, None] / e[None, None, :]
+    A_a_n = dynamic_matrix(S_n, Ps, Pmin)
+    out["cond_normalised"] = cond(A_n)
+    out["input_scale"] = [float(x) for x in e]
     try:
-        out["ve"] = variance_explained(A_a, A)
+        out["ve"] = variance_explained(A_a_n, dynamic_matrix(S_n, Ps, Ms))
     except WorkbenchError:
         out["ve"] = None
     if Pmin >= 2:
-        dec = decompose(S, Ps, cond_max=COND_LIMIT)
+        dec = decompose(S_n, Ps, cond_max=COND_LIMIT)
         out["recommended_M"] = dec.M
         out["decomposition"] = dec.rows
         out["decomposition_thresholds"] = {"ve_min": dec.ve_min, "cond_max": dec.cond_max}
@@ -201,11 +232,16 @@ def conditioning(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     out["cond_lam_eq410"] = cond_lam(A, float(lam_v[0])) if uniform else None
     A_s = steady_state_matrix(model, ctrl.M) if ctrl.gamma_s > 0 else None
     out["cond_weighted"] = cond_weighted(A, lam_v, ctrl.gamma_y, ctrl.gamma_s, A_s)
-    out["lam_for_cond_100"] = lam_for_cond(COND_LIMIT, A=A)
-    out["effective_cond"] = (out["cond_lam_eq410"] if uniform
-                             else math.sqrt(out["cond_weighted"]))
+    cw_n = cond_weighted(A / col[None, :], lam_v / col ** 2, gy, ctrl.gamma_s,
+                         None if A_s is None else A_s / col[None, :])
+    lam_n = lam_for_cond(COND_LIMIT, A=A_n)
+    out["lam_for_cond_100"] = (float(lam_n * e[0] ** 2) if model.nu == 1
+                               else [float(lam_n * x ** 2) for x in e])
+    out["effective_cond"] = math.sqrt(cw_n)
     out["shape"] = list(A.shape)
     out["weighted"] = bool(np.any(lam_v > 0) or np.any(ctrl.gamma_y != 1) or ctrl.gamma_s > 0)
+    out["rule"] = ("Gamma_y^1/2 A with each input's columns divided by their RMS norm "
+                   "(lam_j by its square): the problem solved, in units-free form")
     return out
 
 
@@ -368,12 +404,18 @@ def _check_conditioning(c: dict) -> dict:
     eff = c["effective_cond"]
     ok = eff is not None and eff <= COND_LIMIT
     detail = f"cond(A) = {_g(c['cond'])}"
+    if len(c.get("input_scale", [])) > 1:
+        detail += (f" in the units given; the problem solved (Gamma_y^1/2 A, each input's "
+                   f"columns by their RMS norm) {_g(c['cond_normalised'])}")
     if c["weighted"] and eff is not None:
         detail += f", with the weights {_g(eff)}"
     detail += f" (limit {_g(COND_LIMIT)})"
     if not ok:
+        lam = c["lam_for_cond_100"]
+        lam_s = (_g(lam) if not isinstance(lam, list)
+                 else "[" + ", ".join(_g(x) for x in lam) + "] per input")
         detail += (f"; the decomposition (sec. 4.4.1) recommends M = {c['recommended_M']}, "
-                   f"or lam >= {_g(c['lam_for_cond_100'])} (eq. 4.11) reaches cond 100")
+                   f"or lam >= {lam_s} (eq. 4.11) reaches cond 100")
     return {"id": "conditioning", "status": "pass" if ok else "warn", "detail": detail}
 
 
@@ -393,33 +435,54 @@ def _check_naive(p: dict, model: DualModel) -> dict:
     return {"id": "naive_vs_exact", "status": "warn", "detail": detail}
 
 
+def output_scales(res) -> np.ndarray:
+    """Per-output scale of the offset checks (issue 19: units of one output do not change
+    another's verdict): output ``i``'s largest ``|setpoint|`` or ``|disturbance|`` over the
+    run, else (nothing applied to it) its largest ``|y|`` (the interaction it sees), else 1
+    (never excited).  Covariant with each output's units."""
+    ysp, w, y = (np.abs(np.atleast_2d(np.asarray(a, dtype=float))) for a in (res.ysp, res.w,
+                                                                            res.y))
+    s = np.maximum(np.max(ysp, axis=0), np.max(w, axis=0))
+    resp = np.max(np.where(np.isfinite(y), y, 0.0), axis=0)
+    s = np.where(s > 0, s, resp)
+    return np.where(s > 0, s, 1.0)
+
+
 def _check_offset(res, sim: dict) -> dict:
+    """``offset_free``: the final error of each output relative to its own scale
+    (:func:`output_scales`) at most :data:`OFFSET_RTOL`; SISO: ``|e| <= OFFSET_RTOL *
+    max(|y_sp|, |w|)`` as printed."""
     err = res.ysp - res.y
     steps = err.shape[0]
     if not np.all(np.isfinite(err)):
         return {"id": "offset_free", "status": "fail",
                 "detail": "the simulated output is not finite (the loop diverges)"}
     scale = float(max(np.max(np.abs(res.ysp)), np.max(np.abs(res.w))))
-    final = float(np.max(np.abs(err[-1])))
     if scale == 0.0:
         return {"id": "offset_free", "status": "pass",
                 "detail": "no setpoint change or disturbance in the simulation"}
-    tol = OFFSET_RTOL * scale
+    rel = np.abs(np.atleast_2d(err)) / output_scales(res)[None, :]
+    final_rel = float(np.max(rel[-1]))
+    if rel.shape[1] == 1:
+        final, tol = float(np.max(np.abs(err[-1]))), OFFSET_RTOL * scale
+        what = f"final error {final:.3g}"
+    else:
+        final, tol = final_rel, OFFSET_RTOL
+        what = f"final error {final:.3g} (largest per output, relative to its scale)"
     mm = sim["mismatch"]
     ctx = f"after {steps} steps (observer {sim['observer']}"
     ctx += f", gain mismatch {_g(mm['gain'])}, delay mismatch {mm['delay']})"
-    if final <= tol:
+    if final_rel <= OFFSET_RTOL:
         return {"id": "offset_free", "status": "pass",
-                "detail": f"final error {final:.3g} <= {tol:.3g} {ctx}"}
+                "detail": f"{what} <= {tol:.3g} {ctx}"}
     k = max(1, steps // 4)
-    grows = steps >= 4 and np.max(np.abs(err[-k:])) > np.max(np.abs(err[:k]))
+    grows = steps >= 4 and np.max(rel[-k:]) > np.max(rel[:k])
     if grows:
         return {"id": "offset_free", "status": "fail",
                 "detail": f"the simulated error grows (final {final:.3g}) {ctx}: the loop "
                           "looks unstable"}
     return {"id": "offset_free", "status": "warn",
-            "detail": f"final error {final:.3g} > {tol:.3g} {ctx}: not settled, or not "
-                      "offset-free"}
+            "detail": f"{what} > {tol:.3g} {ctx}: not settled, or not offset-free"}
 
 
 def _check_constraints(constraints: dict, res) -> dict | None:
@@ -883,8 +946,8 @@ def _offset_structural(c: dict, ss: dict, res) -> dict:
     if case is None or case["reachable"] or case["loop"]["status"] != "done":
         return c
     err = np.asarray(res.ysp[-1] - res.y[-1], dtype=float)
-    scale = float(max(np.max(np.abs(res.ysp)), np.max(np.abs(res.w))))
-    tol = OFFSET_RTOL * scale
+    sc = output_scales(res)
+    tol = OFFSET_RTOL
     if case.get("ramp"):
         du = np.asarray(res.du[-1], dtype=float)
         u = np.asarray(res.u[-1], dtype=float)
@@ -893,15 +956,17 @@ def _offset_structural(c: dict, ss: dict, res) -> dict:
                           f"steady move {_vec(case['loop']['du'])}), u = {_vec(u)} after "
                           f"{len(res.du)} steps; the setpoint {_vec(last)} cannot be held by a "
                           "constant input (steady_state_gain)"}
-    dev = float(np.max(np.abs(err - case["loop"]["offset"])))
+    dev = float(np.max(np.abs(err - case["loop"]["offset"]) / sc))   # relative per output
     if dev <= tol:
         return {"id": "offset_free", "status": "pass",
                 "detail": f"settled at the reachable steady state: final error {_vec(err)} = "
                           f"the structural offset {_vec(case['loop']['offset'])} within "
-                          f"{_g(tol)} (|diff| {_g(dev)}); the setpoint is outside range(G(1)), "
+                          f"{_g(tol)} of each output's scale (|diff| {_g(dev)} relative); the "
+                          "setpoint is outside range(G(1)), "
                           "see steady_state_gain"}
     return {**c, "detail": c["detail"] + f"; the reachable steady state has offset "
-                                          f"{_vec(case['loop']['offset'])} (|diff| {_g(dev)})",
+                                          f"{_vec(case['loop']['offset'])} (|diff| {_g(dev)} "
+                                          "relative to each output's scale)",
             "advice": "not at the reachable steady state: check the observer and the mismatch"}
 
 
