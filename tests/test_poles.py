@@ -77,7 +77,9 @@ def test_exact_poles_equal_eigvals_for_small_well_conditioned_loops(model, P, M,
     assert res.exact.size == model.nx
     naive = np.linalg.eigvals(model.Phi - model.theta @ ctrl.K)
     assert multiset_close(res.exact, naive, atol=1e-6)
-    assert multiset_close(res.naive, naive, atol=1e-12)
+    # ``naive`` is eigvals of the channel-balanced loop (a diagonal similarity)
+    assert multiset_close(res.naive, np.linalg.eigvals(res.matrix), atol=1e-12)
+    assert multiset_close(res.naive, naive, atol=1e-6)
     assert res.spectral_radius == pytest.approx(np.max(np.abs(naive)), abs=1e-6)
     assert res.controllable.size == res.controllable_dim
     assert res.controllable.size + res.uncontrollable.size == model.nx

@@ -399,8 +399,11 @@ def constrained_analysis(
     if ctrl.gamma_s > 0:
         return skipped("the active-set laws are derived without the steady-state weight "
                        "(gamma_s > 0 is not supported by the analysis)")
-    if not (np.allclose(ctrl.A, problem.A, rtol=0, atol=1e-12)
-            and np.allclose(ctrl.Phi_p, problem.Phi_p, rtol=0, atol=1e-12)):
+    # relative to the matrices' size (issue 19: a gain in other units scales A)
+    a_tol = 1e-12 * max(float(np.max(np.abs(ctrl.A), initial=0.0)), np.finfo(float).tiny)
+    p_tol = 1e-12 * max(float(np.max(np.abs(ctrl.Phi_p), initial=0.0)), np.finfo(float).tiny)
+    if not (np.allclose(ctrl.A, problem.A, rtol=0, atol=a_tol)
+            and np.allclose(ctrl.Phi_p, problem.Phi_p, rtol=0, atol=p_tol)):
         raise WorkbenchError("ctrl: dynamic matrix / free response differ from the problem's")
     rows = constraint_set(problem) if rows is None else rows
     if rows is None:

@@ -448,7 +448,7 @@ def range_null_law(
     else:
         Q, R = np.linalg.qr(Ga.T, mode="complete")
         Q1, Q2, R1 = Q[:, :m], Q[:, m:], R[:m, :m]
-    if m and np.min(np.abs(np.diag(R1))) <= 1e-12 * max(1.0, np.abs(R1).max()):
+    if m and np.min(np.abs(np.diag(R1))) <= 1e-12 * max(np.abs(R1).max(), np.finfo(float).tiny):
         raise WorkbenchError(f"active: rows {act} are linearly dependent (R1 singular)")
     if r1 == "inverse_transpose":
         R1i = scipy.linalg.solve_triangular(R1, np.eye(m), trans="T") if m else R1

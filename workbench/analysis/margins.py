@@ -883,7 +883,8 @@ def _model_is_exact(model, plant, Ts) -> bool:
     N = model.nx + 100
     S_m = model.step(N)[:, 0, 0]
     S_p = np.asarray(plant.step(N, Ts), dtype=float).ravel()
-    return bool(np.max(np.abs(S_m - S_p)) <= 1e-9 * max(1.0, float(np.max(np.abs(S_p)))))
+    scale = float(np.max(np.abs(S_p)))          # relative: the plant's gain units drop out
+    return bool(np.max(np.abs(S_m - S_p)) <= 1e-9 * (scale if scale > 0 else 1.0))
 
 
 def delay_margin(

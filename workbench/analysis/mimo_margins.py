@@ -50,7 +50,7 @@ from workbench.plants import as_plant
 __all__ = ["EXACT_TOL", "mimo_robustness_report", "common_delay_margin", "model_is_exact"]
 
 EXACT_TOL = 1e-9
-"""Relative (to the largest step coefficient) mismatch of step data called exact."""
+"""Relative (per channel, to its largest step coefficient) mismatch of step data called exact."""
 
 
 def model_is_exact(model, plant, Ts: float, extra: int = 100) -> bool:
@@ -58,7 +58,10 @@ def model_is_exact(model, plant, Ts: float, extra: int = 100) -> bool:
     N = model.nx + extra
     S_m = model.step(N)
     S_p = np.asarray(plant.step(N, Ts), dtype=float).reshape(N, model.ny, model.nu)
-    return bool(np.max(np.abs(S_m - S_p)) <= EXACT_TOL * max(1.0, float(np.max(np.abs(S_p)))))
+    # per channel, relative to that channel's largest step coefficient (unit-free)
+    scale = np.max(np.abs(S_p), axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    return bool(np.max(np.abs(S_m - S_p) / scale[None]) <= EXACT_TOL)
 
 
 def _shifted_theta(model, dd: int) -> np.ndarray | None:

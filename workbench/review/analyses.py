@@ -375,15 +375,29 @@ def _simulation(spec: Spec, ctrl: UnconstrainedMPC, on_model: bool = False
     return out, res
 
 
-def _constraint_violation(bounds: dict, x: np.ndarray) -> float | None:
+VIOLATION_RTOL = 1e-12
+"""An unconstrained-simulation signal violates a bound when it is outside by more than
+this times the channel's largest finite ``|bound|`` (relative: units do not matter)."""
+
+
+def _constraint_violation(bounds: dict, x: np.ndarray) -> tuple[float, float] | None:
+    """``(absolute, relative)`` worst violation of the ``pair`` bounds by ``x``; relative to
+    each channel's largest finite ``|bound|``."""
     if bounds["form"] != "pair":
         return None
-    lo, hi = bounds["lo"], bounds["hi"]
+    lo = np.asarray(bounds["lo"], dtype=float)
+    hi = np.asarray(bounds["hi"], dtype=float)
+    if not np.all(np.isfinite(x)):
+        return float("inf"), float("inf")
     with np.errstate(all="ignore"):
         viol = np.maximum(np.maximum(lo - x, x - hi), 0.0)
-    if not np.all(np.isfinite(x)):
-        return float("inf")
-    return float(np.max(viol)) if viol.size else 0.0
+        scale = np.maximum(np.where(np.isfinite(lo), np.abs(lo), 0.0),
+                           np.where(np.isfinite(hi), np.abs(hi), 0.0))
+        scale = np.where(scale > 0, scale, 1.0)
+        rel = viol / scale
+    if not viol.size:
+        return 0.0, 0.0
+    return float(np.max(viol)), float(np.max(rel))
 
 
 # --------------------------------------------------------------------------- checks
@@ -489,15 +503,16 @@ def _check_constraints(constraints: dict, res) -> dict | None:
     signals = {"du": res.du, "u": res.u, "y": res.y}
     parts, worst, skipped = [], 0.0, []
     for key, b in constraints.items():
-        v = _constraint_violation(b, signals[key])
-        if v is None:
+        vr = _constraint_violation(b, signals[key])
+        if vr is None:
             skipped.append(key)
             continue
-        worst = max(worst, v)
-        parts.append(f"{key} by {_g(v)}" if v > 1e-12 else f"{key} respected")
+        v, rel = vr
+        worst = max(worst, rel)
+        parts.append(f"{key} by {_g(v)}" if rel > VIOLATION_RTOL else f"{key} respected")
     if not parts:
         return None
-    status = "pass" if worst <= 1e-12 else "warn"
+    status = "pass" if worst <= VIOLATION_RTOL else "warn"
     detail = "unconstrained simulation: " + ", ".join(parts)
     if skipped:
         detail += f" (per-step bounds of {', '.join(skipped)} not checked)"

@@ -1033,7 +1033,8 @@ def _steady_bounds(b: dict, width: int) -> list[tuple[float, float]]:
 
 
 def _inside(x: float, lo: float, hi: float) -> bool:
-    tol = 1e-9 * max(1.0, *(abs(v) for v in (x, lo, hi) if math.isfinite(v)))
+    # relative to the values compared (issue 19: no absolute floor, units do not matter)
+    tol = 1e-9 * max(0.0, *(abs(v) for v in (x, lo, hi) if math.isfinite(v)))
     return lo - tol <= x <= hi + tol
 
 
