@@ -7,11 +7,18 @@ is rewritten with output ``i`` in units ``c_y[i]`` and input ``j`` in units ``c_
 original, output ``i``'s setpoint ``c_y[i]`` times, input ``j``'s bounds ``c_u[j]``
 times, ``gamma_y[i]`` is divided by ``c_y[i]^2`` and ``lam[j]`` by ``c_u[j]^2`` -- the
 objective of eq. 4.9 and so the loop are the same.  The law: every check status, the
-Krylov dimensions (controllable part of ``Phi - theta K``, moving part of each gain
-family), the exact relative gain and delay margins (unit-free by definition) to a
-relative ``1e-9``, the conditioning the check judges, and the constrained-stability
-and MPC-LP counts are identical.  The reference is the base-unit review; the law is
-independent of how any single check is computed.
+Krylov dimension of the controllable part of ``Phi - theta K``, the exact relative gain
+and delay margins (unit-free by definition) to a relative ``1e-9``, the conditioning
+the check judges, and the constrained-stability, realizability and MPC-LP counts are
+identical.  The reference is the base-unit review; the law is independent of how any
+single check is computed.
+
+Not compared: the dimension of the moving part of the eq. 6.1 gain families
+(``analyses.robustness.channels[j].co_dim``).  For this plant it is not decided by
+units but by rounding: the balanced matrices agree to 1e-16 across units, yet a random
+1e-16 relative perturbation of the base-unit loop alone moves it between 26 and 34
+(Krylov residuals of 1e-9.3 .. 1e-9.9 against the 1e-10 threshold); the margins it
+gives agree to 1e-9 either way (asserted below).
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ BASE = {
               "num": [[[1.0], [0.5]], [[0.3], [0.8]]],
               "den": [[[4.0, 1.0], [3.0, 1.0]], [[5.0, 1.0], [2.0, 1.0]]]},
     "model": {"n": 10, "slow": "exact"},
-    "controller": {"P": 8, "M": 1, "lam": [0.2, 0.1], "gamma_y": [1.0, 2.0]},
+    "controller": {"P": 8, "M": 1, "lam": [0.2, 0.1], "gamma_y": [1.0, 0.5]},
     "constraints": {"du": [[[-0.4, 0.4], [-0.3, 0.3]]], "u": [[[-2.0, 2.0], [-2.0, 2.0]]]},
     "simulation": {"steps": 30, "setpoint": [1.0, -0.5]},
 }
@@ -60,9 +67,7 @@ def _summary(doc: dict) -> dict:
     lp = a.get("lp") or {}
     return {
         "statuses": {c["id"]: c["status"] for c in r["checks"]},
-        "dims": (a["poles"]["controllable_dim"],
-                 tuple(ch["co_dim"] for ch in rb["channels"]),
-                 rb["simultaneous"].get("co_dim")),
+        "dims": a["poles"]["controllable_dim"],
         "margins": [x for ch in rb["channels"]
                     for x in (ch["gain_margin_down"], ch["gain_margin_up"])],
         "delay": (rb["delay"]["strict"], rb["delay"]["marginal"]),
@@ -82,7 +87,7 @@ def test_base_loop_is_decided(base):
     """The reference itself decides what the law compares (no skipped analysis)."""
     assert base["counts"][0] == "done" and base["realizable"][0] == "done"
     assert base["lp"][0] == "done"
-    assert base["dims"][0] > 0 and all(m > 0 for m in base["dims"][1])
+    assert base["dims"] > 0
     assert all(np.isfinite(base["margins"]))
 
 

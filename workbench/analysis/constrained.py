@@ -64,12 +64,13 @@ import scipy.linalg
 from workbench.analysis.poles import (
     DEFAULT_TOL,
     MARGINAL_TOL,
+    channel_balance,
     controllable_basis,
     sort_poles,
     verdict,
 )
 from workbench.design.dynamic_matrix import first_move_selector
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.unconstrained import UnconstrainedMPC, input_scales
 from workbench.errors import WorkbenchError
 from workbench.parallel import map_tasks
 
@@ -338,18 +339,24 @@ def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
     nx, nu = ctrl.model.nx, ctrl.model.nu
     acts = np.asarray(acts, dtype=int).reshape(len(acts), -1)
     N, m = acts.shape
-    Ga = cons.G[acts]                                      # (N, m, nM)
+    Aw = sg[:, None] * A
+    # per-move column scale (design.unconstrained.input_scales of the stacked weighted
+    # matrix): the KKT system is solved for y = col * dU, so neither the independence
+    # test nor the singularity test nor the solve depends on any input's units (issue 19)
+    col = ctrl.col_scale if getattr(ctrl, "col_scale", None) is not None else \
+        input_scales(np.vstack([Aw, np.diag(np.sqrt(lam))]), ctrl.M)
+    Ga = cons.G[acts] / col[None, None, :]                 # (N, m, nM), in y
     if m:
         sv = np.linalg.svd(_unit_rows(Ga), compute_uv=False)[:, -1]
         bad = np.flatnonzero(sv <= (independence_tol(cons) if tol is None else tol))
         if bad.size:
             act = tuple(int(i) for i in acts[bad[0]])
             raise WorkbenchError(f"active: rows {act} are linearly dependent (rank < {m})")
-    Aw = sg[:, None] * A
-    Hm = Aw.T @ Aw + np.diag(lam)
-    # equilibrated KKT matrix [[H / s^2, Gn^T], [Gn, 0]] (s^2 = ||H||_2, Gn: unit-norm rows
-    # of G_a): the singularity test and the solve do not depend on the plant's gain (H ~
-    # gain^2) or on each bound's units (issue 19); x = y / s, mu = s * nu / ||G_i||
+    Hm = (Aw.T @ Aw + np.diag(lam)) / col[:, None] / col[None, :]
+    # equilibrated KKT matrix [[H / s^2, Gn^T], [Gn, 0]] (H, G_a in y; s^2 = ||H||_2, Gn:
+    # unit-norm rows of G_a): the singularity test and the solve do not depend on the
+    # plant's gain (H ~ gain^2) or on each bound's units (issue 19); x = y / s,
+    # mu = s * nu / ||G_i||
     s2 = float(np.linalg.norm(Hm, 2)) or 1.0
     sc = math.sqrt(s2)
     gn = np.linalg.norm(Ga, axis=2) if m else np.zeros((N, 0))
@@ -360,7 +367,7 @@ def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
     K[:, nM:, :nM] = Ga / gn[:, :, None]
     AtW = A.T * (sg**2)[None, :]
     # right-hand sides as columns: X (nx), u_prev (nu), Ysp (nP), constant (1)
-    top = np.hstack([-AtW @ Pp, np.zeros((nM, nu)), AtW, np.zeros((nM, 1))])
+    top = np.hstack([-AtW @ Pp, np.zeros((nM, nu)), AtW, np.zeros((nM, 1))]) / col[:, None]
     rhs = np.zeros((N, nM + m, nx + nu + nP + 1))
     rhs[:, :nM] = top
     rhs[:, nM:, :nx] = cons.Bx[acts]
@@ -378,7 +385,7 @@ def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
         sol[~singular] = np.linalg.solve(K[~singular], rhs[~singular])
     for i in np.flatnonzero(singular):
         sol[i] = np.linalg.pinv(K[i], rcond=KKT_RCOND) @ rhs[i]
-    sol[:, :nM] /= sc
+    sol[:, :nM] /= sc * col[None, :, None]          # dU = y / col
     sol[:, nM:] *= sc / gn[:, :, None]
     i1, i2, i3 = nx, nx + nu, nx + nu + nP
     return _LawStack(
@@ -559,12 +566,15 @@ def _minus(full, part) -> np.ndarray:
 class _Structure:
     """Augmented open-loop pair and its (feedback-invariant) Kalman split.
 
-    The split is computed on the pair in balanced coordinates ``z' = t * z`` (``t = 1``
-    on ``X``, ``t = ||theta_l||_2`` on ``u_l(k-1)``) with input ``du_l / ||theta_l||``:
-    there ``B_a' = [theta diag(1/||theta_l||); I]`` does not change when the plant's gain
-    (its output or input units) is rescaled, so neither does the Krylov rank decision
-    (issue 19).  ``Qa`` is orthonormal in ``z'``; closed loops are taken to ``z'`` by
-    :func:`_balance` before their restriction's eigenvalues are computed.
+    The split is computed on the pair in balanced coordinates ``z' = t * z``
+    (``t = 1 / d`` on ``X`` and ``1 / e`` on ``u(k-1)``, ``(d, e)`` the channel balance of
+    :func:`~workbench.analysis.poles.channel_balance`) with input ``du_l / e_l``: there
+    ``(Phi_a', B_a') = ([[D^-1 Phi D, 0], [0, I]], [D^-1 theta E; I])`` does not change
+    when any output or input is written in other units, so neither does the Krylov rank
+    decision (issue 19; for one input and one output this is the scaling by
+    ``||theta||_2`` of before, up to a common factor).  ``Qa`` is orthonormal in ``z'``,
+    ``Qx`` in ``X' = X / d``; closed loops are taken there by :func:`_balance` before
+    their restriction's eigenvalues are computed.
     """
 
     Phi_a: np.ndarray
@@ -575,11 +585,10 @@ class _Structure:
     fixed_x: np.ndarray
     t: np.ndarray
 
-
-def _input_gains(theta: np.ndarray) -> np.ndarray:
-    """``||theta_l||_2`` per input (1 for an input that moves no state)."""
-    g = np.linalg.norm(theta, axis=0)
-    return np.where(g > 0, g, 1.0)
+    @property
+    def tx(self) -> np.ndarray:
+        """The balancing ``t`` of the ``X`` part (``1 / d``)."""
+        return self.t[:self.Qx.shape[0]]
 
 
 def _balance(Acl: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -587,19 +596,28 @@ def _balance(Acl: np.ndarray, t: np.ndarray) -> np.ndarray:
     return Acl * t[:, None] / t[None, :]
 
 
+def _balanced_pair(ctrl: UnconstrainedMPC) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                     np.ndarray]:
+    """``(Phi_b, theta_b, d, e)``: ``D^-1 Phi D``, ``D^-1 theta E`` (:func:`channel_balance`)."""
+    model = ctrl.model
+    d, e = channel_balance(model, ctrl.K)
+    return (_balance(model.Phi, 1.0 / d), model.theta * e[None, :] / d[:, None], d, e)
+
+
 def _structure(ctrl: UnconstrainedMPC, tol: float) -> _Structure:
     model = ctrl.model
     nx, nu = model.nx, model.nu
     Phi_a = np.block([[model.Phi, np.zeros((nx, nu))], [np.zeros((nu, nx)), np.eye(nu)]])
     B_a = np.vstack([model.theta, np.eye(nu)])
-    g = _input_gains(model.theta)
-    t = np.concatenate([np.ones(nx), g])
+    Phi_b, theta_b, d, e = _balanced_pair(ctrl)
+    t = np.concatenate([1.0 / d, 1.0 / e])
+    Phi_ab = np.block([[Phi_b, np.zeros((nx, nu))], [np.zeros((nu, nx)), np.eye(nu)]])
     open_poles = np.concatenate([model.open_loop_poles(), np.ones(nu)])
-    Qa = controllable_basis(Phi_a, np.vstack([model.theta / g, np.eye(nu)]), tol)
-    fixed = _minus(open_poles, np.linalg.eigvals(Qa.T @ Phi_a @ Qa)) if Qa.shape[1] else \
+    Qa = controllable_basis(Phi_ab, np.vstack([theta_b, np.eye(nu)]), tol)
+    fixed = _minus(open_poles, np.linalg.eigvals(Qa.T @ Phi_ab @ Qa)) if Qa.shape[1] else \
         open_poles
-    Qx = controllable_basis(model.Phi, model.theta / g, tol)
-    fixed_x = _minus(model.open_loop_poles(), np.linalg.eigvals(Qx.T @ model.Phi @ Qx))
+    Qx = controllable_basis(Phi_b, theta_b, tol)
+    fixed_x = _minus(model.open_loop_poles(), np.linalg.eigvals(Qx.T @ Phi_b @ Qx))
     return _Structure(Phi_a, B_a, Qa, sort_poles(fixed), Qx, sort_poles(fixed_x), t)
 
 
@@ -628,7 +646,7 @@ def closed_loop(
     Acl = _augmented(ctrl, st, Kx, Ku)
     reach = np.linalg.eigvals(st.Qa.T @ _balance(Acl, st.t) @ st.Qa)
     Ax = model.Phi - model.theta @ Kx
-    xo = np.concatenate([np.linalg.eigvals(st.Qx.T @ Ax @ st.Qx), st.fixed_x])
+    xo = np.concatenate([np.linalg.eigvals(st.Qx.T @ _balance(Ax, st.tx) @ st.Qx), st.fixed_x])
     return ConstrainedLoop(
         Acl=Acl, reachable=sort_poles(reach), fixed=st.fixed,
         naive=sort_poles(np.linalg.eigvals(Acl)), x_only=sort_poles(xo),
@@ -741,7 +759,7 @@ def _chunk_rho(chunk, ctrl, cons, st, marginal_tol):
         Acl = st.Phi_a - st.B_a @ np.concatenate([Kx, Ku], axis=2)
         r = np.abs(np.linalg.eigvals(st.Qa.T @ _balance(Acl, st.t) @ st.Qa)).max(axis=1)
         Ax = model.Phi - model.theta @ Kx
-        rx = np.abs(np.linalg.eigvals(st.Qx.T @ Ax @ st.Qx)).max(axis=1)
+        rx = np.abs(np.linalg.eigvals(st.Qx.T @ _balance(Ax, st.tx) @ st.Qx)).max(axis=1)
         rx = np.maximum(rx, _rho(st.fixed_x))
         for j, k in enumerate(idx):
             out[k] = (float(r[j]), float(rx[j]), bool(laws.singular[j]))
@@ -929,8 +947,10 @@ def _parameter_basis(ctrl: UnconstrainedMPC, space: str, setpoint: str, tol: flo
     if space == "free":
         Bz = np.eye(nx + nu)
     elif space == "controllable":
-        Qx = controllable_basis(model.Phi, model.theta / _input_gains(model.theta), tol)
-        Bz = scipy.linalg.block_diag(Qx, np.eye(nu))
+        Phi_b, theta_b, d, _ = _balanced_pair(ctrl)
+        Qx = controllable_basis(Phi_b, theta_b, tol)
+        Bz = scipy.linalg.block_diag(d[:, None] * Qx, np.eye(nu))   # X = D X'
+
     elif space == "reachable":
         st = _structure(ctrl, tol)
         Bz = st.Qa / st.t[:, None]        # back from the balanced coordinates z' = t * z

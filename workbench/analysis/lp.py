@@ -56,7 +56,11 @@ are right and a pole verdict within ``MARGINAL_TOL = 1e-8`` of the unit circle
 could not be trusted; exactly singular selections (a zero row from dead time,
 equal rows of a settled response) sit at rounding level (~1e-16) and are
 rejected under any sensible tolerance.  How many selections the test rejected
-and the smallest ratio it kept are reported.
+and the smallest ratio it kept are reported.  Before the row normalisation each
+move's column is divided by its input's scale (the design's ``col_scale``,
+:func:`~workbench.design.unconstrained.input_scales`), so that inputs written in
+other units do not change the decision (issue 19); for one input this is one
+common factor and changes nothing.
 
 Eq. 7.15 and its lemma
 ----------------------
@@ -95,6 +99,7 @@ from workbench.analysis import constrained as cs
 from workbench.analysis.poles import (
     DEFAULT_TOL,
     MARGINAL_TOL,
+    channel_balance,
     closed_loop_poles,
     controllable_basis,
     sort_poles,
@@ -209,11 +214,18 @@ def _ratio(G: np.ndarray) -> np.ndarray:
     return np.divide(s[..., -1], smax, out=np.zeros_like(smax), where=smax > 0)
 
 
+def _col(ctrl: UnconstrainedMPC) -> np.ndarray:
+    """Per-move column scale of the design (:func:`~workbench.design.unconstrained.input_scales`):
+    rank tests run on ``G_a / col`` so that no input's units change them (issue 19)."""
+    col = getattr(ctrl, "col_scale", None)
+    return np.ones(ctrl.A.shape[1]) if col is None else np.asarray(col, dtype=float)
+
+
 def selection_ratio(ctrl: UnconstrainedMPC, rows: Sequence[int | str]) -> float:
     """``sigma_min / sigma_max`` of the row-normalised ``G_a`` of a selection (rank test)."""
     ctrl = _ctrl(ctrl)
     sel = _rows(ctrl, rows)
-    return float(_ratio(ctrl.A[list(sel)]))
+    return float(_ratio(ctrl.A[list(sel)] / _col(ctrl)))
 
 
 def _gains(ctrl: UnconstrainedMPC, combos: np.ndarray) -> np.ndarray:
@@ -257,7 +269,7 @@ def lp_gain(
     ctrl = _ctrl(ctrl)
     tol = _rtol(rank_rtol)
     sel = _rows(ctrl, rows)
-    ratio = float(_ratio(ctrl.A[list(sel)]))
+    ratio = float(_ratio(ctrl.A[list(sel)] / _col(ctrl)))
     if not ratio > tol:
         labels = output_labels(ctrl)
         raise WorkbenchError(
@@ -295,7 +307,10 @@ def _rho(p: np.ndarray, axis: int = -1) -> np.ndarray:
 
 def _batch_radii(model, K: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact and naive spectral radii of ``Phi - theta K_i`` (module docstring)."""
-    Phi, th = model.Phi, model.theta
+    # the channel-balanced pair (poles.channel_balance): a similarity, unit-free split
+    d, e = channel_balance(model)
+    Phi = model.Phi * (d[None, :] / d[:, None])
+    th = model.theta * (e[None, :] / d[:, None])
     Q = controllable_basis(Phi, th, tol)
     unc = closed_loop_poles(model, np.zeros((model.nu, model.nx)), tol=tol).uncontrollable
     r_unc = float(np.max(np.abs(unc))) if unc.size else 0.0
@@ -303,7 +318,7 @@ def _batch_radii(model, K: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarr
     naive = np.empty(K.shape[0])
     Ac, Bc = Q.T @ Phi @ Q, Q.T @ th
     for s in range(0, K.shape[0], _CHUNK):
-        Kc = K[s:s + _CHUNK]
+        Kc = K[s:s + _CHUNK] * (d[None, None, :] / e[None, :, None])   # E^-1 K D
         if Q.shape[1]:
             Mc = Ac[None] - Bc[None] @ (Kc @ Q)
             exact[s:s + _CHUNK] = np.maximum(_rho(np.linalg.eigvals(Mc)), r_unc)
@@ -574,7 +589,7 @@ def selections(
         labels = _output_candidates(ctrl, cons)
         kinds = ("y",) * len(labels)
         combos = _combos(len(labels), nM, int(max_selections), "output")
-        ratio = np.concatenate([_ratio(ctrl.A[combos[s:s + _CHUNK]])
+        ratio = np.concatenate([_ratio(ctrl.A[combos[s:s + _CHUNK]] / _col(ctrl))
                                 for s in range(0, max(len(combos), 1), _CHUNK)]) \
             if len(combos) else np.zeros(0)
         keep = ratio > rt
@@ -599,7 +614,7 @@ def selections(
                 f"cons: its rows have {cons.D.shape[1]} columns, ctrl has nM = {nM} moves")
         labels, kinds = tuple(cons.labels), tuple(cons.kinds)
         combos = _combos(cons.n_equations, nM, int(max_selections), "equation")
-        ratio = _ratio(cons.D[combos]) if len(combos) else np.zeros(0)
+        ratio = _ratio(cons.D[combos] / _col(ctrl)) if len(combos) else np.zeros(0)
         keep = ratio > rt
         good, ratio_k = combos[keep], ratio[keep]
         # the feedback-invariant Kalman split of the augmented pair, shared by every loop
