@@ -205,18 +205,18 @@ def test_mimo_step_data_is_refused_with_what_is_supported():
 @given(a=st.lists(st.integers(-6, 6), min_size=3, max_size=3), b=st.integers(-6, 6))
 def test_3x2_verdicts_do_not_depend_on_units(r32, a, b):
     """Output i in units 10^a[i], the inputs in units 10^b (gamma_y_i by 10^(-2 a_i), lam by
-    10^(-2 b)): the same loop, so the same steady-state, nominal-stability and offset
-    verdicts, rank and scaled offsets.  (The conditioning check's cond(A) is not weighted
-    by gamma_y and does change with per-output units: not judged here.)"""
+    10^(-2 b)): the same loop, so the same status of every check (conditioning included:
+    it judges Gamma_y^1/2 A with the input columns normalised), rank and scaled offsets."""
     ga, gb = 10.0 ** np.array(a, float), 10.0 ** b
     num = [[[float(NUM32[i][j][0] * ga[i] / gb)] for j in range(2)] for i in range(3)]
     sp = [float(v) for v in np.array([1.0, 0.5, -0.5]) * ga]
     weights = f"lam = {float(LAM / gb ** 2)!r}\ngamma_y = {[float(1 / g ** 2) for g in ga]}"
     text = _doc(num, DEN32, sp).replace(f"lam = {LAM}", weights)
     res = review(tomllib.loads(text))
-    mine = ("steady_state_gain", "nominal_stability", "offset_free")
-    assert [(c["id"], c["status"]) for c in res["checks"] if c["id"] in mine] == \
-        [(c["id"], c["status"]) for c in r32["checks"] if c["id"] in mine]
+    assert [(c["id"], c["status"]) for c in res["checks"]] == \
+        [(c["id"], c["status"]) for c in r32["checks"]]
+    assert res["analyses"]["poles"]["controllable_dim"] == \
+        r32["analyses"]["poles"]["controllable_dim"]
     ss, ss0 = res["analyses"]["steady_state"], r32["analyses"]["steady_state"]
     assert ss["rank"] == ss0["rank"] == 2
     np.testing.assert_allclose(np.asarray(ss["setpoints"][0]["loop"]["offset"]) / ga,
