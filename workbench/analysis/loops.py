@@ -578,7 +578,8 @@ def _unit_columns(M: np.ndarray) -> np.ndarray:
     return M[:, keep] / nrm[keep]
 
 
-def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float = DEFAULT_TOL):
+def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float = DEFAULT_TOL,
+                 A_norm: float | None = None):
     """Kalman split of ``A + U X V`` (any ``X``): basis of the moving part and the fixed poles.
 
     ``T`` is an orthonormal basis of the part of ``A`` controllable from ``U``
@@ -597,6 +598,8 @@ def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float 
     V : ndarray, shape (r', N)
     tol : float
         Relative Krylov tolerance.
+    A_norm : float, optional
+        ``||A||_2`` when the caller already has it (one loop, many families).
 
     Returns
     -------
@@ -614,7 +617,8 @@ def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float 
     if U.shape[1] == 0 or V.shape[0] == 0 or not (np.any(U) and np.any(V)):
         return np.zeros((N, 0)), exact
     U, V = _unit_columns(U), _unit_columns(V.T).T  # only the spans matter: units drop out
-    scale = max(np.linalg.norm(A, 2), np.linalg.norm(U, 2), np.linalg.norm(V, 2),
+    a_norm = float(np.linalg.norm(A, 2)) if A_norm is None else float(A_norm)
+    scale = max(a_norm, np.linalg.norm(U, 2), np.linalg.norm(V, 2),
                 np.finfo(float).tiny)
     Qc = krylov_basis(A, U, tol * scale).Q
     if Qc.shape[1] == 0:
@@ -908,9 +912,11 @@ def _nominal(ctrl, L, tol) -> dict:
     ctrl_poles = closed_loop_poles(model, K, tol=tol).exact
     obs_poles = _observer_poles(model, Lm, tol)
     d, _ = channel_balance(model, K)
+    dd = np.concatenate([d, d])
+    A_norm = float(np.linalg.norm(A_nom * (dd[None, :] / dd[:, None]), 2))
     return dict(ctrl=ctrl, L=L, tol=tol, model=model, Lm=Lm, ILH=ILH, A_nom=A_nom,
                 exact=np.concatenate([ctrl_poles, obs_poles]), ctrl_poles=ctrl_poles,
-                obs_poles=obs_poles, scale=np.concatenate([d, d]))
+                obs_poles=obs_poles, scale=dd, A_norm=A_norm)
 
 
 def _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
@@ -958,21 +964,22 @@ def _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
 
 
 def _family(A_nom, exact, U0, V0, U1, V1, tol, marginal_tol, route, Ts,
-            scale: np.ndarray | None = None) -> AffineLoop:
+            scale: np.ndarray | None = None, A_norm: float | None = None) -> AffineLoop:
     """The affine loop ``A_nom + U0 V0 + g U1 V1`` split once (:func:`affine_split`).
 
     ``scale`` (the eq. 6.1 routes: the channel balance of
     :func:`~workbench.analysis.poles.channel_balance` for ``X`` and ``Xbar``) makes the
     family the balanced one ``D^-1 A(g) D`` -- the same poles, and a split, a Jordan test
     (:meth:`AffineLoop.stability`) and margins that do not depend on the output and
-    input units (issue 19)."""
+    input units (issue 19).  ``A_norm``: ``||A_nom||_2`` of the (balanced) nominal loop
+    when the caller has it (:func:`_nominal` computes it once for all families)."""
     if scale is not None:
         d = np.asarray(scale, dtype=float)
         A_nom, U0, V0 = _balanced(d, A_nom, U0, V0)
         U1, V1 = U1 / d[:, None], V1 * d[None, :]
     U = np.hstack([U0, U1])
     V = np.vstack([V0, V1])
-    T, fixed = affine_split(A_nom, exact, U, V, tol)
+    T, fixed = affine_split(A_nom, exact, U, V, tol, A_norm=A_norm)
     A0 = A_nom + U0 @ V0
     A1 = U1 @ V1
     return AffineLoop(
@@ -1007,7 +1014,7 @@ def gain_family(
     parts = _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol)
     return _family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
                    parts["V1"], tol, marginal_tol, "eq6.1", parts["model"].Ts,
-                   scale=parts["scale"])
+                   scale=parts["scale"], A_norm=parts["A_norm"])
 
 
 def mismatch_loop(
@@ -1053,7 +1060,8 @@ def mismatch_loop(
     parts = _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol)
     model = parts["model"]
     fam = _family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
-                  parts["V1"], tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"])
+                  parts["V1"], tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"],
+                  A_norm=parts["A_norm"])
     A = parts["A_nom"] + parts["U0"] @ parts["V0"] + gain * (parts["U1"] @ parts["V1"])
     U = np.hstack([parts["U0"], gain * parts["U1"]])
     V = np.vstack([parts["V0"], parts["V1"]])

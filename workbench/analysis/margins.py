@@ -952,7 +952,7 @@ def delay_margin(
             parts = loops._eq61_parts(ctrl, L, d, None, None, tol, nominal)
             fam = loops._family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"],
                                 parts["U1"], parts["V1"], tol, marginal_tol, "eq6.1", model.Ts,
-                                scale=parts["scale"])
+                                scale=parts["scale"], A_norm=parts["A_norm"])
             rho = fam.spectral_radius(gain)
             routes.append("eq6.1")
             bounds.append(0.0)

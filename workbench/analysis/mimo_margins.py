@@ -116,11 +116,12 @@ def common_delay_margin(ctrl: UnconstrainedMPC, L="dmc", *, max_delay: int | Non
         U0 = stack @ (th - model.theta)
         if np.any(U0):
             fam = loops._family(nom["A_nom"], nom["exact"], U0, KK, U0[:, :0], KK[:0], tol,
-                                marginal_tol, "eq6.1", model.Ts, scale=nom["scale"])
+                                marginal_tol, "eq6.1", model.Ts, scale=nom["scale"],
+                                A_norm=nom["A_norm"])
         else:
             fam = loops._family(nom["A_nom"], nom["exact"], base["U1"], KK, base["U1"][:, :0],
                                 KK[:0], tol, marginal_tol, "eq6.1", model.Ts,
-                                scale=nom["scale"])
+                                scale=nom["scale"], A_norm=nom["A_norm"])
         excluded, rho_rest = radius_apart(fam, excluded, 0.0)
         rho = fam.spectral_radius(0.0)
         rhos.append(rho)
@@ -184,7 +185,8 @@ def mimo_robustness_report(
 
     def margins_of(U1, V1) -> dict:
         fam = loops._family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], U1, V1,
-                            tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"])
+                            tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"],
+                            A_norm=parts["A_norm"])
         gm = gain_margins(fam, marginal_tol=marginal_tol, verify_tol=verify_tol)
         return {"gain_margin_up": gm.gain_margin_up, "gain_margin_down": gm.gain_margin_down,
                 "gain_margin_up_marginal": gm.gain_margin_up_marginal,
@@ -197,7 +199,8 @@ def mimo_robustness_report(
     U1, V1 = parts["U1"], parts["V1"]
     channels = [margins_of(U1[:, [j]], V1[[j]]) for j in range(model.nu)]
     fam = loops._family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], U1, V1,
-                        tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"])
+                        tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"],
+                        A_norm=parts["A_norm"])
     if model.nu > 1 and fam.co_dim > STEIN_MAX_DIM:
         simultaneous = {"status": "skipped", "co_dim": fam.co_dim,
                         "nominal_radius": fam.spectral_radius(0.0),
