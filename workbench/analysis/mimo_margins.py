@@ -50,7 +50,7 @@ from workbench.plants import as_plant
 __all__ = ["EXACT_TOL", "mimo_robustness_report", "common_delay_margin", "model_is_exact"]
 
 EXACT_TOL = 1e-9
-"""Relative (to the largest step coefficient) mismatch of step data called exact."""
+"""Relative (per channel, to its largest step coefficient) mismatch of step data called exact."""
 
 
 def model_is_exact(model, plant, Ts: float, extra: int = 100) -> bool:
@@ -58,7 +58,10 @@ def model_is_exact(model, plant, Ts: float, extra: int = 100) -> bool:
     N = model.nx + extra
     S_m = model.step(N)
     S_p = np.asarray(plant.step(N, Ts), dtype=float).reshape(N, model.ny, model.nu)
-    return bool(np.max(np.abs(S_m - S_p)) <= EXACT_TOL * max(1.0, float(np.max(np.abs(S_p)))))
+    # per channel, relative to that channel's largest step coefficient (unit-free)
+    scale = np.max(np.abs(S_p), axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    return bool(np.max(np.abs(S_m - S_p) / scale[None]) <= EXACT_TOL)
 
 
 def _shifted_theta(model, dd: int) -> np.ndarray | None:
@@ -113,10 +116,12 @@ def common_delay_margin(ctrl: UnconstrainedMPC, L="dmc", *, max_delay: int | Non
         U0 = stack @ (th - model.theta)
         if np.any(U0):
             fam = loops._family(nom["A_nom"], nom["exact"], U0, KK, U0[:, :0], KK[:0], tol,
-                                marginal_tol, "eq6.1", model.Ts)
+                                marginal_tol, "eq6.1", model.Ts, scale=nom["scale"],
+                                A_norm=nom["A_norm"])
         else:
             fam = loops._family(nom["A_nom"], nom["exact"], base["U1"], KK, base["U1"][:, :0],
-                                KK[:0], tol, marginal_tol, "eq6.1", model.Ts)
+                                KK[:0], tol, marginal_tol, "eq6.1", model.Ts,
+                                scale=nom["scale"], A_norm=nom["A_norm"])
         excluded, rho_rest = radius_apart(fam, excluded, 0.0)
         rho = fam.spectral_radius(0.0)
         rhos.append(rho)
@@ -180,7 +185,8 @@ def mimo_robustness_report(
 
     def margins_of(U1, V1) -> dict:
         fam = loops._family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], U1, V1,
-                            tol, marginal_tol, "eq6.1", model.Ts)
+                            tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"],
+                            A_norm=parts["A_norm"])
         gm = gain_margins(fam, marginal_tol=marginal_tol, verify_tol=verify_tol)
         return {"gain_margin_up": gm.gain_margin_up, "gain_margin_down": gm.gain_margin_down,
                 "gain_margin_up_marginal": gm.gain_margin_up_marginal,
@@ -193,7 +199,8 @@ def mimo_robustness_report(
     U1, V1 = parts["U1"], parts["V1"]
     channels = [margins_of(U1[:, [j]], V1[[j]]) for j in range(model.nu)]
     fam = loops._family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], U1, V1,
-                        tol, marginal_tol, "eq6.1", model.Ts)
+                        tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"],
+                        A_norm=parts["A_norm"])
     if model.nu > 1 and fam.co_dim > STEIN_MAX_DIM:
         simultaneous = {"status": "skipped", "co_dim": fam.co_dim,
                         "nominal_radius": fam.spectral_radius(0.0),
