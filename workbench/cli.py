@@ -131,14 +131,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_study)
 
     p = sub.add_parser("review", help="review a design described by a PLANT.toml file")
-    p.add_argument("path", metavar="PLANT.toml", help="plant / model / controller description")
+    p.epilog = FORMATS_HELP.format(name="review")
+    p.add_argument("path", metavar="PLANT.toml",
+                   help="plant / model / controller description (docs/PLANT.md; '-': stdin)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="also write DIR/review.json and DIR/review.html")
     p.add_argument("--json", action="store_true", help="print the review as JSON")
     p.set_defaults(func=cmd_review)
 
     p = sub.add_parser("compare", help="MPC-QP vs MPC-LP in closed loop on a PLANT.toml design")
-    p.add_argument("path", metavar="PLANT.toml", help="plant / model / controller / constraints")
+    p.epilog = FORMATS_HELP.format(name="compare")
+    p.add_argument("path", metavar="PLANT.toml",
+                   help="plant / model / controller / constraints (docs/PLANT.md; '-': stdin)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="also write DIR/compare.json and DIR/compare.html")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON")
@@ -209,16 +213,21 @@ def _print_json(doc: Any) -> None:
     sys.stdout.flush()
 
 
-def _plant_file(arg: str) -> Path:
-    """The PLANT.toml argument as a path; a missing path or a directory is bad input."""
-    path = Path(arg)
-    if path.is_dir():
-        raise WorkbenchError(f"{arg}: is a directory, expected a PLANT.toml file")
-    if not path.exists():
-        raise WorkbenchError(f"{arg}: no such file")
-    if not path.is_file():
-        raise WorkbenchError(f"{arg}: not a regular file, expected a PLANT.toml file")
-    return path
+FORMATS_HELP = ("PLANT.toml reference (every table and key, defaults, units, the P / "
+                "dead-time convention, examples per plant kind): docs/PLANT.md; JSON "
+                "Schemas of the outputs: docs/schemas/{name}.schema.json.  '-' reads the "
+                "document from standard input.")
+"""The epilog of ``review --help`` / ``compare --help`` (where the formats are)."""
+
+
+def _read_plant(arg: str) -> tuple[dict, str]:
+    """The PLANT.toml argument (a path or '-' for stdin): ``(document, source)``.
+
+    The one reader of ``review`` and ``compare`` (:func:`workbench.review.schema.read_document`);
+    validation is :func:`workbench.review.schema.parse`, as in the Python API."""
+    from workbench.review.schema import read_document
+
+    return read_document(arg)
 
 
 def _check_out_dir(arg: str, beside: bool = False) -> Path:
@@ -498,13 +507,15 @@ def cmd_review(args: argparse.Namespace) -> int:
     from workbench.jsonify import to_json
     from workbench.report import write_text_atomic
 
-    path = _plant_file(args.path)
+    data, source = _read_plant(args.path)
     if args.out is not None:
         _check_out_dir(args.out)
-    from workbench.review import review_file
+    from workbench.review import review_spec
+    from workbench.review.schema import parse
 
+    spec = parse(data, source)
     with _stdout_to_stderr():
-        result = review_file(str(path))
+        result = review_spec(spec)
     doc = to_json(result)
     text = json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False)
     if args.out is not None:
@@ -514,7 +525,7 @@ def cmd_review(args: argparse.Namespace) -> int:
         from workbench.report.review_page import render_review_html
 
         with _stdout_to_stderr():
-            page = render_review_html({"source": str(path), **doc})
+            page = render_review_html({"source": source, **doc})
         dest = write_text_atomic(out / "review.json", text + "\n")
         _err(f"wrote {dest}")
         dest = write_text_atomic(out / "review.html", page)
@@ -538,13 +549,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from workbench.jsonify import to_json
     from workbench.report import write_text_atomic
 
-    path = _plant_file(args.path)
+    data, source = _read_plant(args.path)
     out = _check_out_dir(args.out) if args.out is not None else None
-    from workbench.compare import compare_file, failed_steps
+    from workbench.compare import compare, failed_steps
     from workbench.report.compare_page import render_compare_html, render_compare_text
+    from workbench.review.schema import parse
 
+    spec = parse(data, source)
     with _stdout_to_stderr():
-        result = compare_file(str(path))
+        result = compare(spec)
         doc = to_json(result)
         text = json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False)
         page = render_compare_html(doc) if out is not None else None

@@ -69,7 +69,7 @@ from workbench.review.analyses import (
     build_model,
     fit_slow,
 )
-from workbench.review.schema import Spec, load_toml, parse
+from workbench.review.schema import Spec, load_spec
 from workbench.review.verdicts import step_noise, whole_loop
 
 __all__ = [
@@ -952,6 +952,7 @@ def compare(spec: Spec) -> dict:
                       "plant dynamics: summary.step_noise)" if noisy else "true plant of [plant]")
                      + (f" with gain mismatch {mm['gain']:g}" if mm["gain"] else "")
                      + (f", +{mm['delay']} samples dead time" if mm["delay"] else ""),
+            "horizon": spec.horizon,
             "mismatch": mm, "observer": spec.observer["kind"], "steps": sim["steps"],
             "Ts": Ts, "P": list(rs.P) if not spec.siso else rs.P[0],
             "M": list(rs.M) if not spec.siso else rs.M[0], "lam": spec.lam,
@@ -971,15 +972,15 @@ def compare(spec: Spec) -> dict:
 
 
 def compare_file(path: str | os.PathLike) -> dict:
-    """:func:`compare` on a PLANT.toml file.
+    """:func:`compare` on a PLANT.toml file (``"-"``: standard input), validated by
+    :func:`workbench.review.schema.load_spec` as ``workbench review`` does.
 
     Raises
     ------
     WorkbenchError
         The file is missing or invalid; the message names the file and the field.
     """
-    name = os.fspath(path)
-    return compare(parse(load_toml(name), name))
+    return compare(load_spec(path))
 
 
 def failed_steps(doc: dict) -> dict[str, list[int]]:

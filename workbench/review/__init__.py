@@ -250,13 +250,15 @@ import os
 from typing import Any
 
 from workbench.review.analyses import run
-from workbench.review.schema import Spec, load_toml, parse
+from workbench.review.schema import Spec, load_spec, parse
 
-__all__ = ["review_file", "review", "Spec", "parse"]
+__all__ = ["review_file", "review", "review_spec", "Spec", "parse", "load_spec"]
 
 
 def review_file(path: str | os.PathLike) -> dict:
-    """Review the design in a PLANT.toml file (see the module docstring for the schema).
+    """Review the design in a PLANT.toml file (reference: docs/PLANT.md; ``"-"`` reads
+    standard input).  Validation is :func:`workbench.review.schema.load_spec`, the one
+    path ``workbench review`` and ``workbench compare`` use too.
 
     Raises
     ------
@@ -264,8 +266,12 @@ def review_file(path: str | os.PathLike) -> dict:
         The file is missing, not valid TOML, or does not follow the schema; the
         message names the file, the field and what was expected.
     """
-    name = os.fspath(path)
-    return review(load_toml(name), source=name)
+    return run(load_spec(path))
+
+
+def review_spec(spec: Spec) -> dict:
+    """Review an already validated :class:`Spec` (:func:`load_spec` / :func:`parse`)."""
+    return run(spec)
 
 
 def review(spec: dict[str, Any], *, source: str = "PLANT.toml") -> dict:

@@ -38,7 +38,7 @@ from workbench.estimation.feedforward import feedforward_report
 from workbench.estimation.observers import observer_gain, observer_report
 from workbench.identification.tail import TailFit, fit_tail
 from workbench.review import verdicts as vd
-from workbench.review.schema import Spec, lib_call, relabel
+from workbench.review.schema import Spec, lib_call, relabel, show
 from workbench.simulate import simulate
 
 __all__ = ["run", "ADVICE", "COND_LIMIT", "GAIN_MARGIN_MIN", "DELAY_MARGIN_MIN", "HESSIAN_RTOL",
@@ -1064,6 +1064,15 @@ def _softening(spec: Spec, ctrl: UnconstrainedMPC) -> dict:
     if not spec.siso or ctrl.gamma_s > 0:
         return {"status": "skipped", "reason": "SISO designs without gamma_s only"}
     nP = ctrl.A.shape[0]
+    dead = [j + 1 for j in range(nP) if not np.any(ctrl.A[j])]
+    if dead:
+        # an accepted document (compare runs it): not an input error, an undecidable check
+        rows = ", ".join(f"y(k+{j})" for j in dead[:8]) + (" .." if len(dead) > 8 else "")
+        return {"status": "skipped", "zero_rows": dead,
+                "reason": f"no move affects the predictions {rows} (zero rows of the dynamic "
+                          f"matrix, eq. 4.1: the dead time is not shifted out, [model].delay = "
+                          f"{show(spec.model_delay)}), so their psi -> inf limit (sec. 7.5.4) is "
+                          f"not defined; give [model].delay = \"auto\" to decide it"}
     combos = 2**nP - 1 <= SOFTENING_MAX_SETS
     sc = lib_call(spec.source, "constraints", ("y",), sf.sufficient_condition, ctrl,
                   combinations=combos, psi_grid=None)
@@ -1080,6 +1089,8 @@ def _softening(spec: Spec, ctrl: UnconstrainedMPC) -> dict:
 
 
 def _check_softening(sf_: dict) -> dict | None:
+    if sf_.get("status") == "skipped" and "zero_rows" in sf_:
+        return {"id": "softening_sufficient", "status": "skipped", "detail": sf_["reason"]}
     if sf_.get("status") != "done":
         return None
     what = "every combination" if sf_["combinations"] is not None else "every single prediction"
@@ -1129,6 +1140,7 @@ def run(spec: Spec) -> dict:
     if fit is not None:
         model_out["fit"] = {**fit.to_dict(), "residual_rms": fit.rms, "poles": fit.poles}
     controller = {
+        "horizon": spec.horizon,
         "P": flat(ctrl.P), "M": flat(ctrl.M), "lam": spec.lam, "gamma_y": spec.gamma_y,
         "gamma_s": spec.gamma_s, "K": ctrl.K[0] if spec.siso else ctrl.K,
         "R": ctrl.R[0] if spec.siso else ctrl.R, "solve": ctrl.solve, "rcond": ctrl.rcond,

@@ -18,6 +18,8 @@ import json
 import math
 import os
 import re
+import stat
+import sys
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -34,8 +36,13 @@ from workbench.problems.qp import QP_PLUGINS
 __all__ = [
     "TABLES",
     "OBSERVERS",
+    "KEY_SETS",
+    "HORIZON_FROM",
     "Spec",
     "load_toml",
+    "read_document",
+    "load_spec",
+    "STDIN",
     "parse",
     "show",
     "lib_call",
@@ -52,6 +59,42 @@ OBSERVERS = {
     "nfb": ("N_FB", "beta"), "lee_morari": ("f", "fb"), "integrator": ("D2",),
 }
 """Observer kinds of ch. 5 (eq. 5.15) and the [observer] keys each one takes."""
+
+_PLANT_KEYS = {
+    "tf": ("kind", "num", "den", "delay", "Ts"),
+    "dtf": ("kind", "num", "den", "delay", "Ts"),
+    "mimo": ("kind", "Ts", "channel_kind", "num", "den", "delay"),
+    "step": ("kind", "S", "Ts", "hold"),
+}
+
+HORIZON_FROM = ("dead_time", "k+1")
+"""``[controller].horizon_from``: where ``P`` starts counting (docs/PLANT.md, "P and the
+dead time").  ``"dead_time"`` (default): ``P`` predictions after the model's dead-time
+shift ``d``, ``y(k+d+1) .. y(k+d+P)``; ``"k+1"``: ``P`` predictions ``y(k+1) .. y(k+P)``
+as in textbook DMC, of which the first ``d`` do not depend on the moves."""
+
+KEY_SETS: dict[str, tuple[str, ...]] = {
+    "tables": TABLES,
+    **{f"plant.{kind}": keys for kind, keys in _PLANT_KEYS.items()},
+    "model": ("n", "slow", "form", "delay", "steady_state"),
+    "model.slow.A2": ("A2",),
+    "model.slow.fit": ("fit", "method", "N"),
+    "controller": ("P", "M", "lam", "gamma_y", "gamma_s", "solve", "rcond", "horizon_from"),
+    "observer": ("kind", "beta", *sorted({k for keys in OBSERVERS.values() for k in keys
+                                          if k != "beta"})),
+    "constraints": ("du", "u", "y"),
+    "mismatch": ("gain", "delay"),
+    "simulation": ("steps", "setpoint", "disturbance"),
+    "feedforward": ("kind", "num", "den", "delay", "N_FF", "gamma"),
+    "qp": ("plugin",),
+    "lp": ("psi", "plugin"),
+    "fractional": ("M0", "M1", "lam0", "lam1", "P1", "alphas", "eta", "window"),
+}
+"""Every key the parser accepts, as data: ``"tables"`` (top level), one set per table,
+``plant.<kind>`` per plant kind, ``model.slow.A2`` / ``model.slow.fit`` for the two inline
+tables ``[model].slow`` may be.  ``[observer]`` takes ``kind``, ``beta`` and the keys of its
+kind (:data:`OBSERVERS`).  The reference docs/PLANT.md lists the same sets (a test reads
+both)."""
 
 MAX_STEPS = 10_000
 """Most simulation steps of ``[simulation].steps``."""
@@ -289,18 +332,20 @@ class Spec:
     qp: dict | None = None
     lp: dict | None = None
     fractional: dict | None = None
+    horizon: dict | None = None
 
 
-def load_toml(path: str | os.PathLike) -> dict:
-    """Read a TOML file; every failure becomes a :class:`WorkbenchError` naming the file."""
-    name = os.fspath(path)
+STDIN = "-"
+"""The file argument that means "read the document from standard input"."""
+
+STDIN_SOURCE = "<stdin>"
+"""The name error messages and reports give a document read from standard input."""
+
+
+def _loads(raw: bytes, name: str) -> dict:
+    """TOML bytes to a dict; a decoding or syntax failure names ``name``."""
     try:
-        with open(name, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise WorkbenchError(f"{name}: no such file") from None
-    except IsADirectoryError:
-        raise WorkbenchError(f"{name}: is a directory, expected a PLANT.toml file") from None
+        return tomllib.loads(raw.decode("utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise WorkbenchError(f"{name}: TOML syntax error: {exc}") from None
     except UnicodeDecodeError as exc:
@@ -308,8 +353,66 @@ def load_toml(path: str | os.PathLike) -> dict:
     except RecursionError:
         raise WorkbenchError(f"{name}: TOML nesting too deep to read (expected the "
                              "PLANT.toml tables)") from None
+
+
+def load_toml(path: str | os.PathLike) -> dict:
+    """Read a TOML file; every failure becomes a :class:`WorkbenchError` naming the file."""
+    name = os.fspath(path)
+    try:
+        st = os.stat(name)
+    except FileNotFoundError:
+        raise WorkbenchError(f"{name}: no such file") from None
     except OSError as exc:
         raise WorkbenchError(f"{name}: cannot read the file ({exc.strerror})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise WorkbenchError(f"{name}: is a directory, expected a PLANT.toml file")
+    if not stat.S_ISREG(st.st_mode):
+        raise WorkbenchError(f"{name}: not a regular file, expected a PLANT.toml file "
+                             f"(use '-' to read standard input)")
+    try:
+        with open(name, "rb") as fh:
+            raw = fh.read()
+    except FileNotFoundError:
+        raise WorkbenchError(f"{name}: no such file") from None
+    except IsADirectoryError:
+        raise WorkbenchError(f"{name}: is a directory, expected a PLANT.toml file") from None
+    except OSError as exc:
+        raise WorkbenchError(f"{name}: cannot read the file ({exc.strerror})") from None
+    return _loads(raw, name)
+
+
+def read_document(arg: str | os.PathLike, stdin: Any = None) -> tuple[dict, str]:
+    """The PLANT.toml a command names: ``(document, source name)``.
+
+    ``arg`` is a path, or :data:`STDIN` (``"-"``) to read standard input (``stdin``, default
+    ``sys.stdin``; its name in messages is :data:`STDIN_SOURCE`).  Every command and
+    :func:`load_spec` read documents here, so the same file gives the same message.
+    """
+    if os.fspath(arg) != STDIN:
+        name = os.fspath(arg)
+        return load_toml(name), name
+    stream = sys.stdin if stdin is None else stdin
+    try:
+        raw = stream.buffer.read() if hasattr(stream, "buffer") else stream.read()
+    except OSError as exc:
+        raise WorkbenchError(f"{STDIN_SOURCE}: cannot read standard input "
+                             f"({exc.strerror})") from None
+    if isinstance(raw, str):
+        raw = raw.encode("utf-8", "surrogateescape")
+    return _loads(raw, STDIN_SOURCE), STDIN_SOURCE
+
+
+def load_spec(arg: str | os.PathLike, stdin: Any = None) -> Spec:
+    """Read and validate a PLANT.toml: the one validation path of ``workbench review``,
+    ``workbench compare`` and the Python API (:func:`workbench.review.review_file`,
+    :func:`workbench.compare.compare_file`).  ``arg = "-"`` reads standard input.
+
+    Raises
+    ------
+    WorkbenchError
+        One line ``"<source>: [table].field: expected ..., got ..."``.
+    """
+    return parse(*read_document(arg, stdin))
 
 
 def parse(data: Any, source: str = "PLANT.toml") -> Spec:
@@ -346,7 +449,8 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
     model = _parse_model(rd, _Table(rd, "model", data["model"]), ny, siso)
     ctrl = _parse_controller(rd, _Table(rd, "controller", data["controller"]), ny, nu, siso,
                              model["steady_state"])
-    _check_model_sees_response(rd, plant_info, model, ctrl["P"])
+    horizon = _horizon(rd, plant_info, model, ctrl)
+    _check_model_sees_response(rd, plant_info, model, horizon["P_design"])
     observer = _parse_observer(rd, data.get("observer"))
     constraints = None
     if "constraints" in data:
@@ -381,6 +485,9 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
                                            f"reviewed for SISO plants only; expected no "
                                            f"[fractional] for this {ny} x {nu} plant")
         fractional = _parse_fractional(rd, _Table(rd, "fractional", data["fractional"]), ctrl)
+    if ctrl["horizon_from"] == "k+1":
+        ctrl, constraints, lp, fractional = _design_horizons(rd, horizon, ctrl, constraints, lp,
+                                                             fractional, ny)
     return Spec(
         source=source, kind=plant_info["kind"], plant=plant_info["plant"], Ts=plant_info["Ts"],
         ny=ny, nu=nu, siso=siso, plant_echo=plant_info["echo"],
@@ -389,15 +496,167 @@ def parse(data: Any, source: str = "PLANT.toml") -> Spec:
         P=ctrl["P"], M=ctrl["M"], lam=ctrl["lam"], gamma_y=ctrl["gamma_y"],
         gamma_s=ctrl["gamma_s"], solve=ctrl["solve"], rcond=ctrl["rcond"],
         observer=observer, constraints=constraints, mismatch=mismatch, simulation=simulation,
-        feedforward=feedforward, qp=qp, lp=lp, fractional=fractional,
+        feedforward=feedforward, qp=qp, lp=lp, fractional=fractional, horizon=horizon,
     )
+
+
+# --------------------------------------------------------------------------- P and the dead time
+def _dead_times(plant_info: dict, model: dict) -> list[int]:
+    """Per output, the dead-time shift ``d`` of eq. 2.15 the dual model will use.
+
+    ``"none"``: 0; samples: as given; ``"auto"``: the leading step coefficients that are
+    zero for every input of the output, searched over ``max(n) + AUTO_DELAY_PROBE``
+    coefficients, as :meth:`workbench.dualmodel.DualModel.from_plant` does.
+    """
+    plant, ny = plant_info["plant"], plant_info["plant"].ny
+    d = model["delay"]
+    if d == "none":
+        return [0] * ny
+    if d != "auto":
+        return list(d) if isinstance(d, list) else [int(d)] * ny
+    ns = model["n"] if isinstance(model["n"], list) else [model["n"]] * ny
+    N = max(ns) + AUTO_DELAY_PROBE
+    with np.errstate(all="ignore"):
+        S = np.asarray(plant.step(N, plant_info["Ts"]), dtype=float).reshape(N, ny, -1)
+    out = []
+    for i in range(ny):
+        nz = np.flatnonzero(np.any(S[:, i, :] != 0, axis=1))
+        out.append(int(nz[0]) if nz.size else 0)
+    return out
+
+
+def _samples(d: int) -> str:
+    return f"{d} sample" if d == 1 else f"{d} samples"
+
+
+def _span(lo: int, hi: int, i: int | None) -> str:
+    y = "y" if i is None else f"y{i}"
+    return f"{y}(k+{lo})" if lo == hi else f"{y}(k+{lo}) .. {y}(k+{hi})"
+
+
+def _horizon(rd: _Reader, plant_info: dict, model: dict, ctrl: dict) -> dict:
+    """What ``[controller].P`` predicts, with ``horizon_from`` (docs/PLANT.md, "P and the
+    dead time"), and the horizons of the design (always counted after the dead time).
+
+    ``"dead_time"``: output ``i`` predicts ``y_i(k+d_i+1) .. y_i(k+d_i+P_i)``, the design
+    uses ``P_i``.  ``"k+1"``: it predicts ``y_i(k+1) .. y_i(k+P_i)``; the first ``d_i``
+    rows of the dynamic matrix (eq. 4.1) are zero (no move reaches them), so the design is
+    the one with ``P_i - d_i`` predictions after the dead time, which must be >= 1 and
+    leave every ``M_j <= max_i (P_i - d_i)``.
+    """
+    ny = plant_info["plant"].ny
+    ds = _dead_times(plant_info, model)
+    P = ctrl["P"]
+    Ps = P if isinstance(P, list) else [P] * ny
+    k1 = ctrl["horizon_from"] == "k+1"
+    design = [p - d for p, d in zip(Ps, ds, strict=True)] if k1 else list(Ps)
+    where = "[controller].P"
+    for i, (p, d, q) in enumerate(zip(Ps, ds, design, strict=True)):
+        if q < 1:
+            out = f" of output {i}" if ny > 1 else ""
+            at = f"{where}[{i}]" if isinstance(P, list) else where
+            raise rd.error(at, f'with horizon_from = "k+1", P counts from y(k+1) and the first '
+                               f"{d} predictions{out} lie in the dead time of {_samples(d)} "
+                               f"(no move affects them); expected P > {d}, got {p}")
+    Ms = ctrl["M"] if isinstance(ctrl["M"], list) else [ctrl["M"]]
+    if k1 and max(Ms) > max(design):
+        raise rd.error("[controller].M", f'expected M <= {max(design)}: with horizon_from = '
+                                         f'"k+1" the design has P - d = {show(design)} '
+                                         f"predictions after the dead time of {show(ds)} "
+                                         f"samples, got M = {show(ctrl['M'])}")
+    siso = ny == 1
+    parts = []
+    for i, (p, d, q) in enumerate(zip(Ps, ds, design, strict=True)):
+        tag = None if siso else i
+        if not k1:
+            skip = (f": the dead time of {_samples(d)} is skipped" if d else
+                    " (no dead time)")
+            parts.append(f"predicts {_span(d + 1, d + p, tag)}{skip}")
+        elif d:
+            verb = "is" if d == 1 else "are"
+            parts.append(f"predicts {_span(1, p, tag)}, of which {_span(1, d, tag)} {verb} in "
+                         f"the dead time of {_samples(d)} (no move affects them): designed "
+                         f"as P = {q} after the dead time, {_span(d + 1, p, tag)}")
+        else:
+            parts.append(f"predicts {_span(1, p, tag)} (no dead time)")
+    head = (f"P = {show(P)} counted after the dead time (horizon_from = \"dead_time\")"
+            if not k1 else f"P = {show(P)} counted from k+1 (horizon_from = \"k+1\")")
+    one = (lambda v: v[0]) if siso else list
+    if siso or isinstance(P, list) or len(set(design)) > 1:
+        P_design = one(design)
+    else:
+        P_design = design[0]
+    return {"from": ctrl["horizon_from"], "P": P, "dead_time": one(ds), "P_design": P_design,
+            "first": one([1 if k1 else d + 1 for d in ds]),
+            "last": one([p if k1 else d + p for p, d in zip(Ps, ds, strict=True)]),
+            "note": f"{head}: " + "; ".join(parts)}
+
+
+def _drop_leading(v: list, ds: list[int], Ps: list[int]) -> list:
+    """A per-prediction list (blocks of ``P_i`` per output) without each block's first
+    ``d_i`` entries."""
+    out, start = [], 0
+    for p, d in zip(Ps, ds, strict=True):
+        out += v[start + d:start + p]
+        start += p
+    return out
+
+
+def _design_horizons(rd: _Reader, horizon: dict, ctrl: dict, constraints: dict | None,
+                     lp: dict | None, fractional: dict | None, ny: int) -> tuple:
+    """``horizon_from = "k+1"``: the document in the dead-time convention of the library.
+
+    ``P_i -> P_i - d_i``; per-prediction lists (``gamma_y``, ``[lp].psi``: ``sum P``
+    entries) and per-step ``[constraints].y`` bounds lose the ``d_i`` dead-time
+    predictions of each output; ``[fractional].P1 -> P1 - d`` (SISO)."""
+    P = ctrl["P"]
+    Ps = P if isinstance(P, list) else [P] * ny
+    ds = horizon["dead_time"] if isinstance(horizon["dead_time"], list) else \
+        [horizon["dead_time"]] * ny
+    total = sum(Ps)
+    ctrl = dict(ctrl, P=horizon["P_design"])
+    design = [p - d for p, d in zip(Ps, ds, strict=True)]
+    gy = ctrl["gamma_y"]
+    if isinstance(gy, list) and len(gy) == total and len(gy) not in (1, ny):
+        ctrl["gamma_y"] = _drop_leading(gy, ds, Ps)
+    if lp is not None and isinstance(lp["psi"], list) and len(lp["psi"]) == total \
+            and len(lp["psi"]) not in (1, ny):
+        lp = dict(lp, psi=_drop_leading(lp["psi"], ds, Ps))
+    if constraints and "y" in constraints and constraints["y"]["form"] != "pair":
+        b = constraints["y"]
+        n_new = max(design)
+        if b["form"] == "per_step" and len(set(ds)) == 1:
+            d = ds[0]
+            y = {"form": "per_step", "lo": b["lo"][d:d + n_new], "hi": b["hi"][d:d + n_new]}
+        else:
+            def col(arr, i):
+                return [row[i] for row in arr] if b["form"] != "per_step" else list(arr)
+            lo = [[col(b["lo"], i)[min(j + ds[i], len(b["lo"]) - 1)] for i in range(ny)]
+                  for j in range(n_new)]
+            hi = [[col(b["hi"], i)[min(j + ds[i], len(b["hi"]) - 1)] for i in range(ny)]
+                  for j in range(n_new)]
+            y = {"form": "per_step_per_channel", "lo": lo, "hi": hi}
+        constraints = dict(constraints, y=y)
+    if fractional is not None:
+        d = ds[0]
+        P1 = fractional["P1"] - d
+        if P1 < 1 or fractional["M1"] > P1:
+            raise rd.error("[fractional].P1", f'with horizon_from = "k+1" the second controller '
+                                              f"has P1 - d = {fractional['P1']} - {d} = {P1} "
+                                              f"predictions after the dead time; expected "
+                                              f"P1 - d >= max(1, M1 = {fractional['M1']})")
+        if fractional["M0"] > design[0]:
+            raise rd.error("[fractional].M0", f"expected M0 <= P - d = {design[0]} "
+                                              f'(horizon_from = "k+1"), got {fractional["M0"]}')
+        fractional = dict(fractional, P0=design[0], P1=P1)
+    return ctrl, constraints, lp, fractional
 
 
 # --------------------------------------------------------------------------- [feedforward]
 def _parse_feedforward(rd: _Reader, t: _Table, Ts: float) -> dict:
     """Measured disturbance channel (ch. 5): ``kind = "tf" | "dtf"``, ``N_FF``, ``gamma``."""
     kind = rd.choice(t.where("kind"), t.get("kind", "tf"), ("tf", "dtf"))
-    t.allow(("kind", "num", "den", "delay", "N_FF", "gamma"))
+    t.allow(KEY_SETS["feedforward"])
     num = rd.numlist(t.where("num"), t.get("num"))
     den = rd.numlist(t.where("den"), t.get("den"))
     _check_coefficients(rd, t.where("num"), t.where("den"), num, den, kind)
@@ -417,13 +676,6 @@ def _parse_feedforward(rd: _Reader, t: _Table, Ts: float) -> dict:
 
 
 # --------------------------------------------------------------------------- [plant]
-_PLANT_KEYS = {
-    "step": ("kind", "S", "Ts", "hold"),
-    "tf": ("kind", "num", "den", "delay", "Ts"),
-    "dtf": ("kind", "num", "den", "delay", "Ts"),
-    "mimo": ("kind", "Ts", "channel_kind", "num", "den", "delay"),
-}
-
 _TS_WHAT = "a positive sampling interval (time units)"
 
 
@@ -466,7 +718,7 @@ def _check_strictly_proper(rd: _Reader, where: str, plant: Plant, Ts: float) -> 
 
 def _parse_plant(rd: _Reader, t: _Table) -> dict:
     kind = rd.choice(t.where("kind"), t.get("kind"), ("tf", "dtf", "mimo", "step"))
-    t.allow(_PLANT_KEYS[kind])
+    t.allow(KEY_SETS[f"plant.{kind}"])
     if kind == "mimo":
         return _parse_mimo(rd, t)
     if kind == "step":
@@ -615,7 +867,7 @@ def _parse_mimo(rd: _Reader, t: _Table) -> dict:
 
 # --------------------------------------------------------------------------- [model]
 _FIT_METHODS = ("oe", "ee", "slope")
-_FIT_KEYS = ("fit", "method", "N")
+_FIT_KEYS = KEY_SETS["model.slow.fit"]
 
 
 def _parse_fit(rd: _Reader, where: str, v: Any, siso: bool) -> tuple[dict, dict]:
@@ -708,7 +960,7 @@ def _parse_slow(rd: _Reader, where: str, v: Any, ny: int, siso: bool) -> tuple[A
         return _parse_fit(rd, where, v, siso)
     if isinstance(v, dict):
         if "A2" in v:
-            extra = [k for k in v if k != "A2"]
+            extra = [k for k in v if k not in KEY_SETS["model.slow.A2"]]
             if extra:
                 raise rd.error(f"{where}.{key_name(extra[0])}",
                                "unknown key (expected {A2 = [...]} alone)")
@@ -737,7 +989,7 @@ def _parse_slow(rd: _Reader, where: str, v: Any, ny: int, siso: bool) -> tuple[A
 
 
 def _parse_model(rd: _Reader, t: _Table, ny: int, siso: bool) -> dict:
-    t.allow(("n", "slow", "form", "delay", "steady_state"))
+    t.allow(KEY_SETS["model"])
     n = _per_output_ints(rd, t.where("n"), t.get("n"), ny, siso, 1)
     slow, slow_echo = _parse_slow(rd, t.where("slow"), t.get("slow", "exact"), ny, siso)
     form = t.get("form", "incremental")
@@ -862,7 +1114,7 @@ def _weight_length(rd: _Reader, where: str, w: Any, channels: int, horizons: lis
 
 def _parse_controller(rd: _Reader, t: _Table, ny: int, nu: int, siso: bool,
                       steady_state: bool) -> dict:
-    t.allow(("P", "M", "lam", "gamma_y", "gamma_s", "solve", "rcond"))
+    t.allow(KEY_SETS["controller"])
     P = _per_output_ints(rd, t.where("P"), t.get("P"), ny, siso, 1)
     M = _per_output_ints(rd, t.where("M"), t.get("M"), nu, siso, 1, channels="input")
     Ps = P if isinstance(P, list) else [P] * ny
@@ -888,6 +1140,8 @@ def _parse_controller(rd: _Reader, t: _Table, ny: int, nu: int, siso: bool,
                                            "steady-state state: expected "
                                            "[model].steady_state = true")
     solve = rd.choice(t.where("solve"), t.get("solve", "exact"), ("exact", "pinv"))
+    horizon_from = rd.choice(t.where("horizon_from"), t.get("horizon_from", "dead_time"),
+                             HORIZON_FROM)
     rcond = None
     if t.has("rcond"):
         if solve != "pinv":
@@ -897,7 +1151,7 @@ def _parse_controller(rd: _Reader, t: _Table, ny: int, nu: int, siso: bool,
         rcond = rd.number(t.where("rcond"), t.get("rcond"), lo=0.0, lo_open=True,
                           what="a positive relative singular-value cut-off")
     return {"P": P, "M": M, "lam": lam, "gamma_y": gamma_y, "gamma_s": gamma_s,
-            "solve": solve, "rcond": rcond}
+            "solve": solve, "rcond": rcond, "horizon_from": horizon_from}
 
 
 # --------------------------------------------------------------------------- [observer]
@@ -995,7 +1249,7 @@ def _bounds(rd: _Reader, where: str, v: Any, width: int) -> dict:
 
 
 def _parse_constraints(rd: _Reader, t: _Table, ny: int, nu: int) -> dict:
-    t.allow(("du", "u", "y"))
+    t.allow(KEY_SETS["constraints"])
     out = {}
     for key, width in (("du", nu), ("u", nu), ("y", ny)):
         if t.has(key):
@@ -1126,7 +1380,7 @@ def _check_steady_state(rd: _Reader, constraints: dict, simulation: dict | None,
 # --------------------------------------------------------------------------- [qp] / [lp]
 def _parse_qp(rd: _Reader, t: _Table) -> dict:
     """``[qp]``: ``plugin`` (default: daqp, or qpoases for a semidefinite Hessian)."""
-    t.allow(("plugin",))
+    t.allow(KEY_SETS["qp"])
     plugin = None
     if t.has("plugin"):
         plugin = rd.choice(t.where("plugin"), t.get("plugin"), QP_PLUGINS)
@@ -1135,7 +1389,7 @@ def _parse_qp(rd: _Reader, t: _Table) -> dict:
 
 def _parse_lp(rd: _Reader, t: _Table, P: Any, ny: int) -> dict:
     """``[lp]``: ``psi`` (1-norm output weights of sec. 7.4) and ``plugin``."""
-    t.allow(("psi", "plugin"))
+    t.allow(KEY_SETS["lp"])
     psi = _weight(rd, t.where("psi"), t.get("psi", 1.0))
     if isinstance(psi, list):
         Ps = P if isinstance(P, list) else [P] * ny
@@ -1150,7 +1404,7 @@ def _parse_lp(rd: _Reader, t: _Table, P: Any, ny: int) -> dict:
 
 # --------------------------------------------------------------------------- [mismatch]
 def _parse_mismatch(rd: _Reader, t: _Table) -> dict:
-    t.allow(("gain", "delay"))
+    t.allow(KEY_SETS["mismatch"])
     gain = rd.magnitude(t.where("gain"), rd.number(t.where("gain"), t.get("gain", 0.0),
                                                    what="a finite relative gain error (Delta k)"))
     delay = rd.size(t.where("delay"), t.get("delay", 0), 0, "a whole number of samples >= 0")
@@ -1191,7 +1445,7 @@ def _signal(rd: _Reader, where: str, v: Any, ny: int, siso: bool, steps: int) ->
 
 
 def _parse_simulation(rd: _Reader, t: _Table, ny: int, siso: bool) -> dict:
-    t.allow(("steps", "setpoint", "disturbance"))
+    t.allow(KEY_SETS["simulation"])
     steps = rd.integer(t.where("steps"), t.get("steps", 60), 1,
                        f"an integer between 1 and {MAX_STEPS}", hi=MAX_STEPS)
     return {
@@ -1217,7 +1471,7 @@ def _parse_fractional(rd: _Reader, t: _Table, ctrl: dict) -> dict:
     Controller 0 has ``([controller].P, M0, lam0)``, controller 1 ``(P1, M1, lam1)``;
     ``alphas`` grid points on ``[0, 1]``.  SISO only (checked by :func:`parse`).
     """
-    t.allow(("M0", "M1", "lam0", "lam1", "P1", "alphas", "eta", "window"))
+    t.allow(KEY_SETS["fractional"])
     P0, M, lam = ctrl["P"], ctrl["M"], ctrl["lam"]
     P1 = rd.size(t.where("P1"), t.get("P1", P0), 1,
                  "the prediction horizon of the second controller, an integer >= 1")
