@@ -514,6 +514,8 @@ def _dead_times(plant_info: dict, model: dict) -> list[int]:
         return [0] * ny
     if d != "auto":
         return list(d) if isinstance(d, list) else [int(d)] * ny
+    if plant_info["kind"] == "step":   # the data's leading zeros (never all zero)
+        return [int(np.flatnonzero(plant.S)[0])]
     ns = model["n"] if isinstance(model["n"], list) else [model["n"]] * ny
     N = max(ns) + AUTO_DELAY_PROBE
     with np.errstate(all="ignore"):
