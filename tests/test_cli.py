@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import types
 from pathlib import Path
 
 import numpy as np
@@ -253,7 +252,7 @@ REVIEW_DOC = {
 
 
 def _fake_review(monkeypatch, behaviour):
-    mod = types.ModuleType("workbench.review")
+    import workbench.review
 
     def review_file(path: str) -> dict:
         assert isinstance(path, str)
@@ -262,8 +261,7 @@ def _fake_review(monkeypatch, behaviour):
             raise behaviour
         return behaviour
 
-    mod.review_file = review_file
-    monkeypatch.setitem(sys.modules, "workbench.review", mod)
+    monkeypatch.setattr(workbench.review, "review_file", review_file)
 
 
 @pytest.fixture

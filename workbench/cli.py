@@ -220,14 +220,14 @@ FORMATS_HELP = ("PLANT.toml reference (every table and key, defaults, units, the
 """The epilog of ``review --help`` / ``compare --help`` (where the formats are)."""
 
 
-def _read_plant(arg: str) -> tuple[dict, str]:
-    """The PLANT.toml argument (a path or '-' for stdin): ``(document, source)``.
+def _plant_source(arg: str) -> str:
+    """The PLANT.toml argument checked before any work (a path must be a regular file;
+    '-' is stdin): the name messages and pages use.  Reading and validation are
+    :func:`workbench.review.schema.load_spec`, inside ``review_file`` / ``compare_file``,
+    the path of the Python API too."""
+    from workbench.review.schema import check_source
 
-    The one reader of ``review`` and ``compare`` (:func:`workbench.review.schema.read_document`);
-    validation is :func:`workbench.review.schema.parse`, as in the Python API."""
-    from workbench.review.schema import read_document
-
-    return read_document(arg)
+    return check_source(arg)
 
 
 def _check_out_dir(arg: str, beside: bool = False) -> Path:
@@ -507,15 +507,13 @@ def cmd_review(args: argparse.Namespace) -> int:
     from workbench.jsonify import to_json
     from workbench.report import write_text_atomic
 
-    data, source = _read_plant(args.path)
+    source = _plant_source(args.path)
     if args.out is not None:
         _check_out_dir(args.out)
-    from workbench.review import review_spec
-    from workbench.review.schema import parse
+    from workbench.review import review_file
 
-    spec = parse(data, source)
     with _stdout_to_stderr():
-        result = review_spec(spec)
+        result = review_file(args.path)
     doc = to_json(result)
     text = json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False)
     if args.out is not None:
@@ -549,15 +547,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from workbench.jsonify import to_json
     from workbench.report import write_text_atomic
 
-    data, source = _read_plant(args.path)
+    _plant_source(args.path)
     out = _check_out_dir(args.out) if args.out is not None else None
-    from workbench.compare import compare, failed_steps
+    from workbench.compare import compare_file, failed_steps
     from workbench.report.compare_page import render_compare_html, render_compare_text
-    from workbench.review.schema import parse
 
-    spec = parse(data, source)
     with _stdout_to_stderr():
-        result = compare(spec)
+        result = compare_file(args.path)
         doc = to_json(result)
         text = json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False)
         page = render_compare_html(doc) if out is not None else None

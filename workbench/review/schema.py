@@ -355,9 +355,17 @@ def _loads(raw: bytes, name: str) -> dict:
                              "PLANT.toml tables)") from None
 
 
-def load_toml(path: str | os.PathLike) -> dict:
-    """Read a TOML file; every failure becomes a :class:`WorkbenchError` naming the file."""
-    name = os.fspath(path)
+def check_source(arg: str | os.PathLike) -> str:
+    """The name a document argument is reported under; a path must be a regular file.
+
+    ``"-"`` (:data:`STDIN`) is :data:`STDIN_SOURCE`; a missing path, a directory or a
+    special file raise the :class:`WorkbenchError` :func:`load_toml` would.
+    """
+    name = os.fspath(arg)
+    return STDIN_SOURCE if name == STDIN else _check_path(name)
+
+
+def _check_path(name: str) -> str:
     try:
         st = os.stat(name)
     except FileNotFoundError:
@@ -369,6 +377,12 @@ def load_toml(path: str | os.PathLike) -> dict:
     if not stat.S_ISREG(st.st_mode):
         raise WorkbenchError(f"{name}: not a regular file, expected a PLANT.toml file "
                              f"(use '-' to read standard input)")
+    return name
+
+
+def load_toml(path: str | os.PathLike) -> dict:
+    """Read a TOML file; every failure becomes a :class:`WorkbenchError` naming the file."""
+    name = _check_path(os.fspath(path))
     try:
         with open(name, "rb") as fh:
             raw = fh.read()
