@@ -305,9 +305,29 @@ def test_review_compare_and_api_reject_alike(tmp_path, monkeypatch, name, text):
         assert _error_line(err) == expected, (command, err)
 
 
+SMALL = {"woodberry.toml": [("n = 30 ", "n = 12 "), ("P = 20 ", "P = 10 "),
+                            ("steps = 80", "steps = 30")]}
+"""Small settings for the review of the examples whose full review costs more than a few
+seconds of CPU (the MIMO exact margins of Wood & Berry: about 14 s); compare runs them as
+they are."""
+
+
+def _small(path: Path, tmp: Path) -> Path:
+    text = path.read_text(encoding="utf-8")
+    for old, new in SMALL.get(path.name, []):
+        assert old in text, (path.name, old)
+        text = text.replace(old, new, 1)
+    if path.name not in SMALL:
+        return path
+    small = tmp / f"small_{path.name}"
+    small.write_text(text, encoding="utf-8")
+    return small
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """review --json and compare --json of every example and of the issue's file (once)."""
+    """review --json and compare --json of every example and of the issue's file (once;
+    the review of SMALL examples with their small settings)."""
     tmp = tmp_path_factory.mktemp("runs")
     docs = {p.name: p for p in EXAMPLES}
     extra = tmp / "deadbeat_none.toml"
@@ -315,8 +335,8 @@ def runs(tmp_path_factory):
     docs[extra.name] = extra
     out = {}
     for name, path in docs.items():
-        out[name] = {command: run_cli([command, str(path), "--json"])
-                     for command in ("review", "compare")}
+        out[name] = {"review": run_cli(["review", str(_small(path, tmp)), "--json"]),
+                     "compare": run_cli(["compare", str(path), "--json"])}
     return out
 
 
@@ -398,31 +418,38 @@ def test_schemas_reject_what_is_wrong(runs):
 
 
 def test_review_json_echoes_the_horizon(runs):
-    doc = json.loads(runs["woodberry.toml"]["review"][1])
+    doc = json.loads(runs["woodberry.toml"]["review"][1])   # P = 10 (SMALL)
     h = doc["controller"]["horizon"]
-    assert h["dead_time"] == [0, 1] and h["first"] == [1, 2] and h["last"] == [20, 21]
-    assert "y1(k+2) .. y1(k+21)" in h["note"]
-    cmp_doc = json.loads(runs["woodberry.toml"]["compare"][1])
-    assert cmp_doc["settings"]["horizon"] == h
+    assert h["dead_time"] == [0, 1] and h["first"] == [1, 2] and h["last"] == [10, 11]
+    assert doc["model"]["d"] == h["dead_time"]
+    assert "y1(k+2) .. y1(k+11): the dead time of 1 sample is skipped" in h["note"]
+    h = json.loads(runs["woodberry.toml"]["compare"][1])["settings"]["horizon"]   # P = 20
+    assert h["first"] == [1, 2] and h["last"] == [20, 21]
 
 
 # --------------------------------------------------------------------------- stdin
-def test_review_reads_stdin(runs):
-    text = (ROOT / "examples" / "PLANT.toml").read_text(encoding="utf-8")
-    code, out, err = run_cli(["review", "-", "--json"], stdin=text)
-    assert code == 0, err
-    assert json.loads(out) == json.loads(runs["PLANT.toml"]["review"][1])
+def _untimed(doc):
+    """``doc`` without its wall-clock fields (every key naming a time)."""
+    if isinstance(doc, dict):
+        return {k: _untimed(v) for k, v in doc.items() if "time" not in k}
+    if isinstance(doc, list):
+        return [_untimed(v) for v in doc]
+    return doc
 
 
-def test_compare_reads_stdin(runs):
-    text = (ROOT / "examples" / "compare.toml").read_text(encoding="utf-8")
-    code, out, err = run_cli(["compare", "-", "--json"], stdin=text)
+@pytest.mark.parametrize("command", ["review", "compare"])
+def test_stdin_gives_what_the_file_gives(tmp_path, command):
+    text = BASE
+    path = tmp_path / "base.toml"
+    path.write_text(text, encoding="utf-8")
+    code, out, err = run_cli([command, "-", "--json"], stdin=text)
     assert code == 0, err
-    got, want = json.loads(out), json.loads(runs["compare.toml"]["compare"][1])
-    assert got["source"] == "<stdin>"
-    for key in ("t", "setpoint", "bounds"):
-        assert got[key] == want[key]
-    assert got["qp"]["y"] == want["qp"]["y"] and got["lp"]["u"] == want["lp"]["u"]
+    code, ref, err = run_cli([command, str(path), "--json"])
+    assert code == 0, err
+    got, want = _untimed(json.loads(out)), _untimed(json.loads(ref))
+    if command == "compare":
+        assert (got.pop("source"), want.pop("source")) == ("<stdin>", str(path))
+    assert got == want
 
 
 @pytest.mark.parametrize("command", ["review", "compare"])
@@ -436,9 +463,12 @@ def test_stdin_errors_name_stdin(command):
 
 # --------------------------------------------------------------------------- examples/*.py
 @pytest.mark.parametrize("script", SCRIPTS, ids=[p.name for p in SCRIPTS])
-def test_example_scripts_run(script, capsys, monkeypatch):
+def test_example_scripts_run(script, capsys, monkeypatch, tmp_path):
+    """Every examples/*.py runs (on a small document when it takes a PLANT.toml)."""
+    small = tmp_path / "small.toml"
+    small.write_text(BASE, encoding="utf-8")
     monkeypatch.chdir(ROOT)
-    monkeypatch.setattr(sys, "argv", [str(script)])
+    monkeypatch.setattr(sys, "argv", [str(script), str(small)])
     with pytest.raises(SystemExit) as info:
         runpy.run_path(str(script), run_name="__main__")
     assert info.value.code == 0
