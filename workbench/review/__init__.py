@@ -10,6 +10,10 @@ a failing ``nominal_stability`` check), not an error.
 PLANT.toml schema
 -----------------
 
+The reference is ``docs/PLANT.md`` (every table and key with type, default, unit and
+meaning; a test checks it against :data:`workbench.review.schema.KEY_SETS`); the
+review dictionary's JSON Schema is ``docs/schemas/review.schema.json``.  A summary:
+
 ``[plant]`` (required)
 
 * ``kind = "tf"``: continuous ``num(s)/den(s) e^{-delay s}``; ``num``, ``den``
@@ -73,7 +77,10 @@ PLANT.toml schema
 input; every ``M_l <= max P``, checked per input), ``lam`` (default 0; scalar,
 per input or per move), ``gamma_y`` (default 1; scalar, per output or per
 prediction), ``gamma_s`` (default 0; needs ``steady_state``),
-``solve = "exact" | "pinv"`` (default ``"exact"``), ``rcond`` (``"pinv"`` only).
+``solve = "exact" | "pinv"`` (default ``"exact"``), ``rcond`` (``"pinv"`` only),
+``horizon_from = "dead_time" | "k+1"`` (default ``"dead_time"``: ``P`` predicts
+``y(k+d+1) .. y(k+d+P)`` after the dead-time shift ``d``; ``"k+1"``: ``y(k+1) ..
+y(k+P)``, designed as ``P - d`` after the shift; ``Spec.horizon``).
 
 ``[observer]``: ``kind`` = ``"dmc"`` (default, K = [1 .. 1]), ``"none"``,
 ``"deadbeat"`` (eq. 5.21), ``"beta"`` (``beta`` in [0, 1]: K = 1 + beta (K_db - 1)),
@@ -158,7 +165,9 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
                 N = max(P, n + d + 1)), dcgain, discrete_poles
     model:      n, variant ("incremental"), r, d, delay, nx, slow, A2, slow_poles,
                 steady_state
-    controller: P, M, lam, gamma_y, gamma_s, K (K_mpc), R, solve, rcond, rank (=
+    controller: horizon (what P predicts: from, P, dead_time, P_design, first, last,
+                note), P (of the design, after the dead time), M, lam, gamma_y,
+                gamma_s, K (K_mpc), R, solve, rcond, rank (=
                 numerical_rank: of the stacked weighted matrix of eq. 4.9 at
                 rank_rtol = max(size) * eps, rank_rule), rank_kept (singular values the
                 solve used: all for "exact"), sigma_ratio

@@ -1,4 +1,8 @@
-"""Reading and strict validation of PLANT.toml (schema: see :mod:`workbench.review`).
+"""Reading and strict validation of PLANT.toml (reference: docs/PLANT.md).
+
+:func:`load_spec` (a path or ``"-"`` for stdin) is the one validation path of
+``workbench review``, ``workbench compare`` and the Python API.  The keys each table
+accepts are declared as data in :data:`KEY_SETS` (the reference lists the same sets).
 
 Every problem raises a :class:`~workbench.errors.WorkbenchError` whose one-line
 message names the file, the ``[table].field`` and what was expected, e.g.
