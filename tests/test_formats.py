@@ -477,3 +477,19 @@ def test_example_scripts_run(script, capsys, monkeypatch, tmp_path):
 
 def test_there_are_example_scripts():
     assert SCRIPTS
+
+
+def test_horizon_from_k1_mimo_drops_each_outputs_own_dead_time():
+    """Wood & Berry: d = [0, 1]; per-prediction weights and per-step bounds lose the
+    dead-time entries of each output (none of y0, the first of y1)."""
+    gy = [float(j) for j in range(40)]
+    text = (ROOT / "examples" / "woodberry.toml").read_text(encoding="utf-8")
+    text = text.replace("lam = 0.1", f'lam = 0.1\nhorizon_from = "k+1"\ngamma_y = {gy}', 1)
+    text = text.replace("[simulation]", "[constraints]\ny = "
+                        + json.dumps([[-j - 1, j + 1] for j in range(20)]) + "\n\n[simulation]")
+    spec = parse(tomllib.loads(text), "wb.toml")
+    assert spec.P == [20, 19] and spec.horizon["dead_time"] == [0, 1]
+    assert spec.gamma_y == gy[:20] + gy[21:]
+    y = spec.constraints["y"]
+    assert y["form"] == "per_step_per_channel" and len(y["lo"]) == 20
+    assert y["lo"][0] == [-1.0, -2.0] and y["hi"][18] == [19.0, 20.0]
