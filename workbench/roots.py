@@ -150,6 +150,11 @@ def _merge_clusters(r: np.ndarray, c: np.ndarray, rtol: float) -> list[list[comp
     """
     n = r.size
     accepted: list[tuple[int, ...]] = [(i,) for i in range(n)]
+    # vectorised pre-check (the same distances to within a few ulps): no pair anywhere near
+    # CLUSTER_MAX_RTOL means no candidate radius, the loop below would accept nothing
+    gap = np.abs(r[:, None] - r[None, :]) / np.maximum(1.0, np.abs(r))[:, None]
+    if np.min(gap[np.triu_indices(n, 1)]) > CLUSTER_MAX_RTOL * (1.0 + 1e-9):
+        return [[complex(z)] for z in r]
     dists = sorted({abs(r[i] - r[j]) / max(1.0, abs(r[i]))
                     for i in range(n) for j in range(i + 1, n)})
 
@@ -184,9 +189,9 @@ def _refine(c: np.ndarray, members: np.ndarray) -> complex:
     A step is kept only while it shrinks ``|p^(m-1)|`` and stays within the cluster's
     spread of the mean; a single root is returned as computed."""
     m = members.size
-    z = complex(np.mean(members))
     if m == 1:
         return complex(members[0])
+    z = complex(np.mean(members))
     spread = float(np.max(np.abs(members - z)))
     d0 = np.polyder(c, m - 1)
     d1 = np.polyder(c, m)
@@ -272,8 +277,10 @@ def polynomial_roots(
 
     for z in exact:
         add(z, 1, True)
-    for g in groups:
-        add(complex(_conjugate_clean(np.array([_refine(c, np.array(g))]))[0]), len(g), False)
+    # _conjugate_clean is elementwise: one call on all the refined means
+    means = _conjugate_clean(np.array([_refine(c, np.array(g)) for g in groups], dtype=complex))
+    for g, z in zip(groups, means, strict=True):
+        add(complex(z), len(g), False)
     # a computed cluster that coincides with a known root (to the rounding of the mean) stays
     # a separate entry: only declared structure is called known.
     values = np.array(vals, dtype=complex)
