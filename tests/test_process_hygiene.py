@@ -355,3 +355,51 @@ def test_concurrent_runs_on_one_out_both_keep_their_studies(tmp_path):
                 p.wait()
     assert _tags(out) == {"tag.a": "A", "tag.b": "B", "tag.c": "initial"}
     assert _debris(tmp_path) == []
+
+
+#: ``workbench review`` in a subprocess; marks the moment the real review starts.
+REVIEW_RUNNER = """
+import os, signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)
+import workbench.review as review
+real = review.review_file
+def marked(*a, **kw):
+    open(os.path.join(os.environ["HYG_MARKS"], "review-started"), "w").close()
+    return real(*a, **kw)
+review.review_file = marked
+from workbench.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signal_to_review_ends_it_promptly(tmp_path, sig, code):
+    """``workbench review`` starts no worker processes: a signal during the real review
+    (the Wood-Berry MIMO example, tens of seconds of work) ends it within seconds with
+    the signal's exit code, no traceback, and nothing left running under it."""
+    env = _env(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-c", REVIEW_RUNNER, "review",
+                             str(ROOT / "examples" / "woodberry.toml"), "--out",
+                             str(tmp_path / "rev")], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        _wait_for(lambda: (tmp_path / "marks" / "review-started").exists()
+                  or proc.poll() is not None, 120, "the review to start")
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.5)   # inside the review's numerics, not at its first line
+        assert proc.poll() is None, proc.communicate()
+        tree = _descendants(proc.pid)
+        t0 = time.monotonic()
+        os.kill(proc.pid, sig)
+        proc.wait(timeout=15)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    _wait_for(lambda: not any(_alive(p) for p in tree), 10, f"children {tree} to end")
+    err = proc.stderr.read().decode()
+    assert proc.returncode == code, err
+    assert took < 10, f"review took {took:.1f} s to end after the signal"
+    assert "Traceback" not in err, err
+    assert not (tmp_path / "rev" / "review.json").exists()
