@@ -9,6 +9,11 @@ Run by hand (minutes)::
 
     .venv/bin/python benchmarks/bench_suite.py            # suite serial, -n 2, verify
     .venv/bin/python benchmarks/bench_suite.py --only verify
+
+Targets (issue 13, item 6): suite at most 300 s wall and ``verify --random 200`` at most
+30 s wall on an idle 2-core machine.  The parallel run's wall speed-up over its serial
+peer and its CPU overhead are printed after the table.  ``benchmarks/compare_verify.py``
+checks that a faster ``verify`` still gives identical verdicts and evidence.
 """
 
 from __future__ import annotations
@@ -55,11 +60,24 @@ def main(argv: list[str] | None = None) -> int:
                   [*verify, "--executor", "process", "--jobs", "2"])]
     print(f"{os.cpu_count()} CPUs")
     print(f"{'command':42s} {'wall':>8s} {'cpu':>8s} {'rc':>3s} {'load':>5s}")
+    got: dict[str, tuple[float, float]] = {}
     for name, cmd in runs:
         load = os.getloadavg()[0]
         wall, cpu, rc = timed(cmd)
+        got[name] = (wall, cpu)
         print(f"{name:42s} {wall:7.1f}s {cpu:7.1f}s {rc:3d} {load:5.1f}", flush=True)
+    # each parallel run against its serial peer: wall speed-up and CPU overhead
+    for serial, parallel in PEERS:
+        if serial in got and parallel in got:
+            (ws, cs), (wp, cp) = got[serial], got[parallel]
+            print(f"{parallel} vs serial: wall x{ws / wp:.2f} faster, "
+                  f"cpu x{cp / cs:.2f} of serial")
     return 0
+
+
+#: (serial run, parallel run) pairs whose ratio is printed
+PEERS = (("suite, serial (-n 0)", "suite, xdist -n 2"),
+         ("verify --random 200 --seed 1, serial", "verify --random 200 --seed 1, process 2"))
 
 
 if __name__ == "__main__":
