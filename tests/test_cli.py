@@ -32,6 +32,39 @@ def fast_claims(monkeypatch):
     monkeypatch.setattr(claims, "REPORT_RANDOM", 1)
 
 
+#: claim results of this module's report runs, by (claim id, n_random, seed)
+_CLAIM_MEMO: dict[tuple[str, int, int], object] = {}
+
+
+@pytest.fixture
+def memo_claims(monkeypatch):
+    """Each claim is run once for all the report tests that use this fixture.
+
+    These tests are about the report command's plumbing (files, --only, --quiet, a
+    raising claim), not about the claims; a claim's result depends only on (id,
+    n_random, seed) (same-seed tests in test_claims.py and test_claims_ch6_ch8.py), so
+    a claim already run here is reused (a deep copy) and only the others are run, through
+    the real ``run_claims`` with the executor the command asked for.
+    ``test_report_process_executor`` runs its claims afresh.
+    """
+    import copy
+
+    from workbench.analysis import claims
+
+    real = claims.run_claims
+
+    def run_claims(ids=None, n_random=claims.DEFAULT_RANDOM, seed=claims.DEFAULT_SEED,
+                   **kw):
+        wanted = [c.id for c in claims.select_claims(ids)]
+        todo = [cid for cid in wanted if (cid, n_random, seed) not in _CLAIM_MEMO]
+        if todo:
+            for r in real(todo, n_random=n_random, seed=seed, **kw):
+                _CLAIM_MEMO[(r.id, n_random, seed)] = r
+        return [copy.deepcopy(_CLAIM_MEMO[(cid, n_random, seed)]) for cid in wanted]
+
+    monkeypatch.setattr(claims, "run_claims", run_claims)
+
+
 def _one_line(text: str) -> str:
     lines = text.strip().splitlines()
     assert len(lines) == 1, text
@@ -120,7 +153,7 @@ def test_study_failure_exit_1(capsys, monkeypatch):
 # ----------------------------------------------------------------------------------------
 
 
-def test_report_writes_everything(capsys, tmp_path):
+def test_report_writes_everything(capsys, tmp_path, memo_claims):
     out = tmp_path / "reports"
     assert main(["report", "--out", str(out)]) == 0
     captured = capsys.readouterr()
@@ -133,7 +166,7 @@ def test_report_writes_everything(capsys, tmp_path):
     assert [s["id"] for s in doc["studies"]] == ["fake.alpha", "fake.beta", "fake.boom"]
 
 
-def test_report_includes_claims(capsys, tmp_path):
+def test_report_includes_claims(capsys, tmp_path, memo_claims):
     out = tmp_path / "reports"
     assert main(["report", "--out", str(out), "--only", "fake.beta"]) == 0
     err = capsys.readouterr().err
@@ -148,7 +181,7 @@ def test_report_includes_claims(capsys, tmp_path):
     assert "## Claims" in (out / "REPORT.md").read_text()
 
 
-def test_report_raising_claim_keeps_old_report(capsys, tmp_path, monkeypatch):
+def test_report_raising_claim_keeps_old_report(capsys, tmp_path, memo_claims, monkeypatch):
     from workbench.analysis import claims
 
     def boom(rng, n):
@@ -166,7 +199,7 @@ def test_report_raising_claim_keeps_old_report(capsys, tmp_path, monkeypatch):
     assert (out / "index.html").read_text() == "old"
 
 
-def test_report_quiet_only(capsys, tmp_path):
+def test_report_quiet_only(capsys, tmp_path, memo_claims):
     out = tmp_path / "reports"
     assert main(["report", "--out", str(out), "--only", "fake.beta, fake.boom", "--quiet"]) == 0
     captured = capsys.readouterr()

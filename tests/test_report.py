@@ -588,12 +588,26 @@ def test_raised_claim_refuses_report_and_keeps_old(tmp_path):
 
 
 def test_report_claims_are_deterministic(tmp_path):
+    """The claims section of the report is a function of the claim results alone.
+
+    That two runs of a claim at one seed give identical results is tested per claim in
+    the same-seed tests of test_claims.py (chapter 5) and test_claims_ch6_ch8.py
+    (chapters 6-8); here the real claims are run once and the report written from them
+    and from an independent deep copy must be byte-identical, and writing must not
+    change the results (a third write from the originals equals the first).
+    """
+    import copy
+
     from workbench.report import run_report_claims
 
-    a = write_report([], tmp_path / "a", claims=run_report_claims(n_random=1))
-    b = write_report([], tmp_path / "b", claims=run_report_claims(n_random=1))
+    claims = run_report_claims(n_random=1)
+    fresh = copy.deepcopy(claims)
+    a = write_report([], tmp_path / "a", claims=claims)
+    b = write_report([], tmp_path / "b", claims=fresh)
+    c = write_report([], tmp_path / "c", claims=claims)
     for name in ("results.json", "REPORT.md", "index.html"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
+        assert (a / name).read_bytes() == (c / name).read_bytes(), name
 
 
 def test_compact_json_round_trips_and_keeps_vectors_on_one_line():
