@@ -80,12 +80,22 @@ def test_split_check_equals_run_claim():
     assert direct.to_dict() == run_claim(c, 3, 5).to_dict()
 
 
+#: claims whose second same-seed run is the process-executor run of
+#: test_serial_and_process_results_are_identical (compared with the module's serial run)
+RERUN_BY_PROCESS = ["thm6.1", "lemma8.1", "lemma8.4"]
+
+
 def test_same_seed_same_results(results):
-    """A second run of every chapter 6 - 8 claim equals the module's run (same seed)."""
-    again = run_claims(CH6 + CH8, n_random=2, seed=3)
+    """A second run of every chapter 6 - 8 claim equals the module's run (same seed).
+
+    The claims of :data:`RERUN_BY_PROCESS` get their second run (through the process
+    pool) in test_serial_and_process_results_are_identical; the others are re-run here.
+    """
+    rest = [cid for cid in CH6 + CH8 if cid not in RERUN_BY_PROCESS]
+    again = run_claims(rest, n_random=2, seed=3)
     for r in again:
         assert json.loads(json.dumps(r.to_dict(), allow_nan=False)) == results[r.id], r.id
-    assert {r.id for r in again} == set(results)
+    assert {r.id for r in again} | set(RERUN_BY_PROCESS) == set(results)
 
 
 def test_thm7_1_same_seed_same_results():
@@ -100,7 +110,7 @@ def test_thm7_1_same_seed_same_results():
 def test_serial_and_process_results_are_identical(results):
     """The process executor's results equal the serial ones: the module's serial run
     (n_random = 2, seed = 3) for the chapter 6 / 8 claims, a serial eq5.20 beside it."""
-    ids = ["eq5.20", "lemma8.1", "lemma8.4", "thm6.1"]
+    ids = ["eq5.20", *RERUN_BY_PROCESS]
     serial = {r.id: json.loads(json.dumps(r.to_dict(), allow_nan=False))
               for r in run_claims(["eq5.20"], n_random=2, seed=3)}
     b = [json.loads(json.dumps(r.to_dict(), allow_nan=False))
