@@ -171,15 +171,22 @@ def test_run_claims_rejects_bad_executor_arguments():
 
 
 def test_hessenberg_resolvent_matches_lapack():
+    """Two backward-stable solves of ``(A - e^(jw) I) x = X`` agree to their forward error
+    bound: relative ``c N eps cond_2(A - e^(jw) I)`` at each ``w`` (``c = 10`` covers the
+    pivot growth of both eliminations and the Hessenberg reduction)."""
     rng = np.random.default_rng(0)
-    A = rng.normal(size=(23, 23)) * 0.15
+    N = 23
+    A = rng.normal(size=(N, N)) * 0.15
     res = claims_ch6._Resolvent(A)
     w = np.linspace(0.0, np.pi, 257)
-    X = rng.normal(size=(23, 2))
+    X = rng.normal(size=(N, 2))
+    eps = np.finfo(float).eps
     for tr in (False, True):
-        ref = np.linalg.solve(claims_ch6._shifted(A, w, tr),
-                              np.broadcast_to(X.astype(complex), (w.size, 23, 2)))
-        assert np.max(np.abs(res.solve(w, X, tr) - ref)) <= 1e-12 * np.max(np.abs(ref))
+        Z = claims_ch6._shifted(A, w, tr)
+        ref = np.linalg.solve(Z, np.broadcast_to(X.astype(complex), (w.size, N, 2)))
+        tol = 10 * N * eps * np.linalg.cond(Z)                       # per frequency
+        err = np.max(np.abs(res.solve(w, X, tr) - ref), axis=(1, 2))
+        assert np.all(err <= tol * np.max(np.abs(ref), axis=(1, 2))), np.max(tol)
 
 
 def _sec634(P=8, M=1, lam=0.0):
