@@ -84,12 +84,22 @@ def test_split_check_equals_run_claim():
     assert direct.to_dict() == run_claim(c, 3, 5).to_dict()
 
 
+#: claims whose second same-seed run is the process-executor run of
+#: test_serial_and_process_results_are_identical (compared with the module's serial run)
+RERUN_BY_PROCESS = ["thm6.1", "lemma8.1", "lemma8.4"]
+
+
 def test_same_seed_same_results(results):
-    """A second run of every chapter 6 - 8 claim equals the module's run (same seed)."""
-    again = run_claims(CH6 + CH8, n_random=2, seed=3)
+    """A second run of every chapter 6 - 8 claim equals the module's run (same seed).
+
+    The claims of :data:`RERUN_BY_PROCESS` get their second run (through the process
+    pool) in test_serial_and_process_results_are_identical; the others are re-run here.
+    """
+    rest = [cid for cid in CH6 + CH8 if cid not in RERUN_BY_PROCESS]
+    again = run_claims(rest, n_random=2, seed=3)
     for r in again:
         assert json.loads(json.dumps(r.to_dict(), allow_nan=False)) == results[r.id], r.id
-    assert {r.id for r in again} == set(results)
+    assert {r.id for r in again} | set(RERUN_BY_PROCESS) == set(results)
 
 
 def test_thm7_1_same_seed_same_results():
@@ -104,7 +114,7 @@ def test_thm7_1_same_seed_same_results():
 def test_serial_and_process_results_are_identical(results):
     """The process executor's results equal the serial ones: the module's serial run
     (n_random = 2, seed = 3) for the chapter 6 / 8 claims, a serial eq5.20 beside it."""
-    ids = ["eq5.20", "lemma8.1", "lemma8.4", "thm6.1"]
+    ids = ["eq5.20", *RERUN_BY_PROCESS]
     serial = {r.id: json.loads(json.dumps(r.to_dict(), allow_nan=False))
               for r in run_claims(["eq5.20"], n_random=2, seed=3)}
     b = [json.loads(json.dumps(r.to_dict(), allow_nan=False))
@@ -165,15 +175,22 @@ def test_run_claims_rejects_bad_executor_arguments():
 
 
 def test_hessenberg_resolvent_matches_lapack():
+    """Two backward-stable solves of ``(A - e^(jw) I) x = X`` agree to their forward error
+    bound: relative ``c N eps cond_2(A - e^(jw) I)`` at each ``w`` (``c = 10`` covers the
+    pivot growth of both eliminations and the Hessenberg reduction)."""
     rng = np.random.default_rng(0)
-    A = rng.normal(size=(23, 23)) * 0.15
+    N = 23
+    A = rng.normal(size=(N, N)) * 0.15
     res = claims_ch6._Resolvent(A)
     w = np.linspace(0.0, np.pi, 257)
-    X = rng.normal(size=(23, 2))
+    X = rng.normal(size=(N, 2))
+    eps = np.finfo(float).eps
     for tr in (False, True):
-        ref = np.linalg.solve(claims_ch6._shifted(A, w, tr),
-                              np.broadcast_to(X.astype(complex), (w.size, 23, 2)))
-        assert np.max(np.abs(res.solve(w, X, tr) - ref)) <= 1e-12 * np.max(np.abs(ref))
+        Z = claims_ch6._shifted(A, w, tr)
+        ref = np.linalg.solve(Z, np.broadcast_to(X.astype(complex), (w.size, N, 2)))
+        tol = 10 * N * eps * np.linalg.cond(Z)                       # per frequency
+        err = np.max(np.abs(res.solve(w, X, tr) - ref), axis=(1, 2))
+        assert np.all(err <= tol * np.max(np.abs(ref), axis=(1, 2))), np.max(tol)
 
 
 def _sec634(P=8, M=1, lam=0.0):
