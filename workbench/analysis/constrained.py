@@ -735,7 +735,7 @@ def _chunk_rho(chunk, ctrl, cons, st, marginal_tol):
     model = ctrl.model
     out = [None] * len(chunk)
     for m, idx in _by_size(chunk).items():
-        acts = np.array([[2 * e + 1 for e in chunk[k]] for k in idx], dtype=int).reshape(-1, m)
+        acts = np.array([[2 * e + 1 for e in chunk[k]] for k in idx], dtype=int).reshape(len(idx), m)
         laws = _kkt_stack(ctrl, cons, acts)
         Kx, Ku = C @ laws.Fx, C @ laws.Fu
         Acl = st.Phi_a - st.B_a @ np.concatenate([Kx, Ku], axis=2)
@@ -1033,15 +1033,19 @@ def _chebyshev_rows(R, r0, ref, Qn, box):
     scale = np.where(const, 1.0, rn)
     Rh = np.where(const[:, :, None], 0.0, R / scale[:, :, None])
     rh = np.where(const, box, r0 / scale)
+    Bx, bb = _box_rows(Qn, box)
+    A = np.concatenate([-Rh, np.broadcast_to(Bx, (N, *Bx.shape))], axis=1)
+    A = np.concatenate([A, np.ones((N, A.shape[1], 1))], axis=2)
+    rhs = np.concatenate([rh, np.broadcast_to(bb, (N, Bx.shape[0]))], axis=1)
+    return A, rhs, empty, zero
+
+
+def _box_rows(Qn: np.ndarray, box: float) -> tuple[np.ndarray, np.ndarray]:
+    """The box ``|Qn_j a| <= box`` as unit-norm rows ``B a <= bb`` (duplicates merged)."""
     qn = np.linalg.norm(Qn, axis=1)
     nz = qn > 0
     Q = np.unique(np.column_stack([Qn[nz] / qn[nz, None], box / qn[nz]]), axis=0)
-    Bx = np.vstack([Q[:, :-1], -Q[:, :-1]])
-    A = np.concatenate([-Rh, np.broadcast_to(Bx, (N, *Bx.shape))], axis=1)
-    A = np.concatenate([A, np.ones((N, A.shape[1], 1))], axis=2)
-    rhs = np.concatenate([rh, np.broadcast_to(np.r_[Q[:, -1], Q[:, -1]], (N, Bx.shape[0]))],
-                         axis=1)
-    return A, rhs, empty, zero
+    return np.vstack([Q[:, :-1], -Q[:, :-1]]), np.r_[Q[:, -1], Q[:, -1]]
 
 
 def _solve_chebyshev(A: np.ndarray, rhs: np.ndarray, box: float):
@@ -1088,7 +1092,7 @@ def _chunk_regions(chunk, ctrl, cons, P, units, keep, box, rtol):
     nx, nu = ctrl.model.nx, ctrl.model.nu
     out = [None] * len(chunk)
     for m, idx in _by_size(chunk).items():
-        acts = np.array([chunk[k] for k in idx], dtype=int).reshape(-1, m)
+        acts = np.array([chunk[k] for k in idx], dtype=int).reshape(len(idx), m)
         R, r0, ref, inact = _region_rows(ctrl, cons, acts, P, keep)
         A, rhs, empty, zero = _chebyshev_rows(R, r0, ref, P / units[:, None], box)
         r, a = _solve_chebyshev(A, rhs, box)

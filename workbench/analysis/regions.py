@@ -1,0 +1,359 @@
+"""Critical regions of the MPC-QP explored as a graph (thesis sec. 7.3, eqs. 7.2-7.9).
+
+:func:`~workbench.analysis.constrained.enumerate_active_sets` tests every full-rank subset
+of at most ``sum(M)`` constraint rows, so its cost grows as ``C(rows, M)``.  Here only the
+regions that exist are ever solved.  The exploration starts from the unconstrained region
+(the empty active set: the region of the parameter point at rest) and crosses every facet
+of every region found:
+
+1. a region ``CR_A = {a in the box: mu_A(a) >= 0, slack_i(a) >= 0 (i not in A)}`` (rows of
+   :func:`~workbench.analysis.constrained.realizable_sets`, in the orthonormal coordinates
+   ``a`` of the normalised parameter space, ``p = P a``) has one row per active multiplier
+   and per inactive slack;
+2. a row is a *facet* when the largest ball inside the region restricted to the row's
+   hyperplane has radius ``> REGION_RTOL`` (one Chebyshev LP per row, in the hyperplane:
+   every other row's ball constraint uses its norm projected on the hyperplane);
+3. at the facet's Chebyshev centre the tight rows are ``T = A + (rows tight on the facet:
+   the facet row if it is a slack, rows constant and zero on its hyperplane, and the rows
+   tight on all of ``CR_A`` when it is a degenerate piece)``.  The optimal move is
+   continuous in the parameters, so the active set of every region across the facet is a
+   subset of ``T``: every full-rank subset of ``T`` not tested yet is a candidate, decided
+   by the same Chebyshev LP as the enumeration's (degenerate regions -- dependent tight
+   rows -- are found as one piece per LICQ basis, exactly as there).
+
+The exploration ends when no facet has an untested candidate.  The parameter space is
+``theta = [X; u(k-1); Y_sp]`` restricted to a stated space (default ``"reachable"``: the
+part of ``[X; u(k-1)]`` reachable from rest) and setpoint reading, inside the box of
+:data:`~workbench.analysis.constrained.REGION_BOX` parameter units.  The region set equals
+the enumeration's connected to the unconstrained region (on a convex feasible parameter
+set, that is all of it).
+
+The LPs are CasADi ``conic`` HiGHS calls mapped over batches (the enumeration's
+:func:`~workbench.analysis.constrained._solve_chebyshev`); batches go through a ``map``
+argument (``functools.partial(workbench.parallel.map_tasks, executor="process")``) with
+the same result as the serial run: the order of the work is fixed by the sets, not by the
+executor.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import partial
+
+import numpy as np
+
+from workbench.analysis import constrained as cs
+from workbench.analysis.poles import DEFAULT_TOL, MARGINAL_TOL, verdict
+from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.errors import WorkbenchError
+
+__all__ = [
+    "Exploration",
+    "ExploredRegion",
+    "FACET_RTOL",
+    "MAX_TIGHT",
+    "explore",
+]
+
+FACET_RTOL = cs.REGION_RTOL
+"""A row of a region is a facet when the Chebyshev ball of the region inside the row's
+hyperplane has radius ``> FACET_RTOL`` in normalised parameters (the same scale as
+:data:`~workbench.analysis.constrained.REGION_RTOL`: a lower-dimensional face has radius
+zero up to rounding)."""
+
+MAX_TIGHT = 24
+"""Largest tight set at a facet whose full-rank subsets are tried (``2^24`` candidates
+would be beyond any budget); a facet with more tight rows is reported as unresolved."""
+
+
+@dataclass(frozen=True)
+class ExploredRegion:
+    """One realizable one-sided active set found by the exploration.
+
+    ``region`` is the enumeration's :class:`~workbench.analysis.constrained.Region` (radius,
+    centre, tight rows); ``rho`` the exact spectral radius of the part of the closed loop
+    reachable from rest, ``verdict`` its reading (:data:`~workbench.analysis.poles.
+    MARGINAL_TOL`), ``singular`` whether the KKT matrix was singular (minimum-norm law).
+    """
+
+    region: cs.Region
+    rho: float
+    verdict: str
+    singular: bool = False
+
+    @property
+    def active(self) -> tuple[int, ...]:
+        return self.region.active
+
+    @property
+    def radius(self) -> float:
+        return self.region.radius
+
+
+@dataclass(frozen=True, eq=False)
+class Exploration:
+    """Outcome of :func:`explore`.
+
+    Attributes
+    ----------
+    regions : list of ExploredRegion
+        Realizable sets in discovery order (the unconstrained region first).
+    status : str
+        ``"done"``: no facet leads to an untested set; ``"partial"``: some facet could not
+        be resolved (``unresolved``) or an LP failed (``failed``).
+    tested : int
+        Candidate sets decided by a region LP (the empty set included).
+    facet_lps : int
+        Facet LPs solved.
+    facets : int
+        Facets found (rows whose hyperplane meets the region in a full-dimensional face).
+    unresolved : list of (active set, row, reason)
+    failed : list of active sets whose region or facet LP returned no valid point.
+    P, units : ndarray
+        The parameter basis ``p = P a`` and units (:func:`~workbench.analysis.constrained.
+        normalised_basis`).
+    """
+
+    regions: list
+    status: str
+    tested: int
+    facet_lps: int
+    facets: int
+    unresolved: list
+    failed: list
+    space: str
+    setpoint: str
+    box: float
+    rtol: float
+    P: np.ndarray
+    units: np.ndarray
+    keep: np.ndarray
+    layers: int = 0
+    _index: dict = field(default_factory=dict, repr=False)
+
+    def active_sets(self) -> set[tuple[int, ...]]:
+        """The realizable sets as sorted row tuples."""
+        return {tuple(sorted(r.active)) for r in self.regions}
+
+    def counts(self) -> dict[str, int]:
+        """Realizable sets by verdict of their closed loop."""
+        out = {"stable": 0, "marginal": 0, "unstable": 0}
+        for r in self.regions:
+            out[r.verdict] += 1
+        return out
+
+    def degenerate(self, cons: cs.ConstraintSet) -> list[cs.DegenerateRegion]:
+        return cs.degenerate_regions(cons, [r.region for r in self.regions])
+
+
+def _serial_map(fn, items):
+    return [fn(x) for x in items]
+
+
+def _facet_tight_sets(chunk, ctrl, cons, P, units, keep, box, rtol, facet_lp=True):
+    """For each set of ``chunk`` (realizable): ``(facet LPs, facets, [(row, T)], failed)``.
+
+    ``row`` is ``("mu", i)`` or ``("slack", i)`` for constraint row ``i``; ``T`` the sorted
+    tight rows at the facet's Chebyshev centre (module docstring, step 3).
+    """
+    Qn = P / units[:, None]
+    Bx, bb = cs._box_rows(Qn, box)
+    out = [None] * len(chunk)
+    for m, idx in cs._by_size(chunk).items():
+        acts = np.array([chunk[k] for k in idx], dtype=int).reshape(len(idx), m)
+        R, r0, ref, inact = cs._region_rows(ctrl, cons, acts, P, keep)
+        N, nr, na = R.shape
+        rn = np.linalg.norm(R, axis=2)
+        const = rn <= cs.ROW_RTOL * ref
+        zero = const & (np.abs(r0) <= cs.ROW_RTOL * ref)
+        ids = np.concatenate([acts, inact], axis=1)                 # constraint row of each
+        # one facet LP per non-constant row: rows of [a; r] <= rhs
+        jobs = [(j, i) for j in range(N) for i in range(nr) if not const[j, i]]
+        nb = Bx.shape[0]
+        nq = len(jobs) if facet_lp else 0
+        A = np.zeros((nq, nr + nb + 2, na + 1))
+        rhs = np.zeros((nq, nr + nb + 2))
+        # every row k on the hyperplane of every row i (vectorised over the pairs):
+        # along = R_k . n_i, projected norm, value at the foot point -c_i n_i
+        jj = np.array([j for j, _ in jobs], dtype=int)
+        ii = np.array([i for _, i in jobs], dtype=int)
+        nvec = R[jj, ii] / rn[jj, ii][:, None]                     # (Q, na)
+        cvec = r0[jj, ii] / rn[jj, ii]                             # hyperplane n . a = -c
+        along = np.einsum("qka,qa->qk", R[jj], nvec)               # (Q, nr)
+        pn_all = np.linalg.norm(R[jj] - along[:, :, None] * nvec[:, None, :], axis=2)
+        val_all = r0[jj] - along * cvec[:, None]
+        refq = ref[jj]
+        flat_all = (pn_all <= cs.ROW_RTOL * refq) | const[jj]
+        flat_all[np.arange(len(jobs)), ii] = True
+        on_plane = flat_all & (np.abs(val_all) <= cs.ROW_RTOL * refq)
+        on_plane[np.arange(len(jobs)), ii] = True
+        empty = np.any(flat_all & ~on_plane & (val_all < -cs.ROW_RTOL * refq), axis=1)
+        for q, (j, i) in enumerate(jobs if facet_lp else ()):
+            n_i, c_i, Rk = nvec[q], cvec[q], R[j]
+            flat, pn = flat_all[q], pn_all[q]
+            sc = np.where(flat, 1.0, pn)
+            A[q, :nr, :na] = np.where(flat[:, None], 0.0, -Rk / sc[:, None])
+            A[q, :nr, na] = 1.0
+            rhs[q, :nr] = np.where(flat, box, r0[j] / sc)
+            bproj = Bx - (Bx @ n_i)[:, None] * n_i[None, :]
+            bpn = np.linalg.norm(bproj, axis=1)
+            bflat = bpn <= cs.ROW_RTOL
+            A[q, nr:nr + nb, :na] = Bx
+            A[q, nr:nr + nb, na] = np.where(bflat, 0.0, bpn)
+            rhs[q, nr:nr + nb] = bb
+            A[q, nr + nb, :na], rhs[q, nr + nb] = n_i, -c_i
+            A[q, nr + nb + 1, :na], rhs[q, nr + nb + 1] = -n_i, c_i
+        if facet_lp:
+            r, _ = cs._solve_chebyshev(A, rhs, box)
+        else:                               # every row is crossed (a superset of the facets)
+            r = np.full(len(jobs), float(box))
+        per = {j: [] for j in range(N)}
+        bad = set()
+        for q, (j, i) in enumerate(jobs):
+            if empty[q]:
+                continue
+            if not np.isfinite(r[q]):
+                bad.add(j)
+                continue
+            if r[q] <= rtol:
+                continue
+            T = set(int(v) for v in acts[j]) | set(int(v) for v in ids[j][zero[j]])
+            T |= {int(ids[j, k]) for k in np.flatnonzero(on_plane[q]) if k >= m}
+            kind = "mu" if i < m else "slack"
+            per[j].append(((kind, int(ids[j, i])), tuple(sorted(T))))
+        counts = {j: 0 for j in range(N)}
+        if facet_lp:
+            for j, _ in jobs:
+                counts[j] += 1
+        for j, k in enumerate(idx):
+            out[k] = (counts[j], len(per[j]), per[j], j in bad)
+    return out
+
+
+def _candidates(T: tuple[int, ...], Gu: np.ndarray, max_rows: int, seen: set) -> list:
+    """Full-rank subsets of ``T`` not in ``seen`` (size ``<= max_rows``; unit-norm rows
+    ``Gu``, :data:`~workbench.analysis.constrained.RANK_RTOL`).  Every subset looked at is
+    added to ``seen``, so each is rank-tested once."""
+    out = []
+    for s in range(1, min(len(T), max_rows) + 1):
+        new = [c for c in itertools.combinations(T, s) if c not in seen]
+        if not new:
+            continue
+        seen.update(new)
+        smin = np.linalg.svd(Gu[np.array(new, dtype=int)], compute_uv=False)[:, -1]
+        out.extend(c for c, v in zip(new, smin, strict=True) if v > cs.RANK_RTOL)
+    return out
+
+
+def _chunks(seq: list, size: int) -> list[list]:
+    return [seq[i:i + size] for i in range(0, len(seq), size)]
+
+
+def explore(
+    ctrl: UnconstrainedMPC,
+    cons: cs.ConstraintSet,
+    *,
+    space: str = "reachable",
+    setpoint: str = "constant",
+    box: float = cs.REGION_BOX,
+    rtol: float = cs.REGION_RTOL,
+    absent: Sequence[bool] | None = None,
+    krylov_tol: float = DEFAULT_TOL,
+    marginal_tol: float = MARGINAL_TOL,
+    map: Callable | None = None,   # noqa: A002 -- the builtin's role: map(fn, items)
+    chunk: int = 64,
+    max_regions: int | None = None,
+    facets: str = "rows",
+) -> Exploration:
+    """Explore the critical regions of the MPC-QP from the unconstrained region.
+
+    See the module docstring.  ``map(fn, items) -> list`` runs the batches (default: in
+    this process); any executor gives the same :class:`Exploration`.  ``max_regions`` (a
+    work budget, counted in regions) stops the exploration with status ``"partial"``.
+
+    ``facets="lp"`` decides by one facet LP per row which rows are facets and crosses only
+    those (module docstring, step 2); the default ``"rows"`` crosses every non-constant row
+    (a superset of the facets, with the tight set on its hyperplane found the same way):
+    the candidates of a non-facet row are decided by their own region LP, so the region set
+    is the same and, on sec. 7.3.1, about ten times fewer LPs are solved (every candidate is
+    tested once, while every row of every region would need its facet LP).
+
+    Raises :class:`WorkbenchError` when the unconstrained region is not full-dimensional
+    (the bounds exclude the point at rest).
+    """
+    for name, v in (("box", box), ("rtol", rtol)):
+        if not np.isfinite(v) or v <= 0:
+            raise WorkbenchError(f"{name}: expected a finite positive number, got {v!r}")
+    if max_regions is not None and not (isinstance(max_regions, int) and max_regions > 0):
+        raise WorkbenchError(f"max_regions: expected a positive integer, got {max_regions!r}")
+    keep = np.ones(cons.n_rows, bool) if absent is None else ~np.asarray(absent, bool)
+    if keep.shape != (cons.n_rows,):
+        raise WorkbenchError(f"absent: expected {cons.n_rows} flags, got {keep.shape}")
+    P, units = cs.normalised_basis(ctrl, cons, space, setpoint, absent=~keep,
+                                   krylov_tol=krylov_tol)
+    run = map or _serial_map
+    kw = dict(ctrl=ctrl, cons=cons, P=P, units=units, keep=keep, box=float(box),
+              rtol=float(rtol))
+    f_reg = partial(cs._chunk_regions, **kw)
+    if facets not in ("rows", "lp"):
+        raise WorkbenchError(f"facets: expected 'rows' or 'lp', got {facets!r}")
+    f_fac = partial(_facet_tight_sets, **kw, facet_lp=facets == "lp")
+    st = cs._structure(ctrl, krylov_tol)
+    f_rho = partial(cs._chunk_rho, ctrl=ctrl, cons=cons, st=st, marginal_tol=marginal_tol)
+    max_rows = ctrl.A.shape[1]
+    Gu = cs._unit_rows(cons.G)
+    looked: set[tuple[int, ...]] = {()}   # subsets rank-tested (full-rank ones: LP-tested)
+
+    def decide(sets):
+        regs = [r for part in run(f_reg, _chunks(sets, chunk)) for r in part]
+        real = [r for r in regs if r.realizable]
+        eqs = [tuple(i // 2 for i in r.active) for r in real]
+        rhos = [x for part in run(f_rho, _chunks(eqs, chunk)) for x in part]
+        return regs, [ExploredRegion(r, x[0], verdict(x[0], marginal_tol), x[2])
+                      for r, x in zip(real, rhos, strict=True)]
+
+    regs0, found0 = decide([()])
+    if not found0:
+        raise WorkbenchError(
+            f"cons: the unconstrained region is not full-dimensional (radius "
+            f"{regs0[0].radius:.3g}, status {regs0[0].status}): the bounds exclude the "
+            "point at rest, so there is no start for the exploration")
+    found = list(found0)
+    failed = [r.active for r in regs0 if r.status == "failed"]
+    frontier = [r.active for r in found0]
+    n_lps = n_facets = layers = 0
+    n_tested = 1
+    unresolved: list = []
+    while frontier:
+        layers += 1
+        if max_regions is not None and len(found) >= max_regions:
+            unresolved.extend((a, None, "region budget reached") for a in frontier)
+            break
+        facs = [x for part in run(f_fac, _chunks(frontier, chunk)) for x in part]
+        cand: list[tuple[int, ...]] = []
+        seen_T: set = set()
+        for a, (nl, nf, per, bad) in zip(frontier, facs, strict=True):
+            n_lps += nl
+            n_facets += nf
+            if bad:
+                failed.append(a)
+            for row, T in per:
+                if T in seen_T:
+                    continue
+                seen_T.add(T)
+                if len(T) > MAX_TIGHT:
+                    unresolved.append((a, row, f"{len(T)} tight rows at the facet"))
+                    continue
+                cand.extend(_candidates(T, Gu, max_rows, looked))
+        regs, new = decide(cand)
+        n_tested += len(cand)
+        failed.extend(r.active for r in regs if r.status == "failed")
+        found.extend(new)
+        frontier = [r.active for r in new]
+    status = "done" if not unresolved and not failed else "partial"
+    return Exploration(regions=found, status=status, tested=n_tested, facet_lps=n_lps,
+                       facets=n_facets, unresolved=unresolved, failed=failed, space=space,
+                       setpoint=setpoint, box=float(box), rtol=float(rtol), P=P, units=units,
+                       keep=keep, layers=layers)
