@@ -735,7 +735,8 @@ def _chunk_rho(chunk, ctrl, cons, st, marginal_tol):
     model = ctrl.model
     out = [None] * len(chunk)
     for m, idx in _by_size(chunk).items():
-        acts = np.array([[2 * e + 1 for e in chunk[k]] for k in idx], dtype=int).reshape(len(idx), m)
+        acts = np.array([[2 * e + 1 for e in chunk[k]] for k in idx],
+                        dtype=int).reshape(len(idx), m)
         laws = _kkt_stack(ctrl, cons, acts)
         Kx, Ku = C @ laws.Fx, C @ laws.Fu
         Acl = st.Phi_a - st.B_a @ np.concatenate([Kx, Ku], axis=2)

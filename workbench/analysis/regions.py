@@ -190,7 +190,7 @@ def _facet_tight_sets(chunk, ctrl, cons, P, units, keep, box, rtol, facet_lp=Tru
         on_plane = flat_all & (np.abs(val_all) <= cs.ROW_RTOL * refq)
         on_plane[np.arange(len(jobs)), ii] = True
         empty = np.any(flat_all & ~on_plane & (val_all < -cs.ROW_RTOL * refq), axis=1)
-        for q, (j, i) in enumerate(jobs if facet_lp else ()):
+        for q, (j, _i) in enumerate(jobs if facet_lp else ()):
             n_i, c_i, Rk = nvec[q], cvec[q], R[j]
             flat, pn = flat_all[q], pn_all[q]
             sc = np.where(flat, 1.0, pn)
