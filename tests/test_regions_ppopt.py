@@ -68,22 +68,43 @@ def _chebyshev(E, f) -> float:
     return float(res.x[-1])
 
 
-def test_regions_equal_ppopt_including_degenerate_ones():
-    """Sec. 7.3.1 plant, M = 3, du and u bounds, P = 3 (PPOPT needs about 10 s here; the
-    full example with y bounds and P = 8 gives 630 = 622 + 8 in both, in several minutes).
-
-    u(k+2) - u(k) = du(k+1) + du(k+2): with u(k), u(k+2) at one bound and du(k+1),
-    du(k+2) at opposite bounds four rows of rank 3 are tight on a full-dimensional
-    region.  PPOPT tiles it by its four LICQ bases; so must the workbench, which groups
-    them as one degenerate region per sign."""
+@pytest.fixture(scope="module")
+def case():
+    """Sec. 7.3.1 plant, M = 3, du and u bounds, P = 3, reachable space, constant setpoint
+    as a parameter (PPOPT needs about 10 s here; the full example with y bounds and P = 8
+    gives 630 = 622 + 8 in both, in several minutes)."""
     model = DualModel.exact(THIRD_ORDER, 8)
     ctrl = design.unconstrained(model, 3, 3, 0.0)
     cons = cs.constraint_rows(ctrl, du=(-0.5, 0.5), u=(-2.0, 2.0))
+    ref = _ppopt_regions(ctrl, cons, "reachable", cs.REGION_BOX)
+    return ctrl, cons, ref
+
+
+def test_graph_exploration_equals_ppopt(case):
+    """The graph exploration (workbench.analysis.regions) finds PPOPT's region set, the
+    unconstrained region and the degenerate pieces included, with the same radii."""
+    from workbench.analysis import regions as rg
+
+    ctrl, cons, ref = case
+    ex = rg.explore(ctrl, cons, space="reachable", setpoint="constant")
+    assert ex.status == "done"
+    assert ex.active_sets() == set(ref)
+    for r in ex.regions:
+        E, f = ref[tuple(sorted(r.active))]
+        assert _chebyshev(E, f) == pytest.approx(r.radius, rel=1e-6, abs=1e-9), r.active
+
+
+def test_regions_equal_ppopt_including_degenerate_ones(case):
+    """u(k+2) - u(k) = du(k+1) + du(k+2): with u(k), u(k+2) at one bound and du(k+1),
+    du(k+2) at opposite bounds four rows of rank 3 are tight on a full-dimensional
+    region.  PPOPT tiles it by its four LICQ bases; so must the workbench, which groups
+    them as one degenerate region per sign."""
+    ctrl, cons, ref = case
+    ref = dict(ref)
     en = cs.enumerate_active_sets(ctrl, cons)
     sets = cs.one_sided_sets(en)
     regs = cs.realizable_sets(ctrl, cons, [a for a, _ in sets], space="reachable")
     ours = {tuple(sorted(r.active)): r for r in regs if r.realizable}
-    ref = _ppopt_regions(ctrl, cons, "reachable", cs.REGION_BOX)
     ref.pop((), None)                       # the unconstrained region: not an active set
     assert set(ours) == set(ref)
     assert len(ours) == 94
