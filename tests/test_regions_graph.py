@@ -93,7 +93,7 @@ def test_budget_and_bad_input(small):
     ctrl, cons = small
     ex = rg.explore(ctrl, cons, max_regions=5)
     assert ex.status == "partial" and ex.unresolved
-    assert ex.unresolved[0][2] == "region budget reached"
+    assert ex.unresolved[0][2] == "region budget of 5 reached"
     with pytest.raises(WorkbenchError, match="facets"):
         rg.explore(ctrl, cons, facets="all")
     with pytest.raises(WorkbenchError, match="max_regions"):

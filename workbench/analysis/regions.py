@@ -111,6 +111,8 @@ class Exploration:
         Facets found (rows whose hyperplane meets the region in a full-dimensional face).
     unresolved : list of (active set, row, reason)
     failed : list of active sets whose region or facet LP returned no valid point.
+    batches : int
+        Frontier batches processed (at most ``4 chunk`` sets each, in discovery order).
     P, units : ndarray
         The parameter basis ``p = P a`` and units (:func:`~workbench.analysis.constrained.
         normalised_basis`).
@@ -130,7 +132,7 @@ class Exploration:
     P: np.ndarray
     units: np.ndarray
     keep: np.ndarray
-    layers: int = 0
+    batches: int = 0
     _index: dict = field(default_factory=dict, repr=False)
 
     def active_sets(self) -> set[tuple[int, ...]]:
@@ -323,14 +325,17 @@ def explore(
     found = list(found0)
     failed = [r.active for r in regs0 if r.status == "failed"]
     frontier = [r.active for r in found0]
-    n_lps = n_facets = layers = 0
+    n_lps = n_facets = batches = 0
     n_tested = 1
     unresolved: list = []
+    batch = 4 * chunk
     while frontier:
-        layers += 1
+        batches += 1
         if max_regions is not None and len(found) >= max_regions:
-            unresolved.extend((a, None, "region budget reached") for a in frontier)
+            unresolved.extend((a, None, f"region budget of {max_regions} reached")
+                              for a in frontier)
             break
+        frontier, rest = frontier[:batch], frontier[batch:]
         facs = [x for part in run(f_fac, _chunks(frontier, chunk)) for x in part]
         cand: list[tuple[int, ...]] = []
         seen_T: set = set()
@@ -351,9 +356,88 @@ def explore(
         n_tested += len(cand)
         failed.extend(r.active for r in regs if r.status == "failed")
         found.extend(new)
-        frontier = [r.active for r in new]
+        frontier = rest + [r.active for r in new]
     status = "done" if not unresolved and not failed else "partial"
     return Exploration(regions=found, status=status, tested=n_tested, facet_lps=n_lps,
                        facets=n_facets, unresolved=unresolved, failed=failed, space=space,
                        setpoint=setpoint, box=float(box), rtol=float(rtol), P=P, units=units,
-                       keep=keep, layers=layers)
+                       keep=keep, batches=batches)
+
+
+REGION_BUDGET = 3000
+"""Work budget of :func:`problem_summary`, counted in realizable regions (not seconds):
+an exploration that reaches it stops with status ``"partial"`` and says how many regions
+were explored."""
+
+
+def _row_labels(cons: cs.ConstraintSet, rows: Sequence[int]) -> list[str]:
+    return [f"{cons.labels[r // 2]} {'high' if r % 2 else 'low'}" for r in rows]
+
+
+def summarise(ex: Exploration, cons: cs.ConstraintSet) -> dict:
+    """JSON-ready summary of an exploration: counts by verdict, degenerate regions, worst."""
+    deg = ex.degenerate(cons)
+    by_set = {tuple(sorted(r.active)): r for r in ex.regions}
+    degenerate = []
+    for d in deg:
+        rho = [by_set[tuple(sorted(p))].rho for p in d.pieces]
+        worst_piece = by_set[tuple(sorted(d.pieces[int(np.argmax(rho))]))]
+        degenerate.append({"rows": _row_labels(cons, d.rows), "rank": d.rank,
+                           "pieces": len(d.pieces), "rho": max(rho),
+                           "verdict": worst_piece.verdict, "radius": d.radius})
+    worst = max(ex.regions, key=lambda r: r.rho)
+    n_pieces = sum(len(d.pieces) for d in deg)
+    return {
+        "status": ex.status, "space": ex.space, "setpoint": ex.setpoint, "box": ex.box,
+        "sets": len(ex.regions), "regions": len(ex.regions) - n_pieces + len(deg),
+        "counts": ex.counts(), "degenerate": degenerate,
+        "worst": {"rows": _row_labels(cons, worst.active), "rho": worst.rho,
+                  "verdict": worst.verdict},
+        "tested": ex.tested, "batches": ex.batches, "rows_crossed": ex.facets,
+        "failed": len(ex.failed), "unresolved": len(ex.unresolved),
+        "criterion": f"full-dimensional critical region: Chebyshev radius > {ex.rtol:g} in "
+                     "normalised parameters; regions reached from the unconstrained one by "
+                     "crossing region rows (graph exploration); a degenerate region counts "
+                     "once per LICQ basis in 'sets', once in 'regions'",
+    }
+
+
+def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable",
+                    setpoint: str = "constant", box: float = cs.REGION_BOX,
+                    max_regions: int = REGION_BUDGET, map: Callable | None = None,  # noqa: A002
+                    ) -> dict:
+    """:func:`explore` on the hard rows of a problem (:func:`workbench.compare.constraint_set`).
+
+    Returns :func:`summarise`'s dict with ``status`` ``"done"`` / ``"partial"`` (budget
+    :data:`REGION_BUDGET`, failed LPs) or ``"skipped"`` with ``reason``; the
+    :class:`Exploration` under ``_exploration`` (dropped from JSON).
+    """
+    import time
+
+    from workbench.compare import constraint_set
+
+    t0 = time.perf_counter()
+    if ctrl.gamma_s > 0:
+        return {"status": "skipped", "reason": "the active-set laws are derived without the "
+                "steady-state weight (gamma_s > 0 is not supported)"}
+    rows = constraint_set(problem)
+    if rows is None:
+        return {"status": "skipped", "reason": "no finite bound in [constraints]"}
+    try:
+        with np.errstate(all="ignore"):
+            ex = explore(ctrl, rows.cons, space=space, setpoint=setpoint, box=box,
+                         absent=rows.absent, max_regions=max_regions, map=map)
+    except WorkbenchError as exc:
+        return {"status": "skipped", "reason": str(exc)}
+    out = summarise(ex, rows.cons)
+    if ex.status == "partial":
+        reasons = sorted({u[2] for u in ex.unresolved})
+        if ex.failed:
+            reasons.append(f"{len(ex.failed)} LPs failed (no valid point returned)")
+        out["reason"] = (f"{len(ex.regions)} regions explored ({ex.tested} sets tested) before: "
+                         + "; ".join(reasons))
+    out["budget_regions"] = int(max_regions)
+    out["runtime_s"] = time.perf_counter() - t0
+    out["_exploration"] = ex
+    out["_cons"] = rows.cons
+    return out

@@ -465,13 +465,36 @@ def _constrained(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> tuple[
     return con, cmp.lp_analysis(ctrl)
 
 
+def _constrained_graph(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
+    """The critical regions explored as a graph (:mod:`workbench.analysis.regions`) in the
+    space reachable from rest, constant setpoint, on the problem the review simulates."""
+    from workbench import compare as cmp
+    from workbench.analysis import regions as rg
+    from workbench.problems import MPCQP
+
+    mspec = cmp.build_mpc_spec(spec, ctrl)
+    try:
+        rs = mspec.resolve(model)
+    except WorkbenchError as exc:
+        raise cmp.spec_error(spec, exc) from exc
+    qp = MPCQP(model, rs, plugin=(spec.qp or {}).get("plugin"))
+    return cmp.strip_private(rg.problem_summary(ctrl, qp))
+
+
 def _g_rows(rows: list) -> str:
     return "{" + ", ".join(rows) + "}"
 
 
 def _check_constrained(c: dict) -> dict:
-    """``constrained_stability``: every realizable active set of the MPC-QP stable?"""
+    """``constrained_stability``: every realizable active set of the MPC-QP stable?
+
+    Decided on the graph exploration of the critical regions (``c["graph"]``,
+    :mod:`workbench.analysis.regions`) when it is there and not skipped; else on the
+    enumeration's realizability LPs."""
     cid = "constrained_stability"
+    g = c.get("graph")
+    if g is not None and g["status"] != "skipped":
+        return _check_constrained_graph(g)
     if c["status"] != "done":
         return {"id": cid, "status": "warn",
                 "detail": f"not decided: the active-set enumeration was skipped ({c['reason']})"}
@@ -506,6 +529,43 @@ def _check_constrained(c: dict) -> dict:
                                  "recovers only once it leaves them (see 'workbench compare')"}
     if r["status"] == "partial":
         return {"id": cid, "status": "warn", "detail": head + "; not all sets checked"}
+    return {"id": cid, "status": "pass", "detail": head}
+
+
+def _check_constrained_graph(g: dict) -> dict:
+    """``constrained_stability`` from the graph exploration of the critical regions."""
+    cid = "constrained_stability"
+    n = g["counts"]
+    where = f"{g['space']} parameter space, {g['setpoint']} setpoint, box {_g(g['box'])}"
+    head = (f"{g['regions']} critical regions ({g['sets']} active sets, the unconstrained one "
+            f"included) explored as a graph ({where}): {n['stable']} stable, {n['marginal']} "
+            f"marginal, {n['unstable']} unstable active sets")
+    if g.get("degenerate"):
+        head += (f"; {len(g['degenerate'])} degenerate regions (dependent tight rows, one set "
+                 "per LICQ basis)")
+    if g["status"] == "partial":
+        head += f"; partial: {g['reason']}"
+    w = g.get("worst")
+    if w:
+        head += f"; worst {_g_rows(w['rows'])} rho = {_g(w['rho'])}"
+    cert = g.get("certificate")
+    if cert:
+        head += f"; switched loop: {cert['verdict']}"
+    else:
+        head += ("; switched loop: not certified: per-region verdicts only (necessary, not "
+                 "sufficient)")
+    if n["unstable"]:
+        return {"id": cid, "status": "warn",
+                "detail": head + ". If the loop can dwell in such a set it diverges: check the "
+                                 "visited sets with 'workbench compare', raise lam, shorten P "
+                                 "or relax the output bounds"}
+    if n["marginal"]:
+        return {"id": cid, "status": "warn",
+                "detail": head + ". Marginal sets (a pole on |z| = 1, e.g. a move held at its "
+                                 "bound ramping the input) do not decay while active; the loop "
+                                 "recovers only once it leaves them (see 'workbench compare')"}
+    if g["status"] == "partial":
+        return {"id": cid, "status": "warn", "detail": head + "; not all regions explored"}
     return {"id": cid, "status": "pass", "detail": head}
 
 
@@ -1181,6 +1241,7 @@ def run(spec: Spec) -> dict:
         }
     if spec.constraints:
         run_ = _constrained_run(spec)
+        run_["constrained"]["graph"] = _constrained_graph(spec, model, ctrl)
         analyses["constrained"] = run_["constrained"]
         analyses["constrained_simulation"] = run_["simulation"]
         analyses["lp"] = run_["lp"]
