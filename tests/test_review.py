@@ -523,17 +523,29 @@ def test_no_constrained_analysis_without_constraints_or_lp(tmp_path):
     assert "constrained" not in res["analyses"] and res["analyses"]["lp"]["status"] == "done"
 
 
-def test_mimo_constrained_review_states_why_it_is_skipped():
+def test_mimo_constrained_review_explores_the_regions_within_a_work_budget(monkeypatch):
+    """Wood & Berry with y bounds over P = 20: the enumeration is skipped (its cost), the
+    graph exploration (more than 20000 regions) stops at its LP budget (counted in work,
+    lowered here to keep the test short) with unstable regions found and says what it
+    explored."""
     import tomllib
 
+    from workbench.analysis import regions
+
+    LP_BUDGET = 1500
+    monkeypatch.setattr(regions, "LP_BUDGET", LP_BUDGET)
     data = tomllib.loads(WOODBERRY.read_text())
     data["constraints"] = {"u": [-0.2, 0.2], "y": [-1.2, 1.2]}
     res = review(data, source="woodberry.toml")
     con = res["analyses"]["constrained"]
     assert con["status"] == "skipped" and "exceeds" in con["reason"]
+    g = con["graph"]
+    assert g["status"] == "partial" and g["tested"] == LP_BUDGET
+    assert g["counts"]["unstable"] > 0
     checks = {c["id"]: c for c in res["checks"]}
     assert checks["constrained_stability"]["status"] == "warn"
-    assert checks["constrained_stability"]["detail"].startswith("not decided")
+    detail = checks["constrained_stability"]["detail"]
+    assert "partial" in detail and "LP budget" in detail and "unstable" in detail
 
 
 BAD_CH7 = [

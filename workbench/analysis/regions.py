@@ -267,13 +267,15 @@ def explore(
     map: Callable | None = None,   # noqa: A002 -- the builtin's role: map(fn, items)
     chunk: int = 64,
     max_regions: int | None = None,
+    max_tested: int | None = None,
     facets: str = "rows",
 ) -> Exploration:
     """Explore the critical regions of the MPC-QP from the unconstrained region.
 
     See the module docstring.  ``map(fn, items) -> list`` runs the batches (default: in
     this process); any executor gives the same :class:`Exploration`.  ``max_regions`` (a
-    work budget, counted in regions) stops the exploration with status ``"partial"``.
+    work budget, counted in regions) and ``max_tested`` (counted in region LPs) stop the
+    exploration with status ``"partial"``.
 
     ``facets="lp"`` decides by one facet LP per row which rows are facets and crosses only
     those (module docstring, step 2); the default ``"rows"`` crosses every non-constant row
@@ -288,8 +290,9 @@ def explore(
     for name, v in (("box", box), ("rtol", rtol)):
         if not np.isfinite(v) or v <= 0:
             raise WorkbenchError(f"{name}: expected a finite positive number, got {v!r}")
-    if max_regions is not None and not (isinstance(max_regions, int) and max_regions > 0):
-        raise WorkbenchError(f"max_regions: expected a positive integer, got {max_regions!r}")
+    for name, v in (("max_regions", max_regions), ("max_tested", max_tested)):
+        if v is not None and not (isinstance(v, int) and v > 0):
+            raise WorkbenchError(f"{name}: expected a positive integer, got {v!r}")
     keep = np.ones(cons.n_rows, bool) if absent is None else ~np.asarray(absent, bool)
     if keep.shape != (cons.n_rows,):
         raise WorkbenchError(f"absent: expected {cons.n_rows} flags, got {keep.shape}")
@@ -352,11 +355,20 @@ def explore(
                     unresolved.append((a, row, f"{len(T)} tight rows at the facet"))
                     continue
                 cand.extend(_candidates(T, Gu, max_rows, looked))
+        if max_tested is not None and n_tested + len(cand) > max_tested:
+            left = cand[max_tested - n_tested:]
+            cand = cand[:max_tested - n_tested]
+            unresolved.append((None, None, f"LP budget of {max_tested} region LPs reached "
+                                           f"({len(left)} candidate sets of this batch and "
+                                           "the unexplored frontier left)"))
+            rest = []
         regs, new = decide(cand)
         n_tested += len(cand)
         failed.extend(r.active for r in regs if r.status == "failed")
         found.extend(new)
         frontier = rest + [r.active for r in new]
+        if max_tested is not None and n_tested >= max_tested:
+            break
     status = "done" if not unresolved and not failed else "partial"
     return Exploration(regions=found, status=status, tested=n_tested, facet_lps=n_lps,
                        facets=n_facets, unresolved=unresolved, failed=failed, space=space,
@@ -364,10 +376,11 @@ def explore(
                        keep=keep, batches=batches)
 
 
-REGION_BUDGET = 3000
-"""Work budget of :func:`problem_summary`, counted in realizable regions (not seconds):
-an exploration that reaches it stops with status ``"partial"`` and says how many regions
-were explored."""
+LP_BUDGET = 6000
+"""Work budget of :func:`problem_summary`, counted in region LPs (candidate sets decided),
+not seconds: an exploration that reaches it stops with status ``"partial"`` and says how
+many regions were explored and how many sets were tested.  Sec. 7.3.1 needs 2573, Wood &
+Berry with du and u bounds 529."""
 
 
 def _row_labels(cons: cs.ConstraintSet, rows: Sequence[int]) -> list[str]:
@@ -404,12 +417,12 @@ def summarise(ex: Exploration, cons: cs.ConstraintSet) -> dict:
 
 def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable",
                     setpoint: str = "constant", box: float = cs.REGION_BOX,
-                    max_regions: int = REGION_BUDGET, map: Callable | None = None,  # noqa: A002
+                    max_tested: int | None = None, map: Callable | None = None,  # noqa: A002
                     ) -> dict:
     """:func:`explore` on the hard rows of a problem (:func:`workbench.compare.constraint_set`).
 
     Returns :func:`summarise`'s dict with ``status`` ``"done"`` / ``"partial"`` (budget
-    :data:`REGION_BUDGET`, failed LPs) or ``"skipped"`` with ``reason``; the
+    :data:`LP_BUDGET`, failed LPs) or ``"skipped"`` with ``reason``; the
     :class:`Exploration` under ``_exploration`` (dropped from JSON).
     """
     import time
@@ -417,6 +430,7 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
     from workbench.compare import constraint_set
 
     t0 = time.perf_counter()
+    max_tested = LP_BUDGET if max_tested is None else max_tested
     if ctrl.gamma_s > 0:
         return {"status": "skipped", "reason": "the active-set laws are derived without the "
                 "steady-state weight (gamma_s > 0 is not supported)"}
@@ -426,7 +440,7 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
     try:
         with np.errstate(all="ignore"):
             ex = explore(ctrl, rows.cons, space=space, setpoint=setpoint, box=box,
-                         absent=rows.absent, max_regions=max_regions, map=map)
+                         absent=rows.absent, max_tested=max_tested, map=map)
     except WorkbenchError as exc:
         return {"status": "skipped", "reason": str(exc)}
     out = summarise(ex, rows.cons)
@@ -436,7 +450,7 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
             reasons.append(f"{len(ex.failed)} LPs failed (no valid point returned)")
         out["reason"] = (f"{len(ex.regions)} regions explored ({ex.tested} sets tested) before: "
                          + "; ".join(reasons))
-    out["budget_regions"] = int(max_regions)
+    out["lp_budget"] = int(max_tested)
     out["runtime_s"] = time.perf_counter() - t0
     out["_exploration"] = ex
     out["_cons"] = rows.cons
