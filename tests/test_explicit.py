@@ -71,3 +71,19 @@ def test_regions_json_roundtrip(law, tmp_path):
     (tmp_path / "bad" / "regions.json").write_text('{"format": "other"}')
     with pytest.raises(WorkbenchError, match="format"):
         ExplicitMPC.load(tmp_path / "bad")
+
+
+def test_cli_regions_writes_a_loadable_law(tmp_path, capsys):
+    from workbench.cli import main
+
+    toml = EXAMPLE.read_text().replace("P = 8", "P = 3").replace("y = [-1.5, 1.5]\n", "")
+    plant = tmp_path / "p3.toml"
+    plant.write_text(toml)
+    assert main(["regions", str(plant), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("done: 89 regions (95 active sets")
+    back = ExplicitMPC.load(tmp_path / "out")
+    assert back.n_regions == 95 and back.meta["space"] == "reachable"
+    assert main(["regions", str(EXAMPLE.parent / "woodberry.toml"), "--out",
+                 str(tmp_path / "wb")]) != 0                       # no [constraints]
+    assert "[constraints]" in capsys.readouterr().err

@@ -162,6 +162,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("list", help="list the studies and their ids")
     p.add_argument("--json", action="store_true", help="print the list as JSON")
     p.set_defaults(func=cmd_list)
+
+    # -- regions (issue 16): the explicit law on the critical regions explored as a graph
+    p = sub.add_parser("regions", help="explore the critical regions of a PLANT.toml design's "
+                                       "MPC-QP and write the explicit law (regions.json)")
+    p.add_argument("plant", metavar="PLANT.toml")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for regions.json")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _executor_options(p, "batches of region LPs", "serial")
+    p.set_defaults(func=cmd_regions)
     return parser
 
 
@@ -611,6 +620,31 @@ def _stdout_gone() -> int:
         os.dup2(devnull, sys.stdout.fileno())   # the interpreter's final flush is harmless
         os.close(devnull)
     return 128 + signal.SIGPIPE
+
+
+def cmd_regions(args: argparse.Namespace) -> int:
+    """``workbench regions PLANT.toml --out DIR``: explore the regions, write regions.json."""
+    from functools import partial
+
+    from workbench.analysis.explicit import from_file
+    from workbench.parallel import check_executor, map_tasks
+
+    if args.scheduler is not None and args.executor != "dask":
+        raise WorkbenchError("--scheduler is only used with --executor dask")
+    check_executor(args.executor, args.jobs, args.scheduler)
+    run = partial(map_tasks, executor=args.executor, jobs=args.jobs, scheduler=args.scheduler)
+    with _stdout_to_stderr():
+        law, summary = from_file(args.plant, map=run)
+        path = law.save(args.out)
+    summary = {**summary, "file": str(path)}
+    if args.json:
+        _print_json(summary)
+    else:
+        n = summary["counts"]
+        print(f"{summary['status']}: {summary['regions']} regions ({summary['sets']} active "
+              f"sets, {summary['tested']} tested): {n['stable']} stable, {n['marginal']} "
+              f"marginal, {n['unstable']} unstable -> {path}")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
