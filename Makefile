@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: report test test-serial repro lint clean
+.PHONY: report test test-serial repro lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -32,6 +32,14 @@ test-serial: $(STAMP)
 # minute of CPU; .ci/run calls it after `make test`).
 repro: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -m repro tests/test_reproducibility.py
+
+# Every benchmark in benchmarks/ (each prints its medians and ratios; wall-clock numbers
+# of this machine, only the ratios within one run mean anything).
+bench: $(STAMP)
+	@for f in benchmarks/bench_*.py; do \
+		echo "== $$f"; \
+		PYTHONPATH=$(CURDIR) MPLBACKEND=Agg $(BIN)/python $$f || exit 1; \
+	done
 
 lint: $(STAMP)
 	$(BIN)/ruff check workbench studies tests benchmarks
