@@ -123,7 +123,7 @@ def bench_growth() -> None:
     print(f"{'sec. 7.3.1 P=8 M=3 du,u,y':34s} {cons.n_rows:5d} "
           f"{cs.n_subsets_at_most(cons.n_equations, 3):12d} {len(ex.regions):6d} "
           f"{ex.tested:7d} {t_g:8.2f} {t_e:8.2f}  {ex.active_sets() - {()} == ref}")
-    for M in (2, 3, 4):
+    for M in (2, 3):
         c2, _, rows = _woodberry(M, {"du": [-0.5, 0.5], "u": [-2.0, 2.0]})
         nM = c2.A.shape[1]
         cand = cs.n_subsets_at_most(rows.cons.n_equations, nM)

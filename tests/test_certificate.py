@@ -77,3 +77,31 @@ def test_affine_modes_piecewise_certificate():
 def test_bad_system():
     with pytest.raises(Exception, match="one A, c, E, f"):
         ct.PWASystem(A=[], c=[], E=[], f=[])
+
+
+def test_mpc_pwa_modes_are_the_region_closed_loops():
+    """Sec. 7.3.1 plant, P = 8, M = 1, du and u bounds (5 regions), setpoint 1: every mode's
+    spectrum is the region's exact reachable spectrum (computed by constrained.closed_loop
+    in another basis) and the equilibrium's region is the unconstrained one, with no
+    offset."""
+    from studies.cases import THIRD_ORDER
+    from workbench import design
+    from workbench.analysis import constrained as cs
+    from workbench.analysis import regions as rg
+    from workbench.analysis.explicit import ExplicitMPC
+    from workbench.dualmodel import DualModel
+
+    model = DualModel.exact(THIRD_ORDER, 8)
+    ctrl = design.unconstrained(model, 8, 1, 0.0)
+    cons = cs.constraint_rows(ctrl, du=(-0.5, 0.5), u=(-2.0, 2.0))
+    ex = rg.explore(ctrl, cons)
+    emp = ExplicitMPC.from_exploration(ctrl, cons, ex)
+    sysm, info = ct.mpc_pwa(ctrl, emp, [1.0])
+    assert info["equilibrium_region"] == 0 and emp.actives[0] == ()
+    k0 = info["regions"].index(0)
+    assert np.abs(sysm.c[k0]).max() <= 1e-9
+    for k, i in enumerate(info["regions"]):
+        rho = max(abs(np.linalg.eigvals(sysm.A[k])))
+        assert rho == pytest.approx(ex.regions[i].rho, rel=1e-9)
+    with pytest.raises(Exception, match="setpoint"):
+        ct.mpc_pwa(ctrl, emp, [1.0, 2.0])

@@ -37,7 +37,7 @@ import numpy as np
 
 from workbench.errors import WorkbenchError
 
-__all__ = ["PWASystem", "Certificate", "certify", "check", "find_divergence",
+__all__ = ["PWASystem", "Certificate", "certify", "check", "find_divergence", "mpc_pwa",
            "LMI_MARGIN", "CHECK_MARGIN", "OFFSET_RTOL", "POS_ATOL", "GROWTH"]
 
 LMI_MARGIN = 1e-3
@@ -288,3 +288,70 @@ def certify(sys: PWASystem) -> dict:
         return {"verdict": VERDICTS[2], "kind": None, "attempts": attempts,
                 "trajectory": traj.tolist()}
     return {"verdict": VERDICTS[1], "kind": None, "attempts": attempts}
+
+
+def mpc_pwa(ctrl, emp, setpoint) -> tuple[PWASystem, dict]:
+    """The constrained MPC loop for a fixed setpoint as a :class:`PWASystem`.
+
+    State: the coordinates ``w`` of ``z = [X; u(k-1)]`` in the space of the explicit law
+    (``z = P_z w``; the reachable space is invariant under every closed loop), shifted by
+    the equilibrium ``w*`` of the region that contains it.  Mode ``i``: ``z+ = (Phi_a +
+    B_a C D_z,i) z + B_a C (D_r,i Y_sp + d_i)`` on the slice of region ``i`` at the
+    setpoint; regions whose slice has no interior point (Chebyshev LP, scipy HiGHS,
+    radius ``<= REGION_RTOL``) are left out.  ``emp`` is an
+    :class:`~workbench.analysis.explicit.ExplicitMPC`.
+    """
+    from scipy.optimize import linprog
+
+    from workbench.analysis import constrained as cs
+
+    model = ctrl.model
+    nz = model.nx + model.nu
+    st = cs._structure(ctrl, 1e-10)
+    P = emp.P
+    colz = np.abs(P[:nz]).max(axis=0) > 0
+    if np.any(np.abs(P[nz:, colz]) > 0) or np.any(np.abs(P[:nz, ~colz]) > 0):
+        raise WorkbenchError("emp: the parameter basis does not split into state and setpoint")
+    r = np.atleast_1d(np.asarray(setpoint, float))
+    if r.size != model.ny:
+        raise WorkbenchError(f"setpoint: expected {model.ny} values, got {r.size}")
+    Ysp = np.concatenate([np.full(Pj, r[j]) for j, Pj in enumerate(ctrl.P)])
+    Pr = P[nz:, ~colz]
+    s, *_ = np.linalg.lstsq(Pr, Ysp, rcond=None)
+    if np.abs(Pr @ s - Ysp).max() > 1e-9 * (1 + np.abs(Ysp).max()):
+        raise WorkbenchError("setpoint: not in the parameter space of the law")
+    Pz = P[:nz, colz]
+    Pzi = np.linalg.pinv(Pz)
+    ends = np.r_[emp.starts[1:], emp.E.shape[0]]
+    modes = []
+    for i, (a0, a1) in enumerate(zip(emp.starts, ends, strict=True)):
+        E, f = emp.E[a0:a1], emp.f[a0:a1]
+        Ew, fw = E[:, colz], f - E[:, ~colz] @ s
+        nw = Ew.shape[1]
+        nrm = np.linalg.norm(Ew, axis=1)
+        res = linprog(np.r_[np.zeros(nw), -1.0], A_ub=np.column_stack([Ew, nrm]), b_ub=fw,
+                      bounds=[(None, None)] * nw + [(None, emp.meta["box"])], method="highs")
+        if res.status != 0 or -res.fun <= cs.REGION_RTOL:
+            continue
+        D, d = emp.D[i], emp.d[i]
+        Acl = st.Phi_a + st.B_a @ emp.C @ D[:, :nz]       # dU = D p + d, du = C dU
+        b = st.B_a @ emp.C @ (D[:, nz:] @ Ysp + d)
+        modes.append((i, Pzi @ Acl @ Pz, Pzi @ b, Ew, fw))
+    eq = None
+    for i, Aw, bw, Ew, fw in modes:
+        try:
+            w = np.linalg.solve(np.eye(Aw.shape[0]) - Aw, bw)
+        except np.linalg.LinAlgError:
+            continue
+        if np.all(Ew @ w <= fw + 1e-9 * (1 + np.abs(fw))):
+            eq = (i, w)
+            break
+    if eq is None:
+        raise WorkbenchError("setpoint: no region holds an equilibrium of its own law")
+    w0 = eq[1]
+    sysm = PWASystem(A=[m[1] for m in modes],
+                     c=[m[1] @ w0 + m[2] - w0 for m in modes],
+                     E=[m[3] for m in modes], f=[m[4] - m[3] @ w0 for m in modes],
+                     box=float(emp.meta["box"]))
+    return sysm, {"regions": [m[0] for m in modes], "equilibrium_region": eq[0],
+                  "equilibrium": (Pz @ w0).tolist()}
