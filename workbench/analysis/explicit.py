@@ -72,6 +72,12 @@ class ExplicitMPC:
     radius: np.ndarray
     meta: dict
 
+    def __post_init__(self):
+        # a = Q^T (p / units) as one matrix; rows of E made contiguous for the matvec
+        object.__setattr__(self, "_T", np.ascontiguousarray(
+            (self.P / self.units[:, None]).T / self.units[None, :]))
+        object.__setattr__(self, "_ET", np.ascontiguousarray(self.E.T))
+
     # ------------------------------------------------------------------ build
     @classmethod
     def from_exploration(cls, ctrl: UnconstrainedMPC, cons: cs.ConstraintSet,
@@ -129,15 +135,15 @@ class ExplicitMPC:
 
     def coordinates(self, p: np.ndarray) -> np.ndarray:
         """``a`` of a parameter point (its projection on the parameter space)."""
-        return (self.P / self.units[:, None]).T @ (np.asarray(p, float) / self.units)
+        return self._T @ np.asarray(p, float)
 
     def locate(self, p: np.ndarray) -> int:
         """Index of a region containing ``p`` (:data:`LOCATE_RTOL`), ``-1`` if none."""
         a = self.coordinates(p)
-        v = self.E @ a - self.f
+        v = a @ self._ET - self.f
         worst = np.maximum.reduceat(v, self.starts)
-        ok = np.flatnonzero(worst <= LOCATE_RTOL * (1.0 + np.abs(a).max(initial=0.0)))
-        return int(ok[0]) if ok.size else -1
+        i = int(np.argmin(worst))
+        return i if worst[i] <= LOCATE_RTOL * (1.0 + np.abs(a).max(initial=0.0)) else -1
 
     def moves(self, p: np.ndarray) -> np.ndarray | None:
         """The whole move vector ``dU`` at ``p`` (``None`` outside the explored regions)."""
