@@ -12,7 +12,10 @@ of every region found:
    and per inactive slack;
 2. a row is a *facet* when the largest ball inside the region restricted to the row's
    hyperplane has radius ``> REGION_RTOL`` (one Chebyshev LP per row, in the hyperplane:
-   every other row's ball constraint uses its norm projected on the hyperplane);
+   every other row's ball constraint uses its norm projected on the hyperplane;
+   ``facets="lp"``).  By default every non-constant row is crossed instead (a superset of
+   the facets; the candidates of a non-facet row are decided by their own region LP, which
+   costs fewer LPs than one facet LP per row of every region);
 3. at the facet's Chebyshev centre the tight rows are ``T = A + (rows tight on the facet:
    the facet row if it is a slack, rows constant and zero on its hyperplane, and the rows
    tight on all of ``CR_A`` when it is a degenerate piece)``.  The optimal move is
