@@ -383,6 +383,19 @@ def test_committed_results_json_validates():
     assert not _errors(v, doc), _errors(v, doc)[:5]
 
 
+def test_results_schema_enums_are_the_report_vocabulary():
+    """The results schema's enums are exactly the vocabulary of :mod:`workbench.report.records`
+    (a verdict, status or role added there and not here fails)."""
+    from workbench.report import records
+
+    schema = json.loads((SCHEMAS / "results.schema.json").read_text(encoding="utf-8"))
+    item = schema["properties"]["studies"]["items"]["properties"]["items"]["items"]
+    assert item["properties"]["status"]["enum"] == list(records.STATUSES)
+    assert item["properties"]["role"]["enum"] == list(records.ROLES)
+    claim = schema["properties"]["claims"]["items"]["properties"]
+    assert claim["verdict"]["enum"] == list(records.VERDICTS)
+
+
 def test_schemas_reject_what_is_wrong(runs):
     """The schemas are not ``{}``: a wrong status, a missing key, a wrong type fail."""
     review = json.loads(runs["PLANT.toml"]["review"][1])
