@@ -5,8 +5,8 @@
     workbench report  [--out reports] [--only ID[,ID..]] [--executor serial|process|dask]
                       [--scheduler ADDRESS] [--jobs N] [--quiet]
     workbench study   ID [--json] [--out DIR]
-    workbench review  PLANT.toml [--out DIR] [--json]
-    workbench compare PLANT.toml [--out DIR] [--json]
+    workbench review  PLANT.toml [--out DIR] [--json] [--verbose] [--quiet]
+    workbench compare PLANT.toml [--out DIR] [--json] [--quiet]
     workbench verify  [--random N] [--seed S] [--only ID[,ID..]] [--json]
     workbench list    [--json]
 
@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="DIR",
                    help="also write DIR/review.json and DIR/review.html")
     p.add_argument("--json", action="store_true", help="print the review as JSON")
+    p.add_argument("--verbose", action="store_true",
+                   help="after the verdict, checklist and summary, print every field")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_review)
 
     p = sub.add_parser("compare", help="MPC-QP vs MPC-LP in closed loop on a PLANT.toml design")
@@ -142,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="DIR",
                    help="also write DIR/compare.json and DIR/compare.html")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("verify", help="check the thesis's claims (lemmas, equations) "
@@ -431,66 +435,11 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return 0
 
 
-def _fmt_leaf(value: Any) -> str:
-    from workbench.jsonify import format_value
+def render_review(doc: dict[str, Any], verbose: bool = False) -> str:
+    """The text review (:func:`workbench.review.text.render_review`)."""
+    from workbench.review.text import render_review as _render
 
-    return "none" if value is None else format_value(value)
-
-
-def _review_lines(doc: Any, indent: int = 0) -> list[str]:
-    pad = "  " * indent
-    lines: list[str] = []
-    if isinstance(doc, dict) and not (set(doc) == {"re", "im"}):
-        for key, value in doc.items():
-            if key == "checks" and isinstance(value, list):
-                lines.append(f"{pad}checks:")
-                for chk in value:
-                    if isinstance(chk, dict) and "id" in chk:
-                        detail = chk.get("detail", "")
-                        lines.append(f"{pad}  [{chk.get('status', '?')}] {chk['id']}"
-                                     + (f": {_fmt_leaf(detail)}" if detail != "" else ""))
-                        if chk.get("advice"):
-                            lines.append(f"{pad}      -> {chk['advice']}")
-                    else:
-                        lines.append(f"{pad}  {_fmt_leaf(chk)}")
-            elif isinstance(value, dict) and not (set(value) == {"re", "im"}):
-                lines.append(f"{pad}{key}:")
-                lines.extend(_review_lines(value, indent + 1))
-            elif isinstance(value, list) and any(isinstance(v, dict) and set(v) != {"re", "im"}
-                                                 for v in value):
-                lines.append(f"{pad}{key}:")
-                for v in value:
-                    sub = _review_lines(v, indent + 2)
-                    if sub:
-                        sub[0] = f"{pad}  - " + sub[0].lstrip()
-                    lines.extend(sub)
-            else:
-                lines.append(f"{pad}{key}: {_fmt_leaf(value)}")
-    else:
-        lines.append(f"{pad}{_fmt_leaf(doc)}")
-    return lines
-
-
-_REVIEW_ORDER = ("plant", "model", "controller", "analyses", "checks")
-
-
-def render_review(doc: dict[str, Any]) -> str:
-    """Readable summary of a review document (plant, model, controller, analyses, checks).
-
-    Parameters
-    ----------
-    doc : dict
-        The review (already passed through ``jsonify.to_json``).
-
-    Returns
-    -------
-    str
-    """
-    if not isinstance(doc, dict):
-        return "\n".join(_review_lines(doc)) + "\n"
-    ordered = {k: doc[k] for k in _REVIEW_ORDER if k in doc}
-    ordered.update({k: v for k, v in doc.items() if k not in ordered})
-    return "\n".join(_review_lines(ordered)) + "\n"
+    return _render(doc, verbose=verbose)
 
 
 def cmd_review(args: argparse.Namespace) -> int:
@@ -522,7 +471,7 @@ def cmd_review(args: argparse.Namespace) -> int:
     if args.json:
         sys.stdout.write(text + "\n")
     else:
-        sys.stdout.write(render_review(doc))
+        sys.stdout.write(render_review(doc, verbose=args.verbose))
     sys.stdout.flush()
     return 0
 

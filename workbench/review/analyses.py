@@ -72,7 +72,8 @@ ADVICE = {
                           "an observer other than dmc)",
     "qp_hessian": "add a move weight lam > 0 (or shorten M): a semidefinite Hessian has no "
                   "unique constrained move",
-    "observer_stability": "choose a stable observer (dmc, deadbeat, or beta closer to 0)",
+    "observer_stability": "choose an observer whose estimation error decays (eq. 5.20): "
+                          "[observer] kind = \"deadbeat\" places every error pole at 0",
     "robust_gain": "detune (lower M, raise lam) or use a fractional horizon alpha < 1 "
                    "(Chapter 8) until both gain margins exceed the expected model error",
     "robust_delay": "detune, or re-identify the dead time: one sample of error destabilises",
@@ -99,6 +100,21 @@ ADVICE = {
                             "that are both stable",
 }
 """One line per check on what to do when it warns or fails (the checklist's ``advice``)."""
+
+SKIPPED_ADVICE = {
+    "constrained_stability": "to have it decided, make the enumeration of sec. 7.3 smaller: "
+                             "fewer moves (M), a shorter P or fewer bounded predictions; "
+                             "meanwhile run 'workbench compare' to see the constrained loop",
+    "lp_stability": "to have it decided, make the C(sum(P), sum(M)) vertex selections fewer "
+                    "(a shorter P or fewer moves M); meanwhile run 'workbench compare' to see "
+                    "the MPC-LP in closed loop",
+    "robust_gain": "see analyses.robustness for what the exact margins lacked",
+    "robust_delay": "see analyses.robustness for what the exact margins lacked",
+    "offset_free": "to have it decided, make the design full rank first (lam > 0 or "
+                   "[controller].solve = \"pinv\", see design_rank) so the loop can be run",
+}
+"""What to do to get a ``skipped`` (not decided) check decided (the checklist's ``advice``);
+a check's own advice (tied to its reason) takes precedence."""
 
 CONSTRAINTS_NOTE = (
     "the unconstrained design (eqs. 4.3-4.9) ignores these constraints; the constrained "
@@ -473,12 +489,17 @@ def _check_constrained(c: dict) -> dict:
     """``constrained_stability``: every realizable active set of the MPC-QP stable?"""
     cid = "constrained_stability"
     if c["status"] != "done":
-        return {"id": cid, "status": "warn",
-                "detail": f"not decided: the active-set enumeration was skipped ({c['reason']})"}
+        out = {"id": cid, "status": "skipped",
+               "detail": f"not decided: the active-set enumeration was skipped ({c['reason']})"}
+        if "gamma_s" in c["reason"]:
+            out["advice"] = "to have it decided, set [controller].gamma_s = 0"
+        elif "no finite bound" in c["reason"]:
+            out["advice"] = "nothing to decide: give a finite bound in [constraints]"
+        return out
     r = c["realizable"]
     where = f"{r['space']} parameter space, {r['setpoint']} setpoint, box {_g(r['box'])}"
     if r["status"] == "skipped":
-        return {"id": cid, "status": "warn",
+        return {"id": cid, "status": "skipped",
                 "detail": f"not decided: {c['full_rank_one_sided']} one-sided structures "
                           f"enumerated ({c['counts_one_sided']}), realizability skipped "
                           f"({r['reason']})"}
@@ -505,7 +526,11 @@ def _check_constrained(c: dict) -> dict:
                                  "bound ramping the input) do not decay while active; the loop "
                                  "recovers only once it leaves them (see 'workbench compare')"}
     if r["status"] == "partial":
-        return {"id": cid, "status": "warn", "detail": head + "; not all sets checked"}
+        return {"id": cid, "status": "skipped",
+                "detail": "not decided: " + head + "; not all sets checked",
+                "advice": "to have it decided, bound fewer predictions or shorten M or P so "
+                          "that every one-sided set fits the work budget of "
+                          f"{r.get('lp_budget')} critical-region LPs"}
     return {"id": cid, "status": "pass", "detail": head}
 
 
@@ -513,7 +538,7 @@ def _check_lp(s: dict) -> dict:
     """``lp_stability``: every full-rank MPC-LP vertex selection stable?"""
     cid = "lp_stability"
     if s["status"] != "done":
-        return {"id": cid, "status": "warn", "detail": f"not decided: {s['reason']}"}
+        return {"id": cid, "status": "skipped", "detail": f"not decided: {s['reason']}"}
     head = (f"{s['selections']} MPC-LP vertex selections ({s['kind']} rows, eq. 7.13): "
             f"{s['stable']} stable, {s['marginal']} marginal, {s['unstable']} unstable")
     if s["selections"] and s["max_rho"] is not None:
@@ -527,7 +552,10 @@ def _check_lp(s: dict) -> dict:
                 "detail": head + ". Marginal vertices (|z| = 1) do not decay; check in closed "
                                  "loop with 'workbench compare'"}
     if not s["selections"]:
-        return {"id": cid, "status": "warn", "detail": head + "; no full-rank vertex"}
+        return {"id": cid, "status": "skipped",
+                "detail": "not decided: " + head + "; no full-rank vertex",
+                "advice": "no vertex selection of sum(M) prediction rows has full rank: the "
+                          "MPC-LP's feedback cannot be classified; run 'workbench compare'"}
     return {"id": cid, "status": "pass", "detail": head}
 
 
@@ -580,11 +608,36 @@ def _check_observer(ob: dict) -> dict | None:
     if ob.get("status") == "skipped" or "verdict" not in ob:
         return None
     status = {"stable": "pass", "marginal": "warn", "unstable": "fail"}[ob["verdict"]]
-    return {"id": "observer_stability", "status": status,
-            "detail": f"observer {ob['kind']}: estimation error poles rho = "
-                      f"{_g(ob['spectral_radius'])} (exact, eq. 5.20), {ob['verdict']}"
-                      + (f" ({ob['stability']['reason']})"
-                         if "stability" in ob and ob["verdict"] != "stable" else "")}
+    out = {"id": "observer_stability", "status": status,
+           "detail": f"observer {ob['kind']}: estimation error poles rho = "
+                     f"{_g(ob['spectral_radius'])} (exact, eq. 5.20), {ob['verdict']}"
+                     + (f" ({ob['stability']['reason']})"
+                        if "stability" in ob and ob["verdict"] != "stable" else "")}
+    if status != "pass":
+        out["advice"] = _observer_advice(ob["kind"])
+    return out
+
+
+def _observer_advice(kind: str) -> str:
+    """What to do about an observer whose estimation error does not decay: never the same
+    observer again (the advice names the cause: which poles the failing kind keeps)."""
+    db = "[observer] kind = \"deadbeat\" (eq. 5.21: every error pole at 0)"
+    if kind == "dmc":
+        return ("the dmc observer (K = [1 .. 1]) keeps the model's slow poles as its error "
+                "poles, so an unstable or integrating plant is not corrected: use " + db
+                + ", or \"beta\" with beta < 1, or \"kalman\"")
+    if kind == "none":
+        return "without an observer the error keeps the model's poles: use " + db
+    if kind == "deadbeat":
+        return ("the deadbeat gain could not place the error poles at 0 (see "
+                "analyses.observer): check the slow model [model].slow, or use \"kalman\"")
+    if kind == "beta":
+        return "lower [observer].beta toward 0 (beta = 0 is the deadbeat observer, eq. 5.21)"
+    if kind == "nfb":
+        return "lower [observer].beta toward 0, or use " + db
+    if kind == "lee_morari":
+        return "lower [observer].f / fb (0: deadbeat-like filtering), or use " + db
+    return f"the {kind} observer's error does not decay: use " + db
 
 
 def _mode_name(z) -> str:
@@ -609,7 +662,16 @@ def _interval(m: dict) -> str:
 
 
 def _skipped_robustness(reason: str) -> list[dict]:
+    if "steady-state" in reason:
+        advice = ("to have it decided, review the design without [model].steady_state (the "
+                  "margins of that loop are computed exactly)")
+    elif "transfer function" in reason:
+        advice = ("to have it decided, give the plant as transfer functions (kind = \"tf\", "
+                  "\"dtf\" or \"mimo\"), e.g. a model fitted to the step data")
+    else:
+        advice = None
     return [{"id": cid, "status": "skipped", "detail": f"not decided: {reason}"}
+            | ({"advice": advice} if advice else {})
             for cid in ("robust_gain", "robust_delay")]
 
 
@@ -1099,6 +1161,8 @@ def _with_advice(checks: list[dict]) -> list[dict]:
     for c in checks:
         if c["status"] in ("warn", "fail") and c["id"] in ADVICE:
             c.setdefault("advice", ADVICE[c["id"]])
+        elif c["status"] == "skipped" and c["id"] in SKIPPED_ADVICE:
+            c.setdefault("advice", SKIPPED_ADVICE[c["id"]])
     return checks
 
 

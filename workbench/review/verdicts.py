@@ -268,6 +268,9 @@ def dominate(checks: list[dict], loop: dict | None, internal: dict | None, steps
             worst = "warn"
     reason = ("every decided check passes" if worst == "pass"
               else "no check fails; some warn")
+    undecided = sum(c["status"] == "skipped" for c in checks)
+    if undecided:
+        reason += f" ({undecided} not decided: skipped)"
     return checks, {"status": worst, "reason": reason}
 
 
