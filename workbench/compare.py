@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis import constrained as cs
+from workbench.analysis import performance as perf
 from workbench.analysis.poles import closed_loop_poles
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.dualmodel import DualModel
@@ -155,6 +156,7 @@ DEFINITIONS = {
                     "compiled loop's wall time / steps",
     "trajectories": "compiled CasADi mapaccum loop (method='compiled')",
     "better": "the controller with the lower iae (relative difference below 1e-6: 'tie')",
+    **perf.DEFINITIONS,
 }
 
 
@@ -720,8 +722,33 @@ def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: Const
                    "steps_with_active": int(np.sum(act.any(axis=1)))},
         "python_vs_compiled": diff,
     }
+    first = {key: (_first_step(getattr(rs, f"{key}_min"), rs.M),
+                   _first_step(getattr(rs, f"{key}_max"), rs.M)) for key in ("du", "u")}
+    with np.errstate(all="ignore"):
+        out["metrics"] = perf.measures(res.y, res.ysp, res.u, res.du, Ts, first)
     out["_sets"] = sets
     return out
+
+
+def _metric_text(key: str, m: dict) -> str:
+    """``"ise QP 1.2, LP 3.4: QP"`` for the tracking detail."""
+    def v(x):
+        if x is None:
+            return "none"
+        return ("yes" if x else "no") if key == "chattering" else f"{x:.4g}"
+    text = f"{key} QP {v(m['qp'])}, LP {v(m['lp'])}"
+    if m["better"] in ("qp", "lp"):
+        text += f": {m['better'].upper()}"
+    elif m["better"] == "tie":
+        text += ": tie"
+    else:
+        text += f" ({m.get('reason')})"
+    return text
+
+
+def _metrics_summary(qp: dict, lp: dict) -> dict:
+    """Per measure of :mod:`workbench.analysis.performance`: both values and the better."""
+    return {key: perf.better(qp["metrics"], lp["metrics"], key) for key in perf.METRICS}
 
 
 def _tracking(qp: dict, lp: dict) -> dict:
@@ -744,10 +771,19 @@ def _tracking(qp: dict, lp: dict) -> dict:
             notes.append(f"{name} violated {c['violation']['worst']} by "
                          f"{c['max_violation']:.4g} ({c['violation']['max_relative']:.3g} "
                          "of the bound)")
+    for name, c in (("QP", qp), ("LP", lp)):
+        if c.get("metrics", {}).get("chattering", {}).get("flag"):
+            notes.append(f"{name} input chatters after the output settled (mean |du| over the "
+                         f"last half {c['metrics']['tail_mean_abs_du']:.3g})")
     if notes:
         detail += "; " + "; ".join(notes)
-    return {"better": better, "iae_qp": a, "iae_lp": b, "rule": DEFINITIONS["better"],
-            "detail": detail}
+    out = {"better": better, "iae_qp": a, "iae_lp": b, "rule": DEFINITIONS["better"],
+           "detail": detail}
+    if "metrics" in qp and "metrics" in lp:
+        per = _metrics_summary(qp, lp)
+        out["per_metric"] = {k: m["better"] for k, m in per.items()}
+        out["metrics_detail"] = "; ".join(_metric_text(k, m) for k, m in per.items())
+    return out
 
 
 def _visited(qp: dict, analysis: dict, rows: ConstraintRows | None) -> dict | None:
@@ -921,6 +957,7 @@ def compare(spec: Spec) -> dict:
         },
         "lp": lp_sum,
         "tracking": _tracking(results["qp"], results["lp"]),
+        "metrics": _metrics_summary(results["qp"], results["lp"]),
         "solve_time_mean_s": {"qp": results["qp"]["solve_time"]["mean"],
                               "lp": results["lp"]["solve_time"]["mean"]},
         "max_violation": {"qp": results["qp"]["max_violation"],

@@ -103,12 +103,45 @@ def _fmt(v: Any) -> str:
     return format_value(v)
 
 
+_METRIC_LABELS = {
+    "ise": "ise", "overshoot": "overshoot (fraction of the setpoint change)",
+    "settling_time": "settling time (2 % band)", "input_tv": "input total variation",
+    "tail_mean_abs_du": "mean |du| over the last half", "time_at_bound": "time at a du / u bound",
+    "chattering": "input chatters after the output settled",
+}
+
+
+def _metric_rows(metrics: dict) -> list[tuple[str, str, str]]:
+    """One row per measure of summary.metrics: both values, the better named, a missing value
+    shown with its reason."""
+    rows = []
+    for key, label in _METRIC_LABELS.items():
+        m = metrics.get(key)
+        if not m:
+            continue
+
+        def cell(name: str, m=m, key=key) -> str:
+            v = m.get(name)
+            if v is None:
+                return f"none: {m.get('reason') or 'not defined'}"
+            text = ("yes" if v else "no") if key == "chattering" else format_value(v)
+            if m.get("better") == name:
+                text += " (better)"
+            return text
+        lab = label + (" (tie)" if m.get("better") == "tie" else "")
+        rows.append((lab, cell("qp"), cell("lp")))
+    return rows
+
+
 def summary_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
     """``(quantity, QP, LP)`` rows of the summary table."""
     q, p, s = doc["qp"], doc["lp"], doc["summary"]
     rows = [
         ("solver plugin", q.get("plugin"), p.get("plugin")),
         ("iae", q["iae"], p["iae"]),
+    ]
+    rows += _metric_rows(s.get("metrics") or {})
+    rows += [
         ("max_violation", q["max_violation"], p["max_violation"]),
         ("worst violated signal", q["violation"]["worst"], p["violation"]["worst"]),
         ("mean solve time per step [s]", q["solve_time"]["mean"], p["solve_time"]["mean"]),
@@ -135,7 +168,7 @@ def summary_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
                  f"{_fmt(unc['spectral_radius'])} ({unc.get('model_verdict', unc['verdict'])})",
                  _fmt(lp.get("unconstrained_rho"))))
     if unc.get("verdict") is None and unc.get("verdict_reason"):
-        rows.append(("unconstrained design", unc["verdict_reason"], "-"))
+        rows.append(("unconstrained design", unc["verdict_reason"], "(QP only)"))
     con = s["qp"]["constrained"]
     if con.get("status") == "done":
         rows.append(("full-rank active structures (two-sided)", _fmt(con["counts"]), "-"))
@@ -166,9 +199,22 @@ def summary_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
         label = ("stability verdict, whole loop first (on the model alone: "
                  f"{_fmt(con.get('model_verdict'))} / "
                  f"{_fmt(lp.get('model_verdict', lp.get('verdict')))})")
-    rows.append((label, _fmt(con.get("verdict")), _fmt(lp.get("verdict"))))
+    rows.append((label, _verdict_cell(con), _verdict_cell(lp)))
     return [(a, _fmt(b) if not isinstance(b, str) else b,
              _fmt(c) if not isinstance(c, str) else c) for a, b, c in rows]
+
+
+def _verdict_cell(part: dict) -> str:
+    """A stability verdict, or why there is none (never a bare '-')."""
+    v = part.get("verdict")
+    if v is not None:
+        return str(v)
+    real = part.get("realizable") or {}
+    why = (part.get("verdict_reason") or part.get("reason") or real.get("reason")
+           or ("realizability " + str(real.get("status"))
+               if real.get("status") not in (None, "done") else None)
+           or "no verdict was computed")
+    return f"not decided: {why}"
 
 
 def render_compare_html(doc: dict[str, Any], title: str | None = None) -> str:
@@ -200,10 +246,13 @@ def render_compare_html(doc: dict[str, Any], title: str | None = None) -> str:
         f"<p class=\"meta\">One MPCSpec, the same dual model, the same true plant; "
         f"runtime {_e(_fmt(doc.get('runtime_s')))} s.</p>\n"
         f"<p><strong>{_e(tr['detail'])}</strong></p>\n"
+        + (f"<p class=\"meta\">{_e(tr['metrics_detail'])}</p>\n" if tr.get("metrics_detail")
+           else "")
+        +
         "<h2>Trajectories</h2>\n"
         + png_figure(compare_figure(doc), "y, u, du of MPC-QP and MPC-LP",
                      "Solid blue: MPC-QP; red: MPC-LP; dashed grey: setpoint; dash-dot "
-                     "black: bounds.") + "\n"
+                     "black: bounds.", full=True) + "\n"
         "<h2>Summary</h2>\n"
         f"<table><tr><th>quantity</th><th>MPC-QP</th><th>MPC-LP</th></tr>{rows}</table>\n"
         "<h2>Settings</h2>\n"
@@ -231,5 +280,8 @@ def render_compare_text(doc: dict[str, Any]) -> str:
             if c != "-":
                 lines.append(f"    MPC-LP: {c}")
     lines.append("")
-    lines.append(doc["summary"]["tracking"]["detail"])
+    tr = doc["summary"]["tracking"]
+    lines.append(tr["detail"])
+    if tr.get("metrics_detail"):
+        lines.append("better on each: " + tr["metrics_detail"])
     return "\n".join(lines) + "\n"

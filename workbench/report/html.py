@@ -16,24 +16,29 @@ __all__ = ["CSS", "badge", "escape", "kv_table", "page", "png_figure", "table"]
 CSS = """
 body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto;
        max-width: 1200px; padding: 0 1em; color: #222; line-height: 1.4; }
-h1 { font-size: 1.7em; margin-bottom: 0.2em; }
-h2 { font-size: 1.3em; margin-top: 2.2em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
+h1 { font-size: 1.7em; margin-bottom: 0.2em; overflow-wrap: anywhere; }
+h2 { font-size: 1.3em; margin-top: 2.2em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em;
+     overflow-wrap: anywhere; }
 h3 { font-size: 1.05em; margin-top: 1.4em; }
-table { border-collapse: collapse; margin: 0.6em 0 1em 0; font-size: 0.9em; }
-th, td { border: 1px solid #ccc; padding: 0.25em 0.55em; text-align: left; vertical-align: top; }
+p, li, figcaption, summary { overflow-wrap: anywhere; }
+table { border-collapse: collapse; margin: 0.6em 0 1em 0; font-size: 0.9em; max-width: 100%; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.55em; text-align: left; vertical-align: top;
+         overflow-wrap: anywhere; }
 th { background: #f2f2f5; }
-td.num { font-family: "SFMono-Regular", Consolas, monospace; text-align: right;
-         white-space: nowrap; }
-td.id { font-family: "SFMono-Regular", Consolas, monospace; white-space: nowrap; }
+td.num { font-family: "SFMono-Regular", Consolas, monospace; text-align: right; }
+td.id { font-family: "SFMono-Regular", Consolas, monospace; }
+td.poles { font-family: "SFMono-Regular", Consolas, monospace; }
 .status { font-weight: 600; white-space: nowrap; border-radius: 3px; padding: 0.05em 0.4em; }
 .meta { color: #555; font-size: 0.92em; }
-figure { margin: 1em 0; }
-figure img { max-width: 100%; border: 1px solid #ddd; }
+figure { margin: 1em 0; max-width: 100%; }
+figure img { max-width: 100%; height: auto; border: 1px solid #ddd; box-sizing: border-box; }
+figure.full img { width: 100%; }
 figcaption { color: #555; font-size: 0.9em; }
 p.log { white-space: pre-wrap; }
+pre { white-space: pre-wrap; overflow-wrap: anywhere; max-width: 100%; box-sizing: border-box; }
 details { margin: 0.3em 0 0.8em 0; }
 details pre { background: #f7f7f9; border: 1px solid #ddd; padding: 0.5em; font-size: 0.8em;
-              max-height: 30em; overflow: auto; white-space: pre-wrap; }
+              max-height: 30em; overflow: auto; }
 """
 
 
@@ -48,11 +53,13 @@ def badge(text: str, colours: Mapping[str, tuple[str, str]]) -> str:
     return f'<span class="status" style="background:{bg};color:{fg}">{escape(text)}</span>'
 
 
-def png_figure(data: bytes, alt: str, caption: str = "") -> str:
-    """``<figure>`` with the PNG embedded as a ``data:image/png;base64`` URI."""
+def png_figure(data: bytes, alt: str, caption: str = "", full: bool = False) -> str:
+    """``<figure>`` with the PNG embedded as a ``data:image/png;base64`` URI (``full``: drawn
+    at the full column width; else at its own size, at most the column width)."""
     uri = "data:image/png;base64," + base64.b64encode(data).decode("ascii")
     cap = f"<figcaption>{escape(caption)}</figcaption>" if caption else ""
-    return f'<figure><img alt="{escape(alt)}" src="{uri}">{cap}</figure>'
+    cls = ' class="full"' if full else ""
+    return f'<figure{cls}><img alt="{escape(alt)}" src="{uri}">{cap}</figure>'
 
 
 def table(header: Iterable[str], rows: Iterable[Iterable[Any]], raw: bool = False) -> str:
