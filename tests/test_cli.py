@@ -288,7 +288,7 @@ def test_review_json(capsys, monkeypatch, plant_file, tmp_path):
 
 def test_review_text(capsys, monkeypatch, plant_file):
     _fake_review(monkeypatch, REVIEW_DOC)
-    assert main(["review", str(plant_file)]) == 0
+    assert main(["review", str(plant_file), "--verbose"]) == 0
     out = capsys.readouterr().out
     assert out.index("plant:") < out.index("model:") < out.index("analyses:")
     assert "[pass] nominal_stability: rho = 0.1" in out

@@ -469,3 +469,34 @@ def test_lam_for_cond_already_good_singular_and_errors():
         design.lam_for_cond(1.0, A=A)
     with pytest.raises(WorkbenchError, match="lam_for_cond"):
         design.lam_for_cond(5.0, S_min=1.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(min_value=0.5, max_value=60.0), st.floats(min_value=0.0, max_value=2.0),
+       st.integers(min_value=3, max_value=40),
+       st.sampled_from([10.0, 100.0, 1e4]), st.sampled_from([0.9, 0.95, 0.999]))
+def test_decompose_bracket_chooses_the_scans_M(tau, zeta, P, cond_max, ve_min):
+    """search="bracket" (one QR, O(log P) SVDs) gives the M of the thesis's scan."""
+    G = plants.tf([1.0], [tau * tau, 2 * zeta * tau, 1.0], Ts=1.0)
+    S = G.step(P, 1.0)
+    a = design.decompose(S, P, cond_max=cond_max, ve_min=ve_min)
+    b = design.decompose(S, P, cond_max=cond_max, ve_min=ve_min, search="bracket")
+    assert b.M == a.M
+    assert len(b.rows) <= 2 * int(np.log2(P)) + 3
+    scan = {r["M"]: r for r in a.rows}
+    for r in b.rows:               # the rows it evaluated equal the scan's, to rounding
+        if r["M"] in scan and np.isfinite(r["cond"]):
+            assert r["cond"] == pytest.approx(scan[r["M"]]["cond"], rel=1e-8)
+            assert r["ve"] == pytest.approx(scan[r["M"]]["ve"], abs=1e-12)
+
+
+def test_decompose_bracket_on_mimo_matches_the_scan():
+    def ch(k, tau):
+        return plants.tf([k], [tau, 1.0], Ts=1.0)
+
+    G = plants.mimo([[ch(12.8, 16.7), ch(-18.9, 21.0)], [ch(6.6, 10.9), ch(-19.4, 14.4)]])
+    S = G.step(20, 1.0)
+    for cm in (10.0, 100.0, 1e3):
+        a = design.decompose(S, 20, cond_max=cm)
+        b = design.decompose(S, 20, cond_max=cm, search="bracket")
+        assert a.M == b.M

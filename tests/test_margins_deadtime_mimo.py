@@ -390,7 +390,8 @@ def test_undecidable_margins_say_skipped_with_the_reason():
     for cid in ("robust_gain", "robust_delay"):
         assert checks[cid]["status"] == "skipped"
         assert checks[cid]["detail"].startswith("not decided: ")
-        assert "advice" not in checks[cid]
+        assert checks[cid]["advice"].startswith("to have it decided")
+        assert "steady_state" in checks[cid]["advice"]
 
 
 def test_skipped_is_rendered_and_counted_on_its_own():

@@ -55,3 +55,33 @@ def test_map_tasks_advances_once_per_task(monkeypatch, executor):
     p = Progress(5, "sweep", stream=s)
     assert map_tasks(_square, range(5), executor=executor, jobs=2, progress=p) == [0, 1, 4, 9, 16]
     assert p.done == 5 and "5/5" in s.getvalue()
+
+
+def test_delay_keeps_short_work_silent_and_names_stages(monkeypatch):
+    monkeypatch.delenv(ENV, raising=False)
+    s = _Tty()
+    with Progress(3, "review", stream=s, delay=3600.0) as p:
+        p.stage("poles")
+        p.advance(note="margins")
+    assert s.getvalue() == ""          # finished before the delay: nothing drawn, no newline
+    s = _Tty()
+    with Progress(3, "review", stream=s, delay=0.0) as p:
+        p.stage("poles")
+        p.advance(note="margins")
+    assert "poles" in s.getvalue() and "margins" in s.getvalue() and "1/3" in s.getvalue()
+
+
+def test_review_reports_every_stage(monkeypatch):
+    from workbench.review import review
+    from workbench.review.analyses import REVIEW_STAGES
+
+    notes = []
+
+    class _Bar:
+        def advance(self, n=1, note=""):
+            notes.append(note)
+
+    review({"plant": {"kind": "tf", "num": [1.0], "den": [5.0, 1.0], "Ts": 1.0},
+            "model": {"n": 10}, "controller": {"P": 10, "M": 2, "lam": 0.1}},
+           progress=_Bar())
+    assert len(notes) == REVIEW_STAGES and notes[-1] == "done"

@@ -532,8 +532,10 @@ def test_mimo_constrained_review_states_why_it_is_skipped():
     con = res["analyses"]["constrained"]
     assert con["status"] == "skipped" and "exceeds" in con["reason"]
     checks = {c["id"]: c for c in res["checks"]}
-    assert checks["constrained_stability"]["status"] == "warn"
+    assert checks["constrained_stability"]["status"] == "skipped"
     assert checks["constrained_stability"]["detail"].startswith("not decided")
+    advice = checks["constrained_stability"]["advice"]
+    assert advice.startswith("to have it decided") and "raise lam" not in advice
 
 
 BAD_CH7 = [

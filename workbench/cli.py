@@ -450,10 +450,14 @@ def cmd_review(args: argparse.Namespace) -> int:
     path = _plant_file(args.path)
     if args.out is not None:
         _check_out_dir(args.out)
+    from workbench.progress import Progress
     from workbench.review import review_file
+    from workbench.review.analyses import REVIEW_STAGES
 
-    with _stdout_to_stderr():
-        result = review_file(str(path))
+    with _stdout_to_stderr(), Progress(REVIEW_STAGES, "review", delay=1.0,
+                                       quiet=args.quiet or args.json) as bar:
+        bar.stage("model and controller")
+        result = review_file(str(path), progress=bar)
     doc = to_json(result)
     text = json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False)
     if args.out is not None:
@@ -489,11 +493,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     path = _plant_file(args.path)
     out = _check_out_dir(args.out) if args.out is not None else None
-    from workbench.compare import compare_file, failed_steps
+    from workbench.compare import COMPARE_STAGES, compare_file, failed_steps
+    from workbench.progress import Progress
     from workbench.report.compare_page import render_compare_html, render_compare_text
 
-    with _stdout_to_stderr():
-        result = compare_file(str(path))
+    with _stdout_to_stderr(), Progress(COMPARE_STAGES, "compare", delay=1.0,
+                                       quiet=args.quiet or args.json) as bar:
+        bar.stage("model and problems")
+        result = compare_file(str(path), progress=bar)
         doc = to_json(result)
         text = json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False)
         page = render_compare_html(doc) if out is not None else None

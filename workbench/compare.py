@@ -75,6 +75,7 @@ from workbench.review.verdicts import step_noise, whole_loop
 
 __all__ = [
     "ACTIVE_TOL",
+    "COMPARE_STAGES",
     "VIOLATION_TOL",
     "DEFINITIONS",
     "ENUM_COST_LIMIT",
@@ -882,7 +883,11 @@ def _dominate_summary(summary: dict, observer_rho: float | None) -> None:
         part["verdict_reason"] = lp_reason if part is summary["lp"] else reason
 
 
-def compare(spec: Spec) -> dict:
+COMPARE_STAGES = 5
+"""Steps :func:`compare` reports to its ``progress``."""
+
+
+def compare(spec: Spec, progress: Any = None) -> dict:
     """MPC-QP vs MPC-LP on the design of ``spec`` (module docstring).
 
     Parameters
@@ -899,12 +904,17 @@ def compare(spec: Spec) -> dict:
         ``setpoint``, ``disturbance``, ``bounds``, ``settings``, ``definitions``.
         Numpy values are left for :func:`workbench.jsonify.to_json`.
     """
+    def tick(note: str) -> None:
+        if progress is not None:
+            progress.advance(1, note)
+
     t0 = time.perf_counter()
     fit = fit_slow(spec)
     model = build_model(spec, fit)
     ctrl = build_controller(spec, model)
     mspec = build_mpc_spec(spec, ctrl)
     qp_pb, lp_pb = build_problems(spec, model, mspec)
+    tick("MPC-QP loop")
     sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
     mm = spec.mismatch or {"gain": 0.0, "delay": 0}
     observer = _observer_for_simulation(spec, model)
@@ -931,7 +941,9 @@ def compare(spec: Spec) -> dict:
             raise spec_error(spec, exc) from exc
         first = res if first is None else first
         results[name] = _controller(pb, res, timed, spec.siso, Ts, timer.times)
+        tick("MPC-LP loop" if name == "qp" else "active sets (sec. 7.3)")
     analysis = constrained_analysis(ctrl, qp_pb, rows=rows)
+    tick("MPC-LP vertices, whole loop")
     visited = _visited(results["qp"], analysis, rows)
     if visited is not None:
         analysis["visited"] = visited
@@ -978,6 +990,7 @@ def compare(spec: Spec) -> dict:
                                  f"rtol {ctrl.rank_rtol:.3g}, {RANK_RULE}): give lam > 0 or "
                                  "solve = 'pinv'")
     _dominate_summary(summary, _observer_radius(spec, model))
+    tick("done")
     doc = {
         "source": spec.source,
         "t": first.t,
@@ -1007,7 +1020,7 @@ def compare(spec: Spec) -> dict:
     return strip_private(doc)
 
 
-def compare_file(path: str | os.PathLike) -> dict:
+def compare_file(path: str | os.PathLike, progress: Any = None) -> dict:
     """:func:`compare` on a PLANT.toml file.
 
     Raises
@@ -1016,7 +1029,7 @@ def compare_file(path: str | os.PathLike) -> dict:
         The file is missing or invalid; the message names the file and the field.
     """
     name = os.fspath(path)
-    return compare(parse(load_toml(name), name))
+    return compare(parse(load_toml(name), name), progress=progress)
 
 
 def failed_steps(doc: dict) -> dict[str, list[int]]:

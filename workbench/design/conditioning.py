@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -138,6 +139,7 @@ def decompose(
     ve_min: float = 0.95,
     cond_max: float = 100.0,
     M_start: int | None = None,
+    search: str = "scan",
 ) -> Decomposition:
     """Decomposition procedure, sec. 4.4.1 steps 1-6.
 
@@ -154,6 +156,11 @@ def decompose(
         Step coefficients (``N >= P``).
     P : int or sequence of int
         Prediction horizon per output.
+    search : ``"scan"`` or ``"bracket"``
+        ``"scan"`` (default, the thesis's procedure, one row per ``M`` from ``M_start``
+        down) costs ``O(P^4)`` when it runs far.  ``"bracket"`` gives the same ``M`` from
+        one QR of ``A_a`` and ``O(log P)`` singular-value decompositions (:func:`_bracket`);
+        its ``rows`` are the ``M`` it evaluated, in that order.
     """
     S_arr = np.asarray(S, dtype=float)
     ny = 1 if S_arr.ndim == 1 else S_arr.shape[1]
@@ -166,6 +173,10 @@ def decompose(
     rows = []
     chosen = None
     nu = 1 if S_arr.ndim == 1 else S_arr.shape[2]
+    if search == "bracket":
+        return _bracket(A_a, Pmin, nu, start, ve_min, cond_max)
+    if search != "scan":
+        raise WorkbenchError(f"search: expected 'scan' or 'bracket', got {search!r}")
     for M in range(start, 0, -1):
         cols = np.concatenate([np.arange(l * Pmin, l * Pmin + M) for l in range(nu)])
         A = A_a[:, cols]
@@ -179,6 +190,78 @@ def decompose(
     if chosen is None:
         good = [row for row in rows if row["ve"] >= ve_min]
         chosen = min(good, key=lambda row: row["cond"])["M"] if good else 1
+    return Decomposition(M=chosen, rows=rows, ve_min=ve_min, cond_max=cond_max)
+
+
+def _bracket(A_a: np.ndarray, Pmin: int, nu: int, start: int, ve_min: float,
+             cond_max: float) -> Decomposition:
+    """:func:`decompose` by bracketing instead of scanning (same ``M``).
+
+    With the columns ordered by move then input, ``A(M)`` (the first ``M`` moves of every
+    input) is the first ``k = M nu`` columns, so one QR ``A_a = Q R`` gives
+    ``||E(M)||_F^2 = ||R[k:, :]||_F^2`` for every ``M`` (the projection of step 4 onto
+    ``range(Q_k) = range(A(M))`` for a full-rank ``A(M)``) and ``cond(A(M)) = cond(R[:k,
+    :k])``.  Both are monotone in ``M``: ``ve`` grows (nested ranges) and ``cond`` grows
+    (singular values interlace when a column is added).  So the scan's first accepted ``M``
+    from the top is the largest ``M <= start`` with ``cond <= cond_max``, provided it meets
+    ``ve_min``; it is found by doubling then bisecting (``O(log P)`` SVDs, the largest of
+    the size of the answer); the fallback (no ``M`` accepted) is the smallest ``M`` meeting
+    ``ve_min`` (the smallest ``cond`` among them), else 1, as in the scan.
+    """
+    order = np.array([l * Pmin + j for j in range(Pmin) for l in range(nu)])
+    B = A_a[:, order]
+    total = float(np.sum(A_a ** 2))
+    if total == 0:
+        raise WorkbenchError("A_a: the full dynamic matrix is zero (no response within P)")
+    R = np.linalg.qr(B, mode="r")
+    tail = np.cumsum(np.sum(R ** 2, axis=1)[::-1])[::-1]      # tail[k] = ||R[k:, :]||^2
+    tail = np.concatenate([tail, [0.0]])
+
+    def ve(M: int) -> float:
+        k = min(M * nu, R.shape[0])
+        return float(min(1.0, max(0.0, 1.0 - tail[k] / total)))
+
+    rows: list[dict] = []
+    memo: dict[int, float] = {}
+
+    def cnd(M: int) -> float:
+        if M not in memo:
+            k = M * nu
+            if k > R.shape[0]:
+                memo[M] = math.inf      # more columns than rows: rank deficient
+            else:
+                memo[M] = cond(R[:k, :k])
+            r = ve(M)
+            rows.append({"M": M, "cond": memo[M], "ve": r,
+                         "accepted": bool(r >= ve_min and memo[M] <= cond_max)})
+        return memo[M]
+
+    # largest M in [1, start] with cond <= cond_max (cond(1) may already exceed it: MIMO)
+    # (doubling from M = 1, so the cost is that of SVDs of the answer's size)
+    if cnd(1) > cond_max:
+        Mc = 0
+    else:
+        lo, step = 1, 2               # cond(lo) <= cond_max
+        while step < start and cnd(step) <= cond_max:
+            lo, step = step, step * 2
+        if step >= start:
+            hi = start + 1 if cnd(start) <= cond_max else start
+            if hi > start:
+                lo = start
+        else:
+            hi = step                 # cond(hi) > cond_max
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if cnd(mid) <= cond_max:
+                lo = mid
+            else:
+                hi = mid
+        Mc = lo
+    if Mc >= 1 and ve(Mc) >= ve_min:
+        return Decomposition(M=Mc, rows=rows, ve_min=ve_min, cond_max=cond_max)
+    good = [M for M in range(1, start + 1) if ve(M) >= ve_min]
+    chosen = good[0] if good else 1
+    cnd(chosen)
     return Decomposition(M=chosen, rows=rows, ve_min=ve_min, cond_max=cond_max)
 
 

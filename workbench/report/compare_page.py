@@ -25,6 +25,10 @@ __all__ = ["compare_figure", "render_compare_html", "render_compare_text", "summ
 
 _COLOURS = {"qp": "#1f5fa8", "lp": "#c0392b"}
 
+QP_ONLY = "(an MPC-QP analysis)"
+LP_ONLY = "(an MPC-LP analysis)"
+"""Cells of a row that does not apply to that controller (not a missing value)."""
+
 
 def _arr(v: Any) -> np.ndarray:
     """A per-step signal as ``(steps, channels)`` floats (``"inf"`` strings decoded)."""
@@ -95,7 +99,7 @@ def compare_figure(doc: dict[str, Any]) -> bytes:
 
 def _fmt(v: Any) -> str:
     if v is None:
-        return "-"
+        return "none"
     if isinstance(v, dict) and set(v) >= {"stable", "marginal", "unstable"}:
         return f"{v['stable']} stable, {v['marginal']} marginal, {v['unstable']} unstable"
     if isinstance(v, list):
@@ -168,32 +172,32 @@ def summary_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
                  f"{_fmt(unc['spectral_radius'])} ({unc.get('model_verdict', unc['verdict'])})",
                  _fmt(lp.get("unconstrained_rho"))))
     if unc.get("verdict") is None and unc.get("verdict_reason"):
-        rows.append(("unconstrained design", unc["verdict_reason"], "(QP only)"))
+        rows.append(("unconstrained design", unc["verdict_reason"], QP_ONLY))
     con = s["qp"]["constrained"]
     if con.get("status") == "done":
-        rows.append(("full-rank active structures (two-sided)", _fmt(con["counts"]), "-"))
-        rows.append(("full-rank active sets (one-sided)", _fmt(con["counts_one_sided"]), "-"))
+        rows.append(("full-rank active structures (two-sided)", _fmt(con["counts"]), QP_ONLY))
+        rows.append(("full-rank active sets (one-sided)", _fmt(con["counts_one_sided"]), QP_ONLY))
         real = con["realizable"]
         if real.get("counts") is not None:
             rows.append((f"realizable one-sided sets ({real['space']} space, {real['status']})",
                          f"{real['realizable']} of {real['checked']}: "
-                         f"{_fmt(real['counts'])}", "-"))
+                         f"{_fmt(real['counts'])}", QP_ONLY))
         else:
-            rows.append(("realizable one-sided sets", f"skipped: {real.get('reason')}", "-"))
+            rows.append(("realizable one-sided sets", f"skipped: {real.get('reason')}", QP_ONLY))
         if con.get("visited"):
             v = con["visited"]
             rows.append(("active sets the QP loop visited",
                          f"{v['distinct_nonempty_sets']} ({v['degenerate']} degenerate): "
-                         f"{_fmt(v['verdicts'])}", "-"))
+                         f"{_fmt(v['verdicts'])}", QP_ONLY))
     else:
-        rows.append(("active-set enumeration", f"skipped: {con.get('reason')}", "-"))
+        rows.append(("active-set enumeration", f"skipped: {con.get('reason')}", QP_ONLY))
     if lp.get("status") == "done":
         counts = {k: lp[k] for k in ("stable", "marginal", "unstable")}
-        rows.append(("LP vertex selections", "-",
+        rows.append(("LP vertex selections", LP_ONLY,
                      f"{lp['selections']}: {_fmt(counts)}; worst {_fmt(lp['worst'])} "
                      f"rho {_fmt(lp['max_rho'])}"))
     else:
-        rows.append(("LP vertex selections", "-", f"skipped: {lp.get('reason')}"))
+        rows.append(("LP vertex selections", LP_ONLY, f"skipped: {lp.get('reason')}"))
     label = "stability verdict (realizable sets / selections)"
     if "verdict_reason" in con:
         label = ("stability verdict, whole loop first (on the model alone: "
@@ -275,9 +279,9 @@ def render_compare_text(doc: dict[str, Any]) -> str:
             lines.append(f"{a.ljust(w0)}  {b.ljust(24)}  {c}")
         else:
             lines.append(f"{a}:")
-            if b != "-":
+            if b != LP_ONLY:
                 lines.append(f"    MPC-QP: {b}")
-            if c != "-":
+            if c != QP_ONLY:
                 lines.append(f"    MPC-LP: {c}")
     lines.append("")
     tr = doc["summary"]["tracking"]

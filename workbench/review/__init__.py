@@ -255,7 +255,7 @@ from workbench.review.schema import Spec, load_toml, parse
 __all__ = ["review_file", "review", "Spec", "parse"]
 
 
-def review_file(path: str | os.PathLike) -> dict:
+def review_file(path: str | os.PathLike, progress: Any = None) -> dict:
     """Review the design in a PLANT.toml file (see the module docstring for the schema).
 
     Raises
@@ -265,10 +265,10 @@ def review_file(path: str | os.PathLike) -> dict:
         message names the file, the field and what was expected.
     """
     name = os.fspath(path)
-    return review(load_toml(name), source=name)
+    return review(load_toml(name), source=name, progress=progress)
 
 
-def review(spec: dict[str, Any], *, source: str = "PLANT.toml") -> dict:
+def review(spec: dict[str, Any], *, source: str = "PLANT.toml", progress: Any = None) -> dict:
     """Review a PLANT.toml document already parsed into a dict (``tomllib`` layout).
 
     Parameters
@@ -279,5 +279,7 @@ def review(spec: dict[str, Any], *, source: str = "PLANT.toml") -> dict:
         ``feedforward``, ``qp``, ``lp``, ``fractional``.
     source : str
         Name used in error messages.
+    progress : Progress, optional
+        Advanced once per step of the review (:data:`workbench.review.analyses.REVIEW_STAGES`).
     """
-    return run(parse(spec, source))
+    return run(parse(spec, source), progress=progress)

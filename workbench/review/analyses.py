@@ -205,7 +205,7 @@ def conditioning(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     except WorkbenchError:
         out["ve"] = None
     if Pmin >= 2:
-        dec = decompose(S, Ps, cond_max=COND_LIMIT)
+        dec = decompose(S, Ps, cond_max=COND_LIMIT, search="bracket")  # O(log P) SVDs
         out["recommended_M"] = dec.M
         out["decomposition"] = dec.rows
         out["decomposition_thresholds"] = {"ve_min": dec.ve_min, "cond_max": dec.cond_max}
@@ -1167,11 +1167,24 @@ def _with_advice(checks: list[dict]) -> list[dict]:
 
 
 # --------------------------------------------------------------------------- the review
-def run(spec: Spec) -> dict:
-    """Build the model and controller of ``spec`` and run every available analysis."""
+REVIEW_STAGES = 8
+"""Steps :func:`run` reports to its ``progress`` (``advance`` once per step)."""
+
+
+def run(spec: Spec, progress: Any = None) -> dict:
+    """Build the model and controller of ``spec`` and run every available analysis.
+
+    ``progress``: an object with ``advance(n, note)`` (:class:`workbench.progress.Progress`),
+    advanced :data:`REVIEW_STAGES` times, naming the step that follows.
+    """
+    def tick(note: str) -> None:
+        if progress is not None:
+            progress.advance(1, note)
+
     fit = fit_slow(spec)
     model = build_model(spec, fit)
     ctrl = build_controller(spec, model)
+    tick("conditioning (sec. 4.4)")
 
     def flat(per_output):
         return per_output[0] if spec.siso else list(per_output)
@@ -1201,7 +1214,9 @@ def run(spec: Spec) -> dict:
         "rank_rule": vd.RANK_RULE, "sigma_ratio": ctrl.sigma_ratio,
     }
     cnd = conditioning(spec, model, ctrl)
+    tick("exact poles")
     pol = poles(model, ctrl)
+    tick("observer, QP Hessian, simulation")
     analyses: dict[str, Any] = {"conditioning": cnd, "poles": pol,
                                 "observer": _observer(spec, model),
                                 "controllability": controllability_report(model)}
@@ -1243,6 +1258,7 @@ def run(spec: Spec) -> dict:
             **lib_call(spec.source, "feedforward", ("N_FF", "gamma"), feedforward_report,
                        model, ff["plant"], spec.P, spec.M, spec.lam, ff["N_FF"], ff["gamma"]),
         }
+    tick("constrained MPC-QP / MPC-LP")
     if spec.constraints:
         run_ = _constrained_run(spec)
         analyses["constrained"] = run_["constrained"]
@@ -1259,8 +1275,10 @@ def run(spec: Spec) -> dict:
         _, lp = _constrained(spec, model, ctrl)
         analyses["lp"] = lp
         checks.append(_check_lp(lp))
+    tick("exact margins (ch. 6)")
     analyses["robustness"] = _robustness(spec, model, ctrl)
     checks += _check_robustness(analyses["robustness"])
+    tick("fractional horizon (ch. 8)")
     if getattr(spec, "fractional", None) is not None:
         pair = _fractional_pair(spec, model, ctrl)
         analyses["fractional"] = _fractional(spec, pair)
@@ -1280,11 +1298,13 @@ def run(spec: Spec) -> dict:
             **spec.mismatch, "used_by": ["simulation", "offset_free"],
             "note": "the exact margins are under analyses.robustness",
         }
+    tick("steady state, whole loop")
     analyses["steady_state"] = _steady_state(spec, ctrl, res)
     checks = [_check_steady_state(analyses["steady_state"])] + \
         _structural(checks, pol, analyses["steady_state"], res)
     analyses["whole_loop"] = vd.whole_loop(spec, ctrl, analyses["observer"], noisy)
     rb = analyses["robustness"]
+    tick("done")
     checks, overall = vd.dominate(checks, analyses["whole_loop"],
                                   rb.get("nominal") if isinstance(rb, dict) else None,
                                   sim_steps, OFFSET_RTOL,
