@@ -255,7 +255,7 @@ REVIEW_DOC = {
 def _fake_review(monkeypatch, behaviour):
     mod = types.ModuleType("workbench.review")
 
-    def review_file(path: str) -> dict:
+    def review_file(path: str, progress=None) -> dict:
         assert isinstance(path, str)
         print("solver chatter on stdout")
         if isinstance(behaviour, BaseException):
@@ -263,6 +263,8 @@ def _fake_review(monkeypatch, behaviour):
         return behaviour
 
     mod.review_file = review_file
+    mod.REVIEW_STAGES = 8
+    mod.__path__ = [str(Path(__file__).resolve().parents[1] / "workbench" / "review")]
     monkeypatch.setitem(sys.modules, "workbench.review", mod)
 
 
@@ -391,7 +393,7 @@ def test_compare_failed_solver_steps_exit_1(capsys, monkeypatch, tmp_path):
 
     real = cmp.compare_file
 
-    def broken(path):
+    def broken(path, progress=None):
         doc = real(path)
         doc["lp"]["status"][3] = "failed"
         return doc

@@ -117,3 +117,16 @@ def test_chattering_mpc_lp_is_flagged_and_a_settled_one_is_not():
     assert all(m["better"] in ("qp", "lp", "tie") for m in summary.values())
     assert set(perf.DEFINITIONS) <= set(calm["definitions"])
     assert math.isclose(calm["qp"]["metrics"]["iae"], calm["qp"]["iae"], rel_tol=1e-12)
+
+
+def test_a_missing_stability_verdict_shows_its_reason():
+    from workbench.report.compare_page import _verdict_cell
+
+    assert _verdict_cell({"verdict": "stable"}) == "stable"
+    cell = _verdict_cell({"verdict": None, "status": "skipped",
+                          "reason": "C(40, 4) candidate vertex selections: too many"})
+    assert cell == "not decided: C(40, 4) candidate vertex selections: too many"
+    cell = _verdict_cell({"verdict": None, "status": "done",
+                          "realizable": {"status": "partial", "reason": "LP budget reached"}})
+    assert cell == "not decided: LP budget reached"
+    assert _verdict_cell({"verdict": None}).startswith("not decided: ")

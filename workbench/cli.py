@@ -451,8 +451,7 @@ def cmd_review(args: argparse.Namespace) -> int:
     if args.out is not None:
         _check_out_dir(args.out)
     from workbench.progress import Progress
-    from workbench.review import review_file
-    from workbench.review.analyses import REVIEW_STAGES
+    from workbench.review import REVIEW_STAGES, review_file
 
     with _stdout_to_stderr(), Progress(REVIEW_STAGES, "review", delay=1.0,
                                        quiet=args.quiet or args.json) as bar:

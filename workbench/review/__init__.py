@@ -249,10 +249,10 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from workbench.review.analyses import run
+from workbench.review.analyses import REVIEW_STAGES, run
 from workbench.review.schema import Spec, load_toml, parse
 
-__all__ = ["review_file", "review", "Spec", "parse"]
+__all__ = ["REVIEW_STAGES", "review_file", "review", "Spec", "parse"]
 
 
 def review_file(path: str | os.PathLike, progress: Any = None) -> dict:
