@@ -176,6 +176,9 @@ def pole_groups(exact: Any) -> list[tuple[str, int, str]]:
     rows = []
     for g in single_linkage(z, POLE_GROUP_RTOL):
         v = complex(np.mean(z[list(g)]))
+        # parts within the grouping tolerance of 0 are shown as 0 (display only)
+        v = complex(0.0 if abs(v.real) <= POLE_GROUP_RTOL else v.real,
+                    0.0 if abs(v.imag) <= POLE_GROUP_RTOL else v.imag)
         rows.append((abs(v), -v.imag, v, len(g)))
     rows.sort(key=lambda r: (-r[0], r[1]))
     return [(format_value(v if v.imag else v.real), m, format_value(a)) for a, _, v, m in rows]
