@@ -287,7 +287,7 @@ REVIEW_DOC = {
 def _fake_review(monkeypatch, behaviour):
     import workbench.review
 
-    def review_file(path: str) -> dict:
+    def review_file(path: str, progress=None) -> dict:
         assert isinstance(path, str)
         print("solver chatter on stdout")
         if isinstance(behaviour, BaseException):
@@ -295,6 +295,7 @@ def _fake_review(monkeypatch, behaviour):
         return behaviour
 
     monkeypatch.setattr(workbench.review, "review_file", review_file)
+    monkeypatch.setattr(workbench.review, "REVIEW_STAGES", 8)
 
 
 @pytest.fixture
@@ -319,7 +320,7 @@ def test_review_json(capsys, monkeypatch, plant_file, tmp_path):
 
 def test_review_text(capsys, monkeypatch, plant_file):
     _fake_review(monkeypatch, REVIEW_DOC)
-    assert main(["review", str(plant_file)]) == 0
+    assert main(["review", str(plant_file), "--verbose"]) == 0
     out = capsys.readouterr().out
     assert out.index("plant:") < out.index("model:") < out.index("analyses:")
     assert "[pass] nominal_stability: rho = 0.1" in out
@@ -422,7 +423,7 @@ def test_compare_failed_solver_steps_exit_1(capsys, monkeypatch, tmp_path):
 
     real = cmp.compare_file
 
-    def broken(path):
+    def broken(path, progress=None):
         doc = real(path)
         doc["lp"]["status"][3] = "failed"
         return doc

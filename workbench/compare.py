@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis import constrained as cs
+from workbench.analysis import performance as perf
 from workbench.analysis.poles import closed_loop_poles
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.dualmodel import DualModel
@@ -74,6 +75,7 @@ from workbench.review.verdicts import step_noise, whole_loop
 
 __all__ = [
     "ACTIVE_TOL",
+    "COMPARE_STAGES",
     "VIOLATION_TOL",
     "DEFINITIONS",
     "ENUM_COST_LIMIT",
@@ -155,6 +157,7 @@ DEFINITIONS = {
                     "compiled loop's wall time / steps",
     "trajectories": "compiled CasADi mapaccum loop (method='compiled')",
     "better": "the controller with the lower iae (relative difference below 1e-6: 'tie')",
+    **perf.DEFINITIONS,
 }
 
 
@@ -723,8 +726,33 @@ def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: Const
                    "steps_with_active": int(np.sum(act.any(axis=1)))},
         "python_vs_compiled": diff,
     }
+    first = {key: (_first_step(getattr(rs, f"{key}_min"), rs.M),
+                   _first_step(getattr(rs, f"{key}_max"), rs.M)) for key in ("du", "u")}
+    with np.errstate(all="ignore"):
+        out["metrics"] = perf.measures(res.y, res.ysp, res.u, res.du, Ts, first)
     out["_sets"] = sets
     return out
+
+
+def _metric_text(key: str, m: dict) -> str:
+    """``"ise QP 1.2, LP 3.4: QP"`` for the tracking detail."""
+    def v(x):
+        if x is None:
+            return "none"
+        return ("yes" if x else "no") if key == "chattering" else f"{x:.4g}"
+    text = f"{key} QP {v(m['qp'])}, LP {v(m['lp'])}"
+    if m["better"] in ("qp", "lp"):
+        text += f": {m['better'].upper()}"
+    elif m["better"] == "tie":
+        text += ": tie"
+    else:
+        text += f" ({m.get('reason')})"
+    return text
+
+
+def _metrics_summary(qp: dict, lp: dict) -> dict:
+    """Per measure of :mod:`workbench.analysis.performance`: both values and the better."""
+    return {key: perf.better(qp["metrics"], lp["metrics"], key) for key in perf.METRICS}
 
 
 def _tracking(qp: dict, lp: dict) -> dict:
@@ -747,10 +775,19 @@ def _tracking(qp: dict, lp: dict) -> dict:
             notes.append(f"{name} violated {c['violation']['worst']} by "
                          f"{c['max_violation']:.4g} ({c['violation']['max_relative']:.3g} "
                          "of the bound)")
+    for name, c in (("QP", qp), ("LP", lp)):
+        if c.get("metrics", {}).get("chattering", {}).get("flag"):
+            notes.append(f"{name} input chatters after the output settled (mean |du| over the "
+                         f"last half {c['metrics']['tail_mean_abs_du']:.3g})")
     if notes:
         detail += "; " + "; ".join(notes)
-    return {"better": better, "iae_qp": a, "iae_lp": b, "rule": DEFINITIONS["better"],
-            "detail": detail}
+    out = {"better": better, "iae_qp": a, "iae_lp": b, "rule": DEFINITIONS["better"],
+           "detail": detail}
+    if "metrics" in qp and "metrics" in lp:
+        per = _metrics_summary(qp, lp)
+        out["per_metric"] = {k: m["better"] for k, m in per.items()}
+        out["metrics_detail"] = "; ".join(_metric_text(k, m) for k, m in per.items())
+    return out
 
 
 def _visited(qp: dict, analysis: dict, rows: ConstraintRows | None) -> dict | None:
@@ -849,7 +886,11 @@ def _dominate_summary(summary: dict, observer_rho: float | None) -> None:
         part["verdict_reason"] = lp_reason if part is summary["lp"] else reason
 
 
-def compare(spec: Spec) -> dict:
+COMPARE_STAGES = 5
+"""Steps :func:`compare` reports to its ``progress``."""
+
+
+def compare(spec: Spec, progress: Any = None) -> dict:
     """MPC-QP vs MPC-LP on the design of ``spec`` (module docstring).
 
     Parameters
@@ -866,12 +907,17 @@ def compare(spec: Spec) -> dict:
         ``setpoint``, ``disturbance``, ``bounds``, ``settings``, ``definitions``.
         Numpy values are left for :func:`workbench.jsonify.to_json`.
     """
+    def tick(note: str) -> None:
+        if progress is not None:
+            progress.advance(1, note)
+
     t0 = time.perf_counter()
     fit = fit_slow(spec)
     model = build_model(spec, fit)
     ctrl = build_controller(spec, model)
     mspec = build_mpc_spec(spec, ctrl)
     qp_pb, lp_pb = build_problems(spec, model, mspec)
+    tick("MPC-QP loop")
     sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
     mm = spec.mismatch or {"gain": 0.0, "delay": 0}
     observer = _observer_for_simulation(spec, model)
@@ -898,7 +944,9 @@ def compare(spec: Spec) -> dict:
             raise spec_error(spec, exc) from exc
         first = res if first is None else first
         results[name] = _controller(pb, res, timed, spec.siso, Ts, timer.times)
+        tick("MPC-LP loop" if name == "qp" else "active sets (sec. 7.3)")
     analysis = constrained_analysis(ctrl, qp_pb, rows=rows)
+    tick("MPC-LP vertices, whole loop")
     visited = _visited(results["qp"], analysis, rows)
     if visited is not None:
         analysis["visited"] = visited
@@ -924,6 +972,7 @@ def compare(spec: Spec) -> dict:
         },
         "lp": lp_sum,
         "tracking": _tracking(results["qp"], results["lp"]),
+        "metrics": _metrics_summary(results["qp"], results["lp"]),
         "solve_time_mean_s": {"qp": results["qp"]["solve_time"]["mean"],
                               "lp": results["lp"]["solve_time"]["mean"]},
         "max_violation": {"qp": results["qp"]["max_violation"],
@@ -944,6 +993,7 @@ def compare(spec: Spec) -> dict:
                                  f"rtol {ctrl.rank_rtol:.3g}, {RANK_RULE}): give lam > 0 or "
                                  "solve = 'pinv'")
     _dominate_summary(summary, _observer_radius(spec, model))
+    tick("done")
     doc = {
         "source": spec.source,
         "t": first.t,
@@ -974,7 +1024,7 @@ def compare(spec: Spec) -> dict:
     return strip_private(doc)
 
 
-def compare_file(path: str | os.PathLike) -> dict:
+def compare_file(path: str | os.PathLike, progress: Any = None) -> dict:
     """:func:`compare` on a PLANT.toml file (``"-"``: standard input), validated by
     :func:`workbench.review.schema.load_spec` as ``workbench review`` does.
 
@@ -983,7 +1033,7 @@ def compare_file(path: str | os.PathLike) -> dict:
     WorkbenchError
         The file is missing or invalid; the message names the file and the field.
     """
-    return compare(load_spec(path))
+    return compare(load_spec(path), progress=progress)
 
 
 def failed_steps(doc: dict) -> dict[str, list[int]]:

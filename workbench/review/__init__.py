@@ -261,16 +261,18 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from workbench.review.analyses import run
+from workbench.review.analyses import REVIEW_STAGES, run
 from workbench.review.schema import Spec, load_spec, parse
 
-__all__ = ["review_file", "review", "review_spec", "Spec", "parse", "load_spec"]
+__all__ = ["REVIEW_STAGES", "review_file", "review", "review_spec", "Spec", "parse",
+           "load_spec"]
 
 
-def review_file(path: str | os.PathLike) -> dict:
+def review_file(path: str | os.PathLike, progress: Any = None) -> dict:
     """Review the design in a PLANT.toml file (reference: docs/PLANT.md; ``"-"`` reads
     standard input).  Validation is :func:`workbench.review.schema.load_spec`, the one
-    path ``workbench review`` and ``workbench compare`` use too.
+    path ``workbench review`` and ``workbench compare`` use too.  ``progress`` is
+    advanced once per stage (:data:`REVIEW_STAGES`).
 
     Raises
     ------
@@ -278,15 +280,15 @@ def review_file(path: str | os.PathLike) -> dict:
         The file is missing, not valid TOML, or does not follow the schema; the
         message names the file, the field and what was expected.
     """
-    return run(load_spec(path))
+    return run(load_spec(path), progress=progress)
 
 
-def review_spec(spec: Spec) -> dict:
+def review_spec(spec: Spec, progress: Any = None) -> dict:
     """Review an already validated :class:`Spec` (:func:`load_spec` / :func:`parse`)."""
-    return run(spec)
+    return run(spec, progress=progress)
 
 
-def review(spec: dict[str, Any], *, source: str = "PLANT.toml") -> dict:
+def review(spec: dict[str, Any], *, source: str = "PLANT.toml", progress: Any = None) -> dict:
     """Review a PLANT.toml document already parsed into a dict (``tomllib`` layout).
 
     Parameters
@@ -297,5 +299,7 @@ def review(spec: dict[str, Any], *, source: str = "PLANT.toml") -> dict:
         ``feedforward``, ``qp``, ``lp``, ``fractional``.
     source : str
         Name used in error messages.
+    progress : Progress, optional
+        Advanced once per step of the review (:data:`workbench.review.analyses.REVIEW_STAGES`).
     """
-    return run(parse(spec, source))
+    return run(parse(spec, source), progress=progress)

@@ -72,7 +72,8 @@ ADVICE = {
                           "an observer other than dmc)",
     "qp_hessian": "add a move weight lam > 0 (or shorten M): a semidefinite Hessian has no "
                   "unique constrained move",
-    "observer_stability": "choose a stable observer (dmc, deadbeat, or beta closer to 0)",
+    "observer_stability": "choose an observer whose estimation error decays (eq. 5.20): "
+                          "[observer] kind = \"deadbeat\" places every error pole at 0",
     "robust_gain": "detune (lower M, raise lam) or use a fractional horizon alpha < 1 "
                    "(Chapter 8) until both gain margins exceed the expected model error",
     "robust_delay": "detune, or re-identify the dead time: one sample of error destabilises",
@@ -99,6 +100,22 @@ ADVICE = {
                             "that are both stable",
 }
 """One line per check on what to do when it warns or fails (the checklist's ``advice``)."""
+
+SKIPPED_ADVICE = {
+    "constrained_stability": "to have it decided, make the critical-region graph of sec. 7.3 "
+                             "smaller (its exploration stops at a stated work budget of LPs): "
+                             "fewer moves (M), a shorter P or fewer bounded predictions; "
+                             "meanwhile run 'workbench compare' to see the constrained loop",
+    "lp_stability": "to have it decided, make the C(sum(P), sum(M)) vertex selections fewer "
+                    "(a shorter P or fewer moves M); meanwhile run 'workbench compare' to see "
+                    "the MPC-LP in closed loop",
+    "robust_gain": "see analyses.robustness for what the exact margins lacked",
+    "robust_delay": "see analyses.robustness for what the exact margins lacked",
+    "offset_free": "to have it decided, make the design full rank first (lam > 0 or "
+                   "[controller].solve = \"pinv\", see design_rank) so the loop can be run",
+}
+"""What to do to get a ``skipped`` (not decided) check decided (the checklist's ``advice``);
+a check's own advice (tied to its reason) takes precedence."""
 
 CONSTRAINTS_NOTE = (
     "the unconstrained design (eqs. 4.3-4.9) ignores these constraints; the constrained "
@@ -220,7 +237,7 @@ def conditioning(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     except WorkbenchError:
         out["ve"] = None
     if Pmin >= 2:
-        dec = decompose(S_n, Ps, cond_max=COND_LIMIT)
+        dec = decompose(S_n, Ps, cond_max=COND_LIMIT, search="bracket")  # O(log P) SVDs
         out["recommended_M"] = dec.M
         out["decomposition"] = dec.rows
         out["decomposition_thresholds"] = {"ve_min": dec.ve_min, "cond_max": dec.cond_max}
@@ -574,12 +591,17 @@ def _check_constrained(c: dict) -> dict:
     if g is not None and g["status"] != "skipped":
         return _check_constrained_graph(g)
     if c["status"] != "done":
-        return {"id": cid, "status": "warn",
-                "detail": f"not decided: the active-set enumeration was skipped ({c['reason']})"}
+        out = {"id": cid, "status": "skipped",
+               "detail": f"not decided: the active-set enumeration was skipped ({c['reason']})"}
+        if "gamma_s" in c["reason"]:
+            out["advice"] = "to have it decided, set [controller].gamma_s = 0"
+        elif "no finite bound" in c["reason"]:
+            out["advice"] = "nothing to decide: give a finite bound in [constraints]"
+        return out
     r = c["realizable"]
     where = f"{r['space']} parameter space, {r['setpoint']} setpoint, box {_g(r['box'])}"
     if r["status"] == "skipped":
-        return {"id": cid, "status": "warn",
+        return {"id": cid, "status": "skipped",
                 "detail": f"not decided: {c['full_rank_one_sided']} one-sided structures "
                           f"enumerated ({c['counts_one_sided']}), realizability skipped "
                           f"({r['reason']})"}
@@ -606,7 +628,11 @@ def _check_constrained(c: dict) -> dict:
                                  "bound ramping the input) do not decay while active; the loop "
                                  "recovers only once it leaves them (see 'workbench compare')"}
     if r["status"] == "partial":
-        return {"id": cid, "status": "warn", "detail": head + "; not all sets checked"}
+        return {"id": cid, "status": "skipped",
+                "detail": "not decided: " + head + "; not all sets checked",
+                "advice": "to have it decided, bound fewer predictions or shorten M or P so "
+                          "that every one-sided set fits the work budget of "
+                          f"{r.get('lp_budget')} critical-region LPs"}
     return {"id": cid, "status": "pass", "detail": head}
 
 
@@ -643,7 +669,10 @@ def _check_constrained_graph(g: dict) -> dict:
                                  "bound ramping the input) do not decay while active; the loop "
                                  "recovers only once it leaves them (see 'workbench compare')"}
     if g["status"] == "partial":
-        return {"id": cid, "status": "warn", "detail": head + "; not all regions explored"}
+        # Every region found so far is stable, but not every region was reached: nothing
+        # is decided (a `skipped` check, with the advice of SKIPPED_ADVICE).
+        return {"id": cid, "status": "skipped",
+                "detail": "not decided: " + head + "; not all regions explored"}
     return {"id": cid, "status": "pass", "detail": head}
 
 
@@ -651,7 +680,7 @@ def _check_lp(s: dict) -> dict:
     """``lp_stability``: every full-rank MPC-LP vertex selection stable?"""
     cid = "lp_stability"
     if s["status"] != "done":
-        return {"id": cid, "status": "warn", "detail": f"not decided: {s['reason']}"}
+        return {"id": cid, "status": "skipped", "detail": f"not decided: {s['reason']}"}
     head = (f"{s['selections']} MPC-LP vertex selections ({s['kind']} rows, eq. 7.13): "
             f"{s['stable']} stable, {s['marginal']} marginal, {s['unstable']} unstable")
     if s["selections"] and s["max_rho"] is not None:
@@ -665,7 +694,10 @@ def _check_lp(s: dict) -> dict:
                 "detail": head + ". Marginal vertices (|z| = 1) do not decay; check in closed "
                                  "loop with 'workbench compare'"}
     if not s["selections"]:
-        return {"id": cid, "status": "warn", "detail": head + "; no full-rank vertex"}
+        return {"id": cid, "status": "skipped",
+                "detail": "not decided: " + head + "; no full-rank vertex",
+                "advice": "no vertex selection of sum(M) prediction rows has full rank: the "
+                          "MPC-LP's feedback cannot be classified; run 'workbench compare'"}
     return {"id": cid, "status": "pass", "detail": head}
 
 
@@ -718,11 +750,36 @@ def _check_observer(ob: dict) -> dict | None:
     if ob.get("status") == "skipped" or "verdict" not in ob:
         return None
     status = {"stable": "pass", "marginal": "warn", "unstable": "fail"}[ob["verdict"]]
-    return {"id": "observer_stability", "status": status,
-            "detail": f"observer {ob['kind']}: estimation error poles rho = "
-                      f"{_g(ob['spectral_radius'])} (exact, eq. 5.20), {ob['verdict']}"
-                      + (f" ({ob['stability']['reason']})"
-                         if "stability" in ob and ob["verdict"] != "stable" else "")}
+    out = {"id": "observer_stability", "status": status,
+           "detail": f"observer {ob['kind']}: estimation error poles rho = "
+                     f"{_g(ob['spectral_radius'])} (exact, eq. 5.20), {ob['verdict']}"
+                     + (f" ({ob['stability']['reason']})"
+                        if "stability" in ob and ob["verdict"] != "stable" else "")}
+    if status != "pass":
+        out["advice"] = _observer_advice(ob["kind"])
+    return out
+
+
+def _observer_advice(kind: str) -> str:
+    """What to do about an observer whose estimation error does not decay: never the same
+    observer again (the advice names the cause: which poles the failing kind keeps)."""
+    db = "[observer] kind = \"deadbeat\" (eq. 5.21: every error pole at 0)"
+    if kind == "dmc":
+        return ("the dmc observer (K = [1 .. 1]) keeps the model's slow poles as its error "
+                "poles, so an unstable or integrating plant is not corrected: use " + db
+                + ", or \"beta\" with beta < 1, or \"kalman\"")
+    if kind == "none":
+        return "without an observer the error keeps the model's poles: use " + db
+    if kind == "deadbeat":
+        return ("the deadbeat gain could not place the error poles at 0 (see "
+                "analyses.observer): check the slow model [model].slow, or use \"kalman\"")
+    if kind == "beta":
+        return "lower [observer].beta toward 0 (beta = 0 is the deadbeat observer, eq. 5.21)"
+    if kind == "nfb":
+        return "lower [observer].beta toward 0, or use " + db
+    if kind == "lee_morari":
+        return "lower [observer].f / fb (0: deadbeat-like filtering), or use " + db
+    return f"the {kind} observer's error does not decay: use " + db
 
 
 def _mode_name(z) -> str:
@@ -747,7 +804,16 @@ def _interval(m: dict) -> str:
 
 
 def _skipped_robustness(reason: str) -> list[dict]:
+    if "steady-state" in reason:
+        advice = ("to have it decided, review the design without [model].steady_state (the "
+                  "margins of that loop are computed exactly)")
+    elif "transfer function" in reason:
+        advice = ("to have it decided, give the plant as transfer functions (kind = \"tf\", "
+                  "\"dtf\" or \"mimo\"), e.g. a model fitted to the step data")
+    else:
+        advice = None
     return [{"id": cid, "status": "skipped", "detail": f"not decided: {reason}"}
+            | ({"advice": advice} if advice else {})
             for cid in ("robust_gain", "robust_delay")]
 
 
@@ -1250,15 +1316,30 @@ def _with_advice(checks: list[dict]) -> list[dict]:
     for c in checks:
         if c["status"] in ("warn", "fail") and c["id"] in ADVICE:
             c.setdefault("advice", ADVICE[c["id"]])
+        elif c["status"] == "skipped" and c["id"] in SKIPPED_ADVICE:
+            c.setdefault("advice", SKIPPED_ADVICE[c["id"]])
     return checks
 
 
 # --------------------------------------------------------------------------- the review
-def run(spec: Spec) -> dict:
-    """Build the model and controller of ``spec`` and run every available analysis."""
+REVIEW_STAGES = 8
+"""Steps :func:`run` reports to its ``progress`` (``advance`` once per step)."""
+
+
+def run(spec: Spec, progress: Any = None) -> dict:
+    """Build the model and controller of ``spec`` and run every available analysis.
+
+    ``progress``: an object with ``advance(n, note)`` (:class:`workbench.progress.Progress`),
+    advanced :data:`REVIEW_STAGES` times, naming the step that follows.
+    """
+    def tick(note: str) -> None:
+        if progress is not None:
+            progress.advance(1, note)
+
     fit = fit_slow(spec)
     model = build_model(spec, fit)
     ctrl = build_controller(spec, model)
+    tick("conditioning (sec. 4.4)")
 
     def flat(per_output):
         return per_output[0] if spec.siso else list(per_output)
@@ -1289,7 +1370,9 @@ def run(spec: Spec) -> dict:
         "rank_rule": vd.RANK_RULE, "sigma_ratio": ctrl.sigma_ratio,
     }
     cnd = conditioning(spec, model, ctrl)
+    tick("exact poles")
     pol = poles(model, ctrl)
+    tick("observer, QP Hessian, simulation")
     analyses: dict[str, Any] = {"conditioning": cnd, "poles": pol,
                                 "observer": _observer(spec, model),
                                 "controllability": controllability_report(model)}
@@ -1331,6 +1414,7 @@ def run(spec: Spec) -> dict:
             **lib_call(spec.source, "feedforward", ("N_FF", "gamma"), feedforward_report,
                        model, ff["plant"], spec.P, spec.M, spec.lam, ff["N_FF"], ff["gamma"]),
         }
+    tick("constrained MPC-QP / MPC-LP")
     if spec.constraints:
         run_ = _constrained_run(spec)
         run_["constrained"]["graph"] = _constrained_graph(spec, model, ctrl)
@@ -1348,8 +1432,10 @@ def run(spec: Spec) -> dict:
         _, lp = _constrained(spec, model, ctrl)
         analyses["lp"] = lp
         checks.append(_check_lp(lp))
+    tick("exact margins (ch. 6)")
     analyses["robustness"] = _robustness(spec, model, ctrl)
     checks += _check_robustness(analyses["robustness"])
+    tick("fractional horizon (ch. 8)")
     if getattr(spec, "fractional", None) is not None:
         pair = _fractional_pair(spec, model, ctrl)
         analyses["fractional"] = _fractional(spec, pair)
@@ -1369,11 +1455,13 @@ def run(spec: Spec) -> dict:
             **spec.mismatch, "used_by": ["simulation", "offset_free"],
             "note": "the exact margins are under analyses.robustness",
         }
+    tick("steady state, whole loop")
     analyses["steady_state"] = _steady_state(spec, ctrl, res)
     checks = [_check_steady_state(analyses["steady_state"])] + \
         _structural(checks, pol, analyses["steady_state"], res)
     analyses["whole_loop"] = vd.whole_loop(spec, ctrl, analyses["observer"], noisy)
     rb = analyses["robustness"]
+    tick("done")
     checks, overall = vd.dominate(checks, analyses["whole_loop"],
                                   rb.get("nominal") if isinstance(rb, dict) else None,
                                   sim_steps, OFFSET_RTOL,
