@@ -1238,20 +1238,29 @@ def _random_systems(rng, n_random: int, **kw) -> list[_System]:
     return [random_system(rng, i, **kw) for i in range(n_random)]
 
 
-def _random_overview(systems: Sequence[_System]) -> dict[str, Any]:
-    if not systems:
+def _overview_of(s: _System) -> dict[str, Any]:
+    """What :func:`_overview_from` counts of one system (plain data, for split units)."""
+    return {"category": s.category, "slow_order": int(s.A2.size - 1), "n": s.n,
+            "r_equals_n_plus_1": bool(s.model.r[0].size == s.n + 1)}
+
+
+def _overview_from(recs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Counts of random systems by stability, slow order and ``n`` (from :func:`_overview_of`)."""
+    if not recs:
         return {"count": 0}
     cats: dict[str, int] = {}
-    for s in systems:
-        cats[s.category] = cats.get(s.category, 0) + 1
     orders: dict[str, int] = {}
-    for s in systems:
-        key = str(s.A2.size - 1)
-        orders[key] = orders.get(key, 0) + 1
-    ns = [s.n for s in systems]
-    return {"count": len(systems), "by_stability": cats, "by_slow_order": orders,
+    for o in recs:
+        cats[o["category"]] = cats.get(o["category"], 0) + 1
+        orders[str(o["slow_order"])] = orders.get(str(o["slow_order"]), 0) + 1
+    ns = [o["n"] for o in recs]
+    return {"count": len(recs), "by_stability": cats, "by_slow_order": orders,
             "n_range": [min(ns), max(ns)],
-            "n_r_equals_n_plus_1": sum(1 for s in systems if s.model.r[0].size == s.n + 1)}
+            "n_r_equals_n_plus_1": sum(1 for o in recs if o["r_equals_n_plus_1"])}
+
+
+def _random_overview(systems: Sequence[_System]) -> dict[str, Any]:
+    return _overview_from([_overview_of(s) for s in systems])
 
 
 def _match_error(got: np.ndarray, want: np.ndarray) -> float:
@@ -1715,41 +1724,90 @@ def _reading_stats(cases: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     }
 
 
-@claim(
+def _n_thesis_systems() -> int:
+    return len(_thesis_systems())
+
+
+def _best(cases: Sequence[Mapping[str, Any]], key: str) -> Mapping[str, Any] | None:
+    """The first case of largest ``case[key]`` (as ``max`` picks it), ``None`` if empty."""
+    return max(cases, key=lambda c: c[key]) if cases else None
+
+
+def _unit_lemma5_2(kind: str, index: int, rng: np.random.Generator) -> dict[str, Any]:
+    """One system of ``lemma5.2``: every mix case, plus the counterexamples it may supply.
+
+    A thesis unit is ``thesis_systems()[index]`` with the fixed gain menu; a random
+    unit draws ``random_system(rng, index)`` and its gain menu from its own generator
+    (:func:`unit_rng`), so the draw does not depend on the executor or the workers.
+    The combining step picks the global worst case as ``max`` over all systems in
+    order would; each unit therefore carries the re-runnable counterexample of its own
+    first worst case of each kind (``_counterexample``).
+    """
+    if kind == "thesis":
+        s = _thesis_systems()[index]
+        menu = _gain_menu(s, None)
+    else:
+        s = random_system(rng, index)
+        menu = _gain_menu(s, rng)
+    adjacent_pairs = [("dmc", "deadbeat")]
+    cache: dict[str, Any] = {}
+    adjacent = _mix_cases(s, menu, adjacent_pairs, cache)
+    names = list(menu)
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
+             if (a, b) not in adjacent_pairs]
+    any_two = _mix_cases(s, menu, pairs, cache)
+    krylov_dev = 0.0
+    for sp in cache.values():
+        if isinstance(sp, ObserverSpectrum):
+            krylov_dev = max(krylov_dev, abs(sp.spectral_radius_krylov - sp.spectral_radius))
+    mix = [c for c in any_two if c["SR0"] < 1 and c["SR1"] < 1
+           and c["SR_beta"] > 1 + COMPARE_TOL]
+    cands = {
+        "mix": _best(mix, "SR_beta"),
+        "adj": _best([c for c in adjacent if _violates(c)], "margin"),
+        "any": _best([c for c in any_two if _violates(c)], "margin"),
+        "own": next((c for c in adjacent if c["system"] == "sec5.5.3" and c["beta"] == 0.2
+                     and _violates(c)), None),
+    }
+    return {
+        "system": s.describe() if kind == "thesis" else {"system": s.name},
+        "overview": _overview_of(s),
+        "first_order": bool(s.A2.size == 2),
+        "adjacent": adjacent, "any_two": any_two, "krylov_dev": krylov_dev,
+        "stable_mix": mix,
+        "counterexamples": {k: (c, _counterexample(s, menu, c)) for k, c in cands.items()
+                            if c is not None},
+    }
+
+
+def _pick(recs: Sequence[Mapping[str, Any]], kind: str, key: str) -> dict[str, Any] | None:
+    """The counterexample of the first case of largest ``key`` over all units' ``kind``."""
+    best = None
+    for r in recs:
+        got = r["counterexamples"].get(kind)
+        if got is not None and (best is None or got[0][key] > best[0][key]):
+            best = got
+    return best[1] if best is not None else None
+
+
+@split_claim(
     "lemma5.2",
     source="sec. 5.5.2 (pp. 85-89), Lemma 5.2 and its proof",
     statement="Assuming SR^0 and SR^1 are the spectral radius of the state observer with K^0 "
               "and K^1 respectively, the spectral radius SR^beta of the state observer with "
               "K = K^0 + beta (K^1 - K^0) satisfies SR^beta <= (1 - beta) SR^0 + beta SR^1.",
+    thesis=_n_thesis_systems, unit=_unit_lemma5_2, chunk=5,
 )
-def _check_lemma5_2(rng: np.random.Generator, n_random: int) -> ClaimResult:
-    adjacent_pairs = [("dmc", "deadbeat")]
-    adjacent: list[dict] = []
-    any_two: list[dict] = []
-    where: dict[str, tuple[_System, dict]] = {}
-    stable_ends_unstable_mix: list[dict] = []
-    krylov_dev = 0.0
-    thesis = thesis_systems()
-    rand = _random_systems(rng, n_random)
-    for s in [*thesis, *rand]:
-        menu = _gain_menu(s, None if s in thesis else rng)
-        where[s.name] = (s, menu)
-        cache: dict[str, ObserverSpectrum] = {}
-        adjacent += _mix_cases(s, menu, adjacent_pairs, cache)
-        names = list(menu)
-        pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
-                 if (a, b) not in adjacent_pairs]
-        cases = _mix_cases(s, menu, pairs, cache)
-        any_two += cases
-        for sp in cache.values():
-            if isinstance(sp, ObserverSpectrum):
-                krylov_dev = max(krylov_dev,
-                                 abs(sp.spectral_radius_krylov - sp.spectral_radius))
-        stable_ends_unstable_mix += [c for c in cases if c["SR0"] < 1 and c["SR1"] < 1
-                                     and c["SR_beta"] > 1 + COMPARE_TOL]
-    thesis_names = {s.name for s in thesis}
+def _check_lemma5_2(thesis_recs, rand_recs, n_random: int) -> ClaimResult:
+    recs = [*thesis_recs, *rand_recs]
+    adjacent = [c for r in recs for c in r["adjacent"]]
+    any_two = [c for r in recs for c in r["any_two"]]
+    stable_ends_unstable_mix = [c for r in recs for c in r["stable_mix"]]
+    krylov_dev = max([0.0, *(r["krylov_dev"] for r in recs)])
+    first_order_names = {r["system"]["system"] for r in recs if r["first_order"]}
+    thesis_names = {r["system"]["system"] for r in thesis_recs}
     adj_thesis = [c for c in adjacent if c["system"] in thesis_names]
-    first_order = [c for c in adjacent if where[c["system"]][0].A2.size == 2]
+    first_order = [c for c in adjacent if c["system"] in first_order_names]
     stats = {
         "adjacent_thesis": _reading_stats(adj_thesis),
         "adjacent_random": _reading_stats([c for c in adjacent if c["system"] not in
@@ -1771,8 +1829,8 @@ def _check_lemma5_2(rng: np.random.Generator, n_random: int) -> ClaimResult:
                        "N_FB, the sec. 5.5.3 'integrator' gain on that system, and (random "
                        "systems) a seeded random gain",
         },
-        "thesis_systems": [s.describe() for s in thesis],
-        "random": _random_overview(rand),
+        "thesis_systems": [r["system"] for r in thesis_recs],
+        "random": _overview_from([r["overview"] for r in rand_recs]),
         "stats": stats,
         "stable_endpoints_unstable_mix": len(stable_ends_unstable_mix),
         "max_krylov_deviation_of_SR0_SR1": krylov_dev,
@@ -1799,23 +1857,18 @@ def _check_lemma5_2(rng: np.random.Generator, n_random: int) -> ClaimResult:
         "not_varied": "P, M, lam (controller settings) do not enter (I - KH)Phi",
     }
     if stable_ends_unstable_mix:
-        c = max(stable_ends_unstable_mix, key=lambda c: c["SR_beta"])
-        s, menu = where[c["system"]]
-        evidence["stable_endpoints_unstable_mix_example"] = _counterexample(s, menu, c)
+        evidence["stable_endpoints_unstable_mix_example"] = _pick(recs, "mix", "SR_beta")
     adj_viol = [c for c in adjacent if _violates(c)]
     any_viol = [c for c in any_two if _violates(c)]
     own = [c for c in adj_thesis if c["system"] == "sec5.5.3" and c["beta"] == 0.2]
     if adj_viol or any_viol:
         if own and _violates(own[0]):
-            primary = own[0]   # the thesis's own beta-observer design (sec. 5.5.3, beta = 0.2)
+            # the thesis's own beta-observer design (sec. 5.5.3, beta = 0.2)
+            evidence["counterexample"] = _pick(recs, "own", "margin")
         else:
-            primary = max(adj_viol or any_viol, key=lambda c: c["margin"])
-        s, menu = where[primary["system"]]
-        evidence["counterexample"] = _counterexample(s, menu, primary)
+            evidence["counterexample"] = _pick(recs, "adj" if adj_viol else "any", "margin")
         if any_viol:
-            w = max(any_viol, key=lambda c: c["margin"])
-            s2, menu2 = where[w["system"]]
-            evidence["worst_any_two_counterexample"] = _counterexample(s2, menu2, w)
+            evidence["worst_any_two_counterexample"] = _pick(recs, "any", "margin")
         fo = stats["adjacent_first_order_slow_model"]
         evidence["where_it_holds"] = (
             "adjacent pair with a first-order slow model (A2 = 1 + r2 q^-1): "
