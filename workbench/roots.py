@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -117,6 +118,22 @@ def _deflate(c: np.ndarray, z0: complex) -> np.ndarray:
     return q
 
 
+def _nonzero_span(c: np.ndarray) -> tuple[int, int]:
+    """``(first, last + 1)`` of the non-zero entries of ``c`` (``(0, 0)`` if none): the
+    slice ``numpy.trim_zeros`` keeps, without its per-call overhead."""
+    nz = np.flatnonzero(c)
+    return (int(nz[0]), int(nz[-1]) + 1) if nz.size else (0, 0)
+
+
+@lru_cache(maxsize=64)
+def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``numpy.triu_indices(n, 1)``, cached (polynomial sizes repeat)."""
+    i, j = np.triu_indices(n, 1)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
+
+
 def single_linkage(r: np.ndarray, t: float) -> list[tuple[int, ...]]:
     """Single-linkage groups of ``r`` at relative distance ``t`` (``|r_i - r_j| / max(1,
     |r_i|) <= t``), as index tuples in order of first member."""
@@ -153,7 +170,7 @@ def _merge_clusters(r: np.ndarray, c: np.ndarray, rtol: float) -> list[list[comp
     # vectorised pre-check (the same distances to within a few ulps): no pair anywhere near
     # CLUSTER_MAX_RTOL means no candidate radius, the loop below would accept nothing
     gap = np.abs(r[:, None] - r[None, :]) / np.maximum(1.0, np.abs(r))[:, None]
-    if np.min(gap[np.triu_indices(n, 1)]) > CLUSTER_MAX_RTOL * (1.0 + 1e-9):
+    if np.min(gap[_upper_pairs(n)]) > CLUSTER_MAX_RTOL * (1.0 + 1e-9):
         return [[complex(z)] for z in r]
     dists = sorted({abs(r[i] - r[j]) / max(1.0, abs(r[i]))
                     for i in range(n) for j in range(i + 1, n)})
@@ -244,14 +261,15 @@ def polynomial_roots(
     WorkbenchError
         Non-finite or empty coefficients, or a ``known`` root that is not a root.
     """
-    c = np.trim_zeros(np.atleast_1d(np.asarray(coeffs)).ravel(), "f")
-    if c.size == 0 or not np.all(np.isfinite(c)):
+    c = np.atleast_1d(np.asarray(coeffs)).ravel()
+    c = c[_nonzero_span(c)[0]:] if c.size else c
+    if c.size == 0 or not np.any(c) or not np.all(np.isfinite(c)):
         raise WorkbenchError(f"coeffs: expected finite coefficients, not all zero, got {coeffs!r}")
     if not np.iscomplexobj(c):
         c = c.astype(float)
     full = c.copy()
     # trailing zeros: roots at 0 exactly
-    nz = c.size - np.trim_zeros(c, "b").size
+    nz = c.size - _nonzero_span(c)[1]
     c = c[: c.size - nz] if nz else c
     exact: list[complex] = [0j] * nz
     for z0 in np.atleast_1d(np.asarray(known, dtype=complex)).ravel():
