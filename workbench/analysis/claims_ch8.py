@@ -669,8 +669,15 @@ def _robust_range(up0, dn0, up1, dn1) -> tuple[float, float]:
     return lo, hi
 
 
+def _gain_rhos(fr: fx.FractionalMPC, alpha: float, L: str, dks) -> list[float]:
+    """Exact spectral radii of the alpha-controller's gain family at each ``dk`` (the
+    family is split once per alpha, :func:`~workbench.analysis.loops.gain_family`)."""
+    fam = gain_family(fr.as_mpc(alpha), L)
+    return [fam.spectral_radius(dk) for dk in dks]
+
+
 def _gain_rho(fr: fx.FractionalMPC, alpha: float, L: str, dk: float) -> float:
-    return gain_family(fr.as_mpc(alpha), L).spectral_radius(dk)
+    return _gain_rhos(fr, alpha, L, [dk])[0]
 
 
 def _unit_lemma8_3(kind: str, index: int, rng: np.random.Generator) -> dict[str, Any]:
@@ -703,7 +710,7 @@ def _unit_lemma8_3(kind: str, index: int, rng: np.random.Generator) -> dict[str,
             m, edge = (up[i], hi) if side > 0 else (dn[i], lo)
             # inside the range beyond this alpha's margin: take the most unstable trial
             trial = [m + f * (edge - m) for f in (1e-3, 0.01, 0.1, 0.5, 1.0)]
-            rhos = [_gain_rho(fr, a, L, dk) for dk in trial]
+            rhos = _gain_rhos(fr, a, L, trial)
             k = int(np.argmax(rhos))
             for dk, rho in ((trial[k], rhos[k]),):
                 if rho >= 1.0 and lo <= dk <= hi:
