@@ -299,6 +299,29 @@ def test_lemma5_2_stable_gains_can_mix_to_an_unstable_observer(results):
     assert recheck_mix(ex)["SR_beta"] > 1
 
 
+def test_lemma5_2_is_split_per_system_and_its_draw_is_executor_independent(results):
+    """lemma5.2 runs as one unit per system: the process pool (2 workers, chunks of
+    systems) gives the serial module run's evidence exactly, and a random unit's record
+    depends only on (seed, claim, kind, index)."""
+    c = select_claims("lemma5.2")[0]
+    assert c.split is not None and c.split.thesis_units() == len(thesis_systems())
+    (par,) = run_claims(["lemma5.2"], n_random=4, seed=11, executor="process", jobs=2)
+    assert json.dumps(par.to_dict(), default=str) == \
+        json.dumps(results["lemma5.2"].to_dict(), default=str)
+    unit = c.split.unit
+    a, b = (unit("random", 2, claims.unit_rng(11, "lemma5.2", "random", 2)) for _ in range(2))
+    assert a["system"] == {"system": "random2"}
+    assert json.dumps(a, default=str) == json.dumps(b, default=str)
+
+
+def test_lemma5_2_counterexamples_are_the_global_worst_cases(results):
+    """The counterexamples the units carry are the worst cases over all systems."""
+    ev = results["lemma5.2"].evidence
+    worst = [ev["stats"][k]["worst"] for k in ("any_two_thesis", "any_two_random")]
+    want = max(w["margin"] for w in worst if w is not None)
+    assert ev["worst_any_two_counterexample"]["margin"] == want
+
+
 def test_lemma5_2_special_case_only_first_order(results):
     r = results["lemma5.2.dmc_deadbeat"]
     assert r.verdict == "holds-with-correction"
