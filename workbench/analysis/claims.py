@@ -1652,12 +1652,18 @@ def _violates(case: Mapping[str, Any]) -> bool:
     return case["margin"] > COMPARE_TOL * max(1.0, case["rhs"])
 
 
-def _counterexample(s: _System, menu, case) -> dict[str, Any]:
-    """A re-runnable counterexample: the model, both gains, beta and all three radii."""
+def _counterexample(s: _System, menu, case, cache: Mapping[str, Any] | None = None
+                    ) -> dict[str, Any]:
+    """A re-runnable counterexample: the model, both gains, beta and all three radii.
+
+    ``cache``: the end gains' spectra of :func:`_mix_cases` (the same
+    ``observer_spectrum(model, K)`` calls), reused instead of recomputed."""
     m = s.model
     K0, K1 = menu[case["K0"]], menu[case["K1"]]
     beta = case["beta"]
-    sp0, sp1 = observer_spectrum(m, K0), observer_spectrum(m, K1)
+    cache = cache or {}
+    sp0 = cache.get(case["K0"]) or observer_spectrum(m, K0)
+    sp1 = cache.get(case["K1"]) or observer_spectrum(m, K1)
     spb = observer_spectrum(m, _beta(m, K0, K1, beta))
     return {
         **s.describe(),
@@ -1775,7 +1781,7 @@ def _unit_lemma5_2(kind: str, index: int, rng: np.random.Generator) -> dict[str,
         "first_order": bool(s.A2.size == 2),
         "adjacent": adjacent, "any_two": any_two, "krylov_dev": krylov_dev,
         "stable_mix": mix,
-        "counterexamples": {k: (c, _counterexample(s, menu, c)) for k, c in cands.items()
+        "counterexamples": {k: (c, _counterexample(s, menu, c, cache)) for k, c in cands.items()
                             if c is not None},
     }
 
