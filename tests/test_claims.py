@@ -37,6 +37,7 @@ def results():
 @pytest.fixture
 def scratch_registry(monkeypatch):
     """A private copy of the registry: fake claims registered in a test vanish after it."""
+    claims.registered()  # import every claim module first: the copy holds them all
     monkeypatch.setattr(claims, "_REGISTRY", dict(claims._REGISTRY))
     return claims._REGISTRY
 

@@ -42,6 +42,7 @@ def results():
 
 @pytest.fixture
 def scratch_registry(monkeypatch):
+    claims.registered()  # import every claim module first: the copy holds them all
     monkeypatch.setattr(claims, "_REGISTRY", dict(claims._REGISTRY))
     return claims._REGISTRY
 

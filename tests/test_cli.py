@@ -186,6 +186,7 @@ def test_report_raising_claim_keeps_old_report(capsys, tmp_path, memo_claims, mo
     def boom(rng, n):
         raise RuntimeError("claim exploded")
 
+    claims.registered()  # import every claim module first: the copy holds them all
     monkeypatch.setattr(claims, "_REGISTRY", dict(claims._REGISTRY))
     claims.claim("lemma0.4", statement="s", source="p")(boom)
     out = tmp_path / "reports"
