@@ -594,15 +594,24 @@ def test_report_claims_are_deterministic(tmp_path):
 
     That two runs of a claim at one seed give identical results is tested per claim in
     the same-seed tests of test_claims.py (chapter 5) and test_claims_ch6_ch8.py
-    (chapters 6-8); here the real claims are run once and the report written from them
-    and from an independent deep copy must be byte-identical, and writing must not
-    change the results (a third write from the originals equals the first).
+    (chapters 6-8); here claims are run once and the report written from them and from an
+    independent deep copy must be byte-identical, and writing must not change the results
+    (a third write from the originals equals the first).
+
+    The claims are the four cheapest real ones (about 2.5 s of CPU; all of them took 30 s),
+    chosen to cover the evidence the writer serialises: chapters 5, 7 and 8, split and
+    plain claims, the verdicts holds-with-correction and fails, nested dicts, lists and
+    numpy scalars (the largest evidence, thm7.1's), run at the report's seed exactly as
+    :func:`run_report_claims` runs them; plus the fake claims (a nan, verdict holds).
     """
     import copy
 
-    from workbench.report import run_report_claims
+    from workbench.analysis.claims import REPORT_SEED, run_claims
 
-    claims = run_report_claims(n_random=1)
+    claims = [*run_claims(["eq5.20", "lemma5.1", "thm7.1", "lemma8.4"], n_random=1,
+                          seed=REPORT_SEED), *_fake_claims()]
+    assert {c.verdict for c in claims} >= {"holds", "holds-with-correction", "fails"}
+    assert all(c.error is None for c in claims)
     fresh = copy.deepcopy(claims)
     a = write_report([], tmp_path / "a", claims=claims)
     b = write_report([], tmp_path / "b", claims=fresh)

@@ -903,7 +903,14 @@ def _check_parse(doc: dict) -> Spec | None:
     return spec
 
 
-@settings(derandomize=True, max_examples=1500, deadline=None,
+# The fuzz budget: derandomized, so the same 500 documents every run (about 4 s of CPU; 1500
+# took 30 s).  The planted-bug tests below run at this same budget, so they show that it
+# is enough to reach each fault the parser guards against (today they are hit by
+# examples 34, 37 and 139).
+FUZZ_EXAMPLES = 500
+
+
+@settings(derandomize=True, max_examples=FUZZ_EXAMPLES, deadline=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(mutated_docs())
 def test_fuzz_parse_returns_a_spec_or_raises_workbench_error(doc):
@@ -936,7 +943,8 @@ def test_fuzz_finds_a_planted_bug(bug):
         bug(doc)
         _check_parse(doc)
 
-    prop = settings(max_examples=1500, deadline=None, database=None, phases=[Phase.generate],
+    prop = settings(max_examples=FUZZ_EXAMPLES, derandomize=True, deadline=None, database=None,
+                    phases=[Phase.generate],
                     suppress_health_check=[HealthCheck.too_slow])(given(mutated_docs())(broken))
     with pytest.raises((KeyError, TypeError, ValueError, OverflowError)) as info:
         prop()
