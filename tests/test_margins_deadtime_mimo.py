@@ -275,10 +275,17 @@ def test_woodberry_channel_simultaneous_and_delay_margins_match_a_scan():
     cases = [([1.0, 0.0], rep["channels"][0]), ([0.0, 1.0], rep["channels"][1]),
              ([1.0, 1.0], rep["simultaneous"])]
     for direction, got in cases:
-        def A_of(g, direction=direction):
-            return reference_loop(model, ctrl.K, g * np.asarray(direction))
+        # the loop is affine in the gain change (it scales theta's input): A(g) = A0 + g dA,
+        # built from two reference loops instead of one per scan point
+        A0 = reference_loop(model, ctrl.K, [0.0, 0.0])
+        dA = reference_loop(model, ctrl.K, direction) - A0
+
+        def A_of(g, A0=A0, dA=dA):
+            return A0 + g * dA
 
         assert ones_at_one(A_of(0.0)) == 2
+        np.testing.assert_allclose(A_of(0.37), reference_loop(
+            model, ctrl.K, 0.37 * np.asarray(direction)), rtol=0, atol=1e-12 * np.abs(dA).max())
         for sign, key in ((1.0, "gain_margin_up"), (-1.0, "gain_margin_down")):
             ref = scan_margin(lambda g, A_of=A_of: ref_radius(model, A_of(g)), sign, 5.0,
                               grid=11)
