@@ -306,8 +306,10 @@ def _observer(spec: Spec, model: DualModel) -> dict:
     return out
 
 
-def _robustness(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
-    """Ch. 6: perturbation bounds (Thms 6.1, 6.2) and exact gain / delay margins.
+def _robustness(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC,
+                skip: dict | None = None) -> dict:
+    """Ch. 6: perturbation bounds (Thms 6.1, 6.2) and exact gain / delay margins
+    (``skip``: the size guard's skipped analyses, :func:`size_guard`).
 
     SISO: :func:`~workbench.analysis.margins.robustness_report`; MIMO: per input channel,
     simultaneous and common-delay margins
@@ -336,8 +338,11 @@ def _robustness(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
         else:
             out = lib_call(spec.source, "observer", ("kind",), robustness_report, ctrl,
                            spec.plant, L)
-        out["perturbation"] = lib_call(spec.source, "observer", ("kind",), perturbation_report,
-                                       undelayed_design(ctrl), L)
+        g = (skip or {}).get("perturbation_bounds")
+        out["perturbation"] = {"status": "skipped", "reason": g["reason"],
+                               "advice": g["advice"]} if g else \
+            lib_call(spec.source, "observer", ("kind",), perturbation_report,
+                     undelayed_design(ctrl), L)
     out["observer"] = spec.observer["kind"]
     return out
 
@@ -1321,6 +1326,93 @@ def _with_advice(checks: list[dict]) -> list[dict]:
     return checks
 
 
+# --------------------------------------------------------------------------- size guard
+PERTURBATION_MAX_DIM = 160
+"""Largest loop dimension ``N = 2 (nx + sum d)`` (the eq. 6.1 loop ``[X; X - X_hat]`` on
+the undelayed states) of the Thm 6.1 / 6.2 perturbation bounds.  They evaluate
+``(A_c - e^(jw) I)`` on the 401-point grid of
+:func:`workbench.analysis.robustness.frequency_grid` as one batched stack (SVDs and solves):
+``O(401 N^3)`` work and ``401 N^2`` complex numbers of memory.  Measured on this 2-core
+machine (``perturbation_report`` alone, SISO first-order plant, ``P = 30``): ``N = 122``
+6.5 s CPU / 3.3 s wall, peak RSS 340 MB; ``N = 242`` 33 s CPU / 19.6 s wall, 879 MB.  At
+the cap about 15 s CPU and 0.5 GB.  Over it the bounds are ``skipped`` (sizes only: the
+decision is the same on every machine)."""
+
+CONSTRAINED_MAX_WORK = 12_000_000
+"""Cap of ``rows^2 (rows + nx)`` for the ch. 7 constrained analyses of the review (the
+``workbench compare`` MPC-QP / MPC-LP loops, the active-set enumeration, the
+critical-region graph and the softening limits: :func:`_constrained_run`,
+:func:`_constrained_graph`, :func:`_softening`, the USL loop): ``rows`` the inequality rows
+of the MPC-QP (eq. 7.2: two per bounded ``du`` / ``u`` move and per bounded ``y``
+prediction, :func:`_constraint_rows`), ``nx`` the model's states (the parameter of every
+region).  Dense factorisations of the ``rows``-row active sets over an ``nx``-parameter:
+cubic in the rows.  Measured on this 2-core machine (whole ``workbench review``,
+first-order plant, ``M = 2``, ``du``, ``u``, ``y`` bounded): ``n = 40, P = 100`` (rows 208,
+nx 41, work 1.08e7) 22.4 s wall / 21.4 s user, peak RSS 775 MB; ``n = 10, P = 300``
+(rows 608, nx 11, work 2.3e8) more than 200 s (not finished).  The cap keeps the measured
+point inside; over it they are ``skipped`` (sizes only)."""
+
+SIZE_GUARD = ("perturbation_bounds", "constrained")
+"""The analyses :func:`size_guard` decides, in the order they run."""
+
+
+def _constraint_rows(spec: Spec, ctrl: UnconstrainedMPC) -> int:
+    """Inequality rows of the MPC-QP of eq. 7.2 counted from the sizes: two per bounded
+    move (``du``, ``u``: ``sum M`` each) and per bounded prediction (``y``: ``sum P``)."""
+    c = spec.constraints or {}
+    moves = int(sum(ctrl.M))
+    preds = int(sum(ctrl.P))
+    return 2 * (moves * ((c.get("du") is not None) + (c.get("u") is not None))
+                + preds * (c.get("y") is not None))
+
+
+def size_guard(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> list[dict]:
+    """Decide from the problem's sizes alone which expensive analyses run.
+
+    One entry per analysis of :data:`SIZE_GUARD` that applies to ``spec``: ``analysis``,
+    ``size`` (what is measured), ``value``, ``cap`` (the named constant and its value),
+    ``decision`` (``"run"`` | ``"skip"``), ``reason`` and, when skipped, ``advice``.  No
+    clock, load or machine enters the decision.
+    """
+    out: list[dict] = []
+    if spec.siso and not model.steady_state:
+        N = 2 * (int(model.nx) + int(sum(model.d)))
+        run_ = N <= PERTURBATION_MAX_DIM
+        out.append({
+            "analysis": "perturbation_bounds", "size": "loop dimension 2 (nx + d)",
+            "value": N, "cap": {"name": "PERTURBATION_MAX_DIM", "value": PERTURBATION_MAX_DIM},
+            "decision": "run" if run_ else "skip",
+            "reason": (f"perturbation bounds (Thms 6.1, 6.2) "
+                       f"{'run' if run_ else 'skipped'}: loop dimension {N} "
+                       f"{'<=' if run_ else '>'} PERTURBATION_MAX_DIM = {PERTURBATION_MAX_DIM}"
+                       f" (401 frequencies x a {N} x {N} complex SVD)"),
+            **({} if run_ else {"advice": "to have them decided, lower the model order n "
+                                          f"(nx + d <= {PERTURBATION_MAX_DIM // 2})"}),
+        })
+    if spec.constraints:
+        rows = _constraint_rows(spec, ctrl)
+        work = rows * rows * (rows + int(model.nx))
+        run_ = work <= CONSTRAINED_MAX_WORK
+        out.append({
+            "analysis": "constrained", "size": "MPC-QP rows^2 (rows + nx)", "value": work,
+            "rows": rows, "nx": int(model.nx),
+            "cap": {"name": "CONSTRAINED_MAX_WORK", "value": CONSTRAINED_MAX_WORK},
+            "decision": "run" if run_ else "skip",
+            "reason": (f"constrained analyses (ch. 7: MPC-QP / MPC-LP loops, active sets, "
+                       f"region graph, softening) {'run' if run_ else 'skipped'}: {rows} "
+                       f"constraint rows, nx = {int(model.nx)}: rows^2 (rows + nx) = {work} "
+                       f"{'<=' if run_ else '>'} CONSTRAINED_MAX_WORK = {CONSTRAINED_MAX_WORK}"),
+            **({} if run_ else {"advice": "to have them decided, shorten P (or bound fewer "
+                                          "of du / u / y) or lower the model order n"}),
+        })
+    return out
+
+
+def _skips(guard: list[dict]) -> dict[str, dict]:
+    return {g["analysis"]: g for g in guard if g["decision"] == "skip"}
+
+
+
 # --------------------------------------------------------------------------- the review
 REVIEW_STAGES = 8
 """Steps :func:`run` reports to its ``progress`` (``advance`` once per step)."""
@@ -1369,6 +1461,8 @@ def run(spec: Spec, progress: Any = None) -> dict:
         "numerical_rank": ctrl.numerical_rank, "rank_rtol": ctrl.rank_rtol,
         "rank_rule": vd.RANK_RULE, "sigma_ratio": ctrl.sigma_ratio,
     }
+    guard = size_guard(spec, model, ctrl)
+    skipped = _skips(guard)
     cnd = conditioning(spec, model, ctrl)
     tick("exact poles")
     pol = poles(model, ctrl)
@@ -1415,7 +1509,16 @@ def run(spec: Spec, progress: Any = None) -> dict:
                        model, ff["plant"], spec.P, spec.M, spec.lam, ff["N_FF"], ff["gamma"]),
         }
     tick("constrained MPC-QP / MPC-LP")
-    if spec.constraints:
+    if spec.constraints and "constrained" in skipped:
+        g = skipped["constrained"]
+        analyses["constrained"] = {"status": "skipped", "reason": g["reason"]}
+        checks += [{"id": cid, "status": "skipped", "detail": g["reason"],
+                    "advice": g["advice"]}
+                   for cid in ("constrained_stability", "constrained_simulation",
+                               "lp_stability")
+                   + (("softening_sufficient",) if spec.constraints.get("y") is not None
+                      else ())]
+    elif spec.constraints:
         run_ = _constrained_run(spec)
         run_["constrained"]["graph"] = _constrained_graph(spec, model, ctrl)
         analyses["constrained"] = run_["constrained"]
@@ -1433,8 +1536,12 @@ def run(spec: Spec, progress: Any = None) -> dict:
         analyses["lp"] = lp
         checks.append(_check_lp(lp))
     tick("exact margins (ch. 6)")
-    analyses["robustness"] = _robustness(spec, model, ctrl)
+    analyses["robustness"] = _robustness(spec, model, ctrl, skipped)
     checks += _check_robustness(analyses["robustness"])
+    if "perturbation_bounds" in skipped:
+        g = skipped["perturbation_bounds"]
+        checks.append({"id": "perturbation_bounds", "status": "skipped", "detail": g["reason"],
+                       "advice": g["advice"]})
     tick("fractional horizon (ch. 8)")
     if getattr(spec, "fractional", None) is not None:
         pair = _fractional_pair(spec, model, ctrl)
@@ -1445,7 +1552,7 @@ def run(spec: Spec, progress: Any = None) -> dict:
             chk = _check_dynamic_tuning(analyses["dynamic_tuning"], spec)
             if chk is not None:
                 checks.append(chk)
-        if spec.constraints:
+        if spec.constraints and "constrained" not in skipped:
             analyses["usl"] = _usl(spec, model, pair)
             chk = _check_usl(analyses["usl"])
             if chk is not None:
@@ -1467,4 +1574,5 @@ def run(spec: Spec, progress: Any = None) -> dict:
                                   sim_steps, OFFSET_RTOL,
                                   analyses["observer"].get("verdict") == "unstable")
     return {"plant": plant, "model": model_out, "controller": controller,
-            "analyses": analyses, "checks": _with_advice(checks), "verdict": overall}
+            "size_guard": guard, "analyses": analyses, "checks": _with_advice(checks),
+            "verdict": overall}

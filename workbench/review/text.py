@@ -2,7 +2,9 @@
 
 :func:`render_review` prints, in this order,
 
-1. one verdict line: ``FAIL: 2 fail, 1 warn, 9 pass, 3 skipped -- <reason>``;
+1. one verdict line: ``FAIL: 2 fail, 1 warn, 9 pass, 3 skipped -- <reason>``, then one
+   ``size guard: ...`` line per analysis the size guard skips
+   (:func:`workbench.review.analyses.size_guard`, decided from the sizes alone);
 2. the checklist, one line per check: ``[status] id: detail -> advice`` (the detail cut
    to :data:`DETAIL_CHARS` characters at a clause boundary; the advice in full);
 3. a compact summary of the design (plant, model, controller, poles, conditioning,
@@ -163,7 +165,13 @@ def render_review(doc: dict[str, Any], verbose: bool = False) -> str:
     if not isinstance(doc, dict):
         return render_full(doc)
     checks = [c for c in doc.get("checks") or [] if isinstance(c, dict)]
-    lines = [verdict_line(doc), "", "checks:"]
+    lines = [verdict_line(doc)]
+    skips = [g for g in doc.get("size_guard") or []
+             if isinstance(g, dict) and g.get("decision") == "skip"]
+    if skips:  # stated before the checklist (issue 14 item 7)
+        lines += ["size guard: " + g["reason"] + (f" -> {g['advice']}" if g.get("advice") else "")
+                  for g in skips]
+    lines += ["", "checks:"]
     lines += ["  " + check_line(c) for c in checks]
     summary = _summary(doc)
     if summary:

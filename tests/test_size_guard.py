@@ -1,0 +1,94 @@
+"""The review's size guard (issue 14 item 7): expensive analyses are skipped by their sizes,
+said up front, the same on every machine."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import jsonschema
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from workbench.jsonify import to_json
+from workbench.review import analyses as an
+from workbench.review import review
+from workbench.review.schema import parse
+from workbench.review.text import render_review
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _doc(n: int, P: int, M: int = 2, d: float = 0.0, constraints: bool = True) -> dict:
+    doc = {"plant": {"kind": "tf", "num": [1.0], "den": [10.0, 1.0], "delay": d, "Ts": 1.0},
+           "model": {"n": n}, "controller": {"P": P, "M": M, "lam": 0.1}}
+    if constraints:
+        doc["constraints"] = {"du": [-0.5, 0.5], "u": [-2.0, 2.0], "y": [-1.5, 1.5]}
+    return doc
+
+
+def test_a_large_accepted_input_is_told_up_front_what_is_skipped():
+    # loop dimension 2 (nx + d) = 2 (91 + 0) = 182 > PERTURBATION_MAX_DIM; rows^2 (rows + nx) =
+    # 208^2 x 299 over CONSTRAINED_MAX_WORK: both skipped, said before the checklist, and fast
+    t0 = time.process_time()
+    out = json.loads(json.dumps(to_json(review(_doc(90, 100))), allow_nan=False))
+    assert time.process_time() - t0 < 20  # CPU work, not a status: the guard made it cheap
+    guard = {g["analysis"]: g for g in out["size_guard"]}
+    assert guard["perturbation_bounds"]["decision"] == "skip"
+    assert guard["perturbation_bounds"]["value"] == 182
+    assert guard["constrained"]["decision"] == "skip"
+    assert guard["constrained"]["rows"] == 2 * (2 + 2 + 100)
+    checks = {c["id"]: c for c in out["checks"]}
+    for cid in ("perturbation_bounds", "constrained_stability", "constrained_simulation",
+                "lp_stability", "softening_sufficient"):
+        assert checks[cid]["status"] == "skipped", cid
+        assert "skipped" in checks[cid]["detail"] and checks[cid]["advice"]
+    assert "loop dimension 182 > PERTURBATION_MAX_DIM" in checks["perturbation_bounds"]["detail"]
+    assert out["analyses"]["robustness"]["perturbation"]["status"] == "skipped"
+    # the exact margins still run (cheap: Kalman split + rank-one pencil)
+    assert checks["robust_gain"]["status"] in ("pass", "warn")
+    lines = render_review(out).splitlines()
+    first_check = lines.index("checks:")
+    guard_lines = [ln for ln in lines[:first_check] if ln.startswith("size guard:")]
+    assert len(guard_lines) == 2
+    assert "PERTURBATION_MAX_DIM" in guard_lines[0] and "CONSTRAINED_MAX_WORK" in guard_lines[1]
+    schema = json.loads((ROOT / "docs/schemas/review.schema.json").read_text())
+    jsonschema.Draft202012Validator(schema).validate(out)
+
+
+def test_a_small_input_runs_everything():
+    spec = parse(_doc(8, 10), "x")
+    model = an.build_model(spec)
+    guard = an.size_guard(spec, model, an.build_controller(spec, model))
+    assert [g["decision"] for g in guard] == ["run", "run"]
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(1, 120), P=st.integers(1, 400), M=st.integers(1, 3),
+       d=st.integers(0, 30), lam=st.floats(0.0, 10.0), gain=st.floats(0.1, 50.0),
+       tau=st.floats(0.5, 50.0), y=st.booleans())
+def test_the_decision_depends_only_on_sizes(n, P, M, d, lam, gain, tau, y):
+    """Same sizes, any coefficients and weights: the same decisions; and the decision is
+    the closed form of the documented caps (an independent count of rows and states)."""
+    M = min(M, P)
+    decisions = []
+    for g, t, lm in ((gain, tau, lam), (1.0, 10.0, 0.0)):
+        doc = _doc(n, P, M, float(d))
+        doc["plant"].update(num=[g], den=[t, 1.0])
+        doc["controller"]["lam"] = lm
+        if not y:
+            del doc["constraints"]["y"]
+        spec = parse(doc, "x")
+        model = an.build_model(spec)
+        guard = an.size_guard(spec, model, an.build_controller(spec, model))
+        decisions.append([(x["analysis"], x["value"], x["decision"]) for x in guard])
+    assert decisions[0] == decisions[1]
+    # first-order plant, exact slow model: nx = n + 1 states, d = the dead time in samples
+    nx = n + 1
+    rows = 2 * (2 * M + (P if y else 0))
+    want = [("perturbation_bounds", 2 * (nx + d),
+             "run" if 2 * (nx + d) <= an.PERTURBATION_MAX_DIM else "skip"),
+            ("constrained", rows**2 * (rows + nx),
+              "run" if rows**2 * (rows + nx) <= an.CONSTRAINED_MAX_WORK else "skip")]
+    assert decisions[0] == want
