@@ -1349,8 +1349,8 @@ region).  Dense factorisations of the ``rows``-row active sets over an ``nx``-pa
 cubic in the rows.  Measured on this 2-core machine (whole ``workbench review``,
 first-order plant, ``M = 2``, ``du``, ``u``, ``y`` bounded): ``n = 40, P = 100`` (rows 208,
 nx 41, work 1.08e7) 22.4 s wall / 21.4 s user, peak RSS 775 MB; ``n = 10, P = 300``
-(rows 608, nx 11, work 2.3e8) more than 200 s (not finished).  The cap keeps the measured
-point inside; over it they are ``skipped`` (sizes only)."""
+(rows 608, nx 11, work 2.3e8) 59 s wall / 37.5 s user, peak RSS 2.2 GB.  The cap keeps
+the first point inside; over it they are ``skipped`` (sizes only)."""
 
 SIZE_GUARD = ("perturbation_bounds", "constrained")
 """The analyses :func:`size_guard` decides, in the order they run."""
