@@ -52,7 +52,10 @@ def test_a_large_document_stays_within_the_limit():
            "verdict": {"status": "pass", "reason": "every decided check passes"},
            "plant": {"kind": "tf", "ny": 1, "nu": 1, "Ts": 1.0, "dcgain": 1.0, "delay": 0},
            "model": {"n": 200, "d": 0, "nx": 201, "slow": "exact"},
-           "controller": {"P": 800, "M": 5, "lam": 0.1},
+           "controller": {"P": 800, "M": 5, "lam": 0.1,
+                          "horizon": {"note": 'P = 800 counted after the dead time '
+                                              '(horizon_from = "dead_time"): predicts '
+                                              'y(k+1) .. y(k+800) (no dead time)'}},
            "analyses": {"conditioning": {"cond": 3.0, "recommended_M": 370,
                                          "decomposition": [{"M": m} for m in range(799)]},
                         "poles": {"spectral_radius": 0.9, "spectral_radius_naive": 0.9,

@@ -110,12 +110,10 @@ def _summary(doc: dict[str, Any]) -> list[str]:
     if ctrl:
         line = (f"controller: P = {_per(ctrl.get('P'))}, M = {_per(ctrl.get('M'))}, lam = "
                 f"{short(_per(ctrl.get('lam')), 40)}")
-        d, P = from_json(model.get("d")), from_json(ctrl.get("P"))
-        if isinstance(d, int) and isinstance(P, int):
-            line += f"; predicts y(k+{d + 1}) .. y(k+{d + P})"
-            if d:
-                line += f" (the {d}-sample dead time is skipped)"
         out.append(line)
+        note = (ctrl.get("horizon") or {}).get("note")
+        if note:   # the parser's statement of the P convention (schema._horizon)
+            out.append(f"horizon: {short(note, 160)}")
     pol = an.get("poles") or {}
     if "spectral_radius" in pol:
         out.append(f"poles: rho = {_fmt(pol['spectral_radius'])} exact ("
