@@ -622,6 +622,21 @@ def _check_constrained(c: dict) -> dict:
     worst = r.get("worst")
     if worst:
         head += f"; worst {_g_rows(worst['rows'])} rho = {_g(worst['rho'])}"
+    found = _constrained_found(cid, head, n)
+    if found is not None:
+        return found
+    if r["status"] == "partial":
+        return {"id": cid, "status": "skipped",
+                "detail": "not decided: " + head + "; not all sets checked",
+                "advice": "to have it decided, bound fewer predictions or shorten M or P so "
+                          "that every one-sided set fits the work budget of "
+                          f"{r.get('lp_budget')} critical-region LPs"}
+    return {"id": cid, "status": "pass", "detail": head}
+
+
+def _constrained_found(cid: str, head: str, n: dict) -> dict | None:
+    """The ``warn`` of ``constrained_stability`` when an unstable or marginal active set was
+    found (by the enumeration or the region graph); ``None`` when none was."""
     if n["unstable"]:
         return {"id": cid, "status": "warn",
                 "detail": head + ". If the loop can dwell in such a set it diverges: check the "
@@ -632,13 +647,7 @@ def _check_constrained(c: dict) -> dict:
                 "detail": head + ". Marginal sets (a pole on |z| = 1, e.g. a move held at its "
                                  "bound ramping the input) do not decay while active; the loop "
                                  "recovers only once it leaves them (see 'workbench compare')"}
-    if r["status"] == "partial":
-        return {"id": cid, "status": "skipped",
-                "detail": "not decided: " + head + "; not all sets checked",
-                "advice": "to have it decided, bound fewer predictions or shorten M or P so "
-                          "that every one-sided set fits the work budget of "
-                          f"{r.get('lp_budget')} critical-region LPs"}
-    return {"id": cid, "status": "pass", "detail": head}
+    return None
 
 
 def _check_constrained_graph(g: dict) -> dict:
@@ -663,16 +672,9 @@ def _check_constrained_graph(g: dict) -> dict:
     else:
         head += ("; switched loop: not certified: per-region verdicts only (necessary, not "
                  "sufficient)")
-    if n["unstable"]:
-        return {"id": cid, "status": "warn",
-                "detail": head + ". If the loop can dwell in such a set it diverges: check the "
-                                 "visited sets with 'workbench compare', raise lam, shorten P "
-                                 "or relax the output bounds"}
-    if n["marginal"]:
-        return {"id": cid, "status": "warn",
-                "detail": head + ". Marginal sets (a pole on |z| = 1, e.g. a move held at its "
-                                 "bound ramping the input) do not decay while active; the loop "
-                                 "recovers only once it leaves them (see 'workbench compare')"}
+    found = _constrained_found(cid, head, n)
+    if found is not None:
+        return found
     if g["status"] == "partial":
         # Every region found so far is stable, but not every region was reached: nothing
         # is decided (a `skipped` check, with the advice of SKIPPED_ADVICE).
