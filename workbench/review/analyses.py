@@ -614,14 +614,7 @@ def _check_constrained(c: dict) -> dict:
     head = (f"{r['realizable']} of {r['checked']} one-sided active sets are realizable "
             f"({where}): {n['stable']} stable, {n['marginal']} marginal, {n['unstable']} "
             "unstable")
-    if r.get("degenerate"):
-        head += (f"; {len(r['degenerate'])} of them degenerate regions (dependent tight rows, "
-                 "one set per LICQ basis)")
-    if r["status"] == "partial":
-        head += f"; partial: {r['reason']}"
-    worst = r.get("worst")
-    if worst:
-        head += f"; worst {_g_rows(worst['rows'])} rho = {_g(worst['rho'])}"
+    head += _constrained_extras(r, "of them degenerate regions")
     found = _constrained_found(cid, head, n)
     if found is not None:
         return found
@@ -632,6 +625,21 @@ def _check_constrained(c: dict) -> dict:
                           "that every one-sided set fits the work budget of "
                           f"{r.get('lp_budget')} critical-region LPs"}
     return {"id": cid, "status": "pass", "detail": head}
+
+
+def _constrained_extras(r: dict, degenerate: str) -> str:
+    """The degenerate-region, partial and worst-set clauses of a ``constrained_stability``
+    detail (enumeration ``r`` or region graph)."""
+    out = ""
+    if r.get("degenerate"):
+        out += (f"; {len(r['degenerate'])} {degenerate} (dependent tight rows, one set per "
+                "LICQ basis)")
+    if r["status"] == "partial":
+        out += f"; partial: {r['reason']}"
+    worst = r.get("worst")
+    if worst:
+        out += f"; worst {_g_rows(worst['rows'])} rho = {_g(worst['rho'])}"
+    return out
 
 
 def _constrained_found(cid: str, head: str, n: dict) -> dict | None:
@@ -658,14 +666,7 @@ def _check_constrained_graph(g: dict) -> dict:
     head = (f"{g['regions']} critical regions ({g['sets']} active sets, the unconstrained one "
             f"included) explored as a graph ({where}): {n['stable']} stable, {n['marginal']} "
             f"marginal, {n['unstable']} unstable active sets")
-    if g.get("degenerate"):
-        head += (f"; {len(g['degenerate'])} degenerate regions (dependent tight rows, one set "
-                 "per LICQ basis)")
-    if g["status"] == "partial":
-        head += f"; partial: {g['reason']}"
-    w = g.get("worst")
-    if w:
-        head += f"; worst {_g_rows(w['rows'])} rho = {_g(w['rho'])}"
+    head += _constrained_extras(g, "degenerate regions")
     cert = g.get("certificate")
     if cert:
         head += f"; switched loop: {cert['verdict']}"
