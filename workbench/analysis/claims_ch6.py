@@ -309,35 +309,40 @@ def _hess_solve(H: np.ndarray, B: np.ndarray, z: np.ndarray, chunk: int = 2_000_
                 ) -> np.ndarray:
     """``(H - z I)^-1 B`` for every ``z``: ``H`` upper Hessenberg, Gaussian elimination with
     partial pivoting between the two candidate rows, vectorised over ``z`` (``O(N^2 k)`` per
-    ``z`` instead of ``O(N^3)``).  ``B`` is ``(N, k)``; the result ``(Z, N, k)``."""
+    ``z`` instead of ``O(N^3)``).  ``B`` is ``(N, k)``; the result ``(Z, N, k)``.
+
+    The work arrays keep ``z`` on the last (contiguous) axis, so every row operation of the
+    elimination is one contiguous sweep over the frequencies; the row swaps are selects
+    (``np.where``), the same arithmetic as swapping the rows in place.
+    """
     N, k = B.shape
     out = np.empty((z.size, N, k), dtype=complex)
     step = max(1, chunk // (N * N))
     d = np.arange(N)
     for lo in range(0, z.size, step):
         zc = z[lo:lo + step]
-        R = np.empty((zc.size, N, N), dtype=complex)
-        R[:] = H
-        R[:, d, d] -= zc[:, None]
-        Y = np.empty((zc.size, N, k), dtype=complex)
-        Y[:] = B
+        R = np.empty((N, N, zc.size), dtype=complex)
+        R[:] = H[:, :, None]
+        R[d, d] -= zc
+        Y = np.empty((N, k, zc.size), dtype=complex)
+        Y[:] = B[:, :, None]
         for j in range(N - 1):
-            sw = np.abs(R[:, j + 1, j]) > np.abs(R[:, j, j])
+            a, b = R[j, j:], R[j + 1, j:]
+            sw = np.abs(b[0]) > np.abs(a[0])
             if sw.any():
-                top = R[sw, j, j:].copy()
-                R[sw, j, j:] = R[sw, j + 1, j:]
-                R[sw, j + 1, j:] = top
-                yt = Y[sw, j].copy()
-                Y[sw, j] = Y[sw, j + 1]
-                Y[sw, j + 1] = yt
-            m = R[:, j + 1, j] / R[:, j, j]
-            R[:, j + 1, j:] -= m[:, None] * R[:, j, j:]
-            Y[:, j + 1] -= m[:, None] * Y[:, j]
+                a2, b2 = np.where(sw, b, a), np.where(sw, a, b)
+                R[j, j:], R[j + 1, j:] = a2, b2
+                ya, yb = Y[j], Y[j + 1]
+                ya2, yb2 = np.where(sw, yb, ya), np.where(sw, ya, yb)
+                Y[j], Y[j + 1] = ya2, yb2
+            m = R[j + 1, j] / R[j, j]
+            R[j + 1, j:] -= m * R[j, j:]
+            Y[j + 1] -= m * Y[j]
         for j in range(N - 1, -1, -1):
             if j < N - 1:
-                Y[:, j] -= np.einsum("wi,wik->wk", R[:, j, j + 1:], Y[:, j + 1:])
-            Y[:, j] /= R[:, j, j][:, None]
-        out[lo:lo + step] = Y
+                Y[j] -= np.einsum("iw,ikw->kw", R[j, j + 1:], Y[j + 1:])
+            Y[j] /= R[j, j]
+        out[lo:lo + step] = np.moveaxis(Y, -1, 0)
     return out
 
 
