@@ -1028,7 +1028,7 @@ def _nMB(lp: _Loop, B: np.ndarray, printed: bool) -> Callable[[np.ndarray], np.n
     def f(w):
         # B M = (M^T B^T)^T: the transposed resolvent, same singular values
         X = res.solve(w, B.T, transpose=True) if printed else res.solve(w, B)
-        return np.linalg.svd(X, compute_uv=False)[..., 0]
+        return rb._sigma_max(X)
 
     return f
 
@@ -1464,11 +1464,11 @@ def _cor6_2_bounds(lp: _Loop, st: Mapping[str, np.ndarray], points: int = GRID
         def prin(ws):   # ||Pa Pb B M|| = ||(Pa^T Pa)^(1/2) (Pb B M)||, Pb B M = (M^T (Pb B)^T)^T
             X = np.transpose(res.solve(ws, (Pb @ B).T, transpose=True), (0, 2, 1))
             Y = (sq[None] @ X) if sq is not None else (Pa[None] @ X)
-            return 1.0 / np.linalg.svd(Y, compute_uv=False)[..., 0]
+            return 1.0 / rb._sigma_max(Y)
 
         def c61(ws):
             MB = res.solve(ws, B)
-            return 1.0 / (np.linalg.svd(MB, compute_uv=False)[..., 0] * nPi)
+            return 1.0 / (rb._sigma_max(MB) * nPi)
     return {"corrected": _minimize(corr, points), "printed": _minimize(prin, points),
             "cor6.1": _minimize(c61, points)}
 

@@ -581,9 +581,26 @@ def _check_kinds(kinds) -> tuple[str, ...]:
     return kinds
 
 
+SIGMA_MAX_RTOL = 1e-12
+"""Relative accuracy promised by :func:`_sigma_max`.  The largest eigenvalue of the Gram
+matrix ``G = X^H X`` (or ``X X^H``, the smaller one) has an absolute backward error of
+about ``k eps ||G|| = k eps sigma_max^2`` (``k = min(m, n)``), so ``sqrt`` of it is
+``sigma_max`` to a relative ``k eps / 2`` -- far inside this bound (and inside the
+``1e-8`` every reported radius, bound and margin is reproduced to); unlike ``sigma_min``,
+``sigma_max`` loses nothing to the squaring."""
+
+
 def _sigma_max(X: np.ndarray) -> np.ndarray:
-    """Largest singular value of each matrix of a stack (batched SVD)."""
-    return np.linalg.svd(X, compute_uv=False)[..., 0]
+    """Largest singular value of each matrix of a stack ``(..., m, n)``.
+
+    One batched ``eigvalsh`` of the smaller Gram matrix instead of a batched SVD (cheaper;
+    accurate to :data:`SIGMA_MAX_RTOL` relative)."""
+    X = np.asarray(X)
+    if X.shape[-1] == 0 or X.shape[-2] == 0:
+        return np.zeros(X.shape[:-2])
+    Xh = np.conj(np.swapaxes(X, -1, -2))
+    G = Xh @ X if X.shape[-1] <= X.shape[-2] else X @ Xh
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(G)[..., -1], 0.0))
 
 
 def _rb_values(loop: NominalLoop, kinds: Sequence[str], w: np.ndarray) -> dict[str, np.ndarray]:
