@@ -342,3 +342,31 @@ def test_violation_is_relative_to_the_bound(scale):
     exc, rel, _ = _violation(np.array([[2.0], [-1e-3]]) * scale, np.array([0.0]),
                              np.array([np.inf]))
     assert rel == pytest.approx(1e-3 / 2.0, rel=1e-12)
+
+
+# --------------------------------------------------------------------------- region graph
+def test_region_graph_counts_equal_the_review(nominal):
+    """compare.json's region graph (issue 16 item 2) is the review's: the same counts by
+    verdict as the review's ``analyses.constrained.graph`` built from the spec on its own
+    route, 631 active sets on this example (as tests/test_explicit.py), the same
+    ``constrained_stability`` sentence, and the switched-loop statement shown in the page."""
+    from workbench.report.compare_page import summary_rows
+    from workbench.review.analyses import _check_constrained_graph, _constrained_graph
+
+    g = nominal["summary"]["qp"]["constrained"]["graph"]
+    spec = parse(_doc(), "compare.toml")
+    model = build_model(spec)
+    rv = _json(_constrained_graph(spec, model, build_controller(spec, model)))
+    assert g["status"] == rv["status"] == "done"
+    assert g["sets"] == rv["sets"] == 631
+    assert g["counts"] == rv["counts"]
+    assert sum(g["counts"].values()) == g["sets"]
+    assert (g["regions"], g["space"], g["box"]) == (rv["regions"], rv["space"], rv["box"])
+    assert g["check"]["detail"] == _check_constrained_graph(rv)["detail"]
+    assert g["switched_loop"] == ("not certified: per-region verdicts only (necessary, not "
+                                  "sufficient)")
+    rows = {a: b for a, b, _ in summary_rows(nominal)}
+    cell = next(b for a, b in rows.items() if a.startswith("critical regions explored"))
+    assert cell.startswith(f"{g['regions']} regions (631 active sets): "
+                           f"{g['counts']['stable']} stable")
+    assert rows["switched loop (region graph)"] == g["switched_loop"]

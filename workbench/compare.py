@@ -50,6 +50,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -65,6 +66,7 @@ from workbench.errors import WorkbenchError
 from workbench.problems import MPCLP, MPCQP, MPCSpec, ParametricProblem, closed_loop
 from workbench.problems.closedloop import ConstrainedResult
 from workbench.review.analyses import (
+    _check_constrained_graph,
     _observer_for_simulation,
     build_controller,
     build_model,
@@ -90,6 +92,7 @@ __all__ = [
     "compare",
     "compare_file",
     "constrained_analysis",
+    "region_graph",
     "constraint_set",
     "failed_steps",
     "lp_analysis",
@@ -450,6 +453,28 @@ def constrained_analysis(
     out["runtime_s"] = time.perf_counter() - t0
     out["_enumeration"] = en  # kept for compare's visited-set check; dropped from JSON
     return out
+
+
+def region_graph(ctrl: UnconstrainedMPC, problem: ParametricProblem) -> dict:
+    """The critical regions explored as a graph, as ``workbench review`` decides
+    ``constrained_stability`` (issue 16 item 2).
+
+    :func:`workbench.analysis.regions.problem_summary` on the hard rows of ``problem`` (the
+    review's ``analyses.constrained.graph``: regions, active sets, ``counts`` by verdict,
+    ``status`` done / partial with ``lp_budget``, ``space``, ``box``) plus ``check``: the
+    review's ``constrained_stability`` check on it (its detail is the review's sentence) and
+    ``switched_loop``: that check's statement on the switched loop (per-region Schur
+    stability is necessary, not sufficient). A skipped exploration keeps its ``reason``.
+    """
+    from workbench.analysis import regions as rg
+
+    g = strip_private(rg.problem_summary(ctrl, problem))
+    if g["status"] != "skipped":
+        chk = _check_constrained_graph(g)
+        g["check"] = chk
+        tail = chk["detail"].split("; switched loop: ", 1)[1]
+        g["switched_loop"] = re.split(r"\. |; not all regions", tail, maxsplit=1)[0]
+    return g
 
 
 def _worst_verdict(counts: dict) -> str:
@@ -946,6 +971,7 @@ def compare(spec: Spec, progress: Any = None) -> dict:
         results[name] = _controller(pb, res, timed, spec.siso, Ts, timer.times)
         tick("MPC-LP loop" if name == "qp" else "active sets (sec. 7.3)")
     analysis = constrained_analysis(ctrl, qp_pb, rows=rows)
+    analysis["graph"] = region_graph(ctrl, qp_pb)
     tick("MPC-LP vertices, whole loop")
     visited = _visited(results["qp"], analysis, rows)
     if visited is not None:

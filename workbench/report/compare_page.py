@@ -191,6 +191,7 @@ def summary_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
                          f"{_fmt(v['verdicts'])}", QP_ONLY))
     else:
         rows.append(("active-set enumeration", f"skipped: {con.get('reason')}", QP_ONLY))
+    rows += _graph_rows(con.get("graph"))
     if lp.get("status") == "done":
         counts = {k: lp[k] for k in ("stable", "marginal", "unstable")}
         rows.append(("LP vertex selections", LP_ONLY,
@@ -206,6 +207,27 @@ def summary_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
     rows.append((label, _verdict_cell(con), _verdict_cell(lp)))
     return [(a, _fmt(b) if not isinstance(b, str) else b,
              _fmt(c) if not isinstance(c, str) else c) for a, b, c in rows]
+
+
+def _graph_rows(g: dict | None) -> list[tuple[str, str, str]]:
+    """Rows of the region graph (``summary.qp.constrained.graph``, the review's
+    ``constrained_stability`` basis); a skipped or missing exploration shows its reason."""
+    label = "critical regions explored as a graph"
+    if g is None:
+        return [(label, "not computed: no region graph in this compare.json", QP_ONLY)]
+    if g.get("status") == "skipped":
+        return [(label, f"skipped: {g.get('reason')}", QP_ONLY)]
+    n = g["counts"]
+    where = (f"{g['space']} space, {g['setpoint']} setpoint, box {_fmt(g['box'])}; "
+             f"{g['status']}, budget {g.get('lp_budget')} LPs")
+    cell = (f"{g['regions']} regions ({g['sets']} active sets): {n['stable']} stable, "
+            f"{n['marginal']} marginal, {n['unstable']} unstable")
+    if g["status"] == "partial":
+        cell += f"; partial: {g.get('reason')}"
+    return [(f"{label} ({where})", cell, QP_ONLY),
+            ("switched loop (region graph)", g.get("switched_loop") or "not stated", QP_ONLY),
+            ("constrained_stability (as in review)",
+             f"{g['check']['status']}" if g.get("check") else "not decided", QP_ONLY)]
 
 
 def _verdict_cell(part: dict) -> str:
