@@ -50,7 +50,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import re
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -472,8 +471,7 @@ def region_graph(ctrl: UnconstrainedMPC, problem: ParametricProblem) -> dict:
     if g["status"] != "skipped":
         chk = _check_constrained_graph(g)
         g["check"] = chk
-        tail = chk["detail"].split("; switched loop: ", 1)[1]
-        g["switched_loop"] = re.split(r"\. |; not all regions", tail, maxsplit=1)[0]
+        g["switched_loop"] = rg.switched_loop(g)
     return g
 
 

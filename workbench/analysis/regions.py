@@ -390,6 +390,19 @@ def _row_labels(cons: cs.ConstraintSet, rows: Sequence[int]) -> list[str]:
     return [f"{cons.labels[r // 2]} {'high' if r % 2 else 'low'}" for r in rows]
 
 
+NOT_CERTIFIED = "not certified: per-region verdicts only (necessary, not sufficient)"
+"""What per-region Schur verdicts prove about the switched (piecewise-affine) loop: nothing
+beyond necessity (issue 16 item 4); a certificate's own verdict replaces it."""
+
+
+def switched_loop(summary: dict) -> str:
+    """The statement on the switched loop of an exploration summary: the certificate's
+    verdict when one was searched (:mod:`workbench.analysis.certificate`), else
+    :data:`NOT_CERTIFIED`."""
+    cert = summary.get("certificate")
+    return cert["verdict"] if cert else NOT_CERTIFIED
+
+
 def summarise(ex: Exploration, cons: cs.ConstraintSet) -> dict:
     """JSON-ready summary of an exploration: counts by verdict, degenerate regions, worst."""
     deg = ex.degenerate(cons)

@@ -18,6 +18,7 @@ from workbench.analysis.extended import design_poles
 from workbench.analysis.margins import CIRCLE_TOL, robustness_report
 from workbench.analysis.mimo_margins import mimo_robustness_report
 from workbench.analysis.poles import verdict
+from workbench.analysis.regions import switched_loop
 from workbench.analysis.robustness import perturbation_report
 from workbench.analysis.steady_state import steady_state_report
 from workbench.design import (
@@ -667,12 +668,7 @@ def _check_constrained_graph(g: dict) -> dict:
             f"included) explored as a graph ({where}): {n['stable']} stable, {n['marginal']} "
             f"marginal, {n['unstable']} unstable active sets")
     head += _constrained_extras(g, "degenerate regions")
-    cert = g.get("certificate")
-    if cert:
-        head += f"; switched loop: {cert['verdict']}"
-    else:
-        head += ("; switched loop: not certified: per-region verdicts only (necessary, not "
-                 "sufficient)")
+    head += f"; switched loop: {switched_loop(g)}"
     found = _constrained_found(cid, head, n)
     if found is not None:
         return found
