@@ -552,25 +552,17 @@ def _constrained(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> tuple[
     (:func:`workbench.compare.constrained_analysis`, :func:`workbench.compare.lp_analysis`).
     """
     from workbench import compare as cmp
-    from workbench.problems import MPCQP
 
     con = None
     if spec.constraints:
-        mspec = cmp.build_mpc_spec(spec, ctrl)
-        try:
-            rs = mspec.resolve(model)
-        except WorkbenchError as exc:
-            raise cmp.spec_error(spec, exc) from exc
-        qp = MPCQP(model, rs, plugin=(spec.qp or {}).get("plugin"))
-        con = cmp.strip_private(cmp.constrained_analysis(ctrl, qp))
+        con = cmp.strip_private(cmp.constrained_analysis(ctrl, _review_qp(spec, model, ctrl)))
     return con, cmp.lp_analysis(ctrl)
 
 
-def _constrained_graph(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
-    """The critical regions explored as a graph (:mod:`workbench.analysis.regions`) in the
-    space reachable from rest, constant setpoint, on the problem the review simulates."""
+def _review_qp(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
+    """The constrained MPC-QP of ``spec`` (as ``workbench compare`` builds it), the problem
+    the review's ch. 7 analyses and its constrained simulation work on."""
     from workbench import compare as cmp
-    from workbench.analysis import regions as rg
     from workbench.problems import MPCQP
 
     mspec = cmp.build_mpc_spec(spec, ctrl)
@@ -578,8 +570,16 @@ def _constrained_graph(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> 
         rs = mspec.resolve(model)
     except WorkbenchError as exc:
         raise cmp.spec_error(spec, exc) from exc
-    qp = MPCQP(model, rs, plugin=(spec.qp or {}).get("plugin"))
-    return cmp.strip_private(rg.problem_summary(ctrl, qp))
+    return MPCQP(model, rs, plugin=(spec.qp or {}).get("plugin"))
+
+
+def _constrained_graph(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
+    """The critical regions explored as a graph (:mod:`workbench.analysis.regions`) in the
+    space reachable from rest, constant setpoint, on the problem the review simulates."""
+    from workbench import compare as cmp
+    from workbench.analysis import regions as rg
+
+    return cmp.strip_private(rg.problem_summary(ctrl, _review_qp(spec, model, ctrl)))
 
 
 def _g_rows(rows: list) -> str:
