@@ -360,6 +360,27 @@ def _rest_radius(family: AffineLoop, g: float, rest: np.ndarray) -> float:
     return _radius(family, g, fr)
 
 
+def delay_margins(rests: list[float], marginal_tol: float) -> tuple[int | None, int | None,
+                                                                       bool]:
+    """``(strict, marginal, lower_bound)`` of a delay scan from the radii ``rests[d]`` of
+    extra delays ``d = 0, 1, ...`` (circle modes left out, :func:`radius_apart`), the scan
+    stopped at the first unstable ``d``: ``strict`` is the last ``d`` of the leading run of
+    stable loops, ``marginal`` the last ``d`` before the first unstable one, and
+    ``lower_bound`` says the scan ended without an unstable loop (the margins are then lower
+    bounds)."""
+    vs = [verdict(r, marginal_tol) for r in rests]
+    strict = marginal = None
+    for d, v in enumerate(vs):
+        if v != "stable":
+            break
+        strict = d
+    for d, v in enumerate(vs):
+        if v == "unstable":
+            break
+        marginal = d
+    return strict, marginal, vs[-1] != "unstable"
+
+
 def radius_apart(family: AffineLoop, excluded, g: float = 0.0) -> tuple[np.ndarray, float]:
     """Spectral radius at ``g`` leaving out the circle modes ``excluded`` while they stay fixed.
 
@@ -945,8 +966,6 @@ def delay_margin(
     nominal = loops._nominal(ctrl, L, tol) if exact else None
     rhos, routes, bounds, rests = [], [], [], []
     excluded: np.ndarray | None = None
-    strict = marginal = None
-    strict_done = False
     for d in range(int(max_delay) + 1):
         if exact and d <= limit:
             parts = loops._eq61_parts(ctrl, L, d, None, None, tol, nominal)
@@ -975,16 +994,10 @@ def delay_margin(
             excluded = np.zeros(0, dtype=complex)
         rhos.append(rho)
         rests.append(rest_rho)
-        v = verdict(rest_rho, marginal_tol)
-        if not strict_done and v == "stable":
-            strict = d
-        else:
-            strict_done = True
-        if v == "unstable":
+        if verdict(rest_rho, marginal_tol) == "unstable":
             break
-        marginal = d
     checked = len(rhos) - 1
-    lower = verdict(rests[-1], marginal_tol) != "unstable"
+    strict, marginal, lower = delay_margins(rests, marginal_tol)
     return DelayMargin(strict=strict, marginal=marginal, rho=tuple(float(r) for r in rhos),
                        routes=tuple(routes), checked=checked, lower_bound=lower, gain=gain,
                        marginal_tol=marginal_tol, error_bounds=tuple(bounds),

@@ -39,6 +39,7 @@ from workbench.analysis.margins import (
     JORDAN_TOL,
     VERIFY_TOL,
     _upper,
+    delay_margins,
     gain_margins,
     radius_apart,
 )
@@ -105,8 +106,6 @@ def common_delay_margin(ctrl: UnconstrainedMPC, L="dmc", *, max_delay: int | Non
     KK = base["V1"]
     rhos, rests = [], []
     excluded = None
-    strict = marginal = None
-    strict_done = False
     representable = 0
     for dd in range(int(max_delay) + 1):
         th = _shifted_theta(model, dd)
@@ -126,15 +125,9 @@ def common_delay_margin(ctrl: UnconstrainedMPC, L="dmc", *, max_delay: int | Non
         rho = fam.spectral_radius(0.0)
         rhos.append(rho)
         rests.append(rho_rest)
-        v = verdict(rho_rest, marginal_tol)
-        if not strict_done and v == "stable":
-            strict = dd
-        else:
-            strict_done = True
-        if v == "unstable":
+        if verdict(rho_rest, marginal_tol) == "unstable":
             break
-        marginal = dd
-    lower = verdict(rests[-1], marginal_tol) != "unstable"
+    strict, marginal, lower = delay_margins(rests, marginal_tol)
     return {"strict": strict, "marginal": marginal, "rho": rhos, "rho_rest": rests,
             "excluded": list(_upper(excluded if excluded is not None else ())),
             "checked": len(rhos) - 1, "lower_bound": lower, "representable": representable}
