@@ -374,10 +374,15 @@ class _Resolvent:
     """Grid solves remembered (by the bytes of ``w`` and ``X``): bounds that sweep the same
     right-hand side on the same grid (Cor. 6.2's corrected and Cor. 6.1 forms) solve once."""
 
+    _MEMO_MIN = GRID_RANDOM
+    """Only grids of at least this many points are remembered (the :data:`GRID` and
+    :data:`GRID_RANDOM` grids recur; the zoom passes of :func:`_minimize`, ``starts x sub``
+    points, never do)."""
+
     def solve(self, w: np.ndarray, X: np.ndarray, transpose: bool = False) -> np.ndarray:
         w = np.atleast_1d(np.asarray(w, dtype=float))
         X = np.asarray(X).reshape(self.A.shape[0], -1)
-        if w.size < 128:   # zoom passes: never repeated
+        if w.size < self._MEMO_MIN:   # zoom passes: never repeated
             return self._solve(w, X, transpose)
         key = (w.tobytes(), X.dtype.str, X.shape, X.tobytes(), bool(transpose))
         memo = self.__dict__.setdefault("_memo", {})
@@ -480,10 +485,15 @@ def _sweep_crossings(A: np.ndarray | _Resolvent, u: np.ndarray, v: np.ndarray,
     A = res.A
     u = np.asarray(u, dtype=float).ravel()
     v = np.asarray(v, dtype=float).ravel()
-    eye = np.eye(A.shape[0])
+    uc = u.astype(complex)
+    Ac = A.astype(complex)
+    d = np.arange(A.shape[0])
 
     def g1(t: float) -> complex:
-        return complex(v @ np.linalg.solve(A - np.exp(1j * t) * eye, u.astype(complex)))
+        # A - e^(jt) I formed in place on the diagonal (the same numbers as A - z eye)
+        Z = Ac.copy()
+        Z[d, d] -= np.exp(1j * t)
+        return complex(v @ np.linalg.solve(Z, uc))
 
     w = np.linspace(0.0, np.pi, points)
     g = res.gain(w, u, v)

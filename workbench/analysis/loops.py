@@ -130,6 +130,7 @@ __all__ = [
     "gain_family",
     "max_delay",
     "mismatch_loop",
+    "nominal_matrix",
     "observer_loop",
     "plant_gain_family",
     "plant_ss",
@@ -947,11 +948,21 @@ def _observer_part(model, L, tol) -> tuple[np.ndarray, np.ndarray]:
     return Lm, _observer_poles(model, Lm, tol)
 
 
-def _nominal(ctrl, L, tol, observer: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
-    """The nominal eq. 6.1 loop ``A_c`` and its exact poles (no mismatch).
+def nominal_matrix(ctrl: UnconstrainedMPC, L="dmc", tol: float = DEFAULT_TOL,
+                   observer: tuple[np.ndarray, np.ndarray] | None = None):
+    """The nominal eq. 6.1 loop ``A_c`` (no mismatch) and its exact observer poles only.
 
-    ``observer``: :func:`_observer_part` of ``ctrl.model`` and ``L`` when the caller has it
-    (several controllers on one model, :func:`gain_families`)."""
+    ``A_c = [[Phi - theta K, theta K], [0, (I - L H) Phi]]``; the observer poles are the
+    exact ``eig((I - L H) Phi)`` of :func:`_observer_poles`.  What :func:`_nominal` (and
+    every family and :func:`mismatch_loop` built on it) uses, without the controller
+    poles, the channel balance and the norm (e.g.
+    :func:`workbench.analysis.robustness.nominal_loop`, which has its own
+    :func:`~workbench.analysis.poles.closed_loop_poles`).
+
+    Returns
+    -------
+    (ctrl, Lm, I - L H, A_c, observer poles)
+    """
     ctrl = _check_ctrl(ctrl)
     model = ctrl.model
     nx = model.nx
@@ -959,6 +970,16 @@ def _nominal(ctrl, L, tol, observer: tuple[np.ndarray, np.ndarray] | None = None
     Phi, theta, H, K = model.Phi, model.theta, model.H, ctrl.K
     ILH = np.eye(nx) - Lm @ H
     A_nom = np.block([[Phi - theta @ K, theta @ K], [np.zeros((nx, nx)), ILH @ Phi]])
+    return ctrl, Lm, ILH, A_nom, obs_poles
+
+
+def _nominal(ctrl, L, tol, observer: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
+    """The nominal eq. 6.1 loop ``A_c`` and its exact poles (no mismatch).
+
+    ``observer``: :func:`_observer_part` of ``ctrl.model`` and ``L`` when the caller has it
+    (several controllers on one model, :func:`gain_families`)."""
+    ctrl, Lm, ILH, A_nom, obs_poles = nominal_matrix(ctrl, L, tol, observer)
+    model, K = ctrl.model, ctrl.K
     ctrl_poles = closed_loop_poles(model, K, tol=tol).exact
     d, _ = channel_balance(model, K)
     dd = np.concatenate([d, d])

@@ -73,7 +73,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.analysis.loops import mismatch_loop
+from workbench.analysis.loops import nominal_matrix
 from workbench.analysis.poles import MARGINAL_TOL, PoleResult, closed_loop_poles, sort_poles
 from workbench.analysis.poles import verdict as _verdict
 from workbench.design.unconstrained import UnconstrainedMPC
@@ -252,12 +252,12 @@ def nominal_loop(
     eye = np.eye(nx)
     K = np.asarray(ctrl.K, dtype=float)
     # the one eq. 6.1 builder (workbench.analysis.loops), with its exact observer poles
-    nominal = mismatch_loop(ctrl, L, marginal_tol=marginal_tol)
-    A = nominal.A_nominal
+    # (the nominal matrix only: no mismatch family is split here)
+    _, _, _, A, obs = nominal_matrix(ctrl, L)
     ILH = eye - L @ model.H
     B = np.block([[eye, eye], [ILH, ILH]])
     cp = closed_loop_poles(model, K, marginal_tol=marginal_tol)
-    op = sort_poles(nominal.observer_poles)
+    op = sort_poles(obs)
     return NominalLoop(A=A, B=B, K=K, L=L, model=model, controller_poles=cp,
                        observer_poles=op, marginal_tol=marginal_tol)
 
