@@ -582,6 +582,21 @@ def _unit_columns(M: np.ndarray) -> np.ndarray:
     return M[:, keep] / nrm[keep]
 
 
+_NORM_SLACK = 1e-8
+"""Relative slack of the bound ``||X||_2 <= sqrt(k)`` for ``k`` unit columns (or rows)
+that :func:`_unit_norm` relies on: rounding moves a computed 2-norm by a few ``eps``."""
+
+
+def _unit_norm(X: np.ndarray, k: int, floor: float) -> float:
+    """``||X||_2`` of ``k`` unit-normalised columns (or rows), or ``0`` when it cannot
+    exceed ``floor``: ``||X||_2 <= ||X||_F = sqrt(k)``, so the ``max`` in
+    :func:`affine_split` is ``floor`` whenever ``sqrt(k) (1 + slack) < floor`` (the same
+    scale, no SVD)."""
+    if np.sqrt(k) * (1.0 + _NORM_SLACK) < floor:
+        return 0.0
+    return float(np.linalg.norm(X, 2))
+
+
 def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float = DEFAULT_TOL,
                  A_norm: float | None = None):
     """Kalman split of ``A + U X V`` (any ``X``): basis of the moving part and the fixed poles.
@@ -622,7 +637,7 @@ def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float 
         return np.zeros((N, 0)), exact
     U, V = _unit_columns(U), _unit_columns(V.T).T  # only the spans matter: units drop out
     a_norm = float(np.linalg.norm(A, 2)) if A_norm is None else float(A_norm)
-    scale = max(a_norm, np.linalg.norm(U, 2), np.linalg.norm(V, 2),
+    scale = max(a_norm, _unit_norm(U, U.shape[1], a_norm), _unit_norm(V, V.shape[0], a_norm),
                 np.finfo(float).tiny)
     Qc = _krylov_Q(A, U, tol * scale)
     if Qc.shape[1] == 0:
