@@ -82,6 +82,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 import scipy.optimize
 
 from workbench import design, plants
@@ -469,6 +470,12 @@ def _unit(U: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return U / n, V
 
 
+def _zgesv(Z: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, int]:
+    """``Z^-1 b`` by LAPACK ``zgesv`` (LU with partial pivoting) and its ``info``."""
+    _, _, x, info = scipy.linalg.lapack.zgesv(Z, b, overwrite_a=True, overwrite_b=False)
+    return x, int(info)
+
+
 def _sweep_crossings(A: np.ndarray | _Resolvent, u: np.ndarray, v: np.ndarray,
                      points: int = SWEEP) -> list[tuple[float, float]]:
     """All real ``s`` with ``det(A + s u v^T - e^(jw) I) = 0``, ``w`` in ``[0, pi]``.
@@ -490,10 +497,15 @@ def _sweep_crossings(A: np.ndarray | _Resolvent, u: np.ndarray, v: np.ndarray,
     d = np.arange(A.shape[0])
 
     def g1(t: float) -> complex:
-        # A - e^(jt) I formed in place on the diagonal (the same numbers as A - z eye)
+        # A - e^(jt) I formed in place on the diagonal (the same numbers as A - z eye),
+        # solved by LAPACK's zgesv directly (what numpy.linalg.solve calls, without its
+        # per-call checks: Brent's method calls this ~7 times per root)
         Z = Ac.copy()
         Z[d, d] -= np.exp(1j * t)
-        return complex(v @ np.linalg.solve(Z, uc))
+        x, info = _zgesv(Z, uc)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"A - e^(jw) I singular at w = {t!r} (zgesv info {info})")
+        return complex(v @ x)
 
     w = np.linspace(0.0, np.pi, points)
     g = res.gain(w, u, v)
