@@ -103,6 +103,7 @@ from functools import cached_property
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 import scipy.signal
 
 from workbench.analysis.poles import (
@@ -680,6 +681,19 @@ def _krylov_Q_of(key: tuple) -> np.ndarray:
     return Q
 
 
+_DGEEV = scipy.linalg.lapack.dgeev
+
+
+def _eigvals(B: np.ndarray) -> np.ndarray:
+    """Eigenvalues of ``B`` as complex (LAPACK ``dgeev`` without vectors for a real ``B``,
+    the routine ``numpy.linalg.eigvals`` calls, without its per-call checks)."""
+    if B.dtype == np.float64:
+        wr, wi, _, _, info = _DGEEV(B, compute_vl=0, compute_vr=0)
+        if info == 0:
+            return wr + 1j * wi
+    return np.linalg.eigvals(B).astype(complex)
+
+
 @dataclass(frozen=True, eq=False)
 class AffineLoop:
     """A loop matrix affine in one scalar, ``A(g) = A0 + g A1``, with exact poles.
@@ -732,7 +746,7 @@ class AffineLoop:
         """``eig(B0 + g B1)``, the poles that depend on ``g``."""
         if self.co_dim == 0:
             return np.zeros(0, dtype=complex)
-        return np.linalg.eigvals(self.B0 + float(g) * self.B1).astype(complex)
+        return _eigvals(self.B0 + float(g) * self.B1)
 
     def poles(self, g: float) -> np.ndarray:
         """All ``N`` poles at ``g``, by decreasing modulus."""

@@ -457,13 +457,8 @@ def _radius(fam: AffineLoop, g: float, fixed_radius: float) -> float:
     return max(fixed_radius, float(np.max(np.abs(_eigvals(B)))))
 
 
-def _eigvals(B: np.ndarray) -> np.ndarray:
-    """Eigenvalues of ``B`` (LAPACK ``dgeev`` without vectors for a real ``B``)."""
-    if B.dtype == np.float64:
-        wr, wi, _, _, info = _DGEEV(B, compute_vl=0, compute_vr=0)
-        if info == 0:
-            return wr + 1j * wi
-    return np.linalg.eigvals(B).astype(complex)
+_eigvals = loops._eigvals
+"""Eigenvalues of a real ``B`` by ``dgeev`` (:func:`workbench.analysis.loops._eigvals`)."""
 
 
 def _nearest_circle(w: np.ndarray) -> complex:
