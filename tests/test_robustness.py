@@ -556,3 +556,23 @@ def test_agrees_with_the_eq_6_1_builder_of_loops(thesis_loop):
     ml = loops.mismatch_loop(ctrl, "dmc", gain=0.3)
     em = rb.error_matrices(loop, "gain", delta_k=0.3)
     np.testing.assert_allclose(ml.A - loop.A, em.delta_A, atol=_entry_tol(ml.A, loop.A))
+
+
+@pytest.mark.parametrize("obs", ["dmc", "deadbeat"])
+def test_nominal_loop_is_the_eq6_1_loop_written_out(obs):
+    """``nominal_loop``'s ``A_c`` is eq. 6.1 written out by hand, ``[[Phi - theta K, theta K],
+    [0, (I - L H) Phi]]`` (the same products, so equal to rounding of nx terms), and it and
+    the exact observer poles are those of ``mismatch_loop`` (the full builder it no longer
+    calls) at no mismatch."""
+    ctrl = _ctrl(G2, P=10, M=2, lam=0.1, n=10)
+    loop = rb.nominal_loop(ctrl, obs)
+    m, K, L = ctrl.model, ctrl.K, loop.L
+    nx = m.nx
+    ILH = np.eye(nx) - L @ m.H
+    A = np.block([[m.Phi - m.theta @ K, m.theta @ K], [np.zeros((nx, nx)), ILH @ m.Phi]])
+    assert np.max(np.abs(loop.A - A)) <= _entry_tol(loop.A, A)
+    from workbench.analysis.loops import mismatch_loop
+    full = mismatch_loop(ctrl, L)
+    assert np.array_equal(loop.A, full.A_nominal)
+    assert np.array_equal(np.sort_complex(loop.observer_poles),
+                          np.sort_complex(full.observer_poles))
