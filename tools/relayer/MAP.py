@@ -110,3 +110,9 @@ EXCLUDE: list[str] = ["tools/relayer"]
 
 # Modules under workbench/ load these by name (importlib), never by a static import.
 DYNAMIC_PREFIXES: tuple[str, ...] = ("studies",)
+
+# Regex rewrites applied (in every file of the scope) before the name rewrite.
+TEXT_RULES: list[tuple[str, str]] = [
+    # ``python -m workbench.cli`` -> ``python -m workbench`` (workbench/__main__.py)
+    (r'(-m\s+|"-m",\s*")workbench\.cli(?![\w.])', r"\1workbench"),
+]

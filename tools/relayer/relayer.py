@@ -294,18 +294,25 @@ def move_definitions(root: Path, M, nm: NameMap, check_only: bool = False) -> li
                 + "\n  ".join(problems))
         if check_only:
             continue
-        # spans: decorators, the comment block directly above
-        spans = []
-        for i in sorted(chosen):
-            stmt = tree.body[i]
+        # spans: decorators, the comment block directly above; consecutive statements of the
+        # source form one run, kept with the text between them (attribute docstrings, comments)
+        def start_line(stmt) -> int:
             first = min([stmt.lineno] + [d.lineno for d in getattr(stmt, "decorator_list", [])])
             k = first - 1  # 1-based line above
             while k >= 1 and lines[k - 1].lstrip().startswith("#"):
                 k -= 1
-            spans.append((k + 1, stmt.end_lineno))
+            return k + 1
+
+        spans = []
+        for i in sorted(chosen):
+            stmt = tree.body[i]
+            if spans and i - 1 in chosen:
+                spans[-1] = (spans[-1][0], stmt.end_lineno)
+            else:
+                spans.append((start_line(stmt), stmt.end_lineno))
         # the header: every top-level import
         header = [ast.get_source_segment(src, s) for s in tree.body if isinstance(s, (ast.Import, ast.ImportFrom))]
-        moved_text = "\n\n".join("".join(lines[a - 1:b]).rstrip("\n") + "\n" for a, b in spans)
+        moved_text = "\n\n\n".join("".join(lines[a - 1:b]).rstrip("\n") + "\n" for a, b in spans)
         moved_text = rename_words(moved_text, renames)
         new_names = [renames.get(n, n) for n in names]
         # source __all__
@@ -632,6 +639,8 @@ def rewrite_references(root: Path, M, nm: NameMap) -> list[Path]:
         rel = f.relative_to(root).as_posix()
         if f.suffix == ".py":
             new = rewrite_python(new, nm, rel.startswith("workbench/"), M.DYNAMIC_PREFIXES, rel)
+        for pat, repl in getattr(M, "TEXT_RULES", []):
+            new = re.sub(pat, repl, new)
         new = rewrite_text(new, dotted, nm, paths, pmap)
         if f.suffix == ".py" and new != src:
             new = wrap_long(new, src, rel)
