@@ -43,6 +43,11 @@ MODULES: dict[str, str] = {
     "workbench.analysis.claims_ch8": "studies.claims.ch8",
 }
 
+# Globs over module names: a claims module another branch adds moves too (claims_ch4 -> ch4).
+MODULE_PATTERNS: dict[str, str] = {
+    "workbench.analysis.claims_*": "studies.claims.*",
+}
+
 # Definition moves, applied BEFORE the module moves, on the old module names:
 # (source module, target module, names, renames, docstring of a newly created target).
 # Each name is a top-level definition of the source (def, class, assignment); it takes its
@@ -51,19 +56,42 @@ MODULES: dict[str, str] = {
 # name of the source that is not moved too makes the relayer refuse.
 DEFINITIONS: list[tuple[str, str, list[str], dict[str, str], str]] = [
     (
-        "workbench.simulate", "workbench.base.signals",
-        ["sequence"], {},
+        "workbench.simulate",
+        "workbench.base.signals",
+        ["sequence"],
+        {},
         "Signals: setpoint / disturbance sequences over a horizon.",
     ),
     (
-        "workbench.analysis.poles", "workbench.base.spectra",
+        "workbench.analysis.poles",
+        "workbench.base.spectra",
         [
-            "_EPS", "DEFAULT_TOL", "MARGINAL_TOL", "JORDAN_RTOL", "CIRCLE_CLUSTER_RTOL",
-            "EIG_CLUSTER_FACTOR", "EIG_CLUSTER_MAX", "_NAMES",
-            "CirclePole", "Stability", "_fmt", "_nullities", "_circle_clusters", "classify",
-            "refine_eigenvalues", "sort_poles", "verdict",
-            "KrylovBasis", "_as_pair", "krylov_basis", "controllable_basis",
-            "_LazyNaive", "PoleResult", "_dominant", "_multiset_minus", "minimal_poles",
+            "_EPS",
+            "DEFAULT_TOL",
+            "MARGINAL_TOL",
+            "JORDAN_RTOL",
+            "CIRCLE_CLUSTER_RTOL",
+            "EIG_CLUSTER_FACTOR",
+            "EIG_CLUSTER_MAX",
+            "_NAMES",
+            "CirclePole",
+            "Stability",
+            "_fmt",
+            "_nullities",
+            "_circle_clusters",
+            "classify",
+            "refine_eigenvalues",
+            "sort_poles",
+            "verdict",
+            "KrylovBasis",
+            "_as_pair",
+            "krylov_basis",
+            "controllable_basis",
+            "_LazyNaive",
+            "PoleResult",
+            "_dominant",
+            "_multiset_minus",
+            "minimal_poles",
             "eig_condition",
         ],
         {"_as_pair": "as_pair", "_multiset_minus": "multiset_minus"},
@@ -71,17 +99,27 @@ DEFINITIONS: list[tuple[str, str, list[str], dict[str, str], str]] = [
         "verdicts, Krylov bases and the minimal (exact) pole sets of a realization.",
     ),
     (
-        "workbench.analysis.loops", "workbench.base.affine",
+        "workbench.analysis.loops",
+        "workbench.base.affine",
         [
-            "_multiset_minus", "SPLIT_ZERO", "_unit_columns", "affine_split", "_krylov_Q",
-            "_frozen", "_thawed", "_krylov_Q_of", "AffineLoop",
+            "_multiset_minus",
+            "SPLIT_ZERO",
+            "_unit_columns",
+            "affine_split",
+            "_krylov_Q",
+            "_frozen",
+            "_thawed",
+            "_krylov_Q_of",
+            "AffineLoop",
         ],
         {},
         "Affine matrix families A0 + k A1: the exact split and its eigen-analysis.",
     ),
     (
-        "workbench.analysis.deadtime", "workbench.model.deadtime",
-        ["state_map", "undelayed"], {},
+        "workbench.analysis.deadtime",
+        "workbench.model.deadtime",
+        ["state_map", "undelayed"],
+        {},
         "Dead time of a dual model: the state map between delayed and undelayed models.",
     ),
 ]
@@ -102,8 +140,17 @@ FILES: dict[str, str] = {
 
 # Where references are rewritten (files and directories, relative to the repository root).
 SCOPE: list[str] = [
-    "workbench", "studies", "tests", "benchmarks", "examples", "docs", "tools",
-    "README.md", "Makefile", "pyproject.toml", ".ci",
+    "workbench",
+    "studies",
+    "tests",
+    "benchmarks",
+    "examples",
+    "docs",
+    "tools",
+    "README.md",
+    "Makefile",
+    "pyproject.toml",
+    ".ci",
 ]
 # Never touched (the relayer itself names the old modules).
 EXCLUDE: list[str] = ["tools/relayer"]

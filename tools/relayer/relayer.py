@@ -76,10 +76,12 @@ def rel_py(dotted: str, package: bool) -> str:
 class NameMap:
     """Old fully qualified names -> new ones (modules, packages, definitions)."""
 
-    modules: dict[str, str]                 # module or package -> new dotted
+    modules: dict[str, str]  # module or package -> new dotted
     defs: dict[str, str] = field(default_factory=dict)  # old mod.name -> new mod.name
-    packages: set[str] = field(default_factory=set)     # old dotted names that are packages
-    def_sources: dict[str, dict[str, str]] = field(default_factory=dict)  # old mod -> {name: new full}
+    packages: set[str] = field(default_factory=set)  # old dotted names that are packages
+    def_sources: dict[str, dict[str, str]] = field(
+        default_factory=dict
+    )  # old mod -> {name: new full}
 
     def module(self, dotted: str) -> str:
         """A module's new dotted name (longest moved prefix), or itself."""
@@ -90,7 +92,7 @@ class NameMap:
                     best = old
         if best is None:
             return dotted
-        return self.modules[best] + dotted[len(best):]
+        return self.modules[best] + dotted[len(best) :]
 
     def full(self, dotted: str) -> str:
         """Any dotted name (module, module.attr): its new name."""
@@ -103,7 +105,9 @@ class NameMap:
         pat = dotted_pattern(keys)
         for new in list(self.modules.values()) + list(self.defs.values()):
             if pat.search(new):
-                raise RelayerError(f"new name {new} contains an old one: the rewrite is not idempotent")
+                raise RelayerError(
+                    f"new name {new} contains an old one: the rewrite is not idempotent"
+                )
 
 
 def dotted_pattern(keys) -> re.Pattern:
@@ -111,7 +115,27 @@ def dotted_pattern(keys) -> re.Pattern:
     return re.compile(rf"(?<![\w.])({alts})(?!\w)")
 
 
+def expand_patterns(root: Path, M) -> None:
+    """Add to M.MODULES a module of each MODULE_PATTERNS glob (``a.b_*`` -> ``c.*``) not named."""
+    for old, new in getattr(M, "MODULE_PATTERNS", {}).items():
+        old_dir, old_glob = old.rsplit(".", 1)
+        new_dir, new_glob = new.rsplit(".", 1)
+        found = {}
+        for f in sorted(root.joinpath(*old_dir.split(".")).glob(old_glob + ".py")):
+            stem = f.stem[len(old_glob) - 1 :]
+            found[f"{old_dir}.{f.stem}"] = f"{new_dir}.{new_glob.replace('*', stem)}"
+        if not found:  # already moved: the names are still needed for the map's keys
+            for f in sorted(root.joinpath(*new_dir.split(".")).glob(new_glob + ".py")):
+                stem = f.stem[len(new_glob) - 1 :]
+                found[f"{old_dir}.{old_glob.replace('*', stem)}"] = f"{new_dir}.{f.stem}"
+        for k, v in found.items():
+            if k not in M.MODULES and v not in M.MODULES.values():
+                M.MODULES[k] = v
+                log(f"pattern {old}: {k} -> {v}")
+
+
 def build_namemap(root: Path, M) -> NameMap:
+    expand_patterns(root, M)
     nm = NameMap(modules=dict(M.MODULES))
     for old in M.MODULES:
         p = root.joinpath(*old.split("."))
@@ -149,7 +173,10 @@ class Text:
         return start + len(self.src[start:end].encode()[:col].decode())
 
     def node_span(self, node) -> tuple[int, int]:
-        return (self.off(node.lineno, node.col_offset), self.off(node.end_lineno, node.end_col_offset))
+        return (
+            self.off(node.lineno, node.col_offset),
+            self.off(node.end_lineno, node.end_col_offset),
+        )
 
     def replace(self, a: int, b: int, text: str) -> None:
         self.edits.append((a, b, text))
@@ -184,7 +211,11 @@ def top_insert_offset(tree: ast.Module, text: Text) -> int:
             break
     if last is None:
         body = tree.body
-        if body and isinstance(body[0], ast.Expr) and isinstance(getattr(body[0], "value", None), ast.Constant):
+        if (
+            body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(getattr(body[0], "value", None), ast.Constant)
+        ):
             last = body[0]
     if last is None:
         return 0
@@ -214,11 +245,15 @@ def _attr_owner(stmt) -> str | None:
 
 
 def _is_docstring(stmt) -> bool:
-    return isinstance(stmt, ast.Expr) and isinstance(stmt.value, ast.Constant) and isinstance(stmt.value.value, str)
+    return (
+        isinstance(stmt, ast.Expr)
+        and isinstance(stmt.value, ast.Constant)
+        and isinstance(stmt.value.value, str)
+    )
 
 
 def _loads(node) -> set[str]:
-    """Names a statement reads and does not bind itself (conservative: any binding inside counts)."""
+    """Names a statement reads and does not bind (conservative: any binding inside counts)."""
     loads, stores = set(), set()
     for n in ast.walk(node):
         if isinstance(n, ast.Name):
@@ -256,26 +291,46 @@ def move_definitions(root: Path, M, nm: NameMap, check_only: bool = False) -> li
         if missing:
             target_names = set()
             if dst_path.exists():
-                target_names = {n for s in ast.parse(dst_path.read_text()).body for n in _defined(s)}
+                target_names = {
+                    n for s in ast.parse(dst_path.read_text()).body for n in _defined(s)
+                }
             done = [renames.get(n, n) for n in missing]
-            if dst_path.exists() and all(n in target_names for n in done) and len(missing) == len(names):
+            if (
+                dst_path.exists()
+                and all(n in target_names for n in done)
+                and len(missing) == len(names)
+            ):
                 log(f"definitions of {src_mod} already in {dst_mod}: skipped")
                 continue
-            raise RelayerError(f"{src_mod}: no top-level definition {', '.join(missing)} (map entry for {dst_mod})")
+            raise RelayerError(
+                f"{src_mod}: no top-level definition {', '.join(missing)} (map entry for {dst_mod})"
+            )
         chosen: set[int] = {top[n] for n in names}
         for i, stmt in enumerate(tree.body):
             owner = _attr_owner(stmt)
             if owner in names:
                 chosen.add(i)
-            if i - 1 in chosen and _is_docstring(stmt) and isinstance(tree.body[i - 1], (ast.Assign, ast.AnnAssign)):
+            if (
+                i - 1 in chosen
+                and _is_docstring(stmt)
+                and isinstance(tree.body[i - 1], (ast.Assign, ast.AnnAssign))
+            ):
                 chosen.add(i)
         # statements that define several names must be wholly in the map
         for i in chosen:
             extra = [n for n in _defined(tree.body[i]) if n not in names]
             if extra:
-                raise RelayerError(f"{src_mod}: statement defining {names} also defines {extra}; list them in the map")
+                raise RelayerError(
+                    f"{src_mod}: a statement defining {names} also defines {extra}; "
+                    "list them in the map"
+                )
         # refuse upward references
-        defined_here = {n for s in tree.body if not isinstance(s, (ast.Import, ast.ImportFrom)) for n in _defined(s)}
+        defined_here = {
+            n
+            for s in tree.body
+            if not isinstance(s, (ast.Import, ast.ImportFrom))
+            for n in _defined(s)
+        }
         imported = set()
         for s in tree.body:
             if isinstance(s, (ast.Import, ast.ImportFrom)):
@@ -286,17 +341,21 @@ def move_definitions(root: Path, M, nm: NameMap, check_only: bool = False) -> li
             stmt = tree.body[i]
             for n in sorted(_loads(stmt)):
                 if n in defined_here and n not in names and n not in imported:
-                    problems.append(f"{'/'.join(_defined(stmt)) or 'statement'} (line {stmt.lineno}) uses {n}")
+                    problems.append(
+                        f"{'/'.join(_defined(stmt)) or 'statement'} (line {stmt.lineno}) uses {n}"
+                    )
         if problems:
             raise RelayerError(
-                f"refusing to move from {src_mod} to {dst_mod}: moved definitions use names that stay "
-                f"behind in {src_mod} (an upward import); add them to the map or move them first:\n  "
-                + "\n  ".join(problems))
+                f"refusing to move from {src_mod} to {dst_mod}: moved definitions use names "
+                f"that stay behind in {src_mod} (an upward import); add them to the map "
+                "or move them first:\n  " + "\n  ".join(problems)
+            )
         if check_only:
             continue
+
         # spans: decorators, the comment block directly above; consecutive statements of the
         # source form one run, kept with the text between them (attribute docstrings, comments)
-        def start_line(stmt) -> int:
+        def start_line(stmt, lines=lines) -> int:
             first = min([stmt.lineno] + [d.lineno for d in getattr(stmt, "decorator_list", [])])
             k = first - 1  # 1-based line above
             while k >= 1 and lines[k - 1].lstrip().startswith("#"):
@@ -311,14 +370,20 @@ def move_definitions(root: Path, M, nm: NameMap, check_only: bool = False) -> li
             else:
                 spans.append((start_line(stmt), stmt.end_lineno))
         # the header: every top-level import
-        header = [ast.get_source_segment(src, s) for s in tree.body if isinstance(s, (ast.Import, ast.ImportFrom))]
-        moved_text = "\n\n\n".join("".join(lines[a - 1:b]).rstrip("\n") + "\n" for a, b in spans)
+        header = [
+            ast.get_source_segment(src, s)
+            for s in tree.body
+            if isinstance(s, (ast.Import, ast.ImportFrom))
+        ]
+        moved_text = "\n\n\n".join("".join(lines[a - 1 : b]).rstrip("\n") + "\n" for a, b in spans)
         moved_text = rename_words(moved_text, renames)
         new_names = [renames.get(n, n) for n in names]
         # source __all__
         src_all = None
         for s in tree.body:
-            if isinstance(s, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in s.targets):
+            if isinstance(s, ast.Assign) and any(
+                isinstance(t, ast.Name) and t.id == "__all__" for t in s.targets
+            ):
                 src_all = s
         exported = []
         if src_all is not None and isinstance(src_all.value, (ast.List, ast.Tuple)):
@@ -408,7 +473,9 @@ def move_modules(root: Path, M, nm: NameMap) -> dict[str, str]:
             new_p = root.joinpath(*new.split("."))
         new_parent = new.rsplit(".", 1)[0]
         if new_parent not in M.PACKAGES and not root.joinpath(*new_parent.split(".")).is_dir():
-            raise RelayerError(f"target package {new_parent} of {old} does not exist; add it to PACKAGES")
+            raise RelayerError(
+                f"target package {new_parent} of {old} does not exist; add it to PACKAGES"
+            )
         git(root, "mv", str(cur_p.relative_to(root)), str(new_p.relative_to(root)))
         log(f"git mv {cur_p.relative_to(root)} {new_p.relative_to(root)}")
     for path, content in M.FILES.items():
@@ -438,7 +505,9 @@ def _module_bindings(tree: ast.Module, nm: NameMap) -> dict[str, str]:
     return out
 
 
-def rewrite_python(src: str, nm: NameMap, in_workbench: bool, dynamic: tuple[str, ...], where: str) -> str:
+def rewrite_python(
+    src: str, nm: NameMap, in_workbench: bool, dynamic: tuple[str, ...], where: str
+) -> str:
     try:
         tree = ast.parse(src)
     except SyntaxError:
@@ -447,8 +516,12 @@ def rewrite_python(src: str, nm: NameMap, in_workbench: bool, dynamic: tuple[str
     renames: dict[str, str] = {}
     add_top: list[str] = []
     bound_names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
-    bound_names |= {a.asname or a.name.split(".")[0] for n in ast.walk(tree)
-                    if isinstance(n, (ast.Import, ast.ImportFrom)) for a in n.names}
+    bound_names |= {
+        a.asname or a.name.split(".")[0]
+        for n in ast.walk(tree)
+        if isinstance(n, (ast.Import, ast.ImportFrom))
+        for a in n.names
+    }
 
     def dynamic_lines(module: str, pairs, indent: str) -> str:
         var = "_" + module.replace(".", "_")
@@ -473,9 +546,9 @@ def rewrite_python(src: str, nm: NameMap, in_workbench: bool, dynamic: tuple[str
                 asname = a.asname
                 if new_name != a.name and asname is None:
                     if full in nm.defs:
-                        renames[a.name] = new_name       # a promoted name: use it under its new name
+                        renames[a.name] = new_name  # a promoted name: use it under its new name
                     else:
-                        asname = a.name                  # a module whose leaf changed: keep the local name
+                        asname = a.name  # a module whose leaf changed: keep the local name
                 if new_mod != node.module or new_name != a.name:
                     changed = True
                 groups.setdefault(new_mod, []).append((new_name, asname))
@@ -491,7 +564,7 @@ def rewrite_python(src: str, nm: NameMap, in_workbench: bool, dynamic: tuple[str
                     pkg, leaf = mod, None
                     pairs = []
                     for n, a in names:
-                        if f"{mod}.{n}" in nm.modules.values():   # a module imported from a package
+                        if f"{mod}.{n}" in nm.modules.values():  # a module imported from a package
                             add_top.append("import importlib")
                             stmts.append(f'{a or n} = importlib.import_module("{mod}.{n}")')
                         else:
@@ -501,7 +574,9 @@ def rewrite_python(src: str, nm: NameMap, in_workbench: bool, dynamic: tuple[str
                     del leaf
                 else:
                     stmts.append(format_from(mod, names, indent))
-            first = src[a_:text.starts[node.lineno] if node.lineno < len(text.starts) else len(src)]
+            first = src[
+                a_ : text.starts[node.lineno] if node.lineno < len(text.starts) else len(src)
+            ]
             comment = re.search(r"#.*$", first.rstrip("\n"))
             inner = re.findall(r"#.*", src[a_:b_])
             out = ("\n" + indent).join(stmts)
@@ -517,7 +592,10 @@ def rewrite_python(src: str, nm: NameMap, in_workbench: bool, dynamic: tuple[str
                 new = nm.module(a.name)
                 if new.split(".")[0] in dynamic:
                     if not a.asname or len(node.names) != 1:
-                        raise RelayerError(f"{where}:{node.lineno}: 'import {a.name}' without alias would import studies statically")
+                        raise RelayerError(
+                            f"{where}:{node.lineno}: 'import {a.name}' without alias "
+                            "would import studies statically"
+                        )
                     a_, b_ = text.node_span(node)
                     add_top.append("import importlib")
                     text.replace(a_, b_, f'{a.asname} = importlib.import_module("{new}")')
@@ -526,8 +604,11 @@ def rewrite_python(src: str, nm: NameMap, in_workbench: bool, dynamic: tuple[str
     binds = _module_bindings(tree, nm)
     added_alias: dict[str, str] = {}
     for node in ast.walk(tree):
-        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
-                and node.value.id in binds):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in binds
+        ):
             src_mod = binds[node.value.id]
             new_full = nm.def_sources[src_mod].get(node.attr)
             if new_full is None:
@@ -541,7 +622,9 @@ def rewrite_python(src: str, nm: NameMap, in_workbench: bool, dynamic: tuple[str
                     alias = f"{parent.rsplit('.', 1)[-1]}_{leaf}"
                 added_alias[new_mod] = alias
                 bound_names.add(alias)
-                add_top.append(f"from {parent} import {leaf}" + ("" if alias == leaf else f" as {alias}"))
+                add_top.append(
+                    f"from {parent} import {leaf}" + ("" if alias == leaf else f" as {alias}")
+                )
             a_, b_ = text.node_span(node)
             text.replace(a_, b_, f"{alias}.{new_name}")
 
@@ -574,13 +657,15 @@ def wrap_long(src: str, before: str, where: str) -> str:
     try:
         for tok in tokenize.generate_tokens(io.StringIO(src).readline):
             if tok.type == tokenize.STRING and tok.string.lstrip("rbuRBU")[:3] in ('"""', "'''"):
-                in_string.update(range(tok.start[0], tok.end[0] + 1))   # triple-quoted: split at a space
+                in_string.update(
+                    range(tok.start[0], tok.end[0] + 1)
+                )  # triple-quoted: split at a space
     except (tokenize.TokenError, SyntaxError):
         return src
     out = []
     for i, ln in enumerate(lines, start=1):
         body = ln.rstrip("\n")
-        nl = ln[len(body):]
+        nl = ln[len(body) :]
         if len(body) <= LINE or body in old_long:
             out.append(ln)
             continue
@@ -590,7 +675,7 @@ def wrap_long(src: str, before: str, where: str) -> str:
         if (comment or i in in_string) and cut > 0:
             prefix = indent + ("# " if comment else "")
             out.append(body[:cut] + "\n")
-            out.append(prefix + body[cut + 1:] + nl)
+            out.append(prefix + body[cut + 1 :] + nl)
         else:
             log(f"WARNING {where}:{i}: line longer than {LINE} after the rewrite (fix by hand)")
             out.append(ln)
@@ -605,7 +690,9 @@ def path_map(nm: NameMap) -> dict[str, str]:
     return out
 
 
-def rewrite_text(src: str, dotted: re.Pattern, nm: NameMap, paths: re.Pattern, pmap: dict[str, str]) -> str:
+def rewrite_text(
+    src: str, dotted: re.Pattern, nm: NameMap, paths: re.Pattern, pmap: dict[str, str]
+) -> str:
     src = dotted.sub(lambda m: nm.full(m.group(1)), src)
     return paths.sub(lambda m: pmap[m.group(1)], src)
 
@@ -619,7 +706,11 @@ def scope_files(root: Path, M) -> list[Path]:
             files.append(p)
         elif p.is_dir():
             for f in sorted(p.rglob("*")):
-                if f.is_file() and "__pycache__" not in f.parts and f.suffix not in (".pyc", ".png", ".svg"):
+                if (
+                    f.is_file()
+                    and "__pycache__" not in f.parts
+                    and f.suffix not in (".pyc", ".png", ".svg")
+                ):
                     files.append(f)
     return [f for f in files if not any(f == e or e in f.parents for e in excl)]
 
@@ -674,12 +765,16 @@ def main(argv: list[str] | None = None) -> int:
     w0 = time.time()
     M = load_map(args.map)
     try:
-        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                check=True, capture_output=True, text=True).stdout
+        status = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
         if status.strip() and not all(mod_path(root, new).exists() for new in M.MODULES.values()):
             raise RelayerError(f"{root} has uncommitted changes; apply the relayer to a clean tree")
         nm = build_namemap(root, M)
-        move_definitions(root, M, nm, check_only=True)   # refuse before writing anything
+        move_definitions(root, M, nm, check_only=True)  # refuse before writing anything
         for pkg, doc in M.PACKAGES.items():
             ensure_package(root, pkg, doc)
         move_definitions(root, M, nm)
