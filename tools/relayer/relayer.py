@@ -694,7 +694,15 @@ def rewrite_text(
     src: str, dotted: re.Pattern, nm: NameMap, paths: re.Pattern, pmap: dict[str, str]
 ) -> str:
     src = dotted.sub(lambda m: nm.full(m.group(1)), src)
-    return paths.sub(lambda m: pmap[m.group(1)], src)
+
+    def repl(m: re.Match) -> str:
+        new = pmap[m.group(1)]
+        pad = m.group(2) or ""
+        if len(pad) >= 2:  # a column of a table: keep the next column where it was
+            pad = " " * max(2, len(pad) - (len(new) - len(m.group(1))))
+        return new + pad
+
+    return paths.sub(repl, src)
 
 
 def scope_files(root: Path, M) -> list[Path]:
@@ -719,7 +727,7 @@ def rewrite_references(root: Path, M, nm: NameMap) -> list[Path]:
     dotted = dotted_pattern(list(nm.modules) + list(nm.defs))
     pmap = path_map(nm)
     alts = "|".join(re.escape(k) for k in sorted(pmap, key=len, reverse=True))
-    paths = re.compile(rf"(?<![\w/.])({alts})(?![\w])")
+    paths = re.compile(rf"(?<![\w/.])({alts})(?![\w])( {{2,}})?")
     changed = []
     for f in scope_files(root, M):
         try:
