@@ -628,6 +628,23 @@ def rewrite_python(
             a_, b_ = text.node_span(node)
             text.replace(a_, b_, f"{alias}.{new_name}")
 
+    # setattr(module_alias, "moved_name", ...) would patch a name the module no longer uses
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, (ast.Attribute, ast.Name))
+            and getattr(node.func, "attr", getattr(node.func, "id", None)) == "setattr"
+            and len(node.args) >= 2
+            and isinstance(node.args[0], ast.Name)
+            and node.args[0].id in binds
+            and isinstance(node.args[1], ast.Constant)
+            and node.args[1].value in nm.def_sources[binds[node.args[0].id]]
+        ):
+            log(
+                f"WARNING {where}:{node.lineno}: setattr on {binds[node.args[0].id]} of a moved "
+                f"name {node.args[1].value!r}: patch it where it is used now (fix by hand)"
+            )
+
     # promoted names imported without alias: rename their uses in this file
     if renames:
         for node in ast.walk(tree):
@@ -747,6 +764,18 @@ def rewrite_references(root: Path, M, nm: NameMap) -> list[Path]:
             f.write_text(new)
             changed.append(f)
     log(f"rewrote references in {len(changed)} files")
+    left = []
+    for f in scope_files(root, M):
+        try:
+            txt = f.read_text()
+        except UnicodeDecodeError:
+            continue
+        for i, line in enumerate(txt.splitlines(), start=1):
+            if dotted.search(line) or paths.search(line):
+                left.append(f"{f.relative_to(root)}:{i}: {line.strip()[:80]}")
+    for x in left:
+        log(f"WARNING old name left: {x}")
+    log(f"old module / definition names left in the scope: {len(left)}")
     return changed
 
 
