@@ -11,8 +11,8 @@ PACKAGES: dict[str, str] = {
     "workbench.model": "Layer 1: plants, dual models, dead-time state maps.",
     "workbench.simulation": "Layer 5: closed-loop simulation of the unconstrained dual-model MPC.",
     "workbench.app": (
-        "The application over the library: review, compare, report, cli, parallel, progress,\n"
-        "jsonify (PLANT.toml in, JSON / HTML / text out)."
+        "The application over the library: review, compare, report, cli, parallel, progress\n"
+        "(PLANT.toml in, JSON / HTML / text out)."
     ),
     "studies.claims": (
         "The thesis's claims (lemmas, theorems, remarks) checked numerically: the framework with\n"
@@ -33,7 +33,7 @@ MODULES: dict[str, str] = {
     "workbench.compare": "workbench.app.compare",
     "workbench.parallel": "workbench.app.parallel",
     "workbench.progress": "workbench.app.progress",
-    "workbench.jsonify": "workbench.app.jsonify",
+    "workbench.jsonify": "workbench.base.jsonify",
     "workbench.report": "workbench.app.report",
     "workbench.review": "workbench.app.review",
     "workbench.review.schema": "workbench.app.spec",
@@ -121,6 +121,13 @@ DEFINITIONS: list[tuple[str, str, list[str], dict[str, str], str]] = [
         ["state_map", "undelayed"],
         {},
         "Dead time of a dual model: the state map between delayed and undelayed models.",
+    ),
+    (
+        "workbench.analysis.deadtime",
+        "workbench.design.unconstrained",
+        ["undelayed_design"],
+        {},
+        "",
     ),
 ]
 

@@ -374,6 +374,7 @@ def move_definitions(root: Path, M, nm: NameMap, check_only: bool = False) -> li
             ast.get_source_segment(src, s)
             for s in tree.body
             if isinstance(s, (ast.Import, ast.ImportFrom))
+            and not (isinstance(s, ast.ImportFrom) and s.module == dst_mod)  # no self-import
         ]
         moved_text = "\n\n\n".join("".join(lines[a - 1 : b]).rstrip("\n") + "\n" for a, b in spans)
         moved_text = rename_words(moved_text, renames)
