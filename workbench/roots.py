@@ -34,8 +34,8 @@ import numpy as np
 
 from workbench.errors import WorkbenchError
 
-__all__ = ["Roots", "polynomial_roots", "single_linkage", "ROOT_BACKWARD_RTOL", "CLUSTER_MAX_RTOL",
-           "KNOWN_ROOT_RTOL"]
+__all__ = ["Roots", "polynomial_roots", "polynomial_roots_many", "single_linkage",
+           "ROOT_BACKWARD_RTOL", "CLUSTER_MAX_RTOL", "KNOWN_ROOT_RTOL"]
 
 _EPS = float(np.finfo(float).eps)
 
@@ -162,8 +162,9 @@ def single_linkage(r: np.ndarray, t: float) -> list[tuple[int, ...]]:
     return [tuple(g) for g in out.values()]
 
 
-def _merge_clusters(r: np.ndarray, c: np.ndarray, rtol: float) -> list[list[complex]]:
-    """Merge computed roots into clusters, each merge checked backward.
+def _merge_clusters(r: np.ndarray, c: np.ndarray, rtol: float) -> list[list[complex]] | None:
+    """Merge computed roots into clusters, each merge checked backward (``None``: no two
+    roots are candidates, every root is its own cluster).
 
     For every candidate radius ``t`` (the pairwise relative distances up to
     :data:`CLUSTER_MAX_RTOL`, smallest first) the new single-linkage groups at ``t``
@@ -177,7 +178,7 @@ def _merge_clusters(r: np.ndarray, c: np.ndarray, rtol: float) -> list[list[comp
     # CLUSTER_MAX_RTOL means no candidate radius, the loop below would accept nothing
     gap = np.abs(r[:, None] - r[None, :]) / np.maximum(1.0, np.abs(r))[:, None]
     if np.min(gap[_upper_pairs(n)]) > CLUSTER_MAX_RTOL * (1.0 + 1e-9):
-        return [[complex(z)] for z in r]
+        return None
     dists = sorted({abs(r[i] - r[j]) / max(1.0, abs(r[i]))
                     for i in range(n) for j in range(i + 1, n)})
 
@@ -239,6 +240,97 @@ def _conjugate_clean(v: np.ndarray) -> np.ndarray:
     return v
 
 
+def _companion_roots(polys: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """``numpy.roots`` of each polynomial, the companion eigenproblems of one size batched.
+
+    The same companion matrix as ``numpy.roots`` builds (leading and trailing zeros
+    stripped, ``A[0, :] = -p[1:] / p[0]``), solved by one stacked
+    ``numpy.linalg.eigvals`` per size and dtype: the same LAPACK call per matrix, so
+    the same values as ``numpy.roots`` one polynomial at a time (without its
+    per-call overhead).
+    """
+    out: list[np.ndarray | None] = [None] * len(polys)
+    groups: dict[tuple[int, np.dtype], list[tuple[int, np.ndarray, int]]] = {}
+    for idx, p in enumerate(polys):
+        first, stop = _nonzero_span(p)
+        if stop == 0:
+            out[idx] = np.zeros(0)
+            continue
+        trailing = p.size - stop
+        q = p[first:stop]
+        if not issubclass(q.dtype.type, (np.floating, np.complexfloating)):
+            q = q.astype(float)
+        if q.size > 1:
+            groups.setdefault((q.size, q.dtype), []).append((idx, q, trailing))
+        else:
+            out[idx] = np.zeros(trailing)
+    for (N, dt), members in groups.items():
+        A = np.zeros((len(members), N - 1, N - 1), dtype=dt)
+        if N > 2:
+            A[:, np.arange(1, N - 1), np.arange(N - 2)] = 1
+        for row, (_, q, _) in enumerate(members):
+            A[row, 0, :] = -q[1:] / q[0]
+        w = np.linalg.eigvals(A)
+        for row, (idx, _, trailing) in enumerate(members):
+            wi = w[row]
+            if not np.iscomplexobj(A) and np.all(wi.imag == 0.0):
+                wi = wi.real
+            out[idx] = np.concatenate([wi, np.zeros(trailing, wi.dtype)]) if trailing else wi
+    return out  # type: ignore[return-value]
+
+
+def _prepare(coeffs: Sequence[complex], known: Sequence[complex]
+             ) -> tuple[np.ndarray, np.ndarray, list[complex]]:
+    """``(full, c, exact)``: the trimmed polynomial, what is left after the exact roots
+    (trailing zeros, ``known``) are deflated, and those exact roots."""
+    c = np.atleast_1d(np.asarray(coeffs)).ravel()
+    c = c[_nonzero_span(c)[0]:] if c.size else c
+    if c.size == 0 or not np.any(c) or not np.all(np.isfinite(c)):
+        raise WorkbenchError(f"coeffs: expected finite coefficients, not all zero, got {coeffs!r}")
+    if not np.iscomplexobj(c):
+        c = c.astype(float)
+    full = c.copy()
+    # trailing zeros: roots at 0 exactly
+    nz = c.size - _nonzero_span(c)[1]
+    c = c[: c.size - nz] if nz else c
+    exact: list[complex] = [0j] * nz
+    for z0 in np.atleast_1d(np.asarray(known, dtype=complex)).ravel():
+        if c.size <= 1:
+            raise WorkbenchError(f"known: more known roots than the degree {full.size - 1}")
+        c = _deflate(c, complex(z0))
+        exact.append(complex(z0))
+    return full, c, exact
+
+
+def _finish(full: np.ndarray, c: np.ndarray, exact: Sequence[complex], computed: np.ndarray,
+            rtol: float) -> Roots:
+    """The :class:`Roots` of ``full`` from its exact roots and the computed roots of ``c``."""
+    computed = computed.astype(complex)
+    # entries keyed by (value, known): equal values of the same kind are one entry (dict
+    # key equality is ==, insertion order is first occurrence)
+    entries: dict[tuple[complex, bool], int] = {}
+    for z in exact:
+        entries[(z, True)] = entries.get((z, True), 0) + 1
+    groups = _merge_clusters(computed, c, rtol) if computed.size > 1 else None
+    if groups is None:
+        # no cluster (or at most one root): each computed root is its own mean
+        means = _conjugate_clean(computed)
+        sizes = [1] * computed.size
+    else:
+        # _conjugate_clean is elementwise: one call on all the refined means
+        means = _conjugate_clean(np.array([_refine(c, np.array(g)) for g in groups],
+                                          dtype=complex))
+        sizes = [len(g) for g in groups]
+    for z, m in zip(means.tolist(), sizes, strict=True):
+        key = (complex(z), False)
+        entries[key] = entries.get(key, 0) + m
+    # a computed cluster that coincides with a known root (to the rounding of the mean) stays
+    # a separate entry: only declared structure is called known.
+    values = np.array([k[0] for k in entries], dtype=complex)
+    return Roots(values=values, multiplicity=np.array(list(entries.values()), dtype=int),
+                 known=np.array([k[1] for k in entries], dtype=bool), coeffs=full, tol=rtol)
+
+
 def polynomial_roots(
     coeffs: Sequence[complex],
     known: Sequence[complex] = (),
@@ -267,46 +359,39 @@ def polynomial_roots(
     WorkbenchError
         Non-finite or empty coefficients, or a ``known`` root that is not a root.
     """
-    c = np.atleast_1d(np.asarray(coeffs)).ravel()
-    c = c[_nonzero_span(c)[0]:] if c.size else c
-    if c.size == 0 or not np.any(c) or not np.all(np.isfinite(c)):
-        raise WorkbenchError(f"coeffs: expected finite coefficients, not all zero, got {coeffs!r}")
-    if not np.iscomplexobj(c):
-        c = c.astype(float)
-    full = c.copy()
-    # trailing zeros: roots at 0 exactly
-    nz = c.size - _nonzero_span(c)[1]
-    c = c[: c.size - nz] if nz else c
-    exact: list[complex] = [0j] * nz
-    for z0 in np.atleast_1d(np.asarray(known, dtype=complex)).ravel():
-        if c.size <= 1:
-            raise WorkbenchError(f"known: more known roots than the degree {full.size - 1}")
-        c = _deflate(c, complex(z0))
-        exact.append(complex(z0))
-    computed = np.roots(c).astype(complex) if c.size > 1 else np.zeros(0, dtype=complex)
-    groups = _merge_clusters(computed, c, rtol) if computed.size > 1 else \
-        [[complex(z)] for z in computed]
-    vals: list[complex] = []
-    mult: list[int] = []
-    kn: list[bool] = []
+    return polynomial_roots_many([coeffs], [known], rtol=rtol)[0]
 
-    def add(z: complex, m: int, is_known: bool) -> None:
-        for k, v in enumerate(vals):
-            if v == z and kn[k] == is_known:
-                mult[k] += m
-                return
-        vals.append(z)
-        mult.append(m)
-        kn.append(is_known)
 
-    for z in exact:
-        add(z, 1, True)
-    # _conjugate_clean is elementwise: one call on all the refined means
-    means = _conjugate_clean(np.array([_refine(c, np.array(g)) for g in groups], dtype=complex))
-    for g, z in zip(groups, means, strict=True):
-        add(complex(z), len(g), False)
-    # a computed cluster that coincides with a known root (to the rounding of the mean) stays
-    # a separate entry: only declared structure is called known.
-    values = np.array(vals, dtype=complex)
-    return Roots(values=values, multiplicity=np.array(mult, dtype=int),
-                 known=np.array(kn, dtype=bool), coeffs=full, tol=rtol)
+def polynomial_roots_many(
+    polys: Sequence[Sequence[complex]],
+    known: Sequence[Sequence[complex]] | None = None,
+    *,
+    rtol: float = ROOT_BACKWARD_RTOL,
+) -> list[Roots]:
+    """:func:`polynomial_roots` of each polynomial, the eigenproblems batched by size.
+
+    The same values as one :func:`polynomial_roots` call per polynomial (the same
+    companion matrices and LAPACK routine, :func:`_companion_roots`), at a fraction of
+    the per-call overhead when many small polynomials are solved.
+
+    Parameters
+    ----------
+    polys : sequence of coefficient sequences
+        Each as ``coeffs`` of :func:`polynomial_roots`.
+    known : sequence of sequences of complex, optional
+        ``known`` of each polynomial (default: none).
+    rtol : float
+
+    Returns
+    -------
+    list of Roots
+    """
+    if known is None:
+        known = [()] * len(polys)
+    if len(known) != len(polys):
+        raise WorkbenchError(f"known: expected one entry per polynomial ({len(polys)}), got "
+                             f"{len(known)}")
+    prepared = [_prepare(c, kn) for c, kn in zip(polys, known, strict=True)]
+    computed = _companion_roots([c for _, c, _ in prepared])
+    return [_finish(full, c, exact, np.asarray(w), rtol)
+            for (full, c, exact), w in zip(prepared, computed, strict=True)]

@@ -144,6 +144,7 @@ __all__ = [
     "run_claims",
     "ObserverSpectrum",
     "observer_spectrum",
+    "observer_spectra",
     "recheck_mix",
     "thesis_systems",
     "random_system",
@@ -833,6 +834,8 @@ class ObserverSpectrum:
         Relative structural-zero tolerance and Krylov tolerance.
     model, K : DualModel, ndarray
         What the spectrum is of (for :attr:`charpoly`).
+    matrix : ndarray
+        ``(I - K H) Phi`` itself.
     """
 
     exact: np.ndarray
@@ -844,6 +847,7 @@ class ObserverSpectrum:
     tol: float
     model: DualModel = field(repr=False, compare=False, default=None)
     K: np.ndarray = field(repr=False, compare=False, default=None)
+    matrix: np.ndarray = field(repr=False, compare=False, default=None)
 
     @property
     def charpoly(self) -> np.ndarray:
@@ -913,24 +917,36 @@ def observer_spectrum(
     -------
     ObserverSpectrum
     """
+    return observer_spectra(model, [K], tol, krylov)[0]
+
+
+def observer_spectra(
+    model: DualModel, Ks, tol: float = SPECTRUM_TOL, krylov: bool = True
+) -> list[ObserverSpectrum]:
+    """:func:`observer_spectrum` of each gain in ``Ks`` on one model (eigenproblems batched,
+    :func:`workbench.estimation.observers.observer_poles_many`; the same values)."""
     model = _siso(model)
-    k = _gain(model, K)
+    ks = [_gain(model, K) for K in Ks]
     if not (np.isfinite(tol) and 0 < tol < 1):
         raise WorkbenchError(f"tol: expected a relative tolerance in (0, 1), got {tol!r}")
-    poles = observers.observer_poles(model, k, tol=float(tol))
-    if krylov:
-        F = observers.error_dynamics(model, k)
-        Q = controllable_basis(model.Phi, k[:, None], tol)
-        w = Q.shape[1]
-        inner = np.linalg.eigvals(Q.T @ F @ Q) if w else np.zeros(0)
-        open_in = np.linalg.eigvals(Q.T @ model.Phi @ Q) if w else np.zeros(0)
-        kry = sort_poles(np.concatenate(
-            [inner, _multiset_minus(model.open_loop_poles(), open_in)]))
-    else:
-        kry, w = np.zeros(0, dtype=complex), -1
-    return ObserverSpectrum(
-        exact=poles.exact, zeros=int(poles.structural_zeros), nonzero=poles.controllable,
-        krylov=kry, krylov_dim=w, naive=poles.naive, tol=float(tol), model=model, K=k)
+    out = []
+    for k, poles in zip(ks, observers.observer_poles_many(model, ks, tol=float(tol)),
+                        strict=True):
+        if krylov:
+            F = poles.matrix
+            Q = controllable_basis(model.Phi, k[:, None], tol)
+            w = Q.shape[1]
+            inner = np.linalg.eigvals(Q.T @ F @ Q) if w else np.zeros(0)
+            open_in = np.linalg.eigvals(Q.T @ model.Phi @ Q) if w else np.zeros(0)
+            kry = sort_poles(np.concatenate(
+                [inner, _multiset_minus(model.open_loop_poles(), open_in)]))
+        else:
+            kry, w = np.zeros(0, dtype=complex), -1
+        out.append(ObserverSpectrum(
+            exact=poles.exact, zeros=int(poles.structural_zeros), nonzero=poles.controllable,
+            krylov=kry, krylov_dim=w, naive=poles.naive, tol=float(tol), model=model, K=k,
+            matrix=poles.matrix))
+    return out
 
 
 def _beta(model: DualModel, K0, K1, beta: float) -> np.ndarray:
@@ -1610,20 +1626,35 @@ def _gain_menu(s: _System, rng: np.random.Generator | None) -> dict[str, np.ndar
     return menu
 
 
+def _norms2(Es: np.ndarray) -> np.ndarray:
+    """``||E||_2`` of each stacked matrix (``numpy.linalg.norm(E, 2)``: largest singular value,
+    one stacked SVD)."""
+    if not len(Es):
+        return np.zeros(0)
+    return np.max(np.linalg.svd(Es, compute_uv=False), axis=-1)
+
+
 def _mix_cases(s: _System, menu: Mapping[str, np.ndarray], pairs, cache) -> list[dict]:
-    """``SR^beta`` against ``(1 - beta) SR^0 + beta SR^1`` for every pair and beta."""
+    """``SR^beta`` against ``(1 - beta) SR^0 + beta SR^1`` for every pair and beta.
+
+    The end gains' spectra (with the Krylov cross-check) go to ``cache``; the interior
+    gains of all pairs are solved in one batch (:func:`observer_spectra`, stacked SVDs)."""
     out = []
     m = s.model
-
-    def norm2(K) -> float:
-        return float(np.linalg.norm(error_dynamics(m, K), 2))
-
+    new = [name for a, b in pairs for name in (a, b) if name not in cache]
+    new = list(dict.fromkeys(new))
+    if new:
+        spectra = observer_spectra(m, [menu[name] for name in new])
+        norms = _norms2(np.stack([sp.matrix for sp in spectra]))
+        for name, sp, nrm in zip(new, spectra, norms.tolist(), strict=True):
+            cache[name] = sp
+            cache[name + "#norm"] = nrm
+    inner = [beta for beta in BETA_GRID if beta not in (0.0, 1.0)]
+    Kbs = [_beta(m, menu[a], menu[b], beta) for a, b in pairs for beta in inner]
+    spbs = observer_spectra(m, Kbs, krylov=False) if Kbs else []
+    nbs = _norms2(np.stack([sp.matrix for sp in spbs])).tolist() if spbs else []
+    pos = 0
     for a, b in pairs:
-        K0, K1 = menu[a], menu[b]
-        for name, K in ((a, K0), (b, K1)):
-            if name not in cache:
-                cache[name] = observer_spectrum(m, K)
-                cache[name + "#norm"] = norm2(K)
         sp0, sp1 = cache[a], cache[b]
         n0, n1 = cache[a + "#norm"], cache[b + "#norm"]
         for beta in BETA_GRID:
@@ -1632,8 +1663,8 @@ def _mix_cases(s: _System, menu: Mapping[str, np.ndarray], pairs, cache) -> list
             elif beta == 1.0:
                 spb, nb = sp1, n1
             else:
-                Kb = _beta(m, K0, K1, beta)
-                spb, nb = observer_spectrum(m, Kb, krylov=False), norm2(Kb)
+                spb, nb = spbs[pos], nbs[pos]
+                pos += 1
             rhs = (1 - beta) * sp0.spectral_radius + beta * sp1.spectral_radius
             rhs_naive = (1 - beta) * sp0.spectral_radius_naive + beta * sp1.spectral_radius_naive
             out.append({
@@ -1927,8 +1958,9 @@ def _check_lemma5_2_special(rng: np.random.Generator, n_random: int) -> ClaimRes
         K0, K1 = dmc(m).ravel(), deadbeat(m).ravel()
         rho = float(np.max(np.abs(s.slow_poles))) if s.slow_poles.size else 0.0
         a = s.A2[1:]
-        for beta in BETA_GRID[1:-1]:
-            spec = observer_spectrum(m, _beta(m, K0, K1, beta), krylov=False)
+        specs = observer_spectra(m, [_beta(m, K0, K1, beta) for beta in BETA_GRID[1:-1]],
+                                 krylov=False)
+        for beta, spec in zip(BETA_GRID[1:-1], specs, strict=True):
             sr = spec.spectral_radius
             claimed = (1 - beta) * rho
             # corrected: non-zero poles = roots of lam^m + (1 - beta)(a_1 lam^(m-1) + .. + a_m)

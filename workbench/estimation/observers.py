@@ -66,7 +66,7 @@ import scipy.linalg
 from workbench.analysis.poles import MARGINAL_TOL, PoleResult, sort_poles, verdict
 from workbench.dualmodel import DualModel
 from workbench.errors import SolverError, WorkbenchError
-from workbench.roots import polynomial_roots
+from workbench.roots import polynomial_roots_many
 
 __all__ = [
     "KINDS",
@@ -85,6 +85,7 @@ __all__ = [
     "error_dynamics",
     "characteristic_polynomial",
     "observer_poles",
+    "observer_poles_many",
     "noise_propagation",
     "observer_report",
 ]
@@ -619,14 +620,21 @@ def observer_gain(model: DualModel, kind: str, **params) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- analysis
 def error_dynamics(model: DualModel, L) -> np.ndarray:
-    """``(I - K H) Phi``, the estimation-error map of eq. 5.18 (``nx x nx``)."""
-    L = np.asarray(L, dtype=float).reshape(model.nx, model.ny)
+    """``(I - K H) Phi``, the estimation-error map of eq. 5.18 (``nx x nx``).
+
+    ``L`` of shape ``(N, nx, ny)`` gives the ``N`` maps stacked, ``(N, nx, nx)`` (the
+    same products per gain)."""
+    L = np.asarray(L, dtype=float)
+    L = L.reshape(L.shape[0], model.nx, model.ny) if L.ndim == 3 else \
+        L.reshape(model.nx, model.ny)
     return (np.eye(model.nx) - L @ model.H) @ model.Phi
 
 
 def _block_gain(model: DualModel, K: np.ndarray, j: int) -> np.ndarray:
     """Column ``j`` of ``K`` on block ``j``; the gain must not couple the output blocks."""
     blk = model.blocks[j]
+    if model.ny == 1 and blk.start == 0 and blk.stop == K.shape[0]:
+        return K[model.prediction_rows(j), 0]  # one block: nothing to couple
     col = K[:, j]
     if np.any(col[:blk.start] != 0) or np.any(col[blk.stop:] != 0) or \
             np.any(K[blk, :j] != 0) or np.any(K[blk, j + 1:] != 0):
@@ -640,19 +648,22 @@ def _block_gain(model: DualModel, K: np.ndarray, j: int) -> np.ndarray:
 def _coefficients(r: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``c_1 .. c_m`` of eq. 5.20 and the sum of the moduli of their terms."""
     m = k.size
-    r = np.asarray(r, dtype=float)
+    rl = np.asarray(r, dtype=float).tolist()
+    kl = k.tolist()
+    nr = len(rl)
+    ra = [abs(x) for x in rl]
+    fsum = math.fsum
     # L = Phi_b k: L_i = k_(i+1) (i < m), L_m = sum_j r_j k_(m+1-j); L_0 = 1
-    last_terms = [r[j - 1] * k[m - j] for j in range(1, min(r.size, m) + 1)]
-    L = np.concatenate([[1.0], k[1:], [math.fsum(last_terms)]])
-    Lmag = np.concatenate([[1.0], np.abs(k[1:]), [math.fsum(abs(t) for t in last_terms)]])
-    c = np.zeros(m)
-    mag = np.zeros(m)
+    last_terms = [rl[j - 1] * kl[m - j] for j in range(1, min(nr, m) + 1)]
+    L = [1.0, *kl[1:], fsum(last_terms)]
+    Lmag = [1.0, *(abs(x) for x in kl[1:]), fsum(abs(t) for t in last_terms)]
+    c = [0.0] * m
+    mag = [0.0] * m
     for i in range(1, m + 1):
-        terms = [L[i]] + [-r[j - 1] * L[i - j] for j in range(1, min(i, r.size) + 1)]
-        c[i - 1] = math.fsum(terms)
-        mag[i - 1] = Lmag[i] + math.fsum(abs(r[j - 1]) * Lmag[i - j]
-                                         for j in range(1, min(i, r.size) + 1))
-    return c, mag
+        top = min(i, nr) + 1
+        c[i - 1] = fsum([L[i], *(-rl[j - 1] * L[i - j] for j in range(1, top))])
+        mag[i - 1] = Lmag[i] + fsum([ra[j - 1] * Lmag[i - j] for j in range(1, top)])
+    return np.array(c), np.array(mag)
 
 
 def characteristic_polynomial(model: DualModel, K, output: int = 0) -> np.ndarray:
@@ -749,51 +760,92 @@ def observer_poles(
     -------
     ObserverPoles
     """
+    return observer_poles_many(model, [K], tol=tol, marginal_tol=marginal_tol)[0]
+
+
+def observer_poles_many(
+    model: DualModel,
+    Ks,
+    *,
+    tol: float = STRUCTURAL_TOL,
+    marginal_tol: float = MARGINAL_TOL,
+) -> list[ObserverPoles]:
+    """:func:`observer_poles` of each gain in ``Ks`` on one model, the eigenproblems batched.
+
+    The same values as one :func:`observer_poles` call per gain: the eq. 5.20
+    polynomials are solved by :func:`workbench.roots.polynomial_roots_many` and the
+    ``naive`` eigenvalues by one stacked ``numpy.linalg.eigvals`` (the same LAPACK
+    call per matrix).
+
+    Parameters
+    ----------
+    model : DualModel
+        With ``d = 0``.
+    Ks : sequence of array_like, each (nx, ny) (or (nx,) for SISO)
+        Observer gains that do not couple the output blocks.
+    tol, marginal_tol : float
+        As :func:`observer_poles`.
+
+    Returns
+    -------
+    list of ObserverPoles
+        One per gain, in order.
+    """
     model = _check_model(model)
-    Km = _check_gain(model, K)
+    gains = [_check_gain(model, K) for K in Ks]
     if not (isinstance(tol, (int, float)) and np.isfinite(tol) and 0.0 <= tol < 1.0):
         raise WorkbenchError(f"tol: expected a relative tolerance in [0, 1), got {tol!r}")
-    moved: list[np.ndarray] = []
-    structural: list[np.ndarray] = []
-    polys = []
-    zeroed = 0.0
-    nzero = 0
-    for j in range(model.ny):
-        c, mag = _coefficients(model.r[j], _block_gain(model, Km, j))
-        small = np.abs(c) <= tol * np.maximum(mag, np.finfo(float).tiny)
-        hit = small & (c != 0)
-        if np.any(hit):
-            zeroed = max(zeroed, float(np.max(np.abs(c[hit]) / mag[hit])))
-        c = np.where(small, 0.0, c)
-        poly = np.concatenate([[1.0], c])
-        nz = np.flatnonzero(poly)
-        trailing = poly.size - 1 - int(nz[-1])
-        reduced = poly[: poly.size - trailing]
-        roots = polynomial_roots(reduced).expanded() if reduced.size > 1 \
-            else np.zeros(0, complex)
-        moved.append(roots)
-        structural.append(np.zeros(trailing, dtype=complex))
-        if model.steady_state:
-            structural.append(np.ones(1, dtype=complex))
-        nzero += trailing
-        polys.append(poly)
-    ctrl = np.concatenate(moved) if moved else np.zeros(0, complex)
-    unctrl = np.concatenate(structural) if structural else np.zeros(0, complex)
-    E = error_dynamics(model, Km)
-    naive = np.linalg.eigvals(E)
-    return ObserverPoles(
-        exact=sort_poles(np.concatenate([ctrl, unctrl])),
-        controllable=sort_poles(ctrl),
-        uncontrollable=sort_poles(unctrl),
-        naive=sort_poles(naive),
-        controllable_dim=int(ctrl.size),
-        tol=float(tol),
-        marginal_tol=marginal_tol,
-        matrix=E,
-        polynomials=tuple(polys),
-        structural_zeros=nzero,
-        largest_zeroed=zeroed,
-    )
+    tiny = np.finfo(float).tiny
+    per_gain = []        # (polys, trailing counts, zeroed) per gain
+    reduced_all = []     # every reduced polynomial of degree >= 1, in order
+    for Km in gains:
+        polys, trailings, zeroed = [], [], 0.0
+        for j in range(model.ny):
+            c, mag = _coefficients(model.r[j], _block_gain(model, Km, j))
+            small = np.abs(c) <= tol * np.maximum(mag, tiny)
+            hit = small & (c != 0)
+            if np.any(hit):
+                zeroed = max(zeroed, float(np.max(np.abs(c[hit]) / mag[hit])))
+            c = np.where(small, 0.0, c)
+            poly = np.concatenate([[1.0], c])
+            nz = np.flatnonzero(poly)
+            trailing = poly.size - 1 - int(nz[-1])
+            reduced = poly[: poly.size - trailing]
+            if reduced.size > 1:
+                reduced_all.append(reduced)
+            polys.append(poly)
+            trailings.append(trailing)
+        per_gain.append((polys, trailings, zeroed))
+    roots_iter = iter(polynomial_roots_many(reduced_all))
+    E_all = error_dynamics(model, np.stack(gains)) if gains else np.zeros((0, model.nx, model.nx))
+    naive_all = np.linalg.eigvals(E_all) if gains and model.nx else \
+        np.zeros((len(gains), 0), dtype=complex)
+    out: list[ObserverPoles] = []
+    for g, (polys, trailings, zeroed) in enumerate(per_gain):
+        moved: list[np.ndarray] = []
+        structural: list[np.ndarray] = []
+        for poly, trailing in zip(polys, trailings, strict=True):
+            moved.append(next(roots_iter).expanded() if poly.size - trailing > 1
+                         else np.zeros(0, complex))
+            structural.append(np.zeros(trailing, dtype=complex))
+            if model.steady_state:
+                structural.append(np.ones(1, dtype=complex))
+        ctrl = np.concatenate(moved) if moved else np.zeros(0, complex)
+        unctrl = np.concatenate(structural) if structural else np.zeros(0, complex)
+        out.append(ObserverPoles(
+            exact=sort_poles(np.concatenate([ctrl, unctrl])),
+            controllable=sort_poles(ctrl),
+            uncontrollable=sort_poles(unctrl),
+            naive=sort_poles(naive_all[g]),
+            controllable_dim=int(ctrl.size),
+            tol=float(tol),
+            marginal_tol=marginal_tol,
+            matrix=E_all[g],
+            polynomials=tuple(polys),
+            structural_zeros=int(sum(trailings)),
+            largest_zeroed=zeroed,
+        ))
+    return out
 
 
 def noise_propagation(model: DualModel, K, T=None, *, differenced: bool = False) -> np.ndarray:
