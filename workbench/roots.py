@@ -283,15 +283,16 @@ def _prepare(coeffs: Sequence[complex], known: Sequence[complex]
              ) -> tuple[np.ndarray, np.ndarray, list[complex]]:
     """``(full, c, exact)``: the trimmed polynomial, what is left after the exact roots
     (trailing zeros, ``known``) are deflated, and those exact roots."""
-    c = np.atleast_1d(np.asarray(coeffs)).ravel()
-    c = c[_nonzero_span(c)[0]:] if c.size else c
-    if c.size == 0 or not np.any(c) or not np.all(np.isfinite(c)):
+    c = np.asarray(coeffs).ravel()
+    first, stop = _nonzero_span(c)
+    c = c[first:]
+    if stop == 0 or not np.isfinite(c).all():
         raise WorkbenchError(f"coeffs: expected finite coefficients, not all zero, got {coeffs!r}")
     if not np.iscomplexobj(c):
         c = c.astype(float)
     full = c.copy()
     # trailing zeros: roots at 0 exactly
-    nz = c.size - _nonzero_span(c)[1]
+    nz = full.size - (stop - first)
     c = c[: c.size - nz] if nz else c
     exact: list[complex] = [0j] * nz
     for z0 in np.atleast_1d(np.asarray(known, dtype=complex)).ravel():

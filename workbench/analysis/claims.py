@@ -105,6 +105,7 @@ import zlib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -855,7 +856,7 @@ class ObserverSpectrum:
         (:func:`workbench.estimation.observers.characteristic_polynomial`)."""
         return observers.characteristic_polynomial(self.model, self.K)
 
-    @property
+    @cached_property
     def spectral_radius(self) -> float:
         """``max |z|`` of the exact eigenvalues."""
         return float(np.max(np.abs(self.exact))) if self.exact.size else 0.0
@@ -867,7 +868,7 @@ class ObserverSpectrum:
             return math.nan
         return float(np.max(np.abs(self.krylov))) if self.krylov.size else 0.0
 
-    @property
+    @cached_property
     def spectral_radius_naive(self) -> float:
         """``max |z|`` of ``numpy.linalg.eigvals``."""
         return float(np.max(np.abs(self.naive))) if self.naive.size else 0.0
@@ -953,6 +954,12 @@ def _beta(model: DualModel, K0, K1, beta: float) -> np.ndarray:
     """``K0 + beta (K1 - K0)`` as a flat vector (:func:`workbench.estimation.observers.beta`)."""
     return observers.beta(model, beta, K0=np.reshape(K0, (-1, 1)),
                           K1=np.reshape(K1, (-1, 1))).ravel()
+
+
+def _betas(model: DualModel, K0, K1, betas: Sequence[float]) -> list[np.ndarray]:
+    """:func:`_beta` of each of ``betas`` (one :func:`workbench.estimation.observers.beta`)."""
+    return list(observers.beta(model, list(betas), K0=np.reshape(K0, (-1, 1)),
+                               K1=np.reshape(K1, (-1, 1))).reshape(len(betas), -1))
 
 
 def _method_note(tol: float = SPECTRUM_TOL) -> dict[str, Any]:
@@ -1650,7 +1657,7 @@ def _mix_cases(s: _System, menu: Mapping[str, np.ndarray], pairs, cache) -> list
             cache[name] = sp
             cache[name + "#norm"] = nrm
     inner = [beta for beta in BETA_GRID if beta not in (0.0, 1.0)]
-    Kbs = [_beta(m, menu[a], menu[b], beta) for a, b in pairs for beta in inner]
+    Kbs = [Kb for a, b in pairs for Kb in _betas(m, menu[a], menu[b], inner)]
     spbs = observer_spectra(m, Kbs, krylov=False) if Kbs else []
     nbs = _norms2(np.stack([sp.matrix for sp in spbs])).tolist() if spbs else []
     pos = 0
@@ -1958,8 +1965,7 @@ def _check_lemma5_2_special(rng: np.random.Generator, n_random: int) -> ClaimRes
         K0, K1 = dmc(m).ravel(), deadbeat(m).ravel()
         rho = float(np.max(np.abs(s.slow_poles))) if s.slow_poles.size else 0.0
         a = s.A2[1:]
-        specs = observer_spectra(m, [_beta(m, K0, K1, beta) for beta in BETA_GRID[1:-1]],
-                                 krylov=False)
+        specs = observer_spectra(m, _betas(m, K0, K1, BETA_GRID[1:-1]), krylov=False)
         for beta, spec in zip(BETA_GRID[1:-1], specs, strict=True):
             sr = spec.spectral_radius
             claimed = (1 - beta) * rho

@@ -348,11 +348,17 @@ def refine_eigenvalues(w, A: np.ndarray, structural=()) -> np.ndarray:
     return sort_poles(w)
 
 
-def sort_poles(p: np.ndarray) -> np.ndarray:
-    """Poles by decreasing modulus, then by decreasing real part, then imaginary part."""
-    p = np.asarray(p, dtype=complex).ravel()
-    order = np.lexsort((-p.imag, -p.real, -np.round(np.abs(p), 12)))
-    return p[order]
+def sort_poles(p: np.ndarray, *, rows: bool = False) -> np.ndarray:
+    """Poles by decreasing modulus, then by decreasing real part, then imaginary part.
+
+    ``p`` is flattened first; with ``rows=True`` a 2-d ``p`` is sorted row by row
+    instead (one stacked sort, each row as its own call would sort it)."""
+    p = np.asarray(p, dtype=complex)
+    if not (rows and p.ndim == 2):
+        p = p.ravel()
+        return p[np.lexsort((-p.imag, -p.real, -np.round(np.abs(p), 12)))]
+    order = np.lexsort((-p.imag, -p.real, -np.round(np.abs(p), 12)), axis=-1)
+    return np.take_along_axis(p, order, axis=-1)
 
 
 def verdict(rho: float, marginal_tol: float = MARGINAL_TOL) -> str:

@@ -423,17 +423,19 @@ def beta(model: DualModel, beta: float, *, K0=None, K1=None) -> np.ndarray:
     ----------
     model : DualModel
         With ``d = 0``.
-    beta : float
-        Rotating factor in ``[0, 1]``.
+    beta : float or sequence of float
+        Rotating factor in ``[0, 1]`` (a sequence: the gains of each, stacked).
     K0, K1 : array_like (nx x ny), optional
         End points (default :func:`dmc` and :func:`deadbeat`).
 
     Returns
     -------
-    ndarray, shape (nx, ny)
+    ndarray, shape (nx, ny) (or (len(beta), nx, ny))
     """
     model = _check_model(model)
-    b = _fraction(beta, "beta")
+    many = isinstance(beta, (list, tuple, np.ndarray))
+    b = np.array([_fraction(x, "beta") for x in beta])[:, None, None] if many else \
+        _fraction(beta, "beta")
     G0 = dmc(model) if K0 is None else _check_gain(model, K0, "K0")
     G1 = deadbeat(model) if K1 is None else _check_gain(model, K1, "K1")
     return G0 + b * (G1 - G0)
@@ -646,24 +648,28 @@ def _block_gain(model: DualModel, K: np.ndarray, j: int) -> np.ndarray:
 
 
 def _coefficients(r: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``c_1 .. c_m`` of eq. 5.20 and the sum of the moduli of their terms."""
+    """``c_1 .. c_m`` of eq. 5.20 and the sum of the moduli of their terms.
+
+    The terms of every ``c_i`` are formed at once (a zero where a term does not exist)
+    and each ``c_i`` is their compensated sum (``math.fsum``, correctly rounded)."""
     m = k.size
-    rl = np.asarray(r, dtype=float).tolist()
-    kl = k.tolist()
-    nr = len(rl)
-    ra = [abs(x) for x in rl]
+    r = np.asarray(r, dtype=float)
+    R = min(r.size, m)
     fsum = math.fsum
     # L = Phi_b k: L_i = k_(i+1) (i < m), L_m = sum_j r_j k_(m+1-j); L_0 = 1
-    last_terms = [rl[j - 1] * kl[m - j] for j in range(1, min(nr, m) + 1)]
-    L = [1.0, *kl[1:], fsum(last_terms)]
-    Lmag = [1.0, *(abs(x) for x in kl[1:]), fsum(abs(t) for t in last_terms)]
-    c = [0.0] * m
-    mag = [0.0] * m
-    for i in range(1, m + 1):
-        top = min(i, nr) + 1
-        c[i - 1] = fsum([L[i], *(-rl[j - 1] * L[i - j] for j in range(1, top))])
-        mag[i - 1] = Lmag[i] + fsum([ra[j - 1] * Lmag[i - j] for j in range(1, top)])
-    return np.array(c), np.array(mag)
+    last_terms = r[:R] * k[m - 1 - np.arange(R)]
+    L = np.concatenate([[1.0], k[1:], [fsum(last_terms.tolist())]])
+    Lmag = np.concatenate([[1.0], np.abs(k[1:]), [fsum(np.abs(last_terms).tolist())]])
+    # row i - 1: L_i, -r_j L_(i-j) (j = 1..min(i, r.size)); |r_j| |L_(i-j)| likewise
+    T = np.zeros((m, R + 1))
+    T[:, 0] = L[1:]
+    Tm = np.zeros((m, R))
+    for j in range(1, R + 1):
+        T[j - 1:, j] = -r[j - 1] * L[: m - j + 1]
+        Tm[j - 1:, j - 1] = abs(r[j - 1]) * Lmag[: m - j + 1]
+    c = np.array(list(map(fsum, T.tolist())))
+    mag = Lmag[1:] + np.array(list(map(fsum, Tm.tolist())))
+    return c, mag
 
 
 def characteristic_polynomial(model: DualModel, K, output: int = 0) -> np.ndarray:
@@ -804,12 +810,11 @@ def observer_poles_many(
             c, mag = _coefficients(model.r[j], _block_gain(model, Km, j))
             small = np.abs(c) <= tol * np.maximum(mag, tiny)
             hit = small & (c != 0)
-            if np.any(hit):
-                zeroed = max(zeroed, float(np.max(np.abs(c[hit]) / mag[hit])))
+            if hit.any():
+                zeroed = max(zeroed, float((np.abs(c[hit]) / mag[hit]).max()))
             c = np.where(small, 0.0, c)
             poly = np.concatenate([[1.0], c])
-            nz = np.flatnonzero(poly)
-            trailing = poly.size - 1 - int(nz[-1])
+            trailing = poly.size - 1 - int(poly.nonzero()[0][-1])
             reduced = poly[: poly.size - trailing]
             if reduced.size > 1:
                 reduced_all.append(reduced)
@@ -820,6 +825,7 @@ def observer_poles_many(
     E_all = error_dynamics(model, np.stack(gains)) if gains else np.zeros((0, model.nx, model.nx))
     naive_all = np.linalg.eigvals(E_all) if gains and model.nx else \
         np.zeros((len(gains), 0), dtype=complex)
+    naive_all = sort_poles(naive_all, rows=True)
     out: list[ObserverPoles] = []
     for g, (polys, trailings, zeroed) in enumerate(per_gain):
         moved: list[np.ndarray] = []
@@ -835,8 +841,9 @@ def observer_poles_many(
         out.append(ObserverPoles(
             exact=sort_poles(np.concatenate([ctrl, unctrl])),
             controllable=sort_poles(ctrl),
-            uncontrollable=sort_poles(unctrl),
-            naive=sort_poles(naive_all[g]),
+            # all at the origin: already in order (sort_poles is stable)
+            uncontrollable=unctrl if not unctrl.any() else sort_poles(unctrl),
+            naive=naive_all[g],
             controllable_dim=int(ctrl.size),
             tol=float(tol),
             marginal_tol=marginal_tol,
