@@ -24,7 +24,7 @@ from workbench.design import unconstrained
 from workbench.dualmodel import DualModel
 from workbench.errors import WorkbenchError
 from workbench.plants import dtf, tf
-from workbench.roots import ROOT_BACKWARD_RTOL, polynomial_roots
+from workbench.roots import ROOT_BACKWARD_RTOL, polynomial_roots, polynomial_roots_many
 
 EPS = float(np.finfo(float).eps)
 TS = 0.5
@@ -195,6 +195,37 @@ def test_distinct_close_roots_stay_distinct(delta, z0):
     c = np.poly([z0, z0 + delta, 0.1])
     got = polynomial_roots(c)
     assert sorted(got.multiplicity.tolist()) == [1, 1, 1]
+
+
+@given(st.lists(st.lists(st.integers(-9, 9), min_size=1, max_size=7), min_size=1, max_size=6))
+def test_batched_roots_are_numpy_roots_and_the_single_call(polys):
+    """The batched eigenproblems (stacked companion matrices, grouped by size) give exactly
+    ``numpy.roots`` of each computed part and exactly the one-at-a-time result."""
+    polys = [np.array([1, *p], dtype=float) for p in polys]  # leading 1: never all zero
+    many = polynomial_roots_many(polys)
+    for c, got in zip(polys, many, strict=True):
+        one = polynomial_roots(c)
+        assert np.array_equal(got.values, one.values)
+        assert np.array_equal(got.multiplicity, one.multiplicity)
+        assert np.array_equal(got.known, one.known)
+        assert np.array_equal(got.coeffs, one.coeffs)
+    # roots 0.1 apart are never merged: the values are numpy.roots itself, up to the
+    # imaginary parts below 4 eps |z| that a real root's rounding leaves (set to 0)
+    for c, got in zip(polys, many, strict=True):
+        ref = np.sort_complex(np.roots(c).astype(complex))
+        if np.min(np.abs(ref[:, None] - ref[None, :]) + np.eye(ref.size) * 9, initial=9) > 0.1:
+            mine = np.sort_complex(got.expanded())
+            assert np.all(np.abs(mine - ref) <= 4 * EPS * np.maximum(1.0, np.abs(ref)))
+
+
+def test_batched_roots_keep_known_roots_and_check_arguments():
+    got = polynomial_roots_many([np.poly([1.0, 0.5, 0.0]), np.poly([0.25 + 0.5j, 0.25 - 0.5j])],
+                                [[1.0], []])
+    assert got[0].known.tolist() == [True, True, False]
+    assert sorted(got[0].expanded().real.tolist()) == pytest.approx([0.0, 0.5, 1.0], abs=1e-15)
+    assert got[1].expanded().size == 2
+    with pytest.raises(WorkbenchError, match="known"):
+        polynomial_roots_many([np.poly([0.5])], [[], []])
 
 
 def test_known_root_must_be_a_root():

@@ -30,6 +30,7 @@ from workbench.estimation import (
     observer_report,
     riccati,
 )
+from workbench.estimation.observers import observer_poles_many
 from workbench.jsonify import to_json
 from workbench.simulate import simulate
 
@@ -95,6 +96,28 @@ def test_beta_pole_is_minus_one_minus_beta_r2(b, r2):
     pr = observer_poles(model, beta(model, b))
     assert pr.controllable_dim == 1 and pr.structural_zeros == 15
     assert pr.dominant == pytest.approx(-(1 - b) * r2, abs=1e-12)
+
+
+def test_batched_observer_poles_are_the_single_calls_and_the_closed_form(sec553):
+    """observer_poles_many (stacked eigenproblems) = observer_poles gain by gain, bit for bit;
+    the stacked beta gains are the beta-observers, whose non-zero poles are the roots of
+    z^2 + (1 - beta)(a_1 z + a_2) (closed form, sec. 5.5.2)."""
+    betas = [0.1, 0.2, 0.5, 0.9]
+    stacked = beta(sec553, betas)
+    assert stacked.shape == (4, sec553.nx, 1)
+    Ks = [*stacked, lee_morari(sec553, 0.5, 0.25), nfb(sec553, 3)]
+    many = observer_poles_many(sec553, Ks)
+    for K, got in zip(Ks, many, strict=True):
+        one = observer_poles(sec553, K)
+        for f in ("exact", "controllable", "uncontrollable", "naive", "matrix"):
+            assert np.array_equal(getattr(got, f), getattr(one, f)), f
+        assert got.structural_zeros == one.structural_zeros
+    A2 = np.convolve([1, -A], [1, -B])
+    for b, K, got in zip(betas, stacked, many, strict=False):
+        np.testing.assert_array_equal(K, beta(sec553, b))
+        np.testing.assert_allclose(np.sort_complex(got.controllable), np.sort_complex(
+            np.roots([1, (1 - b) * A2[1], (1 - b) * A2[2]])), rtol=1e-12)
+    assert observer_poles_many(sec553, []) == []
 
 
 def test_beta_polynomial_general(sec553):

@@ -632,7 +632,13 @@ def minimal_poles(A: np.ndarray, B: np.ndarray, tol: float = DEFAULT_TOL):
 
 
 def _log_fit(n_nodes: int, edges: list[tuple[int, int, float]]) -> np.ndarray:
-    """Least-squares ``x`` with ``x_p - x_q ~= w`` over ``edges`` (minimum norm)."""
+    """Least-squares ``x`` with ``x_p - x_q ~= w`` over ``edges`` (minimum norm; a new array,
+    the solve memoised by value: many gains on one model fit the same edges)."""
+    return _log_fit_of(n_nodes, tuple(edges)).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _log_fit_of(n_nodes: int, edges: tuple[tuple[int, int, float], ...]) -> np.ndarray:
     x = np.zeros(n_nodes)
     if not edges:
         return x
@@ -700,18 +706,19 @@ def channel_balance(model: DualModel, K: np.ndarray | None = None
 
 
 def _open_loop_split(Phi_b: np.ndarray, theta_b: np.ndarray, tol: float, open_loop: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """The part of :func:`closed_loop_poles` that ``K`` does not change: the controllable
-    basis ``Q`` of the balanced ``(Phi_b, theta_b)``, the open-loop poles on it and the
-    structural (uncontrollable) poles.  Memoised by value (the bytes of the arrays): many
-    gains on one model (alpha grids, gain families) split the model once."""
+    basis ``Q`` of the balanced ``(Phi_b, theta_b)``, the open-loop poles on it, the
+    structural (uncontrollable) poles and ``||Q^T theta_b||_2``.  Memoised by value (the
+    bytes of the arrays): many gains on one model (alpha grids, gain families) split the
+    model once."""
     key = (Phi_b.shape, theta_b.shape, Phi_b.tobytes(), theta_b.tobytes(), float(tol),
            np.asarray(open_loop, dtype=complex).tobytes())
     return _open_loop_split_of(key)
 
 
 @functools.lru_cache(maxsize=128)
-def _open_loop_split_of(key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _open_loop_split_of(key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     sA, sB, bA, bB, tol, bP = key
     Phi_b = np.frombuffer(bA, dtype=float).reshape(sA).copy()
     theta_b = np.frombuffer(bB, dtype=float).reshape(sB).copy()
@@ -723,7 +730,8 @@ def _open_loop_split_of(key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     unctrl = _multiset_minus(np.frombuffer(bP, dtype=complex), open_c)
     for a in (Q, open_c, unctrl):
         a.setflags(write=False)
-    return Q, open_c, unctrl
+    QtB = float(np.linalg.norm(Q.T @ theta_b, 2)) if Q.shape[1] else 0.0
+    return Q, open_c, unctrl, QtB
 
 
 def closed_loop_poles(
@@ -768,7 +776,7 @@ def closed_loop_poles(
     Phi_b = model.Phi * (d[None, :] / d[:, None])
     theta_b = model.theta * (e[None, :] / d[:, None])
     Acl_b = Phi_b - theta_b @ (K * (d[None, :] / e[:, None]))
-    Q, _, unctrl = _open_loop_split(Phi_b, theta_b, tol, model.open_loop_poles())
+    Q, _, unctrl, QtB = _open_loop_split(Phi_b, theta_b, tol, model.open_loop_poles())
     nc = Q.shape[1]
     bound = 0.0
     if nc:
@@ -776,8 +784,7 @@ def closed_loop_poles(
         ctrl, kappa = eig_condition(F)
         dK_b = gain_error * float(np.max(d)) / float(np.min(e))
         with np.errstate(over="ignore", invalid="ignore"):
-            bound = float(np.max(kappa) * (_EPS * np.linalg.norm(F, 2)
-                                           + np.linalg.norm(Q.T @ theta_b, 2) * dK_b))
+            bound = float(np.max(kappa) * (_EPS * np.linalg.norm(F, 2) + QtB * dK_b))
         if not bound >= 0:  # inf * 0
             bound = float("inf")
     else:
