@@ -462,7 +462,7 @@ def krylov_basis(A: np.ndarray, B: np.ndarray, threshold: float) -> KrylovBasis:
                     w -= Q @ (Q.T @ w)
                 for q in new:
                     w -= q * (q @ w)
-            nrm = float(np.linalg.norm(w))
+            nrm = math.sqrt(float(w.dot(w)))  # numpy.linalg.norm(w), without its overhead
             residuals.append(nrm)
             keep = nrm > threshold and Q.shape[1] + len(new) < nx
             kept.append(keep)
@@ -472,7 +472,7 @@ def krylov_basis(A: np.ndarray, B: np.ndarray, threshold: float) -> KrylovBasis:
             break
         sizes.append(len(new))
         Nb = np.array(new).T
-        Q = np.hstack([Q, Nb])
+        Q = np.concatenate((Q, Nb), axis=1)
         block = A @ Nb
     return KrylovBasis(Q=Q, residuals=np.array(residuals), kept=np.array(kept, dtype=bool),
                        threshold=float(threshold), block_sizes=tuple(sizes))
@@ -803,13 +803,53 @@ def closed_loop_poles(
     )
 
 
+_I = np.array(1j, dtype="F")  # as scipy.linalg.eig forms w = wr + 1j wi
+
+
+@functools.lru_cache(maxsize=64)
+def _geev_lwork(n: int) -> int:
+    """The workspace ``scipy.linalg.eig`` passes to ``dgeev`` for an ``n x n`` matrix."""
+    return scipy.linalg.lapack._compute_lwork(scipy.linalg.lapack.dgeev_lwork, n,
+                                              compute_vl=True, compute_vr=True)
+
+
+def _complex_eigvecs(w: np.ndarray, vin: np.ndarray) -> np.ndarray:
+    """Complex eigenvectors from ``dgeev``'s real storage of conjugate pairs (as
+    ``scipy.linalg.eig``)."""
+    v = np.array(vin, dtype=w.dtype)
+    m = w.imag > 0
+    m[:-1] |= w.imag[1:] < 0
+    for i in np.flatnonzero(m):
+        v.imag[:, i] = vin[:, i + 1]
+        np.conj(v[:, i], v[:, i + 1])
+    return v
+
+
+def _eig_left_right(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``scipy.linalg.eig(F, left=True, right=True)``: the same ``dgeev`` call with the same
+    workspace, without the per-call overhead (which dominates for the small controllable
+    blocks); anything but a finite real square matrix, or a failed ``dgeev``, goes to
+    ``scipy.linalg.eig`` itself."""
+    if not (isinstance(F, np.ndarray) and F.dtype == np.float64 and F.ndim == 2
+            and F.shape[0] == F.shape[1] and F.size and np.isfinite(F).all()):
+        return scipy.linalg.eig(F, left=True, right=True)
+    wr, wi, vl, vr, info = scipy.linalg.lapack.dgeev(
+        F, compute_vl=True, compute_vr=True, lwork=_geev_lwork(F.shape[0]), overwrite_a=False)
+    if info != 0:
+        return scipy.linalg.eig(F, left=True, right=True)
+    w = wr + _I * wi
+    if not np.all(w.imag == 0.0):
+        vl, vr = _complex_eigvecs(w, vl), _complex_eigvecs(w, vr)
+    return w, vl, vr
+
+
 def eig_condition(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues of ``F`` and their condition numbers ``1 / |y^H x|`` (unit ``x``, ``y``).
 
     A defective (or numerically defective) eigenvalue has ``y^H x = 0``: its
     condition number is ``inf``.
     """
-    w, vl, vr = scipy.linalg.eig(F, left=True, right=True)
+    w, vl, vr = _eig_left_right(F)
     s = np.abs(np.sum(np.conj(vl) * vr, axis=0)) / (
         np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0))
     with np.errstate(divide="ignore"):
