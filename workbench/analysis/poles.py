@@ -806,11 +806,17 @@ def closed_loop_poles(
 _I = np.array(1j, dtype="F")  # as scipy.linalg.eig forms w = wr + 1j wi
 
 
+@functools.lru_cache(maxsize=1)
+def _dgeev():
+    """``(geev, geev_lwork)`` for float64, as ``scipy.linalg.eig`` looks them up."""
+    return scipy.linalg.get_lapack_funcs(("geev", "geev_lwork"), (np.zeros((1, 1)),))
+
+
 @functools.lru_cache(maxsize=64)
 def _geev_lwork(n: int) -> int:
     """The workspace ``scipy.linalg.eig`` passes to ``dgeev`` for an ``n x n`` matrix."""
-    return scipy.linalg.lapack._compute_lwork(scipy.linalg.lapack.dgeev_lwork, n,
-                                              compute_vl=True, compute_vr=True)
+    return scipy.linalg.lapack._compute_lwork(_dgeev()[1], n, compute_vl=True,
+                                              compute_vr=True)
 
 
 def _complex_eigvecs(w: np.ndarray, vin: np.ndarray) -> np.ndarray:
@@ -833,7 +839,7 @@ def _eig_left_right(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if not (isinstance(F, np.ndarray) and F.dtype == np.float64 and F.ndim == 2
             and F.shape[0] == F.shape[1] and F.size and np.isfinite(F).all()):
         return scipy.linalg.eig(F, left=True, right=True)
-    wr, wi, vl, vr, info = scipy.linalg.lapack.dgeev(
+    wr, wi, vl, vr, info = _dgeev()[0](
         F, compute_vl=True, compute_vr=True, lwork=_geev_lwork(F.shape[0]), overwrite_a=False)
     if info != 0:
         return scipy.linalg.eig(F, left=True, right=True)
