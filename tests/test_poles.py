@@ -269,3 +269,40 @@ def test_mimo_wood_berry_poles_consistent():
     for z in big:
         assert np.min(np.abs(res.exact - z)) < 1e-6
     assert res.spectral_radius < 1.0
+
+
+# ------------------------------------------------------- kernels = the library calls they replace
+@pytest.mark.parametrize("kind", ["random", "triangular", "companion", "nilpotent", "integer"])
+def test_eig_condition_uses_exactly_scipy_eig(kind):
+    """The direct dgeev call of eig_condition returns scipy.linalg.eig(F, left, right) bit for
+    bit (same workspace; conjugate pairs unpacked the same way); a list input still works."""
+    import scipy.linalg
+
+    from workbench.analysis.poles import _eig_left_right, eig_condition
+
+    rng = np.random.default_rng(len(kind))
+    for n in (1, 2, 5, 12):
+        F = rng.normal(size=(n, n))
+        if kind == "triangular":
+            F = np.triu(F)
+        elif kind in ("companion", "nilpotent"):
+            F = np.diag(np.ones(n - 1), 1)
+            F[-1] = rng.normal(size=n) if kind == "companion" else 0.0
+        elif kind == "integer":
+            F = np.round(3 * F)
+        want = scipy.linalg.eig(F, left=True, right=True)
+        got = _eig_left_right(F)
+        for a, b in zip(want, got, strict=True):
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    w, kappa = eig_condition(F.tolist())
+    assert w.shape == kappa.shape == (12,)
+
+
+def test_sort_poles_rows_sorts_each_row_as_one_call():
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=(6, 7)) + 1j * rng.normal(size=(6, 7))
+    P[2] = [1, -1, 1j, -1j, 0, 1, 0.5]  # ties in modulus
+    got = sort_poles(P, rows=True)
+    for row, want in zip(got, P, strict=True):
+        assert np.array_equal(row, sort_poles(want))
+    assert np.array_equal(sort_poles(P), sort_poles(P.ravel()))  # default: flattened
