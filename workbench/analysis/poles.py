@@ -348,11 +348,17 @@ def refine_eigenvalues(w, A: np.ndarray, structural=()) -> np.ndarray:
     return sort_poles(w)
 
 
-def sort_poles(p: np.ndarray) -> np.ndarray:
-    """Poles by decreasing modulus, then by decreasing real part, then imaginary part."""
-    p = np.asarray(p, dtype=complex).ravel()
-    order = np.lexsort((-p.imag, -p.real, -np.round(np.abs(p), 12)))
-    return p[order]
+def sort_poles(p: np.ndarray, *, rows: bool = False) -> np.ndarray:
+    """Poles by decreasing modulus, then by decreasing real part, then imaginary part.
+
+    ``p`` is flattened first; with ``rows=True`` a 2-d ``p`` is sorted row by row
+    instead (one stacked sort, each row as its own call would sort it)."""
+    p = np.asarray(p, dtype=complex)
+    if not (rows and p.ndim == 2):
+        p = p.ravel()
+        return p[np.lexsort((-p.imag, -p.real, -np.round(np.abs(p), 12)))]
+    order = np.lexsort((-p.imag, -p.real, -np.round(np.abs(p), 12)), axis=-1)
+    return np.take_along_axis(p, order, axis=-1)
 
 
 def verdict(rho: float, marginal_tol: float = MARGINAL_TOL) -> str:
@@ -456,7 +462,7 @@ def krylov_basis(A: np.ndarray, B: np.ndarray, threshold: float) -> KrylovBasis:
                     w -= Q @ (Q.T @ w)
                 for q in new:
                     w -= q * (q @ w)
-            nrm = float(np.linalg.norm(w))
+            nrm = math.sqrt(float(w.dot(w)))  # numpy.linalg.norm(w), without its overhead
             residuals.append(nrm)
             keep = nrm > threshold and Q.shape[1] + len(new) < nx
             kept.append(keep)
@@ -466,7 +472,7 @@ def krylov_basis(A: np.ndarray, B: np.ndarray, threshold: float) -> KrylovBasis:
             break
         sizes.append(len(new))
         Nb = np.array(new).T
-        Q = np.hstack([Q, Nb])
+        Q = np.concatenate((Q, Nb), axis=1)
         block = A @ Nb
     return KrylovBasis(Q=Q, residuals=np.array(residuals), kept=np.array(kept, dtype=bool),
                        threshold=float(threshold), block_sizes=tuple(sizes))
@@ -626,7 +632,13 @@ def minimal_poles(A: np.ndarray, B: np.ndarray, tol: float = DEFAULT_TOL):
 
 
 def _log_fit(n_nodes: int, edges: list[tuple[int, int, float]]) -> np.ndarray:
-    """Least-squares ``x`` with ``x_p - x_q ~= w`` over ``edges`` (minimum norm)."""
+    """Least-squares ``x`` with ``x_p - x_q ~= w`` over ``edges`` (minimum norm; a new array,
+    the solve memoised by value: many gains on one model fit the same edges)."""
+    return _log_fit_of(n_nodes, tuple(edges)).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _log_fit_of(n_nodes: int, edges: tuple[tuple[int, int, float], ...]) -> np.ndarray:
     x = np.zeros(n_nodes)
     if not edges:
         return x
@@ -694,18 +706,19 @@ def channel_balance(model: DualModel, K: np.ndarray | None = None
 
 
 def _open_loop_split(Phi_b: np.ndarray, theta_b: np.ndarray, tol: float, open_loop: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """The part of :func:`closed_loop_poles` that ``K`` does not change: the controllable
-    basis ``Q`` of the balanced ``(Phi_b, theta_b)``, the open-loop poles on it and the
-    structural (uncontrollable) poles.  Memoised by value (the bytes of the arrays): many
-    gains on one model (alpha grids, gain families) split the model once."""
+    basis ``Q`` of the balanced ``(Phi_b, theta_b)``, the open-loop poles on it, the
+    structural (uncontrollable) poles and ``||Q^T theta_b||_2``.  Memoised by value (the
+    bytes of the arrays): many gains on one model (alpha grids, gain families) split the
+    model once."""
     key = (Phi_b.shape, theta_b.shape, Phi_b.tobytes(), theta_b.tobytes(), float(tol),
            np.asarray(open_loop, dtype=complex).tobytes())
     return _open_loop_split_of(key)
 
 
 @functools.lru_cache(maxsize=128)
-def _open_loop_split_of(key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _open_loop_split_of(key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     sA, sB, bA, bB, tol, bP = key
     Phi_b = np.frombuffer(bA, dtype=float).reshape(sA).copy()
     theta_b = np.frombuffer(bB, dtype=float).reshape(sB).copy()
@@ -717,7 +730,8 @@ def _open_loop_split_of(key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     unctrl = _multiset_minus(np.frombuffer(bP, dtype=complex), open_c)
     for a in (Q, open_c, unctrl):
         a.setflags(write=False)
-    return Q, open_c, unctrl
+    QtB = float(np.linalg.norm(Q.T @ theta_b, 2)) if Q.shape[1] else 0.0
+    return Q, open_c, unctrl, QtB
 
 
 def closed_loop_poles(
@@ -762,7 +776,7 @@ def closed_loop_poles(
     Phi_b = model.Phi * (d[None, :] / d[:, None])
     theta_b = model.theta * (e[None, :] / d[:, None])
     Acl_b = Phi_b - theta_b @ (K * (d[None, :] / e[:, None]))
-    Q, _, unctrl = _open_loop_split(Phi_b, theta_b, tol, model.open_loop_poles())
+    Q, _, unctrl, QtB = _open_loop_split(Phi_b, theta_b, tol, model.open_loop_poles())
     nc = Q.shape[1]
     bound = 0.0
     if nc:
@@ -770,8 +784,7 @@ def closed_loop_poles(
         ctrl, kappa = eig_condition(F)
         dK_b = gain_error * float(np.max(d)) / float(np.min(e))
         with np.errstate(over="ignore", invalid="ignore"):
-            bound = float(np.max(kappa) * (_EPS * np.linalg.norm(F, 2)
-                                           + np.linalg.norm(Q.T @ theta_b, 2) * dK_b))
+            bound = float(np.max(kappa) * (_EPS * np.linalg.norm(F, 2) + QtB * dK_b))
         if not bound >= 0:  # inf * 0
             bound = float("inf")
     else:
@@ -790,13 +803,59 @@ def closed_loop_poles(
     )
 
 
+_I = np.array(1j, dtype="F")  # as scipy.linalg.eig forms w = wr + 1j wi
+
+
+@functools.lru_cache(maxsize=1)
+def _dgeev():
+    """``(geev, geev_lwork)`` for float64, as ``scipy.linalg.eig`` looks them up."""
+    return scipy.linalg.get_lapack_funcs(("geev", "geev_lwork"), (np.zeros((1, 1)),))
+
+
+@functools.lru_cache(maxsize=64)
+def _geev_lwork(n: int) -> int:
+    """The workspace ``scipy.linalg.eig`` passes to ``dgeev`` for an ``n x n`` matrix."""
+    return scipy.linalg.lapack._compute_lwork(_dgeev()[1], n, compute_vl=True,
+                                              compute_vr=True)
+
+
+def _complex_eigvecs(w: np.ndarray, vin: np.ndarray) -> np.ndarray:
+    """Complex eigenvectors from ``dgeev``'s real storage of conjugate pairs (as
+    ``scipy.linalg.eig``)."""
+    v = np.array(vin, dtype=w.dtype)
+    m = w.imag > 0
+    m[:-1] |= w.imag[1:] < 0
+    for i in np.flatnonzero(m):
+        v.imag[:, i] = vin[:, i + 1]
+        np.conj(v[:, i], v[:, i + 1])
+    return v
+
+
+def _eig_left_right(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``scipy.linalg.eig(F, left=True, right=True)``: the same ``dgeev`` call with the same
+    workspace, without the per-call overhead (which dominates for the small controllable
+    blocks); anything but a finite real square matrix, or a failed ``dgeev``, goes to
+    ``scipy.linalg.eig`` itself."""
+    if not (isinstance(F, np.ndarray) and F.dtype == np.float64 and F.ndim == 2
+            and F.shape[0] == F.shape[1] and F.size and np.isfinite(F).all()):
+        return scipy.linalg.eig(F, left=True, right=True)
+    wr, wi, vl, vr, info = _dgeev()[0](
+        F, compute_vl=True, compute_vr=True, lwork=_geev_lwork(F.shape[0]), overwrite_a=False)
+    if info != 0:
+        return scipy.linalg.eig(F, left=True, right=True)
+    w = wr + _I * wi
+    if not np.all(w.imag == 0.0):
+        vl, vr = _complex_eigvecs(w, vl), _complex_eigvecs(w, vr)
+    return w, vl, vr
+
+
 def eig_condition(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues of ``F`` and their condition numbers ``1 / |y^H x|`` (unit ``x``, ``y``).
 
     A defective (or numerically defective) eigenvalue has ``y^H x = 0``: its
     condition number is ``inf``.
     """
-    w, vl, vr = scipy.linalg.eig(F, left=True, right=True)
+    w, vl, vr = _eig_left_right(F)
     s = np.abs(np.sum(np.conj(vl) * vr, axis=0)) / (
         np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0))
     with np.errstate(divide="ignore"):
