@@ -51,6 +51,9 @@ DASK_MISSING = "executor 'dask' needs the optional extra: pip install -e '.[dask
 #: Seconds a terminated pool worker gets to exit before it is killed.
 KILL_AFTER_S = 2.0
 
+#: Seconds to wait for an ended pool's manager thread before it is forgotten anyway.
+MANAGER_JOIN_S = 30.0
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -115,6 +118,7 @@ def _end_pool(pool: ProcessPoolExecutor) -> None:
     them first makes it raise ``InvalidStateError`` in that thread on Python 3.11).
     """
     procs = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)   # shutdown() forgets it
     for p in procs:
         with contextlib.suppress(Exception):
             p.terminate()
@@ -126,17 +130,22 @@ def _end_pool(pool: ProcessPoolExecutor) -> None:
                 p.join(KILL_AFTER_S)
     with contextlib.suppress(Exception):
         pool.shutdown(wait=False, cancel_futures=True)
-    # let the manager thread see the broken pool and close its wakeup pipe now, then
-    # forget it: concurrent.futures' atexit hook would otherwise write to that closed
-    # pipe during interpreter shutdown ("OSError: Bad file descriptor" in _python_exit)
-    manager = getattr(pool, "_executor_manager_thread", None)
-    with contextlib.suppress(Exception):
-        if manager is not None:
-            manager.join(KILL_AFTER_S)
-            if not manager.is_alive():
-                import concurrent.futures.process as _cfp
+    # let the manager thread see the broken pool and close its wakeup pipe, then forget
+    # it: concurrent.futures' atexit hook (_python_exit) writes to every registered
+    # wakeup pipe without the pool's lock, so a manager still closing its pipe at that
+    # moment (a slow manager under load outlived a short join) made the write fail with
+    # "OSError: Bad file descriptor" after the CLI's last line.  A manager of an ended
+    # pool needs no wakeup (it exits by itself on the broken pool); interpreter shutdown
+    # still joins it as a non-daemon thread.  (The manager is read before shutdown(),
+    # which sets the pool's reference to None: reading it after, as this code once did,
+    # never removed the registration.)
+    if manager is not None:
+        with contextlib.suppress(Exception):
+            manager.join(MANAGER_JOIN_S)
+        with contextlib.suppress(Exception):
+            import concurrent.futures.process as _cfp
 
-                _cfp._threads_wakeups.pop(manager, None)
+            _cfp._threads_wakeups.pop(manager, None)
 
 
 def _map_process(fn: Callable[[T], R], work: list[T], jobs: int | None,
