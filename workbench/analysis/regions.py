@@ -40,7 +40,11 @@ executor.
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import itertools
+import pickle
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import partial
@@ -431,6 +435,60 @@ def summarise(ex: Exploration, cons: cs.ConstraintSet) -> dict:
     }
 
 
+#: How many :func:`problem_summary` results a process keeps (most recently used first out
+#: last).  A summary is a pure function of its inputs, so a repeated call -- ``workbench
+#: review`` then ``compare`` of one PLANT.toml in one process, a report's review and
+#: compare pages, a compare that differs only in its loop (mismatch, plugin, LP weights)
+#: -- returns a copy of the kept one instead of exploring and certifying again.
+MEMO_SIZE = 8
+
+_MEMO: OrderedDict[bytes, dict] = OrderedDict()
+
+#: Modules whose constants (upper-case module globals) the summary depends on; their
+#: values are part of the memo key, so a changed budget or cap is never served stale.
+_MEMO_MODULES = ("workbench.analysis.regions", "workbench.analysis.constrained",
+                 "workbench.analysis.certificate", "workbench.analysis.explicit")
+
+
+def _memo_key(ctrl, rows, space, setpoint, box, max_tested, certify_at) -> bytes | None:
+    """SHA-256 of the pickled inputs (the design, the constraint rows, the arguments and
+    the constants of :data:`_MEMO_MODULES`): equal only when every input is byte-equal;
+    ``None`` (no memo) when something does not pickle."""
+    import importlib
+
+    consts = []
+    for name in _MEMO_MODULES:
+        mod = importlib.import_module(name)   # imported lazily elsewhere: the same key
+        if mod is not None:
+            consts.append((name, sorted((k, v) for k, v in vars(mod).items()
+                                        if k.isupper() and not k.startswith("_")
+                                        and isinstance(v, int | float | str | tuple
+                                                       | frozenset | dict))))
+    at = None if certify_at is None else [float(v) for v in np.ravel(certify_at)]
+    try:
+        blob = pickle.dumps((ctrl, rows.cons, rows.absent, space, setpoint, float(box),
+                             int(max_tested), at, consts), protocol=5)
+    except Exception:   # noqa: BLE001 -- an unpicklable input is simply not memoised
+        return None
+    return hashlib.sha256(blob).digest()
+
+
+def _remember(key: bytes, out: dict) -> None:
+    try:
+        kept = copy.deepcopy(out)
+    except Exception:   # noqa: BLE001 -- a result that does not copy is not memoised
+        return
+    _MEMO[key] = kept
+    while len(_MEMO) > MEMO_SIZE:
+        _MEMO.popitem(last=False)
+
+
+def clear_memo() -> None:
+    """Forget every kept :func:`problem_summary` result (tests of determinism call it)."""
+    _MEMO.clear()
+
+
+
 def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable",
                     setpoint: str = "constant", box: float = cs.REGION_BOX,
                     max_tested: int | None = None, map: Callable | None = None,  # noqa: A002
@@ -442,6 +500,8 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
     :class:`Exploration` under ``_exploration`` (dropped from JSON).  With ``certify_at``
     (a setpoint, one value per output) the switched loop at that setpoint is certified
     (:func:`workbench.analysis.certificate.loop_certificate`) under ``certificate``.
+    A repeated call on byte-equal inputs returns a copy of the kept result
+    (:data:`MEMO_SIZE`; :func:`clear_memo`).
     """
     import time
 
@@ -455,6 +515,10 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
     rows = constraint_set(problem)
     if rows is None:
         return {"status": "skipped", "reason": "no finite bound in [constraints]"}
+    key = _memo_key(ctrl, rows, space, setpoint, box, max_tested, certify_at)
+    if key is not None and key in _MEMO:
+        _MEMO.move_to_end(key)
+        return copy.deepcopy(_MEMO[key])
     try:
         with np.errstate(all="ignore"):
             ex = explore(ctrl, rows.cons, space=space, setpoint=setpoint, box=box,
@@ -477,4 +541,6 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
     out["runtime_s"] = time.perf_counter() - t0
     out["_exploration"] = ex
     out["_cons"] = rows.cons
+    if key is not None:
+        _remember(key, out)
     return out
