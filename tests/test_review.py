@@ -51,6 +51,12 @@ def example() -> dict:
     return review_file(str(EXAMPLE))
 
 
+@pytest.fixture(scope="module")
+def woodberry() -> dict:
+    """The review of examples/woodberry.toml, once for the tests that only read it."""
+    return review_file(str(WOODBERRY))
+
+
 # --------------------------------------------------------------------------- the examples
 def test_example_model_and_step(example):
     a = math.exp(-0.3)
@@ -109,8 +115,8 @@ def test_example_constraints_echoed_not_enforced(example):
     assert c["enforced"] is False and "analyses.constrained" in c["note"]
 
 
-def test_woodberry_mimo():
-    res = review_file(str(WOODBERRY))
+def test_woodberry_mimo(woodberry):
+    res = woodberry
     assert (res["plant"]["ny"], res["plant"]["nu"]) == (2, 2)
     assert res["model"]["d"] == [0, 1]
     assert np.asarray(res["plant"]["step"]).shape[1:] == (2, 2)
@@ -445,9 +451,9 @@ def test_example_robustness(example):
     assert bounds["gain"]["min"] > 10 * bounds["general"]["min"] > 0
 
 
-def test_robustness_for_mimo_gives_every_channel_a_margin_line():
+def test_robustness_for_mimo_gives_every_channel_a_margin_line(woodberry):
     """Per-input, simultaneous and common-delay margins (values: test_margins_deadtime_mimo)."""
-    doc = review_file(str(WOODBERRY))
+    doc = woodberry
     r = doc["analyses"]["robustness"]
     assert r["status"] == "done" and len(r["channels"]) == 2
     checks = {c["id"]: c for c in doc["checks"]}
