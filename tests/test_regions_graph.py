@@ -98,3 +98,52 @@ def test_budget_and_bad_input(small):
         rg.explore(ctrl, cons, facets="all")
     with pytest.raises(WorkbenchError, match="max_regions"):
         rg.explore(ctrl, cons, max_regions=0)
+
+
+# --------------------------------------------------------------------------- memo
+def _small_problem(lam: float = 0.0):
+    """examples/compare.toml on P = 3, M = 2 with du and u bounds: (ctrl, the review's QP)."""
+    import tomllib
+    from pathlib import Path
+
+    from workbench.review.analyses import _review_qp, build_controller, build_model
+    from workbench.review.schema import parse
+
+    doc = tomllib.loads((Path(__file__).resolve().parents[1] / "examples"
+                         / "compare.toml").read_text())
+    doc["controller"].update(P=3, M=2, lam=lam)
+    del doc["constraints"]["y"]
+    spec = parse(doc, "memo.toml")
+    model = build_model(spec)
+    ctrl = build_controller(spec, model)
+    return ctrl, _review_qp(spec, model, ctrl)
+
+
+def test_problem_summary_memo_is_keyed_by_every_input(monkeypatch):
+    """A repeated summary on rebuilt, byte-equal inputs is a copy of the kept one (equal to
+    a fresh computation); a changed design or a changed budget constant is computed anew."""
+    from workbench.compare import strip_private
+    from workbench.jsonify import to_json
+
+    def js(s):   # without the measured runtime (wall-clock, not a result)
+        return {k: v for k, v in to_json(strip_private(s)).items() if k != "runtime_s"}
+
+    monkeypatch.setattr(rg, "_MEMO", type(rg._MEMO)())
+    first = rg.problem_summary(*_small_problem())
+    assert first["status"] == "done" and len(rg._MEMO) == 1
+    again = rg.problem_summary(*_small_problem())          # rebuilt from the spec: a hit
+    assert len(rg._MEMO) == 1 and again is not first
+    assert again["_exploration"] is not first["_exploration"]
+    assert js(again) == js(first)
+    again["counts"]["stable"] = -1                          # a caller's edit is its own
+    assert rg.problem_summary(*_small_problem())["counts"] == first["counts"]
+    rg.clear_memo()
+    assert js(rg.problem_summary(*_small_problem())) == js(first)   # recomputed: the same
+    other = rg.problem_summary(*_small_problem(lam=0.5))
+    assert len(rg._MEMO) == 2 and other["status"] == "done"
+    monkeypatch.setattr(rg, "LP_BUDGET", 3)                 # read when called: a new key
+    cut = rg.problem_summary(*_small_problem())
+    assert cut["status"] == "partial" and cut["tested"] == 3 and len(rg._MEMO) == 3
+    monkeypatch.setattr(cs, "REGION_RTOL", cs.REGION_RTOL * 2)   # a module constant
+    rg.problem_summary(*_small_problem())
+    assert len(rg._MEMO) == 4
