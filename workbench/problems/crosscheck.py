@@ -5,11 +5,12 @@
 rows, simple bounds) and builds a DPP-compliant cvxpy problem with one parameter
 ``p``, compiled once and re-solved per call.  The status follows the same
 residual rules as the CasADi path; cvxpy's own status is ``solver_status``.
+cvxpy is imported on first use (it costs about a second of imports to every command that
+loads :mod:`workbench.problems` without cross-checking).
 """
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
 
 from workbench.errors import SolverError
@@ -20,6 +21,8 @@ __all__ = ["CvxProblem", "map_cvxpy_status"]
 
 def map_cvxpy_status(status: str | None) -> str:
     """cvxpy status -> ``"optimal" | "infeasible" | "failed"``."""
+    import cvxpy as cp
+
     if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         return "optimal"
     if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
@@ -31,6 +34,8 @@ class CvxProblem:
     """cvxpy + Clarabel twin of a CasADi MPC-QP / MPC-LP."""
 
     def __init__(self, problem: ParametricProblem, solver: str = "CLARABEL", **solver_opts) -> None:
+        import cvxpy as cp
+
         self.problem = pb = problem
         self.solver = solver
         self.solver_opts = solver_opts or (
@@ -66,6 +71,8 @@ class CvxProblem:
         return self.solve_p(self.problem.params(X, u_prev, Ysp))
 
     def solve_p(self, p: np.ndarray) -> StepSolution:
+        import cvxpy as cp
+
         pb = self.problem
         self.p.value = np.asarray(p, dtype=float)
         try:
