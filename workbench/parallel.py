@@ -32,7 +32,7 @@ import os
 import signal
 import sys
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import TypeVar
 
 from workbench.errors import WorkbenchError
@@ -52,7 +52,15 @@ DASK_MISSING = "executor 'dask' needs the optional extra: pip install -e '.[dask
 KILL_AFTER_S = 2.0
 
 #: Seconds to wait for an ended pool's manager thread before it is forgotten anyway.
-MANAGER_JOIN_S = 30.0
+MANAGER_JOIN_S = 10.0
+
+#: Seconds between wake-ups of the calling thread while it waits for the pool.  A signal
+#: that the kernel delivers to another thread of the process (the pool's manager or queue
+#: feeder thread) only sets CPython's flag: its Python handler (the CLI's SIGTERM unwind)
+#: runs when the main thread next executes bytecode, which a wait without timeout on a
+#: long task never does (``workbench verify`` then ignored a SIGTERM).  Only when the
+#: handler runs depends on this; no result does.
+WAKE_S = 0.2
 
 _PR_SET_PDEATHSIG = 1
 
@@ -159,9 +167,12 @@ def _map_process(fn: Callable[[T], R], work: list[T], jobs: int | None,
     futures = []
     try:
         futures = [pool.submit(fn, x) for x in work]
-        for f in as_completed(futures):
-            if f.exception() is None:
-                tick()
+        pending = set(futures)
+        while pending:   # not a bare as_completed(): see WAKE_S
+            done, pending = wait(pending, timeout=WAKE_S, return_when=FIRST_COMPLETED)
+            for f in done:
+                if f.exception() is None:
+                    tick()
         return [f.result() for f in futures]   # first exception in item order
     except BaseException:
         if not (futures and all(f.done() for f in futures)):
