@@ -32,7 +32,7 @@ import os
 import signal
 import sys
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import TypeVar
 
 from workbench.errors import WorkbenchError
@@ -50,6 +50,17 @@ DASK_MISSING = "executor 'dask' needs the optional extra: pip install -e '.[dask
 
 #: Seconds a terminated pool worker gets to exit before it is killed.
 KILL_AFTER_S = 2.0
+
+#: Seconds to wait for an ended pool's manager thread before it is forgotten anyway.
+MANAGER_JOIN_S = 10.0
+
+#: Seconds between wake-ups of the calling thread while it waits for the pool.  A signal
+#: that the kernel delivers to another thread of the process (the pool's manager or queue
+#: feeder thread) only sets CPython's flag: its Python handler (the CLI's SIGTERM unwind)
+#: runs when the main thread next executes bytecode, which a wait without timeout on a
+#: long task never does (``workbench verify`` then ignored a SIGTERM).  Only when the
+#: handler runs depends on this; no result does.
+WAKE_S = 0.2
 
 _PR_SET_PDEATHSIG = 1
 
@@ -115,6 +126,7 @@ def _end_pool(pool: ProcessPoolExecutor) -> None:
     them first makes it raise ``InvalidStateError`` in that thread on Python 3.11).
     """
     procs = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)   # shutdown() forgets it
     for p in procs:
         with contextlib.suppress(Exception):
             p.terminate()
@@ -126,17 +138,22 @@ def _end_pool(pool: ProcessPoolExecutor) -> None:
                 p.join(KILL_AFTER_S)
     with contextlib.suppress(Exception):
         pool.shutdown(wait=False, cancel_futures=True)
-    # let the manager thread see the broken pool and close its wakeup pipe now, then
-    # forget it: concurrent.futures' atexit hook would otherwise write to that closed
-    # pipe during interpreter shutdown ("OSError: Bad file descriptor" in _python_exit)
-    manager = getattr(pool, "_executor_manager_thread", None)
-    with contextlib.suppress(Exception):
-        if manager is not None:
-            manager.join(KILL_AFTER_S)
-            if not manager.is_alive():
-                import concurrent.futures.process as _cfp
+    # let the manager thread see the broken pool and close its wakeup pipe, then forget
+    # it: concurrent.futures' atexit hook (_python_exit) writes to every registered
+    # wakeup pipe without the pool's lock, so a manager still closing its pipe at that
+    # moment (a slow manager under load outlived a short join) made the write fail with
+    # "OSError: Bad file descriptor" after the CLI's last line.  A manager of an ended
+    # pool needs no wakeup (it exits by itself on the broken pool); interpreter shutdown
+    # still joins it as a non-daemon thread.  (The manager is read before shutdown(),
+    # which sets the pool's reference to None: reading it after, as this code once did,
+    # never removed the registration.)
+    if manager is not None:
+        with contextlib.suppress(Exception):
+            manager.join(MANAGER_JOIN_S)
+        with contextlib.suppress(Exception):
+            import concurrent.futures.process as _cfp
 
-                _cfp._threads_wakeups.pop(manager, None)
+            _cfp._threads_wakeups.pop(manager, None)
 
 
 def _map_process(fn: Callable[[T], R], work: list[T], jobs: int | None,
@@ -150,9 +167,12 @@ def _map_process(fn: Callable[[T], R], work: list[T], jobs: int | None,
     futures = []
     try:
         futures = [pool.submit(fn, x) for x in work]
-        for f in as_completed(futures):
-            if f.exception() is None:
-                tick()
+        pending = set(futures)
+        while pending:   # not a bare as_completed(): see WAKE_S
+            done, pending = wait(pending, timeout=WAKE_S, return_when=FIRST_COMPLETED)
+            for f in done:
+                if f.exception() is None:
+                    tick()
         return [f.result() for f in futures]   # first exception in item order
     except BaseException:
         if not (futures and all(f.done() for f in futures)):
