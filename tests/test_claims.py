@@ -185,7 +185,7 @@ def test_same_seed_same_results(results):
     """A second run of the chapter 5 claims equals the module's run (same seed).
 
     The chapters 6 - 8 claims get the same check against their own module run in
-    ``tests/test_claims_ch6_ch8.py`` (each claim is run twice in all, not three times).
+    ``tests/test_claims_ch6.py`` and ``_ch8.py`` (each claim is run twice in all, not three).
     """
     a = [results[cid].to_dict() for cid in CH5]
     b = [r.to_dict() for r in run_claims(CH5, n_random=4, seed=11)]

@@ -41,7 +41,7 @@ def memo_claims(monkeypatch):
 
     These tests are about the report command's plumbing (files, --only, --quiet, a
     raising claim), not about the claims; a claim's result depends only on (id,
-    n_random, seed) (same-seed tests in test_claims.py and test_claims_ch6_ch8.py), so
+    n_random, seed) (same-seed tests in test_claims.py and test_claims_ch6 / _ch8.py), so
     a claim already run here is reused (a deep copy) and only the others are run, through
     the real ``run_claims`` with the executor the command asked for.
     ``test_report_process_executor`` runs two of them afresh in the process pool.

@@ -593,7 +593,7 @@ def test_report_claims_are_deterministic(tmp_path):
     """The claims section of the report is a function of the claim results alone.
 
     That two runs of a claim at one seed give identical results is tested per claim in
-    the same-seed tests of test_claims.py (chapter 5) and test_claims_ch6_ch8.py
+    the same-seed tests of test_claims.py (chapter 5) and test_claims_ch6.py / _ch8.py
     (chapters 6-8); here claims are run once and the report written from them and from an
     independent deep copy must be byte-identical, and writing must not change the results
     (a third write from the originals equals the first).
