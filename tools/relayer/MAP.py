@@ -105,14 +105,18 @@ DEFINITIONS: list[tuple[str, str, list[str], dict[str, str], str]] = [
             "_multiset_minus",
             "SPLIT_ZERO",
             "_unit_columns",
+            "_NORM_SLACK",
+            "_unit_norm",
             "affine_split",
+            "_DGEEV",
+            "_eigvals",
             "_krylov_Q",
             "_frozen",
             "_thawed",
             "_krylov_Q_of",
             "AffineLoop",
         ],
-        {},
+        {"_eigvals": "eigvals_real"},
         "Affine matrix families A0 + k A1: the exact split and its eigen-analysis.",
     ),
     (
@@ -121,13 +125,6 @@ DEFINITIONS: list[tuple[str, str, list[str], dict[str, str], str]] = [
         ["state_map", "undelayed"],
         {},
         "Dead time of a dual model: the state map between delayed and undelayed models.",
-    ),
-    (
-        "workbench.analysis.deadtime",
-        "workbench.design.unconstrained",
-        ["undelayed_design"],
-        {},
-        "",
     ),
 ]
 
