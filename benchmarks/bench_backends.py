@@ -19,8 +19,8 @@ import time
 import numpy as np
 
 from studies.cases import THIRD_ORDER
-from workbench.dualmodel import DualModel
-from workbench.errors import SolverError
+from workbench.base.errors import SolverError
+from workbench.model.dualmodel import DualModel
 from workbench.problems import MPCLP, MPCQP, CvxProblem, MPCSpec
 
 POINTS = 200

@@ -22,7 +22,7 @@ from scipy.optimize import linprog
 from studies.cases import THIRD_ORDER
 from workbench import design
 from workbench.analysis import constrained as cs
-from workbench.dualmodel import DualModel
+from workbench.model.dualmodel import DualModel
 
 
 def _median(fn, repeat: int) -> float:

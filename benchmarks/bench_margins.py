@@ -1,6 +1,6 @@
 """Exact gain margins (rank-one pencil) vs scan + bisection of the exact spectral radius to 1e-6.
 
-Cases, each an :class:`~workbench.analysis.loops.AffineLoop` in the gain error ``Delta k``:
+Cases, each an :class:`~workbench.base.affine.AffineLoop` in the gain error ``Delta k``:
 
 * Table 4.1 process (``studies.cases.TABLE_4_1_PROCESS``), exact model ``n = 20``,
   ``P = 20``, ``M = 2``, ``lam = 0``: eq. 6.1 loop, DMC observer;
@@ -45,11 +45,12 @@ import scipy.linalg.lapack
 from studies.cases import TABLE_4_1_PROCESS, THIRD_ORDER
 from workbench import design
 from workbench.analysis import margins
-from workbench.analysis.loops import AffineLoop, gain_family, plant_gain_family
-from workbench.dualmodel import DualModel
+from workbench.analysis.loops import gain_family, plant_gain_family
+from workbench.app.review import parse
+from workbench.app.review.analyses import build_controller, build_model, fit_slow
+from workbench.base.affine import AffineLoop
 from workbench.estimation.observers import observer_gain
-from workbench.review import parse
-from workbench.review.analyses import build_controller, build_model, fit_slow
+from workbench.model.dualmodel import DualModel
 
 REPEAT = 25
 XTOL = 1e-6

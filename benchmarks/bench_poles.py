@@ -12,7 +12,7 @@ import numpy as np
 from studies.cases import TABLE_4_1_PROCESS, WOOD_BERRY
 from workbench import design
 from workbench.analysis import closed_loop_poles
-from workbench.dualmodel import DualModel
+from workbench.model.dualmodel import DualModel
 
 
 def ratio(model: DualModel, P: int, M: int, repeat: int = 200) -> float:

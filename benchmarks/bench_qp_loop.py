@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from studies.cases import THIRD_ORDER
-from workbench.dualmodel import DualModel
+from workbench.model.dualmodel import DualModel
 from workbench.problems import MPCQP, CvxProblem, MPCSpec, closed_loop, compile_loop
 
 STEPS = 1000

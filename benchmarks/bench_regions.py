@@ -25,14 +25,14 @@ from pathlib import Path
 import numpy as np
 
 from studies.cases import THIRD_ORDER
-from workbench import compare as cmp
 from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import regions as rg
 from workbench.analysis.explicit import ExplicitMPC
-from workbench.dualmodel import DualModel
-from workbench.review.analyses import build_controller, build_model
-from workbench.review.schema import load_toml, parse
+from workbench.app import compare as cmp
+from workbench.app.review.analyses import build_controller, build_model
+from workbench.app.spec import load_toml, parse
+from workbench.model.dualmodel import DualModel
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import time
 
-from workbench.report import run_studies
-from workbench.report.registry import discover
-from workbench.report.runner import run_report_claims
+from workbench.app.report import run_studies
+from workbench.app.report.registry import discover
+from workbench.app.report.runner import run_report_claims
 
 
 def wall(fn, **kw) -> float:

@@ -12,10 +12,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from workbench.compare import compare
-from workbench.errors import WorkbenchError
-from workbench.review import review_spec
-from workbench.review.schema import load_spec
+from workbench.app.compare import compare
+from workbench.app.review import review_spec
+from workbench.app.spec import load_spec
+from workbench.base.errors import WorkbenchError
 
 HERE = Path(__file__).resolve().parent
 

@@ -1,6 +1,6 @@
 """Processes the thesis uses in more than one study (the case descriptions only)."""
 
-from workbench import plants
+from workbench.model import plants
 
 #: Under-damped SISO process of sec. 4.4.1 (Table 4.1, Figs. 4.1, 4.2; later ch. 8).
 TABLE_4_1_PROCESS = plants.dtf(num=[0.0, 0.0014, 0.0054], den=[1.0, -1.94, 0.9527], Ts=1.0)

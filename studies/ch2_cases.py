@@ -11,7 +11,7 @@ Settings the thesis does not state: the estimator (default: output-error LS anch
 S(30) = S_30, REPRODUCTION.md; equation-error and slope-constrained variants reported
 beside it), the figures' setpoint (a unit step at k = 0) and length (300 samples,
 t = 0..60, long enough for Case 2's divergence to show), and the deadbeat observer's form
-(workbench.estimation.deadbeat, filter form of workbench.simulate).
+(workbench.estimation.deadbeat, filter form of workbench.simulation.loop).
 """
 
 from __future__ import annotations
@@ -19,11 +19,12 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from workbench import design, plants
+from workbench import design
 from workbench.analysis.loops import observer_loop
 from workbench.estimation import deadbeat
 from workbench.identification.tail import METHODS, fit_tail
-from workbench.simulate import simulate
+from workbench.model import plants
+from workbench.simulation.loop import simulate
 
 ID = "ch2.cases"
 TITLE = "Dual-model tail fits and DMPC of a stable and an unstable process"

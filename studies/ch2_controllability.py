@@ -25,7 +25,7 @@ from workbench.analysis.controllability import (
     staircase,
     steady_state_controllable,
 )
-from workbench.dualmodel import DualModel
+from workbench.model.dualmodel import DualModel
 
 ID = "ch2.controllability"
 TITLE = "Controllability of the dual-model states: conditioning, staircase, steady state"

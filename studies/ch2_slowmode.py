@@ -20,8 +20,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import scipy.signal
 
-from workbench import plants
 from workbench.identification.tail import add_noise, scan_n, suggest_n
+from workbench.model import plants
 
 ID = "ch2.slowmode"
 TITLE = "Slow-mode DARMA estimates from step response data: division point and noise"

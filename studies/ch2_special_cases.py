@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench import plants
-from workbench.dualmodel import DualModel, r_from_A2
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel, r_from_A2
 
 ID = "ch2.special_cases"
 TITLE = "Special cases of the dual-model formulation: last-row coefficients"

@@ -16,8 +16,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from studies import ch3_case as case
+from workbench.app.report.records import exceeds
 from workbench.identification import bls, dmekf, lrpi
-from workbench.report.records import exceeds
 
 ID = "ch3.compare"
 TITLE = "DMEKF, LRPI and BLS step responses compared (n = 1)"

@@ -14,7 +14,7 @@ from workbench import design
 from workbench.analysis import closed_loop_poles
 from workbench.analysis.extended import design_poles
 from workbench.analysis.response import settling_index
-from workbench.dualmodel import DualModel
+from workbench.model.dualmodel import DualModel
 
 ID = "ch4.table4_1"
 TITLE = "Dynamic matrix conditioning using reduced control horizon"

@@ -17,7 +17,7 @@ from studies.cases import WOOD_BERRY as PLANT
 from workbench import design
 from workbench.analysis import closed_loop_poles
 from workbench.analysis.response import settling_index
-from workbench.dualmodel import DualModel
+from workbench.model.dualmodel import DualModel
 
 ID = "ch4.table4_2"
 TITLE = "Selection of control parameters for the Wood & Berry column"

@@ -16,11 +16,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from studies.cases import THIRD_ORDER as PROCESS
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import closed_loop_poles
-from workbench.dualmodel import DualModel
+from workbench.app.report.records import strictly_decreasing, strictly_increasing
 from workbench.estimation import feedforward as ff
-from workbench.report.records import strictly_decreasing, strictly_increasing
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 ID = "ch5.feedforward"
 TITLE = "Predictive feedforward: dynamic and steady-state compensators"

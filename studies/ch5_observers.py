@@ -27,11 +27,12 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from workbench import design, plants
-from workbench.dualmodel import DualModel, r_from_A2
+from workbench import design
+from workbench.app.report.records import strictly_increasing
 from workbench.estimation import observers as obs
-from workbench.report.records import strictly_increasing
-from workbench.simulate import simulate
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel, r_from_A2
+from workbench.simulation.loop import simulate
 
 ID = "ch5.observers"
 TITLE = "Observer design for the dual model: deadbeat, beta, N_FB, Lee-Morari, Kalman"

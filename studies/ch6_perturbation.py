@@ -23,10 +23,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.ticker import FuncFormatter, LogLocator
 
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import robustness as rb
-from workbench.dualmodel import DualModel
-from workbench.report.records import exceeds, strictly_decreasing, strictly_increasing
+from workbench.app.report.records import exceeds, strictly_decreasing, strictly_increasing
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 ID = "ch6.perturbation"
 TITLE = "Robust stability of unconstrained DMPC: matrix perturbation bounds"

@@ -30,7 +30,7 @@ printed.
 
 Figures 6.7 / 6.8 print no numbers; their curves are recomputed (M = 1; P = 9 as
 the text says for Fig. 6.8) and the text's conclusions about them are checked.
-Figs. 6.9-6.14 are closed-loop step responses (workbench.simulate, unit setpoint
+Figs. 6.9-6.14 are closed-loop step responses (workbench.simulation.loop, unit setpoint
 step at k = 0, true plant (1 + Delta k) G or G delayed by Delta d samples).
 """
 
@@ -39,12 +39,13 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from workbench import design, plants
+from workbench import design
 from workbench.analysis.loops import mismatch_loop
 from workbench.analysis.margins import delay_margin, gain_margins
-from workbench.dualmodel import DualModel
-from workbench.report.records import TIE_RTOL, strictly_increasing, trend
-from workbench.simulate import simulate
+from workbench.app.report.records import TIE_RTOL, strictly_increasing, trend
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
+from workbench.simulation.loop import simulate
 
 ID = "ch6.rootlocus"
 TITLE = "Robustness analysis using root loci: gain and time-delay margins"

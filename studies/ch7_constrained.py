@@ -42,11 +42,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from studies.cases import THIRD_ORDER
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import regions as rg
 from workbench.analysis.poles import closed_loop_poles
-from workbench.dualmodel import DualModel
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 from workbench.problems import MPCQP, MPCSpec
 
 ID = "ch7.constrained"

@@ -31,7 +31,7 @@ from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import softening as sf
 from workbench.analysis.poles import closed_loop_poles
-from workbench.dualmodel import DualModel
+from workbench.model.dualmodel import DualModel
 
 ID = "ch7.softening"
 TITLE = "Constraint softening with variable output weights"

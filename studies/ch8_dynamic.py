@@ -25,7 +25,7 @@ import numpy as np
 from studies.cases import TABLE_4_1_PROCESS as PROCESS
 from workbench.design import fractional as fx
 from workbench.design import tuning
-from workbench.dualmodel import DualModel
+from workbench.model.dualmodel import DualModel
 
 ID = "ch8.dynamic"
 TITLE = "Dynamic tuning of the fractional horizon from the model residual"

@@ -25,10 +25,10 @@ import scipy.spatial
 from studies.cases import TABLE_4_1_PROCESS as PROCESS
 from workbench import design
 from workbench.analysis.response import settling_index
-from workbench.dualmodel import DualModel
+from workbench.model.dualmodel import DualModel
 from workbench.problems import closed_loop
 from workbench.problems import usl as U
-from workbench.simulate import simulate
+from workbench.simulation.loop import simulate
 
 ID = "ch8.usl"
 TITLE = "Fractional horizon MPC with hard constraints (USL algorithm)"

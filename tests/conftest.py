@@ -144,14 +144,14 @@ def study_runs(tmp_path_factory):
     with the committed report: run through this fixture, each study runs once in the
     whole session, in whichever xdist worker asks first (a per-study ``flock``; a
     worker skips studies another is running, runs the rest, then waits for those), and
-    the others read its pickled :class:`~workbench.report.records.Study`.  Each call
+    the others read its pickled :class:`~workbench.app.report.records.Study`.  Each call
     returns fresh copies, in the order asked.  Same code path as ``run_studies``
     (serial executor = :func:`run_study` per id, in this process).
     """
     import fcntl
     import pickle
 
-    from workbench.report.runner import run_study, select_ids
+    from workbench.app.report.runner import run_study, select_ids
 
     cache = _study_cache_dir(tmp_path_factory)
 

@@ -68,7 +68,7 @@ def statuses(studies: list[str], claims: list[str], n_random: int, seed: int) ->
     dict
         ``{"items": {id: status}, "claims": {id: verdict}, "errors": [...]}``.
     """
-    from workbench.report.runner import run_study
+    from workbench.app.report.runner import run_study
 
     items: dict[str, str] = {}
     errors: list[str] = []
@@ -79,7 +79,7 @@ def statuses(studies: list[str], claims: list[str], n_random: int, seed: int) ->
         items.update({it.id: it.status for it in study.items})
     verdicts: dict[str, str] = {}
     if claims:
-        from workbench.analysis.claims import run_claims
+        from studies.claims.framework import run_claims
 
         for res in run_claims(claims, n_random=n_random, seed=seed, executor="serial"):
             if res.error:

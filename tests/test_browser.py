@@ -103,9 +103,9 @@ def assert_fits(got: dict) -> None:
 def pages(tmp_path_factory) -> dict[str, Path]:
     """review.html (compare.toml, woodberry.toml), compare.html, and the report index
     rendered by the current code from the committed records."""
-    from workbench.cli import main
-    from workbench.report.render import render_html
-    from workbench.report.stored import load_studies
+    from workbench.app.cli import main
+    from workbench.app.report.render import render_html
+    from workbench.app.report.stored import load_studies
 
     tmp = tmp_path_factory.mktemp("pages")
     out = {}

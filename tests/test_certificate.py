@@ -113,7 +113,7 @@ def thesis_loop():
     from workbench.analysis import constrained as cs
     from workbench.analysis import regions as rg
     from workbench.analysis.explicit import ExplicitMPC
-    from workbench.dualmodel import DualModel
+    from workbench.model.dualmodel import DualModel
 
     model = DualModel.exact(THIRD_ORDER, 8)
     ctrl = design.unconstrained(model, 8, 1, 0.0)

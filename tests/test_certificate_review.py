@@ -13,9 +13,9 @@ import jsonschema
 import pytest
 
 from workbench.analysis import certificate as ct
-from workbench.jsonify import to_json
-from workbench.review import review
-from workbench.review.text import render_review
+from workbench.app.review import review
+from workbench.app.review.text import render_review
+from workbench.base.jsonify import to_json
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""Tests of the claim framework (workbench.analysis.claims) and the chapter 5 claims."""
+"""Tests of the claim framework (studies.claims.framework) and the chapter 5 claims."""
 
 from __future__ import annotations
 
@@ -9,9 +9,8 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from workbench import cli
-from workbench.analysis import claims
-from workbench.analysis.claims import (
+from studies.claims import framework as claims
+from studies.claims.framework import (
     VERDICTS,
     ClaimResult,
     claim,
@@ -21,8 +20,9 @@ from workbench.analysis.claims import (
     select_claims,
     thesis_systems,
 )
-from workbench.cli import main
-from workbench.errors import WorkbenchError
+from workbench.app import cli
+from workbench.app.cli import main
+from workbench.base.errors import WorkbenchError
 from workbench.estimation.observers import characteristic_polynomial, deadbeat, dmc
 
 CH5 = ["eq5.20", "lemma5.1", "lemma5.2", "lemma5.2.dmc_deadbeat"]
@@ -417,7 +417,8 @@ def test_verify_raising_check_is_exit_1(capfd, scratch_registry):
 
 
 def test_verify_executors_give_the_same_document(capsys):
-    """`workbench verify` fans out through workbench.parallel; the JSON does not depend on it."""
+    """`workbench verify` fans out through workbench.app.parallel; the JSON does not depend on
+    it."""
     docs = []
     for extra in (["--executor", "serial"], ["--executor", "process", "--jobs", "2"]):
         assert main(["verify", "--only", "thm7.1,lemma8.2", "--random", "2", "--seed", "3",

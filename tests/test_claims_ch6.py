@@ -10,8 +10,8 @@ import json
 import numpy as np
 import pytest
 
-from workbench.analysis import claims_ch6
-from workbench.analysis.claims import run_claim, run_claims, select_claims
+from studies.claims import ch6 as claims_ch6
+from studies.claims.framework import run_claim, run_claims, select_claims
 
 IDS = ["cor6.1", "cor6.1.sec6_3_3", "cor6.2", "thm6.1", "thm6.2"]
 EXPECTED = {

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.analysis import claims_ch6
-from workbench.analysis.loops import _krylov_Q, affine_split
-from workbench.analysis.poles import krylov_basis
+from studies.claims import ch6 as claims_ch6
+from workbench.base.affine import _krylov_Q, affine_split
+from workbench.base.spectra import krylov_basis
 
 
 def test_rank_one_sweep_crossings_are_poles_on_the_circle():

@@ -11,8 +11,10 @@ import json
 import numpy as np
 import pytest
 
-from workbench.analysis import claims, claims_ch6, claims_ch8
-from workbench.analysis.claims import (
+from studies.claims import ch6 as claims_ch6
+from studies.claims import ch8 as claims_ch8
+from studies.claims import framework as claims
+from studies.claims.framework import (
     ClaimResult,
     Split,
     claim_rng,
@@ -23,8 +25,8 @@ from workbench.analysis.claims import (
     split_claim,
     unit_rng,
 )
+from workbench.base.errors import WorkbenchError
 from workbench.design import fractional as fx
-from workbench.errors import WorkbenchError
 
 CH6 = ["cor6.1", "cor6.1.sec6_3_3", "cor6.2", "thm6.1", "thm6.2"]
 IDS = ["lemma8.1", "lemma8.1_ext", "lemma8.2", "lemma8.3", "lemma8.4"]

@@ -1,4 +1,4 @@
-"""Tests of the ``workbench`` command line (workbench.cli.main), on fake studies."""
+"""Tests of the ``workbench`` command line (workbench.app.cli.main), on fake studies."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.cli import main
-from workbench.errors import SolverError, WorkbenchError
+from workbench.app.cli import main
+from workbench.base.errors import SolverError, WorkbenchError
 
 FAKE = "tests.fake_studies"
 
@@ -26,7 +26,7 @@ def fake_studies(monkeypatch):
 @pytest.fixture(autouse=True)
 def fast_claims(monkeypatch):
     """``workbench report`` checks the thesis claims; one random system each keeps it quick."""
-    from workbench.analysis import claims
+    from studies.claims import framework as claims
 
     monkeypatch.setattr(claims, "REPORT_RANDOM", 1)
 
@@ -48,7 +48,7 @@ def memo_claims(monkeypatch):
     """
     import copy
 
-    from workbench.analysis import claims
+    from studies.claims import framework as claims
 
     real = claims.run_claims
 
@@ -181,7 +181,7 @@ def test_report_includes_claims(capsys, tmp_path, memo_claims):
 
 
 def test_report_raising_claim_keeps_old_report(capsys, tmp_path, memo_claims, monkeypatch):
-    from workbench.analysis import claims
+    from studies.claims import framework as claims
 
     def boom(rng, n):
         raise RuntimeError("claim exploded")
@@ -281,7 +281,7 @@ def test_help_and_version(capsys):
 
 
 # ----------------------------------------------------------------------------------------
-# review (workbench.review is someone else's module: replaced by a fake here)
+# review (workbench.app.review is someone else's module: replaced by a fake here)
 # ----------------------------------------------------------------------------------------
 
 REVIEW_DOC = {
@@ -297,7 +297,7 @@ REVIEW_DOC = {
 
 
 def _fake_review(monkeypatch, behaviour):
-    import workbench.review
+    import workbench.app.review
 
     def review_file(path: str, progress=None) -> dict:
         assert isinstance(path, str)
@@ -306,8 +306,8 @@ def _fake_review(monkeypatch, behaviour):
             raise behaviour
         return behaviour
 
-    monkeypatch.setattr(workbench.review, "review_file", review_file)
-    monkeypatch.setattr(workbench.review, "REVIEW_STAGES", 8)
+    monkeypatch.setattr(workbench.app.review, "review_file", review_file)
+    monkeypatch.setattr(workbench.app.review, "REVIEW_STAGES", 8)
 
 
 @pytest.fixture
@@ -431,7 +431,7 @@ def test_compare_missing_file_exit_2(capsys, tmp_path):
 
 def test_compare_failed_solver_steps_exit_1(capsys, monkeypatch, tmp_path):
     """A step whose solver gave no usable point: the document is still printed, exit 1."""
-    import workbench.compare as cmp
+    import workbench.app.compare as cmp
 
     real = cmp.compare_file
 
@@ -449,7 +449,7 @@ def test_compare_failed_solver_steps_exit_1(capsys, monkeypatch, tmp_path):
 
 
 def test_compare_unavailable_plugin_exit_1(capsys, monkeypatch):
-    import workbench.compare as cmp
+    import workbench.app.compare as cmp
 
     def boom(*a, **k):
         raise SolverError("plugin: CasADi conic plugin 'daqp' is not available", "unavailable")
@@ -474,7 +474,7 @@ def test_compare_unavailable_plugin_exit_1(capsys, monkeypatch):
 ])
 def test_unwritable_out_is_bad_input_before_any_work(capsys, tmp_path, monkeypatch, command):
     """--out below a regular file: exit 2, one line naming the path, nothing was run."""
-    import workbench.report.runner as runner
+    import workbench.app.report.runner as runner
 
     def never(*a, **k):
         raise AssertionError("work started before --out was checked")
@@ -506,7 +506,7 @@ def test_closed_stdout_is_not_an_error(args):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "WORKBENCH_STUDIES_PACKAGE": FAKE}
     r, w = os.pipe()
     os.close(r)                       # nobody will ever read stdout
-    proc = subprocess.run([sys.executable, "-m", "workbench.cli", *args], stdout=w,
+    proc = subprocess.run([sys.executable, "-m", "workbench", *args], stdout=w,
                           stderr=subprocess.PIPE, env=env, cwd=ROOT, timeout=120)
     os.close(w)
     assert proc.stderr.decode() == ""
@@ -517,7 +517,7 @@ def test_head_of_list_in_a_shell_pipeline():
     import subprocess
 
     env = {**os.environ, "PYTHONPATH": str(ROOT), "WORKBENCH_STUDIES_PACKAGE": FAKE}
-    cmd = f"{sys.executable} -m workbench.cli list | head -1"
+    cmd = f"{sys.executable} -m workbench list | head -1"
     proc = subprocess.run(["sh", "-c", cmd], capture_output=True, env=env, cwd=ROOT,
                           timeout=120)
     assert proc.stdout.decode().startswith("fake.alpha") and proc.stderr.decode() == ""
@@ -526,7 +526,7 @@ def test_head_of_list_in_a_shell_pipeline():
 def test_qpoases_banner_never_printed(capfd):
     """qpOASES prints its licence on every construction; the workbench silences it."""
     from studies.cases import THIRD_ORDER
-    from workbench.dualmodel import DualModel
+    from workbench.model.dualmodel import DualModel
     from workbench.problems import MPCQP, MPCSpec
 
     q = MPCQP(DualModel.exact(THIRD_ORDER, 8), MPCSpec(P=8, M=3, du_min=-0.5, du_max=0.5),
@@ -540,7 +540,7 @@ def test_qpoases_banner_never_printed(capfd):
 def test_c_stdout_silenced_keeps_what_came_before_and_after(capfd):
     import ctypes
 
-    from workbench.quiet import c_stdout_silenced
+    from workbench.base.quiet import c_stdout_silenced
 
     libc = ctypes.CDLL(None)
     print("before")
@@ -555,7 +555,7 @@ def test_c_stdout_silenced_keeps_what_came_before_and_after(capfd):
 
 def test_only_refuses_a_report_it_cannot_merge_into(capsys, tmp_path, monkeypatch):
     """A report without records.json (an older workbench's): exit 2 before any work."""
-    import workbench.report.runner as runner
+    import workbench.app.report.runner as runner
 
     def never(*a, **k):
         raise AssertionError("studies ran although the report cannot be merged into")

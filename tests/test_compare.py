@@ -1,4 +1,4 @@
-"""``workbench compare``: MPC-QP vs MPC-LP on a PLANT.toml (workbench.compare)."""
+"""``workbench compare``: MPC-QP vs MPC-LP on a PLANT.toml (workbench.app.compare)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from workbench.analysis import constrained as cs
-from workbench.compare import (
+from workbench.app.compare import (
     build_mpc_spec,
     build_problems,
     compare,
@@ -20,11 +20,11 @@ from workbench.compare import (
     constraint_set,
     strip_private,
 )
-from workbench.errors import WorkbenchError
-from workbench.jsonify import to_json
+from workbench.app.review.analyses import build_controller, build_model
+from workbench.app.spec import parse
+from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import to_json
 from workbench.problems import CvxProblem, closed_loop
-from workbench.review.analyses import build_controller, build_model
-from workbench.review.schema import parse
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "compare.toml"
@@ -274,7 +274,7 @@ def test_lp_budget_is_work_not_time(monkeypatch):
     """The budget counts LPs: a clock that runs 1000x faster changes no count (issue 13)."""
     import time as _time
 
-    import workbench.compare as wc
+    import workbench.app.compare as wc
 
     _, ctrl, qp = _example_problem()
     a = strip_private(constrained_analysis(ctrl, qp, lp_budget=300))
@@ -328,7 +328,7 @@ def test_bad_input_names_the_field(name, edit, field):
 def test_violation_is_relative_to_the_bound(scale):
     """Issue 19 item 3: du = -2.0196 x the rate bound is a violation of 1.0196 of the bound in
     any units (it used to pass under an absolute 1e-9 at 1e-6 units); rounding is not."""
-    from workbench.compare import VIOLATION_TOL, _violation
+    from workbench.app.compare import VIOLATION_TOL, _violation
 
     lo, hi = np.array([-0.5 * scale]), np.array([0.5 * scale])
     x = np.array([[0.1], [-1.0098], [0.3]]) * scale
@@ -351,9 +351,9 @@ def test_region_graph_counts_equal_the_review(nominal):
     route, 631 active sets on this example (as tests/test_explicit.py), the same
     ``constrained_stability`` sentence, and the switched-loop statement shown in the page."""
     from workbench.analysis import regions as rg
-    from workbench.compare import strip_private
-    from workbench.report.compare_page import summary_rows
-    from workbench.review.analyses import (
+    from workbench.app.compare import strip_private
+    from workbench.app.report.compare_page import summary_rows
+    from workbench.app.review.analyses import (
         _check_constrained_graph,
         _review_qp,
         certificate_setpoint,

@@ -9,10 +9,11 @@ import pytest
 import scipy.linalg
 
 from studies.cases import THIRD_ORDER
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import constrained as cs
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 BOUNDS = dict(du=(-0.5, 0.5), u=(-2.0, 2.0), y=(-1.5, 1.5))
 
@@ -172,7 +173,7 @@ def test_enumeration_counts_brute_force():
 
 def test_study_runs(monkeypatch):
     from studies import ch7_constrained as mod
-    from workbench.report.records import Study
+    from workbench.app.report.records import Study
 
     monkeypatch.setattr(mod, "REGION_SPACES", {"reachable": "reachable"})
     st = Study(mod.ID, mod.TITLE, mod.SOURCE)
@@ -309,7 +310,7 @@ def test_independence_tolerance_is_explicit():
 def test_singular_kkt_is_flagged_not_a_crash():
     """lam = 0 and two inputs with proportional channels: A has dependent columns, so some
     KKT matrices are exactly singular; the enumeration counts them, kkt_law says why."""
-    from workbench import plants as pl
+    from workbench.model import plants as pl
 
     g = pl.mimo([[pl.tf([1.42], [0.409, 1.0]), pl.tf([0.9], [0.409, 1.0])]], Ts=0.5)
     model = DualModel.exact(g, 1)

@@ -14,7 +14,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests import tolerances
-from workbench import plants
 from workbench.analysis import (
     controllability_report,
     controllable_basis,
@@ -28,8 +27,9 @@ from workbench.analysis import (
     steady_state_controllable,
 )
 from workbench.analysis.controllability import absolute_steady_state_system
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 THIRD_ORDER = plants.tf([1.0], np.polymul(np.polymul([1, 1], [3, 1]), [5, 1]), Ts=1.0)
 EPS = np.finfo(float).eps

@@ -7,10 +7,11 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import closed_loop_poles
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 TABLE41 = plants.dtf([0.0, 0.0014, 0.0054], [1.0, -1.94, 0.9527])
 FIRST = plants.tf([1.0], [1.0, 1.0], Ts=0.3)

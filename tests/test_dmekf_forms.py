@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
 from workbench.identification import dmekf
 from workbench.identification.dmekf import FORMS, Tuning
 
@@ -96,7 +96,7 @@ def test_form_is_checked(record):
 def test_sec2_7_window_k31_88_reproduces_both_printed_fits():
     """Plain equation-error LS (numpy, not the library's estimator), n = 30, k = 31..88."""
     from studies import ch2_cases as c2
-    from workbench.report.records import classify, parse_printed
+    from workbench.app.report.records import classify, parse_printed
 
     for case in (1, 2):
         S = c2.CASES[case]["plant"].step(120)

@@ -1,4 +1,5 @@
-"""Tests of workbench.dualmodel: the dual-model state space of thesis ch. 2 (eqs. 2.13-2.17)."""
+"""Tests of workbench.model.dualmodel: the dual-model state space of thesis ch. 2 (eqs.
+2.13-2.17)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench import plants
-from workbench.dualmodel import A2_from_poles, DualModel, r_from_A2
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
+from workbench.model import plants
+from workbench.model.dualmodel import A2_from_poles, DualModel, r_from_A2
 
 TABLE41 = plants.dtf([0.0, 0.0014, 0.0054], [1.0, -1.94, 0.9527])
 THIRD_ORDER = plants.tf([1.0], np.polymul(np.polymul([1, 1], [3, 1]), [5, 1]), Ts=1.0)

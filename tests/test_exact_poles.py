@@ -19,12 +19,12 @@ from hypothesis import strategies as st
 
 from workbench.analysis.extended import EXACT_RTOL, design_poles
 from workbench.analysis.loops import mismatch_loop, observer_loop
-from workbench.analysis.poles import JORDAN_RTOL, classify
+from workbench.base.errors import WorkbenchError
+from workbench.base.roots import ROOT_BACKWARD_RTOL, polynomial_roots, polynomial_roots_many
+from workbench.base.spectra import JORDAN_RTOL, classify
 from workbench.design import unconstrained
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
-from workbench.plants import dtf, tf
-from workbench.roots import ROOT_BACKWARD_RTOL, polynomial_roots, polynomial_roots_many
+from workbench.model.dualmodel import DualModel
+from workbench.model.plants import dtf, tf
 
 EPS = float(np.finfo(float).eps)
 TS = 0.5

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench import compare as cmp
 from workbench.analysis import regions as rg
 from workbench.analysis.explicit import ExplicitMPC
-from workbench.errors import WorkbenchError
-from workbench.review.analyses import build_controller, build_model
-from workbench.review.schema import load_toml, parse
+from workbench.app import compare as cmp
+from workbench.app.review.analyses import build_controller, build_model
+from workbench.app.spec import load_toml, parse
+from workbench.base.errors import WorkbenchError
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "compare.toml"
 
@@ -74,7 +74,7 @@ def test_regions_json_roundtrip(law, tmp_path):
 
 
 def test_cli_regions_writes_a_loadable_law(tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.app.cli import main
 
     toml = EXAMPLE.read_text().replace("P = 8", "P = 3").replace("y = [-1.5, 1.5]\n", "")
     plant = tmp_path / "p3.toml"

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from studies.cases import THIRD_ORDER
-from workbench import design, plants
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench import design
+from workbench.app.report import run_studies
+from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import to_json
 from workbench.estimation import feedforward as ff
-from workbench.jsonify import to_json
-from workbench.report import run_studies
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 DIST = plants.tf([1.0], [10.0, 1.0], Ts=1.0)
 

@@ -22,11 +22,11 @@ import pytest
 
 from tests.documents import BASE
 from tests.test_schema_validation import CASES
-from workbench.cli import main
-from workbench.errors import WorkbenchError
-from workbench.review.analyses import build_controller, build_model
-from workbench.review.schema import KEY_SETS, OBSERVERS, TABLES, load_spec, parse
-from workbench.simulate import simulate
+from workbench.app.cli import main
+from workbench.app.review.analyses import build_controller, build_model
+from workbench.app.spec import KEY_SETS, OBSERVERS, TABLES, load_spec, parse
+from workbench.base.errors import WorkbenchError
+from workbench.simulation.loop import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "docs" / "PLANT.md"
@@ -399,9 +399,9 @@ def test_committed_results_json_validates():
 
 
 def test_results_schema_enums_are_the_report_vocabulary():
-    """The results schema's enums are exactly the vocabulary of :mod:`workbench.report.records`
+    """The results schema's enums are exactly the vocabulary of :mod:`workbench.app.report.records`
     (a verdict, status or role added there and not here fails)."""
-    from workbench.report import records
+    from workbench.app.report import records
 
     schema = json.loads((SCHEMAS / "results.schema.json").read_text(encoding="utf-8"))
     item = schema["properties"]["studies"]["items"]["properties"]["items"]["items"]

@@ -10,14 +10,15 @@ import scipy.linalg
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from workbench import design, plants
+from workbench import design
 from workbench.analysis.loops import gain_family
 from workbench.analysis.margins import gain_margins
+from workbench.base.errors import WorkbenchError
 from workbench.design import fractional as fx
 from workbench.design import tuning
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
-from workbench.simulate import simulate
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
+from workbench.simulation.loop import simulate
 
 TABLE41 = plants.dtf([0.0, 0.0014, 0.0054], [1.0, -1.94, 0.9527])
 
@@ -347,7 +348,7 @@ def test_tuned_loop_bad_inputs_name_the_argument(pair12, model):
 
 
 def test_radius_curve_is_the_same_for_every_executor():
-    """The alpha sweep fans out through workbench.parallel; the curve does not depend on it."""
+    """The alpha sweep fans out through workbench.app.parallel; the curve does not depend on it."""
     from studies.cases import TABLE_4_1_PROCESS
 
     fr = fx.fractional(DualModel.exact(TABLE_4_1_PROCESS, 20), 20, 1)

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from studies import ch3_case as case
-from workbench import plants
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
 from workbench.identification import (
     Tuning,
     augmented_observability,
@@ -23,6 +22,7 @@ from workbench.identification import (
 )
 from workbench.identification.lrpi import predictions
 from workbench.identification.prbs import TAPS, mls_bits
+from workbench.model import plants
 
 
 def _dual_plant(h, r):

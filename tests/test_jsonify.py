@@ -1,4 +1,4 @@
-"""Tests of workbench.jsonify: numbers in JSON (DESIGN.md) and human formatting."""
+"""Tests of workbench.base.jsonify: numbers in JSON (DESIGN.md) and human formatting."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from workbench.jsonify import dumps, format_number, format_value, from_json, to_json
+from workbench.base.jsonify import dumps, format_number, format_value, from_json, to_json
 
 
 def _roundtrip(obj):

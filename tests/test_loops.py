@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench import design, plants
+from workbench import design
 from workbench.analysis.loops import (
     gain_families,
     gain_family,
@@ -15,11 +15,12 @@ from workbench.analysis.loops import (
     plant_gain_family,
     plant_ss,
 )
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
 from workbench.estimation import deadbeat
 from workbench.identification.tail import fit_tail
-from workbench.simulate import simulate
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
+from workbench.simulation.loop import simulate
 
 FAST = [1.0, 1.0, 1.0]
 CASE1 = plants.tf([1.0], np.polymul([1.0, 0.2], FAST), Ts=0.2)

@@ -12,12 +12,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from studies.cases import THIRD_ORDER
-from workbench import design, plants
-from workbench.analysis import claims, claims_ch7, lp
+from studies.claims import ch7 as claims_ch7
+from studies.claims import framework as claims
+from workbench import design
 from workbench.analysis import constrained as cs
+from workbench.analysis import lp
 from workbench.analysis.poles import closed_loop_poles
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 BOUNDS = dict(du=(-0.5, 0.5), u=(-2.0, 2.0), y=(-1.5, 1.5))
 SUMMARY_KEYS = {"selections", "stable", "marginal", "unstable", "max_rho", "worst",

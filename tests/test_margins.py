@@ -9,15 +9,9 @@ import numpy as np
 import pytest
 
 from tests import tolerances
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import margins
-from workbench.analysis.loops import (
-    AffineLoop,
-    affine_split,
-    gain_family,
-    mismatch_loop,
-    plant_gain_family,
-)
+from workbench.analysis.loops import gain_family, mismatch_loop, plant_gain_family
 from workbench.analysis.margins import (
     delay_margin,
     gain_margin_bisect,
@@ -28,9 +22,11 @@ from workbench.analysis.margins import (
     unit_circle_crossings,
 )
 from workbench.analysis.poles import closed_loop_poles
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
-from workbench.jsonify import to_json
+from workbench.base.affine import AffineLoop, affine_split
+from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import to_json
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 G = plants.tf([1.0], [1.0, 1.0], Ts=0.3)
 A_SLOW = math.exp(-0.3)

@@ -27,14 +27,15 @@ import scipy.optimize
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench import design, plants
-from workbench.analysis import deadtime
+from workbench import design
 from workbench.analysis.margins import CIRCLE_TOL, delay_margin, gain_margins, robustness_report
 from workbench.analysis.mimo_margins import mimo_robustness_report
-from workbench.dualmodel import DualModel
+from workbench.app.review import review
 from workbench.estimation import observers
-from workbench.review import review
-from workbench.simulate import simulate
+from workbench.model import deadtime as model_deadtime
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
+from workbench.simulation.loop import simulate
 
 EPS = float(np.finfo(float).eps)
 FOPDT = plants.tf([2.0], [10.0, 1.0], delay=8.0, Ts=1.0)
@@ -341,7 +342,7 @@ def test_undelayed_model_is_the_delay_none_model_of_order_n_plus_d():
     """Independent construction: DualModel.exact(plant, n + d, delay="none")."""
     shifted = DualModel.exact(FOPDT, n=10, delay="auto")
     flat = DualModel.exact(FOPDT, n=18, delay="none")
-    got = deadtime.undelayed(shifted)
+    got = model_deadtime.undelayed(shifted)
     np.testing.assert_allclose(got.Phi, flat.Phi, rtol=0, atol=1e-14)
     np.testing.assert_allclose(got.theta, flat.theta, rtol=0, atol=1e-14)
     np.testing.assert_array_equal(got.H, flat.H)
@@ -366,7 +367,7 @@ def test_observers_for_a_dead_time_model(kind, params):
         ref = simulate(ctrl, 60, plant=FOPDT, observer="dmc", gain=0.1)
         np.testing.assert_allclose(res.y, ref.y, rtol=0, atol=1e-10)
     if kind == "deadbeat":  # nilpotent error dynamics: (I - L H) Phi to the 19th is 0
-        m0 = deadtime.undelayed(shifted)
+        m0 = model_deadtime.undelayed(shifted)
         E = (np.eye(19) - L @ m0.H) @ m0.Phi
         assert np.max(np.abs(np.linalg.matrix_power(E, 19))) <= 1e-10
 
@@ -402,8 +403,8 @@ def test_undecidable_margins_say_skipped_with_the_reason():
 
 
 def test_skipped_is_rendered_and_counted_on_its_own():
-    from workbench.cli import render_review
-    from workbench.report.review_page import CHECK_COLOURS, render_review_html
+    from workbench.app.cli import render_review
+    from workbench.app.report.review_page import CHECK_COLOURS, render_review_html
 
     doc = {"source": "x.toml", "checks": [
         {"id": "robust_gain", "status": "skipped", "detail": "not decided: no plant"},

@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from studies.cases import WOOD_BERRY
-from workbench import design, plants
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench import design
+from workbench.base.errors import WorkbenchError
 from workbench.estimation import deadbeat, dmc, error_dynamics
-from workbench.simulate import simulate
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
+from workbench.simulation.loop import simulate
 
 CASE2 = plants.tf([1.0], np.polymul([1.0, -0.2], [1.0, 1.0, 1.0]), Ts=0.2)
 THIRD = plants.tf([1.0], np.polymul(np.polymul([1.0, 1.0], [3.0, 1.0]), [5.0, 1.0]), Ts=1.0)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from studies.cases import WOOD_BERRY
-from workbench import design, plants
-from workbench.dualmodel import DualModel, r_from_A2
-from workbench.errors import SolverError, WorkbenchError
+from workbench import design
+from workbench.base.errors import SolverError, WorkbenchError
+from workbench.base.jsonify import to_json
 from workbench.estimation import (
     KINDS,
     beta,
@@ -31,8 +31,9 @@ from workbench.estimation import (
     riccati,
 )
 from workbench.estimation.observers import observer_poles_many
-from workbench.jsonify import to_json
-from workbench.simulate import simulate
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel, r_from_A2
+from workbench.simulation.loop import simulate
 
 A = np.exp(-0.1)
 B = np.exp(-0.05)

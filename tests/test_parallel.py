@@ -1,4 +1,4 @@
-"""Tests of workbench.parallel.map_tasks."""
+"""Tests of workbench.app.parallel.map_tasks."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import importlib.util
 
 import pytest
 
-from workbench.errors import WorkbenchError
-from workbench.parallel import EXECUTORS, map_tasks
+from workbench.app.parallel import EXECUTORS, map_tasks
+from workbench.base.errors import WorkbenchError
 
 HAS_DASK = importlib.util.find_spec("dask") is not None
 

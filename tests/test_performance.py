@@ -1,5 +1,5 @@
 """Closed-loop measures of workbench.analysis.performance against hand computations, and the
-chattering flag on real MPC-LP runs (workbench.compare)."""
+chattering flag on real MPC-LP runs (workbench.app.compare)."""
 
 from __future__ import annotations
 
@@ -95,8 +95,8 @@ setpoint = 1.0
 def test_chattering_mpc_lp_is_flagged_and_a_settled_one_is_not():
     """P = 3 = M, lam = 0: the MPC-LP settles y within 2e-4 while du keeps alternating at
     about half its bound (the issue's bang-bang); examples/compare.toml's LP settles."""
-    from workbench.compare import compare, compare_file
-    from workbench.review.schema import parse
+    from workbench.app.compare import compare, compare_file
+    from workbench.app.spec import parse
 
     doc = compare(parse(tomllib.loads(CHATTER), "chatter.toml"))
     lp = doc["lp"]["metrics"]
@@ -120,7 +120,7 @@ def test_chattering_mpc_lp_is_flagged_and_a_settled_one_is_not():
 
 
 def test_a_missing_stability_verdict_shows_its_reason():
-    from workbench.report.compare_page import _verdict_cell
+    from workbench.app.report.compare_page import _verdict_cell
 
     assert _verdict_cell({"verdict": "stable"}) == "stable"
     cell = _verdict_cell({"verdict": None, "status": "skipped",

@@ -1,4 +1,4 @@
-"""Tests of workbench.plants: exact ZOH step / impulse data (DESIGN.md "Step data").
+"""Tests of workbench.model.plants: exact ZOH step / impulse data (DESIGN.md "Step data").
 
 Convention under test: ``step(N)[0]`` is ``S_1`` and ``S_i`` is the continuous unit
 step response sampled at ``t = i*Ts`` (thesis eq. 2.1-2.2 use these ``S_j``; the
@@ -15,8 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests import tolerances
-from workbench import plants
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
+from workbench.model import plants
 
 TABLE41_NUM = [0.0, 0.0014, 0.0054]
 TABLE41_DEN = [1.0, -1.94, 0.9527]

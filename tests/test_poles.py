@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import closed_loop_poles, controllable_basis, minimal_poles, verdict
-from workbench.analysis.poles import DEFAULT_TOL, MARGINAL_TOL, sort_poles
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
+from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, sort_poles
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 TABLE41_NUM = [0.0, 0.0014, 0.0054]
 TABLE41_DEN = [1.0, -1.94, 0.9527]
@@ -278,7 +279,7 @@ def test_eig_condition_uses_exactly_scipy_eig(kind):
     bit (same workspace; conjugate pairs unpacked the same way); a list input still works."""
     import scipy.linalg
 
-    from workbench.analysis.poles import _eig_left_right, eig_condition
+    from workbench.base.spectra import _eig_left_right, eig_condition
 
     rng = np.random.default_rng(len(kind))
     for n in (1, 2, 5, 12):

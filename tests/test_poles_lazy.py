@@ -6,10 +6,11 @@ import pickle
 
 import numpy as np
 
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import closed_loop_poles
-from workbench.analysis.poles import PoleResult, sort_poles
-from workbench.dualmodel import DualModel
+from workbench.base.spectra import PoleResult, sort_poles
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 
 def _pr():

@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from studies.cases import THIRD_ORDER
+from workbench.base.errors import WorkbenchError
 from workbench.design import unconstrained
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.model.dualmodel import DualModel
 from workbench.problems import (
     MPCLP,
     MPCQP,
@@ -218,7 +218,7 @@ _MISMATCH = [
 def test_unbounded_loop_equals_unconstrained_simulation(model, kw, method):
     """Without bounds the QP is K_mpc: the loop must reproduce simulate() exactly,
     whatever the plant mismatch and the observer (one timing, two implementations)."""
-    from workbench.simulate import simulate
+    from workbench.simulation.loop import simulate
 
     ctrl = unconstrained(model, 8, 3, 0.1)
     q = MPCQP(model, MPCSpec(P=8, M=3, lam=0.1))
@@ -232,9 +232,9 @@ def test_unbounded_loop_equals_unconstrained_simulation(model, kw, method):
 
 
 def test_observer_gain_and_delayed_model_match_simulation():
-    from workbench import plants
     from workbench.estimation.observers import observer_gain
-    from workbench.simulate import simulate
+    from workbench.model import plants
+    from workbench.simulation.loop import simulate
 
     m = DualModel.exact(THIRD_ORDER, 8)
     L = observer_gain(m, "deadbeat")
@@ -258,7 +258,7 @@ def test_observer_gain_and_delayed_model_match_simulation():
 
 def test_mimo_plant_loop_matches_simulation():
     from studies.cases import WOOD_BERRY
-    from workbench.simulate import simulate
+    from workbench.simulation.loop import simulate
 
     m = DualModel.from_plant(WOOD_BERRY, 12, delay="auto")
     ctrl = unconstrained(m, 12, 2, 0.5)
@@ -302,8 +302,8 @@ def test_loop_arguments_are_validated(qp, kw, field):
 def test_measured_disturbance_profile_is_dmc_feedforward():
     """dD = [dd(k), 0, ..] in the problem is the conventional feedforward of sec. 5.3:
     the loop equals simulate_feedforward(K_FF = [1, 0, ..]) on the same true plants."""
-    from workbench import plants
     from workbench.estimation import feedforward as ff
+    from workbench.model import plants
 
     m = DualModel.exact(THIRD_ORDER, 8)
     Dp = plants.tf([0.5], [4.0, 1.0], Ts=1.0)
@@ -342,7 +342,7 @@ def _scaled_loop(kin: int, kout: int):
     Plant gain times 10^(kout - kin); du / u bounds times 10^kin, y bounds and the
     setpoints times 10^kout; lam = 0.2 times gain^2 (the same loop, other units).
     """
-    from workbench import plants
+    from workbench.model import plants
 
     gi, go = 10.0 ** kin, 10.0 ** kout
     plant = plants.tf([go / gi], [15.0, 23.0, 9.0, 1.0], Ts=1.0)

@@ -34,11 +34,11 @@ FAKE = "tests.fake_studies"
 RUNNER = """
 import os, signal, sys, time
 signal.signal(signal.SIGINT, signal.default_int_handler)
-import workbench.report as report
+import workbench.app.report as report
 report.run_report_claims = lambda **kw: []
 pause = os.environ.get("HYG_PAUSE")
 if pause:
-    import workbench.report.writer as writer
+    import workbench.app.report.writer as writer
     marks = os.environ["HYG_MARKS"]
     def hold(name):
         open(os.path.join(marks, name), "w").close()
@@ -78,7 +78,7 @@ if pause:
             open(os.path.join(marks, "lock-wait"), "w").close()
             return real_locked(out)
         writer.locked = locked
-from workbench.cli import main
+from workbench.app.cli import main
 sys.exit(main(sys.argv[1:]))
 """
 
@@ -235,7 +235,7 @@ def test_sigterm_to_report_closes_the_dask_cluster(tmp_path):
 def test_sigterm_to_verify_ends_its_process_pool(tmp_path):
     """The real ``workbench verify`` (real claims): TERM as soon as its pool is working."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "workbench.cli", "verify", "--random", "400", "--jobs", "2",
+        [sys.executable, "-m", "workbench", "verify", "--random", "400", "--jobs", "2",
          "--quiet"], cwd=ROOT, env=_env(tmp_path), stdout=subprocess.PIPE,
         stderr=subprocess.PIPE)
     try:
@@ -361,13 +361,13 @@ def test_concurrent_runs_on_one_out_both_keep_their_studies(tmp_path):
 REVIEW_RUNNER = """
 import os, signal, sys
 signal.signal(signal.SIGINT, signal.default_int_handler)
-import workbench.review as review
+import workbench.app.review as review
 real = review.review_file
 def marked(*a, **kw):
     open(os.path.join(os.environ["HYG_MARKS"], "review-started"), "w").close()
     return real(*a, **kw)
 review.review_file = marked
-from workbench.cli import main
+from workbench.app.cli import main
 sys.exit(main(sys.argv[1:]))
 """
 

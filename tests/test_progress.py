@@ -1,4 +1,4 @@
-"""Tests of workbench.progress and its use by workbench.parallel.map_tasks."""
+"""Tests of workbench.app.progress and its use by workbench.app.parallel.map_tasks."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import io
 
 import pytest
 
-from workbench.parallel import map_tasks
-from workbench.progress import ENV, Progress, enabled
+from workbench.app.parallel import map_tasks
+from workbench.app.progress import ENV, Progress, enabled
 
 
 class _Tty(io.StringIO):
@@ -72,8 +72,8 @@ def test_delay_keeps_short_work_silent_and_names_stages(monkeypatch):
 
 
 def test_review_reports_every_stage(monkeypatch):
-    from workbench.review import review
-    from workbench.review.analyses import REVIEW_STAGES
+    from workbench.app.review import review
+    from workbench.app.review.analyses import REVIEW_STAGES
 
     notes = []
 

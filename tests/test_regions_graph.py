@@ -12,12 +12,13 @@ import numpy as np
 import pytest
 
 from studies.cases import THIRD_ORDER
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import regions as rg
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
-from workbench.parallel import map_tasks
+from workbench.app.parallel import map_tasks
+from workbench.base.errors import WorkbenchError
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 
 def _enumerated(ctrl, cons, space):
@@ -106,8 +107,8 @@ def _small_problem(lam: float = 0.0):
     import tomllib
     from pathlib import Path
 
-    from workbench.review.analyses import _review_qp, build_controller, build_model
-    from workbench.review.schema import parse
+    from workbench.app.review.analyses import _review_qp, build_controller, build_model
+    from workbench.app.spec import parse
 
     doc = tomllib.loads((Path(__file__).resolve().parents[1] / "examples"
                          / "compare.toml").read_text())
@@ -122,8 +123,8 @@ def _small_problem(lam: float = 0.0):
 def test_problem_summary_memo_is_keyed_by_every_input(monkeypatch):
     """A repeated summary on rebuilt, byte-equal inputs is a copy of the kept one (equal to
     a fresh computation); a changed design or a changed budget constant is computed anew."""
-    from workbench.compare import strip_private
-    from workbench.jsonify import to_json
+    from workbench.app.compare import strip_private
+    from workbench.base.jsonify import to_json
 
     def js(s):   # without the measured runtime (wall-clock, not a result)
         return {k: v for k, v in to_json(strip_private(s)).items() if k != "runtime_s"}

@@ -18,7 +18,7 @@ import pytest
 from studies.cases import THIRD_ORDER
 from workbench import design
 from workbench.analysis import constrained as cs
-from workbench.dualmodel import DualModel
+from workbench.model.dualmodel import DualModel
 
 ppopt = pytest.importorskip(
     "ppopt", reason="ppopt is not importable: install the dev extra (pip install -e .[dev])")

@@ -16,12 +16,18 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import constrained as cs
-from workbench.compare import build_mpc_spec, build_problems, constrained_analysis, strip_private
-from workbench.dualmodel import DualModel
-from workbench.review.analyses import build_controller, build_model
-from workbench.review.schema import parse
+from workbench.app.compare import (
+    build_mpc_spec,
+    build_problems,
+    constrained_analysis,
+    strip_private,
+)
+from workbench.app.review.analyses import build_controller, build_model
+from workbench.app.spec import parse
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "compare.toml"
 

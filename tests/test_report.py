@@ -1,4 +1,4 @@
-"""Tests of workbench.report: printed precision, status rule, records, registry, writer."""
+"""Tests of workbench.app.report: printed precision, status rule, records, registry, writer."""
 
 from __future__ import annotations
 
@@ -14,9 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import workbench
-from workbench.errors import WorkbenchError
-from workbench.jsonify import to_json
-from workbench.report import (
+from workbench.app.report import (
     REASONS,
     STATUSES,
     ReportError,
@@ -27,7 +25,9 @@ from workbench.report import (
     run_studies,
     write_report,
 )
-from workbench.report.records import STATUS_RANK
+from workbench.app.report.records import STATUS_RANK
+from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import to_json
 
 FAKE = "tests.fake_studies"
 FAKE_DIR = str(Path(__file__).parent / "fake_studies")
@@ -462,7 +462,7 @@ def test_failed_study_leaves_old_report(tmp_path, monkeypatch):
 
 
 def test_failure_while_writing_leaves_old_report(tmp_path, monkeypatch):
-    import workbench.report.writer as writer
+    import workbench.app.report.writer as writer
 
     out = tmp_path / "reports"
     out.mkdir()
@@ -522,12 +522,12 @@ def test_run_studies_keeps_scratch(tmp_path):
 
 
 # ----------------------------------------------------------------------------------------
-# claims in the report (workbench.analysis.claims)
+# claims in the report (studies.claims.framework)
 # ----------------------------------------------------------------------------------------
 
 
 def _fake_claims():
-    from workbench.analysis.claims import ClaimResult
+    from studies.claims.framework import ClaimResult
 
     ev = {"seed": 7, "n_random": 2}
     return [
@@ -542,8 +542,8 @@ def _fake_claims():
 
 
 def test_write_report_with_claims(tmp_path):
-    from workbench.report import render_claims_text
-    from workbench.report.render import VERDICT_COLOURS
+    from workbench.app.report import render_claims_text
+    from workbench.app.report.render import VERDICT_COLOURS
 
     out = write_report([], tmp_path / "reports", claims=_fake_claims())
     doc = json.loads((out / "results.json").read_text())
@@ -574,7 +574,7 @@ def test_report_without_claims_has_no_claims_section(tmp_path):
 
 
 def test_raised_claim_refuses_report_and_keeps_old(tmp_path):
-    from workbench.analysis.claims import ClaimResult
+    from studies.claims.framework import ClaimResult
 
     out = tmp_path / "reports"
     out.mkdir()
@@ -606,7 +606,7 @@ def test_report_claims_are_deterministic(tmp_path):
     """
     import copy
 
-    from workbench.analysis.claims import REPORT_SEED, run_claims
+    from studies.claims.framework import REPORT_SEED, run_claims
 
     claims = [*run_claims(["eq5.20", "lemma5.1", "thm7.1", "lemma8.4"], n_random=1,
                           seed=REPORT_SEED), *_fake_claims()]
@@ -622,7 +622,7 @@ def test_report_claims_are_deterministic(tmp_path):
 
 
 def test_compact_json_round_trips_and_keeps_vectors_on_one_line():
-    from workbench.report.render import compact_json
+    from workbench.app.report.render import compact_json
 
     doc = {"K": list(np.linspace(0, 1, 40)), "poles": [{"re": 0.5, "im": -0.1}] * 30,
            "nested": {"a": [[1, 2], [3, 4]], "b": "x" * 120}, "empty": {}}
@@ -714,7 +714,7 @@ def test_merge_refuses_a_report_it_cannot_read_back(tmp_path):
 
 
 def test_records_round_trip_values_with_their_types():
-    from workbench.report.stored import decode, encode
+    from workbench.app.report.stored import decode, encode
 
     values = [None, True, 3, -0.0, 1.5, math.inf, -math.inf, 2 + 3j, complex(math.inf, 1),
               np.float64(0.1), np.int64(7), np.complex128(1 - 2j), np.bool_(True),
@@ -735,7 +735,7 @@ def test_records_round_trip_values_with_their_types():
 
 
 def test_report_lock_is_released_and_removed(tmp_path):
-    from workbench.report.dirlock import lock_path, locked
+    from workbench.app.report.dirlock import lock_path, locked
 
     out = tmp_path / "reports"
     with locked(out) as path:

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.report.records import (
+from workbench.app.report.records import (
     TIE_RTOL,
     Study,
     strictly_decreasing,
@@ -178,7 +178,7 @@ def test_fresh_claims_reproduce_the_committed_verdicts():
     claims = _committed().get("claims") or []
     if not claims:
         pytest.skip("the committed report has no claims")
-    from workbench.analysis.claims import run_claims
+    from studies.claims.framework import run_claims
 
     by_setting: dict[tuple[int, int], list[str]] = {}
     for c in claims:

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from tests.documents import BASE, table41
-from workbench.errors import WorkbenchError
-from workbench.review import review, review_file
+from workbench.app.review import review, review_file
+from workbench.base.errors import WorkbenchError
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "PLANT.toml"
@@ -42,7 +42,7 @@ def _write(tmp_path: Path, text: str, name: str = "PLANT.toml") -> Path:
 
 
 def _json_roundtrip(result: dict) -> dict:
-    jsonify = pytest.importorskip("workbench.jsonify")
+    jsonify = pytest.importorskip("workbench.base.jsonify")
     return json.loads(json.dumps(jsonify.to_json(result), allow_nan=False))
 
 
@@ -509,7 +509,7 @@ def test_constrained_stability_passes_when_every_realizable_set_is_stable(tmp_pa
 
 def test_constrained_review_uses_the_compare_summary():
     """analyses.constrained of review and summary.qp.constrained of compare: one implementation."""
-    from workbench.compare import compare_file
+    from workbench.app.compare import compare_file
 
     rev = _json_roundtrip(review_file(str(COMPARE)))
     cmp = _json_roundtrip(compare_file(str(COMPARE)))

@@ -17,8 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.signal import cont2discrete, tf2ss
 
-from workbench.errors import WorkbenchError
-from workbench.review import review
+from workbench.app.review import review
+from workbench.base.errors import WorkbenchError
 
 P, M, LAM, N_MODEL = 15, 2, 0.1, 20
 

@@ -1,4 +1,4 @@
-"""The text review (workbench.review.text): verdict line first, one line per check, a
+"""The text review (workbench.app.review.text): verdict line first, one line per check, a
 compact summary, at most MAX_LINES lines; advice tied to the cause."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from workbench.jsonify import to_json
-from workbench.review import review, review_file
-from workbench.review.text import MAX_LINES, render_review, verdict_line
+from workbench.app.review import review, review_file
+from workbench.app.review.text import MAX_LINES, render_review, verdict_line
+from workbench.base.jsonify import to_json
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
@@ -103,7 +103,7 @@ def test_not_decided_mimo_checks_say_how_to_get_them_decided(monkeypatch):
 
 
 def test_simulation_figure_title_names_mismatch_only_when_given():
-    from workbench.report.review_page import simulation_title
+    from workbench.app.report.review_page import simulation_title
 
     assert "[mismatch]" not in simulation_title({"plant": "true plant"}, None)
     t = simulation_title({"plant": "true plant"}, {"gain": 0.2, "delay": 1})
@@ -111,7 +111,7 @@ def test_simulation_figure_title_names_mismatch_only_when_given():
 
 
 def test_pole_table_groups_repeated_poles_and_plant_section(docs):
-    from workbench.report.review_page import pole_groups, render_review_html
+    from workbench.app.report.review_page import pole_groups, render_review_html
 
     doc = docs["woodberry.toml"]
     exact = doc["analyses"]["poles"]["exact"]

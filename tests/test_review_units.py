@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from workbench.review import review
+from workbench.app.review import review
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "compare.toml"
 #: (P, M) of the reviewed loop: the example's plant and bounds on shorter horizons.

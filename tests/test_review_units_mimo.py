@@ -30,7 +30,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from workbench.review import review
+from workbench.app.review import review
 
 BASE = {
     "plant": {"kind": "mimo", "channel_kind": "tf", "Ts": 1.0,

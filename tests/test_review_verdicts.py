@@ -19,9 +19,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.review import review
-from workbench.review.verdicts import EPS, NOISE_RTOL, step_noise, steps_to_show
-from workbench.simulate import simulate
+from workbench.app.review import review
+from workbench.app.review.verdicts import EPS, NOISE_RTOL, step_noise, steps_to_show
+from workbench.simulation.loop import simulate
 
 # --------------------------------------------------------------------------- item 2
 RANK_ONE = """\
@@ -107,8 +107,8 @@ def test_the_advice_works_lam_or_pinv(lam, solve):
 
 
 def test_compare_does_not_judge_a_rank_deficient_unconstrained_design():
-    from workbench.compare import compare
-    from workbench.review import parse
+    from workbench.app.compare import compare
+    from workbench.app.review import parse
 
     A = _rank_one_dynamic_matrix()
     s = np.linalg.svd(A, compute_uv=False)
@@ -192,9 +192,9 @@ def test_unstable_whole_loop_simulation_is_never_a_pass():
 
 def test_long_simulation_of_the_same_design_diverges():
     """The 80-step 'pass' was false: the library's own 1500-step run diverges too."""
-    from workbench import plants
     from workbench.design import unconstrained
-    from workbench.dualmodel import DualModel
+    from workbench.model import plants
+    from workbench.model.dualmodel import DualModel
 
     plant = plants.tf([1.0], [TAU, -1.0])
     model = DualModel.from_plant(plant, 10, Ts=TS, form="incremental")
@@ -215,8 +215,8 @@ def test_stable_counterpart_passes():
 
 
 def test_compare_never_calls_an_internally_unstable_loop_stable():
-    from workbench.compare import compare
-    from workbench.review import parse
+    from workbench.app.compare import compare
+    from workbench.app.review import parse
 
     text = UNSTABLE_PLANT.format(sign="-", steps=40) + "\n[constraints]\ndu = [-1.0, 1.0]\n"
     doc = compare(parse(tomllib.loads(text), "test.toml"))
@@ -225,7 +225,7 @@ def test_compare_never_calls_an_internally_unstable_loop_stable():
     assert s["whole_loop"]["spectral_radius"] == pytest.approx(math.exp(TS / TAU), rel=1e-9)
     for part in (s["qp"]["unconstrained"], s["qp"]["constrained"], s["lp"]):
         assert part["verdict"] == "unstable" and "verdict_reason" in part
-    from workbench.report.compare_page import summary_rows
+    from workbench.app.report.compare_page import summary_rows
 
     rows = summary_rows(doc)
     assert any(r[0].startswith("whole loop") and "unstable" in r[1] for r in rows)
@@ -318,8 +318,8 @@ def test_a_late_setpoint_change_in_a_stable_loop_is_not_called_unstable():
 
 
 def test_compare_runs_noisy_step_data_against_the_dual_model():
-    from workbench.compare import compare
-    from workbench.review import parse
+    from workbench.app.compare import compare
+    from workbench.app.review import parse
 
     S = _clean_step() + np.random.default_rng(3).normal(0.0, SIGMA, 120)
     text = _step_doc(S).replace("steps = 100", "steps = 40") + "\n[constraints]\ndu = [-1.0, 1.0]\n"
@@ -342,10 +342,10 @@ def test_constrained_review_of_an_internally_unstable_loop_passes_nothing():
 
 
 def test_design_reports_rank_and_refuses_only_what_it_cannot_invert():
-    from workbench import plants
+    from workbench.base.errors import WorkbenchError
     from workbench.design import unconstrained
-    from workbench.dualmodel import DualModel
-    from workbench.errors import WorkbenchError
+    from workbench.model import plants
+    from workbench.model.dualmodel import DualModel
 
     g = plants.tf([1.0], [5.0, 1.0])
     two = DualModel.from_plant(plants.mimo([[g, g], [g, g]], Ts=1.0), 30, Ts=1.0,

@@ -20,11 +20,12 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from tests import tolerances
-from workbench import design, plants
+from workbench import design
 from workbench.analysis import robustness as rb
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
-from workbench.jsonify import to_json
+from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import to_json
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 
 G1 = plants.tf([1.0], [1.0, 1.0], Ts=0.3)           # the chapter-6 process
 G2 = plants.tf([1.0], [2.0, 3.0, 1.0], Ts=0.5)      # 1/((s+1)(2s+1)): a second slow pole

@@ -1,4 +1,4 @@
-"""PLANT.toml input validation (workbench.review.schema): every malformed document is
+"""PLANT.toml input validation (workbench.app.spec): every malformed document is
 a one-line WorkbenchError naming the file and the ``[table].field`` (exit code 2 of
 ``workbench review``, no traceback), and a grammar-driven fuzz test that parse()
 never raises anything else.  Also the ``[fractional]`` table (ch. 8)."""
@@ -20,9 +20,8 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from tests.documents import BASE, table41
-from workbench.cli import main
-from workbench.errors import WorkbenchError
-from workbench.review.schema import (
+from workbench.app.cli import main
+from workbench.app.spec import (
     MAX_CHANNELS,
     MAX_MAGNITUDE,
     MAX_SIZE,
@@ -34,6 +33,7 @@ from workbench.review.schema import (
     load_toml,
     parse,
 )
+from workbench.base.errors import WorkbenchError
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))

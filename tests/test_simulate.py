@@ -1,4 +1,4 @@
-"""Closed-loop simulation of unconstrained MPC (workbench.simulate)."""
+"""Closed-loop simulation of unconstrained MPC (workbench.simulation.loop)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from studies.cases import WOOD_BERRY
-from workbench import WorkbenchError, design, plants
-from workbench.dualmodel import DualModel
-from workbench.simulate import sequence, simulate
+from workbench import WorkbenchError, design
+from workbench.base.signals import sequence
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
+from workbench.simulation.loop import simulate
 
 G = plants.tf([1.0], [1.0, 1.0], Ts=0.3)
 

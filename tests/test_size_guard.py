@@ -10,11 +10,11 @@ import jsonschema
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.jsonify import to_json
-from workbench.review import analyses as an
-from workbench.review import review
-from workbench.review.schema import parse
-from workbench.review.text import render_review
+from workbench.app.review import analyses as an
+from workbench.app.review import review
+from workbench.app.review.text import render_review
+from workbench.app.spec import parse
+from workbench.base.jsonify import to_json
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -109,7 +109,7 @@ def test_the_decision_depends_only_on_sizes(n, P, M, d, lam, gain, tau, y):
 def test_the_largest_accepted_siso_input_is_guarded_up_front():
     # n = P = MAX_SIZE, M = 50: everything super-cubic is skipped by its sizes (the design
     # itself is built: about 1 s); the measured review is in docs/PLANT.md
-    from workbench.review.schema import MAX_SIZE
+    from workbench.app.spec import MAX_SIZE
 
     spec = parse(_doc(MAX_SIZE, MAX_SIZE, 50), "x")
     model = an.build_model(spec)
@@ -135,7 +135,7 @@ def test_skipped_analyses_are_not_run_and_say_why(monkeypatch):
     # caps lowered to 0 on a small document: every guarded analysis is skipped before it
     # starts (its function is never called), with the reason and the advice in the checks
     from workbench.analysis import steady_state
-    from workbench.review import analyses, guard, verdicts
+    from workbench.app.review import analyses, guard, verdicts
 
     for cap in ("ROBUSTNESS_MAX_DIM", "WHOLE_LOOP_MAX_DIM", "STEADY_STATE_MAX_DIM"):
         monkeypatch.setattr(guard, cap, 0)
@@ -166,10 +166,10 @@ def test_skipped_analyses_are_not_run_and_say_why(monkeypatch):
 def test_compare_uses_the_same_guard(monkeypatch):
     import pytest
 
-    from workbench import compare as cmp
-    from workbench.errors import WorkbenchError
-    from workbench.report.compare_page import render_compare_text
-    from workbench.review import guard
+    from workbench.app import compare as cmp
+    from workbench.app.report.compare_page import render_compare_text
+    from workbench.app.review import guard
+    from workbench.base.errors import WorkbenchError
 
     doc = _doc(6, 8)
     doc["simulation"] = {"steps": 12, "setpoint": 1.0}

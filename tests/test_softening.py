@@ -14,8 +14,8 @@ from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import softening as sf
 from workbench.analysis.poles import closed_loop_poles
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
+from workbench.model.dualmodel import DualModel
 
 MODEL = DualModel.exact(THIRD_ORDER, 8)
 

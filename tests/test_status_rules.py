@@ -17,10 +17,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.analysis import claims
-from workbench.analysis.claims import ClaimResult
-from workbench.errors import WorkbenchError
-from workbench.report.records import (
+from studies.claims import framework as claims
+from studies.claims.framework import ClaimResult
+from workbench.app.report.records import (
     CLOSE_REL,
     REASON_MEANINGS,
     REASONS,
@@ -33,7 +32,8 @@ from workbench.report.records import (
     exceeds,
     parse_printed,
 )
-from workbench.report.render import render_claims_text, render_markdown
+from workbench.app.report.render import render_claims_text, render_markdown
+from workbench.base.errors import WorkbenchError
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from tests import tolerances
-from workbench import plants
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
 from workbench.identification.tail import (
     METHODS,
     _oe_residual_and_jac,
@@ -18,6 +17,7 @@ from workbench.identification.tail import (
     simulate_tail,
     suggest_n,
 )
+from workbench.model import plants
 
 FAST = [1.0, 1.0, 1.0]
 CASE1 = plants.tf([1.0], np.polymul([1.0, 0.2], FAST), Ts=0.2)

@@ -7,13 +7,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench import design, plants
+from workbench import design
+from workbench.base.errors import WorkbenchError
 from workbench.design import fractional as fx
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 from workbench.problems import closed_loop
 from workbench.problems import usl as U
-from workbench.simulate import simulate
+from workbench.simulation.loop import simulate
 
 TABLE41 = plants.dtf([0.0, 0.0014, 0.0054], [1.0, -1.94, 0.9527])
 

@@ -1,6 +1,6 @@
 """DMPC Workbench: K. Z. Qi's Dual-Model Predictive Control (1997) as checkable software."""
 
-from workbench.errors import SolverError, WorkbenchError
+from workbench.base.errors import SolverError, WorkbenchError
 
 __version__ = "0.1.0"
 __all__ = ["WorkbenchError", "SolverError", "__version__"]

@@ -8,7 +8,7 @@ sec. 2.5).  Import the heavier modules directly:
   mismatch loop and its affine gain family;
 * :mod:`workbench.analysis.margins` -- exact gain / delay margins, root loci (sec. 6.4);
 * :mod:`workbench.analysis.robustness` -- perturbation bounds (sec. 6.3);
-* :mod:`workbench.analysis.claims` -- the thesis's lemmas checked numerically;
+* :mod:`studies.claims.framework` -- the thesis's lemmas checked numerically;
 * :mod:`workbench.analysis.response` -- step-response measures.
 """
 
@@ -25,10 +25,10 @@ from workbench.analysis.controllability import (
     staircase,
     steady_state_controllable,
 )
-from workbench.analysis.poles import (
+from workbench.analysis.poles import closed_loop_poles
+from workbench.base.spectra import (
     KrylovBasis,
     PoleResult,
-    closed_loop_poles,
     controllable_basis,
     krylov_basis,
     minimal_poles,

@@ -64,7 +64,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
 
 __all__ = ["PWASystem", "Conditioned", "Certificate", "certify", "check", "condition",
            "find_divergence", "mpc_pwa", "VERDICTS", "P_MAX", "CHECK_MARGIN",

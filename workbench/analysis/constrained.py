@@ -61,18 +61,18 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from workbench.analysis.poles import (
+from workbench.analysis.poles import channel_balance
+from workbench.app.parallel import map_tasks
+from workbench.base.errors import WorkbenchError
+from workbench.base.spectra import (
     DEFAULT_TOL,
     MARGINAL_TOL,
-    channel_balance,
     controllable_basis,
     sort_poles,
     verdict,
 )
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC, input_scales
-from workbench.errors import WorkbenchError
-from workbench.parallel import map_tasks
 
 __all__ = [
     "ConstraintSet",
@@ -784,7 +784,7 @@ def enumerate_active_sets(
     cannot be independent); the rest are rank-tested in one batched SVD per
     size (``rank_tol``, default :func:`independence_tol`), their KKT laws solved and
     their closed loops' exact spectra computed in batched numpy calls; chunks
-    of ``chunk`` subsets go through :func:`workbench.parallel.map_tasks`.
+    of ``chunk`` subsets go through :func:`workbench.app.parallel.map_tasks`.
     """
     ne = cons.n_equations
     _rank_tol = rank_tol  # the argument (None: RANK_RTOL on unit-norm rows)
@@ -1156,7 +1156,7 @@ def realizable_sets(
     multipliers), flagged by ``Region.tight`` (:func:`degenerate_regions` groups them).
     The KKT laws are solved in batches per set size and the LPs in one mapped CasADi
     ``conic`` (HiGHS) call per batch; chunks go through
-    :func:`workbench.parallel.map_tasks`.
+    :func:`workbench.app.parallel.map_tasks`.
 
     Parameters
     ----------

@@ -15,7 +15,7 @@ plant behind them has only a few modes.  This module provides
   sec. 2.5.2 in the manner of MATLAB's ``ctrbf`` (orthonormal Krylov basis
   started at ``theta/||theta||``; uncontrollable part first), built on the same
   Krylov core as the exact closed-loop poles
-  (:func:`workbench.analysis.poles.krylov_basis`);
+  (:func:`workbench.base.spectra.krylov_basis`);
 * :func:`steady_state_controllable` -- the steady-state state of eq. 2.14,
   ``x_ss(k+1) = x_ss(k) + S_ss du(k)``, is controllable by ``du`` but not by the
   absolute input ``u`` (its input coefficient is ``Delta S_ss = 0``);
@@ -33,11 +33,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
-from workbench.analysis.poles import DEFAULT_TOL, _as_pair, krylov_basis, sort_poles
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
-from workbench.jsonify import to_json
-from workbench.roots import CLUSTER_MAX_RTOL
+from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import to_json
+from workbench.base.roots import CLUSTER_MAX_RTOL
+from workbench.base.spectra import DEFAULT_TOL, as_pair, krylov_basis, sort_poles
+from workbench.model.dualmodel import DualModel
 
 __all__ = [
     "ctrb",
@@ -73,7 +73,7 @@ def _check_k(k, default: int) -> int:
 def _pair(Phi, theta, names=("Phi", "theta")) -> tuple[np.ndarray, np.ndarray]:
     """Validate ``(Phi, theta)``; errors name the caller's arguments."""
     try:
-        return _as_pair(Phi, theta)
+        return as_pair(Phi, theta)
     except WorkbenchError as exc:
         msg = str(exc)
         msg = msg.replace("A, B:", f"{names[0]}, {names[1]}:")
@@ -324,7 +324,7 @@ class Staircase:
     ----------
     T : ndarray, shape (nx, nx)
         Orthogonal (``T T^T = I``).  The controllable rows are the Krylov basis
-        ``q_1 .. q_nc`` of :func:`~workbench.analysis.poles.krylov_basis`
+        ``q_1 .. q_nc`` of :func:`~workbench.base.spectra.krylov_basis`
         (``q_1 = theta/||theta||`` for one input, positive Arnoldi couplings), in
         reversed order for ``"uncontrollable_first"`` (as ``ctrbf`` lists them:
         ``theta_c = [0, .., 0, ||theta||]``) and in Krylov order otherwise.  The
@@ -441,7 +441,7 @@ def staircase(
     ``theta_bar = [0; theta_c]``, by a similarity transformation.  ``T``'s
     controllable rows are the orthonormal Krylov basis of ``(Phi, theta)``
     started at ``theta/||theta||`` (shared core
-    :func:`~workbench.analysis.poles.krylov_basis`); a direction is kept while its
+    :func:`~workbench.base.spectra.krylov_basis`); a direction is kept while its
     residual norm exceeds ``tol``, which is what ``ctrbf``'s ``rank(bb, tol)`` of
     the coupling block decides.
 
@@ -667,7 +667,7 @@ def _structural_match(computed: np.ndarray, structural: np.ndarray) -> np.ndarra
     ``eig(Phi_c)`` is a sub-multiset of ``eig(Phi)``, which the dual model knows exactly
     (:meth:`DualModel.open_loop_poles`); ``eigvals`` scatters a repeated one (a double
     pole at 1 comes out ``1 +- 3e-8 j``).  Greedy matching, largest modulus first, within
-    :data:`workbench.roots.CLUSTER_MAX_RTOL` (relative); an unmatched value is kept."""
+    :data:`workbench.base.roots.CLUSTER_MAX_RTOL` (relative); an unmatched value is kept."""
     rest = list(np.asarray(structural, dtype=complex))
     out = []
     for z in sorted(np.asarray(computed, dtype=complex), key=lambda v: -abs(v)):
@@ -696,7 +696,7 @@ def controllability_report(
     model : DualModel
     tol : float, optional
         Absolute staircase tolerance; default ``rel_tol * max(||Phi||_2, ||theta||_2)``
-        (the rule of :func:`~workbench.analysis.poles.controllable_basis`).
+        (the rule of :func:`~workbench.base.spectra.controllable_basis`).
     rel_tol : float
         Relative staircase tolerance used when ``tol`` is not given.
     rank_tol : float, optional

@@ -23,9 +23,9 @@ import numpy as np
 
 from workbench.analysis import constrained as cs
 from workbench.analysis.regions import Exploration
+from workbench.base.errors import WorkbenchError
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC
-from workbench.errors import WorkbenchError
 
 __all__ = ["ExplicitMPC", "LOCATE_RTOL", "FORMAT"]
 
@@ -232,10 +232,10 @@ def from_file(path: str | os.PathLike, *, map=None) -> tuple[ExplicitMPC, dict]:
     (``[controller]``, ``[model]``, ``[constraints]``).  Returns the law and the
     exploration's summary (:func:`workbench.analysis.regions.summarise`).
     """
-    from workbench import compare as cmp
     from workbench.analysis import regions as rg
-    from workbench.review.analyses import build_controller, build_model
-    from workbench.review.schema import load_toml, parse
+    from workbench.app import compare as cmp
+    from workbench.app.review.analyses import build_controller, build_model
+    from workbench.app.spec import load_toml, parse
 
     spec = parse(load_toml(path), str(path))
     if not spec.constraints:

@@ -34,17 +34,10 @@ import math
 import mpmath
 import numpy as np
 
-from workbench.analysis.poles import (
-    DEFAULT_TOL,
-    MARGINAL_TOL,
-    PoleResult,
-    channel_balance,
-    closed_loop_poles,
-    eig_condition,
-    sort_poles,
-)
+from workbench.analysis.poles import channel_balance, closed_loop_poles
+from workbench.base.errors import WorkbenchError
+from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, PoleResult, eig_condition, sort_poles
 from workbench.design.unconstrained import UnconstrainedMPC
-from workbench.errors import WorkbenchError
 
 __all__ = ["design_poles", "gain_error_bound", "EXACT_RTOL", "MAX_DPS", "MIN_DPS",
            "DPS_STEP", "MAX_EXTENDED_STATES"]
@@ -241,7 +234,7 @@ def design_poles(
     ctrl : UnconstrainedMPC
         An unconstrained design (``gamma_s = 0`` for the extended-precision route).
     tol : float
-        Relative Krylov tolerance (:func:`~workbench.analysis.poles.controllable_basis`).
+        Relative Krylov tolerance (:func:`~workbench.base.spectra.controllable_basis`).
     marginal_tol : float
         Band around the unit circle called marginal.
     rtol : float

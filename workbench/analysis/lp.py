@@ -33,7 +33,7 @@ For ``kind="output"`` the gains of all selections come from one batched solve of
 eq. 7.13 and the radii from the decomposition of
 :func:`workbench.analysis.poles.closed_loop_poles`, batched: the same Krylov
 basis ``Q_c`` of the controllable subspace of ``(Phi, theta)``
-(:func:`~workbench.analysis.poles.controllable_basis`, same tolerance), the
+(:func:`~workbench.base.spectra.controllable_basis`, same tolerance), the
 eigenvalues of the small ``Q_c^T (Phi - theta K) Q_c`` per selection, and the
 structural uncontrollable poles of ``Phi`` (which no feedback moves) taken from
 ``closed_loop_poles`` itself.  The worst and the first selection are re-run
@@ -96,18 +96,17 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis import constrained as cs
-from workbench.analysis.poles import (
+from workbench.analysis.poles import channel_balance, closed_loop_poles
+from workbench.base.errors import WorkbenchError
+from workbench.base.spectra import (
     DEFAULT_TOL,
     MARGINAL_TOL,
-    channel_balance,
-    closed_loop_poles,
     controllable_basis,
     sort_poles,
     verdict,
 )
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC
-from workbench.errors import WorkbenchError
 
 __all__ = [
     "RANK_RTOL",

@@ -11,7 +11,7 @@ The eq. 6.1 loop is affine in the gain error, ``A(Delta k) = A0 + Delta k A1``
 ``fixed`` and ``eig(B0 + Delta k B1)``, with ``fixed`` exact and independent of
 ``Delta k`` and ``B(Delta k) = B0 + Delta k B1`` the small, minimal
 (controllable and observable) part of the loop seen from the gain error, of
-dimension ``m = co_dim`` (:class:`~workbench.analysis.loops.AffineLoop`).  The
+dimension ``m = co_dim`` (:class:`~workbench.base.affine.AffineLoop`).  The
 crossing gains -- the real ``Delta k`` at which ``B`` has an eigenvalue on
 ``|z| = 1`` -- come from one eigenproblem, by the rank of ``B1``:
 
@@ -121,8 +121,11 @@ import scipy.linalg.lapack
 
 from workbench.analysis import loops
 from workbench.analysis.deadtime import undelayed_design
-from workbench.analysis.loops import AffineLoop, gain_family, observer_loop, plant_gain_family
-from workbench.analysis.poles import (
+from workbench.analysis.loops import gain_family, observer_loop, plant_gain_family
+from workbench.base import affine
+from workbench.base.affine import AffineLoop
+from workbench.base.errors import WorkbenchError
+from workbench.base.spectra import (
     CIRCLE_CLUSTER_RTOL,
     DEFAULT_TOL,
     JORDAN_RTOL,
@@ -131,8 +134,7 @@ from workbench.analysis.poles import (
     verdict,
 )
 from workbench.design.unconstrained import UnconstrainedMPC
-from workbench.errors import WorkbenchError
-from workbench.plants import as_plant
+from workbench.model.plants import as_plant
 
 __all__ = [
     "Crossing",
@@ -168,7 +170,7 @@ a design produces; exact structural poles (``z = 1`` exactly) are inside it eith
 
 JORDAN_TOL = JORDAN_RTOL
 """Relative rank tolerance of the defectiveness test of an excluded pole cluster: the one
-test of the package, :func:`workbench.analysis.poles.classify` (``JORDAN_RTOL``).
+test of the package, :func:`workbench.base.spectra.classify` (``JORDAN_RTOL``).
 
 A cluster of poles on the circle at ``z0`` is *semisimple* -- marginal, excluded -- when
 its Jordan blocks all have size 1 (``nullity(A0 - z0 I)`` equals the algebraic
@@ -240,7 +242,7 @@ class GainMargins:
         ``"rank1-pencil"``, ``"stein-qep"`` or ``"scan+bisection"`` (singular pencil
         fallback); module docstring.
     route : str
-        ``"eq6.1"`` or ``"plant"`` (see :class:`~workbench.analysis.loops.AffineLoop`).
+        ``"eq6.1"`` or ``"plant"`` (see :class:`~workbench.base.affine.AffineLoop`).
     marginal_tol, verify_tol : float
     excluded : tuple of complex
         Fixed semisimple poles on the unit circle (:data:`CIRCLE_TOL`, :data:`JORDAN_TOL`,
@@ -321,7 +323,7 @@ def circle_modes(family: AffineLoop, circle_tol: float = CIRCLE_TOL,
     """Split the fixed poles of ``family`` into ``(excluded, defective, rest)``.
 
     ``excluded``: fixed poles within ``circle_tol`` of ``|z| = 1`` whose cluster is
-    semisimple in the whole loop ``A0`` (:func:`~workbench.analysis.poles.classify`,
+    semisimple in the whole loop ``A0`` (:func:`~workbench.base.spectra.classify`,
     :data:`JORDAN_TOL`); ``defective``: fixed poles on the circle in a Jordan block (or
     not confirmed as eigenvalues of ``A0``); ``rest``: the other fixed poles.  See
     :data:`CIRCLE_TOL`.
@@ -457,8 +459,8 @@ def _radius(fam: AffineLoop, g: float, fixed_radius: float) -> float:
     return max(fixed_radius, float(np.max(np.abs(_eigvals(B)))))
 
 
-_eigvals = loops._eigvals
-"""Eigenvalues of a real ``B`` by ``dgeev`` (:func:`workbench.analysis.loops._eigvals`)."""
+_eigvals = affine.eigvals_real
+"""Eigenvalues of a real ``B`` by ``dgeev`` (:func:`workbench.base.affine.eigvals_real`)."""
 
 
 def _nearest_circle(w: np.ndarray) -> complex:
@@ -1094,7 +1096,7 @@ def robustness_report(
                         "A0 - z I, jordan_tol) are left out; the margins are those of the "
                         "rest of the loop",
             "dead_time": (f"the d = {shift} shift of eq. 2.15 as {shift} shift states "
-                          "(workbench.analysis.deadtime.undelayed)") if shift else "d = 0",
+                          "(workbench.model.deadtime.undelayed)") if shift else "d = 0",
         },
         "tolerances": {"krylov_tol": tol, "marginal_tol": marginal_tol,
                        "verify_tol": verify_tol, "co_dim": gm.co_dim,

@@ -43,10 +43,10 @@ from workbench.analysis.margins import (
     gain_margins,
     radius_apart,
 )
-from workbench.analysis.poles import DEFAULT_TOL, MARGINAL_TOL, verdict
+from workbench.base.errors import WorkbenchError
+from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, verdict
 from workbench.design.unconstrained import UnconstrainedMPC
-from workbench.errors import WorkbenchError
-from workbench.plants import as_plant
+from workbench.model.plants import as_plant
 
 __all__ = ["EXACT_TOL", "mimo_robustness_report", "common_delay_margin", "model_is_exact"]
 

@@ -33,7 +33,7 @@ set, that is all of it).
 
 The LPs are CasADi ``conic`` HiGHS calls mapped over batches (the enumeration's
 :func:`~workbench.analysis.constrained._solve_chebyshev`); batches go through a ``map``
-argument (``functools.partial(workbench.parallel.map_tasks, executor="process")``) with
+argument (``functools.partial(workbench.app.parallel.map_tasks, executor="process")``) with
 the same result as the serial run: the order of the work is fixed by the sets, not by the
 executor.
 """
@@ -52,9 +52,9 @@ from functools import partial
 import numpy as np
 
 from workbench.analysis import constrained as cs
-from workbench.analysis.poles import DEFAULT_TOL, MARGINAL_TOL, verdict
+from workbench.base.errors import WorkbenchError
+from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, verdict
 from workbench.design.unconstrained import UnconstrainedMPC
-from workbench.errors import WorkbenchError
 
 __all__ = [
     "Exploration",
@@ -493,7 +493,7 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
                     setpoint: str = "constant", box: float = cs.REGION_BOX,
                     max_tested: int | None = None, map: Callable | None = None,  # noqa: A002
                     certify_at: Sequence[float] | None = None) -> dict:
-    """:func:`explore` on the hard rows of a problem (:func:`workbench.compare.constraint_set`).
+    """:func:`explore` on the hard rows of a problem (:func:`workbench.app.compare.constraint_set`).
 
     Returns :func:`summarise`'s dict with ``status`` ``"done"`` / ``"partial"`` (budget
     :data:`LP_BUDGET`, failed LPs) or ``"skipped"`` with ``reason``; the
@@ -505,7 +505,7 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
     """
     import time
 
-    from workbench.compare import constraint_set
+    from workbench.app.compare import constraint_set
 
     t0 = time.perf_counter()
     max_tested = LP_BUDGET if max_tested is None else max_tested

@@ -74,11 +74,12 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis.loops import nominal_matrix
-from workbench.analysis.poles import MARGINAL_TOL, PoleResult, closed_loop_poles, sort_poles
-from workbench.analysis.poles import verdict as _verdict
+from workbench.analysis.poles import closed_loop_poles
+from workbench.base.errors import WorkbenchError
+from workbench.base.spectra import MARGINAL_TOL, PoleResult, sort_poles
+from workbench.base.spectra import verdict as _verdict
 from workbench.design.unconstrained import UnconstrainedMPC
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.model.dualmodel import DualModel
 
 __all__ = [
     "KINDS",

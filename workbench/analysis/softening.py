@@ -76,11 +76,12 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from workbench.analysis.poles import DEFAULT_TOL, MARGINAL_TOL, closed_loop_poles
+from workbench.analysis.poles import closed_loop_poles
+from workbench.base.errors import WorkbenchError
+from workbench.base.signals import sequence
+from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC, broadcast, unconstrained
-from workbench.errors import WorkbenchError
-from workbench.simulate import sequence
 
 __all__ = [
     "RANK_TOL",

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.base.errors import WorkbenchError
 from workbench.design.dynamic_matrix import dynamic_matrix, horizons
-from workbench.errors import WorkbenchError
 
 __all__ = [
     "singular_values",

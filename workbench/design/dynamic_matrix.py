@@ -11,8 +11,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
+from workbench.model.dualmodel import DualModel
 
 __all__ = ["dynamic_matrix", "Phi_p", "horizons", "first_move_selector"]
 

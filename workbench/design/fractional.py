@@ -40,7 +40,7 @@ Stability (sec. 8.3.2)
 ----------------------
 The loop ``Phi - theta K^alpha = (Phi - theta K^0) - alpha theta (K^1 - K^0)`` is
 affine in ``alpha``; :meth:`FractionalMPC.family` writes it as an
-:class:`~workbench.analysis.loops.AffineLoop` (exact fixed poles from the
+:class:`~workbench.base.affine.AffineLoop` (exact fixed poles from the
 structure, a small moving part).  :func:`alpha_max_exact` takes the exact
 unit-circle crossings of that family (an eigenproblem in
 :func:`workbench.analysis.margins.unit_circle_crossings`, no grid), and verifies
@@ -61,18 +61,13 @@ from functools import cached_property
 import numpy as np
 import scipy.linalg
 
-from workbench.analysis.poles import (
-    DEFAULT_TOL,
-    MARGINAL_TOL,
-    PoleResult,
-    closed_loop_poles,
-    sort_poles,
-)
+from workbench.analysis.poles import closed_loop_poles
+from workbench.base.errors import WorkbenchError
+from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, PoleResult, sort_poles
 from workbench.design.dynamic_matrix import Phi_p as phi_p_matrix
 from workbench.design.dynamic_matrix import dynamic_matrix, horizons
 from workbench.design.unconstrained import UnconstrainedMPC, unconstrained
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.model.dualmodel import DualModel
 
 __all__ = [
     "AlphaMax",
@@ -508,13 +503,13 @@ class FractionalMPC:
 
     @cached_property
     def family(self):
-        """The loop as an affine family in alpha, :class:`~workbench.analysis.loops.AffineLoop`.
+        """The loop as an affine family in alpha, :class:`~workbench.base.affine.AffineLoop`.
 
         ``A(alpha) = (Phi - theta K^0) + alpha (-theta (K^1 - K^0))``; the fixed poles
         are the exact poles of the ``alpha = 0`` loop outside the part controllable
         from ``theta`` and observable from ``K^1 - K^0`` (route ``"fractional"``).
         """
-        from workbench.analysis.loops import AffineLoop, affine_split
+        from workbench.base.affine import AffineLoop, affine_split
 
         m = self.model
         A0 = self.loop_matrix(0.0)
@@ -621,13 +616,13 @@ def radius_curve(fr: FractionalMPC, alphas, *, executor: str = "serial", jobs: i
                  scheduler: str | None = None, progress=None) -> np.ndarray:
     """Exact spectral radius for each alpha in ``alphas`` (shape of ``alphas``, raveled).
 
-    The points are tasks of :func:`workbench.parallel.map_tasks` (``executor``,
+    The points are tasks of :func:`workbench.app.parallel.map_tasks` (``executor``,
     ``jobs``, ``scheduler``, ``progress`` as there); the result does not depend on
     the executor.
     """
     from functools import partial
 
-    from workbench.parallel import map_tasks
+    from workbench.app.parallel import map_tasks
 
     fr = _check_fr(fr)
     a = _matrix(alphas, "alphas", ndim_max=1).ravel()

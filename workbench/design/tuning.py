@@ -53,9 +53,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from workbench.base.errors import WorkbenchError
+from workbench.base.signals import sequence
 from workbench.design.fractional import FractionalMPC
-from workbench.errors import WorkbenchError
-from workbench.simulate import sequence
 
 __all__ = ["D_FLOOR", "TuningResult", "alpha_residual", "gain_step", "tuned_loop"]
 
@@ -160,7 +160,7 @@ class TuningResult:
 
 def _plant(fr: FractionalMPC, plant):
     from workbench.analysis.loops import realization
-    from workbench.plants import as_plant
+    from workbench.model.plants import as_plant
 
     m = fr.model
     if plant is None:

@@ -32,9 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from workbench.base.errors import WorkbenchError
 from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_selector, horizons
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.model.dualmodel import DualModel
 
 __all__ = ["RANK_RULE", "UnconstrainedMPC", "input_scales", "rank_rtol", "unconstrained",
            "weights"]

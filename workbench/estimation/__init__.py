@@ -1,7 +1,7 @@
 """State estimation for the dual model: observers (sec. 2.7, ch. 5 sec. 5.4-5.5).
 
 Gains ``K`` (``nx x ny``) of the two-stage observer of eq. 5.15,
-``X*(k) = X^(k) + K (y(k) - H X^(k))``, the form :func:`workbench.simulate.simulate`
+``X*(k) = X^(k) + K (y(k) - H X^(k))``, the form :func:`workbench.simulation.loop.simulate`
 runs for a gain matrix: :func:`dmc`, :func:`deadbeat` (eq. 5.21), :func:`beta`,
 :func:`nfb`, :func:`lee_morari`, :func:`kalman` (eq. 5.16), :func:`integrator`,
 by name through :func:`observer_gain`; exact observer poles from eq. 5.20

@@ -39,7 +39,7 @@ dd(k-1)`` with ``F = theta C^T A* B`` (``nx x N_FF``).
 * :func:`conventional` -- ``f_1 = 1``;
 * :func:`simulate_feedforward` -- the closed loop with a measured disturbance
   and the feedforward move (Figs. 5.2, 5.3), a thin wrapper around
-  :func:`workbench.simulate.simulate`.
+  :func:`workbench.simulation.loop.simulate`.
 
 A note on eq. 5.11: ``(I - Phi + theta K_mpc)^-1`` is the DC gain of the loop
 of eq. 5.9 from ``dd`` to the state, so the quantity set to zero by eq. 5.13 is
@@ -57,12 +57,13 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from workbench.base.errors import WorkbenchError
+from workbench.base.signals import sequence
 from workbench.design.dynamic_matrix import dynamic_matrix, first_move_selector, horizons
 from workbench.design.unconstrained import UnconstrainedMPC, unconstrained
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
-from workbench.plants import Plant, as_plant
-from workbench.simulate import SimulationResult, sequence, simulate
+from workbench.model.dualmodel import DualModel
+from workbench.model.plants import Plant, as_plant
+from workbench.simulation.loop import SimulationResult, simulate
 
 __all__ = [
     "DisturbanceModel",
@@ -628,7 +629,7 @@ def steady_output_gain(ctrl: UnconstrainedMPC, dm: DisturbanceModel, K_FF) -> np
 # ------------------------------------------------------------------- simulation
 @dataclass(frozen=True)
 class FeedforwardResult(SimulationResult):
-    """:class:`~workbench.simulate.SimulationResult` plus the measured disturbance.
+    """:class:`~workbench.simulation.loop.SimulationResult` plus the measured disturbance.
 
     Attributes
     ----------
@@ -671,7 +672,7 @@ class _Stacked(Plant):
 class _FeedforwardLaw:
     """``[du(k); dd(k)]`` with ``du(k) = -K X + R Y_sp - K_d dd(k)`` for the augmented model.
 
-    :func:`workbench.simulate.simulate` calls :meth:`move` once per sample, in
+    :func:`workbench.simulation.loop.simulate` calls :meth:`move` once per sample, in
     order (its documented timing); the measured ``dd(k)`` is taken from the
     sequence by that count, which is checked after the run.
     """
@@ -710,7 +711,7 @@ def simulate_feedforward(
 
         y(k) = sum_j S_j du(k-j) + sum_j G_j dd(k-j) + w(k)
 
-    This is :func:`workbench.simulate.simulate` run on the model augmented with
+    This is :func:`workbench.simulation.loop.simulate` run on the model augmented with
     ``d`` as a second, known input (``theta_aug = [theta, Gamma]``) and a
     control law that returns ``[du(k); dd(k)]``; the observers are simulate's.
 
@@ -736,7 +737,7 @@ def simulate_feedforward(
     setpoint, unmeasured : scalar, list per step or array (steps, ny)
         Setpoint and unmeasured additive output disturbance ``w``.
     observer : {"dmc", "none"} or ndarray
-        As in :func:`workbench.simulate.simulate`.
+        As in :func:`workbench.simulation.loop.simulate`.
 
     Returns
     -------

@@ -1,7 +1,7 @@
 """State observers of the dual model (thesis sec. 2.7 and ch. 5, eqs. 5.14-5.23).
 
 Form.  Every gain here is the ``K`` of the two-stage observer of eq. 5.15, the
-form :func:`workbench.simulate.simulate` runs for a gain matrix::
+form :func:`workbench.simulation.loop.simulate` runs for a gain matrix::
 
     X^(k)  = Phi X*(k-1) + theta du(k-1)                  (model prediction)
     X*(k)  = X^(k) + K (Y(k) - H X^(k))                    (output correction)
@@ -63,10 +63,10 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from workbench.analysis.poles import MARGINAL_TOL, PoleResult, sort_poles, verdict
-from workbench.dualmodel import DualModel
-from workbench.errors import SolverError, WorkbenchError
-from workbench.roots import polynomial_roots_many
+from workbench.base.errors import SolverError, WorkbenchError
+from workbench.base.roots import polynomial_roots_many
+from workbench.base.spectra import MARGINAL_TOL, PoleResult, sort_poles, verdict
+from workbench.model.dualmodel import DualModel
 
 __all__ = [
     "KINDS",
@@ -116,15 +116,15 @@ def _check_model(model) -> DualModel:
     """``model`` on states that start at ``Ym(k|k)``.
 
     A dead-time shift ``d > 0`` (eq. 2.15) becomes ``d`` shift states in front of each
-    block (:func:`workbench.analysis.deadtime.undelayed`, the same plant model), so every
+    block (:func:`workbench.model.deadtime.undelayed`, the same plant model), so every
     observer here is designed -- and its gain sized ``(nx + sum d) x ny`` -- on those states;
-    :func:`workbench.simulate.simulate` and the loop analyses accept such a gain with the
+    :func:`workbench.simulation.loop.simulate` and the loop analyses accept such a gain with the
     ``d > 0`` design.
     """
     if not isinstance(model, DualModel):
         raise WorkbenchError(f"model: expected a DualModel, got {type(model).__name__}")
     if any(model.d):
-        from workbench.analysis.deadtime import undelayed
+        from workbench.model.deadtime import undelayed
 
         return undelayed(model)
     return model
@@ -706,7 +706,7 @@ def characteristic_polynomial(model: DualModel, K, output: int = 0) -> np.ndarra
 
 @dataclass(frozen=True)
 class ObserverPoles(PoleResult):
-    """Exact poles of ``(I - K H) Phi`` (a :class:`~workbench.analysis.poles.PoleResult`).
+    """Exact poles of ``(I - K H) Phi`` (a :class:`~workbench.base.spectra.PoleResult`).
 
     Field meanings for an observer: ``exact`` all ``nx`` poles (by decreasing
     modulus); ``controllable`` the poles the gain sets, i.e. the roots of the
@@ -779,7 +779,7 @@ def observer_poles_many(
     """:func:`observer_poles` of each gain in ``Ks`` on one model, the eigenproblems batched.
 
     The same values as one :func:`observer_poles` call per gain: the eq. 5.20
-    polynomials are solved by :func:`workbench.roots.polynomial_roots_many` and the
+    polynomials are solved by :func:`workbench.base.roots.polynomial_roots_many` and the
     ``naive`` eigenvalues by one stacked ``numpy.linalg.eigvals`` (the same LAPACK
     call per matrix).
 
@@ -917,7 +917,7 @@ def observer_report(model: DualModel, kind: str, **params) -> dict[str, Any]:
         ``structural_zeros``, ``largest_zeroed``, ``tol``, ``method``),
         ``spectral_radius``, ``verdict`` and ``noise`` (``(I - K H) T`` for the
         step-type ``T = [1 .. 1]``).  Arrays are numpy arrays (convert with
-        :func:`workbench.jsonify.to_json`).
+        :func:`workbench.base.jsonify.to_json`).
     """
     K = observer_gain(model, kind, **params)
     pr = observer_poles(model, K)

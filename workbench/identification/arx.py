@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.signal
 
-from workbench.errors import WorkbenchError
-from workbench.plants import DiscreteTF
+from workbench.base.errors import WorkbenchError
+from workbench.model.plants import DiscreteTF
 
 __all__ = ["ARXModel", "bls", "regressors"]
 
@@ -113,7 +113,7 @@ class ARXModel:
         return self.params - z * sd, self.params + z * sd
 
     def plant(self, Ts: float = 1.0) -> DiscreteTF:
-        """The model as a :class:`~workbench.plants.DiscreteTF` in ``q^-1``."""
+        """The model as a :class:`~workbench.model.plants.DiscreteTF` in ``q^-1``."""
         num = np.concatenate([np.zeros(self.delay), self.b])
         return DiscreteTF(num, np.concatenate([[1.0], self.a]), Ts)
 

@@ -1,7 +1,7 @@
 """Open-loop identification data from a plant with exact ZOH sampling (sec. 3.6).
 
 The plant is simulated from rest with its exact pulse-response coefficients
-(:meth:`workbench.plants.Plant.impulse`), so the data carry no integration
+(:meth:`workbench.model.plants.Plant.impulse`), so the data carry no integration
 error::
 
     y0(k) = sum_{i=0}^{k} h_i u(k - i),      y(k) = y0(k) + v(k)
@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.errors import WorkbenchError
-from workbench.plants import Plant, as_plant
+from workbench.base.errors import WorkbenchError
+from workbench.model.plants import Plant, as_plant
 
 __all__ = ["IOData", "simulate_io", "free_response_states"]
 

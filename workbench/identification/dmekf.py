@@ -71,9 +71,9 @@ import casadi as ca
 import numpy as np
 import scipy.stats
 
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
 from workbench.identification.arx import _signals
+from workbench.model.dualmodel import DualModel
 
 __all__ = [
     "FORMS",

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.optimize
 
-from workbench.errors import SolverError, WorkbenchError
+from workbench.base.errors import SolverError, WorkbenchError
 from workbench.identification.arx import ARXModel, _check_orders, _int, _signals, bls
 
 __all__ = ["lrpi", "predictions"]

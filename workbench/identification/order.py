@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
 from workbench.identification.dmekf import DMEKFResult, Tuning, dmekf
 
 __all__ = ["OrderSelection", "select_order"]

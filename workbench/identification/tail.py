@@ -60,7 +60,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
-from workbench.errors import SolverError, WorkbenchError
+from workbench.base.errors import SolverError, WorkbenchError
 
 __all__ = [
     "METHODS",
@@ -163,7 +163,7 @@ class TailFit:
         Ts : float, optional
             Sampling interval kept by the model (time axes).
         **kw
-            Passed to :meth:`workbench.dualmodel.DualModel.from_A2`
+            Passed to :meth:`workbench.model.dualmodel.DualModel.from_A2`
             (e.g. ``steady_state=True``).
 
         Returns
@@ -172,12 +172,12 @@ class TailFit:
             ``n + 1`` prediction states; its step response equals the data up to
             ``S_{n+1}`` and continues with ``A2 Delta S = 0`` beyond.
         """
-        from workbench.dualmodel import DualModel
+        from workbench.model.dualmodel import DualModel
 
         return DualModel.from_A2(self.S[: self.n + 1], self.n, self.A2, Ts=Ts, **kw)
 
     def to_dict(self) -> dict:
-        """Plain summary (JSON-able with :mod:`workbench.jsonify`)."""
+        """Plain summary (JSON-able with :mod:`workbench.base.jsonify`)."""
         return {
             "method": self.method, "n": self.n, "N": self.N, "order": self.order,
             "A2": self.A2.tolist(), "B": self.B.tolist(), "a": self.a.tolist(), "b": self.b,

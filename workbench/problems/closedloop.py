@@ -6,12 +6,12 @@ The loop has three parts, all linear except the solver call:
   ``y(k) = C_p x_p(k) + w(k)`` (:class:`TruePlant`, :func:`true_plant`).  By
   default it is the controller's own dual model (``v = du``, the model's known
   dead time ``d`` as output delay, i.e. no mismatch); a
-  :class:`~workbench.plants.Plant` is realised on the absolute input ``v = u``
+  :class:`~workbench.model.plants.Plant` is realised on the absolute input ``v = u``
   (:func:`workbench.analysis.loops.realization`: minimal ZOH, exact fractional
   dead time, MIMO stacked).  ``gain`` scales ``B_p`` by ``(1 + Delta k)`` and
   ``delay`` adds ``Delta d`` samples of input delay -- the mismatch of
-  :func:`workbench.simulate.simulate`, whose timing this loop follows;
-* the **state estimate**, as in :mod:`workbench.simulate`: ``"dmc"`` (open-loop
+  :func:`workbench.simulation.loop.simulate`, whose timing this loop follows;
+* the **state estimate**, as in :mod:`workbench.simulation.loop`: ``"dmc"`` (open-loop
   model ``X_m`` plus the output bias on every prediction, the model's dead
   time handled by a buffer of past model outputs), ``"none"`` (open-loop
   model) or a gain matrix ``L`` (filter form ``X = X^- + L (y - H X^-)``,
@@ -46,10 +46,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from workbench.errors import WorkbenchError
+from workbench.base.errors import WorkbenchError
+from workbench.base.quiet import c_stdout_silenced
+from workbench.base.signals import sequence
 from workbench.problems.common import STATUSES, ParametricProblem
-from workbench.quiet import c_stdout_silenced
-from workbench.simulate import sequence
 
 __all__ = [
     "ConstrainedResult",
@@ -113,7 +113,7 @@ class ConstrainedResult:
 
     @property
     def iae(self) -> np.ndarray:
-        """``sum_k |ysp(k) - y(k)|`` per output (samples, as :mod:`workbench.simulate`)."""
+        """``sum_k |ysp(k) - y(k)|`` per output (samples, as :mod:`workbench.simulation.loop`)."""
         return np.sum(np.abs(self.ysp - self.y), axis=0)
 
 
@@ -209,7 +209,7 @@ def true_plant(problem: ParametricProblem, plant=None, gain: float = 0.0,
         kind, what = "du", "the controller's dual model"
     else:
         from workbench.analysis.loops import realization
-        from workbench.plants import as_plant
+        from workbench.model.plants import as_plant
 
         plant = as_plant(plant)
         if (plant.ny, plant.nu) != (m.ny, m.nu):
@@ -530,7 +530,7 @@ def closed_loop(
     problem : MPCQP or MPCLP
     steps : int
     setpoint, disturbance : scalar, list per step or array (steps, ny)
-        See :func:`workbench.simulate.sequence`; ``disturbance`` is an
+        See :func:`workbench.base.signals.sequence`; ``disturbance`` is an
         unmeasured additive output disturbance ``w(k)``.
     measured : scalar, list per step or array (steps, nd), optional
         Measured disturbance ``d(k)`` (needs a model with ``Gamma``, eq. 5.1);

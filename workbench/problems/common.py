@@ -50,11 +50,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from workbench.base.errors import SolverError, WorkbenchError
+from workbench.base.quiet import c_stdout_silenced
 from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_selector
-from workbench.dualmodel import DualModel
-from workbench.errors import SolverError, WorkbenchError
+from workbench.model.dualmodel import DualModel
 from workbench.problems.spec import MPCSpec, ResolvedSpec
-from workbench.quiet import c_stdout_silenced
 
 __all__ = ["STATUSES", "StepSolution", "ParametricProblem", "channel_scales",
            "map_solver_status"]

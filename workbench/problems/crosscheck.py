@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.errors import SolverError
+from workbench.base.errors import SolverError
 from workbench.problems.common import ParametricProblem, StepSolution
 
 __all__ = ["CvxProblem", "map_cvxpy_status"]

@@ -11,7 +11,7 @@ A bound is ``None`` (absent), a scalar (the thesis's simplified form, remark 3),
 one value per channel (input for du / u, output for y), or one value per step of
 the horizon (``sum(M)`` for du / u, ``sum(P)`` for y).  :meth:`MPCSpec.resolve`
 broadcasts everything against a model and validates it; every error is a
-:class:`~workbench.errors.WorkbenchError` whose message starts with the field name.
+:class:`~workbench.base.errors.WorkbenchError` whose message starts with the field name.
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.base.errors import WorkbenchError
 from workbench.design.dynamic_matrix import horizons
 from workbench.design.unconstrained import broadcast, weights
-from workbench.dualmodel import DualModel
-from workbench.errors import WorkbenchError
+from workbench.model.dualmodel import DualModel
 
 __all__ = ["MPCSpec", "ResolvedSpec", "broadcast_bound"]
 

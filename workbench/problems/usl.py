@@ -47,9 +47,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from workbench.base.errors import WorkbenchError
 from workbench.design.fractional import FractionalMPC
 from workbench.design.unconstrained import UnconstrainedMPC
-from workbench.errors import WorkbenchError
 from workbench.problems.closedloop import (
     TruePlant,
     _initial,

@@ -1,0 +1,1083 @@
+"""``workbench compare PLANT.toml``: MPC-QP against MPC-LP on a user's plant (thesis ch. 7).
+
+From one validated PLANT.toml (schema: :mod:`workbench.app.review`; the optional
+``[qp]`` and ``[lp]`` tables choose the solver plugins and the LP's 1-norm
+weights ``psi``) this module builds ONE :class:`~workbench.problems.MPCSpec`
+(horizons and weights of ``[controller]``, hard bounds of ``[constraints]``)
+and, on the same dual model (eq. 2.13), both the MPC-QP of eq. 7.2
+(:class:`~workbench.problems.MPCQP`) and the MPC-LP of sec. 7.4
+(:class:`~workbench.problems.MPCLP`).  Each is run in closed loop
+(:func:`workbench.problems.closed_loop`) against the true plant of ``[plant]``
+with the ``[mismatch]``, the ``[observer]`` and the ``[simulation]`` signals:
+
+* the trajectories come from the compiled CasADi loop (``method="compiled"``);
+* the per-step solve times come from a second run of the same equations as a
+  Python loop (``method="python"``) through the *same* CasADi solver object,
+  timed with ``time.perf_counter`` around the conic solver call of each step
+  (``solve_time_s``; the whole ``solve_p`` call, with its residual-based status
+  check, is ``solve_time.solve_p_s``); the two runs' trajectories are compared
+  and the difference is reported.
+
+Definitions (also written into the JSON under ``definitions``):
+
+``iae``
+    ``sum_k sum_i |y_i(k) - ysp_i(k)| * Ts`` over the simulated steps
+    ``k = 0 .. steps-1`` and the outputs, with ``y`` the true plant output
+    (disturbance included); ``iae_per_output`` keeps the outputs apart.
+``max_violation``
+    The worst excess over the ``[constraints]`` bounds, over every step, of
+    the *applied* move ``du(k)`` and input ``u(k)`` (against the bounds of the
+    first horizon step, the ones the applied move was constrained by) and of
+    the *true plant* output ``y(k)`` (against the bound of the first
+    prediction ``y(k|k-1)``); ``0`` when every bound holds.  The predicted
+    margins ``G dU - b`` of eq. 7.2 are reported separately (active sets).
+
+The ``summary`` holds the stability verdicts: for the QP, the exact spectral
+radius of the unconstrained loop and the active-set analysis of sec. 7.3
+(:func:`constrained_analysis`, the same function ``workbench review`` uses for
+``analyses.constrained``); for the LP, the selection analysis of
+:func:`workbench.analysis.lp.selections` (:func:`lp_analysis`); and which
+controller tracked better (lower ``iae``).  Those verdicts are of the controller on
+its model; ``summary.whole_loop`` is the loop both controllers actually run (true plant
++ observer + MPC under ``[mismatch]``, :func:`workbench.app.review.verdicts.whole_loop`).
+When it is internally unstable, every ``verdict`` of the summary is ``"unstable"``
+(the model-loop one is kept as ``model_verdict``, the reason as ``verdict_reason``):
+no summary calls a loop stable that is not.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from workbench.analysis import constrained as cs
+from workbench.analysis import performance as perf
+from workbench.analysis.poles import closed_loop_poles
+from workbench.app.review.analyses import (
+    _check_constrained_graph,
+    _observer_for_simulation,
+    build_controller,
+    build_model,
+    certificate_setpoint,
+    fit_slow,
+)
+from workbench.app.review.guard import size_guard, skips
+from workbench.app.review.verdicts import step_noise, whole_loop
+from workbench.app.spec import Spec, load_spec
+from workbench.base.errors import WorkbenchError
+from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
+from workbench.model.dualmodel import DualModel
+from workbench.problems import MPCLP, MPCQP, MPCSpec, ParametricProblem, closed_loop
+from workbench.problems.closedloop import ConstrainedResult
+
+__all__ = [
+    "ACTIVE_TOL",
+    "COMPARE_STAGES",
+    "VIOLATION_TOL",
+    "DEFINITIONS",
+    "ENUM_COST_LIMIT",
+    "LP_COST_LIMIT",
+    "REGION_BOX",
+    "REGION_LP_BUDGET",
+    "REGION_SETPOINT",
+    "REGION_SPACE",
+    "ConstraintRows",
+    "build_mpc_spec",
+    "build_problems",
+    "compare",
+    "compare_file",
+    "constrained_analysis",
+    "region_graph",
+    "constraint_set",
+    "failed_steps",
+    "lp_analysis",
+    "spec_error",
+    "strip_private",
+]
+
+ACTIVE_TOL = 1e-7
+"""A row of eq. 7.2 is active at a step when its predicted margin ``G dU - b`` is <= this
+times the row's channel scale (``problem.row_scale``: the input's or output's scale of
+:func:`workbench.problems.common.channel_scales`), so active sets do not depend on units."""
+
+VIOLATION_TOL = 1e-9
+"""Excess over a bound, *relative to the bound's magnitude* (the largest finite nonzero
+``|lo|, |hi|`` of that channel; for a channel bounded at 0 only, the largest ``|value|``
+the signal took), below which it counts as rounding, not a violation (``max_violation``
+is 0).  Relative, so the verdict does not depend on units (issue 19); the raw largest
+relative excess is kept as ``violation.raw``."""
+
+ENUM_COST_LIMIT = 3e9
+"""Limit on the estimated cost of the enumeration of sec. 7.3, ``candidates * (nx + nu)^3``
+with ``candidates = sum_{s <= sum(M)} C(equations, s)`` (one small eigenproblem per
+structure).  Measured here: 1.9e9 took about 1 s (P = 20, M = 4, n = 20); Wood & Berry
+with M = 2 per input and 40 output bounds is about 6e10 and is skipped."""
+
+LP_COST_LIMIT = 1e9
+"""Limit on the estimated cost of the MPC-LP selections, ``C(sum(P), sum(M)) * nx^3``.
+Measured here: Wood & Berry (P = 20 per output, M = 2 per input, nx = 62) is 2.2e10
+and took 53 s; 1e9 is a few seconds at that rate."""
+
+REGION_LP_BUDGET = 6000
+"""Critical-region LPs solved per analysis (one per one-sided active set, in enumeration
+order); beyond it the result is ``"partial"``.  A budget in work, not in time, so the
+result is the same on every machine and under any load (issue 13).  Measured here: about
+0.5-0.7 ms of CPU per LP (sec. 7.3.1: 2932 LPs in 1.5-2.2 s CPU), so a full budget is a
+few seconds."""
+
+REGION_SPACE = "controllable"
+"""Parameter space of the realizability LPs: ``X`` in the controllable subspace of
+``(Phi, theta)``, ``u(k-1)`` free (covers the DMC bias-corrected states of a disturbed
+or mismatched loop; "reachable from rest" is the stricter nominal reading)."""
+
+REGION_SETPOINT = "constant"
+"""Setpoint over the horizon in the realizability LPs: one constant per output."""
+
+REGION_BOX = cs.REGION_BOX
+"""Half-width of the parameter box of the realizability LPs, in parameter units (the
+largest ``|bound|`` of each output and input, :func:`~.constrained.parameter_units`)."""
+
+DEFINITIONS = {
+    "iae": "sum over steps k = 0..steps-1 and outputs i of |y_i(k) - ysp_i(k)| * Ts, y the "
+           "true plant output (disturbance included)",
+    "max_violation": "excess, in its signal's units, of the worst of the applied du(k), u(k) "
+                     "over the bounds of the first horizon step and of the true plant y(k) "
+                     "over the bound of the first prediction y(k|k-1), worst = largest excess "
+                     "relative to the bound's magnitude (violation.relative); 0 when every "
+                     f"bound holds (relative excess <= {VIOLATION_TOL:g} counts as rounding)",
+    "active": f"row of eq. 7.2 with predicted margin G dU - b <= {ACTIVE_TOL:g} times the row's "
+              "channel scale at a step whose "
+              "status is optimal or softened",
+    "solve_time_s": "per step: time.perf_counter() around the CasADi conic solver call of "
+                    "each step, in a per-step Python loop (method='python') through the same "
+                    "solver object; solve_time.solve_p_s adds the Python work of solve_p "
+                    "(bounds, residual status check, objective) and compiled_per_step_s is the "
+                    "compiled loop's wall time / steps",
+    "trajectories": "compiled CasADi mapaccum loop (method='compiled')",
+    "better": "the controller with the lower iae (relative difference below 1e-6: 'tie')",
+    **perf.DEFINITIONS,
+}
+
+
+# --------------------------------------------------------------------------- building
+def _horizon_bounds(b: dict, groups: Sequence[int]) -> tuple[Any, Any]:
+    """``(lo, hi)`` for :class:`MPCSpec` from a parsed ``[constraints]`` entry.
+
+    A pair stays scalar; per-step lists (``max(groups)`` entries, step ``j`` of
+    channel ``l`` used for ``j < groups[l]``) become one value per horizon step,
+    channel by channel.
+    """
+    if b["form"] == "pair":
+        return b["lo"], b["hi"]
+    lo, hi = [], []
+    for c, g in enumerate(groups):
+        for j in range(g):
+            if b["form"] == "per_step":
+                lo.append(b["lo"][j])
+                hi.append(b["hi"][j])
+            else:
+                lo.append(b["lo"][j][c])
+                hi.append(b["hi"][j][c])
+    return lo, hi
+
+
+_SPEC_FIELDS = {
+    "du_min": "[constraints].du", "du_max": "[constraints].du",
+    "u_min": "[constraints].u", "u_max": "[constraints].u",
+    "y_min": "[constraints].y", "y_max": "[constraints].y",
+    "psi": "[lp].psi", "lam": "[controller].lam", "gamma_y": "[controller].gamma_y",
+    "gamma_s": "[controller].gamma_s", "P": "[controller].P", "M": "[controller].M",
+    "model": "[model]",
+}
+
+
+def spec_error(spec: Spec, exc: WorkbenchError) -> WorkbenchError:
+    """A library error (``"du_min: ..."``, ``"psi: ..."``) relabelled with file and field."""
+    msg = str(exc)
+    head, sep, rest = msg.partition(":")
+    field = _SPEC_FIELDS.get(head.strip())
+    if sep and field:
+        return WorkbenchError(f"{spec.source}: {field}: {head.strip()}:{rest}")
+    return WorkbenchError(f"{spec.source}: [constraints]: {msg}")
+
+
+def build_mpc_spec(spec: Spec, ctrl: UnconstrainedMPC) -> MPCSpec:
+    """The one :class:`MPCSpec` both controllers use.
+
+    Parameters
+    ----------
+    spec : Spec
+        Validated PLANT.toml.
+    ctrl : UnconstrainedMPC
+        The ``[controller]`` design (supplies the per-channel horizons).
+
+    Returns
+    -------
+    MPCSpec
+        ``P``, ``M``, ``lam``, ``gamma_y``, ``gamma_s`` of ``[controller]``, ``psi`` of
+        ``[lp]`` (default 1) and the hard bounds of ``[constraints]``.
+    """
+    Ms, Ps = list(ctrl.M), list(ctrl.P)
+    kw: dict[str, Any] = {}
+    for key, groups in (("du", Ms), ("u", Ms), ("y", Ps)):
+        b = (spec.constraints or {}).get(key)
+        if b is not None:
+            kw[f"{key}_min"], kw[f"{key}_max"] = _horizon_bounds(b, groups)
+    psi = spec.lp["psi"] if spec.lp else 1.0
+    try:
+        return MPCSpec(P=Ps, M=Ms, lam=spec.lam, gamma_y=spec.gamma_y, gamma_s=spec.gamma_s,
+                       psi=psi, **kw)
+    except WorkbenchError as exc:
+        raise spec_error(spec, exc) from exc
+
+
+def build_problems(spec: Spec, model: DualModel, mspec: MPCSpec) -> tuple[MPCQP, MPCLP]:
+    """``(MPCQP, MPCLP)`` on the same model and spec, with the ``[qp]`` / ``[lp]`` plugins.
+
+    Raises
+    ------
+    WorkbenchError
+        A bound or weight does not fit the model (message names the field).
+    SolverError
+        A CasADi plugin is not available (the CLI exits with 1).
+    """
+    try:
+        rs = mspec.resolve(model)
+    except WorkbenchError as exc:
+        raise spec_error(spec, exc) from exc
+    qp = MPCQP(model, rs, plugin=(spec.qp or {}).get("plugin"))
+    lp = MPCLP(model, rs, plugin=(spec.lp or {}).get("plugin"))
+    return qp, lp
+
+
+# --------------------------------------------------------------------------- constraint rows
+@dataclasses.dataclass(frozen=True, eq=False)
+class ConstraintRows:
+    """The hard rows of a problem in the layout of :mod:`workbench.analysis.constrained`.
+
+    Attributes
+    ----------
+    cons : ConstraintSet
+        Equations with at least one finite bound, in the order of
+        :func:`~workbench.analysis.constrained.constraint_rows` (du per input and
+        move, u, y per output and step).
+    absent : ndarray of bool, shape (2 * equations,)
+        One-sided rows whose bound is infinite (never active).
+    problem_row : ndarray of int, shape (2 * equations,)
+        Index of each row in the problem's ``G dU >= b`` (``problem.row_labels``).
+    """
+
+    cons: cs.ConstraintSet
+    absent: np.ndarray
+    problem_row: np.ndarray
+
+    def from_problem_rows(self, rows: Sequence[int]) -> tuple[int, ...] | None:
+        """Map problem row indices to rows of ``cons`` (``None`` if one is not kept)."""
+        inv = {int(p): i for i, p in enumerate(self.problem_row)}
+        try:
+            return tuple(sorted(inv[int(r)] for r in rows))
+        except KeyError:
+            return None
+
+
+def constraint_set(problem: ParametricProblem) -> ConstraintRows | None:
+    """The hard rows of eq. 7.2 of a problem as a :class:`~.constrained.ConstraintSet`.
+
+    ``problem.G dU >= problem.b(p)`` holds the blocks ``[I; -I; L; -L; A; -A]``
+    (lower, upper bounds of du, u, y).  Each two-sided equation ``e`` with a finite
+    bound becomes the pair of rows ``-D dU <= -lo + ..`` (row ``2e``) and
+    ``D dU <= hi + ..`` (row ``2e + 1``), i.e. every row is the problem's row
+    negated.  Per-step and per-channel bounds are carried over exactly; for scalar
+    pairs the result equals :func:`~workbench.analysis.constrained.constraint_rows`.
+
+    Returns
+    -------
+    ConstraintRows or None
+        ``None`` when no bound is finite.
+    """
+    nM, nP, nx, nu = problem.nM, problem.nP, problem.nx, problem.nu
+    rs = problem.spec
+    G, Bp, b0 = problem.G, problem.Bp, problem.b0
+    Ms, Ps = rs.M, rs.P
+    du_lab = [f"du{l + 1}(k+{j})" for l, Ml in enumerate(Ms) for j in range(Ml)]
+    u_lab = [f"u{l + 1}(k+{j})" for l, Ml in enumerate(Ms) for j in range(Ml)]
+    y_lab = [f"y{i + 1}(k+{j + 1})" for i, Pi in enumerate(Ps) for j in range(Pi)]
+    # (kind, first lower-bound row, first upper-bound row, size, labels)
+    blocks = [("du", 0, nM, nM, du_lab), ("u", 2 * nM, 3 * nM, nM, u_lab),
+              ("y", 4 * nM, 4 * nM + nP, nP, y_lab)]
+    rows_G, rows_b, rows_x, rows_u, labels, kinds, absent, prow = ([] for _ in range(8))
+    for kind, lo0, hi0, size, labs in blocks:
+        for i in range(size):
+            lo_r, hi_r = lo0 + i, hi0 + i
+            if not (np.isfinite(b0[lo_r]) or np.isfinite(b0[hi_r])):
+                continue
+            for r in (lo_r, hi_r):
+                rows_G.append(-G[r])
+                rows_b.append(-b0[r])
+                rows_x.append(-Bp[r, :nx])
+                rows_u.append(-Bp[r, nx:nx + nu])
+                absent.append(not np.isfinite(b0[r]))
+                prow.append(r)
+            labels.append(labs[i])
+            kinds.append(kind)
+    if not labels:
+        return None
+    Gc = np.array(rows_G)
+    cons = cs.ConstraintSet(
+        G=Gc, b0=np.array(rows_b), Bx=np.array(rows_x), Bu=np.array(rows_u),
+        D=Gc[1::2].copy(), labels=tuple(labels), kinds=tuple(kinds),
+    )
+    return ConstraintRows(cons=cons, absent=np.array(absent, dtype=bool),
+                          problem_row=np.array(prow, dtype=int))
+
+
+# --------------------------------------------------------------------------- sec. 7.3 analysis
+def _labels(cons: cs.ConstraintSet, rows: Sequence[int]) -> list[str]:
+    return [f"{cons.labels[r // 2]} {'high' if r % 2 else 'low'}" for r in rows]
+
+
+def constrained_analysis(
+    ctrl: UnconstrainedMPC,
+    problem: ParametricProblem,
+    *,
+    space: str = REGION_SPACE,
+    setpoint: str = REGION_SETPOINT,
+    box: float = REGION_BOX,
+    lp_budget: int = REGION_LP_BUDGET,
+    enum_cost_limit: float = ENUM_COST_LIMIT,
+    rows: ConstraintRows | None = None,
+) -> dict:
+    """Active-set stability of the MPC-QP (sec. 7.3): enumeration and realizability.
+
+    Every subset of at most ``sum(M)`` linearly independent two-sided constraint
+    equations gives, when active, an affine law (the KKT system of the
+    equality-constrained least-squares problem, eqs. 7.4-7.9) whose closed loop on
+    ``[X; u(k-1)]`` is classified by its exact spectral radius
+    (:func:`~workbench.analysis.constrained.enumerate_active_sets`).  Whether a
+    one-sided set can occur at all is decided by one critical-region LP per set
+    (:func:`~workbench.analysis.constrained.realizable_sets`) in the parameter
+    space ``space`` (default: X controllable, u(k-1) free), constant setpoint,
+    box ``box``.
+
+    Parameters
+    ----------
+    ctrl : UnconstrainedMPC
+        The ``[controller]`` design on the same model (supplies ``A``, ``Phi_p``
+        and the weights; must equal the problem's ``A`` and ``Phi_p``).
+    problem : MPCQP
+        Supplies the hard rows (:func:`constraint_set`).
+    lp_budget : int
+        Number of critical-region LPs solved (:data:`REGION_LP_BUDGET`): ``"partial"``
+        beyond.
+    enum_cost_limit : float
+        Estimated enumeration cost beyond which it is skipped (:data:`ENUM_COST_LIMIT`).
+
+    Returns
+    -------
+    dict
+        ``status`` (``"done"`` or ``"skipped"`` with ``reason``), counts under each
+        reading, ``counts`` (two-sided structures) and ``counts_one_sided``
+        (stable / marginal / unstable), ``worst``, ``unconstrained_rho``,
+        ``realizable`` (``status`` done / partial / skipped, counts of realizable
+        sets by verdict, ``space``, ``setpoint``, ``box``) and ``verdict``: the
+        worst verdict over the realizable sets (``None`` when not decided).
+    """
+    t0 = time.perf_counter()
+    pr = closed_loop_poles(ctrl.model, ctrl.K)
+    out: dict[str, Any] = {
+        "unconstrained_rho": pr.spectral_radius,
+        "unconstrained_verdict": pr.verdict,
+        "loop": "z = [X; u(k-1)], exact poles of the part reachable from rest "
+                "(sec. 7.3; the invariant mode at z = 1 excluded)",
+        "law": "KKT system of the equality-constrained least-squares problem (eqs. 7.4-7.9)",
+    }
+
+    def skipped(reason: str) -> dict:
+        out.update(status="skipped", reason=reason, verdict=None,
+                   runtime_s=time.perf_counter() - t0)
+        return out
+
+    if ctrl.gamma_s > 0:
+        return skipped("the active-set laws are derived without the steady-state weight "
+                       "(gamma_s > 0 is not supported by the analysis)")
+    # relative to the matrices' size (issue 19: a gain in other units scales A)
+    a_tol = 1e-12 * max(float(np.max(np.abs(ctrl.A), initial=0.0)), np.finfo(float).tiny)
+    p_tol = 1e-12 * max(float(np.max(np.abs(ctrl.Phi_p), initial=0.0)), np.finfo(float).tiny)
+    if not (np.allclose(ctrl.A, problem.A, rtol=0, atol=a_tol)
+            and np.allclose(ctrl.Phi_p, problem.Phi_p, rtol=0, atol=p_tol)):
+        raise WorkbenchError("ctrl: dynamic matrix / free response differ from the problem's")
+    rows = constraint_set(problem) if rows is None else rows
+    if rows is None:
+        return skipped("no finite bound in [constraints]")
+    cons = rows.cons
+    ne, nM = cons.n_equations, problem.nM
+    out.update(equations=ne, rows=cons.n_rows, max_rows=nM,
+               equation_labels=list(cons.labels))
+    candidates = cs.n_subsets_at_most(ne, min(nM, ne))
+    cost = float(candidates) * float(problem.nx + problem.nu) ** 3
+    out["candidate_subsets"] = candidates
+    if cost > enum_cost_limit:
+        return skipped(f"{candidates} candidate active structures (subsets of <= sum(M) = {nM} "
+                       f"of {ne} constraint equations) on {problem.nx + problem.nu} states: "
+                       f"estimated cost {cost:.2g} exceeds {enum_cost_limit:.2g}; the "
+                       "enumeration is exponential in M (typical for MIMO designs)")
+    with np.errstate(all="ignore"):
+        en = cs.enumerate_active_sets(ctrl, cons)
+    out.update(
+        status="done",
+        subsets_two_sided=en.subsets_two_sided, subsets_one_sided=en.subsets_one_sided,
+        full_rank_two_sided=en.full_rank_two_sided, full_rank_one_sided=en.full_rank_one_sided,
+        counts=en.counts(), counts_one_sided=en.counts(one_sided=True),
+        counts_x_only=en.counts(x_only=True),
+    )
+    if len(en.rho):
+        k = int(np.argmax(en.rho))
+        out["worst"] = {"equations": [cons.labels[e] for e in en.equations[k]],
+                        "rho": float(en.rho[k]), "verdict": en.verdicts[k]}
+        out["max_rho"] = float(en.rho[k])
+    out["enumeration_runtime_s"] = time.perf_counter() - t0
+    out["realizable"] = _realizability(ctrl, rows, en, space=space, setpoint=setpoint, box=box,
+                                       lp_budget=lp_budget)
+    real = out["realizable"]
+    if real["status"] == "done":
+        out["verdict"] = _worst_verdict(real["counts"])
+    elif real["status"] == "partial" and real["counts"]["unstable"]:
+        out["verdict"] = "unstable"  # decided: an unstable realizable set was found
+    else:
+        out["verdict"] = None
+    out["runtime_s"] = time.perf_counter() - t0
+    out["_enumeration"] = en  # kept for compare's visited-set check; dropped from JSON
+    return out
+
+
+def region_graph(ctrl: UnconstrainedMPC, problem: ParametricProblem,
+                 certify_at: Sequence[float] | None = None) -> dict:
+    """The critical regions explored as a graph, as ``workbench review`` decides
+    ``constrained_stability`` (issue 16 item 2).
+
+    :func:`workbench.analysis.regions.problem_summary` on the hard rows of ``problem`` (the
+    review's ``analyses.constrained.graph``: regions, active sets, ``counts`` by verdict,
+    ``status`` done / partial with ``lp_budget``, ``space``, ``box``) plus ``check``: the
+    review's ``constrained_stability`` check on it (its detail is the review's sentence) and
+    ``switched_loop``: that check's statement on the switched loop (per-region Schur
+    stability is necessary, not sufficient; with ``certify_at``, the setpoint of the
+    review's :func:`~workbench.app.review.analyses.certificate_setpoint`, the ``certificate``
+    of the switched loop decides it). A skipped exploration keeps its ``reason``.
+    """
+    from workbench.analysis import regions as rg
+
+    g = strip_private(rg.problem_summary(ctrl, problem, certify_at=certify_at))
+    if g["status"] != "skipped":
+        chk = _check_constrained_graph(g)
+        g["check"] = chk
+        g["switched_loop"] = rg.switched_loop(g)
+    return g
+
+
+def _worst_verdict(counts: dict) -> str:
+    if counts.get("unstable"):
+        return "unstable"
+    if counts.get("marginal"):
+        return "marginal"
+    return "stable"
+
+
+def _realizability(ctrl, rows: ConstraintRows, en: cs.Enumeration, *, space: str,
+                   setpoint: str, box: float, lp_budget: int) -> dict:
+    cons = rows.cons
+    if not (isinstance(lp_budget, int | np.integer) and lp_budget >= 0):
+        raise WorkbenchError(f"lp_budget: expected a non-negative integer, got {lp_budget!r}")
+    sets = cs.one_sided_sets(en)
+    possible = [(a, k) for a, k in sets if not any(rows.absent[r] for r in a)]
+    units = cs.parameter_units(ctrl, cons, rows.absent)
+    nx, nu = ctrl.model.nx, ctrl.model.nu
+    out: dict[str, Any] = {
+        "space": space, "setpoint": setpoint, "box": box,
+        "units": {"y": [float(units[blk.start]) for blk in ctrl.model.blocks],
+                  "u": [float(v) for v in units[nx:nx + nu]]},
+        "parameter_box": f"|X_i|, |Y_sp,i| <= {box:g} x (unit of its output), |u_l(k-1)| <= "
+                         f"{box:g} x (unit of its input); unit = largest |bound| of the "
+                         "channel (through the plant's gain where a channel has none)",
+        "one_sided_sets": len(sets), "with_absent_bound": len(sets) - len(possible),
+        "lp_budget": int(lp_budget),
+    }
+    t0 = time.perf_counter()
+    todo = possible[:lp_budget]
+    with np.errstate(all="ignore"):
+        regions = cs.realizable_sets(ctrl, cons, [a for a, _ in todo], space=space,
+                                     setpoint=setpoint, box=box, absent=rows.absent)
+    status = "done" if len(todo) == len(possible) else "partial"
+    n_failed = sum(r.status == "failed" for r in regions)
+    if n_failed:
+        status = "partial"
+    counts = {"stable": 0, "marginal": 0, "unstable": 0}
+    realizable = []
+    worst = None
+    for reg, (a, k) in zip(regions, todo, strict=True):
+        if not reg.realizable:
+            continue
+        realizable.append(a)
+        v = en.verdicts[k]
+        counts[v] += 1
+        if worst is None or en.rho[k] > worst[1]:
+            worst = (a, float(en.rho[k]), v)
+    index = {a: k for a, k in todo}
+    degenerate = []
+    for d in cs.degenerate_regions(cons, regions):
+        rho = [float(en.rho[index[p]]) for p in d.pieces]
+        degenerate.append({
+            "rows": _labels(cons, d.rows), "rank": d.rank, "pieces": len(d.pieces),
+            "rho": max(rho), "rho_spread": max(rho) - min(rho),
+            "verdict": en.verdicts[index[d.pieces[int(np.argmax(rho))]]],
+            "radius": d.radius,
+        })
+    n_deg_pieces = sum(d["pieces"] for d in degenerate)
+    out.update(
+        status=status, checked=len(regions), realizable=len(realizable), counts=counts,
+        regions=len(realizable) - n_deg_pieces + len(degenerate), degenerate=degenerate,
+        failed=n_failed,
+        runtime_s=time.perf_counter() - t0,
+        criterion=f"full-dimensional critical region: Chebyshev radius > {cs.REGION_RTOL:g} "
+                  "in normalised parameters (weak inequalities; a region whose tight rows "
+                  "are dependent counts once per LICQ basis, grouped under 'degenerate')",
+    )
+    if len(todo) < len(possible):
+        out["reason"] = (f"LP budget of {lp_budget} critical-region LPs reached: "
+                         f"{len(regions)} of {len(possible)} one-sided sets checked")
+    elif n_failed:
+        out["reason"] = f"{n_failed} critical-region LPs failed (no valid point returned)"
+    if worst is not None:
+        out["worst"] = {"rows": _labels(cons, worst[0]), "rho": worst[1], "verdict": worst[2]}
+    out["_sets"] = set(realizable)
+    out["_degenerate"] = {tuple(sorted(d.rows)): deg["verdict"]
+                          for d, deg in zip(cs.degenerate_regions(cons, regions), degenerate,
+                                            strict=True)}
+    return out
+
+
+# --------------------------------------------------------------------------- MPC-LP
+def lp_analysis(ctrl: UnconstrainedMPC, *, cost_limit: float = LP_COST_LIMIT) -> dict:
+    """Stability of the MPC-LP's vertex selections (sec. 7.4, eq. 7.13).
+
+    Calls :func:`workbench.analysis.lp.selections` with ``kind="output"``: every
+    full-rank selection of ``sum(M)`` prediction rows (the vertex rows of the LP,
+    whether they come from an output bound or from the 1-norm objective's
+    ``|y_sp - y| = e`` rows, so the ``[constraints]`` do not restrict them; bounds
+    never change a feedback matrix).
+
+    Parameters
+    ----------
+    ctrl : UnconstrainedMPC
+        The design (``A``, ``Phi_p``, ``K``).
+    cost_limit : float
+        Estimated cost beyond which the enumeration is skipped (:data:`LP_COST_LIMIT`).
+
+    Returns
+    -------
+    dict
+        ``selections(...).summary()`` (``selections``, ``stable``, ``marginal``,
+        ``unstable``, ``max_rho``, ``worst``, ``unconstrained_rho``, ``kind``; a
+        ``max_rho`` of ``nan`` -- no full-rank selection -- becomes ``None``), with
+        ``status`` (``"done"`` or ``"skipped"`` with ``reason``), ``details`` and
+        ``runtime_s``.
+    """
+    from workbench.analysis import lp as lpa
+
+    t0 = time.perf_counter()
+    nP, nM = ctrl.A.shape
+    candidates = math.comb(nP, nM)
+    cost = float(candidates) * float(ctrl.model.nx) ** 3
+    if cost > cost_limit:
+        return {"status": "skipped", "kind": "output", "verdict": None, "candidates": candidates,
+                "reason": f"C({nP}, {nM}) = {candidates} candidate vertex selections on "
+                          f"{ctrl.model.nx} states: estimated cost {cost:.2g} exceeds "
+                          f"{cost_limit:.2g}", "runtime_s": time.perf_counter() - t0}
+    try:
+        with np.errstate(all="ignore"):
+            sel = lpa.selections(ctrl, None, kind="output")
+    except WorkbenchError as exc:
+        return {"status": "skipped", "reason": str(exc), "kind": "output", "verdict": None,
+                "runtime_s": time.perf_counter() - t0}
+    out: dict[str, Any] = {"status": "done", **sel.summary()}
+    if not math.isfinite(out["max_rho"]):
+        out["max_rho"] = None
+    out["verdict"] = (_worst_verdict({k: out[k] for k in ("stable", "marginal", "unstable")})
+                      if out["selections"] else None)
+    out["details"] = sel.details()
+    out["runtime_s"] = time.perf_counter() - t0
+    return out
+
+
+# --------------------------------------------------------------------------- closed loops
+def _first_step(arr: np.ndarray, groups: Sequence[int]) -> np.ndarray:
+    """Entry of the first horizon step of every channel."""
+    starts = np.concatenate([[0], np.cumsum(groups)[:-1]]).astype(int)
+    return np.asarray(arr, dtype=float)[starts]
+
+
+def _bound_scale(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Per channel: the largest finite nonzero ``|lo|, |hi|``, else the largest ``|x|``, else 1."""
+    b = np.stack([np.where(np.isfinite(lo), np.abs(lo), 0.0),
+                  np.where(np.isfinite(hi), np.abs(hi), 0.0)]).max(axis=0)
+    with np.errstate(invalid="ignore"):
+        xm = np.nanmax(np.where(np.isfinite(x), np.abs(x), 0.0), axis=0) if x.size \
+            else np.zeros(b.shape)
+    return np.where(b > 0, b, np.where(xm > 0, xm, 1.0))
+
+
+def _violation(x: np.ndarray, lo: np.ndarray, hi: np.ndarray
+               ) -> tuple[float, float, int | None]:
+    """Worst excess over ``[lo, hi]`` (per channel): ``(absolute, relative, step)``.
+
+    The worst is the largest excess relative to its channel's bound
+    (:func:`_bound_scale`, :data:`VIOLATION_TOL`); ``absolute`` is that excess in the
+    channel's units.
+    """
+    if not np.all(np.isfinite(x)):
+        bad = np.flatnonzero(~np.all(np.isfinite(x), axis=1))
+        return math.inf, math.inf, int(bad[0])
+    with np.errstate(invalid="ignore"):
+        exc = np.maximum(np.maximum(lo[None, :] - x, x - hi[None, :]), 0.0)
+    exc = np.where(np.isnan(exc), 0.0, exc)
+    if not exc.size:
+        return 0.0, 0.0, None
+    rel = exc / _bound_scale(x, lo, hi)[None, :]
+    k, j = np.unravel_index(int(np.argmax(rel)), rel.shape)
+    r = float(rel[k, j])
+    return float(exc[k, j]), r, (int(k) if r > 0 else None)
+
+
+class _SolverTimer:
+    """Stand-in for a problem's CasADi solver object that times each call of it.
+
+    ``solve_p`` calls ``self.solver(**kw)`` once per step and then ``.stats()``;
+    both go to the wrapped function, and ``times`` collects the wall time of the
+    conic solve alone.
+    """
+
+    def __init__(self, fn) -> None:
+        self.fn = fn
+        self.times: list[float] = []
+
+    def __call__(self, *args, **kw):
+        t0 = time.perf_counter()
+        out = self.fn(*args, **kw)
+        self.times.append(time.perf_counter() - t0)
+        return out
+
+    def stats(self) -> dict:
+        return self.fn.stats()
+
+
+def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: ConstrainedResult,
+                siso: bool, Ts: float, solver_times: Sequence[float]) -> dict:
+    """Per-controller results: trajectories, times, statuses, iae, violations, active sets."""
+    rs = problem.spec
+
+    def flat(a: np.ndarray):
+        return a[:, 0] if siso else a
+
+    with np.errstate(all="ignore"):
+        err = np.abs(res.y - res.ysp)
+        iae_out = np.sum(err, axis=0) * Ts
+    iae_out = np.where(np.isfinite(iae_out), iae_out, math.inf)
+    viol, rel, where = {}, {}, {}
+    for key, x, lo, hi in (
+        ("du", res.du, _first_step(rs.du_min, rs.M), _first_step(rs.du_max, rs.M)),
+        ("u", res.u, _first_step(rs.u_min, rs.M), _first_step(rs.u_max, rs.M)),
+        ("y", res.y, _first_step(rs.y_min, rs.P), _first_step(rs.y_max, rs.P)),
+    ):
+        viol[key], rel[key], where[key] = _violation(x, lo, hi)
+    raw = max(rel.values())
+    viol = {k: (v if rel[k] > VIOLATION_TOL else 0.0) for k, v in viol.items()}
+    rel = {k: (v if v > VIOLATION_TOL else 0.0) for k, v in rel.items()}
+    worst_key = max(rel, key=lambda k: rel[k])
+    status = [str(s) for s in res.status]
+    counts = {s: status.count(s) for s in ("optimal", "softened", "infeasible", "failed")}
+    ok = np.isin(res.status, ("optimal", "softened"))
+    rscale = getattr(problem, "row_scale", np.ones(res.margins.shape[1]))
+    act = (res.margins <= ACTIVE_TOL * rscale[None, :]) & ok[:, None]
+    labels = list(res.row_labels)
+    per_step = [[labels[i] for i in np.flatnonzero(r)] for r in act]
+    active_counts = {labels[i]: int(n) for i, n in enumerate(act.sum(axis=0)) if n}
+    sets = {tuple(np.flatnonzero(r).tolist()) for r in act} - {()}
+    times = np.asarray(solver_times, dtype=float)
+    if times.size != res.y.shape[0]:  # a stepper that bypassed the solver object
+        times = np.asarray(timed.solve_time_s, dtype=float)
+    step_times = np.asarray(timed.solve_time_s, dtype=float)
+    diff = {
+        "u": float(np.max(np.abs(res.u - timed.u))) if res.u.size else 0.0,
+        "y": float(np.max(np.abs(res.y - timed.y))) if res.y.size else 0.0,
+        "status_equal": bool(np.array_equal(res.status, timed.status)),
+    }
+    out: dict[str, Any] = {
+        "kind": problem.kind,
+        "plugin": problem.plugin,
+        "plugin_reason": getattr(problem, "plugin_reason", ""),
+        "scales": {"u": getattr(problem, "scale_u", None), "y": getattr(problem, "scale_y", None),
+                   "sources": getattr(problem, "scale_sources", None)},
+        "y": flat(res.y),
+        "u": flat(res.u),
+        "du": flat(res.du),
+        "solve_time_s": times,
+        "status": status,
+        "iae": float(np.sum(iae_out)),
+        "iae_per_output": iae_out,
+        "max_violation": float(viol[worst_key]),
+        "violation": {
+            "du": viol["du"], "u": viol["u"], "y": viol["y"],
+            "relative": rel, "max_relative": float(rel[worst_key]),
+            "worst": worst_key if rel[worst_key] > 0 else None,
+            "step": where[worst_key] if rel[worst_key] > 0 else None,
+            "raw": raw, "tol": VIOLATION_TOL,
+            "rule": "relative to the bound's magnitude (VIOLATION_TOL)",
+        },
+        "status_counts": counts,
+        "solve_time": {
+            "mean": float(np.mean(times)), "median": float(np.median(times)),
+            "max": float(np.max(times)), "total": float(np.sum(times)),
+            "method": "per-step: the CasADi conic solver call alone, in a method='python' "
+                      "loop through the same solver object",
+            "solve_p_s": step_times,
+            "solve_p_mean": float(np.mean(step_times)),
+            "compiled_wall_s": float(np.sum(res.solve_time_s)),
+            "compiled_per_step_s": float(np.mean(res.solve_time_s)),
+        },
+        "active": {"tol": ACTIVE_TOL, "counts": active_counts, "per_step": per_step,
+                   "distinct_sets": len(sets),
+                   "steps_with_active": int(np.sum(act.any(axis=1)))},
+        "python_vs_compiled": diff,
+    }
+    first = {key: (_first_step(getattr(rs, f"{key}_min"), rs.M),
+                   _first_step(getattr(rs, f"{key}_max"), rs.M)) for key in ("du", "u")}
+    with np.errstate(all="ignore"):
+        out["metrics"] = perf.measures(res.y, res.ysp, res.u, res.du, Ts, first)
+    out["_sets"] = sets
+    return out
+
+
+def _metric_text(key: str, m: dict) -> str:
+    """``"ise QP 1.2, LP 3.4: QP"`` for the tracking detail."""
+    def v(x):
+        if x is None:
+            return "none"
+        return ("yes" if x else "no") if key == "chattering" else f"{x:.4g}"
+    text = f"{key} QP {v(m['qp'])}, LP {v(m['lp'])}"
+    if m["better"] in ("qp", "lp"):
+        text += f": {m['better'].upper()}"
+    elif m["better"] == "tie":
+        text += ": tie"
+    else:
+        text += f" ({m.get('reason')})"
+    return text
+
+
+def _metrics_summary(qp: dict, lp: dict) -> dict:
+    """Per measure of :mod:`workbench.analysis.performance`: both values and the better."""
+    return {key: perf.better(qp["metrics"], lp["metrics"], key) for key in perf.METRICS}
+
+
+def _tracking(qp: dict, lp: dict) -> dict:
+    a, b = qp["iae"], lp["iae"]
+    if math.isfinite(a) and math.isfinite(b) and abs(a - b) <= 1e-6 * max(abs(a), abs(b), 1e-300):
+        better = "tie"
+    elif a < b:
+        better = "qp"
+    else:
+        better = "lp"
+    detail = f"iae QP {a:.6g}, LP {b:.6g}"
+    if better != "tie":
+        detail += f": {better.upper()} tracked better"
+    notes = []
+    for name, c in (("QP", qp), ("LP", lp)):
+        bad = c["status_counts"]["infeasible"] + c["status_counts"]["failed"]
+        if bad:
+            notes.append(f"{name} had {bad} infeasible/failed steps (input held)")
+        if c["max_violation"] > 0:
+            notes.append(f"{name} violated {c['violation']['worst']} by "
+                         f"{c['max_violation']:.4g} ({c['violation']['max_relative']:.3g} "
+                         "of the bound)")
+    for name, c in (("QP", qp), ("LP", lp)):
+        if c.get("metrics", {}).get("chattering", {}).get("flag"):
+            notes.append(f"{name} input chatters after the output settled (mean |du| over the "
+                         f"last half {c['metrics']['tail_mean_abs_du']:.3g})")
+    if notes:
+        detail += "; " + "; ".join(notes)
+    out = {"better": better, "iae_qp": a, "iae_lp": b, "rule": DEFINITIONS["better"],
+           "detail": detail}
+    if "metrics" in qp and "metrics" in lp:
+        per = _metrics_summary(qp, lp)
+        out["per_metric"] = {k: m["better"] for k, m in per.items()}
+        out["metrics_detail"] = "; ".join(_metric_text(k, m) for k, m in per.items())
+    return out
+
+
+def _visited(qp: dict, analysis: dict, rows: ConstraintRows | None) -> dict | None:
+    """The QP loop's own active sets against the enumeration and the realizable sets."""
+    if rows is None or analysis.get("status") != "done":
+        return None
+    en: cs.Enumeration = analysis["_enumeration"]
+    real = analysis["realizable"]
+    index = {}
+    for k, eqs in enumerate(en.equations):
+        index[tuple(eqs)] = k
+    visited, unknown, in_real, verdicts = 0, 0, 0, {"stable": 0, "marginal": 0, "unstable": 0}
+    deg_regions = real.get("_degenerate", {})
+    in_deg = 0
+    for act in qp["_sets"]:
+        if not act:
+            continue
+        visited += 1
+        mapped = rows.from_problem_rows(act)
+        eqs = tuple(sorted({r // 2 for r in mapped})) if mapped is not None else None
+        if mapped is not None and mapped in deg_regions:
+            in_deg += 1              # dependent rows, all tight: a degenerate region's closure
+        if mapped is None or eqs not in index or len(eqs) != len(mapped):
+            unknown += 1
+            continue
+        verdicts[en.verdicts[index[eqs]]] += 1
+        if mapped in real.get("_sets", set()):
+            in_real += 1
+    return {
+        "distinct_nonempty_sets": visited,
+        "in_enumeration": visited - unknown,
+        "degenerate": unknown,
+        "in_degenerate_region": in_deg,
+        "realizable": in_real if real["status"] == "done" else None,
+        "verdicts": verdicts,
+        "note": "active sets the QP loop visited (rows with predicted margin <= "
+                f"{ACTIVE_TOL:g}); degenerate: linearly dependent or more than M rows; "
+                "in_degenerate_region: of those, the tight rows of a realizable degenerate "
+                "region (realizable.degenerate)",
+    }
+
+
+def strip_private(d: Any) -> Any:
+    """Drop the private ``_``-prefixed keys (objects kept for cross-checks) from a result."""
+    if isinstance(d, dict):
+        return {k: strip_private(v) for k, v in d.items() if not str(k).startswith("_")}
+    if isinstance(d, list):
+        return [strip_private(v) for v in d]
+    return d
+
+
+def _observer_summary(spec: Spec, model: DualModel) -> dict | None:
+    """The observer report (eq. 5.20 error poles) when it is defined, else None."""
+    from workbench.estimation.observers import observer_report
+
+    if any(model.d) or spec.observer["kind"] == "none":
+        return None
+    try:
+        with np.errstate(all="ignore"):
+            return observer_report(model, spec.observer["kind"], **spec.observer["params"])
+    except WorkbenchError:
+        return None
+
+
+def _observer_radius(spec: Spec, model: DualModel) -> float | None:
+    """Spectral radius of the observer's estimation error (eq. 5.20), if it is defined."""
+    rep = _observer_summary(spec, model)
+    rho = rep.get("spectral_radius") if rep else None
+    return float(rho) if rho is not None else None
+
+
+def _dominate_summary(summary: dict, observer_rho: float | None) -> None:
+    """An internally unstable whole loop makes the summary verdicts ``"unstable"``.
+
+    The whole loop is built with the QP's unconstrained gain, so it decides the QP's
+    verdicts; the LP's (another control law) only when the observer's estimation
+    error is itself unstable, which no control law repairs.
+    """
+    wl = summary["whole_loop"]
+    if wl.get("status") != "done" or wl["verdict"] != "unstable":
+        return
+    reason = (f"the whole loop (true plant + observer + MPC) is internally unstable: rho = "
+              f"{wl['spectral_radius']:.4g} ({wl['method']})")
+    parts = [summary["qp"]["unconstrained"], summary["qp"]["constrained"]]
+    if observer_rho is not None and observer_rho > 1.0:
+        parts.append(summary["lp"])
+        lp_reason = (reason + f"; the observer's estimation error is unstable (rho = "
+                     f"{observer_rho:.4g}, eq. 5.20) whatever the control law")
+    else:
+        summary["lp"]["verdict_note"] = ("the whole loop with the QP's unconstrained gain is "
+                                         "unstable; the LP's own whole loop is not analysed")
+        lp_reason = reason
+    for part in parts:
+        part["model_verdict"] = part.get("verdict")
+        part["verdict"] = "unstable"
+        part["verdict_reason"] = lp_reason if part is summary["lp"] else reason
+
+
+COMPARE_STAGES = 5
+"""Steps :func:`compare` reports to its ``progress``."""
+
+
+def compare(spec: Spec, progress: Any = None) -> dict:
+    """MPC-QP vs MPC-LP on the design of ``spec`` (module docstring).
+
+    Parameters
+    ----------
+    spec : Spec
+        Validated PLANT.toml (:func:`workbench.app.spec.parse`).
+
+    Returns
+    -------
+    dict
+        ``qp`` and ``lp`` (each: ``y``, ``u``, ``du``, ``solve_time_s``,
+        ``status`` lists per step, ``iae``, ``max_violation`` and extras),
+        ``summary`` (stability verdicts and the better tracker), ``t``,
+        ``setpoint``, ``disturbance``, ``bounds``, ``settings``, ``definitions``.
+        Numpy values are left for :func:`workbench.base.jsonify.to_json`.
+    """
+    def tick(note: str) -> None:
+        if progress is not None:
+            progress.advance(1, note)
+
+    t0 = time.perf_counter()
+    fit = fit_slow(spec)
+    model = build_model(spec, fit)
+    ctrl = build_controller(spec, model)
+    guard = size_guard(spec, model, ctrl)       # sizes only, before the work starts
+    skipped = skips(guard)
+    if "constrained" in skipped:  # the constrained loops are what compare is
+        g = skipped["constrained"]
+        raise WorkbenchError(f"{spec.source}: workbench compare not run: {g['reason']}; "
+                             f"{g['advice']}")
+    mspec = build_mpc_spec(spec, ctrl)
+    qp_pb, lp_pb = build_problems(spec, model, mspec)
+    tick("MPC-QP loop")
+    sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
+    mm = spec.mismatch or {"gain": 0.0, "delay": 0}
+    observer = _observer_for_simulation(spec, model)
+    noise = step_noise(spec.plant.S, model.n[0]) if spec.kind == "step" else None
+    noisy = bool(noise and noise.get("noisy"))
+    kw = dict(setpoint=sim["setpoint"], disturbance=sim["disturbance"],
+              plant=None if noisy else spec.plant,
+              gain=mm["gain"], delay=mm["delay"], observer=observer)
+    Ts = float(model.Ts) if model.Ts else 1.0
+    rows = constraint_set(qp_pb)
+    results = {}
+    first = None
+    for name, pb in (("qp", qp_pb), ("lp", lp_pb)):
+        try:
+            with np.errstate(all="ignore"):
+                res = closed_loop(pb, sim["steps"], method="compiled", **kw)
+                timer = _SolverTimer(pb.solver)
+                pb.solver = timer
+                try:
+                    timed = closed_loop(pb, sim["steps"], method="python", **kw)
+                finally:
+                    pb.solver = timer.fn
+        except WorkbenchError as exc:
+            raise spec_error(spec, exc) from exc
+        first = res if first is None else first
+        results[name] = _controller(pb, res, timed, spec.siso, Ts, timer.times)
+        tick("MPC-LP loop" if name == "qp" else "active sets (sec. 7.3)")
+    analysis = constrained_analysis(ctrl, qp_pb, rows=rows)
+    analysis["graph"] = region_graph(ctrl, qp_pb,
+                                     certify_at=certificate_setpoint(spec, model.ny))
+    tick("MPC-LP vertices, whole loop")
+    visited = _visited(results["qp"], analysis, rows)
+    if visited is not None:
+        analysis["visited"] = visited
+    lp_sum = lp_analysis(ctrl)
+    pr = closed_loop_poles(model, ctrl.K)
+
+    def flat(a: np.ndarray):
+        return a[:, 0] if spec.siso else a
+
+    rs = qp_pb.spec
+    bounds = {}
+    for key, groups in (("du", rs.M), ("u", rs.M), ("y", rs.P)):
+        lo, hi = getattr(rs, f"{key}_min"), getattr(rs, f"{key}_max")
+        lo1, hi1 = _first_step(lo, groups), _first_step(hi, groups)
+        bounds[key] = {"lo": lo1[0] if spec.siso else lo1, "hi": hi1[0] if spec.siso else hi1,
+                       "horizon_lo": lo, "horizon_hi": hi}
+    summary = {
+        "qp": {
+            "unconstrained": {"spectral_radius": pr.spectral_radius, "verdict": pr.verdict,
+                              "dominant": pr.dominant,
+                              "spectral_radius_naive": pr.spectral_radius_naive},
+            "constrained": analysis,
+        },
+        "lp": lp_sum,
+        "tracking": _tracking(results["qp"], results["lp"]),
+        "metrics": _metrics_summary(results["qp"], results["lp"]),
+        "solve_time_mean_s": {"qp": results["qp"]["solve_time"]["mean"],
+                              "lp": results["lp"]["solve_time"]["mean"]},
+        "max_violation": {"qp": results["qp"]["max_violation"],
+                          "lp": results["lp"]["max_violation"]},
+        "whole_loop": ({"status": "skipped", "reason": skipped["whole_loop"]["reason"],
+                        "advice": skipped["whole_loop"]["advice"]}
+                       if "whole_loop" in skipped else
+                       whole_loop(spec, ctrl, _observer_summary(spec, model),
+                                  model_is_plant=noisy)),
+    }
+    if noise is not None:
+        summary["step_noise"] = noise
+    summary["design_rank"] = {"numerical_rank": ctrl.numerical_rank, "columns": int(sum(ctrl.M)),
+                              "rank_rtol": ctrl.rank_rtol, "rule": RANK_RULE,
+                              "solve": ctrl.solve, "rank_deficient": ctrl.rank_deficient}
+    if ctrl.rank_deficient and ctrl.solve == "exact":
+        unc = summary["qp"]["unconstrained"]
+        unc["model_verdict"], unc["verdict"] = unc["verdict"], None
+        unc["verdict_reason"] = ("not meaningful: the unconstrained design is rank deficient "
+                                 f"(numerical rank {ctrl.numerical_rank} < {sum(ctrl.M)} at "
+                                 f"rtol {ctrl.rank_rtol:.3g}, {RANK_RULE}): give lam > 0 or "
+                                 "solve = 'pinv'")
+    _dominate_summary(summary, _observer_radius(spec, model))
+    tick("done")
+    doc = {
+        "source": spec.source,
+        "t": first.t,
+        "setpoint": flat(first.ysp),
+        "disturbance": flat(first.w),
+        "bounds": bounds,
+        "settings": {
+            "plant": ("the dual model of [model] (noisy step data are not replayed as "
+                      "plant dynamics: summary.step_noise)" if noisy else "true plant of [plant]")
+                     + (f" with gain mismatch {mm['gain']:g}" if mm["gain"] else "")
+                     + (f", +{mm['delay']} samples dead time" if mm["delay"] else ""),
+            "horizon": spec.horizon,
+            "mismatch": mm, "observer": spec.observer["kind"], "steps": sim["steps"],
+            "Ts": Ts, "P": list(rs.P) if not spec.siso else rs.P[0],
+            "M": list(rs.M) if not spec.siso else rs.M[0], "lam": spec.lam,
+            "gamma_y": spec.gamma_y, "psi": spec.lp["psi"] if spec.lp else 1.0,
+            "qp_plugin": qp_pb.plugin, "lp_plugin": lp_pb.plugin,
+            "model_n": model.n[0] if spec.siso else list(model.n),
+            "note": "one MPCSpec for both controllers; the QP uses lam / gamma_y / gamma_s, "
+                    "the LP psi; [controller].solve only affects the unconstrained gain",
+        },
+        "definitions": DEFINITIONS,
+        "size_guard": guard,
+        "qp": results["qp"],
+        "lp": results["lp"],
+        "summary": summary,
+        "runtime_s": time.perf_counter() - t0,
+    }
+    return strip_private(doc)
+
+
+def compare_file(path: str | os.PathLike, progress: Any = None) -> dict:
+    """:func:`compare` on a PLANT.toml file (``"-"``: standard input), validated by
+    :func:`workbench.app.spec.load_spec` as ``workbench review`` does.
+
+    Raises
+    ------
+    WorkbenchError
+        The file is missing or invalid; the message names the file and the field.
+    """
+    return compare(load_spec(path), progress=progress)
+
+
+def failed_steps(doc: dict) -> dict[str, list[int]]:
+    """Steps whose status is ``"failed"`` (the solver returned no usable point), per controller."""
+    return {name: [k for k, s in enumerate(doc[name]["status"]) if s == "failed"]
+            for name in ("qp", "lp")}
+

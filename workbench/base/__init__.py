@@ -1,0 +1,1 @@
+"""Layer 0: errors, signals, spectra, affine splits, roots, quiet helpers."""

@@ -1,0 +1,1 @@
+"""Layer 1: plants, dual models, dead-time state maps."""

@@ -1,0 +1,486 @@
+"""Process descriptions and their exact zero-order-hold step / impulse data.
+
+Three plant kinds cover the thesis:
+
+* :class:`ContinuousTF` -- a continuous SISO transfer function ``num(s)/den(s)``
+  with any real dead time ``delay`` (time units, not necessarily a multiple of
+  the sampling interval);
+* :class:`DiscreteTF` -- a discrete SISO transfer function in the backward
+  shift operator ``q^-1`` (``num = [b0, b1, ..]``, ``den = [1, a1, ..]``);
+* :class:`MIMOPlant` -- a matrix of SISO plants (outputs x inputs).
+
+Step-data convention (DESIGN.md): ``step(N)[0]`` is ``S_1``, the response one
+sample after a unit step applied at ``t = 0``; ``S_i`` is the continuous unit
+step response sampled at ``t = i*Ts``.  A zero-order hold keeps a step a step,
+so the sampled continuous response *is* the ZOH discrete step response, also
+for a fractional dead time.  The continuous response is evaluated with one
+matrix exponential of an augmented state-space matrix (exact for integrating
+and unstable plants too; no ``A^-1`` is formed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from workbench.base.errors import WorkbenchError
+from workbench.base.roots import polynomial_roots
+
+__all__ = [
+    "Plant",
+    "ContinuousTF",
+    "DiscreteTF",
+    "MIMOPlant",
+    "StepData",
+    "tf",
+    "dtf",
+    "mimo",
+    "from_control",
+    "as_plant",
+]
+
+
+def _coeffs(values: Sequence[float], name: str) -> np.ndarray:
+    arr = np.atleast_1d(np.asarray(values, dtype=float))
+    if arr.ndim != 1 or arr.size == 0:
+        raise WorkbenchError(f"{name}: expected a non-empty list of numbers, got {values!r}")
+    if not np.all(np.isfinite(arr)):
+        raise WorkbenchError(f"{name}: coefficients must be finite, got {values!r}")
+    return arr
+
+
+def _check_N(N: int) -> int:
+    if isinstance(N, bool) or int(N) != N or N < 1:
+        raise WorkbenchError(f"N: expected a positive integer number of samples, got {N!r}")
+    return int(N)
+
+
+class Plant:
+    """Common interface of the SISO and MIMO plants.
+
+    Attributes
+    ----------
+    ny, nu : int
+        Number of outputs and inputs.
+    Ts : float or None
+        Default sampling interval (time units); ``None`` for a continuous plant
+        created without one.
+    """
+
+    ny: int = 1
+    nu: int = 1
+    Ts: float | None = None
+
+    def _resolve_Ts(self, Ts: float | None) -> float:
+        Ts = self.Ts if Ts is None else Ts
+        if Ts is None or not np.isfinite(Ts) or Ts <= 0:
+            raise WorkbenchError(f"Ts: expected a positive sampling interval, got {Ts!r}")
+        return float(Ts)
+
+    def step(self, N: int, Ts: float | None = None) -> np.ndarray:
+        """Unit-step coefficients ``S_1 .. S_N``.
+
+        Returns shape ``(N,)`` for a SISO plant and ``(N, ny, nu)`` for MIMO.
+        """
+        raise NotImplementedError
+
+    def step0(self, Ts: float | None = None) -> np.ndarray:
+        """``S_0``, the response at the instant of the step (direct feed-through)."""
+        raise NotImplementedError
+
+    def impulse(self, N: int, Ts: float | None = None) -> np.ndarray:
+        """ZOH pulse-response coefficients ``h_1 .. h_N`` with ``h_i = S_i - S_{i-1}``.
+
+        These are the coefficients of the absolute-input dual model (eq. 2.16).
+        """
+        N = _check_N(N)
+        S = self.step(N, Ts)
+        S0 = self.step0(Ts)
+        prev = np.concatenate([S0[None, ...] if np.ndim(S0) else np.array([S0]), S[:-1]])
+        return S - prev
+
+    def dcgain(self) -> np.ndarray:
+        """Steady-state gain (``inf`` for an integrating channel)."""
+        raise NotImplementedError
+
+    def discrete_poles(self, Ts: float | None = None) -> list[np.ndarray]:
+        """Poles of the ZOH discretization, one array per output row (union over inputs)."""
+        raise NotImplementedError
+
+
+@dataclass(eq=False)
+class ContinuousTF(Plant):
+    """Continuous SISO transfer function ``num(s)/den(s) * exp(-delay*s)``.
+
+    Parameters
+    ----------
+    num, den : sequence of float
+        Polynomial coefficients in descending powers of ``s``; ``den`` must
+        not be of lower degree than ``num`` (a proper plant).
+    delay : float
+        Dead time in time units, any real value ``>= 0``.
+    Ts : float, optional
+        Default sampling interval used by :meth:`step` when none is passed.
+    """
+
+    num: Sequence[float]
+    den: Sequence[float]
+    delay: float = 0.0
+    Ts: float | None = None
+    _ss: tuple = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        num = np.trim_zeros(_coeffs(self.num, "num"), "f")
+        den = np.trim_zeros(_coeffs(self.den, "den"), "f")
+        if den.size == 0:
+            raise WorkbenchError("den: the denominator is identically zero")
+        if num.size == 0:
+            num = np.zeros(1)
+        if num.size > den.size:
+            raise WorkbenchError(
+                f"num: degree {num.size - 1} exceeds den degree {den.size - 1}; "
+                "expected a proper transfer function"
+            )
+        if not np.isfinite(self.delay) or self.delay < 0:
+            raise WorkbenchError(f"delay: expected a real dead time >= 0, got {self.delay!r}")
+        if self.Ts is not None and (not np.isfinite(self.Ts) or self.Ts <= 0):
+            raise WorkbenchError(f"Ts: expected a positive sampling interval, got {self.Ts!r}")
+        self.num, self.den = num / den[0], den / den[0]
+        self.delay = float(self.delay)
+        self._ss = scipy.signal.tf2ss(self.num, self.den)
+
+    def response(self, t: np.ndarray) -> np.ndarray:
+        """Continuous unit-step response ``y(t)`` including the dead time.
+
+        Uses ``expm([[A, B], [0, 0]] * tau)`` whose upper-right block is
+        ``int_0^tau exp(A s) ds B``, so integrators need no special case.
+        """
+        A, B, C, D = self._ss
+        t = np.asarray(t, dtype=float)
+        tau = t - self.delay
+        y = np.zeros_like(tau)
+        nx = A.shape[0]
+        if nx == 0:
+            return np.where(tau >= 0, float(np.squeeze(D)), 0.0)
+        aug = np.zeros((nx + 1, nx + 1))
+        aug[:nx, :nx] = A
+        aug[:nx, nx:] = B
+        for idx, ti in np.ndenumerate(tau):
+            if ti < 0:
+                continue
+            E = scipy.linalg.expm(aug * ti)
+            y[idx] = float((C @ E[:nx, nx:]).item() + np.squeeze(D))
+        return y
+
+    def step(self, N: int, Ts: float | None = None) -> np.ndarray:
+        N = _check_N(N)
+        Ts = self._resolve_Ts(Ts)
+        A, B, C, D = self._ss
+        nx = A.shape[0]
+        d = float(np.squeeze(D))
+        if nx == 0:
+            t = np.arange(1, N + 1) * Ts
+            return np.where(t >= self.delay, d, 0.0)
+        # Exact ZOH recursion: x_{i+1} = Ad x_i + Bd (unit step input), started at the
+        # first sample after the dead time; the fractional part enters once.
+        aug = np.zeros((nx + 1, nx + 1))
+        aug[:nx, :nx] = A
+        aug[:nx, nx:] = B
+        E = scipy.linalg.expm(aug * Ts)
+        Ad, Bd = E[:nx, :nx], E[:nx, nx:]
+        out = np.zeros(N)
+        # first sample i >= 1 with i*Ts >= delay; the step has then acted for `frac` time units
+        first = max(1, int(np.ceil(self.delay / Ts - 1e-12)))
+        frac = first * Ts - self.delay
+        if frac <= 1e-12 * Ts:  # an exact multiple of Ts up to rounding of first * Ts
+            frac = 0.0
+        if first > N:
+            return out
+        Ef = scipy.linalg.expm(aug * frac)
+        x = Ef[:nx, nx:].copy()
+        for i in range(first, N + 1):
+            out[i - 1] = float((C @ x).item() + d)
+            x = Ad @ x + Bd
+        return out
+
+    def step0(self, Ts: float | None = None) -> np.ndarray:
+        return np.float64(float(np.squeeze(self._ss[3])) if self.delay == 0 else 0.0)
+
+    def dcgain(self) -> np.ndarray:
+        if abs(self.den[-1]) == 0:
+            return np.float64(np.inf)
+        return np.float64(self.num[-1] / self.den[-1])
+
+    def discrete_poles(self, Ts: float | None = None) -> list[np.ndarray]:
+        """``e^(p Ts)`` of the roots ``p`` of ``den``: ``s = 0`` exact, repeated poles as
+        cluster means (:func:`workbench.base.roots.polynomial_roots`)."""
+        Ts = self._resolve_Ts(Ts)
+        return [np.exp(polynomial_roots(self.den).expanded() * Ts)]
+
+
+@dataclass(eq=False)
+class DiscreteTF(Plant):
+    """Discrete SISO transfer function in ``q^-1``.
+
+    ``y(k) = (b0 + b1 q^-1 + ..)/(1 + a1 q^-1 + ..) q^-delay u(k)``.
+
+    Parameters
+    ----------
+    num : sequence of float
+        ``[b0, b1, ..]``; a leading ``0`` is the usual one-sample ZOH delay.
+    den : sequence of float
+        ``[1, a1, ..]`` (normalised so the leading coefficient is 1).
+    Ts : float
+        Sampling interval (time units), used only for time axes.
+    delay : int
+        Extra dead time in whole samples.
+    """
+
+    num: Sequence[float]
+    den: Sequence[float]
+    Ts: float | None = 1.0
+    delay: int = 0
+
+    def __post_init__(self) -> None:
+        num = _coeffs(self.num, "num")
+        den = _coeffs(self.den, "den")
+        if den[0] == 0:
+            raise WorkbenchError("den: the leading coefficient (of q^0) must be non-zero")
+        if isinstance(self.delay, bool) or int(self.delay) != self.delay or self.delay < 0:
+            raise WorkbenchError(
+                f"delay: expected a whole number of samples >= 0, got {self.delay!r}"
+            )
+        if self.Ts is not None and (not np.isfinite(self.Ts) or self.Ts <= 0):
+            raise WorkbenchError(f"Ts: expected a positive sampling interval, got {self.Ts!r}")
+        self.num, self.den = num / den[0], den / den[0]
+        self.delay = int(self.delay)
+
+    def step(self, N: int, Ts: float | None = None) -> np.ndarray:
+        N = _check_N(N)
+        u = np.ones(N + 1)
+        y = scipy.signal.lfilter(self.num, self.den, u)
+        y = np.concatenate([np.zeros(self.delay), y])[: N + 1]
+        return y[1:]
+
+    def step0(self, Ts: float | None = None) -> np.ndarray:
+        return np.float64(self.num[0] if self.delay == 0 else 0.0)
+
+    def dcgain(self) -> np.ndarray:
+        s = self.den.sum()
+        if s == 0:
+            return np.float64(np.inf)
+        return np.float64(self.num.sum() / s)
+
+    def discrete_poles(self, Ts: float | None = None) -> list[np.ndarray]:
+        """Roots of ``z^na + a1 z^(na-1) + ..``; repeated poles as cluster means."""
+        if self.den.size <= 1:
+            return [np.zeros(0)]
+        return [polynomial_roots(self.den).expanded()]
+
+
+@dataclass(eq=False)
+class StepData(Plant):
+    """A SISO plant known only by measured unit-step coefficients ``S_1 .. S_N``.
+
+    Parameters
+    ----------
+    S : sequence of float
+        Step coefficients, ``S[0] = S_1`` (DESIGN.md convention).
+    Ts : float
+        Sampling interval the data were taken at.
+    hold : bool
+        Beyond ``N`` samples, hold ``S_N`` (the DMC assumption of a settled,
+        stable response, sec. 2.2.1).  With ``hold=False`` asking for more
+        samples than measured is an error.
+    """
+
+    S: Sequence[float]
+    Ts: float | None = 1.0
+    hold: bool = True
+
+    def __post_init__(self) -> None:
+        self.S = _coeffs(self.S, "S")
+        if self.Ts is None or not np.isfinite(self.Ts) or self.Ts <= 0:
+            raise WorkbenchError(f"Ts: expected a positive sampling interval, got {self.Ts!r}")
+
+    def step(self, N: int, Ts: float | None = None) -> np.ndarray:
+        N = _check_N(N)
+        if Ts is not None and not np.isclose(Ts, self.Ts):
+            raise WorkbenchError(f"Ts: step data were sampled at Ts = {self.Ts}, not {Ts}")
+        if N <= self.S.size:
+            return self.S[:N].copy()
+        if not self.hold:
+            raise WorkbenchError(f"N: only {self.S.size} step coefficients were measured, not {N}")
+        return np.concatenate([self.S, np.full(N - self.S.size, self.S[-1])])
+
+    def step0(self, Ts: float | None = None) -> np.ndarray:
+        return np.float64(0.0)
+
+    def dcgain(self) -> np.ndarray:
+        return np.float64(self.S[-1])
+
+    def discrete_poles(self, Ts: float | None = None) -> list[np.ndarray]:
+        raise WorkbenchError(
+            "slow: step data carry no denominator; use slow = 'dmc', slow poles, or a fitted "
+            "slow model"
+        )
+
+
+class MIMOPlant(Plant):
+    """A matrix of SISO plants, ``G[i][j]`` from input ``j`` to output ``i``.
+
+    Parameters
+    ----------
+    channels : list of list of Plant
+        Rows are outputs, columns inputs; every entry is a SISO plant.
+    Ts : float, optional
+        Default sampling interval (overrides the channels' own defaults).
+    """
+
+    def __init__(self, channels: Sequence[Sequence[Plant]], Ts: float | None = None) -> None:
+        rows = [list(r) for r in channels]
+        if not rows or not rows[0] or any(len(r) != len(rows[0]) for r in rows):
+            raise WorkbenchError("channels: expected a non-empty rectangular matrix of plants")
+        for i, r in enumerate(rows):
+            for j, g in enumerate(r):
+                if not isinstance(g, (ContinuousTF, DiscreteTF, StepData)):
+                    raise WorkbenchError(f"channels[{i}][{j}]: expected a SISO plant, got {g!r}")
+        self.channels = rows
+        self.ny, self.nu = len(rows), len(rows[0])
+        if Ts is None:
+            ts = {g.Ts for r in rows for g in r if g.Ts is not None}
+            Ts = ts.pop() if len(ts) == 1 else None
+        self.Ts = Ts
+
+    def __repr__(self) -> str:
+        return f"MIMOPlant({self.ny}x{self.nu}, Ts={self.Ts})"
+
+    def step(self, N: int, Ts: float | None = None) -> np.ndarray:
+        N = _check_N(N)
+        Ts = self._resolve_Ts(Ts)
+        out = np.zeros((N, self.ny, self.nu))
+        for i, r in enumerate(self.channels):
+            for j, g in enumerate(r):
+                out[:, i, j] = g.step(N, Ts)
+        return out
+
+    def step0(self, Ts: float | None = None) -> np.ndarray:
+        return np.array([[g.step0(Ts) for g in r] for r in self.channels], dtype=float)
+
+    def dcgain(self) -> np.ndarray:
+        return np.array([[g.dcgain() for g in r] for r in self.channels], dtype=float)
+
+    def discrete_poles(self, Ts: float | None = None) -> list[np.ndarray]:
+        Ts = self._resolve_Ts(Ts)
+        out = []
+        for r in self.channels:
+            out.append(_merge_repeated([g.discrete_poles(Ts)[0] for g in r]))
+        return out
+
+
+def _merge_repeated(channels: Sequence[np.ndarray], rtol: float = 1e-12) -> np.ndarray:
+    """Poles of a common denominator of one output row (the least common multiple).
+
+    A pole shared by several channels (within relative ``rtol``) is kept with its
+    largest multiplicity in any one channel, so a repeated pole of one channel
+    stays repeated.
+    """
+    kept: list[complex] = []
+    mult: list[int] = []
+    for poles in channels:
+        here: list[complex] = []
+        count: list[int] = []
+        for p in np.asarray(poles, dtype=complex).ravel():
+            for k, q in enumerate(here):
+                if abs(p - q) <= rtol * max(1.0, abs(q)):
+                    count[k] += 1
+                    break
+            else:
+                here.append(p)
+                count.append(1)
+        for p, m in zip(here, count, strict=True):
+            for k, q in enumerate(kept):
+                if abs(p - q) <= rtol * max(1.0, abs(q)):
+                    mult[k] = max(mult[k], m)
+                    break
+            else:
+                kept.append(p)
+                mult.append(m)
+    out = np.repeat(np.array(kept, dtype=complex), mult) if kept else np.zeros(0, dtype=complex)
+    return out if np.any(out.imag) else out.real
+
+
+def tf(num: Sequence[float], den: Sequence[float], delay: float = 0.0,
+       Ts: float | None = None) -> ContinuousTF:
+    """Continuous SISO plant ``num(s)/den(s) e^{-delay s}`` (see :class:`ContinuousTF`)."""
+    return ContinuousTF(num, den, delay, Ts)
+
+
+def dtf(num: Sequence[float], den: Sequence[float], Ts: float = 1.0, delay: int = 0) -> DiscreteTF:
+    """Discrete SISO plant in ``q^-1`` (see :class:`DiscreteTF`)."""
+    return DiscreteTF(num, den, Ts, delay)
+
+
+def mimo(channels: Sequence[Sequence[Plant]], Ts: float | None = None) -> MIMOPlant:
+    """MIMO plant from a matrix of SISO plants (see :class:`MIMOPlant`)."""
+    return MIMOPlant(channels, Ts)
+
+
+def from_control(sys, delay: float | Sequence[Sequence[float]] = 0.0) -> Plant:
+    """Convert a python-control ``TransferFunction`` or ``StateSpace``.
+
+    Continuous systems (``dt == 0``) become :class:`ContinuousTF` (``delay`` in
+    time units); discrete ones become :class:`DiscreteTF` in ``q^-1`` with
+    ``delay`` in samples.  MIMO systems become a :class:`MIMOPlant`; ``delay``
+    may then be a matrix (outputs x inputs).
+    """
+    import control
+
+    if isinstance(sys, control.StateSpace):
+        sys = control.ss2tf(sys)
+    if not isinstance(sys, control.TransferFunction):
+        raise WorkbenchError(f"sys: expected a control.TransferFunction or StateSpace, got {sys!r}")
+    ny, nu = sys.noutputs, sys.ninputs
+    dmat = np.broadcast_to(np.asarray(delay, dtype=float), (ny, nu))
+    dt = sys.dt
+    rows: list[list[Plant]] = []
+    for i in range(ny):
+        row: list[Plant] = []
+        for j in range(nu):
+            num = np.asarray(sys.num[i][j], dtype=float)
+            den = np.asarray(sys.den[i][j], dtype=float)
+            if dt in (0, None, False):
+                row.append(ContinuousTF(num, den, float(dmat[i, j])))
+            else:
+                # z-polynomials -> q^-1: divide by z^deg(den); num padded in front.
+                num = np.trim_zeros(num, "f")
+                den = np.trim_zeros(den, "f")
+                pad = den.size - num.size
+                if pad < 0:
+                    raise WorkbenchError("sys: discrete transfer function is not proper")
+                num_q = np.concatenate([np.zeros(pad), num])
+                Ts = 1.0 if dt is True else float(dt)
+                row.append(DiscreteTF(num_q, den, Ts, int(round(dmat[i, j]))))
+        rows.append(row)
+    if ny == 1 and nu == 1:
+        return rows[0][0]
+    return MIMOPlant(rows)
+
+
+def as_plant(obj) -> Plant:
+    """Accept a workbench plant or a python-control system."""
+    if isinstance(obj, Plant):
+        return obj
+    try:
+        import control
+    except ImportError:  # pragma: no cover - control is a hard dependency
+        control = None
+    if control is not None and isinstance(obj, (control.TransferFunction, control.StateSpace)):
+        return from_control(obj)
+    raise WorkbenchError(
+        f"plant: expected a workbench plant or a python-control system, got {obj!r}"
+    )

@@ -1,0 +1,1 @@
+"""Layer 5: closed-loop simulation of the unconstrained dual-model MPC."""
