@@ -354,9 +354,9 @@ def test_region_graph_counts_equal_the_review(nominal):
     from workbench.app.compare import strip_private
     from workbench.app.report.compare_page import summary_rows
     from workbench.app.review.analyses import (
-        _check_constrained_graph,
         _review_qp,
         certificate_setpoint,
+        check_constrained_graph,
     )
 
     g = nominal["summary"]["qp"]["constrained"]["graph"]
@@ -370,7 +370,7 @@ def test_region_graph_counts_equal_the_review(nominal):
     assert g["counts"] == rv["counts"]
     assert sum(g["counts"].values()) == g["sets"]
     assert (g["regions"], g["space"], g["box"]) == (rv["regions"], rv["space"], rv["box"])
-    assert g["check"]["detail"] == _check_constrained_graph(rv)["detail"]
+    assert g["check"]["detail"] == check_constrained_graph(rv)["detail"]
     assert g["switched_loop"] == ("not certified: per-region verdicts only (necessary, not "
                                   "sufficient)")
     rows = {a: b for a, b, _ in summary_rows(nominal)}

@@ -1,6 +1,102 @@
-"""DMPC Workbench: K. Z. Qi's Dual-Model Predictive Control (1997) as checkable software."""
+"""DMPC Workbench: K. Z. Qi's Dual-Model Predictive Control (1997) as checkable software.
 
+``import workbench as wb`` gives the names a user needs, flat (as python-control does);
+each is loaded on first use, so ``import workbench`` itself is fast::
+
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [1.0, 1.0], Ts=0.3)            # 1/(s+1), sampled at 0.3
+    >>> model = wb.DualModel.from_plant(plant, n=8, slow="exact")
+    >>> ctrl = wb.unconstrained(model, P=8, M=1, lam=0.0)
+    >>> wb.closed_loop_poles(model, ctrl.K).verdict
+    'stable'
+
+The layers underneath (README "Architecture") are, from the bottom: ``workbench.base``
+(errors, signals, spectra), ``workbench.model`` (plants, the dual model),
+``workbench.design`` / ``workbench.identification``, ``workbench.estimation`` /
+``workbench.problems``, ``workbench.simulation`` / ``workbench.analysis``, and
+``workbench.app`` (PLANT.toml, review, compare, report, the CLI).  Every name below lives
+in exactly one of them; ``tests/test_layers.py`` keeps the imports pointing down.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from workbench.base import __version__
 from workbench.base.errors import SolverError, WorkbenchError
 
-__version__ = "0.1.0"
-__all__ = ["WorkbenchError", "SolverError", "__version__"]
+#: Public name -> the module that defines it (the one implementation).
+_API: dict[str, str] = {
+    # plants and models (workbench.model)
+    **dict.fromkeys(["tf", "dtf", "mimo", "from_control", "as_plant", "Plant", "StepData"],
+                    "workbench.model.plants"),
+    **dict.fromkeys(["DualModel", "A2_from_poles", "r_from_A2"], "workbench.model.dualmodel"),
+    # designs (workbench.design)
+    **dict.fromkeys(["dynamic_matrix", "Phi_p"], "workbench.design.dynamic_matrix"),
+    **dict.fromkeys(["unconstrained", "UnconstrainedMPC"], "workbench.design.unconstrained"),
+    **dict.fromkeys(["fractional", "between", "FractionalMPC"], "workbench.design.fractional"),
+    **dict.fromkeys(["cond", "cond_lam", "lam_for_cond", "decompose"],
+                    "workbench.design.conditioning"),
+    "tuned_loop": "workbench.design.tuning",
+    # identification from data
+    **dict.fromkeys(["fit_tail", "suggest_n"], "workbench.identification.tail"),
+    "prbs": "workbench.identification.prbs",
+    "bls": "workbench.identification.arx",
+    "lrpi": "workbench.identification.lrpi",
+    "dmekf": "workbench.identification.dmekf",
+    "select_order": "workbench.identification.order",
+    # observers and feedforward (workbench.estimation)
+    **dict.fromkeys(["observer_gain", "dmc", "deadbeat", "kalman", "lee_morari",
+                     "observer_poles", "error_dynamics"], "workbench.estimation.observers"),
+    **dict.fromkeys(["with_disturbances", "dynamic_compensator", "steady_state_compensator",
+                     "simulate_feedforward"], "workbench.estimation.feedforward"),
+    # constrained problems (workbench.problems)
+    "MPCSpec": "workbench.problems.spec",
+    "MPCQP": "workbench.problems.qp",
+    "MPCLP": "workbench.problems.lp",
+    **dict.fromkeys(["usl", "usl_loop"], "workbench.problems.usl"),
+    "closed_loop": "workbench.problems.closedloop",
+    # simulation and signals
+    "simulate": "workbench.simulation.loop",
+    "sequence": "workbench.base.signals",
+    # analysis
+    **dict.fromkeys(["sort_poles", "verdict", "PoleResult", "eig_condition"],
+                    "workbench.base.spectra"),
+    "closed_loop_poles": "workbench.analysis.poles",
+    **dict.fromkeys(["observer_loop", "mismatch_loop"], "workbench.analysis.loops"),
+    **dict.fromkeys(["gain_margins", "delay_margin", "robustness_report", "root_locus"],
+                    "workbench.analysis.margins"),
+    **dict.fromkeys(["nominal_loop", "robustness_bounds", "theorem_6_1_margin",
+                     "corollary_6_2_bound", "perturbation_report"],
+                    "workbench.analysis.robustness"),
+    **dict.fromkeys(["ctrb_summary", "staircase", "steady_state_controllable"],
+                    "workbench.analysis.controllability"),
+    "steady_state_report": "workbench.analysis.steady_state",
+    **dict.fromkeys(["constraint_rows", "enumerate_active_sets", "critical_region"],
+                    "workbench.analysis.constrained"),
+    "explore": "workbench.analysis.regions",
+    "ExplicitMPC": "workbench.analysis.explicit",
+    "certify": "workbench.analysis.certificate",
+    # the tools over the library (workbench.app)
+    **dict.fromkeys(["review", "review_file", "review_spec"], "workbench.app.review"),
+    **dict.fromkeys(["compare", "compare_file"], "workbench.app.compare"),
+    "load_spec": "workbench.app.spec",
+}
+
+__all__ = ["WorkbenchError", "SolverError", "__version__", *_API]
+
+
+def __getattr__(name: str) -> Any:
+    """Load a public name on first use (PEP 562) and keep it."""
+    try:
+        module = _API[name]
+    except KeyError:
+        raise AttributeError(f"module 'workbench' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -64,6 +64,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from workbench.analysis import constrained as cs
 from workbench.base.errors import WorkbenchError
 
 __all__ = ["PWASystem", "Conditioned", "Certificate", "certify", "check", "condition",
@@ -195,7 +196,6 @@ def _lps(c: np.ndarray, A: np.ndarray, ub: np.ndarray, bound: float):
     HiGHS call (:func:`workbench.analysis.constrained._lp_solver`).  Rows are padded with
     void ones.  Returns ``(x, value, ok)``; ``ok`` from the residuals of the returned
     point (:data:`~workbench.analysis.constrained.LP_FEAS_TOL`)."""
-    from workbench.analysis import constrained as cs
 
     N, rows, nv = A.shape
     if N == 0:
@@ -762,7 +762,6 @@ def mpc_pwa(ctrl, emp, setpoint) -> tuple[PWASystem, dict]:
     """
     from scipy.optimize import linprog
 
-    from workbench.analysis import constrained as cs
 
     model = ctrl.model
     nz = model.nx + model.nu

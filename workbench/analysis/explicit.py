@@ -223,30 +223,3 @@ class ExplicitMPC:
                    verdicts=[r["verdict"] for r in regs],
                    rho=np.array([r["rho"] for r in regs], float),
                    radius=np.array([r["radius"] for r in regs], float), meta=sp)
-
-
-def from_file(path: str | os.PathLike, *, map=None) -> tuple[ExplicitMPC, dict]:  # noqa: A002
-    """Explore the critical regions of a PLANT.toml design's MPC-QP and its explicit law.
-
-    The design, model and hard rows are those of ``workbench review`` / ``compare``
-    (``[controller]``, ``[model]``, ``[constraints]``).  Returns the law and the
-    exploration's summary (:func:`workbench.analysis.regions.summarise`).
-    """
-    from workbench.analysis import regions as rg
-    from workbench.app import compare as cmp
-    from workbench.app.review.analyses import build_controller, build_model
-    from workbench.app.spec import load_toml, parse
-
-    spec = parse(load_toml(path), str(path))
-    if not spec.constraints:
-        raise WorkbenchError(f"{path}: [constraints]: expected at least one bound (du, u or "
-                             "y): without bounds there is one region, the unconstrained law")
-    model = build_model(spec)
-    ctrl = build_controller(spec, model)
-    qp, _ = cmp.build_problems(spec, model, cmp.build_mpc_spec(spec, ctrl))
-    rows = cmp.constraint_set(qp)
-    if rows is None:
-        raise WorkbenchError(f"{path}: [constraints]: no finite bound")
-    with np.errstate(all="ignore"):
-        ex = rg.explore(ctrl, rows.cons, absent=rows.absent, map=map)
-    return ExplicitMPC.from_exploration(ctrl, rows.cons, ex), rg.summarise(ex, rows.cons)

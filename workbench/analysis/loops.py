@@ -117,7 +117,8 @@ from workbench.base.spectra import (
     refine_eigenvalues,
     sort_poles,
 )
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
+from workbench.estimation import observers
 from workbench.model.plants import ContinuousTF, DiscreteTF, MIMOPlant, StepData, as_plant
 
 __all__ = [
@@ -390,7 +391,6 @@ def _plant_poles(plant, Ts: float, n_states: int) -> np.ndarray:
 
 
 def _gain(model, L) -> np.ndarray:
-    from workbench.estimation import observers
 
     if isinstance(L, str):
         if L == "dmc":
@@ -408,10 +408,9 @@ def _gain(model, L) -> np.ndarray:
 
 def _check_ctrl(ctrl) -> UnconstrainedMPC:
     """``ctrl``, on states that start at ``Ym(k|k)``: a dead-time shift ``d > 0`` becomes
-    ``d`` shift states (:func:`workbench.analysis.deadtime.undelayed_design`, the same loop)."""
+    ``d`` shift states (:func:`workbench.design.unconstrained.undelayed_design`, the same loop)."""
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
-    from workbench.analysis.deadtime import undelayed_design
 
     return undelayed_design(ctrl)
 
@@ -652,7 +651,6 @@ def _observer_matrix(model, L) -> np.ndarray:
     if L is None:
         return np.zeros((model.nx, model.ny))
     if isinstance(L, str):
-        from workbench.estimation import observers
 
         if L == "dmc":
             return observers.dmc(model)

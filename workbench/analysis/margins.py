@@ -99,7 +99,7 @@ the same for every ``Delta k``; the margins are those of the rest of the loop an
 :attr:`GainMargins.excluded` / :attr:`DelayMargin.excluded` name it (:func:`circle_modes`;
 a defective cluster is unstable and is not excluded).  A design on a model with a
 dead-time shift ``d > 0`` (eq. 2.15) is analysed as the same loop on ``d`` more shift
-states (:func:`workbench.analysis.deadtime.undelayed_design`): nothing in the
+states (:func:`workbench.design.unconstrained.undelayed_design`): nothing in the
 eigenvalue method needs ``d = 0``.
 
 Root locus
@@ -120,7 +120,6 @@ import scipy.linalg
 import scipy.linalg.lapack
 
 from workbench.analysis import loops
-from workbench.analysis.deadtime import undelayed_design
 from workbench.analysis.loops import gain_family, observer_loop, plant_gain_family
 from workbench.base import affine
 from workbench.base.affine import AffineLoop
@@ -133,7 +132,7 @@ from workbench.base.spectra import (
     classify,
     verdict,
 )
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
 from workbench.model.plants import as_plant
 
 __all__ = [
@@ -350,7 +349,7 @@ def circle_modes(family: AffineLoop, circle_tol: float = CIRCLE_TOL,
     return (np.asarray(excluded, dtype=complex), np.asarray(defective, dtype=complex), rest)
 
 
-def _upper(z) -> tuple[complex, ...]:
+def upper_half(z) -> tuple[complex, ...]:
     """Poles with non-negative imaginary part, one per conjugate pair, sorted."""
     out = sorted({(round(float(w.real), 12), round(abs(float(w.imag)), 12)) for w in z})
     return tuple(complex(a, b) for a, b in out)
@@ -407,7 +406,7 @@ def radius_apart(family: AffineLoop, excluded, g: float = 0.0) -> tuple[np.ndarr
 
 
 def _no_shift(ctrl: UnconstrainedMPC, L) -> UnconstrainedMPC:
-    """``ctrl`` on states that start at ``Ym(k|k)`` (:func:`~workbench.analysis.deadtime.
+    """``ctrl`` on states that start at ``Ym(k|k)`` (:func:`~workbench.model.deadtime.
     undelayed_design`); an observer gain matrix must then be sized for those states."""
     if any(ctrl.model.d) and not (isinstance(L, str) or L is None):
         Lm = np.asarray(L, dtype=float)
@@ -793,8 +792,8 @@ def gain_margins(
         gain_margin_up_marginal=float(up_m), gain_margin_down_marginal=float(dn_m),
         crossings=crossings, nominal_radius=rho0,
         fixed_radius=fam.fixed_radius(), co_dim=fam.co_dim, method=method, route=fam.route,
-        marginal_tol=marginal_tol, verify_tol=verify_tol, excluded=_upper(excluded),
-        defective=_upper(defective), rest_radius=rho_rest,
+        marginal_tol=marginal_tol, verify_tol=verify_tol, excluded=upper_half(excluded),
+        defective=upper_half(defective), rest_radius=rho_rest,
     )
 
 
@@ -998,7 +997,7 @@ def delay_margin(
     return DelayMargin(strict=strict, marginal=marginal, rho=tuple(float(r) for r in rhos),
                        routes=tuple(routes), checked=checked, lower_bound=lower, gain=gain,
                        marginal_tol=marginal_tol, error_bounds=tuple(bounds),
-                       excluded=_upper(excluded if excluded is not None else ()),
+                       excluded=upper_half(excluded if excluded is not None else ()),
                        rho_rest=tuple(float(r) for r in rests))
 
 

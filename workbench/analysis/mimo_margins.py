@@ -25,7 +25,7 @@ model's step response reproduces the plant's (every channel, relative
 :data:`EXACT_TOL`) and otherwise says the margins cannot be decided on this route.
 Fixed poles on the unit circle are excluded and named as in the SISO margins
 (:func:`workbench.analysis.margins.circle_modes`).  A dead-time shift ``d > 0`` is
-handled as shift states (:mod:`workbench.analysis.deadtime`).
+handled as shift states (:mod:`workbench.model.deadtime`).
 """
 
 from __future__ import annotations
@@ -33,19 +33,18 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.analysis import loops
-from workbench.analysis.deadtime import undelayed_design
 from workbench.analysis.margins import (
     CIRCLE_TOL,
     JORDAN_TOL,
     VERIFY_TOL,
-    _upper,
     delay_margins,
     gain_margins,
     radius_apart,
+    upper_half,
 )
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, verdict
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
 from workbench.model.plants import as_plant
 
 __all__ = ["EXACT_TOL", "mimo_robustness_report", "common_delay_margin", "model_is_exact"]
@@ -129,7 +128,7 @@ def common_delay_margin(ctrl: UnconstrainedMPC, L="dmc", *, max_delay: int | Non
             break
     strict, marginal, lower = delay_margins(rests, marginal_tol)
     return {"strict": strict, "marginal": marginal, "rho": rhos, "rho_rest": rests,
-            "excluded": list(_upper(excluded if excluded is not None else ())),
+            "excluded": list(upper_half(excluded if excluded is not None else ())),
             "checked": len(rhos) - 1, "lower_bound": lower, "representable": representable}
 
 

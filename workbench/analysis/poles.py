@@ -32,8 +32,8 @@ import numpy as np
 
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import (
-    _EPS,
     DEFAULT_TOL,
+    EPS,
     MARGINAL_TOL,
     PoleResult,
     controllable_basis,
@@ -202,7 +202,7 @@ def closed_loop_poles(
         ctrl, kappa = eig_condition(F)
         dK_b = gain_error * float(np.max(d)) / float(np.min(e))
         with np.errstate(over="ignore", invalid="ignore"):
-            bound = float(np.max(kappa) * (_EPS * np.linalg.norm(F, 2) + QtB * dK_b))
+            bound = float(np.max(kappa) * (EPS * np.linalg.norm(F, 2) + QtB * dK_b))
         if not bound >= 0:  # inf * 0
             bound = float("inf")
     else:

@@ -79,6 +79,7 @@ from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import MARGINAL_TOL, PoleResult, sort_poles
 from workbench.base.spectra import verdict as _verdict
 from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.estimation import observers
 from workbench.model.dualmodel import DualModel
 
 __all__ = [
@@ -199,7 +200,6 @@ def _blockdiag(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _observer_gain(model: DualModel, observer_gain) -> np.ndarray:
     if isinstance(observer_gain, str):
-        from workbench.estimation import observers
 
         if observer_gain == "dmc":
             return observers.dmc(model)

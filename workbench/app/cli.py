@@ -58,6 +58,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from workbench.base import __version__
 from workbench.base.errors import WorkbenchError
 
 __all__ = ["main", "build_parser"]
@@ -107,11 +108,10 @@ def _positive_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``workbench`` command."""
-    import workbench
 
     parser = _Parser(prog=PROG, description="DMPC Workbench: Qi's Dual-Model Predictive "
                      "Control (1997) as checkable software.")
-    parser.add_argument("--version", action="version", version=f"workbench {workbench.__version__}")
+    parser.add_argument("--version", action="version", version=f"workbench {__version__}")
     parser.add_argument("--studies-package", default=None, help=argparse.SUPPRESS)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
@@ -593,7 +593,6 @@ def cmd_regions(args: argparse.Namespace) -> int:
     """``workbench regions PLANT.toml --out DIR``: explore the regions, write regions.json."""
     from functools import partial
 
-    from workbench.analysis.explicit import from_file
     from workbench.app.parallel import check_executor, map_tasks
 
     if args.scheduler is not None and args.executor != "dask":
@@ -601,7 +600,7 @@ def cmd_regions(args: argparse.Namespace) -> int:
     check_executor(args.executor, args.jobs, args.scheduler)
     run = partial(map_tasks, executor=args.executor, jobs=args.jobs, scheduler=args.scheduler)
     with _stdout_to_stderr():
-        law, summary = from_file(args.plant, map=run)
+        law, summary = explicit_from_file(args.plant, map=run)
         path = law.save(args.out)
     summary = {**summary, "file": str(path)}
     if args.json:
@@ -668,6 +667,37 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
+
+
+def explicit_from_file(path: str | os.PathLike, *, map=None) -> tuple:  # noqa: A002
+    """(ExplicitMPC, summary) of a PLANT.toml design's MPC-QP and its explicit law.
+
+    The design, model and hard rows are those of ``workbench review`` / ``compare``
+    (``[controller]``, ``[model]``, ``[constraints]``).  Returns the law and the
+    exploration's summary (:func:`workbench.analysis.regions.summarise`).
+    """
+    import numpy as np
+
+    from workbench.analysis import regions as rg
+    from workbench.analysis.explicit import ExplicitMPC
+    from workbench.app import compare as cmp
+    from workbench.app.review.analyses import build_controller, build_model
+    from workbench.app.spec import load_toml, parse
+
+    spec = parse(load_toml(path), str(path))
+    if not spec.constraints:
+        raise WorkbenchError(f"{path}: [constraints]: expected at least one bound (du, u or "
+                             "y): without bounds there is one region, the unconstrained law")
+    model = build_model(spec)
+    ctrl = build_controller(spec, model)
+    qp, _ = cmp.build_problems(spec, model, cmp.build_mpc_spec(spec, ctrl))
+    rows = cmp.constraint_set(qp)
+    if rows is None:
+        raise WorkbenchError(f"{path}: [constraints]: no finite bound")
+    with np.errstate(all="ignore"):
+        ex = rg.explore(ctrl, rows.cons, absent=rows.absent, map=map)
+    return ExplicitMPC.from_exploration(ctrl, rows.cons, ex), rg.summarise(ex, rows.cons)
+
+
 if __name__ == "__main__":
     sys.exit(main())
-

@@ -57,21 +57,24 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis import constrained as cs
+from workbench.analysis import lp as lpa
 from workbench.analysis import performance as perf
+from workbench.analysis import regions as rg
 from workbench.analysis.poles import closed_loop_poles
 from workbench.app.review.analyses import (
-    _check_constrained_graph,
-    _observer_for_simulation,
     build_controller,
     build_model,
     certificate_setpoint,
+    check_constrained_graph,
     fit_slow,
+    observer_for_simulation,
 )
 from workbench.app.review.guard import size_guard, skips
 from workbench.app.review.verdicts import step_noise, whole_loop
 from workbench.app.spec import Spec, load_spec
 from workbench.base.errors import WorkbenchError
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
+from workbench.estimation.observers import observer_report
 from workbench.model.dualmodel import DualModel
 from workbench.problems import MPCLP, MPCQP, MPCSpec, ParametricProblem, closed_loop
 from workbench.problems.closedloop import ConstrainedResult
@@ -470,11 +473,10 @@ def region_graph(ctrl: UnconstrainedMPC, problem: ParametricProblem,
     review's :func:`~workbench.app.review.analyses.certificate_setpoint`, the ``certificate``
     of the switched loop decides it). A skipped exploration keeps its ``reason``.
     """
-    from workbench.analysis import regions as rg
 
     g = strip_private(rg.problem_summary(ctrl, problem, certify_at=certify_at))
     if g["status"] != "skipped":
-        chk = _check_constrained_graph(g)
+        chk = check_constrained_graph(g)
         g["check"] = chk
         g["switched_loop"] = rg.switched_loop(g)
     return g
@@ -587,7 +589,6 @@ def lp_analysis(ctrl: UnconstrainedMPC, *, cost_limit: float = LP_COST_LIMIT) ->
         ``status`` (``"done"`` or ``"skipped"`` with ``reason``), ``details`` and
         ``runtime_s``.
     """
-    from workbench.analysis import lp as lpa
 
     t0 = time.perf_counter()
     nP, nM = ctrl.A.shape
@@ -869,7 +870,6 @@ def strip_private(d: Any) -> Any:
 
 def _observer_summary(spec: Spec, model: DualModel) -> dict | None:
     """The observer report (eq. 5.20 error poles) when it is defined, else None."""
-    from workbench.estimation.observers import observer_report
 
     if any(model.d) or spec.observer["kind"] == "none":
         return None
@@ -954,7 +954,7 @@ def compare(spec: Spec, progress: Any = None) -> dict:
     tick("MPC-QP loop")
     sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
     mm = spec.mismatch or {"gain": 0.0, "delay": 0}
-    observer = _observer_for_simulation(spec, model)
+    observer = observer_for_simulation(spec, model)
     noise = step_noise(spec.plant.S, model.n[0]) if spec.kind == "step" else None
     noisy = bool(noise and noise.get("noisy"))
     kw = dict(setpoint=sim["setpoint"], disturbance=sim["disturbance"],

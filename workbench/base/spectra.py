@@ -15,6 +15,7 @@ import numpy as np
 import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
+from workbench.base.roots import CLUSTER_MAX_RTOL, single_linkage
 
 __all__ = [
     "PoleResult",
@@ -38,7 +39,7 @@ __all__ = [
 ]
 
 
-_EPS = float(np.finfo(float).eps)
+EPS = float(np.finfo(float).eps)
 
 DEFAULT_TOL = 1e-10
 """Default relative Krylov tolerance (times ``||A||_2``)."""
@@ -281,7 +282,6 @@ def refine_eigenvalues(w, A: np.ndarray, structural=()) -> np.ndarray:
 
     Returns the refined eigenvalues, by decreasing modulus.
     """
-    from workbench.base.roots import CLUSTER_MAX_RTOL, single_linkage
 
     A = np.asarray(A)
     w = np.asarray(w, dtype=complex).ravel().copy()
@@ -309,14 +309,14 @@ def refine_eigenvalues(w, A: np.ndarray, structural=()) -> np.ndarray:
         m = len(g)
         if m > 1:
             spread = float(np.max(np.abs(w[g] - z0)))
-            if spread > EIG_CLUSTER_FACTOR * (_EPS * nA) ** (1.0 / m) * max(1.0, abs(z0)):
+            if spread > EIG_CLUSTER_FACTOR * (EPS * nA) ** (1.0 / m) * max(1.0, abs(z0)):
                 continue
             if nullities(z0, m)[-1] < m:
                 continue
-            radius = max(spread, N * _EPS * nA)
+            radius = max(spread, N * EPS * nA)
         else:
-            radius = N * float(kappa[g[0]]) * _EPS * nA
-        if abs(z0.imag) <= 4 * _EPS * max(1.0, abs(z0.real)):
+            radius = N * float(kappa[g[0]]) * EPS * nA
+        if abs(z0.imag) <= 4 * EPS * max(1.0, abs(z0.real)):
             z0 = complex(z0.real)
         if struct.size:
             k = int(np.argmin(np.abs(struct - z0)))

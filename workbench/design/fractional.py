@@ -62,6 +62,7 @@ import numpy as np
 import scipy.linalg
 
 from workbench.analysis.poles import closed_loop_poles
+from workbench.base.affine import AffineLoop, affine_split
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, PoleResult, sort_poles
 from workbench.design.dynamic_matrix import Phi_p as phi_p_matrix
@@ -509,7 +510,6 @@ class FractionalMPC:
         are the exact poles of the ``alpha = 0`` loop outside the part controllable
         from ``theta`` and observable from ``K^1 - K^0`` (route ``"fractional"``).
         """
-        from workbench.base.affine import AffineLoop, affine_split
 
         m = self.model
         A0 = self.loop_matrix(0.0)

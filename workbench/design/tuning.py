@@ -56,6 +56,7 @@ import numpy as np
 from workbench.base.errors import WorkbenchError
 from workbench.base.signals import sequence
 from workbench.design.fractional import FractionalMPC
+from workbench.model.plants import as_plant
 
 __all__ = ["D_FLOOR", "TuningResult", "alpha_residual", "gain_step", "tuned_loop"]
 
@@ -160,7 +161,6 @@ class TuningResult:
 
 def _plant(fr: FractionalMPC, plant):
     from workbench.analysis.loops import realization
-    from workbench.model.plants import as_plant
 
     m = fr.model
     if plant is None:

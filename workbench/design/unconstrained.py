@@ -26,6 +26,7 @@ scale is a single number and every decision is unchanged.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -34,6 +35,7 @@ import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
 from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_selector, horizons
+from workbench.model.deadtime import state_map, undelayed
 from workbench.model.dualmodel import DualModel
 
 __all__ = ["RANK_RULE", "UnconstrainedMPC", "input_scales", "rank_rtol", "unconstrained",
@@ -300,3 +302,20 @@ def unconstrained(
         A=A, Phi_p=Pp, A_star=A_star, K=K, R=R, R_s=R_s, solve=solve, rcond=rc, rank=rank,
         numerical_rank=num_rank, rank_rtol=rtol, sigma_ratio=sigma_ratio, col_scale=col,
     )
+
+
+def undelayed_design(ctrl: UnconstrainedMPC) -> UnconstrainedMPC:
+    """The same controller on :func:`undelayed` states: ``K0 = [0, K]`` (see
+    :mod:`workbench.model.deadtime`)."""
+    if not isinstance(ctrl, UnconstrainedMPC):
+        raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
+    model = ctrl.model
+    if not any(model.d):
+        return ctrl
+    model0 = undelayed(model)
+    where = state_map(model)
+    K0 = np.zeros((ctrl.K.shape[0], model0.nx))
+    K0[:, where] = ctrl.K
+    Phi_p0 = np.zeros((ctrl.Phi_p.shape[0], model0.nx))
+    Phi_p0[:, where] = ctrl.Phi_p
+    return dataclasses.replace(ctrl, model=model0, K=K0, Phi_p=Phi_p0)

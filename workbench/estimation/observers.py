@@ -66,6 +66,7 @@ import scipy.linalg
 from workbench.base.errors import SolverError, WorkbenchError
 from workbench.base.roots import polynomial_roots_many
 from workbench.base.spectra import MARGINAL_TOL, PoleResult, sort_poles, verdict
+from workbench.model.deadtime import undelayed
 from workbench.model.dualmodel import DualModel
 
 __all__ = [
@@ -124,7 +125,6 @@ def _check_model(model) -> DualModel:
     if not isinstance(model, DualModel):
         raise WorkbenchError(f"model: expected a DualModel, got {type(model).__name__}")
     if any(model.d):
-        from workbench.model.deadtime import undelayed
 
         return undelayed(model)
     return model

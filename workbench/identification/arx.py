@@ -27,17 +27,17 @@ from workbench.model.plants import DiscreteTF
 __all__ = ["ARXModel", "bls", "regressors"]
 
 
-def _int(value, name: str, minimum: int) -> int:
+def check_int(value, name: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise WorkbenchError(f"{name}: expected an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
-def _check_orders(na, nb, delay) -> tuple[int, int, int]:
-    return _int(na, "na", 0), _int(nb, "nb", 0), _int(delay, "delay", 0)
+def check_orders(na, nb, delay) -> tuple[int, int, int]:
+    return check_int(na, "na", 0), check_int(nb, "nb", 0), check_int(delay, "delay", 0)
 
 
-def _signals(u, y) -> tuple[np.ndarray, np.ndarray]:
+def io_signals(u, y) -> tuple[np.ndarray, np.ndarray]:
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
     if u.ndim != 1 or u.size < 2:
@@ -119,7 +119,7 @@ class ARXModel:
 
     def impulse(self, N: int) -> np.ndarray:
         """Pulse-response coefficients ``h_1 .. h_N``."""
-        N = _int(N, "N", 1)
+        N = check_int(N, "N", 1)
         pulse = np.zeros(N + 1)
         pulse[0] = 1.0
         num = np.concatenate([np.zeros(self.delay), self.b])
@@ -127,7 +127,7 @@ class ARXModel:
 
     def step(self, N: int) -> np.ndarray:
         """Implied step coefficients ``S_1 .. S_N`` (``S[0]`` is ``S_1``; DESIGN.md)."""
-        N = _int(N, "N", 1)
+        N = check_int(N, "N", 1)
         num = np.concatenate([np.zeros(self.delay), self.b])
         return scipy.signal.lfilter(num, np.concatenate([[1.0], self.a]), np.ones(N + 1))[1:]
 
@@ -144,8 +144,8 @@ def regressors(u, y, na: int, nb: int, delay: int = 1) -> tuple[np.ndarray, np.n
     Returns ``(Phi, target, t0)`` with rows ``phi(t)^T`` for ``t = t0 .. N-1``,
     ``phi(t) = [-y(t-1) .. -y(t-na), u(t-d) .. u(t-d-nb)]`` and ``target = y[t0:]``.
     """
-    u, y = _signals(u, y)
-    na, nb, delay = _check_orders(na, nb, delay)
+    u, y = io_signals(u, y)
+    na, nb, delay = check_orders(na, nb, delay)
     t0 = max(na, delay + nb)
     N = u.size
     if N - t0 < na + nb + 1:

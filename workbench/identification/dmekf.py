@@ -72,7 +72,7 @@ import numpy as np
 import scipy.stats
 
 from workbench.base.errors import WorkbenchError
-from workbench.identification.arx import _signals
+from workbench.identification.arx import io_signals
 from workbench.model.dualmodel import DualModel
 
 __all__ = [
@@ -563,7 +563,7 @@ def dmekf(
         A diverged run (non-finite estimates) is returned as it is: check
         :attr:`DMEKFResult.finite`.
     """
-    u, y = _signals(u, y)
+    u, y = io_signals(u, y)
     n = _order(n)
     nr = _order(nr, "nr", 1)
     tuning = THESIS_TUNING if tuning is None else tuning

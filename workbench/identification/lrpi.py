@@ -32,7 +32,7 @@ import numpy as np
 import scipy.optimize
 
 from workbench.base.errors import SolverError, WorkbenchError
-from workbench.identification.arx import ARXModel, _check_orders, _int, _signals, bls
+from workbench.identification.arx import ARXModel, bls, check_int, check_orders, io_signals
 
 __all__ = ["lrpi", "predictions"]
 
@@ -82,8 +82,8 @@ def predictions(model: ARXModel, u, y, N2: int) -> np.ndarray:
     Row ``j-1`` holds the ``j``-step-ahead predictions for the origins
     ``k = t0-1 .. N-1-N2`` (see the module docstring).
     """
-    u, y = _signals(u, y)
-    N2 = _int(N2, "N2", 1)
+    u, y = io_signals(u, y)
+    N2 = check_int(N2, "N2", 1)
     origins = _origins(u.size, model.na, model.nb, model.delay, N2)
     if origins.size == 0:
         raise WorkbenchError(f"N2: horizon {N2} leaves no prediction origins in {u.size} samples")
@@ -116,10 +116,10 @@ def lrpi(u, y, na: int, nb: int, delay: int = 1, *, N2: int, N1: int = 1,
         ``cov`` is the nominal ``sigma^2 (J^T J)^-1`` (multi-step errors are
         correlated, so it understates the uncertainty for ``N2 > 1``).
     """
-    u, y = _signals(u, y)
-    na, nb, delay = _check_orders(na, nb, delay)
-    N2 = _int(N2, "N2", 1)
-    N1 = _int(N1, "N1", 1)
+    u, y = io_signals(u, y)
+    na, nb, delay = check_orders(na, nb, delay)
+    N2 = check_int(N2, "N2", 1)
+    N1 = check_int(N1, "N1", 1)
     if N1 > N2:
         raise WorkbenchError(f"N1: expected N1 <= N2 = {N2}, got {N1}")
     start = bls(u, y, na, nb, delay)

@@ -61,6 +61,7 @@ import scipy.optimize
 import scipy.signal
 
 from workbench.base.errors import SolverError, WorkbenchError
+from workbench.model.dualmodel import DualModel
 
 __all__ = [
     "METHODS",
@@ -172,7 +173,6 @@ class TailFit:
             ``n + 1`` prediction states; its step response equals the data up to
             ``S_{n+1}`` and continues with ``A2 Delta S = 0`` beyond.
         """
-        from workbench.model.dualmodel import DualModel
 
         return DualModel.from_A2(self.S[: self.n + 1], self.n, self.A2, Ts=Ts, **kw)
 

@@ -49,6 +49,7 @@ import numpy as np
 from workbench.base.errors import WorkbenchError
 from workbench.base.quiet import c_stdout_silenced
 from workbench.base.signals import sequence
+from workbench.model.plants import as_plant
 from workbench.problems.common import STATUSES, ParametricProblem
 
 __all__ = [
@@ -209,7 +210,6 @@ def true_plant(problem: ParametricProblem, plant=None, gain: float = 0.0,
         kind, what = "du", "the controller's dual model"
     else:
         from workbench.analysis.loops import realization
-        from workbench.model.plants import as_plant
 
         plant = as_plant(plant)
         if (plant.ny, plant.nu) != (m.ny, m.nu):

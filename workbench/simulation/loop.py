@@ -25,7 +25,7 @@ import numpy as np
 
 from workbench.base.errors import WorkbenchError
 from workbench.base.signals import sequence
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
 from workbench.model.plants import Plant, as_plant
 
 __all__ = [
@@ -137,7 +137,6 @@ def simulate(
     else:
         L = np.asarray(observer, dtype=float)
         if any(model.d):  # a gain on the shift states of deadtime.undelayed(model)
-            from workbench.analysis.deadtime import undelayed_design
 
             nx0 = nx + sum(model.d)
             if L.size != nx0 * ny:

@@ -18,7 +18,7 @@ import os
 import sys
 
 
-def _use_agg() -> None:
+def use_agg() -> None:
     """Select matplotlib's Agg backend unless the user chose one (MPLBACKEND / pyplot)."""
     if os.environ.get("MPLBACKEND") or "matplotlib.pyplot" in sys.modules:
         return
@@ -27,7 +27,7 @@ def _use_agg() -> None:
     matplotlib.use("Agg")
 
 
-_use_agg()
+use_agg()
 
 from workbench.app.report.records import (  # noqa: E402
     REASONS,

@@ -17,6 +17,7 @@ from workbench.app.report.records import (
     Study,
     Table,
 )
+from workbench.base import __version__
 from workbench.base.jsonify import format_value, to_json
 
 __all__ = [
@@ -136,11 +137,10 @@ def results_document(studies: Sequence[Study], claims: Sequence[Any] | None = No
         :func:`workbench.base.jsonify.to_json`.  Every study's ``runtime_s`` is ``null``:
         wall times depend on the machine and go to the report's ``runtimes.json``.
     """
-    import workbench
 
     return to_json(
         {
-            "workbench_version": workbench.__version__,
+            "workbench_version": __version__,
             "studies": [{**st.to_dict(), "runtime_s": None} for st in studies],
             "claims": claim_dicts(claims),
         }
@@ -381,14 +381,13 @@ def render_html(studies: Sequence[Study], artifacts: Mapping[str, bytes] | None 
     str
         The page (inline CSS, figures embedded as ``data:image/png;base64`` URIs).
     """
-    import workbench
 
     artifacts = artifacts or {}
     cl = claim_dicts(claims)
     intro = (
         "<h1>DMPC Workbench report</h1>"
         f'<p class="meta">Dual-Model Predictive Control (K. Z. Qi, 1997), recomputed. '
-        f"workbench {_e(workbench.__version__)} &middot; {len(studies)} studies"
+        f"workbench {_e(__version__)} &middot; {len(studies)} studies"
         + (f' &middot; <a href="#claims">{len(cl)} claims</a>' if cl else "")
         + f". Status rule: {_e(STATUS_RULE)} <b>qualitative-pass/fail</b> a claim about "
         "a figure's shape, judged with a stated tolerance; <b>new</b> a quantity the thesis "
@@ -463,7 +462,6 @@ def render_markdown(studies: Sequence[Study], claims: Sequence[Any] | None = Non
     -------
     str
     """
-    import workbench
 
     cl = claim_dicts(claims)
     counts = status_counts(studies)
@@ -471,7 +469,7 @@ def render_markdown(studies: Sequence[Study], claims: Sequence[Any] | None = Non
         "# DMPC Workbench report",
         "",
         f"Dual-Model Predictive Control (K. Z. Qi, 1997), recomputed by workbench "
-        f"{workbench.__version__}. {len(studies)} studies, {sum(counts.values())} items "
+        f"{__version__}. {len(studies)} studies, {sum(counts.values())} items "
         "(each printed number once): "
         + ", ".join(f"{counts[s]} {s}" for s in STATUSES)
         + "." + (f" Not counted: {_views_line(studies)}." if _views_line(studies) else ""),

@@ -17,8 +17,10 @@ from typing import Any
 
 import numpy as np
 
+from workbench.app.report.compare_page import compare_figure
 from workbench.app.report.html import badge, escape, kv_table, page, png_figure, table
 from workbench.base.jsonify import format_value, from_json
+from workbench.base.roots import single_linkage
 
 __all__ = ["CHECK_COLOURS", "render_review_html", "review_figures"]
 
@@ -131,7 +133,6 @@ def _fractional(fr: dict) -> bytes:
 
 def review_figures(doc: dict[str, Any]) -> list[tuple[str, str, bytes]]:
     """``(alt, caption, png)`` for every figure the page shows."""
-    from workbench.app.report.compare_page import compare_figure
 
     an = doc.get("analyses", {})
     figs = []
@@ -168,7 +169,6 @@ multiplicity.  A display rule only: the verdicts use the poles themselves."""
 def pole_groups(exact: Any) -> list[tuple[str, int, str]]:
     """``(value, multiplicity, |z|)`` rows of the exact poles, grouped (:data:`POLE_GROUP_RTOL`),
     largest |z| first."""
-    from workbench.base.roots import single_linkage
 
     z = _complex(exact)
     if not z.size:

@@ -101,9 +101,9 @@ def run_study(
     -------
     Study
     """
-    from workbench.app.report import _use_agg
+    from workbench.app.report import use_agg
 
-    _use_agg()
+    use_agg()
     module = get(study_id, package)
     if scratch is not None:
         study = Study(module.ID, module.TITLE, module.SOURCE, Path(scratch) / module.ID)

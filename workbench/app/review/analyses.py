@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
+from workbench.analysis import softening as sf
 from workbench.analysis.certificate import VERDICTS as CERT_VERDICTS
 from workbench.analysis.controllability import controllability_report
-from workbench.analysis.deadtime import undelayed_design
 from workbench.analysis.extended import design_poles
 from workbench.analysis.margins import CIRCLE_TOL, robustness_report
 from workbench.analysis.mimo_margins import mimo_robustness_report
@@ -43,14 +43,18 @@ from workbench.design import (
     dynamic_matrix,
     lam_for_cond,
     steady_state_matrix,
+    tuning,
     unconstrained,
     variance_explained,
 )
-from workbench.design.unconstrained import UnconstrainedMPC, input_scales
+from workbench.design import fractional as fx
+from workbench.design.unconstrained import UnconstrainedMPC, input_scales, undelayed_design
 from workbench.estimation.feedforward import feedforward_report
 from workbench.estimation.observers import observer_gain, observer_report
 from workbench.identification.tail import TailFit, fit_tail
 from workbench.model.dualmodel import DualModel, last_row_roots
+from workbench.problems import MPCQP
+from workbench.problems.usl import USL_STATUSES, usl, usl_loop
 from workbench.simulation.loop import simulate
 
 __all__ = ["run", "ADVICE", "COND_LIMIT", "GAIN_MARGIN_MIN", "DELAY_MARGIN_MIN", "HESSIAN_RTOL",
@@ -328,7 +332,7 @@ def _robustness(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC,
     SISO: :func:`~workbench.analysis.margins.robustness_report`; MIMO: per input channel,
     simultaneous and common-delay margins
     (:func:`~workbench.analysis.mimo_margins.mimo_robustness_report`).  A dead-time shift
-    ``d > 0`` is analysed as shift states (:mod:`workbench.analysis.deadtime`).
+    ``d > 0`` is analysed as shift states (:mod:`workbench.model.deadtime`).
     """
     if model.steady_state:
         return {"status": "skipped",
@@ -361,7 +365,7 @@ def _robustness(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC,
     return out
 
 
-def _observer_for_simulation(spec: Spec, model: DualModel):
+def observer_for_simulation(spec: Spec, model: DualModel):
     """What :func:`simulate` takes: "dmc" / "none" by name, any other kind as its gain."""
     kind = spec.observer["kind"]
     if kind in ("dmc", "none"):
@@ -381,7 +385,7 @@ def _simulation(spec: Spec, ctrl: UnconstrainedMPC, on_model: bool = False
             ctrl, sim["steps"], plant=None if on_model else spec.plant,
             setpoint=sim["setpoint"],
             disturbance=sim["disturbance"], gain=mm["gain"], delay=mm["delay"],
-            observer=_observer_for_simulation(spec, ctrl.model),
+            observer=observer_for_simulation(spec, ctrl.model),
         )
         err = res.ysp - res.y
     def f(a):
@@ -576,7 +580,6 @@ def _review_qp(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
     """The constrained MPC-QP of ``spec`` (as ``workbench compare`` builds it), the problem
     the review's ch. 7 analyses and its constrained simulation work on."""
     from workbench.app import compare as cmp
-    from workbench.problems import MPCQP
 
     mspec = cmp.build_mpc_spec(spec, ctrl)
     try:
@@ -612,7 +615,7 @@ def _check_constrained(c: dict) -> dict:
     cid = "constrained_stability"
     g = c.get("graph")
     if g is not None and g["status"] != "skipped":
-        return _check_constrained_graph(g)
+        return check_constrained_graph(g)
     if c["status"] != "done":
         out = {"id": cid, "status": "skipped",
                "detail": f"not decided: the active-set enumeration was skipped ({c['reason']})"}
@@ -676,7 +679,7 @@ def _constrained_found(cid: str, head: str, n: dict) -> dict | None:
     return None
 
 
-def _check_constrained_graph(g: dict) -> dict:
+def check_constrained_graph(g: dict) -> dict:
     """``constrained_stability`` from the graph exploration of the critical regions."""
     cid = "constrained_stability"
     n = g["counts"]
@@ -759,7 +762,6 @@ def _hessian(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     (``numpy.linalg.eigvalsh`` of the symmetric matrix).
     """
     from workbench.app import compare as cmp
-    from workbench.problems import MPCQP
 
     mspec = cmp.build_mpc_spec(spec, ctrl)
     try:
@@ -1162,7 +1164,6 @@ def _offset_structural(c: dict, ss: dict, res) -> dict:
 
 def _fractional_pair(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
     """The two bounding controllers of ``[fractional]`` as a FractionalMPC (eq. 8.7)."""
-    from workbench.design import fractional as fx
 
     f = spec.fractional
     P0 = ctrl.P[0]
@@ -1181,7 +1182,6 @@ def _fractional(spec: Spec, fr) -> dict:
     radii on an alpha grid over ``[0, 1]``, Lemma 8.2's ``alpha_max`` and the
     exact one (unit-circle crossings of the affine family).
     """
-    from workbench.design import fractional as fx
 
     f = spec.fractional
     c0, c1 = fr.ctrl0, fr.ctrl1
@@ -1207,7 +1207,6 @@ def _fractional(spec: Spec, fr) -> dict:
 def _usl(spec: Spec, model: DualModel, fr) -> dict:
     """Sec. 8.4: the USL algorithm between the ``[fractional]`` controllers with the hard
     bounds of ``[constraints]``, in closed loop under ``[mismatch]`` (one CasADi loop)."""
-    from workbench.problems.usl import USL_STATUSES, usl, usl_loop
 
     kw = {}
     for key in ("du", "u", "y"):
@@ -1225,7 +1224,7 @@ def _usl(spec: Spec, model: DualModel, fr) -> dict:
         res = lib_call(spec.source, "simulation", ("steps", "setpoint", "disturbance"),
                        usl_loop, ctl, sim["steps"], setpoint=sim["setpoint"],
                        disturbance=sim["disturbance"], plant=spec.plant, gain=mm["gain"],
-                       delay=mm["delay"], observer=_observer_for_simulation(spec, model))
+                       delay=mm["delay"], observer=observer_for_simulation(spec, model))
     return {"status": "done", "alpha": res.alpha, "y": res.y[:, 0], "u": res.u[:, 0],
             "du": res.du[:, 0], "step_status": list(res.status),
             "status_counts": {k: int(np.sum(res.status == k)) for k in USL_STATUSES},
@@ -1252,7 +1251,6 @@ def _dynamic_tuning(spec: Spec, model: DualModel, fr) -> dict:
     change part-way); the tuned loop is run beside the two fixed bounding controllers
     (alpha = 0, 1), each as one CasADi loop (:func:`workbench.design.tuning.tuned_loop`).
     """
-    from workbench.design import tuning
 
     if spec.kind == "step" or any(model.d):
         return {"status": "skipped", "reason": "dynamic tuning needs a transfer-function plant "
@@ -1314,7 +1312,6 @@ def _softening(spec: Spec, ctrl: UnconstrainedMPC) -> dict:
     Exact spectral radius of ``Phi - theta K_mpc(psi_J = inf)`` for every single
     prediction ``j`` and, for ``P <= 12``, every combination ``J`` (eq. 7.19).
     """
-    from workbench.analysis import softening as sf
 
     if not spec.siso or ctrl.gamma_s > 0:
         return {"status": "skipped", "reason": "SISO designs without gamma_s only"}

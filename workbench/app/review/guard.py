@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from workbench.analysis.loops import plant_ss
 from workbench.app.spec import Spec
 from workbench.base.errors import WorkbenchError
 from workbench.design.unconstrained import UnconstrainedMPC
@@ -100,7 +101,6 @@ def _plant_states(spec: Spec, model: DualModel) -> int:
     :func:`workbench.analysis.loops.plant_ss`, its dead time as past inputs; MIMO and step
     data: the model's ``nx``, the realisation the loop would carry)."""
     if spec.siso and spec.kind != "step":
-        from workbench.analysis.loops import plant_ss
 
         try:
             return int(plant_ss(spec.plant, spec.Ts)[0].shape[0])

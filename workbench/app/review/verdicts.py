@@ -20,8 +20,13 @@ from typing import Any
 
 import numpy as np
 
+from workbench.analysis.loops import observer_loop
+from workbench.analysis.poles import closed_loop_poles
 from workbench.base.errors import WorkbenchError
+from workbench.base.spectra import verdict
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
+from workbench.estimation.observers import observer_gain
+from workbench.identification.tail import fit_tail
 
 __all__ = ["NOISE_RTOL", "NOISE_MIN_POINTS", "NOISE_MAX_ORDER", "EPS",
            "check_design_rank", "check_step_noise",
@@ -126,9 +131,6 @@ def whole_loop(spec, ctrl: UnconstrainedMPC, observer_report: dict | None,
     then not decided).  Otherwise :func:`workbench.analysis.loops.observer_loop` on
     ``[plant]`` with the ``[mismatch]`` gain and delay (SISO).
     """
-    from workbench.analysis.loops import observer_loop
-    from workbench.analysis.poles import closed_loop_poles
-    from workbench.base.spectra import verdict
 
     mm = spec.mismatch or {"gain": 0.0, "delay": 0}
     kind = spec.observer["kind"]
@@ -154,7 +156,6 @@ def whole_loop(spec, ctrl: UnconstrainedMPC, observer_report: dict | None,
     if kind in ("dmc", "none"):
         L = None if kind == "none" else "dmc"
     else:
-        from workbench.estimation.observers import observer_gain
 
         L = observer_gain(ctrl.model, kind, **spec.observer["params"])
     try:
@@ -288,7 +289,6 @@ def step_noise(S: np.ndarray, n: int) -> dict:
     tail leaves only the noise), and the data are noisy when
     ``sigma > NOISE_RTOL * max |S|``.
     """
-    from workbench.identification.tail import fit_tail
 
     S = np.asarray(S, dtype=float).ravel()
     base = {"rule": f"sigma = min over orders q = 1..{NOISE_MAX_ORDER} of rms(Delta^2 e_q) / "

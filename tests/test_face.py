@@ -1,0 +1,48 @@
+"""The flat API: ``import workbench as wb`` (workbench/__init__.py)."""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+import pkgutil
+import subprocess
+import sys
+
+import workbench as wb
+
+
+def test_every_public_name_resolves_to_its_one_definition():
+    for name in wb.__all__:
+        value = getattr(wb, name)
+        module = wb._API.get(name)
+        if module is not None:
+            assert getattr(importlib.import_module(module), name) is value, name
+
+
+def test_no_public_name_shadows_a_subpackage():
+    packages = {m.name for m in pkgutil.iter_modules(wb.__path__)}
+    assert packages >= {"base", "model", "design", "analysis", "app"}
+    assert not packages & set(wb.__all__)
+
+
+def test_unknown_name_is_an_attribute_error():
+    try:
+        wb.no_such_thing  # noqa: B018
+    except AttributeError as exc:
+        assert "no_such_thing" in str(exc)
+    else:
+        raise AssertionError("wb.no_such_thing resolved")
+
+
+def test_import_is_lazy():
+    """``import workbench`` loads none of the heavy libraries (they load on first use)."""
+    code = ("import sys, workbench; print(sorted(m for m in ('casadi', 'cvxpy', 'scipy', "
+            "'control', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "[]", out
+
+
+def test_the_module_docstring_example_runs():
+    result = doctest.testmod(wb, raise_on_error=False, verbose=False)
+    assert result.attempted >= 4 and result.failed == 0, result
