@@ -24,6 +24,7 @@ deleted), and it is empty when issue 15 is done.
 from __future__ import annotations
 
 import ast
+import functools
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,6 +65,16 @@ class Edge:
     local: bool          # inside a function body (a deferred import)
     typing_only: bool    # under ``if TYPE_CHECKING:`` (no run-time edge)
     names: tuple[str, ...]
+
+
+@functools.cache
+def _parse_text(text: str) -> ast.Module:
+    return ast.parse(text)
+
+
+def _tree(path: Path) -> ast.Module:
+    """The module's syntax tree (parsed once per distinct text: the planted copies share it)."""
+    return _parse_text(path.read_text())
 
 
 def modules(root: Path = ROOT) -> dict[str, Path]:
@@ -128,7 +139,7 @@ def _module_edges(module: str, path: Path, mods: dict[str, Path]) -> list[Edge]:
                 isinstance(child, ast.If) and _is_type_checking(child.test))
             visit(child, inner, guarded)
 
-    visit(ast.parse(path.read_text(), filename=str(path)), False, False)
+    visit(_tree(path), False, False)
     return out
 
 
@@ -175,7 +186,7 @@ def private_attributes(root: Path = ROOT) -> set[tuple[str, str, str]]:
     mods = modules(root)
     bad = set()
     for module, path in mods.items():
-        tree = ast.parse(path.read_text(), filename=str(path))
+        tree = _tree(path)
         aliases = {}
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
@@ -241,7 +252,7 @@ def thesis_constants(root: Path = ROOT) -> set[tuple[str, str, str]]:
                     and len(repr(abs(n.value)).strip("0.").replace(".", "")) >= 3}
     bad = set()
     for module, path in modules(root).items():
-        tree = ast.parse(path.read_text(), filename=str(path))
+        tree = _tree(path)
         for node in tree.body:
             targets = (node.targets if isinstance(node, ast.Assign)
                        else [node.target] if isinstance(node, ast.AnnAssign) else [])
@@ -359,18 +370,19 @@ def test_known_violations_are_still_there():
     ("def f():\n    from workbench.model import plants\n", "function-local"),
     ("from workbench.base.errors import _hidden\n", "private name _hidden"),
     ("THESIS_DESIGNS = (1, 2)\n", "thesis name THESIS_DESIGNS"),
+    ("den = [1.0, -1.94, 0.9527]\n", "thesis coefficient 0.9527"),
     ("import workbench\n", "imports the face"),
 ])
 def test_a_planted_violation_is_found(tmp_path, planted, kind):
-    """The checker itself: each rule fires on a planted line in a copy of the tree."""
-    for path in modules().values():
-        copy = tmp_path / path.relative_to(ROOT)
-        copy.parent.mkdir(parents=True, exist_ok=True)
-        copy.write_text(path.read_text())
+    """The checker itself: each rule fires on a planted line (in a small tree of stubs)."""
+    for stub in ("__init__", "base/__init__", "base/errors", "model/__init__", "model/plants",
+                 "app/__init__", "app/compare"):
+        path = tmp_path / "workbench" / f"{stub}.py"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("")
     (tmp_path / "studies").mkdir()
     (tmp_path / "studies" / "cases.py").write_text((ROOT / "studies" / "cases.py").read_text())
-    signals = tmp_path / "workbench" / "base" / "planted.py"
-    signals.write_text(planted)
+    (tmp_path / "workbench" / "base" / "planted.py").write_text(planted)
     kinds = {k for k, s, _ in everything(tmp_path) if s == "workbench.base.planted"}
     assert kind in kinds, kinds
 
