@@ -60,7 +60,7 @@ def main() -> None:
 
     def scipy_loop():
         for act in sub:
-            R, r0, ref, _ = cs._region_rows(ctrl, cons, np.array([act]), P, keep)
+            R, r0, ref, _ = cs.region_rows(ctrl, cons, np.array([act]), P, keep)
             A, rhs, _, _ = cs._chebyshev_rows(R, r0, ref, P / units[:, None], cs.REGION_BOX)
             linprog(np.r_[np.zeros(P.shape[1]), -1.0], A_ub=A[0], b_ub=rhs[0],
                     bounds=[(None, None)] * P.shape[1] + [(None, cs.REGION_BOX)],

@@ -64,7 +64,7 @@ def _ppopt_program(ctrl, cons, space: str, box: float):
     H = A.T @ (W[:, None] * A) + np.diag(ctrl.lam)
     E = np.hstack([-Pp, np.zeros((nP, ctrl.model.nu)), np.eye(nP)]) @ P
     F = np.hstack([cons.Bx, cons.Bu, np.zeros((cons.n_rows, nP))]) @ P
-    Bx, bb = cs._box_rows(Qn, box)
+    Bx, bb = cs.box_rows(Qn, box)
     return MPQP_Program(cons.G, cons.b0.reshape(-1, 1), np.zeros((nM, 1)),
                         -2.0 * A.T @ (W[:, None] * E), 2.0 * H, Bx, bb.reshape(-1, 1), F,
                         post_process=False,
@@ -129,7 +129,7 @@ def _woodberry(M: int):
     model = build_model(spec)
     ctrl = build_controller(spec, model)
     qp, _ = cmp.build_problems(spec, model, cmp.build_mpc_spec(spec, ctrl))
-    return ctrl, cmp.constraint_set(qp)
+    return ctrl, cs.constraint_set(qp)
 
 
 def _enumerate(ctrl, cons, absent=None) -> tuple[set, int]:
@@ -176,7 +176,7 @@ def bench_evaluation(ppopt_sol=None) -> None:
     model = build_model(spec)
     ctrl = build_controller(spec, model)
     qp, _ = cmp.build_problems(spec, model, cmp.build_mpc_spec(spec, ctrl))
-    rows = cmp.constraint_set(qp)
+    rows = cs.constraint_set(qp)
     ex = rg.explore(ctrl, rows.cons, absent=rows.absent)
     emp = ExplicitMPC.from_exploration(ctrl, rows.cons, ex)
     rng = np.random.default_rng(0)

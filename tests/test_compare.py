@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 from workbench.analysis import constrained as cs
+from workbench.analysis.constrained import constraint_set
 from workbench.app.compare import (
     build_mpc_spec,
     build_problems,
     compare,
     compare_file,
     constrained_analysis,
-    constraint_set,
     strip_private,
 )
 from workbench.app.review.analyses import build_controller, build_model

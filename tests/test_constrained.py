@@ -319,6 +319,6 @@ def test_singular_kkt_is_flagged_not_a_crash():
     en = cs.enumerate_active_sets(ctrl, cons)
     assert en.n_singular > 0
     bad = next(eqs for eqs in en.equations
-               if cs._kkt_stack(ctrl, cons, np.array([cons.rows(eqs, "hi")])).singular[0])
+               if cs.kkt_stack(ctrl, cons, np.array([cons.rows(eqs, "hi")])).singular[0])
     with pytest.raises(WorkbenchError, match="^active: the KKT system"):
         cs.kkt_law(ctrl, cons, cons.rows(bad, "hi"))

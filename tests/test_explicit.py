@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from workbench.analysis import constrained as cs
 from workbench.analysis import regions as rg
 from workbench.analysis.explicit import ExplicitMPC
 from workbench.app import compare as cmp
@@ -24,7 +25,7 @@ def law():
     model = build_model(spec)
     ctrl = build_controller(spec, model)
     qp, _ = cmp.build_problems(spec, model, cmp.build_mpc_spec(spec, ctrl))
-    rows = cmp.constraint_set(qp)
+    rows = cs.constraint_set(qp)
     ex = rg.explore(ctrl, rows.cons, absent=rows.absent)
     return ExplicitMPC.from_exploration(ctrl, rows.cons, ex), qp, ex
 

@@ -65,6 +65,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.analysis import constrained as cs
+from workbench.analysis.explicit import ExplicitMPC
 from workbench.base.errors import WorkbenchError
 
 __all__ = ["PWASystem", "Conditioned", "Certificate", "certify", "check", "condition",
@@ -826,7 +827,6 @@ def loop_certificate(ctrl, cons, ex, setpoint, *, work_cap: int = WORK_CAP) -> d
     outcome of :func:`certify` plus ``setpoint``, ``regions`` (modes of the switched
     loop) and ``n`` (its state dimension); the accepted :class:`Certificate` under
     ``_certificate``."""
-    from workbench.analysis.explicit import ExplicitMPC
 
     r = [float(v) for v in np.atleast_1d(np.asarray(setpoint, float))]
     if ex.status != "done":

@@ -73,8 +73,11 @@ from workbench.base.spectra import (
 )
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC, input_scales
+from workbench.problems.common import ParametricProblem
 
 __all__ = [
+    "ConstraintRows",
+    "constraint_set",
     "ConstraintSet",
     "ConstrainedLaw",
     "ConstrainedLoop",
@@ -304,7 +307,7 @@ def independence_tol(cons: ConstraintSet, rtol: float = RANK_RTOL) -> float:
     return float(rtol)
 
 
-def _unit_rows(M: np.ndarray) -> np.ndarray:
+def unit_rows(M: np.ndarray) -> np.ndarray:
     """Rows (last axis) scaled to unit 2-norm; zero rows stay zero."""
     n = np.linalg.norm(M, axis=-1, keepdims=True)
     return M / np.where(n > 0, n, 1.0)
@@ -326,7 +329,7 @@ class _LawStack:
     singular: np.ndarray  # (N,) KKT matrix exactly singular (min-norm solution used)
 
 
-def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
+def kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
                tol: float | None = None) -> _LawStack:
     """KKT system of the module docstring for ``N`` active sets of one size at once.
 
@@ -347,7 +350,7 @@ def _kkt_stack(ctrl: UnconstrainedMPC, cons: ConstraintSet, acts: np.ndarray,
         input_scales(np.vstack([Aw, np.diag(np.sqrt(lam))]), ctrl.M)
     Ga = cons.G[acts] / col[None, None, :]                 # (N, m, nM), in y
     if m:
-        sv = np.linalg.svd(_unit_rows(Ga), compute_uv=False)[:, -1]
+        sv = np.linalg.svd(unit_rows(Ga), compute_uv=False)[:, -1]
         bad = np.flatnonzero(sv <= (independence_tol(cons) if tol is None else tol))
         if bad.size:
             act = tuple(int(i) for i in acts[bad[0]])
@@ -403,7 +406,7 @@ def kkt_law(ctrl: UnconstrainedMPC, cons: ConstraintSet, active: Sequence[int]) 
     constraints; tolerance :func:`independence_tol`).
     """
     act = _active(cons, active)
-    st = _kkt_stack(ctrl, cons, np.array([act], dtype=int).reshape(1, len(act)))
+    st = kkt_stack(ctrl, cons, np.array([act], dtype=int).reshape(1, len(act)))
     if st.singular[0]:
         raise WorkbenchError(f"active: the KKT system of rows {act} is singular (the Hessian "
                              "is singular on the null space of G_a, e.g. lam = 0 with a "
@@ -727,7 +730,7 @@ def full_rank_subsets(D: np.ndarray, max_rows: int, tol: float | None = None) ->
     A subset is full rank when the smallest singular value of its rows, each scaled to
     unit 2-norm, exceeds ``tol`` (default :data:`RANK_RTOL`).
     """
-    D = _unit_rows(np.asarray(D, float))
+    D = unit_rows(np.asarray(D, float))
     tol = RANK_RTOL if tol is None else float(tol)
     out = []
     for s in range(1, min(max_rows, D.shape[0], D.shape[1]) + 1):
@@ -739,7 +742,7 @@ def full_rank_subsets(D: np.ndarray, max_rows: int, tol: float | None = None) ->
     return out
 
 
-def _by_size(sets: Sequence[Sequence[int]]) -> dict[int, list[int]]:
+def by_size(sets: Sequence[Sequence[int]]) -> dict[int, list[int]]:
     """Positions of ``sets`` grouped by set size (for the batched KKT solves)."""
     groups: dict[int, list[int]] = {}
     for k, a in enumerate(sets):
@@ -747,15 +750,15 @@ def _by_size(sets: Sequence[Sequence[int]]) -> dict[int, list[int]]:
     return groups
 
 
-def _chunk_rho(chunk, ctrl, cons, st, marginal_tol):
+def chunk_rho(chunk, ctrl, cons, st, marginal_tol):
     """Exact spectral radii ``(rho, rho_x_only)`` of the "hi" law of every equation subset."""
     C = first_move_selector(ctrl.M, ctrl.model.nu)
     model = ctrl.model
     out = [None] * len(chunk)
-    for m, idx in _by_size(chunk).items():
+    for m, idx in by_size(chunk).items():
         acts = np.array([[2 * e + 1 for e in chunk[k]] for k in idx],
                         dtype=int).reshape(len(idx), m)
-        laws = _kkt_stack(ctrl, cons, acts)
+        laws = kkt_stack(ctrl, cons, acts)
         Kx, Ku = C @ laws.Fx, C @ laws.Fu
         Acl = st.Phi_a - st.B_a @ np.concatenate([Kx, Ku], axis=2)
         r = np.abs(np.linalg.eigvals(st.Qa.T @ _balance(Acl, st.t) @ st.Qa)).max(axis=1)
@@ -792,7 +795,7 @@ def enumerate_active_sets(
     eqs = full_rank_subsets(cons.D, max_rows, _rank_tol)
     st = _structure(ctrl, tol)
     chunks = [eqs[i:i + chunk] for i in range(0, len(eqs), chunk)]
-    fn = partial(_chunk_rho, ctrl=ctrl, cons=cons, st=st, marginal_tol=marginal_tol)
+    fn = partial(chunk_rho, ctrl=ctrl, cons=cons, st=st, marginal_tol=marginal_tol)
     parts = map_tasks(fn, chunks, executor=executor, jobs=jobs)
     flat = [x for p in parts for x in p]
     rho = np.array([x[0] for x in flat])
@@ -836,7 +839,7 @@ noise."""
 ROW_RTOL = 1e-9
 """A row of a region polytope (a multiplier or an inactive slack, affine in the parameters)
 is *constant* when the 2-norm of its parameter coefficients is at most ``ROW_RTOL`` times
-the magnitude of the terms it is formed from (:func:`_region_rows`); a constant row is
+the magnitude of the terms it is formed from (:func:`region_rows`); a constant row is
 *identically zero* when its constant is within the same bound.  An identically zero slack
 is a row that is tight wherever the set is active (the set's face implies it: LICQ fails
 on the closure, e.g. ``u(k+2) - u(k) = du(k+1) + du(k+2)``); it is no constraint on the
@@ -985,7 +988,7 @@ def normalised_basis(ctrl: UnconstrainedMPC, cons: ConstraintSet, space: str = "
     return units[:, None] * Q, units
 
 
-def _region_rows(ctrl, cons, acts: np.ndarray, P: np.ndarray, keep: np.ndarray):
+def region_rows(ctrl, cons, acts: np.ndarray, P: np.ndarray, keep: np.ndarray):
     """Region rows ``R a + r0 >= 0`` of ``N`` one-sided sets of one size, with magnitudes.
 
     Rows are the active multipliers (``mu = -L_x X - L_u u + L_r Y_sp + l_0``) then the
@@ -996,7 +999,7 @@ def _region_rows(ctrl, cons, acts: np.ndarray, P: np.ndarray, keep: np.ndarray):
     divided by ``||G_j||`` (every multiplier balances the same cost gradient).
     Returns ``(R, r0, ref, inact)``.
     """
-    laws = _kkt_stack(ctrl, cons, acts)
+    laws = kkt_stack(ctrl, cons, acts)
     N, m = acts.shape
     nx, nu = ctrl.model.nx, ctrl.model.nu
     Dp = np.concatenate([-laws.Fx, -laws.Fu, laws.Fr], axis=2) @ P        # dU = Dp a + f0
@@ -1054,14 +1057,14 @@ def _chebyshev_rows(R, r0, ref, Qn, box):
     scale = np.where(const, 1.0, rn)
     Rh = np.where(const[:, :, None], 0.0, R / scale[:, :, None])
     rh = np.where(const, box, r0 / scale)
-    Bx, bb = _box_rows(Qn, box)
+    Bx, bb = box_rows(Qn, box)
     A = np.concatenate([-Rh, np.broadcast_to(Bx, (N, *Bx.shape))], axis=1)
     A = np.concatenate([A, np.ones((N, A.shape[1], 1))], axis=2)
     rhs = np.concatenate([rh, np.broadcast_to(bb, (N, Bx.shape[0]))], axis=1)
     return A, rhs, empty, zero
 
 
-def _box_rows(Qn: np.ndarray, box: float) -> tuple[np.ndarray, np.ndarray]:
+def box_rows(Qn: np.ndarray, box: float) -> tuple[np.ndarray, np.ndarray]:
     """The box ``|Qn_j a| <= box`` as unit-norm rows ``B a <= bb`` (duplicates merged)."""
     qn = np.linalg.norm(Qn, axis=1)
     nz = qn > 0
@@ -1069,7 +1072,7 @@ def _box_rows(Qn: np.ndarray, box: float) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack([Q[:, :-1], -Q[:, :-1]]), np.r_[Q[:, -1], Q[:, -1]]
 
 
-def _solve_chebyshev(A: np.ndarray, rhs: np.ndarray, box: float):
+def solve_chebyshev(A: np.ndarray, rhs: np.ndarray, box: float):
     """Solve ``N`` Chebyshev LPs (``max r  s.t. A [a; r] <= rhs``) in one mapped call.
 
     ``|a_i| <= box * sqrt(na)`` (implied by the box rows) and ``r <= box`` keep every LP
@@ -1109,14 +1112,14 @@ def critical_region(
     return realizable_sets(ctrl, cons, [active], **kw)[0]
 
 
-def _chunk_regions(chunk, ctrl, cons, P, units, keep, box, rtol):
+def chunk_regions(chunk, ctrl, cons, P, units, keep, box, rtol):
     nx, nu = ctrl.model.nx, ctrl.model.nu
     out = [None] * len(chunk)
-    for m, idx in _by_size(chunk).items():
+    for m, idx in by_size(chunk).items():
         acts = np.array([chunk[k] for k in idx], dtype=int).reshape(len(idx), m)
-        R, r0, ref, inact = _region_rows(ctrl, cons, acts, P, keep)
+        R, r0, ref, inact = region_rows(ctrl, cons, acts, P, keep)
         A, rhs, empty, zero = _chebyshev_rows(R, r0, ref, P / units[:, None], box)
-        r, a = _solve_chebyshev(A, rhs, box)
+        r, a = solve_chebyshev(A, rhs, box)
         for j, k in enumerate(idx):
             tight = tuple(int(i) for i in inact[j][zero[j, m:]])
             if empty[j] or not np.isfinite(r[j]):
@@ -1184,7 +1187,7 @@ def realizable_sets(
         if not all(keep[r] for r in a):
             raise WorkbenchError(f"actives: set {a} holds a row whose bound is absent")
     chunks = [acts[i:i + chunk] for i in range(0, len(acts), chunk)]
-    fn = partial(_chunk_regions, ctrl=ctrl, cons=cons, P=P, units=units, keep=keep,
+    fn = partial(chunk_regions, ctrl=ctrl, cons=cons, P=P, units=units, keep=keep,
                  box=float(box), rtol=float(rtol))
     return [r for part in map_tasks(fn, chunks, executor=executor, jobs=jobs) for r in part]
 
@@ -1215,7 +1218,7 @@ def degenerate_regions(cons: ConstraintSet, regions: Sequence[Region]) -> list[D
             groups.setdefault(reg.closure, []).append(reg)
     out = []
     for rows, regs in groups.items():
-        Gr = _unit_rows(cons.G[list(rows)])
+        Gr = unit_rows(cons.G[list(rows)])
         sv = np.linalg.svd(Gr, compute_uv=False)
         out.append(DegenerateRegion(rows, int(np.sum(sv > RANK_RTOL)),
                                     tuple(r.active for r in regs),
@@ -1230,3 +1233,84 @@ def one_sided_sets(en: Enumeration) -> list[tuple[tuple[int, ...], int]]:
         for sides in itertools.product((0, 1), repeat=len(eqs)):
             out.append((tuple(2 * e + s for e, s in zip(eqs, sides, strict=True)), k))
     return out
+
+
+# --------------------------------------------------------------------------- a problem's rows
+@dataclass(frozen=True, eq=False)
+class ConstraintRows:
+    """The hard rows of a problem in the layout of :func:`constraint_rows`.
+
+    Attributes
+    ----------
+    cons : ConstraintSet
+        Equations with at least one finite bound, in the order of
+        :func:`constraint_rows` (du per input and
+        move, u, y per output and step).
+    absent : ndarray of bool, shape (2 * equations,)
+        One-sided rows whose bound is infinite (never active).
+    problem_row : ndarray of int, shape (2 * equations,)
+        Index of each row in the problem's ``G dU >= b`` (``problem.row_labels``).
+    """
+
+    cons: ConstraintSet
+    absent: np.ndarray
+    problem_row: np.ndarray
+
+    def from_problem_rows(self, rows: Sequence[int]) -> tuple[int, ...] | None:
+        """Map problem row indices to rows of ``cons`` (``None`` if one is not kept)."""
+        inv = {int(p): i for i, p in enumerate(self.problem_row)}
+        try:
+            return tuple(sorted(inv[int(r)] for r in rows))
+        except KeyError:
+            return None
+
+
+def constraint_set(problem: ParametricProblem) -> ConstraintRows | None:
+    """The hard rows of eq. 7.2 of a problem as a :class:`ConstraintSet`.
+
+    ``problem.G dU >= problem.b(p)`` holds the blocks ``[I; -I; L; -L; A; -A]``
+    (lower, upper bounds of du, u, y).  Each two-sided equation ``e`` with a finite
+    bound becomes the pair of rows ``-D dU <= -lo + ..`` (row ``2e``) and
+    ``D dU <= hi + ..`` (row ``2e + 1``), i.e. every row is the problem's row
+    negated.  Per-step and per-channel bounds are carried over exactly; for scalar
+    pairs the result equals :func:`constraint_rows`.
+
+    Returns
+    -------
+    ConstraintRows or None
+        ``None`` when no bound is finite.
+    """
+    nM, nP, nx, nu = problem.nM, problem.nP, problem.nx, problem.nu
+    rs = problem.spec
+    G, Bp, b0 = problem.G, problem.Bp, problem.b0
+    Ms, Ps = rs.M, rs.P
+    du_lab = [f"du{l + 1}(k+{j})" for l, Ml in enumerate(Ms) for j in range(Ml)]
+    u_lab = [f"u{l + 1}(k+{j})" for l, Ml in enumerate(Ms) for j in range(Ml)]
+    y_lab = [f"y{i + 1}(k+{j + 1})" for i, Pi in enumerate(Ps) for j in range(Pi)]
+    # (kind, first lower-bound row, first upper-bound row, size, labels)
+    blocks = [("du", 0, nM, nM, du_lab), ("u", 2 * nM, 3 * nM, nM, u_lab),
+              ("y", 4 * nM, 4 * nM + nP, nP, y_lab)]
+    rows_G, rows_b, rows_x, rows_u, labels, kinds, absent, prow = ([] for _ in range(8))
+    for kind, lo0, hi0, size, labs in blocks:
+        for i in range(size):
+            lo_r, hi_r = lo0 + i, hi0 + i
+            if not (np.isfinite(b0[lo_r]) or np.isfinite(b0[hi_r])):
+                continue
+            for r in (lo_r, hi_r):
+                rows_G.append(-G[r])
+                rows_b.append(-b0[r])
+                rows_x.append(-Bp[r, :nx])
+                rows_u.append(-Bp[r, nx:nx + nu])
+                absent.append(not np.isfinite(b0[r]))
+                prow.append(r)
+            labels.append(labs[i])
+            kinds.append(kind)
+    if not labels:
+        return None
+    Gc = np.array(rows_G)
+    cons = ConstraintSet(
+        G=Gc, b0=np.array(rows_b), Bx=np.array(rows_x), Bu=np.array(rows_u),
+        D=Gc[1::2].copy(), labels=tuple(labels), kinds=tuple(kinds),
+    )
+    return ConstraintRows(cons=cons, absent=np.array(absent, dtype=bool),
+                          problem_row=np.array(prow, dtype=int))

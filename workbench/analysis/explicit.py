@@ -18,14 +18,17 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from workbench.analysis import constrained as cs
-from workbench.analysis.regions import Exploration
 from workbench.base.errors import WorkbenchError
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC
+
+if TYPE_CHECKING:
+    from workbench.analysis.regions import Exploration
 
 __all__ = ["ExplicitMPC", "LOCATE_RTOL", "FORMAT"]
 
@@ -38,7 +41,7 @@ FORMAT = "workbench-regions/1"
 
 
 def _law_matrix(ctrl: UnconstrainedMPC, cons: cs.ConstraintSet, act) -> tuple:
-    st = cs._kkt_stack(ctrl, cons, np.array([act], dtype=int).reshape(1, len(act)))
+    st = cs.kkt_stack(ctrl, cons, np.array([act], dtype=int).reshape(1, len(act)))
     D = np.hstack([-st.Fx[0], -st.Fu[0], st.Fr[0]])
     return D, st.f0[0]
 
@@ -84,11 +87,11 @@ class ExplicitMPC:
                          ex: Exploration, labels: bool = True) -> ExplicitMPC:
         """The explicit law of an exploration (its regions, space and box)."""
         Es, fs, starts, Ds, ds = [], [], [], [], []
-        Bx, bb = cs._box_rows(ex.P / ex.units[:, None], ex.box)
+        Bx, bb = cs.box_rows(ex.P / ex.units[:, None], ex.box)
         n = 0
         for reg in ex.regions:
             act = np.array([reg.active], dtype=int).reshape(1, len(reg.active))
-            R, r0, ref, _ = cs._region_rows(ctrl, cons, act, ex.P, ex.keep)
+            R, r0, ref, _ = cs.region_rows(ctrl, cons, act, ex.P, ex.keep)
             R, r0, ref = R[0], r0[0], ref[0]
             rn = np.linalg.norm(R, axis=1)
             keep = rn > cs.ROW_RTOL * ref

@@ -415,7 +415,7 @@ def _check_ctrl(ctrl) -> UnconstrainedMPC:
     return undelayed_design(ctrl)
 
 
-def _check_gain_error(gain) -> float:
+def check_gain_error(gain) -> float:
     if isinstance(gain, bool) or not isinstance(gain, (int, float, np.integer, np.floating)) \
             or not np.isfinite(gain):
         raise WorkbenchError(f"gain: expected a finite relative gain error Delta k, got {gain!r}")
@@ -512,7 +512,7 @@ def observer_loop(
     model = ctrl.model
     if model.ny != 1 or model.nu != 1:
         raise WorkbenchError("ctrl: the loop helper is SISO (got a MIMO design)")
-    gain = _check_gain_error(gain)
+    gain = check_gain_error(gain)
     delay = _check_delay(delay)
     plant = as_plant(plant)
     Ts = plant._resolve_Ts(model.Ts if Ts is None else Ts)
@@ -745,7 +745,7 @@ def nominal_matrix(ctrl: UnconstrainedMPC, L="dmc", tol: float = DEFAULT_TOL,
     """The nominal eq. 6.1 loop ``A_c`` (no mismatch) and its exact observer poles only.
 
     ``A_c = [[Phi - theta K, theta K], [0, (I - L H) Phi]]``; the observer poles are the
-    exact ``eig((I - L H) Phi)`` of :func:`_observer_poles`.  What :func:`_nominal` (and
+    exact ``eig((I - L H) Phi)`` of :func:`_observer_poles`.  What :func:`nominal_parts` (and
     every family and :func:`mismatch_loop` built on it) uses, without the controller
     poles, the channel balance and the norm (e.g.
     :func:`workbench.analysis.robustness.nominal_loop`, which has its own
@@ -765,7 +765,7 @@ def nominal_matrix(ctrl: UnconstrainedMPC, L="dmc", tol: float = DEFAULT_TOL,
     return ctrl, Lm, ILH, A_nom, obs_poles
 
 
-def _nominal(ctrl, L, tol, observer: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
+def nominal_parts(ctrl, L, tol, observer: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
     """The nominal eq. 6.1 loop ``A_c`` and its exact poles (no mismatch).
 
     ``observer``: :func:`_observer_part` of ``ctrl.model`` and ``L`` when the caller has it
@@ -781,9 +781,9 @@ def _nominal(ctrl, L, tol, observer: tuple[np.ndarray, np.ndarray] | None = None
                 obs_poles=obs_poles, scale=dd, A_norm=A_norm)
 
 
-def _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
+def eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
     """Nominal loop, its exact poles, and the factors of the mismatch (gain held apart)."""
-    nom = nominal if nominal is not None else _nominal(ctrl, L, tol)
+    nom = nominal if nominal is not None else nominal_parts(ctrl, L, tol)
     model, ILH = nom["model"], nom["ILH"]
     nx, nu, ny = model.nx, model.nu, model.ny
     delay = _check_delay(delay)
@@ -825,7 +825,7 @@ def _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
                 delay=delay)
 
 
-def _family(A_nom, exact, U0, V0, U1, V1, tol, marginal_tol, route, Ts,
+def affine_family(A_nom, exact, U0, V0, U1, V1, tol, marginal_tol, route, Ts,
             scale: np.ndarray | None = None, A_norm: float | None = None) -> AffineLoop:
     """The affine loop ``A_nom + U0 V0 + g U1 V1`` split once (:func:`affine_split`).
 
@@ -834,7 +834,7 @@ def _family(A_nom, exact, U0, V0, U1, V1, tol, marginal_tol, route, Ts,
     family the balanced one ``D^-1 A(g) D`` -- the same poles, and a split, a Jordan test
     (:meth:`AffineLoop.stability`) and margins that do not depend on the output and
     input units (issue 19).  ``A_norm``: ``||A_nom||_2`` of the (balanced) nominal loop
-    when the caller has it (:func:`_nominal` computes it once for all families)."""
+    when the caller has it (:func:`nominal_parts` computes it once for all families)."""
     if scale is not None:
         d = np.asarray(scale, dtype=float)
         A_nom, U0, V0 = _balanced(d, A_nom, U0, V0)
@@ -877,9 +877,9 @@ def gain_family(
 
 
 def _gain_family(ctrl, L, delay, dPhi, dtheta, tol, marginal_tol, observer=None) -> AffineLoop:
-    nom = _nominal(ctrl, L, tol, observer)
-    parts = _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=nom)
-    return _family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
+    nom = nominal_parts(ctrl, L, tol, observer)
+    parts = eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=nom)
+    return affine_family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
                    parts["V1"], tol, marginal_tol, "eq6.1", parts["model"].Ts,
                    scale=parts["scale"], A_norm=parts["A_norm"])
 
@@ -954,10 +954,10 @@ def mismatch_loop(
     -------
     MismatchLoop
     """
-    gain = _check_gain_error(gain)
-    parts = _eq61_parts(ctrl, L, delay, dPhi, dtheta, tol)
+    gain = check_gain_error(gain)
+    parts = eq61_parts(ctrl, L, delay, dPhi, dtheta, tol)
     model = parts["model"]
-    fam = _family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
+    fam = affine_family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
                   parts["V1"], tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"],
                   A_norm=parts["A_norm"])
     A = parts["A_nom"] + parts["U0"] @ parts["V0"] + gain * (parts["U1"] @ parts["V1"])
@@ -1029,5 +1029,5 @@ def plant_gain_family(
     A = (A * dscale[None, :]) / dscale[:, None]  # D^-1 A D
     u1, v1 = u1 / dscale[:, None], v1 * dscale[None, :]
     exact = np.linalg.eigvals(A)
-    return _family(A, exact, np.zeros((N, 0)), np.zeros((0, N)), u1, v1, tol, marginal_tol,
+    return affine_family(A, exact, np.zeros((N, 0)), np.zeros((0, N)), u1, v1, tol, marginal_tol,
                    "plant", Ts)

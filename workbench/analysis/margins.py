@@ -939,7 +939,7 @@ def delay_margin(
     """
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
-    gain = loops._check_gain_error(gain)
+    gain = loops.check_gain_error(gain)
     ctrl = _no_shift(ctrl, L)  # a dead-time shift d > 0 as shift states
     model = ctrl.model
     limit = loops.max_delay(model)
@@ -959,13 +959,13 @@ def delay_margin(
             f"max_delay: the order-n model represents at most {limit} samples of extra delay "
             "in eq. 6.1; pass plant= to check larger delays on the plant loop"
         )
-    nominal = loops._nominal(ctrl, L, tol) if exact else None
+    nominal = loops.nominal_parts(ctrl, L, tol) if exact else None
     rhos, routes, bounds, rests = [], [], [], []
     excluded: np.ndarray | None = None
     for d in range(int(max_delay) + 1):
         if exact and d <= limit:
-            parts = loops._eq61_parts(ctrl, L, d, None, None, tol, nominal)
-            fam = loops._family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"],
+            parts = loops.eq61_parts(ctrl, L, d, None, None, tol, nominal)
+            fam = loops.affine_family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"],
                                 parts["U1"], parts["V1"], tol, marginal_tol, "eq6.1", model.Ts,
                                 scale=parts["scale"], A_norm=parts["A_norm"])
             rho = fam.spectral_radius(gain)

@@ -99,8 +99,8 @@ def common_delay_margin(ctrl: UnconstrainedMPC, L="dmc", *, max_delay: int | Non
     model = ctrl.model
     if max_delay is None:
         max_delay = max(model.n) + 1
-    nom = loops._nominal(ctrl, L, tol)
-    base = loops._eq61_parts(ctrl, L, 0, None, None, tol, nom)
+    nom = loops.nominal_parts(ctrl, L, tol)
+    base = loops.eq61_parts(ctrl, L, 0, None, None, tol, nom)
     stack = np.vstack([np.eye(model.nx), nom["ILH"]])
     KK = base["V1"]
     rhos, rests = [], []
@@ -113,11 +113,11 @@ def common_delay_margin(ctrl: UnconstrainedMPC, L="dmc", *, max_delay: int | Non
         representable = dd
         U0 = stack @ (th - model.theta)
         if np.any(U0):
-            fam = loops._family(nom["A_nom"], nom["exact"], U0, KK, U0[:, :0], KK[:0], tol,
+            fam = loops.affine_family(nom["A_nom"], nom["exact"], U0, KK, U0[:, :0], KK[:0], tol,
                                 marginal_tol, "eq6.1", model.Ts, scale=nom["scale"],
                                 A_norm=nom["A_norm"])
         else:
-            fam = loops._family(nom["A_nom"], nom["exact"], base["U1"], KK, base["U1"][:, :0],
+            fam = loops.affine_family(nom["A_nom"], nom["exact"], base["U1"], KK, base["U1"][:, :0],
                                 KK[:0], tol, marginal_tol, "eq6.1", model.Ts,
                                 scale=nom["scale"], A_norm=nom["A_norm"])
         excluded, rho_rest = radius_apart(fam, excluded, 0.0)
@@ -172,11 +172,11 @@ def mimo_robustness_report(
                 "reason": "the MIMO margins are computed on the eq. 6.1 loop (true plant = "
                           "model); this model does not reproduce the plant's step response "
                           f"(relative {EXACT_TOL:g}): raise n or use slow = \"exact\""}
-    nom = loops._nominal(ctrl, observer, tol)
-    parts = loops._eq61_parts(ctrl, observer, 0, None, None, tol, nom)
+    nom = loops.nominal_parts(ctrl, observer, tol)
+    parts = loops.eq61_parts(ctrl, observer, 0, None, None, tol, nom)
 
     def margins_of(U1, V1) -> dict:
-        fam = loops._family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], U1, V1,
+        fam = loops.affine_family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], U1, V1,
                             tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"],
                             A_norm=parts["A_norm"])
         gm = gain_margins(fam, marginal_tol=marginal_tol, verify_tol=verify_tol)
@@ -190,7 +190,7 @@ def mimo_robustness_report(
 
     U1, V1 = parts["U1"], parts["V1"]
     channels = [margins_of(U1[:, [j]], V1[[j]]) for j in range(model.nu)]
-    fam = loops._family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], U1, V1,
+    fam = loops.affine_family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], U1, V1,
                         tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"],
                         A_norm=parts["A_norm"])
     if model.nu > 1 and fam.co_dim > STEIN_MAX_DIM:

@@ -52,6 +52,7 @@ from functools import partial
 import numpy as np
 
 from workbench.analysis import constrained as cs
+from workbench.analysis.certificate import loop_certificate
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, verdict
 from workbench.design.unconstrained import UnconstrainedMPC
@@ -168,11 +169,11 @@ def _facet_tight_sets(chunk, ctrl, cons, P, units, keep, box, rtol, facet_lp=Tru
     tight rows at the facet's Chebyshev centre (module docstring, step 3).
     """
     Qn = P / units[:, None]
-    Bx, bb = cs._box_rows(Qn, box)
+    Bx, bb = cs.box_rows(Qn, box)
     out = [None] * len(chunk)
-    for m, idx in cs._by_size(chunk).items():
+    for m, idx in cs.by_size(chunk).items():
         acts = np.array([chunk[k] for k in idx], dtype=int).reshape(len(idx), m)
-        R, r0, ref, inact = cs._region_rows(ctrl, cons, acts, P, keep)
+        R, r0, ref, inact = cs.region_rows(ctrl, cons, acts, P, keep)
         N, nr, na = R.shape
         rn = np.linalg.norm(R, axis=2)
         const = rn <= cs.ROW_RTOL * ref
@@ -215,7 +216,7 @@ def _facet_tight_sets(chunk, ctrl, cons, P, units, keep, box, rtol, facet_lp=Tru
             A[q, nr + nb, :na], rhs[q, nr + nb] = n_i, -c_i
             A[q, nr + nb + 1, :na], rhs[q, nr + nb + 1] = -n_i, c_i
         if facet_lp:
-            r, _ = cs._solve_chebyshev(A, rhs, box)
+            r, _ = cs.solve_chebyshev(A, rhs, box)
         else:                               # every row is crossed (a superset of the facets)
             r = np.full(len(jobs), float(box))
         per = {j: [] for j in range(N)}
@@ -308,14 +309,14 @@ def explore(
     run = map or _serial_map
     kw = dict(ctrl=ctrl, cons=cons, P=P, units=units, keep=keep, box=float(box),
               rtol=float(rtol))
-    f_reg = partial(cs._chunk_regions, **kw)
+    f_reg = partial(cs.chunk_regions, **kw)
     if facets not in ("rows", "lp"):
         raise WorkbenchError(f"facets: expected 'rows' or 'lp', got {facets!r}")
     f_fac = partial(_facet_tight_sets, **kw, facet_lp=facets == "lp")
     st = cs._structure(ctrl, krylov_tol)
-    f_rho = partial(cs._chunk_rho, ctrl=ctrl, cons=cons, st=st, marginal_tol=marginal_tol)
+    f_rho = partial(cs.chunk_rho, ctrl=ctrl, cons=cons, st=st, marginal_tol=marginal_tol)
     max_rows = ctrl.A.shape[1]
-    Gu = cs._unit_rows(cons.G)
+    Gu = cs.unit_rows(cons.G)
     looked: set[tuple[int, ...]] = {()}   # subsets rank-tested (full-rank ones: LP-tested)
 
     def decide(sets):
@@ -493,7 +494,7 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
                     setpoint: str = "constant", box: float = cs.REGION_BOX,
                     max_tested: int | None = None, map: Callable | None = None,  # noqa: A002
                     certify_at: Sequence[float] | None = None) -> dict:
-    """:func:`explore` on the hard rows of a problem (:func:`workbench.app.compare.constraint_set`).
+    """:func:`explore` on the hard rows of a problem (:func:`.constrained.constraint_set`).
 
     Returns :func:`summarise`'s dict with ``status`` ``"done"`` / ``"partial"`` (budget
     :data:`LP_BUDGET`, failed LPs) or ``"skipped"`` with ``reason``; the
@@ -505,14 +506,13 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
     """
     import time
 
-    from workbench.app.compare import constraint_set
 
     t0 = time.perf_counter()
     max_tested = LP_BUDGET if max_tested is None else max_tested
     if ctrl.gamma_s > 0:
         return {"status": "skipped", "reason": "the active-set laws are derived without the "
                 "steady-state weight (gamma_s > 0 is not supported)"}
-    rows = constraint_set(problem)
+    rows = cs.constraint_set(problem)
     if rows is None:
         return {"status": "skipped", "reason": "no finite bound in [constraints]"}
     key = _memo_key(ctrl, rows, space, setpoint, box, max_tested, certify_at)
@@ -534,7 +534,6 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
                          + "; ".join(reasons))
     out["lp_budget"] = int(max_tested)
     if certify_at is not None:
-        from workbench.analysis.certificate import loop_certificate
 
         with np.errstate(all="ignore"):
             out["certificate"] = loop_certificate(ctrl, rows.cons, ex, certify_at)

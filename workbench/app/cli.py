@@ -678,6 +678,7 @@ def explicit_from_file(path: str | os.PathLike, *, map=None) -> tuple:  # noqa: 
     """
     import numpy as np
 
+    from workbench.analysis import constrained as cs
     from workbench.analysis import regions as rg
     from workbench.analysis.explicit import ExplicitMPC
     from workbench.app import compare as cmp
@@ -691,7 +692,7 @@ def explicit_from_file(path: str | os.PathLike, *, map=None) -> tuple:  # noqa: 
     model = build_model(spec)
     ctrl = build_controller(spec, model)
     qp, _ = cmp.build_problems(spec, model, cmp.build_mpc_spec(spec, ctrl))
-    rows = cmp.constraint_set(qp)
+    rows = cs.constraint_set(qp)
     if rows is None:
         raise WorkbenchError(f"{path}: [constraints]: no finite bound")
     with np.errstate(all="ignore"):

@@ -47,7 +47,6 @@ no summary calls a loop stable that is not.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import time
@@ -90,14 +89,12 @@ __all__ = [
     "REGION_LP_BUDGET",
     "REGION_SETPOINT",
     "REGION_SPACE",
-    "ConstraintRows",
     "build_mpc_spec",
     "build_problems",
     "compare",
     "compare_file",
     "constrained_analysis",
     "region_graph",
-    "constraint_set",
     "failed_steps",
     "lp_analysis",
     "spec_error",
@@ -260,86 +257,6 @@ def build_problems(spec: Spec, model: DualModel, mspec: MPCSpec) -> tuple[MPCQP,
 
 
 # --------------------------------------------------------------------------- constraint rows
-@dataclasses.dataclass(frozen=True, eq=False)
-class ConstraintRows:
-    """The hard rows of a problem in the layout of :mod:`workbench.analysis.constrained`.
-
-    Attributes
-    ----------
-    cons : ConstraintSet
-        Equations with at least one finite bound, in the order of
-        :func:`~workbench.analysis.constrained.constraint_rows` (du per input and
-        move, u, y per output and step).
-    absent : ndarray of bool, shape (2 * equations,)
-        One-sided rows whose bound is infinite (never active).
-    problem_row : ndarray of int, shape (2 * equations,)
-        Index of each row in the problem's ``G dU >= b`` (``problem.row_labels``).
-    """
-
-    cons: cs.ConstraintSet
-    absent: np.ndarray
-    problem_row: np.ndarray
-
-    def from_problem_rows(self, rows: Sequence[int]) -> tuple[int, ...] | None:
-        """Map problem row indices to rows of ``cons`` (``None`` if one is not kept)."""
-        inv = {int(p): i for i, p in enumerate(self.problem_row)}
-        try:
-            return tuple(sorted(inv[int(r)] for r in rows))
-        except KeyError:
-            return None
-
-
-def constraint_set(problem: ParametricProblem) -> ConstraintRows | None:
-    """The hard rows of eq. 7.2 of a problem as a :class:`~.constrained.ConstraintSet`.
-
-    ``problem.G dU >= problem.b(p)`` holds the blocks ``[I; -I; L; -L; A; -A]``
-    (lower, upper bounds of du, u, y).  Each two-sided equation ``e`` with a finite
-    bound becomes the pair of rows ``-D dU <= -lo + ..`` (row ``2e``) and
-    ``D dU <= hi + ..`` (row ``2e + 1``), i.e. every row is the problem's row
-    negated.  Per-step and per-channel bounds are carried over exactly; for scalar
-    pairs the result equals :func:`~workbench.analysis.constrained.constraint_rows`.
-
-    Returns
-    -------
-    ConstraintRows or None
-        ``None`` when no bound is finite.
-    """
-    nM, nP, nx, nu = problem.nM, problem.nP, problem.nx, problem.nu
-    rs = problem.spec
-    G, Bp, b0 = problem.G, problem.Bp, problem.b0
-    Ms, Ps = rs.M, rs.P
-    du_lab = [f"du{l + 1}(k+{j})" for l, Ml in enumerate(Ms) for j in range(Ml)]
-    u_lab = [f"u{l + 1}(k+{j})" for l, Ml in enumerate(Ms) for j in range(Ml)]
-    y_lab = [f"y{i + 1}(k+{j + 1})" for i, Pi in enumerate(Ps) for j in range(Pi)]
-    # (kind, first lower-bound row, first upper-bound row, size, labels)
-    blocks = [("du", 0, nM, nM, du_lab), ("u", 2 * nM, 3 * nM, nM, u_lab),
-              ("y", 4 * nM, 4 * nM + nP, nP, y_lab)]
-    rows_G, rows_b, rows_x, rows_u, labels, kinds, absent, prow = ([] for _ in range(8))
-    for kind, lo0, hi0, size, labs in blocks:
-        for i in range(size):
-            lo_r, hi_r = lo0 + i, hi0 + i
-            if not (np.isfinite(b0[lo_r]) or np.isfinite(b0[hi_r])):
-                continue
-            for r in (lo_r, hi_r):
-                rows_G.append(-G[r])
-                rows_b.append(-b0[r])
-                rows_x.append(-Bp[r, :nx])
-                rows_u.append(-Bp[r, nx:nx + nu])
-                absent.append(not np.isfinite(b0[r]))
-                prow.append(r)
-            labels.append(labs[i])
-            kinds.append(kind)
-    if not labels:
-        return None
-    Gc = np.array(rows_G)
-    cons = cs.ConstraintSet(
-        G=Gc, b0=np.array(rows_b), Bx=np.array(rows_x), Bu=np.array(rows_u),
-        D=Gc[1::2].copy(), labels=tuple(labels), kinds=tuple(kinds),
-    )
-    return ConstraintRows(cons=cons, absent=np.array(absent, dtype=bool),
-                          problem_row=np.array(prow, dtype=int))
-
-
 # --------------------------------------------------------------------------- sec. 7.3 analysis
 def _labels(cons: cs.ConstraintSet, rows: Sequence[int]) -> list[str]:
     return [f"{cons.labels[r // 2]} {'high' if r % 2 else 'low'}" for r in rows]
@@ -354,7 +271,7 @@ def constrained_analysis(
     box: float = REGION_BOX,
     lp_budget: int = REGION_LP_BUDGET,
     enum_cost_limit: float = ENUM_COST_LIMIT,
-    rows: ConstraintRows | None = None,
+    rows: cs.ConstraintRows | None = None,
 ) -> dict:
     """Active-set stability of the MPC-QP (sec. 7.3): enumeration and realizability.
 
@@ -415,7 +332,7 @@ def constrained_analysis(
     if not (np.allclose(ctrl.A, problem.A, rtol=0, atol=a_tol)
             and np.allclose(ctrl.Phi_p, problem.Phi_p, rtol=0, atol=p_tol)):
         raise WorkbenchError("ctrl: dynamic matrix / free response differ from the problem's")
-    rows = constraint_set(problem) if rows is None else rows
+    rows = cs.constraint_set(problem) if rows is None else rows
     if rows is None:
         return skipped("no finite bound in [constraints]")
     cons = rows.cons
@@ -490,7 +407,7 @@ def _worst_verdict(counts: dict) -> str:
     return "stable"
 
 
-def _realizability(ctrl, rows: ConstraintRows, en: cs.Enumeration, *, space: str,
+def _realizability(ctrl, rows: cs.ConstraintRows, en: cs.Enumeration, *, space: str,
                    setpoint: str, box: float, lp_budget: int) -> dict:
     cons = rows.cons
     if not (isinstance(lp_budget, int | np.integer) and lp_budget >= 0):
@@ -819,7 +736,7 @@ def _tracking(qp: dict, lp: dict) -> dict:
     return out
 
 
-def _visited(qp: dict, analysis: dict, rows: ConstraintRows | None) -> dict | None:
+def _visited(qp: dict, analysis: dict, rows: cs.ConstraintRows | None) -> dict | None:
     """The QP loop's own active sets against the enumeration and the realizable sets."""
     if rows is None or analysis.get("status") != "done":
         return None
@@ -961,7 +878,7 @@ def compare(spec: Spec, progress: Any = None) -> dict:
               plant=None if noisy else spec.plant,
               gain=mm["gain"], delay=mm["delay"], observer=observer)
     Ts = float(model.Ts) if model.Ts else 1.0
-    rows = constraint_set(qp_pb)
+    rows = cs.constraint_set(qp_pb)
     results = {}
     first = None
     for name, pb in (("qp", qp_pb), ("lp", lp_pb)):

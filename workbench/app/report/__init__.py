@@ -14,18 +14,7 @@ ever saved, never shown.
 
 from __future__ import annotations
 
-import os
-import sys
-
-
-def use_agg() -> None:
-    """Select matplotlib's Agg backend unless the user chose one (MPLBACKEND / pyplot)."""
-    if os.environ.get("MPLBACKEND") or "matplotlib.pyplot" in sys.modules:
-        return
-    import matplotlib
-
-    matplotlib.use("Agg")
-
+from workbench.app.report.html import use_agg
 
 use_agg()
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import base64
 import html
+import os
+import sys
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -85,3 +87,13 @@ def page(title: str, body: Iterable[str]) -> str:
         f"<title>{escape(title)}</title><style>{CSS}</style></head><body>\n"
         + "\n".join(body) + "\n</body></html>\n"
     )
+
+
+def use_agg() -> None:
+    """Select matplotlib's Agg backend unless the user chose one (MPLBACKEND / pyplot)."""
+    if os.environ.get("MPLBACKEND") or "matplotlib.pyplot" in sys.modules:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+

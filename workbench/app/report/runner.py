@@ -14,6 +14,7 @@ from pathlib import Path
 
 from workbench.app.parallel import check_executor, map_tasks
 from workbench.app.progress import Progress
+from workbench.app.report.html import use_agg
 from workbench.app.report.records import Study
 from workbench.app.report.registry import discover, get, resolve_package
 from workbench.base.errors import WorkbenchError
@@ -101,7 +102,6 @@ def run_study(
     -------
     Study
     """
-    from workbench.app.report import use_agg
 
     use_agg()
     module = get(study_id, package)
