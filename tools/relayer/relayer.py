@@ -712,6 +712,8 @@ def rewrite_text(
     src: str, dotted: re.Pattern, nm: NameMap, paths: re.Pattern, pmap: dict[str, str]
 ) -> str:
     src = dotted.sub(lambda m: nm.full(m.group(1)), src)
+    if not pmap:  # no module moved: no path to rewrite
+        return src
 
     def repl(m: re.Match) -> str:
         new = pmap[m.group(1)]
