@@ -46,8 +46,8 @@ from studies.cases import TABLE_4_1_PROCESS, THIRD_ORDER
 from workbench import design
 from workbench.analysis import margins
 from workbench.analysis.loops import gain_family, plant_gain_family
+from workbench.app.build import build_controller, build_model, fit_slow
 from workbench.app.review import parse
-from workbench.app.review.analyses import build_controller, build_model, fit_slow
 from workbench.base.affine import AffineLoop
 from workbench.estimation.observers import observer_gain
 from workbench.model.dualmodel import DualModel

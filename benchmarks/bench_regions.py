@@ -29,8 +29,8 @@ from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import regions as rg
 from workbench.analysis.explicit import ExplicitMPC
-from workbench.app import compare as cmp
-from workbench.app.review.analyses import build_controller, build_model
+from workbench.app import build
+from workbench.app.build import build_controller, build_model
 from workbench.app.spec import load_toml, parse
 from workbench.model.dualmodel import DualModel
 
@@ -128,7 +128,7 @@ def _woodberry(M: int):
     spec = parse(data, "woodberry.toml")
     model = build_model(spec)
     ctrl = build_controller(spec, model)
-    qp, _ = cmp.build_problems(spec, model, cmp.build_mpc_spec(spec, ctrl))
+    qp, _ = build.build_problems(spec, model, build.build_mpc_spec(spec, ctrl))
     return ctrl, cs.constraint_set(qp)
 
 
@@ -175,7 +175,7 @@ def bench_evaluation(ppopt_sol=None) -> None:
     spec = parse(load_toml(ROOT / "examples" / "compare.toml"), "compare.toml")
     model = build_model(spec)
     ctrl = build_controller(spec, model)
-    qp, _ = cmp.build_problems(spec, model, cmp.build_mpc_spec(spec, ctrl))
+    qp, _ = build.build_problems(spec, model, build.build_mpc_spec(spec, ctrl))
     rows = cs.constraint_set(qp)
     ex = rg.explore(ctrl, rows.cons, absent=rows.absent)
     emp = ExplicitMPC.from_exploration(ctrl, rows.cons, ex)

@@ -12,15 +12,8 @@ import pytest
 
 from workbench.analysis import constrained as cs
 from workbench.analysis.constrained import constraint_set
-from workbench.app.compare import (
-    build_mpc_spec,
-    build_problems,
-    compare,
-    compare_file,
-    constrained_analysis,
-    strip_private,
-)
-from workbench.app.review.analyses import build_controller, build_model
+from workbench.app.build import build_controller, build_model, build_mpc_spec, build_problems
+from workbench.app.compare import compare, compare_file, constrained_analysis, strip_private
 from workbench.app.spec import parse
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import to_json

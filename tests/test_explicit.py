@@ -11,8 +11,8 @@ import pytest
 from workbench.analysis import constrained as cs
 from workbench.analysis import regions as rg
 from workbench.analysis.explicit import ExplicitMPC
-from workbench.app import compare as cmp
-from workbench.app.review.analyses import build_controller, build_model
+from workbench.app import build
+from workbench.app.build import build_controller, build_model
 from workbench.app.spec import load_toml, parse
 from workbench.base.errors import WorkbenchError
 
@@ -24,7 +24,7 @@ def law():
     spec = parse(load_toml(EXAMPLE), str(EXAMPLE))
     model = build_model(spec)
     ctrl = build_controller(spec, model)
-    qp, _ = cmp.build_problems(spec, model, cmp.build_mpc_spec(spec, ctrl))
+    qp, _ = build.build_problems(spec, model, build.build_mpc_spec(spec, ctrl))
     rows = cs.constraint_set(qp)
     ex = rg.explore(ctrl, rows.cons, absent=rows.absent)
     return ExplicitMPC.from_exploration(ctrl, rows.cons, ex), qp, ex

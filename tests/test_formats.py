@@ -22,8 +22,8 @@ import pytest
 
 from tests.documents import BASE
 from tests.test_schema_validation import CASES
+from workbench.app.build import build_controller, build_model
 from workbench.app.cli import main
-from workbench.app.review.analyses import build_controller, build_model
 from workbench.app.spec import KEY_SETS, OBSERVERS, TABLES, load_spec, parse
 from workbench.base.errors import WorkbenchError
 from workbench.simulation.loop import simulate

@@ -107,7 +107,8 @@ def _small_problem(lam: float = 0.0):
     import tomllib
     from pathlib import Path
 
-    from workbench.app.review.analyses import _review_qp, build_controller, build_model
+    from workbench.app.build import build_controller, build_model
+    from workbench.app.review.analyses import _review_qp
     from workbench.app.spec import parse
 
     doc = tomllib.loads((Path(__file__).resolve().parents[1] / "examples"

@@ -18,13 +18,8 @@ from hypothesis import strategies as st
 
 from workbench import design
 from workbench.analysis import constrained as cs
-from workbench.app.compare import (
-    build_mpc_spec,
-    build_problems,
-    constrained_analysis,
-    strip_private,
-)
-from workbench.app.review.analyses import build_controller, build_model
+from workbench.app.build import build_controller, build_model, build_mpc_spec, build_problems
+from workbench.app.compare import constrained_analysis, strip_private
 from workbench.app.spec import parse
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel

@@ -10,6 +10,7 @@ import jsonschema
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from workbench.app import build
 from workbench.app.review import analyses as an
 from workbench.app.review import review
 from workbench.app.review.text import render_review
@@ -61,8 +62,8 @@ def test_a_large_accepted_input_is_told_up_front_what_is_skipped():
 
 def test_a_small_input_runs_everything():
     spec = parse(_doc(8, 10), "x")
-    model = an.build_model(spec)
-    guard = an.size_guard(spec, model, an.build_controller(spec, model))
+    model = build.build_model(spec)
+    guard = an.size_guard(spec, model, build.build_controller(spec, model))
     assert [g["analysis"] for g in guard] == list(an.SIZE_GUARD)
     assert [g["decision"] for g in guard] == ["run"] * 5
 
@@ -83,8 +84,8 @@ def test_the_decision_depends_only_on_sizes(n, P, M, d, lam, gain, tau, y):
         if not y:
             del doc["constraints"]["y"]
         spec = parse(doc, "x")
-        model = an.build_model(spec)
-        guard = an.size_guard(spec, model, an.build_controller(spec, model))
+        model = build.build_model(spec)
+        guard = an.size_guard(spec, model, build.build_controller(spec, model))
         decisions.append([(x["analysis"], x["value"], x["decision"]) for x in guard])
     assert decisions[0] == decisions[1]
     # first-order plant, exact slow model: nx = n + 1 states, d = the dead time in samples
@@ -112,9 +113,9 @@ def test_the_largest_accepted_siso_input_is_guarded_up_front():
     from workbench.app.spec import MAX_SIZE
 
     spec = parse(_doc(MAX_SIZE, MAX_SIZE, 50), "x")
-    model = an.build_model(spec)
+    model = build.build_model(spec)
     guard = {g["analysis"]: g for g in an.size_guard(spec, model,
-                                                     an.build_controller(spec, model))}
+                                                     build.build_controller(spec, model))}
     loop = 1 + (MAX_SIZE + 1) + 1
     assert {a: (g["value"], g["decision"]) for a, g in guard.items()} == {
         "perturbation_bounds": (2 * (MAX_SIZE + 1), "skip"),
@@ -182,9 +183,9 @@ def test_compare_uses_the_same_guard(monkeypatch):
     out = json.loads(json.dumps(to_json(cmp.compare(parse(doc, "x"))), allow_nan=False))
     assert out["summary"]["whole_loop"]["status"] == "skipped"
     spec = parse(doc, "x")
-    model = an.build_model(spec)
+    model = build.build_model(spec)
     assert out["size_guard"] == json.loads(json.dumps(to_json(
-        an.size_guard(spec, model, an.build_controller(spec, model)))))
+        an.size_guard(spec, model, build.build_controller(spec, model)))))
     assert render_compare_text(out).startswith("size guard: whole-loop poles")
     schema = json.loads((ROOT / "docs/schemas/compare.schema.json").read_text())
     jsonschema.Draft202012Validator(schema).validate(out)

@@ -58,6 +58,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from workbench.app import build
 from workbench.base import __version__
 from workbench.base.errors import WorkbenchError
 
@@ -681,8 +682,7 @@ def explicit_from_file(path: str | os.PathLike, *, map=None) -> tuple:  # noqa: 
     from workbench.analysis import constrained as cs
     from workbench.analysis import regions as rg
     from workbench.analysis.explicit import ExplicitMPC
-    from workbench.app import compare as cmp
-    from workbench.app.review.analyses import build_controller, build_model
+    from workbench.app.build import build_controller, build_model
     from workbench.app.spec import load_toml, parse
 
     spec = parse(load_toml(path), str(path))
@@ -691,7 +691,7 @@ def explicit_from_file(path: str | os.PathLike, *, map=None) -> tuple:  # noqa: 
                              "y): without bounds there is one region, the unconstrained law")
     model = build_model(spec)
     ctrl = build_controller(spec, model)
-    qp, _ = cmp.build_problems(spec, model, cmp.build_mpc_spec(spec, ctrl))
+    qp, _ = build.build_problems(spec, model, build.build_mpc_spec(spec, ctrl))
     rows = cs.constraint_set(qp)
     if rows is None:
         raise WorkbenchError(f"{path}: [constraints]: no finite bound")

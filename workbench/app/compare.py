@@ -60,14 +60,16 @@ from workbench.analysis import lp as lpa
 from workbench.analysis import performance as perf
 from workbench.analysis import regions as rg
 from workbench.analysis.poles import closed_loop_poles
-from workbench.app.review.analyses import (
+from workbench.app.build import (
     build_controller,
     build_model,
-    certificate_setpoint,
-    check_constrained_graph,
+    build_mpc_spec,
+    build_problems,
     fit_slow,
     observer_for_simulation,
+    spec_error,
 )
+from workbench.app.review.analyses import certificate_setpoint, check_constrained_graph
 from workbench.app.review.guard import size_guard, skips
 from workbench.app.review.verdicts import step_noise, whole_loop
 from workbench.app.spec import Spec, load_spec
@@ -75,7 +77,7 @@ from workbench.base.errors import WorkbenchError
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_report
 from workbench.model.dualmodel import DualModel
-from workbench.problems import MPCLP, MPCQP, MPCSpec, ParametricProblem, closed_loop
+from workbench.problems import ParametricProblem, closed_loop
 from workbench.problems.closedloop import ConstrainedResult
 
 __all__ = [
@@ -89,15 +91,12 @@ __all__ = [
     "REGION_LP_BUDGET",
     "REGION_SETPOINT",
     "REGION_SPACE",
-    "build_mpc_spec",
-    "build_problems",
     "compare",
     "compare_file",
     "constrained_analysis",
     "region_graph",
     "failed_steps",
     "lp_analysis",
-    "spec_error",
     "strip_private",
 ]
 
@@ -163,97 +162,6 @@ DEFINITIONS = {
     "better": "the controller with the lower iae (relative difference below 1e-6: 'tie')",
     **perf.DEFINITIONS,
 }
-
-
-# --------------------------------------------------------------------------- building
-def _horizon_bounds(b: dict, groups: Sequence[int]) -> tuple[Any, Any]:
-    """``(lo, hi)`` for :class:`MPCSpec` from a parsed ``[constraints]`` entry.
-
-    A pair stays scalar; per-step lists (``max(groups)`` entries, step ``j`` of
-    channel ``l`` used for ``j < groups[l]``) become one value per horizon step,
-    channel by channel.
-    """
-    if b["form"] == "pair":
-        return b["lo"], b["hi"]
-    lo, hi = [], []
-    for c, g in enumerate(groups):
-        for j in range(g):
-            if b["form"] == "per_step":
-                lo.append(b["lo"][j])
-                hi.append(b["hi"][j])
-            else:
-                lo.append(b["lo"][j][c])
-                hi.append(b["hi"][j][c])
-    return lo, hi
-
-
-_SPEC_FIELDS = {
-    "du_min": "[constraints].du", "du_max": "[constraints].du",
-    "u_min": "[constraints].u", "u_max": "[constraints].u",
-    "y_min": "[constraints].y", "y_max": "[constraints].y",
-    "psi": "[lp].psi", "lam": "[controller].lam", "gamma_y": "[controller].gamma_y",
-    "gamma_s": "[controller].gamma_s", "P": "[controller].P", "M": "[controller].M",
-    "model": "[model]",
-}
-
-
-def spec_error(spec: Spec, exc: WorkbenchError) -> WorkbenchError:
-    """A library error (``"du_min: ..."``, ``"psi: ..."``) relabelled with file and field."""
-    msg = str(exc)
-    head, sep, rest = msg.partition(":")
-    field = _SPEC_FIELDS.get(head.strip())
-    if sep and field:
-        return WorkbenchError(f"{spec.source}: {field}: {head.strip()}:{rest}")
-    return WorkbenchError(f"{spec.source}: [constraints]: {msg}")
-
-
-def build_mpc_spec(spec: Spec, ctrl: UnconstrainedMPC) -> MPCSpec:
-    """The one :class:`MPCSpec` both controllers use.
-
-    Parameters
-    ----------
-    spec : Spec
-        Validated PLANT.toml.
-    ctrl : UnconstrainedMPC
-        The ``[controller]`` design (supplies the per-channel horizons).
-
-    Returns
-    -------
-    MPCSpec
-        ``P``, ``M``, ``lam``, ``gamma_y``, ``gamma_s`` of ``[controller]``, ``psi`` of
-        ``[lp]`` (default 1) and the hard bounds of ``[constraints]``.
-    """
-    Ms, Ps = list(ctrl.M), list(ctrl.P)
-    kw: dict[str, Any] = {}
-    for key, groups in (("du", Ms), ("u", Ms), ("y", Ps)):
-        b = (spec.constraints or {}).get(key)
-        if b is not None:
-            kw[f"{key}_min"], kw[f"{key}_max"] = _horizon_bounds(b, groups)
-    psi = spec.lp["psi"] if spec.lp else 1.0
-    try:
-        return MPCSpec(P=Ps, M=Ms, lam=spec.lam, gamma_y=spec.gamma_y, gamma_s=spec.gamma_s,
-                       psi=psi, **kw)
-    except WorkbenchError as exc:
-        raise spec_error(spec, exc) from exc
-
-
-def build_problems(spec: Spec, model: DualModel, mspec: MPCSpec) -> tuple[MPCQP, MPCLP]:
-    """``(MPCQP, MPCLP)`` on the same model and spec, with the ``[qp]`` / ``[lp]`` plugins.
-
-    Raises
-    ------
-    WorkbenchError
-        A bound or weight does not fit the model (message names the field).
-    SolverError
-        A CasADi plugin is not available (the CLI exits with 1).
-    """
-    try:
-        rs = mspec.resolve(model)
-    except WorkbenchError as exc:
-        raise spec_error(spec, exc) from exc
-    qp = MPCQP(model, rs, plugin=(spec.qp or {}).get("plugin"))
-    lp = MPCLP(model, rs, plugin=(spec.lp or {}).get("plugin"))
-    return qp, lp
 
 
 # --------------------------------------------------------------------------- constraint rows

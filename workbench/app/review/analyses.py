@@ -21,6 +21,8 @@ from workbench.analysis.mimo_margins import mimo_robustness_report
 from workbench.analysis.regions import switched_loop
 from workbench.analysis.robustness import perturbation_report
 from workbench.analysis.steady_state import steady_state_report
+from workbench.app import build
+from workbench.app.build import build_controller, build_model, fit_slow, observer_for_simulation
 from workbench.app.review import verdicts as vd
 from workbench.app.review.guard import (
     CONSTRAINED_MAX_WORK,
@@ -32,7 +34,7 @@ from workbench.app.review.guard import (
     size_guard,
     skips,
 )
-from workbench.app.spec import Spec, lib_call, relabel, show
+from workbench.app.spec import Spec, lib_call, show
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import verdict
 from workbench.design import (
@@ -51,16 +53,28 @@ from workbench.design import fractional as fx
 from workbench.design.unconstrained import UnconstrainedMPC, input_scales, undelayed_design
 from workbench.estimation.feedforward import feedforward_report
 from workbench.estimation.observers import observer_gain, observer_report
-from workbench.identification.tail import TailFit, fit_tail
 from workbench.model.dualmodel import DualModel, last_row_roots
 from workbench.problems import MPCQP
 from workbench.problems.usl import USL_STATUSES, usl, usl_loop
 from workbench.simulation.loop import simulate
 
-__all__ = ["run", "ADVICE", "COND_LIMIT", "GAIN_MARGIN_MIN", "DELAY_MARGIN_MIN", "HESSIAN_RTOL",
-           "NAIVE_TOL", "OFFSET_RTOL", "size_guard", "SIZE_GUARD", "CONSTRAINED_MAX_WORK",
-           "PERTURBATION_MAX_DIM", "ROBUSTNESS_MAX_DIM", "STEADY_STATE_MAX_DIM",
-           "WHOLE_LOOP_MAX_DIM"]
+__all__ = [
+    "run",
+    "ADVICE",
+    "COND_LIMIT",
+    "GAIN_MARGIN_MIN",
+    "DELAY_MARGIN_MIN",
+    "HESSIAN_RTOL",
+    "NAIVE_TOL",
+    "OFFSET_RTOL",
+    "size_guard",
+    "SIZE_GUARD",
+    "CONSTRAINED_MAX_WORK",
+    "PERTURBATION_MAX_DIM",
+    "ROBUSTNESS_MAX_DIM",
+    "STEADY_STATE_MAX_DIM",
+    "WHOLE_LOOP_MAX_DIM",
+]
 
 COND_LIMIT = 100.0
 """Condition number above which the conditioning check warns (sec. 4.4)."""
@@ -151,47 +165,6 @@ def _g(x: float | None) -> str:
     if not math.isfinite(x):
         return str(x)
     return f"{x:.4g}"
-
-
-# --------------------------------------------------------------------------- building
-def fit_slow(spec: Spec) -> TailFit | None:
-    """Sec. 2.6: fit ``A2`` to the step tail when ``[model].slow`` asks for it."""
-    if not (isinstance(spec.slow, dict) and "fit" in spec.slow):
-        return None
-    n = spec.n
-    N = spec.slow["N"]
-    if N is None:
-        N = spec.plant.S.size if spec.kind == "step" else 4 * n
-    S = spec.plant.step(N, spec.Ts)
-    return lib_call(spec.source, "model", ("n", "slow", "slow.N", "slow.fit", "slow.method"),
-                    fit_tail, S, n, spec.slow["fit"], spec.slow["method"], N)
-
-
-def build_model(spec: Spec, fit: TailFit | None = None) -> DualModel:
-    """``DualModel.from_plant`` with the [model] settings (incremental form, eq. 2.13)."""
-    slow = spec.slow if fit is None else {"A2": fit.A2}
-    try:
-        return DualModel.from_plant(
-            spec.plant, spec.n, slow=slow, Ts=spec.Ts, form="incremental",
-            delay=spec.model_delay, steady_state=spec.steady_state,
-        )
-    except WorkbenchError as exc:
-        msg = str(exc)
-        table = "plant" if msg.startswith("plant:") else "model"
-        if table == "plant":
-            raise WorkbenchError(f"{spec.source}: [plant]: {msg.partition(':')[2].strip()}") \
-                from exc
-        raise WorkbenchError(relabel(spec.source, "model",
-                                     ("n", "slow", "delay", "form", "steady_state"), msg)) from exc
-
-
-def build_controller(spec: Spec, model: DualModel) -> UnconstrainedMPC:
-    """``design.unconstrained`` with the [controller] settings (eqs. 4.3-4.9)."""
-    return lib_call(
-        spec.source, "controller", ("P", "M", "lam", "gamma_y", "gamma_s", "solve", "rcond"),
-        unconstrained, model, spec.P, spec.M, spec.lam, gamma_y=spec.gamma_y,
-        gamma_s=spec.gamma_s, solve=spec.solve, rcond=spec.rcond,
-    )
 
 
 def _slow_poles(r: np.ndarray, known=None) -> tuple[np.ndarray, np.ndarray]:
@@ -363,14 +336,6 @@ def _robustness(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC,
                      undelayed_design(ctrl), L)
     out["observer"] = spec.observer["kind"]
     return out
-
-
-def observer_for_simulation(spec: Spec, model: DualModel):
-    """What :func:`simulate` takes: "dmc" / "none" by name, any other kind as its gain."""
-    kind = spec.observer["kind"]
-    if kind in ("dmc", "none"):
-        return kind
-    return observer_gain(model, kind, **spec.observer["params"])  # d > 0: on shift states
 
 
 def _simulation(spec: Spec, ctrl: UnconstrainedMPC, on_model: bool = False
@@ -579,13 +544,12 @@ def _constrained(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> tuple[
 def _review_qp(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
     """The constrained MPC-QP of ``spec`` (as ``workbench compare`` builds it), the problem
     the review's ch. 7 analyses and its constrained simulation work on."""
-    from workbench.app import compare as cmp
 
-    mspec = cmp.build_mpc_spec(spec, ctrl)
+    mspec = build.build_mpc_spec(spec, ctrl)
     try:
         rs = mspec.resolve(model)
     except WorkbenchError as exc:
-        raise cmp.spec_error(spec, exc) from exc
+        raise build.spec_error(spec, exc) from exc
     return MPCQP(model, rs, plugin=(spec.qp or {}).get("plugin"))
 
 
@@ -761,13 +725,12 @@ def _hessian(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     decision does not depend on units) exceeds :data:`HESSIAN_RTOL` times the largest
     (``numpy.linalg.eigvalsh`` of the symmetric matrix).
     """
-    from workbench.app import compare as cmp
 
-    mspec = cmp.build_mpc_spec(spec, ctrl)
+    mspec = build.build_mpc_spec(spec, ctrl)
     try:
         qp = MPCQP(model, mspec.resolve(model), plugin=(spec.qp or {}).get("plugin"))
     except WorkbenchError as exc:
-        raise cmp.spec_error(spec, exc) from exc
+        raise build.spec_error(spec, exc) from exc
     H = qp.H[:qp.nM, :qp.nM]
     ev = np.linalg.eigvalsh(0.5 * (H + H.T))
     Hn = qp.Hs[:qp.nM, :qp.nM]              # the normalised Hessian the solver sees
