@@ -344,13 +344,11 @@ def test_region_graph_counts_equal_the_review(nominal):
     route, 631 active sets on this example (as tests/test_explicit.py), the same
     ``constrained_stability`` sentence, and the switched-loop statement shown in the page."""
     from workbench.analysis import regions as rg
+    from workbench.app.build import certificate_setpoint
     from workbench.app.compare import strip_private
     from workbench.app.report.compare_page import summary_rows
-    from workbench.app.review.analyses import (
-        _review_qp,
-        certificate_setpoint,
-        check_constrained_graph,
-    )
+    from workbench.app.review.analyses import _review_qp
+    from workbench.app.review.checks import check_constrained_graph
 
     g = nominal["summary"]["qp"]["constrained"]["graph"]
     spec = parse(_doc(), "compare.toml")

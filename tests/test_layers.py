@@ -274,8 +274,6 @@ def everything(root: Path = ROOT) -> set[tuple[str, str, str]]:
 
 #: Violations the redesign has not removed yet (issue 15).  May only shrink.
 KNOWN: set[tuple[str, str, str]] = {
-    ('cycle', 'workbench.app.compare -> workbench.app.review.analyses', ''),
-    ('function-local', 'workbench.app.review.analyses', 'workbench.app.compare'),
     ('function-local', 'workbench.design.fractional', 'workbench.analysis.loops'),
     ('function-local', 'workbench.design.fractional', 'workbench.analysis.margins'),
     ('function-local', 'workbench.design.fractional', 'workbench.app.parallel'),

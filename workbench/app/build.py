@@ -172,3 +172,16 @@ def observer_for_simulation(spec: Spec, model: DualModel):
     if kind in ("dmc", "none"):
         return kind
     return observer_gain(model, kind, **spec.observer["params"])  # d > 0: on shift states
+
+
+def certificate_setpoint(spec: Spec, ny: int) -> list[float]:
+    """The setpoint at which the switched loop is certified: the ``[simulation]`` setpoint
+    held at the end of the run (a list of rows: its last row), else 1 per output."""
+    sim = spec.simulation or {}
+    r = sim.get("setpoint", 1.0)
+    if isinstance(r, int | float):
+        return [float(r)] * ny
+    if ny == 1:
+        v = r[-1] if isinstance(r, list) else r
+        return [float(v[0] if isinstance(v, list) else v)]
+    return [float(v) for v in (r[-1] if isinstance(r[0], list) else r)]

@@ -65,11 +65,12 @@ from workbench.app.build import (
     build_model,
     build_mpc_spec,
     build_problems,
+    certificate_setpoint,
     fit_slow,
     observer_for_simulation,
     spec_error,
 )
-from workbench.app.review.analyses import certificate_setpoint, check_constrained_graph
+from workbench.app.review.checks import check_constrained_graph
 from workbench.app.review.guard import size_guard, skips
 from workbench.app.review.verdicts import step_noise, whole_loop
 from workbench.app.spec import Spec, load_spec
@@ -295,7 +296,7 @@ def region_graph(ctrl: UnconstrainedMPC, problem: ParametricProblem,
     review's ``constrained_stability`` check on it (its detail is the review's sentence) and
     ``switched_loop``: that check's statement on the switched loop (per-region Schur
     stability is necessary, not sufficient; with ``certify_at``, the setpoint of the
-    review's :func:`~workbench.app.review.analyses.certificate_setpoint`, the ``certificate``
+    review's :func:`~workbench.app.build.certificate_setpoint`, the ``certificate``
     of the switched loop decides it). A skipped exploration keeps its ``reason``.
     """
 

@@ -13,17 +13,23 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis import softening as sf
-from workbench.analysis.certificate import VERDICTS as CERT_VERDICTS
 from workbench.analysis.controllability import controllability_report
 from workbench.analysis.extended import design_poles
 from workbench.analysis.margins import CIRCLE_TOL, robustness_report
 from workbench.analysis.mimo_margins import mimo_robustness_report
-from workbench.analysis.regions import switched_loop
 from workbench.analysis.robustness import perturbation_report
 from workbench.analysis.steady_state import steady_state_report
 from workbench.app import build
+from workbench.app import compare as cmp
 from workbench.app.build import build_controller, build_model, fit_slow, observer_for_simulation
 from workbench.app.review import verdicts as vd
+from workbench.app.review.checks import (
+    check_constrained_graph,
+    constrained_extras,
+    constrained_found,
+    format_rows,
+)
+from workbench.app.review.checks import format_number as _g
 from workbench.app.review.guard import (
     CONSTRAINED_MAX_WORK,
     PERTURBATION_MAX_DIM,
@@ -154,17 +160,6 @@ CONSTRAINTS_NOTE = (
     "MPC-QP's active-set stability is under analyses.constrained (sec. 7.3) and "
     "'workbench compare' simulates the constrained MPC-QP and MPC-LP"
 )
-
-
-def _g(x: float | None) -> str:
-    if x is None:
-        return "none"
-    if isinstance(x, complex):
-        sign = "-" if x.imag < 0 else "+"
-        return f"{x.real:.4g}{sign}{abs(x.imag):.4g}j"
-    if not math.isfinite(x):
-        return str(x)
-    return f"{x:.4g}"
 
 
 def _slow_poles(r: np.ndarray, known=None) -> tuple[np.ndarray, np.ndarray]:
@@ -533,7 +528,6 @@ def _constrained(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> tuple[
     The same functions as ``workbench compare``'s summary
     (:func:`workbench.app.compare.constrained_analysis`, :func:`workbench.app.compare.lp_analysis`).
     """
-    from workbench.app import compare as cmp
 
     con = None
     if spec.constraints:
@@ -551,23 +545,6 @@ def _review_qp(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
     except WorkbenchError as exc:
         raise build.spec_error(spec, exc) from exc
     return MPCQP(model, rs, plugin=(spec.qp or {}).get("plugin"))
-
-
-def certificate_setpoint(spec: Spec, ny: int) -> list[float]:
-    """The setpoint at which the switched loop is certified: the ``[simulation]`` setpoint
-    held at the end of the run (a list of rows: its last row), else 1 per output."""
-    sim = spec.simulation or {}
-    r = sim.get("setpoint", 1.0)
-    if isinstance(r, int | float):
-        return [float(r)] * ny
-    if ny == 1:
-        v = r[-1] if isinstance(r, list) else r
-        return [float(v[0] if isinstance(v, list) else v)]
-    return [float(v) for v in (r[-1] if isinstance(r[0], list) else r)]
-
-
-def _g_rows(rows: list) -> str:
-    return "{" + ", ".join(rows) + "}"
 
 
 def _check_constrained(c: dict) -> dict:
@@ -599,8 +576,8 @@ def _check_constrained(c: dict) -> dict:
     head = (f"{r['realizable']} of {r['checked']} one-sided active sets are realizable "
             f"({where}): {n['stable']} stable, {n['marginal']} marginal, {n['unstable']} "
             "unstable")
-    head += _constrained_extras(r, "of them degenerate regions")
-    found = _constrained_found(cid, head, n)
+    head += constrained_extras(r, "of them degenerate regions")
+    found = constrained_found(cid, head, n)
     if found is not None:
         return found
     if r["status"] == "partial":
@@ -612,85 +589,6 @@ def _check_constrained(c: dict) -> dict:
     return {"id": cid, "status": "pass", "detail": head}
 
 
-def _constrained_extras(r: dict, degenerate: str) -> str:
-    """The degenerate-region, partial and worst-set clauses of a ``constrained_stability``
-    detail (enumeration ``r`` or region graph)."""
-    out = ""
-    if r.get("degenerate"):
-        out += (f"; {len(r['degenerate'])} {degenerate} (dependent tight rows, one set per "
-                "LICQ basis)")
-    if r["status"] == "partial":
-        out += f"; partial: {r['reason']}"
-    worst = r.get("worst")
-    if worst:
-        out += f"; worst {_g_rows(worst['rows'])} rho = {_g(worst['rho'])}"
-    return out
-
-
-def _constrained_found(cid: str, head: str, n: dict) -> dict | None:
-    """The ``warn`` of ``constrained_stability`` when an unstable or marginal active set was
-    found (by the enumeration or the region graph); ``None`` when none was."""
-    if n["unstable"]:
-        return {"id": cid, "status": "warn",
-                "detail": head + ". If the loop can dwell in such a set it diverges: check the "
-                                 "visited sets with 'workbench compare', raise lam, shorten P "
-                                 "or relax the output bounds"}
-    if n["marginal"]:
-        return {"id": cid, "status": "warn",
-                "detail": head + ". Marginal sets (a pole on |z| = 1, e.g. a move held at its "
-                                 "bound ramping the input) do not decay while active; the loop "
-                                 "recovers only once it leaves them (see 'workbench compare')"}
-    return None
-
-
-def check_constrained_graph(g: dict) -> dict:
-    """``constrained_stability`` from the graph exploration of the critical regions."""
-    cid = "constrained_stability"
-    n = g["counts"]
-    where = f"{g['space']} parameter space, {g['setpoint']} setpoint, box {_g(g['box'])}"
-    head = (f"{g['regions']} critical regions ({g['sets']} active sets, the unconstrained one "
-            f"included) explored as a graph ({where}): {n['stable']} stable, {n['marginal']} "
-            f"marginal, {n['unstable']} unstable active sets")
-    head += _constrained_extras(g, "degenerate regions")
-    head += f"; switched loop: {switched_loop(g)}"
-    cert = g.get("certificate")
-    if cert:
-        head += _certificate_clause(cert)
-        if cert["verdict"] == CERT_VERDICTS[0]:
-            # a certified loop is reported, but does not pass the
-            # check: the certificate's outcome is not yet invariant under a change of units
-            # (tests/test_review_units_mimo.py)
-            head += (" (the certificate is reported, it does not set this check's status: "
-                     "its outcome can change with the units of the channels)")
-        if cert["verdict"] == CERT_VERDICTS[2]:
-            return {"id": cid, "status": "warn",
-                    "detail": head + ". The constrained loop can diverge by switching "
-                                     "between its regions (analyses.constrained.graph."
-                                     "certificate.trajectory)"}
-    found = _constrained_found(cid, head, n)
-    if found is not None:
-        return found
-    if g["status"] == "partial":
-        # Every region found so far is stable, but not every region was reached: nothing
-        # is decided (a `skipped` check, with the advice of SKIPPED_ADVICE).
-        return {"id": cid, "status": "skipped",
-                "detail": "not decided: " + head + "; not all regions explored"}
-    return {"id": cid, "status": "pass", "detail": head}
-
-
-def _certificate_clause(cert: dict) -> str:
-    """The certificate's clause of a ``constrained_stability`` detail: kind, margin, the
-    independent check, and the reason when nothing is certified."""
-    r = cert.get("setpoint")
-    at = f" at setpoint {_g_rows([_g(v) for v in r])}" if r else ""
-    if cert["verdict"] == CERT_VERDICTS[0]:
-        chk = cert.get("check") or {}
-        return (f" ({cert['kind']} Lyapunov function{at}, margin {_g(cert.get('margin'))}, "
-                f"independent eigenvalue check of {chk.get('blocks')} LMI blocks: largest "
-                f"decrease eigenvalue {_g(chk.get('max_eig_decrease'))})")
-    return f" (certificate{at}: {cert.get('reason', 'no reason given')})"
-
-
 def _check_lp(s: dict) -> dict:
     """``lp_stability``: every full-rank MPC-LP vertex selection stable?"""
     cid = "lp_stability"
@@ -699,7 +597,7 @@ def _check_lp(s: dict) -> dict:
     head = (f"{s['selections']} MPC-LP vertex selections ({s['kind']} rows, eq. 7.13): "
             f"{s['stable']} stable, {s['marginal']} marginal, {s['unstable']} unstable")
     if s["selections"] and s["max_rho"] is not None:
-        head += f"; worst {_g_rows(s['worst'])} rho = {_g(s['max_rho'])}"
+        head += f"; worst {format_rows(s['worst'])} rho = {_g(s['max_rho'])}"
     if s["unstable"]:
         return {"id": cid, "status": "warn",
                 "detail": head + ". An MPC-LP that settles on such a vertex diverges: simulate "
@@ -925,7 +823,6 @@ def _check_robustness_mimo(rb: dict) -> list[dict]:
 def _constrained_run(spec: Spec) -> dict:
     """Ch. 7: :func:`workbench.app.compare.compare` once -- the constrained MPC-QP and MPC-LP loops
     under the stated mismatch and observer, and the stability summaries of both."""
-    from workbench.app import compare as cmp
 
     doc = cmp.compare(spec)
     keep = ("y", "u", "du", "status", "iae", "max_violation", "violation", "status_counts",
