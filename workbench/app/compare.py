@@ -47,7 +47,6 @@ no summary calls a loop stable that is not.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import time
@@ -61,14 +60,17 @@ from workbench.analysis import lp as lpa
 from workbench.analysis import performance as perf
 from workbench.analysis import regions as rg
 from workbench.analysis.poles import closed_loop_poles
-from workbench.app.review.analyses import (
+from workbench.app.build import (
     build_controller,
     build_model,
+    build_mpc_spec,
+    build_problems,
     certificate_setpoint,
-    check_constrained_graph,
     fit_slow,
     observer_for_simulation,
+    spec_error,
 )
+from workbench.app.review.checks import check_constrained_graph
 from workbench.app.review.guard import size_guard, skips
 from workbench.app.review.verdicts import step_noise, whole_loop
 from workbench.app.spec import Spec, load_spec
@@ -76,7 +78,7 @@ from workbench.base.errors import WorkbenchError
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_report
 from workbench.model.dualmodel import DualModel
-from workbench.problems import MPCLP, MPCQP, MPCSpec, ParametricProblem, closed_loop
+from workbench.problems import ParametricProblem, closed_loop
 from workbench.problems.closedloop import ConstrainedResult
 
 __all__ = [
@@ -90,17 +92,12 @@ __all__ = [
     "REGION_LP_BUDGET",
     "REGION_SETPOINT",
     "REGION_SPACE",
-    "ConstraintRows",
-    "build_mpc_spec",
-    "build_problems",
     "compare",
     "compare_file",
     "constrained_analysis",
     "region_graph",
-    "constraint_set",
     "failed_steps",
     "lp_analysis",
-    "spec_error",
     "strip_private",
 ]
 
@@ -168,178 +165,7 @@ DEFINITIONS = {
 }
 
 
-# --------------------------------------------------------------------------- building
-def _horizon_bounds(b: dict, groups: Sequence[int]) -> tuple[Any, Any]:
-    """``(lo, hi)`` for :class:`MPCSpec` from a parsed ``[constraints]`` entry.
-
-    A pair stays scalar; per-step lists (``max(groups)`` entries, step ``j`` of
-    channel ``l`` used for ``j < groups[l]``) become one value per horizon step,
-    channel by channel.
-    """
-    if b["form"] == "pair":
-        return b["lo"], b["hi"]
-    lo, hi = [], []
-    for c, g in enumerate(groups):
-        for j in range(g):
-            if b["form"] == "per_step":
-                lo.append(b["lo"][j])
-                hi.append(b["hi"][j])
-            else:
-                lo.append(b["lo"][j][c])
-                hi.append(b["hi"][j][c])
-    return lo, hi
-
-
-_SPEC_FIELDS = {
-    "du_min": "[constraints].du", "du_max": "[constraints].du",
-    "u_min": "[constraints].u", "u_max": "[constraints].u",
-    "y_min": "[constraints].y", "y_max": "[constraints].y",
-    "psi": "[lp].psi", "lam": "[controller].lam", "gamma_y": "[controller].gamma_y",
-    "gamma_s": "[controller].gamma_s", "P": "[controller].P", "M": "[controller].M",
-    "model": "[model]",
-}
-
-
-def spec_error(spec: Spec, exc: WorkbenchError) -> WorkbenchError:
-    """A library error (``"du_min: ..."``, ``"psi: ..."``) relabelled with file and field."""
-    msg = str(exc)
-    head, sep, rest = msg.partition(":")
-    field = _SPEC_FIELDS.get(head.strip())
-    if sep and field:
-        return WorkbenchError(f"{spec.source}: {field}: {head.strip()}:{rest}")
-    return WorkbenchError(f"{spec.source}: [constraints]: {msg}")
-
-
-def build_mpc_spec(spec: Spec, ctrl: UnconstrainedMPC) -> MPCSpec:
-    """The one :class:`MPCSpec` both controllers use.
-
-    Parameters
-    ----------
-    spec : Spec
-        Validated PLANT.toml.
-    ctrl : UnconstrainedMPC
-        The ``[controller]`` design (supplies the per-channel horizons).
-
-    Returns
-    -------
-    MPCSpec
-        ``P``, ``M``, ``lam``, ``gamma_y``, ``gamma_s`` of ``[controller]``, ``psi`` of
-        ``[lp]`` (default 1) and the hard bounds of ``[constraints]``.
-    """
-    Ms, Ps = list(ctrl.M), list(ctrl.P)
-    kw: dict[str, Any] = {}
-    for key, groups in (("du", Ms), ("u", Ms), ("y", Ps)):
-        b = (spec.constraints or {}).get(key)
-        if b is not None:
-            kw[f"{key}_min"], kw[f"{key}_max"] = _horizon_bounds(b, groups)
-    psi = spec.lp["psi"] if spec.lp else 1.0
-    try:
-        return MPCSpec(P=Ps, M=Ms, lam=spec.lam, gamma_y=spec.gamma_y, gamma_s=spec.gamma_s,
-                       psi=psi, **kw)
-    except WorkbenchError as exc:
-        raise spec_error(spec, exc) from exc
-
-
-def build_problems(spec: Spec, model: DualModel, mspec: MPCSpec) -> tuple[MPCQP, MPCLP]:
-    """``(MPCQP, MPCLP)`` on the same model and spec, with the ``[qp]`` / ``[lp]`` plugins.
-
-    Raises
-    ------
-    WorkbenchError
-        A bound or weight does not fit the model (message names the field).
-    SolverError
-        A CasADi plugin is not available (the CLI exits with 1).
-    """
-    try:
-        rs = mspec.resolve(model)
-    except WorkbenchError as exc:
-        raise spec_error(spec, exc) from exc
-    qp = MPCQP(model, rs, plugin=(spec.qp or {}).get("plugin"))
-    lp = MPCLP(model, rs, plugin=(spec.lp or {}).get("plugin"))
-    return qp, lp
-
-
 # --------------------------------------------------------------------------- constraint rows
-@dataclasses.dataclass(frozen=True, eq=False)
-class ConstraintRows:
-    """The hard rows of a problem in the layout of :mod:`workbench.analysis.constrained`.
-
-    Attributes
-    ----------
-    cons : ConstraintSet
-        Equations with at least one finite bound, in the order of
-        :func:`~workbench.analysis.constrained.constraint_rows` (du per input and
-        move, u, y per output and step).
-    absent : ndarray of bool, shape (2 * equations,)
-        One-sided rows whose bound is infinite (never active).
-    problem_row : ndarray of int, shape (2 * equations,)
-        Index of each row in the problem's ``G dU >= b`` (``problem.row_labels``).
-    """
-
-    cons: cs.ConstraintSet
-    absent: np.ndarray
-    problem_row: np.ndarray
-
-    def from_problem_rows(self, rows: Sequence[int]) -> tuple[int, ...] | None:
-        """Map problem row indices to rows of ``cons`` (``None`` if one is not kept)."""
-        inv = {int(p): i for i, p in enumerate(self.problem_row)}
-        try:
-            return tuple(sorted(inv[int(r)] for r in rows))
-        except KeyError:
-            return None
-
-
-def constraint_set(problem: ParametricProblem) -> ConstraintRows | None:
-    """The hard rows of eq. 7.2 of a problem as a :class:`~.constrained.ConstraintSet`.
-
-    ``problem.G dU >= problem.b(p)`` holds the blocks ``[I; -I; L; -L; A; -A]``
-    (lower, upper bounds of du, u, y).  Each two-sided equation ``e`` with a finite
-    bound becomes the pair of rows ``-D dU <= -lo + ..`` (row ``2e``) and
-    ``D dU <= hi + ..`` (row ``2e + 1``), i.e. every row is the problem's row
-    negated.  Per-step and per-channel bounds are carried over exactly; for scalar
-    pairs the result equals :func:`~workbench.analysis.constrained.constraint_rows`.
-
-    Returns
-    -------
-    ConstraintRows or None
-        ``None`` when no bound is finite.
-    """
-    nM, nP, nx, nu = problem.nM, problem.nP, problem.nx, problem.nu
-    rs = problem.spec
-    G, Bp, b0 = problem.G, problem.Bp, problem.b0
-    Ms, Ps = rs.M, rs.P
-    du_lab = [f"du{l + 1}(k+{j})" for l, Ml in enumerate(Ms) for j in range(Ml)]
-    u_lab = [f"u{l + 1}(k+{j})" for l, Ml in enumerate(Ms) for j in range(Ml)]
-    y_lab = [f"y{i + 1}(k+{j + 1})" for i, Pi in enumerate(Ps) for j in range(Pi)]
-    # (kind, first lower-bound row, first upper-bound row, size, labels)
-    blocks = [("du", 0, nM, nM, du_lab), ("u", 2 * nM, 3 * nM, nM, u_lab),
-              ("y", 4 * nM, 4 * nM + nP, nP, y_lab)]
-    rows_G, rows_b, rows_x, rows_u, labels, kinds, absent, prow = ([] for _ in range(8))
-    for kind, lo0, hi0, size, labs in blocks:
-        for i in range(size):
-            lo_r, hi_r = lo0 + i, hi0 + i
-            if not (np.isfinite(b0[lo_r]) or np.isfinite(b0[hi_r])):
-                continue
-            for r in (lo_r, hi_r):
-                rows_G.append(-G[r])
-                rows_b.append(-b0[r])
-                rows_x.append(-Bp[r, :nx])
-                rows_u.append(-Bp[r, nx:nx + nu])
-                absent.append(not np.isfinite(b0[r]))
-                prow.append(r)
-            labels.append(labs[i])
-            kinds.append(kind)
-    if not labels:
-        return None
-    Gc = np.array(rows_G)
-    cons = cs.ConstraintSet(
-        G=Gc, b0=np.array(rows_b), Bx=np.array(rows_x), Bu=np.array(rows_u),
-        D=Gc[1::2].copy(), labels=tuple(labels), kinds=tuple(kinds),
-    )
-    return ConstraintRows(cons=cons, absent=np.array(absent, dtype=bool),
-                          problem_row=np.array(prow, dtype=int))
-
-
 # --------------------------------------------------------------------------- sec. 7.3 analysis
 def _labels(cons: cs.ConstraintSet, rows: Sequence[int]) -> list[str]:
     return [f"{cons.labels[r // 2]} {'high' if r % 2 else 'low'}" for r in rows]
@@ -354,7 +180,7 @@ def constrained_analysis(
     box: float = REGION_BOX,
     lp_budget: int = REGION_LP_BUDGET,
     enum_cost_limit: float = ENUM_COST_LIMIT,
-    rows: ConstraintRows | None = None,
+    rows: cs.ConstraintRows | None = None,
 ) -> dict:
     """Active-set stability of the MPC-QP (sec. 7.3): enumeration and realizability.
 
@@ -415,7 +241,7 @@ def constrained_analysis(
     if not (np.allclose(ctrl.A, problem.A, rtol=0, atol=a_tol)
             and np.allclose(ctrl.Phi_p, problem.Phi_p, rtol=0, atol=p_tol)):
         raise WorkbenchError("ctrl: dynamic matrix / free response differ from the problem's")
-    rows = constraint_set(problem) if rows is None else rows
+    rows = cs.constraint_set(problem) if rows is None else rows
     if rows is None:
         return skipped("no finite bound in [constraints]")
     cons = rows.cons
@@ -470,7 +296,7 @@ def region_graph(ctrl: UnconstrainedMPC, problem: ParametricProblem,
     review's ``constrained_stability`` check on it (its detail is the review's sentence) and
     ``switched_loop``: that check's statement on the switched loop (per-region Schur
     stability is necessary, not sufficient; with ``certify_at``, the setpoint of the
-    review's :func:`~workbench.app.review.analyses.certificate_setpoint`, the ``certificate``
+    review's :func:`~workbench.app.build.certificate_setpoint`, the ``certificate``
     of the switched loop decides it). A skipped exploration keeps its ``reason``.
     """
 
@@ -490,7 +316,7 @@ def _worst_verdict(counts: dict) -> str:
     return "stable"
 
 
-def _realizability(ctrl, rows: ConstraintRows, en: cs.Enumeration, *, space: str,
+def _realizability(ctrl, rows: cs.ConstraintRows, en: cs.Enumeration, *, space: str,
                    setpoint: str, box: float, lp_budget: int) -> dict:
     cons = rows.cons
     if not (isinstance(lp_budget, int | np.integer) and lp_budget >= 0):
@@ -819,7 +645,7 @@ def _tracking(qp: dict, lp: dict) -> dict:
     return out
 
 
-def _visited(qp: dict, analysis: dict, rows: ConstraintRows | None) -> dict | None:
+def _visited(qp: dict, analysis: dict, rows: cs.ConstraintRows | None) -> dict | None:
     """The QP loop's own active sets against the enumeration and the realizable sets."""
     if rows is None or analysis.get("status") != "done":
         return None
@@ -961,7 +787,7 @@ def compare(spec: Spec, progress: Any = None) -> dict:
               plant=None if noisy else spec.plant,
               gain=mm["gain"], delay=mm["delay"], observer=observer)
     Ts = float(model.Ts) if model.Ts else 1.0
-    rows = constraint_set(qp_pb)
+    rows = cs.constraint_set(qp_pb)
     results = {}
     first = None
     for name, pb in (("qp", qp_pb), ("lp", lp_pb)):
