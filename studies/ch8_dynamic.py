@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from studies.cases import TABLE_4_1_PROCESS as PROCESS
+from workbench.analysis import fractional
 from workbench.design import fractional as fx
 from workbench.design import tuning
 from workbench.model.dualmodel import DualModel
@@ -68,7 +69,8 @@ def _records(study, name, m, n, rr) -> None:
               "gain": f"{GAIN_BEFORE:g} -> {GAIN_AFTER:g} at k = {GAIN_AT}",
               "setpoint": SETPOINT, "steps": STEPS, "feedback": "DMC bias"}
     rid = "ch8.dyn.alpha_after_mismatch" + ("" if name == "M1_M2" else f".{name}")
-    ra = fx.robust_alpha(fr, [GAIN_AFTER / GAIN_BEFORE - 1.0], alphas=np.linspace(0, 1, 101))
+    ra = fractional.robust_alpha(fr, [GAIN_AFTER / GAIN_BEFORE - 1.0],
+                                 alphas=np.linspace(0, 1, 101))
     bad = np.flatnonzero(ra.rho[:, 0] >= 1.0)
     a_ok = ra.alphas[bad[0] - 1] if bad.size else 1.0
     study.new(rid, float(np.mean(tuned.alpha[GAIN_AT:])), params=params,

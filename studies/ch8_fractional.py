@@ -18,6 +18,7 @@ import numpy as np
 
 from studies.cases import TABLE_4_1_PROCESS as PROCESS
 from workbench import design
+from workbench.analysis import fractional
 from workbench.analysis.margins import delay_margin
 from workbench.analysis.poles import closed_loop_poles
 from workbench.app.report.records import exceeds, strictly_decreasing
@@ -117,14 +118,14 @@ def _alpha_max(study, model) -> None:
     m, n = LEMMA82_PAIR
     fr = fx.fractional(model, P, m, n, lam=LAM)
     params = {"P": P, "M": f"{m} -> {n}", "lam": LAM}
-    ex = fx.alpha_max_exact(fr)
-    full = fx.alpha_max_formula(fr)
-    moving = fx.alpha_max_formula(fr, basis="moving")
+    ex = fractional.alpha_max_exact(fr)
+    full = fractional.alpha_max_formula(fr)
+    moving = fractional.alpha_max_formula(fr, basis="moving")
     raw = (1.0 - full.norm0) / full.norm_dK
     study.new("ch8.alpha_max.formula", raw, params=params,
               quantity="Lemma 8.2: (1 - ||Phi - theta K0||_2) / ||theta (K1 - K0)||_2 "
                        "(negative: no bound)",
-              note=full.note + f"; rho(alpha = 1) = {fx.spectral_radius(fr, 1.0):.4f}; "
+              note=full.note + f"; rho(alpha = 1) = {fractional.spectral_radius(fr, 1.0):.4f}; "
                                f"restricted to the part alpha moves: {moving.note}")
     study.new("ch8.alpha_max.exact", ex.alpha_max, params=params,
               quantity="exact alpha_max (first unit-circle crossing of the affine family)",
@@ -135,9 +136,10 @@ def _alpha_max(study, model) -> None:
     rows = []
     for mm in range(1, P):
         f2 = fx.fractional(model, P, mm, lam=LAM)
-        e2 = fx.alpha_max_exact(f2, upper=3.0)
-        b_full, b_mov = fx.alpha_max_formula(f2), fx.alpha_max_formula(f2, basis="moving")
-        rows.append([mm, mm + 1, e2.rho0, fx.spectral_radius(f2, 1.0), b_full.norm0,
+        e2 = fractional.alpha_max_exact(f2, upper=3.0)
+        b_full = fractional.alpha_max_formula(f2)
+        b_mov = fractional.alpha_max_formula(f2, basis="moving")
+        rows.append([mm, mm + 1, e2.rho0, fractional.spectral_radius(f2, 1.0), b_full.norm0,
                      b_full.alpha_max if b_full.applies else "none",
                      b_mov.alpha_max if b_mov.applies else "none", e2.alpha_max, e2.limited_by])
     study.table("table8_alpha_max", ["m", "m+1", "rho(0)", "rho(1)", "||A0||_2",
@@ -148,7 +150,7 @@ def _alpha_max(study, model) -> None:
 
 def _robustness(study, fr) -> None:
     alphas = [0.0, ROBUST_ALPHA, 1.0]
-    ra = fx.robust_alpha(fr, [0.0], alphas=alphas)
+    ra = fractional.robust_alpha(fr, [0.0], alphas=alphas)
     iae, dm = [], []
     for a in alphas:
         iae.append(float(simulate(fr.as_mpc(a), 200, setpoint=1.0).iae[0]))
@@ -220,7 +222,7 @@ def _fig8_2(study, fr) -> None:
     for a in FIG8_2_ALPHAS:
         res = simulate(fr.as_mpc(a), STEPS, setpoint=1.0)
         iae.append(float(res.iae[0]))
-        rho = fx.spectral_radius(fr, a)
+        rho = fractional.spectral_radius(fr, a)
         ax.plot(res.t, res.y[:, 0], lw=1.1, label=f"alpha = {a} (rho {rho:.3f})")
     ax.axhline(1.0, color="0.5", lw=0.7, ls=":")
     ax.set_xlabel("sample k")

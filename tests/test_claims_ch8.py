@@ -25,6 +25,7 @@ from studies.claims.framework import (
     split_claim,
     unit_rng,
 )
+from workbench.analysis import fractional
 from workbench.base.errors import WorkbenchError
 from workbench.design import fractional as fx
 
@@ -186,7 +187,7 @@ def test_lemma8_1_ext_counterexample_reruns(results):
 def test_lemma8_1_holds_where_the_thesis_uses_it():
     case = claims_ch8._thesis_cases()[0]
     fr = fx.fractional(case.model, 20, 1, lam=0.0)
-    am = fx.alpha_max_exact(fr)
+    am = fractional.alpha_max_exact(fr)
     assert am.limited_by == "range" and am.verified
 
 

@@ -11,6 +11,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from workbench import design
+from workbench.analysis import fractional
 from workbench.analysis.loops import gain_family
 from workbench.analysis.margins import gain_margins
 from workbench.base.errors import WorkbenchError
@@ -197,11 +198,11 @@ def test_fractional_bad_inputs_name_the_argument(model):
     with pytest.raises(WorkbenchError, match=r"^Ysp\b"):
         fr.moves(0.5, np.ones(model.nx), np.ones(7))
     with pytest.raises(WorkbenchError, match=r"^fr\b"):
-        fx.spectral_radius(c, 0.5)
+        fractional.spectral_radius(c, 0.5)
     with pytest.raises(WorkbenchError, match=r"^upper\b"):
-        fx.alpha_max_exact(fr, upper=0.0)
+        fractional.alpha_max_exact(fr, upper=0.0)
     with pytest.raises(WorkbenchError, match=r"^basis\b"):
-        fx.alpha_max_formula(fr, basis="other")
+        fractional.alpha_max_formula(fr, basis="other")
 
 
 # ------------------------------------------------------------------------ sec. 8.3
@@ -209,18 +210,18 @@ def test_fractional_bad_inputs_name_the_argument(model):
 
 def test_spectral_radius_is_exact_at_the_endpoints(model):
     fr = fx.fractional(model, 20, 1, 3)
-    rho = fx.radius_curve(fr, [0.0, 1.0])
+    rho = fractional.radius_curve(fr, [0.0, 1.0])
     assert rho[0] == pytest.approx(np.hypot(0.9280047, 0.0973402), abs=1e-6)
     assert rho[1] == pytest.approx(0.0689, abs=1e-4)   # exact, not the naive 0.2286
     fam = fr.family
     for a in (0.0, 0.25, 0.7, 1.0):
-        assert fam.spectral_radius(a) == pytest.approx(fx.spectral_radius(fr, a), abs=1e-9)
+        assert fam.spectral_radius(a) == pytest.approx(fractional.spectral_radius(fr, a), abs=1e-9)
 
 
 def _bisect_boundary(fr, lo, hi, iters=60):
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
-        if fx.spectral_radius(fr, mid) < 1.0:
+        if fractional.spectral_radius(fr, mid) < 1.0:
             lo = mid
         else:
             hi = mid
@@ -229,14 +230,15 @@ def _bisect_boundary(fr, lo, hi, iters=60):
 
 def test_alpha_max_exact_is_a_true_boundary(model):
     fr = fx.fractional(model, 20, 19, 20)          # stable M = 19, unstable M = 20
-    am = fx.alpha_max_exact(fr)
+    am = fractional.alpha_max_exact(fr)
     assert am.limited_by == "crossing" and am.verified
     a = am.alpha_max
     assert 0.0 < a < 1.0
     for eps in (1e-6, 1e-4):
-        assert fx.spectral_radius(fr, a - eps) < 1.0 < fx.spectral_radius(fr, a + eps)
+        lo, hi = fractional.spectral_radius(fr, a - eps), fractional.spectral_radius(fr, a + eps)
+        assert lo < 1.0 < hi
     grid = np.linspace(0.0, a - 1e-6, 40)
-    assert np.all(fx.radius_curve(fr, grid) < 1.0)
+    assert np.all(fractional.radius_curve(fr, grid) < 1.0)
     # independent check: bisection on the exact radius
     assert a == pytest.approx(_bisect_boundary(fr, 0.0, 1.0), abs=1e-9)
     assert abs(abs(am.pole) - 1.0) < 1e-9
@@ -244,31 +246,31 @@ def test_alpha_max_exact_is_a_true_boundary(model):
 
 def test_alpha_max_exact_range_and_unstable_start(model):
     fr = fx.fractional(model, 20, 1, 2)
-    am = fx.alpha_max_exact(fr)
+    am = fractional.alpha_max_exact(fr)
     assert am.limited_by == "range" and am.alpha_max == 1.0 and am.verified
-    beyond = fx.alpha_max_exact(fr, upper=5.0)      # extrapolation: crosses at ~1.935
+    beyond = fractional.alpha_max_exact(fr, upper=5.0)      # extrapolation: crosses at ~1.935
     assert beyond.limited_by == "crossing"
-    assert fx.spectral_radius(fr, beyond.alpha_max + 1e-6) > 1.0
+    assert fractional.spectral_radius(fr, beyond.alpha_max + 1e-6) > 1.0
     unstable = design.unconstrained(model, 20, 20)          # exact inverse: rho = 3.857
-    assert fx.alpha_max_exact(fx.between(unstable, fr.ctrl0)).limited_by == "unstable-at-0"
+    assert fractional.alpha_max_exact(fx.between(unstable, fr.ctrl0)).limited_by == "unstable-at-0"
 
 
 def test_alpha_max_formula_is_sufficient_or_says_it_gives_nothing(model):
     fr = fx.fractional(model, 20, 19, 20)
-    full = fx.alpha_max_formula(fr)
+    full = fractional.alpha_max_formula(fr)
     assert not full.applies and full.alpha_max is None
     assert full.norm0 >= 1.0 and full.rho0 < 1.0                    # stable, yet no bound
     assert full.norm0 == pytest.approx(np.linalg.norm(fr.loop_matrix(0.0), 2))
     fr23 = fx.fractional(model, 20, 2, 3)
-    mov = fx.alpha_max_formula(fr23, basis="moving")
+    mov = fractional.alpha_max_formula(fr23, basis="moving")
     assert mov.applies and 0 < mov.alpha_max
     grid = np.linspace(0.0, mov.alpha_max, 25)
-    assert np.all(fx.radius_curve(fr23, grid) < 1.0)
+    assert np.all(fractional.radius_curve(fr23, grid) < 1.0)
 
 
 def test_robust_alpha_matches_gain_margins_of_the_bounds(model):
     fr = fx.fractional(model, 20, 1)
-    ra = fx.robust_alpha(fr, [0.0, 1.0], alphas=[0.0, 0.2, 1.0])
+    ra = fractional.robust_alpha(fr, [0.0, 1.0], alphas=[0.0, 0.2, 1.0])
     assert ra.rho.shape == (3, 2)
     for i, c in ((0, fr.ctrl0), (2, fr.ctrl1)):
         gm = gain_margins(c)
@@ -353,8 +355,8 @@ def test_radius_curve_is_the_same_for_every_executor():
 
     fr = fx.fractional(DualModel.exact(TABLE_4_1_PROCESS, 20), 20, 1)
     alphas = np.linspace(0.0, 1.0, 6)
-    serial = fx.radius_curve(fr, alphas)
-    proc = fx.radius_curve(fr, alphas, executor="process", jobs=2)
+    serial = fractional.radius_curve(fr, alphas)
+    proc = fractional.radius_curve(fr, alphas, executor="process", jobs=2)
     np.testing.assert_array_equal(serial, proc)
     assert serial[0] == pytest.approx(abs(0.928 + 0.0973j), abs=1e-3)
 
@@ -366,7 +368,7 @@ def test_poles_per_alpha_are_the_closed_loop_poles_of_k_alpha(pair12):
         got = pair12.poles(a)
         ref = closed_loop_poles(pair12.model, pair12.gain(a))
         np.testing.assert_array_equal(got.exact, ref.exact)
-        assert fx.spectral_radius(pair12, a) == ref.spectral_radius
+        assert fractional.spectral_radius(pair12, a) == ref.spectral_radius
     assert pair12.poles(0.37) is pair12.poles(0.37)
     # independent reference: the dominant eigenvalue of the loop matrix, to kappa eps ||A||
     # (kappa its condition number, from the left and right eigenvectors)
@@ -375,12 +377,12 @@ def test_poles_per_alpha_are_the_closed_loop_poles_of_k_alpha(pair12):
     i = int(np.argmax(np.abs(w)))
     kappa = np.linalg.norm(vl[:, i]) * np.linalg.norm(vr[:, i]) / abs(vl[:, i].conj() @ vr[:, i])
     tol = 10 * A.shape[0] * kappa * np.finfo(float).eps * np.linalg.norm(A, 2)
-    assert abs(fx.spectral_radius(pair12, 0.37) - abs(w[i])) <= tol
+    assert abs(fractional.spectral_radius(pair12, 0.37) - abs(w[i])) <= tol
 
 
 def test_robust_alpha_rows_are_the_gain_family_of_each_alpha(pair12):
     alphas = [0.0, 0.5, 1.0]
-    ra = fx.robust_alpha(pair12, [0.0, 0.3], alphas=alphas)
+    ra = fractional.robust_alpha(pair12, [0.0, 0.3], alphas=alphas)
     for i, a in enumerate(alphas):
         fam = gain_family(pair12.as_mpc(a), "dmc")
         assert list(ra.rho[i]) == [fam.spectral_radius(0.0), fam.spectral_radius(0.3)]

@@ -274,9 +274,7 @@ def everything(root: Path = ROOT) -> set[tuple[str, str, str]]:
 
 #: Violations the redesign has not removed yet (issue 15).  May only shrink.
 KNOWN: set[tuple[str, str, str]] = {
-    ('function-local', 'workbench.design.fractional', 'workbench.analysis.loops'),
-    ('function-local', 'workbench.design.fractional', 'workbench.analysis.margins'),
-    ('function-local', 'workbench.design.fractional', 'workbench.app.parallel'),
+    ('function-local', 'workbench.analysis.fractional', 'workbench.app.parallel'),
     ('function-local', 'workbench.design.tuning', 'workbench.analysis.loops'),
     ('function-local', 'workbench.problems.closedloop', 'workbench.analysis.loops'),
     ('private attribute _lp_solver',
@@ -293,10 +291,8 @@ KNOWN: set[tuple[str, str, str]] = {
     ('private name _initial', 'workbench.problems.usl', 'workbench.problems.closedloop'),
     ('thesis name THESIS_TUNING', 'workbench.identification.dmekf', ''),
     ('upward', 'workbench.analysis.constrained', 'workbench.app.parallel'),
-    ('upward', 'workbench.design.fractional', 'workbench.analysis.loops'),
-    ('upward', 'workbench.design.fractional', 'workbench.analysis.margins'),
+    ('upward', 'workbench.analysis.fractional', 'workbench.app.parallel'),
     ('upward', 'workbench.design.fractional', 'workbench.analysis.poles'),
-    ('upward', 'workbench.design.fractional', 'workbench.app.parallel'),
     ('upward', 'workbench.design.tuning', 'workbench.analysis.loops'),
     ('upward', 'workbench.estimation.feedforward', 'workbench.simulation.loop'),
     ('upward', 'workbench.problems.closedloop', 'workbench.analysis.loops'),

@@ -5,9 +5,9 @@ corrected, REPRODUCTION.md; :mod:`workbench.design.fractional`) gives the loop
 ``Phi - theta K^alpha``, affine in ``alpha``.  Exact spectral radii come from
 :attr:`workbench.design.fractional.FractionalMPC.family` (fixed poles exact from
 structure, a small moving part; cross-checked against
-:func:`workbench.design.fractional.spectral_radius`, i.e. :func:`closed_loop_poles`,
+:func:`workbench.analysis.fractional.spectral_radius`, i.e. :func:`closed_loop_poles`,
 at ``alpha = 0, 0.5, 1``) on a grid of 51 alphas, and the exact unit-circle
-crossings from :func:`workbench.design.fractional.alpha_max_exact` (Stein QEP, no
+crossings from :func:`workbench.analysis.fractional.alpha_max_exact` (Stein QEP, no
 grid).  A counterexample is re-verified with :func:`closed_loop_poles`.
 
 Claims
@@ -28,7 +28,7 @@ Claims
     both ends over the common gain range ``[0.99 max(dn0, dn1), 0.99 min(up0,
     up1)]`` (exact gain margins, capped at ``[-0.99, 10]``) should imply robust for
     every alpha; checked with exact margins over 11 (random) / 21 (thesis) alphas
-    (:func:`~workbench.design.fractional.robust_alpha`), a violation verified by
+    (:func:`~workbench.analysis.fractional.robust_alpha`), a violation verified by
     the exact radius at a ``Delta k`` inside the range.
 ``lemma8.4``  ``SR^alpha <= SR^1 + alpha (SR^0 - SR^1)``.  Reading: ``SR^0`` and
     ``SR^1`` are the radii of the M (alpha = 0) and M + 1 (alpha = 1) controllers
@@ -69,6 +69,7 @@ from studies.claims.framework import (
     thesis_systems,
 )
 from workbench import design
+from workbench.analysis import fractional
 from workbench.analysis.loops import gain_family
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import format_value
@@ -250,7 +251,7 @@ def _analyse(case: _Case, d0, d1, kind: str, crossings: bool = True) -> dict[str
         return {**doc, "skipped": str(exc)}
     fam = fr.family
     r = fam.spectral_radii(ALPHAS)
-    lib = [fx.spectral_radius(fr, a) for a in (0.0, 0.5, 1.0)]
+    lib = [fractional.spectral_radius(fr, a) for a in (0.0, 0.5, 1.0)]
     doc.update(
         rho0=float(r[0]), rho1=float(r[-1]), rho_max=float(r.max()),
         alpha_at_max=float(ALPHAS[int(np.argmax(r))]), co_dim=int(fam.co_dim),
@@ -261,7 +262,7 @@ def _analyse(case: _Case, d0, d1, kind: str, crossings: bool = True) -> dict[str
     )
     doc["_fr"], doc["_r"] = fr, r
     if crossings and r[0] < 1.0:
-        am = fx.alpha_max_exact(fr)
+        am = fractional.alpha_max_exact(fr)
         doc["alpha_max_exact"] = {"alpha_max": am.alpha_max, "limited_by": am.limited_by,
                                   "crossings_in_0_1": [c for c in am.crossings if 0 < c <= 1],
                                   "verified": am.verified}
@@ -306,13 +307,13 @@ def _unstable_alpha(doc: Mapping[str, Any]) -> float | None:
 def _stability_cx(claim_id: str, case: _Case, doc: Mapping[str, Any],
                   alpha: float) -> dict[str, Any] | None:
     fr = doc["_fr"]
-    rho = fx.spectral_radius(fr, alpha)   # closed_loop_poles, independent of the family
+    rho = fractional.spectral_radius(fr, alpha)   # closed_loop_poles, independent of the family
     if rho < 1.0:
         return None
     am = doc.get("alpha_max_exact", {})
     return {
         "claim": claim_id, **_pair_doc(case, doc), "alpha": alpha,
-        "rho0": fx.spectral_radius(fr, 0.0), "rho1": fx.spectral_radius(fr, 1.0),
+        "rho0": fractional.spectral_radius(fr, 0.0), "rho1": fractional.spectral_radius(fr, 1.0),
         "rho_alpha": rho, "crossings_in_0_1": am.get("crossings_in_0_1"),
         "norm0": doc["norm0"], "norm1": doc["norm1"],
         "note": "K^alpha = K^0 + alpha (K^1 - K^0); radii exact (closed_loop_poles)",
@@ -326,7 +327,7 @@ def recheck_lemma8_1(counterexample: Mapping[str, Any]) -> dict[str, Any]:
 
     Rebuilds the model (``DualModel.from_step(theta, n, r)``) and both designs,
     forms ``K^alpha`` and recomputes the exact radii at ``alpha = 0``, ``1`` and the
-    stored ``alpha`` (:func:`workbench.design.fractional.spectral_radius`).
+    stored ``alpha`` (:func:`workbench.analysis.fractional.spectral_radius`).
 
     Returns
     -------
@@ -336,8 +337,8 @@ def recheck_lemma8_1(counterexample: Mapping[str, Any]) -> dict[str, Any]:
     """
     fr = _rebuild_pair(counterexample)
     a = float(counterexample["alpha"])
-    r0, r1, ra = (fx.spectral_radius(fr, x) for x in (0.0, 1.0, a))
-    am = fx.alpha_max_exact(fr)
+    r0, r1, ra = (fractional.spectral_radius(fr, x) for x in (0.0, 1.0, a))
+    am = fractional.alpha_max_exact(fr)
     return {"rho0": r0, "rho1": r1, "rho_alpha": ra,
             "crossings": [c for c in am.crossings if 0 < c <= 1],
             "violated": r0 < 1.0 and r1 < 1.0 and ra >= 1.0}
@@ -494,9 +495,9 @@ def _unit_lemma8_2(kind: str, index: int, rng: np.random.Generator) -> dict[str,
             rows.append(_public(doc))
             continue
         fr = doc["_fr"]
-        fb = fx.alpha_max_formula(fr)
-        fm = fx.alpha_max_formula(fr, basis="moving")
-        ex = fx.alpha_max_exact(fr, upper=ALPHA_UPPER)
+        fb = fractional.alpha_max_formula(fr)
+        fm = fractional.alpha_max_formula(fr, basis="moving")
+        ex = fractional.alpha_max_exact(fr, upper=ALPHA_UPPER)
         doc["premise_unstable_at_m+1"] = bool(doc["rho1"] >= 1.0)
         doc["formula"] = {"alpha_max": fb.alpha_max, "applies": fb.applies, "norm0": fb.norm0,
                           "norm_dK": fb.norm_dK,
@@ -528,7 +529,7 @@ def _unit_lemma8_2(kind: str, index: int, rng: np.random.Generator) -> dict[str,
                     0.5 * (ex.alpha_max + af)
                 cx = {"claim": "lemma8.2", **_pair_doc(case, doc), "alpha": a,
                       "alpha_max_formula": af, "alpha_max_exact": ex.alpha_max,
-                      "rho_alpha": fx.spectral_radius(fr, a),
+                      "rho_alpha": fractional.spectral_radius(fr, a),
                       "rerun": "from studies.claims.ch8 import recheck_lemma8_2; "
                                "recheck_lemma8_2(counterexample)"}
         rows.append(_public(doc))
@@ -647,9 +648,9 @@ def recheck_lemma8_2(counterexample: Mapping[str, Any]) -> dict[str, Any]:
     """
     fr = _rebuild_pair(counterexample)
     a = float(counterexample["alpha"])
-    fb = fx.alpha_max_formula(fr)
-    ex = fx.alpha_max_exact(fr, upper=ALPHA_UPPER)
-    ra = fx.spectral_radius(fr, a)
+    fb = fractional.alpha_max_formula(fr)
+    ex = fractional.alpha_max_exact(fr, upper=ALPHA_UPPER)
+    ra = fractional.spectral_radius(fr, a)
     return {"alpha_max_formula": fb.alpha_max, "alpha_max_exact": ex.alpha_max, "rho_alpha": ra,
             "violated": bool(fb.applies and fb.alpha_max is not None and a <= fb.alpha_max
                              and ra >= 1.0)}
@@ -696,7 +697,7 @@ def _unit_lemma8_3(kind: str, index: int, rng: np.random.Generator) -> dict[str,
             continue
         done += 1
         fr = doc["_fr"]
-        ra = fx.robust_alpha(fr, [0.0], alphas=alphas, L=L)
+        ra = fractional.robust_alpha(fr, [0.0], alphas=alphas, L=L)
         up, dn = ra.gain_margin_up, ra.gain_margin_down
         lo, hi = _robust_range(up[0], dn[0], up[-1], dn[-1])
         doc.update(observer=L, gain_range=[lo, hi], alphas=alphas,
@@ -799,7 +800,7 @@ def recheck_lemma8_3(counterexample: Mapping[str, Any]) -> dict[str, Any]:
     L = str(counterexample["observer"])
     lo, hi = (float(x) for x in counterexample["gain_range"])
     a, dk = float(counterexample["alpha"]), float(counterexample["delta_k"])
-    ra = fx.robust_alpha(fr, [0.0], alphas=[0.0, 1.0], L=L)
+    ra = fractional.robust_alpha(fr, [0.0], alphas=[0.0, 1.0], L=L)
     ends_ok = bool(np.all(ra.gain_margin_up > hi) and np.all(ra.gain_margin_down < lo))
     rho = _gain_rho(fr, a, L, dk)
     return {"margins_up": ra.gain_margin_up, "margins_down": ra.gain_margin_down,
@@ -842,8 +843,9 @@ def _unit_lemma8_4(kind: str, index: int, rng: np.random.Generator) -> dict[str,
                 if cur is None:
                     fr = doc["_fr"]
                     a = float(ALPHAS[i])
-                    sa = fx.spectral_radius(fr, a)
-                    e0, e1 = fx.spectral_radius(fr, 0.0), fx.spectral_radius(fr, 1.0)
+                    sa = fractional.spectral_radius(fr, a)
+                    e0 = fractional.spectral_radius(fr, 0.0)
+                    e1 = fractional.spectral_radius(fr, 1.0)
                     rhs_x = e1 + a * (e0 - e1) if name == "printed" else (1 - a) * e0 + a * e1
                     if sa - rhs_x > COMPARE_TOL * max(1.0, rhs_x):
                         best[key] = {"claim": "lemma8.4", "reading": name,
@@ -951,7 +953,7 @@ def recheck_lemma8_4(counterexample: Mapping[str, Any]) -> dict[str, Any]:
     """
     fr = _rebuild_pair(counterexample)
     a = float(counterexample["alpha"])
-    s0, s1, sa = (fx.spectral_radius(fr, x) for x in (0.0, 1.0, a))
+    s0, s1, sa = (fractional.spectral_radius(fr, x) for x in (0.0, 1.0, a))
     rp, rc = s1 + a * (s0 - s1), (1 - a) * s0 + a * s1
     rhs = rp if counterexample.get("reading") == "printed" else rc
     return {"SR0": s0, "SR1": s1, "SR_alpha": sa, "rhs_printed": rp, "rhs_convex": rc,

@@ -344,6 +344,17 @@ def move_definitions(root: Path, M, nm: NameMap, check_only: bool = False) -> li
                     problems.append(
                         f"{'/'.join(_defined(stmt)) or 'statement'} (line {stmt.lineno}) uses {n}"
                     )
+        allow = (src_mod, dst_mod) in getattr(M, "IMPORT_FROM_SOURCE", set())
+        if problems and allow:
+            # the target is ABOVE the source (a move up a layer): the moved definitions import
+            # what they use from the source, which is a downward edge
+            if not check_only:
+                used = sorted({p.rsplit(" uses ", 1)[1] for p in problems})
+                log(f"{dst_mod} imports {', '.join(used)} from {src_mod}")
+                extra_import = f"from {src_mod} import {', '.join(used)}"
+            problems = []
+        else:
+            extra_import = None
         if problems:
             raise RelayerError(
                 f"refusing to move from {src_mod} to {dst_mod}: moved definitions use names "
@@ -376,6 +387,8 @@ def move_definitions(root: Path, M, nm: NameMap, check_only: bool = False) -> li
             if isinstance(s, (ast.Import, ast.ImportFrom))
             and not (isinstance(s, ast.ImportFrom) and s.module == dst_mod)  # no self-import
         ]
+        if extra_import:
+            header.append(extra_import)
         moved_text = "\n\n\n".join("".join(lines[a - 1 : b]).rstrip("\n") + "\n" for a, b in spans)
         moved_text = rename_words(moved_text, renames)
         new_names = [renames.get(n, n) for n in names]

@@ -895,7 +895,7 @@ def gain_families(
 
     The observer poles ``eig((I - L H) Phi)`` do not depend on the controller: they are
     split once for all (e.g. the alpha grid of
-    :func:`workbench.design.fractional.robust_alpha`); each family is the one
+    :func:`workbench.analysis.fractional.robust_alpha`); each family is the one
     :func:`gain_family` returns for that controller.
 
     Raises

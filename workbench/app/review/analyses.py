@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.analysis import fractional
 from workbench.analysis import softening as sf
 from workbench.analysis.controllability import controllability_report
 from workbench.analysis.extended import design_poles
@@ -1046,9 +1047,9 @@ def _fractional(spec: Spec, fr) -> dict:
     f = spec.fractional
     c0, c1 = fr.ctrl0, fr.ctrl1
     alphas = np.linspace(0.0, 1.0, f["alphas"])
-    rho = np.asarray(fx.radius_curve(fr, alphas), dtype=float)
-    am = fx.alpha_max_exact(fr)
-    fb = fx.alpha_max_formula(fr)
+    rho = np.asarray(fractional.radius_curve(fr, alphas), dtype=float)
+    am = fractional.alpha_max_exact(fr)
+    fb = fractional.alpha_max_formula(fr)
     return {
         "controller0": {"P": c0.P[0], "M": f["M0"], "lam": f["lam0"], "K": c0.K[0]},
         "controller1": {"P": f["P1"], "M": f["M1"], "lam": f["lam1"], "K": c1.K[0]},
