@@ -13,13 +13,13 @@ from workbench.analysis.loops import (
     mismatch_loop,
     observer_loop,
     plant_gain_family,
-    plant_ss,
 )
 from workbench.base.errors import WorkbenchError
 from workbench.estimation import deadbeat
 from workbench.identification.tail import fit_tail
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
+from workbench.model.realize import plant_ss
 from workbench.simulation.loop import simulate
 
 FAST = [1.0, 1.0, 1.0]

@@ -20,7 +20,7 @@ controller state is ``X(k) = X_m(k) + 1 d_k``.  Optionally the residual fed to
 eq. 8.8 is the mean of ``|d|`` over the last ``window`` samples (the "weighted
 sum of the residuals over some user-specified period", with equal weights;
 samples before ``k = 0`` count as 0).  The true plant is realised on the absolute
-input (:func:`workbench.analysis.loops.realization`) and its gain multiplies the
+input (:func:`workbench.model.realize.realization`) and its gain multiplies the
 input, ``x_p(k+1) = A_p x_p(k) + g_k B_p u(k)``, so a gain change at ``k`` acts on
 the whole input from then on (a step ``1 -> 3`` at rest triples the steady
 state output).  One sample::
@@ -57,6 +57,7 @@ from workbench.base.errors import WorkbenchError
 from workbench.base.signals import sequence
 from workbench.design.fractional import FractionalMPC
 from workbench.model.plants import as_plant
+from workbench.model.realize import realization
 
 __all__ = ["D_FLOOR", "TuningResult", "alpha_residual", "gain_step", "tuned_loop"]
 
@@ -160,7 +161,6 @@ class TuningResult:
 
 
 def _plant(fr: FractionalMPC, plant):
-    from workbench.analysis.loops import realization
 
     m = fr.model
     if plant is None:

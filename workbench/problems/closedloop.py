@@ -7,7 +7,7 @@ The loop has three parts, all linear except the solver call:
   default it is the controller's own dual model (``v = du``, the model's known
   dead time ``d`` as output delay, i.e. no mismatch); a
   :class:`~workbench.model.plants.Plant` is realised on the absolute input ``v = u``
-  (:func:`workbench.analysis.loops.realization`: minimal ZOH, exact fractional
+  (:func:`workbench.model.realize.realization`: minimal ZOH, exact fractional
   dead time, MIMO stacked).  ``gain`` scales ``B_p`` by ``(1 + Delta k)`` and
   ``delay`` adds ``Delta d`` samples of input delay -- the mismatch of
   :func:`workbench.simulation.loop.simulate`, whose timing this loop follows;
@@ -50,6 +50,7 @@ from workbench.base.errors import WorkbenchError
 from workbench.base.quiet import c_stdout_silenced
 from workbench.base.signals import sequence
 from workbench.model.plants import as_plant
+from workbench.model.realize import realization
 from workbench.problems.common import STATUSES, ParametricProblem
 
 __all__ = [
@@ -209,7 +210,6 @@ def true_plant(problem: ParametricProblem, plant=None, gain: float = 0.0,
         A, Bfull, C = _output_delay(m.Phi, Bfull, m.H, list(m.d))
         kind, what = "du", "the controller's dual model"
     else:
-        from workbench.analysis.loops import realization
 
         plant = as_plant(plant)
         if (plant.ny, plant.nu) != (m.ny, m.nu):

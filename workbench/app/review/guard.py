@@ -18,11 +18,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from workbench.analysis.loops import plant_ss
 from workbench.app.spec import Spec
 from workbench.base.errors import WorkbenchError
 from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.model.dualmodel import DualModel
+from workbench.model.realize import plant_ss
 
 __all__ = ["CONSTRAINED_MAX_WORK", "PERTURBATION_MAX_DIM", "ROBUSTNESS_MAX_DIM",
            "SIZE_GUARD", "STEADY_STATE_MAX_DIM", "WHOLE_LOOP_MAX_DIM", "constraint_rows",
@@ -98,7 +98,7 @@ def constraint_rows(spec: Spec, ctrl: UnconstrainedMPC) -> int:
 
 def _plant_states(spec: Spec, model: DualModel) -> int:
     """States of the true plant's realisation (SISO: the minimal ZOH realisation of
-    :func:`workbench.analysis.loops.plant_ss`, its dead time as past inputs; MIMO and step
+    :func:`workbench.model.realize.plant_ss`, its dead time as past inputs; MIMO and step
     data: the model's ``nx``, the realisation the loop would carry)."""
     if spec.siso and spec.kind != "step":
 
