@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from functools import partial
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import scipy.linalg
 from studies.cases import THIRD_ORDER
 from workbench import design
 from workbench.analysis import constrained as cs
+from workbench.app.parallel import map_tasks
 from workbench.base.errors import WorkbenchError
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
@@ -167,7 +169,8 @@ def test_enumeration_counts_brute_force():
     assert en.counts(one_sided=True) == counts
     assert en.stable + en.marginal + en.unstable == full_two
     # a process executor returns the same
-    en2 = cs.enumerate_active_sets(ctrl, cons, executor="process", jobs=2, chunk=10)
+    en2 = cs.enumerate_active_sets(
+        ctrl, cons, map=partial(map_tasks, executor="process", jobs=2), chunk=10)
     np.testing.assert_allclose(en2.rho, en.rho)
 
 

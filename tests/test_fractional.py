@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from workbench import design
 from workbench.analysis import fractional
 from workbench.analysis.loops import gain_family
 from workbench.analysis.margins import gain_margins
+from workbench.app.parallel import map_tasks
 from workbench.base.errors import WorkbenchError
 from workbench.design import fractional as fx
 from workbench.design import tuning
@@ -356,7 +358,7 @@ def test_radius_curve_is_the_same_for_every_executor():
     fr = fx.fractional(DualModel.exact(TABLE_4_1_PROCESS, 20), 20, 1)
     alphas = np.linspace(0.0, 1.0, 6)
     serial = fractional.radius_curve(fr, alphas)
-    proc = fractional.radius_curve(fr, alphas, executor="process", jobs=2)
+    proc = fractional.radius_curve(fr, alphas, map=partial(map_tasks, executor="process", jobs=2))
     np.testing.assert_array_equal(serial, proc)
     assert serial[0] == pytest.approx(abs(0.928 + 0.0973j), abs=1e-3)
 

@@ -274,7 +274,6 @@ def everything(root: Path = ROOT) -> set[tuple[str, str, str]]:
 
 #: Violations the redesign has not removed yet (issue 15).  May only shrink.
 KNOWN: set[tuple[str, str, str]] = {
-    ('function-local', 'workbench.analysis.fractional', 'workbench.app.parallel'),
     ('private attribute _lp_solver',
      'workbench.analysis.certificate',
      'workbench.analysis.constrained'),
@@ -290,8 +289,6 @@ KNOWN: set[tuple[str, str, str]] = {
     ('private name _initial', 'workbench.problems.usl', 'workbench.problems.closedloop'),
     ('private name _plant_poles', 'workbench.analysis.loops', 'workbench.model.realize'),
     ('thesis name THESIS_TUNING', 'workbench.identification.dmekf', ''),
-    ('upward', 'workbench.analysis.constrained', 'workbench.app.parallel'),
-    ('upward', 'workbench.analysis.fractional', 'workbench.app.parallel'),
     ('upward', 'workbench.design.fractional', 'workbench.analysis.poles'),
     ('upward', 'workbench.estimation.feedforward', 'workbench.simulation.loop'),
 }

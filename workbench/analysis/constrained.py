@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 
@@ -62,7 +62,6 @@ import numpy as np
 import scipy.linalg
 
 from workbench.analysis.poles import channel_balance
-from workbench.app.parallel import map_tasks
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import (
     DEFAULT_TOL,
@@ -106,6 +105,12 @@ __all__ = [
     "KKT_RCOND",
     "independence_tol",
 ]
+
+
+def serial_map(fn: Callable, items) -> list:
+    """``[fn(x) for x in items]``: the default ``map`` of the batched analyses (a parallel
+    one comes in from the caller, e.g. :func:`workbench.app.parallel.map_tasks`)."""
+    return [fn(x) for x in items]
 
 
 # ----------------------------------------------------------------------------- constraints
@@ -777,8 +782,7 @@ def enumerate_active_sets(
     tol: float = DEFAULT_TOL,
     marginal_tol: float = MARGINAL_TOL,
     rank_tol: float | None = None,
-    executor: str = "serial",
-    jobs: int | None = None,
+    map: Callable | None = None,  # noqa: A002 -- the builtin's role: map(fn, items)
     chunk: int = 4096,
 ) -> Enumeration:
     """Enumerate the active sets of ``cons`` and classify every feasible structure.
@@ -787,7 +791,8 @@ def enumerate_active_sets(
     cannot be independent); the rest are rank-tested in one batched SVD per
     size (``rank_tol``, default :func:`independence_tol`), their KKT laws solved and
     their closed loops' exact spectra computed in batched numpy calls; chunks
-    of ``chunk`` subsets go through :func:`workbench.app.parallel.map_tasks`.
+    of ``chunk`` subsets go through ``map(fn, chunks) -> list`` (default: in this
+    process; e.g. ``functools.partial(workbench.app.parallel.map_tasks, executor="process")``).
     """
     ne = cons.n_equations
     _rank_tol = rank_tol  # the argument (None: RANK_RTOL on unit-norm rows)
@@ -796,7 +801,7 @@ def enumerate_active_sets(
     st = _structure(ctrl, tol)
     chunks = [eqs[i:i + chunk] for i in range(0, len(eqs), chunk)]
     fn = partial(chunk_rho, ctrl=ctrl, cons=cons, st=st, marginal_tol=marginal_tol)
-    parts = map_tasks(fn, chunks, executor=executor, jobs=jobs)
+    parts = (map or serial_map)(fn, chunks)
     flat = [x for p in parts for x in p]
     rho = np.array([x[0] for x in flat])
     rhox = np.array([x[1] for x in flat])
@@ -1143,8 +1148,7 @@ def realizable_sets(
     rtol: float = REGION_RTOL,
     absent: Sequence[bool] | None = None,
     krylov_tol: float = DEFAULT_TOL,
-    executor: str = "serial",
-    jobs: int | None = None,
+    map: Callable | None = None,  # noqa: A002 -- the builtin's role: map(fn, items)
     chunk: int = 4096,
 ) -> list[Region]:
     """Critical region of every one-sided active set: one Chebyshev-ball LP per set.
@@ -1189,7 +1193,7 @@ def realizable_sets(
     chunks = [acts[i:i + chunk] for i in range(0, len(acts), chunk)]
     fn = partial(chunk_regions, ctrl=ctrl, cons=cons, P=P, units=units, keep=keep,
                  box=float(box), rtol=float(rtol))
-    return [r for part in map_tasks(fn, chunks, executor=executor, jobs=jobs) for r in part]
+    return [r for part in (map or serial_map)(fn, chunks) for r in part]
 
 
 @dataclass(frozen=True)

@@ -7,10 +7,13 @@ Moved from :mod:`workbench.design.fractional` (issue 15, step 0).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
+from workbench.analysis.constrained import serial_map
 from workbench.analysis.loops import gain_families
 from workbench.analysis.margins import gain_margins, unit_circle_crossings
 from workbench.base.checks import real_array, real_number
@@ -45,23 +48,17 @@ def spectral_radius(fr: FractionalMPC, alpha: float) -> float:
     return fr.poles(alpha).spectral_radius
 
 
-def radius_curve(fr: FractionalMPC, alphas, *, executor: str = "serial", jobs: int | None = None,
-                 scheduler: str | None = None, progress=None) -> np.ndarray:
+def radius_curve(fr: FractionalMPC, alphas, *, map: Callable | None = None,  # noqa: A002
+                 ) -> np.ndarray:
     """Exact spectral radius for each alpha in ``alphas`` (shape of ``alphas``, raveled).
 
-    The points are tasks of :func:`workbench.app.parallel.map_tasks` (``executor``,
-    ``jobs``, ``scheduler``, ``progress`` as there); the result does not depend on
-    the executor.
+    The points go through ``map(fn, alphas) -> list`` (default: in this process; e.g.
+    ``functools.partial(workbench.app.parallel.map_tasks, executor="process")``); the
+    result does not depend on it.
     """
-    from functools import partial
-
-    from workbench.app.parallel import map_tasks
-
     fr = _check_fr(fr)
     a = real_array(alphas, "alphas", ndim_max=1).ravel()
-    return np.array(map_tasks(partial(spectral_radius, fr), [float(v) for v in a],
-                              executor=executor, jobs=jobs, scheduler=scheduler,
-                              progress=progress))
+    return np.array((map or serial_map)(partial(spectral_radius, fr), [float(v) for v in a]))
 
 
 @dataclass(frozen=True)

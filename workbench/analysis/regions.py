@@ -32,7 +32,7 @@ the enumeration's connected to the unconstrained region (on a convex feasible pa
 set, that is all of it).
 
 The LPs are CasADi ``conic`` HiGHS calls mapped over batches (the enumeration's
-:func:`~workbench.analysis.constrained._solve_chebyshev`); batches go through a ``map``
+:func:`~workbench.analysis.constrained.solve_chebyshev`); batches go through a ``map``
 argument (``functools.partial(workbench.app.parallel.map_tasks, executor="process")``) with
 the same result as the serial run: the order of the work is fixed by the sets, not by the
 executor.
@@ -156,10 +156,6 @@ class Exploration:
 
     def degenerate(self, cons: cs.ConstraintSet) -> list[cs.DegenerateRegion]:
         return cs.degenerate_regions(cons, [r.region for r in self.regions])
-
-
-def _serial_map(fn, items):
-    return [fn(x) for x in items]
 
 
 def _facet_tight_sets(chunk, ctrl, cons, P, units, keep, box, rtol, facet_lp=True):
@@ -306,7 +302,7 @@ def explore(
         raise WorkbenchError(f"absent: expected {cons.n_rows} flags, got {keep.shape}")
     P, units = cs.normalised_basis(ctrl, cons, space, setpoint, absent=~keep,
                                    krylov_tol=krylov_tol)
-    run = map or _serial_map
+    run = map or cs.serial_map
     kw = dict(ctrl=ctrl, cons=cons, P=P, units=units, keep=keep, box=float(box),
               rtol=float(rtol))
     f_reg = partial(cs.chunk_regions, **kw)
