@@ -747,6 +747,44 @@ def certify(sys: PWASystem, *, work_cap: int = WORK_CAP) -> dict:
     return out
 
 
+def _chebyshev_radii(slices: list, box: float, n_par: int) -> np.ndarray:
+    """Chebyshev radius of every slice ``{w : E w <= f}`` of :func:`mpc_pwa` (``nan``
+    when its LP has no optimum, i.e. the slice is empty).
+
+    ``max r  s.t.  E w + |E_j|_2 r <= f,  r <= box`` for all slices at once by
+    :func:`_lps` (one mapped CasADi HiGHS call).  Its bound ``|x|_inf <= B`` with
+    ``B = sqrt(n_par) box`` adds no constraint at an optimum ``r >= 0``: the slices lie in
+    the exploration's box, ``|w|_2 <= sqrt(n_par) box`` (see :func:`mpc_pwa`), and
+    ``r <= box <= B``; a slice without interior has ``r < 0`` or no point, either way
+    ``<= REGION_RTOL``.  A slice whose batched answer fails the residual check of
+    :func:`_lps` is solved alone by ``scipy.optimize.linprog`` (HiGHS), the LP without
+    the bound."""
+    N = len(slices)
+    if N == 0:
+        return np.zeros(0)
+    nw = slices[0][0].shape[1]
+    rows = max(E.shape[0] for E, _ in slices) + 1
+    A = np.zeros((N, rows, nw + 1))
+    ub = np.full((N, rows), np.inf)
+    for k, (E, f) in enumerate(slices):
+        m = E.shape[0]
+        A[k, :m, :nw], A[k, :m, nw], ub[k, :m] = E, np.linalg.norm(E, axis=1), f
+        A[k, m, nw], ub[k, m] = 1.0, box                 # r <= box
+    c = np.zeros((N, nw + 1))
+    c[:, nw] = -1.0
+    _, val, ok = _lps(c, A, ub, np.sqrt(n_par) * box * (1 + 1e-9))
+    radius = -val
+    if not ok.all():
+        from scipy.optimize import linprog
+
+        for k in np.flatnonzero(~ok):
+            E, f = slices[k]
+            res = linprog(c[k], A_ub=np.column_stack([E, np.linalg.norm(E, axis=1)]), b_ub=f,
+                          bounds=[(None, None)] * nw + [(None, box)], method="highs")
+            radius[k] = -res.fun if res.status == 0 else np.nan
+    return radius
+
+
 def mpc_pwa(ctrl, emp, setpoint) -> tuple[PWASystem, dict]:
     """The constrained MPC loop for a fixed setpoint as a :class:`PWASystem`.
 
@@ -755,14 +793,11 @@ def mpc_pwa(ctrl, emp, setpoint) -> tuple[PWASystem, dict]:
     the equilibrium ``w*`` of the region that contains it.  Mode ``i``: ``z+ = (Phi_a +
     B_a C D_z,i) z + B_a C (D_r,i Y_sp + d_i)`` on the slice of region ``i`` at the
     setpoint (its rows include the exploration's box); regions whose slice has no interior
-    point (Chebyshev LP, scipy HiGHS, radius ``<= REGION_RTOL``) are left out.  ``box``
+    point (Chebyshev LP, :func:`_chebyshev_radii`, radius ``<= REGION_RTOL``) are left out.  ``box``
     of the system: a bound on ``|w - w*|_inf`` implied by the exploration's box (so that
     it adds no constraint).
     ``emp`` is an :class:`~workbench.analysis.explicit.ExplicitMPC`.
     """
-    from scipy.optimize import linprog
-
-
     model = ctrl.model
     nz = model.nx + model.nu
     st = cs._structure(ctrl, 1e-10)
@@ -781,15 +816,14 @@ def mpc_pwa(ctrl, emp, setpoint) -> tuple[PWASystem, dict]:
     Pz = P[:nz, colz]
     Pzi = np.linalg.pinv(Pz)
     ends = np.r_[emp.starts[1:], emp.E.shape[0]]
-    modes = []
-    for i, (a0, a1) in enumerate(zip(emp.starts, ends, strict=True)):
+    slices = []
+    for a0, a1 in zip(emp.starts, ends, strict=True):
         E, f = emp.E[a0:a1], emp.f[a0:a1]
-        Ew, fw = E[:, colz], f - E[:, ~colz] @ s
-        nw = Ew.shape[1]
-        nrm = np.linalg.norm(Ew, axis=1)
-        res = linprog(np.r_[np.zeros(nw), -1.0], A_ub=np.column_stack([Ew, nrm]), b_ub=fw,
-                      bounds=[(None, None)] * nw + [(None, emp.meta["box"])], method="highs")
-        if res.status != 0 or -res.fun <= cs.REGION_RTOL:
+        slices.append((E[:, colz], f - E[:, ~colz] @ s))
+    radius = _chebyshev_radii(slices, float(emp.meta["box"]), P.shape[0])
+    modes = []
+    for i, (Ew, fw) in enumerate(slices):
+        if not radius[i] > cs.REGION_RTOL:
             continue
         D, d = emp.D[i], emp.d[i]
         Acl = st.Phi_a + st.B_a @ emp.C @ D[:, :nz]       # dU = D p + d, du = C dU
