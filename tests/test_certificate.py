@@ -185,3 +185,26 @@ def test_thesis_certificate_decreases_at_sampled_points(thesis_loop):
             assert drop <= -ct.CHECK_MARGIN * cert.margin * (y @ y), (i, drop)
             tested += 1
     assert tested == 40 * len(sysm.A)
+
+
+def test_chebyshev_radii_of_slices_match_closed_forms():
+    """Batched Chebyshev radii (mpc_pwa's region filter) against closed forms: a box
+    ``[lo, hi]`` has radius ``min (hi - lo) / 2``, the triangle ``x, y >= 0, x + y <= 1``
+    has ``1 / (2 + sqrt 2)``; an empty slice has no radius above REGION_RTOL, nor has a
+    segment (no interior); rows of different counts in one call."""
+    from workbench.analysis import constrained as cs
+
+    I2 = np.eye(2)
+    box = np.vstack([I2, -I2])
+    slices = [
+        (box, np.array([1.0, 3.0, 1.0, 3.0])),                     # [-1,1] x [-3,3]: 1
+        (box, np.array([0.5, 0.25, 0.0, 0.25])),                   # [0,.5] x [-.25,.25]
+        (np.array([[-1.0, 0.0], [0.0, -1.0], [1.0, 1.0]]), np.array([0.0, 0.0, 1.0])),
+        (box, np.array([-1.0, 1.0, 0.5, 1.0])),                    # x <= -1 and x >= -.5
+        (box, np.array([0.3, 1.0, -0.3, 1.0])),                    # x = .3: a segment
+    ]
+    r = ct._chebyshev_radii(slices, 10.0, 4)
+    np.testing.assert_allclose(r[:3], [1.0, 0.25, 1.0 / (2.0 + np.sqrt(2.0))],
+                               rtol=1e-9, atol=1e-9)
+    assert not r[3] > cs.REGION_RTOL
+    assert abs(r[4]) <= 1e-9 and not r[4] > 1e-9
