@@ -208,30 +208,3 @@ def test_chebyshev_radii_of_slices_match_closed_forms():
                                rtol=1e-9, atol=1e-9)
     assert not r[3] > cs.REGION_RTOL
     assert abs(r[4]) <= 1e-9 and not r[4] > 1e-9
-
-
-def test_mode_is_the_first_region_holding_the_point_on_and_off_facets():
-    """PWASystem.mode (one stacked product, per-mode test near a threshold) against the
-    textbook loop over modes, at random points and at points on facets, corners and
-    just outside them (where overlapping regions make the first mode the answer)."""
-    rng = np.random.default_rng(3)
-    sysm = _quadrants(np.eye(2), np.eye(2))
-    E2 = [np.vstack([e, [[1.0, 1.0]]]) for e in sysm.E]          # overlapping: x + y <= 1/3
-    sysm = ct.PWASystem(A=sysm.A * 2, c=sysm.c * 2, E=sysm.E + E2,
-                        f=sysm.f + [np.array([0.0, 0.0, 1 / 3])] * 4, box=10.0)
-
-    def ref(x, tol=1e-12):
-        for i, (E, f) in enumerate(zip(sysm.E, sysm.f, strict=True)):
-            if np.all(E @ x <= f + tol * (1 + np.abs(f))):
-                return i
-        return -1
-
-    pts = [rng.standard_normal(2) * s for s in (1e-14, 1e-3, 1.0) for _ in range(200)]
-    for a in (0.0, 1 / 3, 1.0, 0.1):
-        for d in (0.0, 1e-13, -1e-13, 1e-12, -1e-12, 2e-12, -2e-12, 1e-16):
-            pts += [np.array([a + d, 0.0]), np.array([d, a]), np.array([a, 1 / 3 - a + d]),
-                    np.array([-d, -d])]
-    for x in pts:
-        assert sysm.mode(x) == ref(x), x
-        assert sysm.mode(x, tol=1e-6) == ref(x, 1e-6), x
-    assert sysm.mode(np.array([np.nan, 0.0])) == -1

@@ -127,7 +127,6 @@ VERDICTS = ("certified: every trajectory that stays in the explored box converge
 
 _PAD = 1e-6          # slack of the scaled bounding boxes (relative; only enlarges regions)
 _VB = 2.0            # variable bounds of the scaled LPs (every region lies in |y| <= 1)
-_MODE_GUARD = 8.0    # PWASystem.mode: multiple of the rounding bound decided by one product
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,48 +153,10 @@ class PWASystem:
         return bool(np.abs(self.c[i]).max(initial=0.0)
                     <= OFFSET_RTOL * (1 + np.abs(self.f[i]).max(initial=0.0)))
 
-    def _in_mode(self, i: int, x: np.ndarray, tol: float) -> bool:
-        f = self.f[i]
-        return bool(np.all(np.asarray(self.E[i]) @ x <= f + tol * (1 + np.abs(f))))
-
-    def _stack(self, tol: float):
-        """Every mode's rows in one matrix, their thresholds ``f + tol (1 + |f|)``, ``|E|``
-        and the row range of each mode (cached per ``tol``; ``None`` if not all finite)."""
-        cache = self.__dict__.setdefault("_stacks", {})
-        if tol not in cache:
-            E = [np.atleast_2d(np.asarray(e, float)) for e in self.E]
-            if any(e.size == 0 for e in E):
-                cache[tol] = None
-                return None
-            S = np.vstack(E)
-            thr = np.concatenate([np.asarray(f, float) + tol * (1 + np.abs(np.asarray(f, float)))
-                                  for f in self.f])
-            ends = np.cumsum([e.shape[0] for e in E])
-            ok = np.all(np.isfinite(S)) and np.all(np.isfinite(thr))
-            cache[tol] = (S, thr, np.abs(S), np.r_[0, ends[:-1]], ends) if ok else None
-        return cache[tol]
-
     def mode(self, x: np.ndarray, tol: float = 1e-12) -> int:
-        """The first mode whose region holds ``x`` (rows ``E x <= f + tol (1 + |f|)``), or -1.
-
-        All rows are evaluated in one product; a mode is decided from it only when every
-        row is farther from its threshold than :data:`_MODE_GUARD` times the rounding bound
-        ``(n + 2) eps (|E| |x| + |thr|)`` of the two ways of forming ``E x``; otherwise that
-        mode is tested alone, so the answer is that of the mode-by-mode test."""
-        x = np.asarray(x, float)
-        st = self._stack(tol) if np.all(np.isfinite(x)) else None
-        if st is None:
-            return next((i for i in range(len(self.E)) if self._in_mode(i, x, tol)), -1)
-        S, thr, absS, starts, ends = st
-        s = S @ x - thr
-        g = _MODE_GUARD * (x.size + 2) * np.finfo(float).eps * (absS @ np.abs(x) + np.abs(thr))
-        cv = np.r_[0, np.cumsum(s > g)]
-        cu = np.r_[0, np.cumsum(np.abs(s) <= g)]
-        out = cv[ends] - cv[starts] == 0           # no row surely violated
-        unsure = cu[ends] - cu[starts] > 0
-        for i in np.flatnonzero(out):
-            if not unsure[i] or self._in_mode(int(i), x, tol):
-                return int(i)
+        for i, (E, f) in enumerate(zip(self.E, self.f, strict=True)):
+            if np.all(np.asarray(E) @ x <= f + tol * (1 + np.abs(f))):
+                return i
         return -1
 
 
