@@ -274,16 +274,6 @@ def everything(root: Path = ROOT) -> set[tuple[str, str, str]]:
 
 #: Violations the redesign has not removed yet (issue 15).  May only shrink.
 KNOWN: set[tuple[str, str, str]] = {
-    ('private attribute _lp_solver',
-     'workbench.analysis.certificate',
-     'workbench.analysis.constrained'),
-    ('private attribute _structure',
-     'workbench.analysis.certificate',
-     'workbench.analysis.constrained'),
-    ('private attribute _structure', 'workbench.analysis.lp', 'workbench.analysis.constrained'),
-    ('private attribute _structure',
-     'workbench.analysis.regions',
-     'workbench.analysis.constrained'),
     ('private name _Layout', 'workbench.problems.usl', 'workbench.problems.closedloop'),
     ('private name _delay_line', 'workbench.analysis.loops', 'workbench.model.realize'),
     ('private name _initial', 'workbench.problems.usl', 'workbench.problems.closedloop'),

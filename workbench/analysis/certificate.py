@@ -206,7 +206,7 @@ def _lps(c: np.ndarray, A: np.ndarray, ub: np.ndarray, bound: float):
     Ap[:, :rows] = A
     up = np.full((N, rp), np.inf)
     up[:, :rows] = ub
-    F = cs._lp_solver(rp, nv - 1).map(N)
+    F = cs.chebyshev_lp_solver(rp, nv - 1).map(N)
     sol = F(g=c.T, a=np.hstack(list(Ap)), lba=-np.inf, uba=up.T,
             lbx=np.full((nv, N), -bound), ubx=np.full((nv, N), bound))
     x = np.array(sol["x"], dtype=float).T
@@ -801,7 +801,7 @@ def mpc_pwa(ctrl, emp, setpoint) -> tuple[PWASystem, dict]:
     """
     model = ctrl.model
     nz = model.nx + model.nu
-    st = cs._structure(ctrl, 1e-10)
+    st = cs.augmented_structure(ctrl, 1e-10)
     P = emp.P
     colz = np.abs(P[:nz]).max(axis=0) > 0
     if np.any(np.abs(P[nz:, colz]) > 0) or np.any(np.abs(P[:nz, ~colz]) > 0):

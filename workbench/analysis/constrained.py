@@ -571,7 +571,7 @@ def _minus(full, part) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class _Structure:
+class AugmentedStructure:
     """Augmented open-loop pair and its (feedback-invariant) Kalman split.
 
     The split is computed on the pair in balanced coordinates ``z' = t * z``
@@ -612,7 +612,7 @@ def _balanced_pair(ctrl: UnconstrainedMPC) -> tuple[np.ndarray, np.ndarray, np.n
     return (_balance(model.Phi, 1.0 / d), model.theta * e[None, :] / d[:, None], d, e)
 
 
-def _structure(ctrl: UnconstrainedMPC, tol: float) -> _Structure:
+def augmented_structure(ctrl: UnconstrainedMPC, tol: float) -> AugmentedStructure:
     model = ctrl.model
     nx, nu = model.nx, model.nu
     Phi_a = np.block([[model.Phi, np.zeros((nx, nu))], [np.zeros((nu, nx)), np.eye(nu)]])
@@ -626,10 +626,10 @@ def _structure(ctrl: UnconstrainedMPC, tol: float) -> _Structure:
         open_poles
     Qx = controllable_basis(Phi_b, theta_b, tol)
     fixed_x = _minus(model.open_loop_poles(), np.linalg.eigvals(Qx.T @ Phi_b @ Qx))
-    return _Structure(Phi_a, B_a, Qa, sort_poles(fixed), Qx, sort_poles(fixed_x), t)
+    return AugmentedStructure(Phi_a, B_a, Qa, sort_poles(fixed), Qx, sort_poles(fixed_x), t)
 
 
-def _augmented(ctrl, st: _Structure, Kx, Ku) -> np.ndarray:
+def _augmented(ctrl, st: AugmentedStructure, Kx, Ku) -> np.ndarray:
     return st.Phi_a - st.B_a @ np.hstack([Kx, Ku])
 
 
@@ -639,10 +639,10 @@ def closed_loop(
     *,
     tol: float = DEFAULT_TOL,
     marginal_tol: float = MARGINAL_TOL,
-    _st: _Structure | None = None,
+    _st: AugmentedStructure | None = None,
 ) -> ConstrainedLoop:
     """Exact closed loop of a constrained law (or of a bare gain ``K_x``, ``K_u = 0``)."""
-    st = _st or _structure(ctrl, tol)
+    st = _st or augmented_structure(ctrl, tol)
     model = ctrl.model
     if isinstance(law, ConstrainedLaw):
         Kx, Ku = law.Kx, law.Ku
@@ -798,7 +798,7 @@ def enumerate_active_sets(
     _rank_tol = rank_tol  # the argument (None: RANK_RTOL on unit-norm rows)
     max_rows = ctrl.A.shape[1]
     eqs = full_rank_subsets(cons.D, max_rows, _rank_tol)
-    st = _structure(ctrl, tol)
+    st = augmented_structure(ctrl, tol)
     chunks = [eqs[i:i + chunk] for i in range(0, len(eqs), chunk)]
     fn = partial(chunk_rho, ctrl=ctrl, cons=cons, st=st, marginal_tol=marginal_tol)
     parts = (map or serial_map)(fn, chunks)
@@ -961,7 +961,7 @@ def _parameter_basis(ctrl: UnconstrainedMPC, space: str, setpoint: str, tol: flo
         Bz = scipy.linalg.block_diag(d[:, None] * Qx, np.eye(nu))   # X = D X'
 
     elif space == "reachable":
-        st = _structure(ctrl, tol)
+        st = augmented_structure(ctrl, tol)
         Bz = st.Qa / st.t[:, None]        # back from the balanced coordinates z' = t * z
     else:
         raise WorkbenchError(f"space: expected one of {', '.join(SPACES)}, got {space!r}")
@@ -1029,7 +1029,7 @@ def region_rows(ctrl, cons, acts: np.ndarray, P: np.ndarray, keep: np.ndarray):
         inact
 
 
-def _lp_solver(rows: int, na: int):
+def chebyshev_lp_solver(rows: int, na: int):
     """CasADi ``conic`` HiGHS LP object for ``max r  s.t.  -R a + r <= r0`` (cached).
 
     HiGHS's presolve is off: on these small dense LPs it costs more than it saves (sec.
@@ -1092,7 +1092,7 @@ def solve_chebyshev(A: np.ndarray, rhs: np.ndarray, box: float):
     g = np.r_[np.zeros(na), -1.0]
     cap = box * math.sqrt(max(na, 1))
     lbx, ubx = np.r_[np.full(na, -cap), -1e20], np.r_[np.full(na, cap), box]
-    F = _lp_solver(rows, na).map(N)
+    F = chebyshev_lp_solver(rows, na).map(N)
     sol = F(g=np.tile(g[:, None], (1, N)), a=np.hstack(list(A)), lba=-np.inf,
             uba=rhs.T, lbx=np.tile(lbx[:, None], (1, N)), ubx=np.tile(ubx[:, None], (1, N)))
     x = np.array(sol["x"], dtype=float).T                              # (N, na + 1)

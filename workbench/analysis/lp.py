@@ -617,7 +617,7 @@ def selections(
         keep = ratio > rt
         good, ratio_k = combos[keep], ratio[keep]
         # the feedback-invariant Kalman split of the augmented pair, shared by every loop
-        share = {"_st": cs._structure(ctrl, tol)} if hasattr(cs, "_structure") else {}
+        share = {"_st": cs.augmented_structure(ctrl, tol)}
         rho_l, naive_l, rx_l, kept = [], [], [], []
         for k, c in enumerate(good):
             try:

@@ -309,7 +309,7 @@ def explore(
     if facets not in ("rows", "lp"):
         raise WorkbenchError(f"facets: expected 'rows' or 'lp', got {facets!r}")
     f_fac = partial(_facet_tight_sets, **kw, facet_lp=facets == "lp")
-    st = cs._structure(ctrl, krylov_tol)
+    st = cs.augmented_structure(ctrl, krylov_tol)
     f_rho = partial(cs.chunk_rho, ctrl=ctrl, cons=cons, st=st, marginal_tol=marginal_tol)
     max_rows = ctrl.A.shape[1]
     Gu = cs.unit_rows(cons.G)
