@@ -275,9 +275,7 @@ def everything(root: Path = ROOT) -> set[tuple[str, str, str]]:
 #: Violations the redesign has not removed yet (issue 15).  May only shrink.
 KNOWN: set[tuple[str, str, str]] = {
     ('private name _Layout', 'workbench.problems.usl', 'workbench.problems.closedloop'),
-    ('private name _delay_line', 'workbench.analysis.loops', 'workbench.model.realize'),
     ('private name _initial', 'workbench.problems.usl', 'workbench.problems.closedloop'),
-    ('private name _plant_poles', 'workbench.analysis.loops', 'workbench.model.realize'),
     ('thesis name THESIS_TUNING', 'workbench.identification.dmekf', ''),
     ('upward', 'workbench.design.fractional', 'workbench.analysis.poles'),
     ('upward', 'workbench.estimation.feedforward', 'workbench.simulation.loop'),

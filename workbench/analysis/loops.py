@@ -119,7 +119,7 @@ from workbench.base.spectra import (
 from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
 from workbench.estimation import observers
 from workbench.model.plants import as_plant
-from workbench.model.realize import _delay_line, _plant_poles, plant_ss
+from workbench.model.realize import delay_line, plant_poles, plant_ss
 
 __all__ = [
     "LoopResult",
@@ -289,7 +289,7 @@ def _plant_loop(ctrl: UnconstrainedMPC, plant, Lm: np.ndarray, Ts: float, delay:
     model = ctrl.model
     Ap, Bp, Cp = plant_ss(plant, Ts)
     if delay:
-        Ap, Bp, Cp = _delay_line(Ap, Bp, np.zeros_like(Bp), Cp, delay)
+        Ap, Bp, Cp = delay_line(Ap, Bp, np.zeros_like(Bp), Cp, delay)
     npl, nx = Ap.shape[0], model.nx
     Phi, theta, H, K, R = model.Phi, model.theta, model.H, ctrl.K, ctrl.R
     # X(k) = Mx z and du(k) = Mdu z + R Y_sp with z = [x_p; X(k|k-1); u(k-1)]
@@ -383,13 +383,13 @@ def observer_loop(
     if feedback:
         # rounding clusters at their means, structural poles (the plant's, the model's,
         # the input level 1) exact where the rank test confirms them
-        structural = np.concatenate([_plant_poles(plant, Ts, npl), model.open_loop_poles(),
+        structural = np.concatenate([plant_poles(plant, Ts, npl), model.open_loop_poles(),
                                      np.ones(1, dtype=complex)])
         poles, method = refine_eigenvalues(w, A, structural), "eigvals+condition"
     else:
         model_loop = closed_loop_poles(model, ctrl.K, tol=tol, marginal_tol=marginal_tol)
         poles = sort_poles(np.concatenate([
-            _plant_poles(plant, Ts, npl), model_loop.exact, np.ones(1, dtype=complex)]))
+            plant_poles(plant, Ts, npl), model_loop.exact, np.ones(1, dtype=complex)]))
         method = "block-triangular"
     return LoopResult(
         A=A, B_sp=B_sp, C=C, plant=(Ap, Bp, Cp), L=Lm, feedback=feedback, poles=poles,

@@ -57,7 +57,7 @@ def plant_ss(plant, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         with warnings.catch_warnings():  # b0 = 0 is the point, not a bad coefficient
             warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
             A, B, C, _ = scipy.signal.tf2ss(num, den)
-        return _delay_line(A, B, np.zeros_like(B), C, plant.delay)
+        return delay_line(A, B, np.zeros_like(B), C, plant.delay)
     if not isinstance(plant, ContinuousTF):  # pragma: no cover - as_plant covers the kinds
         raise WorkbenchError(f"plant: unsupported plant {plant!r}")
     if len(plant.num) == len(plant.den) and plant.num[0] != 0:
@@ -70,7 +70,7 @@ def plant_ss(plant, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         f = 0.0
     if f == 0.0:
         A, B, C, _, _ = scipy.signal.cont2discrete((Ac, Bc, Cc, np.zeros((1, 1))), Ts, "zoh")
-        return _delay_line(A, B, np.zeros_like(B), C, d)
+        return delay_line(A, B, np.zeros_like(B), C, d)
     nx = Ac.shape[0]
     aug = np.zeros((nx + 1, nx + 1))
     aug[:nx, :nx] = Ac
@@ -84,7 +84,7 @@ def plant_ss(plant, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     Ad, _ = phi_gamma(Ts)
     Ea, G0 = phi_gamma((1.0 - f) * Ts)
     _, Gf = phi_gamma(f * Ts)
-    return _delay_line(Ad, G0, Ea @ Gf, Cc, d)
+    return delay_line(Ad, G0, Ea @ Gf, Cc, d)
 
 
 def _step_fir(plant: StepData, Ts: float):
@@ -136,7 +136,7 @@ def realization(plant, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return Ap, Bp, Cp
 
 
-def _delay_line(A, G0, G1, C, d: int):
+def delay_line(A, G0, G1, C, d: int):
     """Realise ``x(k+1) = A x + G0 u(k-d) + G1 u(k-d-1)`` with past inputs as states."""
     nx = A.shape[0]
     G0 = np.asarray(G0, dtype=float).reshape(nx, 1)
@@ -162,7 +162,7 @@ def _delay_line(A, G0, G1, C, d: int):
     return Az, Bz, np.hstack([C, np.zeros((1, need))])
 
 
-def _plant_poles(plant, Ts: float, n_states: int) -> np.ndarray:
+def plant_poles(plant, Ts: float, n_states: int) -> np.ndarray:
     """Discrete poles of the realisation of :func:`plant_ss`, from the plant's own poles."""
     p = np.asarray(plant.discrete_poles(Ts)[0], dtype=complex)
     return np.concatenate([p, np.zeros(n_states - p.size, dtype=complex)])
