@@ -38,6 +38,7 @@ from workbench.base.spectra import (
     PoleResult,
     controllable_basis,
     eig_condition,
+    eigvals_geev,
     multiset_minus,
     sort_poles,
 )
@@ -152,6 +153,16 @@ def _open_loop_split_of(key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     return Q, open_c, unctrl, QtB
 
 
+def _error_bound(F: np.ndarray, QtB: float, dK_b: float) -> float:
+    """:attr:`PoleResult.error_bound` of :func:`closed_loop_poles`: ``max kappa_i (eps ||F||_2
+    + ||Q^T theta_b||_2 dK_b)``, ``kappa_i`` the eigenvalue condition numbers of the
+    controllable block ``F``; ``inf`` when that is not a number (``inf * 0``)."""
+    _, kappa = eig_condition(F)
+    with np.errstate(over="ignore", invalid="ignore"):
+        bound = float(np.max(kappa) * (EPS * np.linalg.norm(F, 2) + QtB * dK_b))
+    return bound if bound >= 0 else float("inf")
+
+
 def closed_loop_poles(
     model: DualModel,
     K: np.ndarray,
@@ -196,15 +207,15 @@ def closed_loop_poles(
     Acl_b = Phi_b - theta_b @ (K * (d[None, :] / e[:, None]))
     Q, _, unctrl, QtB = _open_loop_split(Phi_b, theta_b, tol, model.open_loop_poles())
     nc = Q.shape[1]
-    bound = 0.0
+    bound: float | functools.partial = 0.0
     if nc:
         F = Q.T @ Acl_b @ Q
-        ctrl, kappa = eig_condition(F)
-        dK_b = gain_error * float(np.max(d)) / float(np.min(e))
-        with np.errstate(over="ignore", invalid="ignore"):
-            bound = float(np.max(kappa) * (EPS * np.linalg.norm(F, 2) + QtB * dK_b))
-        if not bound >= 0:  # inf * 0
-            bound = float("inf")
+        # eig_condition's eigenvalues (eigvals_geev: the same dgeev without vectors); the
+        # condition numbers are formed only when error_bound is read (_LazyBound)
+        ctrl = eigvals_geev(F)
+        F.setflags(write=False)
+        bound = functools.partial(_error_bound, F, QtB,
+                                  gain_error * float(np.max(d)) / float(np.min(e)))
     else:
         ctrl = np.zeros(0, dtype=complex)
     exact = sort_poles(np.concatenate([ctrl, unctrl]))

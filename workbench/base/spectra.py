@@ -22,6 +22,7 @@ __all__ = [
     "KrylovBasis",
     "krylov_basis",
     "controllable_basis",
+    "eigvals_geev",
     "minimal_poles",
     "verdict",
     "sort_poles",
@@ -500,6 +501,27 @@ class _LazyNaive:
         obj.__dict__[self.slot] = value
 
 
+class _LazyBound:
+    """The ``error_bound`` field of :class:`PoleResult`: a float, or a picklable zero-argument
+    callable (a ``functools.partial``) evaluated on first read and then kept.  Forming the
+    bound needs the eigenvector condition numbers of the controllable block, which most
+    callers (spectral radii of gain and alpha grids) never read."""
+
+    slot = "_error_bound"
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return 0.0   # the dataclass default
+        v = obj.__dict__.get(self.slot, 0.0)
+        if callable(v):
+            v = float(v())
+            obj.__dict__[self.slot] = v
+        return v
+
+    def __set__(self, obj, value) -> None:
+        obj.__dict__[self.slot] = value
+
+
 @dataclass(frozen=True)
 class PoleResult:
     """Closed-loop poles with their provenance.
@@ -528,7 +550,8 @@ class PoleResult:
         Bound on the absolute error of every value in :attr:`exact` (first-order
         ``kappa * u * ||.||`` of the small controllable eigenproblem in the working
         precision ``u``, plus the error of the gain it was formed from; 0 for
-        structural poles).  ``inf`` when it could not be bounded.
+        structural poles).  ``inf`` when it could not be bounded.  May be given as a
+        zero-argument callable, evaluated on first read (:class:`_LazyBound`).
     precision : str
         ``"double"`` or ``"mpmath-<digits>"`` (extended precision, issue 12 item 3).
     """
@@ -577,6 +600,7 @@ class PoleResult:
 
 
 PoleResult.naive = _LazyNaive()  # type: ignore[assignment]  # after @dataclass: no default
+PoleResult.error_bound = _LazyBound()  # type: ignore[assignment]  # after @dataclass
 
 
 def _dominant(p: np.ndarray) -> complex:
@@ -655,6 +679,21 @@ def _eig_left_right(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if not np.all(w.imag == 0.0):
         vl, vr = _complex_eigvecs(w, vl), _complex_eigvecs(w, vr)
     return w, vl, vr
+
+
+def eigvals_geev(F: np.ndarray) -> np.ndarray:
+    """The eigenvalues :func:`eig_condition` returns, without the eigenvectors: the same
+    ``dgeev`` (same library, same workspace) with ``jobvl = jobvr = 'N'``, whose Hessenberg
+    QR iteration on the eigenvalue window is the one the vector run performs.  Anything
+    :func:`_eig_left_right` hands to ``scipy.linalg.eig`` goes to it here too."""
+    if not (isinstance(F, np.ndarray) and F.dtype == np.float64 and F.ndim == 2
+            and F.shape[0] == F.shape[1] and F.size and np.isfinite(F).all()):
+        return scipy.linalg.eig(F, left=True, right=True)[0].astype(complex)
+    wr, wi, _, _, info = _dgeev()[0](
+        F, compute_vl=False, compute_vr=False, lwork=_geev_lwork(F.shape[0]), overwrite_a=False)
+    if info != 0:
+        return scipy.linalg.eig(F, left=True, right=True)[0].astype(complex)
+    return (wr + _I * wi).astype(complex)
 
 
 def eig_condition(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
