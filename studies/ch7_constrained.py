@@ -45,9 +45,9 @@ from studies.cases import THIRD_ORDER
 from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import regions as rg
-from workbench.analysis.poles import closed_loop_poles
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 from workbench.problems import MPCQP, MPCSpec
 
 ID = "ch7.constrained"

@@ -31,9 +31,9 @@ from studies.cases import THIRD_ORDER
 from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import lp
-from workbench.analysis.poles import closed_loop_poles
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 
 ID = "ch7.lp"
 TITLE = "MPC-LP: stability of the linear-programming vertices (Theorem 7.1)"

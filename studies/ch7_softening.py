@@ -30,8 +30,8 @@ from studies.cases import TABLE_4_1_PROCESS, THIRD_ORDER
 from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import softening as sf
-from workbench.analysis.poles import closed_loop_poles
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 
 ID = "ch7.softening"
 TITLE = "Constraint softening with variable output weights"

@@ -20,10 +20,10 @@ from studies.cases import TABLE_4_1_PROCESS as PROCESS
 from workbench import design
 from workbench.analysis import fractional
 from workbench.analysis.margins import delay_margin
-from workbench.analysis.poles import closed_loop_poles
 from workbench.app.report.records import exceeds, strictly_decreasing
 from workbench.design import fractional as fx
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 from workbench.simulation.loop import simulate
 
 ID = "ch8.fractional"

@@ -364,7 +364,7 @@ def test_radius_curve_is_the_same_for_every_executor():
 
 
 def test_poles_per_alpha_are_the_closed_loop_poles_of_k_alpha(pair12):
-    from workbench.analysis.poles import closed_loop_poles
+    from workbench.model.poles import closed_loop_poles
 
     for a in (0.0, 0.37, 1.0, 0.37):   # a repeated alpha gives the same (kept) result
         got = pair12.poles(a)

@@ -277,7 +277,6 @@ KNOWN: set[tuple[str, str, str]] = {
     ('private name _Layout', 'workbench.problems.usl', 'workbench.problems.closedloop'),
     ('private name _initial', 'workbench.problems.usl', 'workbench.problems.closedloop'),
     ('thesis name THESIS_TUNING', 'workbench.identification.dmekf', ''),
-    ('upward', 'workbench.design.fractional', 'workbench.analysis.poles'),
     ('upward', 'workbench.estimation.feedforward', 'workbench.simulation.loop'),
 }
 

@@ -17,10 +17,10 @@ from studies.claims import framework as claims
 from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import lp
-from workbench.analysis.poles import closed_loop_poles
 from workbench.base.errors import WorkbenchError
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 
 BOUNDS = dict(du=(-0.5, 0.5), u=(-2.0, 2.0), y=(-1.5, 1.5))
 SUMMARY_KEYS = {"selections", "stable", "marginal", "unstable", "max_rho", "worst",

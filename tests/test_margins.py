@@ -21,12 +21,12 @@ from workbench.analysis.margins import (
     root_locus_control,
     unit_circle_crossings,
 )
-from workbench.analysis.poles import closed_loop_poles
 from workbench.base.affine import AffineLoop, affine_split
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import to_json
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 
 G = plants.tf([1.0], [1.0, 1.0], Ts=0.3)
 A_SLOW = math.exp(-0.3)

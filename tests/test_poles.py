@@ -1,4 +1,4 @@
-"""Tests of workbench.analysis.poles: exact closed-loop poles of eq. 4.6 (DESIGN.md, "Closed-loop
+"""Tests of workbench.model.poles: exact closed-loop poles of eq. 4.6 (DESIGN.md, "Closed-loop
 poles"), including the Table 4.1 values (thesis p. 58)."""
 
 from __future__ import annotations

@@ -11,10 +11,10 @@ from studies import ch7_constrained as mod
 from studies.cases import THIRD_ORDER
 from workbench import design
 from workbench.analysis import constrained as cs
-from workbench.analysis.poles import closed_loop_poles
 from workbench.app.report.records import Study
 from workbench.base.spectra import verdict
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 
 SMALL = dict(n=8, P=3, M=3, lam=0.0)
 BOUNDS = dict(du=(-0.5, 0.5), u=(-2.0, 2.0))

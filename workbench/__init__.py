@@ -63,7 +63,7 @@ _API: dict[str, str] = {
     # analysis
     **dict.fromkeys(["sort_poles", "verdict", "PoleResult", "eig_condition"],
                     "workbench.base.spectra"),
-    "closed_loop_poles": "workbench.analysis.poles",
+    "closed_loop_poles": "workbench.model.poles",
     **dict.fromkeys(["observer_loop", "mismatch_loop"], "workbench.analysis.loops"),
     **dict.fromkeys(["gain_margins", "delay_margin", "robustness_report", "root_locus"],
                     "workbench.analysis.margins"),

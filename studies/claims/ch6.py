@@ -25,7 +25,7 @@ Exact radii.  Every direction is a low-rank ``Delta A_c = U V``; the loop along
 it, ``A_c + s U V``, is an affine family whose fixed poles are the exact nominal
 poles outside the part of ``A_c`` controllable from ``U`` and observable from
 ``V`` (:func:`workbench.base.affine.affine_split`; nominal poles from
-:func:`workbench.analysis.poles.closed_loop_poles` and the exact observer poles),
+:func:`workbench.model.poles.closed_loop_poles` and the exact observer poles),
 and whose moving poles are the eigenvalues of a compressed matrix -- no
 eigensolve of the full, nilpotent-laden loop.
 

@@ -10,7 +10,7 @@ prediction rows (an LP vertex of output constraints, eq. 7.11) gives the loop
 ``Phi - theta K^LP`` with ``K^LP = C^T G_a^-1 Phi_p,a`` (eq. 7.13,
 :func:`workbench.analysis.lp.lp_gain`); its exact spectral radius
 (:func:`workbench.analysis.lp.selections`, the Krylov decomposition of
-:func:`workbench.analysis.poles.closed_loop_poles`) is compared with the premise,
+:func:`workbench.model.poles.closed_loop_poles`) is compared with the premise,
 the exact radius of the unconstrained MPC-QP loop ``Phi - theta K_mpc``.  Two
 readings of "the corresponding MPC-QP":
 
@@ -65,11 +65,11 @@ import numpy as np
 from studies.claims.framework import ClaimResult, claim, random_system, thesis_systems
 from workbench import design
 from workbench.analysis import lp
-from workbench.analysis.poles import closed_loop_poles
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import format_value
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 
 __all__ = [
     "THESIS_GRID",
@@ -423,7 +423,7 @@ def _check_thm7_1(rng: np.random.Generator, n_random: int) -> ClaimResult:
                   "row; rank test sigma_min/sigma_max of the row-normalised G_a > "
                   f"{lp.RANK_RTOL:g}); K^LP = C^T G_a^-1 Phi_p,a (eq. 7.13); exact spectral "
                   "radius of Phi - theta K^LP from the Krylov decomposition of "
-                  "workbench.analysis.poles.closed_loop_poles (batched; worst selection "
+                  "workbench.model.poles.closed_loop_poles (batched; worst selection "
                   "re-run through closed_loop_poles), naive eigvals beside; verdict stable "
                   "if rho < 1 - 1e-8",
         "readings": {

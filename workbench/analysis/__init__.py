@@ -1,6 +1,6 @@
 """Analyses of dual-model loops.
 
-Re-exported here: exact poles (:mod:`~workbench.analysis.poles`, ch. 4) and
+Re-exported here: exact poles (:mod:`~workbench.model.poles`, ch. 4) and
 controllability / observability (:mod:`~workbench.analysis.controllability`,
 sec. 2.5).  Import the heavier modules directly:
 
@@ -25,7 +25,6 @@ from workbench.analysis.controllability import (
     staircase,
     steady_state_controllable,
 )
-from workbench.analysis.poles import closed_loop_poles
 from workbench.base.spectra import (
     KrylovBasis,
     PoleResult,
@@ -34,6 +33,7 @@ from workbench.base.spectra import (
     minimal_poles,
     verdict,
 )
+from workbench.model.poles import closed_loop_poles
 
 __all__ = [
     "CtrbSummary",

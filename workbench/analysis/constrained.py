@@ -61,7 +61,6 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from workbench.analysis.poles import channel_balance
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import (
     DEFAULT_TOL,
@@ -72,6 +71,7 @@ from workbench.base.spectra import (
 )
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC, input_scales
+from workbench.model.poles import channel_balance
 from workbench.problems.common import ParametricProblem
 
 __all__ = [
@@ -576,7 +576,7 @@ class AugmentedStructure:
 
     The split is computed on the pair in balanced coordinates ``z' = t * z``
     (``t = 1 / d`` on ``X`` and ``1 / e`` on ``u(k-1)``, ``(d, e)`` the channel balance of
-    :func:`~workbench.analysis.poles.channel_balance`) with input ``du_l / e_l``: there
+    :func:`~workbench.model.poles.channel_balance`) with input ``du_l / e_l``: there
     ``(Phi_a', B_a') = ([[D^-1 Phi D, 0], [0, I]], [D^-1 theta E; I])`` does not change
     when any output or input is written in other units, so neither does the Krylov rank
     decision (issue 19; for one input and one output this is the scaling by

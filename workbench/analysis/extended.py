@@ -1,6 +1,6 @@
 """Closed-loop poles of a design that are exact to the digits shown (issue 12, item 3).
 
-:func:`workbench.analysis.poles.closed_loop_poles` is exact in *structure* (no
+:func:`workbench.model.poles.closed_loop_poles` is exact in *structure* (no
 spurious poles from the nilpotent shift block), but its controllable poles are
 only as accurate as the gain ``K_mpc`` they are formed from.  ``K_mpc`` is a
 least-squares solve with the weighted dynamic matrix ``W`` (eqs. 4.3-4.5), so a
@@ -34,10 +34,10 @@ import math
 import mpmath
 import numpy as np
 
-from workbench.analysis.poles import channel_balance, closed_loop_poles
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, PoleResult, eig_condition, sort_poles
 from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.model.poles import channel_balance, closed_loop_poles
 
 __all__ = ["design_poles", "gain_error_bound", "EXACT_RTOL", "MAX_DPS", "MIN_DPS",
            "DPS_STEP", "MAX_EXTENDED_STATES"]
@@ -170,7 +170,7 @@ def _mp_design(ctrl: UnconstrainedMPC):
 
 def _mp_balanced(K, Phi, theta, d: np.ndarray, e: np.ndarray):
     """``(E^-1 K D, D^-1 Phi D, D^-1 theta E)``: the channel balance of
-    :func:`~workbench.analysis.poles.channel_balance` (the one the double-precision split
+    :func:`~workbench.model.poles.channel_balance` (the one the double-precision split
     used), so the basis below spans the same, unit-free directions."""
     nx, nu = Phi.rows, theta.cols
     dm = [mpmath.mpf(float(x)) for x in d]

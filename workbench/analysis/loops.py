@@ -24,7 +24,7 @@ makes ``numpy.linalg.eigvals`` unreliable for the small poles (DESIGN.md,
   ``A_p``, ``Phi - theta K`` and ``1`` (the input level: an input offset is
   never corrected).  The poles are the plant's discrete poles
   (``Plant.discrete_poles``, ``exp(s Ts)``, plus 0 per dead-time state), the
-  exact model-loop poles of :func:`workbench.analysis.poles.closed_loop_poles`
+  exact model-loop poles of :func:`workbench.model.poles.closed_loop_poles`
   (orthonormal Krylov, explicit tolerance) and 1 -- no eigensolve of the full
   matrix.  An unstable plant therefore stays unstable (Fig. 2.5).
 * ``"eigvals+condition"`` (feedback): the loop does not decouple; the poles are
@@ -71,7 +71,7 @@ with ``delay=``.
 
 Exact poles of eq. 6.1 (method ``"kalman-split"``).  The nominal poles are known
 without eigensolving the loop: ``A_c`` is block triangular, its poles are the
-exact controller poles (:func:`~workbench.analysis.poles.closed_loop_poles`)
+exact controller poles (:func:`~workbench.model.poles.closed_loop_poles`)
 and the observer poles ``eig((I - L H) Phi) = eig(Phi - Phi L H)``, a rank-``ny``
 update of ``Phi`` whose own poles are structural
 (:meth:`DualModel.open_loop_poles`) and which is split the same way.  The
@@ -104,7 +104,6 @@ import scipy.linalg
 import scipy.linalg.lapack
 import scipy.signal
 
-from workbench.analysis.poles import channel_balance, closed_loop_poles
 from workbench.base.affine import AffineLoop, affine_split
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import (
@@ -119,6 +118,7 @@ from workbench.base.spectra import (
 from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
 from workbench.estimation import observers
 from workbench.model.plants import as_plant
+from workbench.model.poles import channel_balance, closed_loop_poles
 from workbench.model.realize import delay_line, plant_poles, plant_ss
 
 __all__ = [
@@ -431,7 +431,7 @@ class MismatchLoop(_LoopPoles):
     family : AffineLoop
         The same loop as a function of the gain error (the other mismatches held),
         channel-balanced: ``family.matrix(gain) = D^-1 A D`` (``D`` of
-        :func:`~workbench.analysis.poles.channel_balance` on ``X`` and ``Xbar``).
+        :func:`~workbench.model.poles.channel_balance` on ``X`` and ``Xbar``).
     poles, naive : ndarray of complex
         Exact poles (method ``"kalman-split"``) and ``eigvals(A)``, by decreasing modulus.
     dominant_condition, error_bound : float
@@ -575,7 +575,7 @@ def _balanced(d: np.ndarray, A: np.ndarray, U: np.ndarray, V: np.ndarray):
 def _observer_poles(model, Lm: np.ndarray, tol: float) -> np.ndarray:
     """Exact ``eig((I - L H) Phi)`` as the rank-``ny`` update ``Phi - (Phi L) H`` of ``Phi``.
 
-    Split on the channel-balanced model (:func:`~workbench.analysis.poles.channel_balance`,
+    Split on the channel-balanced model (:func:`~workbench.model.poles.channel_balance`,
     a diagonal similarity), so the split does not depend on the output units."""
     d, _ = channel_balance(model)
     Phi, U, H = _balanced(d, model.Phi, -model.Phi @ Lm, model.H)
@@ -601,7 +601,7 @@ def nominal_matrix(ctrl: UnconstrainedMPC, L="dmc", tol: float = DEFAULT_TOL,
     every family and :func:`mismatch_loop` built on it) uses, without the controller
     poles, the channel balance and the norm (e.g.
     :func:`workbench.analysis.robustness.nominal_loop`, which has its own
-    :func:`~workbench.analysis.poles.closed_loop_poles`).
+    :func:`~workbench.model.poles.closed_loop_poles`).
 
     Returns
     -------
@@ -682,7 +682,7 @@ def affine_family(A_nom, exact, U0, V0, U1, V1, tol, marginal_tol, route, Ts,
     """The affine loop ``A_nom + U0 V0 + g U1 V1`` split once (:func:`affine_split`).
 
     ``scale`` (the eq. 6.1 routes: the channel balance of
-    :func:`~workbench.analysis.poles.channel_balance` for ``X`` and ``Xbar``) makes the
+    :func:`~workbench.model.poles.channel_balance` for ``X`` and ``Xbar``) makes the
     family the balanced one ``D^-1 A(g) D`` -- the same poles, and a split, a Jordan test
     (:meth:`AffineLoop.stability`) and margins that do not depend on the output and
     input units (issue 19).  ``A_norm``: ``||A_nom||_2`` of the (balanced) nominal loop

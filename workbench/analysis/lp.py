@@ -31,7 +31,7 @@ Exact spectral radii
 --------------------
 For ``kind="output"`` the gains of all selections come from one batched solve of
 eq. 7.13 and the radii from the decomposition of
-:func:`workbench.analysis.poles.closed_loop_poles`, batched: the same Krylov
+:func:`workbench.model.poles.closed_loop_poles`, batched: the same Krylov
 basis ``Q_c`` of the controllable subspace of ``(Phi, theta)``
 (:func:`~workbench.base.spectra.controllable_basis`, same tolerance), the
 eigenvalues of the small ``Q_c^T (Phi - theta K) Q_c`` per selection, and the
@@ -96,7 +96,6 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis import constrained as cs
-from workbench.analysis.poles import channel_balance, closed_loop_poles
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import (
     DEFAULT_TOL,
@@ -107,6 +106,7 @@ from workbench.base.spectra import (
 )
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.model.poles import channel_balance, closed_loop_poles
 
 __all__ = [
     "RANK_RTOL",

@@ -82,7 +82,7 @@ class ExploredRegion:
 
     ``region`` is the enumeration's :class:`~workbench.analysis.constrained.Region` (radius,
     centre, tight rows); ``rho`` the exact spectral radius of the part of the closed loop
-    reachable from rest, ``verdict`` its reading (:data:`~workbench.analysis.poles.
+    reachable from rest, ``verdict`` its reading (:data:`~workbench.model.poles.
     MARGINAL_TOL`), ``singular`` whether the KKT matrix was singular (minimum-norm law).
     """
 

@@ -74,13 +74,13 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis.loops import nominal_matrix
-from workbench.analysis.poles import closed_loop_poles
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import MARGINAL_TOL, PoleResult, sort_poles
 from workbench.base.spectra import verdict as _verdict
 from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.estimation import observers
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 
 __all__ = [
     "KINDS",

@@ -44,7 +44,7 @@ The thesis: stability of ``Phi - theta K_mpc(psi = inf)`` for every single
 ``psi_j`` and every combination is sufficient for the variable-weight
 controller, because "there would not be any stability problem for the
 controller with low gain".  :func:`sufficient_condition` evaluates the exact
-spectral radius (:func:`workbench.analysis.poles.closed_loop_poles`) for every
+spectral radius (:func:`workbench.model.poles.closed_loop_poles`) for every
 non-empty set ``J`` (``2^P - 1`` sets; the other predictions keep ``psi = 0``
 unless told), and :func:`finite_sweep` tests the finite-psi claim: it searches
 a grid of finite ``psi_j`` for an unstable frozen loop while both endpoints
@@ -76,12 +76,12 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from workbench.analysis.poles import closed_loop_poles
 from workbench.base.errors import WorkbenchError
 from workbench.base.signals import sequence
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC, broadcast, unconstrained
+from workbench.model.poles import closed_loop_poles
 
 __all__ = [
     "RANK_TOL",

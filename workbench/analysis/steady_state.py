@@ -34,8 +34,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from workbench.analysis.poles import channel_balance
 from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.model.poles import channel_balance
 
 __all__ = ["RANK_RTOL", "REACH_RTOL", "RAMP_RTOL", "RESIDUE_RTOL", "loop_poles_at_one",
            "loop_steady_state", "steady_state_report"]
@@ -123,7 +123,7 @@ def loop_poles_at_one(ctrl: UnconstrainedMPC, circle: _Circle | None = None) -> 
 
     The residue at ``z = 1`` of ``(zI - A_cl)^{-1} theta`` is compared with the regular
     part (both per input column, each state row divided by its output's scale of
-    :func:`~workbench.analysis.poles.channel_balance`, so units do not matter): below
+    :func:`~workbench.model.poles.channel_balance`, so units do not matter): below
     :data:`RESIDUE_RTOL` times it,
     no input excites a pole at 1 -- the pole is the uncontrollable (structural) one.
     ``count``: eigenvalues of ``A_cl`` in the circle; ``rho_others``: the largest modulus of
@@ -154,7 +154,7 @@ def loop_steady_state(ctrl: UnconstrainedMPC, ysp: np.ndarray,
     from rest): the regular part at ``z = 1`` by the mean over a circle around 1 that
     holds the poles at 1 only (:func:`_means`).  When the setpoint excites a pole at 1
     (residue above :data:`RESIDUE_RTOL` of the regular part, each output divided by its
-    scale of :func:`~workbench.analysis.poles.channel_balance`) the state itself drifts:
+    scale of :func:`~workbench.model.poles.channel_balance`) the state itself drifts:
     ``status = "no steady state"``.  Returns ``y = H X_ss``, ``du = -K X_ss + R Y_sp``
     and the first move from rest ``R Y_sp``.
     """

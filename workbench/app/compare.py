@@ -59,7 +59,6 @@ from workbench.analysis import constrained as cs
 from workbench.analysis import lp as lpa
 from workbench.analysis import performance as perf
 from workbench.analysis import regions as rg
-from workbench.analysis.poles import closed_loop_poles
 from workbench.app.build import (
     build_controller,
     build_model,
@@ -78,6 +77,7 @@ from workbench.base.errors import WorkbenchError
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_report
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 from workbench.problems import ParametricProblem, closed_loop
 from workbench.problems.closedloop import ConstrainedResult
 

@@ -1,7 +1,7 @@
 """Spectra: eigenvalue tolerances, classification against the unit circle, sorting,
 verdicts, Krylov bases and the minimal (exact) pole sets of a realization.
 
-Moved from :mod:`workbench.analysis.poles` (issue 15, step 0).
+Moved from :mod:`workbench.model.poles` (issue 15, step 0).
 """
 
 from __future__ import annotations

@@ -60,7 +60,6 @@ from functools import cached_property
 import numpy as np
 import scipy.linalg
 
-from workbench.analysis.poles import closed_loop_poles
 from workbench.base.affine import AffineLoop, affine_split
 from workbench.base.checks import real_array, real_number
 from workbench.base.errors import WorkbenchError
@@ -69,6 +68,7 @@ from workbench.design.dynamic_matrix import Phi_p as phi_p_matrix
 from workbench.design.dynamic_matrix import dynamic_matrix, horizons
 from workbench.design.unconstrained import UnconstrainedMPC, unconstrained
 from workbench.model.dualmodel import DualModel
+from workbench.model.poles import closed_loop_poles
 
 __all__ = [
     "FractionalMPC",

@@ -21,12 +21,12 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis.loops import observer_loop
-from workbench.analysis.poles import closed_loop_poles
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import verdict
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_gain
 from workbench.identification.tail import fit_tail
+from workbench.model.poles import closed_loop_poles
 
 __all__ = ["NOISE_RTOL", "NOISE_MIN_POINTS", "NOISE_MAX_ORDER", "EPS",
            "check_design_rank", "check_step_noise",
