@@ -12,6 +12,7 @@ import pytest
 
 from studies.claims import ch6 as claims_ch6
 from studies.claims.framework import run_claim, run_claims, select_claims
+from tests.claim_checks import check_verdicts
 
 IDS = ["cor6.1", "cor6.1.sec6_3_3", "cor6.2", "thm6.1", "thm6.2"]
 EXPECTED = {
@@ -125,19 +126,7 @@ def test_false_thm6_2_bound_gives_fails_with_a_recheckable_counterexample(monkey
 
 
 def test_verdicts(results):
-    for cid, verdict in EXPECTED.items():
-        assert results[cid]["verdict"] == verdict, (cid, results[cid]["summary"])
-        assert "\n" not in results[cid]["summary"]
-        ev = results[cid]["evidence"]
-        assert ev["seed"] == 3 and ev["n_random"] == 2
-        if verdict == "fails":
-            assert "counterexample" in ev
-        if verdict == "holds-with-correction":
-            assert ev["correction"]
-        if verdict in ("holds", "vacuous"):
-            assert "counterexample" not in ev
-        if verdict == "vacuous":
-            assert ev["vacuity"]["informative"] == 0 < ev["vacuity"]["cases"]
+    check_verdicts(results, EXPECTED, seed=3, n_random=2)
 
 
 def test_thm6_1_printed_form_counterexample_reruns(results):

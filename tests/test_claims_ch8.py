@@ -25,6 +25,7 @@ from studies.claims.framework import (
     split_claim,
     unit_rng,
 )
+from tests.claim_checks import check_verdicts
 from workbench.analysis import fractional
 from workbench.base.errors import WorkbenchError
 from workbench.design import fractional as fx
@@ -154,19 +155,7 @@ def test_run_claims_rejects_bad_executor_arguments():
 
 
 def test_verdicts(results):
-    for cid, verdict in EXPECTED.items():
-        assert results[cid]["verdict"] == verdict, (cid, results[cid]["summary"])
-        assert "\n" not in results[cid]["summary"]
-        ev = results[cid]["evidence"]
-        assert ev["seed"] == 3 and ev["n_random"] == 2
-        if verdict == "fails":
-            assert "counterexample" in ev
-        if verdict == "holds-with-correction":
-            assert ev["correction"]
-        if verdict in ("holds", "vacuous"):
-            assert "counterexample" not in ev
-        if verdict == "vacuous":
-            assert ev["vacuity"]["informative"] == 0 < ev["vacuity"]["cases"]
+    check_verdicts(results, EXPECTED, seed=3, n_random=2)
 
 
 def test_lemma8_1_fixed_counterexample_reruns(results):
