@@ -194,7 +194,7 @@ class Certificate:
 # ---------------------------------------------------------------------- LPs (batched)
 def _lps(c: np.ndarray, A: np.ndarray, ub: np.ndarray, bound: float):
     """``N`` LPs ``min c_k' x  s.t.  A_k x <= ub_k, |x| <= bound`` in one mapped CasADi
-    HiGHS call (:func:`workbench.analysis.constrained._lp_solver`).  Rows are padded with
+    HiGHS call (:func:`workbench.analysis.constrained.chebyshev_lp_solver`).  Rows are padded with
     void ones.  Returns ``(x, value, ok)``; ``ok`` from the residuals of the returned
     point (:data:`~workbench.analysis.constrained.LP_FEAS_TOL`)."""
 
