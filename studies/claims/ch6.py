@@ -410,7 +410,6 @@ class _Resolvent:
             Y = _hess_solve(self.H, c.astype(complex), z)
         return np.einsum("ij,wjk->wik", self.Q, Y)
 
-
     def gain(self, w: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``v^T (A - e^(jw) I)^-1 u`` over ``w``: ``(Q^T v)^T (H - zI)^-1 (Q^T u)`` on the
         Hessenberg form (the solution vector is never mapped back by ``Q``)."""

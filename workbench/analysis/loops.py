@@ -225,7 +225,6 @@ class LoopResult(_LoopPoles):
     marginal_tol: float = MARGINAL_TOL
     B_ss: np.ndarray | None = None
 
-
     def simulate(self, steps: int, setpoint: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """Run the linear loop from rest for a constant setpoint: ``(y, u)``, shape ``(steps,)``."""
         z = np.zeros(self.A.shape[0])
@@ -465,7 +464,6 @@ class MismatchLoop(_LoopPoles):
     tol: float = DEFAULT_TOL
     marginal_tol: float = MARGINAL_TOL
 
-
     @property
     def stable_strict(self) -> bool:
         """Strict rule: every pole inside, ``rho < 1 - marginal_tol``."""
@@ -503,7 +501,6 @@ def _observer_matrix(model, L) -> np.ndarray:
     if L is None:
         return np.zeros((model.nx, model.ny))
     if isinstance(L, str):
-
         if L == "dmc":
             return observers.dmc(model)
         if L == "deadbeat":

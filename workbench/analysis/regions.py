@@ -42,8 +42,10 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import importlib
 import itertools
 import pickle
+import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -451,16 +453,10 @@ def _memo_key(ctrl, rows, space, setpoint, box, max_tested, certify_at) -> bytes
     """SHA-256 of the pickled inputs (the design, the constraint rows, the arguments and
     the constants of :data:`_MEMO_MODULES`): equal only when every input is byte-equal;
     ``None`` (no memo) when something does not pickle."""
-    import importlib
-
-    consts = []
-    for name in _MEMO_MODULES:
-        mod = importlib.import_module(name)   # imported lazily elsewhere: the same key
-        if mod is not None:
-            consts.append((name, sorted((k, v) for k, v in vars(mod).items()
-                                        if k.isupper() and not k.startswith("_")
-                                        and isinstance(v, int | float | str | tuple
-                                                       | frozenset | dict))))
+    consts = [(name, sorted((k, v) for k, v in vars(importlib.import_module(name)).items()
+                            if k.isupper() and not k.startswith("_")
+                            and isinstance(v, int | float | str | tuple | frozenset | dict)))
+              for name in _MEMO_MODULES]
     at = None if certify_at is None else [float(v) for v in np.ravel(certify_at)]
     try:
         blob = pickle.dumps((ctrl, rows.cons, rows.absent, space, setpoint, float(box),
@@ -485,7 +481,6 @@ def clear_memo() -> None:
     _MEMO.clear()
 
 
-
 def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable",
                     setpoint: str = "constant", box: float = cs.REGION_BOX,
                     max_tested: int | None = None, map: Callable | None = None,  # noqa: A002
@@ -500,9 +495,6 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
     A repeated call on byte-equal inputs returns a copy of the kept result
     (:data:`MEMO_SIZE`; :func:`clear_memo`).
     """
-    import time
-
-
     t0 = time.perf_counter()
     max_tested = LP_BUDGET if max_tested is None else max_tested
     if ctrl.gamma_s > 0:
@@ -530,7 +522,6 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
                          + "; ".join(reasons))
     out["lp_budget"] = int(max_tested)
     if certify_at is not None:
-
         with np.errstate(all="ignore"):
             out["certificate"] = loop_certificate(ctrl, rows.cons, ex, certify_at)
     out["runtime_s"] = time.perf_counter() - t0

@@ -200,7 +200,6 @@ def _blockdiag(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _observer_gain(model: DualModel, observer_gain) -> np.ndarray:
     if isinstance(observer_gain, str):
-
         if observer_gain == "dmc":
             return observers.dmc(model)
         if observer_gain == "deadbeat":

@@ -125,7 +125,6 @@ def _check_model(model) -> DualModel:
     if not isinstance(model, DualModel):
         raise WorkbenchError(f"model: expected a DualModel, got {type(model).__name__}")
     if any(model.d):
-
         return undelayed(model)
     return model
 

@@ -210,7 +210,6 @@ def true_plant(problem: ParametricProblem, plant=None, gain: float = 0.0,
         A, Bfull, C = _output_delay(m.Phi, Bfull, m.H, list(m.d))
         kind, what = "du", "the controller's dual model"
     else:
-
         plant = as_plant(plant)
         if (plant.ny, plant.nu) != (m.ny, m.nu):
             raise WorkbenchError(

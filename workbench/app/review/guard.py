@@ -101,7 +101,6 @@ def _plant_states(spec: Spec, model: DualModel) -> int:
     :func:`workbench.model.realize.plant_ss`, its dead time as past inputs; MIMO and step
     data: the model's ``nx``, the realisation the loop would carry)."""
     if spec.siso and spec.kind != "step":
-
         try:
             return int(plant_ss(spec.plant, spec.Ts)[0].shape[0])
         except WorkbenchError:

@@ -156,7 +156,6 @@ def whole_loop(spec, ctrl: UnconstrainedMPC, observer_report: dict | None,
     if kind in ("dmc", "none"):
         L = None if kind == "none" else "dmc"
     else:
-
         L = observer_gain(ctrl.model, kind, **spec.observer["params"])
     try:
         with np.errstate(all="ignore"):
