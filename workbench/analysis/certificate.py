@@ -753,36 +753,32 @@ def _chebyshev_radii(slices: list, box: float, n_par: int) -> np.ndarray:
     when its LP has no optimum, i.e. the slice is empty).
 
     ``max r  s.t.  E w + |E_j|_2 r <= f,  r <= box`` for all slices at once by
-    :func:`_lps` (one mapped CasADi HiGHS call).  Its bound ``|x|_inf <= B`` with
-    ``B = sqrt(n_par) box`` adds no constraint at an optimum ``r >= 0``: the slices lie in
-    the exploration's box, ``|w|_2 <= sqrt(n_par) box`` (see :func:`mpc_pwa`), and
-    ``r <= box <= B``; a slice without interior has ``r < 0`` or no point, either way
-    ``<= REGION_RTOL``.  A slice whose batched answer fails the residual check of
-    :func:`_lps` is solved alone by ``scipy.optimize.linprog`` (HiGHS), the LP without
-    the bound."""
+    :func:`workbench.analysis.constrained.solve_chebyshev` (one mapped CasADi HiGHS call;
+    rows padded with void ones).  Its bound ``|w|_inf <= sqrt(n_par) box`` adds no
+    constraint at an optimum ``r >= 0``: the slices lie in the exploration's box,
+    ``|w|_2 <= sqrt(n_par) box`` (see :func:`mpc_pwa`); a slice without interior has
+    ``r < 0`` or no point, either way ``<= REGION_RTOL``.  A slice whose batched answer
+    fails the residual check is solved alone by ``scipy.optimize.linprog`` (HiGHS), the
+    LP without the bound."""
     N = len(slices)
     if N == 0:
         return np.zeros(0)
     nw = slices[0][0].shape[1]
-    rows = max(E.shape[0] for E, _ in slices) + 1
+    rows = max(E.shape[0] for E, _ in slices)
     A = np.zeros((N, rows, nw + 1))
     ub = np.full((N, rows), np.inf)
     for k, (E, f) in enumerate(slices):
         m = E.shape[0]
         A[k, :m, :nw], A[k, :m, nw], ub[k, :m] = E, np.linalg.norm(E, axis=1), f
-        A[k, m, nw], ub[k, m] = 1.0, box                 # r <= box
-    c = np.zeros((N, nw + 1))
-    c[:, nw] = -1.0
-    _, val, ok = _lps(c, A, ub, np.sqrt(n_par) * box * (1 + 1e-9))
-    radius = -val
-    if not ok.all():
+    radius, _ = cs.solve_chebyshev(A, ub, box, cap=np.sqrt(n_par) * box * (1 + 1e-9))
+    for k in np.flatnonzero(~np.isfinite(radius)):
         from scipy.optimize import linprog
 
-        for k in np.flatnonzero(~ok):
-            E, f = slices[k]
-            res = linprog(c[k], A_ub=np.column_stack([E, np.linalg.norm(E, axis=1)]), b_ub=f,
-                          bounds=[(None, None)] * nw + [(None, box)], method="highs")
-            radius[k] = -res.fun if res.status == 0 else np.nan
+        E, f = slices[k]
+        res = linprog(np.r_[np.zeros(nw), -1.0],
+                      A_ub=np.column_stack([E, np.linalg.norm(E, axis=1)]), b_ub=f,
+                      bounds=[(None, None)] * nw + [(None, box)], method="highs")
+        radius[k] = -res.fun if res.status == 0 else np.nan
     return radius
 
 

@@ -1077,20 +1077,20 @@ def box_rows(Qn: np.ndarray, box: float) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack([Q[:, :-1], -Q[:, :-1]]), np.r_[Q[:, -1], Q[:, -1]]
 
 
-def solve_chebyshev(A: np.ndarray, rhs: np.ndarray, box: float):
+def solve_chebyshev(A: np.ndarray, rhs: np.ndarray, box: float, cap: float | None = None):
     """Solve ``N`` Chebyshev LPs (``max r  s.t. A [a; r] <= rhs``) in one mapped call.
 
-    ``|a_i| <= box * sqrt(na)`` (implied by the box rows) and ``r <= box`` keep every LP
-    bounded; ``r`` is free below, so every LP is feasible and any non-optimal return is a
-    solver failure, detected from the residuals of the returned point
-    (:data:`LP_FEAS_TOL`).  Returns ``(r, a)`` with ``r = -inf`` on failure.
+    ``|a_i| <= cap`` (default ``box * sqrt(na)``, implied by the box rows) and ``r <= box``
+    keep every LP bounded; ``r`` is free below, so every LP is feasible and any
+    non-optimal return is a solver failure, detected from the residuals of the returned
+    point (:data:`LP_FEAS_TOL`).  Returns ``(r, a)`` with ``r = -inf`` on failure.
     """
     N, rows, nv = A.shape
     na = nv - 1
     if N == 0:
         return np.zeros(0), np.zeros((0, na))
     g = np.r_[np.zeros(na), -1.0]
-    cap = box * math.sqrt(max(na, 1))
+    cap = box * math.sqrt(max(na, 1)) if cap is None else float(cap)
     lbx, ubx = np.r_[np.full(na, -cap), -1e20], np.r_[np.full(na, cap), box]
     F = chebyshev_lp_solver(rows, na).map(N)
     sol = F(g=np.tile(g[:, None], (1, N)), a=np.hstack(list(A)), lba=-np.inf,
@@ -1099,7 +1099,8 @@ def solve_chebyshev(A: np.ndarray, rhs: np.ndarray, box: float):
     a, r = x[:, :na], x[:, na]
     ok = np.all(np.isfinite(x), axis=1)
     res = np.einsum("nri,ni->nr", A, np.where(np.isfinite(x), x, 0.0)) - rhs
-    ok &= res.max(axis=1) <= LP_FEAS_TOL * (1 + np.abs(rhs).max(axis=1))
+    scale = np.abs(np.where(np.isfinite(rhs), rhs, 0.0)).max(axis=1)   # void rows: +inf
+    ok &= res.max(axis=1) <= LP_FEAS_TOL * (1 + scale)
     ok &= np.all(np.abs(a) <= cap * (1 + 1e-9), axis=1)
     return np.where(ok, r, -np.inf), a
 
