@@ -375,11 +375,13 @@ sys.exit(main(sys.argv[1:]))
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_signal_to_review_ends_it_promptly(tmp_path, sig, code):
     """``workbench review`` starts no worker processes: a signal during the real review
-    (the Wood-Berry MIMO example, tens of seconds of work) ends it within seconds with
-    the signal's exit code, no traceback, and nothing left running under it."""
+    (examples/compare.toml: its constrained analysis and switched-loop certificate are
+    about ten seconds of work, the Wood-Berry review became too quick to be caught in
+    it) ends it within seconds with the signal's exit code, no traceback, and nothing
+    left running under it."""
     env = _env(tmp_path)
     proc = subprocess.Popen([sys.executable, "-c", REVIEW_RUNNER, "review",
-                             str(ROOT / "examples" / "woodberry.toml"), "--out",
+                             str(ROOT / "examples" / "compare.toml"), "--out",
                              str(tmp_path / "rev")], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
