@@ -405,3 +405,31 @@ def test_signal_to_review_ends_it_promptly(tmp_path, sig, code):
     assert took < 10, f"review took {took:.1f} s to end after the signal"
     assert "Traceback" not in err, err
     assert not (tmp_path / "rev" / "review.json").exists()
+
+
+def _masking_list(swallow: bool):
+    """A ``workbench list`` that receives SIGTERM inside a call which masks the handler's
+    exception, as a SWIG wrapper does (CasADi: NotImplementedError) or as a library that
+    counts an exception as a failed step does (swallowed)."""
+    def run(args):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)                  # the handler runs here and raises
+        except BaseException as exc:         # noqa: BLE001 -- the masking under test
+            if not swallow:
+                raise NotImplementedError("Wrong number or type of arguments") from exc
+        return 0
+    return run
+
+
+@pytest.mark.parametrize("swallow", [False, True])
+def test_a_masked_sigterm_still_exits_143(monkeypatch, capsys, swallow):
+    """The exit code comes from the signal that arrived, not from the exception (or the
+    return) that reaches ``main``."""
+    from workbench.app import cli
+
+    monkeypatch.setattr(cli, "cmd_list", _masking_list(swallow))
+    assert cli.main(["list"]) == 128 + signal.SIGTERM
+    assert capsys.readouterr().err.strip().splitlines()[-1] == \
+        "workbench: terminated (signal 15)"
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL   # handlers restored

@@ -558,12 +558,24 @@ class Terminated(BaseException):
 
 _UNWIND_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
+#: Signals that arrived inside :func:`_signals_unwind`.  The exception a handler raises
+#: can be masked on its way up -- a SWIG wrapper (CasADi) turns it into
+#: ``NotImplementedError``, a library may catch it as a failed step -- so the exit code
+#: is taken from here, not from whichever exception reaches :func:`main`.
+_RECEIVED: list[int] = []
+
 
 def _raise_terminated(signum: int, frame: Any) -> None:
     # one graceful attempt: a second signal ends the process at once (the pool
     # workers still end with it, see workbench.app.parallel)
+    _RECEIVED.append(signum)
     signal.signal(signum, signal.SIG_DFL)
     raise Terminated(signum)
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    _RECEIVED.append(signum)
+    raise KeyboardInterrupt
 
 
 @contextlib.contextmanager
@@ -572,8 +584,11 @@ def _signals_unwind() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    _RECEIVED.clear()
     saved = {sig: signal.signal(sig, _raise_terminated) for sig in _UNWIND_SIGNALS
              if signal.getsignal(sig) is not signal.SIG_IGN}   # nohup stays nohup
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:   # Ctrl-C as usual,
+        saved[signal.SIGINT] = signal.signal(signal.SIGINT, _raise_interrupt)  # recorded
     try:
         yield
     finally:
@@ -640,34 +655,51 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         with _signals_unwind():
-            return int(args.func(args))
+            code = int(args.func(args))
+        return _signalled() if _RECEIVED else code
     except BrokenPipeError:
-        return _stdout_gone()
+        return _signalled() if _RECEIVED else _stdout_gone()
     except Terminated as exc:
         _err(f"{PROG}: terminated (signal {exc.signum})")
         return 128 + exc.signum
-    except WorkbenchError as exc:
-        _err(f"{PROG}: error: {_one_line(exc)}")
-        return 2
-    except _Failed as exc:
-        _err(f"{PROG}: failed: {_one_line(exc)}")
-        return 1
+    except Exception as exc:
+        if _RECEIVED:     # the signal's exception was masked on its way up (_RECEIVED)
+            return _signalled()
+        return _failure(exc)
     except KeyboardInterrupt:
         _err(f"{PROG}: interrupted")
         return 130
-    except Exception as exc:
-        if os.environ.get("WORKBENCH_TRACEBACK") == "1":
-            import traceback
 
-            traceback.print_exc(file=sys.stderr)
-        _err(f"{PROG}: failed: {type(exc).__name__}: {_one_line(exc)}")
+
+def _signalled() -> int:
+    """Exit code and message of the last signal in :data:`_RECEIVED`."""
+    signum = _RECEIVED[-1]
+    if signum == signal.SIGINT:
+        _err(f"{PROG}: interrupted")
+    else:
+        _err(f"{PROG}: terminated (signal {signum})")
+    return 128 + signum
+
+
+def _failure(exc: Exception) -> int:
+    """Exit code and one-line message of an exception that ended a command: 2 bad input
+    (:class:`WorkbenchError`), 1 could not finish."""
+    if isinstance(exc, WorkbenchError):
+        _err(f"{PROG}: error: {_one_line(exc)}")
+        return 2
+    if isinstance(exc, _Failed):
+        _err(f"{PROG}: failed: {_one_line(exc)}")
         return 1
+    if os.environ.get("WORKBENCH_TRACEBACK") == "1":
+        import traceback
+
+        traceback.print_exception(exc, file=sys.stderr)
+    _err(f"{PROG}: failed: {type(exc).__name__}: {_one_line(exc)}")
+    return 1
 
 
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
-
-
 
 
 def explicit_from_file(path: str | os.PathLike, *, map=None) -> tuple:  # noqa: A002
