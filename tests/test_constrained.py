@@ -13,6 +13,7 @@ from studies.cases import THIRD_ORDER
 from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.app.parallel import map_tasks
+from workbench.base import tol
 from workbench.base.errors import WorkbenchError
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
@@ -303,8 +304,8 @@ def test_independence_tolerance_is_explicit():
     model = DualModel.exact(plants.tf([1.0], [2.0, 1.0], Ts=1.0), 3)
     ctrl = design.unconstrained(model, 3, 2, 0.1)
     cons = cs.constraint_rows(ctrl, **BOUNDS)
-    # rows are scaled to unit norm before the rank test: the threshold is RANK_RTOL itself
-    assert cs.independence_tol(cons) == cs.RANK_RTOL
+    # rows are scaled to unit norm before the rank test: the threshold is the tolerance itself
+    assert cs.independence_tol(cons) == tol.CONSTRAINT_RANK_RTOL
     # with an absurd tolerance nothing is independent; with a tiny one the count is stable
     assert cs.full_rank_subsets(cons.D, 2, tol=1e6) == []
     assert cs.full_rank_subsets(cons.D, 2, tol=1e-14) == cs.full_rank_subsets(cons.D, 2)

@@ -17,6 +17,7 @@ from studies.claims import framework as claims
 from workbench import design
 from workbench.analysis import constrained as cs
 from workbench.analysis import lp
+from workbench.base import tol
 from workbench.base.errors import WorkbenchError
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
@@ -63,7 +64,7 @@ def test_lp_gain_equals_kkt_law_for_square_output_sets(case, request):
     nM = ctrl.A.shape[1]
     tried = 0
     for rows in itertools.combinations(range(len(ye)), nM):
-        if lp.selection_ratio(ctrl, rows) <= lp.RANK_RTOL:
+        if lp.selection_ratio(ctrl, rows) <= tol.SELECTION_RANK_RTOL:
             continue
         K = lp.lp_gain(ctrl, rows)
         for sides in ("hi", "lo", ["lo", "hi", "lo"][:nM]):

@@ -67,10 +67,11 @@ import numpy as np
 from workbench.analysis import constrained as cs
 from workbench.analysis.explicit import ExplicitMPC
 from workbench.base.errors import WorkbenchError
+from workbench.base.tol import LINEAR_MODE_RTOL
 
 __all__ = ["PWASystem", "Conditioned", "Certificate", "certify", "check", "condition",
            "find_divergence", "mpc_pwa", "VERDICTS", "P_MAX", "CHECK_MARGIN",
-           "OFFSET_RTOL", "POS_ATOL", "ROUND_RTOL", "ROW_ATOL", "GROWTH", "WORK_CAP",
+           "POS_ATOL", "ROUND_RTOL", "ROW_ATOL", "GROWTH", "WORK_CAP",
            "CONDITION_CAP"]
 
 P_MAX = 1e3
@@ -86,10 +87,6 @@ ROUND_RTOL = 1e-12
 """A checked block must have its largest eigenvalue ``<= -ROUND_RTOL * (1 + |terms|)``
 (``|terms|``: the largest absolute entry of the matrices it is formed from): rounding of
 forming the block in double precision cannot turn a negative answer positive."""
-
-OFFSET_RTOL = 1e-9
-"""A mode is linear (its region holds the equilibrium) when ``|c_i| <= OFFSET_RTOL (1 +
-|f_i|)``."""
 
 ROW_ATOL = 1e-9
 """Tolerance of the conditioning LPs in the scaled, unit-row coordinates: a row is dropped
@@ -152,7 +149,7 @@ class PWASystem:
 
     def linear(self, i: int) -> bool:
         return bool(np.abs(self.c[i]).max(initial=0.0)
-                    <= OFFSET_RTOL * (1 + np.abs(self.f[i]).max(initial=0.0)))
+                    <= LINEAR_MODE_RTOL * (1 + np.abs(self.f[i]).max(initial=0.0)))
 
     def mode(self, x: np.ndarray, tol: float = 1e-12) -> int:
         for i, (E, f) in enumerate(zip(self.E, self.f, strict=True)):

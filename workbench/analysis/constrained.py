@@ -66,9 +66,12 @@ from workbench.base.spectra import (
     DEFAULT_TOL,
     MARGINAL_TOL,
     controllable_basis,
+    dominant_pole,
+    multiset_minus,
     sort_poles,
     verdict,
 )
+from workbench.base.tol import BIG, CONSTRAINT_RANK_RTOL
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC, input_scales
 from workbench.model.poles import channel_balance
@@ -101,7 +104,6 @@ __all__ = [
     "realizable_sets",
     "one_sided_sets",
     "SPACES",
-    "RANK_RTOL",
     "KKT_RCOND",
     "independence_tol",
 ]
@@ -295,20 +297,13 @@ def _active(cons: ConstraintSet, active) -> tuple[int, ...]:
     return act
 
 
-RANK_RTOL = 1e-10
-"""Rows are independent when the smallest singular value of ``G_a`` with every row
-scaled to unit 2-norm exceeds ``RANK_RTOL``; stated, not numpy's default
-``max(shape) * eps * sigma_max`` of each subset.  Row scaling keeps the decision
-independent of the units of each bound (a y row carries the plant's gain, a du row
-does not: issue 19)."""
-
-
 KKT_RCOND = 1e-12
 """A KKT matrix with ``sigma_min <= KKT_RCOND * sigma_max`` is treated as singular."""
 
 
-def independence_tol(cons: ConstraintSet, rtol: float = RANK_RTOL) -> float:
-    """Singular-value threshold for the independence of unit-norm rows (:data:`RANK_RTOL`)."""
+def independence_tol(cons: ConstraintSet, rtol: float = CONSTRAINT_RANK_RTOL) -> float:
+    """Singular-value threshold for the independence of unit-norm rows
+    (:data:`~workbench.base.tol.CONSTRAINT_RANK_RTOL`)."""
     return float(rtol)
 
 
@@ -543,31 +538,15 @@ class ConstrainedLoop:
 
     @property
     def dominant(self) -> complex:
-        return _dominant(self.reachable)
+        return dominant_pole(self.reachable)
 
     @property
     def dominant_x_only(self) -> complex:
-        return _dominant(self.x_only)
+        return dominant_pole(self.x_only)
 
 
 def _rho(p) -> float:
     return float(np.max(np.abs(p))) if np.size(p) else 0.0
-
-
-def _dominant(p) -> complex:
-    p = sort_poles(p)
-    if not p.size:
-        return 0j
-    top = p[np.isclose(np.abs(p), np.abs(p[0]), rtol=1e-9, atol=1e-14)]
-    return complex(top[np.argmax(top.imag)])
-
-
-def _minus(full, part) -> np.ndarray:
-    rest = list(np.asarray(full, dtype=complex))
-    for p in sorted(np.asarray(part, dtype=complex), key=lambda z: -abs(z)):
-        if rest:
-            rest.pop(int(np.argmin([abs(p - q) for q in rest])))
-    return np.array(rest, dtype=complex)
 
 
 @dataclass(frozen=True, eq=False)
@@ -622,10 +601,10 @@ def augmented_structure(ctrl: UnconstrainedMPC, tol: float) -> AugmentedStructur
     Phi_ab = np.block([[Phi_b, np.zeros((nx, nu))], [np.zeros((nu, nx)), np.eye(nu)]])
     open_poles = np.concatenate([model.open_loop_poles(), np.ones(nu)])
     Qa = controllable_basis(Phi_ab, np.vstack([theta_b, np.eye(nu)]), tol)
-    fixed = _minus(open_poles, np.linalg.eigvals(Qa.T @ Phi_ab @ Qa)) if Qa.shape[1] else \
+    fixed = multiset_minus(open_poles, np.linalg.eigvals(Qa.T @ Phi_ab @ Qa)) if Qa.shape[1] else \
         open_poles
     Qx = controllable_basis(Phi_b, theta_b, tol)
-    fixed_x = _minus(model.open_loop_poles(), np.linalg.eigvals(Qx.T @ Phi_b @ Qx))
+    fixed_x = multiset_minus(model.open_loop_poles(), np.linalg.eigvals(Qx.T @ Phi_b @ Qx))
     return AugmentedStructure(Phi_a, B_a, Qa, sort_poles(fixed), Qx, sort_poles(fixed_x), t)
 
 
@@ -733,10 +712,10 @@ def full_rank_subsets(D: np.ndarray, max_rows: int, tol: float | None = None) ->
     """All subsets (size 1..max_rows) of the rows of ``D`` with full row rank (vectorised).
 
     A subset is full rank when the smallest singular value of its rows, each scaled to
-    unit 2-norm, exceeds ``tol`` (default :data:`RANK_RTOL`).
+    unit 2-norm, exceeds ``tol`` (default :data:`CONSTRAINT_RANK_RTOL`).
     """
     D = unit_rows(np.asarray(D, float))
-    tol = RANK_RTOL if tol is None else float(tol)
+    tol = CONSTRAINT_RANK_RTOL if tol is None else float(tol)
     out = []
     for s in range(1, min(max_rows, D.shape[0], D.shape[1]) + 1):
         combos = np.array(list(itertools.combinations(range(D.shape[0]), s)), dtype=int)
@@ -795,7 +774,7 @@ def enumerate_active_sets(
     process; e.g. ``functools.partial(workbench.app.parallel.map_tasks, executor="process")``).
     """
     ne = cons.n_equations
-    _rank_tol = rank_tol  # the argument (None: RANK_RTOL on unit-norm rows)
+    _rank_tol = rank_tol  # the argument (None: CONSTRAINT_RANK_RTOL on unit-norm rows)
     max_rows = ctrl.A.shape[1]
     eqs = full_rank_subsets(cons.D, max_rows, _rank_tol)
     st = augmented_structure(ctrl, tol)
@@ -1091,7 +1070,7 @@ def solve_chebyshev(A: np.ndarray, rhs: np.ndarray, box: float, cap: float | Non
         return np.zeros(0), np.zeros((0, na))
     g = np.r_[np.zeros(na), -1.0]
     cap = box * math.sqrt(max(na, 1)) if cap is None else float(cap)
-    lbx, ubx = np.r_[np.full(na, -cap), -1e20], np.r_[np.full(na, cap), box]
+    lbx, ubx = np.r_[np.full(na, -cap), -BIG], np.r_[np.full(na, cap), box]
     F = chebyshev_lp_solver(rows, na).map(N)
     sol = F(g=np.tile(g[:, None], (1, N)), a=np.hstack(list(A)), lba=-np.inf,
             uba=rhs.T, lbx=np.tile(lbx[:, None], (1, N)), ubx=np.tile(ubx[:, None], (1, N)))
@@ -1225,7 +1204,7 @@ def degenerate_regions(cons: ConstraintSet, regions: Sequence[Region]) -> list[D
     for rows, regs in groups.items():
         Gr = unit_rows(cons.G[list(rows)])
         sv = np.linalg.svd(Gr, compute_uv=False)
-        out.append(DegenerateRegion(rows, int(np.sum(sv > RANK_RTOL)),
+        out.append(DegenerateRegion(rows, int(np.sum(sv > CONSTRAINT_RANK_RTOL)),
                                     tuple(r.active for r in regs),
                                     max(r.radius for r in regs)))
     return out

@@ -37,6 +37,7 @@ from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import to_json
 from workbench.base.roots import CLUSTER_MAX_RTOL
 from workbench.base.spectra import DEFAULT_TOL, as_pair, krylov_basis, sort_poles
+from workbench.base.tol import EPS
 from workbench.model.dualmodel import DualModel
 
 __all__ = [
@@ -55,7 +56,6 @@ __all__ = [
     "controllability_report",
 ]
 
-_EPS = float(np.finfo(float).eps)
 _ORDERS = ("uncontrollable_first", "controllable_first")
 
 
@@ -203,7 +203,7 @@ def numerical_rank(M: np.ndarray, tol: float | None = None) -> RankResult:
     tol = _check_tol(tol, allow_none=True)
     s = np.linalg.svd(M, compute_uv=False)
     if tol is None:
-        tol, rule = max(M.shape) * _EPS * float(s[0]), "max(size)*eps*sigma_max"
+        tol, rule = max(M.shape) * EPS * float(s[0]), "max(size)*eps*sigma_max"
     else:
         rule = "explicit"
     return RankResult(rank=int(np.sum(s > tol)), tol=float(tol), rule=rule, singular_values=s)
@@ -304,7 +304,7 @@ def ctrbf_default_tol(Phi: np.ndarray) -> float:
     Phi = np.asarray(Phi, dtype=float)
     if Phi.ndim != 2 or Phi.shape[0] != Phi.shape[1] or Phi.shape[0] == 0:
         raise WorkbenchError(f"Phi: expected a non-empty square matrix, got shape {Phi.shape}")
-    return float(Phi.shape[0] * np.linalg.norm(Phi, 1) * _EPS)
+    return float(Phi.shape[0] * np.linalg.norm(Phi, 1) * EPS)
 
 
 @dataclass(frozen=True)

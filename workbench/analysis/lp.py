@@ -49,7 +49,8 @@ A selection is a vertex only when ``G_a`` is non-singular.  That is decided on
 the *row-normalised* ``G_a`` (each row divided by its 2-norm: scaling a
 constraint does not move the vertex, and du rows of 1 mix with y rows of step
 coefficients) by its singular values: full rank when
-``sigma_min > RANK_RTOL * sigma_max`` with ``RANK_RTOL = 1e-8`` -- not numpy's
+``sigma_min > SELECTION_RANK_RTOL * sigma_max`` with ``SELECTION_RANK_RTOL = 1e-8``
+(:mod:`workbench.base.tol`) -- not numpy's
 default ``max(m, n) * eps``.  The gain ``G_a^-1 Phi_p,a`` loses about
 ``log10 cond(G_a)`` digits, so past ``cond = 1e8`` fewer than eight digits of it
 are right and a pole verdict within ``MARGINAL_TOL = 1e-8`` of the unit circle
@@ -104,6 +105,7 @@ from workbench.base.spectra import (
     sort_poles,
     verdict,
 )
+from workbench.base.tol import SELECTION_RANK_RTOL, TIE_RTOL
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.model.poles import channel_balance, closed_loop_poles
@@ -126,9 +128,9 @@ __all__ = [
     "eq7_15_residual",
 ]
 
-RANK_RTOL = 1e-8
-"""A selection is full rank when ``sigma_min > RANK_RTOL * sigma_max`` of its row-normalised
-``G_a`` (module docstring, "Rank tolerance")."""
+RANK_RTOL = SELECTION_RANK_RTOL
+"""Re-export of :data:`workbench.base.tol.SELECTION_RANK_RTOL` for studies/claims/ch7.py
+(use the tol name; this one goes when that caller is swapped)."""
 
 MAX_SELECTIONS = 500_000
 """Default cap on the number of candidate selections :func:`selections` enumerates."""
@@ -236,7 +238,7 @@ def _gains(ctrl: UnconstrainedMPC, combos: np.ndarray) -> np.ndarray:
 
 
 def lp_gain(
-    ctrl: UnconstrainedMPC, rows: Sequence[int | str], *, rank_rtol: float = RANK_RTOL
+    ctrl: UnconstrainedMPC, rows: Sequence[int | str], *, rank_rtol: float = SELECTION_RANK_RTOL
 ) -> np.ndarray:
     """State feedback of an output-constrained MPC-LP vertex, ``K^LP = C^T G_a^-1 Phi_p,a`` (7.13).
 
@@ -452,11 +454,12 @@ class LPSelections:
 
     @property
     def worst_index(self) -> int | None:
-        """Index of the selection of largest ``rho`` (first in order among ties within 1e-9)."""
+        """Index of the selection of largest ``rho`` (first in order among ties within
+        :data:`~workbench.base.tol.TIE_RTOL`)."""
         if not len(self):
             return None
         top = float(np.max(self.rho))
-        return int(np.flatnonzero(self.rho >= top - 1e-9 * max(1.0, top))[0])
+        return int(np.flatnonzero(self.rho >= top - TIE_RTOL * max(1.0, top))[0])
 
     def selection_labels(self, i: int) -> list[str]:
         """Labels of selection ``i``."""
@@ -537,7 +540,7 @@ def selections(
     cons: cs.ConstraintSet | None = None,
     kind: str = "output",
     *,
-    rank_rtol: float = RANK_RTOL,
+    rank_rtol: float = SELECTION_RANK_RTOL,
     tol: float = DEFAULT_TOL,
     marginal_tol: float = MARGINAL_TOL,
     max_selections: int = MAX_SELECTIONS,
@@ -599,7 +602,7 @@ def selections(
         dev = 0.0
         if len(good):
             top = float(np.max(rho))
-            w = int(np.flatnonzero(rho >= top - 1e-9 * max(1.0, top))[0])
+            w = int(np.flatnonzero(rho >= top - TIE_RTOL * max(1.0, top))[0])
             for i in {0, w}:
                 pr = closed_loop_poles(model, K[i], tol=tol, marginal_tol=marginal_tol)
                 dev = max(dev, abs(pr.spectral_radius - float(rho[i])))
@@ -854,7 +857,7 @@ def _exact_eq715(ctrl: UnconstrainedMPC, sel: list[int], rest: list[int]) -> tup
 
 
 def eq7_15_residual(ctrl: UnconstrainedMPC, rows: Sequence[int | str], *,
-                    rank_rtol: float = RANK_RTOL, exact: bool = True) -> Eq715Check:
+                    rank_rtol: float = SELECTION_RANK_RTOL, exact: bool = True) -> Eq715Check:
     """Check eq. 7.15 (``K_mpc = K^LP - correction``) and its lemma on one selection.
 
     Derivation.  With ``L = G_a^-1 Phi_p,a``, ``P_a G_a^T Phi_p,a = L`` (``G_a``

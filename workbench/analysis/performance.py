@@ -37,9 +37,10 @@ in :data:`DEFINITIONS`, written into compare.json):
     ``False`` with the reason when the output never settles (an oscillation, not chattering).
 
 Which controller is better on each (:func:`better`): the lower value (``False`` before
-``True`` for ``chattering``), ``"tie"`` within :data:`TIE_RTOL` relative, the one with a value
-when the other has none for a reason that is a defect (not settled); ``None`` with the
-reason when neither has a value.
+``True`` for ``chattering``), ``"tie"`` within
+:data:`~workbench.base.tol.METRIC_TIE_RTOL` relative, the one with a value when the other
+has none for a reason that is a defect (not settled); ``None`` with the reason when
+neither has a value.
 """
 
 from __future__ import annotations
@@ -49,8 +50,10 @@ from typing import Any
 
 import numpy as np
 
+from workbench.base.tol import METRIC_TIE_RTOL
+
 __all__ = ["AT_BOUND_RTOL", "CHATTER_DU_RTOL", "CHATTER_MIN_REVERSALS", "DEFINITIONS",
-           "METRICS", "SETTLING_BAND", "TAIL_FRACTION", "TIE_RTOL", "better", "chattering",
+           "METRICS", "SETTLING_BAND", "TAIL_FRACTION", "better", "chattering",
            "measures", "settling_index"]
 
 SETTLING_BAND = 0.02
@@ -67,9 +70,6 @@ CHATTER_DU_RTOL = 0.01
 
 CHATTER_MIN_REVERSALS = 3
 """Sign reversals of active moves after settling from which the input chatters."""
-
-TIE_RTOL = 1e-6
-"""Two values within this relative difference are a tie."""
 
 METRICS = ("iae", "ise", "overshoot", "settling_time", "input_tv", "tail_mean_abs_du",
            "time_at_bound", "chattering")
@@ -92,7 +92,8 @@ DEFINITIONS = {
     "chattering": f"after the output settled: some input's active moves (|du| > "
                   f"{CHATTER_DU_RTOL:g} x its du bound, else its largest |du|) change sign "
                   f">= {CHATTER_MIN_REVERSALS} times",
-    "better_per_metric": f"lower value (chattering: false), tie within {TIE_RTOL:g} relative; "
+    "better_per_metric": f"lower value (chattering: false), tie within {METRIC_TIE_RTOL:g} "
+                         "relative; "
                          "a settled loop beats an unsettled one",
 }
 
@@ -242,7 +243,7 @@ def better(a: dict, b: dict, key: str, names: tuple[str, str] = ("qp", "lp")) ->
         missing = names[0] if va is None else names[1]
         out["reason"] = (f"{missing.upper()}: "
                          + ((a if va is None else b).get("reasons", {}).get(key) or "none"))
-    elif abs(va - vb) <= TIE_RTOL * max(abs(va), abs(vb), 1e-300):
+    elif abs(va - vb) <= METRIC_TIE_RTOL * max(abs(va), abs(vb), 1e-300):
         out["better"] = "tie"
     else:
         out["better"] = names[0] if va < vb else names[1]

@@ -57,21 +57,15 @@ from workbench.analysis import constrained as cs
 from workbench.analysis.certificate import loop_certificate
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, verdict
+from workbench.base.tol import CONSTRAINT_RANK_RTOL
 from workbench.design.unconstrained import UnconstrainedMPC
 
 __all__ = [
     "Exploration",
     "ExploredRegion",
-    "FACET_RTOL",
     "MAX_TIGHT",
     "explore",
 ]
-
-FACET_RTOL = cs.REGION_RTOL
-"""A row of a region is a facet when the Chebyshev ball of the region inside the row's
-hyperplane has radius ``> FACET_RTOL`` in normalised parameters (the same scale as
-:data:`~workbench.analysis.constrained.REGION_RTOL`: a lower-dimensional face has radius
-zero up to rounding)."""
 
 MAX_TIGHT = 24
 """Largest tight set at a facet whose full-rank subsets are tried (``2^24`` candidates
@@ -242,7 +236,7 @@ def _facet_tight_sets(chunk, ctrl, cons, P, units, keep, box, rtol, facet_lp=Tru
 
 def _candidates(T: tuple[int, ...], Gu: np.ndarray, max_rows: int, seen: set) -> list:
     """Full-rank subsets of ``T`` not in ``seen`` (size ``<= max_rows``; unit-norm rows
-    ``Gu``, :data:`~workbench.analysis.constrained.RANK_RTOL`).  Every subset looked at is
+    ``Gu``, :data:`~workbench.base.tol.CONSTRAINT_RANK_RTOL`).  Every subset looked at is
     added to ``seen``, so each is rank-tested once."""
     out = []
     for s in range(1, min(len(T), max_rows) + 1):
@@ -251,7 +245,7 @@ def _candidates(T: tuple[int, ...], Gu: np.ndarray, max_rows: int, seen: set) ->
             continue
         seen.update(new)
         smin = np.linalg.svd(Gu[np.array(new, dtype=int)], compute_uv=False)[:, -1]
-        out.extend(c for c, v in zip(new, smin, strict=True) if v > cs.RANK_RTOL)
+        out.extend(c for c, v in zip(new, smin, strict=True) if v > CONSTRAINT_RANK_RTOL)
     return out
 
 

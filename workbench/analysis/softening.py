@@ -79,6 +79,7 @@ import scipy.optimize
 from workbench.base.errors import WorkbenchError
 from workbench.base.signals import sequence
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL
+from workbench.base.tol import PIVOT_RANK_RTOL
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC, broadcast, unconstrained
 from workbench.model.poles import closed_loop_poles
@@ -102,9 +103,9 @@ __all__ = [
     "simulate_softened",
 ]
 
-RANK_TOL = 1e-10
-"""Relative rank tolerance of the limit's QR factors: a pivot ``|R_ii|`` counts when it
-exceeds ``RANK_TOL`` times the largest pivot (explicit, never a library default)."""
+RANK_TOL = PIVOT_RANK_RTOL
+"""Re-export of :data:`workbench.base.tol.PIVOT_RANK_RTOL` for studies/ch7_softening.py
+(use the tol name; this one goes when that caller is swapped)."""
 
 DEFAULT_GRID = np.logspace(-3, 7, 81)
 """Default finite-psi grid (log-spaced, 8 points per decade)."""
@@ -184,7 +185,8 @@ class SoftenedGain:
         for over-determined sets, where the limit is the least-squares fit on ``J``.
     pivot_ratio : float
         Smallest kept pivot of the QR factors of the limit over the largest one (the
-        distance of the rank decision from :data:`RANK_TOL`; ``1.0`` when unused).
+        distance of the rank decision from :data:`~workbench.base.tol.PIVOT_RANK_RTOL`;
+        ``1.0`` when unused).
     Phi_p : ndarray, shape (nP, nx)
         Free-response selector of the design (``y_m = Phi_p X``).
     """
@@ -259,7 +261,7 @@ def _limit_T(ctrl: UnconstrainedMPC, psi: np.ndarray, J: np.ndarray, rank_tol: f
     return T, r, min(ratio1, ratio2, ratio3)
 
 
-def gain(ctrl: UnconstrainedMPC, psi, *, rank_tol: float = RANK_TOL) -> SoftenedGain:
+def gain(ctrl: UnconstrainedMPC, psi, *, rank_tol: float = PIVOT_RANK_RTOL) -> SoftenedGain:
     """``K_mpc`` of eq. 7.19 for per-prediction variable weights ``psi`` in ``[0, inf]``.
 
     Parameters
@@ -272,7 +274,8 @@ def gain(ctrl: UnconstrainedMPC, psi, *, rank_tol: float = RANK_TOL) -> Softened
         order of the stacked prediction vector).  ``inf`` entries are taken in the exact
         limit (all infinite entries growing at the same rate, see the module docstring).
     rank_tol : float
-        Relative pivot tolerance of the limit's QR factors (:data:`RANK_TOL`).
+        Relative pivot tolerance of the limit's QR factors
+        (:data:`~workbench.base.tol.PIVOT_RANK_RTOL`).
 
     Returns
     -------

@@ -20,6 +20,7 @@ from workbench.base.spectra import (
     Stability,
     classify,
     krylov_basis,
+    multiset_minus,
     sort_poles,
 )
 
@@ -27,17 +28,6 @@ __all__ = [
     "AffineLoop",
     "affine_split",
 ]
-
-
-def _multiset_minus(full: np.ndarray, part: np.ndarray) -> np.ndarray:
-    """Remove from ``full`` the entry nearest to each entry of ``part`` (largest first)."""
-    rest = list(np.asarray(full, dtype=complex).ravel())
-    for p in sorted(np.asarray(part, dtype=complex).ravel(), key=lambda z: -abs(z)):
-        if not rest:
-            break
-        k = int(np.argmin([abs(p - q) for q in rest]))
-        rest.pop(k)
-    return np.array(rest, dtype=complex)
 
 
 SPLIT_ZERO = 0.0
@@ -125,7 +115,7 @@ def affine_split(A: np.ndarray, exact, U: np.ndarray, V: np.ndarray, tol: float 
     Qo = _krylov_Q(Ac.T, Vc.T, tol * scale)
     T = Qc @ Qo
     inside = np.linalg.eigvals(T.T @ A @ T) if T.shape[1] else np.zeros(0)
-    return T, _multiset_minus(exact, inside)
+    return T, multiset_minus(exact, inside)
 
 
 def _krylov_Q(A: np.ndarray, B: np.ndarray, tol: float) -> np.ndarray:

@@ -33,11 +33,10 @@ from functools import cached_property, lru_cache
 import numpy as np
 
 from workbench.base.errors import WorkbenchError
+from workbench.base.tol import EPS
 
 __all__ = ["Roots", "polynomial_roots", "polynomial_roots_many", "single_linkage",
            "ROOT_BACKWARD_RTOL", "CLUSTER_MAX_RTOL", "KNOWN_ROOT_RTOL"]
-
-_EPS = float(np.finfo(float).eps)
 
 ROOT_BACKWARD_RTOL = 1e-11
 """Relative (inf-norm) coefficient error up to which merged roots are accepted.
@@ -235,7 +234,7 @@ def _refine(c: np.ndarray, members: np.ndarray) -> complex:
 def _conjugate_clean(v: np.ndarray) -> np.ndarray:
     """Tiny imaginary parts of cluster means of real polynomials set to 0 (a real cluster)."""
     v = np.asarray(v, dtype=complex).copy()
-    small = np.abs(v.imag) <= 4 * _EPS * np.maximum(1.0, np.abs(v.real))
+    small = np.abs(v.imag) <= 4 * EPS * np.maximum(1.0, np.abs(v.real))
     v[small] = v[small].real
     return v
 

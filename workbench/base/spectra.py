@@ -16,6 +16,7 @@ import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
 from workbench.base.roots import CLUSTER_MAX_RTOL, single_linkage
+from workbench.base.tol import EPS, JORDAN_RTOL, MARGINAL_TOL
 
 __all__ = [
     "PoleResult",
@@ -26,6 +27,8 @@ __all__ = [
     "minimal_poles",
     "verdict",
     "sort_poles",
+    "dominant_pole",
+    "multiset_minus",
     "DEFAULT_TOL",
     "MARGINAL_TOL",
     "JORDAN_RTOL",
@@ -40,22 +43,8 @@ __all__ = [
 ]
 
 
-EPS = float(np.finfo(float).eps)
-
 DEFAULT_TOL = 1e-10
 """Default relative Krylov tolerance (times ``||A||_2``)."""
-
-MARGINAL_TOL = 1e-8
-"""Default half-width of the band around ``|z| = 1`` called marginal."""
-
-
-JORDAN_RTOL = 1e-8
-"""Relative rank tolerance of the Jordan-structure test on the unit circle.
-
-A singular value of ``(A - z0 I)^k`` counts as zero when it is at most
-``JORDAN_RTOL * max(1, ||A - z0 I||_2)^k``.  Rounding leaves ``~eps ||A||^k`` on an
-exact null direction; a genuine gap (two distinct poles or a cluster that is not
-an eigenvalue) leaves far more."""
 
 CIRCLE_CLUSTER_RTOL = 1e-6
 """Computed poles within this distance of each other and of ``|z| = 1`` form one
@@ -580,12 +569,12 @@ class PoleResult:
     @property
     def dominant(self) -> complex:
         """Exact pole of largest modulus (the one with non-negative imaginary part)."""
-        return _dominant(self.exact)
+        return dominant_pole(self.exact)
 
     @property
     def dominant_naive(self) -> complex:
         """Naive pole of largest modulus."""
-        return _dominant(self.naive)
+        return dominant_pole(self.naive)
 
     @cached_property
     def stability(self) -> Stability:
@@ -603,7 +592,9 @@ PoleResult.naive = _LazyNaive()  # type: ignore[assignment]  # after @dataclass:
 PoleResult.error_bound = _LazyBound()  # type: ignore[assignment]  # after @dataclass
 
 
-def _dominant(p: np.ndarray) -> complex:
+def dominant_pole(p: np.ndarray) -> complex:
+    """The pole of largest modulus (of those within ``1e-9`` relative of it, the one of
+    largest imaginary part: the upper member of a complex pair); ``0`` for none."""
     p = sort_poles(p)
     if not p.size:
         return 0j
@@ -613,9 +604,11 @@ def _dominant(p: np.ndarray) -> complex:
 
 
 def multiset_minus(full: np.ndarray, part: np.ndarray) -> np.ndarray:
-    """Remove from ``full`` the entry nearest to each entry of ``part`` (greedy)."""
-    rest = list(np.asarray(full, dtype=complex))
-    for p in sorted(np.asarray(part, dtype=complex), key=lambda z: -abs(z)):
+    """Remove from ``full`` the entry nearest to each entry of ``part`` (greedy, largest
+    ``|part|`` first; both flattened): the multiset difference of two pole sets, the one
+    implementation of the library."""
+    rest = list(np.asarray(full, dtype=complex).ravel())
+    for p in sorted(np.asarray(part, dtype=complex).ravel(), key=lambda z: -abs(z)):
         if not rest:
             break
         k = int(np.argmin([abs(p - q) for q in rest]))

@@ -353,7 +353,7 @@ def riccati(model: DualModel, T=None, W=1.0, V=1.0) -> np.ndarray:
         The Riccati equation has no stabilising solution for this noise model
         (e.g. a mode on or outside the unit circle that ``T`` does not excite; the
         solution scipy returns is checked: ``(I - K H) Phi`` must have spectral
-        radius below ``1 - 1e-9``).
+        radius below ``1 - MARGINAL_TOL``, :data:`workbench.base.tol.MARGINAL_TOL`).
     """
     model = _check_model(model)
     if model.steady_state:
@@ -383,7 +383,7 @@ def riccati(model: DualModel, T=None, W=1.0, V=1.0) -> np.ndarray:
     # so eigvals is reliable for this test (exact poles: observer_poles).
     K = np.linalg.solve(model.H @ P @ model.H.T + Vm, model.H @ P).T
     rho = float(np.max(np.abs(np.linalg.eigvals(error_dynamics(model, K)))))
-    if rho >= 1.0 - 1e-9:
+    if rho >= 1.0 - MARGINAL_TOL:
         raise SolverError(
             f"kalman: the Riccati solution does not stabilise the filter (spectral radius of "
             f"(I - K H) Phi = {rho:.6g}); a mode on or outside the unit circle is not excited "

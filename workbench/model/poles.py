@@ -33,7 +33,6 @@ import numpy as np
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import (
     DEFAULT_TOL,
-    EPS,
     MARGINAL_TOL,
     PoleResult,
     controllable_basis,
@@ -42,6 +41,7 @@ from workbench.base.spectra import (
     multiset_minus,
     sort_poles,
 )
+from workbench.base.tol import EPS
 from workbench.model.dualmodel import DualModel
 
 __all__ = [
