@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import to_json
 from workbench.base.roots import CLUSTER_MAX_RTOL
@@ -65,9 +66,7 @@ _ORDERS = ("uncontrollable_first", "controllable_first")
 def _check_k(k, default: int) -> int:
     if k is None:
         return default
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise WorkbenchError(f"k: expected a positive integer number of blocks, got {k!r}")
-    return int(k)
+    return checks.integer(k, "k", 1)
 
 
 def _pair(Phi, theta, names=("Phi", "theta")) -> tuple[np.ndarray, np.ndarray]:
@@ -172,12 +171,7 @@ class RankResult:
 def _check_tol(tol, name: str = "tol", allow_none: bool = False) -> float | None:
     if tol is None and allow_none:
         return None
-    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating, np.integer)):
-        raise WorkbenchError(f"{name}: expected a positive finite number, got {tol!r}")
-    tol = float(tol)
-    if not (math.isfinite(tol) and tol > 0):
-        raise WorkbenchError(f"{name}: expected a positive finite number, got {tol!r}")
-    return tol
+    return checks.real(tol, name, lo=0.0, open_lo=True)
 
 
 def numerical_rank(M: np.ndarray, tol: float | None = None) -> RankResult:

@@ -97,6 +97,7 @@ from typing import Any
 import numpy as np
 
 from workbench.analysis import constrained as cs
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import (
     DEFAULT_TOL,
@@ -581,9 +582,7 @@ def selections(
     if kind not in KINDS:
         raise WorkbenchError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
     rt = _rtol(rank_rtol)
-    if isinstance(max_selections, bool) or not isinstance(max_selections, int | np.integer) \
-            or max_selections < 1:
-        raise WorkbenchError(f"max_selections: expected an integer >= 1, got {max_selections!r}")
+    max_selections = checks.integer(max_selections, "max_selections", 1)
     model = ctrl.model
     nM = ctrl.A.shape[1]
     pr_qp = closed_loop_poles(model, ctrl.K, tol=tol, marginal_tol=marginal_tol)

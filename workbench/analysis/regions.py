@@ -55,6 +55,7 @@ import numpy as np
 
 from workbench.analysis import constrained as cs
 from workbench.analysis.certificate import loop_certificate
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, verdict
 from workbench.base.tol import CONSTRAINT_RANK_RTOL
@@ -291,8 +292,8 @@ def explore(
         if not np.isfinite(v) or v <= 0:
             raise WorkbenchError(f"{name}: expected a finite positive number, got {v!r}")
     for name, v in (("max_regions", max_regions), ("max_tested", max_tested)):
-        if v is not None and not (isinstance(v, int) and v > 0):
-            raise WorkbenchError(f"{name}: expected a positive integer, got {v!r}")
+        if v is not None:
+            checks.integer(v, name, 1)
     keep = np.ones(cons.n_rows, bool) if absent is None else ~np.asarray(absent, bool)
     if keep.shape != (cons.n_rows,):
         raise WorkbenchError(f"absent: expected {cons.n_rows} flags, got {keep.shape}")

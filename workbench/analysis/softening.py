@@ -76,6 +76,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.base.signals import sequence
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL
@@ -652,8 +653,7 @@ def sufficient_condition(
     base = _psi_vector(ctrl, psi_rest, "psi_rest")
     if np.any(np.isinf(base)):
         raise WorkbenchError("psi_rest: must be finite")
-    if isinstance(max_sets, bool) or not isinstance(max_sets, int | np.integer) or max_sets < 1:
-        raise WorkbenchError(f"max_sets: expected a positive integer, got {max_sets!r}")
+    max_sets = checks.integer(max_sets, "max_sets", 1)
     if combinations and 2**nP - 1 > max_sets:
         raise WorkbenchError(
             f"max_sets: {2**nP - 1} combinations of {nP} predictions exceed max_sets = {max_sets}"
@@ -719,9 +719,7 @@ class PsiSpec:
             raise WorkbenchError("y_hi, y_lo: give at least one output bound")
         for name in ("c", "eps"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (
-                    math.isfinite(v) and v > 0):
-                raise WorkbenchError(f"{name}: expected a finite number > 0, got {v!r}")
+            checks.real(v, name, lo=0.0, open_lo=True)
         if isinstance(self.d0, bool) or not isinstance(self.d0, int | float) or not (
                 self.d0 > self.eps):
             raise WorkbenchError(f"d0: expected a number > eps = {self.eps}, got {self.d0!r}")
@@ -859,8 +857,7 @@ def compile_softened(ctrl: UnconstrainedMPC, spec: PsiSpec | None, steps: int) -
     ctrl = _check_ctrl(ctrl)
     if spec is not None and not isinstance(spec, PsiSpec):
         raise WorkbenchError(f"spec: expected a PsiSpec or None, got {type(spec).__name__}")
-    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
-        raise WorkbenchError(f"steps: expected an integer >= 1, got {steps!r}")
+    steps = checks.integer(steps, "steps", 1)
     m = ctrl.model
     nx, nu, ny = m.nx, m.nu, m.ny
     A = ctrl.A

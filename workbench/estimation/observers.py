@@ -63,6 +63,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from workbench.base import checks
 from workbench.base.errors import SolverError, WorkbenchError
 from workbench.base.roots import polynomial_roots_many
 from workbench.base.spectra import MARGINAL_TOL, PoleResult, sort_poles, verdict
@@ -149,12 +150,7 @@ def _check_gain(model: DualModel, K, name: str = "K") -> np.ndarray:
 
 def _fraction(value, name: str) -> float:
     """A real scalar in ``[0, 1]``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise WorkbenchError(f"{name}: expected a number in [0, 1], got {value!r}")
-    v = float(value)
-    if not (np.isfinite(v) and 0.0 <= v <= 1.0):
-        raise WorkbenchError(f"{name}: expected a number in [0, 1], got {value!r}")
-    return v
+    return checks.real(value, name, lo=0.0, hi=1.0)
 
 
 def _slow_polynomial(r: np.ndarray, form: str) -> np.ndarray:
@@ -464,8 +460,7 @@ def nfb(model: DualModel, N_FB: int, K=None) -> np.ndarray:
     ndarray, shape (nx, ny)
     """
     model = _check_model(model)
-    if isinstance(N_FB, bool) or not isinstance(N_FB, (int, np.integer)) or N_FB < 1:
-        raise WorkbenchError(f"N_FB: expected an integer >= 1, got {N_FB!r}")
+    N_FB = checks.integer(N_FB, "N_FB", 1)
     if N_FB > min(model.n) + 1:
         raise WorkbenchError(
             f"N_FB: expected at most n + 1 = {min(model.n) + 1} (the prediction states), "
@@ -696,9 +691,7 @@ def characteristic_polynomial(model: DualModel, K, output: int = 0) -> np.ndarra
     """
     model = _check_model(model)
     Km = _check_gain(model, K)
-    if isinstance(output, bool) or not isinstance(output, (int, np.integer)) or not (
-            0 <= output < model.ny):
-        raise WorkbenchError(f"output: expected an output index 0..{model.ny - 1}, got {output!r}")
+    output = checks.integer(output, "output", 0, model.ny - 1)
     c, _ = _coefficients(model.r[output], _block_gain(model, Km, output))
     return np.concatenate([[1.0], c])
 

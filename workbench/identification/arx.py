@@ -21,20 +21,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.signal
 
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.model.plants import DiscreteTF
 
 __all__ = ["ARXModel", "bls", "regressors"]
 
 
-def check_int(value, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise WorkbenchError(f"{name}: expected an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
 def check_orders(na, nb, delay) -> tuple[int, int, int]:
-    return check_int(na, "na", 0), check_int(nb, "nb", 0), check_int(delay, "delay", 0)
+    return (checks.integer(na, "na", 0), checks.integer(nb, "nb", 0),
+            checks.integer(delay, "delay", 0))
 
 
 def io_signals(u, y) -> tuple[np.ndarray, np.ndarray]:
@@ -119,7 +115,7 @@ class ARXModel:
 
     def impulse(self, N: int) -> np.ndarray:
         """Pulse-response coefficients ``h_1 .. h_N``."""
-        N = check_int(N, "N", 1)
+        N = checks.integer(N, "N", 1)
         pulse = np.zeros(N + 1)
         pulse[0] = 1.0
         num = np.concatenate([np.zeros(self.delay), self.b])
@@ -127,7 +123,7 @@ class ARXModel:
 
     def step(self, N: int) -> np.ndarray:
         """Implied step coefficients ``S_1 .. S_N`` (``S[0]`` is ``S_1``; DESIGN.md)."""
-        N = check_int(N, "N", 1)
+        N = checks.integer(N, "N", 1)
         num = np.concatenate([np.zeros(self.delay), self.b])
         return scipy.signal.lfilter(num, np.concatenate([[1.0], self.a]), np.ones(N + 1))[1:]
 

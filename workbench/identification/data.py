@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.model.plants import Plant, as_plant
 
@@ -129,8 +130,7 @@ def free_response_states(plant: Plant, u, n: int, Ts: float | None = None) -> np
     """
     plant = as_plant(plant)
     u = _signal(u)
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise WorkbenchError(f"n: expected an integer >= 0, got {n!r}")
+    n = checks.integer(n, "n", 0)
     Ts = plant._resolve_Ts(Ts)
     N = u.size
     h = plant.impulse(N + n + 1, Ts)  # h[i-1] = h_i

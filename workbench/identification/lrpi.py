@@ -31,8 +31,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.optimize
 
+from workbench.base import checks
 from workbench.base.errors import SolverError, WorkbenchError
-from workbench.identification.arx import ARXModel, bls, check_int, check_orders, io_signals
+from workbench.identification.arx import ARXModel, bls, check_orders, io_signals
 
 __all__ = ["lrpi", "predictions"]
 
@@ -83,7 +84,7 @@ def predictions(model: ARXModel, u, y, N2: int) -> np.ndarray:
     ``k = t0-1 .. N-1-N2`` (see the module docstring).
     """
     u, y = io_signals(u, y)
-    N2 = check_int(N2, "N2", 1)
+    N2 = checks.integer(N2, "N2", 1)
     origins = _origins(u.size, model.na, model.nb, model.delay, N2)
     if origins.size == 0:
         raise WorkbenchError(f"N2: horizon {N2} leaves no prediction origins in {u.size} samples")
@@ -118,8 +119,8 @@ def lrpi(u, y, na: int, nb: int, delay: int = 1, *, N2: int, N1: int = 1,
     """
     u, y = io_signals(u, y)
     na, nb, delay = check_orders(na, nb, delay)
-    N2 = check_int(N2, "N2", 1)
-    N1 = check_int(N1, "N1", 1)
+    N2 = checks.integer(N2, "N2", 1)
+    N1 = checks.integer(N1, "N1", 1)
     if N1 > N2:
         raise WorkbenchError(f"N1: expected N1 <= N2 = {N2}, got {N1}")
     start = bls(u, y, na, nb, delay)

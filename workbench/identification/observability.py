@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.identification.dmekf import functions
 
@@ -106,10 +107,8 @@ def augmented_observability(
     dim, m = fun.dim, fun.m
     if rows is None:
         rows = 2 * dim
-    if isinstance(rows, bool) or not isinstance(rows, (int, np.integer)) or rows < dim:
-        raise WorkbenchError(f"rows: expected an integer >= dim = {dim}, got {rows!r}")
-    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (0 < tol < 1):
-        raise WorkbenchError(f"tol: expected a relative tolerance in (0, 1), got {tol!r}")
+    rows = checks.integer(rows, "rows", dim)
+    tol = checks.real(tol, "tol", lo=0.0, hi=1.0, open_lo=True, open_hi=True)
     u_arr = np.asarray(u, dtype=float)
     if u_arr.ndim == 0:
         u_arr = np.full(rows, float(u_arr))

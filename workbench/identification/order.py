@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.identification.dmekf import DMEKFResult, Tuning, dmekf
 
@@ -93,8 +94,7 @@ def select_order(
         raise WorkbenchError(f"n_range: expected integers, got {n_range!r}") from exc
     if not ns or ns[0] < 0:
         raise WorkbenchError(f"n_range: expected a non-empty set of orders >= 0, got {ns}")
-    if isinstance(skip, bool) or not isinstance(skip, (int, np.integer)) or skip < 0:
-        raise WorkbenchError(f"skip: expected an integer >= 0, got {skip!r}")
+    skip = checks.integer(skip, "skip", 0)
     results = tuple(dmekf(u, y, n, nr=nr, tuning=tuning) for n in ns)
     if skip >= results[0].e.size:
         raise WorkbenchError(f"skip: {skip} leaves no samples of the {results[0].e.size}")

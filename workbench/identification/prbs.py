@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 
 __all__ = ["TAPS", "prbs", "mls_bits"]
@@ -39,12 +40,6 @@ TAPS: dict[int, tuple[int, ...]] = {
     19: (19, 18, 17, 14), 20: (20, 17), 21: (21, 19), 22: (22, 21), 23: (23, 18),
     24: (24, 23, 22, 17),
 }
-
-
-def _posint(value, name: str, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise WorkbenchError(f"{name}: expected an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def mls_bits(order: int, length: int, seed: int = 0) -> np.ndarray:
@@ -64,13 +59,12 @@ def mls_bits(order: int, length: int, seed: int = 0) -> np.ndarray:
     -------
     ndarray of int8, shape (length,)
     """
-    order = _posint(order, "order", 2)
+    order = checks.integer(order, "order", 2)
     if order not in TAPS:
         raise WorkbenchError(f"order: expected a register length in {min(TAPS)}..{max(TAPS)}, "
                              f"got {order}")
-    length = _posint(length, "length")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise WorkbenchError(f"seed: expected an integer >= 0, got {seed!r}")
+    length = checks.integer(length, "length", 1)
+    seed = checks.integer(seed, "seed", 0)
     period = (1 << order) - 1
     state = int(np.random.default_rng(int(seed)).integers(1, period + 1))
     taps = TAPS[order]
@@ -121,8 +115,8 @@ def prbs(
     -------
     ndarray, shape (N,)
     """
-    N = _posint(N, "N")
-    hold = _posint(hold, "hold")
+    N = checks.integer(N, "N", 1)
+    hold = checks.integer(hold, "hold", 1)
     if not np.isfinite(amplitude) or amplitude <= 0:
         raise WorkbenchError(f"amplitude: expected a positive number, got {amplitude!r}")
     if not np.isfinite(offset):
@@ -135,8 +129,7 @@ def prbs(
                 order += 1
         bits = mls_bits(order, nbits, seed)
     elif kind == "random":
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise WorkbenchError(f"seed: expected an integer >= 0, got {seed!r}")
+        seed = checks.integer(seed, "seed", 0)
         bits = np.random.default_rng(int(seed)).integers(0, 2, size=nbits).astype(np.int8)
     else:
         raise WorkbenchError(f"kind: expected 'lfsr' or 'random', got {kind!r}")

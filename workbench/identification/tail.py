@@ -60,6 +60,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
+from workbench.base import checks
 from workbench.base.errors import SolverError, WorkbenchError
 from workbench.model.dualmodel import DualModel
 
@@ -189,12 +190,6 @@ class TailFit:
 # ------------------------------------------------------------------------ input checks
 
 
-def _check_int(value, name: str, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-        raise WorkbenchError(f"{name}: expected an integer >= {lo}, got {value!r}")
-    return int(value)
-
-
 def _check_S(S) -> np.ndarray:
     arr = np.asarray(S, dtype=float)
     if arr.ndim == 3 and arr.shape[1:] == (1, 1):
@@ -210,11 +205,11 @@ def _check_S(S) -> np.ndarray:
 
 def _check_args(S, n, order, method, N) -> tuple[np.ndarray, int, int, str, int]:
     S = _check_S(S)
-    order = _check_int(order, "order", 1)
-    n = _check_int(n, "n", order)
+    order = checks.integer(order, "order", 1)
+    n = checks.integer(n, "n", order)
     if method not in METHODS:
         raise WorkbenchError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    N = S.size if N is None else _check_int(N, "N", 1)
+    N = S.size if N is None else checks.integer(N, "N", 1)
     if N > S.size:
         raise WorkbenchError(f"N: {N} exceeds the {S.size} step coefficients given in S")
     # order + 1 parameters; the slope constraint takes one degree of freedom
@@ -511,7 +506,7 @@ def suggest_n(scan: TailScan, rtol: float = 1e-3, window: int | None = None) -> 
     if not (rtol > 0):
         raise WorkbenchError(f"rtol: expected a positive tolerance, got {rtol!r}")
     if window is not None:
-        window = _check_int(window, "window", 1)
+        window = checks.integer(window, "window", 1)
     if np.any(np.diff(scan.n) <= 0):
         raise WorkbenchError("scan: expected increasing division points")
     a = scan.a
@@ -550,8 +545,7 @@ def add_noise(S, variance: float, seed: int, dist: str = "uniform") -> np.ndarra
     S = np.asarray(S, dtype=float)
     if not np.isfinite(variance) or variance < 0:
         raise WorkbenchError(f"variance: expected a finite value >= 0, got {variance!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise WorkbenchError(f"seed: expected an integer seed, got {seed!r}")
+    seed = checks.integer(seed, "seed", None)
     rng = np.random.default_rng(int(seed))
     if dist == "uniform":
         h = np.sqrt(3.0 * variance)

@@ -30,6 +30,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.base.roots import KNOWN_ROOT_RTOL, polynomial_roots
 from workbench.model.plants import DiscreteTF, Plant, as_plant
@@ -285,8 +286,8 @@ class DualModel:
         N, ny, nu = S.shape
         if form not in ("incremental", "absolute"):
             raise WorkbenchError(f"form: expected 'incremental' or 'absolute', got {form!r}")
-        ns = [_int(v, "n", 0) for v in _per_output(n, ny, "n")]
-        ds = [_int(v, "d", 0) for v in _per_output(d, ny, "d")]
+        ns = [checks.integer(v, "n", 0) for v in _per_output(n, ny, "n")]
+        ds = [checks.integer(v, "d", 0) for v in _per_output(d, ny, "d")]
         if ny == 1:
             rs = [np.atleast_1d(np.asarray(r, dtype=float)).ravel()]
         else:
@@ -427,7 +428,7 @@ class DualModel:
         plant = as_plant(plant)
         Ts = plant._resolve_Ts(Ts)
         ny = plant.ny
-        ns = [_int(v, "n", 0) for v in _per_output(n, ny, "n")]
+        ns = [checks.integer(v, "n", 0) for v in _per_output(n, ny, "n")]
         step0 = np.atleast_2d(plant.step0(Ts))
         if np.any(step0 != 0):
             raise WorkbenchError(
@@ -449,7 +450,7 @@ class DualModel:
                     nz = np.flatnonzero(np.any(Sp[:, j, :] != 0, axis=1))
                     ds.append(int(nz[0]) if nz.size else 0)
         else:
-            ds = [_int(v, "delay", 0) for v in _per_output(delay, ny, "delay")]
+            ds = [checks.integer(v, "delay", 0) for v in _per_output(delay, ny, "delay")]
         N = max(ns[j] + ds[j] + 1 for j in range(ny))
         S = _as_step_array(plant.step(N, Ts))
         slow_poles = None
@@ -597,7 +598,3 @@ def _slow_roots_arg(slow_poles, ny: int, rs: list, form: Form) -> tuple:
     return tuple(out)
 
 
-def _int(v, name: str, lo: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-        raise WorkbenchError(f"{name}: expected an integer >= {lo}, got {v!r}")
-    return int(v)

@@ -27,6 +27,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
+from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.base.roots import polynomial_roots
 
@@ -51,12 +52,6 @@ def _coeffs(values: Sequence[float], name: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise WorkbenchError(f"{name}: coefficients must be finite, got {values!r}")
     return arr
-
-
-def _check_N(N: int) -> int:
-    if isinstance(N, bool) or int(N) != N or N < 1:
-        raise WorkbenchError(f"N: expected a positive integer number of samples, got {N!r}")
-    return int(N)
 
 
 class Plant:
@@ -97,7 +92,7 @@ class Plant:
 
         These are the coefficients of the absolute-input dual model (eq. 2.16).
         """
-        N = _check_N(N)
+        N = checks.integer(N, "N", 1)
         S = self.step(N, Ts)
         S0 = self.step0(Ts)
         prev = np.concatenate([S0[None, ...] if np.ndim(S0) else np.array([S0]), S[:-1]])
@@ -177,7 +172,7 @@ class ContinuousTF(Plant):
         return y
 
     def step(self, N: int, Ts: float | None = None) -> np.ndarray:
-        N = _check_N(N)
+        N = checks.integer(N, "N", 1)
         Ts = self._resolve_Ts(Ts)
         A, B, C, D = self._ss
         nx = A.shape[0]
@@ -260,7 +255,7 @@ class DiscreteTF(Plant):
         self.delay = int(self.delay)
 
     def step(self, N: int, Ts: float | None = None) -> np.ndarray:
-        N = _check_N(N)
+        N = checks.integer(N, "N", 1)
         u = np.ones(N + 1)
         y = scipy.signal.lfilter(self.num, self.den, u)
         y = np.concatenate([np.zeros(self.delay), y])[: N + 1]
@@ -308,7 +303,7 @@ class StepData(Plant):
             raise WorkbenchError(f"Ts: expected a positive sampling interval, got {self.Ts!r}")
 
     def step(self, N: int, Ts: float | None = None) -> np.ndarray:
-        N = _check_N(N)
+        N = checks.integer(N, "N", 1)
         if Ts is not None and not np.isclose(Ts, self.Ts):
             raise WorkbenchError(f"Ts: step data were sampled at Ts = {self.Ts}, not {Ts}")
         if N <= self.S.size:
@@ -360,7 +355,7 @@ class MIMOPlant(Plant):
         return f"MIMOPlant({self.ny}x{self.nu}, Ts={self.Ts})"
 
     def step(self, N: int, Ts: float | None = None) -> np.ndarray:
-        N = _check_N(N)
+        N = checks.integer(N, "N", 1)
         Ts = self._resolve_Ts(Ts)
         out = np.zeros((N, self.ny, self.nu))
         for i, r in enumerate(self.channels):
