@@ -274,13 +274,26 @@ def test_from_control_continuous_tf():
 def test_from_control_discrete_tf_in_z(dt):
     """(0.0014 z + 0.0054)/(z^2 - 1.94 z + 0.9527) is the Table 4.1 process in q^-1."""
     sys = control.tf([0.0014, 0.0054], [1, -1.94, 0.9527], dt=dt)
-    g = plants.from_control(sys)
+    g = plants.from_control(sys, Ts=1.0 if dt is True else None)  # dt=True: Ts is needed
     assert isinstance(g, plants.DiscreteTF)
     assert g.Ts == 1.0
     np.testing.assert_allclose(g.num, TABLE41_NUM)
     np.testing.assert_allclose(g.den, TABLE41_DEN)
     ref = plants.dtf(TABLE41_NUM, TABLE41_DEN).step(100)
     np.testing.assert_allclose(g.step(100), ref, rtol=0, atol=recursion_tol(TABLE41_DEN, ref))
+
+
+def test_from_control_unspecified_sampling_time_needs_Ts():
+    """dt=True is "discrete, sampling time unspecified": never silently Ts = 1."""
+    sys = control.tf([0.0014, 0.0054], [1, -1.94, 0.9527], dt=True)
+    with pytest.raises(WorkbenchError, match=r"^Ts: the system has an unspecified sampling "
+                                             r"time \(dt=True\); pass Ts="):
+        plants.from_control(sys)
+    with pytest.raises(WorkbenchError, match=r"^Ts:"):
+        plants.as_plant(sys)
+    assert plants.from_control(sys, Ts=0.25).Ts == 0.25
+    with pytest.raises(WorkbenchError, match=r"^Ts: 0.3 differs from the system's sampling"):
+        plants.from_control(control.tf([1.0], [1.0, -0.5], dt=0.5), Ts=0.3)
 
 
 def test_from_control_discrete_with_sample_delay():

@@ -1052,8 +1052,7 @@ def _first_response(plant_info: dict) -> list[int]:
     """
     def channel(kind: str, num: list[float], delay: float, Ts: float) -> int:
         if kind == "tf":
-            first = max(1, math.ceil(delay / Ts - 1e-12))
-            return first + 1 if first * Ts - delay <= 1e-12 * Ts else first
+            return plants.first_response_index(delay, Ts)
         lead = next(i for i, b in enumerate(num) if b != 0)
         return max(1, int(delay) + lead)
 

@@ -203,6 +203,31 @@ class DualModel:
             return np.cumsum(m, axis=0)
         return m
 
+    def to_control(self):
+        """The model as ``control.ss(Phi, theta, H, 0, dt=Ts)`` (python-control).
+
+        The input is the model's ``v``: ``du`` for the incremental form (the impulse
+        response is then the step data ``S``), ``u`` for the absolute form (the step
+        response is ``S``).  The output ``H X(k)`` leads the measured output by the
+        known dead time ``d`` (eq. 2.15).  Without a ``Ts`` the system is discrete with
+        an unspecified sampling time (``dt=True``).
+
+        Examples
+        --------
+        >>> import control, numpy as np
+        >>> from workbench.model.dualmodel import DualModel
+        >>> m = DualModel.dmc([0.5, 0.75, 0.875, 0.9375], n=3, Ts=1.0)
+        >>> sys = m.to_control()
+        >>> sys.nstates, sys.dt
+        (4, 1.0)
+        >>> np.asarray(control.impulse_response(sys, T=4).outputs)[1:]
+        array([0.5   , 0.75  , 0.875 , 0.9375])
+        """
+        import control
+
+        D = np.zeros((self.ny, self.nu))
+        return control.ss(self.Phi, self.theta, self.H, D, dt=True if self.Ts is None else self.Ts)
+
     def observability_matrix(self, j: int = 0) -> np.ndarray:
         """``[H_j; H_j Phi; ..; H_j Phi^n_j]`` restricted to block ``j`` (eq. 2.17).
 

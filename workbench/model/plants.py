@@ -20,6 +20,7 @@ and unstable plants too; no ``A^-1`` is formed).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -30,6 +31,7 @@ import scipy.signal
 from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.base.roots import polynomial_roots
+from workbench.base.tol import SAMPLE_RTOL
 
 __all__ = [
     "Plant",
@@ -42,6 +44,12 @@ __all__ = [
     "mimo",
     "from_control",
     "as_plant",
+    "dead_time_samples",
+    "first_response_index",
+    "plant_ss",
+    "realization",
+    "delay_line",
+    "plant_poles",
 ]
 
 
@@ -104,6 +112,37 @@ class Plant:
 
     def discrete_poles(self, Ts: float | None = None) -> list[np.ndarray]:
         """Poles of the ZOH discretization, one array per output row (union over inputs)."""
+        raise NotImplementedError
+
+    def realization(self, Ts: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """ZOH state space ``(A_p, B_p, C_p)`` at ``Ts`` on the absolute input (no ``D``).
+
+        The one realization of the library (:func:`realization`): minimal for a SISO
+        plant, an exact fractional dead time as past-input states, measured step data
+        as a FIR.  ``Ts`` defaults to the plant's own.
+        """
+        return realization(self, self._resolve_Ts(Ts))
+
+    def to_control(self, Ts: float | None = None):
+        """The plant as a python-control system.
+
+        Without ``Ts``: the plant in its own domain -- a continuous plant without dead
+        time as ``control.tf`` in ``s``; a discrete one as ``control.tf`` in ``z`` with
+        the dead time as ``z^-d`` (``dt = Ts``); step data as the FIR ``control.ss``; a
+        MIMO plant as the matrix of its channels.  A continuous dead time has no rational
+        form: it is an error that names ``realization(Ts)``.  With ``Ts``: the exact ZOH
+        discretisation ``control.ss(A_p, B_p, C_p, 0, dt=Ts)`` of :meth:`realization`
+        (any plant, any dead time).
+        """
+        import control
+
+        if Ts is not None:
+            Ts = self._resolve_Ts(Ts)
+            A, B, C = self.realization(Ts)
+            return control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1])), dt=Ts)
+        return self._to_control(control)
+
+    def _to_control(self, control):
         raise NotImplementedError
 
 
@@ -189,10 +228,9 @@ class ContinuousTF(Plant):
         Ad, Bd = E[:nx, :nx], E[:nx, nx:]
         out = np.zeros(N)
         # first sample i >= 1 with i*Ts >= delay; the step has then acted for `frac` time units
-        first = max(1, int(np.ceil(self.delay / Ts - 1e-12)))
-        frac = first * Ts - self.delay
-        if frac <= 1e-12 * Ts:  # an exact multiple of Ts up to rounding of first * Ts
-            frac = 0.0
+        whole, f = dead_time_samples(self.delay, Ts)
+        first = max(1, whole) if f == 0.0 else whole + 1
+        frac = 0.0 if f == 0.0 and whole >= 1 else first * Ts - self.delay
         if first > N:
             return out
         Ef = scipy.linalg.expm(aug * frac)
@@ -204,6 +242,14 @@ class ContinuousTF(Plant):
 
     def step0(self, Ts: float | None = None) -> np.ndarray:
         return np.float64(float(np.squeeze(self._ss[3])) if self.delay == 0 else 0.0)
+
+    def _to_control(self, control):
+        if self.delay > 0:
+            raise WorkbenchError(
+                f"plant: the dead time {self.delay:g} of a continuous plant has no rational "
+                "python-control form; use plant.realization(Ts) (exact ZOH, the dead time as "
+                "past-input states) or plant.to_control(Ts=...) for its control.ss")
+        return control.tf(self.num, self.den)
 
     def dcgain(self) -> np.ndarray:
         if abs(self.den[-1]) == 0:
@@ -264,6 +310,13 @@ class DiscreteTF(Plant):
     def step0(self, Ts: float | None = None) -> np.ndarray:
         return np.float64(self.num[0] if self.delay == 0 else 0.0)
 
+    def _to_control(self, control):
+        # q^-1 polynomials times z^L (L the larger degree) are z polynomials; z^-d in den
+        L = max(self.num.size, self.den.size) - 1
+        num_z = np.pad(self.num, (0, L + 1 - self.num.size))
+        den_z = np.pad(self.den, (0, L + 1 - self.den.size + self.delay))
+        return control.tf(num_z, den_z, True if self.Ts is None else self.Ts)
+
     def dcgain(self) -> np.ndarray:
         s = self.den.sum()
         if s == 0:
@@ -315,6 +368,10 @@ class StepData(Plant):
     def step0(self, Ts: float | None = None) -> np.ndarray:
         return np.float64(0.0)
 
+    def _to_control(self, control):
+        A, B, C = _step_fir(self, self._resolve_Ts(None))
+        return control.ss(A, B, C, np.zeros((1, 1)), dt=self.Ts)
+
     def dcgain(self) -> np.ndarray:
         return np.float64(self.S[-1])
 
@@ -365,6 +422,15 @@ class MIMOPlant(Plant):
 
     def step0(self, Ts: float | None = None) -> np.ndarray:
         return np.array([[g.step0(Ts) for g in r] for r in self.channels], dtype=float)
+
+    def _to_control(self, control):
+        systems = [[control.tf(g._to_control(control)) for g in r] for r in self.channels]
+        dts = {sys.dt for r in systems for sys in r}
+        if len(dts) > 1:
+            raise WorkbenchError(
+                f"plant: the channels have different sampling (dt = {sorted(map(str, dts))}); "
+                "use plant.to_control(Ts=...) for one discrete control.ss")
+        return control.combine_tf(systems)
 
     def dcgain(self) -> np.ndarray:
         return np.array([[g.dcgain() for g in r] for r in self.channels], dtype=float)
@@ -425,13 +491,16 @@ def mimo(channels: Sequence[Sequence[Plant]], Ts: float | None = None) -> MIMOPl
     return MIMOPlant(channels, Ts)
 
 
-def from_control(sys, delay: float | Sequence[Sequence[float]] = 0.0) -> Plant:
+def from_control(sys, delay: float | Sequence[Sequence[float]] = 0.0,
+                 Ts: float | None = None) -> Plant:
     """Convert a python-control ``TransferFunction`` or ``StateSpace``.
 
     Continuous systems (``dt == 0``) become :class:`ContinuousTF` (``delay`` in
-    time units); discrete ones become :class:`DiscreteTF` in ``q^-1`` with
-    ``delay`` in samples.  MIMO systems become a :class:`MIMOPlant`; ``delay``
-    may then be a matrix (outputs x inputs).
+    time units; ``Ts`` their default sampling interval); discrete ones become
+    :class:`DiscreteTF` in ``q^-1`` with ``delay`` in samples and the system's ``dt``
+    as ``Ts``.  A discrete system with an unspecified sampling time (``dt=True``)
+    needs ``Ts``; a given ``Ts`` must equal a specified ``dt``.  MIMO systems become
+    a :class:`MIMOPlant`; ``delay`` may then be a matrix (outputs x inputs).
     """
     import control
 
@@ -442,6 +511,15 @@ def from_control(sys, delay: float | Sequence[Sequence[float]] = 0.0) -> Plant:
     ny, nu = sys.noutputs, sys.ninputs
     dmat = np.broadcast_to(np.asarray(delay, dtype=float), (ny, nu))
     dt = sys.dt
+    if Ts is not None:
+        Ts = checks.real(Ts, "Ts", lo=0.0, open_lo=True)
+    if dt is True:
+        if Ts is None:
+            raise WorkbenchError("Ts: the system has an unspecified sampling time (dt=True); "
+                                 "pass Ts=")
+        dt = Ts
+    elif dt not in (0, None, False) and Ts is not None and Ts != float(dt):
+        raise WorkbenchError(f"Ts: {Ts:g} differs from the system's sampling time dt = {dt:g}")
     rows: list[list[Plant]] = []
     for i in range(ny):
         row: list[Plant] = []
@@ -449,7 +527,7 @@ def from_control(sys, delay: float | Sequence[Sequence[float]] = 0.0) -> Plant:
             num = np.asarray(sys.num[i][j], dtype=float)
             den = np.asarray(sys.den[i][j], dtype=float)
             if dt in (0, None, False):
-                row.append(ContinuousTF(num, den, float(dmat[i, j])))
+                row.append(ContinuousTF(num, den, float(dmat[i, j]), Ts))
             else:
                 # z-polynomials -> q^-1: divide by z^deg(den); num padded in front.
                 num = np.trim_zeros(num, "f")
@@ -458,8 +536,7 @@ def from_control(sys, delay: float | Sequence[Sequence[float]] = 0.0) -> Plant:
                 if pad < 0:
                     raise WorkbenchError("sys: discrete transfer function is not proper")
                 num_q = np.concatenate([np.zeros(pad), num])
-                Ts = 1.0 if dt is True else float(dt)
-                row.append(DiscreteTF(num_q, den, Ts, int(round(dmat[i, j]))))
+                row.append(DiscreteTF(num_q, den, float(dt), int(round(dmat[i, j]))))
         rows.append(row)
     if ny == 1 and nu == 1:
         return rows[0][0]
@@ -479,3 +556,186 @@ def as_plant(obj) -> Plant:
     raise WorkbenchError(
         f"plant: expected a workbench plant or a python-control system, got {obj!r}"
     )
+
+
+# ------------------------------------------------------------------ dead time, sampled
+
+
+def dead_time_samples(delay: float, Ts: float) -> tuple[int, float]:
+    """A dead time in samples: ``delay = (whole + frac) Ts`` with ``0 <= frac < 1``.
+
+    The one place the library divides a dead time by the sampling time: ``delay / Ts``
+    within :data:`~workbench.base.tol.SAMPLE_RTOL` of an integer is that integer
+    (``frac = 0``; ``0.3 / 0.1`` is ``2.9999999999999996`` in floating point).
+
+    Examples
+    --------
+    >>> dead_time_samples(0.3, 0.1)
+    (3, 0.0)
+    >>> whole, frac = dead_time_samples(2.5, 1.0); whole, round(frac, 12)
+    (2, 0.5)
+    """
+    delay = checks.real(delay, "delay", lo=0.0)
+    Ts = checks.real(Ts, "Ts", lo=0.0, open_lo=True)
+    ratio = delay / Ts
+    whole = int(np.floor(ratio + SAMPLE_RTOL))
+    frac = ratio - whole
+    return whole, (0.0 if frac <= SAMPLE_RTOL else float(frac))
+
+
+def first_response_index(delay: float, Ts: float) -> int:
+    """Index ``k`` of the first step coefficient ``S_k`` a strictly proper continuous plant
+    with this dead time can have non-zero: the first sample *after* the dead time (at a
+    whole number of samples ``S`` is still zero at that instant), ``whole + 1``.
+
+    Examples
+    --------
+    >>> [first_response_index(delay, 1.0) for delay in (0.0, 2.0, 1.5)]
+    [1, 3, 2]
+    """
+    return dead_time_samples(delay, Ts)[0] + 1
+
+
+# ------------------------------------------------- state-space realizations at a Ts
+
+
+def plant_ss(plant, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimal ZOH state space ``(A_p, B_p, C_p)`` of a strictly proper SISO plant.
+
+    A continuous plant ``num/den e^(-delay s)`` is realised by ``tf2ss`` and
+    discretised with ``scipy.signal.cont2discrete(..., method="zoh")``.  A dead
+    time ``delay = (d + f) Ts`` (``d`` integer, ``0 <= f < 1``) adds the past
+    inputs as states, with the modified-z split
+    ``x(k+1) = A x + G0 u(k-d) + G1 u(k-d-1)`` for ``f > 0``.  A
+    :class:`~workbench.model.plants.DiscreteTF` in ``q^-1`` is realised with
+    ``tf2ss`` directly (its whole-sample ``delay`` as past inputs).
+
+    Parameters
+    ----------
+    plant : Plant or python-control system (SISO)
+    Ts : float
+        Sampling interval (time units).
+
+    Returns
+    -------
+    (A_p, B_p, C_p) : ndarrays of shape (np, np), (np, 1), (1, np)
+    """
+    plant = as_plant(plant)
+    if plant.ny != 1 or plant.nu != 1:
+        raise WorkbenchError("plant: the loop helper is SISO (got a MIMO plant)")
+    if isinstance(plant, DiscreteTF):
+        num = np.asarray(plant.num, dtype=float)
+        den = np.asarray(plant.den, dtype=float)
+        if num[0] != 0:
+            raise WorkbenchError("plant: expected b0 = 0 (a strictly proper discrete plant)")
+        size = max(num.size, den.size)
+        num = np.pad(num, (0, size - num.size))
+        den = np.pad(den, (0, size - den.size))
+        with warnings.catch_warnings():  # b0 = 0 is the point, not a bad coefficient
+            warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
+            A, B, C, _ = scipy.signal.tf2ss(num, den)
+        return delay_line(A, B, np.zeros_like(B), C, plant.delay)
+    if not isinstance(plant, ContinuousTF):  # pragma: no cover - as_plant covers the kinds
+        raise WorkbenchError(f"plant: unsupported plant {plant!r}")
+    if len(plant.num) == len(plant.den) and plant.num[0] != 0:
+        raise WorkbenchError("plant: expected a strictly proper plant (no direct feed-through)")
+    Ac, Bc, Cc, _ = scipy.signal.tf2ss(plant.num, plant.den)
+    d, f = dead_time_samples(plant.delay, Ts)
+    if f == 0.0:
+        A, B, C, _, _ = scipy.signal.cont2discrete((Ac, Bc, Cc, np.zeros((1, 1))), Ts, "zoh")
+        return delay_line(A, B, np.zeros_like(B), C, d)
+    nx = Ac.shape[0]
+    aug = np.zeros((nx + 1, nx + 1))
+    aug[:nx, :nx] = Ac
+    aug[:nx, nx:] = Bc
+
+    def phi_gamma(tau: float):
+        E = scipy.linalg.expm(aug * tau)
+        return E[:nx, :nx], E[:nx, nx:]
+
+    # u(k-d-1) acts during the first f Ts of the interval, u(k-d) during the last (1 - f) Ts
+    Ad, _ = phi_gamma(Ts)
+    Ea, G0 = phi_gamma((1.0 - f) * Ts)
+    _, Gf = phi_gamma(f * Ts)
+    return delay_line(Ad, G0, Ea @ Gf, Cc, d)
+
+
+def _step_fir(plant: StepData, Ts: float):
+    """FIR realisation of measured step data on the absolute input (``h_i = S_i - S_(i-1)``).
+
+    States are the past inputs ``u(k-1) .. u(k-N)``; beyond ``N`` samples the
+    response is taken as settled (``S_N`` held, :class:`~workbench.model.plants.StepData`).
+    """
+    S = np.asarray(plant.step(len(plant.S), Ts), dtype=float)
+    h = np.diff(np.concatenate([[0.0], S]))
+    N = h.size
+    A = np.eye(N, k=-1)
+    B = np.zeros((N, 1))
+    B[0, 0] = 1.0
+    return A, B, h.reshape(1, N)
+
+
+def realization(plant, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """State space ``(A_p, B_p, C_p)`` of any plant on the absolute input ``u``.
+
+    SISO continuous / discrete plants use :func:`plant_ss` (minimal ZOH, exact
+    fractional dead time); measured step data a FIR on ``u`` (:func:`_step_fir`);
+    a :class:`~workbench.model.plants.MIMOPlant` stacks one realisation per channel
+    (block diagonal ``A_p``; ``B_p`` routes input ``j`` to the channels of column
+    ``j``; ``C_p`` sums the channels of row ``i``).  Not minimal for MIMO, which
+    does not matter for simulation.
+
+    Returns
+    -------
+    (A_p, B_p, C_p) : ndarrays of shape (np, np), (np, nu), (ny, np)
+    """
+    plant = as_plant(plant)
+    channels = plant.channels if isinstance(plant, MIMOPlant) else [[plant]]
+    ny, nu = len(channels), len(channels[0])
+    blocks = []
+    for i, row in enumerate(channels):
+        for j, g in enumerate(row):
+            A, B, C = _step_fir(g, Ts) if isinstance(g, StepData) else plant_ss(g, Ts)
+            blocks.append((i, j, A, B, C))
+    n = sum(b[2].shape[0] for b in blocks)
+    Ap, Bp, Cp = np.zeros((n, n)), np.zeros((n, nu)), np.zeros((ny, n))
+    o = 0
+    for i, j, A, B, C in blocks:
+        m = A.shape[0]
+        Ap[o:o + m, o:o + m] = A
+        Bp[o:o + m, j] = B[:, 0]
+        Cp[i, o:o + m] = C[0]
+        o += m
+    return Ap, Bp, Cp
+
+
+def delay_line(A, G0, G1, C, d: int):
+    """Realise ``x(k+1) = A x + G0 u(k-d) + G1 u(k-d-1)`` with past inputs as states."""
+    nx = A.shape[0]
+    G0 = np.asarray(G0, dtype=float).reshape(nx, 1)
+    G1 = np.asarray(G1, dtype=float).reshape(nx, 1)
+    C = np.asarray(C, dtype=float).reshape(1, nx)
+    has_g1 = bool(np.any(G1 != 0))
+    need = d + int(has_g1)  # states w_i(k) = u(k-i), i = 1..need
+    if need == 0:
+        return np.asarray(A, dtype=float), G0, C
+    nz = nx + need
+    Az = np.zeros((nz, nz))
+    Bz = np.zeros((nz, 1))
+    Az[:nx, :nx] = A
+    Bz[nx, 0] = 1.0
+    for i in range(1, need):
+        Az[nx + i, nx + i - 1] = 1.0
+    if d == 0:
+        Bz[:nx] += G0
+    else:
+        Az[:nx, nx + d - 1: nx + d] += G0
+    if has_g1:
+        Az[:nx, nx + d: nx + d + 1] += G1
+    return Az, Bz, np.hstack([C, np.zeros((1, need))])
+
+
+def plant_poles(plant, Ts: float, n_states: int) -> np.ndarray:
+    """Discrete poles of the realisation of :func:`plant_ss`, from the plant's own poles."""
+    p = np.asarray(plant.discrete_poles(Ts)[0], dtype=complex)
+    return np.concatenate([p, np.zeros(n_states - p.size, dtype=complex)])
