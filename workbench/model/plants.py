@@ -129,8 +129,9 @@ class Plant:
         Without ``Ts``: the plant in its own domain -- a continuous plant without dead
         time as ``control.tf`` in ``s``; a discrete one as ``control.tf`` in ``z`` with
         the dead time as ``z^-d`` (``dt = Ts``); step data as the FIR ``control.ss``; a
-        MIMO plant as the matrix of its channels.  A continuous dead time has no rational
-        form: it is an error that names ``realization(Ts)``.  With ``Ts``: the exact ZOH
+        MIMO plant as one ``control.ss`` stacking its channels.  A continuous dead time
+        has no rational form: it is an error that names ``realization(Ts)``.  With
+        ``Ts``: the exact ZOH
         discretisation ``control.ss(A_p, B_p, C_p, 0, dt=Ts)`` of :meth:`realization`
         (any plant, any dead time).
         """
@@ -424,13 +425,28 @@ class MIMOPlant(Plant):
         return np.array([[g.step0(Ts) for g in r] for r in self.channels], dtype=float)
 
     def _to_control(self, control):
-        systems = [[control.tf(g._to_control(control)) for g in r] for r in self.channels]
+        # one SISO control.ss per channel (python-control converts SISO without slycot),
+        # stacked as realization() stacks them: block-diagonal A, B routes input j,
+        # C sums row i; D the channels' feed-through
+        systems = [[control.ss(g._to_control(control)) for g in r] for r in self.channels]
         dts = {sys.dt for r in systems for sys in r}
         if len(dts) > 1:
             raise WorkbenchError(
                 f"plant: the channels have different sampling (dt = {sorted(map(str, dts))}); "
                 "use plant.to_control(Ts=...) for one discrete control.ss")
-        return control.combine_tf(systems)
+        n = sum(sys.nstates for r in systems for sys in r)
+        A, B, C = np.zeros((n, n)), np.zeros((n, self.nu)), np.zeros((self.ny, n))
+        D = np.zeros((self.ny, self.nu))
+        o = 0
+        for i, r in enumerate(systems):
+            for j, sys in enumerate(r):
+                m = sys.nstates
+                A[o:o + m, o:o + m] = sys.A
+                B[o:o + m, j] = np.asarray(sys.B)[:, 0]
+                C[i, o:o + m] = np.asarray(sys.C)[0]
+                D[i, j] = float(np.asarray(sys.D)[0, 0])
+                o += m
+        return control.ss(A, B, C, D, dt=dts.pop())
 
     def dcgain(self) -> np.ndarray:
         return np.array([[g.dcgain() for g in r] for r in self.channels], dtype=float)
