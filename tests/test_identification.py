@@ -386,3 +386,15 @@ def test_order_selection_bad_input_names_argument():
         select_order(d.u, d.y, [1], skip=-1)
     with pytest.raises(WorkbenchError, match="n:"):
         select_order(d.u, d.y, [1]).result(5)
+
+
+def test_the_thesis_tuning_lives_in_studies_and_equals_the_ch3_case():
+    """The Fig. 3.1 setting is thesis data (studies/cases.py); the library's default
+    ``Tuning()`` is a documented neutral one that happens to coincide with it."""
+    import workbench.identification as ident
+    from studies import ch3_case
+    from studies.cases import THESIS_TUNING
+
+    assert not hasattr(ident, "THESIS_TUNING")
+    assert THESIS_TUNING == ch3_case.THESIS
+    assert THESIS_TUNING == Tuning()  # the default: a change of it must be deliberate

@@ -276,7 +276,6 @@ def everything(root: Path = ROOT) -> set[tuple[str, str, str]]:
 KNOWN: set[tuple[str, str, str]] = {
     ('private name _Layout', 'workbench.problems.usl', 'workbench.problems.closedloop'),
     ('private name _initial', 'workbench.problems.usl', 'workbench.problems.closedloop'),
-    ('thesis name THESIS_TUNING', 'workbench.identification.dmekf', ''),
     ('upward', 'workbench.estimation.feedforward', 'workbench.simulation.loop'),
 }
 

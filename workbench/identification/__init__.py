@@ -29,7 +29,6 @@ on its own).
 from workbench.identification.arx import ARXModel, bls
 from workbench.identification.data import IOData, free_response_states, simulate_io
 from workbench.identification.dmekf import (
-    THESIS_TUNING,
     DMEKFResult,
     Tuning,
     dmekf,
@@ -50,7 +49,6 @@ __all__ = [
     "bls",
     "lrpi",
     "Tuning",
-    "THESIS_TUNING",
     "DMEKFResult",
     "dmekf",
     "functions",

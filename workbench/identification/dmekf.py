@@ -79,7 +79,6 @@ from workbench.model.dualmodel import DualModel
 __all__ = [
     "FORMS",
     "Tuning",
-    "THESIS_TUNING",
     "DMEKFFunctions",
     "DMEKFResult",
     "functions",
@@ -296,7 +295,16 @@ def functions(n: int, nr: int = 1) -> DMEKFFunctions:
 
 @dataclass(frozen=True)
 class Tuning:
-    """DMEKF tuning (sec. 3.5.1).  The defaults are the thesis's Fig. 3.1 setting.
+    """DMEKF tuning (sec. 3.5.1).
+
+    The defaults are a neutral starting point for a record nothing is known about,
+    every scale relative to the output's variance: a unit prior on the states (they
+    start at ``y(0)``, ``X0 = "y0"``), a diffuse prior (``100 Var(y)``) on the impulse
+    and slow-model coefficients, a first guess ``r_1(0) = 0.6`` of the slow pole safely
+    inside the unit circle, a measurement noise of ``1e-3 Var(y)`` (noise-free data),
+    no process noise, the Joseph update and no projection.  Set ``R`` to the noise
+    variance for noisy data.  (The thesis's own setting of Fig. 3.1 is
+    ``studies.cases.THESIS_TUNING``.)
 
     Attributes
     ----------
@@ -356,10 +364,6 @@ class Tuning:
     def as_dict(self) -> dict:
         """Plain dict (for a report's params)."""
         return asdict(self)
-
-
-#: The thesis's setting (Fig. 3.1): P0 = diag(I, 100 I, 100) Var(y), r(0) = 0.6, no Q.
-THESIS_TUNING = Tuning()
 
 
 @dataclass(frozen=True, eq=False)
@@ -535,7 +539,7 @@ def dmekf(
         Number of AR coefficients of the slow model (sec. 3.6 uses 1).
     tuning : Tuning, optional
         Initial covariance, noise variances, covariance form, projection
-        (default :data:`THESIS_TUNING`).
+        (default: the neutral ``Tuning()``, see :class:`Tuning`).
     engine : {"mapaccum", "loop"}
         One CasADi ``mapaccum`` call for the whole record, or one CasADi call per
         sample (the same step function; kept as a reference).
@@ -553,7 +557,7 @@ def dmekf(
     u, y = io_signals(u, y)
     n = checks.integer(n, "n", 0)
     nr = checks.integer(nr, "nr", 1)
-    tuning = THESIS_TUNING if tuning is None else tuning
+    tuning = Tuning() if tuning is None else tuning
     if not isinstance(tuning, Tuning):
         raise WorkbenchError(f"tuning: expected a dmekf.Tuning, got {type(tuning).__name__}")
     if engine not in ("mapaccum", "loop"):
