@@ -19,6 +19,13 @@ def sequence(value, steps: int, width: int, name: str) -> np.ndarray:
 
     ``value`` may be a scalar (a step at ``k = 0``), a list per step (held at its
     last value when shorter than ``steps``), or an array ``(steps, width)``.
+
+    Examples
+    --------
+    >>> sequence(1.0, 3, 1, "setpoint").ravel()            # a step at k = 0
+    array([1., 1., 1.])
+    >>> sequence([1.0, 2.0], 3, 1, "setpoint").ravel()     # held at its last value
+    array([1., 2., 2.])
     """
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:

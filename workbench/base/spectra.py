@@ -321,7 +321,13 @@ def sort_poles(p: np.ndarray, *, rows: bool = False) -> np.ndarray:
     """Poles by decreasing modulus, then by decreasing real part, then imaginary part.
 
     ``p`` is flattened first; with ``rows=True`` a 2-d ``p`` is sorted row by row
-    instead (one stacked sort, each row as its own call would sort it)."""
+    instead (one stacked sort, each row as its own call would sort it).
+
+    Examples
+    --------
+    >>> sort_poles([0.5, -0.9, 0.3j])
+    array([-0.9+0.j ,  0.5+0.j ,  0. +0.3j])
+    """
     p = np.asarray(p, dtype=complex)
     if not (rows and p.ndim == 2):
         p = p.ravel()
@@ -331,7 +337,13 @@ def sort_poles(p: np.ndarray, *, rows: bool = False) -> np.ndarray:
 
 
 def verdict(rho: float, marginal_tol: float = MARGINAL_TOL) -> str:
-    """``"stable"`` (rho < 1 - tol), ``"marginal"`` (|rho - 1| <= tol) or ``"unstable"``."""
+    """``"stable"`` (rho < 1 - tol), ``"marginal"`` (|rho - 1| <= tol) or ``"unstable"``.
+
+    Examples
+    --------
+    >>> verdict(0.99), verdict(1.0 + 1e-12), verdict(1.2)
+    ('stable', 'marginal', 'unstable')
+    """
     if rho < 1.0 - marginal_tol:
         return "stable"
     if rho <= 1.0 + marginal_tol:
@@ -543,6 +555,16 @@ class PoleResult:
         zero-argument callable, evaluated on first read (:class:`_LazyBound`).
     precision : str
         ``"double"`` or ``"mpmath-<digits>"`` (extended precision, issue 12 item 3).
+
+    Examples
+    --------
+    >>> from workbench.model.dualmodel import DualModel
+    >>> from workbench.model.plants import dtf
+    >>> from workbench.model.poles import closed_loop_poles
+    >>> m = DualModel.from_plant(dtf([0.0, 0.5], [1.0, -0.5]), n=3, slow="exact")
+    >>> pr = closed_loop_poles(m, [[0.0, 0.0, 0.0, 0.0]])   # K = 0: the open loop
+    >>> pr.verdict, round(pr.spectral_radius, 12)           # the integrator of Delta at 1
+    ('marginal', 1.0)
     """
 
     exact: np.ndarray
@@ -694,6 +716,13 @@ def eig_condition(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     A defective (or numerically defective) eigenvalue has ``y^H x = 0``: its
     condition number is ``inf``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> w, kappa = eig_condition(np.array([[0.5, 1.0], [0.0, 0.2]]))
+    >>> w.real, kappa.round(3)
+    (array([0.5, 0.2]), array([3.48, 3.48]))
     """
     w, vl, vr = _eig_left_right(F)
     s = np.abs(np.sum(np.conj(vl) * vr, axis=0)) / (

@@ -182,6 +182,14 @@ def dmc(model: DualModel) -> np.ndarray:
     Returns
     -------
     ndarray, shape (nx, ny)
+
+    Examples
+    --------
+    >>> from workbench.model.dualmodel import DualModel
+    >>> from workbench.model.plants import dtf
+    >>> m = DualModel.from_plant(dtf([0.0, 0.5], [1.0, -0.5]), n=3, slow="exact")
+    >>> dmc(m).ravel()
+    array([1., 1., 1., 1.])
     """
     model = _check_model(model)
     K = np.zeros((model.nx, model.ny))
@@ -224,6 +232,16 @@ def deadbeat(model: DualModel) -> np.ndarray:
     WorkbenchError
         Not a dual model, a dead-time shift ``d > 0``, or a steady-state state
         with an unstable / integrating slow polynomial.
+
+    Examples
+    --------
+    >>> from workbench.model.dualmodel import DualModel
+    >>> from workbench.model.plants import dtf
+    >>> m = DualModel.from_plant(dtf([0.0, 0.5], [1.0, -0.5]), n=3, slow="exact")
+    >>> deadbeat(m).ravel()                                # k_1 = 1, k_(i+1) = sum r_(j+1) k_(i-j)
+    array([1.   , 1.5  , 1.75 , 1.875])
+    >>> float(observer_poles(m, deadbeat(m)).spectral_radius)
+    0.0
     """
     model = _check_model(model)
     K = np.zeros((model.nx, model.ny))
@@ -265,6 +283,13 @@ def lee_morari(model: DualModel, f: float, fb: float = 0.0) -> np.ndarray:
     Returns
     -------
     ndarray, shape (nx, ny)
+
+    Examples
+    --------
+    >>> from workbench.model.dualmodel import DualModel
+    >>> m = DualModel.dmc([0.5, 0.75, 0.875, 0.9375], n=3)
+    >>> lee_morari(m, 0.5).ravel()
+    array([0.5, 0.5, 0.5, 0.5])
     """
     model = _check_model(model)
     fa = _fraction(f, "f")
@@ -398,6 +423,13 @@ def kalman(model: DualModel, T=None, W=1.0, V=1.0) -> np.ndarray:
     Returns
     -------
     ndarray, shape (nx, ny)
+
+    Examples
+    --------
+    >>> from workbench.model.dualmodel import DualModel
+    >>> m = DualModel.dmc([0.5, 0.75, 0.875, 0.9375], n=3)
+    >>> kalman(m, W=1.0, V=1.0).ravel().round(4)           # f = p / (p + V), p = (1 + sqrt 5) / 2
+    array([0.618, 0.618, 0.618, 0.618])
     """
     P = riccati(model, T, W, V)
     Vm = _covariance(V, model.ny, "V")
@@ -581,6 +613,13 @@ def observer_gain(model: DualModel, kind: str, **params) -> np.ndarray:
     Returns
     -------
     ndarray, shape (nx, ny)
+
+    Examples
+    --------
+    >>> from workbench.model.dualmodel import DualModel
+    >>> m = DualModel.dmc([0.5, 0.75, 0.875, 0.9375], n=3)
+    >>> observer_gain(m, "lee_morari", f=0.25).ravel()
+    array([0.25, 0.25, 0.25, 0.25])
     """
     if not isinstance(kind, str) or kind not in _PARAMS:
         raise WorkbenchError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
@@ -619,7 +658,18 @@ def error_dynamics(model: DualModel, L) -> np.ndarray:
     """``(I - K H) Phi``, the estimation-error map of eq. 5.18 (``nx x nx``).
 
     ``L`` of shape ``(N, nx, ny)`` gives the ``N`` maps stacked, ``(N, nx, nx)`` (the
-    same products per gain)."""
+    same products per gain).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.model.dualmodel import DualModel
+    >>> from workbench.model.plants import dtf
+    >>> m = DualModel.from_plant(dtf([0.0, 0.5], [1.0, -0.5]), n=3, slow="exact")
+    >>> F = error_dynamics(m, dmc(m))                      # (I - K H) Phi
+    >>> F.shape, round(float(np.max(np.abs(np.linalg.eigvals(F)))), 12)
+    ((4, 4), 0.5)
+    """
     L = np.asarray(L, dtype=float)
     L = L.reshape(L.shape[0], model.nx, model.ny) if L.ndim == 3 else \
         L.reshape(model.nx, model.ny)
@@ -757,6 +807,15 @@ def observer_poles(
     Returns
     -------
     ObserverPoles
+
+    Examples
+    --------
+    >>> from workbench.model.dualmodel import DualModel
+    >>> from workbench.model.plants import dtf
+    >>> m = DualModel.from_plant(dtf([0.0, 0.5], [1.0, -0.5]), n=3, slow="exact")
+    >>> op = observer_poles(m, dmc(m))                     # Lemma 5.1: the roots of A2, and zeros
+    >>> op.verdict, float(op.spectral_radius)
+    ('stable', 0.5)
     """
     return observer_poles_many(model, [K], tol=tol, marginal_tol=marginal_tol)[0]
 

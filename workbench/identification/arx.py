@@ -167,6 +167,15 @@ def bls(u, y, na: int, nb: int, delay: int = 1) -> ARXModel:
     Returns
     -------
     ARXModel
+
+    Examples
+    --------
+    >>> from workbench.identification import prbs, simulate_io
+    >>> from workbench.model.plants import dtf
+    >>> d = simulate_io(dtf([0.0, 0.5], [1.0, -0.5]), prbs(200, seed=0, hold=3))
+    >>> est = bls(d.u, d.y, na=1, nb=1)                    # noise-free: the exact ARX model
+    >>> est.a.round(6), est.b.round(6)
+    (array([-0.5]), array([0.5, 0. ]))
     """
     Phi, target, t0 = regressors(u, y, na, nb, delay)
     p = Phi.shape[1]

@@ -553,6 +553,15 @@ def dmekf(
     DMEKFResult
         A diverged run (non-finite estimates) is returned as it is: check
         :attr:`DMEKFResult.finite`.
+
+    Examples
+    --------
+    >>> from workbench.identification import prbs, simulate_io
+    >>> from workbench.model.plants import dtf
+    >>> d = simulate_io(dtf([0.0, 0.5], [1.0, -0.5]), prbs(200, seed=0, hold=3))
+    >>> res = dmekf(d.u, d.y, 6)                           # the neutral Tuning()
+    >>> res.finite, res.step(4).round(3)                   # true: 0.5, 0.75, 0.875, 0.9375
+    (True, array([0.5  , 0.75 , 0.875, 0.937]))
     """
     u, y = io_signals(u, y)
     n = checks.integer(n, "n", 0)

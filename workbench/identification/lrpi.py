@@ -116,6 +116,15 @@ def lrpi(u, y, na: int, nb: int, delay: int = 1, *, N2: int, N1: int = 1,
         message, number of evaluations and the criterion ``J`` (mean squared error).
         ``cov`` is the nominal ``sigma^2 (J^T J)^-1`` (multi-step errors are
         correlated, so it understates the uncertainty for ``N2 > 1``).
+
+    Examples
+    --------
+    >>> from workbench.identification import prbs, simulate_io
+    >>> from workbench.model.plants import dtf
+    >>> d = simulate_io(dtf([0.0, 0.5], [1.0, -0.5]), prbs(200, seed=0, hold=3))
+    >>> est = lrpi(d.u, d.y, 1, 1, N2=5)                   # predictions 1 .. 5 steps ahead
+    >>> est.a.round(6), est.b.round(6)
+    (array([-0.5]), array([0.5, 0. ]))
     """
     u, y = io_signals(u, y)
     na, nb, delay = check_orders(na, nb, delay)

@@ -87,6 +87,14 @@ def select_order(
     Returns
     -------
     OrderSelection
+
+    Examples
+    --------
+    >>> from workbench.identification import prbs, simulate_io
+    >>> from workbench.model.plants import dtf
+    >>> d = simulate_io(dtf([0.0, 0.5], [1.0, -0.5]), prbs(200, seed=0, hold=3))
+    >>> select_order(d.u, d.y, range(1, 5)).best_n
+    2
     """
     try:
         ns = sorted({int(v) for v in n_range})

@@ -114,6 +114,11 @@ def prbs(
     Returns
     -------
     ndarray, shape (N,)
+
+    Examples
+    --------
+    >>> prbs(8, seed=0, hold=2)                            # deterministic for a seed
+    array([-1., -1.,  1.,  1.,  1.,  1.,  1.,  1.])
     """
     N = checks.integer(N, "N", 1)
     hold = checks.integer(hold, "hold", 1)

@@ -370,6 +370,13 @@ def fit_tail(S, n: int, order: int = 1, method: str = "oe", N: int | None = None
         Bad ``S``, ``n``, ``order``, ``method`` or ``N`` (the message names it).
     SolverError
         The back-end failed (its status is carried).
+
+    Examples
+    --------
+    >>> from workbench.model.plants import dtf
+    >>> fit = fit_tail(dtf([0.0, 0.5], [1.0, -0.5]).step(30), n=4)    # A2 = 1 - 0.5 q^-1
+    >>> fit.A2.round(6), round(fit.b, 6)
+    (array([ 1. , -0.5]), 0.5)
     """
     S, n, order, method, N = _check_args(S, n, order, method, N)
     Phi, y = _regressors(S, n, N, order)
@@ -502,6 +509,13 @@ def suggest_n(scan: TailScan, rtol: float = 1e-3, window: int | None = None) -> 
         The suggested ``n``, or ``None`` when no point of the scan qualifies
         (with ``window=None`` the last scanned point, which has nothing to be
         compared with, never does).
+
+    Examples
+    --------
+    >>> from workbench.model.plants import dtf
+    >>> S = dtf([0.0, 0.5], [1.0, -0.5]).step(40)
+    >>> suggest_n(scan_n(S, range(2, 12)))                # every n fits the first-order tail
+    2
     """
     if not (rtol > 0):
         raise WorkbenchError(f"rtol: expected a positive tolerance, got {rtol!r}")

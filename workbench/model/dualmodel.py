@@ -41,7 +41,13 @@ Form = str  # "incremental" (eq. 2.13) | "absolute" (eq. 2.16)
 
 
 def A2_from_poles(poles: Sequence[complex]) -> np.ndarray:
-    """Coefficients ``[1, a_1, ..]`` of ``A2(q^-1) = prod(1 - p_i q^-1)`` (real)."""
+    """Coefficients ``[1, a_1, ..]`` of ``A2(q^-1) = prod(1 - p_i q^-1)`` (real).
+
+    Examples
+    --------
+    >>> A2_from_poles([0.5, 0.5])                          # (1 - 0.5 q^-1)^2
+    array([ 1.  , -1.  ,  0.25])
+    """
     poles = np.asarray(poles, dtype=complex).ravel()
     coeffs = np.poly(poles) if poles.size else np.ones(1)
     if np.max(np.abs(coeffs.imag), initial=0.0) > 1e-9 * max(1.0, np.max(np.abs(coeffs))):
@@ -60,6 +66,11 @@ def r_from_A2(A2: Sequence[float], form: Form = "incremental") -> np.ndarray:
     A2 : sequence of float
         ``[1, a_1, .., a_m]``, coefficients of ``A2(q^-1)`` (leading 1).
     form : {"incremental", "absolute"}
+
+    Examples
+    --------
+    >>> r_from_A2([1.0, -0.5], form="absolute"), r_from_A2([1.0, -0.5])   # times Delta
+    (array([0.5]), array([ 1.5, -0.5]))
     """
     A2 = np.asarray(A2, dtype=float).ravel()
     if A2.size == 0 or A2[0] == 0:
@@ -129,6 +140,13 @@ class DualModel:
         Per output: the exact roots of ``A2`` when the builder knew them (the
         plant's ``e^(p Ts)``, the ``1`` of an integrator, ...), or ``None``.
         :meth:`open_loop_poles` uses them while they still reproduce ``r``.
+
+    Examples
+    --------
+    >>> from workbench.model.plants import tf
+    >>> m = DualModel.from_plant(tf([1.0], [1.0, 1.0], Ts=0.3), n=8, slow="exact")
+    >>> m.nx, m.form, m.open_loop_poles()[-2:].real.round(4)    # e^-0.3 and the 1 of Delta
+    (9, 'incremental', array([0.7408, 1.    ]))
     """
 
     Phi: np.ndarray

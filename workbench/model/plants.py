@@ -72,6 +72,13 @@ class Plant:
     Ts : float or None
         Default sampling interval (time units); ``None`` for a continuous plant
         created without one.
+
+    Examples
+    --------
+    >>> from workbench.model.plants import dtf
+    >>> g = dtf([0.0, 0.5], [1.0, -0.5], Ts=1.0)      # 0.5 q^-1 / (1 - 0.5 q^-1)
+    >>> g.step(3), g.impulse(3), float(g.dcgain())
+    (array([0.5  , 0.75 , 0.875]), array([0.5  , 0.25 , 0.125]), 1.0)
     """
 
     ny: int = 1
@@ -120,6 +127,13 @@ class Plant:
         The one realization of the library (:func:`realization`): minimal for a SISO
         plant, an exact fractional dead time as past-input states, measured step data
         as a FIR.  ``Ts`` defaults to the plant's own.
+
+        Examples
+        --------
+        >>> from workbench.model.plants import tf
+        >>> A, B, C = tf([1.0], [1.0, 1.0], delay=0.45).realization(0.3)  # 1.5 samples delay
+        >>> A.shape, round(float(A[0, 0]), 6)                # e^-0.3 and two past-input states
+        ((3, 3), 0.740818)
         """
         return realization(self, self._resolve_Ts(Ts))
 
@@ -134,6 +148,21 @@ class Plant:
         ``Ts``: the exact ZOH
         discretisation ``control.ss(A_p, B_p, C_p, 0, dt=Ts)`` of :meth:`realization`
         (any plant, any dead time).
+
+        Examples
+        --------
+        >>> import control
+        >>> import numpy as np
+        >>> from workbench.model.plants import dtf, tf
+        >>> sys = dtf([0.0, 0.5], [1.0, -0.5], Ts=1.0, delay=1).to_control()
+        >>> sys.dt, np.sort(sys.poles().real)                 # z = 0.5 and the z^-1 of the delay
+        (1.0, array([0. , 0.5]))
+        >>> tf([1.0], [1.0, 1.0], delay=0.45).to_control()  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        workbench.base.errors.WorkbenchError: plant: ... use plant.realization(Ts) ...
+        >>> tf([1.0], [1.0, 1.0], delay=0.45).to_control(Ts=0.3).nstates
+        3
         """
         import control
 
@@ -345,6 +374,12 @@ class StepData(Plant):
         Beyond ``N`` samples, hold ``S_N`` (the DMC assumption of a settled,
         stable response, sec. 2.2.1).  With ``hold=False`` asking for more
         samples than measured is an error.
+
+    Examples
+    --------
+    >>> from workbench.model.plants import StepData
+    >>> StepData([0.2, 0.5, 0.7], Ts=1.0).step(5)        # S_N held beyond the data
+    array([0.2, 0.5, 0.7, 0.7, 0.7])
     """
 
     S: Sequence[float]
@@ -493,17 +528,38 @@ def _merge_repeated(channels: Sequence[np.ndarray], rtol: float = 1e-12) -> np.n
 
 def tf(num: Sequence[float], den: Sequence[float], delay: float = 0.0,
        Ts: float | None = None) -> ContinuousTF:
-    """Continuous SISO plant ``num(s)/den(s) e^{-delay s}`` (see :class:`ContinuousTF`)."""
+    """Continuous SISO plant ``num(s)/den(s) e^{-delay s}`` (see :class:`ContinuousTF`).
+
+    Examples
+    --------
+    >>> g = tf([1.0], [1.0, 1.0], Ts=0.3)                 # 1/(s+1), sampled at 0.3
+    >>> g.step(3).round(4)
+    array([0.2592, 0.4512, 0.5934])
+    """
     return ContinuousTF(num, den, delay, Ts)
 
 
 def dtf(num: Sequence[float], den: Sequence[float], Ts: float = 1.0, delay: int = 0) -> DiscreteTF:
-    """Discrete SISO plant in ``q^-1`` (see :class:`DiscreteTF`)."""
+    """Discrete SISO plant in ``q^-1`` (see :class:`DiscreteTF`).
+
+    Examples
+    --------
+    >>> g = dtf([0.0, 0.5], [1.0, -0.5], Ts=1.0)         # 0.5 q^-1 / (1 - 0.5 q^-1)
+    >>> g.step(4)
+    array([0.5   , 0.75  , 0.875 , 0.9375])
+    """
     return DiscreteTF(num, den, Ts, delay)
 
 
 def mimo(channels: Sequence[Sequence[Plant]], Ts: float | None = None) -> MIMOPlant:
-    """MIMO plant from a matrix of SISO plants (see :class:`MIMOPlant`)."""
+    """MIMO plant from a matrix of SISO plants (see :class:`MIMOPlant`).
+
+    Examples
+    --------
+    >>> G = mimo([[tf([1.0], [1.0, 1.0]), tf([2.0], [1.0, 1.0], delay=0.3)]], Ts=0.3)
+    >>> G.ny, G.nu, G.step(2).shape                       # (N, ny, nu)
+    (1, 2, (2, 1, 2))
+    """
     return MIMOPlant(channels, Ts)
 
 
@@ -517,6 +573,18 @@ def from_control(sys, delay: float | Sequence[Sequence[float]] = 0.0,
     as ``Ts``.  A discrete system with an unspecified sampling time (``dt=True``)
     needs ``Ts``; a given ``Ts`` must equal a specified ``dt``.  MIMO systems become
     a :class:`MIMOPlant`; ``delay`` may then be a matrix (outputs x inputs).
+
+    Examples
+    --------
+    >>> import control
+    >>> from_control(control.tf([1.0], [1.0, -0.5], dt=0.1))
+    DiscreteTF(num=array([0., 1.]), den=array([ 1. , -0.5]), Ts=0.1, delay=0)
+    >>> from_control(control.tf([1.0], [1.0, -0.5], dt=True))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    workbench.base.errors.WorkbenchError: Ts: the system has an unspecified sampling time ...
+    >>> from_control(control.tf([1.0], [1.0, -0.5], dt=True), Ts=0.1).Ts
+    0.1
     """
     import control
 
@@ -560,7 +628,14 @@ def from_control(sys, delay: float | Sequence[Sequence[float]] = 0.0,
 
 
 def as_plant(obj) -> Plant:
-    """Accept a workbench plant or a python-control system."""
+    """Accept a workbench plant or a python-control system.
+
+    Examples
+    --------
+    >>> import control
+    >>> as_plant(control.tf([1.0], [1.0, 1.0]))
+    ContinuousTF(num=array([1.]), den=array([1., 1.]), delay=0.0, Ts=None)
+    """
     if isinstance(obj, Plant):
         return obj
     try:

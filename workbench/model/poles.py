@@ -195,6 +195,14 @@ def closed_loop_poles(
         as ``kappa_i ||Q^T theta_b||_2 ||E^-1||_2 ||D||_2 gain_error`` beside the rounding
         ``kappa_i eps ||Q^T A_b Q||_2`` of the small eigenproblem
         (``kappa_i`` its eigenvalue condition numbers, ``A_b`` the balanced loop).
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> m = wb.DualModel.from_plant(wb.tf([1.0], [1.0, 1.0], Ts=0.3), n=8, slow="exact")
+    >>> pr = closed_loop_poles(m, wb.unconstrained(m, P=8, M=1, lam=0.0).K)
+    >>> pr.verdict, round(pr.spectral_radius, 4)
+    ('stable', 0.6508)
     """
     if not (gain_error >= 0):  # inf allowed: an unbounded gain error (singular solve)
         raise WorkbenchError(f"gain_error: expected a bound >= 0, got {gain_error!r}")
