@@ -16,7 +16,7 @@ import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
 from workbench.base.roots import CLUSTER_MAX_RTOL, single_linkage
-from workbench.base.tol import EPS, JORDAN_RTOL, MARGINAL_TOL
+from workbench.base.tol import EPS, JORDAN_RTOL, MARGINAL_TOL, TIE_RTOL
 
 __all__ = [
     "PoleResult",
@@ -615,12 +615,13 @@ PoleResult.error_bound = _LazyBound()  # type: ignore[assignment]  # after @data
 
 
 def dominant_pole(p: np.ndarray) -> complex:
-    """The pole of largest modulus (of those within ``1e-9`` relative of it, the one of
-    largest imaginary part: the upper member of a complex pair); ``0`` for none."""
+    """The pole of largest modulus (of those tied with it within
+    :data:`~workbench.base.tol.TIE_RTOL`, the one of largest imaginary part: the upper
+    member of a complex pair); ``0`` for none."""
     p = sort_poles(p)
     if not p.size:
         return 0j
-    top = p[np.isclose(np.abs(p), np.abs(p[0]), rtol=1e-9, atol=1e-14)]
+    top = p[np.isclose(np.abs(p), np.abs(p[0]), rtol=TIE_RTOL, atol=1e-14)]
     best = top[np.argmax(top.imag)]
     return complex(best)
 
