@@ -621,8 +621,7 @@ def observer_gain(model: DualModel, kind: str, **params) -> np.ndarray:
     >>> observer_gain(m, "lee_morari", f=0.25).ravel()
     array([0.25, 0.25, 0.25, 0.25])
     """
-    if not isinstance(kind, str) or kind not in _PARAMS:
-        raise WorkbenchError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
+    checks.choice(kind, "kind", KINDS)
     extra = sorted(set(params) - set(_PARAMS[kind]))
     if extra:
         allowed = ", ".join(_PARAMS[kind]) or "none"

@@ -358,8 +358,7 @@ class Tuning:
         r0 = np.atleast_1d(np.asarray(self.r0, dtype=float))
         if r0.ndim != 1 or r0.size == 0 or not np.all(np.isfinite(r0)):
             raise WorkbenchError(f"r0: expected finite initial AR coefficient(s), got {self.r0!r}")
-        if self.X0 not in ("y0", "zero"):
-            raise WorkbenchError(f"X0: expected 'y0' or 'zero', got {self.X0!r}")
+        checks.choice(self.X0, "X0", ("y0", "zero"))
 
     def as_dict(self) -> dict:
         """Plain dict (for a report's params)."""
@@ -569,10 +568,8 @@ def dmekf(
     tuning = Tuning() if tuning is None else tuning
     if not isinstance(tuning, Tuning):
         raise WorkbenchError(f"tuning: expected a dmekf.Tuning, got {type(tuning).__name__}")
-    if engine not in ("mapaccum", "loop"):
-        raise WorkbenchError(f"engine: expected 'mapaccum' or 'loop', got {engine!r}")
-    if form not in FORMS:
-        raise WorkbenchError(f"form: expected one of {', '.join(FORMS)}, got {form!r}")
+    checks.choice(engine, "engine", ("mapaccum", "loop"))
+    checks.choice(form, "form", FORMS)
     if tuning.project and nr > 2:
         raise WorkbenchError("tuning.project: the stability projection is implemented for nr <= 2")
     fun = functions(n, nr)

@@ -207,8 +207,7 @@ def _check_args(S, n, order, method, N) -> tuple[np.ndarray, int, int, str, int]
     S = _check_S(S)
     order = checks.integer(order, "order", 1)
     n = checks.integer(n, "n", order)
-    if method not in METHODS:
-        raise WorkbenchError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    checks.choice(method, "method", METHODS)
     N = S.size if N is None else checks.integer(N, "N", 1)
     if N > S.size:
         raise WorkbenchError(f"N: {N} exceeds the {S.size} step coefficients given in S")
@@ -560,6 +559,7 @@ def add_noise(S, variance: float, seed: int, dist: str = "uniform") -> np.ndarra
     if not np.isfinite(variance) or variance < 0:
         raise WorkbenchError(f"variance: expected a finite value >= 0, got {variance!r}")
     seed = checks.integer(seed, "seed", None)
+    checks.choice(dist, "dist", ("uniform", "normal"))
     rng = np.random.default_rng(int(seed))
     if dist == "uniform":
         h = np.sqrt(3.0 * variance)

@@ -327,8 +327,7 @@ class DualModel:
         """
         S = _as_step_array(S)
         N, ny, nu = S.shape
-        if form not in ("incremental", "absolute"):
-            raise WorkbenchError(f"form: expected 'incremental' or 'absolute', got {form!r}")
+        checks.choice(form, "form", ("incremental", "absolute"))
         ns = [checks.integer(v, "n", 0) for v in _per_output(n, ny, "n")]
         ds = [checks.integer(v, "d", 0) for v in _per_output(d, ny, "d")]
         if ny == 1:
