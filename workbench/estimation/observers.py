@@ -133,19 +133,12 @@ def _check_model(model) -> DualModel:
 def _check_gain(model: DualModel, K, name: str = "K") -> np.ndarray:
     """An observer gain as an ``nx x ny`` matrix (a flat vector for SISO models)."""
     try:
-        Km = np.asarray(K, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise WorkbenchError(f"{name}: expected a numeric gain matrix, got {K!r}") from exc
-    if Km.ndim == 1 and model.ny == 1:
-        Km = Km[:, None]
-    if Km.shape != (model.nx, model.ny):
-        raise WorkbenchError(
-            f"{name}: expected an observer gain of shape ({model.nx}, {model.ny}) "
-            f"(nx x ny), got shape {Km.shape}"
-        )
-    if not np.all(np.isfinite(Km)):
-        raise WorkbenchError(f"{name}: gains must be finite")
-    return Km
+        column = model.ny == 1 and np.ndim(K) == 1
+    except ValueError:  # ragged: checks.matrix says so
+        column = False
+    if column:
+        K = np.reshape(K, (-1, 1))  # a SISO gain given as a vector is a column
+    return checks.matrix(K, name, (model.nx, model.ny))
 
 
 def _fraction(value, name: str) -> float:
