@@ -43,6 +43,9 @@ __all__ = [
     "KEY_SETS",
     "HORIZON_FROM",
     "Spec",
+    "as_spec",
+    "from_parts",
+    "parts_document",
     "load_toml",
     "read_document",
     "load_spec",
@@ -346,6 +349,12 @@ class Spec:
     lp: dict | None = None
     fractional: dict | None = None
     horizon: dict | None = None
+
+    @classmethod
+    def from_parts(cls, plant: Any, model: Any, controller: Any, *, Ts: float | None = None,
+                   **tables: Any) -> Spec:
+        """The Spec of a design given as Python objects (:func:`from_parts`)."""
+        return from_parts(plant, model, controller, Ts=Ts, **tables)
 
 
 STDIN = "-"
@@ -1549,3 +1558,164 @@ def _parse_fractional(rd: _Reader, t: _Table, ctrl: dict) -> dict:
     if t.has("window") and out["eta"] is None:
         raise rd.error(t.where("window"), "only used with eta (dynamic tuning, eq. 8.8)")
     return out
+
+
+# --------------------------------------------------------------------------- from Python objects
+PARTS_SOURCE = "Spec.from_parts"
+"""The name a spec built from Python objects gives in its error messages and reports."""
+
+_PART_TABLES = tuple(t for t in TABLES if t != "plant")
+
+
+def _toml_value(where: str, v: Any) -> Any:
+    """``v`` as the value ``tomllib`` would give (lists, floats, ints, strings, tables)."""
+    if isinstance(v, bool | str):
+        return v
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, int | float):
+        return v
+    if isinstance(v, dict):
+        out = {}
+        for k, x in v.items():
+            if not isinstance(k, str):
+                raise WorkbenchError(f"{where}: expected string keys (TOML table), got {k!r}")
+            out[k] = _toml_value(f"{where}[{k!r}]", x)
+        return out
+    if isinstance(v, np.ndarray | list | tuple):
+        return [_toml_value(f"{where}[{i}]", x) for i, x in enumerate(v.tolist()
+                                                                       if isinstance(v, np.ndarray)
+                                                                       else v)]
+    raise WorkbenchError(f"{where}: expected numbers, strings, lists or tables (the values of a "
+                         f"PLANT.toml), got {type(v).__name__} {show(v)}")
+
+
+def _plant_table(plant: Any, Ts: float | None) -> dict:
+    """The ``[plant]`` table of a workbench or python-control plant."""
+    try:
+        p = plants.as_plant(plant)
+    except WorkbenchError as exc:
+        raise WorkbenchError(f"{PARTS_SOURCE}: plant: expected a workbench plant (wb.tf, wb.dtf, "
+                             f"wb.mimo, wb.StepData) or a python-control system, got "
+                             f"{type(plant).__name__} {show(plant)}") from exc
+
+    def sample_time(own: float | None, discrete: bool) -> float:
+        if Ts is None and own is None:
+            raise WorkbenchError(f"{PARTS_SOURCE}: Ts: the continuous plant has no sampling "
+                                 "interval; pass Ts= (or build the plant with Ts=)")
+        if discrete and Ts is not None and own is not None and Ts != own:
+            raise WorkbenchError(f"{PARTS_SOURCE}: Ts: the discrete plant is sampled at Ts = "
+                                 f"{own}, not {Ts}; leave Ts out")
+        return float(own if Ts is None else Ts)
+
+    if isinstance(p, plants.StepData):
+        return {"kind": "step", "S": p.S, "Ts": sample_time(p.Ts, True), "hold": p.hold}
+    if isinstance(p, plants.ContinuousTF):
+        return {"kind": "tf", "num": p.num, "den": p.den, "delay": p.delay,
+                "Ts": sample_time(p.Ts, False)}
+    if isinstance(p, plants.DiscreteTF):
+        return {"kind": "dtf", "num": p.num, "den": p.den, "Ts": sample_time(p.Ts, True),
+                "delay": p.delay}
+    kinds = {type(g) for row in p.channels for g in row}
+    if kinds not in ({plants.ContinuousTF}, {plants.DiscreteTF}):
+        raise WorkbenchError(f"{PARTS_SOURCE}: plant: expected a MIMO plant whose channels are "
+                             f"all continuous (wb.tf) or all discrete (wb.dtf), got "
+                             f"{sorted(k.__name__ for k in kinds)}")
+    discrete = kinds == {plants.DiscreteTF}
+    own = {g.Ts for row in p.channels for g in row if g.Ts is not None} | (
+        {p.Ts} if p.Ts is not None else set())
+    if discrete and len(own) > 1:
+        raise WorkbenchError(f"{PARTS_SOURCE}: plant: the discrete channels are sampled at "
+                             f"different intervals {sorted(own)}; expected one")
+    return {"kind": "mimo", "channel_kind": "dtf" if discrete else "tf",
+            "num": [[g.num for g in row] for row in p.channels],
+            "den": [[g.den for g in row] for row in p.channels],
+            "delay": [[g.delay for g in row] for row in p.channels],
+            "Ts": sample_time(p.Ts if p.Ts is not None else (min(own) if own else None),
+                              discrete)}
+
+
+def parts_document(plant: Any, model: Any, controller: Any, *, Ts: float | None = None,
+                   **tables: Any) -> dict:
+    """The PLANT.toml document (``tomllib`` layout) of a design given as Python objects.
+
+    ``plant`` is a workbench or python-control plant; ``model`` a mapping of ``[model]`` keys
+    or the order ``n``; ``controller``, ``constraints``, ``mismatch``, ``simulation``,
+    ``feedforward``, ``qp``, ``lp``, ``fractional`` mappings of their tables' keys
+    (docs/PLANT.md); ``observer`` a mapping or the observer kind.  Tuples and numpy arrays
+    become lists, numpy scalars numbers; ``None`` leaves a table out.
+    """
+    unknown = [k for k in tables if k not in _PART_TABLES]
+    if unknown:
+        raise WorkbenchError(f"{PARTS_SOURCE}: {unknown[0]}: unknown argument (expected plant, "
+                             f"Ts and the tables {', '.join(_PART_TABLES)})")
+    doc: dict[str, Any] = {"plant": _toml_value("plant", _plant_table(plant, Ts))}
+    parts = {"model": model, "controller": controller, **tables}
+    for name in _PART_TABLES:
+        v = parts.get(name)
+        if v is None:
+            if name in REQUIRED_TABLES:
+                raise WorkbenchError(f"{PARTS_SOURCE}: {name}: missing (expected a mapping of "
+                                     f"[{name}] keys, docs/PLANT.md)")
+            continue
+        if name == "model" and isinstance(v, int) and not isinstance(v, bool):
+            v = {"n": v}
+        elif name == "observer" and isinstance(v, str):
+            v = {"kind": v}
+        if not isinstance(v, dict):
+            hint = {"model": " or the order n", "observer": " or the observer kind"}.get(name, "")
+            raise WorkbenchError(
+                f"{PARTS_SOURCE}: {name}: expected a mapping of [{name}] keys{hint} "
+                f"(docs/PLANT.md), got {type(v).__name__} {show(v)}"
+                + ("; a designed object is not re-read: pass its settings (the review "
+                   "designs it from them, as workbench review does)"
+                   if name in ("model", "controller") else ""))
+        doc[name] = _toml_value(name, v)
+    return doc
+
+
+_TABLE_REF = re.compile(r"\[(" + "|".join(TABLES) + r")\]")
+
+
+def from_parts(plant: Any, model: Any, controller: Any, *, Ts: float | None = None,
+               **tables: Any) -> Spec:
+    """:class:`Spec` of a design given as Python objects (:func:`parts_document`), validated
+    by :func:`parse` as a PLANT.toml is: the same Spec the file would give.
+
+    Raises
+    ------
+    WorkbenchError
+        A bad argument; the message names it (``controller.P``, ``constraints.du``, ...)
+        and what was expected.
+    """
+    doc = parts_document(plant, model, controller, Ts=Ts, **tables)
+    try:
+        return parse(doc, PARTS_SOURCE)
+    except WorkbenchError as exc:
+        raise WorkbenchError(_TABLE_REF.sub(r"\1", str(exc))) from exc
+
+
+def as_spec(spec: Any = None, *, source: str | None = None, **parts: Any) -> Spec:
+    """The :class:`Spec` that ``review`` / ``compare`` run on, from any of its forms.
+
+    ``spec``: a :class:`Spec`, a parsed PLANT.toml (dict, named ``source`` in messages), or
+    a path to a PLANT.toml (``"-"``: standard input); or, with ``spec`` left out, the parts
+    of :func:`from_parts` (``plant=``, ``model=``, ``controller=``, ...).
+    """
+    if spec is not None and parts:
+        raise WorkbenchError(f"spec: give a PLANT.toml (spec) or its parts ({', '.join(parts)}"
+                             "), not both")
+    if spec is None:
+        missing = [k for k in ("plant", "model", "controller") if parts.get(k) is None]
+        if missing:
+            raise WorkbenchError(f"{PARTS_SOURCE}: {missing[0]}: missing (expected spec, a "
+                                 "PLANT.toml, or plant=, model=, controller=)")
+        return from_parts(**parts)
+    if isinstance(spec, Spec):
+        return spec
+    if isinstance(spec, dict):
+        return parse(spec, source or "PLANT.toml")
+    if isinstance(spec, str | os.PathLike):
+        return load_spec(spec)
+    raise WorkbenchError(f"spec: expected a Spec, a PLANT.toml path or a parsed document "
+                         f"(dict), got {type(spec).__name__} {show(spec)}")

@@ -262,9 +262,9 @@ import os
 from typing import Any
 
 from workbench.app.review.analyses import REVIEW_STAGES, run
-from workbench.app.spec import Spec, load_spec, parse
+from workbench.app.spec import Spec, as_spec, load_spec, parse
 
-__all__ = ["REVIEW_STAGES", "review_file", "review", "review_spec", "Spec", "parse",
+__all__ = ["REVIEW_STAGES", "review_file", "review", "review_spec", "Spec", "as_spec", "parse",
            "load_spec"]
 
 
@@ -288,18 +288,76 @@ def review_spec(spec: Spec, progress: Any = None) -> dict:
     return run(spec, progress=progress)
 
 
-def review(spec: dict[str, Any], *, source: str = "PLANT.toml", progress: Any = None) -> dict:
-    """Review a PLANT.toml document already parsed into a dict (``tomllib`` layout).
+def review(spec: Spec | dict[str, Any] | str | os.PathLike | None = None, *,
+           source: str | None = None, progress: Any = None, plant: Any = None,
+           model: Any = None, controller: Any = None, Ts: float | None = None,
+           observer: Any = None, constraints: Any = None, mismatch: Any = None,
+           simulation: Any = None, feedforward: Any = None, qp: Any = None, lp: Any = None,
+           fractional: Any = None) -> dict:
+    """Review a design: every available analysis, its checks and an overall verdict.
+
+    The design is a PLANT.toml -- a path, a document already parsed into a dict
+    (``tomllib`` layout) or a validated :class:`Spec` -- or its parts as Python objects:
+    a plant (``wb.tf`` / ``wb.dtf`` / ``wb.mimo`` / ``wb.StepData`` or a python-control
+    system) and the tables' settings as mappings (:meth:`Spec.from_parts`).  Either way
+    :func:`workbench.app.spec.parse` validates it, so both give the same review.
 
     Parameters
     ----------
-    spec : dict
-        Tables ``plant``, ``model``, ``controller`` (required) and optionally
-        ``observer``, ``constraints``, ``mismatch``, ``simulation``,
-        ``feedforward``, ``qp``, ``lp``, ``fractional``.
-    source : str
-        Name used in error messages.
+    spec : Spec, dict, str or path, optional
+        The PLANT.toml (reference: docs/PLANT.md).  Leave it out to give the parts.
+    source : str, optional
+        Name used in error messages for a dict ``spec`` (default ``"PLANT.toml"``).
     progress : Progress, optional
-        Advanced once per step of the review (:data:`workbench.app.review.analyses.REVIEW_STAGES`).
+        Advanced once per stage of the review (:data:`REVIEW_STAGES`).
+    plant : Plant or control.TransferFunction or control.StateSpace
+        The plant (with ``spec`` left out).
+    model : mapping or int
+        ``[model]`` keys (``n``, ``slow``, ``delay``, ``steady_state``) or the order ``n``.
+    controller : mapping
+        ``[controller]`` keys (``P``, ``M``, ``lam``, ``gamma_y``, ...).
+    Ts : float, optional
+        Sampling interval, for a continuous plant built without one.
+    observer, constraints, mismatch, simulation, feedforward, qp, lp, fractional : optional
+        The optional tables (``observer`` may be the kind alone, e.g. ``"deadbeat"``);
+        tuples and numpy arrays are accepted where the file has lists.
+
+    Returns
+    -------
+    dict
+        ``plant``, ``model``, ``controller``, ``size_guard``, ``analyses``, ``checks``
+        and ``verdict`` (module docstring; JSON Schema docs/schemas/review.schema.json).
+
+    Raises
+    ------
+    WorkbenchError
+        Bad input; the message names the file or argument, the field and what was
+        expected.
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> doc = wb.review(plant=wb.tf([1.0], [1.0, 1.0], Ts=0.3), model={"n": 8},
+    ...                 controller={"P": 8, "M": 1})
+    >>> doc["verdict"]["status"], doc["analyses"]["poles"]["verdict"]
+    ('pass', 'stable')
+    >>> [c["id"] for c in doc["checks"]][:3]
+    ['steady_state_gain', 'design_rank', 'nominal_stability']
+
+    The same design as a PLANT.toml document gives the same review:
+
+    >>> toml = {"plant": {"kind": "tf", "num": [1.0], "den": [1.0, 1.0], "Ts": 0.3},
+    ...         "model": {"n": 8}, "controller": {"P": 8, "M": 1}}
+    >>> wb.review(toml)["checks"] == doc["checks"]
+    True
+    >>> wb.review(plant=wb.tf([1.0], [1.0, 1.0], Ts=0.3), model={"n": 8},
+    ...           controller={"P": 0, "M": 1})
+    Traceback (most recent call last):
+    ...
+    workbench.base.errors.WorkbenchError: Spec.from_parts: controller.P: ...
     """
-    return run(parse(spec, source), progress=progress)
+    parts = {k: v for k, v in dict(
+        plant=plant, model=model, controller=controller, Ts=Ts, observer=observer,
+        constraints=constraints, mismatch=mismatch, simulation=simulation,
+        feedforward=feedforward, qp=qp, lp=lp, fractional=fractional).items() if v is not None}
+    return run(as_spec(spec, source=source, **parts), progress=progress)

@@ -41,6 +41,15 @@ from workbench.app.review.guard import (
     size_guard,
     skips,
 )
+from workbench.app.review.registry import (
+    Entry,
+    Review,
+    Stage,
+    advice_tables,
+    evaluate,
+    skipped_record,
+    skipped_record_with_advice,
+)
 from workbench.app.spec import Spec, lib_call, show
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import verdict
@@ -100,61 +109,6 @@ GAIN_MARGIN_MIN = 0.5
 
 DELAY_MARGIN_MIN = 1
 """Extra samples of dead time the loop should tolerate before the check warns."""
-
-ADVICE = {
-    "nominal_stability": "detune: lower M, raise lam or lengthen P (Chapter 4), and re-run",
-    "conditioning": "use the recommended M of the decomposition (sec. 4.4.1) or the lam of "
-                    "eq. 4.11",
-    "naive_vs_exact": "trust the exact poles; do not judge this design by eigvals",
-    "internal_stability": "the observer or the true plant destabilises the loop: check "
-                          "analyses.observer and the plant's poles (an unstable plant needs "
-                          "an observer other than dmc)",
-    "qp_hessian": "add a move weight lam > 0 (or shorten M): a semidefinite Hessian has no "
-                  "unique constrained move",
-    "observer_stability": "choose an observer whose estimation error decays (eq. 5.20): "
-                          "[observer] kind = \"deadbeat\" places every error pole at 0",
-    "robust_gain": "detune (lower M, raise lam) or use a fractional horizon alpha < 1 "
-                   "(Chapter 8) until both gain margins exceed the expected model error",
-    "robust_delay": "detune, or re-identify the dead time: one sample of error destabilises",
-    "offset_free": "check the observer and the mismatch, or lengthen [simulation].steps if "
-                   "the loop is slow (internal instability is decided by the exact poles: "
-                   "internal_stability, analyses.whole_loop)",
-    "constraints_in_simulation": "run 'workbench compare' (constrained MPC-QP / MPC-LP) or "
-                                 "relax the bounds",
-    "constrained_simulation": "relax the bounds the loop hits, soften the output bounds, or "
-                              "detune; see analyses.constrained_simulation",
-    "constrained_stability": "check the visited sets with 'workbench compare', raise lam, "
-                             "shorten P or relax the output bounds",
-    "lp_stability": "avoid output rows whose vertex is unstable (usually y(k+1)): constraint "
-                    "window or softening (sec. 7.5)",
-    "softening_sufficient": "do not soften (weight) the output bounds of these predictions; "
-                            "use a constraint window that skips them (sec. 7.5.1)",
-    "usl_feasible": "Assumption 2 fails on those steps (even the slow controller violates a "
-                    "bound): relax the bounds or choose a slower bounding controller",
-    "dynamic_tuning": "the tuned loop has not settled by the end of the run: lengthen "
-                      "[simulation].steps to tell slow from unstable; if it diverges, choose "
-                      "bounding controllers that are both stable under the mismatch "
-                      "(see analyses.fractional)",
-    "fractional_stability": "keep alpha below the exact alpha_max, or pick bounding controllers "
-                            "that are both stable",
-}
-"""One line per check on what to do when it warns or fails (the checklist's ``advice``)."""
-
-SKIPPED_ADVICE = {
-    "constrained_stability": "to have it decided, make the critical-region graph of sec. 7.3 "
-                             "smaller (its exploration stops at a stated work budget of LPs): "
-                             "fewer moves (M), a shorter P or fewer bounded predictions; "
-                             "meanwhile run 'workbench compare' to see the constrained loop",
-    "lp_stability": "to have it decided, make the C(sum(P), sum(M)) vertex selections fewer "
-                    "(a shorter P or fewer moves M); meanwhile run 'workbench compare' to see "
-                    "the MPC-LP in closed loop",
-    "robust_gain": "see analyses.robustness for what the exact margins lacked",
-    "robust_delay": "see analyses.robustness for what the exact margins lacked",
-    "offset_free": "to have it decided, make the design full rank first (lam > 0 or "
-                   "[controller].solve = \"pinv\", see design_rank) so the loop can be run",
-}
-"""What to do to get a ``skipped`` (not decided) check decided (the checklist's ``advice``);
-a check's own advice (tied to its reason) takes precedence."""
 
 CONSTRAINTS_NOTE = (
     "the unconstrained design (eqs. 4.3-4.9) ignores these constraints; the constrained "
@@ -1218,35 +1172,13 @@ def _check_softening(sf_: dict) -> dict | None:
                                f"{sf_['unstable_single']}"}
 
 
-def _with_advice(checks: list[dict]) -> list[dict]:
-    """Add the one-line ``advice`` (:data:`ADVICE`) to every check that is not a pass."""
-    for c in checks:
-        if c["status"] in ("warn", "fail") and c["id"] in ADVICE:
-            c.setdefault("advice", ADVICE[c["id"]])
-        elif c["status"] == "skipped" and c["id"] in SKIPPED_ADVICE:
-            c.setdefault("advice", SKIPPED_ADVICE[c["id"]])
-    return checks
-
-
 # --------------------------------------------------------------------------- the review
-REVIEW_STAGES = 8
-"""Steps :func:`run` reports to its ``progress`` (``advance`` once per step)."""
-
-
-def run(spec: Spec, progress: Any = None) -> dict:
-    """Build the model and controller of ``spec`` and run every available analysis.
-
-    ``progress``: an object with ``advance(n, note)`` (:class:`workbench.app.progress.Progress`),
-    advanced :data:`REVIEW_STAGES` times, naming the step that follows.
-    """
-    def tick(note: str) -> None:
-        if progress is not None:
-            progress.advance(1, note)
-
+def _start(spec: Spec) -> Review:
+    """Build the model and controller of ``spec``, the size guard and the echo of the design
+    (``plant``, ``model``, ``controller`` of the review dictionary)."""
     fit = fit_slow(spec)
     model = build_model(spec, fit)
     ctrl = build_controller(spec, model)
-    tick("conditioning (sec. 4.4)")
 
     def flat(per_output):
         return per_output[0] if spec.siso else list(per_output)
@@ -1277,139 +1209,226 @@ def run(spec: Spec, progress: Any = None) -> dict:
         "rank_rule": vd.RANK_RULE, "sigma_ratio": ctrl.sigma_ratio,
     }
     guard = size_guard(spec, model, ctrl)
-    skipped = skips(guard)
-    cnd = conditioning(spec, model, ctrl)
-    tick("exact poles")
-    pol = poles(model, ctrl)
-    tick("observer, QP Hessian, simulation")
-    analyses: dict[str, Any] = {"conditioning": cnd, "poles": pol,
-                                "observer": _observer(spec, model),
-                                "controllability": controllability_report(model)}
-    checks = [vd.check_design_rank(ctrl), _check_stability(pol), _check_conditioning(cnd),
-              _check_naive(pol, model)]
-    noisy = False
-    if spec.kind == "step":
-        analyses["step_noise"] = vd.step_noise(spec.plant.S, model.n[0])
-        checks.append(vd.check_step_noise(analyses["step_noise"]))
-        noisy = bool(analyses["step_noise"].get("noisy"))
-    obs = _check_observer(analyses["observer"])
-    if obs is not None:
-        checks.append(obs)
-    analyses["qp_hessian"] = _hessian(spec, model, ctrl)
-    checks.append(_check_hessian(analyses["qp_hessian"]))
-    if spec.constraints is not None:
-        analyses["constraints"] = {**spec.constraints, "enforced": False,
-                                   "note": CONSTRAINTS_NOTE}
-    res = None
-    sim_steps = None
-    if (spec.simulation is not None or spec.mismatch is not None) and (
-            ctrl.rank_deficient and ctrl.solve == "exact"):
-        analyses["simulation"] = {"status": "skipped", "reason": vd.rank_skip_reason(ctrl)}
-        checks.append({"id": "offset_free", "status": "skipped",
-                       "detail": "simulation " + vd.rank_skip_reason(ctrl)})
-    elif spec.simulation is not None or spec.mismatch is not None:
-        sim, res = _simulation(spec, ctrl, on_model=noisy)
-        analyses["simulation"] = sim
-        sim_steps = sim["steps"]
-        checks.append(_check_offset(res, sim))
-        if spec.constraints:
-            chk = _check_constraints(spec.constraints, res)
-            if chk is not None:
-                checks.append(chk)
-    if spec.feedforward is not None:
-        ff = spec.feedforward
-        analyses["feedforward"] = {
-            "disturbance": ff["echo"],
-            **lib_call(spec.source, "feedforward", ("N_FF", "gamma"), feedforward_report,
-                       model, ff["plant"], spec.P, spec.M, spec.lam, ff["N_FF"], ff["gamma"]),
-        }
-    tick("constrained MPC-QP / MPC-LP")
-    if spec.constraints and "constrained" in skipped:
-        g = skipped["constrained"]
-        analyses["constrained"] = {"status": "skipped", "reason": g["reason"]}
-        checks += [{"id": cid, "status": "skipped", "detail": g["reason"],
-                    "advice": g["advice"]}
-                   for cid in ("constrained_stability", "constrained_simulation",
-                               "lp_stability")
-                   + (("softening_sufficient",) if spec.constraints.get("y") is not None
-                      else ())]
-    elif spec.constraints:
-        # compare() explored the region graph (with the switched-loop certificate) on the
-        # same MPC-QP: its analyses.constrained.graph is the review's, not explored twice.
-        run_ = _constrained_run(spec)
-        analyses["constrained"] = run_["constrained"]
-        analyses["constrained_simulation"] = run_["simulation"]
-        analyses["lp"] = run_["lp"]
-        checks += [_check_constrained(run_["constrained"]),
-                   _check_constrained_simulation(run_["simulation"]), _check_lp(run_["lp"])]
-        if spec.constraints.get("y") is not None:
-            analyses["softening"] = _softening(spec, ctrl)
-            chk = _check_softening(analyses["softening"])
-            if chk is not None:
-                checks.append(chk)
-    elif spec.lp is not None:
-        _, lp = _constrained(spec, model, ctrl)
-        analyses["lp"] = lp
-        checks.append(_check_lp(lp))
-    tick("exact margins (ch. 6)")
-    if "robustness" in skipped:
-        g = skipped["robustness"]
-        analyses["robustness"] = {"status": "skipped", "reason": g["reason"],
-                                  "advice": g["advice"]}
-        checks += [{"id": cid, "status": "skipped", "detail": g["reason"],
-                    "advice": g["advice"]}
-                   for cid in ("internal_stability", "robust_gain", "robust_delay")]
-    else:
-        analyses["robustness"] = _robustness(spec, model, ctrl, skipped)
-        checks += _check_robustness(analyses["robustness"])
-    if "perturbation_bounds" in skipped:
-        g = skipped["perturbation_bounds"]
-        checks.append({"id": "perturbation_bounds", "status": "skipped", "detail": g["reason"],
-                       "advice": g["advice"]})
-    tick("fractional horizon (ch. 8)")
-    if getattr(spec, "fractional", None) is not None:
-        pair = _fractional_pair(spec, model, ctrl)
-        analyses["fractional"] = _fractional(spec, pair)
-        checks.append(_check_fractional(analyses["fractional"]))
-        if spec.fractional.get("eta") is not None:
-            analyses["dynamic_tuning"] = _dynamic_tuning(spec, model, pair)
-            chk = _check_dynamic_tuning(analyses["dynamic_tuning"], spec)
-            if chk is not None:
-                checks.append(chk)
-        if spec.constraints and "constrained" not in skipped:
-            analyses["usl"] = _usl(spec, model, pair)
-            chk = _check_usl(analyses["usl"])
-            if chk is not None:
-                checks.append(chk)
-    if spec.mismatch is not None:
-        analyses["mismatch"] = {
-            **spec.mismatch, "used_by": ["simulation", "offset_free"],
-            "note": "the exact margins are under analyses.robustness",
-        }
-    tick("steady state, whole loop")
-    if "steady_state" in skipped:
-        g = skipped["steady_state"]
-        analyses["steady_state"] = {"status": "skipped", "reason": g["reason"],
-                                    "advice": g["advice"]}
-    else:
-        analyses["steady_state"] = _steady_state(spec, ctrl, res)
-    checks = [_check_steady_state(analyses["steady_state"])] + \
-        _structural(checks, pol, analyses["steady_state"], res)
-    if "whole_loop" in skipped:
-        g = skipped["whole_loop"]
-        mm = spec.mismatch or {"gain": 0.0, "delay": 0}
-        analyses["whole_loop"] = {"observer": spec.observer["kind"],
-                                  "mismatch": {"gain": mm["gain"], "delay": mm["delay"]},
-                                  "status": "skipped", "reason": g["reason"],
-                                  "advice": g["advice"]}
-    else:
-        analyses["whole_loop"] = vd.whole_loop(spec, ctrl, analyses["observer"], noisy)
-    rb = analyses["robustness"]
-    tick("done")
-    checks, overall = vd.dominate(checks, analyses["whole_loop"],
-                                  rb.get("nominal") if isinstance(rb, dict) else None,
-                                  sim_steps, OFFSET_RTOL,
-                                  analyses["observer"].get("verdict") == "unstable")
-    return {"plant": plant, "model": model_out, "controller": controller,
-            "size_guard": guard, "analyses": analyses, "checks": _with_advice(checks),
-            "verdict": overall}
+    return Review(spec=spec, fit=fit, model=model, ctrl=ctrl, guard=guard, skipped=skips(guard),
+                  head={"plant": plant, "model": model_out, "controller": controller})
+
+
+# The entries' analyses and checks over the Review (r): thin adapters of the functions above.
+def _simulation_entry(r: Review) -> dict:
+    if r.ctrl.rank_deficient and r.ctrl.solve == "exact":
+        return {"status": "skipped", "reason": vd.rank_skip_reason(r.ctrl)}
+    sim, r.res = _simulation(r.spec, r.ctrl, on_model=r.noisy)
+    return sim
+
+
+def _check_offset_entry(r: Review) -> dict:
+    if r.res is None:
+        return {"id": "offset_free", "status": "skipped",
+                "detail": "simulation " + vd.rank_skip_reason(r.ctrl)}
+    return _check_offset(r.res, r.analyses["simulation"])
+
+
+def _feedforward_entry(r: Review) -> dict:
+    ff = r.spec.feedforward
+    return {"disturbance": ff["echo"],
+            **lib_call(r.spec.source, "feedforward", ("N_FF", "gamma"), feedforward_report,
+                       r.model, ff["plant"], r.spec.P, r.spec.M, r.spec.lam, ff["N_FF"],
+                       ff["gamma"])}
+
+
+def _constrained_entry(r: Review) -> dict:
+    # compare() explored the region graph (with the switched-loop certificate) on the same
+    # MPC-QP: its analyses.constrained.graph is the review's, not explored twice.
+    return r.once("constrained_run", lambda: _constrained_run(r.spec))
+
+
+def _lp_entry(r: Review) -> dict:
+    if r.spec.constraints:
+        return _constrained_entry(r)["lp"]
+    return _constrained(r.spec, r.model, r.ctrl)[1]
+
+
+def _pair(r: Review):
+    return r.once("fractional_pair", lambda: _fractional_pair(r.spec, r.model, r.ctrl))
+
+
+def _whole_loop_guarded(r: Review, g: dict) -> dict:
+    mm = r.spec.mismatch or {"gain": 0.0, "delay": 0}
+    return {"observer": r.spec.observer["kind"],
+            "mismatch": {"gain": mm["gain"], "delay": mm["delay"]},
+            "status": "skipped", "reason": g["reason"], "advice": g["advice"]}
+
+
+def _finish(r: Review, checks: list[dict]) -> tuple[list[dict], dict]:
+    """The rules over the whole checklist: the structural steady-state directions name
+    themselves (:func:`_structural`), then internal instability dominates
+    (:func:`~workbench.app.review.verdicts.dominate`) and gives the overall verdict."""
+    a = r.analyses
+    checks = _structural(checks, a["poles"], a["steady_state"], r.res)
+    rb = a["robustness"]
+    sim = a.get("simulation")
+    return vd.dominate(checks, a["whole_loop"], rb.get("nominal") if isinstance(rb, dict) else None,
+                       sim.get("steps") if r.res is not None else None, OFFSET_RTOL,
+                       a["observer"].get("verdict") == "unstable")
+
+
+REGISTRY: tuple[Stage, ...] = (
+    Stage("conditioning (sec. 4.4)", (
+        Entry("conditioning", analysis=lambda r: conditioning(r.spec, r.model, r.ctrl)),
+    )),
+    Stage("exact poles", (
+        Entry("poles", analysis=lambda r: poles(r.model, r.ctrl)),
+    )),
+    Stage("observer, QP Hessian, simulation", (
+        Entry("observer", analysis=lambda r: _observer(r.spec, r.model)),
+        Entry("controllability", analysis=lambda r: controllability_report(r.model)),
+        Entry("design_rank", check=lambda r: vd.check_design_rank(r.ctrl)),
+        Entry("nominal_stability", check=lambda r: _check_stability(r.analyses["poles"]),
+              advice={"nominal_stability": "detune: lower M, raise lam or lengthen P "
+                                           "(Chapter 4), and re-run"}),
+        Entry("conditioning_check", check=lambda r: _check_conditioning(r.analyses["conditioning"]),
+              advice={"conditioning": "use the recommended M of the decomposition (sec. 4.4.1) "
+                                      "or the lam of eq. 4.11"}),
+        Entry("naive_vs_exact", check=lambda r: _check_naive(r.analyses["poles"], r.model),
+              advice={"naive_vs_exact": "trust the exact poles; do not judge this design by "
+                                        "eigvals"}),
+        Entry("step_noise", needs=("step_data",),
+              analysis=lambda r: vd.step_noise(r.spec.plant.S, r.model.n[0]),
+              check=lambda r: vd.check_step_noise(r.analyses["step_noise"]),
+              checks=("step_data_noise",)),
+        Entry("observer_stability", check=lambda r: _check_observer(r.analyses["observer"]),
+              advice={"observer_stability": "choose an observer whose estimation error decays "
+                                            "(eq. 5.20): [observer] kind = \"deadbeat\" places "
+                                            "every error pole at 0"}),
+        Entry("qp_hessian", analysis=lambda r: _hessian(r.spec, r.model, r.ctrl),
+              check=lambda r: _check_hessian(r.analyses["qp_hessian"]),
+              advice={"qp_hessian": "add a move weight lam > 0 (or shorten M): a semidefinite "
+                                    "Hessian has no unique constrained move"}),
+        Entry("constraints", needs=("constraints_table",),
+              analysis=lambda r: {**r.spec.constraints, "enforced": False,
+                                  "note": CONSTRAINTS_NOTE}),
+        Entry("simulation", needs=("simulation",), analysis=_simulation_entry,
+              check=_check_offset_entry,
+              advice={"offset_free": "check the observer and the mismatch, or lengthen "
+                                     "[simulation].steps if the loop is slow (internal "
+                                     "instability is decided by the exact poles: "
+                                     "internal_stability, analyses.whole_loop)"},
+              skipped_advice={"offset_free": "to have it decided, make the design full rank "
+                                             "first (lam > 0 or [controller].solve = \"pinv\", "
+                                             "see design_rank) so the loop can be run"}),
+        Entry("constraints_in_simulation", needs=("simulation", "constraints"),
+              check=lambda r: None if r.res is None
+              else _check_constraints(r.spec.constraints, r.res),
+              advice={"constraints_in_simulation": "run 'workbench compare' (constrained "
+                                                   "MPC-QP / MPC-LP) or relax the bounds"}),
+        Entry("feedforward", needs=("feedforward",), analysis=_feedforward_entry),
+    )),
+    Stage("constrained MPC-QP / MPC-LP", (
+        Entry("constrained", needs=("constraints",), guard="constrained",
+              analysis=lambda r: _constrained_entry(r)["constrained"],
+              check=lambda r: _check_constrained(r.analyses["constrained"]),
+              guarded=skipped_record,
+              advice={"constrained_stability": "check the visited sets with 'workbench "
+                                               "compare', raise lam, shorten P or relax the "
+                                               "output bounds"},
+              skipped_advice={"constrained_stability": "to have it decided, make the "
+                              "critical-region graph of sec. 7.3 smaller (its exploration "
+                              "stops at a stated work budget of LPs): fewer moves (M), a "
+                              "shorter P or fewer bounded predictions; meanwhile run "
+                              "'workbench compare' to see the constrained loop"}),
+        Entry("constrained_simulation", needs=("constraints",), guard="constrained",
+              analysis=lambda r: _constrained_entry(r)["simulation"],
+              check=lambda r: _check_constrained_simulation(r.analyses["constrained_simulation"]),
+              advice={"constrained_simulation": "relax the bounds the loop hits, soften the "
+                                                "output bounds, or detune; see "
+                                                "analyses.constrained_simulation"}),
+        Entry("lp", needs=("constraints_or_lp",), guard="constrained", analysis=_lp_entry,
+              check=lambda r: _check_lp(r.analyses["lp"]),
+              advice={"lp_stability": "avoid output rows whose vertex is unstable (usually "
+                                      "y(k+1)): constraint window or softening (sec. 7.5)"},
+              skipped_advice={"lp_stability": "to have it decided, make the C(sum(P), sum(M)) "
+                              "vertex selections fewer (a shorter P or fewer moves M); "
+                              "meanwhile run 'workbench compare' to see the MPC-LP in closed "
+                              "loop"}),
+        Entry("softening", needs=("output_bounds",), guard="constrained",
+              analysis=lambda r: _softening(r.spec, r.ctrl),
+              check=lambda r: _check_softening(r.analyses["softening"]),
+              advice={"softening_sufficient": "do not soften (weight) the output bounds of "
+                                              "these predictions; use a constraint window "
+                                              "that skips them (sec. 7.5.1)"}),
+    )),
+    Stage("exact margins (ch. 6)", (
+        Entry("robustness", guard="robustness", guarded=skipped_record_with_advice,
+              analysis=lambda r: _robustness(r.spec, r.model, r.ctrl, r.skipped),
+              check=lambda r: _check_robustness(r.analyses["robustness"]),
+              advice={"internal_stability": "the observer or the true plant destabilises the "
+                                            "loop: check analyses.observer and the plant's "
+                                            "poles (an unstable plant needs an observer other "
+                                            "than dmc)",
+                      "robust_gain": "detune (lower M, raise lam) or use a fractional horizon "
+                                     "alpha < 1 (Chapter 8) until both gain margins exceed the "
+                                     "expected model error",
+                      "robust_delay": "detune, or re-identify the dead time: one sample of "
+                                      "error destabilises"},
+              skipped_advice={"robust_gain": "see analyses.robustness for what the exact "
+                                             "margins lacked",
+                              "robust_delay": "see analyses.robustness for what the exact "
+                                              "margins lacked"}),
+        Entry("perturbation_bounds", guard="perturbation_bounds"),
+    )),
+    Stage("fractional horizon (ch. 8)", (
+        Entry("fractional", needs=("fractional",),
+              analysis=lambda r: _fractional(r.spec, _pair(r)),
+              check=lambda r: _check_fractional(r.analyses["fractional"]),
+              advice={"fractional_stability": "keep alpha below the exact alpha_max, or pick "
+                                              "bounding controllers that are both stable"}),
+        Entry("dynamic_tuning", needs=("eta",),
+              analysis=lambda r: _dynamic_tuning(r.spec, r.model, _pair(r)),
+              check=lambda r: _check_dynamic_tuning(r.analyses["dynamic_tuning"], r.spec),
+              advice={"dynamic_tuning": "the tuned loop has not settled by the end of the run: "
+                                        "lengthen [simulation].steps to tell slow from "
+                                        "unstable; if it diverges, choose bounding controllers "
+                                        "that are both stable under the mismatch (see "
+                                        "analyses.fractional)"}),
+        Entry("usl", needs=("fractional", "constraints"), guard="constrained", on_guard="drop",
+              analysis=lambda r: _usl(r.spec, r.model, _pair(r)),
+              check=lambda r: _check_usl(r.analyses["usl"]),
+              advice={"usl_feasible": "Assumption 2 fails on those steps (even the slow "
+                                      "controller violates a bound): relax the bounds or "
+                                      "choose a slower bounding controller"}),
+        Entry("mismatch", needs=("mismatch",),
+              analysis=lambda r: {**r.spec.mismatch, "used_by": ["simulation", "offset_free"],
+                                  "note": "the exact margins are under analyses.robustness"}),
+    )),
+    Stage("steady state, whole loop", (
+        Entry("steady_state", guard="steady_state", guarded=skipped_record_with_advice,
+              on_guard="check", lead=True,
+              analysis=lambda r: _steady_state(r.spec, r.ctrl, r.res),
+              check=lambda r: _check_steady_state(r.analyses["steady_state"]),
+              checks=("steady_state_gain",)),
+        Entry("whole_loop", guard="whole_loop", guarded=_whole_loop_guarded,
+              analysis=lambda r: vd.whole_loop(r.spec, r.ctrl, r.analyses["observer"], r.noisy)),
+    )),
+)
+"""The review, stage by stage: what runs when (``needs``), what judges it (``check``) and
+what to do when it does not pass (``advice``).  Adding a check is adding an :class:`Entry`."""
+
+REVIEW_STAGES = len(REGISTRY) + 1
+"""Steps :func:`run` reports to its ``progress`` (``advance`` once per stage, and ``"done"``)."""
+
+ADVICE, SKIPPED_ADVICE = advice_tables(REGISTRY)
+"""One line per check on what to do when it warns or fails (the checklist's ``advice``),
+and what to do to get a ``skipped`` (not decided) check decided -- both from the entries of
+:data:`REGISTRY`; a check's own advice (tied to its reason) takes precedence."""
+
+
+def run(spec: Spec, progress: Any = None) -> dict:
+    """Build the model and controller of ``spec`` and run every available analysis
+    (:data:`REGISTRY`, evaluated by :func:`workbench.app.review.registry.evaluate`).
+
+    ``progress``: an object with ``advance(n, note)`` (:class:`workbench.app.progress.Progress`),
+    advanced :data:`REVIEW_STAGES` times, naming the step that follows.
+    """
+    r = evaluate(REGISTRY, _start(spec), _finish, progress)
+    return {**r.head, "size_guard": r.guard, "analyses": r.analyses, "checks": r.checks,
+            "verdict": r.verdict}
