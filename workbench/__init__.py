@@ -26,7 +26,9 @@ from typing import Any
 from workbench.base import __version__
 from workbench.base.errors import SolverError, WorkbenchError
 
-#: Public name -> the module that defines it (the one implementation).
+#: Name -> the module that defines it (the one implementation), for every name ``wb.X``
+#: resolves.  The curated face is :data:`__all__`; the names below it are reachable too
+#: (for the studies and the tests) but are not what a newcomer needs first.
 _API: dict[str, str] = {
     # plants and models (workbench.model)
     **dict.fromkeys(["tf", "dtf", "mimo", "from_control", "as_plant", "Plant", "StepData"],
@@ -73,18 +75,50 @@ _API: dict[str, str] = {
     **dict.fromkeys(["ctrb_summary", "staircase", "steady_state_controllable"],
                     "workbench.analysis.controllability"),
     "steady_state_report": "workbench.analysis.steady_state",
-    **dict.fromkeys(["constraint_rows", "enumerate_active_sets", "critical_region"],
-                    "workbench.analysis.constrained"),
+    **dict.fromkeys(["constraint_set", "constraint_rows", "enumerate_active_sets",
+                     "critical_region"], "workbench.analysis.constrained"),
     "explore": "workbench.analysis.regions",
     "ExplicitMPC": "workbench.analysis.explicit",
     "certify": "workbench.analysis.certificate",
     # the tools over the library (workbench.app)
     **dict.fromkeys(["review", "review_file", "review_spec"], "workbench.app.review"),
     **dict.fromkeys(["compare", "compare_file"], "workbench.app.compare"),
-    "load_spec": "workbench.app.spec",
+    **dict.fromkeys(["load_spec", "Spec"], "workbench.app.spec"),
 }
 
-__all__ = ["WorkbenchError", "SolverError", "__version__", *_API]
+#: The curated face: what a user needs, in the order of a design session (issue 15 item 4,
+#: REDESIGN.md sec. 4).  Every name has a numpydoc ``Examples`` section that runs as a doctest
+#: (tests/test_doctests.py keeps the list of those still without one).
+__all__ = [
+    "WorkbenchError", "SolverError", "__version__",
+    # plants and the dual model
+    "tf", "dtf", "mimo", "StepData", "from_control", "as_plant", "Plant", "DualModel",
+    # designs
+    "unconstrained", "UnconstrainedMPC", "fractional", "between", "FractionalMPC",
+    "dynamic_matrix", "cond",
+    # TODO(issue 15, T2): "TunedAlpha" (the eq. 8.8 controller cut from design.tuning).
+    # observers and feedforward
+    "observer_gain", "dmc", "deadbeat", "kalman", "observer_poles",
+    # TODO(issue 15, T1): "observer_spectrum" (promoted from the claims).
+    "with_disturbances", "dynamic_compensator",
+    # TODO(issue 15, T2): "FeedforwardMPC".
+    # identification from data
+    "fit_tail", "dmekf", "prbs", "bls", "lrpi",
+    # constrained problems
+    "MPCSpec", "MPCQP", "MPCLP", "usl",
+    # the loop and the one simulator
+    "simulate",
+    # TODO(issue 15, T2/T3, being written): "Controller", "Mismatch", "SimulationResult"
+    # (workbench.simulation / workbench.loop), "build_loop", "LoopModel"
+    # (workbench.loop.symbolic); add each to _API with its module and here when it lands.
+    # analysis
+    "closed_loop_poles", "PoleResult", "observer_loop", "mismatch_loop", "gain_margins",
+    "delay_margin", "robustness_bounds", "ctrb_summary",
+    # TODO(issue 15, T3): "stability_radius" (promoted from the claims).
+    "constraint_set", "enumerate_active_sets", "explore",
+    # the tools: review and compare a design (PLANT.toml or Python objects)
+    "review", "compare", "load_spec", "Spec",
+]
 
 
 def __getattr__(name: str) -> Any:

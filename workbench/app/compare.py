@@ -72,7 +72,7 @@ from workbench.app.build import (
 from workbench.app.review.checks import check_constrained_graph
 from workbench.app.review.guard import size_guard, skips
 from workbench.app.review.verdicts import step_noise, whole_loop
-from workbench.app.spec import Spec, load_spec
+from workbench.app.spec import Spec, as_spec, load_spec
 from workbench.base.errors import WorkbenchError
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_report
@@ -744,13 +744,20 @@ COMPARE_STAGES = 5
 """Steps :func:`compare` reports to its ``progress``."""
 
 
-def compare(spec: Spec, progress: Any = None) -> dict:
+def compare(spec: Spec | dict | str | os.PathLike | None = None, progress: Any = None, *,
+            source: str | None = None, **parts: Any) -> dict:
     """MPC-QP vs MPC-LP on the design of ``spec`` (module docstring).
 
     Parameters
     ----------
-    spec : Spec
-        Validated PLANT.toml (:func:`workbench.app.spec.parse`).
+    spec : Spec, dict, str or path, optional
+        The PLANT.toml: a validated :class:`~workbench.app.spec.Spec`, a document parsed
+        into a dict (named ``source`` in messages) or a path; or leave it out and give
+        its parts as Python objects, as for :func:`workbench.app.review.review`
+        (``plant=``, ``model=``, ``controller=``, ``constraints=``, ...:
+        :meth:`~workbench.app.spec.Spec.from_parts`).  It needs ``[constraints]``.
+    progress : Progress, optional
+        Advanced :data:`COMPARE_STAGES` times.
 
     Returns
     -------
@@ -760,7 +767,26 @@ def compare(spec: Spec, progress: Any = None) -> dict:
         ``summary`` (stability verdicts and the better tracker), ``t``,
         ``setpoint``, ``disturbance``, ``bounds``, ``settings``, ``definitions``.
         Numpy values are left for :func:`workbench.base.jsonify.to_json`.
+
+    Raises
+    ------
+    WorkbenchError
+        Bad input (the message names the file or argument and the field), or a design
+        too large for the constrained loops (the size guard's reason).
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> doc = wb.compare(plant=wb.tf([1.0], [1.0, 1.0], Ts=0.3), model={"n": 8},
+    ...                  controller={"P": 8, "M": 1, "lam": 0.1},
+    ...                  constraints={"du": (-0.5, 0.5)}, simulation={"steps": 30})
+    >>> doc["summary"]["tracking"]["better"] in ("qp", "lp", "tie")
+    True
+    >>> doc["qp"]["status_counts"]["optimal"], doc["summary"]["max_violation"]
+    (30, {'qp': 0.0, 'lp': 0.0})
     """
+    spec = as_spec(spec, source=source, **parts)
+
     def tick(note: str) -> None:
         if progress is not None:
             progress.advance(1, note)

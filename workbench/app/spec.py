@@ -318,6 +318,26 @@ class Spec:
     flat).  ``fractional`` is the ``[fractional]`` table with every default
     filled in (keys ``M0``, ``M1``, ``P0``, ``P1``, ``lam0``, ``lam1``, ``alphas``),
     None when the table is absent.
+
+    A Spec comes from a file (:func:`load_spec`), from a parsed document (:func:`parse`)
+    or from Python objects (:meth:`from_parts`); all three validate the same way.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> import workbench as wb
+    >>> spec = wb.Spec.from_parts(plant=ct.tf([1.0], [10.0, 1.0]), Ts=1.0,
+    ...                           model={"n": 10, "slow": "exact"},
+    ...                           controller={"P": 10, "M": 2, "lam": 0.5},
+    ...                           constraints={"du": (-0.2, 0.2)}, observer="deadbeat")
+    >>> spec.kind, spec.Ts, spec.constraints["du"]["lo"], spec.observer["kind"]
+    ('tf', 1.0, -0.2, 'deadbeat')
+    >>> spec.plant_echo                       # the [plant] table it stands for
+    {'num': [0.1], 'den': [1.0, 0.1], 'delay': 0.0}
+    >>> wb.Spec.from_parts(plant=ct.tf([1.0], [10.0, 1.0]), model=10, controller={"P": 10})
+    Traceback (most recent call last):
+    ...
+    workbench.base.errors.WorkbenchError: Spec.from_parts: Ts: the continuous plant has no ...
     """
 
     source: str
@@ -447,6 +467,32 @@ def load_spec(arg: str | os.PathLike, stdin: Any = None) -> Spec:
     ------
     WorkbenchError
         One line ``"<source>: [table].field: expected ..., got ..."``.
+
+    Examples
+    --------
+    >>> import io
+    >>> import workbench as wb
+    >>> text = '''
+    ... [plant]
+    ... kind = "dtf"
+    ... num = [0, 0.5]
+    ... den = [1, -0.5]
+    ... [model]
+    ... n = 6
+    ... [controller]
+    ... P = 6
+    ... M = 2
+    ... lam = 0.1
+    ... '''
+    >>> spec = wb.load_spec("-", stdin=io.StringIO(text))       # or a path to the file
+    >>> spec.kind, spec.P, spec.M, spec.observer["kind"]
+    ('dtf', 6, 2, 'dmc')
+    >>> wb.review(spec)["verdict"]["status"]
+    'pass'
+    >>> wb.load_spec("-", stdin=io.StringIO(text.replace("n = 6", "n = 0")))
+    Traceback (most recent call last):
+    ...
+    workbench.base.errors.WorkbenchError: <stdin>: [model].n: expected ...
     """
     return parse(*read_document(arg, stdin))
 

@@ -1,0 +1,153 @@
+"""``review()`` / ``compare()`` from Python objects: the same Spec and the same review as
+the equivalent PLANT.toml, and errors that name the argument (workbench.app.spec.from_parts)."""
+
+from __future__ import annotations
+
+import tomllib
+
+import control as ct
+import numpy as np
+import pytest
+
+import workbench as wb
+from workbench.app.spec import PARTS_SOURCE, Spec, as_spec, parse, parts_document
+from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import to_json
+
+TOML = """\
+[plant]
+kind = "tf"
+num = [0.5]
+den = [1.0, 0.6, 0.05]
+delay = 0.6
+Ts = 0.3
+
+[model]
+n = 12
+slow = "exact"
+
+[controller]
+P = 10
+M = 2
+lam = [0.1, 0.2]
+
+[observer]
+kind = "beta"
+beta = 0.5
+
+[mismatch]
+gain = 0.2
+delay = 1
+
+[simulation]
+steps = 40
+setpoint = 1.0
+disturbance = 0.1
+"""
+"""A SISO design with dead time, per-move weights, an observer, mismatch and a run."""
+
+
+def parts() -> dict:
+    """The Python objects of :data:`TOML` (python-control plant, tuples, numpy values)."""
+    return dict(plant=wb.tf(np.array([1.0]), [2.0, 1.2, 0.1], delay=0.6), Ts=0.3,
+                model={"n": np.int64(12), "slow": "exact"},
+                controller={"P": 10, "M": 2, "lam": np.array([0.1, 0.2])},
+                observer={"kind": "beta", "beta": 0.5}, mismatch={"gain": 0.2, "delay": 1},
+                simulation={"steps": 40, "setpoint": 1.0, "disturbance": np.float64(0.1)})
+
+
+@pytest.fixture(scope="module")
+def reviews():
+    return (to_json(wb.review(tomllib.loads(TOML))), to_json(wb.review(**parts())))
+
+
+def test_parts_give_the_spec_of_the_toml():
+    a, b = parse(tomllib.loads(TOML), PARTS_SOURCE), Spec.from_parts(**parts())
+    for name in Spec.__dataclass_fields__:
+        if name != "plant":
+            assert getattr(a, name) == getattr(b, name), name
+    # the plant: same coefficients after normalisation (1/(s^2 + .6 s + .05) scaled by 0.5)
+    assert np.array_equal(a.plant.num, b.plant.num) and np.array_equal(a.plant.den, b.plant.den)
+    assert a.plant.delay == b.plant.delay and a.Ts == b.Ts
+
+
+def test_parts_give_the_review_of_the_toml(reviews):
+    from_toml, from_parts = reviews
+    assert from_parts == from_toml
+    assert {c["id"] for c in from_parts["checks"]} >= {"offset_free", "robust_gain"}
+
+
+def test_python_control_plants_are_accepted():
+    cont = Spec.from_parts(plant=ct.tf([0.5], [1.0, 0.6, 0.05]), Ts=0.3, model=12,
+                           controller={"P": 10, "M": 2})
+    assert cont.kind == "tf" and cont.plant_echo["den"] == [1.0, 0.6, 0.05]
+    disc = Spec.from_parts(plant=ct.tf([0.2], [1.0, -0.8], dt=0.5), model=6,
+                           controller={"P": 6, "M": 1})
+    assert (disc.kind, disc.Ts, disc.plant_echo["num"]) == ("dtf", 0.5, [0.0, 0.2])
+    mimo = Spec.from_parts(plant=ct.tf([[[1.0], [0.5]], [[0.3], [1.0]]],
+                                       [[[5.0, 1.0], [4.0, 1.0]], [[3.0, 1.0], [6.0, 1.0]]]),
+                           Ts=1.0, model=10, controller={"P": 10, "M": 2})
+    assert (mimo.kind, mimo.ny, mimo.nu, mimo.plant_echo["channel_kind"]) == ("mimo", 2, 2, "tf")
+    step = Spec.from_parts(plant=wb.StepData(np.linspace(0.1, 1.0, 30), Ts=2.0),
+                           model={"n": 8, "slow": "dmc"}, controller={"P": 8, "M": 1})
+    assert (step.kind, step.Ts, step.plant_echo["N"]) == ("step", 2.0, 30)
+
+
+def test_compare_from_parts_is_compare_of_the_toml():
+    toml = ('[plant]\nkind = "dtf"\nnum = [0, 0.4]\nden = [1, -0.7]\n[model]\nn = 6\n'
+            '[controller]\nP = 6\nM = 1\nlam = 0.1\n[constraints]\ndu = [-0.3, 0.3]\n'
+            '[simulation]\nsteps = 20\n')
+    a = wb.compare(tomllib.loads(toml))
+    b = wb.compare(plant=wb.dtf([0, 0.4], [1, -0.7]), model=6,
+                   controller={"P": 6, "M": 1, "lam": 0.1}, constraints={"du": (-0.3, 0.3)},
+                   simulation={"steps": 20})
+    for name in ("qp", "lp"):
+        assert np.array_equal(a[name]["u"], b[name]["u"]), name
+        assert a[name]["status"] == b[name]["status"]
+    assert a["summary"]["tracking"]["better"] == b["summary"]["tracking"]["better"]
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(plant=3.0), "Spec.from_parts: plant: expected a workbench plant"),
+    (dict(plant=wb.tf([1.0], [1.0, 1.0])), "Spec.from_parts: Ts: the continuous plant has no"),
+    (dict(plant=wb.dtf([0, 1.0], [1, -0.5], Ts=2.0), Ts=1.0),
+     "Spec.from_parts: Ts: the discrete plant is sampled at Ts = 2.0, not 1.0"),
+    (dict(model=[8]), "Spec.from_parts: model: expected a mapping of [model] keys or the order n"),
+    (dict(model=None), "Spec.from_parts: model: missing"),
+    (dict(controller={"P": 0, "M": 1}), "Spec.from_parts: controller.P: expected"),
+    (dict(controller={"P": 8, "M": 1, "tau": 1}), "Spec.from_parts: controller.tau: unknown key"),
+    (dict(constraints={"du": (1.0, -1.0)}), "Spec.from_parts: constraints.du"),
+    (dict(constraints={"du": (-1.0, object())}),
+     "constraints['du'][1]: expected numbers, strings, lists or tables"),
+    (dict(observer=3), "Spec.from_parts: observer: expected a mapping of [observer] keys or the "
+                       "observer kind"),
+    (dict(observer="kalmann"), "Spec.from_parts: observer.kind: expected one of"),
+    (dict(horizon=3), "Spec.from_parts: horizon: unknown argument"),
+])
+def test_bad_parts_name_the_argument(kwargs, message):
+    base = dict(plant=wb.tf([1.0], [1.0, 1.0], Ts=0.3), model=8, controller={"P": 8, "M": 1})
+    with pytest.raises(WorkbenchError) as exc:
+        Spec.from_parts(**{**base, **kwargs})
+    assert message in str(exc.value), str(exc.value)
+
+
+def test_a_designed_controller_is_refused_with_what_to_pass():
+    plant = wb.tf([1.0], [1.0, 1.0], Ts=0.3)
+    ctrl = wb.unconstrained(wb.DualModel.from_plant(plant, n=8, slow="exact"), P=8, M=1)
+    with pytest.raises(WorkbenchError, match="controller: expected a mapping of \\[controller\\] "
+                                             "keys .* pass its settings"):
+        wb.review(plant=plant, model=8, controller=ctrl)
+
+
+def test_spec_and_parts_are_exclusive_and_the_forms_agree(tmp_path):
+    path = tmp_path / "p.toml"
+    path.write_text(TOML)
+    with pytest.raises(WorkbenchError, match="spec: give a PLANT.toml .* or its parts"):
+        as_spec(str(path), plant=wb.tf([1.0], [1.0, 1.0], Ts=0.3))
+    with pytest.raises(WorkbenchError, match="spec: expected a Spec, a PLANT.toml path"):
+        as_spec(3)
+    with pytest.raises(WorkbenchError, match="Spec.from_parts: controller: missing"):
+        as_spec(plant=wb.tf([1.0], [1.0, 1.0], Ts=0.3), model=8)
+    spec = as_spec(path)
+    assert as_spec(spec) is spec and spec.source == str(path)
+    assert parts_document(**parts())["controller"] == {"P": 10, "M": 2, "lam": [0.1, 0.2]}
