@@ -51,8 +51,13 @@ def strip_timing(doc: Any) -> Any:
     return doc
 
 
+def _mask(line: str) -> str:
+    """A timing line with its numbers as ``#`` and its column padding as one space."""
+    return re.sub(r"\s+", " ", _NUMBER.sub("#", line)).rstrip()
+
+
 def mask_text(text: str) -> list[str]:
-    """Lines of a text document with the timings masked (``#``).
+    """Lines of a text document with the timings masked (numbers ``#``, padding one space).
 
     A line ``solve_time:`` of the verbose output opens a block of timings: every line
     indented deeper than it is masked too.
@@ -62,13 +67,13 @@ def mask_text(text: str) -> list[str]:
     for line in text.splitlines():
         indent = len(line) - len(line.lstrip())
         if block is not None and line.strip() and indent > block:
-            out.append(_NUMBER.sub("#", line))
+            out.append(_mask(line))
             continue
         block = None
         if _TEXT_TIMING.search(line):
             if line.rstrip().endswith(":"):
                 block = indent
-            line = _NUMBER.sub("#", line)
+            line = _mask(line)
         out.append(line)
     return out
 

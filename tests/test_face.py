@@ -46,3 +46,12 @@ def test_import_is_lazy():
 def test_the_module_docstring_example_runs():
     result = doctest.testmod(wb, raise_on_error=False, verbose=False)
     assert result.attempted >= 4 and result.failed == 0, result
+
+
+def test_the_curated_face_is_a_subset_of_what_resolves():
+    eager = {"WorkbenchError", "SolverError", "__version__"}
+    assert len(wb.__all__) == len(set(wb.__all__))
+    assert set(wb.__all__) <= set(wb._API) | eager, sorted(set(wb.__all__) - set(wb._API) - eager)
+    for name, module in wb._API.items():           # the names beyond the face resolve too
+        assert getattr(importlib.import_module(module), name) is getattr(wb, name), name
+    assert {"review", "compare", "load_spec", "Spec", "DualModel", "tf"} <= set(wb.__all__)
