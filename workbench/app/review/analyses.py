@@ -2,7 +2,10 @@
 
 Input is a validated :class:`~workbench.app.spec.Spec`; output is the review
 dictionary described in :mod:`workbench.app.review` (numpy values and complex numbers
-are left for :func:`workbench.base.jsonify.to_json`).
+are left for :func:`workbench.base.jsonify.to_json`).  The review itself is
+:data:`REGISTRY` at the end of this module: stages of (analysis, check, advice) entries
+that :func:`workbench.app.review.registry.evaluate` runs in order; a new check is one
+:class:`~workbench.app.review.registry.Entry` there.
 """
 
 from __future__ import annotations
