@@ -14,6 +14,7 @@ from __future__ import annotations
 import doctest
 import importlib
 import inspect
+import pkgutil
 import re
 
 import pytest
@@ -23,15 +24,12 @@ import workbench as wb
 #: Public names still without an Examples section (may only shrink).
 MISSING = frozenset({
     "WorkbenchError", "SolverError",
-    "tf", "dtf", "mimo", "StepData", "from_control", "as_plant", "Plant", "DualModel",
     "unconstrained", "UnconstrainedMPC", "fractional", "between", "FractionalMPC",
     "dynamic_matrix", "cond",
-    "observer_gain", "dmc", "deadbeat", "kalman", "observer_poles",
     "with_disturbances", "dynamic_compensator",
-    "fit_tail", "dmekf", "prbs", "bls", "lrpi",
     "MPCSpec", "MPCQP", "MPCLP", "usl",
     "simulate",
-    "closed_loop_poles", "PoleResult", "observer_loop", "mismatch_loop", "gain_margins",
+    "observer_loop", "mismatch_loop", "gain_margins",
     "delay_margin", "robustness_bounds", "ctrb_summary",
     "constraint_set", "enumerate_active_sets", "explore",
 })
@@ -101,3 +99,17 @@ def test_a_planted_failure_is_caught():
     runner = doctest.DocTestRunner(optionflags=FLAGS)
     runner.run(t, out=lambda s: None)
     assert runner.summarize(verbose=False).failed == 1
+
+
+def _library_modules() -> list[str]:
+    """Every module of ``workbench`` (the CLI entry ``__main__`` aside)."""
+    return sorted(m.name for m in pkgutil.walk_packages(wb.__path__, "workbench.")
+                  if not m.name.endswith("__main__"))
+
+
+@pytest.mark.parametrize("module", _library_modules())
+def test_module_examples_run(module):
+    """Examples on names outside ``__all__`` (helpers such as ``base.checks.integer``) run too."""
+    result = doctest.testmod(importlib.import_module(module), optionflags=FLAGS,
+                             raise_on_error=False, report=False)
+    assert result.failed == 0, f"{module}: {result.failed} of {result.attempted} examples failed"
