@@ -321,7 +321,8 @@ def test_bad_input_names_the_field(name, edit, field):
 def test_violation_is_relative_to_the_bound(scale):
     """Issue 19 item 3: du = -2.0196 x the rate bound is a violation of 1.0196 of the bound in
     any units (it used to pass under an absolute 1e-9 at 1e-6 units); rounding is not."""
-    from workbench.app.compare import VIOLATION_TOL, _violation
+    from workbench.app.compare import _violation
+    from workbench.base.tol import VIOLATION_RTOL as VIOLATION_TOL
 
     lo, hi = np.array([-0.5 * scale]), np.array([0.5 * scale])
     x = np.array([[0.1], [-1.0098], [0.3]]) * scale

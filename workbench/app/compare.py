@@ -73,6 +73,7 @@ from workbench.app.review.checks import check_constrained_graph
 from workbench.app.review.guard import size_guard, skips
 from workbench.app.review.verdicts import step_noise, whole_loop
 from workbench.app.spec import Spec, as_spec, load_spec
+from workbench.base import tol
 from workbench.base.errors import WorkbenchError
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_report
@@ -82,14 +83,10 @@ from workbench.problems import ParametricProblem, closed_loop
 from workbench.problems.closedloop import ConstrainedResult
 
 __all__ = [
-    "ACTIVE_TOL",
     "COMPARE_STAGES",
-    "VIOLATION_TOL",
     "DEFINITIONS",
     "ENUM_COST_LIMIT",
     "LP_COST_LIMIT",
-    "REGION_BOX",
-    "REGION_LP_BUDGET",
     "REGION_SETPOINT",
     "REGION_SPACE",
     "compare",
@@ -101,17 +98,7 @@ __all__ = [
     "strip_private",
 ]
 
-ACTIVE_TOL = 1e-7
-"""A row of eq. 7.2 is active at a step when its predicted margin ``G dU - b`` is <= this
-times the row's channel scale (``problem.row_scale``: the input's or output's scale of
-:func:`workbench.problems.common.channel_scales`), so active sets do not depend on units."""
 
-VIOLATION_TOL = 1e-9
-"""Excess over a bound, *relative to the bound's magnitude* (the largest finite nonzero
-``|lo|, |hi|`` of that channel; for a channel bounded at 0 only, the largest ``|value|``
-the signal took), below which it counts as rounding, not a violation (``max_violation``
-is 0).  Relative, so the verdict does not depend on units (issue 19); the raw largest
-relative excess is kept as ``violation.raw``."""
 
 ENUM_COST_LIMIT = 3e9
 """Limit on the estimated cost of the enumeration of sec. 7.3, ``candidates * (nx + nu)^3``
@@ -124,12 +111,6 @@ LP_COST_LIMIT = 1e9
 Measured here: Wood & Berry (P = 20 per output, M = 2 per input, nx = 62) is 2.2e10
 and took 53 s; 1e9 is a few seconds at that rate."""
 
-REGION_LP_BUDGET = 6000
-"""Critical-region LPs solved per analysis (one per one-sided active set, in enumeration
-order); beyond it the result is ``"partial"``.  A budget in work, not in time, so the
-result is the same on every machine and under any load (issue 13).  Measured here: about
-0.5-0.7 ms of CPU per LP (sec. 7.3.1: 2932 LPs in 1.5-2.2 s CPU), so a full budget is a
-few seconds."""
 
 REGION_SPACE = "controllable"
 """Parameter space of the realizability LPs: ``X`` in the controllable subspace of
@@ -139,9 +120,6 @@ or mismatched loop; "reachable from rest" is the stricter nominal reading)."""
 REGION_SETPOINT = "constant"
 """Setpoint over the horizon in the realizability LPs: one constant per output."""
 
-REGION_BOX = cs.REGION_BOX
-"""Half-width of the parameter box of the realizability LPs, in parameter units (the
-largest ``|bound|`` of each output and input, :func:`~.constrained.parameter_units`)."""
 
 DEFINITIONS = {
     "iae": "sum over steps k = 0..steps-1 and outputs i of |y_i(k) - ysp_i(k)| * Ts, y the "
@@ -150,9 +128,9 @@ DEFINITIONS = {
                      "over the bounds of the first horizon step and of the true plant y(k) "
                      "over the bound of the first prediction y(k|k-1), worst = largest excess "
                      "relative to the bound's magnitude (violation.relative); 0 when every "
-                     f"bound holds (relative excess <= {VIOLATION_TOL:g} counts as rounding)",
-    "active": f"row of eq. 7.2 with predicted margin G dU - b <= {ACTIVE_TOL:g} times the row's "
-              "channel scale at a step whose "
+                     f"bound holds (relative excess <= {tol.VIOLATION_RTOL:g} counts as rounding)",
+    "active": "row of eq. 7.2 with predicted margin G dU - b <= "
+              f"{tol.ACTIVE_RTOL:g} times the row's channel scale at a step whose "
               "status is optimal or softened",
     "solve_time_s": "per step: time.perf_counter() around the CasADi conic solver call of "
                     "each step, in a per-step Python loop (method='python') through the same "
@@ -177,8 +155,8 @@ def constrained_analysis(
     *,
     space: str = REGION_SPACE,
     setpoint: str = REGION_SETPOINT,
-    box: float = REGION_BOX,
-    lp_budget: int = REGION_LP_BUDGET,
+    box: float = cs.REGION_BOX,
+    lp_budget: int = rg.LP_BUDGET,
     enum_cost_limit: float = ENUM_COST_LIMIT,
     rows: cs.ConstraintRows | None = None,
 ) -> dict:
@@ -202,8 +180,8 @@ def constrained_analysis(
     problem : MPCQP
         Supplies the hard rows (:func:`constraint_set`).
     lp_budget : int
-        Number of critical-region LPs solved (:data:`REGION_LP_BUDGET`): ``"partial"``
-        beyond.
+        Number of critical-region LPs solved
+        (:data:`workbench.analysis.regions.LP_BUDGET`): ``"partial"`` beyond.
     enum_cost_limit : float
         Estimated enumeration cost beyond which it is skipped (:data:`ENUM_COST_LIMIT`).
 
@@ -463,7 +441,7 @@ def _violation(x: np.ndarray, lo: np.ndarray, hi: np.ndarray
     """Worst excess over ``[lo, hi]`` (per channel): ``(absolute, relative, step)``.
 
     The worst is the largest excess relative to its channel's bound
-    (:func:`_bound_scale`, :data:`VIOLATION_TOL`); ``absolute`` is that excess in the
+    (:func:`_bound_scale`, `workbench.base.tol.VIOLATION_RTOL`); ``absolute`` is that excess in the
     channel's units.
     """
     if not np.all(np.isfinite(x)):
@@ -522,14 +500,14 @@ def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: Const
     ):
         viol[key], rel[key], where[key] = _violation(x, lo, hi)
     raw = max(rel.values())
-    viol = {k: (v if rel[k] > VIOLATION_TOL else 0.0) for k, v in viol.items()}
-    rel = {k: (v if v > VIOLATION_TOL else 0.0) for k, v in rel.items()}
+    viol = {k: (v if rel[k] > tol.VIOLATION_RTOL else 0.0) for k, v in viol.items()}
+    rel = {k: (v if v > tol.VIOLATION_RTOL else 0.0) for k, v in rel.items()}
     worst_key = max(rel, key=lambda k: rel[k])
     status = [str(s) for s in res.status]
     counts = {s: status.count(s) for s in ("optimal", "softened", "infeasible", "failed")}
     ok = np.isin(res.status, ("optimal", "softened"))
     rscale = getattr(problem, "row_scale", np.ones(res.margins.shape[1]))
-    act = (res.margins <= ACTIVE_TOL * rscale[None, :]) & ok[:, None]
+    act = (res.margins <= tol.ACTIVE_RTOL * rscale[None, :]) & ok[:, None]
     labels = list(res.row_labels)
     per_step = [[labels[i] for i in np.flatnonzero(r)] for r in act]
     active_counts = {labels[i]: int(n) for i, n in enumerate(act.sum(axis=0)) if n}
@@ -562,8 +540,8 @@ def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: Const
             "relative": rel, "max_relative": float(rel[worst_key]),
             "worst": worst_key if rel[worst_key] > 0 else None,
             "step": where[worst_key] if rel[worst_key] > 0 else None,
-            "raw": raw, "tol": VIOLATION_TOL,
-            "rule": "relative to the bound's magnitude (VIOLATION_TOL)",
+            "raw": raw, "tol": tol.VIOLATION_RTOL,
+            "rule": "relative to the bound's magnitude (VIOLATION_RTOL)",
         },
         "status_counts": counts,
         "solve_time": {
@@ -576,7 +554,7 @@ def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: Const
             "compiled_wall_s": float(np.sum(res.solve_time_s)),
             "compiled_per_step_s": float(np.mean(res.solve_time_s)),
         },
-        "active": {"tol": ACTIVE_TOL, "counts": active_counts, "per_step": per_step,
+        "active": {"tol": tol.ACTIVE_RTOL, "counts": active_counts, "per_step": per_step,
                    "distinct_sets": len(sets),
                    "steps_with_active": int(np.sum(act.any(axis=1)))},
         "python_vs_compiled": diff,
@@ -679,7 +657,7 @@ def _visited(qp: dict, analysis: dict, rows: cs.ConstraintRows | None) -> dict |
         "realizable": in_real if real["status"] == "done" else None,
         "verdicts": verdicts,
         "note": "active sets the QP loop visited (rows with predicted margin <= "
-                f"{ACTIVE_TOL:g}); degenerate: linearly dependent or more than M rows; "
+                f"{tol.ACTIVE_RTOL:g}); degenerate: linearly dependent or more than M rows; "
                 "in_degenerate_region: of those, the tight rows of a realizable degenerate "
                 "region (realizable.degenerate)",
     }

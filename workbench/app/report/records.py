@@ -65,6 +65,7 @@ import numpy as np
 
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import format_number
+from workbench.base.tol import TIE_RTOL
 
 __all__ = [
     "REASONS",
@@ -169,10 +170,6 @@ REL_SLACK = 1e-12
 CLOSE_REL = 0.01
 #: Absolute difference for ``close`` when the thesis value is zero.
 CLOSE_ABS = 0.01
-#: Relative tolerance under which two computed values of a qualitative comparison tie
-#: (:func:`trend`): far above the round-off of the studies' quantities (1e-13 .. 1e-11)
-#: and far below any difference a thesis claim is about (1e-4 and more).
-TIE_RTOL = 1e-9
 #: Resolution of saved figures.
 FIGURE_DPI = 110
 

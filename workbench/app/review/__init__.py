@@ -249,8 +249,8 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
 Realizability is decided in the parameter space
 :data:`workbench.app.compare.REGION_SPACE` (X in the controllable subspace of
 ``(Phi, theta)``, u(k-1) free), constant setpoint, box
-:data:`workbench.app.compare.REGION_BOX` (in units of each channel's bounds), within the
-work budget :data:`workbench.app.compare.REGION_LP_BUDGET` (LPs, not seconds); designs whose
+:data:`workbench.analysis.constrained.REGION_BOX` (in units of each channel's bounds), within the
+work budget :data:`workbench.analysis.regions.LP_BUDGET` (LPs, not seconds); designs whose
 enumeration is too large
 (:data:`workbench.app.compare.ENUM_COST_LIMIT`, typically MIMO) are skipped with the
 reason stated.

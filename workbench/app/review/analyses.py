@@ -56,6 +56,7 @@ from workbench.app.review.registry import (
 from workbench.app.spec import Spec, lib_call, show
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import verdict
+from workbench.base.tol import OFFSET_FREE_RTOL, PD_RTOL, VIOLATION_RTOL
 from workbench.design import (
     cond,
     cond_lam,
@@ -83,9 +84,7 @@ __all__ = [
     "COND_LIMIT",
     "GAIN_MARGIN_MIN",
     "DELAY_MARGIN_MIN",
-    "HESSIAN_RTOL",
     "NAIVE_TOL",
-    "OFFSET_RTOL",
     "size_guard",
     "SIZE_GUARD",
     "CONSTRAINED_MAX_WORK",
@@ -101,11 +100,7 @@ COND_LIMIT = 100.0
 NAIVE_TOL = 1e-6
 """Naive and exact spectral radii differing by more than this raise a warning."""
 
-OFFSET_RTOL = 1e-3
-"""Final error allowed by the offset-free check, relative to the largest setpoint / disturbance."""
 
-HESSIAN_RTOL = 1e-12
-"""The QP Hessian is positive definite when ``lambda_min > HESSIAN_RTOL * lambda_max``."""
 
 GAIN_MARGIN_MIN = 0.5
 """Relative gain error (both directions) the loop should tolerate before the check warns."""
@@ -333,9 +328,6 @@ def _simulation(spec: Spec, ctrl: UnconstrainedMPC, on_model: bool = False
     return out, res
 
 
-VIOLATION_RTOL = 1e-12
-"""An unconstrained-simulation signal violates a bound when it is outside by more than
-this times the channel's largest finite ``|bound|`` (relative: units do not matter)."""
 
 
 def _constraint_violation(bounds: dict, x: np.ndarray) -> tuple[float, float] | None:
@@ -422,8 +414,8 @@ def output_scales(res) -> np.ndarray:
 
 def _check_offset(res, sim: dict) -> dict:
     """``offset_free``: the final error of each output relative to its own scale
-    (:func:`output_scales`) at most :data:`OFFSET_RTOL`; SISO: ``|e| <= OFFSET_RTOL *
-    max(|y_sp|, |w|)`` as printed."""
+    (:func:`output_scales`) at most `workbench.base.tol.OFFSET_FREE_RTOL`;
+    SISO: ``|e| <= OFFSET_FREE_RTOL * max(|y_sp|, |w|)`` as printed."""
     err = res.ysp - res.y
     steps = err.shape[0]
     if not np.all(np.isfinite(err)):
@@ -436,15 +428,15 @@ def _check_offset(res, sim: dict) -> dict:
     rel = np.abs(np.atleast_2d(err)) / output_scales(res)[None, :]
     final_rel = float(np.max(rel[-1]))
     if rel.shape[1] == 1:
-        final, tol = float(np.max(np.abs(err[-1]))), OFFSET_RTOL * scale
+        final, tol = float(np.max(np.abs(err[-1]))), OFFSET_FREE_RTOL * scale
         what = f"final error {final:.3g}"
     else:
-        final, tol = final_rel, OFFSET_RTOL
+        final, tol = final_rel, OFFSET_FREE_RTOL
         what = f"final error {final:.3g} (largest per output, relative to its scale)"
     mm = sim["mismatch"]
     ctx = f"after {steps} steps (observer {sim['observer']}"
     ctx += f", gain mismatch {_g(mm['gain'])}, delay mismatch {mm['delay']})"
-    if final_rel <= OFFSET_RTOL:
+    if final_rel <= OFFSET_FREE_RTOL:
         return {"id": "offset_free", "status": "pass",
                 "detail": f"{what} <= {tol:.3g} {ctx}"}
     k = max(1, steps // 4)
@@ -578,7 +570,7 @@ def _hessian(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     Built by :class:`workbench.problems.MPCQP` (one implementation); positive
     definite when the smallest eigenvalue of the *normalised* Hessian (moves divided
     by their input's scale, :func:`workbench.problems.common.channel_scales`, so the
-    decision does not depend on units) exceeds :data:`HESSIAN_RTOL` times the largest
+    decision does not depend on units) exceeds `workbench.base.tol.PD_RTOL` times the largest
     (``numpy.linalg.eigvalsh`` of the symmetric matrix).
     """
 
@@ -591,11 +583,11 @@ def _hessian(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     ev = np.linalg.eigvalsh(0.5 * (H + H.T))
     Hn = qp.Hs[:qp.nM, :qp.nM]              # the normalised Hessian the solver sees
     evn = np.linalg.eigvalsh(0.5 * (Hn + Hn.T))
-    pd = bool(evn[0] > HESSIAN_RTOL * max(evn[-1], 0.0))
+    pd = bool(evn[0] > PD_RTOL * max(evn[-1], 0.0))
     return {"size": int(H.shape[0]), "eig_min": float(ev[0]), "eig_max": float(ev[-1]),
             "cond": float(ev[-1] / ev[0]) if ev[0] > 0 else float("inf"),
             "normalised_cond": float(evn[-1] / evn[0]) if evn[0] > 0 else float("inf"),
-            "positive_definite": pd, "rtol": HESSIAN_RTOL, "plugin": qp.plugin,
+            "positive_definite": pd, "rtol": PD_RTOL, "plugin": qp.plugin,
             "plugin_reason": qp.plugin_reason,
             "symmetric_error": float(np.max(np.abs(H - H.T))) if H.size else 0.0}
 
@@ -957,7 +949,7 @@ def _offset_structural(c: dict, ss: dict, res) -> dict:
         return c
     err = np.asarray(res.ysp[-1] - res.y[-1], dtype=float)
     sc = output_scales(res)
-    tol = OFFSET_RTOL
+    tol = OFFSET_FREE_RTOL
     if case.get("ramp"):
         du = np.asarray(res.du[-1], dtype=float)
         u = np.asarray(res.u[-1], dtype=float)
@@ -1104,7 +1096,7 @@ def _check_dynamic_tuning(dt: dict, spec: Spec) -> dict | None:
               f"after the gain change to x{_g(dt['gain_after'])} at k = {dt['gain_change_at']}; "
               f"ISE tuned {_g(dt['ise']['tuned'])}, alpha = 0 {_g(dt['ise']['alpha0'])}, "
               f"alpha = 1 {_g(dt['ise']['alpha1'])}; final error {_g(dt['final_error'])}")
-    ok = dt["final_error"] <= OFFSET_RTOL * scale
+    ok = dt["final_error"] <= OFFSET_FREE_RTOL * scale
     return {"id": "dynamic_tuning", "status": "pass" if ok else "warn", "detail": detail}
 
 
@@ -1271,7 +1263,7 @@ def _finish(r: Review, checks: list[dict]) -> tuple[list[dict], dict]:
     rb = a["robustness"]
     sim = a.get("simulation")
     return vd.dominate(checks, a["whole_loop"], rb.get("nominal") if isinstance(rb, dict) else None,
-                       sim.get("steps") if r.res is not None else None, OFFSET_RTOL,
+                       sim.get("steps") if r.res is not None else None, OFFSET_FREE_RTOL,
                        a["observer"].get("verdict") == "unstable")
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from workbench.analysis.loops import observer_loop
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import verdict
+from workbench.base.tol import EPS
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_gain
 from workbench.identification.tail import fit_tail
@@ -32,14 +33,13 @@ __all__ = ["NOISE_RTOL", "NOISE_MIN_POINTS", "NOISE_MAX_ORDER", "EPS",
            "check_design_rank", "check_step_noise",
            "dominate", "rank_skip_reason", "step_noise", "steps_to_show", "whole_loop"]
 
-EPS = float(np.finfo(float).eps)
 """Unit roundoff: the level at which an unexcited unstable mode starts (rounding)."""
 
 NOISE_RTOL = 1e-4
 """Step data are *noisy* when the noise estimate of their tail exceeds this fraction of
 ``max |S|``.  Replayed as plant dynamics, noise of relative size ``s`` moves the
 simulated output by about ``s`` times the input travel; at ``1e-4`` that stays ten times
-below the offset check's :data:`workbench.app.review.analyses.OFFSET_RTOL` (``1e-3``)."""
+below the offset check's :data:`workbench.base.tol.OFFSET_FREE_RTOL` (``1e-3``)."""
 
 NOISE_MIN_POINTS = 8
 """Fewest tail points (``S_{n+1} .. S_N``) the noise estimate uses; below it: skipped."""
