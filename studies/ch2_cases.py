@@ -24,7 +24,7 @@ from workbench.analysis.loops import observer_loop
 from workbench.estimation import deadbeat
 from workbench.identification.tail import METHODS, fit_tail
 from workbench.model import plants
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 ID = "ch2.cases"
 TITLE = "Dual-model tail fits and DMPC of a stable and an unstable process"
@@ -141,7 +141,7 @@ def _design(fit):
 def _case1_nofeedback(study, fit) -> None:
     plant = CASES[1]["plant"]
     model, ctrl = _design(fit)
-    res = simulate(ctrl, STEPS, plant=plant, setpoint=SETPOINT, observer="none")
+    res = simulate(ctrl, plant, STEPS, setpoint=SETPOINT, observer="none", method="python")
     offset = SETPOINT - res.y[-1, 0]
     g_model = float(model.step(5000)[-1, 0, 0])  # settled: slow pole 0.963^5000 ~ 0
     g_true = float(plant.dcgain())
@@ -172,7 +172,7 @@ def _case2_loops(study, fit) -> None:
     plant = CASES[2]["plant"]
     model, ctrl = _design(fit)
     base = {"n": N_DIV, "P": P, "M": M, "lam": LAM, "setpoint": SETPOINT, "steps": STEPS}
-    res_none = simulate(ctrl, STEPS, plant=plant, setpoint=SETPOINT, observer="none")
+    res_none = simulate(ctrl, plant, STEPS, setpoint=SETPOINT, observer="none", method="python")
     loop_none = observer_loop(ctrl, plant, None)
     study.new("ch2.case2.rho_nofeedback", loop_none.spectral_radius,
               params={**base, "observer": "none"},
@@ -193,7 +193,7 @@ def _case2_loops(study, fit) -> None:
     _figure(study, "fig2_5", res_none, "Fig. 2.5: Case 2, DMPC without feedback")
 
     L = deadbeat(model)
-    res_db = simulate(ctrl, STEPS, plant=plant, setpoint=SETPOINT, observer=L)
+    res_db = simulate(ctrl, plant, STEPS, setpoint=SETPOINT, observer=L, method="python")
     loop_db = observer_loop(ctrl, plant, L)
     study.new("ch2.case2.rho_deadbeat", loop_db.spectral_radius,
               params={**base, "observer": "deadbeat"},

@@ -22,6 +22,7 @@ from workbench.app.report.records import strictly_decreasing, strictly_increasin
 from workbench.estimation import feedforward as ff
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
+from workbench.simulation import simulate
 
 ID = "ch5.feedforward"
 TITLE = "Predictive feedforward: dynamic and steady-state compensators"
@@ -128,8 +129,9 @@ def _figures(study, ctrl, dm) -> None:
     choices = {"none": 0.0, "dynamic": ff.dynamic_compensator(ctrl, dm, 1).K_FF[0, 0],
                "conventional": ff.conventional(1)[0, 0],
                "steady": ff.steady_state_compensator(ctrl, dm, 1).basic[0, 0]}
-    runs = {k: ff.simulate_feedforward(ctrl, dm, [v], STEPS, plant=PROCESS,
-                                       disturbance_plant=DISTURBANCE, observer="dmc")
+    runs = {k: simulate(ff.FeedforwardMPC(ctrl, dm, [v]), PROCESS, STEPS, setpoint=0.0,
+                        measured=1.0, disturbance_plant=DISTURBANCE, observer="dmc",
+                        method="python")
             for k, v in choices.items()}
     params = {"P": P, "M": M, "lam": LAM, "N_FF": 1, "steps": STEPS, "observer": "dmc",
               "d": "unit step at k = 0"}
@@ -149,8 +151,9 @@ def _figures(study, ctrl, dm) -> None:
                                "larger control inputs", params=params,
                       note=f"K_FF {[round(float(v), 4) for v in choices.values()]}: IAE "
                            f"{np.round(iae, 4).tolist()}, |du(0)| {np.round(du0, 3).tolist()}")
-    loop = ff.simulate_feedforward(ctrl, dm, [choices["steady"]], STEPS, observer="none",
-                                   disturbance_plant="model")
+    loop = simulate(ff.FeedforwardMPC(ctrl, dm, [choices["steady"]]), None, STEPS,
+                    setpoint=0.0, measured=1.0, disturbance_plant="model", observer="none",
+                    method="python")
     study.new("ch5.kff_steady.N1.sum_y_eq5_9", loop.integral_error[0],
               params={**params, "observer": "none", "plant": "the model (eq. 5.9)"},
               quantity="sum_k y(k) under the loop of eq. 5.9 with the steady-state K_FF",

@@ -32,7 +32,7 @@ from workbench.app.report.records import strictly_increasing
 from workbench.estimation import observers as obs
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel, r_from_A2
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 ID = "ch5.observers"
 TITLE = "Observer design for the dual model: deadbeat, beta, N_FB, Lee-Morari, Kalman"
@@ -355,7 +355,8 @@ def _simulations(study, models, gains, model) -> None:
     res, met = {}, {}
     for name, (mdl, K) in runs.items():
         ctrl = design.unconstrained(mdl, P, M, LAM)
-        r = simulate(ctrl, STEPS, plant=PROCESS, setpoint=0.0, disturbance=w, observer=K)
+        r = simulate(ctrl, PROCESS, STEPS, setpoint=0.0, disturbance=w, observer=K,
+                     method="python")
         y, du = r.y[:, 0], r.du[:, 0]
         out = np.flatnonzero(np.abs(y) > SETTLE_BAND * DIST_SIZE)
         met[name] = dict(iae=float(np.sum(np.abs(y))), max_du=float(np.max(np.abs(du))),

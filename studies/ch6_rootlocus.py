@@ -43,9 +43,10 @@ from workbench import design
 from workbench.analysis.loops import mismatch_loop
 from workbench.analysis.margins import delay_margin, gain_margins
 from workbench.app.report.records import TIE_RTOL, strictly_increasing, trend
+from workbench.loop.plant import Mismatch
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 ID = "ch6.rootlocus"
 TITLE = "Robustness analysis using root loci: gain and time-delay margins"
@@ -153,7 +154,8 @@ def _dk10(study, ctrl) -> None:
                   note=f"dominant pole {loop.dominant:.4f}; naive eigvals rho "
                        f"{loop.spectral_radius_naive:.6f}; moving part dim "
                        f"{loop.family.co_dim}")
-        res = simulate(k, STEPS_DK, plant=PROCESS, gain=10.0, observer=OBSERVER)
+        res = simulate(k, PROCESS, STEPS_DK, mismatch=Mismatch(gain=10.0), observer=OBSERVER,
+                       method="python")
         _verdict_item(study, f"ch6.dk10.{key}.verdict", c["printed"], loop, params, res)
         _response_figure(study, c["fig"], res, loop,
                          f"Delta k = 10, lam = {c['lam']:g}, P = {c['P']}, M = {c['M']}")
@@ -169,7 +171,8 @@ def _dd5(study, ctrl) -> None:
                   quantity="spectral radius of the eq. 6.1 loop (exact)", params=params,
                   note=f"dominant pole {loop.dominant:.4f}; naive eigvals rho "
                        f"{loop.spectral_radius_naive:.6f}")
-        res = simulate(k, STEPS_DD, plant=PROCESS, delay=c["delay"], observer=OBSERVER)
+        res = simulate(k, PROCESS, STEPS_DD, mismatch=Mismatch(delay=c["delay"]),
+                       observer=OBSERVER, method="python")
         _verdict_item(study, f"ch6.dd5.M{M}.verdict", d["printed"], loop, params, res)
         _response_figure(study, d["fig"], res, loop,
                          f"Delta d = 5, lam = {c['lam']:g}, P = {c['P']}, M = {M}")

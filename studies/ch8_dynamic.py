@@ -26,7 +26,9 @@ from studies.cases import TABLE_4_1_PROCESS as PROCESS
 from workbench.analysis import fractional
 from workbench.design import fractional as fx
 from workbench.design import tuning
+from workbench.loop.plant import Mismatch
 from workbench.model.dualmodel import DualModel
+from workbench.simulation import simulate
 
 ID = "ch8.dynamic"
 TITLE = "Dynamic tuning of the fractional horizon from the model residual"
@@ -34,7 +36,7 @@ SOURCE = "Sec. 8.5.1, eq. 8.8, Figs. 8.8-8.10"
 
 N, P, LAM = 20, 20, 0.0
 ETA = 0.2                       # "where eta = 0.2"
-GAIN_BEFORE, GAIN_AFTER, GAIN_AT = 1.0, 3.0, 124   # "from 1.0 to 3.0 at step 124"
+GAIN_BEFORE, GAIN_AFTER, GAIN_AT = 1.0, 3.0, 124   # "from 1.0 to 3.0 at step 124" (absolute)
 FIG8_8_ETAS = (0.5, 1.0, 5.0, 0.2)                 # curves of Fig. 8.8
 PAIRS = {"M1_M2": (1, 2), "M1_M3": (1, 3)}
 STEPS, SETPOINT = 300, 1.0
@@ -42,16 +44,17 @@ STEPS, SETPOINT = 300, 1.0
 
 def run(study) -> None:
     model = DualModel.exact(PROCESS, n=N)
-    g = tuning.gain_step(STEPS, GAIN_AT, GAIN_BEFORE, GAIN_AFTER)
+    # relative gain error Delta k per step: 1 -> 3 (absolute) is 0 -> 2, exactly
+    g = tuning.gain_step(STEPS, GAIN_AT, GAIN_BEFORE - 1.0, GAIN_AFTER - 1.0)
     _fig8_8(study)
     runs = {}
     for name, (m, n) in PAIRS.items():
         fr = fx.fractional(model, P, m, n, lam=LAM)
-        kw = dict(setpoint=SETPOINT, gain=g)
+        kw = dict(setpoint=SETPOINT, mismatch=Mismatch(gain=g))
         runs[name] = dict(
-            tuned=tuning.tuned_loop(fr, PROCESS, STEPS, eta=ETA, **kw),
-            slow=tuning.tuned_loop(fr, PROCESS, STEPS, alpha=0.0, **kw),
-            fast=tuning.tuned_loop(fr, PROCESS, STEPS, alpha=1.0, **kw),
+            tuned=simulate(tuning.TunedAlpha(fr, eta=ETA), PROCESS, STEPS, **kw),
+            slow=simulate(tuning.TunedAlpha(fr, alpha=0.0), PROCESS, STEPS, **kw),
+            fast=simulate(tuning.TunedAlpha(fr, alpha=1.0), PROCESS, STEPS, **kw),
             fr=fr,
         )
         _records(study, name, m, n, runs[name])

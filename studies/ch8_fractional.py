@@ -24,7 +24,7 @@ from workbench.app.report.records import exceeds, strictly_decreasing
 from workbench.design import fractional as fx
 from workbench.model.dualmodel import DualModel
 from workbench.model.poles import closed_loop_poles
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 ID = "ch8.fractional"
 TITLE = "Fractional control horizon: recursive update, alpha-controller, stability"
@@ -153,7 +153,7 @@ def _robustness(study, fr) -> None:
     ra = fractional.robust_alpha(fr, [0.0], alphas=alphas)
     iae, dm = [], []
     for a in alphas:
-        iae.append(float(simulate(fr.as_mpc(a), 200, setpoint=1.0).iae[0]))
+        iae.append(float(simulate(fr.at(a), None, 200, setpoint=1.0, method="python").iae[0]))
         dm.append(delay_margin(fr.as_mpc(a), "dmc").strict)
     gm = ra.gain_margin_up
     params = {"P": P, "M": "1 -> 2", "lam": LAM, "observer": "dmc"}
@@ -220,7 +220,7 @@ def _fig8_2(study, fr) -> None:
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
     iae = []
     for a in FIG8_2_ALPHAS:
-        res = simulate(fr.as_mpc(a), STEPS, setpoint=1.0)
+        res = simulate(fr.at(a), None, STEPS, setpoint=1.0, method="python")
         iae.append(float(res.iae[0]))
         rho = fractional.spectral_radius(fr, a)
         ax.plot(res.t, res.y[:, 0], lw=1.1, label=f"alpha = {a} (rho {rho:.3f})")

@@ -26,9 +26,8 @@ from studies.cases import TABLE_4_1_PROCESS as PROCESS
 from workbench import design
 from workbench.analysis.response import settling_index
 from workbench.model.dualmodel import DualModel
-from workbench.problems import closed_loop
 from workbench.problems import usl as U
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 ID = "ch8.usl"
 TITLE = "Fractional horizon MPC with hard constraints (USL algorithm)"
@@ -49,10 +48,10 @@ def run(study) -> None:
     fast = design.unconstrained(model, P, M_FAST, LAM)
     ctrl = U.usl(slow, fast, u=U_MAX, y=Y_MAX)
     sp = np.r_[np.zeros(STEP_AT), np.full(STEPS - STEP_AT, SETPOINT)]
-    res = U.usl_loop(ctrl, STEPS, setpoint=sp, plant=PROCESS)
-    qp = closed_loop(ctrl.problem, STEPS, setpoint=sp, plant=PROCESS)
-    open_slow = simulate(slow, STEPS, setpoint=sp, plant=PROCESS)
-    open_fast = simulate(fast, STEPS, setpoint=sp, plant=PROCESS)
+    res = simulate(ctrl, PROCESS, STEPS, setpoint=sp)
+    qp = simulate(ctrl.problem, PROCESS, STEPS, setpoint=sp)
+    open_slow = simulate(slow, PROCESS, STEPS, setpoint=sp, method="python")
+    open_fast = simulate(fast, PROCESS, STEPS, setpoint=sp, method="python")
     params = {"P": P, "M": f"{M_SLOW} / {M_FAST}", "lam": LAM, "u": f"+-{U_MAX:g}",
               "y": f"+-{Y_MAX:g}", "setpoint": f"0 -> {SETPOINT:g} at k = {STEP_AT}",
               "steps": STEPS}

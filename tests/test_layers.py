@@ -274,10 +274,7 @@ def everything(root: Path = ROOT) -> set[tuple[str, str, str]]:
 
 #: Violations the redesign has not removed yet (issue 15).  May only shrink.
 KNOWN: set[tuple[str, str, str]] = {
-    ('private name _Layout', 'workbench.problems.usl', 'workbench.problems.closedloop'),
-    ('private name _initial', 'workbench.problems.usl', 'workbench.problems.closedloop'),
     ('thesis name THESIS_TUNING', 'workbench.identification.dmekf', ''),
-    ('upward', 'workbench.estimation.feedforward', 'workbench.simulation.loop'),
 }
 
 

@@ -7,7 +7,7 @@ weights ``psi``) this module builds ONE :class:`~workbench.problems.MPCSpec`
 and, on the same dual model (eq. 2.13), both the MPC-QP of eq. 7.2
 (:class:`~workbench.problems.MPCQP`) and the MPC-LP of sec. 7.4
 (:class:`~workbench.problems.MPCLP`).  Each is run in closed loop
-(:func:`workbench.problems.closed_loop`) against the true plant of ``[plant]``
+(:func:`workbench.simulation.simulate`) against the true plant of ``[plant]``
 with the ``[mismatch]``, the ``[observer]`` and the ``[simulation]`` signals:
 
 * the trajectories come from the compiled CasADi loop (``method="compiled"``);
@@ -76,10 +76,11 @@ from workbench.app.spec import Spec, load_spec
 from workbench.base.errors import WorkbenchError
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_report
+from workbench.loop.plant import Mismatch
 from workbench.model.dualmodel import DualModel
 from workbench.model.poles import closed_loop_poles
-from workbench.problems import ParametricProblem, closed_loop
-from workbench.problems.closedloop import ConstrainedResult
+from workbench.problems import ParametricProblem
+from workbench.simulation import SimulationResult, simulate
 
 __all__ = [
     "ACTIVE_TOL",
@@ -502,7 +503,7 @@ class _SolverTimer:
         return self.fn.stats()
 
 
-def _controller(problem: ParametricProblem, res: ConstrainedResult, timed: ConstrainedResult,
+def _controller(problem: ParametricProblem, res: SimulationResult, timed: SimulationResult,
                 siso: bool, Ts: float, solver_times: Sequence[float]) -> dict:
     """Per-controller results: trajectories, times, statuses, iae, violations, active sets."""
     rs = problem.spec
@@ -784,8 +785,8 @@ def compare(spec: Spec, progress: Any = None) -> dict:
     noise = step_noise(spec.plant.S, model.n[0]) if spec.kind == "step" else None
     noisy = bool(noise and noise.get("noisy"))
     kw = dict(setpoint=sim["setpoint"], disturbance=sim["disturbance"],
-              plant=None if noisy else spec.plant,
-              gain=mm["gain"], delay=mm["delay"], observer=observer)
+              mismatch=Mismatch(mm["gain"], mm["delay"]), observer=observer)
+    truth = None if noisy else spec.plant
     Ts = float(model.Ts) if model.Ts else 1.0
     rows = cs.constraint_set(qp_pb)
     results = {}
@@ -793,11 +794,11 @@ def compare(spec: Spec, progress: Any = None) -> dict:
     for name, pb in (("qp", qp_pb), ("lp", lp_pb)):
         try:
             with np.errstate(all="ignore"):
-                res = closed_loop(pb, sim["steps"], method="compiled", **kw)
+                res = simulate(pb, truth, sim["steps"], method="compiled", **kw)
                 timer = _SolverTimer(pb.solver)
                 pb.solver = timer
                 try:
-                    timed = closed_loop(pb, sim["steps"], method="python", **kw)
+                    timed = simulate(pb, truth, sim["steps"], method="python", **kw)
                 finally:
                     pb.solver = timer.fn
         except WorkbenchError as exc:

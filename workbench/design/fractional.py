@@ -448,13 +448,10 @@ class FractionalMPC:
         E = self._ysp(Ysp) - self.Phi_p @ self._x(X)
         return self.A_star(alpha) @ E
 
-    def move(self, alpha: float, X, Ysp, ysp_ss=None) -> np.ndarray:
-        """First move ``du(k) = -K^alpha X + R^alpha Y_sp (+ R_s^alpha y_sp(inf))`` (eq. 4.3)."""
-        du = -self.gain(alpha) @ self._x(X) + self.R(alpha) @ self._ysp(Ysp)
-        Rs = self.R_s(alpha)
-        if Rs is not None and ysp_ss is not None:
-            du = du + Rs @ np.atleast_1d(np.asarray(ysp_ss, dtype=float))
-        return du
+    def at(self, alpha: float) -> UnconstrainedMPC:
+        """The alpha-controller at one alpha as a controller (:meth:`as_mpc`): its
+        ``move`` is ``du(k) = -K^alpha X + R^alpha Y_sp (+ R_s^alpha y_sp(inf))`` (eq. 4.3)."""
+        return self.as_mpc(alpha)
 
     def poles(self, alpha: float) -> PoleResult:
         """Exact poles of ``Phi - theta K^alpha`` (:func:`closed_loop_poles`), kept per alpha.

@@ -20,10 +20,11 @@ controller state is ``X(k) = X_m(k) + 1 d_k``.  Optionally the residual fed to
 eq. 8.8 is the mean of ``|d|`` over the last ``window`` samples (the "weighted
 sum of the residuals over some user-specified period", with equal weights;
 samples before ``k = 0`` count as 0).  The true plant is realised on the absolute
-input (:func:`workbench.model.realize.realization`) and its gain multiplies the
-input, ``x_p(k+1) = A_p x_p(k) + g_k B_p u(k)``, so a gain change at ``k`` acts on
-the whole input from then on (a step ``1 -> 3`` at rest triples the steady
-state output).  One sample::
+input (:func:`workbench.loop.plant.true_plant`) and a per-sample relative gain
+error multiplies the input, ``x_p(k+1) = A_p x_p(k) + B_p ((1 + Delta k_k) u(k))``
+(:class:`workbench.loop.plant.Mismatch`), so a gain change at ``k`` acts on the whole
+input from then on (a step ``Delta k: 0 -> 2`` at rest triples the steady state
+output).  One sample::
 
     y(k)   = C_p x_p(k) + w(k);   d_k = y(k) - H X_m(k);   X(k) = X_m(k) + 1 d_k
     alpha  = eq. 8.8 on d_k (or its window mean), or a fixed alpha
@@ -47,19 +48,16 @@ eq. 8.8 on the raw residual.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from workbench.base.errors import WorkbenchError
-from workbench.base.signals import sequence
+from workbench.design.controller import Move, mtimes, vcat
 from workbench.design.fractional import FractionalMPC
-from workbench.model.plants import as_plant
-from workbench.model.realize import realization
 
-__all__ = ["D_FLOOR", "TuningResult", "alpha_residual", "gain_step", "tuned_loop"]
+__all__ = ["D_FLOOR", "TunedAlpha", "alpha_residual", "gain_step"]
 
 D_FLOOR = 1e-9
 """Default rounding floor on the residual (output units): ``|d| <= D_FLOOR`` counts as 0."""
@@ -100,8 +98,10 @@ def _eta(eta, allow_inf: bool = False) -> float:
     return v
 
 
-def gain_step(steps: int, at: int, before: float = 1.0, after: float = 3.0) -> np.ndarray:
-    """Plant gain per sample: ``before`` for ``k < at``, ``after`` from ``k = at`` on."""
+def gain_step(steps: int, at: int, before: float = 0.0, after: float = 2.0) -> np.ndarray:
+    """Relative gain error ``Delta k`` per sample (``0`` nominal): ``before`` for ``k < at``,
+    ``after`` from ``k = at`` on (the default, ``0 -> 2``, triples the gain); for
+    ``Mismatch(gain=...)``."""
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise WorkbenchError(f"steps: expected a positive integer, got {steps!r}")
     if isinstance(at, bool) or not isinstance(at, (int, np.integer)) or at < 0:
@@ -111,219 +111,117 @@ def gain_step(steps: int, at: int, before: float = 1.0, after: float = 3.0) -> n
     return g
 
 
-@dataclass(frozen=True)
-class TuningResult:
-    """Dynamic-tuning closed loop, one row per sample.
+@dataclass(frozen=True, eq=False)
+class TunedAlpha:
+    """The alpha-controller tuned every sample by eq. 8.8 (or at a fixed alpha).
+
+    A controller of :mod:`workbench.design.controller`::
+
+        d_k    = innovation (the DMC residual y(k) - H X_m(k));  |d| or its window mean
+        alpha  = eq. 8.8 on it (0 when <= d_floor), or the fixed ``alpha``
+        du(k)  = du^0 + alpha (du^1 - du^0),   du^i = -K^i X(k) + R^i Y_sp(k)
 
     Attributes
     ----------
-    t : ndarray (steps,)
-    y, ym, ysp, w : ndarray (steps,)
-        Measured output, model output ``y^m = H X_m``, setpoint, output disturbance.
-    u, du, du0, du1 : ndarray (steps,)
-        Applied input and move; first moves of the two bounding designs.
-    residual : ndarray (steps,)
-        ``d_k = y_k - y_k^m``.
-    d_used : ndarray (steps,)
-        What eq. 8.8 saw: ``|d_k|`` or its window mean.
-    alpha : ndarray (steps,)
-    gain : ndarray (steps,)
-        Plant gain ``g_k``.
-    eta : float or None
-        ``None`` for a fixed alpha.
-    window : int
-    method : str
-    solve_time_s : float
-    """
-
-    t: np.ndarray
-    y: np.ndarray
-    ym: np.ndarray
-    ysp: np.ndarray
-    w: np.ndarray
-    u: np.ndarray
-    du: np.ndarray
-    du0: np.ndarray
-    du1: np.ndarray
-    residual: np.ndarray
-    d_used: np.ndarray
-    alpha: np.ndarray
-    gain: np.ndarray
-    eta: float | None
-    window: int
-    method: str
-    solve_time_s: float
-
-    @property
-    def ise(self) -> float:
-        """``sum_k (ysp - y)^2``."""
-        return float(np.sum((self.ysp - self.y) ** 2))
-
-
-def _plant(fr: FractionalMPC, plant):
-
-    m = fr.model
-    if plant is None:
-        raise WorkbenchError("plant: the dynamic-tuning loop needs the true plant (a Plant)")
-    p = as_plant(plant)
-    if (p.ny, p.nu) != (1, 1):
-        raise WorkbenchError(f"plant: expected a SISO plant, got {p.ny}x{p.nu}")
-    if not m.Ts:
-        raise WorkbenchError("plant: the model has no sampling interval Ts to realise it at")
-    return realization(p, m.Ts)
-
-
-def _step_equations(fr, Ap, Bp, Cp, window, d_floor, z, ext, lib):
-    """One sample on numpy or CasADi operands: ``(z_next, out)`` (module docstring)."""
-    m = fr.model
-    nx, npl = m.nx, Ap.shape[0]
-    nP = sum(fr.P)
-    if lib is np:
-        def mt(A, x):
-            return A @ x
-        cat = np.concatenate
-        atan, fabs = np.arctan, np.abs
-
-        def ifelse(c, a, b):
-            return a if c else b
-    else:
-        def mt(A, x):
-            return ca.mtimes(ca.DM(A), x)
-        cat = ca.vertcat
-        atan, fabs = ca.atan, ca.fabs
-        ifelse = ca.if_else
-    xp = z[:npl]
-    Xm = z[npl:npl + nx]
-    up = z[npl + nx:npl + nx + 1]
-    buf = z[npl + nx + 1:]
-    Ysp = ext[:nP]
-    w, g, eta, a_fix, fixed = ext[nP], ext[nP + 1], ext[nP + 2], ext[nP + 3], ext[nP + 4]
-    y = mt(Cp, xp)[0] + w
-    ym = mt(m.H, Xm)[0]
-    d = y - ym
-    ad = fabs(d)
-    if window > 1:
-        dbar = (ad + (np.sum(buf) if lib is np else ca.sum1(buf))) / window
-    else:
-        dbar = ad
-    dbar = ifelse(dbar > d_floor, dbar, 0.0)
-    a_tuned = 1.0 - (2.0 / np.pi) * atan(dbar ** eta)
-    alpha = ifelse(fixed > 0.5, a_fix, a_tuned)
-    ones = np.ones(nx)
-    X = Xm + (ones * d if lib is np else ca.DM(ones) * d)
-    du0 = -mt(fr.ctrl0.K, X)[0] + mt(fr.R(0.0), Ysp)[0]
-    du1 = -mt(fr.ctrl1.K, X)[0] + mt(fr.R(1.0), Ysp)[0]
-    du = du0 + alpha * (du1 - du0)
-    u = up[0] + du
-    xp_next = mt(Ap, xp) + (Bp[:, 0] * (g * u) if lib is np else ca.DM(Bp[:, 0]) * (g * u))
-    Xm_next = mt(m.Phi, Xm) + (m.theta[:, 0] * du if lib is np else ca.DM(m.theta[:, 0]) * du)
-    if window > 1:
-        buf_next = cat([np.atleast_1d(ad), buf[:-1]]) if lib is np else ca.vertcat(ad, buf[:-1])
-    else:
-        buf_next = buf
-    if lib is np:
-        z_next = np.concatenate([xp_next, Xm_next, [u], buf_next])
-        out = np.array([y, ym, u, du, du0, du1, d, dbar, alpha])
-    else:
-        z_next = ca.vertcat(xp_next, Xm_next, u, buf_next)
-        out = ca.vertcat(y, ym, u, du, du0, du1, d, dbar, alpha)
-    return z_next, out
-
-
-def tuned_loop(
-    fr: FractionalMPC,
-    plant,
-    steps: int,
-    *,
-    eta: float = 0.2,
-    setpoint=1.0,
-    gain=1.0,
-    window: int = 1,
-    alpha: float | None = None,
-    disturbance=0.0,
-    d_floor: float = D_FLOOR,
-    method: str = "compiled",
-) -> TuningResult:
-    """Closed loop of the dynamically tuned alpha-controller (eq. 8.8, sec. 8.5.1).
-
-    Parameters
-    ----------
     fr : FractionalMPC
-        SISO; ``ctrl0`` the slow (robust) bound, ``ctrl1`` the fast one; model
-        without dead-time shift.
-    plant : Plant
-        True plant at gain 1 (realised on the absolute input).
-    steps : int
+        SISO, no dead-time shift; ``ctrl0`` the slow (robust) bound, ``ctrl1`` the fast.
     eta : float
         Sensitivity of eq. 8.8 (finite, ``>= 0``).
-    setpoint, disturbance : scalar or list per step
-        Setpoint (a step at ``k = 0`` for a scalar) and unmeasured output disturbance.
-    gain : float or array_like (steps,)
-        Plant gain ``g_k`` per sample (see :func:`gain_step`), ``1`` nominal.
     window : int
-        Samples in the residual's moving mean (``1``: ``|d_k|`` itself).
-    alpha : float, optional
-        Fixed alpha instead of eq. 8.8 (``0``, ``1``: the bounding designs).
+        Samples in the residual's moving mean (``1``: ``|d_k|`` itself); the
+        ``window - 1`` past values are the controller's memory.
     d_floor : float
-        Residuals (window means) ``<= d_floor`` are taken as 0 before eq. 8.8
-        (module docstring, "Rounding floor"); ``0`` applies eq. 8.8 to the raw value.
-    method : {"compiled", "python"}
-        One CasADi ``mapaccum`` function, or the numpy per-step twin.
+        Residuals (window means) ``<= d_floor`` count as 0 (module docstring).
+    alpha : float or None
+        Fixed alpha instead of eq. 8.8 (``0``, ``1``: the bounding designs); the
+        move is then ``du^0 + alpha (du^1 - du^0)`` (not ``fr.at(alpha)``, whose
+        interpolated gains round differently).
+
+    Records per step: ``du0``, ``du1``, ``residual`` (``d_k``), ``d_used`` (what
+    eq. 8.8 saw) and ``alpha``.
     """
-    if not isinstance(fr, FractionalMPC):
-        raise WorkbenchError(f"fr: expected a FractionalMPC, got {type(fr).__name__}")
-    m = fr.model
-    if (m.ny, m.nu) != (1, 1):
-        raise WorkbenchError("fr: dynamic tuning (eq. 8.8) is implemented for SISO designs")
-    if any(m.d):
-        raise WorkbenchError("fr: the model must have no dead-time shift (d = 0)")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise WorkbenchError(f"steps: expected a positive integer, got {steps!r}")
-    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
-        raise WorkbenchError(f"window: expected a whole number of samples >= 1, got {window!r}")
-    if method not in ("compiled", "python"):
-        raise WorkbenchError(f"method: expected 'compiled' or 'python', got {method!r}")
-    eta_v = _eta(eta)
-    if isinstance(d_floor, bool) or not isinstance(d_floor, (int, float)) \
-            or not (np.isfinite(d_floor) and d_floor >= 0):
-        raise WorkbenchError(f"d_floor: expected a finite residual floor >= 0, got {d_floor!r}")
-    if alpha is not None:
-        if isinstance(alpha, bool) or not isinstance(alpha, (int, float, np.integer,
-                                                             np.floating)) \
-                or not np.isfinite(alpha):
-            raise WorkbenchError(f"alpha: expected a finite number or None, got {alpha!r}")
-    steps, window = int(steps), int(window)
-    Ap, Bp, Cp = _plant(fr, plant)
-    ysp = sequence(setpoint, steps, 1, "setpoint")[:, 0]
-    w = sequence(disturbance, steps, 1, "disturbance")[:, 0]
-    g = sequence(gain, steps, 1, "gain")[:, 0]
-    nP = sum(fr.P)
-    ext = np.column_stack([
-        np.repeat(ysp[:, None], nP, axis=1), w, g, np.full(steps, eta_v),
-        np.full(steps, 0.0 if alpha is None else float(alpha)),
-        np.full(steps, 0.0 if alpha is None else 1.0),
-    ])
-    nz = Ap.shape[0] + m.nx + 1 + (window - 1)
-    z0 = np.zeros(nz)
-    t0 = time.perf_counter()
-    if method == "compiled":
-        zs = ca.SX.sym("z", nz)
-        es = ca.SX.sym("ext", ext.shape[1])
-        zn, out = _step_equations(fr, Ap, Bp, Cp, window, d_floor, zs, es, ca)
-        f = ca.Function("tuned_step", [zs, es], [zn, out]).mapaccum("tuned_loop", steps)
-        _, res = f(z0, ext.T)
-        res = np.array(res, dtype=float)
-    else:
-        cols, z = [], z0
-        for k in range(steps):
-            z, o = _step_equations(fr, Ap, Bp, Cp, window, d_floor, z, ext[k], np)
-            cols.append(o)
-        res = np.array(cols).T
-    wall = time.perf_counter() - t0
-    y, ym, u, du, du0, du1, d, dbar, a = res
-    Ts = m.Ts if m.Ts else 1.0
-    return TuningResult(
-        t=np.arange(steps) * Ts, y=y, ym=ym, ysp=ysp, w=w, u=u, du=du, du0=du0, du1=du1,
-        residual=d, d_used=dbar, alpha=a, gain=g, eta=None if alpha is not None else eta_v,
-        window=window, method=method, solve_time_s=wall,
-    )
+
+    fr: FractionalMPC
+    eta: float = 0.2
+    window: int = 1
+    d_floor: float = D_FLOOR
+    alpha: float | None = None
+
+    records = (("du0", 1), ("du1", 1), ("residual", 1), ("d_used", 1), ("alpha", 1))
+    symbol = ca.SX
+    reads_innovation = True
+
+    def __post_init__(self) -> None:
+        fr = self.fr
+        if not isinstance(fr, FractionalMPC):
+            raise WorkbenchError(f"fr: expected a FractionalMPC, got {type(fr).__name__}")
+        m = fr.model
+        if (m.ny, m.nu) != (1, 1):
+            raise WorkbenchError("fr: dynamic tuning (eq. 8.8) is implemented for SISO designs")
+        if any(m.d):
+            raise WorkbenchError("fr: the model must have no dead-time shift (d = 0)")
+        w = self.window
+        if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or w < 1:
+            raise WorkbenchError(f"window: expected a whole number of samples >= 1, got {w!r}")
+        object.__setattr__(self, "window", int(w))
+        object.__setattr__(self, "eta", _eta(self.eta))
+        f = self.d_floor
+        if isinstance(f, bool) or not isinstance(f, (int, float)) \
+                or not (np.isfinite(f) and f >= 0):
+            raise WorkbenchError(f"d_floor: expected a finite residual floor >= 0, got {f!r}")
+        a = self.alpha
+        if a is not None:
+            if isinstance(a, bool) or not isinstance(a, (int, float, np.integer, np.floating)) \
+                    or not np.isfinite(a):
+                raise WorkbenchError(f"alpha: expected a finite number or None, got {a!r}")
+            object.__setattr__(self, "alpha", float(a))
+        object.__setattr__(self, "_R", (fr.R(0.0), fr.R(1.0)))
+
+    @property
+    def model(self):
+        return self.fr.model
+
+    @property
+    def P(self) -> tuple[int, ...]:
+        return self.fr.P
+
+    @property
+    def memory_size(self) -> int:
+        return self.window - 1
+
+    def move(self, X, u_prev=None, Ysp=None, *, dD=None, innovation=None, memory=None,
+             lib=np) -> Move:
+        """One sample of the tuned law (class docstring); ``innovation`` is needed."""
+        if innovation is None:
+            raise WorkbenchError("innovation: the tuned alpha-controller needs the model "
+                                 "residual y(k) - H X_m(k)")
+        fr, window = self.fr, self.window
+        if lib is np:
+            atan, fabs = np.arctan, np.abs
+
+            def ifelse(c, a, b):
+                return a if c else b
+            buf = np.zeros(0) if memory is None else np.asarray(memory, dtype=float)
+        else:
+            atan, fabs, ifelse = ca.atan, ca.fabs, ca.if_else
+            buf = memory
+        d = innovation[0]
+        ad = fabs(d)
+        if window > 1:
+            dbar = (ad + (np.sum(buf) if lib is np else ca.sum1(buf))) / window
+        else:
+            dbar = ad
+        dbar = ifelse(dbar > self.d_floor, dbar, 0.0)
+        if self.alpha is None:
+            alpha = 1.0 - (2.0 / np.pi) * atan(dbar ** self.eta)
+        else:
+            alpha = self.alpha
+        R0, R1 = self._R
+        du0 = -mtimes(lib, fr.ctrl0.K, X)[0] + mtimes(lib, R0, Ysp)[0]
+        du1 = -mtimes(lib, fr.ctrl1.K, X)[0] + mtimes(lib, R1, Ysp)[0]
+        du = du0 + alpha * (du1 - du0)
+        mem = None
+        if window > 1:
+            mem = np.concatenate([np.atleast_1d(ad), buf[:-1]]) if lib is np \
+                else ca.vertcat(ad, buf[:-1])
+        return Move(vcat(lib, [du]), mem, vcat(lib, [du0, du1, d, dbar, alpha]))

@@ -30,10 +30,12 @@ import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
+from workbench.design.controller import Move, mtimes, vcat
 from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_selector, horizons
 from workbench.model.deadtime import state_map, undelayed
 from workbench.model.dualmodel import DualModel
@@ -150,12 +152,33 @@ class UnconstrainedMPC:
         """Nominal closed-loop matrix ``Phi - theta K_mpc`` (eq. 4.6)."""
         return self.model.Phi - self.model.theta @ self.K
 
-    def move(self, X: np.ndarray, Ysp: np.ndarray, ysp_ss: np.ndarray | None = None) -> np.ndarray:
-        """``du(k) = -K X + R Y_sp (+ R_s y_sp(inf))`` (eq. 4.3)."""
-        du = -self.K @ X + self.R @ Ysp
-        if self.R_s is not None and ysp_ss is not None:
-            du = du + self.R_s @ ysp_ss
-        return du
+    # the controller protocol (workbench.design.controller): a static law, no records
+    memory_size = 0
+    records: tuple = ()
+    symbol = ca.SX
+
+    def move(self, X, u_prev=None, Ysp=None, *, dD=None, innovation=None, memory=None,
+             lib=np) -> Move:
+        """``du(k) = -K X + R Y_sp (+ R_s y_sp(inf))`` (eq. 4.3), as :class:`Move`.
+
+        ``Ysp`` holds ``sum(P)`` setpoints (or, with numpy, one per output);
+        ``y_sp(inf)`` is the last setpoint of each output's horizon.  ``u_prev`` and
+        the other protocol arguments are not used by this law.
+        """
+        if lib is np:
+            X = np.asarray(X, dtype=float).ravel()
+            Ysp = np.atleast_1d(np.asarray(Ysp, dtype=float)).ravel()
+            if Ysp.size == self.model.ny and Ysp.size != sum(self.P):
+                Ysp = np.repeat(Ysp, self.P)
+            if X.size != self.K.shape[1] or Ysp.size != sum(self.P):
+                raise WorkbenchError(f"X, Ysp: expected {self.K.shape[1]} states and "
+                                     f"{sum(self.P)} setpoints, got {X.size} and {Ysp.size}")
+        du = -mtimes(lib, self.K, X) + mtimes(lib, self.R, Ysp)
+        if self.R_s is not None:
+            ends = np.cumsum(self.P) - 1
+            du = du + mtimes(lib, self.R_s, Ysp[ends] if lib is np
+                             else vcat(lib, [Ysp[int(i)] for i in ends]))
+        return Move(du)
 
 
 def broadcast(value, length: int, groups: Sequence[int], name: str) -> np.ndarray:

@@ -37,9 +37,10 @@ dd(k-1)`` with ``F = theta C^T A* B`` (``nx x N_FF``).
   (column-pivoted QR, what MATLAB's backslash returns) and the *minimum-norm*
   solution are reported;
 * :func:`conventional` -- ``f_1 = 1``;
-* :func:`simulate_feedforward` -- the closed loop with a measured disturbance
-  and the feedforward move (Figs. 5.2, 5.3), a thin wrapper around
-  :func:`workbench.simulation.loop.simulate`.
+* :class:`FeedforwardMPC` -- the controller with the feedforward move, for the
+  closed loop with a measured disturbance (Figs. 5.2, 5.3):
+  ``workbench.simulation.simulate(FeedforwardMPC(ctrl, dm, K_FF), plant, steps,
+  measured=d, disturbance_plant=...)``.
 
 A note on eq. 5.11: ``(I - Phi + theta K_mpc)^-1`` is the DC gain of the loop
 of eq. 5.9 from ``dd`` to the state, so the quantity set to zero by eq. 5.13 is
@@ -54,16 +55,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
-from workbench.base.signals import sequence
+from workbench.design.controller import Move, mtimes, vcat
 from workbench.design.dynamic_matrix import dynamic_matrix, first_move_selector, horizons
 from workbench.design.unconstrained import UnconstrainedMPC, unconstrained
 from workbench.model.dualmodel import DualModel
 from workbench.model.plants import Plant, as_plant
-from workbench.simulation.loop import SimulationResult, simulate
 
 __all__ = [
     "DisturbanceModel",
@@ -81,8 +82,7 @@ __all__ = [
     "feedforward_move_gain",
     "closed_loop_disturbance_matrix",
     "steady_output_gain",
-    "FeedforwardResult",
-    "simulate_feedforward",
+    "FeedforwardMPC",
     "feedforward_report",
 ]
 
@@ -626,171 +626,68 @@ def steady_output_gain(ctrl: UnconstrainedMPC, dm: DisturbanceModel, K_FF) -> np
     return _dc_rows(_check_ctrl(ctrl)) @ closed_loop_disturbance_matrix(ctrl, dm, K_FF)
 
 
-# ------------------------------------------------------------------- simulation
-@dataclass(frozen=True)
-class FeedforwardResult(SimulationResult):
-    """:class:`~workbench.simulation.loop.SimulationResult` plus the measured disturbance.
+# ------------------------------------------------------------------- the controller
+@dataclass(frozen=True, eq=False)
+class FeedforwardMPC:
+    """MPC with predictive feedforward of a measured disturbance (eqs. 5.7-5.9).
+
+    A controller of :mod:`workbench.design.controller`::
+
+        du(k) = -K_mpc X(k) + R Y_sp(k) (+ R_s y_sp(inf)) - K_d dd(k),   K_d = C^T A* B K_FF
+
+    with ``dd(k)`` the current measured-disturbance move (the first entry of each
+    disturbance's block of ``dD``).  The estimator runs on ``ctrl.model`` (``Gamma``
+    set), where ``Gamma dd(k-1)`` enters like ``theta du(k-1)``.
 
     Attributes
-    ----------
-    d, dd : ndarray, shape (steps, nd)
-        Measured disturbance ``d(k)`` and its move ``dd(k) = d(k) - d(k-1)``.
-    K_d : ndarray, shape (nu, nd)
-        Feedforward move gain ``C^T A* B K_FF`` used.
-    """
-
-    d: np.ndarray = None
-    dd: np.ndarray = None
-    K_d: np.ndarray = None
-
-    @property
-    def max_abs_y(self) -> np.ndarray:
-        """``max_k |y(k) - ysp(k)|`` per output."""
-        return np.max(np.abs(self.y - self.ysp), axis=0)
-
-    @property
-    def integral_error(self) -> np.ndarray:
-        """``sum_k (y(k) - ysp(k))`` per output (the quantity of eq. 5.11)."""
-        return np.sum(self.y - self.ysp, axis=0)
-
-
-class _Stacked(Plant):
-    """Step data of ``[process, disturbance]`` as one plant with ``nu + nd`` inputs."""
-
-    def __init__(self, S: np.ndarray, Ts: float | None) -> None:
-        self._S = S
-        self.ny, self.nu = S.shape[1], S.shape[2]
-        self.Ts = Ts
-
-    def step(self, N: int, Ts: float | None = None) -> np.ndarray:
-        return self._S[:N]
-
-    def step0(self, Ts: float | None = None) -> np.ndarray:
-        return np.zeros((self.ny, self.nu))
-
-
-class _FeedforwardLaw:
-    """``[du(k); dd(k)]`` with ``du(k) = -K X + R Y_sp - K_d dd(k)`` for the augmented model.
-
-    :func:`workbench.simulation.loop.simulate` calls :meth:`move` once per sample, in
-    order (its documented timing); the measured ``dd(k)`` is taken from the
-    sequence by that count, which is checked after the run.
-    """
-
-    def __init__(self, ctrl: UnconstrainedMPC, model: DualModel, K_d: np.ndarray,
-                 dd: np.ndarray) -> None:
-        self._ctrl, self.model, self.P = ctrl, model, ctrl.P
-        self._K_d, self._dd, self.calls = K_d, dd, 0
-
-    def move(self, X, Ysp, ysp_ss=None) -> np.ndarray:
-        ddk = self._dd[self.calls]
-        du = self._ctrl.move(X, Ysp, ysp_ss) - self._K_d @ ddk
-        self.calls += 1
-        return np.concatenate([du, ddk])
-
-
-def simulate_feedforward(
-    ctrl: UnconstrainedMPC,
-    dm: DisturbanceModel,
-    K_FF,
-    steps: int,
-    *,
-    d=1.0,
-    plant=None,
-    disturbance_plant=None,
-    setpoint=0.0,
-    unmeasured=0.0,
-    observer="dmc",
-) -> FeedforwardResult:
-    """Closed loop with a measured disturbance and predictive feedforward (Figs. 5.2, 5.3).
-
-    Per sample ``k``: measure ``y(k)`` and ``d(k)``; update the state estimate of
-    the model of eq. 5.1 (``Gamma dd(k-1)`` enters like ``theta du(k-1)``);
-    ``du(k) = -K_mpc X(k) + R Y_sp(k) - C^T A* B K_FF dd(k)`` (eqs. 5.7-5.9).
-    The true plant is simulated exactly from step data::
-
-        y(k) = sum_j S_j du(k-j) + sum_j G_j dd(k-j) + w(k)
-
-    This is :func:`workbench.simulation.loop.simulate` run on the model augmented with
-    ``d`` as a second, known input (``theta_aug = [theta, Gamma]``) and a
-    control law that returns ``[du(k); dd(k)]``; the observers are simulate's.
-
-    Parameters
     ----------
     ctrl : UnconstrainedMPC
         Design on ``dm.model``.
     dm : DisturbanceModel
-        With a measured disturbance.
-    K_FF : array_like, shape (N_FF,) or (N_FF, nd)
+    K_FF : array_like (N_FF,) or (N_FF, nd)
         Disturbance profile (eq. 5.5); zeros for no feedforward.
-    steps : int
-        Number of samples.
-    d : scalar, list per step or array (steps, nd)
-        Measured disturbance ``d(k)`` (a scalar is a step at ``k = 0``).
-    plant : Plant, optional
-        True process (default: the model's own step response).
-    disturbance_plant : Plant, array_like or "model", optional
-        True disturbance channel (a plant, or step coefficients with at least
-        ``steps`` entries); ``"model"``: the model's own disturbance response
-        ``H Phi^(i-1) Gamma`` (with ``plant=None`` the loop is then exactly
-        eq. 5.9).  Default ``dm.measured`` when it is a plant, else ``"model"``.
-    setpoint, unmeasured : scalar, list per step or array (steps, ny)
-        Setpoint and unmeasured additive output disturbance ``w``.
-    observer : {"dmc", "none"} or ndarray
-        As in :func:`workbench.simulation.loop.simulate`.
-
-    Returns
-    -------
-    FeedforwardResult
-        ``u`` and ``du`` are the process inputs only.
     """
-    ctrl, dm = _check_ctrl(ctrl), _check_dm(dm)
-    model = ctrl.model
-    if dm.model.nx != model.nx or not np.array_equal(dm.model.Phi, model.Phi):
-        raise WorkbenchError("dm: the controller was not designed on this disturbance model")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise WorkbenchError(f"steps: expected a positive integer, got {steps!r}")
-    nu, nd = model.nu, dm.nd
-    dseq = sequence(d, steps, nd, "d")
-    dd = np.diff(np.vstack([np.zeros((1, nd)), dseq]), axis=0)
-    K_d = feedforward_move_gain(ctrl, dm, K_FF)
-    aug = dataclasses.replace(model, theta=np.hstack([model.theta, dm.Gamma]), Gamma=None)
-    # true step data of both channels (the aligned, dead-time-prepended convention of simulate)
-    if plant is None:
-        S = _model_step(model, model.theta, steps)
-    else:
-        p = as_plant(plant)
-        if (p.ny, p.nu) != (model.ny, nu):
-            raise WorkbenchError(f"plant: has {p.ny}x{p.nu} channels, the model {model.ny}x{nu}")
-        S = np.asarray(p.step(steps, model.Ts), dtype=float).reshape(steps, model.ny, nu)
-    src = disturbance_plant if disturbance_plant is not None else (
-        dm.measured if isinstance(dm.measured, Plant) else "model")
-    if isinstance(src, str) and src != "model":
-        raise WorkbenchError(
-            f"disturbance_plant: expected a plant, step coefficients or 'model', got {src!r}"
-        )
-    if isinstance(src, str):
-        G = _model_step(model, dm.Gamma, steps)
-    else:
-        G = _channel_step(src, model, steps, "disturbance_plant")
-        if G.shape[2] != nd:
-            raise WorkbenchError(f"disturbance_plant: has {G.shape[2]} inputs, the model {nd}")
-    law = _FeedforwardLaw(ctrl, aug, K_d, dd)
-    res = simulate(law, steps, plant=_Stacked(np.concatenate([S, G], axis=2), model.Ts),
-                   setpoint=setpoint, disturbance=unmeasured, observer=observer)
-    if law.calls != steps:  # pragma: no cover - guards simulate's per-sample timing
-        raise WorkbenchError(f"simulate: expected {steps} control moves, got {law.calls}")
-    return FeedforwardResult(t=res.t, y=res.y, u=res.u[:, :nu], du=res.du[:, :nu],
-                             ysp=res.ysp, w=res.w, X=res.X, d=dseq, dd=dd, K_d=K_d)
 
+    ctrl: UnconstrainedMPC
+    dm: DisturbanceModel
+    K_FF: Any
 
-def _model_step(model: DualModel, E: np.ndarray, steps: int) -> np.ndarray:
-    """The model's own step data of input matrix ``E``, dead time prepended (as simulate)."""
-    Sm = dataclasses.replace(model, theta=E).step(steps)
-    out = np.zeros_like(Sm)
-    for j, dj in enumerate(model.d):
-        out[dj:, j, :] = Sm[: steps - dj, j, :]
-    return out
+    memory_size = 0
+    records: tuple = ()
+    symbol = ca.SX
+
+    def __post_init__(self) -> None:
+        ctrl, dm = _check_ctrl(self.ctrl), _check_dm(self.dm)
+        model = ctrl.model
+        if dm.model.nx != model.nx or not np.array_equal(dm.model.Phi, model.Phi) \
+                or model.Gamma is None:
+            raise WorkbenchError("dm: the controller was not designed on this disturbance model")
+        object.__setattr__(self, "K_d", feedforward_move_gain(ctrl, dm, self.K_FF))
+
+    @property
+    def model(self) -> DualModel:
+        return self.ctrl.model
+
+    @property
+    def P(self) -> tuple[int, ...]:
+        return self.ctrl.P
+
+    def move(self, X, u_prev=None, Ysp=None, *, dD=None, innovation=None, memory=None,
+             lib=np) -> Move:
+        """The move of the class docstring (``dD`` of ``nd * max(P)`` moves, or ``nd``)."""
+        nd, Pd = self.dm.nd, max(self.P)
+        if dD is None:
+            raise WorkbenchError("dD: the feedforward controller needs the measured moves")
+        if lib is np:
+            dD = np.atleast_1d(np.asarray(dD, dtype=float)).ravel()
+            if dD.size not in (nd, nd * Pd):
+                raise WorkbenchError(f"dD: expected {nd * Pd} measured-disturbance moves (or "
+                                     f"{nd}), got {dD.size}")
+            dd = dD if dD.size == nd else dD[::Pd]
+        else:
+            dd = vcat(lib, [dD[i * Pd] for i in range(nd)])
+        du = self.ctrl.move(X, u_prev, Ysp, lib=lib).du - mtimes(lib, self.K_d, dd)
+        return Move(du)
 
 
 # ------------------------------------------------------------------------ report

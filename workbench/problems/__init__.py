@@ -3,20 +3,12 @@
 * :class:`MPCSpec` -- horizons, weights, hard / soft bounds (sec. 7.2, eq. 4.9);
 * :class:`MPCQP` -- eq. 7.2 (quadratic objective), CasADi ``daqp`` / ``qpoases``;
 * :class:`MPCLP` -- sec. 7.4 (1-norm objective), CasADi ``highs``;
-* :class:`CvxProblem` -- the same data through cvxpy + Clarabel;
-* :func:`closed_loop` / :func:`compile_loop` -- the constrained loop (true plant
-  with gain / delay mismatch, DMC or gain-matrix observer) as one CasADi
-  ``mapaccum`` function or a per-step Python loop.
+* :class:`CvxProblem` -- the same data through cvxpy + Clarabel.
+
+Each is a controller (``move``, :mod:`workbench.design.controller`): the closed
+loop is :func:`workbench.simulation.simulate`.
 """
 
-from workbench.problems.closedloop import (
-    ConstrainedResult,
-    TruePlant,
-    closed_loop,
-    compile_loop,
-    step_function,
-    true_plant,
-)
 from workbench.problems.common import STATUSES, ParametricProblem, StepSolution, map_solver_status
 from workbench.problems.crosscheck import CvxProblem, map_cvxpy_status
 from workbench.problems.lp import LP_PLUGINS, MPCLP
@@ -27,7 +19,6 @@ __all__ = [
     "LP_PLUGINS",
     "QP_PLUGINS",
     "STATUSES",
-    "ConstrainedResult",
     "CvxProblem",
     "MPCLP",
     "MPCQP",
@@ -36,11 +27,6 @@ __all__ = [
     "ResolvedSpec",
     "StepSolution",
     "broadcast_bound",
-    "closed_loop",
-    "compile_loop",
     "map_cvxpy_status",
     "map_solver_status",
-    "step_function",
-    "true_plant",
-    "TruePlant",
 ]

@@ -52,6 +52,7 @@ import numpy as np
 
 from workbench.base.errors import SolverError, WorkbenchError
 from workbench.base.quiet import c_stdout_silenced
+from workbench.design.controller import Move
 from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_selector
 from workbench.model.dualmodel import DualModel
 from workbench.problems.spec import MPCSpec, ResolvedSpec
@@ -529,6 +530,42 @@ class ParametricProblem:
         if self.ns and np.max(z[self.nM:self.nM + self.ns]) > SLACK_TOL:
             return "softened"
         return "optimal"
+
+    # ------------------------------------------- the controller protocol
+    memory_size = 0
+    symbol = ca.MX          # move calls the conic solver object
+    statuses = STATUSES
+
+    @property
+    def P(self) -> tuple[int, ...]:
+        """Prediction horizon per output (the layout of ``Y_sp``)."""
+        return tuple(self.spec.P)
+
+    @property
+    def records(self) -> tuple[tuple[str, int], ...]:
+        """Per-step records of :meth:`move`: the status code (:data:`STATUSES`) and the
+        predicted margins ``G dU - b`` of the hard rows of eq. 7.2."""
+        return (("status", 1), ("margins", self.G.shape[0]))
+
+    def move(self, X, u_prev, Ysp, *, dD=None, innovation=None, memory=None, lib=np):
+        """The first move of the MPC problem at ``p = [X; u(k-1); Y_sp; dD]`` (controller
+        protocol, :mod:`workbench.design.controller`); ``extra = [status code; margins]``.
+
+        numpy: :meth:`solve_p`; CasADi (MX): :meth:`solve_sym` inside the graph.
+        """
+        if lib is np:
+            return self.move_p(self.params(X, u_prev, Ysp, dD))
+        p = ca.vertcat(X, u_prev, Ysp, dD)
+        x, code = self.solve_sym(p)
+        dU = x[:self.nM]
+        return Move(ca.mtimes(ca.DM(self.C), dU), None,
+                    ca.vertcat(code, ca.mtimes(ca.DM(self.G), dU) - self.b_sym(p)))
+
+    def move_p(self, p: np.ndarray) -> Move:
+        """:meth:`move` at a stacked parameter vector (numpy)."""
+        sol = self.solve_p(p)
+        return Move(self.C @ sol.dU, None,
+                    np.concatenate([[STATUSES.index(sol.status)], sol.margins]))
 
     def solve(self, X, u_prev, Ysp) -> StepSolution:
         """Solve at one parameter point with the CasADi solver object."""

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.base.errors import SolverError
-from workbench.problems.common import ParametricProblem, StepSolution
+from workbench.base.errors import SolverError, WorkbenchError
+from workbench.design.controller import Move
+from workbench.problems.common import STATUSES, ParametricProblem, StepSolution
 
 __all__ = ["CvxProblem", "map_cvxpy_status"]
 
@@ -66,6 +67,32 @@ class CvxProblem:
         self.cvx = cp.Problem(cp.Minimize(obj), cons)
         if not self.cvx.is_dcp(dpp=True):  # pragma: no cover - construction guarantees DPP
             raise SolverError("crosscheck: the cvxpy problem is not DPP", status="failed")
+
+    # the controller protocol: numpy only (cvxpy has no CasADi form)
+    memory_size = 0
+    symbol = None
+    statuses = STATUSES
+
+    @property
+    def model(self):
+        return self.problem.model
+
+    @property
+    def P(self) -> tuple[int, ...]:
+        return self.problem.P
+
+    @property
+    def records(self) -> tuple[tuple[str, int], ...]:
+        return self.problem.records
+
+    def move(self, X, u_prev, Ysp, *, dD=None, innovation=None, memory=None, lib=np) -> Move:
+        """As :meth:`ParametricProblem.move`, solved by cvxpy (``lib=numpy`` only)."""
+        if lib is not np:
+            raise WorkbenchError("method: the cvxpy cross-check runs per step only "
+                                 "(method='python')")
+        sol = self.solve_p(self.problem.params(X, u_prev, Ysp, dD))
+        return Move(self.problem.C @ sol.dU, None,
+                    np.concatenate([[STATUSES.index(sol.status)], sol.margins]))
 
     def solve(self, X, u_prev, Ysp) -> StepSolution:
         return self.solve_p(self.problem.params(X, u_prev, Ysp))

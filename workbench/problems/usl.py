@@ -31,34 +31,24 @@ than ``GD_TOL`` over ``[0, 1]`` and are treated as constant.  Per-step status
 * ``"no-feasible-alpha"`` -- no point of the segment satisfies all the
   predicted constraints; ``alpha = 0``.
 
-The loop -- true plant, DMC (or gain) state estimate, the two unconstrained
-moves, the ratio test, the plant update -- is one CasADi ``mapaccum`` function
-(SX, no solver call), with the same plant realisation (:func:`true_plant`),
-state layout and estimator as :func:`workbench.problems.closed_loop`, so the
-USL loop and the constrained QP loop run on identical plants.  ``method="python"``
-runs the same equations in numpy, one step at a time.
+:class:`USLController` is a controller of :mod:`workbench.design.controller`: its
+``move`` runs Steps 2-4 on numpy or CasADi (SX, no solver call) operands, so
+:func:`workbench.simulation.simulate` runs the USL loop as one CasADi ``mapaccum``
+function on the same plants, estimator and state layout as the constrained QP
+loop (``method="python"``: the numpy twin, one step at a time).
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from workbench.base.errors import WorkbenchError
+from workbench.design.controller import Move
 from workbench.design.fractional import FractionalMPC
 from workbench.design.unconstrained import UnconstrainedMPC
-from workbench.problems.closedloop import (
-    TruePlant,
-    _initial,
-    _Layout,
-    loop_function,
-    loop_signals,
-    python_loop,
-    true_plant,
-)
 from workbench.problems.common import FEAS_TOL
 from workbench.problems.qp import MPCQP
 from workbench.problems.spec import MPCSpec
@@ -67,11 +57,8 @@ __all__ = [
     "GD_TOL",
     "USL_STATUSES",
     "USLController",
-    "USLResult",
     "USLStep",
     "usl",
-    "usl_loop",
-    "usl_step_function",
 ]
 
 USL_STATUSES = ("fast", "limited", "assumption2-failed", "no-feasible-alpha")
@@ -174,6 +161,49 @@ class USLController:
     def params(self, X, u_prev, Ysp) -> np.ndarray:
         """``p = [X; u(k-1); Y_sp]`` (see :meth:`ParametricProblem.params`)."""
         return self.problem.params(X, u_prev, Ysp)
+
+    # ------------------------------------------------ the controller protocol
+    memory_size = 0
+    symbol = ca.SX
+    statuses = USL_STATUSES
+
+    @property
+    def model(self):
+        return self.fr.model
+
+    @property
+    def P(self) -> tuple[int, ...]:
+        return tuple(self.problem.spec.P)
+
+    @property
+    def records(self) -> tuple[tuple[str, int], ...]:
+        """``du0``, ``du1`` (first moves of the two designs), ``alpha``, ``line``,
+        ``status`` (code of :data:`USL_STATUSES`), ``margins0_min`` (smallest margin at
+        ``alpha = 0``) and ``margins`` (``G dU^alpha - b``, the finite rows)."""
+        nu = self.problem.nu
+        return (("du0", nu), ("du1", nu), ("alpha", 1), ("line", 1), ("status", 1),
+                ("margins0_min", 1), ("margins", self.rows.size))
+
+    def move(self, X, u_prev, Ysp, *, dD=None, innovation=None, memory=None, lib=np) -> Move:
+        """Steps 2-4 at ``p = [X; u(k-1); Y_sp; dD]`` on numpy or CasADi (SX) operands."""
+        problem = self.problem
+        if lib is np:
+            st = self.step_p(problem.params(X, u_prev, Ysp, dD))
+            g0min = np.min(st.margins0) if st.margins0.size else _BIG
+            return Move(problem.C @ st.dU, None, np.concatenate(
+                [problem.C @ st.dU0, problem.C @ st.dU1,
+                 [st.alpha, st.line, USL_STATUSES.index(st.status), g0min], st.margins]))
+        p = ca.vertcat(X, u_prev, Ysp, dD)
+        dU0, dU1 = self._moves(p, _mt)
+        b = _mt(self.Bp, p) + ca.DM(self.b0)
+        g0 = _mt(self.G, dU0) - b
+        gd = _mt(self.G, dU1 - dU0)
+        alpha, line, code = _ratio(g0, gd, self.safety, self.tol, ca)
+        dU = dU0 + alpha * (dU1 - dU0)
+        g0min = ca.mmin(g0) if g0.numel() else ca.SX(_BIG)
+        C = problem.C
+        return Move(_mt(C, dU), None, ca.vertcat(_mt(C, dU0), _mt(C, dU1), alpha, line, code,
+                                                 g0min, _mt(self.G, dU) - b))
 
     def _moves(self, p, mtimes):
         nx = self.problem.nx
@@ -322,173 +352,5 @@ def usl(
                          safety=float(safety), tol=float(tol))
 
 
-# ----------------------------------------------------------------------- the loop
-
-
-@dataclass(frozen=True)
-class USLResult:
-    """USL closed loop, one row per sample ``k = 0 .. steps-1``.
-
-    Attributes
-    ----------
-    t : ndarray (steps,)
-    y, ysp, w : ndarray (steps, ny)
-    u, du : ndarray (steps, nu)
-        Applied input and move.
-    du0, du1 : ndarray (steps, nu)
-        First moves of the slow (0-) and fast (1-) controllers at the same state.
-    alpha : ndarray (steps,)
-    line : ndarray (steps,)
-        Unclipped ratio-test value (``1e20``: no constraint meets the line).
-    status : ndarray of str (steps,)
-        :data:`USL_STATUSES`.
-    margins : ndarray (steps, rows)
-        ``G dU^alpha - b`` of the applied move vector (predicted constraint margins).
-    margins0_min : ndarray (steps,)
-        Smallest margin at ``alpha = 0`` (negative: Assumption 2 fails).
-    row_labels : list of str
-    X : ndarray (steps, nx)
-    solve_time_s : float
-        Wall time of the whole loop.
-    method : str
-    """
-
-    t: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    du: np.ndarray
-    du0: np.ndarray
-    du1: np.ndarray
-    ysp: np.ndarray
-    w: np.ndarray
-    alpha: np.ndarray
-    line: np.ndarray
-    status: np.ndarray
-    margins: np.ndarray
-    margins0_min: np.ndarray
-    row_labels: list
-    X: np.ndarray
-    solve_time_s: float
-    method: str
-
-    @property
-    def ise(self) -> np.ndarray:
-        """``sum_k (ysp(k) - y(k))^2`` per output."""
-        return np.sum((self.ysp - self.y) ** 2, axis=0)
-
-    @property
-    def assumption2_failures(self) -> np.ndarray:
-        """Samples at which Assumption 2 failed (alpha fell back to 0)."""
-        return np.flatnonzero(np.isin(self.status, USL_STATUSES[2:]))
-
-
 def _mt(A, x):
     return ca.mtimes(ca.DM(A), x)
-
-
-def usl_step_function(ctrl: USLController, plant: TruePlant | None = None,
-                      observer="dmc") -> ca.Function:
-    """One USL loop step: :func:`workbench.problems.closedloop.loop_function` (CasADi SX)
-    with Steps 2-4 as the law.
-
-    ``out = [X; y; u; du; du0; du1; alpha; line; code; min g0; margins]``.
-    """
-    problem = ctrl.problem
-
-    def law(p):
-        dU0, dU1 = ctrl._moves(p, _mt)
-        b = _mt(ctrl.Bp, p) + ca.DM(ctrl.b0)
-        g0 = _mt(ctrl.G, dU0) - b
-        gd = _mt(ctrl.G, dU1 - dU0)
-        alpha, line, code = _ratio(g0, gd, ctrl.safety, ctrl.tol, ca)
-        dU = dU0 + alpha * (dU1 - dU0)
-        g0min = ca.mmin(g0) if g0.numel() else ca.SX(_BIG)
-        C = problem.C
-        return dU, ca.vertcat(_mt(C, dU0), _mt(C, dU1), alpha, line, code, g0min,
-                              _mt(ctrl.G, dU) - b)
-
-    return loop_function(problem, law, plant, observer, name="usl_step", sym=ca.SX)
-
-
-def _unpack(ctrl, out: np.ndarray, ysp, w, steps, wall, method) -> USLResult:
-    pr = ctrl.problem
-    nx, ny, nu = pr.nx, pr.ny, pr.nu
-    parts, i = [], 0
-    for width in (nx, ny, nu, nu, nu, nu, 1, 1, 1, 1):
-        parts.append(out[i:i + width].T)
-        i += width
-    X, y, u, du, du0, du1, alpha, line, code, g0min = parts
-    Ts = pr.model.Ts if pr.model.Ts else 1.0
-    status = np.array([USL_STATUSES[int(c)] for c in np.rint(code[:, 0])])
-    return USLResult(t=np.arange(steps) * Ts, y=y, u=u, du=du, du0=du0, du1=du1, ysp=ysp, w=w,
-                     alpha=alpha[:, 0], line=line[:, 0], status=status, margins=out[i:].T,
-                     margins0_min=g0min[:, 0], row_labels=list(ctrl.row_labels), X=X,
-                     solve_time_s=float(wall), method=method)
-
-
-def usl_loop(
-    ctrl: USLController,
-    steps: int,
-    *,
-    setpoint=1.0,
-    disturbance=0.0,
-    plant=None,
-    gain: float = 0.0,
-    delay: int = 0,
-    observer="dmc",
-    preview: bool = False,
-    method: str = "compiled",
-    u0=None,
-) -> USLResult:
-    """Simulate the USL algorithm (Steps 2-5 every sample) in closed loop.
-
-    Parameters
-    ----------
-    ctrl : USLController
-        From :func:`usl`.
-    steps : int
-    setpoint, disturbance : scalar, list per step or array (steps, ny)
-        As :func:`workbench.problems.closed_loop` (``disturbance``: unmeasured,
-        additive on the output).
-    plant : Plant, optional
-        True plant (default: the controller's dual model).
-    gain, delay : float, int
-        Mismatch ``Delta k``, ``Delta d`` (:func:`workbench.problems.true_plant`).
-    observer : {"dmc", "none"} or ndarray (nx, ny)
-    preview : bool
-        Known future setpoints over the horizon (default: the current one repeated).
-    method : {"compiled", "python"}
-        One CasADi ``mapaccum`` function, or the numpy per-step twin.
-    u0 : array_like, optional
-        Past input ``u(-1)`` (default 0, at rest).
-    """
-    if not isinstance(ctrl, USLController):
-        raise WorkbenchError(f"ctrl: expected a USLController (from usl()), got "
-                             f"{type(ctrl).__name__}")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise WorkbenchError(f"steps: expected a positive integer, got {steps!r}")
-    if method not in ("compiled", "python"):
-        raise WorkbenchError(f"method: expected 'compiled' or 'python', got {method!r}")
-    steps = int(steps)
-    problem = ctrl.problem
-    ysp, w, ext = loop_signals(problem, steps, setpoint, disturbance, preview=preview)
-    truth = true_plant(problem, plant, gain, delay)
-    z = _initial(problem, truth, _Layout(problem, truth), None, u0)
-    if method == "compiled":
-        loop = usl_step_function(ctrl, truth, observer).mapaccum("usl_loop", steps)
-        t0 = time.perf_counter()
-        _, out = loop(z, ext.T)
-        wall = time.perf_counter() - t0
-        return _unpack(ctrl, np.array(out, dtype=float), ysp, w, steps, wall, method)
-
-    def law(p):
-        st = ctrl.step_p(p)
-        g0min = np.min(st.margins0) if st.margins0.size else _BIG
-        return st.dU, np.concatenate([problem.C @ st.dU0, problem.C @ st.dU1,
-                                      [st.alpha, st.line, USL_STATUSES.index(st.status), g0min],
-                                      st.margins])
-
-    t0 = time.perf_counter()
-    out, _ = python_loop(problem, law, truth, observer, z, ext)
-    wall = time.perf_counter() - t0
-    return _unpack(ctrl, out, ysp, w, steps, wall, method)

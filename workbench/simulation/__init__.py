@@ -1,1 +1,6 @@
-"""Layer 5: closed-loop simulation of the unconstrained dual-model MPC."""
+"""Layer 5: the one closed-loop simulator (:func:`simulate`) and its result."""
+
+from workbench.simulation.loop import simulate
+from workbench.simulation.results import SimulationResult
+
+__all__ = ["SimulationResult", "simulate"]

@@ -60,10 +60,11 @@ from workbench.design import fractional as fx
 from workbench.design.unconstrained import UnconstrainedMPC, input_scales, undelayed_design
 from workbench.estimation.feedforward import feedforward_report
 from workbench.estimation.observers import observer_gain, observer_report
+from workbench.loop.plant import Mismatch
 from workbench.model.dualmodel import DualModel, last_row_roots
 from workbench.problems import MPCQP
-from workbench.problems.usl import USL_STATUSES, usl, usl_loop
-from workbench.simulation.loop import simulate
+from workbench.problems.usl import USL_STATUSES, usl
+from workbench.simulation import simulate
 
 __all__ = [
     "run",
@@ -343,10 +344,10 @@ def _simulation(spec: Spec, ctrl: UnconstrainedMPC, on_model: bool = False
     with np.errstate(all="ignore"):
         res = lib_call(
             spec.source, "simulation", ("steps", "setpoint", "disturbance"), simulate,
-            ctrl, sim["steps"], plant=None if on_model else spec.plant,
+            ctrl, None if on_model else spec.plant, sim["steps"],
             setpoint=sim["setpoint"],
-            disturbance=sim["disturbance"], gain=mm["gain"], delay=mm["delay"],
-            observer=observer_for_simulation(spec, ctrl.model),
+            disturbance=sim["disturbance"], mismatch=Mismatch(mm["gain"], mm["delay"]),
+            observer=observer_for_simulation(spec, ctrl.model), method="python",
         )
         err = res.ysp - res.y
     def f(a):
@@ -1083,9 +1084,10 @@ def _usl(spec: Spec, model: DualModel, fr) -> dict:
     ctl = lib_call(spec.source, "constraints", tuple(kw), usl, fr, **kw)
     with np.errstate(all="ignore"):
         res = lib_call(spec.source, "simulation", ("steps", "setpoint", "disturbance"),
-                       usl_loop, ctl, sim["steps"], setpoint=sim["setpoint"],
-                       disturbance=sim["disturbance"], plant=spec.plant, gain=mm["gain"],
-                       delay=mm["delay"], observer=observer_for_simulation(spec, model))
+                       simulate, ctl, spec.plant, sim["steps"], setpoint=sim["setpoint"],
+                       disturbance=sim["disturbance"],
+                       mismatch=Mismatch(mm["gain"], mm["delay"]),
+                       observer=observer_for_simulation(spec, model))
     return {"status": "done", "alpha": res.alpha, "y": res.y[:, 0], "u": res.u[:, 0],
             "du": res.du[:, 0], "step_status": list(res.status),
             "status_counts": {k: int(np.sum(res.status == k)) for k in USL_STATUSES},
@@ -1110,7 +1112,7 @@ def _dynamic_tuning(spec: Spec, model: DualModel, fr) -> dict:
     The true plant of ``[plant]`` has its nominal gain for the first half of the run
     and ``1 + [mismatch].gain`` times it from then on (the thesis's experiment: a gain
     change part-way); the tuned loop is run beside the two fixed bounding controllers
-    (alpha = 0, 1), each as one CasADi loop (:func:`workbench.design.tuning.tuned_loop`).
+    (alpha = 0, 1), each as one CasADi loop (:class:`workbench.design.tuning.TunedAlpha`).
     """
 
     if spec.kind == "step" or any(model.d):
@@ -1120,20 +1122,23 @@ def _dynamic_tuning(spec: Spec, model: DualModel, fr) -> dict:
     sim = spec.simulation or {"steps": 60, "setpoint": 1.0, "disturbance": 0.0}
     mm = spec.mismatch or {"gain": 0.0, "delay": 0}
     steps, at = sim["steps"], sim["steps"] // 2
-    gain = tuning.gain_step(steps, at, 1.0, 1.0 + mm["gain"])
+    gain = tuning.gain_step(steps, at, 0.0, mm["gain"])
 
     def run_(alpha):
-        return lib_call(spec.source, "fractional", ("eta", "window"), tuning.tuned_loop, fr,
-                        spec.plant, steps, eta=f["eta"], setpoint=sim["setpoint"], gain=gain,
-                        window=f["window"], alpha=alpha, disturbance=sim["disturbance"])
+        ctl = lib_call(spec.source, "fractional", ("eta", "window"), tuning.TunedAlpha, fr,
+                       eta=f["eta"], window=f["window"], alpha=alpha)
+        return lib_call(spec.source, "fractional", ("eta", "window"), simulate, ctl,
+                        spec.plant, steps, setpoint=sim["setpoint"],
+                        mismatch=Mismatch(gain=gain), disturbance=sim["disturbance"])
 
     with np.errstate(all="ignore"):
         tuned, slow, fast = run_(None), run_(0.0), run_(1.0)
-    err = tuned.ysp - tuned.y
+    err = tuned.ysp[:, 0] - tuned.y[:, 0]
     return {"status": "done", "eta": f["eta"], "window": f["window"], "gain_change_at": at,
-            "gain_after": 1.0 + mm["gain"], "alpha": tuned.alpha, "y": tuned.y,
+            "gain_after": 1.0 + mm["gain"], "alpha": tuned.alpha, "y": tuned.y[:, 0],
             "alpha_mean_after_change": float(np.mean(tuned.alpha[at:])),
-            "ise": {"tuned": tuned.ise, "alpha0": slow.ise, "alpha1": fast.ise},
+            "ise": {"tuned": float(tuned.ise[0]), "alpha0": float(slow.ise[0]),
+                    "alpha1": float(fast.ise[0])},
             "final_error": float(np.abs(err[-1])) if np.all(np.isfinite(err)) else float("inf"),
             "method": "eq. 8.8 on the model residual, DMC bias feedback, one CasADi loop"}
 
