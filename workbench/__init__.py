@@ -38,7 +38,8 @@ _API: dict[str, str] = {
     **dict.fromkeys(["fractional", "between", "FractionalMPC"], "workbench.design.fractional"),
     **dict.fromkeys(["cond", "cond_lam", "lam_for_cond", "decompose"],
                     "workbench.design.conditioning"),
-    "tuned_loop": "workbench.design.tuning",
+    **dict.fromkeys(["TunedAlpha", "gain_step"], "workbench.design.tuning"),
+    **dict.fromkeys(["Controller", "Move"], "workbench.design.controller"),
     # identification from data
     **dict.fromkeys(["fit_tail", "suggest_n"], "workbench.identification.tail"),
     "prbs": "workbench.identification.prbs",
@@ -50,13 +51,14 @@ _API: dict[str, str] = {
     **dict.fromkeys(["observer_gain", "dmc", "deadbeat", "kalman", "lee_morari",
                      "observer_poles", "error_dynamics"], "workbench.estimation.observers"),
     **dict.fromkeys(["with_disturbances", "dynamic_compensator", "steady_state_compensator",
-                     "simulate_feedforward"], "workbench.estimation.feedforward"),
+                     "FeedforwardMPC"], "workbench.estimation.feedforward"),
     # constrained problems (workbench.problems)
     "MPCSpec": "workbench.problems.spec",
     "MPCQP": "workbench.problems.qp",
     "MPCLP": "workbench.problems.lp",
-    **dict.fromkeys(["usl", "usl_loop"], "workbench.problems.usl"),
-    "closed_loop": "workbench.problems.closedloop",
+    "usl": "workbench.problems.usl",
+    # the closed loop: true plant with mismatch (workbench.loop), the one simulator
+    "Mismatch": "workbench.loop.plant",
     # simulation and signals
     "simulate": "workbench.simulation.loop",
     "sequence": "workbench.base.signals",

@@ -103,7 +103,7 @@ class DisturbanceModel:
     measured : Plant or ndarray or None
         Source of ``Gamma``: the disturbance channel (a plant, ``ny x nd``) or its
         step coefficients ``(N, ny, nd)``; the default "true" disturbance channel
-        of :func:`simulate_feedforward`.
+        of a feedforward simulation (:class:`FeedforwardMPC`).
     unmeasured : Plant, ndarray, str or None
         Source of ``T`` (``"step"`` for the unit vector).
     """

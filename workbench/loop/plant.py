@@ -14,8 +14,9 @@ dead time ``d`` as output delay, i.e. no structural mismatch); a
 (:func:`workbench.model.realize.realization`: minimal ZOH, exact fractional dead
 time, step data as an FIR, MIMO stacked).  A constant ``Delta k`` is folded into
 ``B`` (``B (1 + Delta k)``); a per-sample ``Delta k`` is applied by the simulator
-to the input, ``B ((1 + Delta k_k) v)`` (a gain change at ``k`` acts on the whole
-input from then on).
+to the absolute input as it reaches the plant, ``B ((1 + Delta k_(k+Delta d)) u(k))``
+(a gain change at ``k`` acts on the whole input from then on; the default plant
+is then the dual model written on the absolute input).
 """
 
 from __future__ import annotations
@@ -217,9 +218,20 @@ def true_plant(model: DualModel, plant=None, mismatch: Mismatch | None = None,
                              f"'model', got {disturbance_plant!r}")
     if disturbance_plant is not None and not nd:
         raise WorkbenchError("disturbance_plant: the model has no measured disturbance")
-    own = disturbance_plant is None if plant is None else \
-        isinstance(disturbance_plant, str)
-    if plant is None:
+    own = disturbance_plant is None or isinstance(disturbance_plant, str) if plant is None \
+        else isinstance(disturbance_plant, str)
+    if plant is None and mm.per_step:
+        # a gain that changes at k scales the whole input from then on, not its moves: the
+        # dual model on the absolute input, x+ = Phi x + theta (v(k) - v(k-1)), v = (1+dk) u
+        n, nu = model.nx, model.nu
+        A0 = np.block([[model.Phi, -model.theta], [np.zeros((nu, n + nu))]])
+        B0 = np.vstack([model.theta, np.eye(nu)])
+        C0 = np.hstack([model.H, np.zeros((model.ny, nu))])
+        Bfull = B0 if not (nd and own) else \
+            np.hstack([B0, np.vstack([model.Gamma, np.zeros((nu, nd))])])
+        A, Bfull, C = output_delay(A0, Bfull, C0, list(model.d))
+        kind, what = "u", "the controller's dual model (on the absolute input)"
+    elif plant is None:
         Bfull = model.theta if not (nd and own) else np.hstack([model.theta, model.Gamma])
         A, Bfull, C = output_delay(model.Phi, Bfull, model.H, list(model.d))
         kind, what = "du", "the controller's dual model"
@@ -239,7 +251,7 @@ def true_plant(model: DualModel, plant=None, mismatch: Mismatch | None = None,
             A, Bfull, C = _stack(A, Bfull, C, Ad, Bd, Cd)
             dkind = "u"
     elif nd:
-        dkind = kind
+        dkind = "du" if plant is None else kind
     else:
         Bfull = Bfull[:, :model.nu]
     B, Bd = Bfull[:, :model.nu], Bfull[:, model.nu:]

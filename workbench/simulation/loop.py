@@ -336,7 +336,9 @@ def simulate(
     lay = _Layout(ctl, model, truth, mismatch.per_step)
     z = _initial(lay, truth, model, x0, u0)
     Ysp = _setpoints(ctl.P, ysp, bool(preview))
-    ext = np.hstack([Ysp, w, dD, dd, d] + ([gains[:, None]] if mismatch.per_step else []))
+    # a per-step gain scales u(k) when it reaches the plant, Delta d samples later
+    arrive = gains[np.minimum(np.arange(steps) + mismatch.delay, steps - 1)]
+    ext = np.hstack([Ysp, w, dD, dd, d] + ([arrive[:, None]] if mismatch.per_step else []))
     timing, out = "per-step", None
     if method == "compiled":
         loop = _compiled(ctl, model, mode, L, truth, lay, steps)
