@@ -17,7 +17,9 @@ from workbench.app.compare import compare, compare_file, constrained_analysis, s
 from workbench.app.spec import parse
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import to_json
-from workbench.problems import CvxProblem, closed_loop
+from workbench.loop.plant import Mismatch
+from workbench.problems import CvxProblem
+from workbench.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "compare.toml"
@@ -147,8 +149,8 @@ def test_trajectories_agree_with_a_cvxpy_clarabel_loop(gain):
     ctrl = build_controller(spec, model)
     qp, lp = build_problems(spec, model, build_mpc_spec(spec, ctrl))
     for name, pb, tol_u in (("qp", qp, 1e-5), ("lp", lp, 1e-4)):
-        ref = closed_loop(pb, STEPS, plant=spec.plant, gain=gain, method="python",
-                          stepper=CvxProblem(pb))
+        ref = simulate(CvxProblem(pb), spec.plant, STEPS, mismatch=Mismatch(gain),
+                       method="python")
         assert np.max(np.abs(ref.u[:, 0] - doc[name]["u"])) < tol_u, name
         assert np.max(np.abs(ref.y[:, 0] - doc[name]["y"])) < 1e-6, name
         assert list(ref.status) == doc[name]["status"], name

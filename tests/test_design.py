@@ -161,7 +161,7 @@ def test_unconstrained_gain_matches_normal_equations(M, lam, slow):
     np.testing.assert_allclose(ctrl.Acl, m.Phi - m.theta @ ctrl.K)
     X = np.linspace(0.1, 1.0, m.nx)
     Ysp = np.ones(8)
-    np.testing.assert_allclose(ctrl.move(X, Ysp), -ctrl.K @ X + ctrl.R @ Ysp)
+    np.testing.assert_allclose(ctrl.move(X, None, Ysp).du, -ctrl.K @ X + ctrl.R @ Ysp)
 
 
 def test_unconstrained_P_beyond_n_matches_normal_equations():

@@ -15,8 +15,18 @@ from workbench.base.jsonify import to_json
 from workbench.estimation import feedforward as ff
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
+from workbench.simulation import simulate
 
 DIST = plants.tf([1.0], [10.0, 1.0], Ts=1.0)
+
+
+def _loop(ctrl, dm, K_FF, steps, *, plant=None, d=1.0, disturbance_plant=None,
+          observer="dmc", method="python"):
+    """A unit measured step (default) at setpoint 0 with the feedforward controller; the
+    true disturbance channel is dm.measured unless given."""
+    dp = disturbance_plant if disturbance_plant is not None else dm.measured
+    return simulate(ff.FeedforwardMPC(ctrl, dm, K_FF), plant, steps, setpoint=0.0, measured=d,
+                    disturbance_plant=dp, observer=observer, method=method)
 
 
 @pytest.fixture(scope="module")
@@ -153,8 +163,7 @@ def test_eq_5_9_loop_and_the_meaning_of_eq_5_11(case):
     """Model as plant, no observer: X follows eq. 5.9 and sum y = H (I - Acl)^-1 Gamma_cl."""
     ctrl, dm = case
     K = ff.dynamic_compensator(ctrl, dm, 2, 0.001).K_FF
-    res = ff.simulate_feedforward(ctrl, dm, K, 120, plant=None, disturbance_plant="model",
-                                  observer="none")
+    res = _loop(ctrl, dm, K, 120, disturbance_plant="model", observer="none")
     Acl = dm.model.Phi - dm.model.theta @ ctrl.K
     Gcl = ff.closed_loop_disturbance_matrix(ctrl, dm, K)[:, 0]
     X = np.zeros(dm.model.nx)
@@ -175,8 +184,8 @@ def test_perfect_feedforward_rejects_an_input_disturbance_exactly():
     assert dyn.residual[0] < 1e-12
     assert ff.feedforward_move_gain(ctrl, dm, dyn.K_FF).item() == pytest.approx(1.0, rel=1e-12)
     d = [0.0] * 3 + [1.0] * 20 + [-0.5]
-    on = ff.simulate_feedforward(ctrl, dm, dyn.K_FF, 60, plant=plant, d=d)
-    off = ff.simulate_feedforward(ctrl, dm, [0.0], 60, plant=plant, d=d)
+    on = _loop(ctrl, dm, dyn.K_FF, 60, plant=plant, d=d)
+    off = _loop(ctrl, dm, [0.0], 60, plant=plant, d=d)
     assert np.max(np.abs(on.y)) < 1e-12
     assert off.iae[0] > 0.1 and off.max_abs_y[0] > 0.02
 
@@ -184,11 +193,11 @@ def test_perfect_feedforward_rejects_an_input_disturbance_exactly():
 def test_feedforward_improves_rejection_with_true_plant_and_dmc_feedback(case):
     ctrl, dm = case
     K = ff.dynamic_compensator(ctrl, dm, 1).K_FF
-    on = ff.simulate_feedforward(ctrl, dm, K, 80, plant=THIRD_ORDER, disturbance_plant=DIST)
-    off = ff.simulate_feedforward(ctrl, dm, [0.0], 80, plant=THIRD_ORDER, disturbance_plant=DIST)
+    on = _loop(ctrl, dm, K, 80, plant=THIRD_ORDER, disturbance_plant=DIST)
+    off = _loop(ctrl, dm, [0.0], 80, plant=THIRD_ORDER, disturbance_plant=DIST)
     assert on.iae[0] < off.iae[0] and on.max_abs_y[0] < off.max_abs_y[0]
     assert abs(on.y[-1, 0]) < 1e-3 and abs(off.y[-1, 0]) < 1e-3  # DMC feedback: no offset
-    assert on.du[0, 0] == pytest.approx(-on.K_d.item())
+    assert on.du[0, 0] == pytest.approx(-ff.feedforward_move_gain(ctrl, dm, K).item())
     assert on.u.shape == (80, 1) and on.d.shape == (80, 1)
 
 
@@ -199,8 +208,8 @@ def test_exact_joint_model_needs_no_feedback(case):
     dm = ff.with_disturbances(DualModel.from_plant(THIRD_ORDER, 10, slow=poles), measured=DIST)
     ctrl = design.unconstrained(dm.model, 9, 2)
     K = ff.steady_state_compensator(ctrl, dm, 1).basic
-    a = ff.simulate_feedforward(ctrl, dm, K, 150, plant=THIRD_ORDER, observer="none")
-    b = ff.simulate_feedforward(ctrl, dm, K, 150, plant=THIRD_ORDER, observer="dmc")
+    a = _loop(ctrl, dm, K, 150, plant=THIRD_ORDER, observer="none")
+    b = _loop(ctrl, dm, K, 150, plant=THIRD_ORDER, observer="dmc")
     np.testing.assert_allclose(a.y, b.y, atol=1e-10)
     assert abs(a.integral_error[0]) < 1e-6  # eq. 5.13 zeroes the integrated error
 
@@ -218,8 +227,8 @@ def test_mimo_two_disturbances():
     ss = ff.steady_state_compensator(ctrl, dm, 3)
     assert dyn.K_FF.shape == ss.basic.shape == (3, 2)
     assert np.max(ss.residual_basic) < 1e-12 and np.max(ss.residual_min_norm) < 1e-12
-    on = ff.simulate_feedforward(ctrl, dm, dyn.K_FF, 40, plant=p, d=[1.0, -1.0])
-    off = ff.simulate_feedforward(ctrl, dm, np.zeros((3, 2)), 40, plant=p, d=[1.0, -1.0])
+    on = _loop(ctrl, dm, dyn.K_FF, 40, plant=p, d=[1.0, -1.0])
+    off = _loop(ctrl, dm, np.zeros((3, 2)), 40, plant=p, d=[1.0, -1.0])
     assert np.all(on.iae < off.iae) and on.u.shape == (40, 2)
 
 
@@ -262,11 +271,16 @@ def test_bad_input(case):
         (lambda: ff.compensator_matrix(ctrl, np.ones((3, 1))), "B"),
         (lambda: ff.feedforward_move_gain(ctrl, dm, [[1.0, 2.0]]), "K_FF"),
         (lambda: ff.feedforward_move_gain(ctrl, dm, [np.nan]), "K_FF"),
-        (lambda: ff.simulate_feedforward(ctrl, dm, [0.3], 0), "steps"),
-        (lambda: ff.simulate_feedforward(ctrl, dm, [0.3], 10, disturbance_plant="true"),
+        (lambda: _loop(ctrl, dm, [0.3], 0), "steps"),
+        (lambda: _loop(ctrl, dm, [0.3], 10, plant=THIRD_ORDER, disturbance_plant="true"),
          "disturbance_plant"),
-        (lambda: ff.simulate_feedforward(ctrl, dm, [0.3], 10, d=[np.inf]), "d"),
-        (lambda: ff.simulate_feedforward(ctrl, dm, [0.3], 30, disturbance_plant=np.ones(5)),
+        (lambda: simulate(ff.FeedforwardMPC(ctrl, dm, [0.3]), THIRD_ORDER, 10, measured=1.0),
+         "disturbance_plant"),
+        (lambda: ff.FeedforwardMPC(ctrl, ff.with_disturbances(DualModel.exact(THIRD_ORDER, 4),
+                                                              measured=DIST), [0.3]), "dm"),
+        (lambda: ff.FeedforwardMPC(ctrl, dm, [0.3]).move(np.zeros(model.nx), None, 0.0), "dD"),
+        (lambda: _loop(ctrl, dm, [0.3], 10, d=[np.inf]), "measured"),
+        (lambda: _loop(ctrl, dm, [0.3], 30, plant=THIRD_ORDER, disturbance_plant=np.ones(5)),
          "disturbance_plant"),
         (lambda: ff.feedforward_report(model, None, 9, 2), "disturbance_plant"),
         (lambda: ff.conventional(0), "N_FF"),

@@ -26,7 +26,7 @@ from workbench.app.build import build_controller, build_model
 from workbench.app.cli import main
 from workbench.app.spec import KEY_SETS, OBSERVERS, TABLES, load_spec, parse
 from workbench.base.errors import WorkbenchError
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "docs" / "PLANT.md"
@@ -176,7 +176,7 @@ def _loop(text: str, steps: int, w: list[float]):
     spec = parse(tomllib.loads(text), "fopdt.toml")
     model = build_model(spec)
     ctrl = build_controller(spec, model)
-    res = simulate(ctrl, steps, plant=spec.plant, setpoint=1.0, disturbance=w)
+    res = simulate(ctrl, spec.plant, steps, setpoint=1.0, disturbance=w)
     return spec, model, ctrl, res
 
 

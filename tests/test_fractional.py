@@ -19,9 +19,10 @@ from workbench.app.parallel import map_tasks
 from workbench.base.errors import WorkbenchError
 from workbench.design import fractional as fx
 from workbench.design import tuning
+from workbench.loop.plant import Mismatch
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 TABLE41 = plants.dtf([0.0, 0.0014, 0.0054], [1.0, -1.94, 0.9527])
 
@@ -160,7 +161,8 @@ def test_moves_are_eq_8_6_and_match_the_gain(model):
     a = 0.37
     dU = fr.moves(a, X, Ysp)
     assert np.allclose(dU, np.r_[d0, 0, 0] + a * (d1 - np.r_[d0, 0, 0]))
-    assert np.isclose(dU[0], fr.move(a, X, Ysp)[0])   # first move = -K^a X + R^a Ysp
+    # first move = -K^a X + R^a Ysp
+    assert np.isclose(dU[0], fr.at(a).move(X, None, Ysp).du[0])
     # the adjacent pair: eq. 8.6 equals the recursive form dU0 - alpha K_m (E - A_m dU0)
     fr12 = fx.fractional(model, 20, 1)
     E = Ysp - fr12.Phi_p @ X
@@ -176,11 +178,11 @@ def test_any_two_controllers_pad_the_setpoints(model):
     assert fr.P == (20,) and fr.M == (2,)
     X = np.linspace(0, 1, model.nx)
     Ysp = np.linspace(1, 2, 20)
-    assert np.allclose(fr.move(0.0, X, Ysp), c0.move(X, Ysp[:10]))
-    assert np.allclose(fr.move(1.0, X, Ysp), c1.move(X, Ysp))
+    assert np.allclose(fr.at(0.0).move(X, None, Ysp).du, c0.move(X, None, Ysp[:10]).du)
+    assert np.allclose(fr.at(1.0).move(X, None, Ysp).du, c1.move(X, None, Ysp).du)
     mpc = fr.as_mpc(0.5)
-    assert np.allclose(mpc.move(X, Ysp), fr.move(0.5, X, Ysp))
-    assert np.isclose(fr.moves(0.5, X, Ysp)[0], fr.move(0.5, X, Ysp)[0])
+    assert np.allclose(mpc.move(X, None, Ysp).du, -fr.gain(0.5) @ X + fr.R(0.5) @ Ysp)
+    assert np.isclose(fr.moves(0.5, X, Ysp)[0], fr.at(0.5).move(X, None, Ysp).du[0])
 
 
 def test_fractional_bad_inputs_name_the_argument(model):
@@ -308,45 +310,57 @@ def pair12(model):
 
 
 def test_tuned_loop_compiled_equals_python(pair12):
-    g = tuning.gain_step(160, 60)
+    g = Mismatch(tuning.gain_step(160, 60))
     for kw in (dict(eta=0.2), dict(eta=1.0, window=4), dict(alpha=0.3)):
-        a = tuning.tuned_loop(pair12, TABLE41, 160, gain=g, **kw)
-        b = tuning.tuned_loop(pair12, TABLE41, 160, gain=g, method="python", **kw)
+        ctl = tuning.TunedAlpha(pair12, **kw)
+        a = simulate(ctl, TABLE41, 160, mismatch=g)
+        b = simulate(ctl, TABLE41, 160, mismatch=g, method="python")
         assert np.allclose(a.y, b.y, rtol=0, atol=1e-10)
         assert np.allclose(a.alpha, b.alpha, rtol=0, atol=1e-10)
 
 
 @pytest.mark.parametrize("alpha", [0.0, 0.4, 1.0])
-@pytest.mark.parametrize("gain", [1.0, 2.0])
-def test_fixed_alpha_loop_equals_the_simulator(pair12, alpha, gain):
-    r = tuning.tuned_loop(pair12, TABLE41, 90, alpha=alpha, gain=gain, setpoint=1.0)
-    s = simulate(pair12.as_mpc(alpha), 90, plant=TABLE41, setpoint=1.0, gain=gain - 1.0)
-    assert np.allclose(r.y, s.y[:, 0], atol=1e-9)
-    assert np.allclose(r.u, s.u[:, 0], atol=1e-9)
+@pytest.mark.parametrize("gain", [0.0, 1.0])
+def test_fixed_alpha_loop_equals_the_alpha_controller(pair12, alpha, gain):
+    r = simulate(tuning.TunedAlpha(pair12, alpha=alpha), TABLE41, 90, setpoint=1.0,
+                 mismatch=Mismatch(np.full(90, gain)))
+    s = simulate(pair12.at(alpha), TABLE41, 90, mismatch=Mismatch(gain), setpoint=1.0,
+                 method="python")
+    assert np.allclose(r.y, s.y, atol=1e-9)
+    assert np.allclose(r.u, s.u, atol=1e-9)
 
 
 def test_tuned_alpha_reacts_to_the_gain_change(pair12):
-    r = tuning.tuned_loop(pair12, TABLE41, 200, eta=0.2, gain=tuning.gain_step(200, 124))
+    r = simulate(tuning.TunedAlpha(pair12, eta=0.2), TABLE41, 200,
+                 mismatch=Mismatch(tuning.gain_step(200, 124)))
     assert np.all(r.alpha[:124] == 1.0)                # exact model: residual at rounding level
     assert r.alpha[125] < 0.9 and np.mean(r.alpha[124:]) < 0.7
-    assert np.allclose(r.residual, r.y - r.ym)
-    raw = tuning.tuned_loop(pair12, TABLE41, 200, eta=0.2, gain=1.0, d_floor=0.0)
+    assert np.allclose(r.residual, r.y[:, 0] - r.ym)
+    raw = simulate(tuning.TunedAlpha(pair12, eta=0.2, d_floor=0.0), TABLE41, 200)
     assert raw.alpha[:124].min() < 1.0                # the floor is what keeps alpha at 1
 
 
-def test_tuned_loop_bad_inputs_name_the_argument(pair12, model):
-    with pytest.raises(WorkbenchError, match=r"^plant\b"):
-        tuning.tuned_loop(pair12, None, 10)
+def test_gain_step_is_relative():
+    g = tuning.gain_step(6, 2)
+    assert g.tolist() == [0.0, 0.0, 2.0, 2.0, 2.0, 2.0]   # nominal, then three times the gain
+    assert (1.0 + g).tolist() == [1.0, 1.0, 3.0, 3.0, 3.0, 3.0]
+
+
+def test_tuned_alpha_bad_inputs_name_the_argument(pair12, model):
     with pytest.raises(WorkbenchError, match=r"^window\b"):
-        tuning.tuned_loop(pair12, TABLE41, 10, window=0)
+        tuning.TunedAlpha(pair12, window=0)
     with pytest.raises(WorkbenchError, match=r"^eta\b"):
-        tuning.tuned_loop(pair12, TABLE41, 10, eta=math.inf)
-    with pytest.raises(WorkbenchError, match=r"^steps\b"):
-        tuning.tuned_loop(pair12, TABLE41, 0)
+        tuning.TunedAlpha(pair12, eta=math.inf)
     with pytest.raises(WorkbenchError, match=r"^fr\b"):
-        tuning.tuned_loop(pair12.ctrl0, TABLE41, 10)
+        tuning.TunedAlpha(pair12.ctrl0)
     with pytest.raises(WorkbenchError, match=r"^d_floor\b"):
-        tuning.tuned_loop(pair12, TABLE41, 10, d_floor=-1.0)
+        tuning.TunedAlpha(pair12, d_floor=-1.0)
+    with pytest.raises(WorkbenchError, match=r"^alpha\b"):
+        tuning.TunedAlpha(pair12, alpha=float("nan"))
+    with pytest.raises(WorkbenchError, match=r"^innovation\b"):
+        tuning.TunedAlpha(pair12).move(np.zeros(model.nx), None, np.ones(20))
+    with pytest.raises(WorkbenchError, match=r"^steps\b"):
+        simulate(tuning.TunedAlpha(pair12), TABLE41, 0)
     with pytest.raises(WorkbenchError, match=r"^at\b"):
         tuning.gain_step(10, -1)
 

@@ -17,10 +17,11 @@ from workbench.analysis.loops import (
 from workbench.base.errors import WorkbenchError
 from workbench.estimation import deadbeat
 from workbench.identification.tail import fit_tail
+from workbench.loop.plant import Mismatch
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
 from workbench.model.realize import plant_ss
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 FAST = [1.0, 1.0, 1.0]
 CASE1 = plants.tf([1.0], np.polymul([1.0, 0.2], FAST), Ts=0.2)
@@ -55,7 +56,7 @@ def test_loop_matrix_reproduces_the_simulation(plant, L):
     gains = {None: "none", "dmc": "dmc", "deadbeat": deadbeat(model),
              "custom": 0.5 * deadbeat(model)}
     loop = observer_loop(ctrl, plant, L if L != "custom" else gains["custom"])
-    res = simulate(ctrl, 150, plant=plant, observer=gains[L])
+    res = simulate(ctrl, plant, 150, observer=gains[L])
     y, u = loop.simulate(150)
     scale = max(1.0, float(np.max(np.abs(res.y))))
     np.testing.assert_allclose(y, res.y[:, 0], atol=1e-10 * scale)
@@ -68,7 +69,7 @@ def test_loop_with_dead_time(plant, L):
     ctrl = design.unconstrained(DualModel.from_plant(plant, 12, slow="dmc", Ts=plant.Ts), 8, 2,
                                 0.1)
     loop = observer_loop(ctrl, plant, L)
-    res = simulate(ctrl, 80, plant=plant, observer="none" if L is None else "dmc")
+    res = simulate(ctrl, plant, 80, observer="none" if L is None else "dmc")
     y, _ = loop.simulate(80)
     np.testing.assert_allclose(y, res.y[:, 0], atol=1e-10)
 
@@ -112,7 +113,7 @@ def test_exact_model_without_mismatch_separates():
     X = np.zeros(model.nx)
     for k in range(80):
         assert y[k] == pytest.approx(X[0], abs=1e-10)
-        X = model.Phi @ X + model.theta[:, 0] * ctrl.move(X, np.ones(10))[0]
+        X = model.Phi @ X + model.theta[:, 0] * ctrl.move(X, None, np.ones(10)).du[0]
 
 
 def test_bad_input():
@@ -139,7 +140,7 @@ MODEL6 = DualModel.exact(G6, 9)
 def test_observer_loop_with_mismatch_reproduces_the_simulation(gain, delay):
     ctrl = design.unconstrained(MODEL6, 9, 2, 0.5)
     loop = observer_loop(ctrl, G6, "dmc", gain=gain, delay=delay)
-    res = simulate(ctrl, 80, plant=G6, gain=gain, delay=delay, observer="dmc")
+    res = simulate(ctrl, G6, 80, mismatch=Mismatch(gain, delay), observer="dmc")
     y, u = loop.simulate(80)
     scale = max(1.0, float(np.max(np.abs(res.y))))
     np.testing.assert_allclose(y, res.y[:, 0], atol=1e-10 * scale)
@@ -152,7 +153,7 @@ def test_eq61_loop_reproduces_the_simulation(gain, delay, L):
     ctrl = design.unconstrained(MODEL6, 9, 2, 0.5)
     gains = {"dmc": "dmc", "deadbeat": deadbeat(MODEL6), "custom": 0.5 * deadbeat(MODEL6)}
     loop = mismatch_loop(ctrl, gains[L] if L == "custom" else L, gain=gain, delay=delay)
-    res = simulate(ctrl, 80, gain=gain, delay=delay, observer=gains[L])
+    res = simulate(ctrl, None, 80, mismatch=Mismatch(gain, delay), observer=gains[L])
     y, du = loop.simulate(80)
     scale = max(1.0, float(np.max(np.abs(res.y))))
     np.testing.assert_allclose(y[:, 0], res.y[:, 0], atol=1e-10 * scale)
@@ -223,7 +224,7 @@ def test_eq61_mimo_gain_mismatch_reproduces_the_simulation():
     model = DualModel.exact(mimo, 8)
     ctrl = design.unconstrained(model, 8, 2, 0.1)
     loop = mismatch_loop(ctrl, "dmc", gain=0.7)
-    res = simulate(ctrl, 50, gain=0.7, observer="dmc")
+    res = simulate(ctrl, None, 50, mismatch=Mismatch(0.7), observer="dmc")
     y, _ = loop.simulate(50)
     np.testing.assert_allclose(y, res.y, atol=1e-10)
     assert loop.spectral_radius == pytest.approx(loop.spectral_radius_naive, abs=1e-8)
@@ -272,11 +273,11 @@ def test_steady_state_weight_enters_both_loops():
     for gain, delay in [(0.0, 0), (2.0, 0), (0.0, 2)]:
         a = mismatch_loop(ctrl, "dmc", gain=gain, delay=delay)
         y, _ = a.simulate(60)
-        res = simulate(ctrl, 60, gain=gain, delay=delay, observer="dmc")
+        res = simulate(ctrl, None, 60, mismatch=Mismatch(gain, delay), observer="dmc")
         np.testing.assert_allclose(y[:, 0], res.y[:, 0], atol=1e-10)
         b = observer_loop(ctrl, G6, "dmc", gain=gain, delay=delay)
         yb, _ = b.simulate(60)
-        res = simulate(ctrl, 60, plant=G6, gain=gain, delay=delay, observer="dmc")
+        res = simulate(ctrl, G6, 60, mismatch=Mismatch(gain, delay), observer="dmc")
         np.testing.assert_allclose(yb, res.y[:, 0], atol=1e-10)
         # the steady-state state's eigenvalue 1 is unobservable: no observer moves it
         assert a.verdict == "marginal"

@@ -32,10 +32,11 @@ from workbench.analysis.margins import CIRCLE_TOL, delay_margin, gain_margins, r
 from workbench.analysis.mimo_margins import mimo_robustness_report
 from workbench.app.review import review
 from workbench.estimation import observers
+from workbench.loop.plant import Mismatch
 from workbench.model import deadtime as model_deadtime
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 EPS = float(np.finfo(float).eps)
 FOPDT = plants.tf([2.0], [10.0, 1.0], delay=8.0, Ts=1.0)
@@ -361,10 +362,10 @@ def test_observers_for_a_dead_time_model(kind, params):
     np.testing.assert_allclose(L, observers.observer_gain(flat, kind, **params), rtol=1e-10,
                                atol=1e-12)
     ctrl = design.unconstrained(shifted, 25, 2, 1.0)
-    res = simulate(ctrl, 60, plant=FOPDT, observer=L, gain=0.1)
+    res = simulate(ctrl, FOPDT, 60, mismatch=Mismatch(0.1), observer=L)
     assert np.all(np.isfinite(res.y))
     if kind == "dmc":  # the gain form equals the output-bias update on the old prediction
-        ref = simulate(ctrl, 60, plant=FOPDT, observer="dmc", gain=0.1)
+        ref = simulate(ctrl, FOPDT, 60, mismatch=Mismatch(0.1), observer="dmc")
         np.testing.assert_allclose(res.y, ref.y, rtol=0, atol=1e-10)
     if kind == "deadbeat":  # nilpotent error dynamics: (I - L H) Phi to the 19th is 0
         m0 = model_deadtime.undelayed(shifted)

@@ -11,7 +11,7 @@ from workbench.base.errors import WorkbenchError
 from workbench.estimation import deadbeat, dmc, error_dynamics
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 CASE2 = plants.tf([1.0], np.polymul([1.0, -0.2], [1.0, 1.0, 1.0]), Ts=0.2)
 THIRD = plants.tf([1.0], np.polymul(np.polymul([1.0, 1.0], [3.0, 1.0]), [5.0, 1.0]), Ts=1.0)
@@ -147,8 +147,8 @@ def test_deadbeat_observer_in_the_simulation():
     """With the exact plant the deadbeat estimate stays the true state: nominal response."""
     model = DualModel.exact(CASE2, 12)
     ctrl = design.unconstrained(model, 10, 1)
-    ref = simulate(ctrl, 60, plant=CASE2, observer="none")
-    db = simulate(ctrl, 60, plant=CASE2, observer=deadbeat(model))
+    ref = simulate(ctrl, CASE2, 60, observer="none")
+    db = simulate(ctrl, CASE2, 60, observer=deadbeat(model))
     np.testing.assert_allclose(db.y, ref.y, atol=1e-9)
 
 

@@ -33,7 +33,7 @@ from workbench.estimation import (
 from workbench.estimation.observers import observer_poles_many
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel, r_from_A2
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 A = np.exp(-0.1)
 B = np.exp(-0.05)
@@ -359,8 +359,8 @@ def test_observer_gain_and_report(sec553, kind, params):
 def test_dmc_gain_in_the_simulation_equals_the_dmc_option(sec553):
     ctrl = design.unconstrained(sec553, 20, 2)
     w = np.r_[np.zeros(6), DIST.step(54)]
-    ref = simulate(ctrl, 60, plant=PROCESS, setpoint=0.0, disturbance=w, observer="dmc")
-    got = simulate(ctrl, 60, plant=PROCESS, setpoint=0.0, disturbance=w,
+    ref = simulate(ctrl, PROCESS, 60, setpoint=0.0, disturbance=w, observer="dmc")
+    got = simulate(ctrl, PROCESS, 60, setpoint=0.0, disturbance=w,
                    observer=observer_gain(sec553, "dmc"))
     np.testing.assert_allclose(got.y, ref.y, atol=1e-10)
 
@@ -370,8 +370,7 @@ def test_deadbeat_reconstructs_a_representable_disturbance(sec553):
     estimate of y(k|k) equals the measurement and the prediction error is zero."""
     ctrl = design.unconstrained(sec553, 20, 2)
     w = np.r_[np.zeros(6), DIST.step(74)]
-    res = simulate(ctrl, 80, plant=PROCESS, setpoint=0.0, disturbance=w,
-                   observer=deadbeat(sec553))
+    res = simulate(ctrl, PROCESS, 80, setpoint=0.0, disturbance=w, observer=deadbeat(sec553))
     prior = [sec553.Phi @ res.X[k - 1] + sec553.theta[:, 0] * res.du[k - 1, 0]
              for k in range(1, 80)]
     innov = np.array([res.y[k, 0] - prior[k - 1][0] for k in range(1, 80)])

@@ -14,15 +14,16 @@ from hypothesis import strategies as st
 from studies.cases import THIRD_ORDER
 from workbench.base.errors import WorkbenchError
 from workbench.design import unconstrained
+from workbench.loop.plant import Mismatch
 from workbench.model.dualmodel import DualModel
 from workbench.problems import (
     MPCLP,
     MPCQP,
     CvxProblem,
     MPCSpec,
-    closed_loop,
     map_solver_status,
 )
+from workbench.simulation import simulate
 
 BOUNDS = dict(du_min=-0.5, du_max=0.5, u_min=-2.0, u_max=2.0, y_min=-1.5, y_max=1.5)
 SETPOINT = [1.0] * 15 + [-1.4] * 15 + [1.45] * 15
@@ -77,7 +78,7 @@ def test_unconstrained_first_move_equals_K_mpc(model, kw):
             Ysp = rng.normal(size=8)
             sol = q.solve(X, 0.0, Ysp)
             assert sol.status == "optimal"
-            np.testing.assert_allclose(sol.du, ctrl.move(X, Ysp), rtol=0, atol=1e-8)
+            np.testing.assert_allclose(sol.du, ctrl.move(X, None, Ysp).du, rtol=0, atol=1e-8)
 
 
 def test_qpoases_agrees_with_daqp(model, qp):
@@ -127,7 +128,7 @@ def test_infeasible_bounds_give_a_status(model, cls):
         assert sol.status == "infeasible"
         assert np.all(np.isfinite(sol.du)) and np.all(sol.du == 0.0)
     assert prob.solve(np.zeros(model.nx), 0.0, 1.0).solver_status in ("infeasible", "failed")
-    res = closed_loop(prob, 5, setpoint=1.0)
+    res = simulate(prob, None, 5, setpoint=1.0)
     assert list(res.status) == ["infeasible"] * 5
     assert np.all(np.isfinite(res.y)) and np.all(res.u == 0.0)
 
@@ -177,8 +178,8 @@ def test_bounds_validation_names_the_field(model, kw, field):
 @pytest.mark.parametrize("which", ["qp", "lp"])
 def test_compiled_loop_equals_python_loop(request, which):
     prob = request.getfixturevalue(which)
-    a = closed_loop(prob, len(SETPOINT), setpoint=SETPOINT)
-    b = closed_loop(prob, len(SETPOINT), setpoint=SETPOINT, method="python")
+    a = simulate(prob, None, len(SETPOINT), setpoint=SETPOINT)
+    b = simulate(prob, None, len(SETPOINT), setpoint=SETPOINT, method="python")
     for name in ("y", "u", "du", "X"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-8)
     assert np.array_equal(a.status, b.status) and set(a.status) == {"optimal"}
@@ -200,16 +201,16 @@ def test_gamma_s_first_move_equals_K_mpc():
     for _ in range(3):
         X, Ysp = rng.normal(size=model.nx), rng.normal(size=8)
         sol = q.solve(X, 0.0, Ysp)
-        np.testing.assert_allclose(sol.du, ctrl.move(X, Ysp, Ysp[-1:]), atol=1e-8)
+        np.testing.assert_allclose(sol.du, ctrl.move(X, None, Ysp).du, atol=1e-8)
 
 
 # ---------------------------------------------------------------- mismatch, observers
 _MISMATCH = [
     dict(),
-    dict(gain=0.3),
-    dict(delay=2),
-    dict(plant=THIRD_ORDER, gain=-0.2, delay=1),
-    dict(observer="none", gain=0.2),
+    dict(mismatch=Mismatch(gain=0.3)),
+    dict(mismatch=Mismatch(delay=2)),
+    dict(plant=THIRD_ORDER, mismatch=Mismatch(-0.2, 1)),
+    dict(observer="none", mismatch=Mismatch(0.2)),
 ]
 
 
@@ -218,13 +219,13 @@ _MISMATCH = [
 def test_unbounded_loop_equals_unconstrained_simulation(model, kw, method):
     """Without bounds the QP is K_mpc: the loop must reproduce simulate() exactly,
     whatever the plant mismatch and the observer (one timing, two implementations)."""
-    from workbench.simulation.loop import simulate
-
+    kw = dict(kw)
+    plant = kw.pop("plant", None)
     ctrl = unconstrained(model, 8, 3, 0.1)
     q = MPCQP(model, MPCSpec(P=8, M=3, lam=0.1))
     sp, w = [1.0] * 20 + [0.5] * 20, [0.0] * 10 + [0.2] * 30
-    a = simulate(ctrl, 40, setpoint=sp, disturbance=w, **kw)
-    b = closed_loop(q, 40, setpoint=sp, disturbance=w, method=method, **kw)
+    a = simulate(ctrl, plant, 40, setpoint=sp, disturbance=w, method="python", **kw)
+    b = simulate(q, plant, 40, setpoint=sp, disturbance=w, method=method, **kw)
     for name in ("y", "u", "du", "X"):
         np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=0, atol=1e-9)
     assert b.timing == ("amortized" if method == "compiled" else "per-step")
@@ -234,14 +235,12 @@ def test_unbounded_loop_equals_unconstrained_simulation(model, kw, method):
 def test_observer_gain_and_delayed_model_match_simulation():
     from workbench.estimation.observers import observer_gain
     from workbench.model import plants
-    from workbench.simulation.loop import simulate
-
     m = DualModel.exact(THIRD_ORDER, 8)
     L = observer_gain(m, "deadbeat")
     ctrl = unconstrained(m, 8, 3, 0.1)
     q = MPCQP(m, MPCSpec(P=8, M=3, lam=0.1))
-    a = simulate(ctrl, 30, plant=THIRD_ORDER, gain=0.1, observer=L)
-    b = closed_loop(q, 30, plant=THIRD_ORDER, gain=0.1, observer=L)
+    a = simulate(ctrl, THIRD_ORDER, 30, mismatch=Mismatch(0.1), observer=L)
+    b = simulate(q, THIRD_ORDER, 30, mismatch=Mismatch(0.1), observer=L)
     np.testing.assert_allclose(b.y, a.y, atol=1e-9)
     # a model with a known dead time (eq. 2.15, d = 2) against the fractional-delay plant
     P2 = plants.tf([1.0], [5.0, 1.0], delay=2.5, Ts=1.0)
@@ -249,31 +248,30 @@ def test_observer_gain_and_delayed_model_match_simulation():
     assert m2.d == (2,)
     c2 = unconstrained(m2, 10, 2, 0.1)
     q2 = MPCQP(m2, MPCSpec(P=10, M=2, lam=0.1))
-    for kw in (dict(), dict(plant=P2, gain=0.2)):
-        a = simulate(c2, 30, **kw)
+    for plant, mm in ((None, Mismatch()), (P2, Mismatch(0.2))):
+        a = simulate(c2, plant, 30, mismatch=mm, method="python")
         for method in ("compiled", "python"):
-            b = closed_loop(q2, 30, method=method, **kw)
+            b = simulate(q2, plant, 30, method=method, mismatch=mm)
             np.testing.assert_allclose(b.u, a.u, atol=1e-9)
 
 
 def test_mimo_plant_loop_matches_simulation():
     from studies.cases import WOOD_BERRY
-    from workbench.simulation.loop import simulate
 
     m = DualModel.from_plant(WOOD_BERRY, 12, delay="auto")
     ctrl = unconstrained(m, 12, 2, 0.5)
     q = MPCQP(m, MPCSpec(P=12, M=2, lam=0.5))
     sp = np.array([[1.0, 0.0]] * 25)
-    a = simulate(ctrl, 25, plant=WOOD_BERRY, setpoint=sp, gain=0.1)
-    b = closed_loop(q, 25, plant=WOOD_BERRY, setpoint=sp, gain=0.1)
+    a = simulate(ctrl, WOOD_BERRY, 25, mismatch=Mismatch(0.1), setpoint=sp)
+    b = simulate(q, WOOD_BERRY, 25, mismatch=Mismatch(0.1), setpoint=sp)
     np.testing.assert_allclose(b.y, a.y, atol=1e-8)
 
 
 def test_mismatch_can_violate_output_bounds_but_predictions_respect_them(model):
     """Hard bounds hold on the predictions; a +60 % gain error makes the true output overshoot."""
     q = MPCQP(model, MPCSpec(P=8, M=3, **BOUNDS))
-    nom = closed_loop(q, 40, setpoint=1.45)
-    bad = closed_loop(q, 40, setpoint=1.45, gain=0.6)
+    nom = simulate(q, None, 40, setpoint=1.45)
+    bad = simulate(q, None, 40, mismatch=Mismatch(0.6), setpoint=1.45)
     assert np.max(nom.y) <= 1.5 + 1e-7
     assert np.max(bad.y) > 1.5
 
@@ -281,27 +279,28 @@ def test_mismatch_can_violate_output_bounds_but_predictions_respect_them(model):
 def test_preview_uses_future_setpoints(model):
     q = MPCQP(model, MPCSpec(P=8, M=3, lam=0.1))
     sp = [0.0] * 10 + [1.0] * 20
-    a = closed_loop(q, 30, setpoint=sp)
-    b = closed_loop(q, 30, setpoint=sp, preview=True)
+    a = simulate(q, None, 30, setpoint=sp)
+    b = simulate(q, None, 30, setpoint=sp, preview=True)
     assert np.all(a.u[:10] == 0) and np.any(b.u[:10] != 0)   # preview moves before the step
 
 
 @pytest.mark.parametrize("kw, field", [
     (dict(observer="kalman"), "observer"),
     (dict(observer=np.ones(3)), "observer"),
-    (dict(gain=float("nan")), "gain"),
-    (dict(delay=-1), "delay"),
+    (dict(mismatch=0.3), "mismatch"),
     (dict(plant=THIRD_ORDER, x0=np.ones(10)), "x0"),
     (dict(u0=[1.0, 2.0]), "u0"),
 ])
 def test_loop_arguments_are_validated(qp, kw, field):
+    kw = dict(kw)
+    plant = kw.pop("plant", None)
     with pytest.raises(WorkbenchError, match=rf"^{field}:"):
-        closed_loop(qp, 5, **kw)
+        simulate(qp, plant, 5, **kw)
 
 
 def test_measured_disturbance_profile_is_dmc_feedforward():
     """dD = [dd(k), 0, ..] in the problem is the conventional feedforward of sec. 5.3:
-    the loop equals simulate_feedforward(K_FF = [1, 0, ..]) on the same true plants."""
+    the loop equals FeedforwardMPC(K_FF = [1, 0, ..]) on the same true plants."""
     from workbench.estimation import feedforward as ff
     from workbench.model import plants
 
@@ -312,15 +311,15 @@ def test_measured_disturbance_profile_is_dmc_feedforward():
     q = MPCQP(dm.model, MPCSpec(P=8, M=3, lam=0.1))
     assert (q.nd, q.nD, q.npar) == (1, 8, m.nx + 1 + 8 + 8)
     dseq = [0.0] * 5 + [1.0] * 25
-    a = ff.simulate_feedforward(ctrl, dm, ff.conventional(8), 30, d=dseq, plant=THIRD_ORDER,
-                                disturbance_plant=Dp)
+    a = simulate(ff.FeedforwardMPC(ctrl, dm, ff.conventional(8)), THIRD_ORDER, 30,
+                 setpoint=0.0, measured=dseq, disturbance_plant=Dp, method="python")
     for method in ("compiled", "python"):
-        b = closed_loop(q, 30, setpoint=0.0, measured=dseq, plant=THIRD_ORDER,
-                        disturbance_plant=Dp, method=method)
+        b = simulate(q, THIRD_ORDER, 30, setpoint=0.0, measured=dseq, disturbance_plant=Dp,
+                     method=method)
         np.testing.assert_allclose(b.y, a.y, atol=1e-12)
     # knowing the disturbance ahead (preview) rejects it better than reacting to it
-    late = closed_loop(q, 30, setpoint=0.0, measured=dseq, preview=True)
-    now = closed_loop(q, 30, setpoint=0.0, measured=dseq)
+    late = simulate(q, None, 30, setpoint=0.0, measured=dseq, preview=True)
+    now = simulate(q, None, 30, setpoint=0.0, measured=dseq)
     assert np.sum(np.abs(late.y)) < np.sum(np.abs(now.y))
     # the dense data carry the disturbance columns: b depends on dD through B of eq. 5.2
     p0 = q.params(np.zeros(m.nx), 0.0, np.zeros(8))
@@ -330,7 +329,7 @@ def test_measured_disturbance_profile_is_dmc_feedforward():
 
 def test_measured_disturbance_errors(qp):
     with pytest.raises(WorkbenchError, match="^measured:"):
-        closed_loop(qp, 5, measured=1.0)
+        simulate(qp, None, 5, measured=1.0)
     with pytest.raises(WorkbenchError, match="^dD:"):
         qp.params(np.zeros(qp.nx), 0.0, 1.0, dD=[1.0])
 
@@ -353,7 +352,7 @@ def _scaled_loop(kin: int, kout: int):
     out = {}
     for cls in (MPCQP, MPCLP):
         pb = cls(m, spec)
-        res = closed_loop(pb, len(SETPOINT), setpoint=[go * s for s in SETPOINT])
+        res = simulate(pb, None, len(SETPOINT), setpoint=[go * s for s in SETPOINT])
         out[pb.kind] = (pb, res)
     return out
 

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 
 from workbench.app.review import review
 from workbench.app.review.verdicts import EPS, NOISE_RTOL, step_noise, steps_to_show
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 # --------------------------------------------------------------------------- item 2
 RANK_ONE = """\
@@ -198,7 +198,7 @@ def test_long_simulation_of_the_same_design_diverges():
 
     plant = plants.tf([1.0], [TAU, -1.0])
     model = DualModel.from_plant(plant, 10, Ts=TS, form="incremental")
-    res = simulate(unconstrained(model, 10, 2, 0.1), 1500, plant=plant)
+    res = simulate(unconstrained(model, 10, 2, 0.1), plant, 1500)
     assert not np.all(np.abs(res.ysp - res.y)[-100:] < 1e-3)
 
 

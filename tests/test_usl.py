@@ -12,9 +12,8 @@ from workbench.base.errors import WorkbenchError
 from workbench.design import fractional as fx
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
-from workbench.problems import closed_loop
 from workbench.problems import usl as U
-from workbench.simulation.loop import simulate
+from workbench.simulation import simulate
 
 TABLE41 = plants.dtf([0.0, 0.0014, 0.0054], [1.0, -1.94, 0.9527])
 
@@ -33,7 +32,7 @@ def pair(model):
 def example(pair):
     ctrl = U.usl(*pair, u=5.0, y=3.0)
     sp = np.r_[np.zeros(10), np.full(70, 2.0)]
-    return ctrl, sp, U.usl_loop(ctrl, 80, setpoint=sp, plant=TABLE41)
+    return ctrl, sp, simulate(ctrl, TABLE41, 80, setpoint=sp)
 
 
 def _brute_alpha(st: U.USLStep, ctrl, X, u_prev, Ysp, n=20001):
@@ -51,7 +50,7 @@ def _brute_alpha(st: U.USLStep, ctrl, X, u_prev, Ysp, n=20001):
 
 def test_compiled_loop_equals_numpy_loop(example):
     ctrl, sp, r = example
-    rp = U.usl_loop(ctrl, 80, setpoint=sp, plant=TABLE41, method="python")
+    rp = simulate(ctrl, TABLE41, 80, setpoint=sp, method="python")
     assert np.allclose(r.y, rp.y, atol=1e-10)
     assert np.allclose(r.u, rp.u, atol=1e-10)
     assert np.allclose(r.alpha, rp.alpha, atol=1e-10)
@@ -67,8 +66,9 @@ def test_example_constraints_are_met_and_alpha_varies(example):
     assert r.alpha.min() < 0.05 and r.alpha.max() == 1.0
     assert {"fast", "limited"} <= set(r.status.tolist())
     # the alpha-controller's move lies between the 0- and 1-controller moves (same state)
-    lo = np.minimum(r.du0, r.du1) - 1e-12
-    hi = np.maximum(r.du0, r.du1) + 1e-12
+    du0, du1 = r.records["du0"], r.records["du1"]
+    lo = np.minimum(du0, du1) - 1e-12
+    hi = np.maximum(du0, du1) + 1e-12
     assert np.all((r.du >= lo) & (r.du <= hi))
 
 
@@ -91,7 +91,7 @@ def test_never_violates_predicted_constraints_when_assumption_2_holds(pair, mode
     slow = pair[0]
     fast = design.unconstrained(model, 20, m_fast)
     ctrl = U.usl(slow, fast, u=umax, y=ymax, du=(-3.0, 3.0), safety=safety)
-    r = U.usl_loop(ctrl, 60, setpoint=sp, method="python")
+    r = simulate(ctrl, None, 60, setpoint=sp, method="python")
     ok = np.isin(r.status, ["fast", "limited"])
     assert np.all(r.margins[ok] >= -ctrl.tol)
     fail = ~ok
@@ -103,7 +103,7 @@ def test_never_violates_predicted_constraints_when_assumption_2_holds(pair, mode
 
 def test_reports_assumption_2_failure(pair):
     ctrl = U.usl(*pair, y=2.1)            # the slow controller overshoots 2.1 for a step to 2
-    r = U.usl_loop(ctrl, 80, setpoint=2.0, method="python")
+    r = simulate(ctrl, None, 80, setpoint=2.0, method="python")
     fails = r.assumption2_failures
     assert fails.size > 0
     assert np.all(r.alpha[fails] == 0.0)
@@ -114,27 +114,27 @@ def test_reports_assumption_2_failure(pair):
         st = ctrl.step(r.X[k], [u_prev[k]], Ysp)
         _, exists = _brute_alpha(st, ctrl, r.X[k], [u_prev[k]], Ysp)
         assert st.status == ("assumption2-failed" if exists else "no-feasible-alpha")
-    compiled = U.usl_loop(ctrl, 80, setpoint=2.0)
+    compiled = simulate(ctrl, None, 80, setpoint=2.0)
     assert np.array_equal(compiled.status, r.status)
 
 
 def test_without_active_constraints_usl_is_the_fast_controller_and_the_qp(pair):
     slow, fast = pair
     ctrl = U.usl(slow, fast, u=1e4, y=1e4)
-    r = U.usl_loop(ctrl, 50, setpoint=1.0, plant=TABLE41)
+    r = simulate(ctrl, TABLE41, 50, setpoint=1.0)
     assert np.all(r.alpha == 1.0) and set(r.status.tolist()) == {"fast"}
-    s = simulate(fast, 50, setpoint=1.0, plant=TABLE41)
+    s = simulate(fast, TABLE41, 50, setpoint=1.0)
     assert np.allclose(r.y[:, 0], s.y[:, 0], atol=1e-9)
-    qp = closed_loop(ctrl.problem, 50, setpoint=1.0, plant=TABLE41)
+    qp = simulate(ctrl.problem, TABLE41, 50, setpoint=1.0)
     assert np.allclose(r.y, qp.y, atol=1e-6)
     none = U.usl(slow, fast)              # no bounds at all: no rows, alpha = 1
     assert none.rows.size == 0
-    assert np.all(U.usl_loop(none, 20, setpoint=1.0).alpha == 1.0)
+    assert np.all(simulate(none, None, 20, setpoint=1.0).alpha == 1.0)
 
 
 def test_usl_and_qp_share_plant_and_constraints(example):
     ctrl, sp, r = example
-    qp = closed_loop(ctrl.problem, 80, setpoint=sp, plant=TABLE41)
+    qp = simulate(ctrl.problem, TABLE41, 80, setpoint=sp)
     assert ctrl.problem.spec.M == (3,) and ctrl.problem.spec.P == (20,)
     assert np.max(np.abs(qp.u)) <= 5.0 + 1e-6
     # the QP optimises the same objective the fast controller minimises unconstrained: it
@@ -148,8 +148,8 @@ def test_accepts_a_fractional_mpc(pair):
     fr = fx.between(*pair)
     a = U.usl(fr, u=5.0)
     b = U.usl(*pair, u=5.0)
-    ra = U.usl_loop(a, 30, setpoint=2.0)
-    rb = U.usl_loop(b, 30, setpoint=2.0)
+    ra = simulate(a, None, 30, setpoint=2.0)
+    rb = simulate(b, None, 30, setpoint=2.0)
     assert np.allclose(ra.y, rb.y)
 
 
@@ -169,10 +169,10 @@ def test_bad_inputs_name_the_argument(pair, model):
         U.usl(slow, design.unconstrained(DualModel.exact(TABLE41, n=10), 10, 2))
     ctrl = U.usl(slow, fast, u=5.0)
     with pytest.raises(WorkbenchError, match=r"^steps\b"):
-        U.usl_loop(ctrl, 0)
+        simulate(ctrl, None, 0)
     with pytest.raises(WorkbenchError, match=r"^method\b"):
-        U.usl_loop(ctrl, 5, method="fast")
-    with pytest.raises(WorkbenchError, match=r"^ctrl\b"):
-        U.usl_loop(slow, 5)
+        simulate(ctrl, None, 5, method="fast")
+    with pytest.raises(WorkbenchError, match=r"^controller\b"):
+        simulate("slow", None, 5)
     with pytest.raises(WorkbenchError, match=r"^setpoint\b"):
-        U.usl_loop(ctrl, 5, setpoint=[np.nan])
+        simulate(ctrl, None, 5, setpoint=[np.nan])
