@@ -12,7 +12,7 @@ placed at k = 120 (the step time is not stated either); 240 samples are run.
 
 The constrained QP of comparison has the fast controller's P = 20, M = 3,
 lam = 0 and the same constraints, plant, feedback and setpoint
-(:func:`workbench.problems.closed_loop`, CasADi daqp).
+(:func:`workbench.simulation.simulate` of the MPC-QP, CasADi daqp).
 """
 
 from __future__ import annotations

@@ -66,7 +66,7 @@ def test_example_constraints_are_met_and_alpha_varies(example):
     assert r.alpha.min() < 0.05 and r.alpha.max() == 1.0
     assert {"fast", "limited"} <= set(r.status.tolist())
     # the alpha-controller's move lies between the 0- and 1-controller moves (same state)
-    du0, du1 = r.records["du0"], r.records["du1"]
+    du0, du1 = r.du0, r.du1
     lo = np.minimum(du0, du1) - 1e-12
     hi = np.maximum(du0, du1) + 1e-12
     assert np.all((r.du >= lo) & (r.du <= hi))

@@ -61,7 +61,10 @@ class Controller(Protocol):
     memory_size : int
         Length of the controller's own state (0 for a static law).
     records : tuple of (name, width)
-        Layout of ``Move.extra`` (e.g. ``(("status", 1), ("margins", rows))``).
+        Layout of ``Move.extra`` (e.g. ``(("status", 1), ("margins", rows))``); a
+        width-1 record is a per-step scalar unless named in the optional
+        ``vector_records``.  A ``status`` record holds codes into the optional
+        ``statuses`` tuple of names.
     symbol : type
         ``casadi.SX``, or ``casadi.MX`` when ``move`` calls a solver object.
     """

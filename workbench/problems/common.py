@@ -535,6 +535,7 @@ class ParametricProblem:
     memory_size = 0
     symbol = ca.MX          # move calls the conic solver object
     statuses = STATUSES
+    vector_records = ("margins",)
 
     @property
     def P(self) -> tuple[int, ...]:

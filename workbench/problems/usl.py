@@ -166,6 +166,7 @@ class USLController:
     memory_size = 0
     symbol = ca.SX
     statuses = USL_STATUSES
+    vector_records = ("du0", "du1", "margins")     # per input / per row, also when 1 wide
 
     @property
     def model(self):

@@ -375,4 +375,6 @@ def _unpack(ctl, model, out, ysp, w, d, dd, gains, times, timing, method, truth)
         t=np.arange(steps) * Ts, y=y, u=u, du=du, ysp=ysp, w=w, X=X, records=records,
         statuses=getattr(ctl, "statuses", None), row_labels=list(getattr(ctl, "row_labels", [])),
         d=d, dd=dd, gain=gains, solve_time_s=np.asarray(times, dtype=float), timing=timing,
-        method=method, plant=truth.description)
+        method=method, plant=truth.description,
+        scalars=frozenset(n for n, width in ctl.records if width == 1)
+        - frozenset(getattr(ctl, "vector_records", ())))

@@ -27,8 +27,9 @@ class SimulationResult:
     records : dict of str -> ndarray (steps, width)
         The controller's per-step records (``controller.records``), e.g.
         ``status`` codes and ``margins`` of MPC-QP / MPC-LP, ``alpha`` of the USL or
-        the tuned controller; a record of width 1 reads as an attribute
-        (``res.alpha`` is ``records["alpha"][:, 0]``).
+        the tuned controller; each reads as an attribute, a per-step scalar (width 1,
+        not in ``controller.vector_records``) as ``(steps,)``: ``res.alpha`` is
+        ``records["alpha"][:, 0]``, ``res.du0`` of the USL ``records["du0"]``.
     statuses : tuple of str or None
         Names of the ``status`` codes (``res.status`` maps them).
     row_labels : list of str
@@ -61,12 +62,13 @@ class SimulationResult:
     timing: str = "per-step"
     method: str = "python"
     plant: str = ""
+    scalars: frozenset = frozenset()
 
     def __getattr__(self, name: str):
         recs = self.__dict__.get("records")
         if recs is not None and name in recs:
             r = recs[name]
-            return r[:, 0] if r.shape[1] == 1 and name != "margins" else r
+            return r[:, 0] if name in self.__dict__.get("scalars", ()) else r
         raise AttributeError(f"{type(self).__name__} has no attribute or record {name!r}")
 
     # ---------------------------------------------------------------- views
