@@ -117,7 +117,8 @@ class TunedAlpha:
 
     A controller of :mod:`workbench.design.controller`::
 
-        d_k    = innovation (the DMC residual y(k) - H X_m(k));  |d| or its window mean
+        d_k    = innovation (the DMC residual y(k) - H X_m(k) with observer "dmc" or "none",
+                 the one-step prediction error with a gain matrix);  |d| or its window mean
         alpha  = eq. 8.8 on it (0 when <= d_floor), or the fixed ``alpha``
         du(k)  = du^0 + alpha (du^1 - du^0),   du^i = -K^i X(k) + R^i Y_sp(k)
 
@@ -149,7 +150,6 @@ class TunedAlpha:
 
     records = (("du0", 1), ("du1", 1), ("residual", 1), ("d_used", 1), ("alpha", 1))
     symbol = ca.SX
-    reads_innovation = True
 
     def __post_init__(self) -> None:
         fr = self.fr
