@@ -28,7 +28,7 @@ MISSING = frozenset({
     "dynamic_matrix", "cond",
     "with_disturbances", "dynamic_compensator",
     "MPCSpec", "MPCQP", "MPCLP", "usl",
-    "simulate",
+    "TunedAlpha", "FeedforwardMPC", "Controller", "Mismatch", "simulate", "SimulationResult",
     "observer_loop", "mismatch_loop", "gain_margins",
     "delay_margin", "robustness_bounds", "ctrb_summary",
     "constraint_set", "enumerate_active_sets", "explore",

@@ -63,6 +63,7 @@ _API: dict[str, str] = {
     "Mismatch": "workbench.loop.plant",
     # simulation and signals
     "simulate": "workbench.simulation.loop",
+    "SimulationResult": "workbench.simulation.results",
     "sequence": "workbench.base.signals",
     # analysis
     **dict.fromkeys(["sort_poles", "verdict", "PoleResult", "eig_condition"],
@@ -98,21 +99,19 @@ __all__ = [
     # designs
     "unconstrained", "UnconstrainedMPC", "fractional", "between", "FractionalMPC",
     "dynamic_matrix", "cond",
-    # TODO(issue 15, T2): "TunedAlpha" (the eq. 8.8 controller cut from design.tuning).
+    "TunedAlpha",
     # observers and feedforward
     "observer_gain", "dmc", "deadbeat", "kalman", "observer_poles",
     # TODO(issue 15, T1): "observer_spectrum" (promoted from the claims).
     "with_disturbances", "dynamic_compensator",
-    # TODO(issue 15, T2): "FeedforwardMPC".
+    "FeedforwardMPC",
     # identification from data
     "fit_tail", "dmekf", "prbs", "bls", "lrpi",
     # constrained problems
     "MPCSpec", "MPCQP", "MPCLP", "usl",
     # the loop and the one simulator
-    "simulate",
-    # TODO(issue 15, T2/T3, being written): "Controller", "Mismatch", "SimulationResult"
-    # (workbench.simulation / workbench.loop), "build_loop", "LoopModel"
-    # (workbench.loop.symbolic); add each to _API with its module and here when it lands.
+    "Controller", "Mismatch", "simulate", "SimulationResult",
+    # TODO(issue 15, T3, being written): "build_loop", "LoopModel" (workbench.loop.symbolic).
     # analysis
     "closed_loop_poles", "PoleResult", "observer_loop", "mismatch_loop", "gain_margins",
     "delay_margin", "robustness_bounds", "ctrb_summary",
