@@ -42,7 +42,23 @@ def singular_values(A: np.ndarray) -> np.ndarray:
 
 
 def cond(A: np.ndarray) -> float:
-    """2-norm condition number ``S_max / S_min`` (``inf`` for a singular matrix)."""
+    """2-norm condition number ``S_max / S_min`` (``inf`` for a singular matrix).
+
+    Examples
+    --------
+    Sec. 4.4: more moves make the dynamic matrix of ``2 e^-s / (5 s + 1)`` (``Ts = 1``)
+    worse conditioned; one move is a single column, condition number 1; a move weight
+    lowers it (eq. 4.10).
+
+    >>> import workbench as wb
+    >>> from workbench.design.conditioning import cond_lam
+    >>> S = wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0).step(10)
+    >>> [round(wb.cond(wb.dynamic_matrix(S, P=10, M=M)), 4) for M in (1, 2, 4)]
+    [1.0, 14.6684, 50.7212]
+    >>> A = wb.dynamic_matrix(S, P=10, M=4)
+    >>> round(cond_lam(A, 0.0), 4), round(cond_lam(A, 0.1), 4)
+    (50.7212, 18.3133)
+    """
     s = singular_values(A)
     smin = s[min(A.shape) - 1]
     return float("inf") if smin == 0 else float(s[0] / smin)

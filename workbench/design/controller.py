@@ -67,6 +67,34 @@ class Controller(Protocol):
         ``statuses`` tuple of names.
     symbol : type
         ``casadi.SX``, or ``casadi.MX`` when ``move`` calls a solver object.
+
+    Examples
+    --------
+    Every design of the library is a controller:
+
+    >>> import numpy as np, casadi as ca, workbench as wb
+    >>> plant = wb.tf([2.0], [5.0, 1.0], Ts=1.0)               # 2 / (5 s + 1), Ts = 1
+    >>> model = wb.DualModel.from_plant(plant, n=4, slow="exact")
+    >>> isinstance(wb.unconstrained(model, P=8, M=1), wb.Controller)
+    True
+
+    A law of one's own runs in the same simulator once it has the protocol; here pure
+    integral action on the estimated output, ``du(k) = ki (y_sp - H X(k))``, written
+    once for numpy and CasADi operands (:func:`mtimes`):
+
+    >>> class Integral:
+    ...     P, memory_size, records, symbol = (1,), 0, (), ca.SX
+    ...     def __init__(self, model, ki):
+    ...         self.model, self.ki = model, ki
+    ...     def move(self, X, u_prev, Ysp, *, dD=None, innovation=None, memory=None,
+    ...              lib=np):
+    ...         return Move(self.ki * (Ysp - mtimes(lib, self.model.H, X)))
+    >>> law = Integral(model, ki=0.2)
+    >>> isinstance(law, wb.Controller)
+    True
+    >>> res = wb.simulate(law, None, 120)
+    >>> round(float(res.y[-1, 0]), 4), round(float(res.u[-1, 0]), 4)   # u = 1 / gain
+    (1.0, 0.5)
     """
 
     model: DualModel

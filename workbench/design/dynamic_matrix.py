@@ -46,6 +46,18 @@ def dynamic_matrix(S, P: int | Sequence[int], M: int | Sequence[int]) -> np.ndar
     -------
     ndarray
         ``A[i, j] = S_{i-j+1}`` per block, zero above the diagonal.
+
+    Examples
+    --------
+    The step response of ``0.5 q^-1 / (1 - 0.5 q^-1)`` over ``P = 4`` with two moves:
+
+    >>> import workbench as wb
+    >>> S = wb.dtf([0.0, 0.5], [1.0, -0.5], Ts=1.0).step(4)
+    >>> wb.dynamic_matrix(S, P=4, M=2)
+    array([[0.5   , 0.    ],
+           [0.75  , 0.5   ],
+           [0.875 , 0.75  ],
+           [0.9375, 0.875 ]])
     """
     S = np.asarray(S, dtype=float)
     if S.ndim == 1:

@@ -324,6 +324,30 @@ class FractionalMPC:
     setpoint vector in that of the longer prediction horizon per output; the
     shorter one is padded with zeros (a design with horizon ``m`` plans
     ``du(k+m) = .. = 0`` and reads only its own ``P`` setpoints).
+
+    Examples
+    --------
+    The move vectors of eq. 8.6 between ``M = 1`` and ``M = 2`` for
+    ``2 e^-s / (5 s + 1)`` (``Ts = 1``), from rest towards a unit setpoint:
+
+    >>> import numpy as np, workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0),
+    ...                                 n=6, slow="exact")
+    >>> fr = wb.FractionalMPC(wb.unconstrained(model, P=8, M=1),
+    ...                       wb.unconstrained(model, P=8, M=2), label="M = 1 + alpha")
+    >>> fr.P, fr.M
+    ((8,), (2,))
+    >>> x0 = np.zeros(model.nx)
+    >>> for alpha in (0.0, 0.5, 1.0):       # M = 1 plans no second move
+    ...     print(alpha, np.round(fr.moves(alpha, x0, [1.0]), 4))
+    0.0 [0.8549 0.    ]
+    0.5 [ 1.8066 -1.1292]
+    1.0 [ 2.7583 -2.2583]
+
+    At ``alpha = 1`` the two moves sum to ``0.5``, the input that holds ``y = 1`` on a
+    plant of gain 2.
+    >>> fr.at(0.5).solve, fr.poles(0.5).verdict
+    ('fractional', 'stable')
     """
 
     ctrl0: UnconstrainedMPC
@@ -546,6 +570,22 @@ def fractional(model: DualModel, P, m, n=None, lam=0.0, **kw) -> FractionalMPC:
         Move weight, the same for both designs.
     **kw
         Passed to :func:`workbench.design.unconstrained` (``gamma_y``, ``solve`` ..).
+
+    Examples
+    --------
+    ``M = 1 + alpha`` for ``2 e^-s / (5 s + 1)`` (``Ts = 1``): ``alpha = 0`` is the
+    one-move design, ``alpha = 1`` the (here deadbeat) two-move one.
+
+    >>> import numpy as np, workbench as wb
+    >>> plant = wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0)
+    >>> model = wb.DualModel.from_plant(plant, n=6, slow="exact")
+    >>> fr = wb.fractional(model, P=8, m=1)
+    >>> fr.label, fr.ctrl0.M, fr.ctrl1.M
+    ('M = 1 + alpha', (1,), (2,))
+    >>> [round(fr.poles(a).spectral_radius, 4) for a in (0.0, 0.5, 1.0)]
+    [0.6901, 0.345, 0.0]
+    >>> bool(np.allclose(fr.gain(0.5), (fr.ctrl0.K + fr.ctrl1.K) / 2))     # eq. 8.7
+    True
     """
     ms = horizons(m, model.nu, "m")
     ns = [v + 1 for v in ms] if n is None else horizons(n, model.nu, "n")
@@ -560,7 +600,27 @@ def fractional(model: DualModel, P, m, n=None, lam=0.0, **kw) -> FractionalMPC:
 
 
 def between(ctrl0: UnconstrainedMPC, ctrl1: UnconstrainedMPC) -> FractionalMPC:
-    """The alpha-controller between any two designs on the same model (sec. 8.5.2)."""
+    """The alpha-controller between any two designs on the same model (sec. 8.5.2).
+
+    Examples
+    --------
+    Between a cautious (``lam = 1``) and an aggressive (``lam = 0``) design for
+    ``2 e^-s / (5 s + 1)`` (``Ts = 1``); the first move from rest is affine in alpha
+    (eq. 8.6):
+
+    >>> import numpy as np, workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0),
+    ...                                 n=6, slow="exact")
+    >>> fr = wb.between(wb.unconstrained(model, P=8, M=2, lam=1.0),
+    ...                 wb.unconstrained(model, P=8, M=2, lam=0.0))
+    >>> fr.label
+    'between two designs'
+    >>> x0 = np.zeros(model.nx)
+    >>> [round(float(fr.at(a).move(x0, 0.0, 1.0).du[0]), 4) for a in (0.0, 0.5, 1.0)]
+    [0.6521, 1.7052, 2.7583]
+    >>> fr.poles(0.5).verdict
+    'stable'
+    """
     return FractionalMPC(ctrl0, ctrl1, label="between two designs")
 
 

@@ -140,6 +140,29 @@ class TunedAlpha:
 
     Records per step: ``du0``, ``du1``, ``residual`` (``d_k``), ``d_used`` (what
     eq. 8.8 saw) and ``alpha``.
+
+    Examples
+    --------
+    ``M = 1 + alpha`` on ``2 / (5 s + 1)`` (``Ts = 1``): ``alpha = 0`` is the one-move
+    design, ``alpha = 1`` the two-move one, deadbeat on this plant.  The plant gain
+    doubles at ``k = 10`` (``Delta k: 0 -> 1``), where the deadbeat loop has its pole at
+    ``z = -Delta k = -1`` (its exact gain margin, :func:`workbench.gain_margins`, is
+    ``Delta k < 1``) and oscillates for ever; eq. 8.8 keeps alpha at 1 while the
+    model is exact and lowers it on the residual, and beats both bounds:
+
+    >>> import numpy as np, workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], Ts=1.0), n=4, slow="exact")
+    >>> fr = wb.fractional(model, P=8, m=1)
+    >>> mm = wb.Mismatch(gain=wb.gain_step(40, at=10, after=1.0))
+    >>> laws = {"slow": wb.TunedAlpha(fr, alpha=0.0), "fast": wb.TunedAlpha(fr, alpha=1.0),
+    ...         "tuned": wb.TunedAlpha(fr, eta=0.2)}
+    >>> runs = {name: wb.simulate(law, None, 40, mismatch=mm) for name, law in laws.items()}
+    >>> {name: round(float(r.iae[0]), 3) for name, r in runs.items()}
+    {'slow': 4.997, 'fast': 3.935, 'tuned': 1.711}
+    >>> float(runs["tuned"].alpha[:10].min()), round(float(runs["tuned"].alpha.min()), 3)
+    (1.0, 0.544)
+    >>> round(float(runs["fast"].y[-1, 0]), 4), round(float(runs["tuned"].y[-1, 0]), 4)
+    (1.1, 1.0005)
     """
 
     fr: FractionalMPC

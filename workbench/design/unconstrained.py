@@ -119,6 +119,35 @@ class UnconstrainedMPC:
     col_scale : ndarray or None
         Per-move column scale of :func:`input_scales` (length ``sum(M)``) that the
         rank decision and the solve divided the columns by.
+
+    Examples
+    --------
+    Two designs for ``2 e^-s / (5 s + 1)`` (``Ts = 1``) that differ only in the move
+    weight.  Without it, two moves fit this first-order response exactly: the loop is
+    deadbeat (first move ``1 / S_2``, every pole at 0 up to the ``sqrt(eps)`` split of a
+    double root); ``lam = 1`` moves less at once and leaves a pole pair at ``|z| = 0.59``.
+
+    >>> import numpy as np, workbench as wb
+    >>> plant = wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0)
+    >>> model = wb.DualModel.from_plant(plant, n=6, slow="exact")
+    >>> fast = wb.unconstrained(model, P=8, M=2, lam=0.0)
+    >>> calm = wb.unconstrained(model, P=8, M=2, lam=1.0)
+    >>> calm.P, calm.M, calm.lam
+    ((8,), (2,), array([1., 1.]))
+    >>> x0 = np.zeros(model.nx)                                 # at rest
+    >>> [round(float(c.move(x0, 0.0, 1.0).du[0]), 4) for c in (fast, calm)]
+    [2.7583, 0.6521]
+    >>> round(1.0 / float(plant.step(2)[1]), 4)                # deadbeat: y(2) = 1
+    2.7583
+    >>> [round(wb.closed_loop_poles(model, c.K).spectral_radius, 4) for c in (fast, calm)]
+    [0.0, 0.5873]
+
+    The move is the state feedback of eq. 4.3, ``du = -K X + R Y_sp``:
+
+    >>> X = np.linspace(0.0, 0.6, model.nx)
+    >>> du = calm.move(X, 0.0, 1.0).du
+    >>> bool(np.allclose(du, -calm.K @ X + calm.R @ np.ones(8)))
+    True
     """
 
     model: DualModel
@@ -254,6 +283,27 @@ def unconstrained(
         divided by :func:`input_scales`).
     rcond : float, optional
         Relative cut-off for ``"pinv"``; default MATLAB's ``max(size) * eps``.
+
+    Examples
+    --------
+    A DMC-type design (``M = 1``, ``lam = 0``) for ``2 e^-s / (5 s + 1)`` sampled at 1:
+
+    >>> import numpy as np, workbench as wb
+    >>> plant = wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0)
+    >>> model = wb.DualModel.from_plant(plant, n=6, slow="exact")
+    >>> ctrl = wb.unconstrained(model, P=8, M=1, lam=0.0)
+    >>> ctrl.K.shape, ctrl.R.shape, ctrl.rank_deficient
+    ((1, 7), (1, 8), False)
+    >>> wb.closed_loop_poles(model, ctrl.K).verdict          # eq. 4.6
+    'stable'
+
+    From rest, the first move towards a unit setpoint is the least-squares fit of one
+    move to the step response, ``du = sum(S) / sum(S^2)`` (eq. 4.4 with ``M = 1``):
+
+    >>> S = plant.step(8)
+    >>> du = ctrl.move(np.zeros(model.nx), 0.0, 1.0).du
+    >>> round(float(du[0]), 6), round(float(S.sum() / (S @ S)), 6)
+    (0.854882, 0.854882)
     """
     if model.form != "incremental":
         raise WorkbenchError("model: the MPC law of eq. 4.3 needs the incremental form (eq. 2.13)")
