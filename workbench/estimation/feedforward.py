@@ -231,6 +231,24 @@ def with_disturbances(model: DualModel, measured=None, unmeasured=None) -> Distu
     WorkbenchError
         Not an incremental :class:`DualModel`; a channel with the wrong number of
         outputs, too few coefficients or direct feed-through.
+
+    Examples
+    --------
+    Process ``2 / (5 s + 1)`` and a measured disturbance entering through
+    ``1 / (3 s + 1)``, both sampled at ``Ts = 1``:
+
+    >>> import numpy as np, workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], Ts=1.0), n=6, slow="exact")
+    >>> dist = wb.tf([1.0], [3.0, 1.0], Ts=1.0)
+    >>> dm = wb.with_disturbances(model, measured=dist)
+    >>> dm.nd, dm.Gamma.shape
+    (1, (7, 1))
+
+    Up to ``n + 1`` samples the model's disturbance steps are the channel's own,
+    ``1 - e^(-k/3)``:
+
+    >>> np.round(dm.disturbance_step(4)[:, 0, 0], 4), np.round(dist.step(4), 4)
+    (array([0.2835, 0.4866, 0.6321, 0.7364]), array([0.2835, 0.4866, 0.6321, 0.7364]))
     """
     if not isinstance(model, DualModel):
         raise WorkbenchError(f"model: expected a DualModel, got {type(model).__name__}")
@@ -419,6 +437,22 @@ def dynamic_compensator(
     Returns
     -------
     DynamicCompensator
+
+    Examples
+    --------
+    Profiles of the measured disturbance ``1 / (3 s + 1)`` for a design on
+    ``2 / (5 s + 1)`` (``Ts = 1``); one input gives ``F`` rank one, so a longer
+    profile (with the thesis's ``gamma = 0.001``) does not lower the residual:
+
+    >>> import numpy as np, workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], Ts=1.0), n=6, slow="exact")
+    >>> dm = wb.with_disturbances(model, measured=wb.tf([1.0], [3.0, 1.0], Ts=1.0))
+    >>> ctrl = wb.unconstrained(dm.model, P=8, M=2, lam=0.1)
+    >>> for N_FF, gamma in ((1, 0.0), (3, 0.001)):
+    ...     comp = wb.dynamic_compensator(ctrl, dm, N_FF, gamma)
+    ...     print(np.round(comp.K_FF[:, 0], 4), comp.rank, np.round(comp.residual, 4))
+    [1.0222] (1,) [0.1242]
+    [ 0.8995  0.3309 -0.0258] (1,) [0.1242]
     """
     ctrl, dm = _check_ctrl(ctrl), _check_dm(dm)
     N = horizons(N_FF, 1, "N_FF")[0]
@@ -646,6 +680,29 @@ class FeedforwardMPC:
     dm : DisturbanceModel
     K_FF : array_like (N_FF,) or (N_FF, nd)
         Disturbance profile (eq. 5.5); zeros for no feedforward.
+
+    Examples
+    --------
+    A unit step of the measured disturbance ``1 / (3 s + 1)`` at ``k = 0`` on the
+    regulated output of ``2 / (5 s + 1)`` (``Ts = 1``, setpoint 0).  Without
+    feedforward the controller first sees it in ``y(1) = G_1 = 1 - e^(-1/3)``; the
+    DMC profile (``f_1 = 1``) and the dynamic compensator of eq. 5.10 act at once:
+
+    >>> import numpy as np, workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], Ts=1.0), n=6, slow="exact")
+    >>> dm = wb.with_disturbances(model, measured=wb.tf([1.0], [3.0, 1.0], Ts=1.0))
+    >>> ctrl = wb.unconstrained(dm.model, P=8, M=2, lam=0.1)
+    >>> profiles = {"none": [0.0], "dmc": [1.0],
+    ...             "eq. 5.10": wb.dynamic_compensator(ctrl, dm, 3, 0.001).K_FF}
+    >>> for name, K_FF in profiles.items():
+    ...     res = wb.simulate(wb.FeedforwardMPC(ctrl, dm, K_FF), None, 40, setpoint=0.0,
+    ...                       measured=1.0)
+    ...     print(f"{name:8s} peak {res.max_abs_y[0]:.4f}  IAE {res.iae[0]:.4f}")
+    none     peak 0.2835  IAE 0.5068
+    dmc      peak 0.0559  IAE 0.0977
+    eq. 5.10 peak 0.0509  IAE 0.0904
+    >>> round(1.0 - float(np.exp(-1.0 / 3.0)), 4)
+    0.2835
     """
 
     ctrl: UnconstrainedMPC

@@ -25,6 +25,30 @@ class MPCLP(ParametricProblem):
 
     Decision ``x = [dU; s; e]``.  The QP weights ``lam``, ``gamma_y`` and
     ``gamma_s`` are not used; ``psi`` weights the absolute errors.
+
+    Examples
+    --------
+    For ``2 e^-s / (5 s + 1)`` (``Ts = 1``) two moves can make every prediction error
+    after the dead time zero, so the 1-norm optimum is the deadbeat vertex
+    (``du_1 = 1 / S_2``, the moves summing to ``1 / gain``); the one error left is
+    ``y(k+1) = 0``:
+
+    >>> import numpy as np, workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0),
+    ...                                 n=6, slow="exact")
+    >>> x0 = np.zeros(model.nx)
+    >>> lp = wb.MPCLP(model, wb.MPCSpec(P=8, M=2))
+    >>> sol = lp.solve(x0, 0.0, 1.0)
+    >>> lp.plugin, sol.status, np.round(sol.dU, 4), round(sol.objective, 6)
+    ('highs', 'optimal', array([ 2.7583, -2.2583]), 1.0)
+
+    With ``|du| <= 0.5`` the first move sits at its bound and the second is the
+    weighted median that minimises the remaining absolute errors:
+
+    >>> lp = wb.MPCLP(model, wb.MPCSpec(P=8, M=2, du_min=-0.5, du_max=0.5))
+    >>> sol = lp.solve(x0, 0.0, 1.0)
+    >>> sol.status, np.round(sol.dU, 6), [lp.row_labels[i] for i in sol.active()]
+    ('optimal', array([0.5     , 0.334028]), ['du[0]<=max'])
     """
 
     kind = "lp"

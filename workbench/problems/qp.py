@@ -41,6 +41,38 @@ class MPCQP(ParametricProblem):
         semidefinite Hessian); the one used is ``self.plugin``.
     options : dict, optional
         Extra plugin options.
+
+    Examples
+    --------
+    One QP move for ``2 e^-s / (5 s + 1)`` (``Ts = 1``) from rest towards a unit
+    setpoint, the moves within ``+-0.5`` and the input below ``0.6``:
+
+    >>> import numpy as np, workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0),
+    ...                                 n=6, slow="exact")
+    >>> qp = wb.MPCQP(model, wb.MPCSpec(P=8, M=2, lam=0.1, du_min=-0.5, du_max=0.5,
+    ...                                 u_max=0.6))
+    >>> x0 = np.zeros(model.nx)
+    >>> sol = qp.solve(x0, 0.0, 1.0)                    # X(k), u(k-1), Y_sp
+    >>> qp.plugin, sol.status, np.round(sol.dU, 6)
+    ('daqp', 'optimal', array([0.5, 0.1]))
+    >>> [qp.row_labels[i] for i in sol.active()]        # eq. 7.2 rows at their bound
+    ['du[0]<=max', 'u[1]<=max']
+
+    With no bound active the QP move is the unconstrained law of eq. 4.3:
+
+    >>> loose = wb.MPCQP(model, wb.MPCSpec(P=8, M=2, lam=0.1, du_max=5.0))
+    >>> ctrl = wb.unconstrained(model, P=8, M=2, lam=0.1)
+    >>> du_qp, du_mpc = loose.solve(x0, 0.0, 1.0).du, ctrl.move(x0, 0.0, 1.0).du
+    >>> round(float(du_qp[0]), 6), round(float(du_mpc[0]), 6)
+    (1.599261, 1.599261)
+
+    In closed loop (one CasADi function, the solver inside) the input never exceeds
+    ``0.6`` and settles at ``1 / gain = 0.5``:
+
+    >>> res = wb.simulate(qp, None, 30)
+    >>> res.status[:3].tolist(), np.round(res.u[:4, 0], 4), round(float(res.y[-1, 0]), 4)
+    (['optimal', 'optimal', 'optimal'], array([0.5, 0.6, 0.6, 0.6]), 1.0)
     """
 
     kind = "qp"

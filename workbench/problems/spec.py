@@ -70,6 +70,28 @@ class MPCSpec:
         ``y_min - s <= Y_p <= y_max + s``.  ``None``: output bounds are hard.
     soft_y_sq : float
         Additional quadratic slack weight (QP only), used with ``soft_y``.
+
+    Examples
+    --------
+    Moves within ``+-0.5`` and the input below ``0.6`` over two moves, no output
+    bound, for ``2 e^-s / (5 s + 1)`` (``Ts = 1``); :meth:`resolve` broadcasts every
+    bound to one value per step of its horizon:
+
+    >>> import workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0),
+    ...                                 n=6, slow="exact")
+    >>> spec = wb.MPCSpec(P=8, M=2, lam=0.1, du_min=-0.5, du_max=0.5, u_max=0.6)
+    >>> rs = spec.resolve(model)
+    >>> rs.nP, rs.nM, rs.du_max, rs.u_max, rs.u_min
+    (8, 2, array([0.5, 0.5]), array([0.6, 0.6]), array([-inf, -inf]))
+
+    An inconsistent bound is named in the error:
+
+    >>> try:
+    ...     wb.MPCSpec(P=8, M=2, u_min=1.0, u_max=0.0).resolve(model)
+    ... except wb.WorkbenchError as exc:
+    ...     print(exc)
+    u_min: lower bound 1 exceeds u_max = 0 (entry 0)
     """
 
     P: int | Sequence[int]

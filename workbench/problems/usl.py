@@ -316,6 +316,32 @@ def usl(
         Factor in ``(0, 1]`` on the ratio-test value.
     tol : float
         Absolute feasibility tolerance on the predicted constraints.
+
+    Examples
+    --------
+    Between a cautious (``lam = 1``) and a deadbeat (``lam = 0``) design for
+    ``2 e^-s / (5 s + 1)`` (``Ts = 1``), with ``|du| <= 1``.  From rest the fast
+    first move (``2.76``) would break the bound: alpha stops where the line meets it,
+    ``(1 - du^0) / (du^1 - du^0)``:
+
+    >>> import numpy as np, workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0),
+    ...                                 n=6, slow="exact")
+    >>> slow = wb.unconstrained(model, P=8, M=2, lam=1.0)
+    >>> fast = wb.unconstrained(model, P=8, M=2, lam=0.0)
+    >>> ctl = wb.usl(slow, fast, du=1.0)
+    >>> st = ctl.step(np.zeros(model.nx), 0.0, 1.0)
+    >>> st.status, round(st.alpha, 4), np.round(st.du, 6)
+    ('limited', 0.1652, array([1.]))
+    >>> du0, du1 = st.dU0[0], st.dU1[0]
+    >>> round(float((1.0 - du0) / (du1 - du0)), 4)
+    0.1652
+
+    In closed loop alpha returns to 1 once the bound no longer binds:
+
+    >>> res = wb.simulate(ctl, None, 30)
+    >>> res.status[:4].tolist(), np.round(res.alpha[:4], 4), round(float(np.abs(res.du).max()), 6)
+    (['limited', 'limited', 'fast', 'fast'], array([0.1652, 0.6312, 1.    , 1.    ]), 1.0)
     """
     if isinstance(slow, FractionalMPC):
         if fast is not None:
