@@ -23,12 +23,6 @@ import workbench as wb
 
 #: Public names still without an Examples section (may only shrink).
 MISSING = frozenset({
-    "WorkbenchError", "SolverError",
-    "unconstrained", "UnconstrainedMPC", "fractional", "between", "FractionalMPC",
-    "dynamic_matrix", "cond",
-    "with_disturbances", "dynamic_compensator",
-    "MPCSpec", "MPCQP", "MPCLP", "usl",
-    "TunedAlpha", "FeedforwardMPC", "Controller", "Mismatch", "simulate", "SimulationResult",
     "observer_loop", "mismatch_loop", "gain_margins",
     "delay_margin", "robustness_bounds", "ctrb_summary",
     "constraint_set", "enumerate_active_sets", "explore",

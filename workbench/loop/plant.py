@@ -45,6 +45,32 @@ class Mismatch:
         :func:`workbench.design.tuning.gain_step`).
     delay : int
         Extra plant dead time ``Delta d >= 0`` in samples (on the inputs).
+
+    Examples
+    --------
+    A plant 20 % stronger than the model with one more sample of dead time, and a gain
+    that rises by half at ``k = 3``:
+
+    >>> import numpy as np, workbench as wb
+    >>> wb.Mismatch(gain=0.2, delay=1).describe()
+    'gain x1.2, +1 samples'
+    >>> step = wb.Mismatch(gain=wb.gain_step(6, at=3, after=0.5))
+    >>> step.per_step, step.gains(6)
+    (True, array([0. , 0. , 0. , 0.5, 0.5, 0.5]))
+    >>> try:
+    ...     wb.Mismatch(delay=0.5)
+    ... except wb.WorkbenchError as exc:
+    ...     print(exc)
+    delay: expected a whole number of samples >= 0, got 0.5
+
+    In closed loop (:func:`workbench.simulate`) a DMC design on ``2 e^-s / (5 s + 1)``
+    (``Ts = 1``) stays offset free; the input settles at ``1 / (2 (1 + Delta k))``:
+
+    >>> plant = wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0)
+    >>> ctrl = wb.unconstrained(wb.DualModel.from_plant(plant, n=6, slow="exact"), P=8, M=1)
+    >>> res = wb.simulate(ctrl, plant, 60, mismatch=wb.Mismatch(gain=0.2, delay=1))
+    >>> round(float(res.y[-1, 0]), 4), round(float(res.u[-1, 0]), 4), round(1 / 2.4, 4)
+    (1.0, 0.4167, 0.4167)
     """
 
     gain: float | np.ndarray = 0.0

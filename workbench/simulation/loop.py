@@ -291,6 +291,32 @@ def simulate(
     x0, u0 : array_like, optional
         Initial state (default plant, ``d = 0`` only; the estimate starts there too)
         and past input ``u(-1)`` (default zero: at rest).
+
+    Examples
+    --------
+    A DMC design on ``2 e^-s / (5 s + 1)`` (``Ts = 1``) against the real plant 20 %
+    stronger than its model: offset free, the input at ``1 / (2 * 1.2)``:
+
+    >>> import numpy as np, workbench as wb
+    >>> plant = wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0)
+    >>> model = wb.DualModel.from_plant(plant, n=6, slow="exact")
+    >>> ctrl = wb.unconstrained(model, P=8, M=1)
+    >>> res = wb.simulate(ctrl, plant, 60, mismatch=wb.Mismatch(gain=0.2))
+    >>> round(float(res.y[-1, 0]), 4), round(float(res.u[-1, 0]), 4)
+    (1.0, 0.4167)
+    >>> res.plant                                    # doctest: +ELLIPSIS
+    'ContinuousTF(num=array([0.4]), den=array([1. , 0.2]), ...), gain x1.2'
+
+    The exact gain margin of the loop (ch. 6) against simulation on either side of it:
+
+    >>> round(wb.gain_margins(ctrl).gain_margin_up, 4)
+    3.2266
+    >>> for dk in (3.0, 3.5):
+    ...     res = wb.simulate(ctrl, plant, 150, mismatch=wb.Mismatch(gain=dk))
+    ...     err = float(np.abs(res.y[100:, 0] - 1.0).max())
+    ...     print(dk, "settles" if err < 0.1 else "grows", f"{err:.2g}")
+    3.0 settles 0.029
+    3.5 grows 4.7e+02
     """
     if not all(hasattr(controller, a) for a in ("move", "model", "P", "memory_size",
                                                  "records", "symbol")):

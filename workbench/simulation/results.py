@@ -43,6 +43,33 @@ class SimulationResult:
         compiled loop's wall time / steps (``timing="amortized"``).  Wall time, for
         information only: no status depends on it.
     timing, method, plant : str
+
+    Examples
+    --------
+    A setpoint step at ``k = 0`` and an unmeasured output disturbance of ``0.2`` from
+    ``k = 15`` for a DMC design on ``2 e^-s / (5 s + 1)`` (``Ts = 1``):
+
+    >>> import numpy as np, workbench as wb
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0),
+    ...                                 n=6, slow="exact")
+    >>> res = wb.simulate(wb.unconstrained(model, P=8, M=1), None, 40,
+    ...                   setpoint=1.0, disturbance=[0.0] * 15 + [0.2] * 25)
+    >>> res.t[:3], res.y.shape, res.u.shape, res.X.shape, res.method
+    (array([0., 1., 2.]), (40, 1), (40, 1), (40, 7), 'compiled')
+    >>> np.round(res.y[14:18, 0], 4)                 # the disturbance is seen at k = 15
+    array([0.992 , 1.1944, 1.1962, 1.1354])
+    >>> np.round(res.iae, 4), round(float(res.y[-1, 0]), 4)
+    (array([5.036]), 1.0)
+
+    A constrained controller's records read as attributes (:class:`MPCQP`: the status
+    and the predicted margins of eq. 7.2 per step):
+
+    >>> qp = wb.MPCQP(model, wb.MPCSpec(P=8, M=1, du_min=-0.3, du_max=0.3))
+    >>> res = wb.simulate(qp, None, 25)
+    >>> res.status[:3].tolist(), res.margins.shape         # 2 du, 2 u and 16 y rows
+    (['optimal', 'optimal', 'optimal'], (25, 20))
+    >>> [[qp.row_labels[i] for i in rows] for rows in res.active_sets()[:3]]
+    [['du[0]<=max'], ['du[0]<=max'], []]
     """
 
     t: np.ndarray
