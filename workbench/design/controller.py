@@ -82,6 +82,7 @@ class Controller(Protocol):
     integral action on the estimated output, ``du(k) = ki (y_sp - H X(k))``, written
     once for numpy and CasADi operands (:func:`mtimes`):
 
+    >>> from workbench.design.controller import Move, mtimes
     >>> class Integral:
     ...     P, memory_size, records, symbol = (1,), 0, (), ca.SX
     ...     def __init__(self, model, ki):

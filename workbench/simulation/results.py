@@ -61,8 +61,8 @@ class SimulationResult:
     >>> np.round(res.iae, 4), round(float(res.y[-1, 0]), 4)
     (array([5.036]), 1.0)
 
-    A constrained controller's records read as attributes (:class:`MPCQP`: the status
-    and the predicted margins of eq. 7.2 per step):
+    A constrained controller's records read as attributes (:class:`~workbench.problems.qp.MPCQP`:
+    the status and the predicted margins of eq. 7.2 per step):
 
     >>> qp = wb.MPCQP(model, wb.MPCSpec(P=8, M=1, du_min=-0.3, du_max=0.3))
     >>> res = wb.simulate(qp, None, 25)
