@@ -35,8 +35,11 @@ class SolverError(RuntimeError):
     >>> try:
     ...     wb.kalman(model, W=0.0)
     ... except wb.SolverError as exc:
-    ...     print(exc.status, "-", exc)
-    not-stabilising - kalman: the Riccati solution does not stabilise the filter ...
+    ...     print(type(exc).__name__, exc.status in {"not-stabilising", "no-solution"})
+    SolverError True
+
+    (Which of the two statuses comes out depends on whether the LAPACK behind scipy's
+    Riccati solver gives up or returns the non-stabilising solution; either is reported.)
     """
 
     def __init__(self, message: str, status: str = "failed") -> None:
