@@ -1,0 +1,594 @@
+"""The closed loop as one symbolic object: true plant + observer + linear MPC in CasADi.
+
+:func:`build_loop` writes one sample ``z(k+1) = F(z(k), ext(k); q)`` of the loop as a
+CasADi ``SX`` function, with the mismatch parameters ``q`` as symbols:
+
+* ``dk``: relative gain error ``Delta k`` of the true plant (0 = nominal; the true step
+  response is ``(1 + Delta k)`` times the nominal one, sec. 6.2.3);
+* ``alpha``: the fractional-horizon parameter of a :class:`~workbench.design.fractional.FractionalMPC`
+  (``K^alpha = K^0 + alpha (K^1 - K^0)``, eq. 8.7), present for such a controller.
+
+The extra dead time ``Delta d`` is *structural* (an integer changes the state size): it is
+an argument, not a symbol.  Two coordinate systems, chosen by ``plant``:
+
+``"eq6.1"`` (``plant=None``): the true plant is a dual model ``(Phi + dPhi,
+(1 + Delta k) (shift_Delta_d(theta) + dtheta))`` of the controller's model (sec. 6.2) and
+``z = [X; Xbar]``, ``Xbar = X - X_hat`` the estimation error of the filter-form observer
+``X_hat = X_hat(k|k-1) + L (y - H X_hat(k|k-1))``.  One sample, as written in
+:func:`_eq61_step`::
+
+    du      = -K (X - Xbar) + R Y_sp (+ R_s y_sp(inf))                    (eq. 4.3)
+    X+      = (Phi + dPhi) X + theta_t du                                  (true plant)
+    Xbar+   = (I - L H) (X+ - Phi X_hat - theta du)                        (observer)
+            = (I - L H) (Phi Xbar + dPhi X + (theta_t - theta) du)
+
+whose Jacobian in ``z`` is the augmented matrix of eq. 6.1.
+
+``"plant"`` (a plant given): the true plant is the minimal ZOH realisation
+``(A_p, B_p, C_p)`` of :func:`workbench.model.realize.plant_ss` (``Delta d`` past-input
+states by :func:`~workbench.model.realize.delay_line`) scaled by ``1 + Delta k``, and
+``z = [x_p; X(k|k-1); u(k-1)]`` (the loop of :func:`workbench.simulation.loop.simulate`).
+
+What is derived from it (:class:`LoopModel`): the numeric loop matrix (the Jacobian of
+``z+`` in ``z`` at a parameter value, :meth:`LoopModel.matrix`) for the exact
+eigen-analysis -- eigenvalues stay with LAPACK / extended precision --, the exact
+derivative ``dA/dq`` (:meth:`~LoopModel.derivative`), the low-rank factors of the gain
+direction (``dA/dDelta k = U V``, read off the *gain channel*: the plant input
+``(1 + Delta k) u = u + w`` with ``w = Delta k u``, ``U = dz+/dw``, ``V = du/dz``;
+:meth:`~LoopModel.factors`), first-order pole sensitivities ``d lambda / d q =
+w^H (dA/dq) v / w^H v`` (:meth:`~LoopModel.sensitivity`), the compiled simulation
+(``mapaccum``, :meth:`~LoopModel.compiled`) and a python-control state space
+(:meth:`~LoopModel.to_control`).
+
+The loop is linear in ``z`` and ``ext``, so every Jacobian is independent of the point it
+is taken at; it is evaluated at ``z = 0``, ``ext = 0``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from workbench.base.errors import WorkbenchError
+from workbench.design.fractional import FractionalMPC
+from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
+from workbench.estimation import observers
+from workbench.model.plants import as_plant
+from workbench.model.realize import delay_line, plant_ss
+
+__all__ = [
+    "DELAY_EXACT_RTOL",
+    "LoopModel",
+    "PARAMETERS",
+    "PoleSensitivity",
+    "SIMPLE_POLE_RTOL",
+    "build_loop",
+    "max_delay",
+    "observer_matrix",
+    "shifted_theta",
+]
+
+PARAMETERS = ("dk", "alpha")
+"""The mismatch / design parameters :func:`build_loop` can carry as symbols."""
+
+DELAY_EXACT_RTOL = 1e-9
+"""Relative step-response error up to which an order-``n`` model represents a delay of
+``Delta d`` samples exactly in eq. 6.1 (:func:`max_delay`)."""
+
+SIMPLE_POLE_RTOL = 1e-8
+"""A pole is treated as simple for :meth:`LoopModel.sensitivity` when ``|w^H v| >
+SIMPLE_POLE_RTOL ||w|| ||v||`` (unit left/right eigenvectors: the reciprocal of its
+condition number); otherwise its first-order sensitivity is undefined (NaN)."""
+
+_NOMINAL = {"dk": 0.0, "alpha": 0.0}
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def observer_matrix(model, L) -> np.ndarray:
+    """Observer gain ``(nx, ny)`` of the filter form: None (zero), "dmc", "deadbeat", a matrix."""
+    if L is None:
+        return np.zeros((model.nx, model.ny))
+    if isinstance(L, str):
+        if L == "dmc":
+            return observers.dmc(model)
+        if L == "deadbeat":
+            return observers.deadbeat(model)
+        raise WorkbenchError(f"L: expected None, 'dmc', 'deadbeat' or a matrix, got {L!r}")
+    Lm = np.asarray(L, dtype=float)
+    if Lm.size != model.nx * model.ny or not np.all(np.isfinite(Lm)):
+        raise WorkbenchError(
+            f"L: expected {model.nx * model.ny} finite gains (shape nx x ny), got shape {Lm.shape}"
+        )
+    return Lm.reshape(model.nx, model.ny)
+
+
+def shifted_theta(model, d: int) -> np.ndarray:
+    """``shift_d(theta)``: the SISO step-response part of ``theta`` moved down ``d`` samples
+    (sec. 6.2.4, ``theta + Delta theta = Phi_s C_d``)."""
+    rows = model.prediction_rows(0)
+    th = model.theta.copy()
+    pred = th[rows, 0].copy()
+    th[rows, 0] = np.concatenate([np.zeros(d), pred])[: pred.size]
+    return th
+
+
+def delay_error(model, d: int) -> float:
+    """Relative error of the step response of ``(Phi, shift_d(theta))`` against the
+    model's shifted by ``d`` samples (``n + 1 + nr + d + 2`` samples)."""
+    th = shifted_theta(model, d)
+    N = model.nx + model.r[0].size + d + 2
+    got = np.zeros(N)
+    v = th[:, 0].copy()
+    for i in range(N):
+        got[i] = (model.H @ v).item()
+        v = model.Phi @ v
+    ref = np.concatenate([np.zeros(d), model.markov(N)[:, 0, 0]])[:N]
+    return float(np.max(np.abs(got - ref)) / max(1.0, float(np.max(np.abs(ref)))))
+
+
+def max_delay(model, limit: int = 1000) -> int:
+    """Largest ``Delta d`` (samples) the order-``n`` model represents exactly in eq. 6.1.
+
+    The delayed true plant ``(Phi, shift_d(theta))`` is exact when its step
+    response ``H Phi^(i-1) theta_d`` equals the model's shifted by ``d`` (checked
+    over ``n + 1 + nr + d + 2`` samples, relative :data:`DELAY_EXACT_RTOL`).  SISO models
+    without a dead-time shift; 0 otherwise.
+    """
+    if model.ny != 1 or model.nu != 1 or any(model.d):
+        return 0
+    best = 0
+    for d in range(1, min(limit, model.n[0] + 1) + 1):
+        if delay_error(model, d) > DELAY_EXACT_RTOL:
+            break
+        best = d
+    return best
+
+
+def _check_delay(delay) -> int:
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+        raise WorkbenchError(f"delay: expected a whole number of samples >= 0, got {delay!r}")
+    return int(delay)
+
+
+def _check_matrix(value, shape: tuple[int, int], name: str) -> np.ndarray | None:
+    if value is None:
+        return None
+    M = np.asarray(value, dtype=float)
+    if M.shape != shape and M.size == shape[0] * shape[1] and 1 in shape:
+        M = M.reshape(shape)
+    if M.shape != shape or not np.all(np.isfinite(M)):
+        raise WorkbenchError(f"{name}: expected a finite matrix of shape {shape}, got shape "
+                             f"{np.shape(value)}")
+    return M
+
+
+@dataclass(frozen=True)
+class _Law:
+    """The linear controller ``du = -K(alpha) X + R(alpha) Y_sp (+ R_s(alpha) y_sp(inf))``
+    on undelayed states, each gain as ``G0 + alpha G1``."""
+
+    model: object
+    K0: np.ndarray
+    K1: np.ndarray | None
+    R0: np.ndarray
+    R1: np.ndarray | None
+    Rs0: np.ndarray | None
+    Rs1: np.ndarray | None
+
+    def gains(self, alpha):
+        K = ca.DM(self.K0) if self.K1 is None else ca.DM(self.K0) + alpha * ca.DM(self.K1)
+        R = ca.DM(self.R0) if self.R1 is None else ca.DM(self.R0) + alpha * ca.DM(self.R1)
+        Rs = None
+        if self.Rs0 is not None:
+            Rs = ca.DM(self.Rs0) if self.Rs1 is None else ca.DM(self.Rs0) + alpha * ca.DM(self.Rs1)
+        return K, R, Rs
+
+
+def _law(controller) -> _Law:
+    if isinstance(controller, FractionalMPC):
+        c0, c1 = undelayed_design(controller.ctrl0), undelayed_design(controller.ctrl1)
+        R0, R1 = controller.R(0.0), controller.R(1.0)
+        Rs0, Rs1 = controller.R_s(0.0), controller.R_s(1.0)
+        return _Law(model=c0.model, K0=c0.K, K1=c1.K - c0.K, R0=R0, R1=R1 - R0, Rs0=Rs0,
+                    Rs1=None if Rs0 is None else Rs1 - Rs0)
+    if isinstance(controller, UnconstrainedMPC):
+        c = undelayed_design(controller)
+        return _Law(model=c.model, K0=c.K, K1=None, R0=c.R, R1=None, Rs0=c.R_s, Rs1=None)
+    raise WorkbenchError("controller: expected an UnconstrainedMPC or a FractionalMPC, got "
+                         f"{type(controller).__name__}")
+
+
+# ----------------------------------------------------------------------------- the loop
+
+
+@dataclass(frozen=True)
+class PoleSensitivity:
+    """First-order sensitivities of the loop poles to one parameter.
+
+    Attributes
+    ----------
+    poles : ndarray of complex
+        ``eig(A(q))`` (LAPACK), by decreasing modulus.
+    slopes : ndarray of complex
+        ``d lambda / d q = w^H (dA/dq) v / w^H v`` per pole; NaN for a pole that is not
+        simple (:data:`SIMPLE_POLE_RTOL`).
+    condition : ndarray of float
+        Eigenvalue condition number ``||w|| ||v|| / |w^H v|`` per pole.
+    name : str
+        The parameter.
+    """
+
+    poles: np.ndarray
+    slopes: np.ndarray
+    condition: np.ndarray
+    name: str
+
+    def modulus_slopes(self) -> np.ndarray:
+        """``d|lambda|/dq = Re(conj(lambda) d lambda/dq) / |lambda|`` (NaN at 0)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.real(np.conj(self.poles) * self.slopes) / np.abs(self.poles)
+
+
+@dataclass(frozen=True, eq=False)
+class LoopModel:
+    """One sample of the closed loop as a CasADi function (:func:`build_loop`).
+
+    Attributes
+    ----------
+    step : casadi.Function
+        ``(z, ext, q) -> (z_next, out)``; ``ext`` the setpoint ``[Y_sp; y_sp(inf)]``,
+        ``q`` the parameters in the order of :attr:`params`; ``out = [y(k); u]`` with
+        ``u = u(k)`` (``"plant"``) or ``du(k)`` (``"eq6.1"``).
+    params : tuple of str
+        Symbol names (among :data:`PARAMETERS`).
+    layout : tuple of (str, int)
+        Blocks of ``z``: ``("X", nx), ("Xbar", nx)`` or ``("x_p", n_p), ("X", nx), ("u", nu)``.
+    coordinates : str
+        ``"eq6.1"`` or ``"plant"``.
+    Ts : float or None
+        Sampling interval.
+    n_setpoint : int
+        Length of ``Y_sp`` in ``ext`` (``sum(P)``); ``ext`` has ``ny`` more entries when the
+        design has ``R_s`` (``gamma_s > 0``).
+    outputs : int
+        ``ny`` (the first entries of ``out``).
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> from workbench.loop.symbolic import build_loop
+    >>> model = wb.DualModel.exact(wb.tf([1.0], [5.0, 1.0]), 6, Ts=1.0)
+    >>> loop = build_loop(wb.unconstrained(model, 6, 1, 0.1))
+    >>> loop.matrix(dk=0.5).shape
+    (14, 14)
+    >>> bool(abs(loop.derivative("dk") - (loop.matrix(dk=1.0) - loop.matrix())).max() < 1e-12)
+    True
+    """
+
+    step: ca.Function
+    params: tuple[str, ...]
+    layout: tuple[tuple[str, int], ...]
+    coordinates: str
+    Ts: float | None
+    n_setpoint: int
+    outputs: int
+    channel: ca.Function = field(repr=False)
+    dstep: ca.Function = field(repr=False)
+
+    @property
+    def nz(self) -> int:
+        """Dimension of the loop state ``z``."""
+        return int(sum(n for _, n in self.layout))
+
+    def _q(self, q: dict) -> list[float]:
+        unknown = set(q) - set(self.params)
+        if unknown:
+            raise WorkbenchError(f"q: unknown parameter(s) {sorted(unknown)}; this loop has "
+                                 f"{list(self.params)}")
+        out = []
+        for name in self.params:
+            v = q.get(name, _NOMINAL[name])
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                    or not np.isfinite(v):
+                raise WorkbenchError(f"{name}: expected a finite real number, got {v!r}")
+            out.append(float(v))
+        return out
+
+    def _name(self, name: str) -> int:
+        if name not in self.params:
+            raise WorkbenchError(f"name: expected one of {list(self.params)}, got {name!r}")
+        return self.params.index(name)
+
+    def linear(self, **q) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(A, B, C, D)`` of ``z+ = A z + B ext``, ``out = C z + D ext`` at ``q``."""
+        qv = self._q(q)
+        nz, ne = self.nz, self.step.size1_in(1)
+        zA, oC = _columns(self.step, 0, nz, (None, np.zeros(ne), qv))
+        zB, oD = _columns(self.step, 1, ne, (np.zeros(nz), None, qv))
+        return zA, zB, oC, oD
+
+    def matrix(self, **q) -> np.ndarray:
+        """The loop matrix ``A(q) = d z+ / d z`` (keyword parameters; omitted = nominal).
+
+        ``z+`` is linear in ``z``: the columns are the step at the unit vectors
+        (forward-mode derivatives with unit seeds, one mapped evaluation of :attr:`step`),
+        the same numbers as ``casadi.jacobian`` of the expression (tested)."""
+        return _columns(self.step, 0, self.nz, (None, np.zeros(self.step.size1_in(1)),
+                                                 self._q(q)))[0]
+
+    def derivative(self, name: str, **q) -> np.ndarray:
+        """The exact ``dA/dq`` of parameter ``name`` at ``q``: the columns of the symbolic
+        ``d z+ / d q`` (linear in ``z``) at the unit vectors."""
+        i = self._name(name)
+        G = _columns(self.dstep, 0, self.nz, (None, np.zeros(self.step.size1_in(1)),
+                                               self._q(q)))[0]
+        return G[i * self.nz:(i + 1) * self.nz]
+
+    def factors(self, name: str = "dk", **q) -> tuple[np.ndarray, np.ndarray]:
+        """``(U, V)`` with ``dA/dDelta k = U V`` from the gain channel (module docstring).
+
+        ``U = dz+/dw`` (``nz x nu``), ``V = du/dz`` (``nu x nz``), ``u`` the input the true
+        plant scales by ``1 + Delta k`` (``u(k)`` for ``"plant"``, ``du(k)`` for ``"eq6.1"``).
+        """
+        if name != "dk":
+            raise WorkbenchError(f"name: low-rank factors are read off the gain channel only "
+                                 f"('dk'), got {name!r}")
+        self._name(name)
+        qv = self._q(q)
+        nz, ne, nw = self.nz, self.step.size1_in(1), self.channel.size1_in(2)
+        _, V = _columns(self.channel, 0, nz, (None, np.zeros(ne), np.zeros(nw), qv))
+        U, _ = _columns(self.channel, 2, nw, (np.zeros(nz), np.zeros(ne), None, qv))
+        return U, V
+
+    def affine(self, name: str = "dk", **q) -> tuple[np.ndarray, np.ndarray]:
+        """``(A0, A1)`` with ``A(q_name) = A0 + q_name A1`` (the other parameters at ``q``).
+
+        What :func:`workbench.base.affine.affine_split` splits (with :meth:`factors` for the
+        low-rank form of ``A1``).
+        """
+        q = dict(q)
+        q[name] = 0.0
+        return self.matrix(**q), self.derivative(name, **q)
+
+    def sensitivity(self, name: str, **q) -> PoleSensitivity:
+        """First-order pole sensitivities ``d lambda / d q = w^H (dA/dq) v / w^H v``.
+
+        ``w``, ``v`` left and right eigenvectors of :meth:`matrix` (LAPACK ``dgeev``);
+        only for simple poles (:data:`SIMPLE_POLE_RTOL`), NaN otherwise.
+        """
+        A, dA = self.matrix(**q), self.derivative(name, **q)
+        return pole_sensitivity(A, dA, name)
+
+    def compiled(self, steps: int) -> ca.Function:
+        """``step.mapaccum(steps)``: ``(z0, ext, q) -> (z_1..z_steps, out_0..out_(steps-1))``.
+
+        ``ext`` and ``q`` are one column each (held constant) or ``steps`` columns.
+        """
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+            raise WorkbenchError(f"steps: expected a whole number >= 1, got {steps!r}")
+        return self.step.mapaccum("loop_sim", int(steps))
+
+    def simulate(self, steps: int, setpoint: float = 1.0, **q) -> tuple[np.ndarray, np.ndarray]:
+        """Run the loop from rest for a constant setpoint (:meth:`compiled`): ``(y, u)``,
+        shapes ``(steps, ny)`` and ``(steps, nu)``."""
+        F = self.compiled(steps)
+        ext = np.full(self.step.size1_in(1), float(setpoint))
+        _, out = F(np.zeros(self.nz), ext, self._q(q))
+        out = np.array(out, dtype=float).T
+        return out[:, : self.outputs], out[:, self.outputs:]
+
+    def to_control(self, **q):
+        """The loop at ``q`` as ``control.ss`` (inputs ``ext``, outputs ``out``; ``dt = Ts``,
+        ``True`` when the sampling interval is unknown)."""
+        import control
+
+        A, B, C, D = self.linear(**q)
+        return control.ss(A, B, C, D, dt=self.Ts if self.Ts is not None else True)
+
+
+def pole_sensitivity(A: np.ndarray, dA: np.ndarray, name: str = "q") -> PoleSensitivity:
+    """:class:`PoleSensitivity` of ``A`` in the direction ``dA`` (``dgeev`` eigenvectors)."""
+    w, vl, vr = scipy.linalg.eig(A, left=True, right=True)
+    order = np.lexsort((-w.imag, -np.abs(w)))
+    w, vl, vr = w[order], vl[:, order], vr[:, order]
+    den = np.einsum("ij,ij->j", vl.conj(), vr)
+    num = np.einsum("ij,ij->j", vl.conj(), dA @ vr)
+    nrm = np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0)
+    simple = np.abs(den) > SIMPLE_POLE_RTOL * nrm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slopes = np.where(simple, num / np.where(simple, den, 1.0), np.nan + 0j)
+        cond = np.where(simple, nrm / np.abs(den), np.inf)
+    return PoleSensitivity(poles=w, slopes=slopes, condition=cond, name=name)
+
+
+def _eq61_step(law: _Law, Lm, theta_b, dPhi, z, ext, dk, alpha, w_gain):
+    """One sample of eq. 6.1 (module docstring); ``w_gain`` the gain channel (or None)."""
+    model = law.model
+    nx = model.nx
+    Phi, theta, H = ca.DM(model.Phi), ca.DM(model.theta), ca.DM(model.H)
+    ILH = ca.DM(np.eye(nx) - Lm @ model.H)
+    X, Xbar = z[:nx], z[nx:]
+    K, R, Rs = law.gains(alpha)
+    nsp = law.R0.shape[1]
+    du = -ca.mtimes(K, X - Xbar) + ca.mtimes(R, ext[:nsp])
+    if Rs is not None:
+        du = du + ca.mtimes(Rs, ext[nsp:])
+    w = dk * du if w_gain is None else w_gain
+    thb = ca.DM(theta_b)
+    dth0 = ca.DM(theta_b - model.theta)
+    slow = ca.mtimes(ca.DM(dPhi), X) if dPhi is not None else ca.SX.zeros(nx)
+    Xn = ca.mtimes(Phi, X) + slow + ca.mtimes(thb, du) + ca.mtimes(thb, w)
+    # X+ - (Phi X_hat + theta du): the model's one-step prediction error
+    err = ca.mtimes(Phi, Xbar) + slow + ca.mtimes(dth0, du) + ca.mtimes(thb, w)
+    Xbn = ca.mtimes(ILH, err)
+    out = ca.vertcat(ca.mtimes(H, X), du)
+    del theta
+    return ca.vertcat(Xn, Xbn), out, du
+
+
+def _plant_step(law: _Law, Lm, plant_m, z, ext, dk, alpha, w_gain):
+    """One sample of the plant loop ``z = [x_p; X(k|k-1); u(k-1)]`` (module docstring)."""
+    model = law.model
+    nx, nu = model.nx, model.nu
+    Ap, Bp, Cp = plant_m
+    npl = Ap.shape[0]
+    xp, Xp, up = z[:npl], z[npl:npl + nx], z[npl + nx:]
+    ILH = ca.DM(np.eye(nx) - Lm @ model.H)
+    LC = ca.DM(Lm @ Cp)
+    X = ca.mtimes(LC, xp) + ca.mtimes(ILH, Xp)          # X(k) = X(k|k-1) + L (y - H X(k|k-1))
+    K, R, Rs = law.gains(alpha)
+    nsp = law.R0.shape[1]
+    du = -ca.mtimes(K, X) + ca.mtimes(R, ext[:nsp])
+    if Rs is not None:
+        du = du + ca.mtimes(Rs, ext[nsp:])
+    u = up + du
+    w = dk * u if w_gain is None else w_gain
+    xpn = ca.mtimes(ca.DM(Ap), xp) + ca.mtimes(ca.DM(Bp), u) + ca.mtimes(ca.DM(Bp), w)
+    Xn = ca.mtimes(ca.DM(model.Phi), X) + ca.mtimes(ca.DM(model.theta), du)
+    out = ca.vertcat(ca.mtimes(ca.DM(Cp), xp), u)
+    del nu
+    return ca.vertcat(xpn, Xn, u), out, u
+
+
+def build_loop(
+    controller,
+    plant=None,
+    observer="dmc",
+    *,
+    delay: int = 0,
+    symbols: tuple[str, ...] = ("dk",),
+    Ts: float | None = None,
+    dPhi=None,
+    dtheta=None,
+) -> LoopModel:
+    """True plant + observer + linear MPC as one CasADi model (module docstring).
+
+    Parameters
+    ----------
+    controller : UnconstrainedMPC or FractionalMPC
+        The linear law (a dead-time shift ``d > 0`` becomes ``d`` shift states,
+        :func:`~workbench.design.unconstrained.undelayed_design`).  A ``FractionalMPC``
+        always carries ``alpha`` as a symbol.
+    plant : Plant, python-control system or None
+        ``None``: the eq. 6.1 loop (true plant a dual model of the controller's model);
+        else the true plant (SISO, strictly proper) in the ``"plant"`` coordinates.
+    observer : None, "dmc", "deadbeat" or array_like (nx, ny)
+        Filter-form observer gain ``L`` (None: no feedback, ``L = 0``).
+    delay : int
+        Extra dead time ``Delta d`` of the true plant, samples (structural).  In eq. 6.1 at
+        most :func:`max_delay` of the model (SISO).
+    symbols : tuple of str
+        Parameters kept symbolic, among :data:`PARAMETERS`.
+    Ts : float, optional
+        Sampling interval of the plant loop (default: the model's, else the plant's).
+    dPhi, dtheta : array_like, optional
+        Slow / fast dynamics mismatch of eq. 6.1 (secs. 6.2.1-6.2.2; ``plant=None`` only).
+
+    Returns
+    -------
+    LoopModel
+
+    Examples
+    --------
+    >>> import numpy as np, workbench as wb
+    >>> from workbench.loop.symbolic import build_loop
+    >>> model = wb.DualModel.exact(wb.tf([1.0], [5.0, 1.0]), 6, Ts=1.0)
+    >>> loop = build_loop(wb.unconstrained(model, 6, 1, 0.1), symbols=("dk",))
+    >>> loop.layout
+    (('X', 7), ('Xbar', 7))
+    >>> rho = lambda A: max(abs(np.linalg.eigvals(A)))
+    >>> bool(rho(loop.matrix()) < 1.0), bool(rho(loop.matrix(dk=50.0)) > 1.0)
+    (True, True)
+    """
+    law = _law(controller)
+    model = law.model
+    symbols = tuple(symbols)
+    for s in symbols:
+        if s not in PARAMETERS:
+            raise WorkbenchError(f"symbols: expected names among {list(PARAMETERS)}, got {s!r}")
+    if len(set(symbols)) != len(symbols):
+        raise WorkbenchError(f"symbols: repeated name in {list(symbols)}")
+    if law.K1 is not None and "alpha" not in symbols:
+        symbols = (*symbols, "alpha")
+    if law.K1 is None and "alpha" in symbols:
+        raise WorkbenchError("symbols: 'alpha' needs a FractionalMPC controller")
+    delay = _check_delay(delay)
+    Lm = observer_matrix(model, observer)
+    nx, nu, ny = model.nx, model.nu, model.ny
+    qs = ca.SX.sym("q", len(symbols))
+    sym = {name: qs[i] for i, name in enumerate(symbols)}
+    dk = sym.get("dk", 0.0)
+    alpha = sym.get("alpha", 0.0)
+    nsp = law.R0.shape[1]
+    next_ = nsp + (ny if law.Rs0 is not None else 0)
+    ext = ca.SX.sym("ext", next_)
+    if plant is None:
+        dPhi_m = _check_matrix(dPhi, (nx, nx), "dPhi")
+        dtheta_m = _check_matrix(dtheta, (nx, nu), "dtheta")
+        theta_d = model.theta
+        if delay:
+            if ny != 1 or nu != 1:
+                raise WorkbenchError("delay: a time-delay mismatch is SISO (got a MIMO design)")
+            if delay > model.n[0] + 1 or delay_error(model, delay) > DELAY_EXACT_RTOL:
+                limit = max_delay(model, delay)
+                raise WorkbenchError(
+                    f"delay: Delta d = {delay} samples is more than the order-n = {model.n[0]} "
+                    f"model represents exactly in eq. 6.1 (up to {limit}); use a larger n or "
+                    "observer_loop(..., delay=) with the plant"
+                )
+            theta_d = shifted_theta(model, delay)
+        theta_b = theta_d + (dtheta_m if dtheta_m is not None else 0.0)
+        layout = (("X", nx), ("Xbar", nx))
+        z = ca.SX.sym("z", 2 * nx)
+
+        def make(w):
+            return _eq61_step(law, Lm, theta_b, dPhi_m, z, ext, dk, alpha, w)
+
+        coordinates, Ts_loop = "eq6.1", model.Ts
+    else:
+        if dPhi is not None or dtheta is not None:
+            raise WorkbenchError("dPhi, dtheta: eq. 6.1 mismatches; with a plant the true plant "
+                                 "is the plant (give plant=None)")
+        if ny != 1 or nu != 1:
+            raise WorkbenchError("controller: the plant loop is SISO (got a MIMO design)")
+        plant = as_plant(plant)
+        Ts_loop = plant._resolve_Ts(model.Ts if Ts is None else Ts)
+        Ap, Bp, Cp = plant_ss(plant, Ts_loop)
+        if delay:
+            Ap, Bp, Cp = delay_line(Ap, Bp, np.zeros_like(Bp), Cp, delay)
+        layout = (("x_p", Ap.shape[0]), ("X", nx), ("u", nu))
+        z = ca.SX.sym("z", Ap.shape[0] + nx + nu)
+
+        def make(w):
+            return _plant_step(law, Lm, (Ap, Bp, Cp), z, ext, dk, alpha, w)
+
+        coordinates = "plant"
+    zn, out, _ = make(None)
+    step = ca.Function("loop_step", [z, ext, qs], [zn, out], ["z", "ext", "q"],
+                       ["z_next", "out"])
+    dstep = ca.Function("loop_dstep", [z, ext, qs], [ca.vec(ca.jacobian(zn, qs))],
+                        ["z", "ext", "q"], ["dz_next_dq"])
+    wg = ca.SX.sym("w", nu)
+    zn_w, _, v = make(wg)
+    channel = ca.Function("loop_channel", [z, ext, wg, qs], [zn_w, v],
+                          ["z", "ext", "w", "q"], ["z_next", "u"])
+    return LoopModel(step=step, params=symbols, layout=layout, coordinates=coordinates,
+                     Ts=Ts_loop, n_setpoint=nsp, outputs=ny, channel=channel, dstep=dstep)
+
+
+def _columns(fun: ca.Function, which: int, n: int, args) -> tuple[np.ndarray, ...]:
+    """The outputs of ``fun`` (linear in input ``which``, the others held at ``args``) at
+    the ``n`` unit vectors of that input, as matrices (one column per unit vector)."""
+    if n == 0:
+        return tuple(np.zeros((fun.size1_out(k), 0)) for k in range(fun.n_out()))
+    full = list(args)
+    full[which] = np.eye(n)
+    res = fun.map(n).call([ca.DM(a) if k == which else ca.DM(np.asarray(a, dtype=float))
+                           for k, a in enumerate(full)])
+    return tuple(np.array(r, dtype=float).reshape(fun.size1_out(k), n, order="F")
+                 for k, r in enumerate(res))
