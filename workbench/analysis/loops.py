@@ -116,10 +116,19 @@ from workbench.base.spectra import (
     sort_poles,
 )
 from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
-from workbench.estimation import observers
 from workbench.model.plants import as_plant
 from workbench.model.poles import channel_balance, closed_loop_poles
-from workbench.model.realize import delay_line, plant_poles, plant_ss
+from workbench.loop.symbolic import (
+    DELAY_EXACT_RTOL,
+    build_loop,
+    check_delay,
+    check_matrix,
+    delay_error,
+    max_delay,
+    observer_matrix,
+    shifted_theta,
+)
+from workbench.model.realize import plant_poles
 
 __all__ = [
     "LoopResult",
@@ -241,22 +250,6 @@ class LoopResult(_LoopPoles):
         return y, u
 
 
-def _gain(model, L) -> np.ndarray:
-
-    if isinstance(L, str):
-        if L == "dmc":
-            return observers.dmc(model)
-        if L == "deadbeat":
-            return observers.deadbeat(model)
-        raise WorkbenchError(f"L: expected None, 'dmc', 'deadbeat' or a matrix, got {L!r}")
-    Lm = np.asarray(L, dtype=float)
-    if Lm.size != model.nx or not np.all(np.isfinite(Lm)):
-        raise WorkbenchError(
-            f"L: expected {model.nx} finite gains (shape nx x 1), got shape {Lm.shape}"
-        )
-    return Lm.reshape(model.nx, 1)
-
-
 def _check_ctrl(ctrl) -> UnconstrainedMPC:
     """``ctrl``, on states that start at ``Ym(k|k)``: a dead-time shift ``d > 0`` becomes
     ``d`` shift states (:func:`workbench.design.unconstrained.undelayed_design`, the same loop)."""
@@ -273,41 +266,11 @@ def check_gain_error(gain) -> float:
     return float(gain)
 
 
-def _check_delay(delay) -> int:
-    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
-        raise WorkbenchError(f"delay: expected a whole number of samples >= 0, got {delay!r}")
-    return int(delay)
-
-
-def _plant_loop(ctrl: UnconstrainedMPC, plant, Lm: np.ndarray, Ts: float, delay: int):
-    """Loop matrices of :func:`observer_loop` for the unscaled plant and its gain direction.
-
-    Returns ``(A, A1, B_sp, B_sp1, C, (A_p, B_p, C_p), (Bz, M_u))``: the loop with the
-    true plant ``(1 + g) P`` is ``A + g A1`` and ``B_sp + g B_sp1``, ``A1 = Bz M_u``.
-    """
-    model = ctrl.model
-    Ap, Bp, Cp = plant_ss(plant, Ts)
-    if delay:
-        Ap, Bp, Cp = delay_line(Ap, Bp, np.zeros_like(Bp), Cp, delay)
-    npl, nx = Ap.shape[0], model.nx
-    Phi, theta, H, K, R = model.Phi, model.theta, model.H, ctrl.K, ctrl.R
-    # X(k) = Mx z and du(k) = Mdu z + R Y_sp with z = [x_p; X(k|k-1); u(k-1)]
-    Mx = np.hstack([Lm @ Cp, np.eye(nx) - Lm @ H, np.zeros((nx, 1))])
-    Mdu = -K @ Mx
-    Mu = Mdu + np.hstack([np.zeros((1, npl + nx)), np.ones((1, 1))])
-    A = np.vstack([np.hstack([Ap, np.zeros((npl, nx + 1))]) + Bp @ Mu,
-                   Phi @ Mx + theta @ Mdu,
-                   Mu])
-    Bz = np.vstack([Bp, np.zeros((nx + 1, 1))])
-    A1 = Bz @ Mu
-    B_sp = np.vstack([Bp @ R, theta @ R, R])
-    B_sp1 = Bz @ R
-    if ctrl.R_s is not None:  # y_sp(inf) enters like one more setpoint column
-        Rs = ctrl.R_s
-        B_sp = np.hstack([B_sp, np.vstack([Bp @ Rs, theta @ Rs, Rs])])
-        B_sp1 = np.hstack([B_sp1, Bz @ Rs])
-    C = np.hstack([Cp, np.zeros((1, nx + 1))])
-    return A, A1, B_sp, B_sp1, C, (Ap, Bp, Cp), (Bz, Mu)
+def _plant_model(ctrl: UnconstrainedMPC, plant, L, Ts: float, delay: int):
+    """The symbolic plant loop (:func:`workbench.loop.symbolic.build_loop`) of
+    :func:`observer_loop`: true plant ``(1 + Delta k) P`` with ``delay`` extra samples,
+    observer ``L``, controller ``ctrl``; state ``[x_p; X(k|k-1); u(k-1)]``."""
+    return build_loop(ctrl, plant, L, delay=delay, symbols=("dk",), Ts=Ts)
 
 
 def _dominant_condition(A: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -364,18 +327,19 @@ def observer_loop(
     if model.ny != 1 or model.nu != 1:
         raise WorkbenchError("ctrl: the loop helper is SISO (got a MIMO design)")
     gain = check_gain_error(gain)
-    delay = _check_delay(delay)
+    delay = check_delay(delay)
     plant = as_plant(plant)
     Ts = plant._resolve_Ts(model.Ts if Ts is None else Ts)
     feedback = L is not None
-    Lm = _gain(model, L) if feedback else np.zeros((model.nx, 1))
-    A, A1, B_sp, B_sp1, C, (Ap, Bp, Cp), _ = _plant_loop(ctrl, plant, Lm, Ts, delay)
-    if gain:
-        A, B_sp, Bp = A + gain * A1, B_sp + gain * B_sp1, (1.0 + gain) * Bp
-    B_ss = None
-    if ctrl.R_s is not None:
-        B_sp, B_ss = B_sp[:, :-1], B_sp[:, -1:]
+    loop = _plant_model(ctrl, plant, L, Ts, delay)
+    Lm = observer_matrix(model, L)
+    A, B, C, _ = loop.linear(dk=gain)
+    C = C[: model.ny]
+    Ap, Bp, Cp = loop.plant
     npl = Ap.shape[0]
+    Bp = (1.0 + gain) * Bp
+    nsp = loop.n_setpoint
+    B_sp, B_ss = B[:, :nsp], (B[:, nsp:] if ctrl.R_s is not None else None)
     w, kappa, bound = _dominant_condition(A)
     naive = sort_poles(w)
     model_loop = None
@@ -496,74 +460,6 @@ class MismatchLoop(_LoopPoles):
         return y, du
 
 
-def _observer_matrix(model, L) -> np.ndarray:
-    """Observer gain ``(nx, ny)`` of the filter form: None (zero), "dmc", "deadbeat", a matrix."""
-    if L is None:
-        return np.zeros((model.nx, model.ny))
-    if isinstance(L, str):
-        if L == "dmc":
-            return observers.dmc(model)
-        if L == "deadbeat":
-            return observers.deadbeat(model)
-        raise WorkbenchError(f"L: expected None, 'dmc', 'deadbeat' or a matrix, got {L!r}")
-    Lm = np.asarray(L, dtype=float)
-    if Lm.size != model.nx * model.ny or not np.all(np.isfinite(Lm)):
-        raise WorkbenchError(
-            f"L: expected {model.nx * model.ny} finite gains (shape nx x ny), got shape {Lm.shape}"
-        )
-    return Lm.reshape(model.nx, model.ny)
-
-
-def _check_matrix(value, shape: tuple[int, int], name: str) -> np.ndarray | None:
-    if value is None:
-        return None
-    M = np.asarray(value, dtype=float)
-    if M.shape != shape and M.size == shape[0] * shape[1] and 1 in shape:
-        M = M.reshape(shape)
-    if M.shape != shape or not np.all(np.isfinite(M)):
-        raise WorkbenchError(f"{name}: expected a finite matrix of shape {shape}, got shape "
-                             f"{np.shape(value)}")
-    return M
-
-
-def max_delay(model, limit: int = 1000) -> int:
-    """Largest ``Delta d`` (samples) the order-``n`` model represents exactly in eq. 6.1.
-
-    The delayed true plant ``(Phi, shift_d(theta))`` is exact when its step
-    response ``H Phi^(i-1) theta_d`` equals the model's shifted by ``d`` (checked
-    over ``n + 1 + nr + d + 2`` samples, relative ``1e-9``).  SISO models without
-    a dead-time shift; 0 otherwise.
-    """
-    if model.ny != 1 or model.nu != 1 or any(model.d):
-        return 0
-    best = 0
-    for d in range(1, min(limit, model.n[0] + 1) + 1):
-        if _delay_error(model, d) > 1e-9:
-            break
-        best = d
-    return best
-
-
-def _shift(model, d: int) -> np.ndarray:
-    rows = model.prediction_rows(0)
-    th = model.theta.copy()
-    pred = th[rows, 0].copy()
-    th[rows, 0] = np.concatenate([np.zeros(d), pred])[: pred.size]
-    return th
-
-
-def _delay_error(model, d: int) -> float:
-    th = _shift(model, d)
-    N = model.nx + model.r[0].size + d + 2
-    got = np.zeros(N)
-    v = th[:, 0].copy()
-    for i in range(N):
-        got[i] = (model.H @ v).item()
-        v = model.Phi @ v
-    ref = np.concatenate([np.zeros(d), model.markov(N)[:, 0, 0]])[:N]
-    return float(np.max(np.abs(got - ref)) / max(1.0, float(np.max(np.abs(ref)))))
-
-
 def _balanced(d: np.ndarray, A: np.ndarray, U: np.ndarray, V: np.ndarray):
     """``(D^-1 A D, D^-1 U, V D)`` for ``D = diag(d)``: a similarity, the same poles."""
     return A * (d[None, :] / d[:, None]), U / d[:, None], V * d[None, :]
@@ -585,20 +481,25 @@ def _observer_poles(model, Lm: np.ndarray, tol: float) -> np.ndarray:
 
 def _observer_part(model, L, tol) -> tuple[np.ndarray, np.ndarray]:
     """``(Lm, observer poles)`` of the eq. 6.1 loop: they depend on the model and ``L`` only."""
-    Lm = _observer_matrix(model, L)
+    Lm = observer_matrix(model, L)
     return Lm, _observer_poles(model, Lm, tol)
 
 
 def nominal_matrix(ctrl: UnconstrainedMPC, L="dmc", tol: float = DEFAULT_TOL,
-                   observer: tuple[np.ndarray, np.ndarray] | None = None):
+                   observer: tuple[np.ndarray, np.ndarray] | None = None, *,
+                   matrix: bool = True):
     """The nominal eq. 6.1 loop ``A_c`` (no mismatch) and its exact observer poles only.
 
-    ``A_c = [[Phi - theta K, theta K], [0, (I - L H) Phi]]``; the observer poles are the
+    ``A_c = [[Phi - theta K, theta K], [0, (I - L H) Phi]]``, the Jacobian of the symbolic
+    loop (:func:`nominal_model`, :func:`workbench.loop.symbolic.build_loop` at
+    ``Delta k = 0``); the observer poles are the
     exact ``eig((I - L H) Phi)`` of :func:`_observer_poles`.  What :func:`nominal_parts` (and
     every family and :func:`mismatch_loop` built on it) uses, without the controller
     poles, the channel balance and the norm (e.g.
     :func:`workbench.analysis.robustness.nominal_loop`, which has its own
     :func:`~workbench.model.poles.closed_loop_poles`).
+
+    ``matrix=False`` leaves ``A_c`` out (``None``; :func:`nominal_parts` keeps the model).
 
     Returns
     -------
@@ -608,10 +509,16 @@ def nominal_matrix(ctrl: UnconstrainedMPC, L="dmc", tol: float = DEFAULT_TOL,
     model = ctrl.model
     nx = model.nx
     Lm, obs_poles = observer if observer is not None else _observer_part(model, L, tol)
-    Phi, theta, H, K = model.Phi, model.theta, model.H, ctrl.K
-    ILH = np.eye(nx) - Lm @ H
-    A_nom = np.block([[Phi - theta @ K, theta @ K], [np.zeros((nx, nx)), ILH @ Phi]])
+    ILH = np.eye(nx) - Lm @ model.H
+    A_nom = nominal_model(ctrl, Lm).matrix() if matrix else None
     return ctrl, Lm, ILH, A_nom, obs_poles
+
+
+def nominal_model(ctrl: UnconstrainedMPC, Lm: np.ndarray, **mismatch):
+    """The eq. 6.1 loop of ``ctrl`` and observer gain ``Lm`` as a symbolic
+    :class:`~workbench.loop.symbolic.LoopModel` in ``Delta k`` (``mismatch``: ``delay``,
+    ``dPhi``, ``dtheta`` of :func:`~workbench.loop.symbolic.build_loop`)."""
+    return build_loop(ctrl, None, Lm, symbols=("dk",), **mismatch)
 
 
 def nominal_parts(ctrl, L, tol, observer: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
@@ -619,7 +526,9 @@ def nominal_parts(ctrl, L, tol, observer: tuple[np.ndarray, np.ndarray] | None =
 
     ``observer``: :func:`_observer_part` of ``ctrl.model`` and ``L`` when the caller has it
     (several controllers on one model, :func:`gain_families`)."""
-    ctrl, Lm, ILH, A_nom, obs_poles = nominal_matrix(ctrl, L, tol, observer)
+    ctrl, Lm, ILH, _, obs_poles = nominal_matrix(ctrl, L, tol, observer, matrix=False)
+    loop = nominal_model(ctrl, Lm)
+    A_nom = loop.matrix()
     model, K = ctrl.model, ctrl.K
     ctrl_poles = closed_loop_poles(model, K, tol=tol).exact
     d, _ = channel_balance(model, K)
@@ -627,7 +536,7 @@ def nominal_parts(ctrl, L, tol, observer: tuple[np.ndarray, np.ndarray] | None =
     A_norm = float(np.linalg.norm(A_nom * (dd[None, :] / dd[:, None]), 2))
     return dict(ctrl=ctrl, L=L, tol=tol, model=model, Lm=Lm, ILH=ILH, A_nom=A_nom,
                 exact=np.concatenate([ctrl_poles, obs_poles]), ctrl_poles=ctrl_poles,
-                obs_poles=obs_poles, scale=dd, A_norm=A_norm)
+                obs_poles=obs_poles, scale=dd, A_norm=A_norm, loop=loop)
 
 
 def eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
@@ -635,22 +544,22 @@ def eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
     nom = nominal if nominal is not None else nominal_parts(ctrl, L, tol)
     model, ILH = nom["model"], nom["ILH"]
     nx, nu, ny = model.nx, model.nu, model.ny
-    delay = _check_delay(delay)
-    dPhi = _check_matrix(dPhi, (nx, nx), "dPhi")
-    dtheta = _check_matrix(dtheta, (nx, nu), "dtheta")
+    delay = check_delay(delay)
+    dPhi = check_matrix(dPhi, (nx, nx), "dPhi")
+    dtheta = check_matrix(dtheta, (nx, nu), "dtheta")
     theta, K = model.theta, nom["ctrl"].K
     theta_d = theta
     if delay:
         if ny != 1 or nu != 1:
             raise WorkbenchError("delay: a time-delay mismatch is SISO (got a MIMO design)")
-        if delay > model.n[0] + 1 or _delay_error(model, delay) > 1e-9:
+        if delay > model.n[0] + 1 or delay_error(model, delay) > DELAY_EXACT_RTOL:
             limit = max_delay(model, delay)
             raise WorkbenchError(
                 f"delay: Delta d = {delay} samples is more than the order-n = {model.n[0]} "
                 f"model represents exactly in eq. 6.1 (up to {limit}); use a larger n or "
                 "observer_loop(..., delay=) with the plant"
             )
-        theta_d = _shift(model, delay)
+        theta_d = shifted_theta(model, delay)
     theta_b = theta_d + (dtheta if dtheta is not None else 0.0)
     I = np.eye(nx)
     stack = np.vstack([I, ILH])
@@ -668,10 +577,15 @@ def eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
         Vrows.append(KK)
     U0 = np.hstack(Ucols) if Ucols else np.zeros((2 * nx, 0))
     V0 = np.vstack(Vrows) if Vrows else np.zeros((0, 2 * nx))
-    U1 = stack @ theta_b  # gain direction: d/dg of (1 + g) theta_b
-    V1 = KK
+    # gain direction d/dg of (1 + g) theta_b, read off the symbolic loop's gain channel:
+    # U1 = dz+/dw = [theta_b; (I - L H) theta_b], V1 = d du/dz = [-K, K]
+    if delay or dPhi is not None or dtheta is not None:
+        loop = nominal_model(nom["ctrl"], nom["Lm"], delay=delay, dPhi=dPhi, dtheta=dtheta)
+    else:
+        loop = nom.get("loop") or nominal_model(nom["ctrl"], nom["Lm"])
+    U1, V1 = loop.factors("dk")
     return dict(nom, U0=U0, V0=V0, U1=U1, V1=V1, theta_b=theta_b, dPhi=dPhi, dtheta=dtheta,
-                delay=delay)
+                delay=delay, loop=loop)
 
 
 def affine_family(A_nom, exact, U0, V0, U1, V1, tol, marginal_tol, route, Ts,
@@ -809,15 +723,14 @@ def mismatch_loop(
     fam = affine_family(parts["A_nom"], parts["exact"], parts["U0"], parts["V0"], parts["U1"],
                   parts["V1"], tol, marginal_tol, "eq6.1", model.Ts, scale=parts["scale"],
                   A_norm=parts["A_norm"])
-    A = parts["A_nom"] + parts["U0"] @ parts["V0"] + gain * (parts["U1"] @ parts["V1"])
+    # the loop matrix and the setpoint input at Delta k = gain from the symbolic loop
+    A, B, _, _ = parts["loop"].linear(dk=gain)
     U = np.hstack([parts["U0"], gain * parts["U1"]])
     V = np.vstack([parts["V0"], parts["V1"]])
     theta_t = (1.0 + gain) * parts["theta_b"]
-    dth = theta_t - model.theta
-    B_sp = np.vstack([theta_t @ ctrl.R, parts["ILH"] @ dth @ ctrl.R])
-    B_ss = None
-    if ctrl.R_s is not None:
-        B_ss = np.vstack([theta_t @ ctrl.R_s, parts["ILH"] @ dth @ ctrl.R_s])
+    nsp = parts["loop"].n_setpoint
+    B_sp = B[:, :nsp]
+    B_ss = B[:, nsp:] if ctrl.R_s is not None else None
     C = np.hstack([model.H, np.zeros_like(model.H)])
     Bg = fam.B0 + gain * fam.B1
     moving, kappa, bound = _dominant_condition(Bg)
@@ -865,11 +778,12 @@ def plant_gain_family(
     model = ctrl.model
     if model.ny != 1 or model.nu != 1:
         raise WorkbenchError("ctrl: the loop helper is SISO (got a MIMO design)")
-    delay = _check_delay(delay)
+    delay = check_delay(delay)
     plant = as_plant(plant)
     Ts = plant._resolve_Ts(model.Ts if Ts is None else Ts)
-    Lm = _gain(model, L) if L is not None else np.zeros((model.nx, 1))
-    A, _, _, _, _, _, (u1, v1) = _plant_loop(ctrl, plant, Lm, Ts, delay)
+    loop = _plant_model(ctrl, plant, L, Ts, delay)
+    A = loop.matrix()
+    u1, v1 = loop.factors("dk")
     N = A.shape[0]
     # units: the plant's states, the predictions and the input carry different units, so the
     # loop matrix is scaled by the plant gain; a diagonal similarity (LAPACK balancing, powers

@@ -149,13 +149,13 @@ def max_delay(model, limit: int = 1000) -> int:
     return best
 
 
-def _check_delay(delay) -> int:
+def check_delay(delay) -> int:
     if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
         raise WorkbenchError(f"delay: expected a whole number of samples >= 0, got {delay!r}")
     return int(delay)
 
 
-def _check_matrix(value, shape: tuple[int, int], name: str) -> np.ndarray | None:
+def check_matrix(value, shape: tuple[int, int], name: str) -> np.ndarray | None:
     if value is None:
         return None
     M = np.asarray(value, dtype=float)
@@ -257,6 +257,12 @@ class LoopModel:
         design has ``R_s`` (``gamma_s > 0``).
     outputs : int
         ``ny`` (the first entries of ``out``).
+    channel : casadi.Function
+        ``(z, ext, w, q) -> (z_next, u)``: the step with the gain channel ``w`` in place of
+        ``Delta k u`` (:meth:`factors`).
+    plant : tuple of ndarray or None
+        ``(A_p, B_p, C_p)`` of the nominal true plant (``"plant"`` coordinates; ``Delta d``
+        past-input states included).
 
     Examples
     --------
@@ -278,7 +284,19 @@ class LoopModel:
     n_setpoint: int
     outputs: int
     channel: ca.Function = field(repr=False)
-    dstep: ca.Function = field(repr=False)
+    plant: tuple | None = field(repr=False, default=None)
+    _sym: tuple = field(repr=False, default=())
+    _cache: dict = field(repr=False, default_factory=dict, compare=False)
+
+    @property
+    def dstep(self) -> ca.Function:
+        """``(z, ext, q) -> vec(d z+ / d q)`` (symbolic Jacobian in ``q``, built on first use)."""
+        if "dstep" not in self._cache:
+            z, ext, qs, zn = self._sym
+            self._cache["dstep"] = ca.Function("loop_dstep", [z, ext, qs],
+                                               [ca.vec(ca.jacobian(zn, qs))],
+                                               ["z", "ext", "q"], ["dz_next_dq"])
+        return self._cache["dstep"]
 
     @property
     def nz(self) -> int:
@@ -517,7 +535,7 @@ def build_loop(
         symbols = (*symbols, "alpha")
     if law.K1 is None and "alpha" in symbols:
         raise WorkbenchError("symbols: 'alpha' needs a FractionalMPC controller")
-    delay = _check_delay(delay)
+    delay = check_delay(delay)
     Lm = observer_matrix(model, observer)
     nx, nu, ny = model.nx, model.nu, model.ny
     qs = ca.SX.sym("q", len(symbols))
@@ -528,8 +546,8 @@ def build_loop(
     next_ = nsp + (ny if law.Rs0 is not None else 0)
     ext = ca.SX.sym("ext", next_)
     if plant is None:
-        dPhi_m = _check_matrix(dPhi, (nx, nx), "dPhi")
-        dtheta_m = _check_matrix(dtheta, (nx, nu), "dtheta")
+        dPhi_m = check_matrix(dPhi, (nx, nx), "dPhi")
+        dtheta_m = check_matrix(dtheta, (nx, nu), "dtheta")
         theta_d = model.theta
         if delay:
             if ny != 1 or nu != 1:
@@ -549,7 +567,7 @@ def build_loop(
         def make(w):
             return _eq61_step(law, Lm, theta_b, dPhi_m, z, ext, dk, alpha, w)
 
-        coordinates, Ts_loop = "eq6.1", model.Ts
+        coordinates, Ts_loop, plant_m = "eq6.1", model.Ts, None
     else:
         if dPhi is not None or dtheta is not None:
             raise WorkbenchError("dPhi, dtheta: eq. 6.1 mismatches; with a plant the true plant "
@@ -567,18 +585,17 @@ def build_loop(
         def make(w):
             return _plant_step(law, Lm, (Ap, Bp, Cp), z, ext, dk, alpha, w)
 
-        coordinates = "plant"
+        coordinates, plant_m = "plant", (Ap, Bp, Cp)
     zn, out, _ = make(None)
     step = ca.Function("loop_step", [z, ext, qs], [zn, out], ["z", "ext", "q"],
                        ["z_next", "out"])
-    dstep = ca.Function("loop_dstep", [z, ext, qs], [ca.vec(ca.jacobian(zn, qs))],
-                        ["z", "ext", "q"], ["dz_next_dq"])
     wg = ca.SX.sym("w", nu)
     zn_w, _, v = make(wg)
     channel = ca.Function("loop_channel", [z, ext, wg, qs], [zn_w, v],
                           ["z", "ext", "w", "q"], ["z_next", "u"])
     return LoopModel(step=step, params=symbols, layout=layout, coordinates=coordinates,
-                     Ts=Ts_loop, n_setpoint=nsp, outputs=ny, channel=channel, dstep=dstep)
+                     Ts=Ts_loop, n_setpoint=nsp, outputs=ny, channel=channel,
+                     plant=plant_m, _sym=(z, ext, qs, zn))
 
 
 def _columns(fun: ca.Function, which: int, n: int, args) -> tuple[np.ndarray, ...]:
