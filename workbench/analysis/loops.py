@@ -116,8 +116,6 @@ from workbench.base.spectra import (
     sort_poles,
 )
 from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
-from workbench.model.plants import as_plant
-from workbench.model.poles import channel_balance, closed_loop_poles
 from workbench.loop.symbolic import (
     DELAY_EXACT_RTOL,
     build_loop,
@@ -128,6 +126,8 @@ from workbench.loop.symbolic import (
     observer_matrix,
     shifted_theta,
 )
+from workbench.model.plants import as_plant
+from workbench.model.poles import channel_balance, closed_loop_poles
 from workbench.model.realize import plant_poles
 
 __all__ = [

@@ -63,10 +63,15 @@ Newton's method on ``|z(Delta k)|^2 = 1``, ``z`` from an eigensolve of
 ``B(Delta k)`` at every iterate (first-order eigenvalue derivative
 ``y^H B1 x / y^H x`` with eigenvectors from LAPACK ``dgeev``, or, for rank one,
 ``-G(z) / (g G'(z))`` from one LU of ``zI - B0``; see :func:`_polish` for the
-stopping rules).  Between consecutive crossings the spectral radius
-stays on one side of 1, so the stability of each interval is decided by the
-exact spectral radius at its midpoint.  Then, with the thesis's definition "the
-largest value for which every smaller value keeps the loop stable":
+stopping rules).  ``B1`` is the compression of the exact derivative ``dA/dDelta k`` of
+the symbolic loop (:mod:`workbench.loop.symbolic`); the same derivative gives the
+first-order sensitivity ``d lambda / d Delta k`` of each crossing pole
+(:attr:`Crossing.slope`) and of the critical poles of the nominal loop
+(:attr:`GainMargins.dominant_slopes`, :func:`critical_sensitivities`).  Between
+consecutive crossings the spectral radius stays on one side of 1, so the stability of
+each interval is decided by the exact spectral radius at its midpoint.  Then, with the
+thesis's definition "the largest value for which every smaller value keeps the loop
+stable":
 
 * ``gain_margin_up`` (strict rule, ``|z| < 1``): the first positive crossing,
   0 if the nominal loop is not strictly stable, ``inf`` if there is none;
@@ -133,6 +138,7 @@ from workbench.base.spectra import (
     verdict,
 )
 from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
+from workbench.loop.symbolic import pole_sensitivity
 from workbench.model.plants import as_plant
 
 __all__ = [
@@ -192,6 +198,9 @@ _FACTOR_TOL = 1e-12  # relative size of what a rank-one factorisation of B1 may 
 _SINGULAR_TOL = 1e-12  # alpha, beta both below this times the pencil norm: a singular pencil
 _INF_TOL = 1e-14  # |beta| <= this times |alpha|: an infinite eigenvalue
 _SAME_GAIN = 1e-10  # relative distance under which two candidate gains are one candidate
+_CRITICAL_RTOL = 1e-9
+"""Poles within this relative distance of the largest moving modulus are the critical ones
+whose sensitivity :func:`critical_sensitivities` reports (a conjugate pair, a tie)."""
 
 
 @dataclass(frozen=True)
@@ -206,11 +215,21 @@ class Crossing:
         The pole on ``|z| = 1`` (non-negative imaginary part).
     residual : float
         ``| |pole| - 1 |`` after polishing.
+    slope : complex
+        ``d pole / d Delta k`` there: ``w^H A1 v / w^H v`` with ``A1`` the exact derivative
+        of the symbolic loop (:meth:`workbench.loop.symbolic.LoopModel.derivative`, in the
+        family's moving part ``B1 = T^T A1 T``); NaN for a pole that is not simple.
     """
 
     gain: float
     pole: complex
     residual: float
+    slope: complex = complex(math.nan, math.nan)
+
+    @property
+    def modulus_slope(self) -> float:
+        """``d|pole|/d Delta k`` (positive: the pole leaves the disc as ``Delta k`` grows)."""
+        return float(np.real(np.conj(self.pole) * self.slope) / abs(self.pole))
 
     @property
     def omega(self) -> float:
@@ -251,6 +270,11 @@ class GainMargins:
     rest_radius : float or None
         Spectral radius at ``Delta k = 0`` without the excluded poles.
     circle_tol : float
+    dominant_slopes : tuple of (complex, complex)
+        The critical poles of the nominal loop -- the moving poles of largest modulus at
+        ``Delta k = 0`` (non-negative imaginary part) -- with their first-order
+        sensitivity ``d lambda / d Delta k`` (:func:`critical_sensitivities`).  The fixed
+        poles do not move (slope 0).
     """
 
     gain_margin_up: float
@@ -269,6 +293,7 @@ class GainMargins:
     defective: tuple[complex, ...] = ()
     rest_radius: float | None = None
     circle_tol: float = CIRCLE_TOL
+    dominant_slopes: tuple[tuple[complex, complex], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -493,7 +518,10 @@ def _polish(fam: AffineLoop, g: float, iters: int = 8, start=None,
     """Newton on ``|z(g)|^2 - 1 = 0`` for the eigenvalue ``z`` of ``B(g)`` nearest the circle.
 
     ``z`` is recomputed by an eigensolve of ``B(g)`` at every iterate; its derivative
-    is ``y^H B1 x / y^H x`` (left / right eigenvectors, LAPACK ``dgeev``), or, with
+    is ``y^H B1 x / y^H x`` (left / right eigenvectors, LAPACK ``dgeev``; ``B1 = T^T A1 T``
+    with ``A1 = U1 V1`` the exact derivative ``dA/dDelta k`` read off the gain channel of
+    the symbolic loop, :meth:`workbench.loop.symbolic.LoopModel.factors` -- no secant or
+    finite difference), or, with
     ``factors = (u, v)`` (``B1 = u v^T``), :func:`_rank_one_slope` (eigenvalues only,
     which is cheaper; the eigenvector formula where that does not apply).  At most
     ``iters`` steps; stops when ``| |z| - 1 | < 1e-15``, when a step no longer lowers
@@ -539,6 +567,34 @@ def _polish(fam: AffineLoop, g: float, iters: int = 8, start=None,
         g = g - step
     g, z, res = best
     return float(g), complex(z.real, abs(z.imag)), float(res)
+
+
+def _slope_at(family: AffineLoop, g: float, z: complex) -> complex:
+    """``d lambda / d Delta k`` of the moving pole of ``B(g)`` nearest ``z`` (upper half)."""
+    sens = pole_sensitivity(family.B0 + g * family.B1, family.B1, "dk")
+    i = int(np.argmin(np.abs(sens.poles - z)))
+    p, s = sens.poles[i], sens.slopes[i]
+    return complex(s) if p.imag >= 0 else complex(np.conj(s))
+
+
+def critical_sensitivities(family: AffineLoop, g: float = 0.0,
+                           rtol: float = _CRITICAL_RTOL) -> tuple[tuple[complex, complex], ...]:
+    """The moving poles of largest modulus at ``Delta k = g`` with ``d lambda / d Delta k``.
+
+    First-order eigenvalue sensitivity ``w^H B1 v / w^H v`` (left / right eigenvectors of
+    ``B(g) = B0 + g B1``, :func:`workbench.loop.symbolic.pole_sensitivity`): the moving
+    part has the loop's moving poles and ``B1 = T^T A1 T`` is the compression of the exact
+    derivative ``A1 = dA/dDelta k`` of the symbolic loop.  Poles within ``rtol`` (relative)
+    of the largest modulus, non-negative imaginary part; NaN slope for a pole that is not
+    simple.  Empty when nothing moves.
+    """
+    if family.co_dim == 0 or not np.any(family.B1):
+        return ()
+    sens = pole_sensitivity(family.B0 + float(g) * family.B1, family.B1, "dk")
+    r = np.abs(sens.poles)
+    top = (r >= r.max() * (1.0 - rtol)) & (sens.poles.imag >= 0)
+    return tuple((complex(p), complex(s)) for p, s in zip(sens.poles[top], sens.slopes[top],
+                                                          strict=True))
 
 
 def _rank_one(family: AffineLoop):
@@ -695,7 +751,7 @@ def _crossings_from(family: AffineLoop, cand, verify_tol: float,
         gp, zp, res = _polish(family, float(g), start=start, factors=factors)
         if any(abs(gp - c.gain) <= 1e-9 * (1.0 + abs(gp)) for c in found):
             continue
-        found.append(Crossing(gain=gp, pole=zp, residual=res))
+        found.append(Crossing(gain=gp, pole=zp, residual=res, slope=_slope_at(family, gp, zp)))
     found.sort(key=lambda c: c.gain)
     return tuple(found)
 
@@ -794,6 +850,7 @@ def gain_margins(
         fixed_radius=fam.fixed_radius(), co_dim=fam.co_dim, method=method, route=fam.route,
         marginal_tol=marginal_tol, verify_tol=verify_tol, excluded=upper_half(excluded),
         defective=upper_half(defective), rest_radius=rho_rest,
+        dominant_slopes=critical_sensitivities(fam),
     )
 
 
@@ -1069,7 +1126,16 @@ def robustness_report(
         "gain_margin_down": gm.gain_margin_down,
         "gain_margin_up_marginal": gm.gain_margin_up_marginal,
         "gain_margin_down_marginal": gm.gain_margin_down_marginal,
-        "crossings": [{"gain": c.gain, "pole": c.pole} for c in gm.crossings],
+        "crossings": [{"gain": c.gain, "pole": c.pole, "slope": c.slope}
+                      for c in gm.crossings],
+        "sensitivity": {
+            "dominant": [{"pole": p, "slope": d,
+                          "modulus_slope": float(np.real(np.conj(p) * d) / abs(p))
+                          if p != 0 else float("nan")}
+                         for p, d in gm.dominant_slopes],
+            "method": "first-order d lambda / d Delta k = w^H A1 v / w^H v (simple poles), "
+                      "A1 the exact derivative of the symbolic loop (workbench.loop.symbolic)",
+        },
         "excluded": list(gm.excluded),
         "defective": list(gm.defective),
         "rest_radius": gm.rest_radius,

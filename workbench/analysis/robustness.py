@@ -94,6 +94,8 @@ __all__ = [
     "delay_error",
     "perturbed_loop",
     "frequency_grid",
+    "sigma_max",
+    "stability_radius",
     "robustness_bounds",
     "robustness_bound",
     "theorem_6_1_margin",
@@ -583,7 +585,7 @@ def _check_kinds(kinds) -> tuple[str, ...]:
 
 
 SIGMA_MAX_RTOL = 1e-12
-"""Relative accuracy promised by :func:`_sigma_max`.  The largest eigenvalue of the Gram
+"""Relative accuracy promised by :func:`sigma_max`.  The largest eigenvalue of the Gram
 matrix ``G = X^H X`` (or ``X X^H``, the smaller one) has an absolute backward error of
 about ``k eps ||G|| = k eps sigma_max^2`` (``k = min(m, n)``), so ``sqrt`` of it is
 ``sigma_max`` to a relative ``k eps / 2`` -- far inside this bound (and inside the
@@ -591,17 +593,33 @@ about ``k eps ||G|| = k eps sigma_max^2`` (``k = min(m, n)``), so ``sqrt`` of it
 ``sigma_max`` loses nothing to the squaring."""
 
 
-def _sigma_max(X: np.ndarray) -> np.ndarray:
+def sigma_max(X) -> np.ndarray:
     """Largest singular value of each matrix of a stack ``(..., m, n)``.
 
     One batched ``eigvalsh`` of the smaller Gram matrix instead of a batched SVD (cheaper;
-    accurate to :data:`SIGMA_MAX_RTOL` relative)."""
+    accurate to :data:`SIGMA_MAX_RTOL` relative).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.analysis.robustness import sigma_max
+    >>> float(sigma_max(np.array([[3.0, 0.0], [0.0, -4.0]])))
+    4.0
+    >>> sigma_max(np.stack([np.eye(2), 2.0 * np.eye(2)])).tolist()
+    [1.0, 2.0]
+    """
     X = np.asarray(X)
+    if X.ndim < 2:
+        raise WorkbenchError(f"X: expected a matrix or a stack of matrices, got shape {X.shape}")
     if X.shape[-1] == 0 or X.shape[-2] == 0:
         return np.zeros(X.shape[:-2])
     Xh = np.conj(np.swapaxes(X, -1, -2))
     G = Xh @ X if X.shape[-1] <= X.shape[-2] else X @ Xh
     return np.sqrt(np.maximum(np.linalg.eigvalsh(G)[..., -1], 0.0))
+
+
+_sigma_max = sigma_max
+"""Private alias kept for ``studies/claims/ch6.py`` (not edited in this change)."""
 
 
 def _twin_half(B: np.ndarray) -> np.ndarray | None:
@@ -634,7 +652,7 @@ def _rb_values(loop: NominalLoop, kinds: Sequence[str], w: np.ndarray) -> dict[s
         C = _twin_half(loop.B)
         Bs = loop.B if C is None else C
         MB = np.linalg.solve(Z, np.broadcast_to(Bs.astype(complex), (w.size,) + Bs.shape))
-        nMB = _sigma_max(MB) * (1.0 if C is None else math.sqrt(2.0))
+        nMB = sigma_max(MB) * (1.0 if C is None else math.sqrt(2.0))
         nK = loop.norm_K
         if "general" in kinds:
             out["general"] = 1.0 / nMB
@@ -647,20 +665,21 @@ def _rb_values(loop: NominalLoop, kinds: Sequence[str], w: np.ndarray) -> dict[s
         b = np.vstack([th, (np.eye(loop.nx) - loop.L @ loop.model.H) @ th]).astype(complex)
         c = np.hstack([-loop.K, loop.K])
         Mb = np.linalg.solve(Z, np.broadcast_to(b, (w.size,) + b.shape))
-        nMBk = _sigma_max(Mb @ c[None]) if c.shape[0] > 1 else (
+        nMBk = sigma_max(Mb @ c[None]) if c.shape[0] > 1 else (
             np.linalg.norm(Mb[..., 0], axis=-1) * np.linalg.norm(c))
         with np.errstate(divide="ignore"):
             out["gain"] = np.where(nMBk > 0, 1.0 / nMBk, np.inf)
     return out
 
 
-def _refine(loop: NominalLoop, kinds: Sequence[str], w: np.ndarray,
+def _refine(loop, kinds: Sequence[str], w: np.ndarray,
             vals: dict[str, np.ndarray], passes: int = 3, points: int = 17
             ) -> dict[str, tuple[float, float]]:
     """``(min, w_min)`` per kind, zooming on ``[w_(i-1), w_(i+1)]`` around the grid minimum.
 
-    Kinds whose grid minimum falls on the same grid point are refined together (one
-    batched evaluation per pass); each pass shrinks the interval to one sub-step
+    ``loop``: a :class:`NominalLoop` (:func:`_rb_values`) or a function ``(kinds, w) ->
+    {kind: values}``.  Kinds whose grid minimum falls on the same grid point are refined
+    together (one batched evaluation per pass); each pass shrinks the interval to one sub-step
     around the best point found so far.
     """
     idx = {k: int(np.argmin(vals[k])) for k in kinds}
@@ -672,7 +691,7 @@ def _refine(loop: NominalLoop, kinds: Sequence[str], w: np.ndarray,
         lo, hi = float(w[max(i - 1, 0)]), float(w[min(i + 1, w.size - 1)])
         for _ in range(passes):
             ws = np.linspace(lo, hi, points)
-            v = _rb_values(loop, group, ws)
+            v = loop(group, ws) if callable(loop) else _rb_values(loop, group, ws)
             for k in group:
                 j = int(np.argmin(v[k]))
                 if v[k][j] < best[k][0]:
@@ -743,6 +762,54 @@ def robustness_bounds(
     return {k: BoundCurve(kind=k, omega=w, rb=vals[k], min=best[k][0], omega_min=best[k][1],
                           bounds=BOUND_KINDS[k]["bounds"], source=BOUND_KINDS[k]["source"])
             for k in kinds}
+
+
+def stability_radius(A, omegas=None, *, refine: bool = True) -> tuple[float, float]:
+    """Unstructured (complex) stability radius of a Schur-stable ``A`` (Theorem 6.2).
+
+    ``r(A) = min_w sigma_min(A - e^(jw) I) = 1 / max_w ||M(w)||_2``: every ``dA`` with
+    ``||dA||_2 < r(A)`` keeps ``A + dA`` stable.  The minimum is taken on ``omegas``
+    (default :func:`frequency_grid`) and, with ``refine``, zoomed between the neighbouring
+    grid points exactly as :func:`robustness_bounds` does for its ``"unstructured"`` kind
+    (the same numbers).
+
+    Returns
+    -------
+    (radius, omega_min)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.analysis.robustness import stability_radius
+    >>> r, w = stability_radius(np.diag([0.5, -0.2]))
+    >>> round(r, 12), round(w, 12)
+    (0.5, 0.0)
+    """
+    try:
+        A = np.asarray(A, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise WorkbenchError("A: expected a real square matrix") from exc
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] == 0 \
+            or not np.all(np.isfinite(A)):
+        raise WorkbenchError(f"A: expected a finite real square matrix, got shape {A.shape}")
+    rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+    if rho >= 1.0:
+        raise WorkbenchError(f"A: the stability radius is that of a Schur-stable matrix "
+                             f"(spectral radius {rho:.6g} >= 1)")
+    w = _omegas(omegas)
+    eye = np.eye(A.shape[0])
+
+    def values(kinds, ws):
+        Z = A[None] - np.exp(1j * ws)[:, None, None] * eye[None]
+        return {"unstructured": np.linalg.svd(Z, compute_uv=False)[..., -1]}
+
+    vals = values(("unstructured",), w)
+    if refine:
+        r, wmin = _refine(values, ("unstructured",), w, vals)["unstructured"]
+    else:
+        i = int(np.argmin(vals["unstructured"]))
+        r, wmin = float(vals["unstructured"][i]), float(w[i])
+    return float(r), float(wmin)
 
 
 def robustness_bound(loop, kind: str, omegas=None, **kw) -> BoundCurve:

@@ -5,7 +5,8 @@ CasADi ``SX`` function, with the mismatch parameters ``q`` as symbols:
 
 * ``dk``: relative gain error ``Delta k`` of the true plant (0 = nominal; the true step
   response is ``(1 + Delta k)`` times the nominal one, sec. 6.2.3);
-* ``alpha``: the fractional-horizon parameter of a :class:`~workbench.design.fractional.FractionalMPC`
+* ``alpha``: the fractional-horizon parameter of a
+  :class:`~workbench.design.fractional.FractionalMPC`
   (``K^alpha = K^0 + alpha (K^1 - K^0)``, eq. 8.7), present for such a controller.
 
 The extra dead time ``Delta d`` is *structural* (an integer changes the state size): it is
@@ -66,6 +67,7 @@ __all__ = [
     "PoleSensitivity",
     "SIMPLE_POLE_RTOL",
     "build_loop",
+    "pole_sensitivity",
     "max_delay",
     "observer_matrix",
     "shifted_theta",
