@@ -312,3 +312,16 @@ def test_stability_radius_and_sigma_max(siso):
         stability_radius(np.diag([1.5, 0.1]))
     with pytest.raises(WorkbenchError, match="square"):
         stability_radius(np.ones((2, 3)))
+
+
+@pytest.mark.parametrize("plant", [None, PLANT])
+def test_matrix_is_the_casadi_jacobian(siso, plant):
+    import casadi as ca
+
+    loop = build_loop(siso, plant, "dmc")
+    z, ext, q = (ca.SX.sym("z", loop.nz), ca.SX.sym("e", loop.step.size1_in(1)),
+                 ca.SX.sym("q", 1))
+    J = ca.Function("J", [q], [ca.jacobian(loop.step(z, ext, q)[0], z)])
+    assert np.array_equal(np.array(J(0.0)), loop.matrix())
+    A = loop.matrix(dk=0.7)  # AD's own product order: rounding only
+    assert np.max(np.abs(np.array(J(0.7)) - A)) <= _bound(A)

@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 import scipy.linalg
+import scipy.sparse
 
 from workbench.base.errors import WorkbenchError
 from workbench.design.fractional import FractionalMPC
@@ -328,8 +329,8 @@ class LoopModel:
         """``(A, B, C, D)`` of ``z+ = A z + B ext``, ``out = C z + D ext`` at ``q``."""
         qv = self._q(q)
         nz, ne = self.nz, self.step.size1_in(1)
-        zA, oC = _columns(self.step, 0, nz, (None, np.zeros(ne), qv))
-        zB, oD = _columns(self.step, 1, ne, (np.zeros(nz), None, qv))
+        zA, oC = _columns(self.step, 0, nz, (None, np.zeros(ne), qv), self._cache)
+        zB, oD = _columns(self.step, 1, ne, (np.zeros(nz), None, qv), self._cache)
         return zA, zB, oC, oD
 
     def matrix(self, **q) -> np.ndarray:
@@ -337,16 +338,17 @@ class LoopModel:
 
         ``z+`` is linear in ``z``: the columns are the step at the unit vectors
         (forward-mode derivatives with unit seeds, one mapped evaluation of :attr:`step`),
-        the same numbers as ``casadi.jacobian`` of the expression (tested)."""
+        equal to ``casadi.jacobian`` of the expression to rounding (bit for bit at the
+        nominal point; tested)."""
         return _columns(self.step, 0, self.nz, (None, np.zeros(self.step.size1_in(1)),
-                                                 self._q(q)))[0]
+                                                 self._q(q)), self._cache)[0]
 
     def derivative(self, name: str, **q) -> np.ndarray:
         """The exact ``dA/dq`` of parameter ``name`` at ``q``: the columns of the symbolic
         ``d z+ / d q`` (linear in ``z``) at the unit vectors."""
         i = self._name(name)
         G = _columns(self.dstep, 0, self.nz, (None, np.zeros(self.step.size1_in(1)),
-                                               self._q(q)))[0]
+                                               self._q(q)), self._cache)[0]
         return G[i * self.nz:(i + 1) * self.nz]
 
     def factors(self, name: str = "dk", **q) -> tuple[np.ndarray, np.ndarray]:
@@ -361,8 +363,10 @@ class LoopModel:
         self._name(name)
         qv = self._q(q)
         nz, ne, nw = self.nz, self.step.size1_in(1), self.channel.size1_in(2)
-        _, V = _columns(self.channel, 0, nz, (None, np.zeros(ne), np.zeros(nw), qv))
-        U, _ = _columns(self.channel, 2, nw, (np.zeros(nz), np.zeros(ne), None, qv))
+        _, V = _columns(self.channel, 0, nz, (None, np.zeros(ne), np.zeros(nw), qv),
+                            self._cache)
+        U, _ = _columns(self.channel, 2, nw, (np.zeros(nz), np.zeros(ne), None, qv),
+                            self._cache)
         return U, V
 
     def affine(self, name: str = "dk", **q) -> tuple[np.ndarray, np.ndarray]:
@@ -426,52 +430,55 @@ def pole_sensitivity(A: np.ndarray, dA: np.ndarray, name: str = "q") -> PoleSens
     return PoleSensitivity(poles=w, slopes=slopes, condition=cond, name=name)
 
 
-def _eq61_step(law: _Law, Lm, theta_b, dPhi, z, ext, dk, alpha, w_gain):
-    """One sample of eq. 6.1 (module docstring); ``w_gain`` the gain channel (or None)."""
+def _dm(M) -> ca.DM:
+    """A numeric matrix as a CasADi ``DM`` with its exact zeros structural (skipping an
+    exact zero term leaves every sum unchanged: ``x + 0 y = x``)."""
+    return ca.DM(scipy.sparse.csc_matrix(np.asarray(M, dtype=float)))
+
+
+def _eq61_step(law: _Law, Lm, theta_b, dPhi, z, ext, alpha, w):
+    """One sample of eq. 6.1 (module docstring) with the gain channel ``w`` in place of
+    ``Delta k du``: ``(z_next, out, du)``."""
     model = law.model
     nx = model.nx
-    Phi, theta, H = ca.DM(model.Phi), ca.DM(model.theta), ca.DM(model.H)
-    ILH = ca.DM(np.eye(nx) - Lm @ model.H)
+    Phi = _dm(model.Phi)
+    ILH = _dm(np.eye(nx) - Lm @ model.H)
     X, Xbar = z[:nx], z[nx:]
     K, R, Rs = law.gains(alpha)
     nsp = law.R0.shape[1]
     du = -ca.mtimes(K, X - Xbar) + ca.mtimes(R, ext[:nsp])
     if Rs is not None:
         du = du + ca.mtimes(Rs, ext[nsp:])
-    w = dk * du if w_gain is None else w_gain
-    thb = ca.DM(theta_b)
-    dth0 = ca.DM(theta_b - model.theta)
-    slow = ca.mtimes(ca.DM(dPhi), X) if dPhi is not None else ca.SX.zeros(nx)
+    thb = _dm(theta_b)
+    slow = ca.mtimes(_dm(dPhi), X) if dPhi is not None else ca.SX.zeros(nx)
     Xn = ca.mtimes(Phi, X) + slow + ca.mtimes(thb, du) + ca.mtimes(thb, w)
     # X+ - (Phi X_hat + theta du): the model's one-step prediction error
-    err = ca.mtimes(Phi, Xbar) + slow + ca.mtimes(dth0, du) + ca.mtimes(thb, w)
+    err = ca.mtimes(Phi, Xbar) + slow + ca.mtimes(_dm(theta_b - model.theta), du) \
+        + ca.mtimes(thb, w)
     Xbn = ca.mtimes(ILH, err)
-    out = ca.vertcat(ca.mtimes(H, X), du)
-    del theta
+    out = ca.vertcat(ca.mtimes(_dm(model.H), X), du)
     return ca.vertcat(Xn, Xbn), out, du
 
 
-def _plant_step(law: _Law, Lm, plant_m, z, ext, dk, alpha, w_gain):
-    """One sample of the plant loop ``z = [x_p; X(k|k-1); u(k-1)]`` (module docstring)."""
+def _plant_step(law: _Law, Lm, plant_m, z, ext, alpha, w):
+    """One sample of the plant loop ``z = [x_p; X(k|k-1); u(k-1)]`` (module docstring) with
+    the gain channel ``w`` in place of ``Delta k u``: ``(z_next, out, u)``."""
     model = law.model
-    nx, nu = model.nx, model.nu
+    nx = model.nx
     Ap, Bp, Cp = plant_m
     npl = Ap.shape[0]
     xp, Xp, up = z[:npl], z[npl:npl + nx], z[npl + nx:]
-    ILH = ca.DM(np.eye(nx) - Lm @ model.H)
-    LC = ca.DM(Lm @ Cp)
-    X = ca.mtimes(LC, xp) + ca.mtimes(ILH, Xp)          # X(k) = X(k|k-1) + L (y - H X(k|k-1))
-    K, R, Rs = law.gains(alpha)
+    X = ca.mtimes(_dm(Lm @ Cp), xp) + ca.mtimes(_dm(np.eye(nx) - Lm @ model.H), Xp)
+    K, R, Rs = law.gains(alpha)                 # X(k) = X(k|k-1) + L (y - H X(k|k-1))
     nsp = law.R0.shape[1]
     du = -ca.mtimes(K, X) + ca.mtimes(R, ext[:nsp])
     if Rs is not None:
         du = du + ca.mtimes(Rs, ext[nsp:])
     u = up + du
-    w = dk * u if w_gain is None else w_gain
-    xpn = ca.mtimes(ca.DM(Ap), xp) + ca.mtimes(ca.DM(Bp), u) + ca.mtimes(ca.DM(Bp), w)
-    Xn = ca.mtimes(ca.DM(model.Phi), X) + ca.mtimes(ca.DM(model.theta), du)
-    out = ca.vertcat(ca.mtimes(ca.DM(Cp), xp), u)
-    del nu
+    B = _dm(Bp)
+    xpn = ca.mtimes(_dm(Ap), xp) + ca.mtimes(B, u) + ca.mtimes(B, w)
+    Xn = ca.mtimes(_dm(model.Phi), X) + ca.mtimes(_dm(model.theta), du)
+    out = ca.vertcat(ca.mtimes(_dm(Cp), xp), u)
     return ca.vertcat(xpn, Xn, u), out, u
 
 
@@ -567,7 +574,7 @@ def build_loop(
         z = ca.SX.sym("z", 2 * nx)
 
         def make(w):
-            return _eq61_step(law, Lm, theta_b, dPhi_m, z, ext, dk, alpha, w)
+            return _eq61_step(law, Lm, theta_b, dPhi_m, z, ext, alpha, w)
 
         coordinates, Ts_loop, plant_m = "eq6.1", model.Ts, None
     else:
@@ -585,14 +592,14 @@ def build_loop(
         z = ca.SX.sym("z", Ap.shape[0] + nx + nu)
 
         def make(w):
-            return _plant_step(law, Lm, (Ap, Bp, Cp), z, ext, dk, alpha, w)
+            return _plant_step(law, Lm, (Ap, Bp, Cp), z, ext, alpha, w)
 
         coordinates, plant_m = "plant", (Ap, Bp, Cp)
-    zn, out, _ = make(None)
+    wg = ca.SX.sym("w", nu)
+    zn_w, out, v = make(wg)
+    zn = ca.substitute(zn_w, wg, dk * v)  # the true plant's input (1 + Delta k) u
     step = ca.Function("loop_step", [z, ext, qs], [zn, out], ["z", "ext", "q"],
                        ["z_next", "out"])
-    wg = ca.SX.sym("w", nu)
-    zn_w, _, v = make(wg)
     channel = ca.Function("loop_channel", [z, ext, wg, qs], [zn_w, v],
                           ["z", "ext", "w", "q"], ["z_next", "u"])
     return LoopModel(step=step, params=symbols, layout=layout, coordinates=coordinates,
@@ -600,14 +607,22 @@ def build_loop(
                      plant=plant_m, _sym=(z, ext, qs, zn))
 
 
-def _columns(fun: ca.Function, which: int, n: int, args) -> tuple[np.ndarray, ...]:
+def _columns(fun: ca.Function, which: int, n: int, args,
+             cache: dict | None = None) -> tuple[np.ndarray, ...]:
     """The outputs of ``fun`` (linear in input ``which``, the others held at ``args``) at
     the ``n`` unit vectors of that input, as matrices (one column per unit vector)."""
     if n == 0:
         return tuple(np.zeros((fun.size1_out(k), 0)) for k in range(fun.n_out()))
     full = list(args)
     full[which] = np.eye(n)
-    res = fun.map(n).call([ca.DM(a) if k == which else ca.DM(np.asarray(a, dtype=float))
+    key = ("map", fun.name(), n)
+    if cache is None:
+        mapped = fun.map(n)
+    else:
+        mapped = cache.get(key)
+        if mapped is None:
+            mapped = cache[key] = fun.map(n)
+    res = mapped.call([ca.DM(a) if k == which else ca.DM(np.asarray(a, dtype=float))
                            for k, a in enumerate(full)])
     return tuple(np.array(r, dtype=float).reshape(fun.size1_out(k), n, order="F")
                  for k, r in enumerate(res))
