@@ -325,3 +325,16 @@ def test_matrix_is_the_casadi_jacobian(siso, plant):
     assert np.array_equal(np.array(J(0.0)), loop.matrix())
     A = loop.matrix(dk=0.7)  # AD's own product order: rounding only
     assert np.max(np.abs(np.array(J(0.7)) - A)) <= _bound(A)
+
+
+@pytest.mark.parametrize("module", ["workbench.loop.symbolic", "workbench.analysis.loops",
+                                    "workbench.analysis.margins",
+                                    "workbench.analysis.robustness",
+                                    "workbench.analysis.steady_state"])
+def test_examples_run(module):
+    import doctest
+    import importlib
+
+    res = doctest.testmod(importlib.import_module(module), raise_on_error=False,
+                          verbose=False, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert res.failed == 0 and res.attempted > 0

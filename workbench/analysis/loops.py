@@ -321,6 +321,15 @@ def observer_loop(
     Returns
     -------
     LoopResult
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> loop = wb.observer_loop(ctrl, plant, "dmc", gain=0.5)
+    >>> loop.verdict, loop.method, round(loop.spectral_radius, 6)
+    ('stable', 'eigvals+condition', 0.818731)
     """
     ctrl = _check_ctrl(ctrl)
     model = ctrl.model
@@ -716,6 +725,17 @@ def mismatch_loop(
     Returns
     -------
     MismatchLoop
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> loop = wb.mismatch_loop(ctrl, "dmc", gain=0.5)
+    >>> loop.verdict, loop.method, loop.A.shape
+    ('stable', 'kalman-split', (14, 14))
+    >>> wb.mismatch_loop(ctrl, "dmc", gain=6.0).verdict
+    'unstable'
     """
     gain = check_gain_error(gain)
     parts = eq61_parts(ctrl, L, delay, dPhi, dtheta, tol)

@@ -825,6 +825,18 @@ def gain_margins(
     Returns
     -------
     GainMargins
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> gm = wb.gain_margins(ctrl)
+    >>> round(gm.gain_margin_up, 6), round(gm.gain_margin_down, 6), gm.method
+    (5.666138, -1.0, 'rank1-pencil')
+    >>> c = gm.crossings[-1]   # the pole leaves the disc at z = -1 as Delta k grows
+    >>> round(c.pole.real, 9), c.modulus_slope > 0
+    (-1.0, True)
     """
     if not (marginal_tol >= 0):
         raise WorkbenchError(f"marginal_tol: expected a tolerance >= 0, got {marginal_tol!r}")
@@ -918,6 +930,16 @@ def root_locus(family: AffineLoop, gains) -> np.ndarray:
     """Moving poles ``eig(B0 + g B1)`` for each gain, shape ``(len(gains), co_dim)``.
 
     Rows are sorted by decreasing modulus; the fixed poles are ``family.fixed``.
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> from workbench.analysis.loops import gain_family
+    >>> locus = wb.root_locus(gain_family(ctrl), [0.0, 5.666137604582502])
+    >>> locus.shape, round(float(abs(locus[1, 0])), 6)
+    ((2, 2), 1.0)
     """
     g = np.atleast_1d(np.asarray(gains, dtype=float))
     if g.ndim != 1 or not np.all(np.isfinite(g)):
@@ -993,6 +1015,15 @@ def delay_margin(
     Returns
     -------
     DelayMargin
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> dm = wb.delay_margin(ctrl, "dmc", plant=plant)
+    >>> dm.strict, dm.marginal, dm.lower_bound
+    (4, 4, False)
     """
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
@@ -1096,7 +1127,21 @@ def robustness_report(
         (``gain``, ``pole``), ``delay_margin`` (strict rule, samples; ``None`` if
         the nominal loop is unstable) and ``delay_margin_marginal``,
         ``delay_margin_is_lower_bound``, ``delay_checked``, ``delay_rho``,
-        ``method`` (text per quantity) and ``tolerances``.
+        ``method`` (text per quantity) and ``tolerances``; ``crossings`` carry the
+        first-order ``slope`` ``d pole / d Delta k`` and ``sensitivity`` the critical
+        nominal poles with theirs (:attr:`GainMargins.dominant_slopes`).
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> rep = wb.robustness_report(ctrl, plant)
+    >>> rep["route"], round(rep["gain_margin_up"], 6), rep["delay_margin"]
+    ('eq6.1', 5.666138, 4)
+    >>> d = rep["sensitivity"]["dominant"][0]
+    >>> round(d["pole"].real, 6), round(d["slope"].real, 6)
+    (0.659082, -0.356049)
     """
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")

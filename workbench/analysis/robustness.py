@@ -245,6 +245,15 @@ def nominal_loop(
     Returns
     -------
     NominalLoop
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> loop = wb.nominal_loop(ctrl)
+    >>> loop.A.shape, round(loop.controller_poles.spectral_radius, 6)
+    ((14, 14), 0.659082)
     """
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
@@ -742,6 +751,15 @@ def robustness_bounds(
     ------
     WorkbenchError
         Bad arguments, or a nominal loop that is not asymptotically stable.
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> rb = wb.robustness_bounds(ctrl, ("general", "gain"))
+    >>> round(rb["gain"].min, 6), rb["gain"].omega_min
+    (0.095779, 0.0)
     """
     if isinstance(loop, UnconstrainedMPC):
         loop = nominal_loop(loop, observer_gain)
@@ -853,6 +871,14 @@ def theorem_6_1_margin(A, delta_A, omegas=None, eps=None) -> tuple[float, float,
     -------
     (margin, e, w) : tuple of float
         Smallest singular value found and where.
+
+    Examples
+    --------
+    >>> import numpy as np, workbench as wb
+    >>> A = np.diag([0.5, -0.2])
+    >>> margin, e, w = wb.theorem_6_1_margin(A, 0.1 * np.eye(2))
+    >>> round(margin, 12), e, w   # A + 0.1 I keeps every pole 0.4 inside the circle
+    (0.4, 1.0, 0.0)
     """
     A = np.asarray(A, dtype=float)
     dA = np.asarray(delta_A, dtype=float)
@@ -894,6 +920,17 @@ def corollary_6_2_bound(loop: NominalLoop, Pi, B=None, omegas=None) -> BoundCurv
     -------
     BoundCurve
         ``rb`` is the bound on ``mu``.
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> import numpy as np
+    >>> loop = wb.nominal_loop(ctrl)
+    >>> cb = wb.corollary_6_2_bound(loop, np.ones((loop.B.shape[1], loop.A.shape[0])))
+    >>> bool(0.0 < cb.min < 1.0)
+    True
     """
     loop = _as_loop(loop)
     Bm = loop.B if B is None else np.asarray(B, dtype=float)
@@ -1159,6 +1196,15 @@ def perturbation_report(ctrl: UnconstrainedMPC, observer_gain="dmc", omegas=None
         ``= omega / pi`` and ``frequency`` in rad per time unit (``omega / Ts``, None
         without ``Ts``).  For a nominal loop that is not asymptotically stable every
         ``min`` is 0.0 and ``omega`` None (the theorems do not apply).
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> rep = wb.perturbation_report(ctrl)
+    >>> rep["nominal"]["verdict"], round(rep["bounds"]["gain"]["min"], 6)
+    ('stable', 0.095779)
     """
     loop = nominal_loop(ctrl, observer_gain)
     kinds = ("general", "phi", "theta", "gain", "delay", "unstructured")

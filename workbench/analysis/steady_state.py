@@ -190,6 +190,17 @@ def steady_state_report(ctrl: UnconstrainedMPC, G1: np.ndarray, setpoints: list[
     N : int, optional
         Step coefficients used for the normalisation (default ``max(P)`` and at least
         ``n + 1``).
+
+    Examples
+    --------
+    >>> import numpy as np, workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0])
+    >>> ctrl = wb.unconstrained(wb.DualModel.exact(plant, 6, Ts=1.0), 6, 1, 0.1)
+    >>> rep = wb.steady_state_report(ctrl, np.array([[1.0]]), [np.array([2.0])])
+    >>> rep["rank"], rep["setpoints"][0]["reachable"]
+    (1, True)
+    >>> np.round(rep["setpoints"][0]["loop"]["y"], 9).tolist()
+    [2.0]
     """
     m = ctrl.model
     G1 = np.atleast_2d(np.asarray(G1, dtype=float)).reshape(m.ny, m.nu)
