@@ -52,7 +52,6 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 import scipy.linalg
-import scipy.sparse
 
 from workbench.base.errors import WorkbenchError
 from workbench.design.fractional import FractionalMPC
@@ -433,7 +432,10 @@ def pole_sensitivity(A: np.ndarray, dA: np.ndarray, name: str = "q") -> PoleSens
 def _dm(M) -> ca.DM:
     """A numeric matrix as a CasADi ``DM`` with its exact zeros structural (skipping an
     exact zero term leaves every sum unchanged: ``x + 0 y = x``)."""
-    return ca.DM(scipy.sparse.csc_matrix(np.asarray(M, dtype=float)))
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    c, r = np.nonzero(M.T)  # column-major: the order of CasADi's compressed columns
+    return ca.DM(ca.Sparsity.triplet(M.shape[0], M.shape[1], r.tolist(), c.tolist()),
+                 M[r, c].tolist())
 
 
 def _eq61_step(law: _Law, Lm, theta_b, dPhi, z, ext, alpha, w):
@@ -613,8 +615,9 @@ def _columns(fun: ca.Function, which: int, n: int, args,
     the ``n`` unit vectors of that input, as matrices (one column per unit vector)."""
     if n == 0:
         return tuple(np.zeros((fun.size1_out(k), 0)) for k in range(fun.n_out()))
-    full = list(args)
-    full[which] = np.eye(n)
+    full = [ca.DM.zeros(fun.size1_in(k), 1) if a is None or not np.any(a) else ca.DM(a)
+            for k, a in enumerate(args)]
+    full[which] = ca.DM.eye(n)
     key = ("map", fun.name(), n)
     if cache is None:
         mapped = fun.map(n)
@@ -622,7 +625,6 @@ def _columns(fun: ca.Function, which: int, n: int, args,
         mapped = cache.get(key)
         if mapped is None:
             mapped = cache[key] = fun.map(n)
-    res = mapped.call([ca.DM(a) if k == which else ca.DM(np.asarray(a, dtype=float))
-                           for k, a in enumerate(full)])
+    res = mapped.call(full)
     return tuple(np.array(r, dtype=float).reshape(fun.size1_out(k), n, order="F")
                  for k, r in enumerate(res))
