@@ -27,8 +27,15 @@ Timed, alternating in one process, ``REPEAT`` times each (median):
   its ratio is ``stein / exact``.
 
 Both results are checked to agree (strict margins to 1e-6, marginal to 1e-5).
-Run by hand: ``.venv/bin/python benchmarks/bench_margins.py [--stein]``.  Prints
+Run by hand: ``.venv/bin/python benchmarks/bench_margins.py [--stein] [--build]``.  Prints
 medians (ms) and ratios; target ``bisect / exact >= 10``.
+
+``--build`` (alone: ``--build-only``) also prints the CPU time (``time.process_time``,
+user + sys of this process, mean of ``BUILD_REPEAT``) of building the loops the margins
+start from -- ``gain_family`` / ``plant_gain_family`` of the cases, ``mismatch_loop``,
+``observer_loop`` -- and of the whole ``robustness_report`` (families, margins, delay
+scan): the cost of deriving the matrices from the symbolic loop
+(:mod:`workbench.loop.symbolic`) instead of assembling them in numpy.
 """
 
 from __future__ import annotations
@@ -44,7 +51,7 @@ import scipy.linalg.lapack
 
 from studies.cases import TABLE_4_1_PROCESS, THIRD_ORDER
 from workbench import design
-from workbench.analysis import margins
+from workbench.analysis import loops, margins
 from workbench.analysis.loops import gain_family, plant_gain_family
 from workbench.app.build import build_controller, build_model, fit_slow
 from workbench.app.review import parse
@@ -158,7 +165,44 @@ def _timed(fn, fam) -> float:
     return time.perf_counter() - t0
 
 
+BUILD_REPEAT = 10
+
+
+def build_cases() -> dict:
+    """Loop constructions timed by ``--build`` (CPU)."""
+    m41 = DualModel.exact(TABLE_4_1_PROCESS, n=20)
+    m73 = DualModel.exact(THIRD_ORDER, 8)
+    c41, c73 = design.unconstrained(m41, 20, 2), design.unconstrained(m73, 8, 3, 0.0)
+    return {
+        "gain_family 4.1 + 7.3.1": lambda: (gain_family(c41, "dmc"), gain_family(c73, "dmc")),
+        "plant_gain_family fitted": fitted_family,
+        "mismatch_loop (gain, delay)": lambda: (loops.mismatch_loop(c41, gain=0.3),
+                                                loops.mismatch_loop(c73, gain=0.3, delay=1)),
+        "observer_loop (gain, delay)": lambda: (
+            loops.observer_loop(c41, TABLE_4_1_PROCESS, "dmc", gain=0.2),
+            loops.observer_loop(c73, THIRD_ORDER, "dmc", delay=2)),
+        "robustness_report 4.1": lambda: margins.robustness_report(c41, TABLE_4_1_PROCESS),
+        "robustness_report 7.3.1": lambda: margins.robustness_report(c73, THIRD_ORDER),
+    }
+
+
+def build_main() -> None:
+    print(f"{'construction':30s} {'CPU ms':>9s}")
+    for name, fn in build_cases().items():
+        fn()  # warm-up
+        t0 = time.process_time()
+        for _ in range(BUILD_REPEAT):
+            fn()
+        print(f"{name:30s} {(time.process_time() - t0) / BUILD_REPEAT * 1e3:9.2f}")
+    print(f"CPU time (user + sys of this process), mean of {BUILD_REPEAT}")
+
+
 def main() -> None:
+    if "--build-only" in sys.argv[1:]:
+        build_main()
+        return
+    if "--build" in sys.argv[1:]:
+        build_main()
     all_stein = "--stein" in sys.argv[1:]
     print(f"{'case':18s} {'co_dim':>6s} {'route':>6s} {'exact ms':>9s} {'bisect ms':>10s} "
           f"{'ratio':>6s} {'lean ms':>8s} {'ratio':>6s} {'stein ms':>9s} {'ratio':>7s}")

@@ -588,10 +588,13 @@ def eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
     V0 = np.vstack(Vrows) if Vrows else np.zeros((0, 2 * nx))
     # gain direction d/dg of (1 + g) theta_b, read off the symbolic loop's gain channel:
     # U1 = dz+/dw = [theta_b; (I - L H) theta_b], V1 = d du/dz = [-K, K]
-    if delay or dPhi is not None or dtheta is not None:
+    # (a delay or dtheta is another theta_t of the same symbolic loop; dPhi another loop)
+    if dPhi is not None:
         loop = nominal_model(nom["ctrl"], nom["Lm"], delay=delay, dPhi=dPhi, dtheta=dtheta)
     else:
         loop = nom.get("loop") or nominal_model(nom["ctrl"], nom["Lm"])
+        if delay or dtheta is not None:
+            loop = loop.with_mismatch(delay=delay, dtheta=dtheta)
     U1, V1 = loop.factors("dk")
     return dict(nom, U0=U0, V0=V0, U1=U1, V1=V1, theta_b=theta_b, dPhi=dPhi, dtheta=dtheta,
                 delay=delay, loop=loop)

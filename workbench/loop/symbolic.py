@@ -47,6 +47,7 @@ is taken at; it is evaluated at ``z = 0``, ``ext = 0``.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -242,10 +243,12 @@ class LoopModel:
 
     Attributes
     ----------
-    step : casadi.Function
-        ``(z, ext, q) -> (z_next, out)``; ``ext`` the setpoint ``[Y_sp; y_sp(inf)]``,
-        ``q`` the parameters in the order of :attr:`params`; ``out = [y(k); u]`` with
-        ``u = u(k)`` (``"plant"``) or ``du(k)`` (``"eq6.1"``).
+    core : casadi.Function
+        ``(z, ext, q, p) -> (z_next, out)``; ``ext`` the setpoint ``[Y_sp; y_sp(inf)]``,
+        ``q`` the parameters in the order of :attr:`params`, ``p`` the true plant's input
+        matrix ``vec(theta_t / (1 + Delta k))`` (eq. 6.1; empty for ``"plant"``);
+        ``out = [y(k); u]`` with ``u = u(k)`` (``"plant"``) or ``du(k)`` (``"eq6.1"``).
+        :attr:`step` is it at :attr:`p_value`.
     params : tuple of str
         Symbol names (among :data:`PARAMETERS`).
     layout : tuple of (str, int)
@@ -260,8 +263,10 @@ class LoopModel:
     outputs : int
         ``ny`` (the first entries of ``out``).
     channel : casadi.Function
-        ``(z, ext, w, q) -> (z_next, u)``: the step with the gain channel ``w`` in place of
-        ``Delta k u`` (:meth:`factors`).
+        ``(z, ext, w, q, p) -> (z_next, u)``: the step with the gain channel ``w`` in place
+        of ``Delta k u`` (:meth:`factors`).
+    p_value : ndarray
+        The value of ``p`` (``shift_Delta_d(theta) + dtheta``, column-major).
     plant : tuple of ndarray or None
         ``(A_p, B_p, C_p)`` of the nominal true plant (``"plant"`` coordinates; ``Delta d``
         past-input states included).
@@ -278,7 +283,7 @@ class LoopModel:
     True
     """
 
-    step: ca.Function
+    core: ca.Function = field(repr=False)
     params: tuple[str, ...]
     layout: tuple[tuple[str, int], ...]
     coordinates: str
@@ -286,19 +291,43 @@ class LoopModel:
     n_setpoint: int
     outputs: int
     channel: ca.Function = field(repr=False)
+    p_value: np.ndarray = field(repr=False)
     plant: tuple | None = field(repr=False, default=None)
+    _model: object = field(repr=False, default=None)
     _sym: tuple = field(repr=False, default=())
     _cache: dict = field(repr=False, default_factory=dict, compare=False)
 
     @property
+    def step(self) -> ca.Function:
+        """``(z, ext, q) -> (z_next, out)``: :attr:`core` at the true plant's :attr:`p_value`."""
+        key = ("step", self.p_value.tobytes())
+        if key not in self._cache:
+            z, ext, qs, ps, zn, out = self._sym
+            got = ca.substitute([zn, out], [ps], [ca.DM(self.p_value)])
+            self._cache[key] = ca.Function("loop_step", [z, ext, qs], got, ["z", "ext", "q"],
+                                           ["z_next", "out"])
+        return self._cache[key]
+
+    @property
     def dstep(self) -> ca.Function:
-        """``(z, ext, q) -> vec(d z+ / d q)`` (symbolic Jacobian in ``q``, built on first use)."""
+        """``(z, ext, q, p) -> vec(d z+ / d q)`` (symbolic Jacobian in ``q``, built on first
+        use)."""
         if "dstep" not in self._cache:
-            z, ext, qs, zn = self._sym
-            self._cache["dstep"] = ca.Function("loop_dstep", [z, ext, qs],
+            z, ext, qs, ps, zn, _ = self._sym
+            self._cache["dstep"] = ca.Function("loop_dstep", [z, ext, qs, ps],
                                                [ca.vec(ca.jacobian(zn, qs))],
-                                               ["z", "ext", "q"], ["dz_next_dq"])
+                                               ["z", "ext", "q", "p"], ["dz_next_dq"])
         return self._cache["dstep"]
+
+    def with_mismatch(self, *, delay: int = 0, dtheta=None) -> LoopModel:
+        """The same eq. 6.1 loop with another true-plant input matrix
+        ``shift_Delta_d(theta) + dtheta`` (the graph is shared: ``theta_t`` is the input
+        ``p`` of :attr:`core`).  ``dPhi`` is the one the loop was built with."""
+        if self.coordinates != "eq6.1":
+            raise WorkbenchError("with_mismatch: the plant loop's delay is structural; "
+                                 "build another loop (build_loop(..., delay=))")
+        theta_b = _theta_true(self._model, check_delay(delay), dtheta)
+        return dataclasses.replace(self, p_value=theta_b.ravel(order="F"))
 
     @property
     def nz(self) -> int:
@@ -327,9 +356,9 @@ class LoopModel:
     def linear(self, **q) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(A, B, C, D)`` of ``z+ = A z + B ext``, ``out = C z + D ext`` at ``q``."""
         qv = self._q(q)
-        nz, ne = self.nz, self.step.size1_in(1)
-        zA, oC = _columns(self.step, 0, nz, (None, np.zeros(ne), qv), self._cache)
-        zB, oD = _columns(self.step, 1, ne, (np.zeros(nz), None, qv), self._cache)
+        nz, ne, p = self.nz, self.core.size1_in(1), self.p_value
+        zA, oC = _columns(self.core, 0, nz, (None, np.zeros(ne), qv, p), self._cache)
+        zB, oD = _columns(self.core, 1, ne, (np.zeros(nz), None, qv, p), self._cache)
         return zA, zB, oC, oD
 
     def matrix(self, **q) -> np.ndarray:
@@ -339,15 +368,15 @@ class LoopModel:
         (forward-mode derivatives with unit seeds, one mapped evaluation of :attr:`step`),
         equal to ``casadi.jacobian`` of the expression to rounding (bit for bit at the
         nominal point; tested)."""
-        return _columns(self.step, 0, self.nz, (None, np.zeros(self.step.size1_in(1)),
-                                                 self._q(q)), self._cache)[0]
+        return _columns(self.core, 0, self.nz, (None, np.zeros(self.core.size1_in(1)),
+                                                 self._q(q), self.p_value), self._cache)[0]
 
     def derivative(self, name: str, **q) -> np.ndarray:
         """The exact ``dA/dq`` of parameter ``name`` at ``q``: the columns of the symbolic
         ``d z+ / d q`` (linear in ``z``) at the unit vectors."""
         i = self._name(name)
-        G = _columns(self.dstep, 0, self.nz, (None, np.zeros(self.step.size1_in(1)),
-                                               self._q(q)), self._cache)[0]
+        G = _columns(self.dstep, 0, self.nz, (None, np.zeros(self.core.size1_in(1)),
+                                               self._q(q), self.p_value), self._cache)[0]
         return G[i * self.nz:(i + 1) * self.nz]
 
     def factors(self, name: str = "dk", **q) -> tuple[np.ndarray, np.ndarray]:
@@ -361,11 +390,11 @@ class LoopModel:
                                  f"('dk'), got {name!r}")
         self._name(name)
         qv = self._q(q)
-        nz, ne, nw = self.nz, self.step.size1_in(1), self.channel.size1_in(2)
-        _, V = _columns(self.channel, 0, nz, (None, np.zeros(ne), np.zeros(nw), qv),
-                            self._cache)
-        U, _ = _columns(self.channel, 2, nw, (np.zeros(nz), np.zeros(ne), None, qv),
-                            self._cache)
+        nz, ne, nw, p = self.nz, self.core.size1_in(1), self.channel.size1_in(2), self.p_value
+        _, V = _columns(self.channel, 0, nz, (None, np.zeros(ne), np.zeros(nw), qv, p),
+                        self._cache)
+        U, _ = _columns(self.channel, 2, nw, (np.zeros(nz), np.zeros(ne), None, qv, p),
+                        self._cache)
         return U, V
 
     def affine(self, name: str = "dk", **q) -> tuple[np.ndarray, np.ndarray]:
@@ -438,7 +467,7 @@ def _dm(M) -> ca.DM:
                  M[r, c].tolist())
 
 
-def _eq61_step(law: _Law, Lm, theta_b, dPhi, z, ext, alpha, w):
+def _eq61_step(law: _Law, Lm, thb, dPhi, z, ext, alpha, w):
     """One sample of eq. 6.1 (module docstring) with the gain channel ``w`` in place of
     ``Delta k du``: ``(z_next, out, du)``."""
     model = law.model
@@ -451,11 +480,10 @@ def _eq61_step(law: _Law, Lm, theta_b, dPhi, z, ext, alpha, w):
     du = -ca.mtimes(K, X - Xbar) + ca.mtimes(R, ext[:nsp])
     if Rs is not None:
         du = du + ca.mtimes(Rs, ext[nsp:])
-    thb = _dm(theta_b)
     slow = ca.mtimes(_dm(dPhi), X) if dPhi is not None else ca.SX.zeros(nx)
     Xn = ca.mtimes(Phi, X) + slow + ca.mtimes(thb, du) + ca.mtimes(thb, w)
     # X+ - (Phi X_hat + theta du): the model's one-step prediction error
-    err = ca.mtimes(Phi, Xbar) + slow + ca.mtimes(_dm(theta_b - model.theta), du) \
+    err = ca.mtimes(Phi, Xbar) + slow + ca.mtimes(thb - _dm(model.theta), du) \
         + ca.mtimes(thb, w)
     Xbn = ca.mtimes(ILH, err)
     out = ca.vertcat(ca.mtimes(_dm(model.H), X), du)
@@ -559,24 +587,14 @@ def build_loop(
     if plant is None:
         dPhi_m = check_matrix(dPhi, (nx, nx), "dPhi")
         dtheta_m = check_matrix(dtheta, (nx, nu), "dtheta")
-        theta_d = model.theta
-        if delay:
-            if ny != 1 or nu != 1:
-                raise WorkbenchError("delay: a time-delay mismatch is SISO (got a MIMO design)")
-            if delay > model.n[0] + 1 or delay_error(model, delay) > DELAY_EXACT_RTOL:
-                limit = max_delay(model, delay)
-                raise WorkbenchError(
-                    f"delay: Delta d = {delay} samples is more than the order-n = {model.n[0]} "
-                    f"model represents exactly in eq. 6.1 (up to {limit}); use a larger n or "
-                    "observer_loop(..., delay=) with the plant"
-                )
-            theta_d = shifted_theta(model, delay)
-        theta_b = theta_d + (dtheta_m if dtheta_m is not None else 0.0)
+        theta_b = _theta_true(model, delay, dtheta_m)
+        ps = ca.SX.sym("theta", nx * nu)
+        p_value = theta_b.ravel(order="F")
         layout = (("X", nx), ("Xbar", nx))
         z = ca.SX.sym("z", 2 * nx)
 
         def make(w):
-            return _eq61_step(law, Lm, theta_b, dPhi_m, z, ext, alpha, w)
+            return _eq61_step(law, Lm, ca.reshape(ps, nx, nu), dPhi_m, z, ext, alpha, w)
 
         coordinates, Ts_loop, plant_m = "eq6.1", model.Ts, None
     else:
@@ -597,16 +615,37 @@ def build_loop(
             return _plant_step(law, Lm, (Ap, Bp, Cp), z, ext, alpha, w)
 
         coordinates, plant_m = "plant", (Ap, Bp, Cp)
+        ps, p_value = ca.SX.sym("p", 0), np.zeros(0)
     wg = ca.SX.sym("w", nu)
     zn_w, out, v = make(wg)
     zn = ca.substitute(zn_w, wg, dk * v)  # the true plant's input (1 + Delta k) u
-    step = ca.Function("loop_step", [z, ext, qs], [zn, out], ["z", "ext", "q"],
+    core = ca.Function("loop_core", [z, ext, qs, ps], [zn, out], ["z", "ext", "q", "p"],
                        ["z_next", "out"])
-    channel = ca.Function("loop_channel", [z, ext, wg, qs], [zn_w, v],
-                          ["z", "ext", "w", "q"], ["z_next", "u"])
-    return LoopModel(step=step, params=symbols, layout=layout, coordinates=coordinates,
+    channel = ca.Function("loop_channel", [z, ext, wg, qs, ps], [zn_w, v],
+                          ["z", "ext", "w", "q", "p"], ["z_next", "u"])
+    return LoopModel(core=core, params=symbols, layout=layout, coordinates=coordinates,
                      Ts=Ts_loop, n_setpoint=nsp, outputs=ny, channel=channel,
-                     plant=plant_m, _sym=(z, ext, qs, zn))
+                     p_value=p_value, plant=plant_m, _model=model,
+                     _sym=(z, ext, qs, ps, zn, out))
+
+
+def _theta_true(model, delay: int, dtheta) -> np.ndarray:
+    """``shift_Delta_d(theta) + dtheta`` of eq. 6.1 (sec. 6.2.4; ``Delta d`` at most
+    :func:`max_delay`)."""
+    theta_d = model.theta
+    if delay:
+        if model.ny != 1 or model.nu != 1:
+            raise WorkbenchError("delay: a time-delay mismatch is SISO (got a MIMO design)")
+        if delay > model.n[0] + 1 or delay_error(model, delay) > DELAY_EXACT_RTOL:
+            limit = max_delay(model, delay)
+            raise WorkbenchError(
+                f"delay: Delta d = {delay} samples is more than the order-n = {model.n[0]} "
+                f"model represents exactly in eq. 6.1 (up to {limit}); use a larger n or "
+                "observer_loop(..., delay=) with the plant"
+            )
+        theta_d = shifted_theta(model, delay)
+    dtheta = check_matrix(dtheta, (model.nx, model.nu), "dtheta")
+    return theta_d + (dtheta if dtheta is not None else 0.0)
 
 
 def _columns(fun: ca.Function, which: int, n: int, args,
