@@ -338,3 +338,29 @@ def test_examples_run(module):
     res = doctest.testmod(importlib.import_module(module), raise_on_error=False,
                           verbose=False, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert res.failed == 0 and res.attempted > 0
+
+
+def test_lam_symbol_sensitivity_is_the_redesign_slope(siso):
+    """``d lambda / d lam`` from K(lam) of the normal equations against eigenvalues of the
+    loops of two designs at ``lam +- h`` (the design's own QR solve)."""
+    loop = build_loop(siso, None, "dmc", symbols=("dk", "lam"))
+    assert loop.nominal["lam"] == 0.1
+    assert np.max(np.abs(loop.matrix() - build_loop(siso).matrix())) <= 1e-12
+    sens = loop.sensitivity("lam")
+    i = int(np.nanargmax(np.abs(sens.slopes)))
+    h = 1e-6
+    A = [nominal_loop(design.unconstrained(siso.model, 10, 2, 0.1 + s * h)).A for s in (1, -1)]
+    w = [np.linalg.eigvals(M) for M in A]
+    p = sens.poles[i]
+    fd = (w[0][np.argmin(np.abs(w[0] - p))] - w[1][np.argmin(np.abs(w[1] - p))]) / (2 * h)
+    assert abs(sens.slopes[i] - fd) <= 1e-5 * (1.0 + abs(fd))
+    with pytest.raises(WorkbenchError, match="affine"):
+        loop.affine("lam")
+
+
+def test_lam_symbol_needs_one_weight():
+    model = DualModel.exact(PLANT, 10, Ts=1.0)
+    with pytest.raises(WorkbenchError, match="lam"):
+        build_loop(design.unconstrained(model, 8, 2, [0.1, 0.2]), symbols=("lam",))
+    with pytest.raises(WorkbenchError, match="lam"):
+        build_loop(fractional(model, 10, 1, lam=0.1), symbols=("lam",))

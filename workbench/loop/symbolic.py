@@ -5,6 +5,13 @@ CasADi ``SX`` function, with the mismatch parameters ``q`` as symbols:
 
 * ``dk``: relative gain error ``Delta k`` of the true plant (0 = nominal; the true step
   response is ``(1 + Delta k)`` times the nominal one, sec. 6.2.3);
+* ``lam``: the move weight of an :class:`~workbench.design.unconstrained.UnconstrainedMPC`
+  with one ``lam`` for every move, ``gamma_s = 0`` and ``solve="exact"``:
+  ``K(lam) = C (A^T Gamma_y A + lam I)^-1 A^T Gamma_y Phi_p`` (eq. 4.4) by ``casadi.solve``
+  (nominal: the design's ``lam``).  The normal equations are not the design's QR, so
+  ``K(lam_0)`` equals ``ctrl.K`` only to :data:`LAM_RTOL` (checked); the loop is not affine
+  in ``lam``: for sensitivities and derivatives (:meth:`LoopModel.sensitivity`,
+  :meth:`LoopModel.derivative`);
 * ``alpha``: the fractional-horizon parameter of a
   :class:`~workbench.design.fractional.FractionalMPC`
   (``K^alpha = K^0 + alpha (K^1 - K^0)``, eq. 8.7), present for such a controller.
@@ -55,6 +62,7 @@ import numpy as np
 import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
+from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.fractional import FractionalMPC
 from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
 from workbench.estimation import observers
@@ -63,6 +71,7 @@ from workbench.model.realize import delay_line, plant_ss
 
 __all__ = [
     "DELAY_EXACT_RTOL",
+    "LAM_RTOL",
     "LoopModel",
     "PARAMETERS",
     "PoleSensitivity",
@@ -74,12 +83,16 @@ __all__ = [
     "shifted_theta",
 ]
 
-PARAMETERS = ("dk", "alpha")
+PARAMETERS = ("dk", "alpha", "lam")
 """The mismatch / design parameters :func:`build_loop` can carry as symbols."""
 
 DELAY_EXACT_RTOL = 1e-9
 """Relative step-response error up to which an order-``n`` model represents a delay of
 ``Delta d`` samples exactly in eq. 6.1 (:func:`max_delay`)."""
+
+LAM_RTOL = 1e-8
+"""Relative agreement required between ``K(lam_0)`` of the normal equations and the
+design's ``K`` (QR of the stacked weighted matrix) for ``lam`` to be a symbol."""
 
 SIMPLE_POLE_RTOL = 1e-8
 """A pole is treated as simple for :meth:`LoopModel.sensitivity` when ``|w^H v| >
@@ -87,6 +100,7 @@ SIMPLE_POLE_RTOL ||w|| ||v||`` (unit left/right eigenvectors: the reciprocal of 
 condition number); otherwise its first-order sensitivity is undefined (NaN)."""
 
 _NOMINAL = {"dk": 0.0, "alpha": 0.0}
+_AFFINE = ("dk", "alpha")
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -182,8 +196,19 @@ class _Law:
     R1: np.ndarray | None
     Rs0: np.ndarray | None
     Rs1: np.ndarray | None
+    ctrl: object = None
 
-    def gains(self, alpha):
+    def gains(self, alpha, lam=None):
+        if lam is not None:  # K(lam), R(lam) of eq. 4.4 by the normal equations
+            c = self.ctrl
+            G = np.asarray(c.gamma_y, dtype=float)[:, None]
+            AtG = (c.A * G).T
+            S = _dm(AtG @ c.A) + lam * ca.DM.eye(c.A.shape[1])
+            C = _dm(first_move_selector(list(c.M), c.model.nu))
+            sol = ca.solve(S, ca.horzcat(_dm(AtG @ c.Phi_p), _dm(AtG)))
+            K = ca.mtimes(C, sol[:, : c.Phi_p.shape[1]])
+            R = ca.mtimes(C, sol[:, c.Phi_p.shape[1]:])
+            return K, R, None
         K = ca.DM(self.K0) if self.K1 is None else ca.DM(self.K0) + alpha * ca.DM(self.K1)
         R = ca.DM(self.R0) if self.R1 is None else ca.DM(self.R0) + alpha * ca.DM(self.R1)
         Rs = None
@@ -201,7 +226,8 @@ def _law(controller) -> _Law:
                     Rs1=None if Rs0 is None else Rs1 - Rs0)
     if isinstance(controller, UnconstrainedMPC):
         c = undelayed_design(controller)
-        return _Law(model=c.model, K0=c.K, K1=None, R0=c.R, R1=None, Rs0=c.R_s, Rs1=None)
+        return _Law(model=c.model, K0=c.K, K1=None, R0=c.R, R1=None, Rs0=c.R_s, Rs1=None,
+                    ctrl=c)
     raise WorkbenchError("controller: expected an UnconstrainedMPC or a FractionalMPC, got "
                          f"{type(controller).__name__}")
 
@@ -293,6 +319,7 @@ class LoopModel:
     channel: ca.Function = field(repr=False)
     p_value: np.ndarray = field(repr=False)
     plant: tuple | None = field(repr=False, default=None)
+    nominal: dict = field(repr=False, default_factory=lambda: dict(_NOMINAL))
     _model: object = field(repr=False, default=None)
     _sym: tuple = field(repr=False, default=())
     _cache: dict = field(repr=False, default_factory=dict, compare=False)
@@ -341,7 +368,7 @@ class LoopModel:
                                  f"{list(self.params)}")
         out = []
         for name in self.params:
-            v = q.get(name, _NOMINAL[name])
+            v = q.get(name, self.nominal[name])
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
                     or not np.isfinite(v):
                 raise WorkbenchError(f"{name}: expected a finite real number, got {v!r}")
@@ -403,6 +430,8 @@ class LoopModel:
         What :func:`workbench.base.affine.affine_split` splits (with :meth:`factors` for the
         low-rank form of ``A1``).
         """
+        if name not in _AFFINE:
+            raise WorkbenchError(f"name: the loop is affine in {list(_AFFINE)}, not in {name!r}")
         q = dict(q)
         q[name] = 0.0
         return self.matrix(**q), self.derivative(name, **q)
@@ -467,7 +496,7 @@ def _dm(M) -> ca.DM:
                  M[r, c].tolist())
 
 
-def _eq61_step(law: _Law, Lm, thb, dPhi, z, ext, alpha, w):
+def _eq61_step(law: _Law, Lm, thb, dPhi, z, ext, alpha, lam, w):
     """One sample of eq. 6.1 (module docstring) with the gain channel ``w`` in place of
     ``Delta k du``: ``(z_next, out, du)``."""
     model = law.model
@@ -475,7 +504,7 @@ def _eq61_step(law: _Law, Lm, thb, dPhi, z, ext, alpha, w):
     Phi = _dm(model.Phi)
     ILH = _dm(np.eye(nx) - Lm @ model.H)
     X, Xbar = z[:nx], z[nx:]
-    K, R, Rs = law.gains(alpha)
+    K, R, Rs = law.gains(alpha, lam)
     nsp = law.R0.shape[1]
     du = -ca.mtimes(K, X - Xbar) + ca.mtimes(R, ext[:nsp])
     if Rs is not None:
@@ -490,7 +519,7 @@ def _eq61_step(law: _Law, Lm, thb, dPhi, z, ext, alpha, w):
     return ca.vertcat(Xn, Xbn), out, du
 
 
-def _plant_step(law: _Law, Lm, plant_m, z, ext, alpha, w):
+def _plant_step(law: _Law, Lm, plant_m, z, ext, alpha, lam, w):
     """One sample of the plant loop ``z = [x_p; X(k|k-1); u(k-1)]`` (module docstring) with
     the gain channel ``w`` in place of ``Delta k u``: ``(z_next, out, u)``."""
     model = law.model
@@ -499,7 +528,7 @@ def _plant_step(law: _Law, Lm, plant_m, z, ext, alpha, w):
     npl = Ap.shape[0]
     xp, Xp, up = z[:npl], z[npl:npl + nx], z[npl + nx:]
     X = ca.mtimes(_dm(Lm @ Cp), xp) + ca.mtimes(_dm(np.eye(nx) - Lm @ model.H), Xp)
-    K, R, Rs = law.gains(alpha)                 # X(k) = X(k|k-1) + L (y - H X(k|k-1))
+    K, R, Rs = law.gains(alpha, lam)            # X(k) = X(k|k-1) + L (y - H X(k|k-1))
     nsp = law.R0.shape[1]
     du = -ca.mtimes(K, X) + ca.mtimes(R, ext[:nsp])
     if Rs is not None:
@@ -581,6 +610,10 @@ def build_loop(
     sym = {name: qs[i] for i, name in enumerate(symbols)}
     dk = sym.get("dk", 0.0)
     alpha = sym.get("alpha", 0.0)
+    lam = sym.get("lam")
+    nominal = dict(_NOMINAL)
+    if lam is not None:
+        nominal["lam"] = _check_lam(law)
     nsp = law.R0.shape[1]
     next_ = nsp + (ny if law.Rs0 is not None else 0)
     ext = ca.SX.sym("ext", next_)
@@ -594,7 +627,8 @@ def build_loop(
         z = ca.SX.sym("z", 2 * nx)
 
         def make(w):
-            return _eq61_step(law, Lm, ca.reshape(ps, nx, nu), dPhi_m, z, ext, alpha, w)
+            return _eq61_step(law, Lm, ca.reshape(ps, nx, nu), dPhi_m, z, ext, alpha, lam,
+                              w)
 
         coordinates, Ts_loop, plant_m = "eq6.1", model.Ts, None
     else:
@@ -612,7 +646,7 @@ def build_loop(
         z = ca.SX.sym("z", Ap.shape[0] + nx + nu)
 
         def make(w):
-            return _plant_step(law, Lm, (Ap, Bp, Cp), z, ext, alpha, w)
+            return _plant_step(law, Lm, (Ap, Bp, Cp), z, ext, alpha, lam, w)
 
         coordinates, plant_m = "plant", (Ap, Bp, Cp)
         ps, p_value = ca.SX.sym("p", 0), np.zeros(0)
@@ -625,8 +659,30 @@ def build_loop(
                           ["z", "ext", "w", "q", "p"], ["z_next", "u"])
     return LoopModel(core=core, params=symbols, layout=layout, coordinates=coordinates,
                      Ts=Ts_loop, n_setpoint=nsp, outputs=ny, channel=channel,
-                     p_value=p_value, plant=plant_m, _model=model,
+                     p_value=p_value, plant=plant_m, nominal=nominal, _model=model,
                      _sym=(z, ext, qs, ps, zn, out))
+
+
+def _check_lam(law: _Law) -> float:
+    """The design's one move weight ``lam_0``, after checking that ``lam`` can be a symbol."""
+    c = law.ctrl
+    if c is None:
+        raise WorkbenchError("symbols: 'lam' needs an UnconstrainedMPC (not a FractionalMPC)")
+    if c.gamma_s > 0 or c.solve != "exact":
+        raise WorkbenchError("symbols: 'lam' needs a design with gamma_s = 0 and solve='exact'")
+    lam = np.asarray(c.lam, dtype=float)
+    if lam.size == 0 or np.any(lam != lam[0]):
+        raise WorkbenchError("symbols: 'lam' needs one move weight for every move "
+                             f"(got {lam.tolist()})")
+    lam0 = float(lam[0])
+    K = np.array(ca.Function("K", [], [law.gains(0.0, ca.DM(lam0))[0]])()["o0"])
+    err = float(np.max(np.abs(K - c.K))) / max(float(np.max(np.abs(c.K))), 1e-300)
+    if not err <= LAM_RTOL:
+        raise WorkbenchError(
+            f"symbols: K(lam) of the normal equations differs from the design's K by {err:.2g} "
+            f"relative at lam = {lam0:g} (> LAM_RTOL = {LAM_RTOL:g}): the weighted dynamic "
+            "matrix is too ill-conditioned for 'lam' as a symbol")
+    return lam0
 
 
 def _theta_true(model, delay: int, dtheta) -> np.ndarray:
