@@ -15,6 +15,15 @@ state ``z(k) = [x_p(k); X(k|k-1); u(k-1)]``::
 
 so ``z(k+1) = A_loop z(k) + B_sp Y_sp(k)`` and ``y(k) = C_loop z(k)``.
 
+The matrices are not assembled here: they are read off the one symbolic loop of
+:func:`workbench.loop.symbolic.build_loop` (CasADi; the Jacobians of one sample, the gain
+direction ``A1 = U1 V1`` from its gain channel).  Measured against the numpy block
+assembly this replaced: the nominal and family matrices (``A_c``, ``A0``, ``U1``, ``V1``,
+hence ``B0``, ``B1`` and every exact pole) are bit for bit the same; a loop at
+``Delta k != 0`` (``(1 + Delta k) theta`` evaluated in the graph instead of
+``A0 + Delta k A1``) and the plant loop differ by at most ``0.1 n eps ||A||``
+(``tests/test_symbolic_loop.py`` asserts ``n eps ||A||``).
+
 Poles.  ``A_loop`` carries the dual model's shift block, whose nilpotent part
 makes ``numpy.linalg.eigvals`` unreliable for the small poles (DESIGN.md,
 "Closed-loop poles").  Two treatments, named in :attr:`LoopResult.method`:

@@ -155,7 +155,10 @@ def mimo_robustness_report(
     dict
         ``status`` (``"done"`` or ``"skipped"`` with ``reason``), ``route``, ``nominal``,
         ``channels`` (per input: ``gain_margin_up`` / ``_down`` (strict) and their
-        ``_marginal`` variants, ``excluded``, ``method``, ``co_dim``), ``simultaneous``
+        ``_marginal`` variants, ``crossings`` with their ``slope`` ``d pole / d Delta k_j``,
+        ``dominant_slopes`` (the critical nominal poles and their slopes,
+        :attr:`~workbench.analysis.margins.GainMargins.dominant_slopes`), ``excluded``,
+        ``method``, ``co_dim``), ``simultaneous``
         (the same keys), ``delay`` (:func:`common_delay_margin`) and ``tolerances``.
     """
     if not isinstance(ctrl, UnconstrainedMPC):
@@ -183,7 +186,9 @@ def mimo_robustness_report(
         return {"gain_margin_up": gm.gain_margin_up, "gain_margin_down": gm.gain_margin_down,
                 "gain_margin_up_marginal": gm.gain_margin_up_marginal,
                 "gain_margin_down_marginal": gm.gain_margin_down_marginal,
-                "crossings": [{"gain": c.gain, "pole": c.pole} for c in gm.crossings],
+                "crossings": [{"gain": c.gain, "pole": c.pole, "slope": c.slope}
+                              for c in gm.crossings],
+                "dominant_slopes": [{"pole": p, "slope": d} for p, d in gm.dominant_slopes],
                 "excluded": list(gm.excluded), "defective": list(gm.defective),
                 "nominal_radius": gm.nominal_radius, "rest_radius": gm.rest_radius,
                 "method": gm.method, "co_dim": gm.co_dim}
