@@ -157,6 +157,11 @@ _loop = build_loop(design.unconstrained(_model, 8, 2, 0.1), None, "dmc")
 _SHARED = {"loop": _loop, "affine": _loop.affine("dk")}
 
 
+def nearest_to(A, p):
+    w = np.linalg.eigvals(A)
+    return w[np.argmin(np.abs(w - p))]
+
+
 def test_pole_sensitivity_matches_finite_differences(siso):
     loop = build_loop(siso, None, "dmc")
     sens = loop.sensitivity("dk", dk=0.4)
@@ -170,6 +175,16 @@ def test_pole_sensitivity_matches_finite_differences(siso):
 
     fd = (nearest(loop.matrix(dk=0.4 + h)) - nearest(loop.matrix(dk=0.4 - h))) / (2 * h)
     assert abs(sens.slopes[i] - fd) <= 1e-6 * (1.0 + abs(fd))
+    # every well-separated simple pole, complex ones included (dgeev's packed pairs)
+    checked = 0
+    for p, slope, cond in zip(sens.poles, sens.slopes, sens.condition, strict=True):
+        gap = np.min(np.abs(np.delete(sens.poles, np.argmin(np.abs(sens.poles - p))) - p))
+        if abs(p) < 0.05 or cond > 1e4 or gap < 1e-2:
+            continue
+        fd = (nearest_to(loop.matrix(dk=0.4 + h), p) - nearest_to(loop.matrix(dk=0.4 - h), p))
+        assert abs(slope - fd / (2 * h)) <= 1e-5 * (1.0 + abs(slope))
+        checked += abs(p.imag) > 1e-6
+    assert checked >= 1
     assert np.isfinite(sens.condition[i])
     # the deadbeat cluster of the observer at 0 is not simple: no first-order slope
     assert np.any(np.isnan(sens.slopes))

@@ -60,6 +60,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 
 from workbench.base.errors import WorkbenchError
 from workbench.design.dynamic_matrix import first_move_selector
@@ -100,6 +101,7 @@ SIMPLE_POLE_RTOL ||w|| ||v||`` (unit left/right eigenvectors: the reciprocal of 
 condition number); otherwise its first-order sensitivity is undefined (NaN)."""
 
 _NOMINAL = {"dk": 0.0, "alpha": 0.0}
+_DGEEV = scipy.linalg.lapack.dgeev
 _AFFINE = ("dk", "alpha")
 
 
@@ -473,13 +475,30 @@ class LoopModel:
 
 
 def pole_sensitivity(A: np.ndarray, dA: np.ndarray, name: str = "q") -> PoleSensitivity:
-    """:class:`PoleSensitivity` of ``A`` in the direction ``dA`` (``dgeev`` eigenvectors)."""
-    w, vl, vr = scipy.linalg.eig(A, left=True, right=True)
+    """:class:`PoleSensitivity` of ``A`` in the direction ``dA`` (LAPACK ``dgeev``
+    eigenvalues with left and right eigenvectors)."""
+    A = np.asarray(A, dtype=float)
+    if A.size == 0:
+        e = np.zeros(0, dtype=complex)
+        return PoleSensitivity(poles=e, slopes=e, condition=np.zeros(0), name=name)
+    wr, wi, vl, vr, info = _DGEEV(A, compute_vl=1, compute_vr=1)
+    if info != 0:
+        raise WorkbenchError(f"A: the eigenvalues did not converge (dgeev info {info})")
+    w = wr + 1j * wi
+    VL, VR = vl.astype(complex), vr.astype(complex)
+    j = 0
+    while j < w.size:  # conjugate pairs are packed as (re, im) columns
+        if wi[j] != 0 and j + 1 < w.size:
+            VL[:, j], VL[:, j + 1] = vl[:, j] + 1j * vl[:, j + 1], vl[:, j] - 1j * vl[:, j + 1]
+            VR[:, j], VR[:, j + 1] = vr[:, j] + 1j * vr[:, j + 1], vr[:, j] - 1j * vr[:, j + 1]
+            j += 2
+        else:
+            j += 1
     order = np.lexsort((-w.imag, -np.abs(w)))
-    w, vl, vr = w[order], vl[:, order], vr[:, order]
-    den = np.einsum("ij,ij->j", vl.conj(), vr)
-    num = np.einsum("ij,ij->j", vl.conj(), dA @ vr)
-    nrm = np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0)
+    w, VL, VR = w[order], VL[:, order], VR[:, order]
+    den = np.sum(VL.conj() * VR, axis=0)
+    num = np.sum(VL.conj() * (np.asarray(dA, dtype=float) @ VR), axis=0)
+    nrm = np.linalg.norm(VL, axis=0) * np.linalg.norm(VR, axis=0)
     simple = np.abs(den) > SIMPLE_POLE_RTOL * nrm
     with np.errstate(divide="ignore", invalid="ignore"):
         slopes = np.where(simple, num / np.where(simple, den, 1.0), np.nan + 0j)
