@@ -16,8 +16,10 @@ CasADi ``SX`` function, with the mismatch parameters ``q`` as symbols:
   :class:`~workbench.design.fractional.FractionalMPC`
   (``K^alpha = K^0 + alpha (K^1 - K^0)``, eq. 8.7), present for such a controller.
 
-The extra dead time ``Delta d`` is *structural* (an integer changes the state size): it is
-an argument, not a symbol.  Two coordinate systems, chosen by ``plant``:
+The extra dead time ``Delta d`` is an integer argument, not a symbol: in the plant
+coordinates it changes the state size (a new loop per delay); in eq. 6.1 it is the value
+of the true plant's input matrix ``theta_t``, an input ``p`` of the same graph
+(:meth:`LoopModel.with_mismatch`).  Two coordinate systems, chosen by ``plant``:
 
 ``"eq6.1"`` (``plant=None``): the true plant is a dual model ``(Phi + dPhi,
 (1 + Delta k) (shift_Delta_d(theta) + dtheta))`` of the controller's model (sec. 6.2) and
@@ -298,6 +300,9 @@ class LoopModel:
     plant : tuple of ndarray or None
         ``(A_p, B_p, C_p)`` of the nominal true plant (``"plant"`` coordinates; ``Delta d``
         past-input states included).
+    nominal : dict
+        Parameter values used when a method is not given one (``dk = 0``, ``alpha = 0``,
+        ``lam`` = the design's).
 
     Examples
     --------
