@@ -126,14 +126,11 @@ from workbench.base.spectra import (
 )
 from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
 from workbench.loop.symbolic import (
-    DELAY_EXACT_RTOL,
     build_loop,
     check_delay,
     check_matrix,
-    delay_error,
     max_delay,
     observer_matrix,
-    shifted_theta,
 )
 from workbench.model.plants import as_plant
 from workbench.model.poles import channel_balance, closed_loop_poles
@@ -561,24 +558,20 @@ def eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
     """Nominal loop, its exact poles, and the factors of the mismatch (gain held apart)."""
     nom = nominal if nominal is not None else nominal_parts(ctrl, L, tol)
     model, ILH = nom["model"], nom["ILH"]
-    nx, nu, ny = model.nx, model.nu, model.ny
+    nx, nu = model.nx, model.nu
     delay = check_delay(delay)
     dPhi = check_matrix(dPhi, (nx, nx), "dPhi")
     dtheta = check_matrix(dtheta, (nx, nu), "dtheta")
     theta, K = model.theta, nom["ctrl"].K
-    theta_d = theta
-    if delay:
-        if ny != 1 or nu != 1:
-            raise WorkbenchError("delay: a time-delay mismatch is SISO (got a MIMO design)")
-        if delay > model.n[0] + 1 or delay_error(model, delay) > DELAY_EXACT_RTOL:
-            limit = max_delay(model, delay)
-            raise WorkbenchError(
-                f"delay: Delta d = {delay} samples is more than the order-n = {model.n[0]} "
-                f"model represents exactly in eq. 6.1 (up to {limit}); use a larger n or "
-                "observer_loop(..., delay=) with the plant"
-            )
-        theta_d = shifted_theta(model, delay)
-    theta_b = theta_d + (dtheta if dtheta is not None else 0.0)
+    # the true plant of the symbolic loop (a delay or dtheta is another theta_t of the same
+    # graph, checked there -- max_delay; dPhi another loop); its input matrix theta_b
+    if dPhi is not None:
+        loop = nominal_model(nom["ctrl"], nom["Lm"], delay=delay, dPhi=dPhi, dtheta=dtheta)
+    else:
+        loop = nom.get("loop") or nominal_model(nom["ctrl"], nom["Lm"])
+        if delay or dtheta is not None:
+            loop = loop.with_mismatch(delay=delay, dtheta=dtheta)
+    theta_b = loop.p_value.reshape((nx, nu), order="F")
     I = np.eye(nx)
     stack = np.vstack([I, ILH])
     KK = np.hstack([-K, K])
@@ -597,13 +590,6 @@ def eq61_parts(ctrl, L, delay, dPhi, dtheta, tol, nominal=None):
     V0 = np.vstack(Vrows) if Vrows else np.zeros((0, 2 * nx))
     # gain direction d/dg of (1 + g) theta_b, read off the symbolic loop's gain channel:
     # U1 = dz+/dw = [theta_b; (I - L H) theta_b], V1 = d du/dz = [-K, K]
-    # (a delay or dtheta is another theta_t of the same symbolic loop; dPhi another loop)
-    if dPhi is not None:
-        loop = nominal_model(nom["ctrl"], nom["Lm"], delay=delay, dPhi=dPhi, dtheta=dtheta)
-    else:
-        loop = nom.get("loop") or nominal_model(nom["ctrl"], nom["Lm"])
-        if delay or dtheta is not None:
-            loop = loop.with_mismatch(delay=delay, dtheta=dtheta)
     U1, V1 = loop.factors("dk")
     return dict(nom, U0=U0, V0=V0, U1=U1, V1=V1, theta_b=theta_b, dPhi=dPhi, dtheta=dtheta,
                 delay=delay, loop=loop)

@@ -425,8 +425,12 @@ class LoopModel:
         self._name(name)
         qv = self._q(q)
         nz, ne, nw, p = self.nz, self.core.size1_in(1), self.channel.size1_in(2), self.p_value
-        _, V = _columns(self.channel, 0, nz, (None, np.zeros(ne), np.zeros(nw), qv, p),
-                        self._cache)
+        key = ("V", tuple(qv))  # du/dz is the controller's: the same for every theta_t
+        if key not in self._cache:
+            self._cache[key] = _columns(self.channel, 0, nz,
+                                        (None, np.zeros(ne), np.zeros(nw), qv, p),
+                                        self._cache)[1]
+        V = self._cache[key].copy()
         U, _ = _columns(self.channel, 2, nw, (np.zeros(nz), np.zeros(ne), None, qv, p),
                         self._cache)
         return U, V
