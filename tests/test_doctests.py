@@ -23,9 +23,7 @@ import workbench as wb
 
 #: Public names still without an Examples section (may only shrink).
 MISSING = frozenset({
-    "observer_loop", "mismatch_loop", "gain_margins",
-    "delay_margin", "robustness_bounds", "ctrb_summary",
-    "constraint_set", "enumerate_active_sets", "explore",
+    "ctrb_summary", "constraint_set", "enumerate_active_sets", "explore",
 })
 
 #: Names that are not objects with a docstring of their own, and why.

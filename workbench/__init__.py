@@ -61,6 +61,7 @@ _API: dict[str, str] = {
     "usl": "workbench.problems.usl",
     # the closed loop: true plant with mismatch (workbench.loop), the one simulator
     "Mismatch": "workbench.loop.plant",
+    **dict.fromkeys(["build_loop", "LoopModel"], "workbench.loop.symbolic"),
     # simulation and signals
     "simulate": "workbench.simulation.loop",
     "SimulationResult": "workbench.simulation.results",
@@ -73,7 +74,8 @@ _API: dict[str, str] = {
     **dict.fromkeys(["gain_margins", "delay_margin", "robustness_report", "root_locus"],
                     "workbench.analysis.margins"),
     **dict.fromkeys(["nominal_loop", "robustness_bounds", "theorem_6_1_margin",
-                     "corollary_6_2_bound", "perturbation_report"],
+                     "corollary_6_2_bound", "perturbation_report", "stability_radius",
+                     "sigma_max"],
                     "workbench.analysis.robustness"),
     **dict.fromkeys(["ctrb_summary", "staircase", "steady_state_controllable"],
                     "workbench.analysis.controllability"),
@@ -111,11 +113,11 @@ __all__ = [
     "MPCSpec", "MPCQP", "MPCLP", "usl",
     # the loop and the one simulator
     "Controller", "Mismatch", "simulate", "SimulationResult",
-    # TODO(issue 15, T3, being written): "build_loop", "LoopModel" (workbench.loop.symbolic).
+    "build_loop", "LoopModel",
     # analysis
     "closed_loop_poles", "PoleResult", "observer_loop", "mismatch_loop", "gain_margins",
     "delay_margin", "robustness_bounds", "ctrb_summary",
-    # TODO(issue 15, T3): "stability_radius" (promoted from the claims).
+    "stability_radius",
     "constraint_set", "enumerate_active_sets", "explore",
     # the tools: review and compare a design (PLANT.toml or Python objects)
     "review", "compare", "load_spec", "Spec",
