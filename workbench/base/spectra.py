@@ -432,6 +432,34 @@ def krylov_basis(A: np.ndarray, B: np.ndarray, threshold: float) -> KrylovBasis:
     residuals: list[float] = []
     kept: list[bool] = []
     sizes: list[int] = []
+    if B.shape[1] == 1:
+        # one input: the same steps as the block loop below with blocks of one column
+        # (``A @ q`` equals ``A @ q[:, None]``; Q stays C-contiguous as concatenated there),
+        # without its per-block list and stacking overhead
+        v = B[:, 0]
+        k = 0
+        sqrt = math.sqrt
+        while True:
+            w = v.copy()
+            if k:
+                w -= Q @ (Q.T @ w)
+                w -= Q @ (Q.T @ w)
+            nrm = sqrt(float(w.dot(w)))
+            residuals.append(nrm)
+            keep = nrm > threshold
+            kept.append(keep)
+            if not keep:
+                break
+            q = w / nrm
+            sizes.append(1)
+            Q = np.concatenate((Q, q[:, None]), axis=1)
+            k += 1
+            if k >= nx:
+                break
+            v = A @ q
+        return KrylovBasis(Q=Q, residuals=np.array(residuals),
+                           kept=np.array(kept, dtype=bool), threshold=float(threshold),
+                           block_sizes=tuple(sizes))
     block = B
     while Q.shape[1] < nx and block.shape[1] > 0:
         new: list[np.ndarray] = []

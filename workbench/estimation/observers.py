@@ -801,32 +801,64 @@ def observer_poles_many(
     if not (isinstance(tol, (int, float)) and np.isfinite(tol) and 0.0 <= tol < 1.0):
         raise WorkbenchError(f"tol: expected a relative tolerance in [0, 1), got {tol!r}")
     tiny = np.finfo(float).tiny
-    per_gain = []        # (polys, trailing counts, zeroed) per gain
-    reduced_all = []     # every reduced polynomial of degree >= 1, in order
-    for Km in gains:
-        polys, trailings, zeroed = [], [], 0.0
-        for j in range(model.ny):
-            c, mag = _coefficients(model.r[j], _block_gain(model, Km, j))
-            small = np.abs(c) <= tol * np.maximum(mag, tiny)
-            hit = small & (c != 0)
-            if hit.any():
-                zeroed = max(zeroed, float((np.abs(c[hit]) / mag[hit]).max()))
-            c = np.where(small, 0.0, c)
-            poly = np.concatenate([[1.0], c])
-            trailing = poly.size - 1 - int(poly.nonzero()[0][-1])
-            reduced = poly[: poly.size - trailing]
+    fsum = math.fsum
+    G, ny = len(gains), model.ny
+    # the eq. 5.20 coefficients of every gain and output at once: the terms of each c_i as
+    # _coefficients forms them (the same products), each c_i their math.fsum
+    coeffs, mags = [], []    # per output: (G, m) arrays
+    for j in range(ny):
+        kk = np.array([_block_gain(model, Km, j) for Km in gains], dtype=float).reshape(G, -1)
+        m = kk.shape[1]
+        r = np.asarray(model.r[j], dtype=float)
+        R = min(r.size, m)
+        last_terms = r[:R][None, :] * kk[:, m - 1 - np.arange(R)]
+        L = np.empty((G, m + 1))
+        Lmag = np.empty((G, m + 1))
+        L[:, 0] = Lmag[:, 0] = 1.0
+        L[:, 1:m] = kk[:, 1:]
+        Lmag[:, 1:m] = np.abs(kk[:, 1:])
+        L[:, m] = list(map(fsum, last_terms.tolist()))
+        Lmag[:, m] = list(map(fsum, np.abs(last_terms).tolist()))
+        T = np.zeros((G, m, R + 1))
+        T[:, :, 0] = L[:, 1:]
+        Tm = np.zeros((G, m, R))
+        for i in range(1, R + 1):
+            T[:, i - 1:, i] = -r[i - 1] * L[:, : m - i + 1]
+            Tm[:, i - 1:, i - 1] = abs(r[i - 1]) * Lmag[:, : m - i + 1]
+        c = np.array(list(map(fsum, T.reshape(G * m, R + 1).tolist()))).reshape(G, m)
+        mag = Lmag[:, 1:] + np.array(list(map(fsum, Tm.reshape(G * m, R).tolist()))
+                                     ).reshape(G, m)
+        coeffs.append(c)
+        mags.append(mag)
+    per_gain = [([], [], 0.0) for _ in range(G)]   # (polys, trailing counts, zeroed) per gain
+    reduced_all = []     # every reduced polynomial of degree >= 1, in gain then output order
+    polys_j = []
+    for c, mag in zip(coeffs, mags, strict=True):
+        small = np.abs(c) <= tol * np.maximum(mag, tiny)
+        hit = small & (c != 0)
+        ratio = np.divide(np.abs(c), mag, out=np.zeros_like(c), where=hit)
+        zeroed = ratio.max(axis=1, initial=0.0).tolist()
+        poly = np.concatenate([np.ones((G, 1)), np.where(small, 0.0, c)], axis=1)
+        trailing = np.argmax(poly[:, ::-1] != 0, axis=1).tolist()
+        polys_j.append((poly, trailing, zeroed))
+    for g in range(G):
+        polys, trailings, zeroed = per_gain[g]
+        for poly, trailing, zr in polys_j:
+            t = trailing[g]
+            reduced = poly[g, : poly.shape[1] - t]
             if reduced.size > 1:
                 reduced_all.append(reduced)
-            polys.append(poly)
-            trailings.append(trailing)
-        per_gain.append((polys, trailings, zeroed))
+            polys.append(poly[g])
+            trailings.append(t)
+            zeroed = max(zeroed, zr[g])
+        per_gain[g] = (polys, trailings, zeroed)
     roots_iter = iter(polynomial_roots_many(reduced_all))
     E_all = error_dynamics(model, np.stack(gains)) if gains else np.zeros((0, model.nx, model.nx))
     naive_all = np.linalg.eigvals(E_all) if gains and model.nx else \
         np.zeros((len(gains), 0), dtype=complex)
     naive_all = sort_poles(naive_all, rows=True)
-    out: list[ObserverPoles] = []
-    for g, (polys, trailings, zeroed) in enumerate(per_gain):
+    ctrls, unctrls = [], []
+    for polys, trailings, _ in per_gain:
         moved: list[np.ndarray] = []
         structural: list[np.ndarray] = []
         for poly, trailing in zip(polys, trailings, strict=True):
@@ -835,11 +867,29 @@ def observer_poles_many(
             structural.append(np.zeros(trailing, dtype=complex))
             if model.steady_state:
                 structural.append(np.ones(1, dtype=complex))
-        ctrl = np.concatenate(moved) if moved else np.zeros(0, complex)
-        unctrl = np.concatenate(structural) if structural else np.zeros(0, complex)
+        ctrls.append(np.concatenate(moved) if moved else np.zeros(0, complex))
+        unctrls.append(np.concatenate(structural) if structural else np.zeros(0, complex))
+
+    def sorted_rows(rows: list[np.ndarray]) -> list[np.ndarray]:
+        # sort_poles of each row: rows of one length in one stacked sort (the same order)
+        out: list = [None] * len(rows)
+        by_len: dict[int, list[int]] = {}
+        for i, p in enumerate(rows):
+            by_len.setdefault(p.size, []).append(i)
+        for idx in by_len.values():
+            for i, p in zip(idx, sort_poles(np.stack([rows[i] for i in idx]), rows=True),
+                            strict=True):
+                out[i] = p
+        return out
+
+    exacts = sorted_rows([np.concatenate([a, b]) for a, b in zip(ctrls, unctrls, strict=True)])
+    ctrl_sorted = sorted_rows(ctrls)
+    out: list[ObserverPoles] = []
+    for g, (polys, trailings, zeroed) in enumerate(per_gain):
+        ctrl, unctrl = ctrls[g], unctrls[g]
         out.append(ObserverPoles(
-            exact=sort_poles(np.concatenate([ctrl, unctrl])),
-            controllable=sort_poles(ctrl),
+            exact=exacts[g],
+            controllable=ctrl_sorted[g],
             # all at the origin: already in order (sort_poles is stable)
             uncontrollable=unctrl if not unctrl.any() else sort_poles(unctrl),
             naive=naive_all[g],
