@@ -328,35 +328,44 @@ def _hess_solve(H: np.ndarray, B: np.ndarray, z: np.ndarray, chunk: int = 2_000_
 
     The work arrays keep ``z`` on the last (contiguous) axis, so every row operation of the
     elimination is one contiguous sweep over the frequencies; the row swaps are selects
-    (``np.where``), the same arithmetic as swapping the rows in place.
+    (``np.where``).  Only the two rows of an elimination step are live: row ``j + 1`` is
+    formed from ``H`` when step ``j`` needs it (columns ``j..N-1``) and the finished pivot
+    rows are kept for the back substitution, so the ``N x N`` stack of ``H - z I`` is never
+    filled.
     """
     N, k = B.shape
     out = np.empty((z.size, N, k), dtype=complex)
     step = max(1, chunk // (N * N))
-    d = np.arange(N)
     for lo in range(0, z.size, step):
         zc = z[lo:lo + step]
-        R = np.empty((N, N, zc.size), dtype=complex)
-        R[:] = H[:, :, None]
-        R[d, d] -= zc
-        Y = np.empty((N, k, zc.size), dtype=complex)
+        W = zc.size
+        cur = np.empty((N, W), dtype=complex)   # row 0 of H - z I, columns 0..N-1
+        cur[:] = H[0, :, None]
+        cur[0] -= zc
+        Y = np.empty((N, k, W), dtype=complex)
         Y[:] = B[:, :, None]
+        U: list[np.ndarray] = []   # U[j]: pivot row j, columns j..N-1
         for j in range(N - 1):
-            a, b = R[j, j:], R[j + 1, j:]
+            a = cur
+            b = np.empty((N - j, W), dtype=complex)   # row j + 1, columns j..N-1
+            b[:] = H[j + 1, j:, None]
+            b[1] -= zc
             sw = np.abs(b[0]) > np.abs(a[0])
             if sw.any():
-                a2, b2 = np.where(sw, b, a), np.where(sw, a, b)
-                R[j, j:], R[j + 1, j:] = a2, b2
+                a, b = np.where(sw, b, a), np.where(sw, a, b)
                 ya, yb = Y[j], Y[j + 1]
                 ya2, yb2 = np.where(sw, yb, ya), np.where(sw, ya, yb)
                 Y[j], Y[j + 1] = ya2, yb2
-            m = R[j + 1, j] / R[j, j]
-            R[j + 1, j:] -= m * R[j, j:]
+            m = b[0] / a[0]
+            b -= m * a
             Y[j + 1] -= m * Y[j]
+            U.append(a)
+            cur = b[1:]
+        U.append(cur)
         for j in range(N - 1, -1, -1):
             if j < N - 1:
-                Y[j] -= np.einsum("iw,ikw->kw", R[j, j + 1:], Y[j + 1:])
-            Y[j] /= R[j, j]
+                Y[j] -= np.einsum("iw,ikw->kw", U[j][1:], Y[j + 1:])
+            Y[j] /= U[j][0]
         out[lo:lo + step] = np.moveaxis(Y, -1, 0)
     return out
 
@@ -495,14 +504,15 @@ def _sweep_crossings(A: np.ndarray | _Resolvent, u: np.ndarray, v: np.ndarray,
     v = np.asarray(v, dtype=float).ravel()
     uc = u.astype(complex)
     Ac = A.astype(complex)
-    d = np.arange(A.shape[0])
+    AcF = np.asfortranarray(Ac)   # zgesv's own order: no copy per call
+    n1 = A.shape[0] + 1
 
     def g1(t: float) -> complex:
         # A - e^(jt) I formed in place on the diagonal (the same numbers as A - z eye),
         # solved by LAPACK's zgesv directly (what numpy.linalg.solve calls, without its
         # per-call checks: Brent's method calls this ~7 times per root)
-        Z = Ac.copy()
-        Z[d, d] -= np.exp(1j * t)
+        Z = AcF.copy(order="F")
+        Z.reshape(-1, order="F")[::n1] -= np.exp(1j * t)
         x, info = _zgesv(Z, uc)
         if info != 0:
             raise np.linalg.LinAlgError(f"A - e^(jw) I singular at w = {t!r} (zgesv info {info})")
