@@ -300,8 +300,39 @@ def _make_loop(model: DualModel, P: int, M: int, lam: float, observer: str,
     return _Loop(ctrl=ctrl, loop=loop, exact=exact, observer=observer, sweep=sweep)
 
 
+_THESIS_LOOPS: dict[tuple, tuple[_Case, _Loop]] = {}
+"""Nominal loops of the thesis cases, shared by the four chapter 6 claims in one process."""
+
+
+def _case_loop(case: _Case, P: int, M: int, lam: float, observer: str) -> _Loop:
+    """:func:`_make_loop` of a design of ``case``; a thesis case's loop is built once per
+    process (the thesis cases are the same objects for every claim; a loop's cached parts
+    -- resolvent, families -- depend only on its values)."""
+    if not case.thesis:
+        return _make_loop(case.model, P, M, lam, observer, SWEEP_RANDOM)
+    key = (case.name, P, M, lam, observer)
+    hit = _THESIS_LOOPS.get(key)
+    if hit is None or hit[0] is not case:
+        hit = _THESIS_LOOPS[key] = (case, _make_loop(case.model, P, M, lam, observer, SWEEP))
+    return hit[1]
+
+
 def _family(lp: _Loop, U: np.ndarray, V: np.ndarray) -> AffineLoop:
-    """``A_c + s U V`` as an affine family with exact fixed poles."""
+    """``A_c + s U V`` as an affine family with exact fixed poles.
+
+    Remembered on ``lp`` by the value of ``(U, V)`` (their dtype, shape and bytes): a
+    direction often recurs within a design (the gain direction of the gain margins and of
+    its probe, a probe re-examined after a violation), and the same inputs give the same
+    family."""
+    key = (U.dtype.str, U.shape, U.tobytes(), V.dtype.str, V.shape, V.tobytes())
+    memo = lp.__dict__.setdefault("_families", {})
+    fam = memo.get(key)
+    if fam is None:
+        fam = memo[key] = _new_family(lp, U, V)
+    return fam
+
+
+def _new_family(lp: _Loop, U: np.ndarray, V: np.ndarray) -> AffineLoop:
     T, fixed = affine_split(lp.A, lp.exact, U, V, DEFAULT_TOL, A_norm=lp.A_norm)
     A1 = U @ V
     return AffineLoop(A0=lp.A, A1=A1, fixed=sort_poles(fixed), T=T, B0=T.T @ lp.A @ T,
@@ -693,7 +724,7 @@ def _rb_unstructured(A: np.ndarray, points: int = GRID) -> tuple[float, float]:
 def _thm6_2_design(case: _Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
-    lp = _make_loop(case.model, P, M, lam, observer, SWEEP if case.thesis else SWEEP_RANDOM)
+    lp = _case_loop(case, P, M, lam, observer)
     doc["nominal_rho"] = lp.loop.spectral_radius
     if lp.loop.verdict != "stable":
         return {**doc, "skipped": f"nominal loop {lp.loop.verdict}"}
@@ -880,7 +911,7 @@ FACTORS_61: tuple[float, ...] = (0.5, 0.99, 1.01, 2.0, 5.0)
 def _thm6_1_design(case: _Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
-    lp = _make_loop(case.model, P, M, lam, observer, SWEEP if case.thesis else SWEEP_RANDOM)
+    lp = _case_loop(case, P, M, lam, observer)
     doc["nominal_rho"] = lp.loop.spectral_radius
     doc["nominal_verdict"] = lp.loop.verdict
     if lp.loop.verdict == "marginal":
@@ -1174,7 +1205,7 @@ def _gain_margins(lp: _Loop, cross_check: bool) -> tuple[float, float, dict[str,
 def _cor6_1_design(case: _Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
-    lp = _make_loop(case.model, P, M, lam, observer, SWEEP if case.thesis else SWEEP_RANDOM)
+    lp = _case_loop(case, P, M, lam, observer)
     doc["nominal_rho"] = lp.loop.spectral_radius
     if lp.loop.verdict != "stable":
         return {**doc, "skipped": f"nominal loop {lp.loop.verdict}"}
@@ -1573,7 +1604,7 @@ def _cor6_2_bounds(lp: _Loop, st: Mapping[str, np.ndarray], points: int = GRID
 def _cor6_2_design(case: _Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
-    lp = _make_loop(case.model, P, M, lam, observer, SWEEP if case.thesis else SWEEP_RANDOM)
+    lp = _case_loop(case, P, M, lam, observer)
     doc["nominal_rho"] = lp.loop.spectral_radius
     if lp.loop.verdict != "stable":
         return {**doc, "skipped": f"nominal loop {lp.loop.verdict}"}
