@@ -474,26 +474,32 @@ def _minimize(f: Callable[[np.ndarray], np.ndarray], points: int = GRID,
     """``(min, w_min)`` of ``f`` over ``[0, pi]``: grid, then zoom on the smallest local minima."""
     w = np.linspace(0.0, np.pi, points)
     v = np.asarray(f(w), dtype=float)
-    loc = [i for i in range(points)
-           if (i == 0 or v[i] <= v[i - 1]) and (i == points - 1 or v[i] <= v[i + 1])]
-    loc = sorted(loc, key=lambda i: v[i])[:starts]
+    # local minima (ends against their one neighbour), the smallest first (stable: by index)
+    left = np.concatenate([[True], v[1:] <= v[:-1]])
+    right = np.concatenate([v[:-1] <= v[1:], [True]])
+    loc = np.flatnonzero(left & right)
+    loc = loc[np.argsort(v[loc], kind="stable")][:starts]
     best_v, best_w = float(v[loc[0]]), float(w[loc[0]])
     step0 = np.pi / (points - 1)
     # the zooms of the starts are independent: one call of f per pass for all starts (f is
     # pointwise in w), then the best is taken in the order start by start, pass by pass
-    win = [(max(w[i] - step0, 0.0), min(w[i] + step0, np.pi)) for i in loc]
-    trace: list[list[tuple[float, float]]] = [[] for _ in loc]
+    lo = np.maximum(w[loc] - step0, 0.0)
+    hi = np.minimum(w[loc] + step0, np.pi)
+    rows = np.arange(loc.size)
+    trace_v, trace_w = [], []
     for _ in range(passes):
-        grids = [np.linspace(lo, hi, sub) for lo, hi in win]
-        vals = np.asarray(f(np.concatenate(grids)), dtype=float).reshape(len(loc), sub)
-        for k, (ws, vs) in enumerate(zip(grids, vals, strict=True)):
-            j = int(np.argmin(vs))
-            trace[k].append((float(vs[j]), float(ws[j])))
-            lo, hi = win[k]
-            st = (hi - lo) / (sub - 1)
-            win[k] = (max(ws[j] - st, 0.0), min(ws[j] + st, np.pi))
-    for rows in trace:
-        for vj, wj in rows:
+        grids = np.linspace(lo, hi, sub, axis=1)          # row k: linspace(lo[k], hi[k], sub)
+        vals = np.asarray(f(grids.ravel()), dtype=float).reshape(loc.size, sub)
+        j = np.argmin(vals, axis=1)
+        wj = grids[rows, j]
+        trace_v.append(vals[rows, j])
+        trace_w.append(wj)
+        st = (hi - lo) / (sub - 1)
+        lo, hi = np.maximum(wj - st, 0.0), np.minimum(wj + st, np.pi)
+    tv = np.array(trace_v).T.tolist()   # start by start, pass by pass
+    tw = np.array(trace_w).T.tolist()
+    for rv, rw in zip(tv, tw, strict=True):
+        for vj, wj in zip(rv, rw, strict=True):
             if vj < best_v:
                 best_v, best_w = vj, wj
     return best_v, best_w

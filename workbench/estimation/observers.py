@@ -852,7 +852,12 @@ def observer_poles_many(
             trailings.append(t)
             zeroed = max(zeroed, zr[g])
         per_gain[g] = (polys, trailings, zeroed)
-    roots_iter = iter(polynomial_roots_many(reduced_all))
+    # equal polynomials (a gain met twice, the same mix of two gains) are solved once
+    first: dict[bytes, int] = {}
+    where = [first.setdefault(p.tobytes(), len(first)) for p in reduced_all]
+    unique = list({p.tobytes(): p for p in reduced_all}.values())
+    solved = polynomial_roots_many(unique)
+    roots_iter = iter([solved[i] for i in where])
     E_all = error_dynamics(model, np.stack(gains)) if gains else np.zeros((0, model.nx, model.nx))
     naive_all = np.linalg.eigvals(E_all) if gains and model.nx else \
         np.zeros((len(gains), 0), dtype=complex)
