@@ -991,10 +991,17 @@ def _charpoly_fraction(A: Sequence[Sequence]) -> list[Fraction]:
 
     Hessenberg reduction by elementary similarity transforms (nothing to do for an
     upper Hessenberg input such as ``((I - KH) Phi)^T``), then the Hessenberg
-    determinant recurrence; all in :class:`fractions.Fraction`.
+    determinant recurrence; all in :class:`fractions.Fraction`, except that an input
+    already upper Hessenberg runs the recurrence in integers (the matrix times the
+    common denominator ``D`` of its entries: ``c_i(A) = c_i(D A) / D^i``, exact, without
+    a gcd per operation).
     """
     n = len(A)
     H = [[Fraction(x) for x in row] for row in A]
+    if all(H[i][j] == 0 for i in range(2, n) for j in range(i - 1)):
+        D = math.lcm(*(x.denominator for row in H for x in row)) if n else 1
+        B = [[x.numerator * (D // x.denominator) for x in row] for row in H]
+        return [Fraction(c, D ** i) for i, c in enumerate(_hessenberg_charpoly(B, 1, 0))]
     for m in range(1, n - 1):
         piv = next((i for i in range(m, n) if H[i][m - 1] != 0), None)
         if piv is None:
@@ -1012,13 +1019,21 @@ def _charpoly_fraction(A: Sequence[Sequence]) -> list[Fraction]:
                 H[i][j] -= y * H[m][j]
             for row in H:
                 row[m] += y * row[i]
-    polys: list[list[Fraction]] = [[Fraction(1)]]
+    return _hessenberg_charpoly(H, Fraction(1), Fraction(0))
+
+
+def _hessenberg_charpoly(H: Sequence[Sequence], one, zero) -> list:
+    """``det(lam I - H)`` of an upper Hessenberg ``H`` by the determinant recurrence, in the
+    arithmetic of its entries (``one``, ``zero``: that arithmetic's 1 and 0)."""
+    n = len(H)
+    polys: list[list] = [[one]]
     for kk in range(n):
         prev = polys[-1]
-        new = list(prev) + [Fraction(0)]
+        new = [*prev, zero]
+        d = H[kk][kk]
         for idx, cv in enumerate(prev):
-            new[idx + 1] -= H[kk][kk] * cv
-        t = Fraction(1)
+            new[idx + 1] -= d * cv
+        t = one
         for i in range(kk - 1, -1, -1):
             t *= H[i + 1][i]
             if t == 0:
