@@ -462,13 +462,6 @@ class _Resolvent:
         return Y[..., 0] @ (self.Q.T @ v)
 
 
-def _resolvent_times(A: np.ndarray | _Resolvent, w: np.ndarray, X: np.ndarray,
-                     transpose: bool = False) -> np.ndarray:
-    """``(A - e^(jw) I)^-1 X`` (``^-T`` with ``transpose``) for every ``w``."""
-    res = A if isinstance(A, _Resolvent) else _Resolvent(A)
-    return res.solve(w, X, transpose)
-
-
 def _minimize(f: Callable[[np.ndarray], np.ndarray], points: int = GRID,
               starts: int = 3, passes: int = 4, sub: int = 9) -> tuple[float, float]:
     """``(min, w_min)`` of ``f`` over ``[0, pi]``: grid, then zoom on the smallest local minima."""

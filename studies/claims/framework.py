@@ -115,7 +115,7 @@ from workbench.app.progress import Progress
 from workbench.app.report.records import VERDICTS
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import format_value, to_json
-from workbench.base.spectra import controllable_basis, sort_poles
+from workbench.base.spectra import controllable_basis, multiset_minus, sort_poles
 from workbench.estimation import observers
 from workbench.estimation.observers import deadbeat, dmc, error_dynamics
 from workbench.model import plants
@@ -885,15 +885,6 @@ class ObserverSpectrum:
         }
 
 
-def _multiset_minus(full: np.ndarray, part: np.ndarray) -> np.ndarray:
-    rest = list(np.asarray(full, dtype=complex))
-    for p in sorted(np.asarray(part, dtype=complex), key=lambda z: -abs(z)):
-        if not rest:
-            break
-        rest.pop(int(np.argmin([abs(p - q) for q in rest])))
-    return np.array(rest, dtype=complex)
-
-
 def observer_spectrum(
     model: DualModel, K, tol: float = SPECTRUM_TOL, krylov: bool = True
 ) -> ObserverSpectrum:
@@ -940,7 +931,7 @@ def observer_spectra(
             inner = np.linalg.eigvals(Q.T @ F @ Q) if w else np.zeros(0)
             open_in = np.linalg.eigvals(Q.T @ model.Phi @ Q) if w else np.zeros(0)
             kry = sort_poles(np.concatenate(
-                [inner, _multiset_minus(model.open_loop_poles(), open_in)]))
+                [inner, multiset_minus(model.open_loop_poles(), open_in)]))
         else:
             kry, w = np.zeros(0, dtype=complex), -1
         out.append(ObserverSpectrum(
