@@ -800,6 +800,8 @@ def observer_poles_many(
     gains = [_check_gain(model, K) for K in Ks]
     if not (isinstance(tol, (int, float)) and np.isfinite(tol) and 0.0 <= tol < 1.0):
         raise WorkbenchError(f"tol: expected a relative tolerance in [0, 1), got {tol!r}")
+    if not gains:
+        return []
     tiny = np.finfo(float).tiny
     fsum = math.fsum
     G, ny = len(gains), model.ny
