@@ -88,7 +88,9 @@ import scipy.optimize
 from studies.claims.framework import (
     ClaimResult,
     claim,
+    fmt,
     model_doc,
+    public,
     random_system,
     rebuild_model,
     split_claim,
@@ -100,7 +102,6 @@ from workbench.analysis.loops import max_delay, mismatch_loop
 from workbench.analysis.margins import gain_margins, unit_circle_crossings
 from workbench.base.affine import AffineLoop, affine_split
 from workbench.base.errors import WorkbenchError
-from workbench.base.jsonify import format_value
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, sort_poles
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
@@ -691,12 +692,6 @@ def _fn(claim_id: str) -> str:
     return claim_id.replace(".", "_")
 
 
-def _fmt(x: float) -> str:
-    return format_value(float(x), digits=4)
-
-
-def _public(d: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in d.items() if not k.startswith("_")}
 
 
 def _ratio_stats(ratios: Sequence[float]) -> dict[str, Any]:
@@ -798,8 +793,8 @@ def _sweep_designs(kind: str, index: int, rng: np.random.Generator, design, insp
         d = design(case, P, M, lam, obs, rng)
         if "probes" in d:
             inspect(d, found)
-            d["probes"] = [_public(p) for p in d["probes"]]
-        rows.append(_public(d))
+            d["probes"] = [public(p) for p in d["probes"]]
+        rows.append(public(d))
         if kind == "random" and "probes" in d:
             break
     return {"system": case.name, "category": case.category, "designs": rows, **found}
@@ -870,8 +865,8 @@ def _combine_thm6_2(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
         evidence["counterexample"] = viol[0]
         cx = viol[0]
         return ClaimResult("fails", f"{cx['system']} P = {cx['P']}, M = {cx['M']}: "
-                           f"||Delta A_c|| = {_fmt(cx['size_over_bound'])} RB gives rho "
-                           f"{_fmt(cx['rho'])}", evidence)
+                           f"||Delta A_c|| = {fmt(cx['size_over_bound'])} RB gives rho "
+                           f"{fmt(cx['rho'])}", evidence)
     fin = [p["ratio"] for p in pt + pr if math.isfinite(p["ratio"])]
     return ClaimResult(
         "holds",
@@ -879,7 +874,7 @@ def _combine_thm6_2(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
         f"{len(BELOW)} sizes up to 0.999 RB on {evidence['designs']['thesis_stable']} thesis "
         f"and {evidence['designs']['random_stable']} random designs); the real worst case at "
         f"w = 0 / pi is tight in {len(tight)}/{len(worst)} probes; actual/RB from "
-        f"{_fmt(min(fin))} to {_fmt(max(fin))} (median {_fmt(sorted(fin)[len(fin) // 2])})",
+        f"{fmt(min(fin))} to {fmt(max(fin))} (median {fmt(sorted(fin)[len(fin) // 2])})",
         evidence)
 
 
@@ -991,8 +986,8 @@ def _unit_thm6_1(kind: str, index: int, rng: np.random.Generator) -> dict[str, A
                     printed = cand
         if d.get("nominal_verdict") == "stable" and "cases" in d:
             stable_done = True
-        d["cases"] = [_public(c) for c in d.get("cases", [])]
-        rows.append(_public(d))
+        d["cases"] = [public(c) for c in d.get("cases", [])]
+        rows.append(public(d))
     return {"system": case.name, "category": case.category, "designs": rows, "violation": viol,
             "printed": printed}
 
@@ -1058,7 +1053,7 @@ def _combine_thm6_1(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
             "holds-with-correction",
             f"with a stable nominal loop: {tail}; as printed (no nominal stability) false, "
             f"e.g. {cx['system']} with the DMC observer (nominal rho "
-            f"{_fmt(cx['nominal_rho'])}): (6.8) holds, end rho {_fmt(cx['rho_end'])}", evidence)
+            f"{fmt(cx['nominal_rho'])}): (6.8) holds, end rho {fmt(cx['rho_end'])}", evidence)
     return ClaimResult("holds", tail, evidence)
 
 
@@ -1431,8 +1426,8 @@ def _combine_cor6_1(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
         f"as printed (Delta A_c = E B, ||E|| ||B M|| < 1) true by det(I + M E B) = det(I + B M "
         f"E); its mirror for Table 6.1's loop error B E with ||M B||: no perturbation below the "
         f"bound destabilised ({len(ps)} directions x {len(BELOW)} sizes; E B misses dA_c by >= "
-        f"{_fmt(res_eb)}, relative); actual/bound {_fmt(min(fin))}..{_fmt(max(fin))} (gain: "
-        f"{_fmt(min(g))}..{_fmt(max(g))}); sec. 6.3.3 applies ||B M|| to B E: "
+        f"{fmt(res_eb)}, relative); actual/bound {fmt(min(fin))}..{fmt(max(fin))} (gain: "
+        f"{fmt(min(g))}..{fmt(max(g))}); sec. 6.3.3 applies ||B M|| to B E: "
         f"{evidence['printed_form_violations']} destabilising probes below it (claim "
         "cor6.1.sec6_3_3)", evidence)
 
@@ -1489,9 +1484,9 @@ def _cor6_1_sec6_3_3(rng: np.random.Generator, n_random: int) -> ClaimResult:
     return ClaimResult(
         "holds-with-correction",
         f"as used (B E with 1/||B M||) false: {cx['system']} P/M/lam {cx['P']}/{cx['M']}/"
-        f"{_fmt(cx['lam'])}: ||E|| = {_fmt(cx['size'])} < 1/||B M|| = {_fmt(cx['bound'])} "
-        f"gives rho {_fmt(cx['rho'])} ({bad} such directions on {len(rows)} designs); with "
-        f"1/||M B|| (= {_fmt(cx['bound_corrected'])} there) every direction stays stable below "
+        f"{fmt(cx['lam'])}: ||E|| = {fmt(cx['size'])} < 1/||B M|| = {fmt(cx['bound'])} "
+        f"gives rho {fmt(cx['rho'])} ({bad} such directions on {len(rows)} designs); with "
+        f"1/||M B|| (= {fmt(cx['bound_corrected'])} there) every direction stays stable below "
         "the bound", evidence)
 
 
@@ -1778,8 +1773,8 @@ def _combine_cor6_2(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
         f"with mu < 1/rho(|M B| Pi): no error below the bound destabilised ({len(ps)} "
         f"directions x {len(BELOW)} sizes, structures gain / relative dS / relative dr); "
         f"printed 1/||Pi B M|| admits a destabilising error in {npv} probes; not below Cor. 6.1 "
-        f"in {less}/{total} structure bounds; gain: actual/bound {_fmt(g['min'])}.."
-        f"{_fmt(g['max'])}", evidence)
+        f"in {less}/{total} structure bounds; gain: actual/bound {fmt(g['min'])}.."
+        f"{fmt(g['max'])}", evidence)
 
 
 def recheck_cor6_2(counterexample: Mapping[str, Any]) -> dict[str, Any]:

@@ -62,11 +62,10 @@ from typing import Any
 
 import numpy as np
 
-from studies.claims.framework import ClaimResult, claim, random_system, thesis_systems
+from studies.claims.framework import ClaimResult, claim, fmt, public, random_system, thesis_systems
 from workbench import design
 from workbench.analysis import lp
 from workbench.base.errors import WorkbenchError
-from workbench.base.jsonify import format_value
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
 from workbench.model.poles import closed_loop_poles
@@ -203,9 +202,6 @@ def _violations(row: Mapping[str, Any], lam: float) -> bool:
     return ("skipped" not in row and row["qp"][key]["verdict"] == "stable"
             and bool(row["_bad"]))
 
-
-def _public(row: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in row.items() if not k.startswith("_")}
 
 
 # ----------------------------------------------------------------------------- counterexample
@@ -348,9 +344,6 @@ def _reading(rows: Sequence[Mapping[str, Any]], cases: Mapping[str, _Case],
     }
 
 
-def _fmt(x: float) -> str:
-    return format_value(float(x), digits=4)
-
 
 @claim(
     "thm7.1",
@@ -410,7 +403,7 @@ def _check_thm7_1(rng: np.random.Generator, n_random: int) -> ClaimResult:
     eq_res = [r["eq7_15_residual"] for r in eq_rows]
     eq_ex = [r["eq7_15_exact_residual"] for r in eq_rows
              if r["eq7_15_exact_residual"] is not None]
-    eq_bad = [_public(r) for r in eq_rows if r["eq7_15_exact_residual"] is not None
+    eq_bad = [public(r) for r in eq_rows if r["eq7_15_exact_residual"] is not None
               and r["eq7_15_exact_residual"] >= lp.EXACT_TOL]
     pm_res = [r["P_eq_M_residual"] for r in done if "P_eq_M_residual" in r]
     conf = [r for r in done if r.get("lemma_printed_conformable")]
@@ -438,12 +431,12 @@ def _check_thm7_1(rng: np.random.Generator, n_random: int) -> ClaimResult:
         "random_draws": {"per_system": 2, "M": [1, 3], "P": f"M..{RANDOM_P_MAX}",
                          "lam": list(RANDOM_LAMS),
                          "systems": {"count": n_random, "by_stability": rand_cats}},
-        "thesis_cases": [_public(r) for r in rows],
-        "random_cases_worst": _public(max(
+        "thesis_cases": [public(r) for r in rows],
+        "random_cases_worst": public(max(
             (r for r in rand_rows if "skipped" not in r and r["max_rho"] is not None),
             key=lambda r: r["max_rho"])) if any(
             "skipped" not in r and r["max_rho"] is not None for r in rand_rows) else None,
-        "skipped": [_public(r) for r in every if "skipped" in r],
+        "skipped": [public(r) for r in every if "skipped" in r],
         "stats": stats,
         "sec7.3.1_example": {k: own[k] for k in ("selections", "stable", "marginal",
                                                  "unstable", "max_rho", "worst", "qp")},
@@ -521,15 +514,15 @@ def _check_thm7_1(rng: np.random.Generator, n_random: int) -> ClaimResult:
     fig_txt = ""
     if "counterexample_fig7_1" in evidence:
         f = evidence["counterexample_fig7_1"]
-        fig_txt = (f"; the Fig. 7.1 plant too (y(k+1) vertex rho {_fmt(f['rho_lp'])} vs QP "
-                   f"{_fmt(f['rho_qp'])})")
-    head = (f"fails on the thesis's own sec. 7.3.1 example: QP rho {_fmt(cx['rho_qp'])} but "
+        fig_txt = (f"; the Fig. 7.1 plant too (y(k+1) vertex rho {fmt(f['rho_lp'])} vs QP "
+                   f"{fmt(f['rho_qp'])})")
+    head = (f"fails on the thesis's own sec. 7.3.1 example: QP rho {fmt(cx['rho_qp'])} but "
             f"{own['unstable']}/{own['selections']} output vertices unstable (max rho "
-            f"{_fmt(cx['rho_lp'])}, {' + '.join(cx['labels'])})"
+            f"{fmt(cx['rho_lp'])}, {' + '.join(cx['labels'])})"
             if primary is own else
             f"fails: {cx['system']} P = {cx['P']}, M = {cx['M']}: vertex "
-            f"{' + '.join(cx['labels'])} rho {_fmt(cx['rho_lp'])} vs QP rho "
-            f"{_fmt(cx['rho_qp'])}")
+            f"{' + '.join(cx['labels'])} rho {fmt(cx['rho_lp'])} vs QP rho "
+            f"{fmt(cx['rho_qp'])}")
     summary = (f"{head}{fig_txt}; {n_viol}/{n_prem} designs with a stable QP (lam = 0) have a "
                f"vertex that is not stable ({s0['random']['violated']}/"
                f"{s0['random']['premise_true']} random); {eq_txt}, the proof's step through "

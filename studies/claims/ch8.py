@@ -62,7 +62,9 @@ import numpy as np
 
 from studies.claims.framework import (
     ClaimResult,
+    fmt,
     model_doc,
+    public,
     random_system,
     rebuild_model,
     split_claim,
@@ -227,9 +229,6 @@ def _fn(claim_id: str) -> str:
     return claim_id.replace(".", "_")
 
 
-def _fmt(x: float) -> str:
-    return format_value(float(x), digits=4)
-
 
 # =======================================================================================
 # one pair: exact radius curve and crossings
@@ -268,9 +267,6 @@ def _analyse(case: _Case, d0, d1, kind: str, crossings: bool = True) -> dict[str
                                   "verified": am.verified}
     return doc
 
-
-def _public(d: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in d.items() if not k.startswith("_")}
 
 
 def _pair_doc(case: _Case, doc: Mapping[str, Any]) -> dict[str, Any]:
@@ -375,7 +371,7 @@ def _unit_stability(kinds: tuple[str, ...], claim_id: str):
                             doc["disagreement"] = True
                         elif cx is None:
                             cx = c
-            rows.append(_public(doc))
+            rows.append(public(doc))
         return {"system": case.name, "group": case.group, "category": case.category,
                 "pairs": rows, "counterexample": cx}
 
@@ -432,9 +428,9 @@ def _combine_stability(claim_id: str, reading: str, thesis, rand, n_random) -> C
         return ClaimResult(
             "fails",
             f"{cx['system']} ({cx['category']} plant) P/M/lam {cx['P0']}/{cx['M0']}/"
-            f"{cx['lam0']:g} -> {cx['P1']}/{cx['M1']}/{cx['lam1']:g}: rho {_fmt(cx['rho0'])} and "
-            f"{_fmt(cx['rho1'])} at the ends, {_fmt(cx['rho_alpha'])} at alpha = "
-            f"{_fmt(cx['alpha'])}; {total}/{prem} pairs with stable ends (thesis "
+            f"{cx['lam0']:g} -> {cx['P1']}/{cx['M1']}/{cx['lam1']:g}: rho {fmt(cx['rho0'])} and "
+            f"{fmt(cx['rho1'])} at the ends, {fmt(cx['rho_alpha'])} at alpha = "
+            f"{fmt(cx['alpha'])}; {total}/{prem} pairs with stable ends (thesis "
             f"{stats['thesis']['unstable_for_some_alpha']}/{stats['thesis']['both_ends_stable']}, "
             f"fixed search cases {stats['fixed_cases']['unstable_for_some_alpha']}/"
             f"{stats['fixed_cases']['both_ends_stable']}, random "
@@ -492,7 +488,7 @@ def _unit_lemma8_2(kind: str, index: int, rng: np.random.Generator) -> dict[str,
             continue
         doc = _analyse(case, d0, d1, pk, crossings=False)
         if "skipped" in doc or doc["rho0"] >= 1.0:
-            rows.append(_public(doc))
+            rows.append(public(doc))
             continue
         fr = doc["_fr"]
         fb = fractional.alpha_max_formula(fr)
@@ -532,7 +528,7 @@ def _unit_lemma8_2(kind: str, index: int, rng: np.random.Generator) -> dict[str,
                       "rho_alpha": fractional.spectral_radius(fr, a),
                       "rerun": "from studies.claims.ch8 import recheck_lemma8_2; "
                                "recheck_lemma8_2(counterexample)"}
-        rows.append(_public(doc))
+        rows.append(public(doc))
     return {"system": case.name, "group": case.group, "category": case.category,
             "pairs": rows, "counterexample": cx}
 
@@ -599,8 +595,8 @@ def _combine_lemma8_2(thesis, rand, n_random) -> ClaimResult:
     if cxs:
         evidence["counterexample"] = cxs[0]
         return ClaimResult("fails", f"{cxs[0]['system']}: unstable at alpha = "
-                           f"{_fmt(cxs[0]['alpha'])} < alpha_max formula "
-                           f"{_fmt(cxs[0]['alpha_max_formula'])}", evidence)
+                           f"{fmt(cxs[0]['alpha'])} < alpha_max formula "
+                           f"{fmt(cxs[0]['alpha_max_formula'])}", evidence)
     if mv_bad:
         evidence["moving_basis_counterexample"] = {k: v for k, v in mv_bad[0].items()}
     pv = sum(1 for p in prem if not p["formula"]["applies"])
@@ -617,23 +613,23 @@ def _combine_lemma8_2(thesis, rand, n_random) -> ClaimResult:
             "exact_alpha_max": (own.get("exact") or {}).get("alpha_max")},
     }
     applied = (f"positive in {len(applies)}/{len(allp)} pairs stable at m, none of them a "
-               f"premise case (alpha_max/exact {_fmt(ratios[0])}..{_fmt(ratios[-1])})"
+               f"premise case (alpha_max/exact {fmt(ratios[0])}..{fmt(ratios[-1])})"
                if ratios and not informative else
                f"informative in {informative}/{len(prem)} premise cases" if informative else
                "never positive")
     own_ex = None if own is None else (own.get("exact") or {}).get("alpha_max")
     own_txt = ("" if own_ex is None or own["formula"].get("printed_value") is None else
                f"; on the thesis's M = 19 -> 20 the formula is "
-               f"{_fmt(own['formula']['printed_value'])}, the exact alpha_max {_fmt(own_ex)}")
+               f"{fmt(own['formula']['printed_value'])}, the exact alpha_max {fmt(own_ex)}")
     return ClaimResult(
         "holds" if informative else "vacuous",
         f"true (rho <= ||.||_2, the proof is right) but the bound is positive in "
         f"{informative}/{len(prem)} premise cases (stable at m, unstable at m + 1): "
         f"||Phi - theta K0||_2 >= 1 although rho < 1 in {len(vac)}/{len(allp)} pairs stable "
-        f"at m (min {_fmt(min(n0))}); {applied}{own_txt}; the same bound on the moving part "
+        f"at m (min {fmt(min(n0))}); {applied}{own_txt}; the same bound on the moving part "
         f"applies in {len(mov)}/{len(allp)} with {len(mv_bad) or 'no'} "
         f"violation{'s' if len(mv_bad) != 1 else ''}"
-        + (f" (alpha/exact {_fmt(mv[0])}..{_fmt(mv[-1])}, tight in {mv_tight})" if mv else ""),
+        + (f" (alpha/exact {fmt(mv[0])}..{fmt(mv[-1])}, tight in {mv_tight})" if mv else ""),
         evidence)
 
 
@@ -693,7 +689,7 @@ def _unit_lemma8_3(kind: str, index: int, rng: np.random.Generator) -> dict[str,
             continue
         doc = _analyse(case, d0, d1, pk, crossings=False)
         if "skipped" in doc or doc["rho0"] >= 1.0 or doc["rho1"] >= 1.0:
-            rows.append({**_public(doc), "robust_skipped": "an end is not nominally stable"})
+            rows.append({**public(doc), "robust_skipped": "an end is not nominally stable"})
             continue
         done += 1
         fr = doc["_fr"]
@@ -731,7 +727,7 @@ def _unit_lemma8_3(kind: str, index: int, rng: np.random.Generator) -> dict[str,
                     if pure is None and c["nominally_stable_at_alpha"]:
                         pure = c
                     break
-        rows.append(_public(doc))
+        rows.append(public(doc))
     return {"system": case.name, "group": case.group, "category": case.category,
             "pairs": rows, "counterexample": cx, "pure": pure}
 
@@ -778,9 +774,9 @@ def _combine_lemma8_3(thesis, rand, n_random) -> ClaimResult:
         return ClaimResult(
             "fails",
             f"{cx['system']} P/M/lam {cx['P0']}/{cx['M0']}/{cx['lam0']:g} (M + 1 = {cx['M1']}): "
-            f"both ends stable for Delta k in [{_fmt(cx['gain_range'][0])}, "
-            f"{_fmt(cx['gain_range'][1])}], alpha = {_fmt(cx['alpha'])} unstable at Delta k = "
-            f"{_fmt(cx['delta_k'])} (rho {format_value(cx['rho'], digits=7)}); {len(bad)}/"
+            f"both ends stable for Delta k in [{fmt(cx['gain_range'][0])}, "
+            f"{fmt(cx['gain_range'][1])}], alpha = {fmt(cx['alpha'])} unstable at Delta k = "
+            f"{fmt(cx['delta_k'])} (rho {format_value(cx['rho'], digits=7)}); {len(bad)}/"
             f"{len(allp)} pairs not "
             f"robust for some alpha ({len(pure_pairs)} while nominally stable)", evidence)
     return ClaimResult("holds", f"every alpha-controller of {len(allp)} pairs is robust on the "
@@ -822,7 +818,7 @@ def _unit_lemma8_4(kind: str, index: int, rng: np.random.Generator) -> dict[str,
             continue
         doc = _analyse(case, d0, d1, pk, crossings=False)
         if "skipped" in doc:
-            rows.append(_public(doc))
+            rows.append(public(doc))
             continue
         r = doc["_r"]
         s0, s1 = r[0], r[-1]
@@ -859,7 +855,7 @@ def _unit_lemma8_4(kind: str, index: int, rng: np.random.Generator) -> dict[str,
         fr = doc["_fr"]
         na = np.array([_norm2(fr.loop_matrix(float(a))) for a in (0.0, 0.5, 1.0)])
         doc["norm_reading_margin_at_0.5"] = float(na[1] - 0.5 * (na[0] + na[2]))
-        rows.append(_public(doc))
+        rows.append(public(doc))
     return {"system": case.name, "group": case.group, "category": case.category,
             "pairs": rows, "best": {f"{k[0]}.{k[1]}": v for k, v in best.items()}}
 
@@ -927,13 +923,13 @@ def _combine_lemma8_4(thesis, rand, n_random) -> ClaimResult:
             evidence["printed_reading_counterexample"] = cx_p
         a = st["convex"]["adjacent"]["all"]
         summary = (f"fails in the convex reading: {cx_c['system']} M {cx_c['M0']} -> "
-                   f"{cx_c['M1']} alpha = {_fmt(cx_c['alpha'])}: SR^alpha = "
-                   f"{_fmt(cx_c['SR_alpha'])} > (1-alpha) SR^0 + alpha SR^1 = "
-                   f"{_fmt(cx_c['rhs'])} ({a['violating_pairs']}/{a['pairs']} adjacent pairs)")
+                   f"{cx_c['M1']} alpha = {fmt(cx_c['alpha'])}: SR^alpha = "
+                   f"{fmt(cx_c['SR_alpha'])} > (1-alpha) SR^0 + alpha SR^1 = "
+                   f"{fmt(cx_c['rhs'])} ({a['violating_pairs']}/{a['pairs']} adjacent pairs)")
         if cx_p is not None:
             summary += (f"; as printed already at the ends: {cx_p['system']} alpha = "
-                        f"{_fmt(cx_p['alpha'])}: SR^alpha = {_fmt(cx_p['SR_alpha'])} > "
-                        f"{_fmt(cx_p['rhs'])}")
+                        f"{fmt(cx_p['alpha'])}: SR^alpha = {fmt(cx_p['SR_alpha'])} > "
+                        f"{fmt(cx_p['rhs'])}")
         return ClaimResult("fails", summary, evidence)
     evidence["counterexample"] = cx_p
     evidence["correction"] = ("with the ends matched to K^alpha: SR^alpha <= (1 - alpha) SR^0 + "

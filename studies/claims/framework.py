@@ -152,6 +152,8 @@ __all__ = [
     "BETA_GRID",
     "SPECTRUM_TOL",
     "COMPARE_TOL",
+    "fmt",
+    "public",
 ]
 
 # VERDICTS (re-exported): workbench.app.report.records.VERDICTS, meanings in VERDICT_MEANINGS
@@ -1306,8 +1308,14 @@ def _match_error(got: np.ndarray, want: np.ndarray) -> float:
     return worst
 
 
-def _fmt(x: float) -> str:
+def fmt(x: float) -> str:
+    """A number for a claim's one-line summary (4 significant digits)."""
     return format_value(float(x), digits=4)
+
+
+def public(d: Mapping[str, Any]) -> dict[str, Any]:
+    """A record without its private ``_``-keys (kept objects such as loops, not evidence)."""
+    return {k: v for k, v in d.items() if not k.startswith("_")}
 
 
 # ========================================================================================
@@ -1593,8 +1601,8 @@ def _check_lemma5_1(rng: np.random.Generator, n_random: int) -> ClaimResult:
     return ClaimResult(
         "holds-with-correction",
         f"K = 1 poles = roots of A2 plus zeros on {len(rows)} thesis and {len(rand)} random "
-        f"systems (max error {_fmt(max(worst['pole_error'], rand_worst['pole_error']))}; "
-        f"naive eigvals off by up to {_fmt(naive_dev)}); in exact rational arithmetic "
+        f"systems (max error {fmt(max(worst['pole_error'], rand_worst['pole_error']))}; "
+        f"naive eigvals off by up to {fmt(naive_dev)}); in exact rational arithmetic "
         f"det = lam^(n+1) A2(1/lam), not the printed lam^n A2(1/lam) ({n_exact} cases)",
         evidence,
     )
@@ -1932,8 +1940,8 @@ def _check_lemma5_2(thesis_recs, rand_recs, n_random: int) -> ClaimResult:
             cx = evidence["counterexample"]
             summary = (
                 f"fails already for the adjacent pair (DMC, deadbeat): {cx['system']} beta = "
-                f"{cx['beta']:g}: SR^beta = {_fmt(cx['SR_beta']['SR'])} > "
-                f"{_fmt(cx['rhs_(1-beta)SR0+beta*SR1'])}; violations: adjacent "
+                f"{cx['beta']:g}: SR^beta = {fmt(cx['SR_beta']['SR'])} > "
+                f"{fmt(cx['rhs_(1-beta)SR0+beta*SR1'])}; violations: adjacent "
                 f"{len(adj_viol)}/{len(adjacent)}, any two {len(any_viol)}/{len(any_two)}; "
                 f"stable K0, K1 with unstable mix: {len(stable_ends_unstable_mix)}"
             )
@@ -2026,6 +2034,6 @@ def _check_lemma5_2_special(rng: np.random.Generator, n_random: int) -> ClaimRes
         "holds-with-correction",
         f"first-order slow models: equal in {first_ok}/{first_total} cases; higher order: "
         f"{len(higher_dev)} cases differ, e.g. {gx['system']} beta = {gx['beta']:g}: "
-        f"SR^beta = {_fmt(gx['SR_beta'])} vs (1 - beta) rho = {_fmt(gx['(1-beta)*rho'])}",
+        f"SR^beta = {fmt(gx['SR_beta'])} vs (1 - beta) rho = {fmt(gx['(1-beta)*rho'])}",
         evidence,
     )
