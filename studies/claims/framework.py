@@ -115,7 +115,7 @@ from workbench.app.progress import Progress
 from workbench.app.report.records import VERDICTS
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import format_value, to_json
-from workbench.base.spectra import controllable_basis, multiset_minus, sort_poles
+from workbench.base.spectra import krylov_basis, multiset_minus, sort_poles
 from workbench.estimation import observers
 from workbench.estimation.observers import deadbeat, dmc, error_dynamics
 from workbench.model import plants
@@ -924,16 +924,22 @@ def observer_spectra(
     if not (np.isfinite(tol) and 0 < tol < 1):
         raise WorkbenchError(f"tol: expected a relative tolerance in (0, 1), got {tol!r}")
     out = []
+    if krylov and ks:   # per model, not per gain: ||Phi||_2 and the structural poles of Phi
+        Phi, tiny = model.Phi, np.finfo(float).tiny
+        phi_norm = np.linalg.norm(Phi, 2)
+        open_loop = model.open_loop_poles()
     for k, poles in zip(ks, observers.observer_poles_many(model, ks, tol=float(tol)),
                         strict=True):
         if krylov:
             F = poles.matrix
-            Q = controllable_basis(model.Phi, k[:, None], tol)
+            # controllable_basis(Phi, k, tol) with ||Phi||_2 computed once
+            kc = k[:, None]
+            scale = max(phi_norm, np.linalg.norm(kc, 2), tiny)
+            Q = krylov_basis(Phi, kc, tol * scale).Q
             w = Q.shape[1]
             inner = np.linalg.eigvals(Q.T @ F @ Q) if w else np.zeros(0)
-            open_in = np.linalg.eigvals(Q.T @ model.Phi @ Q) if w else np.zeros(0)
-            kry = sort_poles(np.concatenate(
-                [inner, multiset_minus(model.open_loop_poles(), open_in)]))
+            open_in = np.linalg.eigvals(Q.T @ Phi @ Q) if w else np.zeros(0)
+            kry = sort_poles(np.concatenate([inner, multiset_minus(open_loop, open_in)]))
         else:
             kry, w = np.zeros(0, dtype=complex), -1
         out.append(ObserverSpectrum(
