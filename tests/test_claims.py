@@ -237,6 +237,26 @@ def test_charpoly_identity_is_exact_in_rationals():
     assert [Fraction(x) for x in general] == exact
 
 
+def test_charpoly_of_a_rational_companion_matrix_is_its_polynomial():
+    # upper Hessenberg input (the integer recurrence): the companion matrix of
+    # lam^n + a_1 lam^(n-1) + .. + a_n has exactly that characteristic polynomial
+    a = [Fraction(3, 7), Fraction(-5, 2), Fraction(1, 64), Fraction(-9, 11), Fraction(2)]
+    n = len(a)
+    C = [[-x for x in a]] + [[Fraction(int(j == i)) for j in range(n)] for i in range(n - 1)]
+    assert claims._charpoly_fraction(C) == [Fraction(1), *a]
+    # the same matrix under a rational similarity (no longer Hessenberg: the reduction path)
+    S = [[Fraction(int(i == j)) + (Fraction(1, 3) if i > j else 0) for j in range(n)]
+         for i in range(n)]
+    Si = [[Fraction(0)] * n for _ in range(n)]
+    for j in range(n):   # S^-1 column by column (S unit lower triangular)
+        for i in range(n):
+            Si[i][j] = Fraction(int(i == j)) - sum(S[i][m] * Si[m][j] for m in range(i))
+    SCSi = [[sum(S[i][p] * C[p][q] * Si[q][j] for p in range(n) for q in range(n))
+             for j in range(n)] for i in range(n)]
+    assert any(SCSi[i][j] != 0 for i in range(2, n) for j in range(i - 1))
+    assert claims._charpoly_fraction(SCSi) == [Fraction(1), *a]
+
+
 def test_observer_spectrum_rejects_bad_input():
     s = _system("ch6")
     with pytest.raises(WorkbenchError, match="K: expected"):
