@@ -88,7 +88,9 @@ import scipy.optimize
 from studies.claims.framework import (
     ClaimResult,
     claim,
+    fmt,
     model_doc,
+    public,
     random_system,
     rebuild_model,
     split_claim,
@@ -100,7 +102,6 @@ from workbench.analysis.loops import max_delay, mismatch_loop
 from workbench.analysis.margins import gain_margins, unit_circle_crossings
 from workbench.base.affine import AffineLoop, affine_split
 from workbench.base.errors import WorkbenchError
-from workbench.base.jsonify import format_value
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, sort_poles
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
@@ -300,8 +301,39 @@ def _make_loop(model: DualModel, P: int, M: int, lam: float, observer: str,
     return _Loop(ctrl=ctrl, loop=loop, exact=exact, observer=observer, sweep=sweep)
 
 
+_THESIS_LOOPS: dict[tuple, tuple[_Case, _Loop]] = {}
+"""Nominal loops of the thesis cases, shared by the four chapter 6 claims in one process."""
+
+
+def _case_loop(case: _Case, P: int, M: int, lam: float, observer: str) -> _Loop:
+    """:func:`_make_loop` of a design of ``case``; a thesis case's loop is built once per
+    process (the thesis cases are the same objects for every claim; a loop's cached parts
+    -- resolvent, families -- depend only on its values)."""
+    if not case.thesis:
+        return _make_loop(case.model, P, M, lam, observer, SWEEP_RANDOM)
+    key = (case.name, P, M, lam, observer)
+    hit = _THESIS_LOOPS.get(key)
+    if hit is None or hit[0] is not case:
+        hit = _THESIS_LOOPS[key] = (case, _make_loop(case.model, P, M, lam, observer, SWEEP))
+    return hit[1]
+
+
 def _family(lp: _Loop, U: np.ndarray, V: np.ndarray) -> AffineLoop:
-    """``A_c + s U V`` as an affine family with exact fixed poles."""
+    """``A_c + s U V`` as an affine family with exact fixed poles.
+
+    Remembered on ``lp`` by the value of ``(U, V)`` (their dtype, shape and bytes): a
+    direction often recurs within a design (the gain direction of the gain margins and of
+    its probe, a probe re-examined after a violation), and the same inputs give the same
+    family."""
+    key = (U.dtype.str, U.shape, U.tobytes(), V.dtype.str, V.shape, V.tobytes())
+    memo = lp.__dict__.setdefault("_families", {})
+    fam = memo.get(key)
+    if fam is None:
+        fam = memo[key] = _new_family(lp, U, V)
+    return fam
+
+
+def _new_family(lp: _Loop, U: np.ndarray, V: np.ndarray) -> AffineLoop:
     T, fixed = affine_split(lp.A, lp.exact, U, V, DEFAULT_TOL, A_norm=lp.A_norm)
     A1 = U @ V
     return AffineLoop(A0=lp.A, A1=A1, fixed=sort_poles(fixed), T=T, B0=T.T @ lp.A @ T,
@@ -328,35 +360,44 @@ def _hess_solve(H: np.ndarray, B: np.ndarray, z: np.ndarray, chunk: int = 2_000_
 
     The work arrays keep ``z`` on the last (contiguous) axis, so every row operation of the
     elimination is one contiguous sweep over the frequencies; the row swaps are selects
-    (``np.where``), the same arithmetic as swapping the rows in place.
+    (``np.where``).  Only the two rows of an elimination step are live: row ``j + 1`` is
+    formed from ``H`` when step ``j`` needs it (columns ``j..N-1``) and the finished pivot
+    rows are kept for the back substitution, so the ``N x N`` stack of ``H - z I`` is never
+    filled.
     """
     N, k = B.shape
     out = np.empty((z.size, N, k), dtype=complex)
     step = max(1, chunk // (N * N))
-    d = np.arange(N)
     for lo in range(0, z.size, step):
         zc = z[lo:lo + step]
-        R = np.empty((N, N, zc.size), dtype=complex)
-        R[:] = H[:, :, None]
-        R[d, d] -= zc
-        Y = np.empty((N, k, zc.size), dtype=complex)
+        W = zc.size
+        cur = np.empty((N, W), dtype=complex)   # row 0 of H - z I, columns 0..N-1
+        cur[:] = H[0, :, None]
+        cur[0] -= zc
+        Y = np.empty((N, k, W), dtype=complex)
         Y[:] = B[:, :, None]
+        U: list[np.ndarray] = []   # U[j]: pivot row j, columns j..N-1
         for j in range(N - 1):
-            a, b = R[j, j:], R[j + 1, j:]
+            a = cur
+            b = np.empty((N - j, W), dtype=complex)   # row j + 1, columns j..N-1
+            b[:] = H[j + 1, j:, None]
+            b[1] -= zc
             sw = np.abs(b[0]) > np.abs(a[0])
             if sw.any():
-                a2, b2 = np.where(sw, b, a), np.where(sw, a, b)
-                R[j, j:], R[j + 1, j:] = a2, b2
+                a, b = np.where(sw, b, a), np.where(sw, a, b)
                 ya, yb = Y[j], Y[j + 1]
                 ya2, yb2 = np.where(sw, yb, ya), np.where(sw, ya, yb)
                 Y[j], Y[j + 1] = ya2, yb2
-            m = R[j + 1, j] / R[j, j]
-            R[j + 1, j:] -= m * R[j, j:]
+            m = b[0] / a[0]
+            b -= m * a
             Y[j + 1] -= m * Y[j]
+            U.append(a)
+            cur = b[1:]
+        U.append(cur)
         for j in range(N - 1, -1, -1):
             if j < N - 1:
-                Y[j] -= np.einsum("iw,ikw->kw", R[j, j + 1:], Y[j + 1:])
-            Y[j] /= R[j, j]
+                Y[j] -= np.einsum("iw,ikw->kw", U[j][1:], Y[j + 1:])
+            Y[j] /= U[j][0]
         out[lo:lo + step] = np.moveaxis(Y, -1, 0)
     return out
 
@@ -422,38 +463,37 @@ class _Resolvent:
         return Y[..., 0] @ (self.Q.T @ v)
 
 
-def _resolvent_times(A: np.ndarray | _Resolvent, w: np.ndarray, X: np.ndarray,
-                     transpose: bool = False) -> np.ndarray:
-    """``(A - e^(jw) I)^-1 X`` (``^-T`` with ``transpose``) for every ``w``."""
-    res = A if isinstance(A, _Resolvent) else _Resolvent(A)
-    return res.solve(w, X, transpose)
-
-
 def _minimize(f: Callable[[np.ndarray], np.ndarray], points: int = GRID,
               starts: int = 3, passes: int = 4, sub: int = 9) -> tuple[float, float]:
     """``(min, w_min)`` of ``f`` over ``[0, pi]``: grid, then zoom on the smallest local minima."""
     w = np.linspace(0.0, np.pi, points)
     v = np.asarray(f(w), dtype=float)
-    loc = [i for i in range(points)
-           if (i == 0 or v[i] <= v[i - 1]) and (i == points - 1 or v[i] <= v[i + 1])]
-    loc = sorted(loc, key=lambda i: v[i])[:starts]
+    # local minima (ends against their one neighbour), the smallest first (stable: by index)
+    left = np.concatenate([[True], v[1:] <= v[:-1]])
+    right = np.concatenate([v[:-1] <= v[1:], [True]])
+    loc = np.flatnonzero(left & right)
+    loc = loc[np.argsort(v[loc], kind="stable")][:starts]
     best_v, best_w = float(v[loc[0]]), float(w[loc[0]])
     step0 = np.pi / (points - 1)
     # the zooms of the starts are independent: one call of f per pass for all starts (f is
     # pointwise in w), then the best is taken in the order start by start, pass by pass
-    win = [(max(w[i] - step0, 0.0), min(w[i] + step0, np.pi)) for i in loc]
-    trace: list[list[tuple[float, float]]] = [[] for _ in loc]
+    lo = np.maximum(w[loc] - step0, 0.0)
+    hi = np.minimum(w[loc] + step0, np.pi)
+    rows = np.arange(loc.size)
+    trace_v, trace_w = [], []
     for _ in range(passes):
-        grids = [np.linspace(lo, hi, sub) for lo, hi in win]
-        vals = np.asarray(f(np.concatenate(grids)), dtype=float).reshape(len(loc), sub)
-        for k, (ws, vs) in enumerate(zip(grids, vals, strict=True)):
-            j = int(np.argmin(vs))
-            trace[k].append((float(vs[j]), float(ws[j])))
-            lo, hi = win[k]
-            st = (hi - lo) / (sub - 1)
-            win[k] = (max(ws[j] - st, 0.0), min(ws[j] + st, np.pi))
-    for rows in trace:
-        for vj, wj in rows:
+        grids = np.linspace(lo, hi, sub, axis=1)          # row k: linspace(lo[k], hi[k], sub)
+        vals = np.asarray(f(grids.ravel()), dtype=float).reshape(loc.size, sub)
+        j = np.argmin(vals, axis=1)
+        wj = grids[rows, j]
+        trace_v.append(vals[rows, j])
+        trace_w.append(wj)
+        st = (hi - lo) / (sub - 1)
+        lo, hi = np.maximum(wj - st, 0.0), np.minimum(wj + st, np.pi)
+    tv = np.array(trace_v).T.tolist()   # start by start, pass by pass
+    tw = np.array(trace_w).T.tolist()
+    for rv, rw in zip(tv, tw, strict=True):
+        for vj, wj in zip(rv, rw, strict=True):
             if vj < best_v:
                 best_v, best_w = vj, wj
     return best_v, best_w
@@ -495,14 +535,15 @@ def _sweep_crossings(A: np.ndarray | _Resolvent, u: np.ndarray, v: np.ndarray,
     v = np.asarray(v, dtype=float).ravel()
     uc = u.astype(complex)
     Ac = A.astype(complex)
-    d = np.arange(A.shape[0])
+    AcF = np.asfortranarray(Ac)   # zgesv's own order: no copy per call
+    n1 = A.shape[0] + 1
 
     def g1(t: float) -> complex:
         # A - e^(jt) I formed in place on the diagonal (the same numbers as A - z eye),
         # solved by LAPACK's zgesv directly (what numpy.linalg.solve calls, without its
         # per-call checks: Brent's method calls this ~7 times per root)
-        Z = Ac.copy()
-        Z[d, d] -= np.exp(1j * t)
+        Z = AcF.copy(order="F")
+        Z.reshape(-1, order="F")[::n1] -= np.exp(1j * t)
         x, info = _zgesv(Z, uc)
         if info != 0:
             raise np.linalg.LinAlgError(f"A - e^(jw) I singular at w = {t!r} (zgesv info {info})")
@@ -651,12 +692,6 @@ def _fn(claim_id: str) -> str:
     return claim_id.replace(".", "_")
 
 
-def _fmt(x: float) -> str:
-    return format_value(float(x), digits=4)
-
-
-def _public(d: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in d.items() if not k.startswith("_")}
 
 
 def _ratio_stats(ratios: Sequence[float]) -> dict[str, Any]:
@@ -683,7 +718,7 @@ def _rb_unstructured(A: np.ndarray, points: int = GRID) -> tuple[float, float]:
 def _thm6_2_design(case: _Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
-    lp = _make_loop(case.model, P, M, lam, observer, SWEEP if case.thesis else SWEEP_RANDOM)
+    lp = _case_loop(case, P, M, lam, observer)
     doc["nominal_rho"] = lp.loop.spectral_radius
     if lp.loop.verdict != "stable":
         return {**doc, "skipped": f"nominal loop {lp.loop.verdict}"}
@@ -758,8 +793,8 @@ def _sweep_designs(kind: str, index: int, rng: np.random.Generator, design, insp
         d = design(case, P, M, lam, obs, rng)
         if "probes" in d:
             inspect(d, found)
-            d["probes"] = [_public(p) for p in d["probes"]]
-        rows.append(_public(d))
+            d["probes"] = [public(p) for p in d["probes"]]
+        rows.append(public(d))
         if kind == "random" and "probes" in d:
             break
     return {"system": case.name, "category": case.category, "designs": rows, **found}
@@ -830,8 +865,8 @@ def _combine_thm6_2(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
         evidence["counterexample"] = viol[0]
         cx = viol[0]
         return ClaimResult("fails", f"{cx['system']} P = {cx['P']}, M = {cx['M']}: "
-                           f"||Delta A_c|| = {_fmt(cx['size_over_bound'])} RB gives rho "
-                           f"{_fmt(cx['rho'])}", evidence)
+                           f"||Delta A_c|| = {fmt(cx['size_over_bound'])} RB gives rho "
+                           f"{fmt(cx['rho'])}", evidence)
     fin = [p["ratio"] for p in pt + pr if math.isfinite(p["ratio"])]
     return ClaimResult(
         "holds",
@@ -839,7 +874,7 @@ def _combine_thm6_2(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
         f"{len(BELOW)} sizes up to 0.999 RB on {evidence['designs']['thesis_stable']} thesis "
         f"and {evidence['designs']['random_stable']} random designs); the real worst case at "
         f"w = 0 / pi is tight in {len(tight)}/{len(worst)} probes; actual/RB from "
-        f"{_fmt(min(fin))} to {_fmt(max(fin))} (median {_fmt(sorted(fin)[len(fin) // 2])})",
+        f"{fmt(min(fin))} to {fmt(max(fin))} (median {fmt(sorted(fin)[len(fin) // 2])})",
         evidence)
 
 
@@ -870,7 +905,7 @@ FACTORS_61: tuple[float, ...] = (0.5, 0.99, 1.01, 2.0, 5.0)
 def _thm6_1_design(case: _Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
-    lp = _make_loop(case.model, P, M, lam, observer, SWEEP if case.thesis else SWEEP_RANDOM)
+    lp = _case_loop(case, P, M, lam, observer)
     doc["nominal_rho"] = lp.loop.spectral_radius
     doc["nominal_verdict"] = lp.loop.verdict
     if lp.loop.verdict == "marginal":
@@ -951,8 +986,8 @@ def _unit_thm6_1(kind: str, index: int, rng: np.random.Generator) -> dict[str, A
                     printed = cand
         if d.get("nominal_verdict") == "stable" and "cases" in d:
             stable_done = True
-        d["cases"] = [_public(c) for c in d.get("cases", [])]
-        rows.append(_public(d))
+        d["cases"] = [public(c) for c in d.get("cases", [])]
+        rows.append(public(d))
     return {"system": case.name, "category": case.category, "designs": rows, "violation": viol,
             "printed": printed}
 
@@ -1018,7 +1053,7 @@ def _combine_thm6_1(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
             "holds-with-correction",
             f"with a stable nominal loop: {tail}; as printed (no nominal stability) false, "
             f"e.g. {cx['system']} with the DMC observer (nominal rho "
-            f"{_fmt(cx['nominal_rho'])}): (6.8) holds, end rho {_fmt(cx['rho_end'])}", evidence)
+            f"{fmt(cx['nominal_rho'])}): (6.8) holds, end rho {fmt(cx['rho_end'])}", evidence)
     return ClaimResult("holds", tail, evidence)
 
 
@@ -1164,7 +1199,7 @@ def _gain_margins(lp: _Loop, cross_check: bool) -> tuple[float, float, dict[str,
 def _cor6_1_design(case: _Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
-    lp = _make_loop(case.model, P, M, lam, observer, SWEEP if case.thesis else SWEEP_RANDOM)
+    lp = _case_loop(case, P, M, lam, observer)
     doc["nominal_rho"] = lp.loop.spectral_radius
     if lp.loop.verdict != "stable":
         return {**doc, "skipped": f"nominal loop {lp.loop.verdict}"}
@@ -1391,8 +1426,8 @@ def _combine_cor6_1(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
         f"as printed (Delta A_c = E B, ||E|| ||B M|| < 1) true by det(I + M E B) = det(I + B M "
         f"E); its mirror for Table 6.1's loop error B E with ||M B||: no perturbation below the "
         f"bound destabilised ({len(ps)} directions x {len(BELOW)} sizes; E B misses dA_c by >= "
-        f"{_fmt(res_eb)}, relative); actual/bound {_fmt(min(fin))}..{_fmt(max(fin))} (gain: "
-        f"{_fmt(min(g))}..{_fmt(max(g))}); sec. 6.3.3 applies ||B M|| to B E: "
+        f"{fmt(res_eb)}, relative); actual/bound {fmt(min(fin))}..{fmt(max(fin))} (gain: "
+        f"{fmt(min(g))}..{fmt(max(g))}); sec. 6.3.3 applies ||B M|| to B E: "
         f"{evidence['printed_form_violations']} destabilising probes below it (claim "
         "cor6.1.sec6_3_3)", evidence)
 
@@ -1449,9 +1484,9 @@ def _cor6_1_sec6_3_3(rng: np.random.Generator, n_random: int) -> ClaimResult:
     return ClaimResult(
         "holds-with-correction",
         f"as used (B E with 1/||B M||) false: {cx['system']} P/M/lam {cx['P']}/{cx['M']}/"
-        f"{_fmt(cx['lam'])}: ||E|| = {_fmt(cx['size'])} < 1/||B M|| = {_fmt(cx['bound'])} "
-        f"gives rho {_fmt(cx['rho'])} ({bad} such directions on {len(rows)} designs); with "
-        f"1/||M B|| (= {_fmt(cx['bound_corrected'])} there) every direction stays stable below "
+        f"{fmt(cx['lam'])}: ||E|| = {fmt(cx['size'])} < 1/||B M|| = {fmt(cx['bound'])} "
+        f"gives rho {fmt(cx['rho'])} ({bad} such directions on {len(rows)} designs); with "
+        f"1/||M B|| (= {fmt(cx['bound_corrected'])} there) every direction stays stable below "
         "the bound", evidence)
 
 
@@ -1563,7 +1598,7 @@ def _cor6_2_bounds(lp: _Loop, st: Mapping[str, np.ndarray], points: int = GRID
 def _cor6_2_design(case: _Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
-    lp = _make_loop(case.model, P, M, lam, observer, SWEEP if case.thesis else SWEEP_RANDOM)
+    lp = _case_loop(case, P, M, lam, observer)
     doc["nominal_rho"] = lp.loop.spectral_radius
     if lp.loop.verdict != "stable":
         return {**doc, "skipped": f"nominal loop {lp.loop.verdict}"}
@@ -1738,8 +1773,8 @@ def _combine_cor6_2(thesis: Sequence[Any], rand: Sequence[Any], n_random: int) -
         f"with mu < 1/rho(|M B| Pi): no error below the bound destabilised ({len(ps)} "
         f"directions x {len(BELOW)} sizes, structures gain / relative dS / relative dr); "
         f"printed 1/||Pi B M|| admits a destabilising error in {npv} probes; not below Cor. 6.1 "
-        f"in {less}/{total} structure bounds; gain: actual/bound {_fmt(g['min'])}.."
-        f"{_fmt(g['max'])}", evidence)
+        f"in {less}/{total} structure bounds; gain: actual/bound {fmt(g['min'])}.."
+        f"{fmt(g['max'])}", evidence)
 
 
 def recheck_cor6_2(counterexample: Mapping[str, Any]) -> dict[str, Any]:

@@ -115,7 +115,7 @@ from workbench.app.progress import Progress
 from workbench.app.report.records import VERDICTS
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import format_value, to_json
-from workbench.base.spectra import controllable_basis, sort_poles
+from workbench.base.spectra import krylov_basis, multiset_minus, sort_poles
 from workbench.estimation import observers
 from workbench.estimation.observers import deadbeat, dmc, error_dynamics
 from workbench.model import plants
@@ -152,6 +152,8 @@ __all__ = [
     "BETA_GRID",
     "SPECTRUM_TOL",
     "COMPARE_TOL",
+    "fmt",
+    "public",
 ]
 
 # VERDICTS (re-exported): workbench.app.report.records.VERDICTS, meanings in VERDICT_MEANINGS
@@ -885,15 +887,6 @@ class ObserverSpectrum:
         }
 
 
-def _multiset_minus(full: np.ndarray, part: np.ndarray) -> np.ndarray:
-    rest = list(np.asarray(full, dtype=complex))
-    for p in sorted(np.asarray(part, dtype=complex), key=lambda z: -abs(z)):
-        if not rest:
-            break
-        rest.pop(int(np.argmin([abs(p - q) for q in rest])))
-    return np.array(rest, dtype=complex)
-
-
 def observer_spectrum(
     model: DualModel, K, tol: float = SPECTRUM_TOL, krylov: bool = True
 ) -> ObserverSpectrum:
@@ -931,16 +924,22 @@ def observer_spectra(
     if not (np.isfinite(tol) and 0 < tol < 1):
         raise WorkbenchError(f"tol: expected a relative tolerance in (0, 1), got {tol!r}")
     out = []
+    if krylov and ks:   # per model, not per gain: ||Phi||_2 and the structural poles of Phi
+        Phi, tiny = model.Phi, np.finfo(float).tiny
+        phi_norm = np.linalg.norm(Phi, 2)
+        open_loop = model.open_loop_poles()
     for k, poles in zip(ks, observers.observer_poles_many(model, ks, tol=float(tol)),
                         strict=True):
         if krylov:
             F = poles.matrix
-            Q = controllable_basis(model.Phi, k[:, None], tol)
+            # controllable_basis(Phi, k, tol) with ||Phi||_2 computed once
+            kc = k[:, None]
+            scale = max(phi_norm, np.linalg.norm(kc, 2), tiny)
+            Q = krylov_basis(Phi, kc, tol * scale).Q
             w = Q.shape[1]
             inner = np.linalg.eigvals(Q.T @ F @ Q) if w else np.zeros(0)
-            open_in = np.linalg.eigvals(Q.T @ model.Phi @ Q) if w else np.zeros(0)
-            kry = sort_poles(np.concatenate(
-                [inner, _multiset_minus(model.open_loop_poles(), open_in)]))
+            open_in = np.linalg.eigvals(Q.T @ Phi @ Q) if w else np.zeros(0)
+            kry = sort_poles(np.concatenate([inner, multiset_minus(open_loop, open_in)]))
         else:
             kry, w = np.zeros(0, dtype=complex), -1
         out.append(ObserverSpectrum(
@@ -991,10 +990,17 @@ def _charpoly_fraction(A: Sequence[Sequence]) -> list[Fraction]:
 
     Hessenberg reduction by elementary similarity transforms (nothing to do for an
     upper Hessenberg input such as ``((I - KH) Phi)^T``), then the Hessenberg
-    determinant recurrence; all in :class:`fractions.Fraction`.
+    determinant recurrence; all in :class:`fractions.Fraction`, except that an input
+    already upper Hessenberg runs the recurrence in integers (the matrix times the
+    common denominator ``D`` of its entries: ``c_i(A) = c_i(D A) / D^i``, exact, without
+    a gcd per operation).
     """
     n = len(A)
     H = [[Fraction(x) for x in row] for row in A]
+    if all(H[i][j] == 0 for i in range(2, n) for j in range(i - 1)):
+        D = math.lcm(*(x.denominator for row in H for x in row)) if n else 1
+        B = [[x.numerator * (D // x.denominator) for x in row] for row in H]
+        return [Fraction(c, D ** i) for i, c in enumerate(_hessenberg_charpoly(B, 1, 0))]
     for m in range(1, n - 1):
         piv = next((i for i in range(m, n) if H[i][m - 1] != 0), None)
         if piv is None:
@@ -1012,13 +1018,21 @@ def _charpoly_fraction(A: Sequence[Sequence]) -> list[Fraction]:
                 H[i][j] -= y * H[m][j]
             for row in H:
                 row[m] += y * row[i]
-    polys: list[list[Fraction]] = [[Fraction(1)]]
+    return _hessenberg_charpoly(H, Fraction(1), Fraction(0))
+
+
+def _hessenberg_charpoly(H: Sequence[Sequence], one, zero) -> list:
+    """``det(lam I - H)`` of an upper Hessenberg ``H`` by the determinant recurrence, in the
+    arithmetic of its entries (``one``, ``zero``: that arithmetic's 1 and 0)."""
+    n = len(H)
+    polys: list[list] = [[one]]
     for kk in range(n):
         prev = polys[-1]
-        new = list(prev) + [Fraction(0)]
+        new = [*prev, zero]
+        d = H[kk][kk]
         for idx, cv in enumerate(prev):
-            new[idx + 1] -= H[kk][kk] * cv
-        t = Fraction(1)
+            new[idx + 1] -= d * cv
+        t = one
         for i in range(kk - 1, -1, -1):
             t *= H[i + 1][i]
             if t == 0:
@@ -1300,8 +1314,14 @@ def _match_error(got: np.ndarray, want: np.ndarray) -> float:
     return worst
 
 
-def _fmt(x: float) -> str:
+def fmt(x: float) -> str:
+    """A number for a claim's one-line summary (4 significant digits)."""
     return format_value(float(x), digits=4)
+
+
+def public(d: Mapping[str, Any]) -> dict[str, Any]:
+    """A record without its private ``_``-keys (kept objects such as loops, not evidence)."""
+    return {k: v for k, v in d.items() if not k.startswith("_")}
 
 
 # ========================================================================================
@@ -1587,8 +1607,8 @@ def _check_lemma5_1(rng: np.random.Generator, n_random: int) -> ClaimResult:
     return ClaimResult(
         "holds-with-correction",
         f"K = 1 poles = roots of A2 plus zeros on {len(rows)} thesis and {len(rand)} random "
-        f"systems (max error {_fmt(max(worst['pole_error'], rand_worst['pole_error']))}; "
-        f"naive eigvals off by up to {_fmt(naive_dev)}); in exact rational arithmetic "
+        f"systems (max error {fmt(max(worst['pole_error'], rand_worst['pole_error']))}; "
+        f"naive eigvals off by up to {fmt(naive_dev)}); in exact rational arithmetic "
         f"det = lam^(n+1) A2(1/lam), not the printed lam^n A2(1/lam) ({n_exact} cases)",
         evidence,
     )
@@ -1926,8 +1946,8 @@ def _check_lemma5_2(thesis_recs, rand_recs, n_random: int) -> ClaimResult:
             cx = evidence["counterexample"]
             summary = (
                 f"fails already for the adjacent pair (DMC, deadbeat): {cx['system']} beta = "
-                f"{cx['beta']:g}: SR^beta = {_fmt(cx['SR_beta']['SR'])} > "
-                f"{_fmt(cx['rhs_(1-beta)SR0+beta*SR1'])}; violations: adjacent "
+                f"{cx['beta']:g}: SR^beta = {fmt(cx['SR_beta']['SR'])} > "
+                f"{fmt(cx['rhs_(1-beta)SR0+beta*SR1'])}; violations: adjacent "
                 f"{len(adj_viol)}/{len(adjacent)}, any two {len(any_viol)}/{len(any_two)}; "
                 f"stable K0, K1 with unstable mix: {len(stable_ends_unstable_mix)}"
             )
@@ -2020,6 +2040,6 @@ def _check_lemma5_2_special(rng: np.random.Generator, n_random: int) -> ClaimRes
         "holds-with-correction",
         f"first-order slow models: equal in {first_ok}/{first_total} cases; higher order: "
         f"{len(higher_dev)} cases differ, e.g. {gx['system']} beta = {gx['beta']:g}: "
-        f"SR^beta = {_fmt(gx['SR_beta'])} vs (1 - beta) rho = {_fmt(gx['(1-beta)*rho'])}",
+        f"SR^beta = {fmt(gx['SR_beta'])} vs (1 - beta) rho = {fmt(gx['(1-beta)*rho'])}",
         evidence,
     )
