@@ -45,16 +45,20 @@ neither has a value.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
+from workbench.base.jsonify import OMIT_NONE
 from workbench.base.tol import METRIC_TIE_RTOL
 
 __all__ = ["AT_BOUND_RTOL", "CHATTER_DU_RTOL", "CHATTER_MIN_REVERSALS", "DEFINITIONS",
-           "METRICS", "SETTLING_BAND", "TAIL_FRACTION", "better", "chattering",
-           "measures", "settling_index"]
+           "METRICS", "SETTLING_BAND", "TAIL_FRACTION", "Better", "Chattering", "Measures",
+           "TimeAtBound", "better", "chattering", "measures", "settling_index"]
 
 SETTLING_BAND = 0.02
 """Half-width of the settling band, relative to the setpoint change (2 %)."""
@@ -98,6 +102,118 @@ DEFINITIONS = {
 }
 
 
+@dataclasses.dataclass(frozen=True)
+class Chattering:
+    """The chattering flag of one run (:func:`chattering`, module docstring).
+
+    Attributes
+    ----------
+    flag : bool
+        Some input's active moves reverse sign at least :data:`CHATTER_MIN_REVERSALS`
+        times after settling (``False`` when the output never settles).
+    reversals : tuple of int or None
+        Sign reversals of the active moves after settling, per input (None: not settled).
+    from_step : int, optional
+        The sample from which the output is settled (None, and left out of the JSON, when
+        it never settles).
+    steps_after_settling : int, optional
+        Samples from ``from_step`` to the end of the run (None / left out as above).
+    reason : str, optional
+        Why the flag could not be assessed (only when the output never settles).
+    """
+
+    flag: bool
+    reversals: tuple[int, ...] | None
+    from_step: int | None = dataclasses.field(default=None, metadata=OMIT_NONE)
+    steps_after_settling: int | None = dataclasses.field(default=None, metadata=OMIT_NONE)
+    reason: str | None = dataclasses.field(default=None, metadata=OMIT_NONE)
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeAtBound:
+    """Time (in the units of ``Ts``) spent at a finite bound of the first horizon step.
+
+    Attributes
+    ----------
+    du, u : float
+        ``Ts`` times the number of samples at which some input's ``du`` (``u``) is within
+        :data:`AT_BOUND_RTOL` of its bound.
+    any : float
+        The same for ``du`` or ``u``.
+    """
+
+    du: float
+    u: float
+    any: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Measures:
+    """Every measure of :data:`METRICS` for one run (:func:`measures`; module docstring).
+
+    Times are in the units of ``Ts``; ``None`` where a measure is undefined, with the reason
+    in ``reasons``.
+
+    Attributes
+    ----------
+    iae, ise : float
+        Integrated absolute / squared tracking error.
+    overshoot : float or None
+        Largest overshoot over the outputs, a fraction of the setpoint change.
+    overshoot_per_output : tuple of float
+        The overshoot of every output that sees a setpoint change.
+    settling_time : float or None
+        ``settling_step * Ts``.
+    settling_step : int or None
+        The first sample from which every output stays in the settling band.
+    input_tv : float
+        Total variation of the input.
+    tail_mean_abs_du : float
+        Mean ``|du|`` over the last ``tail_steps`` samples.
+    tail_steps : int
+        ``ceil(TAIL_FRACTION * steps)``.
+    time_at_bound : TimeAtBound
+    chattering : Chattering
+    reasons : mapping of str to str
+        Measure name -> why it is ``None`` (and ``chattering`` when not assessed).
+    """
+
+    iae: float
+    ise: float
+    overshoot: float | None
+    overshoot_per_output: tuple[float, ...]
+    settling_time: float | None
+    settling_step: int | None
+    input_tv: float
+    tail_mean_abs_du: float
+    tail_steps: int
+    time_at_bound: TimeAtBound
+    chattering: Chattering
+    reasons: Mapping[str, str]
+
+
+@dataclasses.dataclass(frozen=True)
+class Better:
+    """Which of two runs (the MPC-QP's and the MPC-LP's) is better on one measure.
+
+    Attributes
+    ----------
+    qp, lp : float or None
+        The value compared (``time_at_bound``: its ``any``; ``chattering``: 1.0 when
+        flagged, else 0.0); None where undefined.
+    better : {"qp", "lp", "tie"} or None
+        The lower value, ``"tie"`` within ``METRIC_TIE_RTOL`` relative, the run with a value
+        when the other has none; None when neither has one.
+    reason : str, optional
+        Why a value is missing (None, and left out of the JSON, when both have one).
+    """
+
+    qp: float | None
+    lp: float | None
+    better: str | None
+    reason: str | None = dataclasses.field(default=None, metadata=OMIT_NONE)
+
+
 def _2d(x: Any) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     return a[:, None] if a.ndim == 1 else a
@@ -116,13 +232,27 @@ def settling_index(e: np.ndarray, scale: float, band: float = SETTLING_BAND) -> 
     return k if k < e.size else None
 
 
-def chattering(du: Any, settled_from: int | None, du_scale: Any) -> dict:
-    """The chattering flag of one run (module docstring)."""
+def chattering(du: Any, settled_from: int | None, du_scale: Any) -> Chattering:
+    """The chattering flag of one run (module docstring).
+
+    Parameters
+    ----------
+    du : array_like, shape (steps,) or (steps, nu)
+        The applied moves.
+    settled_from : int or None
+        The sample from which the output is settled (None: it never settles).
+    du_scale : array_like, shape (nu,) or scalar
+        Per input, the ``|du|`` scale of an active move (module docstring).
+
+    Returns
+    -------
+    Chattering
+    """
     du = _2d(du)
     if settled_from is None:
-        return {"flag": False, "reversals": None,
-                "reason": "the output does not settle within the run (an oscillation, not "
-                          "chattering after settling)"}
+        return Chattering(flag=False, reversals=None,
+                          reason="the output does not settle within the run (an oscillation, "
+                                 "not chattering after settling)")
     scale = np.broadcast_to(np.asarray(du_scale, dtype=float), (du.shape[1],))
     tail = du[settled_from:]
     rev = []
@@ -132,8 +262,8 @@ def chattering(du: Any, settled_from: int | None, du_scale: Any) -> dict:
         s = np.sign(active)
         rev.append(int(np.sum(s[1:] != s[:-1])) if s.size > 1 else 0)
     top = max(rev) if rev else 0
-    return {"flag": bool(top >= CHATTER_MIN_REVERSALS), "reversals": rev,
-            "from_step": int(settled_from), "steps_after_settling": int(tail.shape[0])}
+    return Chattering(flag=bool(top >= CHATTER_MIN_REVERSALS), reversals=tuple(rev),
+                      from_step=int(settled_from), steps_after_settling=int(tail.shape[0]))
 
 
 def _at_bound(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -150,7 +280,7 @@ def _at_bound(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def measures(y: Any, ysp: Any, u: Any, du: Any, Ts: float,
-             bounds: dict[str, tuple[Any, Any]] | None = None) -> dict:
+             bounds: dict[str, tuple[Any, Any]] | None = None) -> Measures:
     """Every measure of :data:`METRICS` for one run (module docstring).
 
     Parameters
@@ -164,8 +294,8 @@ def measures(y: Any, ysp: Any, u: Any, du: Any, Ts: float,
 
     Returns
     -------
-    dict
-        One entry per measure (``None`` where undefined) and ``reasons`` for every ``None``
+    Measures
+        One field per measure (``None`` where undefined) and ``reasons`` for every ``None``
         (and for ``chattering`` when it could not be assessed).
     """
     y, ysp, u, du = _2d(y), _2d(ysp), _2d(u), _2d(du)
@@ -205,8 +335,8 @@ def measures(y: Any, ysp: Any, u: Any, du: Any, Ts: float,
     for key, x in (("du", du), ("u", u)):
         lo, hi = bounds.get(key, (-math.inf, math.inf))
         at[key] = _at_bound(x, np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
-    time_at = {"du": float(np.sum(at["du"]) * Ts), "u": float(np.sum(at["u"]) * Ts),
-               "any": float(np.sum(at["du"] | at["u"]) * Ts)}
+    time_at = TimeAtBound(du=float(np.sum(at["du"]) * Ts), u=float(np.sum(at["u"]) * Ts),
+                          any=float(np.sum(at["du"] | at["u"]) * Ts))
     du_lo, du_hi = bounds.get("du", (-math.inf, math.inf))
     b = np.stack([np.broadcast_to(np.abs(np.asarray(du_lo, dtype=float)), (du.shape[1],)),
                   np.broadcast_to(np.abs(np.asarray(du_hi, dtype=float)), (du.shape[1],))])
@@ -214,37 +344,48 @@ def measures(y: Any, ysp: Any, u: Any, du: Any, Ts: float,
     run_max = np.max(np.abs(du), axis=0) if steps else np.zeros(du.shape[1])
     du_scale = np.where(b > 0, b, np.where(run_max > 0, run_max, 1.0))
     ch = chattering(du, settled_from, du_scale)
-    if "reason" in ch:
-        reasons["chattering"] = ch["reason"]
-    return {"iae": iae, "ise": ise, "overshoot": overshoot, "overshoot_per_output": over,
-            "settling_time": settling_time, "settling_step": settled_from,
-            "input_tv": tv, "tail_mean_abs_du": tail, "tail_steps": n_tail,
-            "time_at_bound": time_at, "chattering": ch, "reasons": reasons}
+    if ch.reason is not None:
+        reasons["chattering"] = ch.reason
+    return Measures(iae=iae, ise=ise, overshoot=overshoot, overshoot_per_output=tuple(over),
+                    settling_time=settling_time, settling_step=settled_from, input_tv=tv,
+                    tail_mean_abs_du=tail, tail_steps=n_tail, time_at_bound=time_at,
+                    chattering=ch, reasons=MappingProxyType(reasons))
 
 
-def _value(m: dict, key: str) -> float | None:
-    v = m.get(key)
+def _value(m: Measures, key: str) -> float | None:
+    if key not in METRICS:
+        raise ValueError(f"key: expected one of {', '.join(METRICS)}, got {key!r}")
+    v = getattr(m, key)
     if key == "time_at_bound":
-        return None if v is None else float(v["any"])
+        return float(v.any)
     if key == "chattering":
-        return None if v is None else float(bool(v["flag"]))
+        return float(bool(v.flag))
     return None if v is None or not math.isfinite(v) else float(v)
 
 
-def better(a: dict, b: dict, key: str, names: tuple[str, str] = ("qp", "lp")) -> dict:
-    """Which of two runs' :func:`measures` is better on ``key`` (module docstring)."""
-    va, vb = _value(a, key), _value(b, key)
-    out: dict[str, Any] = {names[0]: va, names[1]: vb}
+def better(qp: Measures, lp: Measures, key: str) -> Better:
+    """Which of two runs' :func:`measures` is better on ``key`` (module docstring).
+
+    Parameters
+    ----------
+    qp, lp : Measures
+        The measures of the MPC-QP's and the MPC-LP's run.
+    key : str
+        One of :data:`METRICS`.
+
+    Returns
+    -------
+    Better
+    """
+    va, vb = _value(qp, key), _value(lp, key)
     if va is None and vb is None:
-        out["better"] = None
-        out["reason"] = a.get("reasons", {}).get(key) or "not defined for either run"
-    elif va is None or vb is None:
-        out["better"] = names[1] if va is None else names[0]
-        missing = names[0] if va is None else names[1]
-        out["reason"] = (f"{missing.upper()}: "
-                         + ((a if va is None else b).get("reasons", {}).get(key) or "none"))
-    elif abs(va - vb) <= METRIC_TIE_RTOL * max(abs(va), abs(vb), 1e-300):
-        out["better"] = "tie"
-    else:
-        out["better"] = names[0] if va < vb else names[1]
-    return out
+        return Better(qp=va, lp=vb, better=None,
+                      reason=qp.reasons.get(key) or "not defined for either run")
+    if va is None or vb is None:
+        missing = "qp" if va is None else "lp"
+        return Better(qp=va, lp=vb, better="lp" if va is None else "qp",
+                      reason=(f"{missing.upper()}: "
+                              + ((qp if va is None else lp).reasons.get(key) or "none")))
+    if abs(va - vb) <= METRIC_TIE_RTOL * max(abs(va), abs(vb), 1e-300):
+        return Better(qp=va, lp=vb, better="tie")
+    return Better(qp=va, lp=vb, better="qp" if va < vb else "lp")

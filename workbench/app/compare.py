@@ -74,6 +74,7 @@ from workbench.app.review.guard import size_guard, skips
 from workbench.app.review.verdicts import step_noise, whole_loop
 from workbench.app.spec import Spec, as_spec, load_spec
 from workbench.base import tol
+from workbench.base.jsonify import as_dict
 from workbench.base.errors import WorkbenchError
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_report
@@ -563,7 +564,9 @@ def _controller(problem: ParametricProblem, res: SimulationResult, timed: Simula
     first = {key: (_first_step(getattr(rs, f"{key}_min"), rs.M),
                    _first_step(getattr(rs, f"{key}_max"), rs.M)) for key in ("du", "u")}
     with np.errstate(all="ignore"):
-        out["metrics"] = perf.measures(res.y, res.ysp, res.u, res.du, Ts, first)
+        measured = perf.measures(res.y, res.ysp, res.u, res.du, Ts, first)
+    out["metrics"] = as_dict(measured)
+    out["_measures"] = measured
     out["_sets"] = sets
     return out
 
@@ -586,7 +589,8 @@ def _metric_text(key: str, m: dict) -> str:
 
 def _metrics_summary(qp: dict, lp: dict) -> dict:
     """Per measure of :mod:`workbench.analysis.performance`: both values and the better."""
-    return {key: perf.better(qp["metrics"], lp["metrics"], key) for key in perf.METRICS}
+    return {key: as_dict(perf.better(qp["_measures"], lp["_measures"], key))
+            for key in perf.METRICS}
 
 
 def _tracking(qp: dict, lp: dict) -> dict:

@@ -28,12 +28,49 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "OMIT_NONE",
+    "as_dict",
+    "json_fields",
     "to_json",
     "from_json",
     "dumps",
     "format_number",
     "format_value",
 ]
+
+
+OMIT_NONE = {"omit_none": True}
+"""Field metadata of a result dataclass: the field is left out of its dict / JSON when it is
+``None`` (``dataclasses.field(default=None, metadata=OMIT_NONE)``), so that an optional key
+(a ``reason`` only where a value is undefined) appears only when it has a value."""
+
+
+def json_fields(obj: Any) -> list[tuple[str, Any]]:
+    """The ``(name, value)`` pairs of a dataclass instance as its dict / JSON shows them.
+
+    The one rule for result dataclasses (:func:`as_dict` and :func:`to_json` both use it):
+    every field in declaration order, except a field whose metadata is :data:`OMIT_NONE`
+    and whose value is ``None``.
+    """
+    return [(f.name, getattr(obj, f.name)) for f in dataclasses.fields(obj)
+            if not (f.metadata.get("omit_none") and getattr(obj, f.name) is None)]
+
+
+def as_dict(obj: Any) -> Any:
+    """A result dataclass as plain dicts (by :func:`json_fields`), recursively.
+
+    Nested dataclasses become dicts, tuples become lists and mappings / lists are walked;
+    every other value (floats, numpy arrays, complex numbers) is kept as it is -- unlike
+    :func:`to_json`, nothing is converted for JSON.  The app uses it where a document built
+    from a library result is read before it is written.
+    """
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {k: as_dict(v) for k, v in json_fields(obj)}
+    if isinstance(obj, Mapping):
+        return {k: as_dict(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [as_dict(v) for v in obj]
+    return obj
 
 
 def _float_to_json(x: float) -> float | str:
@@ -87,7 +124,7 @@ def to_json(obj: Any) -> Any:
     if isinstance(obj, PurePath):
         return obj.as_posix()
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_json(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {k: to_json(v) for k, v in json_fields(obj)}
     if isinstance(obj, Mapping):
         return {k if isinstance(k, str) else str(to_json(k)): to_json(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple | set | frozenset | range):
