@@ -348,15 +348,19 @@ def test_steady_state_mimo_and_dmc():
 # --------------------------------------------------------------------------- report
 
 
-def test_controllability_report_plain_dict():
+def test_controllability_report_fields_and_its_json():
     import json
+
+    from workbench.base.jsonify import to_json
 
     m = DualModel.from_plant(THIRD_ORDER, 11, steady_state=True)
     rep = controllability_report(m)
-    json.dumps(rep, allow_nan=False)
-    assert rep["controllable_dim"] == 4  # 3 plant poles + the integrator of Delta
-    assert rep["staircase_tol_rule"].startswith("1e-10")
-    poles = sorted(z["re"] for z in rep["controllable_poles"])
+    doc = to_json(rep)
+    json.dumps(doc, allow_nan=False)
+    assert rep.controllable_dim == 4  # 3 plant poles + the integrator of Delta
+    assert rep.staircase_tol_rule.startswith("1e-10")
+    poles = sorted(z["re"] for z in doc["controllable_poles"])
+    assert poles == sorted(np.real(rep.controllable_poles))
     # staircase at 1e-10 of the 13-state steady-state system: the block it drops is below
     # 1e-10 max(||Phi||, ||theta||); Wilkinson's bound over each eigenvalue's condition
     Phi_s, theta_s, _ = absolute_steady_state_system(m)
@@ -365,12 +369,13 @@ def test_controllability_report_plain_dict():
     bound = tolerances.eigenvalue_conditions(
         st_.Phi_c, perturbation=1e-10 * scale + tolerances.rounding(13, scale))[1].max()
     np.testing.assert_allclose(poles, np.exp([-1.0, -1.0 / 3.0, -1.0 / 5.0, 0.0]), atol=bound)
-    assert rep["steady_state"] == {"by_du": True, "by_u": False, "tol": 1e-10}
-    assert rep["observability_identity"] is True
+    assert doc["steady_state"] == {"by_du": True, "by_u": False, "tol": 1e-10}
+    assert rep.steady_state.by_du and not rep.steady_state.by_u
+    assert rep.observability_identity is True
     rep2 = controllability_report(thesis_model(), tol=1e-13, rank_tol=1e-10)
-    assert rep2["staircase_tol"] == 1e-13 and rep2["staircase_tol_rule"] == "explicit"
-    assert rep2["rank"] == 3 and rep2["rank_tol"] == 1e-10
-    assert "steady_state" not in rep2
+    assert rep2.staircase_tol == 1e-13 and rep2.staircase_tol_rule == "explicit"
+    assert rep2.rank == 3 and rep2.rank_tol == 1e-10
+    assert rep2.steady_state is None and "steady_state" not in to_json(rep2)
 
 
 # --------------------------------------------------------------------------- errors

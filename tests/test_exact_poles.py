@@ -304,8 +304,7 @@ def test_controllable_poles_of_the_report_are_structural():
     from workbench.analysis.controllability import controllability_report
 
     plant, ctrl = _design([1.0, 1.0, 0.0])
-    got = np.array([complex(p["re"], p["im"])
-                    for p in controllability_report(ctrl.model)["controllable_poles"]])
+    got = np.asarray(controllability_report(ctrl.model).controllable_poles, dtype=complex)
     assert np.sum(got == 1.0) == 2
     assert np.sum(np.abs(got - math.exp(-0.5)) <= 1e-15) == 1
 

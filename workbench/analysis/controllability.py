@@ -19,7 +19,7 @@ plant behind them has only a few modes.  This module provides
 * :func:`steady_state_controllable` -- the steady-state state of eq. 2.14,
   ``x_ss(k+1) = x_ss(k) + S_ss du(k)``, is controllable by ``du`` but not by the
   absolute input ``u`` (its input coefficient is ``Delta S_ss = 0``);
-* :func:`controllability_report` -- a plain dict for ``workbench review``.
+* :func:`controllability_report` -- a :class:`ControllabilityReport` for ``workbench review``.
 
 Every rank decision takes its tolerance as an argument and records it; no
 library default tolerance is used silently.
@@ -28,14 +28,14 @@ library default tolerance is used silently.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.signal
 
 from workbench.base import checks
 from workbench.base.errors import WorkbenchError
-from workbench.base.jsonify import to_json
+from workbench.base.jsonify import OMIT_NONE
 from workbench.base.roots import CLUSTER_MAX_RTOL
 from workbench.base.spectra import DEFAULT_TOL, as_pair, krylov_basis, sort_poles
 from workbench.base.tol import EPS
@@ -54,6 +54,8 @@ __all__ = [
     "SteadyStateControllability",
     "absolute_steady_state_system",
     "steady_state_controllable",
+    "ControllabilityReport",
+    "SteadyStateReport",
     "controllability_report",
 ]
 
@@ -676,14 +678,79 @@ def _structural_match(computed: np.ndarray, structural: np.ndarray) -> np.ndarra
     return np.array(out, dtype=complex)
 
 
+@dataclass(frozen=True)
+class SteadyStateReport:
+    """Steady-state controllability of an eq. 2.14 model (:func:`steady_state_controllable`).
+
+    Attributes
+    ----------
+    by_du, by_u : bool
+        Every steady-state component is controllable by ``du`` / by ``u``.
+    tol : float
+        The relative tolerance of both tests.
+    """
+
+    by_du: bool
+    by_u: bool
+    tol: float
+
+
+@dataclass(frozen=True)
+class ControllabilityReport:
+    """Controllability and observability of a dual model (:func:`controllability_report`).
+
+    Attributes
+    ----------
+    nx : int
+        Model order.
+    rank, rank_tol, rank_tol_rule, cond, det_sign, log10_abs_det, singular_values
+        Those of :class:`CtrbSummary` of ``C = ctrb(Phi, theta)`` (sec. 2.5.1).
+    controllable_dim : int
+        ``nc`` of the staircase (sec. 2.5.2).
+    staircase_tol : float
+        The absolute staircase tolerance used.
+    staircase_tol_rule : str
+        ``"<rel_tol>*max(||Phi||_2, ||theta||_2)"`` or ``"explicit"``.
+    krylov_residuals : ndarray
+        :attr:`Staircase.residuals`.
+    controllable_poles : ndarray of complex
+        Eigenvalues of ``Phi_c`` by decreasing modulus, each snapped to its structural pole
+        of ``eig(Phi)`` within ``CLUSTER_MAX_RTOL``.
+    observability_rank : int
+        Rank of ``obsv(Phi, H)`` by the ``rank_tol`` rule.
+    observability_identity : bool
+        eq. 2.17 holds on every output block.
+    steady_state : SteadyStateReport, optional
+        For eq. 2.14 (incremental, steady-state) models only; None (and left out of the
+        JSON) otherwise.
+    """
+
+    nx: int
+    rank: int
+    rank_tol: float
+    rank_tol_rule: str
+    cond: float
+    det_sign: float | None
+    log10_abs_det: float | None
+    singular_values: np.ndarray
+    controllable_dim: int
+    staircase_tol: float
+    staircase_tol_rule: str
+    krylov_residuals: np.ndarray
+    controllable_poles: np.ndarray
+    observability_rank: int
+    observability_identity: bool
+    steady_state: SteadyStateReport | None = field(default=None, metadata=OMIT_NONE)
+
+
 def controllability_report(
     model: DualModel,
     tol: float | None = None,
     *,
     rel_tol: float = DEFAULT_TOL,
     rank_tol: float | None = None,
-) -> dict:
-    """Controllability and observability of a dual model as a plain dict (for ``review``).
+) -> ControllabilityReport:
+    """Controllability and observability of a dual model (what ``review`` reports).
 
     Parameters
     ----------
@@ -698,15 +765,9 @@ def controllability_report(
 
     Returns
     -------
-    dict
-        JSON-ready (complex numbers as ``{"re", "im"}``): ``nx``, ``rank``,
-        ``rank_tol``, ``rank_tol_rule``, ``cond``, ``det_sign``,
-        ``log10_abs_det``, ``singular_values``, ``controllable_dim``,
-        ``staircase_tol``, ``staircase_tol_rule``, ``krylov_residuals``,
-        ``controllable_poles`` (eigenvalues of ``Phi_c``, by decreasing modulus),
-        ``observability_rank`` (``rank_tol`` rule on ``obsv(Phi, H)``),
-        ``observability_identity`` (eq. 2.17 on every output block) and, for
-        eq. 2.14 models, ``steady_state`` (controllable by ``du`` / by ``u``).
+    ControllabilityReport
+        Its JSON (``workbench.base.jsonify.to_json``) is the review's ``controllability``
+        analysis.
     """
     if not isinstance(model, DualModel):
         raise WorkbenchError(f"model: expected a DualModel, got {type(model).__name__}")
@@ -725,27 +786,17 @@ def controllability_report(
         np.array_equal(model.observability_matrix(j), np.eye(model.n[j] + 1))
         for j in range(model.ny)
     )
-    out = {
-        "nx": model.nx,
-        "rank": summ.rank,
-        "rank_tol": summ.rank_tol,
-        "rank_tol_rule": summ.rank_tol_rule,
-        "cond": summ.cond,
-        "det_sign": summ.det_sign,
-        "log10_abs_det": summ.log10_abs_det,
-        "singular_values": summ.singular_values,
-        "controllable_dim": st.nc,
-        "staircase_tol": tol_used,
-        "staircase_tol_rule": rule,
-        "krylov_residuals": st.residuals,
-        "controllable_poles": sort_poles(_structural_match(st.controllable_poles,
-                                                           model.open_loop_poles())),
-        "observability_rank": orank.rank,
-        "observability_identity": bool(identity),
-    }
+    steady = None
     if model.steady_state and model.form == "incremental":
-        du = steady_state_controllable(model, "du", rel_tol)
-        u = steady_state_controllable(model, "u", rel_tol)
-        out["steady_state"] = {"by_du": du.controllable, "by_u": u.controllable,
-                               "tol": rel_tol}
-    return to_json(out)
+        steady = SteadyStateReport(
+            by_du=steady_state_controllable(model, "du", rel_tol).controllable,
+            by_u=steady_state_controllable(model, "u", rel_tol).controllable, tol=rel_tol)
+    return ControllabilityReport(
+        nx=model.nx, rank=summ.rank, rank_tol=summ.rank_tol, rank_tol_rule=summ.rank_tol_rule,
+        cond=summ.cond, det_sign=summ.det_sign, log10_abs_det=summ.log10_abs_det,
+        singular_values=summ.singular_values, controllable_dim=st.nc, staircase_tol=tol_used,
+        staircase_tol_rule=rule, krylov_residuals=st.residuals,
+        controllable_poles=sort_poles(_structural_match(st.controllable_poles,
+                                                        model.open_loop_poles())),
+        observability_rank=orank.rank, observability_identity=bool(identity),
+        steady_state=steady)

@@ -74,8 +74,8 @@ from workbench.app.review.guard import size_guard, skips
 from workbench.app.review.verdicts import step_noise, whole_loop
 from workbench.app.spec import Spec, as_spec, load_spec
 from workbench.base import tol
-from workbench.base.jsonify import as_dict
 from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import as_dict
 from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_report
 from workbench.loop.plant import Mismatch

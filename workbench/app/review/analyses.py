@@ -55,6 +55,7 @@ from workbench.app.review.registry import (
 )
 from workbench.app.spec import Spec, lib_call, show
 from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import to_json
 from workbench.base.spectra import verdict
 from workbench.base.tol import OFFSET_FREE_RTOL, PD_RTOL, VIOLATION_RTOL
 from workbench.design import (
@@ -1281,7 +1282,7 @@ REGISTRY: tuple[Stage, ...] = (
     )),
     Stage("observer, QP Hessian, simulation", (
         Entry("observer", analysis=lambda r: _observer(r.spec, r.model)),
-        Entry("controllability", analysis=lambda r: controllability_report(r.model)),
+        Entry("controllability", analysis=lambda r: to_json(controllability_report(r.model))),
         Entry("design_rank", check=lambda r: vd.check_design_rank(r.ctrl)),
         Entry("nominal_stability", check=lambda r: _check_stability(r.analyses["poles"]),
               advice={"nominal_stability": "detune: lower M, raise lam or lengthen P "
