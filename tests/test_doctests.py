@@ -30,8 +30,7 @@ MISSING = frozenset({
     "MPCSpec", "MPCQP", "MPCLP", "usl",
     "TunedAlpha", "FeedforwardMPC", "Controller", "Mismatch", "simulate", "SimulationResult",
     "observer_loop", "mismatch_loop", "gain_margins",
-    "delay_margin", "robustness_bounds", "ctrb_summary",
-    "constraint_set", "enumerate_active_sets", "explore",
+    "delay_margin", "robustness_bounds",
 })
 
 #: Names that are not objects with a docstring of their own, and why.

@@ -772,6 +772,20 @@ def enumerate_active_sets(
     their closed loops' exact spectra computed in batched numpy calls; chunks
     of ``chunk`` subsets go through ``map(fn, chunks) -> list`` (default: in this
     process; e.g. ``functools.partial(workbench.app.parallel.map_tasks, executor="process")``).
+
+    Examples
+    --------
+    Two bounded moves of a first-order lag (four rows): every one-sided active set is
+    independent, and every law is stable or marginal (the held input's integrator):
+
+    >>> import workbench as wb
+    >>> m = wb.DualModel.from_plant(wb.tf([1.0], [1.0, 1.0], Ts=0.3), n=8, slow="exact")
+    >>> ctrl = wb.unconstrained(m, P=8, M=2, lam=0.1)
+    >>> spec = wb.MPCSpec(P=8, M=2, lam=0.1, du_min=-0.5, du_max=0.5)
+    >>> rows = wb.constraint_set(wb.MPCQP(m, spec.resolve(m)))
+    >>> en = wb.enumerate_active_sets(ctrl, rows.cons)
+    >>> en.subsets_one_sided, en.full_rank_one_sided, sorted(set(en.verdicts))
+    (8, 8, ['marginal', 'stable'])
     """
     ne = cons.n_equations
     _rank_tol = rank_tol  # the argument (None: CONSTRAINT_RANK_RTOL on unit-norm rows)
@@ -1263,6 +1277,17 @@ def constraint_set(problem: ParametricProblem) -> ConstraintRows | None:
     -------
     ConstraintRows or None
         ``None`` when no bound is finite.
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> m = wb.DualModel.from_plant(wb.tf([1.0], [1.0, 1.0], Ts=0.3), n=8, slow="exact")
+    >>> spec = wb.MPCSpec(P=8, M=2, lam=0.1, du_min=-0.5, du_max=0.5)
+    >>> rows = wb.constraint_set(wb.MPCQP(m, spec.resolve(m)))
+    >>> rows.cons.labels, rows.cons.n_rows, bool(rows.absent.any())
+    (('du1(k+0)', 'du1(k+1)'), 4, False)
+    >>> wb.constraint_set(wb.MPCQP(m, wb.MPCSpec(P=8, M=2, lam=0.1).resolve(m))) is None
+    True
     """
     nM, nP, nx, nu = problem.nM, problem.nP, problem.nx, problem.nu
     rs = problem.spec

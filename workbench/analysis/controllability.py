@@ -274,6 +274,19 @@ def ctrb_summary(
     Returns
     -------
     CtrbSummary
+
+    Examples
+    --------
+    The double integrator ``Phi = [[1, 1], [0, 1]]``, ``theta = [0, 1]``: ``C = [[0, 1],
+    [1, 1]]``, ``det C = -1``, singular values the golden ratio and its inverse:
+
+    >>> import numpy as np
+    >>> import workbench as wb
+    >>> s = wb.ctrb_summary(np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([0.0, 1.0]))
+    >>> s.rank, s.det, round(s.cond, 4), s.det_text
+    (2, -1.0, 2.618, '-1.0000e+0')
+    >>> np.round(s.singular_values, 6)
+    array([1.618034, 0.618034])
     """
     C = ctrb(Phi, theta, k)
     rk = numerical_rank(C, tol)

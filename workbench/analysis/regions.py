@@ -287,6 +287,17 @@ def explore(
 
     Raises :class:`WorkbenchError` when the unconstrained region is not full-dimensional
     (the bounds exclude the point at rest).
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> m = wb.DualModel.from_plant(wb.tf([1.0], [1.0, 1.0], Ts=0.3), n=8, slow="exact")
+    >>> ctrl = wb.unconstrained(m, P=8, M=2, lam=0.1)
+    >>> spec = wb.MPCSpec(P=8, M=2, lam=0.1, du_min=-0.5, du_max=0.5)
+    >>> rows = wb.constraint_set(wb.MPCQP(m, spec.resolve(m)))
+    >>> ex = wb.explore(ctrl, rows.cons, absent=rows.absent)
+    >>> ex.status, len(ex.regions), ex.counts()
+    ('done', 9, {'stable': 3, 'marginal': 6, 'unstable': 0})
     """
     for name, v in (("box", box), ("rtol", rtol)):
         if not np.isfinite(v) or v <= 0:
