@@ -348,11 +348,16 @@ def test_observer_gain_and_report(sec553, kind, params):
     K = observer_gain(sec553, kind, **params)
     assert K.shape == (22, 1)
     rep = observer_report(sec553, kind, **params)
-    assert set(rep) >= {"kind", "K", "poles", "spectral_radius", "verdict", "noise"}
-    np.testing.assert_array_equal(rep["K"], K[:, 0])
-    assert set(rep["poles"]) >= {"exact", "naive", "spectral_radius", "spectral_radius_naive",
+    assert rep.kind == kind
+    np.testing.assert_array_equal(rep.K, K[:, 0])
+    assert rep.spectral_radius == rep.poles.spectral_radius == float(np.max(np.abs(
+        rep.poles.exact)))
+    doc = to_json(rep)
+    assert list(doc) == ["kind", "params", "K", "poles", "spectral_radius", "verdict",
+                         "stability", "noise"]
+    assert set(doc["poles"]) >= {"exact", "naive", "spectral_radius", "spectral_radius_naive",
                                  "verdict"}
-    json.dumps(to_json(rep), allow_nan=False)
+    json.dumps(doc, allow_nan=False)
     assert kind in KINDS
 
 

@@ -684,7 +684,8 @@ def _observer_summary(spec: Spec, model: DualModel) -> dict | None:
         return None
     try:
         with np.errstate(all="ignore"):
-            return observer_report(model, spec.observer["kind"], **spec.observer["params"])
+            return as_dict(observer_report(model, spec.observer["kind"],
+                                           **spec.observer["params"]))
     except WorkbenchError:
         return None
 

@@ -89,6 +89,8 @@ __all__ = [
     "observer_poles",
     "observer_poles_many",
     "noise_propagation",
+    "ObserverPoleSummary",
+    "ObserverReport",
     "observer_report",
 ]
 
@@ -939,7 +941,84 @@ def noise_propagation(model: DualModel, K, T=None, *, differenced: bool = False)
     return e
 
 
-def observer_report(model: DualModel, kind: str, **params) -> dict[str, Any]:
+@dataclass(frozen=True)
+class ObserverPoleSummary:
+    """The estimation-error poles of an observer as ``workbench review`` shows them.
+
+    Attributes
+    ----------
+    exact, naive : ndarray of complex
+        :attr:`ObserverPoles.exact` (eq. 5.20, all ``nx``) and the plain ``eigvals``.
+    set : ndarray of complex
+        The poles the gain sets (:attr:`ObserverPoles.controllable`).
+    structural : ndarray of complex
+        The structural poles (:attr:`ObserverPoles.uncontrollable`).
+    dominant, dominant_naive : complex
+        Largest-modulus pole of ``exact`` / ``naive``.
+    spectral_radius, spectral_radius_naive : float
+        Their moduli.
+    verdict, verdict_naive : str
+        ``stable`` / ``marginal`` / ``unstable`` of each (``marginal_tol`` of the poles).
+    structural_zeros : int
+        Zero roots factored out of the eq. 5.20 polynomial.
+    largest_zeroed : float
+        The largest modulus among them before they were zeroed.
+    tol : float
+        The tolerance of that decision.
+    method : str
+        How ``exact`` was computed.
+    """
+
+    exact: np.ndarray
+    naive: np.ndarray
+    set: np.ndarray
+    structural: np.ndarray
+    dominant: complex
+    dominant_naive: complex
+    spectral_radius: float
+    spectral_radius_naive: float
+    verdict: str
+    verdict_naive: str
+    structural_zeros: int
+    largest_zeroed: float
+    tol: float
+    method: str
+
+
+@dataclass(frozen=True)
+class ObserverReport:
+    """Summary of an observer design (:func:`observer_report`; ``analyses.observer``).
+
+    Attributes
+    ----------
+    kind : str
+        As in :func:`observer_gain`.
+    params : mapping
+        The kind's parameters as given.
+    K : ndarray
+        The gain, ``(nx,)`` for SISO models, else ``(nx, ny)``.
+    poles : ObserverPoleSummary
+    spectral_radius : float
+        ``poles.spectral_radius``.
+    verdict : str
+        ``poles.verdict``.
+    stability : dict
+        :meth:`~workbench.base.spectra.Stability.to_dict` of the poles' stability.
+    noise : ndarray
+        ``(I - K H) T`` for the step-type ``T = [1 .. 1]`` (flat for SISO models).
+    """
+
+    kind: str
+    params: dict[str, Any]
+    K: np.ndarray
+    poles: ObserverPoleSummary
+    spectral_radius: float
+    verdict: str
+    stability: dict[str, Any]
+    noise: np.ndarray
+
+
+def observer_report(model: DualModel, kind: str, **params) -> ObserverReport:
     """Summary of an observer design for ``workbench review`` (``analyses.observer``).
 
     Parameters
@@ -952,42 +1031,21 @@ def observer_report(model: DualModel, kind: str, **params) -> dict[str, Any]:
 
     Returns
     -------
-    dict
-        ``kind``, ``params``, ``K`` (the gain; a flat list for SISO models),
-        ``poles`` (``exact``, ``naive``, ``set`` (the poles the gain sets),
-        ``structural``, ``dominant``, ``dominant_naive``, ``spectral_radius``,
-        ``spectral_radius_naive``, ``verdict``, ``verdict_naive``,
-        ``structural_zeros``, ``largest_zeroed``, ``tol``, ``method``),
-        ``spectral_radius``, ``verdict`` and ``noise`` (``(I - K H) T`` for the
-        step-type ``T = [1 .. 1]``).  Arrays are numpy arrays (convert with
-        :func:`workbench.base.jsonify.to_json`).
+    ObserverReport
+        Arrays are numpy arrays (its JSON: :func:`workbench.base.jsonify.to_json`).
     """
     K = observer_gain(model, kind, **params)
     pr = observer_poles(model, K)
     noise = noise_propagation(model, K)
     siso = model.ny == 1
-    return {
-        "kind": kind,
-        "params": dict(params),
-        "K": K[:, 0] if siso else K,
-        "poles": {
-            "exact": pr.exact,
-            "naive": pr.naive,
-            "set": pr.controllable,
-            "structural": pr.uncontrollable,
-            "dominant": pr.dominant,
-            "dominant_naive": pr.dominant_naive,
-            "spectral_radius": pr.spectral_radius,
-            "spectral_radius_naive": pr.spectral_radius_naive,
-            "verdict": pr.verdict,
-            "verdict_naive": verdict(pr.spectral_radius_naive, pr.marginal_tol),
-            "structural_zeros": pr.structural_zeros,
-            "largest_zeroed": pr.largest_zeroed,
-            "tol": pr.tol,
-            "method": pr.method,
-        },
-        "spectral_radius": pr.spectral_radius,
-        "verdict": pr.verdict,
-        "stability": pr.stability.to_dict(),
-        "noise": noise[:, 0] if siso else noise,
-    }
+    return ObserverReport(
+        kind=kind, params=dict(params), K=K[:, 0] if siso else K,
+        poles=ObserverPoleSummary(
+            exact=pr.exact, naive=pr.naive, set=pr.controllable, structural=pr.uncontrollable,
+            dominant=pr.dominant, dominant_naive=pr.dominant_naive,
+            spectral_radius=pr.spectral_radius, spectral_radius_naive=pr.spectral_radius_naive,
+            verdict=pr.verdict, verdict_naive=verdict(pr.spectral_radius_naive, pr.marginal_tol),
+            structural_zeros=pr.structural_zeros, largest_zeroed=pr.largest_zeroed, tol=pr.tol,
+            method=pr.method),
+        spectral_radius=pr.spectral_radius, verdict=pr.verdict,
+        stability=pr.stability.to_dict(), noise=noise[:, 0] if siso else noise)

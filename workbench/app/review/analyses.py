@@ -55,7 +55,7 @@ from workbench.app.review.registry import (
 )
 from workbench.app.spec import Spec, lib_call, show
 from workbench.base.errors import WorkbenchError
-from workbench.base.jsonify import to_json
+from workbench.base.jsonify import as_dict, to_json
 from workbench.base.spectra import verdict
 from workbench.base.tol import OFFSET_FREE_RTOL, PD_RTOL, VIOLATION_RTOL
 from workbench.design import (
@@ -234,8 +234,8 @@ def _observer(spec: Spec, model: DualModel) -> dict:
     """Ch. 5: the observer gain of eq. 5.15 with its exact poles (eq. 5.20)."""
     ob = spec.observer
     keys = ("kind", *ob["params"])
-    out = lib_call(spec.source, "observer", keys, observer_report, model, ob["kind"],
-                   **ob["params"])
+    out = as_dict(lib_call(spec.source, "observer", keys, observer_report, model, ob["kind"],
+                           **ob["params"]))
     if any(model.d):  # observers.* design on the d shift states of deadtime.undelayed
         out["dead_time_shift"] = list(model.d)
         out["states"] = ("the d = " + str(list(model.d)) + " dead-time shift as shift states "
