@@ -236,15 +236,19 @@ def test_mimo_two_disturbances():
 def test_feedforward_report_is_json_and_consistent(case):
     ctrl, dm = case
     rep = ff.feedforward_report(DualModel.exact(THIRD_ORDER, n=10), DIST, 9, 2, 0.0, 2, 0.001)
-    json.dumps(to_json(rep), allow_nan=False)
-    np.testing.assert_allclose(rep["dynamic"]["K_FF"],
+    doc = to_json(rep)
+    json.dumps(doc, allow_nan=False)
+    assert list(doc) == ["N_FF", "gamma", "Gamma", "first_move_row", "dynamic", "steady",
+                         "conventional"]
+    assert doc["steady"]["method_basic"].startswith("column-pivoted QR")
+    np.testing.assert_allclose(rep.dynamic.K_FF,
                                ff.dynamic_compensator(ctrl, dm, 2, 0.001).K_FF[:, 0])
     ss = ff.steady_state_compensator(ctrl, dm, 2)
-    np.testing.assert_allclose(rep["steady"]["basic"], ss.basic[:, 0])
-    np.testing.assert_allclose(rep["steady"]["min_norm"], ss.min_norm[:, 0])
-    assert rep["steady"]["underdetermined"] is True
-    assert rep["conventional"]["K_FF"] == [1.0, 0.0]
-    assert len(rep["Gamma"]) == 11 and rep["N_FF"] == 2
+    np.testing.assert_allclose(rep.steady.basic, ss.basic[:, 0])
+    np.testing.assert_allclose(rep.steady.min_norm, ss.min_norm[:, 0])
+    assert rep.steady.underdetermined is True
+    assert rep.conventional.K_FF == [1.0, 0.0]
+    assert len(rep.Gamma) == 11 and rep.N_FF == 2
 
 
 # --------------------------------------------------------------------- bad input

@@ -83,6 +83,10 @@ __all__ = [
     "closed_loop_disturbance_matrix",
     "steady_output_gain",
     "FeedforwardMPC",
+    "ConventionalFeedforward",
+    "DynamicFeedforward",
+    "FeedforwardReport",
+    "SteadyFeedforward",
     "feedforward_report",
 ]
 
@@ -691,6 +695,114 @@ class FeedforwardMPC:
 
 
 # ------------------------------------------------------------------------ report
+@dataclass(frozen=True)
+class DynamicFeedforward:
+    """The dynamic compensator of eq. 5.10 in a :class:`FeedforwardReport`.
+
+    Attributes
+    ----------
+    K_FF : list
+        The feedforward gain (per disturbance when ``nd > 1``, else flat).
+    residual : list of float
+        :attr:`DynamicCompensator.residual`.
+    rank_F : list of int
+        Numerical rank of each ``F_l``.
+    rcond : float
+        The relative singular-value cut used.
+    steady_output : list of float
+        ``H (I - Phi + theta K_mpc)^-1 (Gamma - F K_FF)`` (eq. 5.11): the steady output
+        per unit measured disturbance.
+    """
+
+    K_FF: list
+    residual: list[float]
+    rank_F: list[int]
+    rcond: float
+    steady_output: list[float]
+
+
+@dataclass(frozen=True)
+class SteadyFeedforward:
+    """The steady-state compensator in a :class:`FeedforwardReport`.
+
+    Attributes
+    ----------
+    lhs, rhs : list
+        The steady-state equations ``lhs K_FF = rhs``.
+    basic, min_norm : list
+        The basic (column-pivoted QR) and minimum-norm (SVD) solutions.
+    norm_basic, norm_min_norm : list of float
+        Their 2-norms per disturbance.
+    residual_basic, residual_min_norm : list of float
+        Their residuals.
+    rank : list of int
+    rcond : float
+    underdetermined : bool
+        More unknowns than independent equations (the solutions differ).
+    method_basic, method_min_norm : str
+        How each solution is computed.
+    """
+
+    lhs: list
+    rhs: list
+    basic: list
+    min_norm: list
+    norm_basic: list[float]
+    norm_min_norm: list[float]
+    residual_basic: list[float]
+    residual_min_norm: list[float]
+    rank: list[int]
+    rcond: float
+    underdetermined: bool
+    method_basic: str = "column-pivoted QR (MATLAB backslash)"
+    method_min_norm: str = "SVD least squares (lstsq)"
+
+
+@dataclass(frozen=True)
+class ConventionalFeedforward:
+    """The conventional compensator (``K_FF = [1, 0, ..]``) in a :class:`FeedforwardReport`.
+
+    Attributes
+    ----------
+    K_FF : list
+    steady_output : list of float
+        As :attr:`DynamicFeedforward.steady_output`.
+    """
+
+    K_FF: list
+    steady_output: list[float]
+
+
+@dataclass(frozen=True)
+class FeedforwardReport:
+    """Predictive feedforward of a design (:func:`feedforward_report`; ``analyses.feedforward``).
+
+    Vectors are per disturbance (lists of lists) when ``nd > 1``, flat lists otherwise.
+
+    Attributes
+    ----------
+    N_FF : int
+        Disturbance horizon.
+    gamma : float
+        Weight of the dynamic compensator (eq. 5.10).
+    Gamma : list
+        ``G_1 .. G_{n+1}`` per disturbance.
+    first_move_row : list of float
+        ``C^T A* B``.
+    dynamic : DynamicFeedforward
+    steady : SteadyFeedforward
+    conventional : ConventionalFeedforward
+    """
+
+    N_FF: int
+    gamma: float
+    Gamma: list
+    first_move_row: list[float]
+    dynamic: DynamicFeedforward
+    steady: SteadyFeedforward
+    conventional: ConventionalFeedforward
+
+
 def feedforward_report(
     model: DualModel,
     disturbance_plant,
@@ -699,8 +811,8 @@ def feedforward_report(
     lam: float | Sequence[float] = 0.0,
     N_FF: int = 1,
     gamma: float = 0.0,
-) -> dict:
-    """Predictive feedforward of a design as a plain dict (``review``: ``analyses.feedforward``).
+) -> FeedforwardReport:
+    """Predictive feedforward of a design (``review``: ``analyses.feedforward``).
 
     Parameters
     ----------
@@ -717,15 +829,8 @@ def feedforward_report(
 
     Returns
     -------
-    dict
-        JSON-ready: ``N_FF``, ``gamma``, ``Gamma`` (``G_1 .. G_{n+1}``, per
-        disturbance), ``first_move_row`` (``C^T A* B``), ``dynamic``
-        (``K_FF``, ``residual``, ``rank_F``, ``rcond``, ``steady_output``),
-        ``steady`` (``lhs``, ``rhs``, ``basic``, ``min_norm``, their residuals and
-        norms, ``rank``, ``rcond``, ``underdetermined``), ``conventional``
-        (``K_FF`` and ``steady_output``).  Vectors are per disturbance (lists of
-        lists) when ``nd > 1``, flat lists otherwise; ``steady_output`` is
-        ``H (I - Phi + theta K_mpc)^-1 (Gamma - F K_FF)`` (eq. 5.11).
+    FeedforwardReport
+        Plain lists and floats (JSON-ready through :func:`workbench.base.jsonify.to_json`).
     """
     dm = with_disturbances(model, measured=disturbance_plant)
     if dm.nd == 0:
@@ -744,32 +849,16 @@ def feedforward_report(
     def sout(K) -> list:
         return steady_output_gain(ctrl, dm, K).ravel().tolist()
 
-    return {
-        "N_FF": N,
-        "gamma": float(gamma),
-        "Gamma": per(dm.Gamma),
-        "first_move_row": c.tolist(),
-        "dynamic": {
-            "K_FF": per(dyn.K_FF),
-            "residual": dyn.residual.tolist(),
-            "rank_F": list(dyn.rank),
-            "rcond": dyn.rcond,
-            "steady_output": sout(dyn.K_FF),
-        },
-        "steady": {
-            "lhs": ss.lhs.tolist(),
-            "rhs": ss.rhs.tolist(),
-            "basic": per(ss.basic),
-            "min_norm": per(ss.min_norm),
-            "norm_basic": np.linalg.norm(ss.basic, axis=0).tolist(),
-            "norm_min_norm": np.linalg.norm(ss.min_norm, axis=0).tolist(),
-            "residual_basic": ss.residual_basic.tolist(),
-            "residual_min_norm": ss.residual_min_norm.tolist(),
-            "rank": list(ss.rank),
-            "rcond": ss.rcond,
-            "underdetermined": ss.underdetermined,
-            "method_basic": "column-pivoted QR (MATLAB backslash)",
-            "method_min_norm": "SVD least squares (lstsq)",
-        },
-        "conventional": {"K_FF": per(conv), "steady_output": sout(conv)},
-    }
+    return FeedforwardReport(
+        N_FF=N, gamma=float(gamma), Gamma=per(dm.Gamma), first_move_row=c.tolist(),
+        dynamic=DynamicFeedforward(
+            K_FF=per(dyn.K_FF), residual=dyn.residual.tolist(), rank_F=list(dyn.rank),
+            rcond=dyn.rcond, steady_output=sout(dyn.K_FF)),
+        steady=SteadyFeedforward(
+            lhs=ss.lhs.tolist(), rhs=ss.rhs.tolist(), basic=per(ss.basic),
+            min_norm=per(ss.min_norm), norm_basic=np.linalg.norm(ss.basic, axis=0).tolist(),
+            norm_min_norm=np.linalg.norm(ss.min_norm, axis=0).tolist(),
+            residual_basic=ss.residual_basic.tolist(),
+            residual_min_norm=ss.residual_min_norm.tolist(), rank=list(ss.rank),
+            rcond=ss.rcond, underdetermined=ss.underdetermined),
+        conventional=ConventionalFeedforward(K_FF=per(conv), steady_output=sout(conv)))

@@ -1232,9 +1232,9 @@ def _check_offset_entry(r: Review) -> dict:
 def _feedforward_entry(r: Review) -> dict:
     ff = r.spec.feedforward
     return {"disturbance": ff["echo"],
-            **lib_call(r.spec.source, "feedforward", ("N_FF", "gamma"), feedforward_report,
-                       r.model, ff["plant"], r.spec.P, r.spec.M, r.spec.lam, ff["N_FF"],
-                       ff["gamma"])}
+            **as_dict(lib_call(r.spec.source, "feedforward", ("N_FF", "gamma"),
+                               feedforward_report, r.model, ff["plant"], r.spec.P, r.spec.M,
+                               r.spec.lam, ff["N_FF"], ff["gamma"]))}
 
 
 def _constrained_entry(r: Review) -> dict:
