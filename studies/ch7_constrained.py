@@ -265,49 +265,49 @@ def _graph(study, ctrl, cons, en, regs, params) -> None:
     g = rg.problem_summary(ctrl, qp, space="reachable", setpoint=REGION_SETPOINT,
                            box=REGION_BOX)
     p = {**params, "space": "reachable", "setpoint": REGION_SETPOINT, "box": REGION_BOX}
-    if g["status"] == "skipped":
-        study.new("ch7.graph.sets", None, params=p, note=g["reason"],
+    if g.status == "skipped":
+        study.new("ch7.graph.sets", None, params=p, note=g.reason,
                   quantity="active sets found by the graph exploration")
         return
-    ex, gcons = g["_exploration"], g["_cons"]
+    ex, gcons = g.exploration, g.cons
     graph = {frozenset(_row_label(gcons, r) for r in a) for a in ex.active_sets()}
     real = [r for r in regs if r.realizable]
     enum = {frozenset(_row_label(cons, r) for r in reg.active) for reg in real} | {frozenset()}
     where = {a: k for a, k in cs.one_sided_sets(en)}
-    by_verdict = {w: sum(en.verdicts[where[r.active]] == w for r in real) for w in g["counts"]}
+    by_verdict = {w: sum(en.verdicts[where[r.active]] == w for r in real) for w in g.counts}
     by_verdict[cs.closed_loop(ctrl, ctrl.K).verdict] += 1    # the unconstrained set
-    study.new("ch7.graph.sets", g["sets"], params=p,
+    study.new("ch7.graph.sets", g.sets, params=p,
               quantity="active sets found by the graph exploration (the unconstrained one "
                        "included)",
-              note=f"status {g['status']}; {g['tested']} region LPs in {g['batches']} batches "
+              note=f"status {g.status}; {g.tested} region LPs in {g.batches} batches "
                    f"(the enumeration: {len(regs)} LPs, one per one-sided full-rank set); "
-                   f"{g['regions']} regions (a degenerate region counted once)")
-    for what, n in g["counts"].items():
+                   f"{g.regions} regions (a degenerate region counted once)")
+    for what, n in g.counts.items():
         study.new(f"ch7.graph.{what}", n, params=p,
                   quantity=f"{what} active sets found by the graph exploration ([X; u(k-1)], "
                            "reachable)",
                   note=f"enumeration: {by_verdict[what]} (its realizable sets, the "
                        "unconstrained one added)")
     n_deg = len(cs.degenerate_regions(cons, regs))
-    study.new("ch7.graph.degenerate", len(g["degenerate"]), params=p,
+    study.new("ch7.graph.degenerate", len(g.degenerate), params=p,
               quantity="degenerate regions found by the graph exploration",
               note=f"enumeration: {n_deg}")
     study.table("table7_graph", ["quantity", "enumeration", "graph exploration"],
-                [[what, by_verdict[what], n] for what, n in g["counts"].items()]
-                + [["active sets", len(enum), g["sets"]], ["degenerate regions", n_deg,
-                                                           len(g["degenerate"])],
-                   ["region LPs", len(regs), g["tested"]]],
+                [[what, by_verdict[what], n] for what, n in g.counts.items()]
+                + [["active sets", len(enum), g.sets], ["degenerate regions", n_deg,
+                                                           len(g.degenerate)],
+                   ["region LPs", len(regs), g.tested]],
                 title="Sec. 7.3.1: critical regions by verdict (reachable space, constant "
                       "setpoint), the unconstrained set included")
     study.qualitative(
-        "ch7.graph.same_as_enumeration", g["status"] == "done" and graph == enum, params=p,
+        "ch7.graph.same_as_enumeration", g.status == "done" and graph == enum, params=p,
         quantity="the graph exploration finds exactly the enumeration's realizable one-sided "
                  "sets (rule: equal as sets of active rows named by label and side, degenerate "
                  "pieces and the unconstrained set included, and the exploration done)",
         note=f"{len(graph)} graph sets, {len(enum)} enumerated; only in the graph: "
              f"{len(graph - enum)}, only enumerated: {len(enum - graph)}; exploration "
-             f"{g['status']}")
-    study.new("ch7.graph.switched_loop", rg.switched_loop(g), params=p,
+             f"{g.status}")
+    study.new("ch7.graph.switched_loop", rg.switched_loop(g.certificate), params=p,
               quantity="statement on the switched (piecewise-affine) loop of the explored "
                        "regions")
 

@@ -352,13 +352,14 @@ def test_region_graph_counts_equal_the_review(nominal):
     from workbench.app.report.compare_page import summary_rows
     from workbench.app.review.analyses import _review_qp
     from workbench.app.review.checks import check_constrained_graph
+    from workbench.base.jsonify import as_dict
 
     g = nominal["summary"]["qp"]["constrained"]["graph"]
     spec = parse(_doc(), "compare.toml")
     model = build_model(spec)
     ctrl = build_controller(spec, model)
-    rv = _json(strip_private(rg.problem_summary(
-        ctrl, _review_qp(spec, model, ctrl), certify_at=certificate_setpoint(spec, model.ny))))
+    rv = _json(strip_private(as_dict(rg.problem_summary(
+        ctrl, _review_qp(spec, model, ctrl), certify_at=certificate_setpoint(spec, model.ny)))))
     assert g["status"] == rv["status"] == "done"
     assert g["sets"] == rv["sets"] == 631
     assert g["counts"] == rv["counts"]

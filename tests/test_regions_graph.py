@@ -125,27 +125,27 @@ def test_problem_summary_memo_is_keyed_by_every_input(monkeypatch):
     """A repeated summary on rebuilt, byte-equal inputs is a copy of the kept one (equal to
     a fresh computation); a changed design or a changed budget constant is computed anew."""
     from workbench.app.compare import strip_private
-    from workbench.base.jsonify import to_json
+    from workbench.base.jsonify import as_dict, to_json
 
     def js(s):   # without the measured runtime (wall-clock, not a result)
-        return {k: v for k, v in to_json(strip_private(s)).items() if k != "runtime_s"}
+        return {k: v for k, v in to_json(strip_private(as_dict(s))).items() if k != "runtime_s"}
 
     monkeypatch.setattr(rg, "_MEMO", type(rg._MEMO)())
     first = rg.problem_summary(*_small_problem())
-    assert first["status"] == "done" and len(rg._MEMO) == 1
+    assert first.status == "done" and len(rg._MEMO) == 1
     again = rg.problem_summary(*_small_problem())          # rebuilt from the spec: a hit
     assert len(rg._MEMO) == 1 and again is not first
-    assert again["_exploration"] is not first["_exploration"]
+    assert again.exploration is not first.exploration
     assert js(again) == js(first)
-    again["counts"]["stable"] = -1                          # a caller's edit is its own
-    assert rg.problem_summary(*_small_problem())["counts"] == first["counts"]
+    again.counts["stable"] = -1                             # a caller's edit is its own
+    assert rg.problem_summary(*_small_problem()).counts == first.counts
     rg.clear_memo()
     assert js(rg.problem_summary(*_small_problem())) == js(first)   # recomputed: the same
     other = rg.problem_summary(*_small_problem(lam=0.5))
-    assert len(rg._MEMO) == 2 and other["status"] == "done"
+    assert len(rg._MEMO) == 2 and other.status == "done"
     monkeypatch.setattr(rg, "LP_BUDGET", 3)                 # read when called: a new key
     cut = rg.problem_summary(*_small_problem())
-    assert cut["status"] == "partial" and cut["tested"] == 3 and len(rg._MEMO) == 3
+    assert cut.status == "partial" and cut.tested == 3 and len(rg._MEMO) == 3
     monkeypatch.setattr(cs, "REGION_RTOL", cs.REGION_RTOL * 2)   # a module constant
     rg.problem_summary(*_small_problem())
     assert len(rg._MEMO) == 4

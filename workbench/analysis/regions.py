@@ -48,7 +48,7 @@ import pickle
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 
 import numpy as np
@@ -57,15 +57,22 @@ from workbench.analysis import constrained as cs
 from workbench.analysis.certificate import loop_certificate
 from workbench.base import checks
 from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import OMIT_NONE, PRIVATE
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, verdict
 from workbench.base.tol import CONSTRAINT_RANK_RTOL
 from workbench.design.unconstrained import UnconstrainedMPC
 
 __all__ = [
+    "DegenerateSummary",
     "Exploration",
+    "ExplorationSummary",
     "ExploredRegion",
     "MAX_TIGHT",
+    "SkippedSummary",
+    "WorstRegion",
     "explore",
+    "problem_summary",
+    "summarise",
 ]
 
 MAX_TIGHT = 24
@@ -404,40 +411,170 @@ NOT_CERTIFIED = "not certified: per-region verdicts only (necessary, not suffici
 beyond necessity (issue 16 item 4); a certificate's own verdict replaces it."""
 
 
-def switched_loop(summary: dict) -> str:
-    """The statement on the switched loop of an exploration summary: the certificate's
-    verdict when one was searched (:mod:`workbench.analysis.certificate`), else
-    :data:`NOT_CERTIFIED`."""
-    cert = summary.get("certificate")
-    return cert["verdict"] if cert else NOT_CERTIFIED
+def switched_loop(certificate: dict | None) -> str:
+    """The statement on the switched loop of an exploration summary with the
+    ``certificate`` (:attr:`ExplorationSummary.certificate`): the certificate's verdict when
+    one was searched (:mod:`workbench.analysis.certificate`), else :data:`NOT_CERTIFIED`."""
+    return certificate["verdict"] if certificate else NOT_CERTIFIED
 
 
-def summarise(ex: Exploration, cons: cs.ConstraintSet) -> dict:
-    """JSON-ready summary of an exploration: counts by verdict, degenerate regions, worst."""
+@dataclass(frozen=True)
+class DegenerateSummary:
+    """A degenerate critical region (several LICQ bases, one region) in a summary.
+
+    Attributes
+    ----------
+    rows : list of str
+        The region's tight rows (``"<label> low|high"``).
+    rank : int
+        Rank of those rows.
+    pieces : int
+        LICQ bases (active sets) of the region.
+    rho : float
+        The largest spectral radius over the pieces' laws.
+    verdict : str
+        That piece's verdict.
+    radius : float
+        The region's Chebyshev radius (normalised parameters).
+    """
+
+    rows: list[str]
+    rank: int
+    pieces: int
+    rho: float
+    verdict: str
+    radius: float
+
+
+@dataclass(frozen=True)
+class WorstRegion:
+    """The region whose law has the largest spectral radius.
+
+    Attributes
+    ----------
+    rows : list of str
+        Its active rows (empty: the unconstrained region).
+    rho : float
+    verdict : str
+    """
+
+    rows: list[str]
+    rho: float
+    verdict: str
+
+
+@dataclass(frozen=True)
+class ExplorationSummary:
+    """Summary of an exploration (:func:`summarise`, :func:`problem_summary`).
+
+    Attributes
+    ----------
+    status : {"done", "partial"}
+        :attr:`Exploration.status`.
+    space, setpoint : str
+        The parameter space and setpoint of the exploration.
+    box : float
+        Its box (normalised parameters).
+    sets : int
+        Active sets found (a degenerate region once per LICQ basis).
+    regions : int
+        Critical regions found (a degenerate region once).
+    counts : dict
+        Active sets by verdict (``stable`` / ``marginal`` / ``unstable``).
+    degenerate : list of DegenerateSummary
+    worst : WorstRegion
+    tested : int
+        Region LPs solved (candidate sets decided).
+    batches : int
+        Batched LP calls.
+    rows_crossed : int
+        Rows crossed (:attr:`Exploration.facets`).
+    failed, unresolved : int
+        LPs that failed / candidates left undecided.
+    criterion : str
+        What counts as a region.
+    reason : str, optional
+        :func:`problem_summary`, status ``"partial"``: what stopped the exploration.
+    lp_budget : int, optional
+        :func:`problem_summary`: the LP budget it ran under.
+    certificate : dict, optional
+        :func:`problem_summary` with ``certify_at``: the outcome of
+        :func:`workbench.analysis.certificate.loop_certificate` (its private
+        ``_certificate`` key holds the accepted certificate).
+    runtime_s : float, optional
+        :func:`problem_summary`: wall seconds (a timing, not a result).
+    exploration : Exploration, optional
+        :func:`problem_summary`: the exploration itself (not in the JSON).
+    cons : ConstraintSet, optional
+        :func:`problem_summary`: its constraint rows (not in the JSON).
+    """
+
+    status: str
+    space: str
+    setpoint: str
+    box: float
+    sets: int
+    regions: int
+    counts: dict[str, int]
+    degenerate: list[DegenerateSummary]
+    worst: WorstRegion
+    tested: int
+    batches: int
+    rows_crossed: int
+    failed: int
+    unresolved: int
+    criterion: str
+    reason: str | None = field(default=None, metadata=OMIT_NONE)
+    lp_budget: int | None = field(default=None, metadata=OMIT_NONE)
+    certificate: dict | None = field(default=None, metadata=OMIT_NONE)
+    runtime_s: float | None = field(default=None, metadata=OMIT_NONE)
+    exploration: Exploration | None = field(default=None, metadata=PRIVATE)
+    cons: cs.ConstraintSet | None = field(default=None, metadata=PRIVATE)
+
+
+@dataclass(frozen=True)
+class SkippedSummary:
+    """:func:`problem_summary` when nothing was explored.
+
+    Attributes
+    ----------
+    reason : str
+        Why (no finite bound, ``gamma_s > 0``, the unconstrained region not
+        full-dimensional).
+    status : str
+        ``"skipped"``.
+    """
+
+    reason: str
+    status: str = "skipped"
+
+
+def summarise(ex: Exploration, cons: cs.ConstraintSet) -> ExplorationSummary:
+    """Summary of an exploration: counts by verdict, degenerate regions, worst."""
     deg = ex.degenerate(cons)
     by_set = {tuple(sorted(r.active)): r for r in ex.regions}
     degenerate = []
     for d in deg:
         rho = [by_set[tuple(sorted(p))].rho for p in d.pieces]
         worst_piece = by_set[tuple(sorted(d.pieces[int(np.argmax(rho))]))]
-        degenerate.append({"rows": _row_labels(cons, d.rows), "rank": d.rank,
-                           "pieces": len(d.pieces), "rho": max(rho),
-                           "verdict": worst_piece.verdict, "radius": d.radius})
+        degenerate.append(DegenerateSummary(rows=_row_labels(cons, d.rows), rank=d.rank,
+                                            pieces=len(d.pieces), rho=max(rho),
+                                            verdict=worst_piece.verdict, radius=d.radius))
     worst = max(ex.regions, key=lambda r: r.rho)
     n_pieces = sum(len(d.pieces) for d in deg)
-    return {
-        "status": ex.status, "space": ex.space, "setpoint": ex.setpoint, "box": ex.box,
-        "sets": len(ex.regions), "regions": len(ex.regions) - n_pieces + len(deg),
-        "counts": ex.counts(), "degenerate": degenerate,
-        "worst": {"rows": _row_labels(cons, worst.active), "rho": worst.rho,
-                  "verdict": worst.verdict},
-        "tested": ex.tested, "batches": ex.batches, "rows_crossed": ex.facets,
-        "failed": len(ex.failed), "unresolved": len(ex.unresolved),
-        "criterion": f"full-dimensional critical region: Chebyshev radius > {ex.rtol:g} in "
-                     "normalised parameters; regions reached from the unconstrained one by "
-                     "crossing region rows (graph exploration); a degenerate region counts "
-                     "once per LICQ basis in 'sets', once in 'regions'",
-    }
+    return ExplorationSummary(
+        status=ex.status, space=ex.space, setpoint=ex.setpoint, box=ex.box,
+        sets=len(ex.regions), regions=len(ex.regions) - n_pieces + len(deg),
+        counts=ex.counts(), degenerate=degenerate,
+        worst=WorstRegion(rows=_row_labels(cons, worst.active), rho=worst.rho,
+                          verdict=worst.verdict),
+        tested=ex.tested, batches=ex.batches, rows_crossed=ex.facets,
+        failed=len(ex.failed), unresolved=len(ex.unresolved),
+        criterion=f"full-dimensional critical region: Chebyshev radius > {ex.rtol:g} in "
+                  "normalised parameters; regions reached from the unconstrained one by "
+                  "crossing region rows (graph exploration); a degenerate region counts "
+                  "once per LICQ basis in 'sets', once in 'regions'",
+    )
 
 
 #: How many :func:`problem_summary` results a process keeps (most recently used first out
@@ -447,7 +584,7 @@ def summarise(ex: Exploration, cons: cs.ConstraintSet) -> dict:
 #: -- returns a copy of the kept one instead of exploring and certifying again.
 MEMO_SIZE = 8
 
-_MEMO: OrderedDict[bytes, dict] = OrderedDict()
+_MEMO: OrderedDict[bytes, ExplorationSummary] = OrderedDict()
 
 #: Modules whose constants (upper-case module globals) the summary depends on; their
 #: values are part of the memo key, so a changed budget or cap is never served stale.
@@ -472,7 +609,7 @@ def _memo_key(ctrl, rows, space, setpoint, box, max_tested, certify_at) -> bytes
     return hashlib.sha256(blob).digest()
 
 
-def _remember(key: bytes, out: dict) -> None:
+def _remember(key: bytes, out: ExplorationSummary) -> None:
     try:
         kept = copy.deepcopy(out)
     except Exception:   # noqa: BLE001 -- a result that does not copy is not memoised
@@ -490,12 +627,14 @@ def clear_memo() -> None:
 def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable",
                     setpoint: str = "constant", box: float = cs.REGION_BOX,
                     max_tested: int | None = None, map: Callable | None = None,  # noqa: A002
-                    certify_at: Sequence[float] | None = None) -> dict:
+                    certify_at: Sequence[float] | None = None
+                    ) -> ExplorationSummary | SkippedSummary:
     """:func:`explore` on the hard rows of a problem (:func:`.constrained.constraint_set`).
 
-    Returns :func:`summarise`'s dict with ``status`` ``"done"`` / ``"partial"`` (budget
-    :data:`LP_BUDGET`, failed LPs) or ``"skipped"`` with ``reason``; the
-    :class:`Exploration` under ``_exploration`` (dropped from JSON).  With ``certify_at``
+    Returns :func:`summarise`'s :class:`ExplorationSummary` with ``status`` ``"done"`` /
+    ``"partial"`` (budget :data:`LP_BUDGET`, failed LPs; then ``reason``), ``lp_budget``,
+    ``runtime_s`` and the :class:`Exploration` and its rows as ``exploration`` / ``cons``
+    (not in the JSON); or a :class:`SkippedSummary` with ``reason``.  With ``certify_at``
     (a setpoint, one value per output) the switched loop at that setpoint is certified
     (:func:`workbench.analysis.certificate.loop_certificate`) under ``certificate``.
     A repeated call on byte-equal inputs returns a copy of the kept result
@@ -504,11 +643,11 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
     t0 = time.perf_counter()
     max_tested = LP_BUDGET if max_tested is None else max_tested
     if ctrl.gamma_s > 0:
-        return {"status": "skipped", "reason": "the active-set laws are derived without the "
-                "steady-state weight (gamma_s > 0 is not supported)"}
+        return SkippedSummary("the active-set laws are derived without the steady-state "
+                              "weight (gamma_s > 0 is not supported)")
     rows = cs.constraint_set(problem)
     if rows is None:
-        return {"status": "skipped", "reason": "no finite bound in [constraints]"}
+        return SkippedSummary("no finite bound in [constraints]")
     key = _memo_key(ctrl, rows, space, setpoint, box, max_tested, certify_at)
     if key is not None and key in _MEMO:
         _MEMO.move_to_end(key)
@@ -518,21 +657,20 @@ def problem_summary(ctrl: UnconstrainedMPC, problem, *, space: str = "reachable"
             ex = explore(ctrl, rows.cons, space=space, setpoint=setpoint, box=box,
                          absent=rows.absent, max_tested=max_tested, map=map)
     except WorkbenchError as exc:
-        return {"status": "skipped", "reason": str(exc)}
-    out = summarise(ex, rows.cons)
+        return SkippedSummary(str(exc))
+    reason = certificate = None
     if ex.status == "partial":
         reasons = sorted({u[2] for u in ex.unresolved})
         if ex.failed:
             reasons.append(f"{len(ex.failed)} LPs failed (no valid point returned)")
-        out["reason"] = (f"{len(ex.regions)} regions explored ({ex.tested} sets tested) before: "
-                         + "; ".join(reasons))
-    out["lp_budget"] = int(max_tested)
+        reason = (f"{len(ex.regions)} regions explored ({ex.tested} sets tested) before: "
+                  + "; ".join(reasons))
     if certify_at is not None:
         with np.errstate(all="ignore"):
-            out["certificate"] = loop_certificate(ctrl, rows.cons, ex, certify_at)
-    out["runtime_s"] = time.perf_counter() - t0
-    out["_exploration"] = ex
-    out["_cons"] = rows.cons
+            certificate = loop_certificate(ctrl, rows.cons, ex, certify_at)
+    out = replace(summarise(ex, rows.cons), reason=reason, lp_budget=int(max_tested),
+                  certificate=certificate, runtime_s=time.perf_counter() - t0,
+                  exploration=ex, cons=rows.cons)
     if key is not None:
         _remember(key, out)
     return out

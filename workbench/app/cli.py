@@ -716,6 +716,7 @@ def explicit_from_file(path: str | os.PathLike, *, map=None) -> tuple:  # noqa: 
     from workbench.analysis.explicit import ExplicitMPC
     from workbench.app.build import build_controller, build_model
     from workbench.app.spec import load_toml, parse
+    from workbench.base.jsonify import as_dict
 
     spec = parse(load_toml(path), str(path))
     if not spec.constraints:
@@ -729,7 +730,7 @@ def explicit_from_file(path: str | os.PathLike, *, map=None) -> tuple:  # noqa: 
         raise WorkbenchError(f"{path}: [constraints]: no finite bound")
     with np.errstate(all="ignore"):
         ex = rg.explore(ctrl, rows.cons, absent=rows.absent, map=map)
-    return ExplicitMPC.from_exploration(ctrl, rows.cons, ex), rg.summarise(ex, rows.cons)
+    return ExplicitMPC.from_exploration(ctrl, rows.cons, ex), as_dict(rg.summarise(ex, rows.cons))
 
 
 if __name__ == "__main__":

@@ -280,11 +280,11 @@ def region_graph(ctrl: UnconstrainedMPC, problem: ParametricProblem,
     of the switched loop decides it). A skipped exploration keeps its ``reason``.
     """
 
-    g = strip_private(rg.problem_summary(ctrl, problem, certify_at=certify_at))
+    g = strip_private(as_dict(rg.problem_summary(ctrl, problem, certify_at=certify_at)))
     if g["status"] != "skipped":
         chk = check_constrained_graph(g)
         g["check"] = chk
-        g["switched_loop"] = rg.switched_loop(g)
+        g["switched_loop"] = rg.switched_loop(g.get("certificate"))
     return g
 
 

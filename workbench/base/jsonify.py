@@ -29,6 +29,7 @@ import numpy as np
 
 __all__ = [
     "OMIT_NONE",
+    "PRIVATE",
     "as_dict",
     "json_fields",
     "to_json",
@@ -44,16 +45,21 @@ OMIT_NONE = {"omit_none": True}
 ``None`` (``dataclasses.field(default=None, metadata=OMIT_NONE)``), so that an optional key
 (a ``reason`` only where a value is undefined) appears only when it has a value."""
 
+PRIVATE = {"private": True}
+"""Field metadata of a result dataclass: an object kept for the caller (an exploration, a
+certificate) that is never part of its dict / JSON."""
+
 
 def json_fields(obj: Any) -> list[tuple[str, Any]]:
     """The ``(name, value)`` pairs of a dataclass instance as its dict / JSON shows them.
 
     The one rule for result dataclasses (:func:`as_dict` and :func:`to_json` both use it):
-    every field in declaration order, except a field whose metadata is :data:`OMIT_NONE`
-    and whose value is ``None``.
+    every field in declaration order, except a :data:`PRIVATE` field and a field whose
+    metadata is :data:`OMIT_NONE` and whose value is ``None``.
     """
     return [(f.name, getattr(obj, f.name)) for f in dataclasses.fields(obj)
-            if not (f.metadata.get("omit_none") and getattr(obj, f.name) is None)]
+            if not f.metadata.get("private")
+            and not (f.metadata.get("omit_none") and getattr(obj, f.name) is None)]
 
 
 def as_dict(obj: Any) -> Any:

@@ -72,7 +72,7 @@ def check_constrained_graph(g: dict) -> dict:
             f"included) explored as a graph ({where}): {n['stable']} stable, {n['marginal']} "
             f"marginal, {n['unstable']} unstable active sets")
     head += constrained_extras(g, "degenerate regions")
-    head += f"; switched loop: {switched_loop(g)}"
+    head += f"; switched loop: {switched_loop(g.get('certificate'))}"
     cert = g.get("certificate")
     if cert:
         head += certificate_clause(cert)
