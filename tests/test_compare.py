@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 from workbench.analysis import constrained as cs
+from workbench.analysis import regions as rg
 from workbench.analysis.constrained import constraint_set
 from workbench.app.build import build_controller, build_model, build_mpc_spec, build_problems
-from workbench.app.compare import compare, compare_file, constrained_analysis, strip_private
+from workbench.app.compare import compare, compare_file, strip_private
 from workbench.app.spec import parse
 from workbench.base.errors import WorkbenchError
-from workbench.base.jsonify import to_json
+from workbench.base.jsonify import as_dict, to_json
 from workbench.loop.plant import Mismatch
 from workbench.problems import CvxProblem
 from workbench.simulation import simulate
@@ -206,9 +207,9 @@ def test_per_step_bounds_are_carried_over():
     assert rows.cons.b0[1:6:2].tolist() == [2, 1, 0.5]  # u upper rows
     y_low = [2 * e for e, k in enumerate(rows.cons.kinds) if k == "y"]
     assert rows.absent[y_low].all() and not rows.absent[[r + 1 for r in y_low]].any()
-    out = strip_private(constrained_analysis(ctrl, qp, rows=rows))
-    assert out["status"] == "done"
-    assert out["realizable"]["with_absent_bound"] > 0
+    out = cs.constrained_analysis(ctrl, qp, rows=rows, lp_budget=rg.LP_BUDGET)
+    assert out.status == "done"
+    assert out.realizable.with_absent_bound > 0
 
 
 def test_constrained_summary_matches_a_direct_enumeration(nominal):
@@ -254,30 +255,29 @@ def test_lp_summary_worst_selection_is_a_qp_structure(nominal):
 
 def test_budget_and_size_limits_are_stated():
     _, ctrl, qp = _example_problem()
-    out = constrained_analysis(ctrl, qp, enum_cost_limit=1.0)
-    assert out["status"] == "skipped" and "exceeds" in out["reason"] and out["verdict"] is None
-    out = strip_private(constrained_analysis(ctrl, qp, lp_budget=100))
-    assert out["realizable"]["status"] == "partial"
-    assert out["realizable"]["checked"] == out["realizable"]["lp_budget"] == 100
-    assert out["realizable"]["checked"] < out["full_rank_one_sided"]
-    assert "budget of 100 critical-region LPs" in out["realizable"]["reason"]
+    out = cs.constrained_analysis(ctrl, qp, enum_cost_limit=1.0, lp_budget=rg.LP_BUDGET)
+    assert out.status == "skipped" and "exceeds" in out.reason and out.verdict is None
+    assert out.realizable is None and "realizable" not in as_dict(out)
+    out = cs.constrained_analysis(ctrl, qp, lp_budget=100)
+    assert out.realizable.status == "partial"
+    assert out.realizable.checked == out.realizable.lp_budget == 100
+    assert out.realizable.checked < out.full_rank_one_sided
+    assert "budget of 100 critical-region LPs" in out.realizable.reason
     with pytest.raises(WorkbenchError, match="^lp_budget"):
-        constrained_analysis(ctrl, qp, lp_budget=2.5)
+        cs.constrained_analysis(ctrl, qp, lp_budget=2.5)
 
 
 def test_lp_budget_is_work_not_time(monkeypatch):
     """The budget counts LPs: a clock that runs 1000x faster changes no count (issue 13)."""
     import time as _time
 
-    import workbench.app.compare as wc
-
     _, ctrl, qp = _example_problem()
-    a = strip_private(constrained_analysis(ctrl, qp, lp_budget=300))
+    a = cs.constrained_analysis(ctrl, qp, lp_budget=300)
     real = _time.perf_counter
-    monkeypatch.setattr(wc.time, "perf_counter", lambda: 1000.0 * real())
-    b = strip_private(constrained_analysis(ctrl, qp, lp_budget=300))
+    monkeypatch.setattr(cs.time, "perf_counter", lambda: 1000.0 * real())
+    b = cs.constrained_analysis(ctrl, qp, lp_budget=300)
     for key in ("status", "checked", "realizable", "counts", "regions", "degenerate"):
-        assert a["realizable"][key] == b["realizable"][key], key
+        assert getattr(a.realizable, key) == getattr(b.realizable, key), key
 
 
 # --------------------------------------------------------------------------- MIMO
@@ -346,13 +346,10 @@ def test_region_graph_counts_equal_the_review(nominal):
     verdict as the review's ``analyses.constrained.graph`` built from the spec on its own
     route, 631 active sets on this example (as tests/test_explicit.py), the same
     ``constrained_stability`` sentence, and the switched-loop statement shown in the page."""
-    from workbench.analysis import regions as rg
     from workbench.app.build import certificate_setpoint
-    from workbench.app.compare import strip_private
     from workbench.app.report.compare_page import summary_rows
     from workbench.app.review.analyses import _review_qp
     from workbench.app.review.checks import check_constrained_graph
-    from workbench.base.jsonify import as_dict
 
     g = nominal["summary"]["qp"]["constrained"]["graph"]
     spec = parse(_doc(), "compare.toml")

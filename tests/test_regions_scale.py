@@ -18,9 +18,10 @@ from hypothesis import strategies as st
 
 from workbench import design
 from workbench.analysis import constrained as cs
+from workbench.analysis import regions as rg
 from workbench.app.build import build_controller, build_model, build_mpc_spec, build_problems
-from workbench.app.compare import constrained_analysis, strip_private
 from workbench.app.spec import parse
+from workbench.base.jsonify import as_dict
 from workbench.model import plants
 from workbench.model.dualmodel import DualModel
 
@@ -82,7 +83,7 @@ def _compare_toml(gain: float) -> dict:
     model = build_model(spec)
     ctrl = build_controller(spec, model)
     qp, _ = build_problems(spec, model, build_mpc_spec(spec, ctrl))
-    return strip_private(constrained_analysis(ctrl, qp))
+    return as_dict(cs.constrained_analysis(ctrl, qp, lp_budget=rg.LP_BUDGET))
 
 
 def test_compare_toml_times_1e4_and_1e6_equals_the_base_scale():

@@ -53,15 +53,18 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from functools import partial
+from typing import Any
 
 import casadi as ca
 import numpy as np
 import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import OMIT_NONE, PRIVATE
 from workbench.base.spectra import (
     DEFAULT_TOL,
     MARGINAL_TOL,
@@ -74,7 +77,7 @@ from workbench.base.spectra import (
 from workbench.base.tol import BIG, CONSTRAINT_RANK_RTOL
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC, input_scales
-from workbench.model.poles import channel_balance
+from workbench.model.poles import channel_balance, closed_loop_poles
 from workbench.problems.common import ParametricProblem
 
 __all__ = [
@@ -106,6 +109,17 @@ __all__ = [
     "SPACES",
     "KKT_RCOND",
     "independence_tol",
+    "ENUM_COST_LIMIT",
+    "REGION_SETPOINT",
+    "REGION_SPACE",
+    "ConstrainedAnalysis",
+    "DegenerateSet",
+    "Realizability",
+    "WorstSet",
+    "WorstStructure",
+    "constrained_analysis",
+    "row_labels",
+    "worst_verdict",
 ]
 
 
@@ -1323,3 +1337,407 @@ def constraint_set(problem: ParametricProblem) -> ConstraintRows | None:
     )
     return ConstraintRows(cons=cons, absent=np.array(absent, dtype=bool),
                           problem_row=np.array(prow, dtype=int))
+
+
+# ----------------------------------------------------------------------------- sec. 7.3 summary
+ENUM_COST_LIMIT = 3e9
+"""Limit on the estimated cost of the enumeration of sec. 7.3, ``candidates * (nx + nu)^3``
+with ``candidates = sum_{s <= sum(M)} C(equations, s)`` (one small eigenproblem per
+structure).  Measured here: 1.9e9 took about 1 s (P = 20, M = 4, n = 20); Wood & Berry
+with M = 2 per input and 40 output bounds is about 6e10 and is skipped."""
+
+REGION_SPACE = "controllable"
+"""Parameter space of the realizability LPs: ``X`` in the controllable subspace of
+``(Phi, theta)``, ``u(k-1)`` free (covers the DMC bias-corrected states of a disturbed
+or mismatched loop; "reachable from rest" is the stricter nominal reading)."""
+
+REGION_SETPOINT = "constant"
+"""Setpoint over the horizon in the realizability LPs: one constant per output."""
+
+_LOOP = ("z = [X; u(k-1)], exact poles of the part reachable from rest "
+         "(sec. 7.3; the invariant mode at z = 1 excluded)")
+_LAW = "KKT system of the equality-constrained least-squares problem (eqs. 7.4-7.9)"
+
+
+def row_labels(cons: ConstraintSet, rows: Sequence[int]) -> list[str]:
+    """``"<equation label> low|high"`` of each one-sided row (row ``2e``: low, ``2e+1``:
+    high)."""
+    return [f"{cons.labels[r // 2]} {'high' if r % 2 else 'low'}" for r in rows]
+
+
+def worst_verdict(counts: Mapping[str, int]) -> str:
+    """``unstable`` if any, else ``marginal`` if any, else ``stable``."""
+    if counts.get("unstable"):
+        return "unstable"
+    if counts.get("marginal"):
+        return "marginal"
+    return "stable"
+
+
+@dataclass(frozen=True)
+class WorstSet:
+    """The active set (or region) whose law has the largest spectral radius.
+
+    Attributes
+    ----------
+    rows : list of str
+        Its active rows (:func:`row_labels`; empty: the unconstrained one).
+    rho : float
+        Spectral radius of its closed loop.
+    verdict : str
+    """
+
+    rows: list[str]
+    rho: float
+    verdict: str
+
+
+@dataclass(frozen=True)
+class WorstStructure:
+    """The two-sided active structure of the enumeration with the largest spectral radius.
+
+    Attributes
+    ----------
+    equations : list of str
+        Its constraint equations (labels).
+    rho : float
+    verdict : str
+    """
+
+    equations: list[str]
+    rho: float
+    verdict: str
+
+
+@dataclass(frozen=True)
+class DegenerateSet:
+    """A degenerate realizable region (dependent tight rows, several LICQ bases).
+
+    Attributes
+    ----------
+    rows : list of str
+        Its tight rows.
+    rank : int
+    pieces : int
+        LICQ bases (one-sided active sets) of the region.
+    rho : float
+        The largest spectral radius over the pieces' laws.
+    rho_spread : float
+        Largest minus smallest of those.
+    verdict : str
+        The worst piece's verdict.
+    radius : float
+        Chebyshev radius (normalised parameters).
+    """
+
+    rows: list[str]
+    rank: int
+    pieces: int
+    rho: float
+    rho_spread: float
+    verdict: str
+    radius: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class Realizability:
+    """Which one-sided active sets can occur: one critical-region LP each
+    (:func:`realizable_sets`, within :func:`constrained_analysis`).
+
+    Attributes
+    ----------
+    space, setpoint : str
+        Parameter space and setpoint of the LPs (:data:`SPACES`).
+    box : float
+        The parameter box, in units of :attr:`units`.
+    units : dict
+        ``{"y": [...], "u": [...]}``: the unit of each output / input channel.
+    parameter_box : str
+        What the box bounds.
+    one_sided_sets : int
+        Full-rank one-sided sets of the enumeration.
+    with_absent_bound : int
+        Those with a row whose bound is infinite (they cannot be active).
+    lp_budget : int
+        LPs allowed (counted work, never time).
+    status : {"done", "partial"}
+        ``partial`` when the budget was reached or an LP failed (then ``reason``).
+    checked, realizable : int
+        Sets checked / found realizable.
+    counts : dict
+        Realizable sets by verdict.
+    regions : int
+        Realizable regions (a degenerate one once).
+    degenerate : list of DegenerateSet
+    failed : int
+        LPs that failed.
+    runtime_s : float
+        Wall seconds of the LPs (a timing, not a result).
+    criterion : str
+    reason : str, optional
+        Why ``partial``.
+    worst : WorstSet, optional
+        The worst realizable set (None when none is).
+    sets : set of tuple, not in the JSON
+        The realizable one-sided sets (row tuples).
+    degenerate_verdicts : dict, not in the JSON
+        Sorted tight rows of each degenerate region -> its verdict.
+    """
+
+    space: str
+    setpoint: str
+    box: float
+    units: dict[str, list[float]]
+    parameter_box: str
+    one_sided_sets: int
+    with_absent_bound: int
+    lp_budget: int
+    status: str
+    checked: int
+    realizable: int
+    counts: dict[str, int]
+    regions: int
+    degenerate: list[DegenerateSet]
+    failed: int
+    runtime_s: float
+    criterion: str
+    reason: str | None = field(default=None, metadata=OMIT_NONE)
+    worst: WorstSet | None = field(default=None, metadata=OMIT_NONE)
+    sets: frozenset = field(default=frozenset(), metadata=PRIVATE)
+    degenerate_verdicts: dict = field(default_factory=dict, metadata=PRIVATE)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConstrainedAnalysis:
+    """Active-set stability of the MPC-QP (sec. 7.3): :func:`constrained_analysis`.
+
+    Fields after ``law`` are present (not None) only as far as the analysis got: a
+    ``"skipped"`` one has ``reason`` and ``verdict = None``.
+
+    Attributes
+    ----------
+    unconstrained_rho : float
+        Spectral radius of the unconstrained loop (eq. 4.6).
+    unconstrained_verdict : str
+    loop, law : str
+        What is classified and how each law is derived.
+    equations, rows, max_rows : int, optional
+        Two-sided constraint equations, their one-sided rows, ``sum(M)``.
+    equation_labels : list of str, optional
+    candidate_subsets : int, optional
+        Subsets of at most ``sum(M)`` equations.
+    status : {"done", "skipped"}
+    reason : str, optional
+        Why skipped.
+    subsets_two_sided, subsets_one_sided, full_rank_two_sided, full_rank_one_sided : int
+        :class:`Enumeration` counts (``done`` only).
+    counts, counts_one_sided, counts_x_only : dict, optional
+        Structures by verdict: two-sided, one-sided, and on ``X`` alone.
+    worst : WorstStructure, optional
+    max_rho : float, optional
+        ``worst.rho``.
+    enumeration_runtime_s : float, optional
+        Wall seconds up to the end of the enumeration (a timing).
+    realizable : Realizability, optional
+    verdict : str or None
+        The worst verdict over the realizable sets (None: not decided).
+    runtime_s : float
+        Wall seconds (a timing).
+    enumeration : Enumeration, not in the JSON
+    """
+
+    unconstrained_rho: float
+    unconstrained_verdict: str
+    loop: str = _LOOP
+    law: str = _LAW
+    equations: int | None = field(default=None, metadata=OMIT_NONE)
+    rows: int | None = field(default=None, metadata=OMIT_NONE)
+    max_rows: int | None = field(default=None, metadata=OMIT_NONE)
+    equation_labels: list[str] | None = field(default=None, metadata=OMIT_NONE)
+    candidate_subsets: int | None = field(default=None, metadata=OMIT_NONE)
+    status: str
+    reason: str | None = field(default=None, metadata=OMIT_NONE)
+    subsets_two_sided: int | None = field(default=None, metadata=OMIT_NONE)
+    subsets_one_sided: int | None = field(default=None, metadata=OMIT_NONE)
+    full_rank_two_sided: int | None = field(default=None, metadata=OMIT_NONE)
+    full_rank_one_sided: int | None = field(default=None, metadata=OMIT_NONE)
+    counts: dict[str, int] | None = field(default=None, metadata=OMIT_NONE)
+    counts_one_sided: dict[str, int] | None = field(default=None, metadata=OMIT_NONE)
+    counts_x_only: dict[str, int] | None = field(default=None, metadata=OMIT_NONE)
+    worst: WorstStructure | None = field(default=None, metadata=OMIT_NONE)
+    max_rho: float | None = field(default=None, metadata=OMIT_NONE)
+    enumeration_runtime_s: float | None = field(default=None, metadata=OMIT_NONE)
+    realizable: Realizability | None = field(default=None, metadata=OMIT_NONE)
+    verdict: str | None
+    runtime_s: float
+    enumeration: Enumeration | None = field(default=None, metadata=PRIVATE)
+
+
+def constrained_analysis(
+    ctrl: UnconstrainedMPC,
+    problem: ParametricProblem,
+    *,
+    lp_budget: int,
+    space: str = REGION_SPACE,
+    setpoint: str = REGION_SETPOINT,
+    box: float = REGION_BOX,
+    enum_cost_limit: float = ENUM_COST_LIMIT,
+    rows: ConstraintRows | None = None,
+) -> ConstrainedAnalysis:
+    """Active-set stability of the MPC-QP (sec. 7.3): enumeration and realizability.
+
+    Every subset of at most ``sum(M)`` linearly independent two-sided constraint
+    equations gives, when active, an affine law (the KKT system of the
+    equality-constrained least-squares problem, eqs. 7.4-7.9) whose closed loop on
+    ``[X; u(k-1)]`` is classified by its exact spectral radius
+    (:func:`enumerate_active_sets`).  Whether a one-sided set can occur at all is decided
+    by one critical-region LP per set (:func:`realizable_sets`) in the parameter space
+    ``space`` (default: X controllable, u(k-1) free), constant setpoint, box ``box``.
+
+    Parameters
+    ----------
+    ctrl : UnconstrainedMPC
+        The ``[controller]`` design on the same model (supplies ``A``, ``Phi_p``
+        and the weights; must equal the problem's ``A`` and ``Phi_p``).
+    problem : MPCQP
+        Supplies the hard rows (:func:`constraint_set`).
+    lp_budget : int
+        Number of critical-region LPs solved (the app passes
+        :data:`workbench.analysis.regions.LP_BUDGET`): ``"partial"`` beyond.
+    enum_cost_limit : float
+        Estimated enumeration cost beyond which it is skipped (:data:`ENUM_COST_LIMIT`).
+    rows : ConstraintRows, optional
+        ``constraint_set(problem)`` when the caller has it.
+
+    Returns
+    -------
+    ConstrainedAnalysis
+    """
+    t0 = time.perf_counter()
+    pr = closed_loop_poles(ctrl.model, ctrl.K)
+    out: dict[str, Any] = {"unconstrained_rho": pr.spectral_radius,
+                           "unconstrained_verdict": pr.verdict}
+
+    def skipped(reason: str) -> ConstrainedAnalysis:
+        return ConstrainedAnalysis(**out, status="skipped", reason=reason, verdict=None,
+                                   runtime_s=time.perf_counter() - t0)
+
+    if ctrl.gamma_s > 0:
+        return skipped("the active-set laws are derived without the steady-state weight "
+                       "(gamma_s > 0 is not supported by the analysis)")
+    # relative to the matrices' size (issue 19: a gain in other units scales A)
+    a_tol = 1e-12 * max(float(np.max(np.abs(ctrl.A), initial=0.0)), np.finfo(float).tiny)
+    p_tol = 1e-12 * max(float(np.max(np.abs(ctrl.Phi_p), initial=0.0)), np.finfo(float).tiny)
+    if not (np.allclose(ctrl.A, problem.A, rtol=0, atol=a_tol)
+            and np.allclose(ctrl.Phi_p, problem.Phi_p, rtol=0, atol=p_tol)):
+        raise WorkbenchError("ctrl: dynamic matrix / free response differ from the problem's")
+    rows = constraint_set(problem) if rows is None else rows
+    if rows is None:
+        return skipped("no finite bound in [constraints]")
+    cons = rows.cons
+    ne, nM = cons.n_equations, problem.nM
+    out.update(equations=ne, rows=cons.n_rows, max_rows=nM,
+               equation_labels=list(cons.labels))
+    candidates = n_subsets_at_most(ne, min(nM, ne))
+    cost = float(candidates) * float(problem.nx + problem.nu) ** 3
+    out["candidate_subsets"] = candidates
+    if cost > enum_cost_limit:
+        return skipped(f"{candidates} candidate active structures (subsets of <= sum(M) = {nM} "
+                       f"of {ne} constraint equations) on {problem.nx + problem.nu} states: "
+                       f"estimated cost {cost:.2g} exceeds {enum_cost_limit:.2g}; the "
+                       "enumeration is exponential in M (typical for MIMO designs)")
+    with np.errstate(all="ignore"):
+        en = enumerate_active_sets(ctrl, cons)
+    out.update(
+        subsets_two_sided=en.subsets_two_sided, subsets_one_sided=en.subsets_one_sided,
+        full_rank_two_sided=en.full_rank_two_sided, full_rank_one_sided=en.full_rank_one_sided,
+        counts=en.counts(), counts_one_sided=en.counts(one_sided=True),
+        counts_x_only=en.counts(x_only=True),
+    )
+    if len(en.rho):
+        k = int(np.argmax(en.rho))
+        out["worst"] = WorstStructure(equations=[cons.labels[e] for e in en.equations[k]],
+                                      rho=float(en.rho[k]), verdict=en.verdicts[k])
+        out["max_rho"] = float(en.rho[k])
+    out["enumeration_runtime_s"] = time.perf_counter() - t0
+    real = _realizability(ctrl, rows, en, space=space, setpoint=setpoint, box=box,
+                          lp_budget=lp_budget)
+    if real.status == "done":
+        v = worst_verdict(real.counts)
+    elif real.status == "partial" and real.counts["unstable"]:
+        v = "unstable"  # decided: an unstable realizable set was found
+    else:
+        v = None
+    return ConstrainedAnalysis(**out, status="done", realizable=real, verdict=v,
+                               runtime_s=time.perf_counter() - t0, enumeration=en)
+
+
+def _realizability(ctrl: UnconstrainedMPC, rows: ConstraintRows, en: Enumeration, *,
+                   space: str, setpoint: str, box: float, lp_budget: int) -> Realizability:
+    cons = rows.cons
+    if not (isinstance(lp_budget, int | np.integer) and lp_budget >= 0):
+        raise WorkbenchError(f"lp_budget: expected a non-negative integer, got {lp_budget!r}")
+    sets = one_sided_sets(en)
+    possible = [(a, k) for a, k in sets if not any(rows.absent[r] for r in a)]
+    units = parameter_units(ctrl, cons, rows.absent)
+    nx, nu = ctrl.model.nx, ctrl.model.nu
+    head: dict[str, Any] = {
+        "space": space, "setpoint": setpoint, "box": box,
+        "units": {"y": [float(units[blk.start]) for blk in ctrl.model.blocks],
+                  "u": [float(v) for v in units[nx:nx + nu]]},
+        "parameter_box": f"|X_i|, |Y_sp,i| <= {box:g} x (unit of its output), |u_l(k-1)| <= "
+                         f"{box:g} x (unit of its input); unit = largest |bound| of the "
+                         "channel (through the plant's gain where a channel has none)",
+        "one_sided_sets": len(sets), "with_absent_bound": len(sets) - len(possible),
+        "lp_budget": int(lp_budget),
+    }
+    t0 = time.perf_counter()
+    todo = possible[:lp_budget]
+    with np.errstate(all="ignore"):
+        regions = realizable_sets(ctrl, cons, [a for a, _ in todo], space=space,
+                                  setpoint=setpoint, box=box, absent=rows.absent)
+    status = "done" if len(todo) == len(possible) else "partial"
+    n_failed = sum(r.status == "failed" for r in regions)
+    if n_failed:
+        status = "partial"
+    counts = {"stable": 0, "marginal": 0, "unstable": 0}
+    realizable = []
+    worst = None
+    for reg, (a, k) in zip(regions, todo, strict=True):
+        if not reg.realizable:
+            continue
+        realizable.append(a)
+        v = en.verdicts[k]
+        counts[v] += 1
+        if worst is None or en.rho[k] > worst[1]:
+            worst = (a, float(en.rho[k]), v)
+    index = {a: k for a, k in todo}
+    degenerate = []
+    deg_regions = degenerate_regions(cons, regions)
+    for d in deg_regions:
+        rho = [float(en.rho[index[p]]) for p in d.pieces]
+        degenerate.append(DegenerateSet(
+            rows=row_labels(cons, d.rows), rank=d.rank, pieces=len(d.pieces), rho=max(rho),
+            rho_spread=max(rho) - min(rho),
+            verdict=en.verdicts[index[d.pieces[int(np.argmax(rho))]]], radius=d.radius))
+    n_deg_pieces = sum(d.pieces for d in degenerate)
+    runtime = time.perf_counter() - t0
+    reason = None
+    if len(todo) < len(possible):
+        reason = (f"LP budget of {lp_budget} critical-region LPs reached: "
+                  f"{len(regions)} of {len(possible)} one-sided sets checked")
+    elif n_failed:
+        reason = f"{n_failed} critical-region LPs failed (no valid point returned)"
+    return Realizability(
+        **head, status=status, checked=len(regions), realizable=len(realizable),
+        counts=counts, regions=len(realizable) - n_deg_pieces + len(degenerate),
+        degenerate=degenerate, failed=n_failed, runtime_s=runtime,
+        criterion=f"full-dimensional critical region: Chebyshev radius > {REGION_RTOL:g} "
+                  "in normalised parameters (weak inequalities; a region whose tight rows "
+                  "are dependent counts once per LICQ basis, grouped under 'degenerate')",
+        reason=reason,
+        worst=(None if worst is None else
+               WorstSet(rows=row_labels(cons, worst[0]), rho=worst[1], verdict=worst[2])),
+        sets=frozenset(realizable),
+        degenerate_verdicts={tuple(sorted(d.rows)): deg.verdict
+                             for d, deg in zip(deg_regions, degenerate, strict=True)})

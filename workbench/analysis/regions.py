@@ -69,7 +69,6 @@ __all__ = [
     "ExploredRegion",
     "MAX_TIGHT",
     "SkippedSummary",
-    "WorstRegion",
     "explore",
     "problem_summary",
     "summarise",
@@ -402,10 +401,6 @@ many regions were explored and how many sets were tested.  Sec. 7.3.1 needs 2573
 Berry with du and u bounds 529."""
 
 
-def _row_labels(cons: cs.ConstraintSet, rows: Sequence[int]) -> list[str]:
-    return [f"{cons.labels[r // 2]} {'high' if r % 2 else 'low'}" for r in rows]
-
-
 NOT_CERTIFIED = "not certified: per-region verdicts only (necessary, not sufficient)"
 """What per-region Schur verdicts prove about the switched (piecewise-affine) loop: nothing
 beyond necessity (issue 16 item 4); a certificate's own verdict replaces it."""
@@ -447,23 +442,6 @@ class DegenerateSummary:
 
 
 @dataclass(frozen=True)
-class WorstRegion:
-    """The region whose law has the largest spectral radius.
-
-    Attributes
-    ----------
-    rows : list of str
-        Its active rows (empty: the unconstrained region).
-    rho : float
-    verdict : str
-    """
-
-    rows: list[str]
-    rho: float
-    verdict: str
-
-
-@dataclass(frozen=True)
 class ExplorationSummary:
     """Summary of an exploration (:func:`summarise`, :func:`problem_summary`).
 
@@ -482,7 +460,7 @@ class ExplorationSummary:
     counts : dict
         Active sets by verdict (``stable`` / ``marginal`` / ``unstable``).
     degenerate : list of DegenerateSummary
-    worst : WorstRegion
+    worst : workbench.analysis.constrained.WorstSet
     tested : int
         Region LPs solved (candidate sets decided).
     batches : int
@@ -517,7 +495,7 @@ class ExplorationSummary:
     regions: int
     counts: dict[str, int]
     degenerate: list[DegenerateSummary]
-    worst: WorstRegion
+    worst: cs.WorstSet
     tested: int
     batches: int
     rows_crossed: int
@@ -557,7 +535,7 @@ def summarise(ex: Exploration, cons: cs.ConstraintSet) -> ExplorationSummary:
     for d in deg:
         rho = [by_set[tuple(sorted(p))].rho for p in d.pieces]
         worst_piece = by_set[tuple(sorted(d.pieces[int(np.argmax(rho))]))]
-        degenerate.append(DegenerateSummary(rows=_row_labels(cons, d.rows), rank=d.rank,
+        degenerate.append(DegenerateSummary(rows=cs.row_labels(cons, d.rows), rank=d.rank,
                                             pieces=len(d.pieces), rho=max(rho),
                                             verdict=worst_piece.verdict, radius=d.radius))
     worst = max(ex.regions, key=lambda r: r.rho)
@@ -566,7 +544,7 @@ def summarise(ex: Exploration, cons: cs.ConstraintSet) -> ExplorationSummary:
         status=ex.status, space=ex.space, setpoint=ex.setpoint, box=ex.box,
         sets=len(ex.regions), regions=len(ex.regions) - n_pieces + len(deg),
         counts=ex.counts(), degenerate=degenerate,
-        worst=WorstRegion(rows=_row_labels(cons, worst.active), rho=worst.rho,
+        worst=cs.WorstSet(rows=cs.row_labels(cons, worst.active), rho=worst.rho,
                           verdict=worst.verdict),
         tested=ex.tested, batches=ex.batches, rows_crossed=ex.facets,
         failed=len(ex.failed), unresolved=len(ex.unresolved),

@@ -34,8 +34,8 @@ Definitions (also written into the JSON under ``definitions``):
 
 The ``summary`` holds the stability verdicts: for the QP, the exact spectral
 radius of the unconstrained loop and the active-set analysis of sec. 7.3
-(:func:`constrained_analysis`, the same function ``workbench review`` uses for
-``analyses.constrained``); for the LP, the selection analysis of
+(:func:`workbench.analysis.constrained.constrained_analysis`, the same function
+``workbench review`` uses for ``analyses.constrained``); for the LP, the selection analysis of
 :func:`workbench.analysis.lp.selections` (:func:`lp_analysis`); and which
 controller tracked better (lower ``iae``).  Those verdicts are of the controller on
 its model; ``summary.whole_loop`` is the loop both controllers actually run (true plant
@@ -87,13 +87,9 @@ from workbench.simulation import SimulationResult, simulate
 __all__ = [
     "COMPARE_STAGES",
     "DEFINITIONS",
-    "ENUM_COST_LIMIT",
     "LP_COST_LIMIT",
-    "REGION_SETPOINT",
-    "REGION_SPACE",
     "compare",
     "compare_file",
-    "constrained_analysis",
     "region_graph",
     "failed_steps",
     "lp_analysis",
@@ -102,25 +98,12 @@ __all__ = [
 
 
 
-ENUM_COST_LIMIT = 3e9
-"""Limit on the estimated cost of the enumeration of sec. 7.3, ``candidates * (nx + nu)^3``
-with ``candidates = sum_{s <= sum(M)} C(equations, s)`` (one small eigenproblem per
-structure).  Measured here: 1.9e9 took about 1 s (P = 20, M = 4, n = 20); Wood & Berry
-with M = 2 per input and 40 output bounds is about 6e10 and is skipped."""
-
 LP_COST_LIMIT = 1e9
 """Limit on the estimated cost of the MPC-LP selections, ``C(sum(P), sum(M)) * nx^3``.
 Measured here: Wood & Berry (P = 20 per output, M = 2 per input, nx = 62) is 2.2e10
 and took 53 s; 1e9 is a few seconds at that rate."""
 
 
-REGION_SPACE = "controllable"
-"""Parameter space of the realizability LPs: ``X`` in the controllable subspace of
-``(Phi, theta)``, ``u(k-1)`` free (covers the DMC bias-corrected states of a disturbed
-or mismatched loop; "reachable from rest" is the stricter nominal reading)."""
-
-REGION_SETPOINT = "constant"
-"""Setpoint over the horizon in the realizability LPs: one constant per output."""
 
 
 DEFINITIONS = {
@@ -147,124 +130,6 @@ DEFINITIONS = {
 
 # --------------------------------------------------------------------------- constraint rows
 # --------------------------------------------------------------------------- sec. 7.3 analysis
-def _labels(cons: cs.ConstraintSet, rows: Sequence[int]) -> list[str]:
-    return [f"{cons.labels[r // 2]} {'high' if r % 2 else 'low'}" for r in rows]
-
-
-def constrained_analysis(
-    ctrl: UnconstrainedMPC,
-    problem: ParametricProblem,
-    *,
-    space: str = REGION_SPACE,
-    setpoint: str = REGION_SETPOINT,
-    box: float = cs.REGION_BOX,
-    lp_budget: int = rg.LP_BUDGET,
-    enum_cost_limit: float = ENUM_COST_LIMIT,
-    rows: cs.ConstraintRows | None = None,
-) -> dict:
-    """Active-set stability of the MPC-QP (sec. 7.3): enumeration and realizability.
-
-    Every subset of at most ``sum(M)`` linearly independent two-sided constraint
-    equations gives, when active, an affine law (the KKT system of the
-    equality-constrained least-squares problem, eqs. 7.4-7.9) whose closed loop on
-    ``[X; u(k-1)]`` is classified by its exact spectral radius
-    (:func:`~workbench.analysis.constrained.enumerate_active_sets`).  Whether a
-    one-sided set can occur at all is decided by one critical-region LP per set
-    (:func:`~workbench.analysis.constrained.realizable_sets`) in the parameter
-    space ``space`` (default: X controllable, u(k-1) free), constant setpoint,
-    box ``box``.
-
-    Parameters
-    ----------
-    ctrl : UnconstrainedMPC
-        The ``[controller]`` design on the same model (supplies ``A``, ``Phi_p``
-        and the weights; must equal the problem's ``A`` and ``Phi_p``).
-    problem : MPCQP
-        Supplies the hard rows (:func:`constraint_set`).
-    lp_budget : int
-        Number of critical-region LPs solved
-        (:data:`workbench.analysis.regions.LP_BUDGET`): ``"partial"`` beyond.
-    enum_cost_limit : float
-        Estimated enumeration cost beyond which it is skipped (:data:`ENUM_COST_LIMIT`).
-
-    Returns
-    -------
-    dict
-        ``status`` (``"done"`` or ``"skipped"`` with ``reason``), counts under each
-        reading, ``counts`` (two-sided structures) and ``counts_one_sided``
-        (stable / marginal / unstable), ``worst``, ``unconstrained_rho``,
-        ``realizable`` (``status`` done / partial / skipped, counts of realizable
-        sets by verdict, ``space``, ``setpoint``, ``box``) and ``verdict``: the
-        worst verdict over the realizable sets (``None`` when not decided).
-    """
-    t0 = time.perf_counter()
-    pr = closed_loop_poles(ctrl.model, ctrl.K)
-    out: dict[str, Any] = {
-        "unconstrained_rho": pr.spectral_radius,
-        "unconstrained_verdict": pr.verdict,
-        "loop": "z = [X; u(k-1)], exact poles of the part reachable from rest "
-                "(sec. 7.3; the invariant mode at z = 1 excluded)",
-        "law": "KKT system of the equality-constrained least-squares problem (eqs. 7.4-7.9)",
-    }
-
-    def skipped(reason: str) -> dict:
-        out.update(status="skipped", reason=reason, verdict=None,
-                   runtime_s=time.perf_counter() - t0)
-        return out
-
-    if ctrl.gamma_s > 0:
-        return skipped("the active-set laws are derived without the steady-state weight "
-                       "(gamma_s > 0 is not supported by the analysis)")
-    # relative to the matrices' size (issue 19: a gain in other units scales A)
-    a_tol = 1e-12 * max(float(np.max(np.abs(ctrl.A), initial=0.0)), np.finfo(float).tiny)
-    p_tol = 1e-12 * max(float(np.max(np.abs(ctrl.Phi_p), initial=0.0)), np.finfo(float).tiny)
-    if not (np.allclose(ctrl.A, problem.A, rtol=0, atol=a_tol)
-            and np.allclose(ctrl.Phi_p, problem.Phi_p, rtol=0, atol=p_tol)):
-        raise WorkbenchError("ctrl: dynamic matrix / free response differ from the problem's")
-    rows = cs.constraint_set(problem) if rows is None else rows
-    if rows is None:
-        return skipped("no finite bound in [constraints]")
-    cons = rows.cons
-    ne, nM = cons.n_equations, problem.nM
-    out.update(equations=ne, rows=cons.n_rows, max_rows=nM,
-               equation_labels=list(cons.labels))
-    candidates = cs.n_subsets_at_most(ne, min(nM, ne))
-    cost = float(candidates) * float(problem.nx + problem.nu) ** 3
-    out["candidate_subsets"] = candidates
-    if cost > enum_cost_limit:
-        return skipped(f"{candidates} candidate active structures (subsets of <= sum(M) = {nM} "
-                       f"of {ne} constraint equations) on {problem.nx + problem.nu} states: "
-                       f"estimated cost {cost:.2g} exceeds {enum_cost_limit:.2g}; the "
-                       "enumeration is exponential in M (typical for MIMO designs)")
-    with np.errstate(all="ignore"):
-        en = cs.enumerate_active_sets(ctrl, cons)
-    out.update(
-        status="done",
-        subsets_two_sided=en.subsets_two_sided, subsets_one_sided=en.subsets_one_sided,
-        full_rank_two_sided=en.full_rank_two_sided, full_rank_one_sided=en.full_rank_one_sided,
-        counts=en.counts(), counts_one_sided=en.counts(one_sided=True),
-        counts_x_only=en.counts(x_only=True),
-    )
-    if len(en.rho):
-        k = int(np.argmax(en.rho))
-        out["worst"] = {"equations": [cons.labels[e] for e in en.equations[k]],
-                        "rho": float(en.rho[k]), "verdict": en.verdicts[k]}
-        out["max_rho"] = float(en.rho[k])
-    out["enumeration_runtime_s"] = time.perf_counter() - t0
-    out["realizable"] = _realizability(ctrl, rows, en, space=space, setpoint=setpoint, box=box,
-                                       lp_budget=lp_budget)
-    real = out["realizable"]
-    if real["status"] == "done":
-        out["verdict"] = _worst_verdict(real["counts"])
-    elif real["status"] == "partial" and real["counts"]["unstable"]:
-        out["verdict"] = "unstable"  # decided: an unstable realizable set was found
-    else:
-        out["verdict"] = None
-    out["runtime_s"] = time.perf_counter() - t0
-    out["_enumeration"] = en  # kept for compare's visited-set check; dropped from JSON
-    return out
-
-
 def region_graph(ctrl: UnconstrainedMPC, problem: ParametricProblem,
                  certify_at: Sequence[float] | None = None) -> dict:
     """The critical regions explored as a graph, as ``workbench review`` decides
@@ -286,87 +151,6 @@ def region_graph(ctrl: UnconstrainedMPC, problem: ParametricProblem,
         g["check"] = chk
         g["switched_loop"] = rg.switched_loop(g.get("certificate"))
     return g
-
-
-def _worst_verdict(counts: dict) -> str:
-    if counts.get("unstable"):
-        return "unstable"
-    if counts.get("marginal"):
-        return "marginal"
-    return "stable"
-
-
-def _realizability(ctrl, rows: cs.ConstraintRows, en: cs.Enumeration, *, space: str,
-                   setpoint: str, box: float, lp_budget: int) -> dict:
-    cons = rows.cons
-    if not (isinstance(lp_budget, int | np.integer) and lp_budget >= 0):
-        raise WorkbenchError(f"lp_budget: expected a non-negative integer, got {lp_budget!r}")
-    sets = cs.one_sided_sets(en)
-    possible = [(a, k) for a, k in sets if not any(rows.absent[r] for r in a)]
-    units = cs.parameter_units(ctrl, cons, rows.absent)
-    nx, nu = ctrl.model.nx, ctrl.model.nu
-    out: dict[str, Any] = {
-        "space": space, "setpoint": setpoint, "box": box,
-        "units": {"y": [float(units[blk.start]) for blk in ctrl.model.blocks],
-                  "u": [float(v) for v in units[nx:nx + nu]]},
-        "parameter_box": f"|X_i|, |Y_sp,i| <= {box:g} x (unit of its output), |u_l(k-1)| <= "
-                         f"{box:g} x (unit of its input); unit = largest |bound| of the "
-                         "channel (through the plant's gain where a channel has none)",
-        "one_sided_sets": len(sets), "with_absent_bound": len(sets) - len(possible),
-        "lp_budget": int(lp_budget),
-    }
-    t0 = time.perf_counter()
-    todo = possible[:lp_budget]
-    with np.errstate(all="ignore"):
-        regions = cs.realizable_sets(ctrl, cons, [a for a, _ in todo], space=space,
-                                     setpoint=setpoint, box=box, absent=rows.absent)
-    status = "done" if len(todo) == len(possible) else "partial"
-    n_failed = sum(r.status == "failed" for r in regions)
-    if n_failed:
-        status = "partial"
-    counts = {"stable": 0, "marginal": 0, "unstable": 0}
-    realizable = []
-    worst = None
-    for reg, (a, k) in zip(regions, todo, strict=True):
-        if not reg.realizable:
-            continue
-        realizable.append(a)
-        v = en.verdicts[k]
-        counts[v] += 1
-        if worst is None or en.rho[k] > worst[1]:
-            worst = (a, float(en.rho[k]), v)
-    index = {a: k for a, k in todo}
-    degenerate = []
-    for d in cs.degenerate_regions(cons, regions):
-        rho = [float(en.rho[index[p]]) for p in d.pieces]
-        degenerate.append({
-            "rows": _labels(cons, d.rows), "rank": d.rank, "pieces": len(d.pieces),
-            "rho": max(rho), "rho_spread": max(rho) - min(rho),
-            "verdict": en.verdicts[index[d.pieces[int(np.argmax(rho))]]],
-            "radius": d.radius,
-        })
-    n_deg_pieces = sum(d["pieces"] for d in degenerate)
-    out.update(
-        status=status, checked=len(regions), realizable=len(realizable), counts=counts,
-        regions=len(realizable) - n_deg_pieces + len(degenerate), degenerate=degenerate,
-        failed=n_failed,
-        runtime_s=time.perf_counter() - t0,
-        criterion=f"full-dimensional critical region: Chebyshev radius > {cs.REGION_RTOL:g} "
-                  "in normalised parameters (weak inequalities; a region whose tight rows "
-                  "are dependent counts once per LICQ basis, grouped under 'degenerate')",
-    )
-    if len(todo) < len(possible):
-        out["reason"] = (f"LP budget of {lp_budget} critical-region LPs reached: "
-                         f"{len(regions)} of {len(possible)} one-sided sets checked")
-    elif n_failed:
-        out["reason"] = f"{n_failed} critical-region LPs failed (no valid point returned)"
-    if worst is not None:
-        out["worst"] = {"rows": _labels(cons, worst[0]), "rho": worst[1], "verdict": worst[2]}
-    out["_sets"] = set(realizable)
-    out["_degenerate"] = {tuple(sorted(d.rows)): deg["verdict"]
-                          for d, deg in zip(cs.degenerate_regions(cons, regions), degenerate,
-                                            strict=True)}
-    return out
 
 
 # --------------------------------------------------------------------------- MPC-LP
@@ -414,7 +198,7 @@ def lp_analysis(ctrl: UnconstrainedMPC, *, cost_limit: float = LP_COST_LIMIT) ->
     out: dict[str, Any] = {"status": "done", **sel.summary()}
     if not math.isfinite(out["max_rho"]):
         out["max_rho"] = None
-    out["verdict"] = (_worst_verdict({k: out[k] for k in ("stable", "marginal", "unstable")})
+    out["verdict"] = (cs.worst_verdict({k: out[k] for k in ("stable", "marginal", "unstable")})
                       if out["selections"] else None)
     out["details"] = sel.details()
     out["runtime_s"] = time.perf_counter() - t0
@@ -628,17 +412,18 @@ def _tracking(qp: dict, lp: dict) -> dict:
     return out
 
 
-def _visited(qp: dict, analysis: dict, rows: cs.ConstraintRows | None) -> dict | None:
+def _visited(qp: dict, analysis: cs.ConstrainedAnalysis,
+             rows: cs.ConstraintRows | None) -> dict | None:
     """The QP loop's own active sets against the enumeration and the realizable sets."""
-    if rows is None or analysis.get("status") != "done":
+    if rows is None or analysis.status != "done":
         return None
-    en: cs.Enumeration = analysis["_enumeration"]
-    real = analysis["realizable"]
+    en = analysis.enumeration
+    real = analysis.realizable
     index = {}
     for k, eqs in enumerate(en.equations):
         index[tuple(eqs)] = k
     visited, unknown, in_real, verdicts = 0, 0, 0, {"stable": 0, "marginal": 0, "unstable": 0}
-    deg_regions = real.get("_degenerate", {})
+    deg_regions = real.degenerate_verdicts
     in_deg = 0
     for act in qp["_sets"]:
         if not act:
@@ -652,14 +437,14 @@ def _visited(qp: dict, analysis: dict, rows: cs.ConstraintRows | None) -> dict |
             unknown += 1
             continue
         verdicts[en.verdicts[index[eqs]]] += 1
-        if mapped in real.get("_sets", set()):
+        if mapped in real.sets:
             in_real += 1
     return {
         "distinct_nonempty_sets": visited,
         "in_enumeration": visited - unknown,
         "degenerate": unknown,
         "in_degenerate_region": in_deg,
-        "realizable": in_real if real["status"] == "done" else None,
+        "realizable": in_real if real.status == "done" else None,
         "verdicts": verdicts,
         "note": "active sets the QP loop visited (rows with predicted margin <= "
                 f"{tol.ACTIVE_RTOL:g}); degenerate: linearly dependent or more than M rows; "
@@ -815,11 +600,12 @@ def compare(spec: Spec | dict | str | os.PathLike | None = None, progress: Any =
         first = res if first is None else first
         results[name] = _controller(pb, res, timed, spec.siso, Ts, timer.times)
         tick("MPC-LP loop" if name == "qp" else "active sets (sec. 7.3)")
-    analysis = constrained_analysis(ctrl, qp_pb, rows=rows)
+    sec73 = cs.constrained_analysis(ctrl, qp_pb, rows=rows, lp_budget=rg.LP_BUDGET)
+    analysis = as_dict(sec73)
     analysis["graph"] = region_graph(ctrl, qp_pb,
                                      certify_at=certificate_setpoint(spec, model.ny))
     tick("MPC-LP vertices, whole loop")
-    visited = _visited(results["qp"], analysis, rows)
+    visited = _visited(results["qp"], sec73, rows)
     if visited is not None:
         analysis["visited"] = visited
     lp_sum = lp_analysis(ctrl)

@@ -199,7 +199,7 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
                     realizable {status (done | partial | skipped), space, setpoint,
                     box, checked, realizable, counts, worst}, verdict (worst verdict
                     of the realizable sets, None when not decided) -- computed by
-                    workbench.app.compare.constrained_analysis, the summary of `compare`
+                    workbench.analysis.constrained.constrained_analysis, the summary of `compare`
       lp:           (with [constraints] or [lp]) MPC-LP vertex selections (eq. 7.13):
                     selections, stable, marginal, unstable, max_rho, worst,
                     unconstrained_rho, kind, status, verdict, details
@@ -247,12 +247,12 @@ lists per output (``step`` is ``(N, ny, nu)``, ``K`` is ``nu x nx``)::
             DIR/review.html (workbench.app.report.review_page).
 
 Realizability is decided in the parameter space
-:data:`workbench.app.compare.REGION_SPACE` (X in the controllable subspace of
+:data:`workbench.analysis.constrained.REGION_SPACE` (X in the controllable subspace of
 ``(Phi, theta)``, u(k-1) free), constant setpoint, box
 :data:`workbench.analysis.constrained.REGION_BOX` (in units of each channel's bounds), within the
 work budget :data:`workbench.analysis.regions.LP_BUDGET` (LPs, not seconds); designs whose
 enumeration is too large
-(:data:`workbench.app.compare.ENUM_COST_LIMIT`, typically MIMO) are skipped with the
+(:data:`workbench.analysis.constrained.ENUM_COST_LIMIT`, typically MIMO) are skipped with the
 reason stated.
 """
 

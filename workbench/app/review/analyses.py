@@ -15,7 +15,9 @@ from typing import Any
 
 import numpy as np
 
+from workbench.analysis import constrained as cs
 from workbench.analysis import fractional
+from workbench.analysis import regions as rg
 from workbench.analysis import softening as sf
 from workbench.analysis.controllability import controllability_report
 from workbench.analysis.extended import design_poles
@@ -478,12 +480,14 @@ def _constrained(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> tuple[
     """Ch. 7: ``analyses.constrained`` (with [constraints]) and ``analyses.lp``.
 
     The same functions as ``workbench compare``'s summary
-    (:func:`workbench.app.compare.constrained_analysis`, :func:`workbench.app.compare.lp_analysis`).
+    (:func:`workbench.analysis.constrained.constrained_analysis`,
+    :func:`workbench.app.compare.lp_analysis`).
     """
 
     con = None
     if spec.constraints:
-        con = cmp.strip_private(cmp.constrained_analysis(ctrl, _review_qp(spec, model, ctrl)))
+        con = as_dict(cs.constrained_analysis(ctrl, _review_qp(spec, model, ctrl),
+                                              lp_budget=rg.LP_BUDGET))
     return con, cmp.lp_analysis(ctrl)
 
 
