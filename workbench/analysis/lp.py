@@ -90,6 +90,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -112,6 +113,8 @@ from workbench.design.unconstrained import UnconstrainedMPC
 from workbench.model.poles import channel_balance, closed_loop_poles
 
 __all__ = [
+    "LP_COST_LIMIT",
+    "lp_analysis",
     "RANK_RTOL",
     "MAX_SELECTIONS",
     "EXACT_DPS",
@@ -933,3 +936,61 @@ def eq7_15_residual(ctrl: UnconstrainedMPC, rows: Sequence[int | str], *,
         weighted=bool(np.any(np.abs(np.asarray(ctrl.gamma_y) - 1.0) > 0)),
         cond=float(np.linalg.cond(A[sel])),
     )
+
+
+# ------------------------------------------------------------ sec. 7.4 summary (compare, review)
+LP_COST_LIMIT = 1e9
+"""Limit on the estimated cost of the MPC-LP selections, ``C(sum(P), sum(M)) * nx^3``.
+Measured here: Wood & Berry (P = 20 per output, M = 2 per input, nx = 62) is 2.2e10
+and took 53 s; 1e9 is a few seconds at that rate."""
+
+
+def lp_analysis(ctrl: UnconstrainedMPC, *, cost_limit: float = LP_COST_LIMIT) -> dict:
+    """Stability of the MPC-LP's vertex selections (sec. 7.4, eq. 7.13).
+
+    Calls :func:`selections` with ``kind="output"``: every
+    full-rank selection of ``sum(M)`` prediction rows (the vertex rows of the LP,
+    whether they come from an output bound or from the 1-norm objective's
+    ``|y_sp - y| = e`` rows, so the ``[constraints]`` do not restrict them; bounds
+    never change a feedback matrix).
+
+    Parameters
+    ----------
+    ctrl : UnconstrainedMPC
+        The design (``A``, ``Phi_p``, ``K``).
+    cost_limit : float
+        Estimated cost beyond which the enumeration is skipped (:data:`LP_COST_LIMIT`).
+
+    Returns
+    -------
+    dict
+        ``selections(...).summary()`` (``selections``, ``stable``, ``marginal``,
+        ``unstable``, ``max_rho``, ``worst``, ``unconstrained_rho``, ``kind``; a
+        ``max_rho`` of ``nan`` -- no full-rank selection -- becomes ``None``), with
+        ``status`` (``"done"`` or ``"skipped"`` with ``reason``), ``details`` and
+        ``runtime_s``.
+    """
+
+    t0 = time.perf_counter()
+    nP, nM = ctrl.A.shape
+    candidates = math.comb(nP, nM)
+    cost = float(candidates) * float(ctrl.model.nx) ** 3
+    if cost > cost_limit:
+        return {"status": "skipped", "kind": "output", "verdict": None, "candidates": candidates,
+                "reason": f"C({nP}, {nM}) = {candidates} candidate vertex selections on "
+                          f"{ctrl.model.nx} states: estimated cost {cost:.2g} exceeds "
+                          f"{cost_limit:.2g}", "runtime_s": time.perf_counter() - t0}
+    try:
+        with np.errstate(all="ignore"):
+            sel = selections(ctrl, None, kind="output")
+    except WorkbenchError as exc:
+        return {"status": "skipped", "reason": str(exc), "kind": "output", "verdict": None,
+                "runtime_s": time.perf_counter() - t0}
+    out: dict[str, Any] = {"status": "done", **sel.summary()}
+    if not math.isfinite(out["max_rho"]):
+        out["max_rho"] = None
+    out["verdict"] = (cs.worst_verdict({k: out[k] for k in ("stable", "marginal", "unstable")})
+                      if out["selections"] else None)
+    out["details"] = sel.details()
+    out["runtime_s"] = time.perf_counter() - t0
+    return out

@@ -36,7 +36,7 @@ The ``summary`` holds the stability verdicts: for the QP, the exact spectral
 radius of the unconstrained loop and the active-set analysis of sec. 7.3
 (:func:`workbench.analysis.constrained.constrained_analysis`, the same function
 ``workbench review`` uses for ``analyses.constrained``); for the LP, the selection analysis of
-:func:`workbench.analysis.lp.selections` (:func:`lp_analysis`); and which
+:func:`workbench.analysis.lp.selections` (:func:`workbench.analysis.lp.lp_analysis`); and which
 controller tracked better (lower ``iae``).  Those verdicts are of the controller on
 its model; ``summary.whole_loop`` is the loop both controllers actually run (true plant
 + observer + MPC under ``[mismatch]``, :func:`workbench.app.review.verdicts.whole_loop`).
@@ -87,21 +87,14 @@ from workbench.simulation import SimulationResult, simulate
 __all__ = [
     "COMPARE_STAGES",
     "DEFINITIONS",
-    "LP_COST_LIMIT",
     "compare",
     "compare_file",
     "region_graph",
     "failed_steps",
-    "lp_analysis",
     "strip_private",
 ]
 
 
-
-LP_COST_LIMIT = 1e9
-"""Limit on the estimated cost of the MPC-LP selections, ``C(sum(P), sum(M)) * nx^3``.
-Measured here: Wood & Berry (P = 20 per output, M = 2 per input, nx = 62) is 2.2e10
-and took 53 s; 1e9 is a few seconds at that rate."""
 
 
 
@@ -151,58 +144,6 @@ def region_graph(ctrl: UnconstrainedMPC, problem: ParametricProblem,
         g["check"] = chk
         g["switched_loop"] = rg.switched_loop(g.get("certificate"))
     return g
-
-
-# --------------------------------------------------------------------------- MPC-LP
-def lp_analysis(ctrl: UnconstrainedMPC, *, cost_limit: float = LP_COST_LIMIT) -> dict:
-    """Stability of the MPC-LP's vertex selections (sec. 7.4, eq. 7.13).
-
-    Calls :func:`workbench.analysis.lp.selections` with ``kind="output"``: every
-    full-rank selection of ``sum(M)`` prediction rows (the vertex rows of the LP,
-    whether they come from an output bound or from the 1-norm objective's
-    ``|y_sp - y| = e`` rows, so the ``[constraints]`` do not restrict them; bounds
-    never change a feedback matrix).
-
-    Parameters
-    ----------
-    ctrl : UnconstrainedMPC
-        The design (``A``, ``Phi_p``, ``K``).
-    cost_limit : float
-        Estimated cost beyond which the enumeration is skipped (:data:`LP_COST_LIMIT`).
-
-    Returns
-    -------
-    dict
-        ``selections(...).summary()`` (``selections``, ``stable``, ``marginal``,
-        ``unstable``, ``max_rho``, ``worst``, ``unconstrained_rho``, ``kind``; a
-        ``max_rho`` of ``nan`` -- no full-rank selection -- becomes ``None``), with
-        ``status`` (``"done"`` or ``"skipped"`` with ``reason``), ``details`` and
-        ``runtime_s``.
-    """
-
-    t0 = time.perf_counter()
-    nP, nM = ctrl.A.shape
-    candidates = math.comb(nP, nM)
-    cost = float(candidates) * float(ctrl.model.nx) ** 3
-    if cost > cost_limit:
-        return {"status": "skipped", "kind": "output", "verdict": None, "candidates": candidates,
-                "reason": f"C({nP}, {nM}) = {candidates} candidate vertex selections on "
-                          f"{ctrl.model.nx} states: estimated cost {cost:.2g} exceeds "
-                          f"{cost_limit:.2g}", "runtime_s": time.perf_counter() - t0}
-    try:
-        with np.errstate(all="ignore"):
-            sel = lpa.selections(ctrl, None, kind="output")
-    except WorkbenchError as exc:
-        return {"status": "skipped", "reason": str(exc), "kind": "output", "verdict": None,
-                "runtime_s": time.perf_counter() - t0}
-    out: dict[str, Any] = {"status": "done", **sel.summary()}
-    if not math.isfinite(out["max_rho"]):
-        out["max_rho"] = None
-    out["verdict"] = (cs.worst_verdict({k: out[k] for k in ("stable", "marginal", "unstable")})
-                      if out["selections"] else None)
-    out["details"] = sel.details()
-    out["runtime_s"] = time.perf_counter() - t0
-    return out
 
 
 # --------------------------------------------------------------------------- closed loops
@@ -608,7 +549,7 @@ def compare(spec: Spec | dict | str | os.PathLike | None = None, progress: Any =
     visited = _visited(results["qp"], sec73, rows)
     if visited is not None:
         analysis["visited"] = visited
-    lp_sum = lp_analysis(ctrl)
+    lp_sum = lpa.lp_analysis(ctrl)
     pr = closed_loop_poles(model, ctrl.K)
 
     def flat(a: np.ndarray):

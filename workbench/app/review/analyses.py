@@ -21,6 +21,7 @@ from workbench.analysis import regions as rg
 from workbench.analysis import softening as sf
 from workbench.analysis.controllability import controllability_report
 from workbench.analysis.extended import design_poles
+from workbench.analysis.lp import lp_analysis
 from workbench.analysis.margins import CIRCLE_TOL, robustness_report
 from workbench.analysis.mimo_margins import mimo_robustness_report
 from workbench.analysis.robustness import perturbation_report
@@ -481,14 +482,14 @@ def _constrained(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> tuple[
 
     The same functions as ``workbench compare``'s summary
     (:func:`workbench.analysis.constrained.constrained_analysis`,
-    :func:`workbench.app.compare.lp_analysis`).
+    :func:`workbench.analysis.lp.lp_analysis`).
     """
 
     con = None
     if spec.constraints:
         con = as_dict(cs.constrained_analysis(ctrl, _review_qp(spec, model, ctrl),
                                               lp_budget=rg.LP_BUDGET))
-    return con, cmp.lp_analysis(ctrl)
+    return con, lp_analysis(ctrl)
 
 
 def _review_qp(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
