@@ -22,9 +22,7 @@ import pytest
 import workbench as wb
 
 #: Public names still without an Examples section (may only shrink).
-MISSING = frozenset({
-    "ctrb_summary", "constraint_set", "enumerate_active_sets", "explore",
-})
+MISSING: frozenset[str] = frozenset()
 
 #: Names that are not objects with a docstring of their own, and why.
 NO_DOCSTRING = {"__version__": "a version string"}

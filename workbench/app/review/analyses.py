@@ -15,10 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from workbench.analysis import constrained as cs
 from workbench.analysis import fractional
+from workbench.analysis import regions as rg
 from workbench.analysis import softening as sf
 from workbench.analysis.controllability import controllability_report
 from workbench.analysis.extended import design_poles
+from workbench.analysis.lp import lp_analysis
 from workbench.analysis.margins import CIRCLE_TOL, robustness_report
 from workbench.analysis.mimo_margins import mimo_robustness_report
 from workbench.analysis.robustness import perturbation_report
@@ -55,6 +58,7 @@ from workbench.app.review.registry import (
 )
 from workbench.app.spec import Spec, lib_call, show
 from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import as_dict, to_json
 from workbench.base.spectra import verdict
 from workbench.base.tol import OFFSET_FREE_RTOL, PD_RTOL, VIOLATION_RTOL
 from workbench.design import (
@@ -233,8 +237,8 @@ def _observer(spec: Spec, model: DualModel) -> dict:
     """Ch. 5: the observer gain of eq. 5.15 with its exact poles (eq. 5.20)."""
     ob = spec.observer
     keys = ("kind", *ob["params"])
-    out = lib_call(spec.source, "observer", keys, observer_report, model, ob["kind"],
-                   **ob["params"])
+    out = as_dict(lib_call(spec.source, "observer", keys, observer_report, model, ob["kind"],
+                           **ob["params"]))
     if any(model.d):  # observers.* design on the d shift states of deadtime.undelayed
         out["dead_time_shift"] = list(model.d)
         out["states"] = ("the d = " + str(list(model.d)) + " dead-time shift as shift states "
@@ -477,13 +481,15 @@ def _constrained(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> tuple[
     """Ch. 7: ``analyses.constrained`` (with [constraints]) and ``analyses.lp``.
 
     The same functions as ``workbench compare``'s summary
-    (:func:`workbench.app.compare.constrained_analysis`, :func:`workbench.app.compare.lp_analysis`).
+    (:func:`workbench.analysis.constrained.constrained_analysis`,
+    :func:`workbench.analysis.lp.lp_analysis`).
     """
 
     con = None
     if spec.constraints:
-        con = cmp.strip_private(cmp.constrained_analysis(ctrl, _review_qp(spec, model, ctrl)))
-    return con, cmp.lp_analysis(ctrl)
+        con = as_dict(cs.constrained_analysis(ctrl, _review_qp(spec, model, ctrl),
+                                              lp_budget=rg.LP_BUDGET))
+    return con, lp_analysis(ctrl)
 
 
 def _review_qp(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
@@ -1231,9 +1237,9 @@ def _check_offset_entry(r: Review) -> dict:
 def _feedforward_entry(r: Review) -> dict:
     ff = r.spec.feedforward
     return {"disturbance": ff["echo"],
-            **lib_call(r.spec.source, "feedforward", ("N_FF", "gamma"), feedforward_report,
-                       r.model, ff["plant"], r.spec.P, r.spec.M, r.spec.lam, ff["N_FF"],
-                       ff["gamma"])}
+            **as_dict(lib_call(r.spec.source, "feedforward", ("N_FF", "gamma"),
+                               feedforward_report, r.model, ff["plant"], r.spec.P, r.spec.M,
+                               r.spec.lam, ff["N_FF"], ff["gamma"]))}
 
 
 def _constrained_entry(r: Review) -> dict:
@@ -1281,7 +1287,7 @@ REGISTRY: tuple[Stage, ...] = (
     )),
     Stage("observer, QP Hessian, simulation", (
         Entry("observer", analysis=lambda r: _observer(r.spec, r.model)),
-        Entry("controllability", analysis=lambda r: controllability_report(r.model)),
+        Entry("controllability", analysis=lambda r: to_json(controllability_report(r.model))),
         Entry("design_rank", check=lambda r: vd.check_design_rank(r.ctrl)),
         Entry("nominal_stability", check=lambda r: _check_stability(r.analyses["poles"]),
               advice={"nominal_stability": "detune: lower M, raise lam or lengthen P "
