@@ -274,11 +274,12 @@ class LoopModel:
     Attributes
     ----------
     core : casadi.Function
-        ``(z, ext, q, p) -> (z_next, out)``; ``ext`` the setpoint ``[Y_sp; y_sp(inf)]``,
-        ``q`` the parameters in the order of :attr:`params`, ``p`` the true plant's input
-        matrix ``vec(theta_t / (1 + Delta k))`` (eq. 6.1; empty for ``"plant"``);
-        ``out = [y(k); u]`` with ``u = u(k)`` (``"plant"``) or ``du(k)`` (``"eq6.1"``).
-        :attr:`step` is it at :attr:`p_value`.
+        ``(z, ext, q, p) -> (z_next, out)`` (property; :attr:`step` is it at
+        :attr:`p_value`).  The numbers -- ``K``, ``R``, ``Phi``, ``theta``, ``H``, ``L``,
+        the plant -- are an input of one graph shared by every loop of the same structure
+        (:class:`_Graph`); :attr:`core`, :attr:`channel`, :attr:`step` and :attr:`dstep`
+        bind them (built on first use), the matrices (:meth:`matrix`, :meth:`factors`, ...)
+        are evaluated on the shared graph directly.
     params : tuple of str
         Symbol names (among :data:`PARAMETERS`).
     layout : tuple of (str, int)
@@ -293,8 +294,8 @@ class LoopModel:
     outputs : int
         ``ny`` (the first entries of ``out``).
     channel : casadi.Function
-        ``(z, ext, w, q, p) -> (z_next, u)``: the step with the gain channel ``w`` in place
-        of ``Delta k u`` (:meth:`factors`).
+        ``(z, ext, w, q, p) -> (z_next, u)`` (property): the step with the gain channel
+        ``w`` in place of ``Delta k u`` (:meth:`factors`).
     p_value : ndarray
         The value of ``p`` (``shift_Delta_d(theta) + dtheta``, column-major).
     plant : tuple of ndarray or None
@@ -316,42 +317,67 @@ class LoopModel:
     True
     """
 
-    core: ca.Function = field(repr=False)
     params: tuple[str, ...]
     layout: tuple[tuple[str, int], ...]
     coordinates: str
     Ts: float | None
     n_setpoint: int
     outputs: int
-    channel: ca.Function = field(repr=False)
     p_value: np.ndarray = field(repr=False)
     plant: tuple | None = field(repr=False, default=None)
     nominal: dict = field(repr=False, default_factory=lambda: dict(_NOMINAL))
     _model: object = field(repr=False, default=None)
-    _sym: tuple = field(repr=False, default=())
+    _graph: _Graph = field(repr=False, default=None)
+    _data: np.ndarray = field(repr=False, default=None)
     _cache: dict = field(repr=False, default_factory=dict, compare=False)
+
+    def _bound(self, name: str, fun: ca.Function, free: tuple[int, ...],
+               names: list[str]) -> ca.Function:
+        """``fun`` of the shared graph with its data input (and ``p`` unless free) fixed to
+        this loop's values, as an ``SX`` function of the inputs ``free`` (built on first
+        use: the graph with this loop's numbers as constants)."""
+        key = ("bound", name, self.p_value.tobytes() if 3 not in free else b"")
+        if key not in self._cache:
+            syms, args = [], []
+            for k in range(fun.n_in()):
+                if k in free:
+                    syms.append(ca.SX.sym(names[len(syms)], fun.sparsity_in(k)))
+                    args.append(syms[-1])
+                elif k == fun.n_in() - 1:
+                    args.append(ca.DM(self._data))
+                else:
+                    args.append(ca.DM(self.p_value))
+            self._cache[key] = ca.Function(name, syms, fun.call(args), names,
+                                           fun.name_out())
+        return self._cache[key]
+
+    @property
+    def core(self) -> ca.Function:
+        """``(z, ext, q, p) -> (z_next, out)``; ``ext`` the setpoint ``[Y_sp; y_sp(inf)]``,
+        ``q`` the parameters in the order of :attr:`params`, ``p`` the true plant's input
+        matrix ``vec(theta_t / (1 + Delta k))`` (eq. 6.1; empty for ``"plant"``);
+        ``out = [y(k); u]`` with ``u = u(k)`` (``"plant"``) or ``du(k)`` (``"eq6.1"``)."""
+        return self._bound("loop_core", self._graph.core, (0, 1, 2, 3),
+                           ["z", "ext", "q", "p"])
+
+    @property
+    def channel(self) -> ca.Function:
+        """``(z, ext, w, q, p) -> (z_next, u)``: the step with the gain channel ``w`` in place
+        of ``Delta k u`` (:meth:`factors`)."""
+        return self._bound("loop_channel", self._graph.channel, (0, 1, 2, 3, 4),
+                           ["z", "ext", "w", "q", "p"])
 
     @property
     def step(self) -> ca.Function:
         """``(z, ext, q) -> (z_next, out)``: :attr:`core` at the true plant's :attr:`p_value`."""
-        key = ("step", self.p_value.tobytes())
-        if key not in self._cache:
-            z, ext, qs, ps, zn, out = self._sym
-            got = ca.substitute([zn, out], [ps], [ca.DM(self.p_value)])
-            self._cache[key] = ca.Function("loop_step", [z, ext, qs], got, ["z", "ext", "q"],
-                                           ["z_next", "out"])
-        return self._cache[key]
+        return self._bound("loop_step", self._graph.core, (0, 1, 2), ["z", "ext", "q"])
 
     @property
     def dstep(self) -> ca.Function:
         """``(z, ext, q, p) -> vec(d z+ / d q)`` (symbolic Jacobian in ``q``, built on first
         use)."""
-        if "dstep" not in self._cache:
-            z, ext, qs, ps, zn, _ = self._sym
-            self._cache["dstep"] = ca.Function("loop_dstep", [z, ext, qs, ps],
-                                               [ca.vec(ca.jacobian(zn, qs))],
-                                               ["z", "ext", "q", "p"], ["dz_next_dq"])
-        return self._cache["dstep"]
+        return self._bound("loop_dstep", self._graph.dstep(), (0, 1, 2, 3),
+                           ["z", "ext", "q", "p"])
 
     def with_mismatch(self, *, delay: int = 0, dtheta=None) -> LoopModel:
         """The same eq. 6.1 loop with another true-plant input matrix
@@ -390,9 +416,10 @@ class LoopModel:
     def linear(self, **q) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(A, B, C, D)`` of ``z+ = A z + B ext``, ``out = C z + D ext`` at ``q``."""
         qv = self._q(q)
-        nz, ne, p = self.nz, self.core.size1_in(1), self.p_value
-        zA, oC = _columns(self.core, 0, nz, (None, np.zeros(ne), qv, p), self._cache)
-        zB, oD = _columns(self.core, 1, ne, (np.zeros(nz), None, qv, p), self._cache)
+        g, d = self._graph, self._data
+        nz, ne, p = self.nz, g.n_ext, self.p_value
+        zA, oC = _columns(g.core, 0, nz, (None, np.zeros(ne), qv, p, d), g.cache)
+        zB, oD = _columns(g.core, 1, ne, (np.zeros(nz), None, qv, p, d), g.cache)
         return zA, zB, oC, oD
 
     def matrix(self, **q) -> np.ndarray:
@@ -402,15 +429,17 @@ class LoopModel:
         (forward-mode derivatives with unit seeds, one mapped evaluation of :attr:`step`),
         equal to ``casadi.jacobian`` of the expression to rounding (bit for bit at the
         nominal point; tested)."""
-        return _columns(self.core, 0, self.nz, (None, np.zeros(self.core.size1_in(1)),
-                                                 self._q(q), self.p_value), self._cache)[0]
+        g = self._graph
+        return _columns(g.core, 0, self.nz, (None, np.zeros(g.n_ext), self._q(q),
+                                             self.p_value, self._data), g.cache)[0]
 
     def derivative(self, name: str, **q) -> np.ndarray:
         """The exact ``dA/dq`` of parameter ``name`` at ``q``: the columns of the symbolic
         ``d z+ / d q`` (linear in ``z``) at the unit vectors."""
         i = self._name(name)
-        G = _columns(self.dstep, 0, self.nz, (None, np.zeros(self.core.size1_in(1)),
-                                               self._q(q), self.p_value), self._cache)[0]
+        g = self._graph
+        G = _columns(g.dstep(), 0, self.nz, (None, np.zeros(g.n_ext), self._q(q),
+                                             self.p_value, self._data), g.cache)[0]
         return G[i * self.nz:(i + 1) * self.nz]
 
     def factors(self, name: str = "dk", **q) -> tuple[np.ndarray, np.ndarray]:
@@ -424,15 +453,16 @@ class LoopModel:
                                  f"('dk'), got {name!r}")
         self._name(name)
         qv = self._q(q)
-        nz, ne, nw, p = self.nz, self.core.size1_in(1), self.channel.size1_in(2), self.p_value
+        g, d = self._graph, self._data
+        nz, ne, nw, p = self.nz, g.n_ext, g.channel.size1_in(2), self.p_value
         key = ("V", tuple(qv))  # du/dz is the controller's: the same for every theta_t
         if key not in self._cache:
-            self._cache[key] = _columns(self.channel, 0, nz,
-                                        (None, np.zeros(ne), np.zeros(nw), qv, p),
-                                        self._cache)[1]
+            self._cache[key] = _columns(g.channel, 0, nz,
+                                        (None, np.zeros(ne), np.zeros(nw), qv, p, d),
+                                        g.cache)[1]
         V = self._cache[key].copy()
-        U, _ = _columns(self.channel, 2, nw, (np.zeros(nz), np.zeros(ne), None, qv, p),
-                        self._cache)
+        U, _ = _columns(g.channel, 2, nw, (np.zeros(nz), np.zeros(ne), None, qv, p, d),
+                        g.cache)
         return U, V
 
     def affine(self, name: str = "dk", **q) -> tuple[np.ndarray, np.ndarray]:
@@ -524,49 +554,155 @@ def _dm(M) -> ca.DM:
                  M[r, c].tolist())
 
 
-def _eq61_step(law: _Law, Lm, thb, dPhi, z, ext, alpha, lam, w):
+def _eq61_step(g: dict, thb, z, ext, w):
     """One sample of eq. 6.1 (module docstring) with the gain channel ``w`` in place of
-    ``Delta k du``: ``(z_next, out, du)``."""
-    model = law.model
-    nx = model.nx
-    Phi = _dm(model.Phi)
-    ILH = _dm(np.eye(nx) - Lm @ model.H)
+    ``Delta k du``: ``(z_next, out, du)``.  ``g``: the matrices (:func:`_data_items`) and
+    the gains ``K``, ``R``, ``Rs`` as CasADi expressions."""
+    nx = g["Phi"].shape[0]
+    Phi, ILH = g["Phi"], g["ILH"]
     X, Xbar = z[:nx], z[nx:]
-    K, R, Rs = law.gains(alpha, lam)
-    nsp = law.R0.shape[1]
+    K, R, Rs = g["K"], g["R"], g["Rs"]
+    nsp = R.shape[1]
     du = -ca.mtimes(K, X - Xbar) + ca.mtimes(R, ext[:nsp])
     if Rs is not None:
         du = du + ca.mtimes(Rs, ext[nsp:])
-    slow = ca.mtimes(_dm(dPhi), X) if dPhi is not None else ca.SX.zeros(nx)
+    slow = ca.mtimes(g["dPhi"], X) if "dPhi" in g else ca.SX.zeros(nx)
     Xn = ca.mtimes(Phi, X) + slow + ca.mtimes(thb, du) + ca.mtimes(thb, w)
     # X+ - (Phi X_hat + theta du): the model's one-step prediction error
-    err = ca.mtimes(Phi, Xbar) + slow + ca.mtimes(thb - _dm(model.theta), du) \
+    err = ca.mtimes(Phi, Xbar) + slow + ca.mtimes(thb - g["theta"], du) \
         + ca.mtimes(thb, w)
     Xbn = ca.mtimes(ILH, err)
-    out = ca.vertcat(ca.mtimes(_dm(model.H), X), du)
+    out = ca.vertcat(ca.mtimes(g["H"], X), du)
     return ca.vertcat(Xn, Xbn), out, du
 
 
-def _plant_step(law: _Law, Lm, plant_m, z, ext, alpha, lam, w):
+def _plant_step(g: dict, z, ext, w):
     """One sample of the plant loop ``z = [x_p; X(k|k-1); u(k-1)]`` (module docstring) with
     the gain channel ``w`` in place of ``Delta k u``: ``(z_next, out, u)``."""
-    model = law.model
-    nx = model.nx
-    Ap, Bp, Cp = plant_m
-    npl = Ap.shape[0]
+    nx = g["Phi"].shape[0]
+    npl = g["Ap"].shape[0]
     xp, Xp, up = z[:npl], z[npl:npl + nx], z[npl + nx:]
-    X = ca.mtimes(_dm(Lm @ Cp), xp) + ca.mtimes(_dm(np.eye(nx) - Lm @ model.H), Xp)
-    K, R, Rs = law.gains(alpha, lam)            # X(k) = X(k|k-1) + L (y - H X(k|k-1))
-    nsp = law.R0.shape[1]
+    X = ca.mtimes(g["LCp"], xp) + ca.mtimes(g["ILH"], Xp)
+    K, R, Rs = g["K"], g["R"], g["Rs"]          # X(k) = X(k|k-1) + L (y - H X(k|k-1))
+    nsp = R.shape[1]
     du = -ca.mtimes(K, X) + ca.mtimes(R, ext[:nsp])
     if Rs is not None:
         du = du + ca.mtimes(Rs, ext[nsp:])
     u = up + du
-    B = _dm(Bp)
-    xpn = ca.mtimes(_dm(Ap), xp) + ca.mtimes(B, u) + ca.mtimes(B, w)
-    Xn = ca.mtimes(_dm(model.Phi), X) + ca.mtimes(_dm(model.theta), du)
-    out = ca.vertcat(ca.mtimes(_dm(Cp), xp), u)
+    B = g["Bp"]
+    xpn = ca.mtimes(g["Ap"], xp) + ca.mtimes(B, u) + ca.mtimes(B, w)
+    Xn = ca.mtimes(g["Phi"], X) + ca.mtimes(g["theta"], du)
+    out = ca.vertcat(ca.mtimes(g["Cp"], xp), u)
     return ca.vertcat(xpn, Xn, u), out, u
+
+
+GRAPH_CACHE_SIZE = 256
+"""Compiled loop graphs kept (:class:`_Graph`, least recently built dropped first)."""
+
+_GRAPHS: dict = {}
+
+
+class _Graph:
+    """The loop of one *structure* as CasADi Functions whose numbers are an input.
+
+    ``core(z, ext, q, p, d)`` and ``channel(z, ext, w, q, p, d)``: ``d`` the nonzeros of
+    the matrices of :func:`_data_items` (column-major, one after the other).  Each matrix
+    enters as a symbol with the sparsity of its exact nonzeros, so an evaluation performs
+    the operations of the graph with those numbers as constants (CasADi drops the terms
+    of an exact-zero constant the same way), bit for bit.  The structure -- coordinates,
+    sizes, parameters, which matrices are present and their nonzero patterns -- is the
+    key of :data:`_GRAPHS`: one graph (and its mapped evaluations, :attr:`cache`) serves
+    every controller of that structure.
+    """
+
+    def __init__(self, coordinates, items, symbols, nz, nsp, n_ext, nx, nu, law=None,
+                 lam=False):
+        z = ca.SX.sym("z", nz)
+        ext = ca.SX.sym("ext", n_ext)
+        qs = ca.SX.sym("q", len(symbols))
+        sym = {name: qs[i] for i, name in enumerate(symbols)}
+        nnz = sum(int(np.count_nonzero(m)) for _, m in items)
+        ds = ca.SX.sym("d", nnz)
+        g, o = {}, 0
+        for name, mask in items:
+            c, r = np.nonzero(mask.T)  # column-major: CasADi's order of the nonzeros
+            sp = ca.Sparsity.triplet(mask.shape[0], mask.shape[1], r.tolist(), c.tolist())
+            g[name] = ca.SX(sp, ds[o:o + r.size]) if r.size else ca.SX(*mask.shape)
+            o += r.size
+        alpha = sym.get("alpha", 0.0)
+        if lam:  # K(lam), R(lam) of eq. 4.4: the design's numbers are constants of the graph
+            g["K"], g["R"], g["Rs"] = law.gains(alpha, sym["lam"])
+        else:
+            g["K"] = g["K0"] if "K1" not in g else g["K0"] + alpha * g["K1"]
+            g["R"] = g["R0"] if "R1" not in g else g["R0"] + alpha * g["R1"]
+            g["Rs"] = None
+            if "Rs0" in g:
+                g["Rs"] = g["Rs0"] if "Rs1" not in g else g["Rs0"] + alpha * g["Rs1"]
+        wg = ca.SX.sym("w", nu)
+        if coordinates == "eq6.1":
+            ps = ca.SX.sym("theta", nx * nu)
+            zn_w, out, v = _eq61_step(g, ca.reshape(ps, nx, nu), z, ext, wg)
+        else:
+            ps = ca.SX.sym("p", 0)
+            zn_w, out, v = _plant_step(g, z, ext, wg)
+        zn = ca.substitute(zn_w, wg, sym.get("dk", 0.0) * v)  # true plant input (1+dk) u
+        self.core = ca.Function("loop_core", [z, ext, qs, ps, ds], [zn, out],
+                                ["z", "ext", "q", "p", "d"], ["z_next", "out"])
+        self.channel = ca.Function("loop_channel", [z, ext, wg, qs, ps, ds], [zn_w, v],
+                                   ["z", "ext", "w", "q", "p", "d"], ["z_next", "u"])
+        self.n_ext = n_ext
+        self.cache: dict = {}
+        self._sym = (z, ext, qs, ps, ds, zn)
+
+    def dstep(self) -> ca.Function:
+        """``(z, ext, q, p, d) -> vec(d z+ / d q)`` (built on first use)."""
+        if "dstep" not in self.cache:
+            z, ext, qs, ps, ds, zn = self._sym
+            self.cache["dstep"] = ca.Function("loop_dstep", [z, ext, qs, ps, ds],
+                                              [ca.vec(ca.jacobian(zn, qs))],
+                                              ["z", "ext", "q", "p", "d"], ["dz_next_dq"])
+        return self.cache["dstep"]
+
+
+def _data_items(law: _Law, coordinates: str, Lm, dPhi, plant_m, lam: bool):
+    """The matrices of the loop, ``[(name, matrix)]`` (what :class:`_Graph` takes as its
+    data input ``d``); the gains are left out for ``lam`` (constants of the graph)."""
+    model = law.model
+    nx = model.nx
+    if coordinates == "eq6.1":
+        items = [("Phi", model.Phi), ("ILH", np.eye(nx) - Lm @ model.H),
+                 ("theta", model.theta), ("H", model.H)]
+        if dPhi is not None:
+            items.append(("dPhi", dPhi))
+    else:
+        Ap, Bp, Cp = plant_m
+        items = [("LCp", Lm @ Cp), ("ILH", np.eye(nx) - Lm @ model.H), ("Ap", Ap),
+                 ("Bp", Bp), ("Cp", Cp), ("Phi", model.Phi), ("theta", model.theta)]
+    if not lam:
+        for name in ("K0", "K1", "R0", "R1", "Rs0", "Rs1"):
+            M = getattr(law, name)
+            if M is not None:
+                items.append((name, M))
+    return [(name, np.atleast_2d(np.asarray(M, dtype=float))) for name, M in items]
+
+
+def _graph(law: _Law, coordinates: str, items, symbols, nz, nsp, n_ext, lam: bool):
+    """``(graph, d)``: the shared :class:`_Graph` of this structure and the data vector."""
+    masks = [(name, M != 0) for name, M in items]
+    d = np.concatenate([M.T[m.T] for (_, M), (_, m) in zip(items, masks, strict=True)]) \
+        if items else np.zeros(0)
+    nx, nu = law.model.nx, law.model.nu
+    if lam:  # the design is in the graph: not shared
+        return _Graph(coordinates, masks, symbols, nz, nsp, n_ext, nx, nu, law, lam=True), d
+    key = (coordinates, tuple(symbols), nz, nsp, n_ext, nx, nu,
+           tuple((name, m.shape, np.packbits(m, axis=None).tobytes()) for name, m in masks))
+    graph = _GRAPHS.pop(key, None)
+    if graph is None:
+        graph = _Graph(coordinates, masks, symbols, nz, nsp, n_ext, nx, nu)
+        if len(_GRAPHS) >= GRAPH_CACHE_SIZE:
+            _GRAPHS.pop(next(iter(_GRAPHS)))
+    _GRAPHS[key] = graph  # most recently used last
+    return graph, d
 
 
 def build_loop(
@@ -634,30 +770,18 @@ def build_loop(
     delay = check_delay(delay)
     Lm = observer_matrix(model, observer)
     nx, nu, ny = model.nx, model.nu, model.ny
-    qs = ca.SX.sym("q", len(symbols))
-    sym = {name: qs[i] for i, name in enumerate(symbols)}
-    dk = sym.get("dk", 0.0)
-    alpha = sym.get("alpha", 0.0)
-    lam = sym.get("lam")
+    lam = "lam" in symbols
     nominal = dict(_NOMINAL)
-    if lam is not None:
+    if lam:
         nominal["lam"] = _check_lam(law)
     nsp = law.R0.shape[1]
     next_ = nsp + (ny if law.Rs0 is not None else 0)
-    ext = ca.SX.sym("ext", next_)
     if plant is None:
         dPhi_m = check_matrix(dPhi, (nx, nx), "dPhi")
         dtheta_m = check_matrix(dtheta, (nx, nu), "dtheta")
         theta_b = _theta_true(model, delay, dtheta_m)
-        ps = ca.SX.sym("theta", nx * nu)
         p_value = theta_b.ravel(order="F")
         layout = (("X", nx), ("Xbar", nx))
-        z = ca.SX.sym("z", 2 * nx)
-
-        def make(w):
-            return _eq61_step(law, Lm, ca.reshape(ps, nx, nu), dPhi_m, z, ext, alpha, lam,
-                              w)
-
         coordinates, Ts_loop, plant_m = "eq6.1", model.Ts, None
     else:
         if dPhi is not None or dtheta is not None:
@@ -671,24 +795,14 @@ def build_loop(
         if delay:
             Ap, Bp, Cp = delay_line(Ap, Bp, np.zeros_like(Bp), Cp, delay)
         layout = (("x_p", Ap.shape[0]), ("X", nx), ("u", nu))
-        z = ca.SX.sym("z", Ap.shape[0] + nx + nu)
-
-        def make(w):
-            return _plant_step(law, Lm, (Ap, Bp, Cp), z, ext, alpha, lam, w)
-
-        coordinates, plant_m = "plant", (Ap, Bp, Cp)
-        ps, p_value = ca.SX.sym("p", 0), np.zeros(0)
-    wg = ca.SX.sym("w", nu)
-    zn_w, out, v = make(wg)
-    zn = ca.substitute(zn_w, wg, dk * v)  # the true plant's input (1 + Delta k) u
-    core = ca.Function("loop_core", [z, ext, qs, ps], [zn, out], ["z", "ext", "q", "p"],
-                       ["z_next", "out"])
-    channel = ca.Function("loop_channel", [z, ext, wg, qs, ps], [zn_w, v],
-                          ["z", "ext", "w", "q", "p"], ["z_next", "u"])
-    return LoopModel(core=core, params=symbols, layout=layout, coordinates=coordinates,
-                     Ts=Ts_loop, n_setpoint=nsp, outputs=ny, channel=channel,
-                     p_value=p_value, plant=plant_m, nominal=nominal, _model=model,
-                     _sym=(z, ext, qs, ps, zn, out))
+        coordinates, plant_m, dPhi_m = "plant", (Ap, Bp, Cp), None
+        p_value = np.zeros(0)
+    nz = int(sum(n for _, n in layout))
+    items = _data_items(law, coordinates, Lm, dPhi_m, plant_m, lam)
+    graph, data = _graph(law, coordinates, items, symbols, nz, nsp, next_, lam)
+    return LoopModel(params=symbols, layout=layout, coordinates=coordinates,
+                     Ts=Ts_loop, n_setpoint=nsp, outputs=ny, p_value=p_value, plant=plant_m,
+                     nominal=nominal, _model=model, _graph=graph, _data=data)
 
 
 def _check_lam(law: _Law) -> float:
