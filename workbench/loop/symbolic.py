@@ -849,19 +849,38 @@ def _theta_true(model, delay: int, dtheta) -> np.ndarray:
 def _columns(fun: ca.Function, which: int, n: int, args,
              cache: dict | None = None) -> tuple[np.ndarray, ...]:
     """The outputs of ``fun`` (linear in input ``which``, the others held at ``args``) at
-    the ``n`` unit vectors of that input, as matrices (one column per unit vector)."""
+    the ``n`` unit vectors of that input, as matrices (one column per unit vector).
+
+    One mapped evaluation (``fun.map(n)`` at the identity, wrapped once per ``(fun, which,
+    n)`` in ``cache``), called through a CasADi buffer on the numpy arrays themselves."""
     if n == 0:
         return tuple(np.zeros((fun.size1_out(k), 0)) for k in range(fun.n_out()))
-    full = [ca.DM.zeros(fun.size1_in(k), 1) if a is None or not np.any(a) else ca.DM(a)
-            for k, a in enumerate(args)]
-    full[which] = ca.DM.eye(n)
-    key = ("map", fun.name(), n)
-    if cache is None:
-        mapped = fun.map(n)
-    else:
-        mapped = cache.get(key)
-        if mapped is None:
-            mapped = cache[key] = fun.map(n)
-    res = mapped.call(full)
-    return tuple(np.array(r, dtype=float).reshape(fun.size1_out(k), n, order="F")
-                 for k, r in enumerate(res))
+    key = ("cols", fun.name(), which, n)
+    wrapped = None if cache is None else cache.get(key)
+    if wrapped is None:
+        syms = [ca.MX.sym(fun.name_in(k), fun.sparsity_in(k)) for k in range(fun.n_in())
+                if k != which]
+        full = list(syms)
+        full.insert(which, ca.MX(ca.DM.eye(n)))
+        res = fun.map(n).call(full)
+        wrapped = ca.Function(f"{fun.name()}_cols{which}", syms,
+                              [ca.densify(r) for r in res])
+        if cache is not None:
+            cache[key] = wrapped
+    buf, run = wrapped.buffer()
+    keep = []
+    for i, a in enumerate(a for k, a in enumerate(args) if k != which):
+        size = wrapped.nnz_in(i)
+        arr = np.zeros(size) if a is None else np.ascontiguousarray(a, dtype=float).ravel()
+        if arr.size != size:
+            raise WorkbenchError(f"{fun.name_in(i if i < which else i + 1)}: expected "
+                                 f"{size} numbers, got {arr.size}")
+        keep.append(arr)
+        if size:
+            buf.set_arg(i, memoryview(arr))
+    outs = [np.empty((n, fun.size1_out(k))) for k in range(fun.n_out())]
+    for k, o in enumerate(outs):
+        if o.size:
+            buf.set_res(k, memoryview(o))
+    run()
+    return tuple(np.ascontiguousarray(o.T) for o in outs)
