@@ -119,6 +119,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg
@@ -219,12 +220,19 @@ class Crossing:
         ``d pole / d Delta k`` there: ``w^H A1 v / w^H v`` with ``A1`` the exact derivative
         of the symbolic loop (:meth:`workbench.loop.symbolic.LoopModel.derivative`, in the
         family's moving part ``B1 = T^T A1 T``); NaN for a pole that is not simple.
+        Computed on first access (one eigensolve; most callers never read it).
     """
 
     gain: float
     pole: complex
     residual: float
-    slope: complex = complex(math.nan, math.nan)
+    _family: AffineLoop | None = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def slope(self) -> complex:
+        if self._family is None:
+            return complex(math.nan, math.nan)
+        return _slope_at(self._family, self.gain, self.pole)
 
     @property
     def modulus_slope(self) -> float:
@@ -274,7 +282,7 @@ class GainMargins:
         The critical poles of the nominal loop -- the moving poles of largest modulus at
         ``Delta k = 0`` (non-negative imaginary part) -- with their first-order
         sensitivity ``d lambda / d Delta k`` (:func:`critical_sensitivities`).  The fixed
-        poles do not move (slope 0).
+        poles do not move (slope 0).  Computed on first access.
     """
 
     gain_margin_up: float
@@ -293,7 +301,11 @@ class GainMargins:
     defective: tuple[complex, ...] = ()
     rest_radius: float | None = None
     circle_tol: float = CIRCLE_TOL
-    dominant_slopes: tuple[tuple[complex, complex], ...] = ()
+    _family: AffineLoop | None = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def dominant_slopes(self) -> tuple[tuple[complex, complex], ...]:
+        return () if self._family is None else critical_sensitivities(self._family)
 
 
 @dataclass(frozen=True)
@@ -751,7 +763,7 @@ def _crossings_from(family: AffineLoop, cand, verify_tol: float,
         gp, zp, res = _polish(family, float(g), start=start, factors=factors)
         if any(abs(gp - c.gain) <= 1e-9 * (1.0 + abs(gp)) for c in found):
             continue
-        found.append(Crossing(gain=gp, pole=zp, residual=res, slope=_slope_at(family, gp, zp)))
+        found.append(Crossing(gain=gp, pole=zp, residual=res, _family=family))
     found.sort(key=lambda c: c.gain)
     return tuple(found)
 
@@ -862,7 +874,7 @@ def gain_margins(
         fixed_radius=fam.fixed_radius(), co_dim=fam.co_dim, method=method, route=fam.route,
         marginal_tol=marginal_tol, verify_tol=verify_tol, excluded=upper_half(excluded),
         defective=upper_half(defective), rest_radius=rho_rest,
-        dominant_slopes=critical_sensitivities(fam),
+        _family=fam,
     )
 
 
