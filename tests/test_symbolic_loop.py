@@ -379,3 +379,46 @@ def test_lam_symbol_needs_one_weight():
         build_loop(design.unconstrained(model, 8, 2, [0.1, 0.2]), symbols=("lam",))
     with pytest.raises(WorkbenchError, match="lam"):
         build_loop(fractional(model, 10, 1, lam=0.1), symbols=("lam",))
+
+
+def _baked_columns(fun, n, args):
+    """The old evaluation: the bound Function (this loop's numbers as graph constants) at
+    the ``n`` unit vectors of its first input, one mapped call on DMs."""
+    import casadi as ca
+
+    res = fun.map(n).call([ca.DM.eye(n)] + [ca.DM(a) for a in args])
+    return [np.array(r, dtype=float) for r in res]
+
+
+@pytest.mark.parametrize("plant", [None, PLANT])
+def test_shared_graph_is_bit_for_bit_the_baked_one(siso, plant):
+    """Two designs of one structure share one compiled graph (the numbers are its input);
+    its matrices are bit for bit those of the graph with the numbers as constants."""
+    other = design.unconstrained(siso.model, 10, 2, 0.7)
+    a, b = build_loop(siso, plant, "dmc"), build_loop(other, plant, "dmc")
+    assert a._graph is b._graph
+    for loop in (a, b):
+        for dk in (0.0, 0.37):
+            ne = loop.step.size1_in(1)
+            A, C = _baked_columns(loop.core, loop.nz, [np.zeros(ne), [dk], loop.p_value])
+            assert np.array_equal(A, loop.matrix(dk=dk))
+            assert np.array_equal(np.signbit(A), np.signbit(loop.matrix(dk=dk)))
+            assert np.array_equal(C, loop.linear(dk=dk)[2])
+        U, V = loop.factors()
+        _, Vb = _baked_columns(loop.channel, loop.nz, [np.zeros(ne), np.zeros(1), [0.0],
+                                                       loop.p_value])
+        assert np.array_equal(V, Vb)
+    ref = _eq61_textbook(other, dmc(other.model), other.model.theta) if plant is None \
+        else _plant_textbook(other, PLANT, dmc(other.model), 0.0, 0)
+    assert np.max(np.abs(b.matrix() - ref)) <= _bound(ref)
+
+
+def test_graph_depends_on_the_nonzero_pattern(siso):
+    """A matrix with another exact-zero pattern is another graph (the zeros are structural,
+    as they were as constants)."""
+    L = dmc(siso.model).copy()
+    L[0, 0] = 0.0 if L[0, 0] else 0.5
+    a, b = build_loop(siso, None, "dmc"), build_loop(siso, None, L)
+    assert a._graph is not b._graph
+    ref = _eq61_textbook(siso, L, siso.model.theta)
+    assert np.max(np.abs(b.matrix() - ref)) <= _bound(ref)

@@ -52,6 +52,17 @@ w^H (dA/dq) v / w^H v`` (:meth:`~LoopModel.sensitivity`), the compiled simulatio
 
 The loop is linear in ``z`` and ``ext``, so every Jacobian is independent of the point it
 is taken at; it is evaluated at ``z = 0``, ``ext = 0``.
+
+Cost.  The graph is built once per *structure* (coordinates, sizes, parameters, which
+matrices are present and their exact-zero patterns; :class:`_Graph`, kept in a cache of
+:data:`GRAPH_CACHE_SIZE`) with the numbers -- ``K``, ``R``, ``Phi``, ``theta``, ``H``,
+``I - L H``, the plant -- as one input ``d``; every controller of that structure is an
+evaluation of it.  Each matrix enters with the sparsity of its nonzeros, so the
+evaluation performs exactly the operations of the graph with the numbers as constants
+(CasADi drops a constant zero's terms the same way): bit for bit the same matrices
+(tested).  The unit-vector Jacobians are one wrapped mapped Function per graph, called on
+the numpy arrays through a CasADi buffer; the bound Functions (:attr:`LoopModel.core`,
+:attr:`~LoopModel.step`, ...) are built only when asked for.
 """
 
 from __future__ import annotations
