@@ -529,10 +529,34 @@ def _sweep_crossings(A: np.ndarray | _Resolvent, u: np.ndarray, v: np.ndarray,
     -------
     list of (s, w)
     """
-    res = A if isinstance(A, _Resolvent) else _Resolvent(A)
-    A = res.A
     u = np.asarray(u, dtype=float).ravel()
     v = np.asarray(v, dtype=float).ravel()
+    if isinstance(A, _Resolvent):
+        return _sweep_crossings_of(A, u, v, points)
+    A = np.asarray(A, dtype=float)
+    key = (A.shape, A.tobytes(), u.tobytes(), v.tobytes(), int(points))
+    hit = _SWEEPS.get(key)
+    if hit is None:
+        if len(_SWEEPS) >= _SWEEPS_MAX:
+            _SWEEPS.clear()
+        hit = _SWEEPS[key] = tuple(_sweep_crossings_of(_Resolvent(A), u, v, points))
+    return list(hit)
+
+
+_SWEEPS: dict[tuple, tuple[tuple[float, float], ...]] = {}
+"""Crossings of :func:`_sweep_crossings` by the value of ``(A, u, v, points)``: the same
+rank-one family recurs (a probe direction that is also a gain-margin direction, the
+minimal part of a family reached from two loops), and the same inputs give the same
+sweep."""
+
+_SWEEPS_MAX = 512
+"""Sweeps remembered per process (the memo is emptied when full)."""
+
+
+def _sweep_crossings_of(res: _Resolvent, u: np.ndarray, v: np.ndarray, points: int
+                        ) -> list[tuple[float, float]]:
+    """:func:`_sweep_crossings` on the resolvent ``res`` (flat float ``u``, ``v``)."""
+    A = res.A
     uc = u.astype(complex)
     Ac = A.astype(complex)
     AcF = np.asfortranarray(Ac)   # zgesv's own order: no copy per call

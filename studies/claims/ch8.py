@@ -216,13 +216,59 @@ def _case(kind: str, index: int, rng: np.random.Generator) -> _Case:
     return _thesis_cases()[index] if kind == "thesis" else _random_case(rng, index)
 
 
+_DESIGNS: dict[tuple, tuple[DualModel, Any]] = {}
+"""Unconstrained designs of :func:`_fr` by ``(id(model), P, M, lam)`` (the model kept to
+check the id), so that the overlapping pairs of one system -- ``(M, M + 1)`` and
+``(M + 1, M + 2)``, the pairs of the "any two" menu -- solve each design once."""
+
+_DESIGNS_MAX = 256
+"""Designs remembered per process (the memo is emptied when full)."""
+
+
+def _design(model: DualModel, P, M, lam=0.0):
+    """``design.unconstrained(model, P, M, lam)``, remembered (:data:`_DESIGNS`); the same
+    inputs give the same design, shared read-only by the pairs that use it."""
+    key = (id(model), _hkey(P), _hkey(M), _hkey(lam))
+    hit = _DESIGNS.get(key)
+    if hit is None or hit[0] is not model:
+        if len(_DESIGNS) >= _DESIGNS_MAX:
+            _DESIGNS.clear()
+        hit = _DESIGNS[key] = (model, design.unconstrained(model, P, M, lam))
+    return hit[1]
+
+
+def _hkey(x) -> Any:
+    """A hashable key of a horizon, weight or design tuple (numbers, or sequences of them),
+    the type of each number included (``1`` and ``1.0`` are different keys)."""
+    if isinstance(x, np.ndarray):
+        x = x.tolist()
+    if isinstance(x, (list, tuple)):
+        return ("seq",) + tuple(_hkey(v) for v in x)
+    return (type(x).__name__, x)
+
+
+_FRS: dict[tuple, tuple[DualModel, fx.FractionalMPC]] = {}
+"""Alpha-controllers of :func:`_fr` by ``(id(model), d0, d1)`` (the model kept to check
+the id): the claims of this chapter analyse the same thesis pairs, and an alpha-controller
+keeps what it has computed (poles per alpha, its family)."""
+
+
 def _fr(model: DualModel, d0, d1) -> fx.FractionalMPC:
-    """The alpha-controller of a pair: eq. 8.6 for adjacent horizons, else between()."""
+    """The alpha-controller of a pair: eq. 8.6 for adjacent horizons, else between()
+    (remembered, :data:`_FRS`; the designs through :func:`_design`)."""
+    key = (id(model), _hkey(d0), _hkey(d1))
+    hit = _FRS.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
     (P0, M0, l0), (P1, M1, l1) = d0, d1
     if P0 == P1 and l0 == l1 and M1 == M0 + 1:
-        return fx.fractional(model, P0, M0, lam=l0)
-    return fx.between(design.unconstrained(model, P0, M0, l0),
-                      design.unconstrained(model, P1, M1, l1))
+        fr = fx.fractional(model, P0, M0, lam=l0, design=_design)
+    else:
+        fr = fx.between(_design(model, P0, M0, l0), _design(model, P1, M1, l1))
+    if len(_FRS) >= _DESIGNS_MAX:
+        _FRS.clear()
+    _FRS[key] = (model, fr)
+    return fr
 
 
 def _fn(claim_id: str) -> str:

@@ -553,7 +553,8 @@ class FractionalMPC:
         )
 
 
-def fractional(model: DualModel, P, m, n=None, lam=0.0, **kw) -> FractionalMPC:
+def fractional(model: DualModel, P, m, n=None, lam=0.0, *, design=None, **kw
+               ) -> FractionalMPC:
     """The fractional-horizon controller ``M = m + alpha (n - m)`` (sec. 8.2.2).
 
     Parameters
@@ -568,6 +569,9 @@ def fractional(model: DualModel, P, m, n=None, lam=0.0, **kw) -> FractionalMPC:
         per input.
     lam : float or sequence
         Move weight, the same for both designs.
+    design : callable, optional
+        Builds the two designs, called as :func:`workbench.design.unconstrained`
+        (default); a caller that solves many overlapping pairs passes a memo of it.
     **kw
         Passed to :func:`workbench.design.unconstrained` (``gamma_y``, ``solve`` ..).
 
@@ -591,8 +595,9 @@ def fractional(model: DualModel, P, m, n=None, lam=0.0, **kw) -> FractionalMPC:
     ns = [v + 1 for v in ms] if n is None else horizons(n, model.nu, "n")
     if any(b <= a for a, b in zip(ms, ns, strict=True)):
         raise WorkbenchError(f"n: expected n > m per input, got m = {ms}, n = {ns}")
-    c0 = unconstrained(model, P, ms, lam, **kw)
-    c1 = unconstrained(model, P, ns, lam, **kw)
+    make = unconstrained if design is None else design
+    c0 = make(model, P, ms, lam, **kw)
+    c1 = make(model, P, ns, lam, **kw)
     mm = ms[0] if len(ms) == 1 else ms
     nn = ns[0] if len(ns) == 1 else ns
     label = f"M = {mm} + alpha" if n is None else f"M = {mm} + alpha ({nn} - {mm})"
