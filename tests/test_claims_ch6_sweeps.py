@@ -85,3 +85,20 @@ def test_norm_of_M_B_with_the_twin_factor_matches_svd(printed):
     tol = 10 * lp.N * np.finfo(float).eps * np.linalg.cond(Z)
     got = claims_ch6._nMB(lp, B, printed)(w)
     assert np.all(np.abs(got - ref) <= tol * ref)
+
+
+def test_remembered_sweep_is_the_sweep_of_the_same_input():
+    """A repeated ``(A, u, v, points)`` gets the crossings of a fresh sweep on a resolvent
+    (the uncached path), as a new list each time (a caller's edit does not reach the memo);
+    a changed ``v`` is a different sweep."""
+    rng = np.random.default_rng(5)
+    N = 8
+    A = rng.normal(size=(N, N)) * 0.25
+    u, v = rng.normal(size=N), rng.normal(size=N)
+    fresh = claims_ch6._sweep_crossings(claims_ch6._Resolvent(A), u, v, points=257)
+    first = claims_ch6._sweep_crossings(A, u, v, points=257)
+    first.append((0.0, 0.0))
+    again = claims_ch6._sweep_crossings(A.copy(order="F"), u.copy(), v.copy(), points=257)
+    assert again == fresh and again is not first
+    other = claims_ch6._sweep_crossings(A, u, -v, points=257)
+    assert [s for s, _ in other] == sorted(-s for s, _ in fresh)

@@ -233,3 +233,25 @@ def test_rechecks_reject_malformed_input():
         claims_ch8.recheck_lemma8_4({"model": {}})
     with pytest.raises(WorkbenchError, match="missing key"):
         claims_ch6.recheck_thm6_2({"model": {}, "P": 8})
+
+
+def test_pairs_of_one_system_share_their_designs():
+    """``_fr`` remembers an alpha-controller per (model, pair) and each design per (model,
+    P, M, lam): overlapping adjacent pairs share the middle design; the gains are those of
+    fresh designs; another model object is another key."""
+    from studies.claims import ch8 as c8
+    from workbench import design
+    from workbench.model import plants
+    from workbench.model.dualmodel import DualModel
+
+    def model():
+        return DualModel.from_plant(plants.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0), n=6,
+                                    slow="exact")
+
+    m = model()
+    a = c8._fr(m, (8, 1, 0.0), (8, 2, 0.0))
+    b = c8._fr(m, (8, 2, 0.0), (8, 3, 0.0))
+    assert c8._fr(m, (8, 1, 0.0), (8, 2, 0.0)) is a
+    assert a.ctrl1 is b.ctrl0
+    assert np.array_equal(b.ctrl0.K, design.unconstrained(m, 8, 2, 0.0).K)
+    assert c8._fr(model(), (8, 1, 0.0), (8, 2, 0.0)) is not a

@@ -405,3 +405,21 @@ def test_robust_alpha_rows_are_the_gain_family_of_each_alpha(pair12):
         gm = gain_margins(fam)
         assert (ra.gain_margin_up[i], ra.gain_margin_down[i]) == (gm.gain_margin_up,
                                                                    gm.gain_margin_down)
+
+
+def test_fractional_builds_its_two_designs_with_the_given_builder():
+    """``design=`` replaces :func:`workbench.design.unconstrained` for both ends (m, then n);
+    with the library function itself the controller is the default one."""
+    model = DualModel.from_plant(plants.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0), n=6,
+                                 slow="exact")
+    calls = []
+
+    def builder(mdl, P, M, lam, **kw):
+        calls.append(tuple(M))
+        return design.unconstrained(mdl, P, M, lam, **kw)
+
+    fr = fx.fractional(model, 8, 1, lam=0.5, design=builder)
+    ref = fx.fractional(model, 8, 1, lam=0.5)
+    assert calls == [(1,), (2,)]
+    assert fr.label == ref.label
+    assert np.array_equal(fr.gain(0.3), ref.gain(0.3))
