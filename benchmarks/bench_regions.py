@@ -180,7 +180,7 @@ def bench_evaluation(ppopt_sol=None) -> None:
     ex = rg.explore(ctrl, rows.cons, absent=rows.absent)
     emp = ExplicitMPC.from_exploration(ctrl, rows.cons, ex)
     rng = np.random.default_rng(0)
-    pts = [emp.P @ rng.uniform(-2.0, 2.0, emp.P.shape[1]) for _ in range(400)]
+    pts = [emp.basis @ rng.uniform(-2.0, 2.0, emp.basis.shape[1]) for _ in range(400)]
     zeros = np.zeros(qp.nD)
     t_e, _ = _median(lambda: [emp.moves(p) for p in pts], 5)
     t_q, _ = _median(lambda: [qp.solve_p(np.r_[p, zeros]) for p in pts], 3)
@@ -196,8 +196,8 @@ def bench_evaluation(ppopt_sol=None) -> None:
 def bench_ppopt_location(ctrl, cons, ex, sol) -> None:
     emp = ExplicitMPC.from_exploration(ctrl, cons, ex)
     rng = np.random.default_rng(1)
-    A = [rng.uniform(-2.0, 2.0, emp.P.shape[1]) for _ in range(400)]
-    t_o, _ = _median(lambda: [emp.moves(emp.P @ a) for a in A], 5)
+    A = [rng.uniform(-2.0, 2.0, emp.basis.shape[1]) for _ in range(400)]
+    t_o, _ = _median(lambda: [emp.moves(emp.basis @ a) for a in A], 5)
     t_p, _ = _median(lambda: [sol.evaluate(a.reshape(-1, 1)) for a in A], 3)
     print(f"  P = 3 case ({emp.n_regions} regions): ours {t_o / len(A) * 1e6:.1f} us/point, "
           f"PPOPT evaluate {t_p / len(A) * 1e6:.1f} us/point, ratio {t_p / t_o:.1f}")

@@ -795,7 +795,7 @@ def mpc_pwa(ctrl, emp, setpoint) -> tuple[PWASystem, dict]:
     model = ctrl.model
     nz = model.nx + model.nu
     st = cs.augmented_structure(ctrl, 1e-10)
-    P = emp.P
+    P = emp.basis
     colz = np.abs(P[:nz]).max(axis=0) > 0
     if np.any(np.abs(P[nz:, colz]) > 0) or np.any(np.abs(P[:nz, ~colz]) > 0):
         raise WorkbenchError("emp: the parameter basis does not split into state and setpoint")

@@ -24,13 +24,15 @@ import numpy as np
 
 from workbench.analysis import constrained as cs
 from workbench.base.errors import WorkbenchError
+from workbench.design.controller import Move
 from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.model.dualmodel import DualModel
 
 if TYPE_CHECKING:
     from workbench.analysis.regions import Exploration
 
-__all__ = ["ExplicitMPC", "LOCATE_RTOL", "FORMAT"]
+__all__ = ["ExplicitMPC", "LOCATE_RTOL", "FORMAT", "STATUSES"]
 
 LOCATE_RTOL = 1e-9
 """A point lies in a region when no unit-norm half-space row is violated by more than
@@ -38,6 +40,10 @@ LOCATE_RTOL = 1e-9
 where the laws agree (the optimal move is continuous)."""
 
 FORMAT = "workbench-regions/1"
+
+STATUSES = ("inside", "outside")
+"""Status codes of :meth:`ExplicitMPC.move`: the parameter lies in an explored region, or
+in none (then the move is ``0``)."""
 
 
 def _law_matrix(ctrl: UnconstrainedMPC, cons: cs.ConstraintSet, act) -> tuple:
@@ -57,8 +63,38 @@ class ExplicitMPC:
         ``i``'s first row.
     D, d : ndarray
         Laws, ``(regions, nM, np)`` and ``(regions, nM)``; ``C`` selects the first move.
-    P, units : ndarray
-        ``p = P a``; ``a = Q^T (p / units)`` with ``Q = P / units``.
+    basis, units : ndarray
+        ``p = basis a`` (the thesis's ``P`` of the parameter space; ``"P"`` in
+        ``regions.json``); ``a = Q^T (p / units)`` with ``Q = basis / units``.
+    model : DualModel or None
+        The model of the design (controller protocol; ``None`` after :meth:`load` without
+        ``model=``).
+
+    As a controller (:mod:`workbench.design.controller`, numpy only: ``symbol = None``,
+    run it with ``simulate(..., method="python")``), :meth:`move` applies the law of the
+    region holding ``p = [X; u(k-1); Y_sp]``; its records are ``status`` (a code into
+    :data:`STATUSES`: ``"inside"``, or ``"outside"`` when ``p`` lies in no explored region
+    -- then the move is ``0``, the input is held) and ``region`` (the region's index,
+    ``-1`` outside).
+
+    Examples
+    --------
+    The explicit law of a first-order plant with bounded moves, run in closed loop; it
+    equals the online QP (:class:`~workbench.problems.qp.MPCQP`) on the same bounds:
+
+    >>> import numpy as np, workbench as wb
+    >>> from workbench.analysis import constrained as cs, regions as rg
+    >>> model = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], Ts=1.0), n=4, slow="exact")
+    >>> qp = wb.MPCQP(model, wb.MPCSpec(P=6, M=1, lam=0.0, du_min=-0.3, du_max=0.3))
+    >>> ctrl = wb.unconstrained(model, P=6, M=1, lam=0.0)
+    >>> rows = cs.constraint_set(qp)
+    >>> emp = wb.ExplicitMPC.from_exploration(ctrl, rows.cons, rg.explore(ctrl, rows.cons))
+    >>> emp.n_regions, emp.statuses
+    (3, ('inside', 'outside'))
+    >>> a = wb.simulate(emp, None, 20, method="python")
+    >>> b = wb.simulate(qp, None, 20, method="python")
+    >>> bool(np.allclose(a.u, b.u, atol=1e-6)), str(a.status[0]), np.round(a.u[:3, 0], 3)
+    (True, 'inside', array([0.3  , 0.6  , 0.795]))
     """
 
     E: np.ndarray
@@ -67,18 +103,19 @@ class ExplicitMPC:
     D: np.ndarray
     d: np.ndarray
     C: np.ndarray
-    P: np.ndarray
+    basis: np.ndarray
     units: np.ndarray
     actives: list
     verdicts: list
     rho: np.ndarray
     radius: np.ndarray
     meta: dict
+    model: DualModel | None = None
 
     def __post_init__(self):
         # a = Q^T (p / units) as one matrix; rows of E made contiguous for the matvec
         object.__setattr__(self, "_T", np.ascontiguousarray(
-            (self.P / self.units[:, None]).T / self.units[None, :]))
+            (self.basis / self.units[:, None]).T / self.units[None, :]))
         object.__setattr__(self, "_ET", np.ascontiguousarray(self.E.T))
 
     # ------------------------------------------------------------------ build
@@ -107,13 +144,15 @@ class ExplicitMPC:
         meta = {"space": ex.space, "setpoint": ex.setpoint, "box": ex.box,
                 "status": ex.status, "rtol": ex.rtol, "nx": ctrl.model.nx,
                 "nu": ctrl.model.nu, "nP": int(ctrl.A.shape[0]), "M": list(ctrl.M),
+                "horizons": [int(v) for v in ctrl.P],
                 "labels": list(cons.labels) if labels else []}
         return cls(E=np.vstack(Es), f=np.concatenate(fs), starts=np.array(starts, int),
                    D=np.array(Ds), d=np.array(ds), C=first_move_selector(ctrl.M, ctrl.model.nu),
-                   P=ex.P, units=ex.units, actives=[tuple(r.active) for r in ex.regions],
+                   basis=ex.P, units=ex.units, actives=[tuple(r.active) for r in ex.regions],
                    verdicts=[r.verdict for r in ex.regions],
                    rho=np.array([r.rho for r in ex.regions]),
-                   radius=np.array([r.radius for r in ex.regions]), meta=meta)
+                   radius=np.array([r.radius for r in ex.regions]), meta=meta,
+                   model=ctrl.model)
 
     # ------------------------------------------------------------------ evaluate
     @property
@@ -155,10 +194,56 @@ class ExplicitMPC:
             return None
         return self.D[i] @ np.asarray(p, float) + self.d[i]
 
-    def move(self, X, u_prev, Ysp) -> np.ndarray | None:
+    def first_move(self, X, u_prev, Ysp) -> np.ndarray | None:
         """First moves ``du(k) = C^T dU`` (eq. 4.3), ``None`` outside the explored regions."""
         dU = self.moves(self.params(X, u_prev, Ysp))
         return None if dU is None else self.C @ dU
+
+    # ------------------------------------------------------------------ controller protocol
+    memory_size = 0
+    symbol = None                 # numpy only: the region search is not a CasADi graph
+    statuses = STATUSES
+    records = (("status", 1), ("region", 1))
+
+    @property
+    def P(self) -> tuple[int, ...]:
+        """Prediction horizon per output (the layout of ``Y_sp``; controller protocol)."""
+        h = self.meta.get("horizons")
+        return tuple(int(v) for v in h) if h else (int(self.meta["nP"]),)
+
+    def move(self, X, u_prev, Ysp, *, dD=None, innovation=None, memory=None,
+             lib=np) -> Move:
+        """The explicit law as a controller (:mod:`workbench.design.controller`).
+
+        ``du(k) = C^T (D_i p + d_i)`` in the region ``i`` holding ``p``; outside every
+        explored region ``du = 0`` with status ``"outside"`` (``extra = [status code;
+        region]``, region ``-1``).  numpy only (``lib=numpy``); no measured disturbance.
+        """
+        if lib is not np:
+            raise WorkbenchError("method: the explicit law runs per step only "
+                                 "(method='python')")
+        if dD is not None and np.size(dD) and np.any(np.asarray(dD, float) != 0.0):
+            raise WorkbenchError("dD: the explicit law has no measured-disturbance "
+                                 "parameters")
+        p = self.params(X, u_prev, Ysp)
+        i = self.locate(p)
+        if i < 0:
+            return Move(np.zeros(self.C.shape[0]), None,
+                        np.array([float(STATUSES.index("outside")), -1.0]))
+        return Move(self.C @ (self.D[i] @ p + self.d[i]), None,
+                    np.array([float(STATUSES.index("inside")), float(i)]))
+
+    @staticmethod
+    def _check_model(model, meta: dict):
+        if model is None:
+            return None
+        if not isinstance(model, DualModel):
+            raise WorkbenchError(f"model: expected a DualModel, got {type(model).__name__}")
+        if (model.nx, model.nu) != (meta["nx"], meta["nu"]):
+            raise WorkbenchError(f"model: the law was explored on nx = {meta['nx']}, "
+                                 f"nu = {meta['nu']}; the model has nx = {model.nx}, "
+                                 f"nu = {model.nu}")
+        return model
 
     # ------------------------------------------------------------------ files
     def to_json(self) -> dict:
@@ -179,7 +264,7 @@ class ExplicitMPC:
             "format": FORMAT,
             "parameters": "p = [X; u(k-1); Y_sp] = P a; region: E a <= f; law: dU = D p + d; "
                           "first move du = C dU",
-            "space": {**self.meta, "P": self.P.tolist(), "units": self.units.tolist(),
+            "space": {**self.meta, "P": self.basis.tolist(), "units": self.units.tolist(),
                       "C": self.C.tolist()},
             "regions": regions,
         }
@@ -201,8 +286,11 @@ class ExplicitMPC:
         return path
 
     @classmethod
-    def load(cls, directory: str | os.PathLike) -> ExplicitMPC:
-        """Read ``DIR/regions.json`` (or the file itself) written by :meth:`save`."""
+    def load(cls, directory: str | os.PathLike, model: DualModel | None = None) -> ExplicitMPC:
+        """Read ``DIR/regions.json`` (or the file itself) written by :meth:`save`.
+
+        ``model`` (the design's :class:`~workbench.model.dualmodel.DualModel`) makes the
+        law a controller again (the file stores the law, not the model)."""
         path = Path(directory)
         if path.is_dir():
             path = path / "regions.json"
@@ -221,8 +309,9 @@ class ExplicitMPC:
         return cls(E=np.vstack(Es), f=np.concatenate([np.array(r["f"], float) for r in regs]),
                    starts=starts.astype(int),
                    D=np.array([r["law"]["D"] for r in regs], float),
-                   d=np.array([r["law"]["d"] for r in regs], float), C=C, P=P, units=units,
+                   d=np.array([r["law"]["d"] for r in regs], float), C=C, basis=P, units=units,
                    actives=[tuple(r["active"]) for r in regs],
                    verdicts=[r["verdict"] for r in regs],
                    rho=np.array([r["rho"] for r in regs], float),
-                   radius=np.array([r["radius"] for r in regs], float), meta=sp)
+                   radius=np.array([r["radius"] for r in regs], float), meta=sp,
+                   model=cls._check_model(model, sp))
