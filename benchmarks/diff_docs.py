@@ -6,14 +6,19 @@ registry, the build step) is gated by recording the documents before and after::
     python benchmarks/diff_docs.py record /tmp/before      # old code
     python benchmarks/diff_docs.py record /tmp/after       # new code
     python benchmarks/diff_docs.py diff /tmp/before /tmp/after
+    python benchmarks/diff_docs.py diff --ignore-key-order /tmp/before /tmp/after
 
 ``record`` runs, for every ``examples/*.toml`` that ``workbench review`` accepts,
 ``review --json``, ``review`` (text) and ``review --verbose``, and ``compare --json`` /
 ``compare`` for every example that ``compare`` accepts.  ``diff`` compares the JSON
 exactly (floats bit for bit) and the text line by line, with the fields that only time
 the run left out (:data:`TIMING`: wall / CPU seconds of a solver call or a stage; they
-differ from run to run) -- nothing else.  Exit 0 when identical, 1 with the differences
-printed otherwise.
+differ from run to run) -- nothing else.  The order of an object's keys is compared too
+(a ``key order differs`` line) unless ``--ignore-key-order`` is given: JSON objects are
+unordered, so a change that only reorders keys (a report dict turned into a dataclass whose
+fields follow one order on every path) passes with it, while values, key sets and list
+order are still compared exactly.  Exit 0 when identical, 1 with the differences printed
+otherwise.
 """
 
 from __future__ import annotations
@@ -78,21 +83,26 @@ def mask_text(text: str) -> list[str]:
     return out
 
 
-def diff_json(a: Any, b: Any, path: str, out: list[str]) -> None:
-    """Append one line per difference between ``a`` and ``b`` (exact, types included)."""
+def diff_json(a: Any, b: Any, path: str, out: list[str], *,
+              ignore_key_order: bool = False) -> None:
+    """Append one line per difference between ``a`` and ``b`` (exact, types included).
+
+    ``ignore_key_order``: two objects with the same keys in another order are not a
+    difference (their values still are compared).
+    """
     if isinstance(a, dict) and isinstance(b, dict):
-        if list(a) != list(b) and set(a) == set(b):
+        if list(a) != list(b) and set(a) == set(b) and not ignore_key_order:
             out.append(f"{path}: key order differs")
         for k in list(a) + [k for k in b if k not in a]:
             if k not in a or k not in b:
                 out.append(f"{path}.{k}: only in {'after' if k not in a else 'before'}")
             else:
-                diff_json(a[k], b[k], f"{path}.{k}", out)
+                diff_json(a[k], b[k], f"{path}.{k}", out, ignore_key_order=ignore_key_order)
     elif isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             out.append(f"{path}: length {len(a)} != {len(b)}")
         for i, (x, y) in enumerate(zip(a, b, strict=False)):
-            diff_json(x, y, f"{path}[{i}]", out)
+            diff_json(x, y, f"{path}[{i}]", out, ignore_key_order=ignore_key_order)
     elif type(a) is not type(b) or (a != b and not (a != a and b != b)):   # nan == nan
         out.append(f"{path}: {a!r} != {b!r}")
 
@@ -124,8 +134,9 @@ def record(out: Path) -> int:
     return 0
 
 
-def diff(before: Path, after: Path) -> int:
-    """Compare two directories written by :func:`record`."""
+def diff(before: Path, after: Path, *, ignore_key_order: bool = False) -> int:
+    """Compare two directories written by :func:`record` (``ignore_key_order``: see
+    :func:`diff_json`)."""
     names = sorted({p.name for p in before.iterdir()} | {p.name for p in after.iterdir()})
     bad = 0
     for name in names:
@@ -137,7 +148,8 @@ def diff(before: Path, after: Path) -> int:
         ta, tb = a.read_text(encoding="utf-8"), b.read_text(encoding="utf-8")
         if name.endswith(".json"):
             lines: list[str] = []
-            diff_json(strip_timing(json.loads(ta)), strip_timing(json.loads(tb)), "", lines)
+            diff_json(strip_timing(json.loads(ta)), strip_timing(json.loads(tb)), "", lines,
+                      ignore_key_order=ignore_key_order)
         else:
             la, lb = mask_text(ta), mask_text(tb)
             lines = [f"line {i + 1}: {x!r} != {y!r}"
@@ -160,8 +172,13 @@ def main(argv: list[str] | None = None) -> int:
     d = sub.add_parser("diff", help="compare two recorded directories")
     d.add_argument("before", type=Path)
     d.add_argument("after", type=Path)
+    d.add_argument("--ignore-key-order", action="store_true",
+                   help="objects with the same keys in another order are equal (JSON objects "
+                        "are unordered); values, key sets and list order are still compared")
     args = p.parse_args(argv)
-    return record(args.dir) if args.cmd == "record" else diff(args.before, args.after)
+    if args.cmd == "record":
+        return record(args.dir)
+    return diff(args.before, args.after, ignore_key_order=args.ignore_key_order)
 
 
 if __name__ == "__main__":

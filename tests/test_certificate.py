@@ -7,10 +7,13 @@ from the PWA maps alone (no LMI)."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from workbench.analysis import certificate as ct
+from workbench.base.jsonify import to_json
 
 
 def _quadrants(A_odd, A_even, box=10.0):
@@ -32,9 +35,9 @@ def test_two_stable_laws_whose_switching_diverges_are_not_certified():
     A2 = 0.95 * np.array([[0.0, -s], [1 / s, 0.0]])
     assert max(abs(np.linalg.eigvals(A1))) < 1 and max(abs(np.linalg.eigvals(A2))) < 1
     out = ct.certify(_quadrants(A1, A2))
-    assert out["verdict"] == "diverging switching trajectory found by simulation"
-    assert out["kind"] == "none"
-    traj = np.array(out["trajectory"])
+    assert out.verdict == "diverging switching trajectory found by simulation"
+    assert out.kind == "none"
+    traj = np.array(out.trajectory)
     assert np.linalg.norm(traj[-1]) >= ct.GROWTH * np.linalg.norm(traj[0])
     # the trajectory is a genuine one of the system (a minimal loop of its own)
     sysm = _quadrants(A1, A2)
@@ -48,17 +51,21 @@ def test_common_quadratic_function_is_found_and_checked():
     """Contractions in the 2-norm (0.5 and 0.6 times rotations): V = |x|^2 works."""
     sysm = _quadrants(0.5 * _rot(0.3), 0.6 * _rot(-0.5))
     out = ct.certify(sysm)
-    assert out["verdict"] == ct.VERDICTS[0]
-    assert out["kind"] == "cqlf" and out["margin"] > 0
-    ok, lam = ct.check(out["_certificate"])
-    assert ok and out["check"]["accepted"]
+    assert out.verdict == ct.VERDICTS[0]
+    assert out.kind == "cqlf" and out.margin > 0
+    ok, lam = ct.check(out.certificate)
+    assert ok and out.check["accepted"]
     thr = -ct.ROUND_RTOL
     assert all(v <= thr for k, v in lam.items() if k[0] == "dec")
+    doc = to_json(out)                  # the JSON keys of the accepted path, no certificate
+    assert set(doc) == {"margin", "check", "check_margin", "work_cap", "attempts",
+                        "conditioning", "verdict", "kind", "reason", "cpu_s"}
+    json.dumps(doc, allow_nan=False)
 
 
 def test_check_rejects_a_perturbed_answer():
     sysm = _quadrants(0.5 * _rot(0.3), 0.6 * _rot(-0.5))
-    cert = ct.certify(sysm)["_certificate"]
+    cert = ct.certify(sysm).certificate
     low = 0.4 * cert.P[0] / np.linalg.eigvalsh(cert.P[0])[0]
     bad = ct.Certificate(cert.kind, [low], cert.U, cert.cond, cert.margin)
     assert not ct.check(bad)[0]                    # P >= CHECK_MARGIN I fails
@@ -80,7 +87,7 @@ def test_affine_modes_piecewise_certificate():
         E=[np.array([[1.0], [-1.0]]), np.array([[-1.0], [1.0]]), np.array([[1.0], [-1.0]])],
         f=[np.array([1.0, 1.0]), np.array([-1.0, 10.0]), np.array([-1.0, 10.0])], box=10.0)
     out = ct.certify(sysm)
-    assert out["verdict"] == ct.VERDICTS[0], out["attempts"]
+    assert out.verdict == ct.VERDICTS[0], out.attempts
 
 
 def test_work_cap_counts_the_sdp_coefficients(monkeypatch):
@@ -88,12 +95,15 @@ def test_work_cap_counts_the_sdp_coefficients(monkeypatch):
     5 x 3^4 = 405 for the common quadratic); the conditioning cap regions x dimension."""
     sysm = _quadrants(0.5 * _rot(0.3), 0.6 * _rot(-0.5))
     out = ct.certify(sysm, work_cap=404)
-    assert out["verdict"] == ct.VERDICTS[1] and out["kind"] == "none"
-    assert "SDP work 405 > work cap 404" in out["reason"]
-    assert out["attempts"]["cqlf"] == {"work": 405, "status": "skipped"}
+    assert out.verdict == ct.VERDICTS[1] and out.kind == "none"
+    assert "SDP work 405 > work cap 404" in out.reason
+    assert out.attempts["cqlf"] == {"work": 405, "status": "skipped"}
     monkeypatch.setattr(ct, "CONDITION_CAP", 7)        # 4 regions x 2 = 8 > 7
     out = ct.certify(sysm)
-    assert out["kind"] == "none" and "8 > CONDITION_CAP 7" in out["reason"]
+    assert out.kind == "none" and "8 > CONDITION_CAP 7" in out.reason
+    assert set(to_json(out)) == {"margin", "check", "check_margin", "work_cap", "attempts",
+                                 "verdict", "kind", "reason"}
+    assert out.check is None and out.certificate is None
 
 
 def test_bad_system():
@@ -101,7 +111,7 @@ def test_bad_system():
         ct.PWASystem(A=[], c=[], E=[], f=[])
     out = ct.certify(ct.PWASystem(A=[np.eye(1) * 0.5], c=[np.zeros(1)], E=[np.ones((1, 1))],
                                   f=[np.ones(1)]))
-    assert out["verdict"] == ct.VERDICTS[1] and "box" in out["reason"]
+    assert out.verdict == ct.VERDICTS[1] and "box" in out.reason
 
 
 # --------------------------------------------------------------------------- sec. 7.3.1
@@ -145,11 +155,11 @@ def test_thesis_loop_is_certified_and_the_check_agrees(thesis_loop):
     on the bounded regions (two of them marginal: du held at its bound ramps u), accepted
     by the independent check; a perturbed P (one direction shrunk) is rejected."""
     *_, sysm, _, out = thesis_loop
-    assert out["verdict"] == ct.VERDICTS[0], out["reason"]
-    assert out["kind"] == "cqlf" and out["check"]["accepted"]
-    cert = out["_certificate"]
+    assert out.verdict == ct.VERDICTS[0], out.reason
+    assert out.kind == "cqlf" and out.check["accepted"]
+    cert = out.certificate
     ok, lam = ct.check(cert)
-    assert ok and len(lam) == out["check"]["blocks"]
+    assert ok and len(lam) == out.check["blocks"]
     w, V = np.linalg.eigh(cert.P[0])
     for shrink in (0.5, 0.9):
         Pb = V @ np.diag(np.r_[w[:1], w[1:-1], w[-1] * shrink]) @ V.T
@@ -164,7 +174,7 @@ def test_thesis_certificate_decreases_at_sampled_points(thesis_loop):
     from scipy.optimize import linprog
 
     *_, sysm, _, out = thesis_loop
-    cert = out["_certificate"]
+    cert = out.certificate
     s, P = cert.cond.scale, cert.P[0]
     rng = np.random.default_rng(1)
     tested = 0

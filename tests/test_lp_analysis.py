@@ -129,6 +129,27 @@ def test_selections_summary_contract(third, third_sel):
     assert len(third_sel.rows()) == 56 and third_sel.rows()[0][0] == "y1(k+1) + y1(k+2) + y1(k+3)"
 
 
+def test_lp_analysis_result_and_its_json(third, third_sel):
+    """:func:`lp.lp_analysis`: the summary of the selections plus verdict and details; the
+    skipped form (over the cost limit) carries the candidate count and no summary."""
+    from workbench.base.jsonify import to_json
+
+    ctrl, _ = third
+    res = lp.lp_analysis(ctrl)
+    assert isinstance(res, lp.LPAnalysis) and res.status == "done"
+    doc = to_json(res)
+    s = third_sel.summary()
+    assert {k: doc[k] for k in s} == to_json(s)
+    assert set(doc) == SUMMARY_KEYS | {"status", "verdict", "details", "runtime_s"}
+    assert doc["verdict"] == "unstable" and res.enumeration is not None
+    json.dumps(doc, allow_nan=False)
+    skip = lp.lp_analysis(ctrl, cost_limit=1.0)
+    assert isinstance(skip, lp.LPSkipped) and skip.verdict is None
+    assert set(to_json(skip)) == {"status", "kind", "verdict", "candidates", "reason",
+                                  "runtime_s"}
+    assert skip.candidates == 56 and "exceeds 1" in skip.reason
+
+
 def test_batched_radii_equal_closed_loop_poles(third_sel, third):
     ctrl, _ = third
     for i, c in enumerate(third_sel.combos):

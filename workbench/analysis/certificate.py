@@ -60,16 +60,18 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from workbench.analysis import constrained as cs
 from workbench.analysis.explicit import ExplicitMPC
 from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import OMIT_NONE, PRIVATE
 from workbench.base.tol import LINEAR_MODE_RTOL
 
-__all__ = ["PWASystem", "Conditioned", "Certificate", "certify", "check", "condition",
+__all__ = ["PWASystem", "Conditioned", "Certificate", "Certification", "certify",
+           "check", "condition", "loop_certificate",
            "find_divergence", "mpc_pwa", "VERDICTS", "P_MAX", "CHECK_MARGIN",
            "POS_ATOL", "ROUND_RTOL", "ROW_ATOL", "GROWTH", "WORK_CAP",
            "CONDITION_CAP"]
@@ -186,6 +188,59 @@ class Certificate:
     cond: Conditioned | None = None
     margin: float = 0.0             # the solver's gamma (decrease <= -gamma |y|^2)
     blocks: dict = field(default_factory=dict)   # block -> largest eigenvalue (check)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Certification:
+    """The outcome of :func:`certify` (and of :func:`loop_certificate`).
+
+    Attributes
+    ----------
+    verdict : str
+        One of :data:`VERDICTS`.
+    kind : {"cqlf", "pwq", "none"}
+    reason : str
+        What was proved, or why nothing was.
+    margin : float or None
+        The accepted certificate's decrease margin (None: none accepted).
+    check : dict or None
+        The independent check's outcome of the accepted or last answer (``accepted``,
+        ``max_eig_decrease``, ``max_eig_positivity``, ``blocks``); None when no SDP answer
+        was checked.
+    check_margin, work_cap : optional
+        :data:`CHECK_MARGIN` and the work cap the search ran under (absent when
+        :func:`loop_certificate` attempted nothing).
+    attempts : dict, optional
+        Per kind (``cqlf``, ``pwq``): status, work, size, check, margin, CPU seconds.
+    conditioning : dict, optional
+        Rows in / out, LPs, transitions, CPU seconds of :func:`condition`.
+    cpu_s : float, optional
+        CPU seconds of the search (a timing).
+    trajectory : list, optional
+        A diverging switching trajectory (verdict ``VERDICTS[2]``).
+    setpoint, regions, n, equilibrium_region : optional
+        :func:`loop_certificate`: the setpoint, the switched loop's modes, its state
+        dimension, the region of its equilibrium.
+    certificate : Certificate or None, not in the JSON
+        The accepted certificate.
+    """
+
+    verdict: str
+    kind: str
+    reason: str
+    margin: float | None = None
+    check: dict | None = None
+    check_margin: float | None = field(default=None, metadata=OMIT_NONE)
+    work_cap: int | None = field(default=None, metadata=OMIT_NONE)
+    attempts: dict | None = field(default=None, metadata=OMIT_NONE)
+    conditioning: dict | None = field(default=None, metadata=OMIT_NONE)
+    cpu_s: float | None = field(default=None, metadata=OMIT_NONE)
+    trajectory: list | None = field(default=None, metadata=OMIT_NONE)
+    setpoint: list | None = field(default=None, metadata=OMIT_NONE)
+    regions: int | None = field(default=None, metadata=OMIT_NONE)
+    n: int | None = field(default=None, metadata=OMIT_NONE)
+    equilibrium_region: int | None = field(default=None, metadata=OMIT_NONE)
+    certificate: Certificate | None = field(default=None, metadata=PRIVATE)
 
 
 # ---------------------------------------------------------------------- LPs (batched)
@@ -647,31 +702,32 @@ def find_divergence(sys: PWASystem, *, starts: int = 200, steps: int = 200,
     return None
 
 
-def certify(sys: PWASystem, *, work_cap: int = WORK_CAP) -> dict:
+def certify(sys: PWASystem, *, work_cap: int = WORK_CAP) -> Certification:
     """Common quadratic, then piecewise quadratic; a divergence search when neither holds.
 
-    Returns a JSON-ready dict: ``verdict`` (one of :data:`VERDICTS`), ``kind`` (``"cqlf"``,
-    ``"pwq"`` or ``"none"``), ``reason`` (what was proved or why nothing was), ``margin``,
-    ``check`` (the independent check's outcome of the accepted or last answer: ``accepted``,
-    ``max_eig`` of the decrease blocks, threshold), ``attempts`` (per kind: status, size,
-    check, CPU seconds), ``conditioning`` (rows, LPs, transitions) and ``trajectory`` when a
-    diverging one was found.  The accepted :class:`Certificate` is under ``_certificate``.
+    Returns a :class:`Certification`: ``verdict`` (one of :data:`VERDICTS`), ``kind``
+    (``"cqlf"``, ``"pwq"`` or ``"none"``), ``reason`` (what was proved or why nothing was),
+    ``margin``, ``check`` (the independent check's outcome of the accepted or last answer:
+    ``accepted``, ``max_eig`` of the decrease blocks, threshold), ``attempts`` (per kind:
+    status, size, check, CPU seconds), ``conditioning`` (rows, LPs, transitions) and
+    ``trajectory`` when a diverging one was found.  The accepted :class:`Certificate` is
+    its (private) ``certificate``.
     """
     t0 = time.process_time()
-    out: dict = {"margin": None, "check_margin": CHECK_MARGIN, "work_cap": int(work_cap),
-                 "attempts": {}}
+    out: dict = {"margin": None, "check": None, "check_margin": CHECK_MARGIN,
+                 "work_cap": int(work_cap), "attempts": {}}
     if len(sys.A) * sys.n > CONDITION_CAP:
         w = len(sys.A) * sys.n
         out["attempts"] = {k: {"status": "skipped", "work": w} for k in ("cqlf", "pwq")}
         out.update(verdict=VERDICTS[1], kind="none", check=None,
                    reason=f"not attempted (size: {len(sys.A)} regions x state dimension "
                           f"{sys.n} = {w} > CONDITION_CAP {CONDITION_CAP})")
-        return out
+        return Certification(**out)
     try:
         cd = condition(sys)
     except WorkbenchError as exc:
         out.update(verdict=VERDICTS[1], kind="none", reason=f"not conditioned: {exc}")
-        return out
+        return Certification(**out)
     out["conditioning"] = {
         "modes": len(cd.sys.A), "n": cd.sys.n, "empty_modes": len(cd.empty),
         "rows_in": cd.rows_in, "rows_out": cd.rows_out, "transitions": None,
@@ -720,8 +776,8 @@ def certify(sys: PWASystem, *, work_cap: int = WORK_CAP) -> dict:
             out.update(verdict=VERDICTS[0], kind=kind, check=last_check, margin=cert.margin,
                        reason=f"{kind} found by Clarabel and accepted by the independent "
                               f"eigenvalue check ({len(lam)} blocks)",
-                       cpu_s=time.process_time() - t0, _certificate=cert)
-            return out
+                       cpu_s=time.process_time() - t0, certificate=cert)
+            return Certification(**out)
         if not cert.margin > 0:
             # the S-procedure is sufficient, not necessary: a margin <= 0 says no
             # certificate of this form was found, not that none exists
@@ -740,9 +796,9 @@ def certify(sys: PWASystem, *, work_cap: int = WORK_CAP) -> dict:
         out.update(verdict=VERDICTS[2], kind="none", trajectory=traj.tolist(),
                    reason="; ".join(reasons + ["a simulated trajectory grows by "
                                                f"{GROWTH:g} inside the box"]))
-        return out
+        return Certification(**out)
     out.update(verdict=VERDICTS[1], kind="none", reason="; ".join(reasons))
-    return out
+    return Certification(**out)
 
 
 def _chebyshev_radii(slices: list, box: float, n_par: int) -> np.ndarray:
@@ -846,27 +902,25 @@ def mpc_pwa(ctrl, emp, setpoint) -> tuple[PWASystem, dict]:
                   "equilibrium": (Pz @ w0).tolist()}
 
 
-def loop_certificate(ctrl, cons, ex, setpoint, *, work_cap: int = WORK_CAP) -> dict:
+def loop_certificate(ctrl, cons, ex, setpoint, *, work_cap: int = WORK_CAP) -> Certification:
     """:func:`certify` on the constrained MPC loop of an exploration at a fixed setpoint.
 
     ``ex`` is a :class:`~workbench.analysis.regions.Exploration` (status ``"done"``: every
-    region of the box was reached; else nothing is certified).  Returns the JSON-ready
-    outcome of :func:`certify` plus ``setpoint``, ``regions`` (modes of the switched
-    loop) and ``n`` (its state dimension); the accepted :class:`Certificate` under
-    ``_certificate``."""
+    region of the box was reached; else nothing is certified).  Returns the
+    :class:`Certification` of :func:`certify` with ``setpoint``, ``regions`` (modes of the
+    switched loop), ``n`` (its state dimension) and ``equilibrium_region``; the accepted
+    :class:`Certificate` is its (private) ``certificate``."""
 
     r = [float(v) for v in np.atleast_1d(np.asarray(setpoint, float))]
     if ex.status != "done":
-        return {"verdict": VERDICTS[1], "kind": "none", "margin": None, "check": None,
-                "setpoint": r, "reason": "not attempted: the exploration is partial (not "
-                                         "every region of the box was reached)"}
+        return Certification(verdict=VERDICTS[1], kind="none", setpoint=r,
+                             reason="not attempted: the exploration is partial (not every "
+                                    "region of the box was reached)")
     emp = ExplicitMPC.from_exploration(ctrl, cons, ex, labels=False)
     try:
         sysm, info = mpc_pwa(ctrl, emp, r)
     except WorkbenchError as exc:
-        return {"verdict": VERDICTS[1], "kind": "none", "margin": None, "check": None,
-                "setpoint": r, "reason": f"not attempted: {exc}"}
-    out = certify(sysm, work_cap=work_cap)
-    out.update(setpoint=r, regions=len(sysm.A), n=sysm.n,
-               equilibrium_region=int(info["equilibrium_region"]))
-    return out
+        return Certification(verdict=VERDICTS[1], kind="none", setpoint=r,
+                             reason=f"not attempted: {exc}")
+    return replace(certify(sysm, work_cap=work_cap), setpoint=r, regions=len(sysm.A),
+                   n=sysm.n, equilibrium_region=int(info["equilibrium_region"]))

@@ -92,7 +92,7 @@ import itertools
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -100,6 +100,7 @@ import numpy as np
 from workbench.analysis import constrained as cs
 from workbench.base import checks
 from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import OMIT_NONE, PRIVATE
 from workbench.base.spectra import (
     DEFAULT_TOL,
     MARGINAL_TOL,
@@ -115,6 +116,8 @@ from workbench.model.poles import channel_balance, closed_loop_poles
 __all__ = [
     "LP_COST_LIMIT",
     "lp_analysis",
+    "LPAnalysis",
+    "LPSkipped",
     "RANK_RTOL",
     "MAX_SELECTIONS",
     "EXACT_DPS",
@@ -945,7 +948,75 @@ Measured here: Wood & Berry (P = 20 per output, M = 2 per input, nx = 62) is 2.2
 and took 53 s; 1e9 is a few seconds at that rate."""
 
 
-def lp_analysis(ctrl: UnconstrainedMPC, *, cost_limit: float = LP_COST_LIMIT) -> dict:
+@dataclass(frozen=True, kw_only=True)
+class LPAnalysis:
+    """The vertex selections of the MPC-LP (sec. 7.4, eq. 7.13): :func:`lp_analysis` done.
+
+    Attributes
+    ----------
+    status : str
+        ``"done"``.
+    selections, stable, marginal, unstable : int
+        Full-rank selections and their counts by verdict (:meth:`LPSelections.summary`).
+    max_rho : float or None
+        Largest spectral radius over the selections (None: no full-rank selection).
+    worst : list of str
+        Labels of the worst selection (``[]`` if none).
+    unconstrained_rho : float
+    kind : str
+        ``"output"``.
+    verdict : str or None
+        The worst verdict over the selections (None: no selection).
+    details : dict
+        :meth:`LPSelections.details` (provenance).
+    runtime_s : float
+        Wall seconds (a timing).
+    enumeration : LPSelections, not in the JSON
+    """
+
+    status: str = "done"
+    selections: int
+    stable: int
+    marginal: int
+    unstable: int
+    max_rho: float | None
+    worst: list[str]
+    unconstrained_rho: float
+    kind: str
+    verdict: str | None
+    details: dict
+    runtime_s: float
+    enumeration: LPSelections | None = field(default=None, metadata=PRIVATE)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LPSkipped:
+    """:func:`lp_analysis` not done: too large (``candidates`` given) or no selection.
+
+    Attributes
+    ----------
+    status : str
+        ``"skipped"``.
+    kind : str
+        ``"output"``.
+    verdict : None
+    candidates : int, optional
+        ``C(sum(P), sum(M))`` when skipped for its estimated cost.
+    reason : str
+    runtime_s : float
+        Wall seconds (a timing).
+    """
+
+    status: str = "skipped"
+    kind: str = "output"
+    verdict: None = None
+    candidates: int | None = field(default=None, metadata=OMIT_NONE)
+    reason: str
+    runtime_s: float
+
+
+def lp_analysis(ctrl: UnconstrainedMPC, *,
+                cost_limit: float = LP_COST_LIMIT) -> LPAnalysis | LPSkipped:
     """Stability of the MPC-LP's vertex selections (sec. 7.4, eq. 7.13).
 
     Calls :func:`selections` with ``kind="output"``: every
@@ -963,12 +1034,12 @@ def lp_analysis(ctrl: UnconstrainedMPC, *, cost_limit: float = LP_COST_LIMIT) ->
 
     Returns
     -------
-    dict
-        ``selections(...).summary()`` (``selections``, ``stable``, ``marginal``,
-        ``unstable``, ``max_rho``, ``worst``, ``unconstrained_rho``, ``kind``; a
-        ``max_rho`` of ``nan`` -- no full-rank selection -- becomes ``None``), with
-        ``status`` (``"done"`` or ``"skipped"`` with ``reason``), ``details`` and
-        ``runtime_s``.
+    LPAnalysis or LPSkipped
+        :class:`LPAnalysis`: ``selections(...).summary()`` (``selections``, ``stable``,
+        ``marginal``, ``unstable``, ``max_rho``, ``worst``, ``unconstrained_rho``,
+        ``kind``; a ``max_rho`` of ``nan`` -- no full-rank selection -- becomes ``None``),
+        with ``status = "done"``, ``verdict``, ``details`` and ``runtime_s``;
+        :class:`LPSkipped` (``status = "skipped"`` with ``reason``) otherwise.
     """
 
     t0 = time.perf_counter()
@@ -976,21 +1047,20 @@ def lp_analysis(ctrl: UnconstrainedMPC, *, cost_limit: float = LP_COST_LIMIT) ->
     candidates = math.comb(nP, nM)
     cost = float(candidates) * float(ctrl.model.nx) ** 3
     if cost > cost_limit:
-        return {"status": "skipped", "kind": "output", "verdict": None, "candidates": candidates,
-                "reason": f"C({nP}, {nM}) = {candidates} candidate vertex selections on "
-                          f"{ctrl.model.nx} states: estimated cost {cost:.2g} exceeds "
-                          f"{cost_limit:.2g}", "runtime_s": time.perf_counter() - t0}
+        return LPSkipped(candidates=candidates,
+                         reason=f"C({nP}, {nM}) = {candidates} candidate vertex selections "
+                                f"on {ctrl.model.nx} states: estimated cost {cost:.2g} "
+                                f"exceeds {cost_limit:.2g}",
+                         runtime_s=time.perf_counter() - t0)
     try:
         with np.errstate(all="ignore"):
             sel = selections(ctrl, None, kind="output")
     except WorkbenchError as exc:
-        return {"status": "skipped", "reason": str(exc), "kind": "output", "verdict": None,
-                "runtime_s": time.perf_counter() - t0}
-    out: dict[str, Any] = {"status": "done", **sel.summary()}
-    if not math.isfinite(out["max_rho"]):
-        out["max_rho"] = None
-    out["verdict"] = (cs.worst_verdict({k: out[k] for k in ("stable", "marginal", "unstable")})
-                      if out["selections"] else None)
-    out["details"] = sel.details()
-    out["runtime_s"] = time.perf_counter() - t0
-    return out
+        return LPSkipped(reason=str(exc), runtime_s=time.perf_counter() - t0)
+    summ = sel.summary()
+    if not math.isfinite(summ["max_rho"]):
+        summ["max_rho"] = None
+    verdict = (cs.worst_verdict({k: summ[k] for k in ("stable", "marginal", "unstable")})
+               if summ["selections"] else None)
+    return LPAnalysis(**summ, verdict=verdict, details=sel.details(),
+                      runtime_s=time.perf_counter() - t0, enumeration=sel)

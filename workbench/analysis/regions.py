@@ -54,7 +54,7 @@ from functools import partial
 import numpy as np
 
 from workbench.analysis import constrained as cs
-from workbench.analysis.certificate import loop_certificate
+from workbench.analysis.certificate import Certification, loop_certificate
 from workbench.base import checks
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import OMIT_NONE, PRIVATE
@@ -475,10 +475,10 @@ class ExplorationSummary:
         :func:`problem_summary`, status ``"partial"``: what stopped the exploration.
     lp_budget : int, optional
         :func:`problem_summary`: the LP budget it ran under.
-    certificate : dict, optional
+    certificate : Certification, optional
         :func:`problem_summary` with ``certify_at``: the outcome of
         :func:`workbench.analysis.certificate.loop_certificate` (its private
-        ``_certificate`` key holds the accepted certificate).
+        ``certificate`` field holds the accepted certificate).
     runtime_s : float, optional
         :func:`problem_summary`: wall seconds (a timing, not a result).
     exploration : Exploration, optional
@@ -504,7 +504,7 @@ class ExplorationSummary:
     criterion: str
     reason: str | None = field(default=None, metadata=OMIT_NONE)
     lp_budget: int | None = field(default=None, metadata=OMIT_NONE)
-    certificate: dict | None = field(default=None, metadata=OMIT_NONE)
+    certificate: Certification | None = field(default=None, metadata=OMIT_NONE)
     runtime_s: float | None = field(default=None, metadata=OMIT_NONE)
     exploration: Exploration | None = field(default=None, metadata=PRIVATE)
     cons: cs.ConstraintSet | None = field(default=None, metadata=PRIVATE)

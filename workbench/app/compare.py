@@ -549,7 +549,7 @@ def compare(spec: Spec | dict | str | os.PathLike | None = None, progress: Any =
     visited = _visited(results["qp"], sec73, rows)
     if visited is not None:
         analysis["visited"] = visited
-    lp_sum = lpa.lp_analysis(ctrl)
+    lp_sum = as_dict(lpa.lp_analysis(ctrl))
     pr = closed_loop_poles(model, ctrl.K)
 
     def flat(a: np.ndarray):

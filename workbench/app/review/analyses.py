@@ -489,7 +489,7 @@ def _constrained(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> tuple[
     if spec.constraints:
         con = as_dict(cs.constrained_analysis(ctrl, _review_qp(spec, model, ctrl),
                                               lp_budget=rg.LP_BUDGET))
-    return con, lp_analysis(ctrl)
+    return con, as_dict(lp_analysis(ctrl))
 
 
 def _review_qp(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC):
