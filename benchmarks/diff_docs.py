@@ -17,8 +17,10 @@ differ from run to run) -- nothing else.  The order of an object's keys is compa
 (a ``key order differs`` line) unless ``--ignore-key-order`` is given: JSON objects are
 unordered, so a change that only reorders keys (a report dict turned into a dataclass whose
 fields follow one order on every path) passes with it, while values, key sets and list
-order are still compared exactly.  Exit 0 when identical, 1 with the differences printed
-otherwise.
+order are still compared exactly.  A text document (the verbose review prints the document
+in its key order) then passes when it has the same lines in another order -- a weaker test
+than the JSON's, which is why the JSON is recorded too.  Exit 0 when identical, 1 with the
+differences printed otherwise.
 """
 
 from __future__ import annotations
@@ -156,6 +158,9 @@ def diff(before: Path, after: Path, *, ignore_key_order: bool = False) -> int:
                      for i, (x, y) in enumerate(zip(la, lb, strict=False)) if x != y]
             if len(la) != len(lb):
                 lines.append(f"{len(la)} != {len(lb)} lines")
+            if lines and ignore_key_order and sorted(la) == sorted(lb):
+                print(f"{name}: same lines in another order (key order ignored)")
+                continue
         print(f"{name}: {'identical' if not lines else f'{len(lines)} differences'}")
         for line in lines[:20]:
             print("   ", line)

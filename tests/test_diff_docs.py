@@ -35,3 +35,14 @@ def test_diff_command_option(tmp_path, capsys):
     assert "key order differs" in capsys.readouterr().out
     assert dd.main(["diff", "--ignore-key-order", str(tmp_path / "before"),
                     str(tmp_path / "after")]) == 0
+
+
+def test_text_in_another_line_order_passes_only_with_the_option(tmp_path):
+    for name, text in (("before", "a: 1\nb: 2\n"), ("after", "b: 2\na: 1\n")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "review_x.verbose.txt").write_text(text)
+    before, after = str(tmp_path / "before"), str(tmp_path / "after")
+    assert dd.main(["diff", before, after]) == 1
+    assert dd.main(["diff", "--ignore-key-order", before, after]) == 0
+    (tmp_path / "after" / "review_x.verbose.txt").write_text("b: 2\na: 3\n")
+    assert dd.main(["diff", "--ignore-key-order", before, after]) == 1

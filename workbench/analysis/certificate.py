@@ -225,15 +225,16 @@ class Certification:
         The accepted certificate.
     """
 
-    verdict: str
-    kind: str
-    reason: str
+    # the order of the former dict on its accepted and size-skipped paths
     margin: float | None = None
-    check: dict | None = None
     check_margin: float | None = field(default=None, metadata=OMIT_NONE)
     work_cap: int | None = field(default=None, metadata=OMIT_NONE)
     attempts: dict | None = field(default=None, metadata=OMIT_NONE)
     conditioning: dict | None = field(default=None, metadata=OMIT_NONE)
+    verdict: str
+    kind: str
+    check: dict | None = None
+    reason: str
     cpu_s: float | None = field(default=None, metadata=OMIT_NONE)
     trajectory: list | None = field(default=None, metadata=OMIT_NONE)
     setpoint: list | None = field(default=None, metadata=OMIT_NONE)
