@@ -1,6 +1,6 @@
 """Processes the thesis uses in more than one study (the case descriptions only)."""
 
-from workbench.identification.dmekf import Tuning
+from workbench.identification.ekf import Tuning
 from workbench.model import plants
 
 #: Under-damped SISO process of sec. 4.4.1 (Table 4.1, Figs. 4.1, 4.2; later ch. 8).

@@ -24,7 +24,7 @@ from studies import ch3_case as case
 from workbench.analysis.response import settling_index
 from workbench.app.report.records import TIE_RTOL, exceeds, strictly_decreasing, trend
 from workbench.identification import dmekf, free_response_states
-from workbench.identification.dmekf import FORMS
+from workbench.identification.ekf import FORMS
 
 ID = "ch3.dmekf"
 TITLE = "Dual-model EKF: effect of P0, estimated step responses, robustness, uncertainty"

@@ -7,7 +7,7 @@ import pytest
 
 from workbench.base.errors import WorkbenchError
 from workbench.identification import dmekf
-from workbench.identification.dmekf import FORMS, Tuning
+from workbench.identification.ekf import FORMS, Tuning
 
 
 def _textbook_predictor(u, y, n, Z0, P0, R, Q):

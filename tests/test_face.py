@@ -25,6 +25,20 @@ def test_no_public_name_shadows_a_subpackage():
     assert not packages & set(wb.__all__)
 
 
+def test_no_submodule_is_shadowed_by_a_function():
+    """``import workbench.design.mpc as m`` gives the module: no package re-exports a function
+    under the name of one of its own modules (issue 15: ``design.unconstrained`` was both)."""
+    shadowed = []
+    for info in pkgutil.walk_packages(wb.__path__, "workbench."):
+        if info.name.endswith("__main__"):
+            continue
+        parent, _, leaf = info.name.rpartition(".")
+        module = importlib.import_module(info.name)
+        if getattr(importlib.import_module(parent), leaf, module) is not module:
+            shadowed.append(info.name)
+    assert not shadowed, shadowed
+
+
 def test_unknown_name_is_an_attribute_error():
     try:
         wb.no_such_thing  # noqa: B018

@@ -408,7 +408,7 @@ def test_robust_alpha_rows_are_the_gain_family_of_each_alpha(pair12):
 
 
 def test_fractional_builds_its_two_designs_with_the_given_builder():
-    """``design=`` replaces :func:`workbench.design.unconstrained` for both ends (m, then n);
+    """``design=`` replaces :func:`workbench.design.mpc` for both ends (m, then n);
     with the library function itself the controller is the default one."""
     model = DualModel.from_plant(plants.tf([2.0], [5.0, 1.0], delay=1.0, Ts=1.0), n=6,
                                  slow="exact")

@@ -20,8 +20,8 @@ from workbench.identification import (
     select_order,
     simulate_io,
 )
-from workbench.identification.lrpi import predictions
-from workbench.identification.prbs import TAPS, mls_bits
+from workbench.identification.excitation import TAPS, mls_bits
+from workbench.identification.pseudo_inverse import predictions
 from workbench.model import plants
 
 
@@ -139,7 +139,7 @@ def test_lrpi_recovers_exact_arx_for_any_horizon():
 
 
 def test_lrpi_minimises_its_multistep_criterion_and_jacobian_is_exact():
-    from workbench.identification.lrpi import _origins, _predict
+    from workbench.identification.pseudo_inverse import _origins, _predict
 
     d = case.experiment(noisy=False)
     b = bls(d.u, d.y, 1, 1, 1)

@@ -74,7 +74,7 @@ def _spec(**kw):
 
 def _qp_law(model, M, lam=0.0, du_max=None, u_max=None, lp=False, P=8):
     """The MPC problem of eq. 7.2 (2-norm) / sec. 7.4 (1-norm) written with cvxpy."""
-    from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix
+    from workbench.design.matrices import Phi_p, dynamic_matrix
     A = dynamic_matrix(model.step(P), [P], [M])
     Pp = Phi_p(model, [P])
 

@@ -35,8 +35,8 @@ _API: dict[str, str] = {
                     "workbench.model.plants"),
     **dict.fromkeys(["DualModel", "A2_from_poles", "r_from_A2"], "workbench.model.dualmodel"),
     # designs (workbench.design)
-    **dict.fromkeys(["dynamic_matrix", "Phi_p"], "workbench.design.dynamic_matrix"),
-    **dict.fromkeys(["unconstrained", "UnconstrainedMPC"], "workbench.design.unconstrained"),
+    **dict.fromkeys(["dynamic_matrix", "Phi_p"], "workbench.design.matrices"),
+    **dict.fromkeys(["unconstrained", "UnconstrainedMPC"], "workbench.design.mpc"),
     **dict.fromkeys(["fractional", "between", "FractionalMPC"], "workbench.design.fractional"),
     **dict.fromkeys(["cond", "cond_lam", "lam_for_cond", "decompose"],
                     "workbench.design.conditioning"),
@@ -44,10 +44,10 @@ _API: dict[str, str] = {
     **dict.fromkeys(["Controller", "Move"], "workbench.design.controller"),
     # identification from data
     **dict.fromkeys(["fit_tail", "suggest_n"], "workbench.identification.tail"),
-    "prbs": "workbench.identification.prbs",
+    "prbs": "workbench.identification.excitation",
     "bls": "workbench.identification.arx",
-    "lrpi": "workbench.identification.lrpi",
-    "dmekf": "workbench.identification.dmekf",
+    "lrpi": "workbench.identification.pseudo_inverse",
+    "dmekf": "workbench.identification.ekf",
     "select_order": "workbench.identification.order",
     # observers and feedforward (workbench.estimation)
     **dict.fromkeys(["observer_gain", "dmc", "deadbeat", "kalman", "lee_morari",

@@ -75,8 +75,8 @@ from workbench.base.spectra import (
     verdict,
 )
 from workbench.base.tol import BIG, CONSTRAINT_RANK_RTOL
-from workbench.design.dynamic_matrix import first_move_selector
-from workbench.design.unconstrained import UnconstrainedMPC, input_scales
+from workbench.design.matrices import first_move_selector
+from workbench.design.mpc import UnconstrainedMPC, input_scales
 from workbench.model.poles import channel_balance, closed_loop_poles
 from workbench.problems.common import ParametricProblem
 

@@ -25,8 +25,8 @@ import numpy as np
 from workbench.analysis import constrained as cs
 from workbench.base.errors import WorkbenchError
 from workbench.design.controller import Move
-from workbench.design.dynamic_matrix import first_move_selector
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.matrices import first_move_selector
+from workbench.design.mpc import UnconstrainedMPC
 from workbench.model.dualmodel import DualModel
 
 if TYPE_CHECKING:

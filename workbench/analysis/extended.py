@@ -36,7 +36,7 @@ import numpy as np
 
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, PoleResult, eig_condition, sort_poles
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.mpc import UnconstrainedMPC
 from workbench.model.poles import channel_balance, closed_loop_poles
 
 __all__ = ["design_poles", "gain_error_bound", "EXACT_RTOL", "MAX_DPS", "MIN_DPS",

@@ -124,7 +124,7 @@ from workbench.base.spectra import (
     refine_eigenvalues,
     sort_poles,
 )
-from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
+from workbench.design.mpc import UnconstrainedMPC, undelayed_design
 from workbench.loop.symbolic import (
     build_loop,
     check_delay,
@@ -258,7 +258,7 @@ class LoopResult(_LoopPoles):
 
 def _check_ctrl(ctrl) -> UnconstrainedMPC:
     """``ctrl``, on states that start at ``Ym(k|k)``: a dead-time shift ``d > 0`` becomes
-    ``d`` shift states (:func:`workbench.design.unconstrained.undelayed_design`, the same loop)."""
+    ``d`` shift states (:func:`workbench.design.mpc.undelayed_design`, the same loop)."""
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(f"ctrl: expected an UnconstrainedMPC, got {type(ctrl).__name__}")
 
@@ -306,7 +306,7 @@ def observer_loop(
     Parameters
     ----------
     ctrl : UnconstrainedMPC
-        SISO design from :func:`workbench.design.unconstrained`.
+        SISO design from :func:`workbench.design.mpc`.
     plant : Plant or python-control system
         True plant (continuous or discrete SISO, strictly proper).
     L : None, "dmc", "deadbeat" or array_like (nx, 1)

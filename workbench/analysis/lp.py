@@ -59,7 +59,7 @@ equal rows of a settled response) sit at rounding level (~1e-16) and are
 rejected under any sensible tolerance.  How many selections the test rejected
 and the smallest ratio it kept are reported.  Before the row normalisation each
 move's column is divided by its input's scale (the design's ``col_scale``,
-:func:`~workbench.design.unconstrained.input_scales`), so that inputs written in
+:func:`~workbench.design.mpc.input_scales`), so that inputs written in
 other units do not change the decision (issue 19); for one input this is one
 common factor and changes nothing.
 
@@ -109,8 +109,8 @@ from workbench.base.spectra import (
     verdict,
 )
 from workbench.base.tol import SELECTION_RANK_RTOL, TIE_RTOL
-from workbench.design.dynamic_matrix import first_move_selector
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.matrices import first_move_selector
+from workbench.design.mpc import UnconstrainedMPC
 from workbench.model.poles import channel_balance, closed_loop_poles
 
 __all__ = [
@@ -152,7 +152,7 @@ _CHUNK = 20_000
 def _ctrl(ctrl: Any) -> UnconstrainedMPC:
     if not isinstance(ctrl, UnconstrainedMPC):
         raise WorkbenchError(
-            f"ctrl: expected an UnconstrainedMPC (workbench.design.unconstrained), got "
+            f"ctrl: expected an UnconstrainedMPC (workbench.design.mpc), got "
             f"{type(ctrl).__name__}"
         )
     return ctrl
@@ -223,7 +223,7 @@ def _ratio(G: np.ndarray) -> np.ndarray:
 
 
 def _col(ctrl: UnconstrainedMPC) -> np.ndarray:
-    """Per-move column scale of the design (:func:`~workbench.design.unconstrained.input_scales`):
+    """Per-move column scale of the design (:func:`~workbench.design.mpc.input_scales`):
     rank tests run on ``G_a / col`` so that no input's units change them (issue 19)."""
     col = getattr(ctrl, "col_scale", None)
     return np.ones(ctrl.A.shape[1]) if col is None else np.asarray(col, dtype=float)

@@ -104,7 +104,7 @@ the same for every ``Delta k``; the margins are those of the rest of the loop an
 :attr:`GainMargins.excluded` / :attr:`DelayMargin.excluded` name it (:func:`circle_modes`;
 a defective cluster is unstable and is not excluded).  A design on a model with a
 dead-time shift ``d > 0`` (eq. 2.15) is analysed as the same loop on ``d`` more shift
-states (:func:`workbench.design.unconstrained.undelayed_design`): nothing in the
+states (:func:`workbench.design.mpc.undelayed_design`): nothing in the
 eigenvalue method needs ``d = 0``.
 
 Root locus
@@ -138,7 +138,7 @@ from workbench.base.spectra import (
     classify,
     verdict,
 )
-from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
+from workbench.design.mpc import UnconstrainedMPC, undelayed_design
 from workbench.loop.symbolic import pole_sensitivity
 from workbench.model.plants import as_plant
 

@@ -44,7 +44,7 @@ from workbench.analysis.margins import (
 )
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, verdict
-from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
+from workbench.design.mpc import UnconstrainedMPC, undelayed_design
 from workbench.model.plants import as_plant
 
 __all__ = ["EXACT_TOL", "mimo_robustness_report", "common_delay_margin", "model_is_exact"]

@@ -60,7 +60,7 @@ from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import OMIT_NONE, PRIVATE
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, verdict
 from workbench.base.tol import CONSTRAINT_RANK_RTOL
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.mpc import UnconstrainedMPC
 
 __all__ = [
     "DegenerateSummary",

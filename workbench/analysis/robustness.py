@@ -77,7 +77,7 @@ from workbench.analysis.loops import nominal_matrix
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import MARGINAL_TOL, PoleResult, sort_poles
 from workbench.base.spectra import verdict as _verdict
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.mpc import UnconstrainedMPC
 from workbench.estimation import observers
 from workbench.model.dualmodel import DualModel
 from workbench.model.poles import closed_loop_poles
@@ -235,7 +235,7 @@ def nominal_loop(
     Parameters
     ----------
     ctrl : UnconstrainedMPC
-        Design from :func:`workbench.design.unconstrained` (``K_mpc``, eq. 4.4).
+        Design from :func:`workbench.design.mpc` (``K_mpc``, eq. 4.4).
     observer_gain : "dmc", "deadbeat" or array_like, shape (nx, ny)
         Filter-form observer gain (the thesis's ``K`` in ``I - KH``); ``"dmc"`` is
         ``[1 .. 1]`` (:func:`workbench.estimation.dmc`).

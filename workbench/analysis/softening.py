@@ -11,7 +11,7 @@ is the unconstrained state feedback of eq. 7.19,
     K_mpc(psi) = C^T [A^T (Gamma + Psi) A + lam I]^-1 A^T (Gamma + Psi) Phi_p,
 
 computed here by the library's one unconstrained-gain routine
-(:func:`workbench.design.unconstrained` with per-prediction weights
+(:func:`workbench.design.mpc` with per-prediction weights
 ``gamma_y = gamma + psi``: a QR of the stacked weighted matrix, never the normal
 equations written above).
 
@@ -81,8 +81,8 @@ from workbench.base.errors import WorkbenchError
 from workbench.base.signals import sequence
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL
 from workbench.base.tol import PIVOT_RANK_RTOL
-from workbench.design.dynamic_matrix import first_move_selector
-from workbench.design.unconstrained import UnconstrainedMPC, broadcast, unconstrained
+from workbench.design.matrices import first_move_selector
+from workbench.design.mpc import UnconstrainedMPC, broadcast, unconstrained
 from workbench.model.poles import closed_loop_poles
 
 __all__ = [
@@ -281,7 +281,7 @@ def gain(ctrl: UnconstrainedMPC, psi, *, rank_tol: float = PIVOT_RANK_RTOL) -> S
     Returns
     -------
     SoftenedGain
-        For finite ``psi``: the design of :func:`workbench.design.unconstrained` with
+        For finite ``psi``: the design of :func:`workbench.design.mpc` with
         ``gamma_y = gamma + psi`` (same ``solve`` / ``rcond``).  Otherwise the exact limit.
 
     Raises

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.mpc import UnconstrainedMPC
 from workbench.model.poles import channel_balance
 
 __all__ = ["RANK_RTOL", "REACH_RTOL", "RAMP_RTOL", "RESIDUE_RTOL", "loop_poles_at_one",

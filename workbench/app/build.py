@@ -11,12 +11,8 @@ from typing import Any
 
 from workbench.app.spec import Spec, lib_call, relabel
 from workbench.base.errors import WorkbenchError
-from workbench.design import (
-    unconstrained,
-)
-from workbench.design.unconstrained import (
-    UnconstrainedMPC,
-)
+from workbench.design import unconstrained
+from workbench.design.mpc import UnconstrainedMPC
 from workbench.estimation.observers import observer_gain
 from workbench.identification.tail import TailFit, fit_tail
 from workbench.model.dualmodel import DualModel

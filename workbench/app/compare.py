@@ -76,7 +76,7 @@ from workbench.app.spec import Spec, as_spec, load_spec
 from workbench.base import tol
 from workbench.base.errors import WorkbenchError
 from workbench.base.jsonify import as_dict
-from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
+from workbench.design.mpc import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_report
 from workbench.loop.plant import Mismatch
 from workbench.model.dualmodel import DualModel

@@ -10,8 +10,8 @@ from workbench.design.conditioning import (
     singular_values,
     variance_explained,
 )
-from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_selector
-from workbench.design.unconstrained import UnconstrainedMPC, steady_state_matrix, unconstrained
+from workbench.design.matrices import Phi_p, dynamic_matrix, first_move_selector
+from workbench.design.mpc import UnconstrainedMPC, steady_state_matrix, unconstrained
 
 __all__ = [
     "Decomposition",

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.base.errors import WorkbenchError
-from workbench.design.dynamic_matrix import dynamic_matrix, horizons
+from workbench.design.matrices import dynamic_matrix, horizons
 
 __all__ = [
     "singular_values",

@@ -1,6 +1,6 @@
 """The controller protocol: one ``move`` for every control law the simulator runs.
 
-Every controller -- :class:`~workbench.design.unconstrained.UnconstrainedMPC`, the
+Every controller -- :class:`~workbench.design.mpc.UnconstrainedMPC`, the
 alpha-controller at one alpha (``FractionalMPC.at``), the dynamically tuned
 :class:`~workbench.design.tuning.TunedAlpha`, MPC-QP / MPC-LP, the cvxpy
 cross-check, the USL controller, :class:`~workbench.estimation.feedforward.FeedforwardMPC`

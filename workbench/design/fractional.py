@@ -64,9 +64,9 @@ from workbench.base.affine import AffineLoop, affine_split
 from workbench.base.checks import real_array, real_number
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, PoleResult, sort_poles
-from workbench.design.dynamic_matrix import Phi_p as phi_p_matrix
-from workbench.design.dynamic_matrix import dynamic_matrix, horizons
-from workbench.design.unconstrained import UnconstrainedMPC, unconstrained
+from workbench.design.matrices import Phi_p as phi_p_matrix
+from workbench.design.matrices import dynamic_matrix, horizons
+from workbench.design.mpc import UnconstrainedMPC, unconstrained
 from workbench.model.dualmodel import DualModel
 from workbench.model.poles import closed_loop_poles
 
@@ -570,10 +570,10 @@ def fractional(model: DualModel, P, m, n=None, lam=0.0, *, design=None, **kw
     lam : float or sequence
         Move weight, the same for both designs.
     design : callable, optional
-        Builds the two designs, called as :func:`workbench.design.unconstrained`
+        Builds the two designs, called as :func:`workbench.design.mpc`
         (default); a caller that solves many overlapping pairs passes a memo of it.
     **kw
-        Passed to :func:`workbench.design.unconstrained` (``gamma_y``, ``solve`` ..).
+        Passed to :func:`workbench.design.mpc` (``gamma_y``, ``solve`` ..).
 
     Examples
     --------

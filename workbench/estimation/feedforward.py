@@ -10,7 +10,7 @@ step model of an unmeasured / random input ``w``.  The predictions over the
 horizon (eq. 5.2) are ``Y_p = Phi_p X + A dU + B dD + C dW``; ``B`` (the
 *dynamic feedforward matrix*) and ``C`` (the *dynamic feedback matrix*) are
 dynamic matrices of the disturbance channels, ``B[i, j] = G_{i-j+1}``, built
-by the package's one builder :func:`workbench.design.dynamic_matrix` from the
+by the package's one builder :func:`workbench.design.matrices` from the
 model's own disturbance Markov parameters ``H Phi^(i-1) Gamma`` (exactly
 ``G_1 .. G_P`` for ``P <= n + 1``, the slow-model extrapolation beyond).
 
@@ -61,8 +61,8 @@ import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
 from workbench.design.controller import Move, mtimes, vcat
-from workbench.design.dynamic_matrix import dynamic_matrix, first_move_selector, horizons
-from workbench.design.unconstrained import UnconstrainedMPC, unconstrained
+from workbench.design.matrices import dynamic_matrix, first_move_selector, horizons
+from workbench.design.mpc import UnconstrainedMPC, unconstrained
 from workbench.model.dualmodel import DualModel
 from workbench.model.plants import Plant, as_plant
 
@@ -878,7 +878,7 @@ def feedforward_report(
     disturbance_plant : Plant or array_like
         Measured-disturbance channel (see :func:`with_disturbances`).
     P, M, lam
-        Controller settings (:func:`workbench.design.unconstrained`).
+        Controller settings (:func:`workbench.design.mpc`).
     N_FF : int
         Disturbance horizon.
     gamma : float

@@ -28,17 +28,11 @@ on its own).
 
 from workbench.identification.arx import ARXModel, bls
 from workbench.identification.data import IOData, free_response_states, simulate_io
-from workbench.identification.dmekf import (
-    DMEKFResult,
-    Tuning,
-    dmekf,
-    functions,
-    model_step,
-)
-from workbench.identification.lrpi import lrpi
+from workbench.identification.ekf import DMEKFResult, Tuning, dmekf, functions, model_step
+from workbench.identification.excitation import prbs
 from workbench.identification.observability import ObservabilityResult, augmented_observability
 from workbench.identification.order import OrderSelection, select_order
-from workbench.identification.prbs import prbs
+from workbench.identification.pseudo_inverse import lrpi
 
 __all__ = [
     "prbs",

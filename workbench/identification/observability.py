@@ -2,7 +2,7 @@
 
 The augmented system of eq. 3.3, ``Z = [X; Theta]``, is linearised along a
 nominal trajectory of the model ``(h, r)`` with the CasADi Jacobian
-``F_k = df/dZ (Z_k, u_k)`` of :mod:`workbench.identification.dmekf`::
+``F_k = df/dZ (Z_k, u_k)`` of :mod:`workbench.identification.ekf`::
 
     O = [C; C F_0; C F_1 F_0; ..; C F_(rows-2) .. F_0],     C = [H, 0]
 
@@ -22,7 +22,7 @@ import numpy as np
 
 from workbench.base import checks
 from workbench.base.errors import WorkbenchError
-from workbench.identification.dmekf import functions
+from workbench.identification.ekf import functions
 
 __all__ = ["ObservabilityResult", "augmented_observability"]
 

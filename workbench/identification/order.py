@@ -22,7 +22,7 @@ import numpy as np
 
 from workbench.base import checks
 from workbench.base.errors import WorkbenchError
-from workbench.identification.dmekf import DMEKFResult, Tuning, dmekf
+from workbench.identification.ekf import DMEKFResult, Tuning, dmekf
 
 __all__ = ["OrderSelection", "select_order"]
 
@@ -79,7 +79,7 @@ def select_order(
     nr : int
         Slow-model order (sec. 3.6: 1).
     tuning : Tuning, optional
-        DMEKF tuning (see :class:`~workbench.identification.dmekf.Tuning`).
+        DMEKF tuning (see :class:`~workbench.identification.ekf.Tuning`).
     skip : int
         Leave the first ``skip`` innovations out of the residual (0: the thesis's sum
         over the whole record).

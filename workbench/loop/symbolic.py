@@ -5,7 +5,7 @@ CasADi ``SX`` function, with the mismatch parameters ``q`` as symbols:
 
 * ``dk``: relative gain error ``Delta k`` of the true plant (0 = nominal; the true step
   response is ``(1 + Delta k)`` times the nominal one, sec. 6.2.3);
-* ``lam``: the move weight of an :class:`~workbench.design.unconstrained.UnconstrainedMPC`
+* ``lam``: the move weight of an :class:`~workbench.design.mpc.UnconstrainedMPC`
   with one ``lam`` for every move, ``gamma_s = 0`` and ``solve="exact"``:
   ``K(lam) = C (A^T Gamma_y A + lam I)^-1 A^T Gamma_y Phi_p`` (eq. 4.4) by ``casadi.solve``
   (nominal: the design's ``lam``).  The normal equations are not the design's QR, so
@@ -76,9 +76,9 @@ import scipy.linalg
 import scipy.linalg.lapack
 
 from workbench.base.errors import WorkbenchError
-from workbench.design.dynamic_matrix import first_move_selector
 from workbench.design.fractional import FractionalMPC
-from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
+from workbench.design.matrices import first_move_selector
+from workbench.design.mpc import UnconstrainedMPC, undelayed_design
 from workbench.estimation import observers
 from workbench.model.plants import as_plant
 from workbench.model.realize import delay_line, plant_ss
@@ -733,7 +733,7 @@ def build_loop(
     ----------
     controller : UnconstrainedMPC or FractionalMPC
         The linear law (a dead-time shift ``d > 0`` becomes ``d`` shift states,
-        :func:`~workbench.design.unconstrained.undelayed_design`).  A ``FractionalMPC``
+        :func:`~workbench.design.mpc.undelayed_design`).  A ``FractionalMPC``
         always carries ``alpha`` as a symbol.
     plant : Plant, python-control system or None
         ``None``: the eq. 6.1 loop (true plant a dual model of the controller's model);

@@ -20,7 +20,7 @@ in open loop.  So :func:`undelayed_design` is the *same* loop on states that
 start at ``Ym(k|k)``, and every ``d = 0`` analysis (the eq. 6.1 loop, its exact
 poles, the gain and delay margins, the ch. 5 observers) applies to it.
 
-:func:`undelayed_design` is in :mod:`workbench.design.unconstrained` (it builds a
+:func:`undelayed_design` is in :mod:`workbench.design.mpc` (it builds a
 controller).
 """
 

@@ -53,7 +53,7 @@ import numpy as np
 from workbench.base.errors import SolverError, WorkbenchError
 from workbench.base.quiet import c_stdout_silenced
 from workbench.design.controller import Move
-from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_selector
+from workbench.design.matrices import Phi_p, dynamic_matrix, first_move_selector
 from workbench.model.dualmodel import DualModel
 from workbench.problems.spec import MPCSpec, ResolvedSpec
 

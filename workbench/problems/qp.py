@@ -17,7 +17,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from workbench.design.unconstrained import steady_state_matrix
+from workbench.design.mpc import steady_state_matrix
 from workbench.problems.common import ParametricProblem
 
 __all__ = ["MPCQP", "QP_PLUGINS"]

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.base.errors import WorkbenchError
-from workbench.design.dynamic_matrix import horizons
-from workbench.design.unconstrained import broadcast, weights
+from workbench.design.matrices import horizons
+from workbench.design.mpc import broadcast, weights
 from workbench.model.dualmodel import DualModel
 
 __all__ = ["MPCSpec", "ResolvedSpec", "broadcast_bound"]

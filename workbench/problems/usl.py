@@ -48,7 +48,7 @@ import numpy as np
 from workbench.base.errors import WorkbenchError
 from workbench.design.controller import Move
 from workbench.design.fractional import FractionalMPC
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.mpc import UnconstrainedMPC
 from workbench.problems.common import FEAS_TOL
 from workbench.problems.qp import MPCQP
 from workbench.problems.spec import MPCSpec

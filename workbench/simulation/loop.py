@@ -18,7 +18,7 @@ dual model -- the model's dead time handled by a buffer of past model outputs),
 ``"none"`` (open-loop model, no feedback) or a gain matrix ``L`` (filter form
 ``X = X^- + L (y - H X^-)``; with a dead-time shift ``d > 0`` it acts on the
 states of :func:`workbench.model.deadtime.undelayed`, for an
-:class:`~workbench.design.unconstrained.UnconstrainedMPC`).  The innovation handed
+:class:`~workbench.design.mpc.UnconstrainedMPC`).  The innovation handed
 to the controller is ``y(k) - y_hat(k)`` (the DMC residual for ``"dmc"``).
 
 ``method="compiled"`` builds the sample as one CasADi function of
@@ -40,7 +40,7 @@ from workbench.base.errors import WorkbenchError
 from workbench.base.quiet import c_stdout_silenced
 from workbench.base.signals import sequence
 from workbench.design.controller import mtimes
-from workbench.design.unconstrained import UnconstrainedMPC, undelayed_design
+from workbench.design.mpc import UnconstrainedMPC, undelayed_design
 from workbench.loop.plant import Mismatch, TruePlant, true_plant
 from workbench.simulation.results import SimulationResult
 

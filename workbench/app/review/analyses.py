@@ -74,7 +74,7 @@ from workbench.design import (
     variance_explained,
 )
 from workbench.design import fractional as fx
-from workbench.design.unconstrained import UnconstrainedMPC, input_scales, undelayed_design
+from workbench.design.mpc import UnconstrainedMPC, input_scales, undelayed_design
 from workbench.estimation.feedforward import feedforward_report
 from workbench.estimation.observers import observer_gain, observer_report
 from workbench.loop.plant import Mismatch
@@ -144,7 +144,7 @@ def conditioning(spec: Spec, model: DualModel, ctrl: UnconstrainedMPC) -> dict:
     judges the problem actually solved, made unit-free (issue 19): the rows of ``A``
     weighted by ``Gamma_y^1/2`` (output units enter the solved problem only through
     ``gamma_y``) and each input's columns divided by their RMS 2-norm
-    (:func:`workbench.design.unconstrained.input_scales`; the move weights ``lam_j`` by
+    (:func:`workbench.design.mpc.input_scales`; the move weights ``lam_j`` by
     the square of that scale).  ``cond_normalised`` is that matrix's condition number,
     ``effective_cond`` the square root of the condition number of the normalised
     ``A^T Gamma_y A + Lambda + gamma_s A_s^T A_s`` (eq. 4.9), which for one input and

@@ -20,7 +20,7 @@ from typing import Any
 
 from workbench.app.spec import Spec
 from workbench.base.errors import WorkbenchError
-from workbench.design.unconstrained import UnconstrainedMPC
+from workbench.design.mpc import UnconstrainedMPC
 from workbench.model.dualmodel import DualModel
 from workbench.model.realize import plant_ss
 

@@ -2,7 +2,7 @@
 whole loop, and noisy step data.
 
 * :func:`check_design_rank` -- the stacked weighted matrix of eq. 4.9 must have full
-  column rank (tolerance :data:`workbench.design.unconstrained.RANK_RULE`), else the
+  column rank (tolerance :data:`workbench.design.mpc.RANK_RULE`), else the
   gains ``K_mpc`` of eqs. 4.4-4.5 are amplified rounding and the design is a ``fail``;
 * :func:`whole_loop` -- the spectral radius of the loop the simulation actually runs
   (true plant + observer + MPC, under ``[mismatch]``);
@@ -24,7 +24,7 @@ from workbench.analysis.loops import observer_loop
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import verdict
 from workbench.base.tol import EPS
-from workbench.design.unconstrained import RANK_RULE, UnconstrainedMPC
+from workbench.design.mpc import RANK_RULE, UnconstrainedMPC
 from workbench.estimation.observers import observer_gain
 from workbench.identification.tail import fit_tail
 from workbench.model.poles import closed_loop_poles

@@ -36,7 +36,7 @@ import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
 from workbench.design.controller import Move, mtimes, vcat
-from workbench.design.dynamic_matrix import Phi_p, dynamic_matrix, first_move_selector, horizons
+from workbench.design.matrices import Phi_p, dynamic_matrix, first_move_selector, horizons
 from workbench.model.deadtime import state_map, undelayed
 from workbench.model.dualmodel import DualModel
 
