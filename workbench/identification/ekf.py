@@ -110,6 +110,17 @@ def _stable_region(r, rmax):
     return ca.SX(1)  # not available for nr > 2 (dmekf refuses project=True then)
 
 
+_STEP_IN = ["Z", "P", "u", "y", "q", "R", "project", "r_max"]
+_STEP_OUT = ["Znext", "Pnext", "e", "S", "Zpost", "Pdiag", "projected"]
+
+
+def _step_pair(name: str, full_name: str, ins, outs: list, P_post) -> tuple:
+    """The step Function and its ``full`` twin (which also returns ``P(k|k)``)."""
+    ins = list(ins)
+    return (ca.Function(name, ins, outs, _STEP_IN, _STEP_OUT),
+            ca.Function(full_name, ins, outs + [P_post], _STEP_IN, _STEP_OUT + ["Ppost"]))
+
+
 class DMEKFFunctions:
     """The CasADi functions of the augmented dual model of order ``n`` with ``nr`` slow terms.
 
@@ -164,6 +175,12 @@ class DMEKFFunctions:
         self._accum: dict[tuple[int, bool, str], ca.Function] = {}
         self._stepresp: dict[int, ca.Function] = {}
 
+    def _step_symbols(self) -> tuple:
+        """The inputs of both step forms: ``Z, P, u, y, q, R, project, r_max`` (CasADi SX)."""
+        dim = self.dim
+        return (ca.SX.sym("Z", dim), ca.SX.sym("P", dim, dim), ca.SX.sym("u"), ca.SX.sym("y"),
+                ca.SX.sym("q", dim), ca.SX.sym("R"), ca.SX.sym("project"), ca.SX.sym("r_max"))
+
     def step(self, joseph: bool = True, full: bool = False) -> ca.Function:
         """One filter step (cached per covariance form).
 
@@ -173,12 +190,9 @@ class DMEKFFunctions:
         """
         joseph = bool(joseph)
         if joseph not in self._steps:
-            dim, m = self.dim, self.m
-            Z = ca.SX.sym("Z", dim)
-            P = ca.SX.sym("P", dim, dim)
-            u, y, R = ca.SX.sym("u"), ca.SX.sym("y"), ca.SX.sym("R")
-            q = ca.SX.sym("q", dim)
-            proj, rmax = ca.SX.sym("project"), ca.SX.sym("r_max")
+            m = self.m
+            ins = Z, P, u, y, q, R, proj, rmax = self._step_symbols()
+            dim = self.dim
             e = y - Z[0]
             S = P[0, 0] + R
             K = P[:, 0] / S
@@ -195,16 +209,9 @@ class DMEKFFunctions:
             Fk = self.F(Zp, u)
             Zn = self.f(Zp, u)
             Pn = ca.mtimes([Fk, Pp, Fk.T]) + ca.diag(q)
-            ins = [Z, P, u, y, q, R, proj, rmax]
-            names = ["Z", "P", "u", "y", "q", "R", "project", "r_max"]
-            outs = [Zn, Pn, e, S, Zp, ca.diag(Pp), keep]
-            onames = ["Znext", "Pnext", "e", "S", "Zpost", "Pdiag", "projected"]
             tag = "joseph" if joseph else "standard"
-            self._steps[joseph] = (
-                ca.Function(f"dmekf_step_{tag}", ins, outs, names, onames),
-                ca.Function(f"dmekf_step_full_{tag}", ins, outs + [Pp], names,
-                            onames + ["Ppost"]),
-            )
+            self._steps[joseph] = _step_pair(f"dmekf_step_{tag}", f"dmekf_step_full_{tag}",
+                                             ins, [Zn, Pn, e, S, Zp, ca.diag(Pp), keep], Pp)
         return self._steps[joseph][1 if full else 0]
 
     def predictor_step(self, full: bool = False) -> ca.Function:
@@ -215,12 +222,8 @@ class DMEKFFunctions:
         ``Z+ = Z(k+1|k)``, the estimate after sample ``k``.
         """
         if self._pred is None:
-            dim, m = self.dim, self.m
-            Z = ca.SX.sym("Z", dim)
-            P = ca.SX.sym("P", dim, dim)
-            u, y, R = ca.SX.sym("u"), ca.SX.sym("y"), ca.SX.sym("R")
-            q = ca.SX.sym("q", dim)
-            proj, rmax = ca.SX.sym("project"), ca.SX.sym("r_max")
+            m = self.m
+            ins = Z, P, u, y, q, R, proj, rmax = self._step_symbols()
             e = y - Z[0]
             S = P[0, 0] + R
             Fk = self.F(Z, u)                       # Phi_k, M_k at the prediction
@@ -230,15 +233,8 @@ class DMEKFFunctions:
             Zn = ca.vertcat(Zu[:m], keep * Z[m:] + (1 - keep) * Zu[m:])
             Pn = ca.mtimes([Fk, P, Fk.T]) - S * ca.mtimes(G, G.T) + ca.diag(q)
             Pn = 0.5 * (Pn + Pn.T)
-            ins = [Z, P, u, y, q, R, proj, rmax]
-            names = ["Z", "P", "u", "y", "q", "R", "project", "r_max"]
-            outs = [Zn, Pn, e, S, Zn, ca.diag(Pn), keep]
-            onames = ["Znext", "Pnext", "e", "S", "Zpost", "Pdiag", "projected"]
-            self._pred = (
-                ca.Function("dmekf_predictor_step", ins, outs, names, onames),
-                ca.Function("dmekf_predictor_step_full", ins, outs + [Pn], names,
-                            onames + ["Ppost"]),
-            )
+            self._pred = _step_pair("dmekf_predictor_step", "dmekf_predictor_step_full",
+                                    ins, [Zn, Pn, e, S, Zn, ca.diag(Pn), keep], Pn)
         return self._pred[1 if full else 0]
 
     def _form_step(self, form: str, joseph: bool, full: bool = False) -> ca.Function:
