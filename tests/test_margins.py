@@ -564,3 +564,13 @@ def test_delay_tables_count_each_printed_cell_once(study_items):
     assert study_items["ch6.table6_4.lam0.25-1.P5"].status == "match"
     assert study_items["ch6.table6_4.lam0.25.P5"].role == "expanded"
     assert study_items["ch6.table6_5.lam0.M1"].role == "printed"
+
+
+def test_margins_json_leaves_out_the_family_it_keeps_for_the_slopes():
+    """``GainMargins`` / ``Crossing`` keep their loop family (PRIVATE) for the lazy slopes;
+    the one JSON rule (base.jsonify) never writes it."""
+    gm = gain_margins(gain_family(ctrl(0.0, 8, 1)))
+    assert gm._family is not None and gm.crossings
+    doc = json.loads(json.dumps(to_json(gm)))
+    assert "_family" not in doc
+    assert all("_family" not in c for c in doc["crossings"])

@@ -130,6 +130,7 @@ from workbench.analysis.loops import gain_family, observer_loop, plant_gain_fami
 from workbench.base import affine
 from workbench.base.affine import AffineLoop
 from workbench.base.errors import WorkbenchError
+from workbench.base.jsonify import PRIVATE
 from workbench.base.spectra import (
     CIRCLE_CLUSTER_RTOL,
     DEFAULT_TOL,
@@ -226,7 +227,8 @@ class Crossing:
     gain: float
     pole: complex
     residual: float
-    _family: AffineLoop | None = field(default=None, repr=False, compare=False)
+    _family: AffineLoop | None = field(default=None, repr=False, compare=False,
+                                       metadata=PRIVATE)
 
     @cached_property
     def slope(self) -> complex:
@@ -301,7 +303,8 @@ class GainMargins:
     defective: tuple[complex, ...] = ()
     rest_radius: float | None = None
     circle_tol: float = CIRCLE_TOL
-    _family: AffineLoop | None = field(default=None, repr=False, compare=False)
+    _family: AffineLoop | None = field(default=None, repr=False, compare=False,
+                                       metadata=PRIVATE)
 
     @cached_property
     def dominant_slopes(self) -> tuple[tuple[complex, complex], ...]:
