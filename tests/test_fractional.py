@@ -11,6 +11,7 @@ import scipy.linalg
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+import workbench as wb
 from workbench import design
 from workbench.analysis import fractional
 from workbench.analysis.loops import gain_family
@@ -423,3 +424,11 @@ def test_fractional_builds_its_two_designs_with_the_given_builder():
     assert calls == [(1,), (2,)]
     assert fr.label == ref.label
     assert np.array_equal(fr.gain(0.3), ref.gain(0.3))
+
+
+def test_moves_take_a_scalar_setpoint_like_the_unconstrained_move():
+    """A SISO setpoint may be a scalar, as for ``UnconstrainedMPC.move`` (was refused)."""
+    m = wb.DualModel.from_plant(wb.tf([2.0], [5.0, 1.0], Ts=1.0), n=4, slow="exact")
+    fr = wb.fractional(m, P=8, m=1)
+    X = np.arange(m.Phi.shape[0], dtype=float) / 10
+    np.testing.assert_array_equal(fr.moves(0.3, X, 1.0), fr.moves(0.3, X, [1.0]))

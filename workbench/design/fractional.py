@@ -438,7 +438,7 @@ class FractionalMPC:
         return phi_p_matrix(self.model, list(self.P))
 
     def _ysp(self, Ysp) -> np.ndarray:
-        Y = real_array(Ysp, "Ysp", ndim_max=1).ravel()
+        Y = real_array(np.atleast_1d(Ysp), "Ysp", ndim_max=1).ravel()   # a scalar: one output
         if Y.size == self.model.ny and Y.size != sum(self.P):
             Y = np.repeat(Y, self.P)
         if Y.size != sum(self.P):

@@ -265,8 +265,9 @@ def simulate(
         ``UnconstrainedMPC``, ``FractionalMPC.at(alpha)``, ``TunedAlpha``,
         ``MPCQP`` / ``MPCLP``, ``CvxProblem`` (``method="python"``),
         ``USLController``, ``FeedforwardMPC``.
-    plant : Plant, optional
-        True plant (default: the controller's dual model, no structural mismatch).
+    plant : Plant or None
+        True plant; ``None``: the controller's dual model (no structural mismatch).
+        Required positionally (pass ``None`` explicitly for the model itself).
     steps : int
         Number of samples.
     setpoint, disturbance : scalar, list per step or array (steps, ny)
