@@ -86,6 +86,7 @@ import scipy.linalg.lapack
 import scipy.optimize
 
 from studies.claims.framework import (
+    Case,
     ClaimResult,
     claim,
     fmt,
@@ -174,36 +175,24 @@ _STRICT = 1.0  # a loop is stable when its exact spectral radius is < 1
 # =======================================================================================
 
 
-@dataclass(frozen=True, eq=False)
-class _Case:
-    """A system with the designs tried on it: ``(P, M, lam, observer)``."""
-
-    name: str
-    source: str
-    model: DualModel
-    plant: dict[str, Any]
-    category: str
-    designs: tuple[tuple[int, int, float, str], ...]
-    thesis: bool = True
-
-
 def _observer_for(category: str) -> str:
     return "dmc" if category == "stable" else "deadbeat"
 
 
 @functools.lru_cache(maxsize=1)
-def _thesis_cases() -> tuple[_Case, ...]:
+def _thesis_cases() -> tuple[Case, ...]:
     ch6 = plants.tf([1.0], [1.0, 1.0], Ts=0.3)
-    out = [_Case("sec6.3.4", "sec. 6.3.4 (Figs. 6.1-6.6, 6.9-6.11)", DualModel.exact(ch6, 8),
-                 {"process": "1/(s+1)", "Ts": 0.3, "note": "exact dual model, n = P = 8"},
-                 "stable", tuple((P, M, lam, "dmc") for P, M, lam in SEC634_DESIGNS))]
+    out = [Case("sec6.3.4", "sec. 6.3.4 (Figs. 6.1-6.6, 6.9-6.11)", DualModel.exact(ch6, 8),
+                {"process": "1/(s+1)", "Ts": 0.3, "note": "exact dual model, n = P = 8"},
+                "stable", designs=tuple((P, M, lam, "dmc") for P, M, lam in SEC634_DESIGNS))]
     for s in thesis_systems():
         obs = _observer_for(s.category)
         keep = THESIS_DESIGNS if s.model.nx <= 12 else THESIS_DESIGNS[:1]
         designs = [(P, M, lam, obs) for P, M, lam in keep]
         if s.category == "unstable":
             designs.append((10, 1, 0.1, "dmc"))   # nominal unstable: Theorem 6.1 as printed
-        out.append(_Case(s.name, s.source, s.model, dict(s.plant), s.category, tuple(designs)))
+        out.append(Case(s.name, s.source, s.model, dict(s.plant), s.category,
+                        designs=tuple(designs)))
     return tuple(out)
 
 
@@ -214,7 +203,7 @@ def thesis_cases() -> list[dict[str, Any]]:
             for c in _thesis_cases()]
 
 
-def _points(case: _Case) -> int:
+def _points(case: Case) -> int:
     return GRID if case.thesis else GRID_RANDOM
 
 
@@ -222,7 +211,7 @@ def _n_thesis() -> int:
     return len(_thesis_cases())
 
 
-def _random_case(rng: np.random.Generator, index: int) -> _Case:
+def _random_case(rng: np.random.Generator, index: int) -> Case:
     s = random_system(rng, index, orders=RANDOM_ORDERS, n_max=RANDOM_N_MAX)
     obs = _observer_for(s.category)
     designs = []
@@ -233,11 +222,11 @@ def _random_case(rng: np.random.Generator, index: int) -> _Case:
         designs.append((P, M, lam, obs))
     if s.category == "unstable":
         designs.append((designs[0][0], designs[0][1], designs[0][2], "dmc"))
-    return _Case(s.name, s.source, s.model, dict(s.plant), s.category, tuple(designs),
-                 thesis=False)
+    return Case(s.name, s.source, s.model, dict(s.plant), s.category, designs=tuple(designs),
+                thesis=False)
 
 
-def _case(kind: str, index: int, rng: np.random.Generator) -> _Case:
+def _case(kind: str, index: int, rng: np.random.Generator) -> Case:
     return _thesis_cases()[index] if kind == "thesis" else _random_case(rng, index)
 
 
@@ -301,11 +290,11 @@ def _make_loop(model: DualModel, P: int, M: int, lam: float, observer: str,
     return _Loop(ctrl=ctrl, loop=loop, exact=exact, observer=observer, sweep=sweep)
 
 
-_THESIS_LOOPS: dict[tuple, tuple[_Case, _Loop]] = {}
+_THESIS_LOOPS: dict[tuple, tuple[Case, _Loop]] = {}
 """Nominal loops of the thesis cases, shared by the four chapter 6 claims in one process."""
 
 
-def _case_loop(case: _Case, P: int, M: int, lam: float, observer: str) -> _Loop:
+def _case_loop(case: Case, P: int, M: int, lam: float, observer: str) -> _Loop:
     """:func:`_make_loop` of a design of ``case``; a thesis case's loop is built once per
     process (the thesis cases are the same objects for every claim; a loop's cached parts
     -- resolvent, families -- depend only on its values)."""
@@ -650,7 +639,7 @@ def _probe(lp: _Loop, name: str, U: np.ndarray, V: np.ndarray, bound: float,
     }
 
 
-def _design_doc(case: _Case, P: int, M: int, lam: float, observer: str) -> dict[str, Any]:
+def _design_doc(case: Case, P: int, M: int, lam: float, observer: str) -> dict[str, Any]:
     return {"system": case.name, "source": case.source, "category": case.category,
             "plant": case.plant, "model": model_doc(case.model), "P": P, "M": M, "lam": lam,
             "observer": observer}
@@ -739,7 +728,7 @@ def _rb_unstructured(A: np.ndarray, points: int = GRID) -> tuple[float, float]:
     return _minimize(f, points)
 
 
-def _thm6_2_design(case: _Case, P: int, M: int, lam: float, observer: str,
+def _thm6_2_design(case: Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
     lp = _case_loop(case, P, M, lam, observer)
@@ -926,7 +915,7 @@ FACTORS_61: tuple[float, ...] = (0.5, 0.99, 1.01, 2.0, 5.0)
 """Homotopy sizes tried, as multiples of the first crossing along the direction."""
 
 
-def _thm6_1_design(case: _Case, P: int, M: int, lam: float, observer: str,
+def _thm6_1_design(case: Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
     lp = _case_loop(case, P, M, lam, observer)
@@ -1220,7 +1209,7 @@ def _gain_margins(lp: _Loop, cross_check: bool) -> tuple[float, float, dict[str,
     return up, dn, doc
 
 
-def _cor6_1_design(case: _Case, P: int, M: int, lam: float, observer: str,
+def _cor6_1_design(case: Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
     lp = _case_loop(case, P, M, lam, observer)
@@ -1619,7 +1608,7 @@ def _cor6_2_bounds(lp: _Loop, st: Mapping[str, np.ndarray], points: int = GRID
             "cor6.1": _minimize(c61, points)}
 
 
-def _cor6_2_design(case: _Case, P: int, M: int, lam: float, observer: str,
+def _cor6_2_design(case: Case, P: int, M: int, lam: float, observer: str,
                    rng: np.random.Generator) -> dict[str, Any]:
     doc = _design_doc(case, P, M, lam, observer)
     lp = _case_loop(case, P, M, lam, observer)

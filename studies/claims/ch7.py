@@ -57,12 +57,19 @@ systems also give unstable selections without that row.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from studies.claims.framework import ClaimResult, claim, fmt, public, random_system, thesis_systems
+from studies.claims.framework import (
+    Case,
+    ClaimResult,
+    claim,
+    fmt,
+    public,
+    random_system,
+    thesis_systems,
+)
 from workbench import design
 from workbench.analysis import lp
 from workbench.base.errors import WorkbenchError
@@ -89,19 +96,6 @@ RANDOM_LAMS: tuple[float, ...] = (0.0, 0.01, 0.1, 1.0)
 RANDOM_P_MAX = 12
 """Largest prediction horizon drawn for the random systems (``P`` in ``M .. 12``)."""
 
-@dataclass(frozen=True, eq=False)
-class _Case:
-    """A plant and dual model the claim is tried on, with its provenance."""
-
-    name: str
-    source: str
-    model: DualModel
-    plant: dict[str, Any]
-    A2: np.ndarray
-    category: str
-    settings: tuple[tuple[int, int, tuple[float, ...]], ...]   # (P, M, lams)
-
-
 def _category(poles: np.ndarray) -> str:
     rho = float(np.max(np.abs(poles))) if np.size(poles) else 0.0
     if rho < 1 - 1e-12:
@@ -116,7 +110,7 @@ def _grid(own: tuple[int, int] | None = None) -> tuple[tuple[int, int, tuple[flo
     return tuple((P, M, LAMS) for P, M in pm)
 
 
-def _ch7_cases() -> list[_Case]:
+def _ch7_cases() -> list[Case]:
     """The two sec. 7.3 plants (case descriptions as in the thesis)."""
     third = plants.tf([1.0], [15.0, 23.0, 9.0, 1.0], Ts=1.0)
     fig71 = plants.tf([1.0], [1.0, 1.0], delay=0.06, Ts=0.1)
@@ -134,21 +128,21 @@ def _ch7_cases() -> list[_Case]:
     ):
         model = DualModel.exact(plant, n)
         poles = np.asarray(plant.discrete_poles(plant.Ts)[0], dtype=complex)
-        out.append(_Case(name, source, model, doc, np.poly(poles).real, _category(poles),
-                         _grid(own)))
+        out.append(Case(name, source, model, doc, _category(poles), A2=np.poly(poles).real,
+                        settings=_grid(own)))
     return out
 
 
-def _thesis_cases() -> list[_Case]:
+def _thesis_cases() -> list[Case]:
     out = _ch7_cases()
     for s in thesis_systems():
-        out.append(_Case(s.name, s.source, s.model, dict(s.plant), np.asarray(s.A2, float),
-                         s.category, _grid()))
+        out.append(Case(s.name, s.source, s.model, dict(s.plant), s.category,
+                        A2=np.asarray(s.A2, float), settings=_grid()))
     return out
 
 
 # ----------------------------------------------------------------------------- one design
-def _evaluate(case: _Case, P: int, M: int, lams: Sequence[float],
+def _evaluate(case: Case, P: int, M: int, lams: Sequence[float],
               exact: bool = True) -> dict[str, Any]:
     """Every output selection of one design and the premise for each ``lam``."""
     model = case.model
@@ -205,7 +199,7 @@ def _violations(row: Mapping[str, Any], lam: float) -> bool:
 
 
 # ----------------------------------------------------------------------------- counterexample
-def _counterexample(case: _Case, row: Mapping[str, Any], index: int | None = None,
+def _counterexample(case: Case, row: Mapping[str, Any], index: int | None = None,
                     lam: float = 0.0) -> dict[str, Any]:
     """Everything needed to re-run one violating selection (:func:`recheck_thm7_1`)."""
     sel: lp.LPSelections = row["_sel"]
@@ -323,7 +317,7 @@ def recheck_thm7_1(counterexample: Mapping[str, Any]) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- the claim
-def _reading(rows: Sequence[Mapping[str, Any]], cases: Mapping[str, _Case],
+def _reading(rows: Sequence[Mapping[str, Any]], cases: Mapping[str, Case],
              lam_of) -> dict[str, Any]:
     done = [r for r in rows if "skipped" not in r]
     prem = [r for r in done if r["qp"][f"{lam_of(r):g}"]["verdict"] == "stable"]
@@ -353,7 +347,7 @@ def _reading(rows: Sequence[Mapping[str, Any]], cases: Mapping[str, _Case],
 )
 def _check_thm7_1(rng: np.random.Generator, n_random: int) -> ClaimResult:
     thesis = _thesis_cases()
-    by_name: dict[str, _Case] = {c.name: c for c in thesis}
+    by_name: dict[str, Case] = {c.name: c for c in thesis}
     rows: list[dict[str, Any]] = []
     ch7 = {c.name for c in thesis[:2]}
     for c in thesis:
@@ -365,8 +359,8 @@ def _check_thm7_1(rng: np.random.Generator, n_random: int) -> ClaimResult:
     rand_cats: dict[str, int] = {}
     for i in range(n_random):
         s = random_system(rng, i)
-        c = _Case(s.name, s.source, s.model, dict(s.plant), np.asarray(s.A2, float),
-                  s.category, ())
+        c = Case(s.name, s.source, s.model, dict(s.plant), s.category,
+                 A2=np.asarray(s.A2, float))
         by_name[c.name] = c
         rand_cats[c.category] = rand_cats.get(c.category, 0) + 1
         for _ in range(2):

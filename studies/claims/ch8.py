@@ -55,12 +55,12 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from studies.claims.framework import (
+    Case,
     ClaimResult,
     fmt,
     model_doc,
@@ -140,17 +140,6 @@ FIXED_CASES: tuple[tuple[str, str, list[float], list[float], int, tuple], ...] =
 # =======================================================================================
 
 
-@dataclass(frozen=True, eq=False)
-class _Case:
-    name: str
-    source: str
-    model: DualModel
-    plant: dict[str, Any]
-    category: str
-    pairs: tuple[tuple[tuple[int, int, float], tuple[int, int, float], str], ...]
-    group: str   # "thesis", "fixed" or "random"
-
-
 def _category(poles) -> str:
     rho = float(np.max(np.abs(poles))) if np.size(poles) else 0.0
     if rho < 1 - 1e-12:
@@ -159,31 +148,31 @@ def _category(poles) -> str:
 
 
 @functools.lru_cache(maxsize=1)
-def _thesis_cases() -> tuple[_Case, ...]:
+def _thesis_cases() -> tuple[Case, ...]:
     num, den = _TABLE41
     t41 = plants.dtf(num, den, Ts=1.0)
-    out = [_Case("sec8.table4.1", "secs. 8.2-8.4, Table 4.1 process (n = P = 20, lam = 0)",
-                 DualModel.exact(t41, 20),
-                 {"process": "(0.0014 q^-1 + 0.0054 q^-2)/(1 - 1.94 q^-1 + 0.9527 q^-2)",
-                  "num_q^-1": num, "den_q^-1": den, "Ts": 1.0},
-                 _category(np.roots(den)),
-                 (((20, 1, 0.0), (20, 2, 0.0), "adjacent"),
-                  ((20, 2, 0.0), (20, 3, 0.0), "adjacent"),
-                  ((20, 19, 0.0), (20, 20, 0.0), "adjacent"),
-                  ((20, 1, 0.0), (20, 3, 0.0), "m_to_n")), "thesis")]
+    out = [Case("sec8.table4.1", "secs. 8.2-8.4, Table 4.1 process (n = P = 20, lam = 0)",
+                DualModel.exact(t41, 20),
+                {"process": "(0.0014 q^-1 + 0.0054 q^-2)/(1 - 1.94 q^-1 + 0.9527 q^-2)",
+                 "num_q^-1": num, "den_q^-1": den, "Ts": 1.0},
+                _category(np.roots(den)),
+                pairs=(((20, 1, 0.0), (20, 2, 0.0), "adjacent"),
+                       ((20, 2, 0.0), (20, 3, 0.0), "adjacent"),
+                       ((20, 19, 0.0), (20, 20, 0.0), "adjacent"),
+                       ((20, 1, 0.0), (20, 3, 0.0), "m_to_n")), group="thesis")]
     for s in thesis_systems():
-        out.append(_Case(s.name, s.source, s.model, dict(s.plant), s.category,
-                         (((10, 1, 0.0), (10, 2, 0.0), "adjacent"),
-                          ((10, 2, 0.1), (10, 3, 0.1), "adjacent"),
-                          ((6, 1, 1.0), (6, 2, 1.0), "adjacent"),
-                          ((10, 1, 0.1), (6, 2, 0.0), "any_two"),
-                          ((10, 2, 1.0), (15, 1, 0.0), "any_two")), "thesis"))
+        out.append(Case(s.name, s.source, s.model, dict(s.plant), s.category,
+                        pairs=(((10, 1, 0.0), (10, 2, 0.0), "adjacent"),
+                               ((10, 2, 0.1), (10, 3, 0.1), "adjacent"),
+                               ((6, 1, 1.0), (6, 2, 1.0), "adjacent"),
+                               ((10, 1, 0.1), (6, 2, 0.0), "any_two"),
+                               ((10, 2, 1.0), (15, 1, 0.0), "any_two")), group="thesis"))
     for name, note, num, den, n, pairs in FIXED_CASES:
         plant = plants.dtf(num, den, Ts=1.0)
         model = DualModel.from_plant(plant, n, slow={"A2": den})
-        out.append(_Case(name, "fixed search case: " + note, model,
-                         {"process": "discrete TF", "num_q^-1": num, "den_q^-1": den, "Ts": 1.0},
-                         _category(np.roots(den)), pairs, "fixed"))
+        out.append(Case(name, "fixed search case: " + note, model,
+                        {"process": "discrete TF", "num_q^-1": num, "den_q^-1": den, "Ts": 1.0},
+                        _category(np.roots(den)), pairs=pairs, group="fixed"))
     return tuple(out)
 
 
@@ -195,7 +184,7 @@ def _draw_lam(rng: np.random.Generator) -> float:
     return float(RANDOM_LAMS[int(rng.integers(len(RANDOM_LAMS)))])
 
 
-def _random_case(rng: np.random.Generator, index: int) -> _Case:
+def _random_case(rng: np.random.Generator, index: int) -> Case:
     s = random_system(rng, index, orders=RANDOM_ORDERS, n_max=RANDOM_N_MAX)
     pairs = []
     for _ in range(2):
@@ -209,10 +198,11 @@ def _random_case(rng: np.random.Generator, index: int) -> _Case:
             P = int(rng.integers(1, 13))
             ends.append((P, int(rng.integers(1, min(P, 4) + 1)), _draw_lam(rng)))
         pairs.append((ends[0], ends[1], "any_two"))
-    return _Case(s.name, s.source, s.model, dict(s.plant), s.category, tuple(pairs), "random")
+    return Case(s.name, s.source, s.model, dict(s.plant), s.category, pairs=tuple(pairs),
+                group="random")
 
 
-def _case(kind: str, index: int, rng: np.random.Generator) -> _Case:
+def _case(kind: str, index: int, rng: np.random.Generator) -> Case:
     return _thesis_cases()[index] if kind == "thesis" else _random_case(rng, index)
 
 
@@ -285,7 +275,7 @@ def _norm2(X: np.ndarray) -> float:
     return float(np.linalg.norm(X, 2))
 
 
-def _analyse(case: _Case, d0, d1, kind: str, crossings: bool = True) -> dict[str, Any]:
+def _analyse(case: Case, d0, d1, kind: str, crossings: bool = True) -> dict[str, Any]:
     """Exact radius curve of one pair (``_fr`` kept under ``"_fr"``)."""
     doc: dict[str, Any] = {"system": case.name, "group": case.group, "category": case.category,
                            "kind": kind, "P0": d0[0], "M0": d0[1], "lam0": d0[2],
@@ -315,7 +305,7 @@ def _analyse(case: _Case, d0, d1, kind: str, crossings: bool = True) -> dict[str
 
 
 
-def _pair_doc(case: _Case, doc: Mapping[str, Any]) -> dict[str, Any]:
+def _pair_doc(case: Case, doc: Mapping[str, Any]) -> dict[str, Any]:
     """Everything needed to rebuild a pair (for counterexamples)."""
     return {"system": case.name, "source": case.source, "category": case.category,
             "plant": case.plant, "model": model_doc(case.model),
@@ -346,7 +336,7 @@ def _unstable_alpha(doc: Mapping[str, Any]) -> float | None:
     return None
 
 
-def _stability_cx(claim_id: str, case: _Case, doc: Mapping[str, Any],
+def _stability_cx(claim_id: str, case: Case, doc: Mapping[str, Any],
                   alpha: float) -> dict[str, Any] | None:
     fr = doc["_fr"]
     rho = fractional.spectral_radius(fr, alpha)   # closed_loop_poles, independent of the family

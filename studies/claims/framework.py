@@ -147,6 +147,7 @@ __all__ = [
     "observer_spectrum",
     "observer_spectra",
     "recheck_mix",
+    "Case",
     "thesis_systems",
     "random_system",
     "BETA_GRID",
@@ -1107,6 +1108,51 @@ def _exact_thesis_cases() -> list[tuple[str, list[Fraction], int]]:
 # ========================================================================================
 # systems: the thesis's own and seeded random ones
 # ========================================================================================
+
+
+@dataclass(frozen=True, eq=False)
+class Case:
+    """A system a ch. 6-8 claim is tried on, with the settings tried on it and its provenance.
+
+    One record for all three chapters: every chapter uses ``name``, ``source``, ``model``,
+    ``plant`` and ``category``; the other fields belong to one chapter each and default to
+    "not used".
+
+    Attributes
+    ----------
+    name, source : str
+        Case name and where in the thesis (or which random draw) it comes from.
+    model : DualModel
+        The dual model the claim is evaluated on.
+    plant : dict
+        JSON description of the plant (evidence).
+    category : str
+        ``"stable"``, ``"marginal"`` or ``"unstable"`` (slow-model poles).
+    designs : tuple of (P, M, lam, observer)
+        Ch. 6: the designs tried on the case.
+    thesis : bool
+        Ch. 6: True for the thesis's own systems, False for random ones.
+    A2 : ndarray or None
+        Ch. 7: slow-model polynomial ``A2(q^-1)`` coefficients.
+    settings : tuple of (P, M, lams)
+        Ch. 7: the horizon pairs and weight grids tried.
+    pairs : tuple of ((P, M, lam), (P, M, lam), kind)
+        Ch. 8: the design pairs compared.
+    group : str
+        Ch. 8: ``"thesis"``, ``"fixed"`` or ``"random"``.
+    """
+
+    name: str
+    source: str
+    model: DualModel
+    plant: dict[str, Any]
+    category: str
+    designs: tuple[tuple[int, int, float, str], ...] = ()
+    thesis: bool = True
+    A2: np.ndarray | None = None
+    settings: tuple[tuple[int, int, tuple[float, ...]], ...] = ()   # (P, M, lams)
+    pairs: tuple[tuple[tuple[int, int, float], tuple[int, int, float], str], ...] = ()
+    group: str = "thesis"   # "thesis", "fixed" or "random"
 
 
 @dataclass(frozen=True, eq=False)
