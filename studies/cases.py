@@ -6,6 +6,9 @@ from workbench.model import plants
 #: Under-damped SISO process of sec. 4.4.1 (Table 4.1, Figs. 4.1, 4.2; later ch. 8).
 TABLE_4_1_PROCESS = plants.dtf(num=[0.0, 0.0014, 0.0054], den=[1.0, -1.94, 0.9527], Ts=1.0)
 
+#: First-order process 1/(s+1) sampled at Ts = 0.3 (ch. 6: sec. 6.3.4, Figs. 6.1-6.6, 6.9-6.11).
+FIRST_ORDER_TS03 = plants.tf([1.0], [1.0, 1.0], Ts=0.3)
+
 #: Wood & Berry distillation column, sec. 4.4.3 (Table 4.2, Fig. 4.3), Ts = 2.5 min as printed.
 WOOD_BERRY = plants.mimo(
     [

@@ -85,6 +85,7 @@ import scipy.linalg
 import scipy.linalg.lapack
 import scipy.optimize
 
+from studies.cases import FIRST_ORDER_TS03
 from studies.claims.framework import (
     Case,
     ClaimResult,
@@ -104,7 +105,6 @@ from workbench.analysis.margins import gain_margins, unit_circle_crossings
 from workbench.base.affine import AffineLoop, affine_split
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, sort_poles
-from workbench.model import plants
 from workbench.model.dualmodel import DualModel
 
 __all__ = [
@@ -181,7 +181,7 @@ def _observer_for(category: str) -> str:
 
 @functools.lru_cache(maxsize=1)
 def _thesis_cases() -> tuple[Case, ...]:
-    ch6 = plants.tf([1.0], [1.0, 1.0], Ts=0.3)
+    ch6 = FIRST_ORDER_TS03
     out = [Case("sec6.3.4", "sec. 6.3.4 (Figs. 6.1-6.6, 6.9-6.11)", DualModel.exact(ch6, 8),
                 {"process": "1/(s+1)", "Ts": 0.3, "note": "exact dual model, n = P = 8"},
                 "stable", designs=tuple((P, M, lam, "dmc") for P, M, lam in SEC634_DESIGNS))]

@@ -61,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from studies.cases import THIRD_ORDER
 from studies.claims.framework import (
     Case,
     ClaimResult,
@@ -112,7 +113,7 @@ def _grid(own: tuple[int, int] | None = None) -> tuple[tuple[int, int, tuple[flo
 
 def _ch7_cases() -> list[Case]:
     """The two sec. 7.3 plants (case descriptions as in the thesis)."""
-    third = plants.tf([1.0], [15.0, 23.0, 9.0, 1.0], Ts=1.0)
+    third = THIRD_ORDER
     fig71 = plants.tf([1.0], [1.0, 1.0], delay=0.06, Ts=0.1)
     out = []
     for name, source, plant, n, own, doc in (

@@ -59,6 +59,7 @@ from typing import Any
 
 import numpy as np
 
+from studies.cases import TABLE_4_1_PROCESS
 from studies.claims.framework import (
     Case,
     ClaimResult,
@@ -107,7 +108,7 @@ RANDOM_N_MAX = 12
 RANDOM_ORDERS: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
 RANDOM_LAMS: tuple[float, ...] = (0.0, 1e-4, 1e-3, 0.01, 0.1, 1.0)
 
-_TABLE41 = ([0.0, 0.0014, 0.0054], [1.0, -1.94, 0.9527])
+_TABLE41 = (TABLE_4_1_PROCESS.num.tolist(), TABLE_4_1_PROCESS.den.tolist())  # studies/cases.py
 
 #: Fixed search cases: ``(name, note, num, den, n, pairs)`` with pairs ``((P0, M0, lam0),
 #: (P1, M1, lam1), kind)``; coefficients exactly as drawn (A2 on a 1/64-grid of poles).
@@ -150,7 +151,7 @@ def _category(poles) -> str:
 @functools.lru_cache(maxsize=1)
 def _thesis_cases() -> tuple[Case, ...]:
     num, den = _TABLE41
-    t41 = plants.dtf(num, den, Ts=1.0)
+    t41 = TABLE_4_1_PROCESS
     out = [Case("sec8.table4.1", "secs. 8.2-8.4, Table 4.1 process (n = P = 20, lam = 0)",
                 DualModel.exact(t41, 20),
                 {"process": "(0.0014 q^-1 + 0.0054 q^-2)/(1 - 1.94 q^-1 + 0.9527 q^-2)",

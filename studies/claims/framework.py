@@ -110,6 +110,7 @@ from typing import Any
 
 import numpy as np
 
+from studies.cases import FIRST_ORDER_TS03, TABLE_4_1_PROCESS, THIRD_ORDER
 from workbench.app.parallel import check_executor, map_tasks
 from workbench.app.progress import Progress
 from workbench.app.report.records import VERDICTS
@@ -1096,10 +1097,15 @@ def _deadbeat_exact(r: Sequence[Fraction], m: int) -> list[Fraction]:
 
 
 def _exact_thesis_cases() -> list[tuple[str, list[Fraction], int]]:
-    """Thesis systems whose slow polynomial is rational as printed: ``(name, A2, n)``."""
+    """Thesis systems whose slow polynomial is rational as printed: ``(name, A2, n)``.
+
+    Table 4.1's ``A2`` is studies/cases.py's denominator read back as its printed decimals
+    (``Fraction(str(x))``), not the binary values of the floats.
+    """
+    t41_A2 = [Fraction(str(float(x))) for x in TABLE_4_1_PROCESS.den]
     return [
         ("fig5.8", [Fraction(1), Fraction(-4, 5)], 20),
-        ("table4.1", [Fraction(1), Fraction("-1.94"), Fraction("0.9527")], 20),
+        ("table4.1", t41_A2, 20),
         ("sec2.4.5.integrating", [Fraction(1), Fraction(-1)], 10),
         ("dmc_model", [Fraction(1)], 10),
     ]
@@ -1219,10 +1225,10 @@ def _thesis_systems() -> tuple[_System, ...]:
     """
     e1, e2 = math.exp(-0.1), math.exp(-0.05)
     g553 = plants.tf([1.0], [10.0, 1.0], delay=1.0, Ts=1.0)
-    third = plants.tf([1.0], [15.0, 23.0, 9.0, 1.0], Ts=1.0)
-    t41 = plants.dtf([0.0, 0.0014, 0.0054], [1.0, -1.94, 0.9527], Ts=1.0)
+    third = THIRD_ORDER
+    t41 = TABLE_4_1_PROCESS
     first = plants.dtf([0.0, 0.2], [1.0, -0.8], Ts=1.0)
-    ch6 = plants.tf([1.0], [1.0, 1.0], Ts=0.3)
+    ch6 = FIRST_ORDER_TS03
     case1 = plants.tf([1.0], np.convolve([1.0, 0.2], [1.0, 1.0, 1.0]).tolist(), Ts=0.2)
     case2 = plants.tf([1.0], np.convolve([1.0, -0.2], [1.0, 1.0, 1.0]).tolist(), Ts=0.2)
     integ = plants.tf([1.0], [1.0, 0.0], Ts=1.0)
@@ -1423,8 +1429,7 @@ def _check_eq5_20(rng: np.random.Generator, n_random: int) -> ClaimResult:
                                 "max_rel_coeff_error": err})
     # 2. exact rational systems: formula vs charpoly, identically (random + forced cases)
     cases = []
-    bc = DualModel.block_companion(plants.dtf([0.0, 0.0014, 0.0054], [1.0, -1.94, 0.9527],
-                                              Ts=1.0))
+    bc = DualModel.block_companion(TABLE_4_1_PROCESS)
     forced_r = [Fraction(x) for x in bc.r[0].tolist()]  # exact binary values of the floats
     cases.append(("table4.1.block_companion", forced_r, 2,
                   [Fraction(1, 2), Fraction(6, 10), Fraction(7, 10)]))
@@ -1607,8 +1612,7 @@ def _check_lemma5_1(rng: np.random.Generator, n_random: int) -> ClaimResult:
             rand_worst = row
     # the other form: eq. 2.16 (absolute input), where the proof's A2*Delta is not in Phi
     s0 = thesis_systems()[3]
-    abs_model = DualModel.from_plant(plants.tf([1.0], [15.0, 23.0, 9.0, 1.0], Ts=1.0), 10,
-                                     slow="exact", form="absolute")
+    abs_model = DualModel.from_plant(THIRD_ORDER, 10, slow="exact", form="absolute")
     abs_spec = observer_spectrum(abs_model, np.ones(abs_model.nx))
     evidence: dict[str, Any] = {
         "method": _method_note(),
