@@ -131,12 +131,54 @@ def test_bad_parts_name_the_argument(kwargs, message):
     assert message in str(exc.value), str(exc.value)
 
 
-def test_a_designed_controller_is_refused_with_what_to_pass():
+def designed() -> dict:
+    """:func:`parts` with the model and controller of :data:`TOML` designed as objects."""
+    p = parts()
+    plant = p["plant"]
+    model = wb.DualModel.from_plant(plant, n=12, slow="exact", Ts=0.3, delay="auto")
+    return {**p, "model": model, "controller": wb.unconstrained(model, P=10, M=2,
+                                                                 lam=np.array([0.1, 0.2]))}
+
+
+def test_designed_objects_give_the_review_of_the_toml(reviews):
+    from_toml, _ = reviews
+    d = designed()
+    assert d["model"].d == (2,)                           # the dead time is in the case
+    assert d["model"].settings.table() == {"n": 12, "slow": "exact", "form": "incremental",
+                                           "delay": "auto", "steady_state": False}
+    assert parts_document(**d)["controller"] == {"P": 10, "M": 2, "lam": [0.1, 0.2],
+                                                 "gamma_y": 1.0, "gamma_s": 0.0,
+                                                 "solve": "exact"}
+    assert to_json(wb.review(**d)) == from_toml
+
+
+def test_a_model_built_otherwise_is_refused_with_what_to_pass():
     plant = wb.tf([1.0], [1.0, 1.0], Ts=0.3)
-    ctrl = wb.unconstrained(wb.DualModel.from_plant(plant, n=8, slow="exact"), P=8, M=1)
-    with pytest.raises(WorkbenchError, match="controller: expected a mapping of \\[controller\\] "
-                                             "keys .* pass its settings"):
-        wb.review(plant=plant, model=8, controller=ctrl)
+    model = wb.DualModel.from_A2(plant.step(10), 8, [1.0, -np.exp(-0.3)])
+    assert model.settings is None
+    with pytest.raises(WorkbenchError, match="^Spec.from_parts: model: this DualModel was not "
+                                             "built by DualModel.from_plant; pass its settings "
+                                             "as a mapping"):
+        wb.review(plant=plant, model=model, controller={"P": 8, "M": 1})
+
+
+def test_a_controller_on_another_model_is_refused():
+    plant = wb.tf([1.0], [1.0, 1.0], Ts=0.3)
+    model = wb.DualModel.from_plant(plant, n=8, slow="exact")
+    other = wb.DualModel.from_plant(plant, n=8, slow="dmc")
+    with pytest.raises(WorkbenchError, match="^Spec.from_parts: controller: its model is not "
+                                             "`model`$"):
+        wb.review(plant=plant, model=model, controller=wb.unconstrained(other, P=8, M=1))
+    # with the model as settings: the controller's model must be the one they give
+    with pytest.raises(WorkbenchError, match="controller: its model is not the model `model` "
+                                             "gives on `plant`"):
+        Spec.from_parts(plant=plant, model={"n": 8, "slow": "dmc", "delay": "none"},
+                        controller=wb.unconstrained(model, P=8, M=1))
+    # a model built on another plant: its settings give another model on `plant`
+    with pytest.raises(WorkbenchError, match="model: its settings .* give another model on "
+                                             "`plant`"):
+        Spec.from_parts(plant=wb.tf([2.0], [1.0, 1.0], Ts=0.3), model=model,
+                        controller={"P": 8, "M": 1})
 
 
 def test_spec_and_parts_are_exclusive_and_the_forms_agree(tmp_path):

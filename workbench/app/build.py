@@ -136,12 +136,9 @@ def fit_slow(spec: Spec) -> TailFit | None:
 
 def build_model(spec: Spec, fit: TailFit | None = None) -> DualModel:
     """``DualModel.from_plant`` with the [model] settings (incremental form, eq. 2.13)."""
-    slow = spec.slow if fit is None else {"A2": fit.A2}
+    slow = None if fit is None else {"A2": fit.A2}
     try:
-        return DualModel.from_plant(
-            spec.plant, spec.n, slow=slow, Ts=spec.Ts, form="incremental",
-            delay=spec.model_delay, steady_state=spec.steady_state,
-        )
+        return DualModel.from_plant(spec.plant, **spec.model_arguments(slow))
     except WorkbenchError as exc:
         msg = str(exc)
         table = "plant" if msg.startswith("plant:") else "model"
@@ -156,8 +153,7 @@ def build_controller(spec: Spec, model: DualModel) -> UnconstrainedMPC:
     """``design.unconstrained`` with the [controller] settings (eqs. 4.3-4.9)."""
     return lib_call(
         spec.source, "controller", ("P", "M", "lam", "gamma_y", "gamma_s", "solve", "rcond"),
-        unconstrained, model, spec.P, spec.M, spec.lam, gamma_y=spec.gamma_y,
-        gamma_s=spec.gamma_s, solve=spec.solve, rcond=spec.rcond,
+        unconstrained, model, **spec.controller_arguments(),
     )
 
 

@@ -32,7 +32,9 @@ from typing import Any
 import numpy as np
 
 from workbench.base.errors import WorkbenchError
+from workbench.design.mpc import UnconstrainedMPC, unconstrained
 from workbench.model import plants
+from workbench.model.dualmodel import DualModel
 from workbench.model.plants import Plant
 from workbench.problems.lp import LP_PLUGINS
 from workbench.problems.qp import QP_PLUGINS
@@ -375,6 +377,20 @@ class Spec:
                    **tables: Any) -> Spec:
         """The Spec of a design given as Python objects (:func:`from_parts`)."""
         return from_parts(plant, model, controller, Ts=Ts, **tables)
+
+    def model_arguments(self, slow: Any = None) -> dict:
+        """Keyword arguments of ``DualModel.from_plant(self.plant, **...)`` for the
+        ``[model]`` settings (incremental form, eq. 2.13); ``slow`` overrides
+        ``[model].slow`` (a fitted ``{"A2": ...}``)."""
+        return {"n": self.n, "slow": self.slow if slow is None else slow, "Ts": self.Ts,
+                "form": "incremental", "delay": self.model_delay,
+                "steady_state": self.steady_state}
+
+    def controller_arguments(self) -> dict:
+        """Keyword arguments of ``unconstrained(model, **...)`` for the ``[controller]``
+        settings (eqs. 4.3-4.9)."""
+        return {"P": self.P, "M": self.M, "lam": self.lam, "gamma_y": self.gamma_y,
+                "gamma_s": self.gamma_s, "solve": self.solve, "rcond": self.rcond}
 
 
 STDIN = "-"
@@ -1688,7 +1704,9 @@ def parts_document(plant: Any, model: Any, controller: Any, *, Ts: float | None 
     or the order ``n``; ``controller``, ``constraints``, ``mismatch``, ``simulation``,
     ``feedforward``, ``qp``, ``lp``, ``fractional`` mappings of their tables' keys
     (docs/PLANT.md); ``observer`` a mapping or the observer kind.  Tuples and numpy arrays
-    become lists, numpy scalars numbers; ``None`` leaves a table out.
+    become lists, numpy scalars numbers; ``None`` leaves a table out.  A designed
+    :class:`DualModel` (``model``) or :class:`UnconstrainedMPC` (``controller``) stands for
+    the settings it records (:attr:`DualModel.settings`, :attr:`UnconstrainedMPC.settings`).
     """
     unknown = [k for k in tables if k not in _PART_TABLES]
     if unknown:
@@ -1703,7 +1721,19 @@ def parts_document(plant: Any, model: Any, controller: Any, *, Ts: float | None 
                 raise WorkbenchError(f"{PARTS_SOURCE}: {name}: missing (expected a mapping of "
                                      f"[{name}] keys, docs/PLANT.md)")
             continue
-        if name == "model" and isinstance(v, int) and not isinstance(v, bool):
+        if name == "model" and isinstance(v, DualModel):
+            if v.settings is None:
+                raise WorkbenchError(f"{PARTS_SOURCE}: model: this DualModel was not built by "
+                                     "DualModel.from_plant; pass its settings as a mapping of "
+                                     "[model] keys (docs/PLANT.md)")
+            v = _one_channel(v.settings.table())
+        elif name == "controller" and isinstance(v, UnconstrainedMPC):
+            if v.settings is None:
+                raise WorkbenchError(f"{PARTS_SOURCE}: controller: this UnconstrainedMPC was "
+                                     "not designed by unconstrained; pass its settings as a "
+                                     "mapping of [controller] keys (docs/PLANT.md)")
+            v = _one_channel(v.settings.table())
+        elif name == "model" and isinstance(v, int) and not isinstance(v, bool):
             v = {"n": v}
         elif name == "observer" and isinstance(v, str):
             v = {"kind": v}
@@ -1712,11 +1742,21 @@ def parts_document(plant: Any, model: Any, controller: Any, *, Ts: float | None 
             raise WorkbenchError(
                 f"{PARTS_SOURCE}: {name}: expected a mapping of [{name}] keys{hint} "
                 f"(docs/PLANT.md), got {type(v).__name__} {show(v)}"
-                + ("; a designed object is not re-read: pass its settings (the review "
-                   "designs it from them, as workbench review does)"
-                   if name in ("model", "controller") else ""))
+                + ("; or a DualModel.from_plant model" if name == "model" else
+                   "; or an UnconstrainedMPC of wb.unconstrained" if name == "controller"
+                   else ""))
         doc[name] = _toml_value(name, v)
     return doc
+
+
+def _one_channel(table: dict) -> dict:
+    """Recorded settings as table values: a one-entry sequence (``P=[6]`` of a SISO
+    design) is its entry, as the SISO tables take it."""
+    return {k: v[0] if k in _PER_CHANNEL and isinstance(v, tuple | list) and len(v) == 1
+            else v for k, v in table.items()}
+
+
+_PER_CHANNEL = ("n", "delay", "P", "M", "lam", "gamma_y")
 
 
 _TABLE_REF = re.compile(r"\[(" + "|".join(TABLES) + r")\]")
@@ -1727,6 +1767,22 @@ def from_parts(plant: Any, model: Any, controller: Any, *, Ts: float | None = No
     """:class:`Spec` of a design given as Python objects (:func:`parts_document`), validated
     by :func:`parse` as a PLANT.toml is: the same Spec the file would give.
 
+    A designed ``model`` (:meth:`DualModel.from_plant`) or ``controller``
+    (:func:`~workbench.design.mpc.unconstrained`) stands for its recorded settings; the
+    objects those settings rebuild on ``plant`` must equal the given ones (``Phi``,
+    ``theta``, ``H``; ``K``: the same code on the same settings), and a ``controller``
+    given with a ``model`` must be designed on it.
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> plant = wb.tf([1.0], [5.0, 1.0], delay=2.0, Ts=1.0)
+    >>> model = wb.DualModel.from_plant(plant, n=6, slow="exact", delay="auto")
+    >>> spec = wb.Spec.from_parts(plant=plant, model=model,
+    ...                           controller=wb.unconstrained(model, P=6, M=1, lam=0.1))
+    >>> spec.n, spec.slow, spec.model_delay, spec.P, spec.lam
+    (6, 'exact', 'auto', 6, 0.1)
+
     Raises
     ------
     WorkbenchError
@@ -1735,9 +1791,54 @@ def from_parts(plant: Any, model: Any, controller: Any, *, Ts: float | None = No
     """
     doc = parts_document(plant, model, controller, Ts=Ts, **tables)
     try:
-        return parse(doc, PARTS_SOURCE)
+        spec = parse(doc, PARTS_SOURCE)
     except WorkbenchError as exc:
         raise WorkbenchError(_TABLE_REF.sub(r"\1", str(exc))) from exc
+    _check_designed(spec, model, controller)
+    return spec
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Bit-equal arrays (``None`` equals ``None``)."""
+    if a is None or b is None:
+        return a is None and b is None
+    return np.shape(a) == np.shape(b) and bool(np.array_equal(a, b))
+
+
+def _same_model(a: DualModel, b: DualModel) -> bool:
+    return all(_same(getattr(a, f), getattr(b, f)) for f in ("Phi", "theta", "H"))
+
+
+def _check_designed(spec: Spec, model: Any, controller: Any) -> None:
+    """A designed ``model`` / ``controller`` must be what its settings rebuild on the spec's
+    plant (the same builders the review runs, on the same settings: bit-equal)."""
+    given = isinstance(model, DualModel)
+    if not (given or isinstance(controller, UnconstrainedMPC)):
+        return
+    try:
+        rebuilt = DualModel.from_plant(spec.plant, **spec.model_arguments())
+    except WorkbenchError as exc:
+        raise WorkbenchError(f"{PARTS_SOURCE}: model: {exc}") from exc
+    if given and not _same_model(model, rebuilt):
+        raise WorkbenchError(
+            f"{PARTS_SOURCE}: model: its settings {show(model.settings.table())} give another "
+            "model on `plant` (Phi, theta or H differ): was it built from another plant or "
+            "changed after building?")
+    if not isinstance(controller, UnconstrainedMPC):
+        return
+    if given and controller.model is not model and not _same_model(controller.model, model):
+        raise WorkbenchError(f"{PARTS_SOURCE}: controller: its model is not `model`")
+    if not _same_model(controller.model, rebuilt):
+        raise WorkbenchError(f"{PARTS_SOURCE}: controller: its model is not the model "
+                             f"`model` gives on `plant`")
+    try:
+        ctrl = unconstrained(rebuilt, **spec.controller_arguments())
+    except WorkbenchError as exc:
+        raise WorkbenchError(f"{PARTS_SOURCE}: controller: {exc}") from exc
+    if not _same(ctrl.K, controller.K):
+        raise WorkbenchError(
+            f"{PARTS_SOURCE}: controller: its settings {show(controller.settings.table())} "
+            "give another K_mpc on `model`")
 
 
 def as_spec(spec: Any = None, *, source: str | None = None, **parts: Any) -> Spec:

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -40,8 +40,8 @@ from workbench.design.matrices import Phi_p, dynamic_matrix, first_move_selector
 from workbench.model.deadtime import state_map, undelayed
 from workbench.model.dualmodel import DualModel
 
-__all__ = ["RANK_RULE", "UnconstrainedMPC", "input_scales", "rank_rtol", "unconstrained",
-           "weights"]
+__all__ = ["RANK_RULE", "ControllerSettings", "UnconstrainedMPC", "input_scales", "rank_rtol",
+           "unconstrained", "weights"]
 
 RANK_RULE = "max(size) * eps"
 """Relative tolerance of every rank decision on the stacked weighted matrix ``W``
@@ -75,6 +75,37 @@ def input_scales(W: np.ndarray, M: Sequence[int]) -> np.ndarray:
 def rank_rtol(shape: Sequence[int]) -> float:
     """The relative singular-value tolerance of :data:`RANK_RULE` for a matrix of ``shape``."""
     return float(max(shape) * np.finfo(float).eps)
+
+
+def _setting(value):
+    """A design argument as a settings value: sequences and arrays become tuples."""
+    if isinstance(value, np.ndarray | list | tuple):
+        return tuple(np.asarray(value).tolist())
+    return value.item() if isinstance(value, np.generic) else value
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """The arguments :func:`unconstrained` was called with, as the PLANT.toml
+    ``[controller]`` table has them (docs/PLANT.md): ``P``, ``M``, ``lam``, ``gamma_y``,
+    ``gamma_s``, ``solve``, ``rcond`` (``P`` counted after the dead time,
+    ``horizon_from = "dead_time"``)."""
+
+    P: int | tuple[int, ...]
+    M: int | tuple[int, ...]
+    lam: float | tuple[float, ...]
+    gamma_y: float | tuple[float, ...]
+    gamma_s: float
+    solve: str
+    rcond: float | None
+
+    def table(self) -> dict:
+        """The ``[controller]`` table of these settings (``rcond`` left out when None)."""
+        out = {"P": self.P, "M": self.M, "lam": self.lam, "gamma_y": self.gamma_y,
+               "gamma_s": self.gamma_s, "solve": self.solve}
+        if self.rcond is not None:
+            out["rcond"] = self.rcond
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,6 +150,9 @@ class UnconstrainedMPC:
     col_scale : ndarray or None
         Per-move column scale of :func:`input_scales` (length ``sum(M)``) that the
         rank decision and the solve divided the columns by.
+    settings : ControllerSettings or None
+        The arguments :func:`unconstrained` designed it from (what
+        ``wb.review(controller=<UnconstrainedMPC>)`` writes into ``[controller]``).
 
     Examples
     --------
@@ -169,6 +203,7 @@ class UnconstrainedMPC:
     rank_rtol: float | None = None
     sigma_ratio: float | None = None
     col_scale: np.ndarray | None = None
+    settings: ControllerSettings | None = field(default=None, repr=False, compare=False)
 
     @property
     def rank_deficient(self) -> bool:
@@ -374,6 +409,9 @@ def unconstrained(
         model=model, P=tuple(Ps), M=tuple(Ms), lam=lam_v, gamma_y=gy, gamma_s=float(gamma_s),
         A=A, Phi_p=Pp, A_star=A_star, K=K, R=R, R_s=R_s, solve=solve, rcond=rc, rank=rank,
         numerical_rank=num_rank, rank_rtol=rtol, sigma_ratio=sigma_ratio, col_scale=col,
+        settings=ControllerSettings(P=_setting(P), M=_setting(M), lam=_setting(lam),
+                                    gamma_y=_setting(gamma_y), gamma_s=_setting(gamma_s),
+                                    solve=solve, rcond=_setting(rcond)),
     )
 
 
@@ -391,4 +429,4 @@ def undelayed_design(ctrl: UnconstrainedMPC) -> UnconstrainedMPC:
     K0[:, where] = ctrl.K
     Phi_p0 = np.zeros((ctrl.Phi_p.shape[0], model0.nx))
     Phi_p0[:, where] = ctrl.Phi_p
-    return dataclasses.replace(ctrl, model=model0, K=K0, Phi_p=Phi_p0)
+    return dataclasses.replace(ctrl, model=model0, K=K0, Phi_p=Phi_p0, settings=None)

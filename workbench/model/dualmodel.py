@@ -25,7 +25,7 @@ block.  Every builder here returns a :class:`DualModel`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -35,7 +35,8 @@ from workbench.base.errors import WorkbenchError
 from workbench.base.roots import KNOWN_ROOT_RTOL, polynomial_roots
 from workbench.model.plants import DiscreteTF, Plant, as_plant
 
-__all__ = ["DualModel", "r_from_A2", "A2_from_poles", "last_row_roots", "SLOW_ROOTS_RTOL"]
+__all__ = ["DualModel", "ModelSettings", "r_from_A2", "A2_from_poles", "last_row_roots",
+           "SLOW_ROOTS_RTOL"]
 
 Form = str  # "incremental" (eq. 2.13) | "absolute" (eq. 2.16)
 
@@ -107,6 +108,40 @@ def _as_step_array(S) -> np.ndarray:
     return S
 
 
+@dataclass(frozen=True)
+class ModelSettings:
+    """The arguments :meth:`DualModel.from_plant` was called with, as the PLANT.toml
+    ``[model]`` table has them (docs/PLANT.md): ``n``, ``slow``, ``form``, ``delay``,
+    ``steady_state``.  ``slow`` and ``delay`` as given (``"exact"``, a list of poles,
+    ``{"A2": [...]}``; ``"none"``, ``"auto"``, samples); :meth:`table` is the mapping.
+    The plant and ``Ts`` are not part of it (``Ts`` is the model's own)."""
+
+    n: int | tuple[int, ...]
+    slow: object
+    form: Form
+    delay: object
+    steady_state: bool
+
+    def table(self) -> dict:
+        """The ``[model]`` table of these settings (tuples stay tuples)."""
+        return {"n": self.n, "slow": self.slow, "form": self.form, "delay": self.delay,
+                "steady_state": self.steady_state}
+
+
+def _frozen(value):
+    """A settings value that the caller cannot change afterwards: lists and arrays become
+    tuples (nested), mappings copies with frozen values."""
+    if isinstance(value, dict):
+        return {k: _frozen(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return _frozen(value.tolist())
+    if isinstance(value, (list, tuple)):
+        return tuple(_frozen(v) for v in value)
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
 @dataclass(frozen=True, eq=False)
 class DualModel:
     """A dual model ``X(k) = Phi X(k-1) + theta v(k-1), Y(k) = H X(k)``.
@@ -140,6 +175,10 @@ class DualModel:
         Per output: the exact roots of ``A2`` when the builder knew them (the
         plant's ``e^(p Ts)``, the ``1`` of an integrator, ...), or ``None``.
         :meth:`open_loop_poles` uses them while they still reproduce ``r``.
+    settings : ModelSettings or None
+        The ``[model]`` settings :meth:`from_plant` built it from (``None`` for a model
+        built otherwise, e.g. from ``A2`` directly): what ``wb.review(model=<DualModel>)``
+        writes into the ``[model]`` table.
 
     Examples
     --------
@@ -162,6 +201,7 @@ class DualModel:
     Gamma: np.ndarray | None = None
     slow_roots: tuple = field(default=(), repr=False)
     _blocks: tuple[slice, ...] = field(default=(), repr=False)
+    settings: ModelSettings | None = field(default=None, repr=False, compare=False)
 
     # ------------------------------------------------------------------ shape
     @property
@@ -466,6 +506,8 @@ class DualModel:
             of that output.
         steady_state : bool
             Add the steady-state state of eq. 2.14 (needs a finite plant gain).
+
+        The model records these arguments (not the plant) in :attr:`settings`.
         """
         plant = as_plant(plant)
         Ts = plant._resolve_Ts(Ts)
@@ -528,11 +570,14 @@ class DualModel:
             S_ss = np.atleast_2d(plant.dcgain())
             if not np.all(np.isfinite(S_ss)):
                 raise WorkbenchError("steady_state: the plant has no finite steady-state gain")
-        return cls.from_step(
+        model = cls.from_step(
             S, ns, r if ny > 1 else r[0], d=ds, form=form, steady_state=steady_state,
             S_ss=S_ss, Ts=Ts, slow_poles=slow_poles if ny > 1 or slow_poles is None
             else slow_poles[0],
         )
+        settings = ModelSettings(n=_frozen(n), slow=_frozen(slow), form=form,
+                                 delay=_frozen(delay), steady_state=bool(steady_state))
+        return replace(model, settings=settings)
 
     @classmethod
     def exact(cls, plant, n, **kw) -> DualModel:

@@ -299,7 +299,9 @@ def review(spec: Spec | dict[str, Any] | str | os.PathLike | None = None, *,
     The design is a PLANT.toml -- a path, a document already parsed into a dict
     (``tomllib`` layout) or a validated :class:`Spec` -- or its parts as Python objects:
     a plant (``wb.tf`` / ``wb.dtf`` / ``wb.mimo`` / ``wb.StepData`` or a python-control
-    system) and the tables' settings as mappings (:meth:`Spec.from_parts`).  Either way
+    system) and the tables' settings as mappings (:meth:`Spec.from_parts`); ``model=`` and
+    ``controller=`` may also be a designed ``DualModel.from_plant`` / ``wb.unconstrained``
+    object, which stands for the settings it records.  Either way
     :func:`workbench.app.spec.parse` validates it, so both give the same review.
 
     Parameters
@@ -349,6 +351,14 @@ def review(spec: Spec | dict[str, Any] | str | os.PathLike | None = None, *,
     >>> toml = {"plant": {"kind": "tf", "num": [1.0], "den": [1.0, 1.0], "Ts": 0.3},
     ...         "model": {"n": 8}, "controller": {"P": 8, "M": 1}}
     >>> wb.review(toml)["checks"] == doc["checks"]
+    True
+
+    So do the designed objects (they stand for the settings they record):
+
+    >>> plant = wb.tf([1.0], [1.0, 1.0], Ts=0.3)
+    >>> model = wb.DualModel.from_plant(plant, n=8, slow="exact", delay="auto")
+    >>> wb.review(plant=plant, model=model,
+    ...           controller=wb.unconstrained(model, P=8, M=1))["checks"] == doc["checks"]
     True
     >>> wb.review(plant=wb.tf([1.0], [1.0, 1.0], Ts=0.3), model={"n": 8},
     ...           controller={"P": 0, "M": 1})
