@@ -3,6 +3,7 @@ the equivalent PLANT.toml, and errors that name the argument (workbench.app.spec
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 
 import control as ct
@@ -160,6 +161,19 @@ def test_a_model_built_otherwise_is_refused_with_what_to_pass():
                                              "built by DualModel.from_plant; pass its settings "
                                              "as a mapping"):
         wb.review(plant=plant, model=model, controller={"P": 8, "M": 1})
+    ctrl = wb.unconstrained(wb.DualModel.from_plant(plant, n=8), P=8, M=1)
+    with pytest.raises(WorkbenchError, match="^Spec.from_parts: controller: this "
+                                             "UnconstrainedMPC was not designed by unconstrained"):
+        Spec.from_parts(plant=plant, model=8, controller=dataclasses.replace(ctrl, settings=None))
+
+
+def test_designed_mimo_objects_give_their_per_channel_settings():
+    plant = ct.tf([[[1.0], [0.5]], [[0.3], [1.0]]],
+                  [[[5.0, 1.0], [4.0, 1.0]], [[3.0, 1.0], [6.0, 1.0]]])
+    model = wb.DualModel.from_plant(plant, n=[10, 8], Ts=1.0, delay="auto")
+    spec = Spec.from_parts(plant=plant, Ts=1.0, model=model,
+                           controller=wb.unconstrained(model, P=[10, 9], M=[2, 1], lam=0.1))
+    assert (spec.n, spec.P, spec.M, spec.lam) == ([10, 8], [10, 9], [2, 1], 0.1)
 
 
 def test_a_controller_on_another_model_is_refused():
