@@ -163,7 +163,7 @@ def test_a_model_built_otherwise_is_refused_with_what_to_pass():
         wb.review(plant=plant, model=model, controller={"P": 8, "M": 1})
     ctrl = wb.unconstrained(wb.DualModel.from_plant(plant, n=8), P=8, M=1)
     with pytest.raises(WorkbenchError, match="^Spec.from_parts: controller: this "
-                                             "UnconstrainedMPC was not designed by unconstrained"):
+                                             "UnconstrainedMPC was not built by unconstrained"):
         Spec.from_parts(plant=plant, model=8, controller=dataclasses.replace(ctrl, settings=None))
 
 

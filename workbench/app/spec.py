@@ -1696,6 +1696,12 @@ def _plant_table(plant: Any, Ts: float | None) -> dict:
                               discrete)}
 
 
+#: Designed objects ``Spec.from_parts`` takes for a table: the class and the builder that
+#: records its settings (``DualModel.settings`` / ``UnconstrainedMPC.settings``).
+_DESIGNED = {"model": (DualModel, "DualModel.from_plant"),
+             "controller": (UnconstrainedMPC, "unconstrained")}
+
+
 def parts_document(plant: Any, model: Any, controller: Any, *, Ts: float | None = None,
                    **tables: Any) -> dict:
     """The PLANT.toml document (``tomllib`` layout) of a design given as Python objects.
@@ -1721,17 +1727,12 @@ def parts_document(plant: Any, model: Any, controller: Any, *, Ts: float | None 
                 raise WorkbenchError(f"{PARTS_SOURCE}: {name}: missing (expected a mapping of "
                                      f"[{name}] keys, docs/PLANT.md)")
             continue
-        if name == "model" and isinstance(v, DualModel):
+        designed = _DESIGNED.get(name)
+        if designed is not None and isinstance(v, designed[0]):
             if v.settings is None:
-                raise WorkbenchError(f"{PARTS_SOURCE}: model: this DualModel was not built by "
-                                     "DualModel.from_plant; pass its settings as a mapping of "
-                                     "[model] keys (docs/PLANT.md)")
-            v = _one_channel(v.settings.table())
-        elif name == "controller" and isinstance(v, UnconstrainedMPC):
-            if v.settings is None:
-                raise WorkbenchError(f"{PARTS_SOURCE}: controller: this UnconstrainedMPC was "
-                                     "not designed by unconstrained; pass its settings as a "
-                                     "mapping of [controller] keys (docs/PLANT.md)")
+                raise WorkbenchError(f"{PARTS_SOURCE}: {name}: this {designed[0].__name__} was "
+                                     f"not built by {designed[1]}; pass its settings as a "
+                                     f"mapping of [{name}] keys (docs/PLANT.md)")
             v = _one_channel(v.settings.table())
         elif name == "model" and isinstance(v, int) and not isinstance(v, bool):
             v = {"n": v}
