@@ -36,13 +36,13 @@ import numpy as np
 
 from workbench.base.errors import WorkbenchError
 from workbench.base.spectra import DEFAULT_TOL, MARGINAL_TOL, PoleResult, eig_condition, sort_poles
+from workbench.base.tol import EPS
 from workbench.design.mpc import UnconstrainedMPC
 from workbench.model.poles import channel_balance, closed_loop_poles
 
 __all__ = ["design_poles", "gain_error_bound", "EXACT_RTOL", "MAX_DPS", "MIN_DPS",
            "DPS_STEP", "MAX_EXTENDED_STATES"]
 
-_EPS = float(np.finfo(float).eps)
 
 EXACT_RTOL = 1e-10
 """A double-precision pole is called exact when its error bound is at most
@@ -70,7 +70,7 @@ def gain_error_bound(ctrl: UnconstrainedMPC) -> tuple[float, float]:
     W = _weighted(ctrl)
     s = np.linalg.svd(W, compute_uv=False)
     cw = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-    dK = cw * _EPS * float(np.linalg.norm(ctrl.A_star, 2) * np.linalg.norm(ctrl.Phi_p, 2))
+    dK = cw * EPS * float(np.linalg.norm(ctrl.A_star, 2) * np.linalg.norm(ctrl.Phi_p, 2))
     return dK, cw
 
 
@@ -263,7 +263,7 @@ def design_poles(
         why = ("gamma_s > 0" if ctrl.gamma_s > 0 else f"solve = {ctrl.solve!r}"
                if ctrl.solve != "exact" else f"nx > {MAX_EXTENDED_STATES}")
         return _replace(pr, precision=f"double (extended precision not available for {why})")
-    ratio = pr.error_bound / (_EPS * scale)
+    ratio = pr.error_bound / (EPS * scale)
     # digits: 20 beyond the double-precision loss, rounded up to a multiple of DPS_STEP so that
     # rounding differences between BLAS builds do not change the precision used
     need = 20 + math.log10(max(ratio, 1.0)) if math.isfinite(ratio) else float(MAX_DPS)
@@ -281,13 +281,13 @@ def design_poles(
     kmax = float(np.max(kappa)) if np.all(np.isfinite(kappa)) else float("inf")
     # the same bound as in double precision, with the unit roundoff u in place of eps
     bound_mp = kmax * (u * float(np.linalg.norm(F, 2))
-                       + float(np.linalg.norm(Qt, 2)) * dK * (u / _EPS)
+                       + float(np.linalg.norm(Qt, 2)) * dK * (u / EPS)
                        * float(np.max(d_b)) / float(np.min(e_b)))
     ctrl_arr = np.array(ctrl_poles, dtype=complex)
     ctrl_arr.imag[np.abs(ctrl_arr.imag) <= bound_mp] = 0.0  # real poles of a real matrix
     unctrl = pr.uncontrollable  # structural: the same as in double precision
     exact = sort_poles(np.concatenate([ctrl_arr, unctrl]))
-    rounding = _EPS * float(np.max(np.abs(exact))) if exact.size else 0.0
+    rounding = EPS * float(np.max(np.abs(exact))) if exact.size else 0.0
     return PoleResult(
         exact=exact, controllable=sort_poles(ctrl_arr), uncontrollable=sort_poles(unctrl),
         naive=pr.naive, controllable_dim=nc, tol=tol, marginal_tol=marginal_tol,

@@ -124,6 +124,7 @@ from workbench.base.spectra import (
     refine_eigenvalues,
     sort_poles,
 )
+from workbench.base.tol import EPS
 from workbench.design.mpc import UnconstrainedMPC, undelayed_design
 from workbench.loop.symbolic import (
     build_loop,
@@ -148,7 +149,6 @@ __all__ = [
     "plant_gain_family",
 ]
 
-_EPS = float(np.finfo(float).eps)
 
 
 class _LoopPoles:
@@ -287,7 +287,7 @@ def _dominant_condition(A: np.ndarray) -> tuple[np.ndarray, float, float]:
     i = int(np.argmax(np.abs(w)))
     s = abs(np.vdot(vl[:, i], vr[:, i])) / (np.linalg.norm(vl[:, i]) * np.linalg.norm(vr[:, i]))
     kappa = float("inf") if s == 0 else float(1.0 / s)
-    return w, kappa, kappa * _EPS * float(np.linalg.norm(A, 2))
+    return w, kappa, kappa * EPS * float(np.linalg.norm(A, 2))
 
 
 def observer_loop(

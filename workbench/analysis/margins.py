@@ -139,6 +139,7 @@ from workbench.base.spectra import (
     classify,
     verdict,
 )
+from workbench.base.tol import EPS, SAME_GAIN_RTOL
 from workbench.design.mpc import UnconstrainedMPC, undelayed_design
 from workbench.loop.symbolic import pole_sensitivity
 from workbench.model.plants import as_plant
@@ -189,7 +190,6 @@ _METHOD_TEXT = {
     "stein-qep": "Stein (Kronecker) quadratic eigenvalue problem on the moving part",
     "scan+bisection": "singular pencil: grid scan and bisection of the exact spectral radius",
 }
-_EPS = float(np.finfo(float).eps)
 _DGEEV = scipy.linalg.lapack.dgeev
 _DGGEV = scipy.linalg.lapack.dggev
 _ZGETRF = scipy.linalg.lapack.zgetrf
@@ -199,7 +199,6 @@ _CIRCLE_TOL = 1e-4  # | |z| - 1 | of a zero of G(z) - G(1/z) kept as a candidate
 _FACTOR_TOL = 1e-12  # relative size of what a rank-one factorisation of B1 may leave out
 _SINGULAR_TOL = 1e-12  # alpha, beta both below this times the pencil norm: a singular pencil
 _INF_TOL = 1e-14  # |beta| <= this times |alpha|: an infinite eigenvalue
-_SAME_GAIN = 1e-10  # relative distance under which two candidate gains are one candidate
 _CRITICAL_RTOL = 1e-9
 """Poles within this relative distance of the largest moving modulus are the critical ones
 whose sensitivity :func:`critical_sensitivities` reports (a conjugate pair, a tie)."""
@@ -577,7 +576,7 @@ def _polish(fam: AffineLoop, g: float, iters: int = 8, start=None,
             break
         step = (abs(z) ** 2 - 1.0) / slope
         if not np.isfinite(step) or abs(step) > 1e-3 * (1.0 + abs(g)) \
-                or abs(step) <= 2.0 * _EPS * (1.0 + abs(g)):
+                or abs(step) <= 2.0 * EPS * (1.0 + abs(g)):
             break
         g = g - step
     g, z, res = best
@@ -753,7 +752,7 @@ def _crossings_from(family: AffineLoop, cand, verify_tol: float,
     found: list[Crossing] = []
     prev = None
     for g in np.sort(np.asarray(cand, dtype=float)):
-        if prev is not None and abs(g - prev) <= _SAME_GAIN * (1.0 + abs(g)):
+        if prev is not None and abs(g - prev) <= SAME_GAIN_RTOL * (1.0 + abs(g)):
             continue  # a conjugate pair, or the same crossing twice
         prev = g
         if factors is not None:

@@ -34,16 +34,16 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from workbench.base.tol import STEADY_GAIN_RANK_RTOL as RANK_RTOL
 from workbench.design.mpc import UnconstrainedMPC
 from workbench.model.poles import channel_balance
 
 __all__ = ["RANK_RTOL", "REACH_RTOL", "RAMP_RTOL", "RESIDUE_RTOL", "loop_poles_at_one",
            "loop_steady_state", "steady_state_report"]
 
-RANK_RTOL = 1e-8
-"""A singular value of the normalised ``G(1)`` (entries at most 1: each row / column is
-divided by its largest step coefficient) counts as zero below ``RANK_RTOL`` times the
-largest normalised step coefficient (1)."""
+# RANK_RTOL (base.tol.STEADY_GAIN_RANK_RTOL): a singular value of the normalised G(1)
+# (entries at most 1: each row / column divided by its largest step coefficient) counts as
+# zero below RANK_RTOL times the largest normalised step coefficient (1).
 
 REACH_RTOL = 1e-6
 """A setpoint is unreachable when its component outside ``range(G(1))`` (normalised output

@@ -60,6 +60,7 @@ import numpy as np
 import scipy.linalg
 
 from workbench.base.errors import WorkbenchError
+from workbench.base.tol import EPS
 from workbench.design.controller import Move, mtimes, vcat
 from workbench.design.matrices import dynamic_matrix, first_move_selector, horizons
 from workbench.design.mpc import UnconstrainedMPC, unconstrained
@@ -90,7 +91,6 @@ __all__ = [
     "feedforward_report",
 ]
 
-_EPS = float(np.finfo(float).eps)
 
 
 # ----------------------------------------------------------------------------- model
@@ -464,7 +464,7 @@ def dynamic_compensator(
     B = dynamic_feedforward_matrix(dm, ctrl.P, N)
     F = compensator_matrix(ctrl, B)
     Gam = dm.Gamma
-    rc = float(max(F.shape[0], N) * _EPS) if rcond is None else float(rcond)
+    rc = float(max(F.shape[0], N) * EPS) if rcond is None else float(rcond)
     K = np.zeros((N, dm.nd))
     res, ranks, svals = [], [], []
     for l, cols in enumerate(_blocks(N, dm.nd)):
@@ -551,7 +551,7 @@ def _dc_rows(ctrl: UnconstrainedMPC) -> np.ndarray:
     m = ctrl.model
     Mcl = np.eye(m.nx) - m.Phi + m.theta @ ctrl.K
     s = np.linalg.svd(Mcl, compute_uv=False)
-    if not np.all(np.isfinite(s)) or s[-1] <= m.nx * _EPS * s[0]:
+    if not np.all(np.isfinite(s)) or s[-1] <= m.nx * EPS * s[0]:
         raise WorkbenchError(
             "ctrl: I - Phi + theta K_mpc is singular (a closed-loop pole at 1); the steady "
             "state of eq. 5.11 does not exist"
@@ -592,7 +592,7 @@ def steady_state_compensator(
     F = compensator_matrix(ctrl, B)
     W = _dc_rows(ctrl)
     ny = ctrl.model.ny
-    rc = float(max(ny, N) * _EPS) if rcond is None else float(rcond)
+    rc = float(max(ny, N) * EPS) if rcond is None else float(rcond)
     lhs = np.zeros((dm.nd, ny, N))
     rhs = np.zeros((dm.nd, ny))
     basic = np.zeros((N, dm.nd))

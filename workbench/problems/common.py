@@ -52,6 +52,7 @@ import numpy as np
 
 from workbench.base.errors import SolverError, WorkbenchError
 from workbench.base.quiet import c_stdout_silenced
+from workbench.base.tol import BIG
 from workbench.design.controller import Move
 from workbench.design.matrices import Phi_p, dynamic_matrix, first_move_selector
 from workbench.model.dualmodel import DualModel
@@ -74,7 +75,6 @@ equilibration (so a bound at 0 is judged against the channel's scale, not agains
 SLACK_TOL = FEAS_RTOL / 10
 """An output slack above ``SLACK_TOL * s_y[i]`` (relative to its output's scale,
 :func:`channel_scales`) makes the step ``"softened"``."""
-_BIG = 1e20
 
 _PLUGIN_OPTS = {
     "qpoases": {"printLevel": "none", "error_on_fail": False},
@@ -502,7 +502,7 @@ class ParametricProblem:
     # ----------------------------------------------------------- solve
     def _classify(self, x, lba, uba) -> str:
         """Status of the point ``x`` (user units) for row bounds ``lba, uba`` (user units)."""
-        if not np.all(np.abs(x) < _BIG):
+        if not np.all(np.abs(x) < BIG):
             return "failed"
         return self._classify_scaled(np.asarray(x, dtype=float) / self.D,
                                      self.R * lba, self.R * uba)
@@ -587,7 +587,7 @@ class ParametricProblem:
         except RuntimeError as exc:       # a plugin that throws despite error_on_fail=False
             stats = {"success": False, "return_status": f"exception: {str(exc)[-120:]}"}
             z = np.full(self.nz, np.nan)
-        status = "failed" if not np.all(np.abs(z) < _BIG) else \
+        status = "failed" if not np.all(np.abs(z) < BIG) else \
             self._classify_scaled(z, lba_s, uba_s)
         x = self.D * z
         if status in ("infeasible", "failed"):
@@ -617,7 +617,7 @@ class ParametricProblem:
         if self.kind == "qp":
             kw["h"] = self._Hdm
         z = self.solver(**kw)["x"]
-        finite = ca.sum1(ca.fabs(z) < _BIG) >= self.nz
+        finite = ca.sum1(ca.fabs(z) < BIG) >= self.nz
         xs = ca.fabs(z) + 1.0
         bx = np.maximum(np.where(np.isfinite(self.lbx_s), np.abs(self.lbx_s), 0.0),
                         np.where(np.isfinite(self.ubx_s), np.abs(self.ubx_s), 0.0))

@@ -17,6 +17,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from workbench.base.tol import PD_RTOL
 from workbench.design.mpc import steady_state_matrix
 from workbench.problems.common import ParametricProblem
 
@@ -24,9 +25,8 @@ __all__ = ["MPCQP", "QP_PLUGINS"]
 
 QP_PLUGINS = ("daqp", "qpoases", "osqp", "qrqp")
 
-PD_RTOL = 1e-10
-"""The normalised Hessian counts as positive definite (``daqp``) when
-``lambda_min / lambda_max`` exceeds this; else the ``qpoases`` fallback is used and reported."""
+# PD_RTOL (base.tol): the normalised Hessian counts as positive definite (daqp) when
+# lambda_min / lambda_max exceeds it; else the qpoases fallback is used and reported.
 
 
 class MPCQP(ParametricProblem):

@@ -46,6 +46,7 @@ import casadi as ca
 import numpy as np
 
 from workbench.base.errors import WorkbenchError
+from workbench.base.tol import BIG
 from workbench.design.controller import Move
 from workbench.design.fractional import FractionalMPC
 from workbench.design.mpc import UnconstrainedMPC
@@ -64,7 +65,6 @@ __all__ = [
 USL_STATUSES = ("fast", "limited", "assumption2-failed", "no-feasible-alpha")
 GD_TOL = 1e-12
 """Rows whose change ``|G (dU^1 - dU^0)|`` is at most this are constant along the line."""
-_BIG = 1e20
 
 
 def _bound(value, name: str):
@@ -190,7 +190,7 @@ class USLController:
         problem = self.problem
         if lib is np:
             st = self.step_p(problem.params(X, u_prev, Ysp, dD))
-            g0min = np.min(st.margins0) if st.margins0.size else _BIG
+            g0min = np.min(st.margins0) if st.margins0.size else BIG
             return Move(problem.C @ st.dU, None, np.concatenate(
                 [problem.C @ st.dU0, problem.C @ st.dU1,
                  [st.alpha, st.line, USL_STATUSES.index(st.status), g0min], st.margins]))
@@ -201,7 +201,7 @@ class USLController:
         gd = _mt(self.G, dU1 - dU0)
         alpha, line, code = _ratio(g0, gd, self.safety, self.tol, ca)
         dU = dU0 + alpha * (dU1 - dU0)
-        g0min = ca.mmin(g0) if g0.numel() else ca.SX(_BIG)
+        g0min = ca.mmin(g0) if g0.numel() else ca.SX(BIG)
         C = problem.C
         return Move(_mt(C, dU), None, ca.vertcat(_mt(C, dU0), _mt(C, dU1), alpha, line, code,
                                                  g0min, _mt(self.G, dU) - b))
@@ -235,11 +235,11 @@ class _NP:
 
     @staticmethod
     def mmin(x):
-        return np.min(x) if np.size(x) else _BIG
+        return np.min(x) if np.size(x) else BIG
 
     @staticmethod
     def mmax(x):
-        return np.max(x) if np.size(x) else -_BIG
+        return np.max(x) if np.size(x) else -BIG
 
     fmin = staticmethod(np.minimum)
     fmax = staticmethod(np.maximum)
@@ -266,14 +266,14 @@ def _ratio(g0, gd, safety: float, tol: float, lib):
         flat = 1.0 - dec - inc
     neg = -gd
     # upper limits from rows that tighten along the line, lower limits from rows that relax
-    up = dec * (g0 / ops.fmax(neg, GD_TOL)) + (1.0 - dec) * _BIG
-    lo = inc * (-g0 / ops.fmax(gd, GD_TOL)) + (1.0 - inc) * (-_BIG)
-    line = ops.mmin(up) if not _empty(g0) else _BIG
+    up = dec * (g0 / ops.fmax(neg, GD_TOL)) + (1.0 - dec) * BIG
+    lo = inc * (-g0 / ops.fmax(gd, GD_TOL)) + (1.0 - inc) * (-BIG)
+    line = ops.mmin(up) if not _empty(g0) else BIG
     ok0 = ops.mmin(g0) >= -tol if not _empty(g0) else True
     alpha_line = ops.fmin(ops.fmax(safety * line, 0.0), 1.0)
     lo_all = ops.fmax(ops.mmax(lo), 0.0) if not _empty(g0) else 0.0
     hi_all = ops.fmin(line, 1.0)
-    flat_ok = ops.mmin(flat * g0 + (1.0 - flat) * _BIG) >= -tol if not _empty(g0) else True
+    flat_ok = ops.mmin(flat * g0 + (1.0 - flat) * BIG) >= -tol if not _empty(g0) else True
     if lib is np:
         exists = bool(lo_all <= hi_all + 1e-15 and flat_ok)
         if ok0:
